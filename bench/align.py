@@ -6,7 +6,9 @@ Prints ms per frame (best of --repeats runs, so that other load on the machine i
 GA (numpy per frame and batched, torch batched; the baseline is VI-Depth's full-image
 ``compute_scale_and_shift_ls``) and for scaffolding (the fast numpy path and the torch
 path on the CPU, and on CUDA when present; the baseline is scipy griddata at every pixel, as VI-Depth does),
-with 150 / 500 / 1500 uniformly random sparse points, and checks that the fast scaffolds equal griddata's.
+with 150 / 500 / 1500 uniformly random sparse points. It checks that the exact scaffolds equal griddata's,
+counts the frames whose knots hold a cocircular group (there griddata's split is Qhull's to make), and the
+share of pixels where the 'own ties' scaffold (our split of those groups, no Qhull) differs from griddata.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from scipy.spatial import Delaunay
 
 from scenes.seeding import stream
 from training import align, scaffold
+from training.delaunay import delaunay
 
 HEIGHT, WIDTH = 480, 640
 DENSITIES = (150, 500, 1500)
@@ -114,19 +117,27 @@ def main(argv=None) -> int:
             row.append(best_ms(torch_batch, args.repeats) / len(z))
         print(f"{n:>7} {row[0]:>12.3f} {row[1]:>8.3f} {row[2]:>9.3f}" + "".join(f" {r:>11.3f}" for r in row[3:]))
 
-    print("\nScale-map scaffolding (knots from GA, interpolation, 1 outside the hull)")
-    print(f"{'points':>7} {'griddata':>9} {'fast np':>8} {'speed-up':>9} {'Qhull alone':>12}" + "".join(
-        f" {'torch ' + d:>11}" for d in devices) + f" {'max |fast - griddata|':>22}")
+    print("\nScale-map scaffolding (knots from GA, interpolation, 1 outside the hull). 'exact': griddata's values"
+          " (our Delaunay; Qhull for frames with cocircular knots); 'own ties': our split of cocircular knots too")
+    print(f"{'points':>7} {'griddata':>9} {'exact':>7} {'speed-up':>9} {'own ties':>9} {'speed-up':>9}"
+          f" {'tie frames':>11} {'Qhull alone':>12}" + "".join(f" {'torch ' + d:>11}" for d in devices)
+          + f" {'max |exact - griddata|':>23} {'own != griddata':>16}")
     for n in DENSITIES:
         z, v, m = make_frames(n, args.frames)
         ga, _ = align.global_align(z, v, m)
-        worst = 0.0
+        worst, differing, tie_frames = 0.0, 0.0, 0
         for i in range(len(z)):
-            fast = scaffold.scaffold(ga[i], v[i], m[i])
-            worst = max(worst, float(np.abs(fast - scaffold.scaffold_reference(ga[i], v[i], m[i])).max()))
+            reference = scaffold.scaffold_reference(ga[i], v[i], m[i])
+            worst = max(worst, float(np.abs(scaffold.scaffold(ga[i], v[i], m[i]) - reference).max()))
+            own = scaffold.scaffold(ga[i], v[i], m[i], match_griddata_ties=False)
+            differing += float(np.mean(np.abs(own - reference) > 1e-5)) / len(z)
+            tie_frames += delaunay(np.column_stack(np.nonzero(m[i])[::-1]))[1]
         reference_ms = ms_per_frame(lambda i: scaffold.scaffold_reference(ga[i], v[i], m[i]), len(z), args.repeats)
-        fast_ms = ms_per_frame(lambda i: scaffold.scaffold(ga[i], v[i], m[i]), len(z), args.repeats)
-        # The floor of any path that must reproduce griddata's triangulation: its own Qhull call.
+        exact_ms = ms_per_frame(lambda i: scaffold.scaffold(ga[i], v[i], m[i]), len(z), args.repeats)
+        own_ms = ms_per_frame(
+            lambda i: scaffold.scaffold(ga[i], v[i], m[i], match_griddata_ties=False), len(z), args.repeats
+        )
+        # The floor of any path that must reproduce griddata's split of cocircular knots: its own Qhull call.
         points = [np.column_stack(np.nonzero(m[i])[::-1]).astype(np.float64) for i in range(len(z))]
         qhull_ms = ms_per_frame(lambda i: Delaunay(points[i]), len(z), args.repeats)
         torch_ms = []
@@ -138,9 +149,9 @@ def main(argv=None) -> int:
                 sync(device)
 
             torch_ms.append(best_ms(torch_batch, args.repeats) / len(z))
-        speed_up = reference_ms / fast_ms
-        print(f"{n:>7} {reference_ms:>9.2f} {fast_ms:>8.2f} {speed_up:>8.1f}x {qhull_ms:>12.2f}"
-              + "".join(f" {t:>11.2f}" for t in torch_ms) + f" {worst:>22.2e}")
+        print(f"{n:>7} {reference_ms:>9.2f} {exact_ms:>7.2f} {reference_ms / exact_ms:>8.1f}x {own_ms:>9.2f}"
+              f" {reference_ms / own_ms:>8.1f}x {f'{tie_frames}/{len(z)}':>11} {qhull_ms:>12.2f}"
+              + "".join(f" {t:>11.2f}" for t in torch_ms) + f" {worst:>23.2e} {100 * differing:>15.3f}%")
     return 0
 
 

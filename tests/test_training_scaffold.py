@@ -243,3 +243,83 @@ def test_bad_input_raises_input_error():
         sc.scaffold_torch(torch.from_numpy(np.zeros_like(ga)), torch.from_numpy(sparse), torch.from_numpy(valid))
     with pytest.raises(InputError, match="same shape"):
         sc.scaffold_torch(torch.from_numpy(ga), torch.from_numpy(sparse[:-1]), torch.from_numpy(valid))
+
+
+def _tie_region(xy, simplices, shape):
+    """Pixels of the triangles on either side of a cocircular (tied) edge: where Delaunay splits may differ."""
+    from training.delaunay import _incircle
+
+    opposite = {}
+    for t in simplices.tolist():
+        for k in range(3):
+            opposite[(t[(k + 1) % 3], t[(k + 2) % 3])] = (t, t[k])
+    region = np.zeros(shape, bool)
+    rows, cols = np.mgrid[0 : shape[0], 0 : shape[1]]
+    for (a, b), (t, _) in opposite.items():
+        if (b, a) in opposite and _incircle(xy, *t, opposite[(b, a)][1]) == 0:
+            for tri in (t, opposite[(b, a)][0]):
+                p, q, r = xy[tri]
+                edges = [
+                    (v[0] - u[0]) * (rows - u[1]) - (v[1] - u[1]) * (cols - u[0]) for u, v in ((p, q), (q, r), (r, p))
+                ]
+                region |= (edges[0] >= 0) & (edges[1] >= 0) & (edges[2] >= 0)  # closed, counter-clockwise
+    return region
+
+
+def test_own_ties_equal_griddata_outside_cocircular_groups_and_interpolate_our_delaunay_inside():
+    import matplotlib.tri as mtri
+
+    from training.delaunay import delaunay
+
+    rng = np.random.default_rng(21)
+    shape = (240, 320)
+    ga, sparse, valid = _maps(rng, shape, 1200)
+    knots = sc.knots_from_maps(ga, sparse, valid)
+    simplices, has_tie = delaunay(knots.xy)
+    assert has_tie  # this density on integer pixels: cocircular knots are all but certain
+    own = sc.scaffold(ga, sparse, valid, match_griddata_ties=False)
+    rows, cols = np.mgrid[0 : shape[0], 0 : shape[1]]
+    reference = griddata(knots.xy, knots.values, (cols, rows), method="linear", fill_value=1.0)
+    region = _tie_region(knots.xy, simplices, shape)
+    assert 0 < region.sum() < 0.2 * region.size
+    outside = np.where(region, 0.0, own), np.where(region, 0.0, reference)
+    _assert_matches_griddata(outside[0].astype(np.float32), outside[1], knots.xy, knots.values)
+    # Inside too it is linear interpolation over a Delaunay triangulation: ours, evaluated by matplotlib.
+    interpolator = mtri.LinearTriInterpolator(mtri.Triangulation(knots.xy[:, 0], knots.xy[:, 1], simplices),
+                                              knots.values)
+    theirs = interpolator(cols.astype(float), rows.astype(float))
+    found = ~np.ma.getmaskarray(theirs)
+    assert found[region].mean() > 0.95
+    np.testing.assert_allclose(own[found], theirs.data[found], rtol=1e-5, atol=1e-6)
+    # And the default keeps griddata's own split there.
+    _assert_matches_griddata(sc.scaffold(ga, sparse, valid), reference, knots.xy, knots.values)
+
+
+def test_qhull_runs_only_for_frames_whose_delaunay_is_not_unique(monkeypatch):
+    calls = []
+    real = sc.Delaunay
+    monkeypatch.setattr(sc, "Delaunay", lambda points: calls.append(len(points)) or real(points))
+    square = np.array([[0, 0], [8, 0], [8, 8], [0, 8], [3, 20]], np.int64)  # the square's corners are cocircular
+    kite = np.array([[0, 5], [6, 0], [12, 5], [6, 8], [3, 20]], np.int64)
+    values = np.linspace(0.5, 2.0, 5)
+    sc.interpolate_knots(Knots(xy=kite, values=values), (24, 16))
+    assert calls == []
+    sc.interpolate_knots(Knots(xy=square, values=values), (24, 16), match_griddata_ties=False)
+    assert calls == []
+    sc.interpolate_knots(Knots(xy=square, values=values), (24, 16))
+    assert calls == [5]
+
+
+def test_device_span_fill_equals_the_cpu_kernel():
+    # The fill scaffold_torch uses on GPUs, run here on CPU tensors: spans + per-pixel gathers, same values.
+    rng = np.random.default_rng(22)
+    for n_points in (30, 400):
+        ga, sparse, valid = _maps(rng, (60, 80), n_points)
+        knots = sc.knots_from_maps(ga, sparse, valid)
+        simplices, _ = sc._triangulate(knots.xy)
+        expected = np.ones((60, 80), np.float32)
+        sc._fill_triangles(expected, knots.xy, simplices, knots.values)
+        ints, lines = sc._span_lines(knots.xy, simplices, knots.values, 60)
+        out = torch.ones(60 * 80, dtype=torch.float32)
+        sc._fill_spans(out, np.column_stack([ints[:, 0] * 80 + ints[:, 1], ints[:, 2]]), lines)
+        np.testing.assert_allclose(out.view(60, 80).numpy(), expected, rtol=2e-6, atol=2e-6)

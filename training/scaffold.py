@@ -6,13 +6,21 @@ Delaunay triangulation; outside it is 1 (identity scale).
 
 The reference (VI-Depth) is ``scipy.interpolate.griddata(points, values, grid, 'linear', fill_value=1.0)``
 at full resolution, with points ``(column, row)`` in ``np.nonzero`` order. Most of its time goes to locating
-every pixel in the triangulation. The fast path here builds the very same triangulation (one
-``scipy.spatial.Delaunay`` of the same points: griddata's own Qhull call, so even cocircular knots, which
-integer pixel grids produce often, are split the same way) and then scan-converts each triangle: knots sit
-on integer pixels, so which pixels a triangle covers (its boundary pixels included) is decided in exact
-integer arithmetic, and each covered pixel gets the triangle's plane value. The hull is closed: a pixel
-exactly on its boundary is inside. (griddata decides those pixels by rounding in its point-location walk and
-now and then returns the fill value there, even at a knot; that is the only place the two differ.)
+every pixel in the triangulation. The fast path triangulates the knots itself and scan-converts each
+triangle: knots sit on integer pixels, so which pixels a triangle covers (its boundary pixels included) is
+decided in exact integer arithmetic, and each covered pixel gets the triangle's plane value. The hull is
+closed: a pixel exactly on its boundary is inside. (griddata decides those pixels by rounding in its
+point-location walk and now and then returns the fill value there, even at a knot; that is the only place
+the two differ.)
+
+Which triangulation: ``training.delaunay`` (exact integer predicates, several times faster than Qhull) says
+whether the Delaunay triangulation is unique. When it is, it is the one griddata's Qhull call builds too.
+When it is not (four or more knots on one empty circle, which integer pixel grids produce often: nearly
+every frame at 1500 points), griddata's split of those knots is an artefact of Qhull's insertion order that
+only Qhull reproduces; so by default (``match_griddata_ties=True``) such a frame is triangulated by the very
+Qhull call griddata makes (``scipy.spatial.Delaunay`` of the same points, same options). With
+``match_griddata_ties=False`` it keeps our own split: another Delaunay triangulation, equal to griddata
+everywhere except inside those cocircular groups, and no Qhull call at all.
 
 Paths: ``scaffold`` / ``scaffold_result`` (numpy in, numpy out; the scan conversion is a numba kernel) and
 ``scaffold_torch`` (a batch of tensors on any device: triangulation and row spans on the CPU, the per-pixel
@@ -31,6 +39,7 @@ import numpy as np
 from scipy.spatial import Delaunay, QhullError
 
 from scenes.errors import InputError
+from training.delaunay import MAX_SIDE, delaunay
 
 MIN_KNOTS = 3
 
@@ -135,10 +144,21 @@ def knots_from_maps(ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarra
 # ---------------------------------------------------------------------------------------------- triangulation
 
 
-def _triangulate(xy: np.ndarray) -> tuple[np.ndarray, ScaffoldStatus]:
-    """griddata's Delaunay triangulation of the knots (simplices n_tri x 3), or a degenerate status."""
+def _triangulate(xy: np.ndarray, match_griddata_ties: bool = True) -> tuple[np.ndarray, ScaffoldStatus]:
+    """A Delaunay triangulation of the knots (simplices n_tri x 3), griddata's own when asked, or a degenerate
+    status."""
     if xy.shape[0] < MIN_KNOTS:
         return np.empty((0, 3), np.int64), ScaffoldStatus.TOO_FEW_POINTS
+    if xy.max() < MAX_SIDE:
+        try:
+            simplices, has_tie = delaunay(xy)
+        except ValueError:
+            pass  # repeated knots (possible in hand-made Knots, never from maps): griddata's Qhull decides
+        else:
+            if len(simplices) == 0:
+                return simplices, ScaffoldStatus.COLLINEAR
+            if not (has_tie and match_griddata_ties):
+                return simplices, ScaffoldStatus.OK
     # Exact collinearity test on the integer positions (Qhull would raise on these).
     d = xy - xy[0]
     moved = np.flatnonzero(np.any(d != 0, axis=1))
@@ -189,43 +209,64 @@ def _triangle_plane(xy, simplices, values, t):
     return x0, y0, x1, y1, x2, y2, v0, gx, gy, False
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _edge_steps(xa, ya, xb, yb):
+    """Per-row step of an edge's crossing x(y) = xa + (y - ya) dx / dy, dy > 0, as a whole part and a
+    remainder in [0, dy): exact integer stepping, no division per row."""
+    dy = yb - ya
+    whole = (xb - xa) // dy  # floor division, also for dx < 0
+    return whole, (xb - xa) - whole * dy, dy
+
+
 @numba.njit(cache=True, nogil=True)
-def _row_span(x0, y0, x1, y1, x2, y2, y):
-    """First and last pixel column of row y inside the triangle (vertices sorted by row, y0 < y2)."""
-    den_long = y2 - y0
-    num_long = x0 * den_long + (y - y0) * (x2 - x0)
-    if y < y1 or y1 == y2:
-        den_short = y1 - y0
-        num_short = x0 * den_short + (y - y0) * (x1 - x0)
+def _triangle_spans(x0, y0, x1, y1, x2, y2, firsts, lasts):
+    """First and last pixel column of each row y0..y2 inside the triangle (vertices sorted by row, y0 < y2)
+    into ``firsts[y - y0]``, ``lasts[y - y0]`` (last < first: no pixel). Each edge crossing is kept exactly
+    as q + r / dy, so its floor is q and its ceiling q + (r > 0): boundary pixels are decided exactly."""
+    long_q, long_r = x0, 0
+    long_whole, long_rest, long_dy = _edge_steps(x0, y0, x2, y2)
+    if y1 > y0:  # rows y0 .. y1 - 1 cross edge 0-1 (all rows up to y2 when y1 == y2)
+        short_q, short_r = x0, 0
+        short_whole, short_rest, short_dy = _edge_steps(x0, y0, x1, y1)
     else:
-        den_short = y2 - y1
-        num_short = x1 * den_short + (y - y1) * (x2 - x1)
-    # Edge crossings num/den with small integers: one float division is exact when the quotient is an
-    # integer and otherwise stays > 1/den from every integer, so floor and ceil of it are exact (and cheaper
-    # than integer division).
-    q_long = np.float64(num_long) / den_long
-    q_short = np.float64(num_short) / den_short
-    first = int(np.ceil(min(q_long, q_short)))
-    last = int(np.floor(max(q_long, q_short)))
-    return first, last
+        short_q, short_r = x1, 0
+        short_whole, short_rest, short_dy = _edge_steps(x1, y1, x2, y2)
+    for row in range(y2 - y0 + 1):
+        if row == y1 - y0 and y0 < y1 < y2:  # switch to edge 1-2, which starts exactly at x1
+            short_q, short_r = x1, 0
+            short_whole, short_rest, short_dy = _edge_steps(x1, y1, x2, y2)
+        lo_q, lo_r, hi_q = long_q, long_r, short_q
+        if short_q < long_q or (short_q == long_q and short_r * long_dy < long_r * short_dy):
+            lo_q, lo_r, hi_q = short_q, short_r, long_q
+        firsts[row] = lo_q + (1 if lo_r > 0 else 0)
+        lasts[row] = hi_q
+        long_q, long_r = long_q + long_whole, long_r + long_rest
+        if long_r >= long_dy:
+            long_q, long_r = long_q + 1, long_r - long_dy
+        short_q, short_r = short_q + short_whole, short_r + short_rest
+        if short_r >= short_dy:
+            short_q, short_r = short_q + 1, short_r - short_dy
 
 
 @numba.njit(cache=True, nogil=True)
 def _fill_triangles(out, xy, simplices, values):
     """Write each triangle's linear interpolant into ``out`` (H x W, pre-filled with 1)."""
+    firsts = np.empty(out.shape[0] + 1, np.int64)
+    lasts = np.empty(out.shape[0] + 1, np.int64)
     for t in range(simplices.shape[0]):
         x0, y0, x1, y1, x2, y2, v0, gx, gy, flat = _triangle_plane(xy, simplices, values, t)
         if flat:
             continue  # Qhull's triangulated output may hold flat slivers; they cover no pixel of their own
-        for y in range(y0, y2 + 1):
-            first, last = _row_span(x0, y0, x1, y1, x2, y2, y)
-            base = v0 + gy * (y - y0)
-            for x in range(first, last + 1):
-                out[y, x] = base + gx * (x - x0)
+        _triangle_spans(x0, y0, x1, y1, x2, y2, firsts, lasts)
+        for row in range(y2 - y0 + 1):
+            base = v0 + gy * row
+            line = out[y0 + row]
+            for x in range(firsts[row], lasts[row] + 1):
+                line[x] = base + gx * (x - x0)
 
 
 @numba.njit(cache=True, nogil=True)
-def _span_lines(xy, simplices, values):
+def _span_lines(xy, simplices, values, height):
     """For the tensor path: every covered row of every triangle as (row, first column, pixel count) and the
     interpolant along it (value at the first pixel, slope per pixel)."""
     n_rows = 0
@@ -234,16 +275,19 @@ def _span_lines(xy, simplices, values):
         n_rows += xy[i2, 1] - xy[i0, 1] + 1
     ints = np.empty((n_rows, 3), np.int64)
     lines = np.empty((n_rows, 2), np.float64)
+    firsts = np.empty(height + 1, np.int64)
+    lasts = np.empty(height + 1, np.int64)
     k = 0
     for t in range(simplices.shape[0]):
         x0, y0, x1, y1, x2, y2, v0, gx, gy, flat = _triangle_plane(xy, simplices, values, t)
         if flat:
             continue  # Qhull's triangulated output may hold flat slivers; they cover no pixel of their own
-        for y in range(y0, y2 + 1):
-            first, last = _row_span(x0, y0, x1, y1, x2, y2, y)
+        _triangle_spans(x0, y0, x1, y1, x2, y2, firsts, lasts)
+        for row in range(y2 - y0 + 1):
+            first, last = firsts[row], lasts[row]
             if last >= first:
-                ints[k, 0], ints[k, 1], ints[k, 2] = y, first, last - first + 1
-                lines[k, 0], lines[k, 1] = v0 + gx * (first - x0) + gy * (y - y0), gx
+                ints[k, 0], ints[k, 1], ints[k, 2] = y0 + row, first, last - first + 1
+                lines[k, 0], lines[k, 1] = v0 + gx * (first - x0) + gy * row, gx
                 k += 1
     return ints[:k], lines[:k]
 
@@ -251,28 +295,34 @@ def _span_lines(xy, simplices, values):
 # ---------------------------------------------------------------------------------------------- numpy path
 
 
-def interpolate_knots(knots: Knots, shape: tuple[int, int]) -> ScaffoldResult:
-    """The scaffold of ``knots`` over an H x W image: griddata-linear inside the hull, 1.0 outside."""
+def interpolate_knots(knots: Knots, shape: tuple[int, int], *, match_griddata_ties: bool = True) -> ScaffoldResult:
+    """The scaffold of ``knots`` over an H x W image: griddata-linear inside the hull, 1.0 outside.
+    ``match_griddata_ties``: split cocircular knots as griddata does (see the module notes)."""
     height, width = shape
     inside = (knots.xy >= 0).all() and (knots.xy[:, 0] < width).all() and (knots.xy[:, 1] < height).all()
     if not inside:
         raise InputError(f"scaffold knots: every knot must lie inside the {width} x {height} image")
     out = np.ones((height, width), np.float32)
-    simplices, status = _triangulate(knots.xy)
+    simplices, status = _triangulate(knots.xy, match_griddata_ties)
     if status == ScaffoldStatus.OK:
         _fill_triangles(out, knots.xy, simplices, knots.values)
     return ScaffoldResult(scale_map=out, n_knots=len(knots), status=status)
 
 
-def scaffold_result(ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarray) -> ScaffoldResult:
+def scaffold_result(
+    ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarray, *, match_griddata_ties: bool = True
+) -> ScaffoldResult:
     """Scaffold of one frame with its degenerate-case flag."""
     knots = knots_from_maps(ga_inv, sparse_inv, valid)
-    return interpolate_knots(knots, np.shape(ga_inv))
+    return interpolate_knots(knots, np.shape(ga_inv), match_griddata_ties=match_griddata_ties)
 
 
-def scaffold(ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Public API: H x W float32 scale map (1.0 outside the knots' convex hull; all ones when degenerate)."""
-    return scaffold_result(ga_inv, sparse_inv, valid).scale_map
+def scaffold(
+    ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarray, *, match_griddata_ties: bool = True
+) -> np.ndarray:
+    """Public API: H x W float32 scale map (1.0 outside the knots' convex hull; all ones when degenerate).
+    ``match_griddata_ties=False`` skips Qhull on frames with cocircular knots (see the module notes)."""
+    return scaffold_result(ga_inv, sparse_inv, valid, match_griddata_ties=match_griddata_ties).scale_map
 
 
 def scaffold_reference(ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -295,12 +345,37 @@ def scaffold_reference(ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.nda
 # ---------------------------------------------------------------------------------------------- torch path
 
 
-def scaffold_torch(ga_inv, sparse_inv, valid) -> ScaffoldBatch:
+def _fill_spans(out, span_ints: np.ndarray, span_lines: np.ndarray) -> None:
+    """Write row spans into the flat float32 tensor ``out`` on its own device: span s covers pixels
+    ``span_ints[s, 0] + j`` for j < ``span_ints[s, 1]``, with value ``span_lines[s, 0] + span_lines[s, 1] * j``."""
+    import torch
+
+    device = out.device
+    n_pixels = int(span_ints[:, 1].sum())
+    # Indices fit int32 below 2**31 (pixels per batch, and span pixels, shared edges counted twice); values go
+    # in float32: each span's value at its first pixel comes from the CPU in float64 and slope * j stays within
+    # the triangle's value range, so rounding stays near float32's 6e-8 relative.
+    index_dtype = torch.int32 if max(out.numel(), n_pixels) < 2**31 else torch.int64
+    ints = torch.from_numpy(span_ints).to(device=device, dtype=index_dtype)
+    lines = torch.from_numpy(span_lines.astype(np.float32)).to(device)
+    start, count = ints[:, 0], ints[:, 1]
+    # Pixel k of the concatenated spans is pixel j = k - offset[s] of its span s: two gathers per pixel.
+    offset = torch.cumsum(count, 0, dtype=index_dtype) - count
+    span_of_pixel = torch.repeat_interleave(
+        torch.arange(len(ints), device=device, dtype=index_dtype), count, output_size=n_pixels
+    )
+    start_offset = torch.index_select(torch.stack([start, offset], dim=1), 0, span_of_pixel)
+    line = torch.index_select(lines, 0, span_of_pixel)
+    j = torch.arange(n_pixels, device=device, dtype=index_dtype) - start_offset[:, 1]
+    out[start_offset[:, 0] + j] = torch.addcmul(line[:, 0], line[:, 1], j.to(torch.float32))
+
+
+def scaffold_torch(ga_inv, sparse_inv, valid, *, match_griddata_ties: bool = True) -> ScaffoldBatch:
     """Scaffolds of a batch of tensors (B x H x W, or one H x W frame) on their own device.
 
-    Qhull and the scan conversion into row spans (each with its interpolant: value at the first pixel and
-    slope) run on the CPU, where only the valid mask and the knot values are copied; the per-pixel fill, the
-    bulk of the work, runs on the tensors' device.
+    The triangulation and the scan conversion into row spans (each with its interpolant: value at the first
+    pixel and slope) run on the CPU, where only the valid mask and the knot values are copied; the per-pixel
+    fill, the bulk of the work, runs on the tensors' device (CPU tensors are filled by the numpy path's kernel).
     """
     import torch
 
@@ -335,39 +410,29 @@ def scaffold_torch(ga_inv, sparse_inv, valid) -> ScaffoldBatch:
     rows, cols = np.divmod(pixel, width)
     n_knots = np.bincount(frames, minlength=batch).astype(np.int64)
     status = np.zeros(batch, np.int8)
+    on_cpu = device.type == "cpu"
+    out_np = np.ones((batch, height, width), np.float32) if on_cpu else None
     span_ints, span_lines = [], []
     lo = 0
     for b in range(batch):
         hi = lo + n_knots[b]
         xy = np.column_stack([cols[lo:hi], rows[lo:hi]]).astype(np.int64)
-        simplices, status[b] = _triangulate(xy)
-        if status[b] == ScaffoldStatus.OK:
-            ints, lines = _span_lines(xy, simplices, values[lo:hi])
+        simplices, status[b] = _triangulate(xy, match_griddata_ties)
+        if status[b] == ScaffoldStatus.OK and on_cpu:  # CPU tensors: the numpy path's kernel, in place
+            _fill_triangles(out_np[b], xy, simplices, values[lo:hi])
+        elif status[b] == ScaffoldStatus.OK:
+            ints, lines = _span_lines(xy, simplices, values[lo:hi], height)
             start = b * height * width + ints[:, 0] * width + ints[:, 1]  # flat index of each span's first pixel
             span_ints.append(np.column_stack([start, ints[:, 2]]))
             span_lines.append(lines)
         lo = hi
 
-    out = torch.ones(batch * height * width, dtype=torch.float32, device=device)
+    if on_cpu:
+        out = torch.from_numpy(out_np).reshape(-1)
+    else:
+        out = torch.ones(batch * height * width, dtype=torch.float32, device=device)
     if span_ints:
-        span_ints_np = np.concatenate(span_ints)
-        n_pixels = int(span_ints_np[:, 1].sum())
-        # Indices fit int32 below 2**31 (pixels per batch, and span pixels, shared edges counted twice); values
-        # go in float32: each span's value at its first pixel comes from the CPU in float64 and slope * j stays
-        # within the triangle's value range, so rounding stays near float32's 6e-8 relative.
-        index_dtype = torch.int32 if max(batch * height * width, n_pixels) < 2**31 else torch.int64
-        ints = torch.from_numpy(span_ints_np).to(device=device, dtype=index_dtype)
-        lines = torch.from_numpy(np.concatenate(span_lines).astype(np.float32)).to(device)
-        start, count = ints[:, 0], ints[:, 1]
-        # Pixel k of the concatenated spans is pixel j = k - offset[s] of its span s: two gathers per pixel.
-        offset = torch.cumsum(count, 0, dtype=index_dtype) - count
-        span_of_pixel = torch.repeat_interleave(
-            torch.arange(len(ints), device=device, dtype=index_dtype), count, output_size=n_pixels
-        )
-        start_offset = torch.index_select(torch.stack([start, offset], dim=1), 0, span_of_pixel)
-        line = torch.index_select(lines, 0, span_of_pixel)
-        j = torch.arange(n_pixels, device=device, dtype=index_dtype) - start_offset[:, 1]
-        out[start_offset[:, 0] + j] = torch.addcmul(line[:, 0], line[:, 1], j.to(torch.float32))
+        _fill_spans(out, np.concatenate(span_ints), np.concatenate(span_lines))
 
     maps = out.view(batch, height, width)
     if one_frame:
