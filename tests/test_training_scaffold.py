@@ -323,3 +323,21 @@ def test_device_span_fill_equals_the_cpu_kernel():
         out = torch.ones(60 * 80, dtype=torch.float32)
         sc._fill_spans(out, np.column_stack([ints[:, 0] * 80 + ints[:, 1], ints[:, 2]]), lines)
         np.testing.assert_allclose(out.view(60, 80).numpy(), expected, rtol=2e-6, atol=2e-6)
+
+
+def test_images_wider_than_the_exact_predicates_allow_go_to_qhull(monkeypatch):
+    from training.delaunay import MAX_SIDE
+
+    calls = []
+    real = sc.Delaunay
+    monkeypatch.setattr(sc, "Delaunay", lambda points: calls.append(len(points)) or real(points))
+    rng = np.random.default_rng(23)
+    width = MAX_SIDE + 100
+    xy = np.column_stack([rng.choice(width, 12, replace=False), rng.integers(0, 6, 12)]).astype(np.int64)
+    xy[0] = (width - 1, 3)  # beyond MAX_SIDE
+    values = rng.uniform(0.5, 2.0, 12)
+    scale_map = sc.interpolate_knots(Knots(xy=xy, values=values), (6, width), match_griddata_ties=False).scale_map
+    assert calls == [12]
+    rows, cols = np.mgrid[0:6, 0:width]
+    reference = griddata(xy, values, (cols, rows), method="linear", fill_value=1.0)
+    _assert_matches_griddata(scale_map, reference, xy, values)
