@@ -31,6 +31,8 @@ all-ones map and a flag, never an error.
 from __future__ import annotations
 
 import enum
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -376,6 +378,7 @@ def scaffold_torch(ga_inv, sparse_inv, valid, *, match_griddata_ties: bool = Tru
     The triangulation and the scan conversion into row spans (each with its interpolant: value at the first
     pixel and slope) run on the CPU, where only the valid mask and the knot values are copied; the per-pixel
     fill, the bulk of the work, runs on the tensors' device (CPU tensors are filled by the numpy path's kernel).
+    The frames' CPU work runs in parallel, one thread per core.
     """
     import torch
 
@@ -409,30 +412,40 @@ def scaffold_torch(ga_inv, sparse_inv, valid, *, match_griddata_ties: bool = Tru
     frames, pixel = np.divmod(knot_index, height * width)
     rows, cols = np.divmod(pixel, width)
     n_knots = np.bincount(frames, minlength=batch).astype(np.int64)
-    status = np.zeros(batch, np.int8)
+    starts = np.concatenate([[0], np.cumsum(n_knots)])
     on_cpu = device.type == "cpu"
     out_np = np.ones((batch, height, width), np.float32) if on_cpu else None
-    span_ints, span_lines = [], []
-    lo = 0
-    for b in range(batch):
-        hi = lo + n_knots[b]
+
+    def one_frame_work(b: int):
+        """Frame b's triangulation, then its fill (CPU tensors: the numpy path's kernel, in place) or its spans."""
+        lo, hi = starts[b], starts[b + 1]
         xy = np.column_stack([cols[lo:hi], rows[lo:hi]]).astype(np.int64)
-        simplices, status[b] = _triangulate(xy, match_griddata_ties)
-        if status[b] == ScaffoldStatus.OK and on_cpu:  # CPU tensors: the numpy path's kernel, in place
+        simplices, frame_status = _triangulate(xy, match_griddata_ties)
+        if frame_status != ScaffoldStatus.OK:
+            return frame_status, None
+        if on_cpu:
             _fill_triangles(out_np[b], xy, simplices, values[lo:hi])
-        elif status[b] == ScaffoldStatus.OK:
-            ints, lines = _span_lines(xy, simplices, values[lo:hi], height)
-            start = b * height * width + ints[:, 0] * width + ints[:, 1]  # flat index of each span's first pixel
-            span_ints.append(np.column_stack([start, ints[:, 2]]))
-            span_lines.append(lines)
-        lo = hi
+            return frame_status, None
+        ints, lines = _span_lines(xy, simplices, values[lo:hi], height)
+        start = b * height * width + ints[:, 0] * width + ints[:, 1]  # flat index of each span's first pixel
+        return frame_status, (np.column_stack([start, ints[:, 2]]), lines)
+
+    # Frames are independent and Qhull and the numba kernels release the GIL: one thread per core.
+    workers = min(batch, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    if workers > 1:
+        with ThreadPoolExecutor(workers) as pool:
+            results = list(pool.map(one_frame_work, range(batch)))
+    else:
+        results = [one_frame_work(b) for b in range(batch)]
+    status = np.array([frame_status for frame_status, _ in results], np.int8)
+    spans = [frame_spans for _, frame_spans in results if frame_spans is not None]
 
     if on_cpu:
         out = torch.from_numpy(out_np).reshape(-1)
     else:
         out = torch.ones(batch * height * width, dtype=torch.float32, device=device)
-    if span_ints:
-        _fill_spans(out, np.concatenate(span_ints), np.concatenate(span_lines))
+    if spans:
+        _fill_spans(out, np.concatenate([s for s, _ in spans]), np.concatenate([lines for _, lines in spans]))
 
     maps = out.view(batch, height, width)
     if one_frame:
