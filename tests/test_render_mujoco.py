@@ -88,3 +88,32 @@ def test_fx_ne_fy_refused_with_reason():
 def test_unknown_renderer():
     with pytest.raises(InputError, match="renderer"):
         open_renderer("povray", plane_scene(), PinholeCamera(100.0, 100.0, 32, 24, 64, 48))
+
+
+def test_a_process_that_renders_can_then_load_torchvision():
+    # Mesa's llvmpipe and Triton each carry an LLVM; Triton's loaded after Mesa's used to kill the process.
+    import importlib.util
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    if importlib.util.find_spec("torchvision") is None:
+        pytest.skip("torchvision is not installed")
+    script = (
+        "import sys; sys.path.insert(0, 'tests')\n"
+        "import numpy as np\n"
+        "from test_render_mujoco import plane_scene\n"
+        "from sim.camera import PinholeCamera\n"
+        "from sim.frames import look_at, make_pose\n"
+        "from sim.render.base import RenderSettings, open_renderer\n"
+        "r = open_renderer('mujoco', plane_scene(), PinholeCamera(30.0, 30.0, 16.0, 12.0, 32, 24),"
+        " RenderSettings('fast'))\n"
+        "frame = r.render(make_pose(look_at(np.zeros(3), [1.0, 0, 0]), np.zeros(3)))\n"
+        "r.close()\n"
+        "import torchvision, timm\n"
+        "print('ok', float(frame.depth.max()))\n"
+    )
+    repo = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "-c", script], cwd=repo, capture_output=True, text=True, timeout=240,
+                          env={**__import__("os").environ, "PYTHONPATH": str(repo)})
+    assert done.returncode == 0 and done.stdout.startswith("ok"), (done.returncode, done.stderr[-2000:])

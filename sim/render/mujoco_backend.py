@@ -26,7 +26,23 @@ from sim.frames import cv_to_gl_pose, quat_xyzw_to_wxyz
 from sim.render.base import RenderedFrame, RenderSettings
 
 
+def _load_triton_before_mesa() -> None:
+    """Mesa's software OpenGL (llvmpipe) and Triton each carry their own LLVM, and loading Triton's after Mesa's
+    kills the process (SIGSEGV in ``triton._C.libtriton``). torch imports Triton lazily (torchvision and timm
+    do, through torch._dynamo), so a process that renders and then loads a depth network would die. The other
+    order is safe, so Triton's LLVM goes first wherever Triton is installed (CUDA builds of torch)."""
+    import importlib.util
+
+    if importlib.util.find_spec("triton") is None:
+        return
+    try:
+        importlib.import_module("triton._C.libtriton")
+    except Exception:  # a broken Triton install is torch's business, not the renderer's
+        pass
+
+
 def _import_mujoco(gl: str):
+    _load_triton_before_mesa()
     current = os.environ.get("MUJOCO_GL")
     if current is None:
         os.environ["MUJOCO_GL"] = gl
