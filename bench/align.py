@@ -80,6 +80,17 @@ def sync(device: str):
         torch.cuda.synchronize()
 
 
+def torch_batch_ms(fn, arrays, device: str, repeats: int) -> float:
+    """ms per frame of ``fn`` on the whole batch of ``arrays``, moved to ``device`` once, best of ``repeats``."""
+    tensors = [torch.from_numpy(a).to(device) for a in arrays]
+
+    def run():
+        fn(*tensors)
+        sync(device)
+
+    return best_ms(run, repeats) / len(arrays[0])
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=8)
@@ -107,14 +118,7 @@ def main(argv=None) -> int:
             ms_per_frame(lambda i: align.global_align(z[i], v[i], m[i]), len(z), args.repeats),
             best_ms(lambda: align.global_align(z, v, m), args.repeats) / len(z),
         ]
-        for device in devices:
-            zt, vt, mt = (torch.from_numpy(a).to(device) for a in (z, v, m))
-
-            def torch_batch():
-                align.global_align_torch(zt, vt, mt)
-                sync(device)
-
-            row.append(best_ms(torch_batch, args.repeats) / len(z))
+        row += [torch_batch_ms(align.global_align_torch, (z, v, m), device, args.repeats) for device in devices]
         print(f"{n:>7} {row[0]:>12.3f} {row[1]:>8.3f} {row[2]:>9.3f}" + "".join(f" {r:>11.3f}" for r in row[3:]))
 
     print("\nScale-map scaffolding (knots from GA, interpolation, 1 outside the hull). 'exact': griddata's values"
@@ -140,15 +144,7 @@ def main(argv=None) -> int:
         # The floor of any path that must reproduce griddata's split of cocircular knots: its own Qhull call.
         points = [np.column_stack(np.nonzero(m[i])[::-1]).astype(np.float64) for i in range(len(z))]
         qhull_ms = ms_per_frame(lambda i: Delaunay(points[i]), len(z), args.repeats)
-        torch_ms = []
-        for device in devices:
-            gat, vt, mt = (torch.from_numpy(a).to(device) for a in (ga, v, m))
-
-            def torch_batch():
-                scaffold.scaffold_torch(gat, vt, mt)
-                sync(device)
-
-            torch_ms.append(best_ms(torch_batch, args.repeats) / len(z))
+        torch_ms = [torch_batch_ms(scaffold.scaffold_torch, (ga, v, m), device, args.repeats) for device in devices]
         print(f"{n:>7} {reference_ms:>9.2f} {exact_ms:>7.2f} {reference_ms / exact_ms:>8.1f}x {own_ms:>9.2f}"
               f" {reference_ms / own_ms:>8.1f}x {f'{tie_frames}/{len(z)}':>11} {qhull_ms:>12.2f}"
               + "".join(f" {t:>11.2f}" for t in torch_ms) + f" {worst:>23.2e} {100 * differing:>15.3f}%")
