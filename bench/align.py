@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from scipy.spatial import Delaunay
 
-from scenes.seeding import stream
+from base.seeding import stream
 from training import align, scaffold
 from training.delaunay import delaunay
 

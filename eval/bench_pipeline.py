@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eval.reference_numbers import RUNTIME_REFERENCE, RUNTIME_TABLE
-from scenes.errors import InputError
+from base.errors import InputError
 
 STAGES = (
     ("depth_inference", "Depth inference (MiDaS-small)"),
@@ -91,7 +91,7 @@ class DeviceTimings:
 def synthetic_frame(height: int, width: int, points: int, seed: int):
     """A floor, a back wall and two boxes (metric planar depth), an RGB image, ``points`` sparse pixels and a
     monocular-like relative inverse depth (the simulated stand-in), all seeded."""
-    from scenes.seeding import stream
+    from base.seeding import stream
     from training.mono import SimulatedEstimator
 
     rng = stream(seed, "bench", "pipeline", "frame")

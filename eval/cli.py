@@ -1,42 +1,152 @@
-"""The ``visynth`` command: every package adds the subcommands for what it owns (DESIGN.md §2).
+"""eval's subcommands: `visynth eval`, `visynth study sparsity|transfer`, `visynth bench pipeline`.
 
-This module sits at the top of the dependency picture, so it may import every package's cli; user errors
-(``InputError``, ``ImuInputError``) end in one message and exit status 2, without a traceback.
+``register(sub)`` adds them to the `visynth` parser (visynth.cli wires it); handlers return an exit status and raise
+``InputError`` for bad input (the `visynth` command prints it and exits 2). Heavy imports stay inside handlers.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 
-import eval.commands
-import training.cli
+DEFAULT_PROTOCOL = {"void": "void", "nyuv2": "nyuv2", "tartanair": "tartanair", "visynth": "synthetic"}
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="visynth", description="synthetic visual-inertial depth data and the "
-                                     "ScaleMapLearner training/evaluation harness")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    training.cli.register(sub)
-    eval.commands.register(sub)
-    return parser
+def register(sub) -> None:
+    _register_eval(sub)
+    _register_study(sub)
+    _register_bench(sub)
 
 
-def main(argv: list[str] | None = None) -> int:
-    from imu_synth.errors import ImuInputError
-    from scenes.errors import InputError
-
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except (InputError, ImuInputError) as e:
-        print(f"visynth {args.command}: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted; re-run the same command to resume", file=sys.stderr)
-        return 130
+# ------------------------------------------------------------------------------------------- eval
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+def _register_eval(sub) -> None:
+    p = sub.add_parser(
+        "eval", help="evaluate GA only and GA+SML on a dataset (tables, figures, the paper's numbers beside ours)",
+        description="Evaluate GA only and GA+SML on the same pixels; writes results.md / .csv / .json, frames.csv "
+                    "(per-frame metrics) and figures/frames.png in the paper's row layout.",
+    )
+    p.add_argument("--checkpoint", required=True, metavar="CKPT",
+                   help="SML checkpoint (from `visynth train`, or an official VI-Depth one), or 'none' for GA only")
+    p.add_argument("--dataset", required=True, metavar="KIND:PATH",
+                   help="void:RELEASE_ROOT | nyuv2:LABELED_MAT | tartanair:ROOT | visynth:FOLDER")
+    p.add_argument("--protocol", default=None, help="void | nyuv2 | tartanair | synthetic (default: the dataset's own; "
+                                                    "visynth: synthetic)")
+    p.add_argument("--sparse", default=None,
+                   help="void: 150|500|1500 (default 150); nyuv2: uniform:N|harris_kmeans:N; tartanair: PATTERN:POINTS"
+                        "[:SOURCE]; visynth: a stored set NAME or PATTERN:POINTS[:SOURCE]")
+    p.add_argument("--mono", default="simulated",
+                   help="simulated[:SEED] (a stand-in from ground truth, labelled as such) | midas_small:WEIGHTS | "
+                        "precomputed:DIR | hf:FOLDER (default: simulated)")
+    p.add_argument("--depth-model", default=None,
+                   help="the network that made precomputed / hf depth (e.g. dpt_hybrid), to show the paper's rows")
+    p.add_argument("--split", default=None, help="void / nyuv2: train | test (default test); visynth: DIR/<split>/")
+    p.add_argument("--max-frames", type=int, default=None, help="evaluate only the first N frames")
+    p.add_argument("--figures", type=int, default=3, help="frames drawn in figures/frames.png (0: none; default 3)")
+    p.add_argument("--norm", default=None, metavar="GA_MEAN,GA_STD,SC_MEAN,SC_STD",
+                   help="SML input normalisation, for checkpoints that do not store it")
+    p.add_argument("--device", default="auto", help="auto | cpu | cuda")
+    p.add_argument("--seed", type=int, default=0, help="root seed for drawn sparse points and the stand-in")
+    p.add_argument("--save-predictions", action="store_true",
+                   help="also write predictions/NNNNNN.npz (GA, SML and ground-truth depth of each scored frame)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=eval_command)
+
+
+def _print_result(result) -> int:
+    """The result table, then where each output file went."""
+    print(result.table.to_markdown())
+    for what, path in result.paths.items():
+        print(f"{what}: {path}")
+    return 0
+
+
+def eval_command(args) -> int:
+    from eval.run import DATASET_KINDS, eval_config_from_args, run_eval
+
+    if args.protocol is None:
+        kind = str(args.dataset).partition(":")[0]
+        args.protocol = DEFAULT_PROTOCOL.get(kind, "synthetic") if kind in DATASET_KINDS else "synthetic"
+    config = eval_config_from_args(args)
+    result = run_eval(config, progress=not args.quiet)
+    return _print_result(result)
+
+
+# ------------------------------------------------------------------------------------------- study
+
+
+def _register_study(sub) -> None:
+    p = sub.add_parser("study", help="sparsity and sim-to-real transfer studies")
+    studies = p.add_subparsers(dest="study", required=True, metavar="STUDY")
+    s = studies.add_parser("sparsity", help="sweep sparse patterns x densities (x depth sources): GA and GA+SML each",
+                           description="Sweep sparse patterns x densities (x sparse depth sources) over a dataset; "
+                                       "writes sparsity.md / .csv / .json and plots (error vs density, coverage vs error).")
+    s.add_argument("--config", required=True, help="YAML study config (see eval.studies.SparsityConfig)")
+    s.add_argument("--out", default=None, help="output folder (overrides the config's out)")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=sparsity_command)
+    t = studies.add_parser("transfer", help="train on one domain, evaluate zero-shot on the others: one table",
+                           description="Train the SML on each training domain (with `visynth train`'s trainer) and "
+                                       "evaluate it on every domain; writes transfer.md / .csv / .json.")
+    t.add_argument("--config", required=True, help="YAML study config (see eval.studies.TransferConfig)")
+    t.add_argument("--out", default=None, help="output folder (overrides the config's out)")
+    t.add_argument("--quiet", action="store_true")
+    t.set_defaults(func=transfer_command)
+
+
+def sparsity_command(args) -> int:
+    from eval.studies import load_sparsity_config, run_sparsity_study
+
+    config = load_sparsity_config(args.config, out=args.out)
+    result = run_sparsity_study(config, progress=not args.quiet)
+    return _print_result(result)
+
+
+def transfer_command(args) -> int:
+    from eval.studies import load_transfer_config, run_transfer_study
+
+    config = load_transfer_config(args.config, out=args.out)
+    result = run_transfer_study(config, progress=not args.quiet)
+    return _print_result(result)
+
+
+# ------------------------------------------------------------------------------------------- bench
+
+
+def _register_bench(sub) -> None:
+    p = sub.add_parser("bench", help="runtime benchmarks")
+    benches = p.add_subparsers(dest="bench", required=True, metavar="BENCH")
+    b = benches.add_parser("pipeline", help="per-stage runtime: depth inference, GA, scaffolding, SML (paper's table)",
+                           description="Per-stage runtime of the whole pipeline, beside the paper's Jetson numbers; "
+                                       "on the CPU, and on the GPU when torch sees one.")
+    b.add_argument("--device", default="auto", help="auto (CPU, plus CUDA when available) | cpu | cuda")
+    b.add_argument("--runs", type=int, default=100, help="timed runs (default 100, as the paper)")
+    b.add_argument("--warmup", type=int, default=20, help="warm-up runs dropped first (default 20, as the paper)")
+    b.add_argument("--height", type=int, default=480)
+    b.add_argument("--width", type=int, default=640)
+    b.add_argument("--points", type=int, default=150, help="sparse points (default 150, as the paper)")
+    b.add_argument("--midas-weights", default=None, help="midas_v21_small_256.pt (default: random weights)")
+    b.add_argument("--sml-checkpoint", default=None, help="an SML checkpoint (default: random weights)")
+    b.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    b.set_defaults(func=bench_pipeline_command)
+
+
+def bench_pipeline_command(args) -> int:
+    from base.errors import InputError
+
+    from eval.bench_pipeline import BenchConfig, default_devices, format_report, run_bench
+
+    if args.device not in ("auto", "cpu", "cuda"):
+        raise InputError(f"--device must be auto, cpu or cuda, got {args.device!r}")
+    if args.threads is not None:
+        import torch
+
+        if args.threads < 1:
+            raise InputError(f"--threads must be a positive integer, got {args.threads}")
+        torch.set_num_threads(args.threads)
+    config = BenchConfig(height=args.height, width=args.width, points=args.points, runs=args.runs, warmup=args.warmup,
+                         midas_weights=args.midas_weights, sml_checkpoint=args.sml_checkpoint)
+    devices = default_devices() if args.device == "auto" else [args.device]
+    print(format_report(run_bench(config, devices), config))
+    return 0

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from eval.metrics import compute_metrics
-from scenes.errors import InputError
+from base.errors import InputError
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from eval.metrics import METRIC_KEYS, MetricsSummary, average_metrics
 from eval.protocols import EvalProtocol, get_protocol
 from eval.reference_numbers import Setting, canonical_depth_model, matching_rows
 from eval.tables import Column, Table, metric_columns, write_text
-from scenes.errors import InputError
+from base.errors import InputError
 
 DATASET_KINDS = ("void", "nyuv2", "tartanair", "visynth")
 VOID_DENSITIES = (150, 500, 1500)
@@ -318,7 +318,7 @@ def pattern_frames(groups: list[FrameGroup], spec, seed: int, max_frames: int | 
     A recipe's seed is a named stream of (seed, group key): a sequence always gets the same points, whatever
     else is swept. Trackers need sequences (NYUv2's labeled frames are single images).
     """
-    from scenes.seeding import stream
+    from base.seeding import stream
     from sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, iter_sparsify
 
     total = sum(g.length for g in groups)

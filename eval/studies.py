@@ -51,14 +51,14 @@ import numpy as np
 from eval.metrics import METRIC_KEYS, METRIC_UNITS
 from eval.protocols import EvalProtocol, get_protocol
 from eval.tables import METRIC_HEADERS, Column, Table, metric_columns
-from scenes.errors import InputError
+from base.errors import InputError
 
 DEFAULT_PROTOCOL = {"void": "void", "nyuv2": "nyuv2", "tartanair": "tartanair", "visynth": "synthetic"}
 PROTOCOL_PATTERNS = ("harris_kmeans",)  # training.datasets.sparse_protocols, drawn per frame
 
 
 def _read_yaml(path: str | os.PathLike) -> dict:
-    from scenes.io import read_yaml_mapping
+    from base.io import read_yaml_mapping
 
     return read_yaml_mapping(path, "study config")
 

@@ -1,5 +1,7 @@
-"""imu_synth's user-facing error (it is a leaf library, so it does not import scenes.errors)."""
+"""imu_synth's user-facing error: an ``InputError`` that says it came from the IMU library."""
+
+from base.errors import InputError
 
 
-class ImuInputError(ValueError):
+class ImuInputError(InputError):
     """Bad IMU input (a preset missing a key, a negative density, a rate below the frame rate...)."""

@@ -48,7 +48,7 @@ class NoiseStreams:
 
     @classmethod
     def from_seed(cls, seed: "int | np.random.SeedSequence | NoiseStreams") -> "NoiseStreams":
-        """From an int seed, a caller's SeedSequence (e.g. ``scenes.seeding.seed_sequence(seed, "imu")``),
+        """From an int seed, a caller's SeedSequence (e.g. ``base.seeding.seed_sequence(seed, "imu")``),
         or ready-made streams (returned as they are)."""
         if isinstance(seed, NoiseStreams):
             return seed

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 
 SHAPES = ("box", "sphere", "cylinder")
 TEXTURES = ("flat", "checker", "noise", "bricks", "stripes", "speckle")

@@ -12,8 +12,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from scenes.description import Light, Material, Primitive, Scene, Texture
-from scenes.errors import InputError
-from scenes.seeding import stream
+from base.errors import InputError
+from base.seeding import stream
 
 FAMILIES = ("indoor", "outdoor")
 

@@ -12,7 +12,8 @@ import numpy as np
 import yaml
 
 from scenes.description import Light, Material, Primitive, Scene, Texture, TriangleMesh
-from scenes.errors import InputError
+from base.errors import InputError
+from base.io import atomic_write
 
 
 def _plain(value: Any) -> Any:
@@ -90,31 +91,10 @@ def scene_from_dict(d: dict) -> Scene:
         raise InputError(f"scene description is missing {e.args[0]!r}") from None
 
 
-def read_yaml_mapping(path: str | os.PathLike, what: str) -> dict:
-    """A YAML file that must hold a mapping (every visynth config file), with one clear error otherwise.
-
-    ``what`` names the file's role in the messages, e.g. "dataset config"."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: {what} not found")
-    try:
-        d = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        raise InputError(f"{path}: not valid YAML ({e})") from None
-    if d is None:
-        return {}
-    if not isinstance(d, dict):
-        raise InputError(f"{path}: a {what} holds a mapping of settings, got {type(d).__name__}")
-    return d
-
-
 def save_scene(scene: Scene, path: str | os.PathLike) -> None:
     path = Path(path)
     d = scene_to_dict(scene)
-    text = json.dumps(d, indent=1) if path.suffix == ".json" else yaml.safe_dump(d, sort_keys=False)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(d, indent=1) if path.suffix == ".json" else yaml.safe_dump(d, sort_keys=False))
 
 
 def load_scene(path: str | os.PathLike) -> Scene:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from scenes.description import TriangleMesh
-from scenes.errors import InputError
+from base.errors import InputError
 
 FORMATS = (".obj", ".glb", ".gltf", ".ply", ".stl", ".off")
 

@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 
 from scenes.description import Texture
-from scenes.seeding import stream
+from base.seeding import stream
 
 
 def _fractal_noise(rng: np.random.Generator, n: int, octaves: int = 5) -> np.ndarray:

@@ -26,5 +26,5 @@ PY
 status=${PIPESTATUS[0]}
 "$py" bench/align.py --frames 4 --repeats 3 2>&1 | tee "$out/bench_align.log"
 "$py" bench/sml.py 2>&1 | tee "$out/bench_sml.log"
-"$py" -m eval.cli bench pipeline --device cuda --runs 30 --warmup 10 2>&1 | tee "$out/bench_pipeline.log"
+"$py" -m visynth bench pipeline --device cuda --runs 30 --warmup 10 2>&1 | tee "$out/bench_pipeline.log"
 exit "$status"

@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 
 
 @dataclass(frozen=True)

@@ -51,7 +51,7 @@ def _generate_config(args: argparse.Namespace):
             "sparse")
     given = {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
     if getattr(args, "realism", None) is not None:
-        from scenes.io import read_yaml_mapping
+        from base.io import read_yaml_mapping
 
         given["realism"] = read_yaml_mapping(args.realism, "realism settings file")
     if args.config is not None:
@@ -90,7 +90,7 @@ def _run_scene(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from scenes.errors import InputError
+    from base.errors import InputError
     from scenes.families import make_scene
     from scenes.io import save_scene
     from scenes.plot import draw_top_down
@@ -149,10 +149,7 @@ def _run_scene(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_imu(sub) -> None:
-    import imu_synth.cli
-
-    imu = imu_synth.cli.register(sub)
+def _add_imu(imu) -> None:
     p = imu.add_parser("synth", help="(re)simulate a sequence's IMU from its trajectory, without rendering")
     p.add_argument("sequence", type=Path, metavar="SEQ")
     p.add_argument("--preset", required=True, help="ideal | euroc | d435i | d455, or a Kalibr imu.yaml path")
@@ -209,8 +206,8 @@ def _add_sparsify(sub) -> None:
 
 
 def _run_sparsify(args: argparse.Namespace) -> int:
-    from scenes.errors import InputError
-    from scenes.io import read_yaml_mapping
+    from base.errors import InputError
+    from base.io import read_yaml_mapping
     from sim.sparse.store import sparsify_sequence
 
     params = {}
@@ -248,12 +245,11 @@ def _run_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub) -> None:
+def register(sub, imu_commands) -> None:
+    """sim's commands; ``imu_commands`` is the ``imu`` command's subparsers (from imu_synth.cli), to which the
+    sequence-level ``imu synth`` and ``imu check`` are added."""
     _add_generate(sub)
     _add_scene(sub)
-    _add_imu(sub)
+    _add_imu(imu_commands)
     _add_sparsify(sub)
     _add_export(sub)
-    import sim.dataset.cli
-
-    sim.dataset.cli.register(sub)

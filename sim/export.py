@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 import yaml
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.sequence import Sequence, image_path, load_sequence
 
 FORMATS = ("euroc", "rosbag", "kalibr", "tum", "void")

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 from scenes.families import FAMILIES, make_scene
 from scenes.io import save_scene
-from scenes.seeding import stream
+from base.seeding import stream
 from sim import sequence as fmt
 from sim.camera import PinholeCamera
 from sim.motion import GENERATORS, MotionSettings, generate_trajectory
@@ -122,7 +122,7 @@ class GenerateConfig:
 
     @classmethod
     def from_file(cls, path: str | Path, **overrides) -> "GenerateConfig":
-        from scenes.io import read_yaml_mapping
+        from base.io import read_yaml_mapping
 
         d = read_yaml_mapping(path, "generate config file")
         return cls.from_dict({**d, **{k: v for k, v in overrides.items() if v is not None}}, source=str(path))
@@ -254,7 +254,7 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
         "intrinsics": camera.to_dict(),
         "fps": float(config.fps),
         "num_frames": config.frames,
-        "seeds": {"root": config.seed, "streams": "scenes.seeding.stream(root, name...)"},
+        "seeds": {"root": config.seed, "streams": "base.seeding.stream(root, name...)"},
         "scene": {"name": scene.name, "family": scene.family, "file": "scene.json", "objects": len(scene.objects)},
         "renderer": {"name": config.renderer, "quality": config.quality,
                      **({"samples": config.samples, "engine": config.engine, "denoise": bool(config.denoise)}

@@ -16,8 +16,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from imu_synth.errors import ImuInputError
-from scenes.errors import InputError
-from scenes.seeding import seed_sequence
+from base.errors import InputError
+from base.seeding import seed_sequence
 from sim import sequence as fmt
 from sim.frames import make_pose
 

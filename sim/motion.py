@@ -23,9 +23,9 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from scenes.description import Scene
-from scenes.errors import InputError
+from base.errors import InputError
 from scenes.geometry import signed_distance
-from scenes.seeding import stream
+from base.seeding import stream
 from sim.frames import look_at
 from sim.trajectory import SplineTrajectory
 

@@ -22,7 +22,7 @@ before it), too close, on dark surfaces (too little returned IR pattern) and alo
 "no value") and are counted per cause in a ``DepthArtefactReport``.
 
 Renders arrive as 8-bit sRGB, so the linear light computed here carries 8-bit quantisation (visible only
-in the darkest tones). Random draws come from ``scenes.seeding.stream(seed, "realism", ..., key)``: one
+in the darkest tones). Random draws come from ``base.seeding.stream(seed, "realism", ..., key)``: one
 stream per frame key and per effect, so the image noise never changes the depth artefacts.
 """
 
@@ -34,8 +34,8 @@ from dataclasses import asdict, dataclass, fields
 import cv2
 import numpy as np
 
-from scenes.errors import InputError
-from scenes.seeding import stream
+from base.errors import InputError
+from base.seeding import stream
 from sim.render.base import RenderedFrame
 
 LUMA_REC709 = np.array([0.2126, 0.7152, 0.0722])

@@ -27,7 +27,7 @@ from typing import Any, Iterator
 import cv2
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.camera import PinholeCamera
 from sim.frames import cv_pose_to_tartanair, tartanair_to_cv_pose
 

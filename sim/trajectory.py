@@ -29,7 +29,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from imu_synth.kinematics import MotionSample
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.frames import make_pose
 
 # Cumulative basis coefficients of the uniform cubic B-spline: lam(u) = C @ [1, u, u^2, u^3].

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.camera import PinholeCamera
 
 

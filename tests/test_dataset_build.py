@@ -50,7 +50,7 @@ def run_handler(*argv) -> int:
 
 
 def dataset_entry() -> list[str]:
-    return ["-m", "eval.cli", "dataset"]
+    return ["-m", "visynth", "dataset"]
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import dataclasses
 import pytest
 import yaml
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.dataset import cli as dataset_cli
 from sim.dataset.build import assign_splits, plan, scene_seed, split_counts
 from sim.dataset.config import DatasetConfig, load_config, preset_names, preset_path

@@ -9,7 +9,7 @@ import pytest
 
 from eval.metrics import METRIC_KEYS, average_metrics, compute_metrics
 from eval.protocols import NYUV2, TARTANAIR, VOID, get_protocol
-from scenes.errors import InputError
+from base.errors import InputError
 
 # Four pixels, metres.
 PRED = np.array([[2.0, 1.0], [4.0, 0.5]])

@@ -16,10 +16,10 @@ import pytest
 import scipy.io
 import torch
 
-from eval.commands import build_parser
+from visynth.cli import build_parser
 from eval.metrics import METRIC_KEYS, compute_metrics
 from eval.protocols import get_protocol
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.formats.void import write_depth_png, write_validity_png
 from training.sml import ScaleMapLearner, save_checkpoint
 
@@ -243,9 +243,9 @@ BAD_EVAL_INPUT = [
 
 @pytest.mark.parametrize("dataset, protocol, message", BAD_EVAL_INPUT)
 def test_visynth_main_exits_2_with_one_message(data, tmp_path, capsys, dataset, protocol, message):
-    import eval.cli
+    import visynth.cli
 
-    code = eval.cli.main(["eval", "--checkpoint", "none", "--dataset", dataset or f"void:{data['void']}",
+    code = visynth.cli.main(["eval", "--checkpoint", "none", "--dataset", dataset or f"void:{data['void']}",
                           "--protocol", protocol, "--out", str(tmp_path / "x")])
     err = capsys.readouterr().err
     assert code == 2 and message in err and "Traceback" not in err
@@ -254,7 +254,7 @@ def test_visynth_main_exits_2_with_one_message(data, tmp_path, capsys, dataset, 
 
 def test_python_m_eval_cli_exits_2_without_traceback(tmp_path):
     # One real process (starting the command costs seconds): the exit status and stderr as a user sees them.
-    argv = [sys.executable, "-m", "eval.cli", "eval", "--checkpoint", "none", "--dataset", "kitti:/tmp",
+    argv = [sys.executable, "-m", "visynth", "eval", "--checkpoint", "none", "--dataset", "kitti:/tmp",
             "--protocol", "void", "--out", str(tmp_path / "x")]
     done = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 2, done.stderr

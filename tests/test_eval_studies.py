@@ -9,8 +9,8 @@ import pytest
 import torch  # noqa: F401  (torch and timm are imported before MuJoCo renders: importing them after EGL crashes)
 import yaml
 
-from eval.commands import build_parser
-from scenes.errors import InputError
+from visynth.cli import build_parser
+from base.errors import InputError
 from training.sml import ScaleMapLearner, save_checkpoint
 
 from test_eval_run import NORM, write_void_release

@@ -12,7 +12,7 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.generate import GenerateConfig, generate
 from sim.sequence import load_sequence
 
@@ -22,7 +22,7 @@ SMALL = dict(frames=6, fps=10.0, width=96, height=72, quality="fast")
 
 def run_cli(*args, timeout=300):
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "eval.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "visynth", *map(str, args)], capture_output=True, text=True,
                           cwd=ROOT, env=env, timeout=timeout)
 
 
@@ -142,7 +142,7 @@ def test_deterministic_and_resumes_after_sigkill(tmp_path):
     # kill a second run mid-sequence, watching that no file under a final name is ever partial
     part = tmp_path / "part"
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "eval.cli", *args, "--out", str(part)], cwd=ROOT, env=env,
+    proc = subprocess.Popen([sys.executable, "-m", "visynth", *args, "--out", str(part)], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and len(list((part / "image_left").glob("*.png"))) < 5:
@@ -232,7 +232,7 @@ def test_osmesa_gives_the_same_depth_as_egl(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
     outs = {}
     for gl in ("egl", "osmesa"):
-        r = subprocess.run([sys.executable, "-m", "eval.cli", *base, "--gl", gl, "--out", str(tmp_path / gl)],
+        r = subprocess.run([sys.executable, "-m", "visynth", *base, "--gl", gl, "--out", str(tmp_path / gl)],
                            capture_output=True, text=True, cwd=ROOT, env={**env, "PYTHONPATH": str(ROOT)}, timeout=300)
         assert r.returncode == 0, r.stderr
         outs[gl] = load_sequence(tmp_path / gl)[1].depth

@@ -40,7 +40,7 @@ def test_realism_is_seeded_and_makes_depth_holes(tmp_path):
 
 def test_bad_engine_and_realism_key_exit_2(tmp_path):
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
-    base = [sys.executable, "-m", "eval.cli", "generate", "--frames", "2", "--width", "32", "--height", "24", "--quiet"]
+    base = [sys.executable, "-m", "visynth", "generate", "--frames", "2", "--width", "32", "--height", "24", "--quiet"]
     r = subprocess.run([*base, "--engine", "povray", "--out", str(tmp_path / "x")], capture_output=True, text=True, env=env, cwd=ROOT)
     assert r.returncode == 2 and "engine" in r.stderr and "Traceback" not in r.stderr
     bad = tmp_path / "r.yaml"
@@ -55,7 +55,7 @@ def test_generate_with_blender_matches_mujoco_depth(tmp_path):
     args = ["--preset", "indoor", "--frames", "2", "--fps", "10", "--width", "48", "--height", "36", "--seed", "5",
             "--quality", "fast", "--quiet"]
     for renderer in ("mujoco", "blender"):
-        r = subprocess.run([sys.executable, "-m", "eval.cli", "generate", *args, "--renderer", renderer, "--samples", "2",
+        r = subprocess.run([sys.executable, "-m", "visynth", "generate", *args, "--renderer", renderer, "--samples", "2",
                             "--out", str(tmp_path / renderer)], capture_output=True, text=True, env=env, cwd=ROOT, timeout=600)
         assert r.returncode == 0, r.stderr
     mj, bl = load_sequence(tmp_path / "mujoco"), load_sequence(tmp_path / "blender")

@@ -12,7 +12,7 @@ from scipy import ndimage
 from scipy.spatial.transform import Rotation
 
 from scenes.description import Light, Material, Primitive, Scene, Texture, TriangleMesh
-from scenes.errors import InputError
+from base.errors import InputError
 from scenes.families import make_scene
 from sim.camera import PinholeCamera
 from sim.frames import look_at, make_pose
@@ -122,7 +122,7 @@ def test_bpy_missing_says_how_to_install(monkeypatch):
 
 
 def test_cli_without_bpy_exits_2_with_the_install_command(monkeypatch, tmp_path, capsys):
-    from eval.cli import main
+    from visynth.cli import main
 
     monkeypatch.setitem(sys.modules, "bpy", None)
     argv = ["generate", "--renderer", "blender", "--frames", "1", "--width", "32", "--height", "24",

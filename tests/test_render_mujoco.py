@@ -3,7 +3,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from scenes.description import Light, Material, Primitive, Scene, Texture
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.camera import PinholeCamera
 from sim.frames import look_at, make_pose
 from sim.render.base import RenderSettings, open_renderer

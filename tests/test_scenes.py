@@ -3,7 +3,7 @@ import pytest
 import trimesh
 
 from scenes.description import Material, Primitive, Scene, Texture
-from scenes.errors import InputError
+from base.errors import InputError
 from scenes.families import make_scene
 from scenes.geometry import object_sdf, scene_extent, signed_distance
 from scenes.io import load_scene, save_scene, scene_from_dict, scene_to_dict

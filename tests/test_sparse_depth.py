@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.frames import invert_pose, make_pose
 from sim.sparse.depth import (
     DEPTH_SOURCES, DepthContext, GtDepthParams, TriangulatedDepth, TriangulationParams, make_depth_source,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.sparse.patterns import SAMPLERS, image_gradient, sample_pattern
 from sim.sparse.stats import clark_evans
 from sim.sparse.synthetic import random_texture

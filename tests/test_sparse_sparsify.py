@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.formats.void import read_depth_png, read_validity_png, write_depth_png, write_validity_png
 from sim.sparse import SparsifySpec, count_issues, iter_sparsify, sparsify_frames
 from sim.sparse.report import overlay_figure, statistics_figure, write_report

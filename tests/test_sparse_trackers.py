@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.sparse.stats import clark_evans
 from sim.sparse.synthetic import PlaneScene, plane_sequence, random_texture
 from sim.sparse.trackers import (

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from scenes.errors import InputError
+from base.errors import InputError
 from training import align
 from training.align import AlignStatus
 

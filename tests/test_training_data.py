@@ -13,7 +13,7 @@ import pytest
 import scipy.io
 import torch
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.formats.void import write_depth_png, write_validity_png
 from sim.generate import GenerateConfig, generate
 from sim.sparse.store import read_sparse

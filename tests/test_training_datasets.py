@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import scipy.io
 
-from scenes.errors import InputError
-from scenes.seeding import stream
+from base.errors import InputError
+from base.seeding import stream
 from sim.formats.void import write_depth_png, write_validity_png
 from training.datasets import DepthSample
 from training.datasets.nyuv2 import NYU_K, NyuV2Dataset

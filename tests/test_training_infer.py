@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-import eval.cli
+import visynth.cli
 from sim.formats.void import write_depth_png, write_validity_png
 from training.align import DepthRange, fit_global_alignment, sparse_inverse_depth
 from training.mono import make_estimator
@@ -60,7 +60,7 @@ def checkpoint(path: Path, zero_head: bool = False, stats: bool = True) -> Path:
 
 def run(frame, out: Path, ckpt: Path, *extra: str) -> int:
     root = frame["root"]
-    return eval.cli.main(["infer", "--checkpoint", str(ckpt), "--image", str(root / "frame.png"),
+    return visynth.cli.main(["infer", "--checkpoint", str(ckpt), "--image", str(root / "frame.png"),
                           "--sparse", str(root / "sparse.png"), "--validity", str(root / "validity.png"),
                           "--gt-depth", str(root / "gt.npy"), "--out", str(out), *extra])
 
@@ -111,7 +111,7 @@ def test_too_few_sparse_points_fall_back_to_identity_and_are_reported(frame, tmp
     two[10, 10] = two[50, 40] = True
     write_depth_png(tmp_path / "sparse2.png", np.where(two, frame["depth"], 0))
     ckpt = checkpoint(tmp_path / "sml.ckpt")
-    code = eval.cli.main(["infer", "--checkpoint", str(ckpt), "--image", str(frame["root"] / "frame.png"),
+    code = visynth.cli.main(["infer", "--checkpoint", str(ckpt), "--image", str(frame["root"] / "frame.png"),
                           "--sparse", str(tmp_path / "sparse2.png"), "--gt-depth", str(frame["root"] / "gt.npy"),
                           "--out", str(tmp_path / "out")])
     assert code == 0 and "fell back to the identity" in capsys.readouterr().out
@@ -132,14 +132,14 @@ def test_bad_input_is_one_clear_message_and_exit_status_2(frame, tmp_path, capsy
         assert needle in err and "Traceback" not in err, err
 
     write_depth_png(tmp_path / "small.png", np.zeros((32, 32), np.float32))
-    fails(eval.cli.main(["infer", "--checkpoint", str(good), "--image", str(root / "frame.png"), "--sparse",
+    fails(visynth.cli.main(["infer", "--checkpoint", str(good), "--image", str(root / "frame.png"), "--sparse",
                          str(tmp_path / "small.png"), "--gt-depth", str(root / "gt.npy"), "--out", str(tmp_path / "o")]),
           "must have the same size")
 
     nan = frame["depth"].copy()
     nan[3, 3] = np.nan
     np.save(tmp_path / "nan.npy", nan)
-    fails(eval.cli.main(["infer", "--checkpoint", str(good), "--image", str(root / "frame.png"), "--sparse",
+    fails(visynth.cli.main(["infer", "--checkpoint", str(good), "--image", str(root / "frame.png"), "--sparse",
                          str(root / "sparse.png"), "--gt-depth", str(tmp_path / "nan.npy"), "--out", str(tmp_path / "o")]),
           "NaN")
 
@@ -148,11 +148,11 @@ def test_bad_input_is_one_clear_message_and_exit_status_2(frame, tmp_path, capsy
     torch.save(content, tmp_path / "foreign.ckpt")
     fails(run(frame, tmp_path / "o", tmp_path / "foreign.ckpt"), "foreign key(s): model.extra_head.weight")
 
-    fails(eval.cli.main(["infer", "--checkpoint", str(good), "--image", str(tmp_path / "absent.png"), "--sparse",
+    fails(visynth.cli.main(["infer", "--checkpoint", str(good), "--image", str(tmp_path / "absent.png"), "--sparse",
                          str(root / "sparse.png"), "--gt-depth", str(root / "gt.npy"), "--out", str(tmp_path / "o")]),
           "absent.png: image not found")
     fails(run(frame, tmp_path / "o", checkpoint(tmp_path / "plain.ckpt", stats=False)), "--norm")
-    fails(eval.cli.main(["infer", "--checkpoint", str(good), "--image", str(root / "frame.png"), "--sparse",
+    fails(visynth.cli.main(["infer", "--checkpoint", str(good), "--image", str(root / "frame.png"), "--sparse",
                          str(root / "sparse.png"), "--out", str(tmp_path / "o")]), "--gt-depth")
     fails(run(frame, tmp_path / "o", good, "--mono", "midas_small"), "needs a midas_v21_small_256.pt")
 
@@ -160,7 +160,7 @@ def test_bad_input_is_one_clear_message_and_exit_status_2(frame, tmp_path, capsy
 def test_the_command_exits_2_without_a_traceback(frame, tmp_path):
     root = frame["root"]
     done = subprocess.run(
-        [sys.executable, "-m", "eval.cli", "infer", "--checkpoint", str(tmp_path / "none.ckpt"), "--image",
+        [sys.executable, "-m", "visynth", "infer", "--checkpoint", str(tmp_path / "none.ckpt"), "--image",
          str(root / "frame.png"), "--sparse", str(root / "sparse.png"), "--out", str(tmp_path / "o")],
         cwd=REPO, capture_output=True, text=True, timeout=240)
     assert done.returncode == 2

@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 
-from scenes.errors import InputError
+from base.errors import InputError
 from training.losses import gradient_matching, l1_inverse_depth, sml_loss
 
 

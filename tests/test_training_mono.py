@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from scenes.errors import InputError
+from base.errors import InputError
 from training import mono
 from training.mono import make_estimator
 

@@ -6,7 +6,7 @@ import torch
 from scipy.interpolate import griddata
 from scipy.spatial import Delaunay
 
-from scenes.errors import InputError
+from base.errors import InputError
 from training import scaffold as sc
 from training.scaffold import Knots, ScaffoldStatus
 

@@ -9,7 +9,7 @@ import pytest
 import timm
 import torch
 
-from scenes.errors import InputError
+from base.errors import InputError
 from training import sml
 from training.sml import InputSpec, ScaleMapLearner, load_checkpoint, save_checkpoint
 

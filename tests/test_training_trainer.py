@@ -12,7 +12,7 @@ import pytest
 import torch
 import yaml
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.generate import GenerateConfig, generate
 from training.sml import ScaleMapLearner, load_checkpoint, read_checkpoint, save_checkpoint
 from training.trainer import TrainerConfig, load_config, resolve_precision, run_training
@@ -126,7 +126,7 @@ def test_two_process_cpu_ddp_trains_and_saves_one_checkpoint(sequence, tmp_path)
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     for key in ("LOCAL_RANK", "RANK", "WORLD_SIZE", "MASTER_PORT"):
         env.pop(key, None)
-    done = subprocess.run([sys.executable, "-m", "eval.cli", "train", "--config", str(path)], cwd=REPO, env=env,
+    done = subprocess.run([sys.executable, "-m", "visynth", "train", "--config", str(path)], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=480)
     assert done.returncode == 0, done.stderr[-3000:]
     checkpoints = list((tmp_path / "run" / "checkpoints").glob("*.ckpt"))
@@ -161,14 +161,14 @@ def test_mixed_precision_only_with_cuda():
 
 
 def test_bad_configs_and_checkpoints_are_clear_errors(sequence, tmp_path, capsys):
-    import eval.cli
+    import visynth.cli
 
     bad = tiny_config(sequence, tmp_path)
     bad["optim"]["learning_rate"] = 1.0
     path = write_config(tmp_path / "bad.yaml", bad)
     with pytest.raises(InputError, match=r"bad\.yaml: optim: unknown setting\(s\) \['learning_rate'\]"):
         load_config(path)
-    assert eval.cli.main(["train", "--config", str(path)]) == 2
+    assert visynth.cli.main(["train", "--config", str(path)]) == 2
     assert "learning_rate" in capsys.readouterr().err
 
     good = write_config(tmp_path / "good.yaml", tiny_config(sequence, tmp_path))
@@ -176,7 +176,7 @@ def test_bad_configs_and_checkpoints_are_clear_errors(sequence, tmp_path, capsys
     state = {f"model.{k}": v for k, v in ScaleMapLearner(depth_range=(0.1, 80.0)).state_dict().items()}
     state["model.scratch.refinenet5.out_conv.weight"] = torch.zeros(1)
     torch.save({"state_dict": state, "epoch": 0, "global_step": 0, "loops": {}, "optimizer_states": []}, foreign)
-    assert eval.cli.main(["train", "--config", str(good), "--resume", str(foreign)]) == 2
+    assert visynth.cli.main(["train", "--config", str(good), "--resume", str(foreign)]) == 2
     assert "foreign key(s): model.scratch.refinenet5.out_conv.weight" in capsys.readouterr().err
 
     weights_only = save_checkpoint(ScaleMapLearner(depth_range=(0.1, 80.0)), tmp_path / "weights.ckpt")
@@ -190,7 +190,7 @@ def test_bad_configs_and_checkpoints_are_clear_errors(sequence, tmp_path, capsys
 
 
 def test_the_command_exits_2_without_a_traceback(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "eval.cli", "train", "--config", str(tmp_path / "absent.yaml")],
+    done = subprocess.run([sys.executable, "-m", "visynth", "train", "--config", str(tmp_path / "absent.yaml")],
                           cwd=REPO, capture_output=True, text=True, timeout=240)
     assert done.returncode == 2
     assert "absent.yaml: config file not found" in done.stderr and "Traceback" not in done.stderr

@@ -116,7 +116,7 @@ def test_tum_round_trip_and_import_into_generate(tmp_path):
 
 
 def test_tum_errors(tmp_path):
-    from scenes.errors import InputError
+    from base.errors import InputError
     from sim.formats.tum import read_tum
 
     bad = tmp_path / "bad.txt"

@@ -1,15 +1,12 @@
-"""training's subcommands (train, infer) on top of sim's."""
+"""training's subcommands: train, infer."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-import sim.cli
-
 
 def register(sub) -> None:
-    sim.cli.register(sub)
     _add_train(sub)
     _add_infer(sub)
 
@@ -28,7 +25,7 @@ def _add_train(sub) -> None:
 
 
 def _run_train(args: argparse.Namespace) -> int:
-    from scenes.errors import InputError
+    from base.errors import InputError
 
     if not args.config.is_file():  # before the heavy imports: a typo fails at once
         raise InputError(f"{args.config}: config file not found")
@@ -69,7 +66,7 @@ def _add_infer(sub) -> None:
 
 
 def _run_infer(args: argparse.Namespace) -> int:
-    from scenes.errors import InputError
+    from base.errors import InputError
 
     # Before the heavy imports, so a mistyped path fails at once.
     for what, path in (("checkpoint", args.checkpoint), ("image", args.image), ("sparse depth", args.sparse),

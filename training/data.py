@@ -49,8 +49,8 @@ import cv2
 import numpy as np
 import torch
 
-from scenes.errors import InputError
-from scenes.seeding import stream
+from base.errors import InputError
+from base.seeding import stream
 from training.align import (
     MIN_POINTS,
     AlignStatus,

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 from training import align
 from training.data import (
     NormStats,

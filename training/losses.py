@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
-from scenes.errors import InputError
+from base.errors import InputError
 
 GRADIENT_WEIGHT = 0.5
 GRADIENT_SCALES = 3

@@ -23,8 +23,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from scenes.errors import InputError
-from scenes.seeding import stream
+from base.errors import InputError
+from base.seeding import stream
 from training import sml
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)

@@ -40,7 +40,7 @@ import numba
 import numpy as np
 from scipy.spatial import Delaunay, QhullError
 
-from scenes.errors import InputError
+from base.errors import InputError
 from training.delaunay import MAX_SIDE, delaunay
 
 MIN_KNOTS = 3

@@ -32,7 +32,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from scenes.errors import InputError
+from base.errors import InputError
 
 ENCODER_NAME = "tf_efficientnet_lite3"
 ENCODER_CHANNELS = (32, 48, 136, 384)  # layer1..4 outputs, strides 4 / 8 / 16 / 32

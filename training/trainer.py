@@ -24,7 +24,7 @@ from typing import Any
 import lightning as L
 import torch
 
-from scenes.errors import InputError
+from base.errors import InputError
 from training import sml
 from training.data import (
     CachedFrames,
@@ -185,7 +185,7 @@ class TrainConfig:
 
 def load_config(path: str | os.PathLike) -> TrainConfig:
     """A training config YAML file -> TrainConfig (relative paths are taken from the working directory)."""
-    from scenes.io import read_yaml_mapping
+    from base.io import read_yaml_mapping
 
     path = Path(path)
     mapping = read_yaml_mapping(path, "training config file")

@@ -22,8 +22,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from scenes.errors import InputError
-from scenes.seeding import stream
+from base.errors import InputError
+from base.seeding import stream
 from sim.dataset.config import DatasetConfig, FamilySpec
 from sim.dataset.executors import make_executor
 from sim.dataset.manifest import MANIFEST, Manifest, SequenceRecord, load_manifest, manifest_path

@@ -59,7 +59,7 @@ def _run_build(args: argparse.Namespace) -> int:
 
 
 def _run_info(args: argparse.Namespace) -> int:
-    from scenes.errors import InputError
+    from base.errors import InputError
     from sim.dataset.info import contact_sheet, dataset_info, format_info
 
     info = dataset_info(args.dataset)

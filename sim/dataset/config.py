@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 
-from scenes.errors import InputError
+from base.errors import InputError
 
 PRESET_DIR = Path(__file__).resolve().parent / "presets"
 
@@ -231,7 +231,7 @@ def _relative_to(base_dir: Path, path: str) -> str:
 
 
 def load_config(path: str | Path) -> DatasetConfig:
-    from scenes.io import read_yaml_mapping
+    from base.io import read_yaml_mapping
 
     path = Path(path)
     d = read_yaml_mapping(path, "dataset config file")

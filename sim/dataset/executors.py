@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.dataset.manifest import SequenceRecord, write_checksums
 
 EXECUTORS = ("local", "ray")

@@ -17,7 +17,7 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.sequence import write_atomic_text
 
 MANIFEST = "manifest.json"

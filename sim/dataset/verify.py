@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.dataset.manifest import Manifest, SequenceRecord, file_sha256, load_manifest, read_checksums, sequence_files
 
 MAX_MEDIAN_REL_ERROR = 1e-3  # agreeing data gives ~1e-7 (float32 depth); a 5 % focal error gives > 1.5e-3

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.frames import make_pose
 
 

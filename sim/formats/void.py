@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 
 DEPTH_SCALE = 256.0  # PNG value per metre
 VALID_VALUE = 256  # validity map value for a valid pixel

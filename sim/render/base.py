@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from scenes.description import Scene
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.camera import PinholeCamera
 
 QUALITIES = ("fast", "default")

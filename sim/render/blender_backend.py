@@ -56,9 +56,9 @@ from pathlib import Path
 import numpy as np
 
 from scenes.description import Primitive, Scene, TriangleMesh
-from scenes.errors import InputError
+from base.errors import InputError
 from scenes.geometry import object_sdf, scene_extent
-from scenes.seeding import stream
+from base.seeding import stream
 from scenes.tessellate import box_surface
 from scenes.textures import draw
 from sim.camera import PinholeCamera

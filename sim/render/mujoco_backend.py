@@ -17,7 +17,7 @@ import os
 import numpy as np
 
 from scenes.description import Scene, TriangleMesh
-from scenes.errors import InputError
+from base.errors import InputError
 from scenes.geometry import scene_extent
 from scenes.tessellate import box_surface
 from scenes.textures import draw

@@ -33,8 +33,8 @@ import gtsam
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenes.errors import InputError
-from scenes.seeding import stream
+from base.errors import InputError
+from base.seeding import stream
 from sim.frames import invert_pose, make_pose
 from sim.sparse.params import params_from, require_float, require_int
 from sim.sparse.trackers import TrackedFrame

@@ -8,7 +8,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 
 P = TypeVar("P")
 

@@ -23,7 +23,7 @@ from typing import Any, Callable
 import cv2
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.sparse.params import params_from, require_float, require_int
 
 

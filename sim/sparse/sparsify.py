@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from scenes.errors import InputError
-from scenes.seeding import stream
+from base.errors import InputError
+from base.seeding import stream
 from sim.sparse.depth import (
     DEPTH_SOURCES, DepthContext, check_intrinsics, check_poses, make_depth_source, valid_depth,
 )

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.errors import InputError
-from scenes.seeding import stream
+from base.errors import InputError
+from base.seeding import stream
 from sim import sequence as fmt
 from sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
 from sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, count_issues, iter_sparsify

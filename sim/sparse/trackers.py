@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.sparse.params import params_from, require_float, require_int
 
 

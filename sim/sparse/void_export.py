@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
 from sim.sequence import Sequence, image_path
 from sim.sparse.store import read_sparse

@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,8 @@ import h5py
 import numpy as np
 import scipy.io
 
-from scenes.errors import InputError
-from scenes.seeding import stream
+from base.errors import InputError
+from base.seeding import stream
 from training.datasets import DepthSample, check_depth_finite, intrinsics_matrix
 from training.datasets.sparse_protocols import SparseProtocol
 

@@ -11,7 +11,7 @@
 
 Counts are exact: a frame with fewer valid pixels than n gets all of them, and the shortfall is reported in the
 result (``SparsePoints.shortfall``), never padded. All randomness comes from the Generator passed in
-(``scenes.seeding.stream``), so a frame's points depend only on its seed.
+(``base.seeding.stream``), so a frame's points depend only on its seed.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import numpy as np
 import scipy.cluster.vq
 from scipy.spatial import cKDTree
 
-from scenes.errors import InputError
+from base.errors import InputError
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 from training.datasets import DepthSample, check_depth_finite, intrinsics_matrix, read_rgb_image
 
 TARTANAIR_K = intrinsics_matrix(320.0, 320.0, 320.0, 240.0)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.errors import InputError
+from base.errors import InputError
 from sim.formats.void import read_depth_png, read_validity_png
 from training.datasets import DepthSample, check_depth_finite, read_rgb_image
 

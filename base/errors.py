@@ -2,9 +2,7 @@
 
 An ``InputError`` means the user gave something we cannot use (a missing or corrupt file, an impossible
 setting). The ``visynth`` command prints its message, with no traceback, and exits with status 2. Every
-package below ``imu_synth`` in the dependency picture raises this type; ``imu_synth`` (a leaf library that
-imports no other visynth package) raises its own ``imu_synth.errors.ImuInputError``, which the command
-treats the same way.
+package raises this type (or a subclass of it, such as ``imu_synth.errors.ImuInputError``).
 """
 
 

@@ -1,0 +1,86 @@
+"""Files written atomically, and the strict YAML reader every config file goes through.
+
+Every visynth writer puts its bytes under ONE temporary-name scheme, ``.<stem>.partial<suffix>`` in the same
+folder (a rename is atomic only within one file system; the extension is kept because OpenCV and numpy key on
+it), then renames into place. So a killed job leaves nothing under a final name, and ``remove_temp_files``
+finds every leftover of every writer.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import yaml
+
+from base.errors import InputError
+
+TEMP_MARK = ".partial"
+
+
+def temp_path(path: str | os.PathLike) -> Path:
+    """The temporary name ``path`` is written under before the rename."""
+    path = Path(path)
+    return path.with_name(f".{path.stem}{TEMP_MARK}{path.suffix}")
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path to write ``path``'s content to (a file or a folder); on success rename it
+    into place (replacing what was there), on an exception remove it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temp_path(path)
+    _remove(tmp)
+    try:
+        yield tmp
+        if tmp.is_dir() and path.is_dir():
+            shutil.rmtree(path)
+        os.replace(tmp, path)
+    except BaseException:
+        _remove(tmp)
+        raise
+
+
+def atomic_write(path: str | os.PathLike, data: bytes | str) -> None:
+    """Write ``data`` (text is UTF-8 encoded) to ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data.encode() if isinstance(data, str) else data)
+
+
+def remove_temp_files(root: str | os.PathLike) -> int:
+    """Delete every leftover temporary file or folder below ``root`` (an interrupted writer's). Returns how many."""
+    n = 0
+    for p in sorted(Path(root).rglob(f".*{TEMP_MARK}*"), key=lambda p: len(p.parts), reverse=True):
+        if p.exists():
+            _remove(p)
+            n += 1
+    return n
+
+
+def _remove(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p, ignore_errors=True)
+    else:
+        p.unlink(missing_ok=True)
+
+
+def read_yaml_mapping(path: str | os.PathLike, what: str) -> dict:
+    """A YAML file that must hold a mapping (every visynth config file), with one clear error otherwise.
+
+    ``what`` names the file's role in the messages, e.g. "dataset config"."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: {what} not found")
+    try:
+        d = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise InputError(f"{path}: not valid YAML ({e})") from None
+    if d is None:
+        return {}
+    if not isinstance(d, dict):
+        raise InputError(f"{path}: a {what} holds a mapping of settings, got {type(d).__name__}")
+    return d

@@ -1,0 +1,5 @@
+import sys
+
+from visynth.cli import main
+
+sys.exit(main())

@@ -1,0 +1,47 @@
+"""The ``visynth`` command: the one place that registers every package's subcommands (DESIGN.md §2).
+
+Each package's ``cli.py`` adds the commands for the objects it owns and imports only packages below it; this
+module, at the top of the dependency picture, wires them together. User errors (``base.errors.InputError``
+and its subclasses) end in one message and exit status 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import eval.cli
+import imu_synth.cli
+import sim.cli
+import sim.dataset.cli
+import training.cli
+from base.errors import InputError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="visynth", description="synthetic visual-inertial depth data and the "
+                                     "ScaleMapLearner training/evaluation harness")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    imu_commands = imu_synth.cli.register(sub)  # `imu allan` acts on IMU files ...
+    sim.cli.register(sub, imu_commands)         # ... `imu synth|check` on sequences, so sim adds those
+    sim.dataset.cli.register(sub)
+    training.cli.register(sub)
+    eval.cli.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except InputError as e:
+        print(f"visynth {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted; re-run the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
