@@ -1,6 +1,8 @@
 """Monocular depth estimators behind one interface: RGB (H x W x 3 uint8) -> relative inverse depth (H x W float32).
 
-    midas_small   MiDaS v2.1 small (timm tf_efficientnet_lite3) from a local `midas_v21_small_256.pt`
+    midas_small   MiDaS v2.1 small (timm tf_efficientnet_lite3) from a local `midas_v21_small_256.pt`, or a
+                  `visynth train-mono` checkpoint of that architecture
+    visynth       a `visynth train-mono` checkpoint of any encoder (MidasNet_small's decoder on a timm model)
     hf            a local Hugging Face transformers depth model folder (DPT, Depth Anything); optional extra
     precomputed   a folder of depth maps from any external model (.npy / .pfm / .png), matched by frame name
     simulated     an offline stand-in made from ground truth depth + instance ids (labelled as a stand-in)
@@ -19,6 +21,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import timm
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -63,14 +66,68 @@ class MonoEstimator(ABC):
 # MiDaS v2.1 small
 
 
-class MidasSmall(nn.Module):
-    """MiDaS v2.1 small with the official key layout (`pretrained.*`, `scratch.*`, `scratch.output_conv.N.*`)."""
+class TimmFeatureEncoder(nn.Module):
+    """Any timm model as a MiDaS encoder: its feature maps at strides 4 / 8 / 16 / 32 (timm features_only)."""
 
-    def __init__(self) -> None:
+    def __init__(self, name: str, weights: str | Path | None = None) -> None:
         super().__init__()
-        self.pretrained = sml.build_encoder()
-        self.scratch = sml.build_scratch()
-        self.scratch.output_conv = sml.output_head(non_negative=True)
+        try:
+            probe = timm.create_model(name, pretrained=False, features_only=True)
+        except (RuntimeError, ValueError, TypeError) as error:  # an unknown name, or no features_only support
+            raise InputError(f"encoder {name!r}: not a timm model with feature maps ({error})") from None
+        reductions = list(probe.feature_info.reduction())
+        if not all(r in reductions for r in sml.ENCODER_STRIDES):
+            raise InputError(f"encoder {name!r}: needs feature maps at strides {sml.ENCODER_STRIDES}, has {reductions}")
+        indices = tuple(len(reductions) - 1 - reductions[::-1].index(r) for r in sml.ENCODER_STRIDES)  # the deepest
+        self.body = timm.create_model(name, pretrained=False, features_only=True, out_indices=indices)
+        self.channels = tuple(self.body.feature_info.channels())
+        if weights is not None:
+            state = sml.read_weights_file(Path(weights), f"a timm {name} state dict")
+            missing, _ = self.body.load_state_dict(state, strict=False)
+            if missing:
+                raise InputError(f"{weights}: not a timm {name} state dict; missing {sml._describe_keys(missing)}")
+
+    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        return self.body(x)
+
+
+@dataclass(frozen=True)
+class MidasNetConfig:
+    """Which MidasNet_small to build: the official one by default (tf_efficientnet_lite3, 64 features)."""
+
+    encoder: str = sml.ENCODER_NAME
+    features: int = sml.FEATURES
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.encoder, str) or not self.encoder:
+            raise InputError(f"model.encoder: expected a timm model name, got {self.encoder!r}")
+        if not isinstance(self.features, int) or isinstance(self.features, bool) or self.features < 8 or self.features % 2:
+            raise InputError(f"model.features: expected an even integer >= 8, got {self.features!r}")
+
+    @property
+    def is_official(self) -> bool:
+        """The layout of midas_v21_small_256.pt."""
+        return self.encoder == sml.ENCODER_NAME and self.features == sml.FEATURES
+
+    def to_dict(self) -> dict:
+        return {"encoder": self.encoder, "features": self.features}
+
+
+class MidasSmall(nn.Module):
+    """MiDaS v2.1 small (MidasNet_small) with the official key layout (`pretrained.*`, `scratch.*`,
+    `scratch.output_conv.N.*`); with another `config.encoder` the same decoder on that timm encoder."""
+
+    def __init__(self, config: MidasNetConfig | None = None, encoder_weights: str | Path | None = None) -> None:
+        super().__init__()
+        self.config = config or MidasNetConfig()
+        if self.config.encoder == sml.ENCODER_NAME:
+            self.pretrained = sml.build_encoder(encoder_weights)
+            channels = sml.ENCODER_CHANNELS
+        else:
+            self.pretrained = TimmFeatureEncoder(self.config.encoder, encoder_weights)
+            channels = self.pretrained.channels
+        self.scratch = sml.build_scratch(channels, self.config.features)
+        self.scratch.output_conv = sml.output_head(non_negative=True, features=self.config.features)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """B x 3 x H x W ImageNet-normalised RGB -> B x H x W relative inverse depth."""
@@ -78,8 +135,8 @@ class MidasSmall(nn.Module):
         return self.scratch.output_conv(sml.decode(self.pretrained, self.scratch, x)).squeeze(1)
 
 
-def midas_small_network() -> MidasSmall:
-    return MidasSmall()
+def midas_small_network(config: MidasNetConfig | None = None) -> MidasSmall:
+    return MidasSmall(config)
 
 
 def _multiple_of_32(x: float, max_val: int) -> int:
@@ -106,20 +163,67 @@ def save_midas_small(network, path: str | Path) -> Path:
     return path
 
 
+def _train_mono_checkpoint(state: dict) -> dict | None:
+    """The network state of a `visynth train-mono` checkpoint (Lightning, `model.`-prefixed), else None."""
+    inner = state.get("state_dict") if isinstance(state, dict) else None
+    if isinstance(inner, dict) and inner and all(k.startswith(sml.CHECKPOINT_PREFIX) for k in inner):
+        return {k[len(sml.CHECKPOINT_PREFIX):]: v for k, v in inner.items()}
+    return None
+
+
 def load_midas_small(path: str | Path):
-    """The official `midas_v21_small_256.pt` (or a file save_midas_small wrote), strictly, in eval mode."""
+    """The official `midas_v21_small_256.pt` (or a file save_midas_small or `visynth train-mono` wrote with the
+    official architecture), strictly, in eval mode."""
     path = Path(path)
-    state = sml.read_weights_file(path, f"MiDaS v2.1 small weights ({MIDAS_SMALL_FILE})")
-    if isinstance(state, dict) and "optimizer" in state and "model" in state:  # MiDaS training checkpoints
-        state = state["model"]
+    if path.suffix == ".ckpt":
+        checkpoint = sml.read_checkpoint(path)
+    else:
+        checkpoint = sml.read_weights_file(path, f"MiDaS v2.1 small weights ({MIDAS_SMALL_FILE})")
+    state = _train_mono_checkpoint(checkpoint)
+    if state is None:
+        state = checkpoint
+        if isinstance(state, dict) and "optimizer" in state and "model" in state:  # MiDaS training checkpoints
+            state = state["model"]
     network = midas_small_network()
     sml.load_state_strict(network, state, path, "MiDaS v2.1 small network")
     return network.eval()
 
 
+def load_visynth_mono(path: str | Path) -> tuple[MidasSmall, dict]:
+    """A `visynth train-mono` checkpoint (any encoder) -> (network in eval mode, its hyper_parameters["mono"])."""
+    path = Path(path)
+    checkpoint = sml.read_checkpoint(path)
+    state = _train_mono_checkpoint(checkpoint)
+    saved = (checkpoint.get("hyper_parameters") or {}).get("mono") if isinstance(checkpoint, dict) else None
+    if state is None or not isinstance(saved, dict) or not isinstance(saved.get("network"), dict):
+        raise InputError(f"{path}: not a `visynth train-mono` checkpoint (no 'model.*' state_dict with "
+                         "hyper_parameters['mono']['network']); for MiDaS weights use midas_small:FILE")
+    try:
+        config = MidasNetConfig(**saved["network"])
+    except TypeError as error:
+        raise InputError(f"{path}: bad network settings {saved['network']!r}: {error}") from None
+    network = MidasSmall(config)
+    sml.load_state_strict(network, state, path, f"MidasNet_small ({config.encoder}, {config.features} features)")
+    return network.eval(), saved
+
+
+def predict_inverse_depth(network: nn.Module, rgb: np.ndarray, bound: int, device: str = "cpu") -> np.ndarray:
+    """MiDaS's inference transform: resize to <= bound keeping aspect (multiples of 32, bicubic), ImageNet
+    normalisation, the network, and its output resized back to the image (bicubic)."""
+    rgb = check_rgb(rgb)
+    height, width = rgb.shape[:2]
+    net_h, net_w = midas_small_input_size(height, width, bound)
+    image = cv2.resize(rgb.astype(np.float32) / 255.0, (net_w, net_h), interpolation=cv2.INTER_CUBIC)
+    image = (image - np.float32(IMAGENET_MEAN)) / np.float32(IMAGENET_STD)
+    x = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1), dtype=np.float32))[None].to(device)
+    with torch.inference_mode():
+        out = network(x)[:, None]
+        out = F.interpolate(out, size=(height, width), mode="bicubic", align_corners=False)
+    return out[0, 0].float().cpu().numpy()
+
+
 class MidasSmallEstimator(MonoEstimator):
-    """MiDaS v2.1 small: resize to <= 256 keeping aspect (multiples of 32, bicubic), ImageNet normalisation,
-    output resized back to the image (bicubic)."""
+    """MiDaS v2.1 small (the official file, or a train-mono checkpoint of the official architecture)."""
 
     def __init__(self, weights: str | Path, device: str = "cpu") -> None:
         self.network = load_midas_small(weights).to(device)
@@ -127,16 +231,21 @@ class MidasSmallEstimator(MonoEstimator):
         self.label = f"midas_small ({Path(weights).name})"
 
     def predict(self, rgb, *, name=None, depth=None, instances=None) -> np.ndarray:
-        rgb = check_rgb(rgb)
-        height, width = rgb.shape[:2]
-        net_h, net_w = midas_small_input_size(height, width)
-        image = cv2.resize(rgb.astype(np.float32) / 255.0, (net_w, net_h), interpolation=cv2.INTER_CUBIC)
-        image = (image - np.float32(IMAGENET_MEAN)) / np.float32(IMAGENET_STD)
-        x = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1), dtype=np.float32))[None].to(self.device)
-        with torch.inference_mode():
-            out = self.network(x)[:, None]
-            out = F.interpolate(out, size=(height, width), mode="bicubic", align_corners=False)
-        return out[0, 0].float().cpu().numpy()
+        return predict_inverse_depth(self.network, rgb, MIDAS_SMALL_SIZE, self.device)
+
+
+class VisynthMonoEstimator(MonoEstimator):
+    """A network `visynth train-mono` trained (any encoder), run at its training resolution bound."""
+
+    def __init__(self, weights: str | Path, device: str = "cpu") -> None:
+        network, saved = load_visynth_mono(weights)
+        self.network = network.to(device)
+        self.device = device
+        self.bound = int(saved.get("input_bound", MIDAS_SMALL_SIZE))
+        self.label = f"visynth mono ({network.config.encoder}: {Path(weights).name})"
+
+    def predict(self, rgb, *, name=None, depth=None, instances=None) -> np.ndarray:
+        return predict_inverse_depth(self.network, rgb, self.bound, self.device)
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -430,6 +539,7 @@ def simulate_inverse_depth(
 
 ESTIMATORS = {
     "midas_small": MidasSmallEstimator,
+    "visynth": VisynthMonoEstimator,
     "hf": HFEstimator,
     "precomputed": PrecomputedEstimator,
     "simulated": SimulatedEstimator,

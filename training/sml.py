@@ -36,6 +36,7 @@ from base.errors import InputError
 
 ENCODER_NAME = "tf_efficientnet_lite3"
 ENCODER_CHANNELS = (32, 48, 136, 384)  # layer1..4 outputs, strides 4 / 8 / 16 / 32
+ENCODER_STRIDES = (4, 8, 16, 32)
 FEATURES = 64  # MiDaS-small decoder width; reassembled to 64 / 128 / 256 / 512 ("expand")
 STRIDE = 32  # input height and width must be multiples of the encoder's total stride
 VOID_DEPTH_RANGE = (0.1, 8.0)  # metres; the prediction clamp of VOID / KBNet and the paper
@@ -175,7 +176,25 @@ def load_state_strict(module: nn.Module, state: dict, path: Path, what: str) -> 
         raise InputError(f"{path}: tensor shapes do not match the {what}: {error}") from None
 
 
-def build_encoder(weights: str | Path | None = None) -> nn.Module:
+class EfficientNetLite3Encoder(nn.Module):
+    """timm tf_efficientnet_lite3 regrouped as MiDaS's `_make_efficientnet_backbone`: layer1..4 -> 4 feature maps."""
+
+    def __init__(self, effnet: nn.Module) -> None:
+        super().__init__()
+        # timm folds act1 into bn1 (BatchNormAct2d); an Identity keeps the official index of every later layer.
+        self.layer1 = nn.Sequential(effnet.conv_stem, effnet.bn1, nn.Identity(), *effnet.blocks[0:2])
+        self.layer2 = nn.Sequential(*effnet.blocks[2:3])
+        self.layer3 = nn.Sequential(*effnet.blocks[3:5])
+        self.layer4 = nn.Sequential(*effnet.blocks[5:7])
+
+    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        layer1 = self.layer1(x)
+        layer2 = self.layer2(layer1)
+        layer3 = self.layer3(layer2)
+        return [layer1, layer2, layer3, self.layer4(layer3)]
+
+
+def build_encoder(weights: str | Path | None = None) -> EfficientNetLite3Encoder:
     """The MiDaS-small encoder `pretrained.layer1..4` from timm's tf_efficientnet_lite3.
 
     `weights`: an optional local ImageNet state dict of timm's tf_efficientnet_lite3 (.pth / .bin / .safetensors);
@@ -191,13 +210,7 @@ def build_encoder(weights: str | Path | None = None) -> nn.Module:
             effnet.load_state_dict(state, strict=False)
         except RuntimeError as error:
             raise InputError(f"{weights}: tensor shapes do not match timm {ENCODER_NAME}: {error}") from None
-    encoder = nn.Module()
-    # timm folds act1 into bn1 (BatchNormAct2d); an Identity keeps the official index of every later layer.
-    encoder.layer1 = nn.Sequential(effnet.conv_stem, effnet.bn1, nn.Identity(), *effnet.blocks[0:2])
-    encoder.layer2 = nn.Sequential(*effnet.blocks[2:3])
-    encoder.layer3 = nn.Sequential(*effnet.blocks[3:5])
-    encoder.layer4 = nn.Sequential(*effnet.blocks[5:7])
-    return encoder
+    return EfficientNetLite3Encoder(effnet)
 
 
 class ResidualConvUnit(nn.Module):
@@ -237,15 +250,15 @@ class Upsample2x(nn.Module):
         return F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=False)
 
 
-def output_head(non_negative: bool) -> nn.Sequential:
+def output_head(non_negative: bool, features: int = FEATURES) -> nn.Sequential:
     """conv3x3 64->32, x2 bilinear, conv3x3 32->32, ReLU, conv1x1 32->1 (+ ReLU for MiDaS), Identity.
 
     Module indices (0, 2, 4 hold weights) follow the official MiDaS / VI-Depth `output_conv` Sequential.
     """
     return nn.Sequential(
-        nn.Conv2d(FEATURES, FEATURES // 2, kernel_size=3, padding=1),
+        nn.Conv2d(features, features // 2, kernel_size=3, padding=1),
         Upsample2x(),
-        nn.Conv2d(FEATURES // 2, 32, kernel_size=3, padding=1),
+        nn.Conv2d(features // 2, 32, kernel_size=3, padding=1),
         nn.ReLU(),
         nn.Conv2d(32, 1, kernel_size=1),
         nn.ReLU() if non_negative else nn.Identity(),
@@ -253,11 +266,13 @@ def output_head(non_negative: bool) -> nn.Sequential:
     )
 
 
-def build_scratch() -> nn.Module:
-    """Reassemble convs `layerN_rn` and fusion blocks `refinenetN` (heads are attached by the caller)."""
-    widths = (FEATURES, FEATURES * 2, FEATURES * 4, FEATURES * 8)  # 64 / 128 / 256 / 512
+def build_scratch(encoder_channels: Sequence[int] = ENCODER_CHANNELS, features: int = FEATURES) -> nn.Module:
+    """Reassemble convs `layerN_rn` and fusion blocks `refinenetN` (heads are attached by the caller).
+
+    MiDaS's `_make_scratch` with expand=True: the encoder's four widths go to features x 1 / 2 / 4 / 8."""
+    widths = (features, features * 2, features * 4, features * 8)  # 64 / 128 / 256 / 512
     scratch = nn.Module()
-    for n, (cin, cout) in enumerate(zip(ENCODER_CHANNELS, widths), start=1):
+    for n, (cin, cout) in enumerate(zip(encoder_channels, widths), start=1):
         setattr(scratch, f"layer{n}_rn", nn.Conv2d(cin, cout, kernel_size=3, padding=1, bias=False))
     scratch.refinenet4 = FeatureFusionBlock(widths[3], widths[2])
     scratch.refinenet3 = FeatureFusionBlock(widths[2], widths[1])
@@ -275,11 +290,10 @@ def check_input_size(x: torch.Tensor, channels: int, what: str) -> None:
 
 
 def decode(pretrained: nn.Module, scratch: nn.Module, x: torch.Tensor) -> torch.Tensor:
-    """Encoder + fusion decoder: B x 3 x H x W -> B x 64 x H/2 x W/2 features (`path_1` of MiDaS)."""
-    layer1 = pretrained.layer1(x)
-    layer2 = pretrained.layer2(layer1)
-    layer3 = pretrained.layer3(layer2)
-    layer4 = pretrained.layer4(layer3)
+    """Encoder + fusion decoder: B x 3 x H x W -> B x 64 x H/2 x W/2 features (`path_1` of MiDaS).
+
+    `pretrained(x)` gives the four feature maps at strides 4 / 8 / 16 / 32."""
+    layer1, layer2, layer3, layer4 = pretrained(x)
     path = scratch.refinenet4(scratch.layer4_rn(layer4))
     path = scratch.refinenet3(path, scratch.layer3_rn(layer3))
     path = scratch.refinenet2(path, scratch.layer2_rn(layer2))
