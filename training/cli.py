@@ -1,4 +1,4 @@
-"""training's subcommands: train, infer."""
+"""training's subcommands: train, train-mono, infer."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from pathlib import Path
 
 def register(sub) -> None:
     _add_train(sub)
+    _add_train_mono(sub)
     _add_infer(sub)
 
 
@@ -42,6 +43,39 @@ def _run_train(args: argparse.Namespace) -> int:
             print(f"checkpoint: {path}")
         if result.log_dir is not None:
             print(f"logs: {result.log_dir} (and tensorboard/ beside it)")
+    return 0
+
+
+def _add_train_mono(sub) -> None:
+    p = sub.add_parser(
+        "train-mono", help="train the monocular relative-depth network (MidasNet_small, the MiDaS recipe)",
+        description="Cache RGB + ground-truth inverse depth of every source once, then train MidasNet_small with the "
+                    "scale-and-shift-invariant + gradient-matching loss (Lightning): checkpoints, CSV and TensorBoard "
+                    "logs under trainer.out_dir, and midas_small.pt in the official layout. See "
+                    "training/configs/mono*.yaml and docs/mono.md.")
+    p.add_argument("--config", type=Path, required=True, help="train-mono config YAML (training/configs/mono.yaml ...)")
+    p.add_argument("--resume", type=Path, metavar="CKPT", help="continue a run from one of its checkpoints")
+    p.set_defaults(func=_run_train_mono)
+
+
+def _run_train_mono(args: argparse.Namespace) -> int:
+    from base.errors import InputError
+
+    if not args.config.is_file():
+        raise InputError(f"{args.config}: config file not found")
+    if args.resume is not None and not args.resume.is_file():
+        raise InputError(f"{args.resume}: checkpoint to resume from not found")
+    from training.mono_train import load_mono_config, run_mono_training
+
+    result = run_mono_training(load_mono_config(args.config), resume=args.resume)
+    if result.is_global_zero:
+        print(f"trained to epoch {result.epoch}, step {result.global_step}")
+        for path in result.checkpoints:
+            print(f"checkpoint: {path} (--mono visynth:{path})")
+        if result.exported is not None:
+            print(f"MiDaS-small weights: {result.exported} (--mono midas_small:{result.exported})")
+        if result.log_dir is not None:
+            print(f"logs: {result.log_dir}")
     return 0
 
 

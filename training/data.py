@@ -118,6 +118,7 @@ class SourceConfig:
     splits_file: str | None = None  # nyuv2: default splits.mat beside the .mat
     sequences: tuple[str, ...] | None = None  # tartanair: sequence names relative to the root
     max_frames: int | None = None  # keep only the first N frames (quick runs)
+    depth_only: bool = False  # RGB and ground truth only (monocular training): no sparse depth is read or made
 
     def __post_init__(self) -> None:
         if self.kind not in SOURCE_KINDS:
@@ -131,7 +132,7 @@ class SourceConfig:
         needs_sparse = {"visynth": "a stored sparse set name, e.g. uniform_50_gt",
                         "tartanair": "a sim.sparse recipe PATTERN:POINTS[:SOURCE], e.g. vins:150:gt",
                         "nyuv2": "a protocol uniform:N or harris_kmeans:N"}
-        if self.kind in needs_sparse and not self.sparse:
+        if self.kind in needs_sparse and not self.sparse and not self.depth_only:
             raise InputError(f"data source {self.kind} ({self.root}): 'sparse' is required: {needs_sparse[self.kind]}")
         if self.kind == "void" and self.sparse:
             raise InputError(f"data source void ({self.root}): VOID ships its own sparse depth; remove 'sparse'")
@@ -146,6 +147,8 @@ class SourceConfig:
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["sequences"] = list(self.sequences) if self.sequences is not None else None
+        if not self.depth_only:  # absent unless set, so the digests of existing SML caches stay the same
+            del d["depth_only"]
         return d
 
 
@@ -341,8 +344,8 @@ class FrameSource:
             sequences.append(load_sequence(folder))
         if not sequences:
             raise InputError(f"{base}: no complete visynth sequence (no folder with a complete meta.json)")
-        name = self.config.sparse
-        for seq in sequences:
+        name = None if self.config.depth_only else self.config.sparse
+        for seq in sequences if name else ():
             if not (seq.root / "sparse" / name).is_dir():
                 present = sorted(p.name for p in (seq.root / "sparse").glob("*") if p.is_dir() and not p.name.startswith("."))
                 raise InputError(f"{seq.root}: no sparse set {name!r} (has {present or 'none'}; "
@@ -365,6 +368,8 @@ class FrameSource:
         from training.datasets.tartanair import TartanAirDataset
 
         dataset = TartanAirDataset(self.config.root, self.config.sequences)
+        if self.config.depth_only:
+            return len(dataset), lambda: (SourceFrame(dataset[j]) for j in range(len(dataset)))
         _, pattern, points, source = parse_spec(self.config.sparse)
 
         def iterate():
@@ -401,11 +406,12 @@ class FrameSource:
         from training.datasets.sparse_protocols import parse_sparse_protocol
 
         dataset = NyuV2Dataset(self.config.root, self.config.split, self.config.splits_file,
-                               sparse=parse_sparse_protocol(self.config.sparse), seed=self.seed)
+                               sparse=None if self.config.depth_only else parse_sparse_protocol(self.config.sparse),
+                               seed=self.seed)
         return len(dataset), lambda: (SourceFrame(s) for s in dataset)
 
 
-def _visynth_frame(seq, rel: str, i: int, sparse_name: str) -> SourceFrame:
+def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None) -> SourceFrame:
     from sim.sequence import depth_path
     from sim.sparse.store import read_sparse
 
@@ -415,8 +421,8 @@ def _visynth_frame(seq, rel: str, i: int, sparse_name: str) -> SourceFrame:
     if depth.dtype.kind != "f" or depth.shape != frame.rgb.shape[:2]:
         raise InputError(f"{depth_file}: expected float metres of shape {frame.rgb.shape[:2]}, got {depth.dtype} {depth.shape}")
     depth = check_depth_finite(depth.astype(np.float32, copy=False), str(depth_file))
-    sparse, valid = read_sparse(seq.root, sparse_name, i)
-    if sparse.shape != depth.shape or valid.shape != depth.shape:
+    sparse, valid = read_sparse(seq.root, sparse_name, i) if sparse_name else (None, None)
+    if sparse is not None and (sparse.shape != depth.shape or valid.shape != depth.shape):
         raise InputError(f"{seq.root / 'sparse' / sparse_name}: frame {i:06d} is {sparse.shape[1]}x{sparse.shape[0]} "
                          f"(validity {valid.shape[1]}x{valid.shape[0]}), the image is {depth.shape[1]}x{depth.shape[0]}")
     instances = frame.instance if frame.instance is not None and frame.instance.shape == depth.shape else None

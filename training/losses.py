@@ -96,3 +96,89 @@ def sml_loss(
     depth = l1_inverse_depth(pred, target, mask)
     gradient = gradient_matching(pred, target, mask, scales)
     return LossTerms(total=depth + gradient_weight * gradient, depth=depth, gradient=gradient)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Monocular relative-depth training (MiDaS, Ranftl et al. TPAMI 2020, §6 and its released loss.py)
+
+MONO_GRADIENT_SCALES = 4
+TRIM_FRACTION = 0.2  # the trimmed loss drops the largest 20% residuals of each image
+ALIGNMENTS = ("ls", "trimmed")
+
+
+def fit_scale_shift_batch(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per image, the least-squares (s, t) minimising sum_valid (s pred + t - target)^2 (2x2 normal equations,
+    MiDaS's compute_scale_and_shift). Images with a singular system (< 2 distinct valid values) get s = 0, t = 0,
+    so they add nothing but a zero-gradient term."""
+    m = mask.to(pred.dtype)
+    p, t = torch.where(mask, pred, 0), torch.where(mask, target, 0)
+    a00, a01, a11 = (m * p * p).sum((1, 2)), (m * p).sum((1, 2)), m.sum((1, 2))
+    b0, b1 = (m * p * t).sum((1, 2)), (m * t).sum((1, 2))
+    det = a00 * a11 - a01 * a01
+    ok = det > 1e-12 * (a00 * a11).clamp_min(1e-30)
+    safe = torch.where(ok, det, torch.ones_like(det))
+    scale = torch.where(ok, (a11 * b0 - a01 * b1) / safe, torch.zeros_like(det))
+    shift = torch.where(ok, (-a01 * b0 + a00 * b1) / safe, torch.zeros_like(det))
+    return scale, shift
+
+
+def _median_mad_normalise(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Per image (v - median) / mean|v - median| over the valid pixels (MiDaS's robust alignment)."""
+    out = torch.zeros_like(values)
+    for i in range(values.shape[0]):
+        v = values[i][mask[i]]
+        if v.numel() < 2:
+            continue
+        median = v.median()
+        spread = (v - median).abs().mean().clamp_min(1e-6)
+        out[i] = (values[i] - median) / spread
+    return out
+
+
+def _trimmed_abs(residual: torch.Tensor, mask: torch.Tensor, trim: float) -> torch.Tensor:
+    """Sum over images of the smallest (1 - trim) share of each image's valid |residual|."""
+    total = residual.new_zeros(())
+    for i in range(residual.shape[0]):
+        r = residual[i][mask[i]].abs()
+        keep = int(r.numel() * (1.0 - trim))
+        if keep > 0:
+            total = total + torch.topk(r, keep, largest=False, sorted=False).values.sum()
+    return total
+
+
+def ssi_loss(
+    pred: torch.Tensor,
+    target: torch.Tensor,
+    mask: torch.Tensor,
+    alignment: str = "ls",
+    gradient_weight: float = GRADIENT_WEIGHT,
+    scales: int = MONO_GRADIENT_SCALES,
+    trim: float = TRIM_FRACTION,
+) -> LossTerms:
+    """MiDaS's scale-and-shift-invariant loss on inverse depth plus multiscale gradient matching.
+
+    alignment 'ls': pred is aligned to the target per image by least squares (s, t); data term
+        (1 / 2M) sum_valid (s pred + t - target)^2 (MiDaS's ScaleAndShiftInvariantLoss, "ssimse").
+    alignment 'trimmed': pred and target are each normalised per image by median and mean absolute deviation;
+        data term (1 / 2M) sum of the smallest 80% |residuals| of each image ("ssitrim").
+    Gradient matching runs on the aligned prediction against the aligned target over ``scales`` levels and,
+    as in MiDaS's GradientLoss, the levels are summed (``training.losses.gradient_matching`` averages them).
+    Sums run over the batch before dividing by the batch's valid count ("batch-based" reduction).
+    """
+    if alignment not in ALIGNMENTS:
+        raise InputError(f"loss: alignment must be one of {list(ALIGNMENTS)}, got {alignment!r}")
+    if not 0 <= trim < 1:
+        raise InputError(f"loss: trim must be in [0, 1), got {trim!r}")
+    pred, target, mask = _prepare(pred, target, mask)
+    target = torch.where(mask, target, torch.zeros((), dtype=target.dtype, device=target.device))
+    count = 2 * mask.sum().clamp_min(1)
+    if alignment == "ls":
+        scale, shift = fit_scale_shift_batch(pred, target, mask)
+        aligned = scale[:, None, None] * pred + shift[:, None, None]
+        aligned_target = target
+        depth = _masked_residual(aligned, aligned_target, mask).square().sum() / count
+    else:
+        aligned, aligned_target = _median_mad_normalise(pred, mask), _median_mad_normalise(target, mask)
+        depth = _trimmed_abs(aligned - aligned_target, mask, trim) / count
+    gradient = scales * gradient_matching(aligned, aligned_target, mask, scales)
+    return LossTerms(total=depth + gradient_weight * gradient, depth=depth, gradient=gradient)

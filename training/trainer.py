@@ -336,7 +336,9 @@ def resolve_strategy(trainer: TrainerConfig):
     return trainer.strategy
 
 
-def build_trainer(config: TrainConfig) -> L.Trainer:
+def build_trainer(config, filename: str = "sml-{epoch:03d}-{step:07d}") -> L.Trainer:
+    """A Lightning Trainer from a config's ``trainer`` / ``checkpoint`` sections (`visynth train` and
+    `visynth train-mono` both; ``config.data.val`` says whether validation runs)."""
     from lightning.fabric.utilities.exceptions import MisconfigurationException
     from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, TQDMProgressBar
     from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
@@ -344,7 +346,7 @@ def build_trainer(config: TrainConfig) -> L.Trainer:
     t, c = config.trainer, config.checkpoint
     out = Path(t.out_dir)
     checkpoint = ModelCheckpoint(
-        dirpath=out / CHECKPOINT_DIR, filename="sml-{epoch:03d}-{step:07d}", monitor=c.monitor, mode=c.mode,
+        dirpath=out / CHECKPOINT_DIR, filename=filename, monitor=c.monitor, mode=c.mode,
         save_top_k=c.save_top_k, every_n_epochs=c.every_n_epochs, every_n_train_steps=c.every_n_train_steps,
         save_last=c.save_last,
     )
