@@ -1,4 +1,4 @@
-"""eval's subcommands: `visynth eval`, `visynth study sparsity|transfer`, `visynth bench pipeline`.
+"""eval's subcommands: `visynth eval`, `visynth eval-mono`, `visynth study sparsity|transfer`, `visynth bench pipeline`.
 
 ``register(sub)`` adds them to the `visynth` parser (visynth.cli wires it); handlers return an exit status and raise
 ``InputError`` for bad input (the `visynth` command prints it and exits 2). Heavy imports stay inside handlers.
@@ -13,6 +13,7 @@ DEFAULT_PROTOCOL = {"void": "void", "nyuv2": "nyuv2", "tartanair": "tartanair", 
 
 def register(sub) -> None:
     _register_eval(sub)
+    _register_eval_mono(sub)
     _register_study(sub)
     _register_bench(sub)
 
@@ -71,6 +72,46 @@ def eval_command(args) -> int:
     config = eval_config_from_args(args)
     result = run_eval(config, progress=not args.quiet)
     return _print_result(result)
+
+
+# ------------------------------------------------------------------------------------------- eval-mono
+
+
+def _register_eval_mono(sub) -> None:
+    p = sub.add_parser(
+        "eval-mono", help="zero-shot relative-depth evaluation of a monocular network (MiDaS protocol)",
+        description="Per image: least-squares scale and shift in inverse depth, then AbsRel and delta1 in depth, beside "
+                    "a trivial baseline (the training set's mean inverse-depth image, aligned the same way). Writes "
+                    "results.md / .csv / .json, frames.csv and figures/mono.png. See docs/mono.md.")
+    p.add_argument("--checkpoint", required=True, metavar="CKPT|visynth:CKPT|midas_small:WEIGHTS",
+                   help="a `visynth train-mono` checkpoint, or MiDaS-small weights (midas_v21_small_256.pt)")
+    p.add_argument("--dataset", required=True, metavar="KIND:PATH",
+                   help="void:RELEASE_ROOT | nyuv2:LABELED_MAT | tartanair:ROOT | visynth:FOLDER")
+    p.add_argument("--split", default=None, help="void / nyuv2: train | test (default test); visynth: DIR/<split>/")
+    p.add_argument("--protocol", default=None, help="void | nyuv2 | tartanair | synthetic (default: the dataset's own)")
+    p.add_argument("--baseline", default=None, metavar="CKPT",
+                   help="the train-mono checkpoint whose training-set mean inverse-depth image is the baseline "
+                        "(default: --checkpoint's own; required for midas_small weights)")
+    p.add_argument("--max-frames", type=int, default=None, help="evaluate only the first N frames")
+    p.add_argument("--figures", type=int, default=4, help="frames drawn in figures/mono.png (0: none)")
+    p.add_argument("--device", default="cpu", help="cpu | cuda")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=eval_mono_command)
+
+
+def eval_mono_command(args) -> int:
+    from base.errors import InputError
+    from eval.mono import MonoEvalConfig, run_mono_eval
+
+    if args.max_frames is not None and args.max_frames < 1:
+        raise InputError(f"--max-frames must be a positive integer, got {args.max_frames}")
+    if args.figures < 0:
+        raise InputError(f"--figures must be >= 0, got {args.figures}")
+    config = MonoEvalConfig(checkpoint=args.checkpoint, dataset=args.dataset, out=args.out, split=args.split,
+                            protocol=args.protocol, baseline=args.baseline, max_frames=args.max_frames,
+                            figures=args.figures, device=args.device)
+    return _print_result(run_mono_eval(config, progress=not args.quiet))
 
 
 # ------------------------------------------------------------------------------------------- study

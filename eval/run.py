@@ -174,9 +174,10 @@ class MonoChoice:
             if sep and not value.isdigit():
                 raise InputError(f"--mono {text!r}: the simulated stand-in takes an integer seed, e.g. simulated:3")
             return cls(name, {"seed": int(value) if sep else seed}, str(text))
-        keys = {"midas_small": "weights", "precomputed": "folder", "hf": "folder"}
+        keys = {"midas_small": "weights", "visynth": "weights", "precomputed": "folder", "hf": "folder"}
         if name not in keys:
-            raise InputError(f"--mono {text!r}: expected simulated[:SEED], midas_small:WEIGHTS, precomputed:DIR or hf:FOLDER")
+            raise InputError(f"--mono {text!r}: expected simulated[:SEED], midas_small:WEIGHTS, visynth:CKPT, precomputed:DIR "
+                             "or hf:FOLDER")
         if not value:
             raise InputError(f"--mono {text!r}: {name} needs a path after ':'")
         path = Path(value).expanduser()
@@ -188,7 +189,7 @@ class MonoChoice:
         from training.mono import make_estimator
 
         options = dict(self.options)
-        if self.name in ("midas_small", "hf"):
+        if self.name in ("midas_small", "visynth", "hf"):
             options["device"] = device  # the networks run where the SML runs
         return make_estimator(self.name, **options)
 

@@ -100,7 +100,7 @@ def read_depth_file(path: str | os.PathLike, what: str) -> np.ndarray:
 
 
 def make_mono(spec: str, gt_depth: str | None, device: str):
-    """--mono simulated[:SEED] | midas_small:WEIGHTS | precomputed:DIR | hf:FOLDER -> (estimator, needs_gt)."""
+    """--mono simulated[:SEED] | midas_small:WEIGHTS | visynth:CKPT | precomputed:DIR | hf:FOLDER -> estimator."""
     from training.mono import make_estimator
 
     name, _, arg = spec.partition(":")
@@ -112,15 +112,16 @@ def make_mono(spec: str, gt_depth: str | None, device: str):
         except ValueError:
             raise InputError(f"--mono {spec!r}: the seed after 'simulated:' must be an integer") from None
         return make_estimator("simulated", seed=seed)
-    needs = {"midas_small": ("weights", "a midas_v21_small_256.pt file"), "precomputed": ("folder", "a folder of maps"),
+    needs = {"midas_small": ("weights", "a midas_v21_small_256.pt file"),
+             "visynth": ("weights", "a `visynth train-mono` checkpoint"), "precomputed": ("folder", "a folder of maps"),
              "hf": ("folder", "a Hugging Face model folder")}
     if name not in needs:
-        raise InputError(f"--mono {spec!r}: expected simulated, midas_small:WEIGHTS, precomputed:DIR or hf:FOLDER")
+        raise InputError(f"--mono {spec!r}: expected simulated, midas_small:WEIGHTS, visynth:CKPT, precomputed:DIR or hf:FOLDER")
     key, what = needs[name]
     if not arg:
         raise InputError(f"--mono {name} needs {what}: --mono {name}:PATH")
     options = {key: arg}
-    if name in ("midas_small", "hf"):
+    if name in ("midas_small", "visynth", "hf"):
         options["device"] = device
     return make_estimator(name, **options)
 

@@ -37,6 +37,7 @@ import cv2
 import lightning as L
 import numpy as np
 import torch
+from torch import nn
 
 from base.errors import InputError
 from base.seeding import stream
@@ -516,6 +517,10 @@ class MonoModule(L.LightningModule):
         self.model = MidasSmall(m.network(), encoder_weights=m.encoder_weights)
         if m.init_weights is not None:
             init_from(self.model, Path(m.init_weights))
+        else:
+            # From scratch, the head's final ReLU sees a near-constant negative input and every pixel starts dead
+            # (zero output, zero gradient); a positive bias starts it in the live range.
+            nn.init.constant_(self.model.scratch.output_conv[4].bias, 1.0)
         self.loss = config.loss
         self.optim = config.optim
         self.max_depth = config.data.valid_range[1]

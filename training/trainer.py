@@ -139,6 +139,7 @@ class TrainerConfig:
     num_sanity_val_steps: int = 2
     progress_bar: bool = True
     gradient_clip_val: float | None = None
+    max_time: str | None = None  # stop after this wall time of fitting, "DD:HH:MM:SS" (Lightning's max_time)
 
     def __post_init__(self) -> None:
         _positive_int(self.max_epochs, "trainer.max_epochs", -1)
@@ -357,7 +358,7 @@ def build_trainer(config, filename: str = "sml-{epoch:03d}-{step:07d}") -> L.Tra
     try:
         return L.Trainer(
             accelerator=t.accelerator, devices=t.devices, num_nodes=t.num_nodes, strategy=resolve_strategy(t),
-            precision=resolve_precision(t, config.source), max_epochs=t.max_epochs, max_steps=t.max_steps,
+            precision=resolve_precision(t, config.source), max_epochs=t.max_epochs, max_steps=t.max_steps, max_time=t.max_time,
             log_every_n_steps=t.log_every_n_steps, num_sanity_val_steps=t.num_sanity_val_steps,
             limit_val_batches=None if config.data.val is not None else 0, gradient_clip_val=t.gradient_clip_val,
             enable_progress_bar=t.progress_bar, enable_model_summary=t.progress_bar, callbacks=callbacks,

@@ -20,6 +20,7 @@ optim: {lr: 1.0e-3, step_epochs: 4, gamma: 0.5}
 trainer:
   out_dir: runs/mono_cpu
   max_epochs: 6
+  max_time: "00:00:27:00"   # the acceptance run: at most 30 minutes in all
   log_every_n_steps: 10
   num_sanity_val_steps: 0
 checkpoint: {every_n_epochs: 1, save_last: true}

@@ -1,0 +1,201 @@
+"""Zero-shot relative-depth evaluation of a monocular network (`visynth eval-mono`), the MiDaS protocol.
+
+Per image, over the protocol's valid ground-truth pixels (eval.protocols: depth range, crop):
+
+    1. the prediction p (relative inverse depth) is aligned to the ground-truth inverse depth 1/g by least
+       squares, s p + t (training.align.fit_scale_shift);
+    2. the aligned inverse depth is floored at 1 / max_pred (so it is positive), inverted to depth and clamped to
+       the protocol's prediction range;
+    3. AbsRel = mean |d - g| / g and delta1 = share of pixels with max(d/g, g/d) < 1.25 (eval.metrics); MiDaS
+       reports the complement, the share above 1.25, given here as well (delta>1.25, per cent).
+
+Beside the network, the trivial baseline: the training set's mean inverse-depth image (training.mono_train),
+resized to the frame and aligned the same way. A network that has learned nothing about the image scores
+about the baseline; the ratio of the two AbsRels is the headline figure.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from base.errors import InputError
+from eval.metrics import average_metrics, compute_metrics
+from eval.tables import Column, Table, write_text
+
+NETWORK_KINDS = ("visynth", "midas_small")
+
+
+@dataclass(frozen=True)
+class MonoEvalConfig:
+    checkpoint: str  # CKPT (a train-mono checkpoint) | visynth:CKPT | midas_small:WEIGHTS
+    dataset: str  # KIND:PATH
+    out: Path
+    split: str | None = None
+    protocol: str | None = None
+    baseline: str | None = None  # a train-mono checkpoint whose mean inverse-depth image is the baseline
+    max_frames: int | None = None
+    figures: int = 4
+    device: str = "cpu"
+
+
+def parse_network(text: str) -> tuple[str, Path]:
+    """'CKPT' | 'visynth:CKPT' | 'midas_small:WEIGHTS' -> (estimator kind, path)."""
+    kind, sep, value = str(text).partition(":")
+    if not sep or kind not in NETWORK_KINDS:
+        kind, value = "visynth", str(text)
+    path = Path(value).expanduser()
+    if not path.is_file():
+        raise InputError(f"--checkpoint {text!r}: {path}: weights file not found")
+    return kind, path.resolve()
+
+
+def align_inverse(pred_inv: np.ndarray, gt_depth: np.ndarray, valid: np.ndarray, min_pred: float,
+                  max_pred: float) -> np.ndarray | None:
+    """Least-squares scale and shift of pred to 1/gt over valid, then depth in [min_pred, max_pred] metres.
+    None when the fit is impossible (fewer than two distinct values)."""
+    from training.align import fit_global_alignment
+
+    target = np.where(valid, 1.0 / np.where(valid, gt_depth, 1.0), 0.0)
+    fit = fit_global_alignment(np.asarray(pred_inv, np.float64), target, valid)
+    if int(fit.status) != 0:
+        return None
+    aligned = np.maximum(fit.scale * np.asarray(pred_inv, np.float64) + fit.shift, 1.0 / max_pred)
+    return np.clip(1.0 / aligned, min_pred, max_pred)
+
+
+@dataclass
+class MonoEvalResult:
+    table: Table
+    paths: dict = field(default_factory=dict)
+    frames: int = 0
+    skipped: int = 0
+    flat: int = 0
+
+
+def _figure(rows: list[dict], path: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from eval.figures import save_figure
+
+    columns = ["image", "ground truth 1/d", "network (aligned) 1/d", "baseline (aligned) 1/d", "network |d-g|/g"]
+    fig, axes = plt.subplots(len(rows), len(columns), figsize=(3.0 * len(columns), 2.4 * len(rows)), squeeze=False)
+    for r, row in enumerate(rows):
+        valid = row["valid"]
+        inv = [np.ma.masked_where(~valid, 1.0 / np.where(valid, row["gt"], 1.0)), 1.0 / row["pred"], 1.0 / row["base"]]
+        lo, hi = np.percentile(inv[0].compressed(), [2, 98]) if valid.any() else (0, 1)
+        error = np.ma.masked_where(~valid, np.abs(row["pred"] - row["gt"]) / np.where(valid, row["gt"], 1.0))
+        panels = [(row["rgb"], {}), (inv[0], {"cmap": "magma", "vmin": lo, "vmax": hi}),
+                  (inv[1], {"cmap": "magma", "vmin": lo, "vmax": hi}), (inv[2], {"cmap": "magma", "vmin": lo, "vmax": hi}),
+                  (error, {"cmap": "viridis", "vmin": 0, "vmax": 0.3})]
+        for c, (image, style) in enumerate(panels):
+            ax = axes[r, c]
+            shown = ax.imshow(image, **style)
+            ax.set_xticks([]), ax.set_yticks([])
+            if r == 0:
+                ax.set_title(columns[c], fontsize=9)
+            if c == 0:
+                ax.set_ylabel(f"{row['name']}\nAbsRel {row['absrel']:.3f} / base {row['base_absrel']:.3f}", fontsize=7)
+            if c == 4:
+                fig.colorbar(shown, ax=ax, fraction=0.046)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResult:
+    from tqdm import tqdm
+
+    from eval.cli import DEFAULT_PROTOCOL
+    from eval.protocols import get_protocol
+    from eval.run import DatasetArg, ground_truth_groups
+    from training.mono import make_estimator
+    from training.mono_train import read_baseline
+
+    kind, weights = parse_network(config.checkpoint)
+    dataset = DatasetArg.parse(config.dataset)
+    protocol = get_protocol(config.protocol or DEFAULT_PROTOCOL.get(dataset.kind, "synthetic"))
+    baseline_file = Path(config.baseline).expanduser() if config.baseline else (weights if kind == "visynth" else None)
+    if baseline_file is None:
+        raise InputError("--baseline CKPT is needed with midas_small weights: the trivial baseline is the mean "
+                         "inverse-depth image of a training set, which a train-mono checkpoint carries")
+    baseline = read_baseline(baseline_file)
+    if baseline is None:
+        raise InputError(f"{baseline_file}: the checkpoint carries no mean inverse-depth image (not from train-mono)")
+    estimator = make_estimator(kind, weights=weights, device=config.device)
+    groups = ground_truth_groups(dataset, config.split)
+    total = sum(g.length for g in groups)
+    if config.max_frames is not None:
+        total = min(total, config.max_frames)
+
+    per_frame, base_frame, figure_rows, skipped, flat = [], [], [], 0, 0
+    shown = set(np.linspace(0, max(total - 1, 0), min(config.figures, total)).round().astype(int).tolist()) if config.figures else set()
+    bar = tqdm(total=total, desc="eval-mono", unit="frame", disable=not progress)
+    index = 0
+    for group in groups:
+        for frame in group.frames():
+            if index >= total:
+                break
+            sample = frame.sample
+            valid = protocol.valid_mask(sample.depth_gt_m)
+            pred_inv = estimator.predict(sample.rgb, name=sample.name.replace("/", "_"))
+            base_inv = cv2.resize(baseline, (sample.width, sample.height), interpolation=cv2.INTER_LINEAR)
+            pred = align_inverse(pred_inv, sample.depth_gt_m, valid, protocol.min_pred_m, protocol.max_pred_m)
+            base = align_inverse(base_inv, sample.depth_gt_m, valid, protocol.min_pred_m, protocol.max_pred_m)
+            if np.count_nonzero(valid) < 2:
+                skipped += 1  # no ground truth in range: nothing to align to
+            elif pred is None or base is None:
+                flat += 1  # a constant prediction (or ground truth) has no least-squares scale
+            else:
+                metrics = compute_metrics(pred, sample.depth_gt_m, valid)
+                base_metrics = compute_metrics(base, sample.depth_gt_m, valid)
+                per_frame.append({"name": sample.name, **metrics})
+                base_frame.append(base_metrics)
+                if index in shown:
+                    figure_rows.append({"name": sample.name, "rgb": sample.rgb, "gt": sample.depth_gt_m, "valid": valid,
+                                        "pred": pred, "base": base, "absrel": metrics["absrel"],
+                                        "base_absrel": base_metrics["absrel"]})
+            index += 1
+            bar.update()
+    bar.close()
+    if not per_frame and flat:
+        raise InputError(f"{weights}: the network's prediction is constant on {flat} of {index} frames, so no scale and "
+                         "shift can be fitted (an untrained or collapsed network?)")
+    if not per_frame:
+        raise InputError(f"{dataset}: none of the {index} frames has ground-truth depth inside the {protocol.name} "
+                         f"protocol's range ({protocol.min_depth_m}-{protocol.max_depth_m} m); eval-mono needs ground truth")
+
+    ours = average_metrics({k: v for k, v in f.items() if k != "name"} for f in per_frame)
+    theirs = average_metrics(base_frame)
+    columns = [Column("method", "method"), Column("absrel", "AbsRel", 4), Column("delta1", "δ<1.25", 4),
+               Column("delta_error_pct", "δ>1.25 [%]", 2), Column("frames", "frames")]
+    table = Table(f"Zero-shot relative depth on {dataset.kind}:{dataset.path.name} ({protocol.name} protocol; "
+                  "per-image LS scale and shift in inverse depth)", columns)
+    for label, summary in ((estimator.label, ours), ("trivial baseline: training mean inverse-depth image", theirs)):
+        table.add(method=label, absrel=summary.means["absrel"], delta1=summary.means["delta1"],
+                  delta_error_pct=100 * (1 - summary.means["delta1"]), frames=summary.n_scored)
+    ratio = ours.means["absrel"] / theirs.means["absrel"]
+    table.notes.append(f"network / baseline AbsRel = {ratio:.3f}")
+    if flat:
+        table.notes.append(f"{flat} frame(s) with a constant prediction (or ground truth) could not be aligned and were skipped")
+    if skipped:
+        table.notes.append(f"{skipped} frame(s) without ground truth in range were skipped")
+    out = Path(config.out)
+    paths = table.write(out, "results", ratio=ratio, checkpoint=str(weights), baseline=str(baseline_file))
+    frames_table = Table("per frame", [Column("name", "frame"), Column("absrel", "AbsRel", 4), Column("delta1", "δ<1.25", 4)],
+                         [{"name": f["name"], "absrel": f["absrel"], "delta1": f["delta1"]} for f in per_frame])
+    write_text(out / "frames.csv", frames_table.to_csv())
+    paths["frames"] = out / "frames.csv"
+    if figure_rows:
+        paths["figure"] = _figure(figure_rows, out / "figures" / "mono.png", table.title)
+    write_text(out / "config.json", json.dumps({"checkpoint": str(weights), "kind": kind, "dataset": str(dataset),
+                                                "protocol": protocol.name, "split": config.split,
+                                                "baseline": str(baseline_file)}, indent=1) + "\n")
+    return MonoEvalResult(table, paths, len(per_frame), skipped, flat)
