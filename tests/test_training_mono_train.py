@@ -1,0 +1,307 @@
+"""Monocular training: MidasNet_small's official layout, the MiDaS loss, train-mono end to end, eval-mono."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import timm
+import torch
+import yaml
+
+from base.errors import InputError
+from training import mono, sml
+from training.losses import fit_scale_shift_batch, ssi_loss
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# --------------------------------------------------------------------------------------------------------
+# Layout: the published MidasNet_small (isl-org/MiDaS midas_net_custom.py + blocks.py), written out as a spec
+
+
+def reference_layout() -> dict[str, tuple[int, ...]]:
+    """Key -> shape of MidasNet_small(features=64, backbone=efficientnet_lite3, expand=True, non_negative=True),
+    from the published definitions: `_make_efficientnet_backbone` groups the backbone as layer1 = (conv_stem,
+    bn1, act1, blocks[0], blocks[1]), layer2 = blocks[2], layer3 = blocks[3:5], layer4 = blocks[5:9]; the
+    conv_head / bn2 / classifier are not used. `_make_scratch([32, 48, 136, 384], 64, expand=True)` makes
+    bias-free 3x3 convs to 64 / 128 / 256 / 512. `FeatureFusionBlock_custom(f, expand)` holds two residual units
+    (two biased 3x3 f -> f convs each, no BN) and a biased 1x1 out_conv f -> f/2 (f -> f for refinenet1, built
+    without expand). `output_conv`: [0] 3x3 64 -> 32, [1] Interpolate, [2] 3x3 32 -> 32, [3] ReLU, [4] 1x1 32 -> 1,
+    [5] ReLU, [6] Identity."""
+    layout = {}
+    effnet = timm.create_model("tf_efficientnet_lite3", pretrained=False)  # the backbone, without act1 (no weights)
+    where = {"conv_stem": "layer1.0", "bn1": "layer1.1", "blocks.0": "layer1.3", "blocks.1": "layer1.4",
+             "blocks.2": "layer2.0", "blocks.3": "layer3.0", "blocks.4": "layer3.1", "blocks.5": "layer4.0",
+             "blocks.6": "layer4.1"}
+    for key, value in effnet.state_dict().items():
+        for prefix, target in where.items():
+            if key.startswith(prefix + "."):
+                layout[f"pretrained.{target}.{key[len(prefix) + 1:]}"] = tuple(value.shape)
+    for n, (cin, cout) in enumerate(zip((32, 48, 136, 384), (64, 128, 256, 512)), start=1):
+        layout[f"scratch.layer{n}_rn.weight"] = (cout, cin, 3, 3)
+    for n, (f, out) in {4: (512, 256), 3: (256, 128), 2: (128, 64), 1: (64, 64)}.items():
+        for unit in ("resConfUnit1", "resConfUnit2"):
+            for conv in ("conv1", "conv2"):
+                layout[f"scratch.refinenet{n}.{unit}.{conv}.weight"] = (f, f, 3, 3)
+                layout[f"scratch.refinenet{n}.{unit}.{conv}.bias"] = (f,)
+        layout[f"scratch.refinenet{n}.out_conv.weight"] = (out, f, 1, 1)
+        layout[f"scratch.refinenet{n}.out_conv.bias"] = (out,)
+    for index, shape in {0: (32, 64, 3, 3), 2: (32, 32, 3, 3), 4: (1, 32, 1, 1)}.items():
+        layout[f"scratch.output_conv.{index}.weight"] = shape
+        layout[f"scratch.output_conv.{index}.bias"] = shape[:1]
+    return layout
+
+
+@pytest.fixture(scope="module")
+def official():
+    torch.manual_seed(0)
+    return mono.MidasSmall().eval()
+
+
+def test_default_network_has_exactly_the_published_midas_small_layout(official):
+    ours = {k: tuple(v.shape) for k, v in official.state_dict().items()}
+    reference = reference_layout()
+    assert set(ours) == set(reference), (sorted(set(ours) ^ set(reference)))[:10]
+    assert ours == reference
+    assert isinstance(official.scratch.output_conv[5], torch.nn.ReLU)
+
+
+def test_train_mono_checkpoint_and_exported_file_load_strictly_as_midas_small(official, tmp_path):
+    state = {sml.CHECKPOINT_PREFIX + k: v for k, v in official.state_dict().items()}
+    ckpt = tmp_path / "m.ckpt"
+    torch.save({"state_dict": state, "hyper_parameters": {"mono": {"network": {"encoder": sml.ENCODER_NAME,
+                                                                              "features": 64}}}}, ckpt)
+    x = torch.randn(1, 3, 64, 96)
+    with torch.no_grad():
+        expected = official(x)
+        for loaded in (mono.load_midas_small(ckpt), mono.load_visynth_mono(ckpt)[0],
+                       mono.load_midas_small(mono.save_midas_small(official, tmp_path / "m.pt"))):
+            assert torch.equal(loaded(x), expected)
+    foreign = dict(state, **{"model.scratch.extra.weight": torch.zeros(1)})
+    torch.save({"state_dict": foreign}, tmp_path / "bad.ckpt")
+    with pytest.raises(InputError, match="1 foreign key.*scratch.extra.weight"):
+        mono.load_midas_small(tmp_path / "bad.ckpt")
+    with pytest.raises(InputError, match="not a `visynth train-mono` checkpoint"):
+        mono.load_visynth_mono(tmp_path / "bad.ckpt")
+
+
+def test_small_encoders_feed_the_same_decoder_at_strides_4_to_32():
+    network = mono.MidasSmall(mono.MidasNetConfig("mobilenetv3_small_100", 16)).eval()
+    assert network.pretrained.channels == (16, 24, 48, 576)
+    assert network.scratch.layer4_rn.weight.shape == (128, 576, 3, 3)
+    with torch.no_grad():
+        assert network(torch.randn(2, 3, 64, 96)).shape == (2, 64, 96)
+    with pytest.raises(InputError, match="not a timm model"):
+        mono.MidasSmall(mono.MidasNetConfig("no_such_net", 16))
+    with pytest.raises(InputError, match="even integer"):
+        mono.MidasNetConfig(features=7)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Loss
+
+
+def _maps(seed=0, shape=(3, 24, 32)):
+    g = torch.Generator().manual_seed(seed)
+    target = 0.2 + torch.rand(shape, generator=g)
+    mask = torch.rand(shape, generator=g) > 0.2
+    return target, mask
+
+
+def test_scale_shift_fit_matches_numpy_least_squares():
+    target, mask = _maps()
+    pred = torch.randn(target.shape, generator=torch.Generator().manual_seed(1))
+    scale, shift = fit_scale_shift_batch(pred.double(), target.double(), mask)
+    for i in range(3):
+        a = np.stack([pred[i][mask[i]].numpy(), np.ones(int(mask[i].sum()))], 1)
+        s, t = np.linalg.lstsq(a, target[i][mask[i]].numpy(), rcond=None)[0]
+        assert scale[i].item() == pytest.approx(s, rel=1e-6) and shift[i].item() == pytest.approx(t, rel=1e-6, abs=1e-9)
+
+
+@pytest.mark.parametrize("alignment", ["ls", "trimmed"])
+def test_ssi_loss_ignores_scale_and_shift_and_invalid_pixels(alignment):
+    target, mask = _maps()
+    target = target.double()
+    scales = torch.tensor([2.0, 0.5, 7.0], dtype=torch.float64)[:, None, None]
+    shifts = torch.tensor([0.3, -1.0, 4.0], dtype=torch.float64)[:, None, None]
+    exact = ssi_loss(scales * target + shifts, target, mask, alignment)
+    assert exact.total.item() < 1e-9
+    pred = target + 0.1 * torch.randn(target.shape, generator=torch.Generator().manual_seed(2), dtype=torch.float64)
+    base = ssi_loss(pred, target, mask, alignment)
+    moved = ssi_loss(scales * pred + shifts, target, mask, alignment)
+    assert base.total.item() > 1e-4
+    assert moved.total.item() == pytest.approx(base.total.item(), rel=1e-4)
+    garbage = torch.where(mask, pred, torch.full_like(pred, 1e6))
+    assert ssi_loss(garbage, torch.where(mask, target, torch.inf), mask, alignment).total.item() == pytest.approx(
+        base.total.item(), rel=1e-5)
+
+
+def test_trimmed_loss_is_the_mean_of_the_smallest_80_percent_of_normalised_residuals():
+    target, mask = _maps(shape=(2, 20, 20))
+    pred = 3.0 * target + 1.0 + 0.05 * torch.randn(target.shape, generator=torch.Generator().manual_seed(4))
+    pred[0, :4] += 5.0  # outliers: the largest residuals, which the trimmed loss drops
+    total, count = 0.0, 0
+    for i in range(2):
+        p, t = pred[i][mask[i]].double().numpy(), target[i][mask[i]].double().numpy()
+        p_hat = (p - np.median(p)) / np.mean(np.abs(p - np.median(p)))
+        t_hat = (t - np.median(t)) / np.mean(np.abs(t - np.median(t)))
+        residuals = np.sort(np.abs(p_hat - t_hat))
+        total += residuals[: int(len(residuals) * 0.8)].sum()
+        count += len(residuals)
+    trimmed = ssi_loss(pred, target, mask, "trimmed", gradient_weight=0)
+    assert trimmed.depth.item() == pytest.approx(total / (2 * count), rel=1e-4)
+    untrimmed = ssi_loss(pred, target, mask, "trimmed", gradient_weight=0, trim=0.0)
+    assert untrimmed.depth.item() > 1.5 * trimmed.depth.item()
+
+
+def test_gradient_term_sums_four_scales_of_the_aligned_residual():
+    from training.losses import gradient_matching
+
+    target, mask = _maps(shape=(2, 32, 32))
+    pred = target + 0.05 * torch.randn(target.shape, generator=torch.Generator().manual_seed(3))
+    terms = ssi_loss(pred, target, mask, "ls")
+    scale, shift = fit_scale_shift_batch(pred, target, mask)
+    aligned = scale[:, None, None] * pred + shift[:, None, None]
+    assert terms.gradient.item() == pytest.approx(4 * gradient_matching(aligned, target, mask, 4).item(), rel=1e-6)
+    assert terms.total.item() == pytest.approx(terms.depth.item() + 0.5 * terms.gradient.item(), rel=1e-6)
+
+
+# --------------------------------------------------------------------------------------------------------
+# train-mono and eval-mono end to end (a TartanAir-layout folder: depth-only frames, no sparse depth)
+
+
+def write_tartanair(root: Path, n: int, seed: int, depth_scale: float = 1.0) -> Path:
+    """Frames whose image encodes depth (brightness falls with depth), so a network can learn it."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    seq = root / "office" / "Easy" / "P000"
+    (seq / "image_left").mkdir(parents=True)
+    (seq / "depth_left").mkdir(parents=True)
+    for i in range(n):
+        rows = np.linspace(0, 1, 48)[:, None] * np.ones((1, 64))
+        depth = (1.0 + 3.0 * (rows if i % 2 else 1 - rows) + 0.2 * rng.random((48, 64))).astype(np.float32)
+        gray = np.clip(255 / depth, 0, 255).astype(np.uint8)
+        cv2.imwrite(str(seq / "image_left" / f"{i:06d}_left.png"), np.dstack([gray] * 3))
+        np.save(seq / "depth_left" / f"{i:06d}_left_depth.npy", depth * depth_scale)
+    np.savetxt(seq / "pose_left.txt", np.tile([0, 0, 0, 0, 0, 0, 1.0], (n, 1)))
+    return root
+
+
+def run_visynth(*args, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "visynth", *args], cwd=cwd, capture_output=True, text=True,
+                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1"})
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("mono")
+    train, val = write_tartanair(tmp / "train", 6, 0), write_tartanair(tmp / "val", 2, 1)
+    config = {
+        "seed": 0,
+        "data": {"sources": [{"kind": "tartanair", "root": str(train)}, {"kind": "tartanair", "root": str(val),
+                                                                          "weight": 0.5}],
+                 "val": {"kind": "tartanair", "root": str(val)}, "cache_dir": str(tmp / "cache"),
+                 "train_size": [32, 64], "batch_size": 2, "num_workers": 0},
+        "model": {"encoder": "mobilenetv3_small_100", "features": 16},
+        "trainer": {"out_dir": str(tmp / "run"), "max_epochs": 1, "max_steps": 2, "num_sanity_val_steps": 0,
+                    "progress_bar": False, "accelerator": "cpu"},
+        "checkpoint": {"save_last": True},
+    }
+    (tmp / "mono.yaml").write_text(yaml.safe_dump(config))
+    result = run_visynth("train-mono", "--config", str(tmp / "mono.yaml"), cwd=tmp)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return tmp, result
+
+
+def test_train_mono_writes_a_checkpoint_that_carries_its_network_and_baseline(trained):
+    tmp, result = trained
+    last = tmp / "run" / "checkpoints" / "last.ckpt"
+    assert f"--mono visynth:{last}" in result.stdout
+    network, saved = mono.load_visynth_mono(last)
+    assert saved["network"] == {"encoder": "mobilenetv3_small_100", "features": 16} and saved["input_bound"] == 64
+    from training.mono_train import read_baseline
+
+    baseline = read_baseline(last)
+    assert baseline.shape == (32, 64) and np.all(np.isfinite(baseline))
+    # Half the targets are the other half upside down (mirrored ramps), so their mean is symmetric top to bottom.
+    rows = baseline.mean(axis=1)
+    np.testing.assert_allclose(rows, rows[::-1], rtol=0.05)
+    assert np.ptp(rows) > 0.1 * rows.mean()  # and not flat: it is a mean of the targets, not a constant
+    estimator = mono.make_estimator("visynth", weights=last)
+    assert estimator.predict(np.zeros((48, 64, 3), np.uint8)).shape == (48, 64)
+    assert not (tmp / "run" / "midas_small.pt").exists()  # only the official architecture is exported
+
+
+def test_train_mono_resumes_and_refuses_a_foreign_checkpoint(trained):
+    tmp, _ = trained
+    last = tmp / "run" / "checkpoints" / "last.ckpt"
+    config = yaml.safe_load((tmp / "mono.yaml").read_text())
+    config["trainer"].update(max_steps=3, max_epochs=5)
+    (tmp / "resume.yaml").write_text(yaml.safe_dump(config))
+    result = run_visynth("train-mono", "--config", str(tmp / "resume.yaml"), "--resume", str(last), cwd=tmp)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "step 3" in result.stdout
+    config["model"]["features"] = 32
+    (tmp / "other.yaml").write_text(yaml.safe_dump(config))
+    result = run_visynth("train-mono", "--config", str(tmp / "other.yaml"), "--resume", str(last), cwd=tmp)
+    assert result.returncode == 2 and "the config asks for" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_eval_mono_reports_network_and_baseline_rows_and_a_figure(trained):
+    tmp, _ = trained
+    last = tmp / "run" / "checkpoints" / "last.ckpt"
+    result = run_visynth("eval-mono", "--checkpoint", str(last), "--dataset", f"tartanair:{tmp / 'val'}",
+                         "--figures", "1", "--quiet", "--out", str(tmp / "eval"), cwd=tmp)
+    assert result.returncode == 0, result.stderr[-3000:]
+    payload = json.loads((tmp / "eval" / "results.json").read_text())
+    rows = {row["method"]: row for row in payload["rows"]}
+    assert len(rows) == 2 and all(row["frames"] == 2 for row in rows.values())
+    baseline = rows["trivial baseline: training mean inverse-depth image"]
+    assert 0 < baseline["absrel"] < 1 and baseline["delta_error_pct"] == pytest.approx(100 * (1 - baseline["delta1"]))
+    assert (tmp / "eval" / "figures" / "mono.png").stat().st_size > 1000
+
+
+def test_aligned_metrics_of_an_affine_prediction_are_exact():
+    from eval.mono import align_inverse
+
+    depth = np.linspace(1.0, 4.0, 48 * 64).reshape(48, 64)
+    valid = np.ones(depth.shape, bool)
+    aligned = align_inverse(3.0 / depth + 0.7, depth, valid, 0.1, 80.0)
+    np.testing.assert_allclose(aligned, depth, rtol=1e-9)
+    assert align_inverse(np.ones_like(depth), depth, valid, 0.1, 80.0) is None  # a flat prediction has no fit
+
+
+def test_bad_input_ends_in_one_message_and_exit_status_2(trained, tmp_path):
+    tmp, _ = trained
+    last = tmp / "run" / "checkpoints" / "last.ckpt"
+    result = run_visynth("eval-mono", "--checkpoint", "midas_small:/no/such.pt", "--dataset", f"tartanair:{tmp / 'val'}",
+                         "--out", str(tmp_path / "e"), cwd=tmp)
+    assert result.returncode == 2 and "/no/such.pt" in result.stderr and "not found" in result.stderr
+    # Foreign keys: a train-mono checkpoint of a small encoder is not MiDaS-small.
+    result = run_visynth("eval-mono", "--checkpoint", f"midas_small:{last}", "--baseline", str(last),
+                         "--dataset", f"tartanair:{tmp / 'val'}", "--out", str(tmp_path / "e"), cwd=tmp)
+    assert result.returncode == 2 and "foreign key" in result.stderr and "Traceback" not in result.stderr
+    # A dataset without ground truth in range (all depth beyond the protocol's 50 m).
+    far = write_tartanair(tmp_path / "far", 2, 3, depth_scale=100.0)
+    result = run_visynth("eval-mono", "--checkpoint", str(last), "--dataset", f"tartanair:{far}", "--quiet",
+                         "--out", str(tmp_path / "e"), cwd=tmp)
+    assert result.returncode == 2 and "needs ground truth" in result.stderr
+    config = yaml.safe_load((tmp / "mono.yaml").read_text())
+    config["data"]["sources"] = [{"kind": "tartanair", "root": str(far)}]
+    config["data"]["valid_range"] = [0.1, 50.0]
+    config["data"]["cache_dir"] = str(tmp_path / "cache")
+    (tmp_path / "far.yaml").write_text(yaml.safe_dump(config))
+    result = run_visynth("train-mono", "--config", str(tmp_path / "far.yaml"), cwd=tmp)
+    assert result.returncode == 2 and "needs ground truth" in result.stderr
+    assert not list((tmp_path / "cache").glob("*.h5"))  # nothing half-written
+    for bad, message in (({"no_surface": "zero"}, "rendered visynth data only"), ({"weight": 0}, "weight")):
+        config["data"]["sources"] = [{"kind": "tartanair", "root": str(far), **bad}]
+        (tmp_path / "bad.yaml").write_text(yaml.safe_dump(config))
+        result = run_visynth("train-mono", "--config", str(tmp_path / "bad.yaml"), cwd=tmp)
+        assert result.returncode == 2 and message in result.stderr, result.stderr[-500:]
