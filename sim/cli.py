@@ -228,11 +228,18 @@ def _run_sparsify(args: argparse.Namespace) -> int:
 
 
 def _add_export(sub) -> None:
-    p = sub.add_parser("export", help="write a sequence as EuRoC/ASL, a ROS1 bag, Kalibr yaml, TUM or VOID")
-    p.add_argument("sequence", type=Path, metavar="SEQ")
-    p.add_argument("--format", required=True, help="euroc | rosbag | kalibr | tum | void")
+    from sim.formats.stamps import EPOCH_OFFSET_NS
+
+    p = sub.add_parser("export", help="write a sequence as EuRoC/ASL, a ROS1 bag, Kalibr or OpenVINS yaml, TUM or VOID",
+                       description="Write SEQ in a layout a third-party tool reads (docs/formats.md).")
+    p.add_argument("sequence", type=Path, metavar="SEQ", help="a sequence folder (for void also a dataset build)")
+    p.add_argument("--format", required=True, help="euroc | rosbag | kalibr | openvins | tum | void")
     p.add_argument("--sparse", help="the sparse set to export (void)")
-    p.add_argument("--time-offset-ns", type=int, default=0, help="added to every exported stamp (ROS tools want > 0)")
+    p.add_argument("--split", help="void: the list a single sequence goes to (default: its dataset build's split, "
+                                   "else test)")
+    p.add_argument("--time-offset-ns", type=int, default=EPOCH_OFFSET_NS,
+                   help=f"added to every exported stamp; >= 1e9 (default {EPOCH_OFFSET_NS}: a fixed epoch, so "
+                        "names have 19 digits and no stamp is ROS's unset 0)")
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=_run_export)
 
@@ -240,8 +247,15 @@ def _add_export(sub) -> None:
 def _run_export(args: argparse.Namespace) -> int:
     from sim.export import export
 
-    path = export(args.sequence, args.format, args.out, args.sparse, args.time_offset_ns)
+    path = export(args.sequence, args.format, args.out, args.sparse, args.time_offset_ns, args.split)
     print(f"wrote {path}")
+    if args.format == "void":
+        from sim.sparse.void_export import read_note
+
+        for name, s in sorted(read_note(path)["sequences"].items()):
+            left = len(s["no_sparse_points"])
+            print(f"  {name}: {s['split']}, {s['listed']} of {s['frames']} frames listed"
+                  + (f" ({left} without sparse points left out; see {path / 'visynth_export.json'})" if left else ""))
     return 0
 
 

@@ -5,19 +5,28 @@
   ``imu0/sensor.yaml`` and ``state_groundtruth_estimate0/data.csv`` (IMU state, world z up).
 * ``rosbag`` — a ROS1 bag (rosbags, ROS1 Noetic message definitions, so md5sums are the standard ones) with
   ``/cam0/image_raw`` (sensor_msgs/Image mono8) and ``/imu0`` (sensor_msgs/Imu): VINS-Mono and OpenVINS.
-* ``kalibr`` — ``camchain-imucam.yaml`` (T_cam_imu, timeshift_cam_imu, pinhole intrinsics, zero radtan
-  distortion, resolution, rostopic) and ``imu.yaml`` (the four noise values and update_rate).
+* ``kalibr``  — ``camchain-imucam.yaml`` (T_cam_imu, timeshift_cam_imu, pinhole intrinsics, zero radtan
+  distortion, resolution, rostopic) and ``imu.yaml`` (the four noise values and update_rate), as Kalibr's
+  ``kalibr_calibrate_imu_camera`` reads them (PyYAML).
+* ``openvins`` — ``kalibr_imucam_chain.yaml`` and ``kalibr_imu_chain.yaml``, the two files OpenVINS's
+  ``estimator_config.yaml`` names (``relative_config_imucam`` / ``relative_config_imu``), written for
+  ``cv::FileStorage``, which OpenVINS reads them with: a ``%YAML:1.0`` first line, block style with indented
+  sequences, ``cam0: T_imu_cam`` (camera to IMU) and the noise under ``imu0:`` with the IMU intrinsics
+  OpenVINS requires (identity Tw, Ta, R_IMUtoACC, R_IMUtoGYRO; zero Tg).
 * ``tum``    — the camera trajectory at the frame times, ``timestamp tx ty tz qx qy qz qw`` (T_world_cam).
-* ``void``   — the VOID release layout with one sparse-depth set (``sim.sparse.void_export``).
+* ``void``   — the VOID release layout with one sparse-depth set (``sim.sparse.void_export``); SEQ may be a
+  dataset build's folder, which exports every complete sequence in its build split.
 
 Clocks: images carry camera-clock stamps and the IMU its own clock (t_imu = t_cam + timeshift_cam_imu), as
 a real rig records them; a VIO system that estimates the time offset sees the one in meta.json. Stamps are
-integer nanoseconds: round(t * 1e9) + ``time_offset_ns`` (default 0; some ROS tools want stamps > 0).
+integer nanoseconds: round(t * 1e9) + ``time_offset_ns``, by default a fixed epoch
+(:data:`sim.formats.stamps.EPOCH_OFFSET_NS`) so no stamp is ROS's "unset" zero and image names have one
+width of 19 digits (``sim.formats.stamps`` owns the names).
 """
 
 from __future__ import annotations
 
-import shutil
+import re
 from pathlib import Path
 
 import cv2
@@ -25,13 +34,14 @@ import numpy as np
 import yaml
 
 from base.errors import InputError
+from base.io import atomic_path, atomic_write
+from sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, euroc_name, stamps_ns
 from sim.sequence import Sequence, image_path, load_sequence
 
-FORMATS = ("euroc", "rosbag", "kalibr", "tum", "void")
-
-
-def _ns(t_s: np.ndarray, offset_ns: int) -> np.ndarray:
-    return np.rint(np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64) + int(offset_ns)
+FORMATS = ("euroc", "rosbag", "kalibr", "openvins", "tum", "void")
+IMU_FORMATS = ("euroc", "rosbag", "kalibr", "openvins")
+IMU_NOISE_KEYS = ("accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
+                  "gyroscope_random_walk")
 
 
 def _needs_imu(seq: Sequence, fmt: str) -> dict:
@@ -44,9 +54,20 @@ def _grey(seq: Sequence, i: int) -> np.ndarray:
     return cv2.cvtColor(cv2.imread(str(image_path(seq.root, i)), cv2.IMREAD_COLOR), cv2.COLOR_BGR2GRAY)
 
 
+class _BlockDumper(yaml.SafeDumper):
+    """Block mappings with *indented* block sequences, lists of numbers in flow style: PyYAML's default puts a
+    sequence's "- " at its key's column and writes repeated values as &anchors, both of which OpenCV's
+    FileStorage (OpenVINS, ORB-SLAM3) rejects."""
+
+    def increase_indent(self, flow=False, indentless=False):
+        return super().increase_indent(flow, False)
+
+    def ignore_aliases(self, data):
+        return True
+
+
 def _dump_yaml(path: Path, data: dict, header: str = "") -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(header + yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
+    atomic_write(path, header + yaml.dump(data, Dumper=_BlockDumper, sort_keys=False, default_flow_style=None))
 
 
 def _imu_table(seq: Sequence):
@@ -59,17 +80,19 @@ def _imu_params(seq: Sequence) -> dict:
     return yaml.safe_load((seq.root / "imu" / "imu0.yaml").read_text())
 
 
-def export_euroc(seq: Sequence, out: Path, time_offset_ns: int = 0) -> None:
+def export_euroc(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS) -> None:
     imu = _needs_imu(seq, "euroc")
     mav = out / "mav0"
     cam = mav / "cam0"
     (cam / "data").mkdir(parents=True, exist_ok=True)
-    stamps = _ns(seq.times, time_offset_ns)
+    stamps = stamps_ns(seq.times, time_offset_ns)
     rows = ["#timestamp [ns],filename"]
     for i, ns in enumerate(stamps):
-        cv2.imwrite(str(cam / "data" / f"{ns}.png"), _grey(seq, i))
-        rows.append(f"{ns},{ns}.png")
-    (cam / "data.csv").write_text("\n".join(rows) + "\n")
+        name = f"{euroc_name(ns)}.png"
+        with atomic_path(cam / "data" / name) as tmp:
+            cv2.imwrite(str(tmp), _grey(seq, i))
+        rows.append(f"{ns},{name}")
+    atomic_write(cam / "data.csv", "\n".join(rows) + "\n")
     c = seq.camera
     T_imu_cam = np.linalg.inv(np.asarray(imu["T_cam_imu"]))
     _dump_yaml(cam / "sensor.yaml", {
@@ -79,31 +102,25 @@ def export_euroc(seq: Sequence, out: Path, time_offset_ns: int = 0) -> None:
         "intrinsics": [c.fx, c.fy, c.cx, c.cy], "distortion_model": "radial-tangential",
         "distortion_coefficients": [0.0, 0.0, 0.0, 0.0],
     }, "%YAML:1.0\n")
-    (mav / "imu0").mkdir(parents=True, exist_ok=True)
     _shift_csv(seq.root / "imu" / "imu0.csv", mav / "imu0" / "data.csv", time_offset_ns)
     p = _imu_params(seq)
     _dump_yaml(mav / "imu0" / "sensor.yaml", {
         "sensor_type": "imu", "comment": f"visynth synthetic IMU, preset {imu['preset']}",
         "T_BS": {"cols": 4, "rows": 4, "data": np.eye(4).ravel().tolist()}, "rate_hz": float(imu["rate_hz"]),
-        "gyroscope_noise_density": p["gyroscope_noise_density"], "gyroscope_random_walk": p["gyroscope_random_walk"],
-        "accelerometer_noise_density": p["accelerometer_noise_density"],
-        "accelerometer_random_walk": p["accelerometer_random_walk"],
+        **{k: p[k] for k in ("gyroscope_noise_density", "gyroscope_random_walk", "accelerometer_noise_density",
+                             "accelerometer_random_walk")},
     }, "%YAML:1.0\n")
-    (mav / "state_groundtruth_estimate0").mkdir(parents=True, exist_ok=True)
     _shift_csv(seq.root / "imu" / "imu0_gt.csv", mav / "state_groundtruth_estimate0" / "data.csv", time_offset_ns)
 
 
 def _shift_csv(src: Path, dst: Path, offset_ns: int) -> None:
     """Copy a EuRoC csv, adding offset_ns to its integer first column (exactly, as text -> int)."""
-    if offset_ns == 0:
-        shutil.copyfile(src, dst)
-        return
     lines = src.read_text().splitlines()
     out = [lines[0]] + [f"{int(l.split(',', 1)[0]) + offset_ns},{l.split(',', 1)[1]}" for l in lines[1:] if l]
-    dst.write_text("\n".join(out) + "\n")
+    atomic_write(dst, "\n".join(out) + "\n")
 
 
-def export_rosbag(seq: Sequence, out: Path, time_offset_ns: int = 0) -> Path:
+def export_rosbag(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS) -> Path:
     from rosbags.rosbag1 import Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -114,20 +131,16 @@ def export_rosbag(seq: Sequence, out: Path, time_offset_ns: int = 0) -> Path:
     Vector3, Quaternion = ts.types["geometry_msgs/msg/Vector3"], ts.types["geometry_msgs/msg/Quaternion"]
     out.mkdir(parents=True, exist_ok=True)
     bag = out / f"{seq.root.name}.bag"
-    if bag.exists():
-        bag.unlink()  # rosbag1.Writer refuses an existing file
     imu = _imu_table(seq)
     imu_ns = imu.timestamps_ns + int(time_offset_ns)
-    cam_ns = _ns(seq.times, time_offset_ns)
+    cam_ns = stamps_ns(seq.times, time_offset_ns)
 
     def stamp(ns: int):
         return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
     unknown = np.zeros(9)
     no_orientation = np.array([-1.0] + [0.0] * 8)  # REP 145: orientation not estimated
-    tmp = out / f".{bag.name}.partial"
-    tmp.unlink(missing_ok=True)
-    with Writer(tmp) as w:
+    with atomic_path(bag) as tmp, Writer(tmp) as w:
         c_img = w.add_connection("/cam0/image_raw", Image.__msgtype__, typestore=ts)
         c_imu = w.add_connection("/imu0", Imu.__msgtype__, typestore=ts)
         events = sorted([(int(n), 0, i) for i, n in enumerate(cam_ns)] + [(int(n), 1, i) for i, n in enumerate(imu_ns)])
@@ -145,7 +158,6 @@ def export_rosbag(seq: Sequence, out: Path, time_offset_ns: int = 0) -> Path:
                           linear_acceleration=Vector3(x=float(imu.accel[i, 0]), y=float(imu.accel[i, 1]), z=float(imu.accel[i, 2])),
                           linear_acceleration_covariance=unknown)
                 w.write(c_imu, ns, ts.serialize_ros1(msg, Imu.__msgtype__))
-    tmp.replace(bag)
     return bag
 
 
@@ -159,33 +171,77 @@ def export_kalibr(seq: Sequence, out: Path) -> None:
         "timeshift_cam_imu": float(imu["timeshift_cam_imu"]),
     }})
     p = _imu_params(seq)
-    keys = ("accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density", "gyroscope_random_walk")
-    _dump_yaml(out / "imu.yaml", {**{k: p[k] for k in keys}, "rostopic": "/imu0", "update_rate": float(imu["rate_hz"])})
+    _dump_yaml(out / "imu.yaml", {**{k: p[k] for k in IMU_NOISE_KEYS}, "rostopic": "/imu0",
+                                  "update_rate": float(imu["rate_hz"])})
 
 
-def export_tum(seq: Sequence, out: Path, time_offset_ns: int = 0) -> Path:
+def export_openvins(seq: Sequence, out: Path) -> None:
+    """The Kalibr chain files in the form OpenVINS parses (VioManagerOptions: ``cam0/T_imu_cam``,
+    ``cam0/timeshift_cam_imu``, ``imu0/<noise>``, ``imu0/{Tw,Ta,R_IMUtoACC,R_IMUtoGYRO,Tg}``)."""
+    imu = _needs_imu(seq, "openvins")
+    c = seq.camera
+    eye3 = np.eye(3).tolist()
+    _dump_yaml(out / "kalibr_imucam_chain.yaml", {"cam0": {
+        "T_imu_cam": np.linalg.inv(np.asarray(imu["T_cam_imu"])).tolist(),  # camera -> IMU, what OpenVINS reads
+        "cam_overlaps": [], "camera_model": "pinhole", "distortion_coeffs": [0.0, 0.0, 0.0, 0.0],
+        "distortion_model": "radtan", "intrinsics": [c.fx, c.fy, c.cx, c.cy], "resolution": [c.width, c.height],
+        "rostopic": "/cam0/image_raw", "timeshift_cam_imu": float(imu["timeshift_cam_imu"]),
+    }}, "%YAML:1.0\n")
+    p = _imu_params(seq)
+    _dump_yaml(out / "kalibr_imu_chain.yaml", {"imu0": {
+        "T_i_b": np.eye(4).tolist(), **{k: float(p[k]) for k in IMU_NOISE_KEYS}, "rostopic": "/imu0",
+        "time_offset": 0.0, "update_rate": float(imu["rate_hz"]), "model": "kalibr",
+        "Tw": eye3, "R_IMUtoGYRO": eye3, "Ta": eye3, "R_IMUtoACC": eye3, "Tg": np.zeros((3, 3)).tolist(),
+    }}, "%YAML:1.0\n")
+
+
+def export_tum(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS) -> Path:
     from sim.formats.tum import write_tum
 
     out.mkdir(parents=True, exist_ok=True)
     path = out / "trajectory.tum"
-    write_tum(path, seq.times + time_offset_ns * 1e-9, seq.poses)
+    write_tum(path, stamps_ns(seq.times, time_offset_ns) / 1e9, seq.poses)
     return path
 
 
-def export(seq_dir: str | Path, fmt: str, out: str | Path, sparse: str | None = None, time_offset_ns: int = 0) -> Path:
+def _check_stamps(seq: Sequence, fmt: str, time_offset_ns: int) -> None:
+    first = int(stamps_ns(seq.times[:1], time_offset_ns)[0])
+    if fmt in ("euroc", "rosbag"):  # these carry the IMU clock too, which may start before the camera's
+        first = min(first, int(_imu_table(seq).timestamps_ns[0]) + time_offset_ns)
+    check_offset(first, time_offset_ns)
+
+
+def export(seq_dir: str | Path, fmt: str, out: str | Path, sparse: str | None = None,
+           time_offset_ns: int = EPOCH_OFFSET_NS, split: str | None = None) -> Path:
+    """Write SEQ (for ``void`` also a dataset build's folder) in format ``fmt`` under ``out``; returns the
+    main file or folder written."""
     if fmt not in FORMATS:
         raise InputError(f"--format {fmt!r} is unknown; expected one of {', '.join(FORMATS)}")
-    if time_offset_ns < 0:
-        raise InputError("--time-offset-ns must be non-negative")
+    if split is not None and fmt != "void":
+        raise InputError(f"--split is for --format void only (got --format {fmt})")
+    if split is not None and not re.fullmatch(r"[A-Za-z0-9_]+", split):
+        raise InputError(f"--split {split!r}: expected a name of letters, digits and '_' (it prefixes list files)")
+    if fmt == "void" and not sparse:
+        raise InputError("--format void needs --sparse NAME (a sparse set made by `visynth sparsify`)")
+    from sim.dataset.manifest import manifest_path
+
+    if manifest_path(Path(seq_dir)).is_file():
+        if fmt != "void":
+            raise InputError(f"{seq_dir} is a dataset build; --format {fmt} exports one sequence "
+                             "(DIR/<split>/<scene>/<sequence>); only --format void takes a whole dataset")
+        if split is not None:
+            raise InputError("--split does not apply to a dataset build: each sequence keeps its build split")
+        from sim.sparse.void_export import export_void_dataset
+
+        return export_void_dataset(seq_dir, sparse, out, time_offset_ns)
     seq = load_sequence(seq_dir)
     # Check what the format needs before anything is written, so bad input leaves no folder behind.
-    if fmt in ("euroc", "rosbag", "kalibr"):
+    if fmt in IMU_FORMATS:
         _needs_imu(seq, fmt)
-    if fmt == "void":
-        if not sparse:
-            raise InputError("--format void needs --sparse NAME (a sparse set made by `visynth sparsify`)")
-        if sparse not in seq.meta.get("sparse", {}):
-            raise InputError(f"{seq.root}: no sparse set {sparse!r}; known: {sorted(seq.meta.get('sparse', {}))}")
+    if fmt == "void" and sparse not in seq.meta.get("sparse", {}):
+        raise InputError(f"{seq.root}: no sparse set {sparse!r}; known: {sorted(seq.meta.get('sparse', {}))}")
+    if fmt not in ("kalibr", "openvins"):
+        _check_stamps(seq, fmt, time_offset_ns)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if fmt == "euroc":
@@ -194,10 +250,12 @@ def export(seq_dir: str | Path, fmt: str, out: str | Path, sparse: str | None = 
         return export_rosbag(seq, out, time_offset_ns)
     elif fmt == "kalibr":
         export_kalibr(seq, out)
+    elif fmt == "openvins":
+        export_openvins(seq, out)
     elif fmt == "tum":
         return export_tum(seq, out, time_offset_ns)
     else:
         from sim.sparse.void_export import export_void
 
-        export_void(seq, sparse, out)
+        return export_void(seq, sparse, out, split, time_offset_ns)
     return out

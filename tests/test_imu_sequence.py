@@ -96,8 +96,8 @@ def test_euroc_export(seq_dir, tmp_path):
     mav = tmp_path / "e" / "mav0"
     assert (mav / "cam0" / "data.csv").read_text().splitlines()[0] == "#timestamp [ns],filename"
     rows = (mav / "cam0" / "data.csv").read_text().splitlines()[1:]
-    assert len(rows) == 12 and rows[3] == "300000000,300000000.png"
-    assert (mav / "cam0" / "data" / "300000000.png").is_file()
+    assert len(rows) == 12 and rows[3] == "1700000000300000000,1700000000300000000.png"  # the default epoch offset
+    assert (mav / "cam0" / "data" / "1700000000300000000.png").is_file()
     assert (mav / "imu0" / "data.csv").read_text().splitlines()[0].startswith("#timestamp [ns],w_RS_S_x [rad s^-1]")
     gt_header = (mav / "state_groundtruth_estimate0" / "data.csv").read_text().splitlines()[0]
     assert gt_header.split(",")[:8] == ["#timestamp", " p_RS_R_x [m]", " p_RS_R_y [m]", " p_RS_R_z [m]",
@@ -145,7 +145,7 @@ def test_kalibr_and_tum_exports(seq_dir, tmp_path):
     # a reader written from the TUM description: 'timestamp tx ty tz qx qy qz qw', '#' comments
     rows = np.array([[float(x) for x in l.split()] for l in path.read_text().splitlines() if not l.startswith("#")])
     seq = load_sequence(seq_dir)
-    assert np.allclose(rows[:, 0], seq.times)
+    assert np.allclose(rows[:, 0] - 1.7e9, seq.times, atol=1e-6)  # the default epoch offset, in seconds
     assert np.allclose(rows[:, 1:4], seq.poses[:, :3, 3])
     assert np.allclose(Rotation.from_quat(rows[:, 4:]).as_matrix(), seq.poses[:, :3, :3])
 

@@ -1,4 +1,5 @@
-"""A sequence plus one of its sparse sets in the VOID release layout (DESIGN.md §5):
+"""Sequences plus one of their sparse sets in the VOID release layout (docs/design.md §5), as KBNet's
+``setup_dataset_void.py`` and VI-Depth's loader read it:
 
     <out>/void_<N>/data/<seq>/image/<ts>.png          RGB
     <out>/void_<N>/data/<seq>/sparse_depth/<ts>.png   16-bit, metres x 256
@@ -6,56 +7,172 @@
     <out>/void_<N>/data/<seq>/ground_truth/<ts>.png   16-bit, metres x 256 (0 beyond 255.99 m)
     <out>/void_<N>/data/<seq>/absolute_pose/<ts>.txt  4x4 camera-to-world (OpenCV camera, z-up world)
     <out>/void_<N>/data/<seq>/K.txt                   3x3 intrinsics
-    <out>/void_<N>/<split>_{image,sparse_depth,validity_map,ground_truth,intrinsics,absolute_pose}.txt
+    <out>/void_<N>/{train,test}_{image,sparse_depth,validity_map,ground_truth,intrinsics,absolute_pose}.txt
+    <out>/void_<N>/visynth_export.json                per sequence: split, frames listed, frames left out
 
-List files hold paths relative to ``<out>`` (the release root), one line per frame. ``<ts>`` is the
-frame time in seconds with 6 decimals. N is the sparse set's point budget.
+List files hold paths relative to ``<out>`` (the release root), one line per frame; ``train_*`` and ``test_*``
+are always written (KBNet's set-up reads both), ``<split>_*`` too for any other split of a dataset build.
+``<ts>`` is the frame's exported stamp in VOID's fixed-width form (:func:`sim.formats.stamps.void_name`), so
+a string sort is time order. N is the sparse set's point budget.
+
+Frames without a single sparse point keep their files (KBNet's set-up asserts equal file counts per folder)
+but stay out of the lists: KBNet's ``load_validity_map`` asserts the values are exactly {0, 256}, and
+VI-Depth's loader fails on them too. They are counted in ``visynth_export.json``.
+
+Split: a dataset build's sequences keep their build split (``export DATASET_DIR`` exports every complete
+sequence; the folder name is ``<scene>_<sequence>``). A single sequence outside a build goes to ``test``
+(a held-out sequence, all its frames, as VOID's test sequences) unless ``split`` says otherwise.
 """
 
 from __future__ import annotations
 
+import json
 import shutil
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from base.errors import InputError
+from base.io import atomic_path, atomic_write
+from sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, stamps_ns, void_name
 from sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
-from sim.sequence import Sequence, image_path
+from sim.sequence import Sequence, image_path, load_sequence
 from sim.sparse.store import read_sparse
 
 LISTS = ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics", "absolute_pose")
+ALWAYS_SPLITS = ("train", "test")  # KBNet's setup_dataset_void.py opens both
+NOTE = "visynth_export.json"
 
 
-def export_void(seq: Sequence, sparse_name: str, out: str | Path, split: str = "test") -> Path:
-    out = Path(out)
+@dataclass
+class SequenceExport:
+    """What one sequence contributed to a release."""
+
+    name: str  # its folder under data/
+    source: str
+    split: str
+    frames: int
+    listed: int
+    no_sparse_points: list[str] = field(default_factory=list)  # stems left out of the lists
+
+
+def _sparse_info(seq: Sequence, sparse_name: str) -> dict:
     info = seq.meta.get("sparse", {}).get(sparse_name)
     if info is None:
         raise InputError(f"{seq.root}: no sparse set {sparse_name!r}; known: {sorted(seq.meta.get('sparse', {}))}")
-    release = f"void_{info['points']}"
-    rel_seq = Path(release) / "data" / seq.root.name
+    return info
+
+
+def dataset_split(seq_root: Path) -> tuple[str, str] | None:
+    """(split, folder name) when ``seq_root`` is a sequence of a dataset build (DIR/<split>/<scene>/<seq>)."""
+    from sim.dataset.manifest import load_manifest, manifest_path
+
+    root = Path(seq_root).resolve()
+    if len(root.parents) < 3 or not manifest_path(root.parents[2]).is_file():
+        return None
+    split, scene, name = root.parts[-3:]
+    for r in load_manifest(root.parents[2]).sequences:
+        if (r.split, r.scene, r.sequence) == (split, scene, name):
+            return split, f"{scene}_{name}"
+    return None
+
+
+def _write_sequence(seq: Sequence, sparse_name: str, out: Path, release: str, name: str, split: str,
+                    offset_ns: int) -> tuple[SequenceExport, dict[str, list[str]]]:
+    stamps = stamps_ns(seq.times, offset_ns)
+    check_offset(int(stamps.min()), offset_ns)
+    names = [void_name(ns) for ns in stamps]
+    if len(set(names)) != len(names):
+        raise InputError(f"{seq.root}: frames closer than 0.1 ms get the same VOID name (VOID stamps have 4 decimals)")
+    rel_seq = Path(release) / "data" / name
     root = out / rel_seq
     for sub in ("image", "sparse_depth", "validity_map", "ground_truth", "absolute_pose"):
         (root / sub).mkdir(parents=True, exist_ok=True)
-    np.savetxt(root / "K.txt", seq.K, fmt="%.10g")
-    lists = {k: [] for k in LISTS}
-    for i in range(len(seq)):
-        ts = f"{seq.times[i]:.6f}"
-        shutil.copyfile(image_path(seq.root, i), root / "image" / f"{ts}.png")
+    with atomic_path(root / "K.txt") as tmp:
+        np.savetxt(tmp, seq.K, fmt="%.10g")
+    done = SequenceExport(name, str(seq.root), split, len(seq), 0)
+    rows = {k: [] for k in LISTS}
+    for i, ts in enumerate(names):
+        with atomic_path(root / "image" / f"{ts}.png") as tmp:
+            shutil.copyfile(image_path(seq.root, i), tmp)
         sparse, valid = read_sparse(seq.root, sparse_name, i)
         write_depth_png(root / "sparse_depth" / f"{ts}.png", sparse)
         write_validity_png(root / "validity_map" / f"{ts}.png", valid)
         gt = seq[i].depth
         write_depth_png(root / "ground_truth" / f"{ts}.png", np.where(gt <= MAX_DEPTH_M, gt, 0.0))
-        np.savetxt(root / "absolute_pose" / f"{ts}.txt", seq.poses[i], fmt="%.10g")
-        for k, sub in (("image", "image"), ("sparse_depth", "sparse_depth"), ("validity_map", "validity_map"),
-                       ("ground_truth", "ground_truth")):
-            lists[k].append(str(rel_seq / sub / f"{ts}.png"))
-        lists["intrinsics"].append(str(rel_seq / "K.txt"))
-        lists["absolute_pose"].append(str(rel_seq / "absolute_pose" / f"{ts}.txt"))
-    for k, rows in lists.items():
-        path = out / release / f"{split}_{k}.txt"
-        existing = path.read_text().splitlines() if path.is_file() else []
-        keep = [r for r in existing if not r.startswith(str(rel_seq) + "/")]  # re-export replaces this sequence
-        path.write_text("\n".join(keep + rows) + "\n")
+        with atomic_path(root / "absolute_pose" / f"{ts}.txt") as tmp:
+            np.savetxt(tmp, seq.poses[i], fmt="%.10g")
+        if not valid.any():
+            done.no_sparse_points.append(ts)
+            continue
+        for k in ("image", "sparse_depth", "validity_map", "ground_truth"):
+            rows[k].append(str(rel_seq / k / f"{ts}.png"))
+        rows["intrinsics"].append(str(rel_seq / "K.txt"))
+        rows["absolute_pose"].append(str(rel_seq / "absolute_pose" / f"{ts}.txt"))
+        done.listed += 1
+    return done, rows
+
+
+def _update_lists(out: Path, release: str, exported: list[tuple[SequenceExport, dict[str, list[str]]]]) -> None:
+    """Replace these sequences' rows in every split's lists (a re-export may move a sequence between splits),
+    keep every other sequence's, and update the note."""
+    rel = out / release
+    note_path = rel / NOTE
+    note = json.loads(note_path.read_text()) if note_path.is_file() else {"sequences": {}}
+    for done, _ in exported:
+        note["sequences"][done.name] = {k: v for k, v in asdict(done).items() if k != "name"}
+    prefixes = tuple(f"{release}/data/{done.name}/" for done, _ in exported)
+    splits = sorted({*ALWAYS_SPLITS, *(s["split"] for s in note["sequences"].values())})
+    for split in splits:
+        for k in LISTS:
+            path = rel / f"{split}_{k}.txt"
+            existing = path.read_text().splitlines() if path.is_file() else []
+            keep = [r for r in existing if r and not r.startswith(prefixes)]
+            new = [r for done, rows in exported if done.split == split for r in rows[k]]
+            atomic_write(path, "".join(f"{r}\n" for r in keep + new))
+    note["no_sparse_points_total"] = sum(len(s["no_sparse_points"]) for s in note["sequences"].values())
+    atomic_write(note_path, json.dumps(note, indent=1, sort_keys=True) + "\n")
+
+
+def export_void(seq: Sequence, sparse_name: str, out: str | Path, split: str | None = None,
+                time_offset_ns: int = EPOCH_OFFSET_NS) -> Path:
+    """One sequence; its split is its dataset build's, else ``split`` (default ``test``)."""
+    out = Path(out)
+    info = _sparse_info(seq, sparse_name)
+    in_build = dataset_split(seq.root)
+    name = in_build[1] if in_build else seq.root.name
+    split = split or (in_build[0] if in_build else "test")
+    release = f"void_{info['points']}"
+    _update_lists(out, release, [_write_sequence(seq, sparse_name, out, release, name, split, time_offset_ns)])
     return out / release
+
+
+def export_void_dataset(dataset_root: str | Path, sparse_name: str, out: str | Path,
+                        time_offset_ns: int = EPOCH_OFFSET_NS) -> Path:
+    """Every complete sequence of a dataset build, each in its build split."""
+    from sim.dataset.manifest import load_manifest
+
+    dataset_root, out = Path(dataset_root), Path(out)
+    records = [r for r in load_manifest(dataset_root).sequences if r.status == "complete"]
+    if not records:
+        raise InputError(f"{dataset_root}: the dataset has no complete sequence to export")
+    seqs = [(r, load_sequence(r.path(dataset_root))) for r in records]
+    points = {_sparse_info(s, sparse_name)["points"] for _, s in seqs}  # all checked before anything is written
+    if len(points) != 1:
+        raise InputError(f"{dataset_root}: sparse set {sparse_name!r} has different budgets {sorted(points)} across "
+                         "sequences; a VOID release holds one density")
+    release = f"void_{points.pop()}"
+    exported = [_write_sequence(s, sparse_name, out, release, f"{r.scene}_{r.sequence}", r.split, time_offset_ns)
+                for r, s in tqdm(seqs, desc="void export", unit="seq", disable=None)]
+    _update_lists(out, release, exported)
+    return out / release
+
+
+def read_note(release: str | Path) -> dict:
+    """The release's ``visynth_export.json`` (what each sequence contributed)."""
+    path = Path(release) / NOTE
+    if not path.is_file():
+        raise InputError(f"{path}: not found; it is written by `visynth export --format void`")
+    return json.loads(path.read_text())

@@ -1,0 +1,242 @@
+"""Exports read the way their real clients read them: kalibr_bagcreater's name parsing and string sort, a
+rosbags reader, KBNet's setup_dataset_void.py (string-sorted globs, read_paths, load_validity_map's {0, 256}
+assertion, train/test lists), and cv2.FileStorage as OpenVINS opens its Kalibr files.
+
+The sequence is 12 frames at 1 Hz, so its clock crosses 10 s: variable-width names would misorder there."""
+
+import glob
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+
+from sim.export import export
+from sim.formats.stamps import EPOCH_OFFSET_NS, euroc_name, void_name
+from sim.formats.void import write_depth_png, write_validity_png
+from sim.generate import GenerateConfig, generate
+from sim.sequence import load_sequence
+from sim.sparse.store import read_sparse
+
+ROOT = Path(__file__).resolve().parents[1]
+BLANKED = 4  # a frame whose sparse set is emptied, as a tracker with nothing to track leaves it
+
+
+@pytest.fixture(scope="module")
+def seq_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("clients") / "room"
+    generate(GenerateConfig(preset="indoor", trajectory="handheld", frames=12, fps=1.0, width=48, height=36,
+                            quality="fast", seed=3, imu="euroc", imu_rate=20.0, sparse=("uniform:20:gt",)),
+             d, progress=False)
+    sparse_dir = d / "sparse" / "uniform_20_gt"
+    write_depth_png(sparse_dir / "depth" / f"{BLANKED:06d}.png", np.zeros((36, 48)))
+    write_validity_png(sparse_dir / "validity" / f"{BLANKED:06d}.png", np.zeros((36, 48), bool))
+    return d
+
+
+def run_cli(*args):
+    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "visynth", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT, env=env, timeout=300)
+
+
+def kalibr_stamp(name: str) -> int:
+    """kalibr_bagcreater: Time(sec=int(name[0:-9]), nanosec=int(name[-9:])) — raises on < 10 digits."""
+    return int(name[0:-9]) * 1_000_000_000 + int(name[-9:])
+
+
+def test_stamp_names_have_one_width_and_sort_as_time():
+    t = np.arange(25) * 0.5  # crosses 10 s
+    ns = np.rint(t * 1e9).astype(np.int64) + EPOCH_OFFSET_NS
+    for name in (euroc_name, void_name):
+        names = [name(n) for n in ns]
+        assert len({len(s) for s in names}) == 1 and sorted(names) == names
+    assert euroc_name(EPOCH_OFFSET_NS) == "1700000000000000000"
+    assert void_name(EPOCH_OFFSET_NS + 10_123_450_000) == "1700000010.1235"  # rounded to 4 decimals, VOID's form
+    assert euroc_name(1_000_000_000) == "0000000001000000000" and kalibr_stamp("0000000001000000000") == 10**9
+
+
+def test_euroc_names_parse_in_kalibr_bagcreater(seq_dir, tmp_path):
+    export(seq_dir, "euroc", tmp_path / "e")
+    cam = tmp_path / "e" / "mav0" / "cam0"
+    rows = [line.split(",") for line in (cam / "data.csv").read_text().splitlines()[1:]]
+    # kalibr_bagcreater: os.walk the camera folder, sort (stem, path) pairs as strings
+    stems = sorted(os.path.splitext(f)[0] for f in os.listdir(cam / "data"))
+    assert [s + ".png" for s in stems] == [r[1] for r in rows]  # string order is time order
+    assert [kalibr_stamp(s) for s in stems] == [int(r[0]) for r in rows]
+    seq = load_sequence(seq_dir)
+    expected = np.rint(seq.times * 1e9).astype(np.int64) + EPOCH_OFFSET_NS
+    assert [int(r[0]) for r in rows] == expected.tolist() and seq.times[-1] > 10
+    # ... and its IMU rows: createImuMessge(row[0], ...) splits str(row[0]) the same way
+    imu_rows = (tmp_path / "e" / "mav0" / "imu0" / "data.csv").read_text().splitlines()[1:]
+    imu_ns = [kalibr_stamp(r.split(",")[0]) for r in imu_rows]
+    assert min(imu_ns) >= EPOCH_OFFSET_NS and imu_ns == sorted(imu_ns)
+    # OpenCV (ORB-SLAM3, OpenVINS) can open the EuRoC sensor yaml
+    fs = cv2.FileStorage(str(cam / "sensor.yaml"), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("rate_hz").real() == 1.0 and fs.getNode("T_BS").getNode("data").size() == 16
+
+
+def test_rosbag_first_stamp_is_not_ros_zero(seq_dir, tmp_path):
+    from rosbags.rosbag1 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    bag = export(seq_dir, "rosbag", tmp_path / "b")
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    with Reader(bag) as r:
+        assert r.start_time >= EPOCH_OFFSET_NS
+        msgs = [(t, c.topic, ts.deserialize_ros1(raw, c.msgtype)) for c, t, raw in r.messages()]
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, _, m in msgs]
+    assert stamps == [t for t, _, _ in msgs] == sorted(stamps)  # header stamps = bag times, in order
+    first_image = next(m for _, topic, m in msgs if topic == "/cam0/image_raw")
+    assert (first_image.header.stamp.sec, first_image.header.stamp.nanosec) == (1_700_000_000, 0)
+
+
+def kbnet_read_paths(path):
+    """KBNet data_utils.read_paths: lines until the first empty one."""
+    out = []
+    with open(path) as f:
+        while True:
+            p = f.readline().rstrip("\n")
+            if p == "":
+                break
+            out.append(p)
+    return out
+
+
+def kbnet_load_validity_map(path):
+    v = np.array(Image.open(path), dtype=np.float32)
+    assert np.all(np.unique(v) == [0, 256])  # KBNet's own assertion
+    return v
+
+
+def kbnet_setup(release_dir: str):
+    """The checks and the split logic of KBNet's setup_dataset_void.py, run from the folder above data/."""
+    train = {k: kbnet_read_paths(os.path.join(release_dir, f"train_{k}.txt"))
+             for k in ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics")}
+    test = {k: kbnet_read_paths(os.path.join(release_dir, f"test_{k}.txt"))
+            for k in ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics")}
+    for lists in (train, test):
+        assert len({len(v) for v in lists.values()}) == 1
+    placed = {"train": [], "test": [], "unused": []}
+    for seq_dirpath in glob.glob(os.path.join(release_dir, "data", "*")):
+        image_paths = sorted(glob.glob(os.path.join(seq_dirpath, "image", "*.png")))
+        sparse_paths = sorted(glob.glob(os.path.join(seq_dirpath, "sparse_depth", "*.png")))
+        validity_paths = sorted(glob.glob(os.path.join(seq_dirpath, "validity_map", "*.png")))
+        truth_paths = sorted(glob.glob(os.path.join(seq_dirpath, "ground_truth", "*.png")))
+        assert len(image_paths) == len(sparse_paths) == len(validity_paths) == len(truth_paths)
+        np.loadtxt(os.path.join(seq_dirpath, "K.txt"))
+        for i, image_path in enumerate(image_paths):
+            names = {os.path.basename(p[i]) for p in (image_paths, sparse_paths, validity_paths, truth_paths)}
+            assert len(names) == 1
+            refpath = os.path.join(*image_path.split(os.sep)[2:])
+            split = "train" if refpath in train["image"] else "test" if refpath in test["image"] else "unused"
+            placed[split].append(image_path)
+    for lists in (train, test):
+        for path in lists["validity_map"]:
+            kbnet_load_validity_map(os.path.join("data", "void_release", path))
+    return train, test, placed
+
+
+def test_void_export_as_kbnet_sets_it_up(seq_dir, tmp_path, monkeypatch):
+    from sim.sparse.void_export import read_note
+
+    monkeypatch.chdir(tmp_path)
+    r = run_cli("export", seq_dir, "--format", "void", "--sparse", "uniform_20_gt", "--out",
+                tmp_path / "data" / "void_release")
+    assert r.returncode == 0, r.stderr
+    assert "room: test, 11 of 12 frames listed (1 without sparse points left out" in r.stdout
+    train, test, placed = kbnet_setup(os.path.join("data", "void_release", "void_20"))
+    seq = load_sequence(seq_dir)
+    empty = [i for i in range(len(seq)) if not read_sparse(seq_dir, "uniform_20_gt", i)[1].any()]
+    assert BLANKED in empty
+    assert train["image"] == [] and len(test["image"]) == len(seq) - len(empty)
+    assert len(placed["test"]) == len(test["image"]) and len(placed["unused"]) == len(empty)
+    note = read_note(tmp_path / "data" / "void_release" / "void_20")
+    entry = note["sequences"]["room"]
+    assert entry["split"] == "test" and entry["listed"] == len(test["image"])
+    assert len(entry["no_sparse_points"]) == note["no_sparse_points_total"] == len(empty)
+    # string-sorted files are in time order: their poses are the sequence's poses in order
+    poses = sorted(glob.glob(os.path.join("data", "void_release", "void_20", "data", "room", "absolute_pose", "*")))
+    assert np.allclose([np.loadtxt(p) for p in poses], seq.poses, atol=1e-8)
+    # re-exported as training data, the sequence moves from test_* to train_*
+    export(seq_dir, "void", tmp_path / "data" / "void_release", sparse="uniform_20_gt", split="train")
+    train, test, _ = kbnet_setup(os.path.join("data", "void_release", "void_20"))
+    assert len(train["image"]) == len(seq) - len(empty) and test["image"] == []
+
+
+def test_void_export_of_a_dataset_build_follows_its_splits(tmp_path, monkeypatch):
+    from sim.dataset.build import build
+    from sim.dataset.config import load_config
+    from sim.dataset.manifest import load_manifest
+
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump({
+        "seed": 5, "frames": 3, "fps": 10.0, "width": 32, "height": 24, "quality": "fast", "attempts": 1,
+        "splits": {"train": 0.34, "val": 0.33, "test": 0.33},
+        "families": [{"family": "indoor", "scenes": 3, "trajectories": ["handheld"], "sparse": ["uniform:10:gt"]}]}))
+    build(load_config(cfg), tmp_path / "ds", workers=1, progress=False)
+    monkeypatch.chdir(tmp_path)
+    release = export(tmp_path / "ds", "void", Path("data") / "void_release", sparse="uniform_10_gt")
+    assert release == Path("data") / "void_release" / "void_10"
+    records = load_manifest(tmp_path / "ds").sequences
+    train, test, placed = kbnet_setup(str(release))
+    for split, listed in (("train", train["image"]), ("test", test["image"])):
+        want = {f"{r.scene}_{r.sequence}" for r in records if r.split == split}
+        assert {p.split("/")[2] for p in listed} == want and len(listed) == 3 * len(want)
+    val = kbnet_read_paths(release / "val_image.txt")
+    assert {p.split("/")[2] for p in val} == {f"{r.scene}_{r.sequence}" for r in records if r.split == "val"}
+    # a single sequence of the build keeps its build split too
+    r = next(r for r in records if r.split == "val")
+    one = export(r.path(tmp_path / "ds"), "void", tmp_path / "one", sparse="uniform_10_gt")
+    assert len(kbnet_read_paths(one / "val_image.txt")) == 3 and kbnet_read_paths(one / "test_image.txt") == []
+
+
+def test_openvins_reads_the_chain_files_with_filestorage(seq_dir, tmp_path):
+    from imu_synth.params import read_imu_yaml
+
+    export(seq_dir, "openvins", tmp_path / "o")
+    seq = load_sequence(seq_dir)
+    imu = seq.meta["imu"]
+    params = yaml.safe_load((seq_dir / "imu" / "imu0.yaml").read_text())
+    for name in ("kalibr_imucam_chain.yaml", "kalibr_imu_chain.yaml"):
+        assert (tmp_path / "o" / name).read_text().startswith("%YAML:1.0\n")
+    # OpenVINS: parse_external(..., "cam0", "T_imu_cam", Matrix4d) reads node[r][c]; vectors with >>
+    fs = cv2.FileStorage(str(tmp_path / "o" / "kalibr_imucam_chain.yaml"), cv2.FILE_STORAGE_READ)
+    cam = fs.getNode("cam0")
+    T = np.array([[cam.getNode("T_imu_cam").at(r).at(c).real() for c in range(4)] for r in range(4)])
+    assert np.allclose(T @ np.asarray(imu["T_cam_imu"]), np.eye(4), atol=1e-12)
+    c = seq.camera
+    assert [cam.getNode("intrinsics").at(i).real() for i in range(4)] == [c.fx, c.fy, c.cx, c.cy]
+    res = cam.getNode("resolution")
+    assert res.at(0).isInt() and [int(res.at(i).real()) for i in range(2)] == [c.width, c.height]
+    assert cam.getNode("distortion_model").string() == "radtan" and cam.getNode("distortion_coeffs").size() == 4
+    assert cam.getNode("timeshift_cam_imu").real() == imu["timeshift_cam_imu"]
+    fs = cv2.FileStorage(str(tmp_path / "o" / "kalibr_imu_chain.yaml"), cv2.FILE_STORAGE_READ)
+    imu0 = fs.getNode("imu0")
+    for key in ("gyroscope_noise_density", "gyroscope_random_walk", "accelerometer_noise_density",
+                "accelerometer_random_walk"):
+        assert imu0.getNode(key).real() == pytest.approx(params[key], rel=1e-12)
+    for key, want in (("Tw", np.eye(3)), ("Ta", np.eye(3)), ("R_IMUtoACC", np.eye(3)), ("R_IMUtoGYRO", np.eye(3)),
+                      ("Tg", np.zeros((3, 3)))):
+        node = imu0.getNode(key)
+        assert np.array_equal([[node.at(r).at(k).real() for k in range(3)] for r in range(3)], want)
+    assert imu0.getNode("update_rate").real() == 20.0 and imu0.getNode("rostopic").string() == "/imu0"
+    # and visynth's own Kalibr reader takes the OpenVINS form back
+    assert read_imu_yaml(tmp_path / "o" / "kalibr_imu_chain.yaml").gyroscope_noise_density == pytest.approx(
+        params["gyroscope_noise_density"])
+
+
+def test_export_refuses_bad_stamps_and_splits(seq_dir, tmp_path):
+    for args, words in ((["--format", "euroc", "--time-offset-ns", "0"], "--time-offset-ns 0"),
+                        (["--format", "rosbag", "--time-offset-ns", "999999999"], ">= 1000000000 ns"),
+                        (["--format", "euroc", "--split", "train"], "--split is for --format void"),
+                        (["--format", "void", "--sparse", "uniform_20_gt", "--split", "../x"], "--split '../x'")):
+        out = tmp_path / f"out{len(words)}"
+        r = run_cli("export", seq_dir, *args, "--out", out)
+        assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert not out.exists()
