@@ -1,4 +1,4 @@
-"""The basics every visynth package uses, below all of them in the dependency picture (DESIGN.md §2).
+"""The basics every visynth package uses, below all of them in the dependency picture (docs/design.md §2).
 
 ``base.errors`` (the one user-facing error), ``base.seeding`` (named random streams), ``base.io`` (the
 atomic file write and the strict YAML reader) and ``base.config`` (the strict dataclass-from-mapping loader).

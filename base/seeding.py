@@ -1,4 +1,4 @@
-"""Named, independent random streams from one root seed (DESIGN.md §3).
+"""Named, independent random streams from one root seed (docs/design.md §3).
 
 ``stream(seed, "imu", "gyro")`` always gives the same generator for the same names, and a different,
 statistically independent one for any other names, so changing one sensor's settings never changes

@@ -1,4 +1,4 @@
-"""Depth metrics as VOID / KBNet / VI-Depth report them (DESIGN.md §5); this module owns the unit factors.
+"""Depth metrics as VOID / KBNet / VI-Depth report them (docs/design.md §5); this module owns the unit factors.
 
 Per image, over the valid pixels (d = prediction, g = ground truth, both in metres):
 

@@ -1,7 +1,7 @@
 """Allan deviation of IMU data and the Kalibr noise values read from it.
 
 Overlapping Allan deviation from ``allantools.oadev`` (rate samples, ``data_type="freq"``). The Kalibr
-values are read as DESIGN.md §5 says: the white-noise density N is the −1/2-slope line ``N/√τ`` read at
+values are read as docs/design.md §5 says: the white-noise density N is the −1/2-slope line ``N/√τ`` read at
 τ = 1 s, the random walk K is the +1/2-slope line ``K·√(τ/3)`` read at τ = 3 s.
 
 Where the lines sit is fitted, not read off a single tangent point: Kalibr's model (white noise plus a

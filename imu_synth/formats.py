@@ -6,7 +6,7 @@
     #timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]
 
 - ``imu0_gt.csv`` — EuRoC ``state_groundtruth_estimate0/data.csv`` columns: the IMU's true state at each
-  sample's true instant (IMU clock), in the world frame of DESIGN.md §3 (EuRoC's R): IMU-origin position
+  sample's true instant (IMU clock), in the world frame of docs/design.md §3 (EuRoC's R): IMU-origin position
   (m), orientation IMU->world as a quaternion **w first** (EuRoC's order; in code quaternions are scipy's
   x, y, z, w), IMU-origin velocity (m/s), gyro bias (rad/s) and accelerometer bias (m/s²)::
 

@@ -1,6 +1,6 @@
 """The ideal IMU: what a perfect gyroscope and accelerometer rigidly attached to the camera measure.
 
-Frames (DESIGN.md §3)
+Frames (docs/design.md §3)
 ---------------------
 - World ``w``: right-handed, z up; gravity ``g_w = (0, 0, -9.80665)`` m/s² unless the parameters say
   otherwise.
@@ -27,7 +27,7 @@ The motion source runs on the camera (trajectory) clock. A camera–IMU time off
 ``timeshift_cam_imu`` convention, ``t_imu = t_cam + shift``: an event the camera stamps ``t_cam`` is
 stamped ``t_cam + shift`` by the IMU. So an IMU sample stamped ``τ`` (IMU clock) measures the motion at
 camera-clock time ``τ − shift``. IMU sample k is the instantaneous value at its instant (no averaging
-over the sample period), as DESIGN.md §3 says.
+over the sample period), as docs/design.md §3 says.
 """
 
 from __future__ import annotations

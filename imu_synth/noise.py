@@ -1,6 +1,6 @@
 """Sensor errors on top of the ideal IMU: Kalibr's noise model plus visynth's optional extras.
 
-Kalibr's model (continuous time, discretised as DESIGN.md §3 says), per axis, sample period Δt::
+Kalibr's model (continuous time, discretised as docs/design.md §3 says), per axis, sample period Δt::
 
     white noise   n_k ~ N(0, (σ_n / √Δt)²)                σ_n: noise density
     bias          b_0 ~ N(0, σ_turn_on²)                  turn-on bias (0 unless the parameters set it)

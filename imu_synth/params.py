@@ -13,7 +13,7 @@ A parameter file has the shape of Kalibr's ``imu.yaml`` so that a user's own Kal
       ...
 
 The four noise values are continuous-time, in Kalibr's units; ``imu_synth.noise`` discretises them
-(DESIGN.md §3). Kalibr's chain files (``imu0: {...}``) and OpenCV's ``%YAML:1.0`` first line, as OpenVINS
+(docs/design.md §3). Kalibr's chain files (``imu0: {...}``) and OpenCV's ``%YAML:1.0`` first line, as OpenVINS
 writes them, are accepted too. Every extra is listed in :class:`ImuExtras`.
 
 Presets are the YAML files in ``imu_synth/presets/``; each states where its figures come from:
@@ -68,7 +68,7 @@ class ImuExtras:
     Quantisation: readings are rounded to a multiple of the step (0 = none).
     Timestamp jitter: each recorded stamp is the true sampling instant plus N(0, sigma^2) seconds,
     truncated to ±half a sample period so stamps stay in order.
-    ``gravity``: magnitude of gravity in m/s^2 along world -z (DESIGN.md §3).
+    ``gravity``: magnitude of gravity in m/s^2 along world -z (docs/design.md §3).
     ``source``: free text saying where the figures come from.
     """
 
@@ -275,7 +275,7 @@ def load_imu_params(name_or_path: str | os.PathLike) -> ImuParams:
 
 
 def atomic_write_text(path: Path, text: str) -> None:
-    """Write to a temporary name in the same folder, then rename (DESIGN.md §4)."""
+    """Write to a temporary name in the same folder, then rename (docs/design.md §4)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:

@@ -1,6 +1,6 @@
 """The renderer-agnostic description of a world: one Scene is the truth, back-ends only translate it.
 
-Units are metres, the world frame is z up (DESIGN.md §3), colours are linear RGB in [0, 1], orientations
+Units are metres, the world frame is z up (docs/design.md §3), colours are linear RGB in [0, 1], orientations
 are quaternions (x, y, z, w). Every dataclass validates itself and round-trips through plain dicts
 (``to_dict`` / ``from_dict``), hence YAML and JSON (``scenes.io``).
 """

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The main job of the README: set up, then generate a sample sequence with every sensor into out/sample:
 # RGB-D + instance ids (MuJoCo), a D435i-like IMU at 400 Hz, VINS-style and XIVO-style sparse depth, a
-# report of the sparse points, a scene map, and the EuRoC and VOID exports.
+# report of the sparse points, a scene map, the EuRoC and VOID exports, and a contact sheet of it all.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -15,4 +15,5 @@ $V imu check "$OUT"
 $V scene --preset indoor --seed 0 --out "$OUT.scene.png"
 $V export "$OUT" --format euroc --out "$OUT.euroc"
 $V export "$OUT" --format void --sparse vins_150_gt --out "$OUT.void"
-echo "sample sequence in $OUT (scene map $OUT.scene.png, exports $OUT.euroc and $OUT.void)"
+.venv/bin/python scripts/sample_sheet.py "$OUT" "$OUT.sheet.png"
+echo "sample sequence in $OUT (scene map $OUT.scene.png, contact sheet $OUT.sheet.png, exports $OUT.euroc and $OUT.void)"

@@ -46,7 +46,8 @@ IMU_NOISE_KEYS = ("accelerometer_noise_density", "accelerometer_random_walk", "g
 
 def _needs_imu(seq: Sequence, fmt: str) -> dict:
     if "imu" not in seq.meta:
-        raise InputError(f"{seq.root}: --format {fmt} needs an IMU stream; run `visynth imu synth {seq.root} --preset P`")
+        raise InputError(f"{seq.root}: --format {fmt} needs an IMU stream; "
+                         f"run `visynth imu synth {seq.root} --preset P`")
     return seq.meta["imu"]
 
 
@@ -116,7 +117,8 @@ def export_euroc(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS
 def _shift_csv(src: Path, dst: Path, offset_ns: int) -> None:
     """Copy a EuRoC csv, adding offset_ns to its integer first column (exactly, as text -> int)."""
     lines = src.read_text().splitlines()
-    out = [lines[0]] + [f"{int(l.split(',', 1)[0]) + offset_ns},{l.split(',', 1)[1]}" for l in lines[1:] if l]
+    rows = [line.split(",", 1) for line in lines[1:] if line]
+    out = [lines[0]] + [f"{int(stamp) + offset_ns},{rest}" for stamp, rest in rows]
     atomic_write(dst, "\n".join(out) + "\n")
 
 
@@ -151,11 +153,12 @@ def export_rosbag(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_N
                             encoding="mono8", is_bigendian=0, step=g.shape[1], data=g.ravel())
                 w.write(c_img, ns, ts.serialize_ros1(msg, Image.__msgtype__))
             else:
+                gyro, accel = imu.gyro[i].tolist(), imu.accel[i].tolist()
                 msg = Imu(header=Header(seq=i, stamp=stamp(ns), frame_id="imu0"),
                           orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=no_orientation,
-                          angular_velocity=Vector3(x=float(imu.gyro[i, 0]), y=float(imu.gyro[i, 1]), z=float(imu.gyro[i, 2])),
+                          angular_velocity=Vector3(x=gyro[0], y=gyro[1], z=gyro[2]),
                           angular_velocity_covariance=unknown,
-                          linear_acceleration=Vector3(x=float(imu.accel[i, 0]), y=float(imu.accel[i, 1]), z=float(imu.accel[i, 2])),
+                          linear_acceleration=Vector3(x=accel[0], y=accel[1], z=accel[2]),
                           linear_acceleration_covariance=unknown)
                 w.write(c_imu, ns, ts.serialize_ros1(msg, Imu.__msgtype__))
     return bag

@@ -1,4 +1,4 @@
-"""Every frame convention of visynth, in one module (DESIGN.md §3).
+"""Every frame convention of visynth, in one module (docs/design.md §3).
 
 visynth's own convention: world right-handed, z up; camera frame OpenCV (x right, y down, z forward);
 a pose is ``T_world_cam`` (4x4, maps camera-frame points into the world).

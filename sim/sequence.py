@@ -1,4 +1,4 @@
-"""The sequence on disk (DESIGN.md §4): the one writer and the one reader (``load_sequence``).
+"""The sequence on disk (docs/design.md §4): the one writer and the one reader (``load_sequence``).
 
     <seq>/image_left/000000_left.png         uint8 RGB
     <seq>/depth_left/000000_left_depth.npy   float32 planar depth, metres (0 = no surface)

@@ -1,4 +1,4 @@
-"""`visynth eval` on small VOID- and NYU-format data written here (DESIGN.md §5 layouts), reference numbers,
+"""`visynth eval` on small VOID- and NYU-format data written here (docs/design.md §5 layouts), reference numbers,
 bad input, and the pipeline benchmark."""
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Global scale-and-shift alignment (GA) of relative inverse depth to sparse metric inverse depth.
 
-VI-Depth's ``compute_scale_and_shift_ls`` (DESIGN.md §5): the unweighted least-squares fit
+VI-Depth's ``compute_scale_and_shift_ls`` (docs/design.md §5): the unweighted least-squares fit
 
     min_{s,t}  sum_i m_i (s * z_i + t - v_i)^2
 

@@ -1,4 +1,4 @@
-"""Scale-map scaffolding: the second SML input channel (the paper, §III-B; DESIGN.md §5).
+"""Scale-map scaffolding: the second SML input channel (the paper, §III-B; docs/design.md §5).
 
 At each valid sparse pixel i the knot value is ``v_i / z~_i`` (sparse metric inverse depth over globally
 aligned inverse depth). Inside the convex hull of the knots the map is the linear interpolation over their

@@ -1,4 +1,4 @@
-"""The ScaleMapLearner (SML) of VI-Depth (Wofk et al., ICRA 2023), built as MiDaS-small (DESIGN.md §5).
+"""The ScaleMapLearner (SML) of VI-Depth (Wofk et al., ICRA 2023), built as MiDaS-small (docs/design.md §5).
 
 Layout, with the state-dict key prefixes of the official checkpoints:
 

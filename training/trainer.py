@@ -1,4 +1,4 @@
-"""SML training with PyTorch Lightning (the paper, §IV "Setup"; DESIGN.md §5).
+"""SML training with PyTorch Lightning (the paper, §IV "Setup"; docs/design.md §5).
 
     loss        L1 + 0.5 x multiscale gradient matching (K = 3) on inverse depth over valid pixels (training.losses)
     optimiser   AdamW (beta 0.9 / 0.999, weight decay 1e-3), lr 5e-4 (TartanAir) / 3e-4 (VOID)

@@ -1,4 +1,4 @@
-"""The ``visynth`` command: the one place that registers every package's subcommands (DESIGN.md §2).
+"""The ``visynth`` command: the one place that registers every package's subcommands (docs/design.md §2).
 
 Each package's ``cli.py`` adds the commands for the objects it owns and imports only packages below it; this
 module, at the top of the dependency picture, wires them together. User errors (``base.errors.InputError``

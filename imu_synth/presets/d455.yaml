@@ -1,7 +1,7 @@
 # Intel RealSense D455 (Bosch BMI055 IMU), 400 Hz, as OpenVINS uses it.
 # Source: OpenVINS config/rs_d455/kalibr_imu_chain.yaml (rpng/open_vins): Allan-deviation values from
 # the rpng ar_table_dataset, white noise inflated x2 and bias random walk x10 "to account for unmodelled
-# effects" (DESIGN.md section 5).
+# effects" (docs/design.md §5).
 accelerometer_noise_density: 2.07649e-3  # [ m / s^2 / sqrt(Hz) ]   ( accel "white noise" )
 accelerometer_random_walk: 4.1328e-4     # [ m / s^3 / sqrt(Hz) ]   ( accel bias diffusion )
 gyroscope_noise_density: 2.0544e-4       # [ rad / s / sqrt(Hz) ]   ( gyro "white noise" )

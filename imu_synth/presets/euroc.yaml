@@ -1,6 +1,6 @@
 # EuRoC MAV dataset, VI-Sensor IMU (Analog Devices ADIS16448), 200 Hz.
 # Source: the dataset's own mav0/imu0/sensor.yaml (Burri et al., "The EuRoC micro aerial vehicle
-# datasets", IJRR 2016), the values Kalibr / OpenVINS / VINS use for EuRoC (DESIGN.md section 5).
+# datasets", IJRR 2016), the values Kalibr / OpenVINS / VINS use for EuRoC (docs/design.md §5).
 accelerometer_noise_density: 2.0000e-3   # [ m / s^2 / sqrt(Hz) ]   ( accel "white noise" )
 accelerometer_random_walk: 3.0000e-3     # [ m / s^3 / sqrt(Hz) ]   ( accel bias diffusion )
 gyroscope_noise_density: 1.6968e-04      # [ rad / s / sqrt(Hz) ]   ( gyro "white noise" )

@@ -1,4 +1,4 @@
-"""VOID's on-disk encoding (DESIGN.md §5), written and read in this one place.
+"""VOID's on-disk encoding (docs/design.md §5), written and read in this one place.
 
 Depth (sparse or ground truth): 16-bit PNG, value = metres x 256, 0 = no value.
 Validity map: 16-bit PNG with values {0, 256}.

@@ -37,7 +37,7 @@ fall off with distance and MuJoCo's do not. ``ambient`` lights the world: camera
 see ``sky_color``, every other ray sees a grey of ``ambient``. Quality 'fast' turns shadows off and
 uses 2 light bounces instead of 4.
 
-Camera (DESIGN.md §5, with our pixel centres at integer coordinates, Blender's at +0.5): horizontal
+Camera (docs/design.md §5, with our pixel centres at integer coordinates, Blender's at +0.5): horizontal
 sensor fit, ``lens = fx * sensor_width / W``, ``shift_x = ((W-1)/2 - cx) / W``,
 ``shift_y = (cy - (H-1)/2) * (fx/fy) / W``; fx != fy through the pixel aspect ratio (fy/fx).
 """

@@ -1,6 +1,6 @@
 """Feature trackers on rendered RGB sequences: where a VIO front end would have sparse points.
 
-``vins`` is the VINS-Mono feature tracker front end (DESIGN.md §5): CLAHE (3.0, 8x8), pyramidal LK
+``vins`` is the VINS-Mono feature tracker front end (docs/design.md §5): CLAHE (3.0, 8x8), pyramidal LK
 (21x21 window, OpenCV ``maxLevel`` 3 as VINS-Mono passes it), fundamental-matrix RANSAC (1 px, 0.99, on
 points mapped to VINS-Mono's virtual 460 px camera), a min-distance mask (30 px) drawn around existing
 tracks in order of track length, and new Shi–Tomasi corners (quality 0.01) up to 150 features; the

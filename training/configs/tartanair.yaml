@@ -1,4 +1,4 @@
-# SML training on TartanAir with the paper's settings (Wofk et al., ICRA 2023, §IV "Setup"; DESIGN.md §5).
+# SML training on TartanAir with the paper's settings (Wofk et al., ICRA 2023, §IV "Setup"; docs/design.md §5).
 #   visynth train --config training/configs/tartanair.yaml            (relative paths: from the working directory)
 # Multi-GPU: devices: auto uses every GPU of the node; multi-node: set num_nodes and start one process per GPU
 # with SLURM (srun) or torchrun, which Lightning's DDP reads. Build the cache first on big data:

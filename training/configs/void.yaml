@@ -1,4 +1,4 @@
-# SML training on VOID with the paper's settings (Wofk et al., ICRA 2023, §IV; DESIGN.md §5).
+# SML training on VOID with the paper's settings (Wofk et al., ICRA 2023, §IV; docs/design.md §5).
 #   visynth train --config training/configs/void.yaml
 # Fine-tuning a TartanAir model (the paper's best VOID result): set model.init_checkpoint to its checkpoint.
 seed: 0

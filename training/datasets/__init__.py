@@ -20,7 +20,7 @@ from base.errors import InputError
 class DepthSample:
     """One frame: RGB, metric ground truth, optional sparse metric depth, intrinsics.
 
-    rgb: H x W x 3 uint8. depth_gt_m: H x W float32 metres, 0 = no value (planar depth, DESIGN.md §3).
+    rgb: H x W x 3 uint8. depth_gt_m: H x W float32 metres, 0 = no value (planar depth, docs/design.md §3).
     sparse_depth_m / sparse_valid: H x W float32 metres and bool, both present or both None.
     K: 3x3 float64 pinhole intrinsics in pixels. pose: 4x4 float64 camera-to-world in the dataset's own world
     frame, or None (see each reader for the frame it uses). name: a stable, human-readable id.
@@ -77,7 +77,7 @@ class DepthSample:
 
 
 def intrinsics_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
-    """Pinhole K (pixel centres at integer coordinates, DESIGN.md §3)."""
+    """Pinhole K (pixel centres at integer coordinates, docs/design.md §3)."""
     return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]], dtype=np.float64)
 
 

@@ -1,4 +1,4 @@
-"""Reader for NYU Depth v2 labeled (``nyu_depth_v2_labeled.mat``) and its official split (DESIGN.md §5).
+"""Reader for NYU Depth v2 labeled (``nyu_depth_v2_labeled.mat``) and its official split (docs/design.md §5).
 
 The .mat is MATLAB v7.3, i.e. HDF5; MATLAB stores column-major, so h5py sees the axes reversed:
 ``images`` (1449, 3, 640, 480) = (N, C, W, H) uint8 and ``depths`` (1449, 640, 480) = (N, W, H) float metres.

@@ -1,4 +1,4 @@
-"""Reader for TartanAir (Wang et al. 2020; DESIGN.md §5).
+"""Reader for TartanAir (Wang et al. 2020; docs/design.md §5).
 
     <root>/<env>/<Easy|Hard>/P000/image_left/000000_left.png        uint8 RGB, 640 x 480
     <root>/<env>/<Easy|Hard>/P000/depth_left/000000_left_depth.npy  float32 metres
@@ -7,7 +7,7 @@
 Intrinsics fx = fy = 320, cx = 320, cy = 240. Downloads often nest one more folder (``<env>/<env>/Easy``), so
 sequences are found as any folder under the root holding ``image_left/``. The poses stay as the file gives
 them (NED body pose, one row per frame, no timestamps): converting NED to the camera frame is the job of the
-one conversion function DESIGN.md §3 names, so ``DepthSample.pose`` is None here and the raw rows are
+one conversion function docs/design.md §3 names, so ``DepthSample.pose`` is None here and the raw rows are
 ``TartanAirSequence.poses_ned`` / ``TartanAirDataset.pose_ned(i)``.
 """
 

@@ -1,4 +1,4 @@
-"""Reader for the VOID release (Wong et al. 2020; DESIGN.md §5).
+"""Reader for the VOID release (Wong et al. 2020; docs/design.md §5).
 
 Layout (paths inside the list files are relative to the release root, as the VOID and VI-Depth tools use them):
 
