@@ -80,8 +80,9 @@ def sheet(seq_dir: Path, out_png: Path, frames: list[int] | None = None) -> None
     ax.plot(p[frames, 0], p[frames, 1], "ko", ms=3)
     step = max(1, len(seq) // 12)
     forward = seq.poses[::step, :3, 2]  # the optical axis in the world
-    ax.quiver(p[::step, 0], p[::step, 1], forward[:, 0], forward[:, 1], angles="xy", scale=12, width=0.004,
-              color="tab:orange")
+    extent = float(np.ptp(p[:, :2], axis=0).max()) or 1.0
+    ax.quiver(p[::step, 0], p[::step, 1], forward[:, 0], forward[:, 1], angles="xy", scale_units="xy",
+              scale=8 / extent, width=0.003, color="tab:orange")  # arrows an eighth of the path's extent
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_title("camera path from above (world x, y in m; arrows: view direction)", fontsize=7)
     ax.tick_params(labelsize=6)
@@ -91,7 +92,7 @@ def sheet(seq_dir: Path, out_png: Path, frames: list[int] | None = None) -> None
     with atomic_path(out_png) as tmp:
         fig.savefig(tmp, dpi=80)
         plt.close(fig)
-        Image.open(tmp).convert("RGB").quantize(colors=128).save(tmp, optimize=True)
+        Image.open(tmp).convert("RGB").quantize(colors=256).save(tmp, optimize=True)
 
 
 def main() -> int:
