@@ -91,7 +91,9 @@ def test_links_and_design_references_resolve():
     sections = set(re.findall(r"^## (\d+)\. ", (ROOT / "docs" / "design.md").read_text(), flags=re.M))
     tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
     for name in tracked:
-        if not name.endswith((".py", ".md", ".yaml", ".sh", ".toml")) or not (ROOT / name).is_file():
+        if not name.endswith((".py", ".md", ".yaml", ".sh", ".toml")) or name == "tests/test_docs.py":
+            continue
+        if not (ROOT / name).is_file():
             continue
         text = (ROOT / name).read_text()
         if re.search(r"DESIGN\.md", text):
@@ -100,3 +102,15 @@ def test_links_and_design_references_resolve():
             if n not in sections:
                 problems.append(f"{name}: cites design.md §{n}, which docs/design.md does not have")
     assert not problems, "\n".join(problems)
+
+
+def test_the_command_index_lists_every_subcommand():
+    from visynth.cli import build_parser
+
+    index = (ROOT / "docs" / "commands.md").read_text().split("\n## ", 1)[0]
+    listed = set(re.findall(r"`([a-z]+(?: [a-z]+)?)`", index))
+    missing = []
+    for name, parser in subcommands(build_parser()).items():
+        names = [f"{name} {s}" for s in subcommands(parser)] or [name]
+        missing += [n for n in names if n not in listed]
+    assert not missing, f"docs/commands.md's index does not list {missing}"
