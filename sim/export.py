@@ -32,6 +32,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import yaml
+from tqdm import tqdm
 
 from base.errors import InputError
 from base.io import atomic_path, atomic_write
@@ -88,7 +89,7 @@ def export_euroc(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS
     (cam / "data").mkdir(parents=True, exist_ok=True)
     stamps = stamps_ns(seq.times, time_offset_ns)
     rows = ["#timestamp [ns],filename"]
-    for i, ns in enumerate(stamps):
+    for i, ns in enumerate(tqdm(stamps, desc="euroc export", unit="frame", disable=None)):  # None: a terminal only
         name = f"{euroc_name(ns)}.png"
         with atomic_path(cam / "data" / name) as tmp:
             cv2.imwrite(str(tmp), _grey(seq, i))
@@ -146,7 +147,7 @@ def export_rosbag(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_N
         c_img = w.add_connection("/cam0/image_raw", Image.__msgtype__, typestore=ts)
         c_imu = w.add_connection("/imu0", Imu.__msgtype__, typestore=ts)
         events = sorted([(int(n), 0, i) for i, n in enumerate(cam_ns)] + [(int(n), 1, i) for i, n in enumerate(imu_ns)])
-        for ns, kind, i in events:
+        for ns, kind, i in tqdm(events, desc="rosbag export", unit="msg", disable=None):
             if kind == 0:
                 g = _grey(seq, i)
                 msg = Image(header=Header(seq=i, stamp=stamp(ns), frame_id="cam0"), height=g.shape[0], width=g.shape[1],

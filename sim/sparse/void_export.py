@@ -94,7 +94,7 @@ def _write_sequence(seq: Sequence, sparse_name: str, out: Path, release: str, na
         np.savetxt(tmp, seq.K, fmt="%.10g")
     done = SequenceExport(name, str(seq.root), split, len(seq), 0)
     rows = {k: [] for k in LISTS}
-    for i, ts in enumerate(names):
+    for i, ts in enumerate(tqdm(names, desc=f"void export {name}", unit="frame", disable=None, leave=False)):
         with atomic_path(root / "image" / f"{ts}.png") as tmp:
             shutil.copyfile(image_path(seq.root, i), tmp)
         sparse, valid = read_sparse(seq.root, sparse_name, i)
