@@ -163,10 +163,13 @@ def test_void_export_as_kbnet_sets_it_up(seq_dir, tmp_path, monkeypatch):
     # string-sorted files are in time order: their poses are the sequence's poses in order
     poses = sorted(glob.glob(os.path.join("data", "void_release", "void_20", "data", "room", "absolute_pose", "*")))
     assert np.allclose([np.loadtxt(p) for p in poses], seq.poses, atol=1e-8)
-    # re-exported as training data, the sequence moves from test_* to train_*
-    export(seq_dir, "void", tmp_path / "data" / "void_release", sparse="uniform_20_gt", split="train")
-    train, test, _ = kbnet_setup(os.path.join("data", "void_release", "void_20"))
+    # re-exported as training data (on another clock), the sequence moves from test_* to train_*, and its
+    # folder is replaced whole: no frame of the first export is left for the globs
+    export(seq_dir, "void", tmp_path / "data" / "void_release", sparse="uniform_20_gt", split="train",
+           time_offset_ns=5 * 10**9)
+    train, test, placed = kbnet_setup(os.path.join("data", "void_release", "void_20"))
     assert len(train["image"]) == len(seq) - len(empty) and test["image"] == []
+    assert sum(map(len, placed.values())) == len(seq) and os.path.basename(placed["train"][0]) == "0000000005.0000.png"
 
 
 def test_void_export_of_a_dataset_build_follows_its_splits(tmp_path, monkeypatch):

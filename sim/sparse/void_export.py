@@ -87,31 +87,30 @@ def _write_sequence(seq: Sequence, sparse_name: str, out: Path, release: str, na
     if len(set(names)) != len(names):
         raise InputError(f"{seq.root}: frames closer than 0.1 ms get the same VOID name (VOID stamps have 4 decimals)")
     rel_seq = Path(release) / "data" / name
-    root = out / rel_seq
-    for sub in ("image", "sparse_depth", "validity_map", "ground_truth", "absolute_pose"):
-        (root / sub).mkdir(parents=True, exist_ok=True)
-    with atomic_path(root / "K.txt") as tmp:
-        np.savetxt(tmp, seq.K, fmt="%.10g")
     done = SequenceExport(name, str(seq.root), split, len(seq), 0)
     rows = {k: [] for k in LISTS}
-    for i, ts in enumerate(tqdm(names, desc=f"void export {name}", unit="frame", disable=None, leave=False)):
-        with atomic_path(root / "image" / f"{ts}.png") as tmp:
-            shutil.copyfile(image_path(seq.root, i), tmp)
-        sparse, valid = read_sparse(seq.root, sparse_name, i)
-        write_depth_png(root / "sparse_depth" / f"{ts}.png", sparse)
-        write_validity_png(root / "validity_map" / f"{ts}.png", valid)
-        gt = seq[i].depth
-        write_depth_png(root / "ground_truth" / f"{ts}.png", np.where(gt <= MAX_DEPTH_M, gt, 0.0))
-        with atomic_path(root / "absolute_pose" / f"{ts}.txt") as tmp:
-            np.savetxt(tmp, seq.poses[i], fmt="%.10g")
-        if not valid.any():
-            done.no_sparse_points.append(ts)
-            continue
-        for k in ("image", "sparse_depth", "validity_map", "ground_truth"):
-            rows[k].append(str(rel_seq / k / f"{ts}.png"))
-        rows["intrinsics"].append(str(rel_seq / "K.txt"))
-        rows["absolute_pose"].append(str(rel_seq / "absolute_pose" / f"{ts}.txt"))
-        done.listed += 1
+    # The sequence's folder is built under a temporary name and replaces any earlier export of it whole, so
+    # neither a kill nor a re-export with other stamps leaves stray frames for KBNet's globs.
+    with atomic_path(out / rel_seq) as root:
+        for sub in ("image", "sparse_depth", "validity_map", "ground_truth", "absolute_pose"):
+            (root / sub).mkdir(parents=True)
+        np.savetxt(root / "K.txt", seq.K, fmt="%.10g")
+        for i, ts in enumerate(tqdm(names, desc=f"void export {name}", unit="frame", disable=None, leave=False)):
+            shutil.copyfile(image_path(seq.root, i), root / "image" / f"{ts}.png")
+            sparse, valid = read_sparse(seq.root, sparse_name, i)
+            write_depth_png(root / "sparse_depth" / f"{ts}.png", sparse)
+            write_validity_png(root / "validity_map" / f"{ts}.png", valid)
+            gt = seq[i].depth
+            write_depth_png(root / "ground_truth" / f"{ts}.png", np.where(gt <= MAX_DEPTH_M, gt, 0.0))
+            np.savetxt(root / "absolute_pose" / f"{ts}.txt", seq.poses[i], fmt="%.10g")
+            if not valid.any():
+                done.no_sparse_points.append(ts)
+                continue
+            for k in ("image", "sparse_depth", "validity_map", "ground_truth"):
+                rows[k].append(str(rel_seq / k / f"{ts}.png"))
+            rows["intrinsics"].append(str(rel_seq / "K.txt"))
+            rows["absolute_pose"].append(str(rel_seq / "absolute_pose" / f"{ts}.txt"))
+            done.listed += 1
     return done, rows
 
 
