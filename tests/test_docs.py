@@ -114,3 +114,20 @@ def test_the_command_index_lists_every_subcommand():
         names = [f"{name} {s}" for s in subcommands(parser)] or [name]
         missing += [n for n in names if n not in listed]
     assert not missing, f"docs/commands.md's index does not list {missing}"
+
+
+def test_every_flag_of_every_subcommand_is_documented():
+    from visynth.cli import build_parser
+
+    text = "\n".join(doc.read_text() for doc in DOCS)
+
+    def leaves(parser, path):
+        sub = subcommands(parser)
+        if not sub:
+            yield path, parser
+        for name, p in sub.items():
+            yield from leaves(p, [*path, name])
+
+    missing = [f"visynth {' '.join(path)} {flag}" for path, parser in leaves(build_parser(), [])
+               for flag in sorted(flags(parser)) if flag.startswith("--") and flag != "--help" and flag not in text]
+    assert not missing, "undocumented flags: " + ", ".join(missing)
