@@ -249,6 +249,8 @@ def _run_export(args: argparse.Namespace) -> int:
 
     path = export(args.sequence, args.format, args.out, args.sparse, args.time_offset_ns, args.split)
     print(f"wrote {path}")
+    if args.format in ("euroc", "rosbag", "tum", "void"):
+        print(f"  stamps: the sequence clock + {args.time_offset_ns} ns (--time-offset-ns)")
     if args.format == "void":
         from sim.sparse.void_export import read_note
 

@@ -204,7 +204,7 @@ def export_tum(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS) 
 
     out.mkdir(parents=True, exist_ok=True)
     path = out / "trajectory.tum"
-    write_tum(path, stamps_ns(seq.times, time_offset_ns) / 1e9, seq.poses)
+    write_tum(path, seq.times, seq.poses, stamps_ns=stamps_ns(seq.times, time_offset_ns))
     return path
 
 

@@ -146,6 +146,8 @@ def test_kalibr_and_tum_exports(seq_dir, tmp_path):
     rows = np.array([[float(x) for x in l.split()] for l in path.read_text().splitlines() if not l.startswith("#")])
     seq = load_sequence(seq_dir)
     assert np.allclose(rows[:, 0] - 1.7e9, seq.times, atol=1e-6)  # the default epoch offset, in seconds
+    stamps = [l.split()[0] for l in path.read_text().splitlines() if not l.startswith("#")]
+    assert stamps[1] == "1700000000.100000000"  # exact to the ns, from the integer stamp (float64 cannot hold it)
     assert np.allclose(rows[:, 1:4], seq.poses[:, :3, 3])
     assert np.allclose(Rotation.from_quat(rows[:, 4:]).as_matrix(), seq.poses[:, :3, :3])
 

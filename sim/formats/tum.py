@@ -10,6 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from base.errors import InputError
+from base.io import atomic_write
 from sim.frames import make_pose
 
 
@@ -39,12 +40,16 @@ def read_tum(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     return a[:, 0], make_pose(Rotation.from_quat(a[:, 4:]).as_matrix(), a[:, 1:4])
 
 
-def write_tum(path: str | os.PathLike, times: np.ndarray, T_world_cam: np.ndarray) -> None:
-    path = Path(path)
+def write_tum(path: str | os.PathLike, times: np.ndarray, T_world_cam: np.ndarray,
+              stamps_ns: np.ndarray | None = None) -> None:
+    """``times`` in seconds; or, with integer nanosecond ``stamps_ns`` (exports, whose epoch stamps float64
+    cannot hold to the ns), the timestamp column is written from those exactly (``sec.nnnnnnnnn``)."""
     q = Rotation.from_matrix(np.asarray(T_world_cam)[:, :3, :3]).as_quat()
     t = np.asarray(T_world_cam)[:, :3, 3]
+    if stamps_ns is None:
+        stamps = [f"{ti:.17g}" for ti in times]
+    else:
+        stamps = [f"{ns // 1_000_000_000}.{ns % 1_000_000_000:09d}" for ns in np.asarray(stamps_ns, np.int64).tolist()]
     lines = ["# timestamp tx ty tz qx qy qz qw"]
-    lines += [" ".join(f"{x:.17g}" for x in (ti, *ti_t, *qi)) for ti, ti_t, qi in zip(times, t, q)]
-    tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
+    lines += [" ".join([si, *(f"{x:.17g}" for x in (*ti_t, *qi))]) for si, ti_t, qi in zip(stamps, t, q)]
+    atomic_write(path, "\n".join(lines) + "\n")
