@@ -16,6 +16,7 @@ import pytest
 import yaml
 from PIL import Image
 
+from base.errors import InputError
 from sim.export import export
 from sim.formats.stamps import EPOCH_OFFSET_NS, euroc_name, void_name
 from sim.formats.void import write_depth_png, write_validity_png
@@ -193,6 +194,10 @@ def test_void_export_of_a_dataset_build_follows_its_splits(tmp_path, monkeypatch
         assert {p.split("/")[2] for p in listed} == want and len(listed) == 3 * len(want)
     val = kbnet_read_paths(release / "val_image.txt")
     assert {p.split("/")[2] for p in val} == {f"{r.scene}_{r.sequence}" for r in records if r.split == "val"}
+    for fmt, split, words in (("euroc", None, "is a dataset build"), ("void", "train", "keeps its build split")):
+        with pytest.raises(InputError, match=words):
+            export(tmp_path / "ds", fmt, tmp_path / "refused", sparse="uniform_10_gt", split=split)
+    assert not (tmp_path / "refused").exists()
     # a single sequence of the build keeps its build split too
     r = next(r for r in records if r.split == "val")
     one = export(r.path(tmp_path / "ds"), "void", tmp_path / "one", sparse="uniform_10_gt")
