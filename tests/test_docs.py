@@ -108,7 +108,7 @@ def test_the_command_index_lists_every_subcommand():
     from visynth.cli import build_parser
 
     index = (ROOT / "docs" / "commands.md").read_text().split("\n## ", 1)[0]
-    listed = set(re.findall(r"`([a-z]+(?: [a-z]+)?)`", index))
+    listed = set(re.findall(r"`([a-z][a-z-]*(?: [a-z]+)?)`", index))
     missing = []
     for name, parser in subcommands(build_parser()).items():
         names = [f"{name} {s}" for s in subcommands(parser)] or [name]
