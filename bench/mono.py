@@ -81,8 +81,10 @@ def bench_loader(tmp: Path, workers: int, batches: int = 6) -> float:
         (seq / "depth_left").mkdir(parents=True)
         n = BATCH * batches
         for i in range(n):
-            cv2.imwrite(str(seq / "image_left" / f"{i:06d}_left.png"), rng.integers(0, 256, (HEIGHT, WIDTH, 3), np.uint8))
-            np.save(seq / "depth_left" / f"{i:06d}_left_depth.npy", (1 + 4 * rng.random((HEIGHT, WIDTH))).astype(np.float32))
+            image = rng.integers(0, 256, (HEIGHT, WIDTH, 3), np.uint8)
+            cv2.imwrite(str(seq / "image_left" / f"{i:06d}_left.png"), image)
+            depth = (1 + 4 * rng.random((HEIGHT, WIDTH))).astype(np.float32)
+            np.save(seq / "depth_left" / f"{i:06d}_left_depth.npy", depth)
         np.savetxt(seq / "pose_left.txt", np.tile([0, 0, 0, 0, 0, 0, 1.0], (n, 1)))
     path = build_mono_cache(MonoSource("tartanair", str(root)), tmp / "cache", None, (0.1, 80.0), progress=False)
     frames = MonoFrames([path], (HEIGHT, WIDTH), AugmentConfig())

@@ -93,7 +93,8 @@ def _figure(rows: list[dict], path: Path, title: str) -> Path:
         lo, hi = np.percentile(inv[0].compressed(), [2, 98]) if valid.any() else (0, 1)
         error = np.ma.masked_where(~valid, np.abs(row["pred"] - row["gt"]) / np.where(valid, row["gt"], 1.0))
         panels = [(row["rgb"], {}), (inv[0], {"cmap": "magma", "vmin": lo, "vmax": hi}),
-                  (inv[1], {"cmap": "magma", "vmin": lo, "vmax": hi}), (inv[2], {"cmap": "magma", "vmin": lo, "vmax": hi}),
+                  (inv[1], {"cmap": "magma", "vmin": lo, "vmax": hi}),
+                  (inv[2], {"cmap": "magma", "vmin": lo, "vmax": hi}),
                   (error, {"cmap": "viridis", "vmin": 0, "vmax": 0.3})]
         for c, (image, style) in enumerate(panels):
             ax = axes[r, c]
@@ -136,7 +137,8 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
         total = min(total, config.max_frames)
 
     per_frame, base_frame, figure_rows, skipped, flat = [], [], [], 0, 0
-    shown = set(np.linspace(0, max(total - 1, 0), min(config.figures, total)).round().astype(int).tolist()) if config.figures else set()
+    drawn = min(config.figures, total)
+    shown = set(np.linspace(0, max(total - 1, 0), drawn).round().astype(int).tolist()) if drawn else set()
     bar = tqdm(total=total, desc="eval-mono", unit="frame", disable=not progress)
     index = 0
     for group in groups:
@@ -166,11 +168,13 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
             bar.update()
     bar.close()
     if not per_frame and flat:
-        raise InputError(f"{weights}: the network's prediction is constant on {flat} of {index} frames, so no scale and "
+        raise InputError(f"{weights}: the network's prediction is constant on {flat} of {index} frames, so no scale "
+                         "and "
                          "shift can be fitted (an untrained or collapsed network?)")
     if not per_frame:
         raise InputError(f"{dataset}: none of the {index} frames has ground-truth depth inside the {protocol.name} "
-                         f"protocol's range ({protocol.min_depth_m}-{protocol.max_depth_m} m); eval-mono needs ground truth")
+                         f"protocol's range ({protocol.min_depth_m}-{protocol.max_depth_m} m); "
+                         "eval-mono needs ground truth")
 
     ours = average_metrics({k: v for k, v in f.items() if k != "name"} for f in per_frame)
     theirs = average_metrics(base_frame)
@@ -184,12 +188,14 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
     ratio = ours.means["absrel"] / theirs.means["absrel"]
     table.notes.append(f"network / baseline AbsRel = {ratio:.3f}")
     if flat:
-        table.notes.append(f"{flat} frame(s) with a constant prediction (or ground truth) could not be aligned and were skipped")
+        table.notes.append(f"{flat} frame(s) with a constant prediction (or ground truth) could not be aligned "
+                           "and were skipped")
     if skipped:
         table.notes.append(f"{skipped} frame(s) without ground truth in range were skipped")
     out = Path(config.out)
     paths = table.write(out, "results", ratio=ratio, checkpoint=str(weights), baseline=str(baseline_file))
-    frames_table = Table("per frame", [Column("name", "frame"), Column("absrel", "AbsRel", 4), Column("delta1", "δ<1.25", 4)],
+    per_frame_columns = [Column("name", "frame"), Column("absrel", "AbsRel", 4), Column("delta1", "δ<1.25", 4)]
+    frames_table = Table("per frame", per_frame_columns,
                          [{"name": f["name"], "absrel": f["absrel"], "delta1": f["delta1"]} for f in per_frame])
     write_text(out / "frames.csv", frames_table.to_csv())
     paths["frames"] = out / "frames.csv"

@@ -280,7 +280,8 @@ def test_aligned_metrics_of_an_affine_prediction_are_exact():
 def test_bad_input_ends_in_one_message_and_exit_status_2(trained, tmp_path):
     tmp, _ = trained
     last = tmp / "run" / "checkpoints" / "last.ckpt"
-    result = run_visynth("eval-mono", "--checkpoint", "midas_small:/no/such.pt", "--dataset", f"tartanair:{tmp / 'val'}",
+    result = run_visynth("eval-mono", "--checkpoint", "midas_small:/no/such.pt",
+                         "--dataset", f"tartanair:{tmp / 'val'}",
                          "--out", str(tmp_path / "e"), cwd=tmp)
     assert result.returncode == 2 and "/no/such.pt" in result.stderr and "not found" in result.stderr
     # Foreign keys: a train-mono checkpoint of a small encoder is not MiDaS-small.

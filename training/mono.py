@@ -101,7 +101,8 @@ class MidasNetConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.encoder, str) or not self.encoder:
             raise InputError(f"model.encoder: expected a timm model name, got {self.encoder!r}")
-        if not isinstance(self.features, int) or isinstance(self.features, bool) or self.features < 8 or self.features % 2:
+        features = self.features
+        if not isinstance(features, int) or isinstance(features, bool) or features < 8 or features % 2:
             raise InputError(f"model.features: expected an even integer >= 8, got {self.features!r}")
 
     @property

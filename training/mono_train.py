@@ -151,8 +151,9 @@ class MonoDataConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
                 raise InputError(f"data.{name}: expected an integer >= {minimum}, got {value!r}")
-        if self.samples_per_epoch is not None and (not isinstance(self.samples_per_epoch, int) or self.samples_per_epoch < 1):
-            raise InputError(f"data.samples_per_epoch: expected a positive integer, got {self.samples_per_epoch!r}")
+        count = self.samples_per_epoch
+        if count is not None and (not isinstance(count, int) or isinstance(count, bool) or count < 1):
+            raise InputError(f"data.samples_per_epoch: expected a positive integer, got {count!r}")
 
     @classmethod
     def from_mapping(cls, mapping: Any, where: str) -> "MonoDataConfig":
@@ -165,7 +166,8 @@ class MonoDataConfig:
             return tuple(source(f"data.sources[{i}]")(v) for i, v in enumerate(value))
 
         return dataclass_from_mapping(cls, mapping, f"{where}: data", sources=sources, val=source("data.val"),
-                                      augment=lambda v: dataclass_from_mapping(AugmentConfig, v, f"{where}: data.augment"))
+                                      augment=lambda v: dataclass_from_mapping(AugmentConfig, v,
+                                                                               f"{where}: data.augment"))
 
 
 @dataclass(frozen=True)
@@ -249,7 +251,8 @@ def load_mono_config(path: str | os.PathLike) -> MonoTrainConfig:
 # ------------------------------------------------------------------------------------------- cache
 
 
-def target_inverse(depth_m: np.ndarray, valid_range: tuple[float, float], no_surface: str) -> tuple[np.ndarray, np.ndarray]:
+def target_inverse(depth_m: np.ndarray, valid_range: tuple[float, float],
+                   no_surface: str) -> tuple[np.ndarray, np.ndarray]:
     """Ground truth metres -> (inverse depth, validity): valid inside the range; depth 0 with no_surface 'zero'
     is valid with inverse depth 0."""
     depth = np.asarray(depth_m, np.float32)
@@ -263,7 +266,8 @@ def target_inverse(depth_m: np.ndarray, valid_range: tuple[float, float], no_sur
 
 def mono_cache_path(cache_dir: str | os.PathLike, source: MonoSource, size: tuple[int, int] | None,
                     valid_range: tuple[float, float], seed: int) -> Path:
-    spec = {"format": CACHE_FORMAT, "version": CACHE_VERSION, "source": source.frame_source_config().resolved().to_dict(),
+    spec = {"format": CACHE_FORMAT, "version": CACHE_VERSION,
+            "source": source.frame_source_config().resolved().to_dict(),
             "no_surface": source.no_surface, "size": list(size) if size else None, "valid_range": list(valid_range),
             "seed": seed}
     digest = hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()[:16]
@@ -333,7 +337,8 @@ def _augment_rgb(rgb: np.ndarray, aug: AugmentConfig, rng: np.random.Generator) 
         linear = gray + (linear - gray) * (1.0 + rng.uniform(-aug.saturation, aug.saturation))
     out = expose(np.clip(linear, 0, None), settings, rng)
     if aug.blur_sigma > 0 and rng.random() < 0.5:
-        out = cv2.GaussianBlur(out, (0, 0), float(rng.uniform(0.3, aug.blur_sigma) if aug.blur_sigma > 0.3 else aug.blur_sigma))
+        sigma = rng.uniform(0.3, aug.blur_sigma) if aug.blur_sigma > 0.3 else aug.blur_sigma
+        out = cv2.GaussianBlur(out, (0, 0), float(sigma))
     return out
 
 
@@ -524,7 +529,8 @@ class MonoModule(L.LightningModule):
         self.loss = config.loss
         self.optim = config.optim
         self.max_depth = config.data.valid_range[1]
-        self.save_hyperparameters({"mono": {"network": m.network().to_dict(), "input_bound": max(config.data.train_size),
+        self.save_hyperparameters({"mono": {"network": m.network().to_dict(),
+                                            "input_bound": max(config.data.train_size),
                                             "train_size": list(config.data.train_size),
                                             "valid_range": list(config.data.valid_range)},
                                    "loss": dataclasses.asdict(config.loss), "optim": dataclasses.asdict(config.optim)})
@@ -603,7 +609,8 @@ def check_mono_resume(path: str | os.PathLike, config: MonoModelConfig) -> Path:
                          "resume from it; to start from its weights set model.init_weights instead")
     network, _ = load_visynth_mono(path)
     if network.config != config.network():
-        raise InputError(f"{path}: the checkpoint's network is {network.config}; the config asks for {config.network()}")
+        raise InputError(f"{path}: the checkpoint's network is {network.config}; "
+                         f"the config asks for {config.network()}")
     return path
 
 

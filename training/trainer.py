@@ -358,7 +358,8 @@ def build_trainer(config, filename: str = "sml-{epoch:03d}-{step:07d}") -> L.Tra
     try:
         return L.Trainer(
             accelerator=t.accelerator, devices=t.devices, num_nodes=t.num_nodes, strategy=resolve_strategy(t),
-            precision=resolve_precision(t, config.source), max_epochs=t.max_epochs, max_steps=t.max_steps, max_time=t.max_time,
+            precision=resolve_precision(t, config.source), max_epochs=t.max_epochs, max_steps=t.max_steps,
+            max_time=t.max_time,
             log_every_n_steps=t.log_every_n_steps, num_sanity_val_steps=t.num_sanity_val_steps,
             limit_val_batches=None if config.data.val is not None else 0, gradient_clip_val=t.gradient_clip_val,
             enable_progress_bar=t.progress_bar, enable_model_summary=t.progress_bar, callbacks=callbacks,
