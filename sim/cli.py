@@ -36,7 +36,7 @@ def _add_generate(sub) -> None:
     p.add_argument("--imu", help="simulate an IMU: preset ideal | euroc | d435i | d455, or a Kalibr imu.yaml")
     p.add_argument("--imu-rate", type=float, help="IMU rate in Hz (default: the preset's update_rate)")
     p.add_argument("--sparse", action="append", metavar="SPEC",
-                   help="sparse depth PATTERN:POINTS[:SOURCE[:NAME]], e.g. vins:150:gt; repeatable")
+                   help="sparse depth PATTERN:POINTS[:SOURCE[:NAME]], e.g. vins:150:gt, or vio:POINTS[:NAME] (the GTSAM VIO on vins tracks); repeatable")
     p.add_argument("--out", type=Path, required=True, help="the sequence folder to write")
     p.add_argument("--overwrite", action="store_true", help="replace a finished or different sequence in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -194,9 +194,9 @@ def _add_sparsify(sub) -> None:
                                    "lidar, edges) and writes sparse/NAME/{depth,validity}/000000.png, settings.json "
                                    "and stats.json into the sequence.")
     p.add_argument("sequence", type=Path, metavar="SEQ")
-    p.add_argument("--pattern", required=True, help="vins | xivo | uniform | grid | clustered | lidar | edges")
+    p.add_argument("--pattern", required=True, help="vins | xivo | truth | uniform | grid | clustered | lidar | edges")
     p.add_argument("--points", type=int, required=True, help="exact count (samplers) or max features (trackers)")
-    p.add_argument("--source", default="gt", help="gt | triangulated (trackers only)")
+    p.add_argument("--source", default="gt", help="gt | triangulated | vio (trackers only; vio: see `visynth vio`)")
     p.add_argument("--name", help="folder name under sparse/ (default PATTERN_POINTS_SOURCE)")
     p.add_argument("--params", type=Path, help="YAML with pattern_params / source_params mappings")
     p.add_argument("--report", action="store_true", help="draw points over frames and the statistics plots")

@@ -15,6 +15,7 @@ import imu_synth.cli
 import sim.cli
 import sim.dataset.cli
 import training.cli
+import vio.cli
 from base.errors import InputError
 
 
@@ -25,6 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     imu_commands = imu_synth.cli.register(sub)  # `imu allan` acts on IMU files ...
     sim.cli.register(sub, imu_commands)         # ... `imu synth|check` on sequences, so sim adds those
     sim.dataset.cli.register(sub)
+    vio.cli.register(sub)
     training.cli.register(sub)
     eval.cli.register(sub)
     return parser

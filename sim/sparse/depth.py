@@ -1,9 +1,8 @@
 """Metric depth for tracked points: the depth sources behind a sparse depth map.
 
 A depth source turns the tracks of one frame into one depth per track (or drops the track, counting why).
-Sources are registered in ``DEPTH_SOURCES``; this registry is the one place a new source plugs in —
-depth from a full VIO estimate (landmarks of a VINS-Mono / OpenVINS run on our IMU + images) will be a
-third entry with the same ``depths(frame_index, tracked, depth_gt)`` method, and no caller changes.
+Sources are registered in ``DEPTH_SOURCES``; this registry is the one place a new source plugs in. A source
+may also have a ``finish()`` method, called once after the last frame (to write what it built on the way).
 
 * ``gt`` — ground-truth depth at the tracked pixel (the paper's TartanAir proxy). Default ``nearest``:
   the depth of the pixel the point is written to, which is always a real surface sample. ``bilinear``
@@ -20,6 +19,10 @@ third entry with the same ``depths(frame_index, tracked, depth_gt)`` method, and
   persistent outlier (a mis-associated landmark): its depth is scaled by a factor whose log is uniform in
   ±[ln outlier_min_factor, ln outlier_max_factor].
 
+* ``vio`` — the landmarks of a real visual-inertial odometry (the GTSAM fixed-lag smoother of the ``vio``
+  package) run on the tracks and the sequence's own IMU; depth is each landmark's z in the VIO's *current
+  estimated* camera frame, as XIVO hands VOID. It also writes ``vio/<name>/`` (trajectory, report).
+
 Noise levels are in units per frame (the drift is a random walk with the given step per frame); the
 defaults are a modest VIO, not a calibrated model of any one system — set them for your study.
 """
@@ -27,6 +30,7 @@ defaults are a modest VIO, not a calibrated model of any one system — set them
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable, Protocol
 
 import gtsam
@@ -62,11 +66,14 @@ class DepthSource(Protocol):
 @dataclass(frozen=True)
 class DepthContext:
     """What every depth source may use: intrinsics, ground-truth poses (T_world_cam, camera-to-world,
-    OpenCV camera axes) and the job's root seed."""
+    OpenCV camera axes) and the job's root seed; for sources that read the sequence's other streams (the
+    IMU) or write beside the sparse set, the sequence (``sim.sequence.Sequence``) and the set's name."""
 
     K: np.ndarray
     poses: np.ndarray | None
     seed: int
+    sequence: Any = None
+    name: str = ""
 
 
 def check_intrinsics(K: Any) -> np.ndarray:
@@ -289,14 +296,34 @@ class TriangulatedDepth:
 
 @dataclass(frozen=True)
 class DepthSourceSpec:
-    params: type
+    load_params: Callable[[], type]  # the settings dataclass, looked up when first needed (see "vio" below)
     build: Callable[[DepthContext, Any], DepthSource]
     needs_poses: bool
 
+    @property
+    def params(self) -> type:
+        return self.load_params()
+
+
+# The vio package sits above sim (it reads sequences through sim's reader and writes sparse sets through
+# sim.sparse.store), so sim imports it only inside these two functions, when a vio source is asked for:
+# an import at module level would make ``import sim`` and ``import vio`` depend on each other.
+def _vio_params() -> type:
+    from vio.params import VioParams
+
+    return VioParams
+
+
+def _vio_source(context: DepthContext, params: Any) -> DepthSource:
+    from vio.source import VioDepth
+
+    return VioDepth(context, params)
+
 
 DEPTH_SOURCES: dict[str, DepthSourceSpec] = {
-    "gt": DepthSourceSpec(GtDepthParams, GroundTruthDepth, needs_poses=False),
-    "triangulated": DepthSourceSpec(TriangulationParams, TriangulatedDepth, needs_poses=True),
+    "gt": DepthSourceSpec(lambda: GtDepthParams, GroundTruthDepth, needs_poses=False),
+    "triangulated": DepthSourceSpec(lambda: TriangulationParams, TriangulatedDepth, needs_poses=True),
+    "vio": DepthSourceSpec(_vio_params, _vio_source, needs_poses=False),
 }
 
 

@@ -181,9 +181,11 @@ def _assemble(
 
 def iter_sparsify(
     frames: Iterable[np.ndarray], depths: Iterable[np.ndarray | None] | None, K: Any, poses: Any = None,
-    spec: SparsifySpec | None = None,
+    spec: SparsifySpec | None = None, sequence: Any = None, name: str = "",
 ) -> Iterator[SparseFrame]:
-    """Sparse frames one by one (memory stays flat on long sequences); see ``sparsify_frames``."""
+    """Sparse frames one by one (memory stays flat on long sequences); see ``sparsify_frames``.
+    ``sequence`` and ``name`` (the loaded sequence and the set's name) are for sources that need more than
+    the frames (the ``vio`` source reads the IMU)."""
     spec = spec or SparsifySpec()
     K = check_intrinsics(K)
     poses = None if poses is None else check_poses(poses)
@@ -192,10 +194,15 @@ def iter_sparsify(
             yield _sampled_frame(index, rgb, depth_gt, spec)
         return
     tracker = make_tracker(spec.pattern, spec.pattern_params, K)
-    source = make_depth_source(spec.source, DepthContext(K, poses, spec.seed), spec.source_params)
+    source = make_depth_source(spec.source, DepthContext(K, poses, spec.seed, sequence, name), spec.source_params)
     for index, (rgb, depth_gt) in enumerate(_pairs(frames, depths)):
         rgb, depth_gt = _check_frame(index, rgb, depth_gt)
-        tracked = tracker.track(rgb)
+        if getattr(tracker, "needs_truth", False):  # perfect associations from depth and poses
+            if depth_gt is None or poses is None:
+                raise InputError(f"pattern {spec.pattern!r} projects true 3-D points, so it needs depth maps and poses")
+            tracked = tracker.track_truth(depth_gt, poses[index])
+        else:
+            tracked = tracker.track(rgb)
         point_depths = source.depths(index, tracked, depth_gt)
         issues = []
         if len(tracked) == 0 and tracker.live_tracks:
@@ -210,6 +217,9 @@ def iter_sparsify(
             index, rgb.shape[:2], tracked.pixels[kept], tracked.ids[kept], tracked.ages[kept], point_depths.depth[kept],
             depth_gt, spec.points, issues,
         )
+    finish = getattr(source, "finish", None)
+    if finish is not None:
+        finish()
 
 
 def _sampled_frame(index: int, rgb: Any, depth_gt: Any, spec: SparsifySpec) -> SparseFrame:

@@ -27,12 +27,20 @@ from sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, count_issues, it
 PROVENANCE = {
     "gt": "ground-truth rendered depth at the tracked / sampled pixel (the paper's TartanAir proxy)",
     "triangulated": "multi-view triangulation of each track from VIO-like noisy poses and pixels (sim.sparse.depth)",
+    "vio": "landmarks of the GTSAM fixed-lag VIO (vio/) on the tracks and the sequence's IMU, depth in the VIO's "
+           "current estimated camera frame (its trajectory and report: vio/<name>/)",
 }
 
 
 def parse_spec(text: str) -> tuple[str, str, int, str]:
-    """``PATTERN:POINTS[:SOURCE[:NAME]]`` -> (name, pattern, points, source)."""
+    """``PATTERN:POINTS[:SOURCE[:NAME]]`` -> (name, pattern, points, source). ``vio:POINTS[:NAME]`` is short
+    for ``vins:POINTS:vio:NAME`` (default name ``vio_POINTS``): the VIO on the VINS-Mono tracker."""
     parts = str(text).split(":")
+    if parts[0] == "vio":
+        if len(parts) < 2 or len(parts) > 3:
+            raise InputError(f"--sparse {text!r}: expected vio:POINTS[:NAME], e.g. vio:150")
+        _, pattern, points, _ = parse_spec(f"vins:{parts[1]}:vio")
+        return (parts[2] if len(parts) > 2 and parts[2] else f"vio_{points}"), pattern, points, "vio"
     if len(parts) < 2 or len(parts) > 4 or not parts[0]:
         raise InputError(f"--sparse {text!r}: expected PATTERN:POINTS[:SOURCE[:NAME]], e.g. vins:150:gt")
     try:
@@ -81,7 +89,7 @@ def sparsify_sequence(seq_dir: str | Path, name: str, pattern: str, points: int,
     poses = seq.poses if pattern not in SAMPLED_PATTERNS else None
     per_frame, kept, saturated = [], [], 0
     bar = tqdm(total=len(seq), desc=f"sparsify {name}", unit="frame", disable=not progress)
-    for sf in iter_sparsify(frames_iter, depths_iter, seq.K, poses, spec):
+    for sf in iter_sparsify(frames_iter, depths_iter, seq.K, poses, spec, sequence=seq, name=name):
         depth = sf.depth
         too_far = depth > MAX_DEPTH_M
         if np.any(too_far):  # beyond VOID's 16-bit range: dropped and counted, never clipped to a wrong value

@@ -9,6 +9,11 @@ VINS-Fusion forward-backward check (<= 0.5 px) is optional. Its points spread ov
 ``xivo`` mimics the points VOID shipped (XIVO): FAST corners, a small mask, and only tracks that have
 survived several frames are reported, so points cluster on texture and blank walls stay empty.
 
+``truth`` gives perfect associations: each track is a true 3-D surface point (a pixel of the ground-truth
+depth map back-projected with the true pose) and its pixel in later frames is its exact projection, kept
+while the depth map shows it unoccluded. It is the reference that separates estimator error from tracker
+error (the VIO's exactness check); it needs depth maps and poses, not images.
+
 A tracker is fed frames in order (``track(image)``) and returns, per frame, the live tracks: an id, the
 pixel (u = column, v = row, float, pixel centres at integers) and the age (frames observed, 1 = new).
 Unlike VINS-Mono, the min-distance mask is an exact disc around each float position, so every pair of
@@ -129,6 +134,20 @@ class XivoParams(FlowParams):
     @property
     def tracks_alive(self) -> int:
         return 3 * self.max_features if self.max_tracks is None else self.max_tracks
+
+
+@dataclass(frozen=True)
+class TruthParams:
+    max_features: int = 150
+    min_distance_px: float = 10.0  # new points keep this far from live ones (a grid of this spacing)
+    border_px: int = 1
+    occlusion_tolerance: float = 0.01  # relative depth difference above which the point is hidden
+
+    def __post_init__(self) -> None:
+        require_int("truth max_features", self.max_features, 1)
+        require_float("truth min_distance_px", self.min_distance_px, 1.0)
+        require_int("truth border_px", self.border_px, 0)
+        require_float("truth occlusion_tolerance", self.occlusion_tolerance, 0.0, strict=True)
 
 
 # --- building blocks (pure functions) --------------------------------------------------------------
@@ -420,11 +439,76 @@ class XivoTracker(_FlowTracker):
         return TrackedFrame(self._ids[mature].copy(), self._pts[mature].astype(np.float64), self._ages[mature].copy())
 
 
-TRACKERS: dict[str, type[_FlowTracker]] = {"vins": VinsTracker, "xivo": XivoTracker}
-TRACKER_PARAMS: dict[str, type[FlowParams]] = {"vins": VinsParams, "xivo": XivoParams}
+class TruthTracker:
+    """Perfect tracks from ground truth: ``track_truth(depth, T_world_cam)`` per frame, in order."""
+
+    needs_truth = True
+
+    def __init__(self, params: TruthParams | dict | None = None, K: np.ndarray | None = None) -> None:
+        if K is None:
+            raise InputError("the truth tracker needs the intrinsics K")
+        self.params = params_from(TruthParams, params, "truth tracker")
+        self.K = np.asarray(K, dtype=np.float64)
+        self.points = np.zeros((0, 3))  # world points of the live tracks
+        self._ids = np.zeros(0, np.int64)
+        self._ages = np.zeros(0, np.int64)
+        self._next_id = 0
+        self.world_points: dict[int, np.ndarray] = {}  # every track's true point, by id (for checks)
+
+    @property
+    def live_tracks(self) -> int:
+        return len(self._ids)
+
+    def track(self, image: np.ndarray) -> TrackedFrame:
+        raise InputError("the truth tracker follows true 3-D points: it needs depth maps and poses, not images")
+
+    def _project(self, T_world_cam: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        R, c = T_world_cam[:3, :3], T_world_cam[:3, 3]
+        q = (points - c) @ R  # camera-frame coordinates (R^T (X - c))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = (q @ self.K.T)[:, :2] / q[:, 2:3]
+        return uv, q[:, 2]
+
+    def track_truth(self, depth: np.ndarray, T_world_cam: np.ndarray) -> TrackedFrame:
+        p = self.params
+        depth = np.asarray(depth, dtype=np.float64)
+        h, w = depth.shape
+        uv, z = self._project(T_world_cam, self.points)
+        visible = (z > 0) & in_border(np.nan_to_num(uv, nan=-1e9), (h, w), p.border_px)
+        r = np.clip(np.rint(uv[:, 1]).astype(np.int64) if len(uv) else np.zeros(0, np.int64), 0, h - 1)
+        cl = np.clip(np.rint(uv[:, 0]).astype(np.int64) if len(uv) else np.zeros(0, np.int64), 0, w - 1)
+        seen = depth[r, cl] if len(uv) else np.zeros(0)
+        visible &= (seen > 0) & (np.abs(seen - z) <= p.occlusion_tolerance * np.maximum(z, 1e-9))
+        self.points, self._ids, self._ages, uv = self.points[visible], self._ids[visible], self._ages[visible] + 1, uv[visible]
+        wanted = p.max_features - len(self._ids)
+        if wanted > 0:
+            step = p.min_distance_px
+            grid_u, grid_v = np.meshgrid(np.arange(p.border_px, w - p.border_px, step), np.arange(p.border_px, h - p.border_px, step))
+            cand = np.column_stack([grid_u.ravel(), grid_v.ravel()]).round().astype(np.int64)
+            free = exclusion_mask((h, w), uv, p.min_distance_px)[cand[:, 1], cand[:, 0]] > 0
+            d = depth[cand[:, 1], cand[:, 0]]
+            cand, d = cand[free & (d > 0) & np.isfinite(d)], d[free & (d > 0) & np.isfinite(d)]
+            if len(cand) > wanted:  # spread evenly over the free grid cells
+                pick = np.linspace(0, len(cand) - 1, wanted).round().astype(np.int64)
+                cand, d = cand[pick], d[pick]
+            rays = np.column_stack([cand, np.ones(len(cand))]) @ np.linalg.inv(self.K).T
+            new = (rays * d[:, None]) @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
+            ids = np.arange(self._next_id, self._next_id + len(new), dtype=np.int64)
+            self._next_id += len(new)
+            self.world_points.update(zip(ids.tolist(), new))
+            self.points = np.concatenate([self.points, new])
+            self._ids = np.concatenate([self._ids, ids])
+            self._ages = np.concatenate([self._ages, np.ones(len(new), np.int64)])
+            uv = np.concatenate([uv, self._project(T_world_cam, new)[0]])
+        order = np.argsort(-self._ages, kind="stable")  # longest tracks first, as the other trackers
+        return TrackedFrame(self._ids[order].copy(), uv[order].astype(np.float64), self._ages[order].copy())
 
 
-def make_tracker(name: str, params: FlowParams | dict | None = None, K: np.ndarray | None = None) -> _FlowTracker:
+TRACKERS: dict[str, type] = {"vins": VinsTracker, "xivo": XivoTracker, "truth": TruthTracker}
+TRACKER_PARAMS: dict[str, type] = {"vins": VinsParams, "xivo": XivoParams, "truth": TruthParams}
+
+
+def make_tracker(name: str, params: FlowParams | TruthParams | dict | None = None, K: np.ndarray | None = None):
     if name not in TRACKERS:
         raise InputError(f"unknown tracker {name!r}; known: {sorted(TRACKERS)}")
     return TRACKERS[name](params, K)

@@ -1,0 +1,130 @@
+"""The ``vio`` depth source: runs the VIO frame by frame inside ``sim.sparse`` and, when the last frame is
+done, writes ``vio/<name>/`` beside the sparse set:
+
+    vio/<name>/trajectory.tum     the estimated T_world_cam at every frame time (camera clock, TUM format)
+    vio/<name>/report.json        accuracy against the ground truth, counts, timing (see docs/vio.md)
+    vio/<name>/report.png         trajectory, errors, landmarks per frame, depth error by depth and by age
+
+Depth of a track is the z of its landmark in the VIO's current estimated camera frame (what XIVO hands
+VOID); tracks without a landmark yet are dropped and counted.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from base.errors import InputError
+from base.io import atomic_path
+from sim.formats.tum import write_tum
+from sim.frames import invert_pose
+from sim.sparse.depth import DepthContext, PointDepths
+
+from vio.estimator import State, Vio
+from vio.inputs import load_inputs
+from vio.params import VioParams
+
+DEPTH_BINS_M = (0.0, 1.0, 2.0, 4.0, 8.0, np.inf)
+AGE_BINS = (1, 5, 10, 20, 50, np.iinfo(np.int64).max)
+
+
+class VioDepth:
+    def __init__(self, context: DepthContext, params: VioParams) -> None:
+        seq = context.sequence
+        if seq is None:
+            raise InputError("the 'vio' depth source runs on a sequence folder (it reads the IMU stream): use "
+                             "`visynth sparsify SEQ --source vio`, `visynth vio SEQ` or `generate --sparse vio:N`")
+        if not context.name:
+            raise InputError("the 'vio' depth source needs the sparse set's name (its outputs go to vio/<name>/)")
+        self.params = params
+        self.name = context.name
+        self.out = Path(seq.root) / "vio" / context.name
+        intr = seq.meta["intrinsics"]
+        self.inputs = load_inputs(seq.root, context.K, seq.times, seq.poses, (int(intr["width"]), int(intr["height"])))
+        if params.init == "gt" and self.inputs.truth is None:
+            raise InputError(f"{seq.root}: --init gt needs the true IMU state (imu/imu0_gt.csv); use --init visual-inertial")
+        self.vio = Vio(self.inputs, params)
+        if params.init == "visual-inertial":
+            from vio.init import VisualInertialInit
+
+            self._initialiser = VisualInertialInit(self.inputs, params)
+        self.poses = np.full((len(seq.times), 4, 4), np.nan)
+        self.keyframe = np.zeros(len(seq.times), bool)
+        self.landmarks_per_frame = np.zeros(len(seq.times), np.int64)
+        self.seconds = np.zeros(len(seq.times))
+        self.depth_rows: list[np.ndarray] = []  # (estimated depth, true depth at the pixel, track age) per point
+        self.bias_rows: list[tuple[int, np.ndarray, np.ndarray]] = []  # (frame, accel bias, gyro bias) at keyframes
+        self.init_frame: int | None = None
+
+    def _true_state(self, frame: int) -> State:
+        truth = self.inputs.truth
+        T_world_imu = truth.poses[frame] @ self.inputs.T_cam_imu  # consistent with the camera poses exactly
+        _, v, _, _ = truth.at(self.inputs.imu_time(frame))
+        return State(T_world_imu, v, np.zeros(3), np.zeros(3))  # biases unknown: zero, as a real start
+
+    def _record(self, est) -> None:
+        self.poses[est.frame] = est.T_world_cam
+        self.keyframe[est.frame] = est.keyframe
+        self.seconds[est.frame] += est.seconds
+        if est.keyframe:
+            s = self.vio._state
+            self.bias_rows.append((est.frame, s.accel_bias.copy(), s.gyro_bias.copy()))
+
+    def depths(self, frame_index: int, tracked, depth_gt: np.ndarray | None) -> PointDepths:
+        n = len(tracked)
+        if not self.vio.started:
+            t0 = time.perf_counter()
+            if self.params.init == "gt":
+                est = self.vio.start(frame_index, tracked, self._true_state(frame_index))
+                self.init_frame = frame_index
+                self._record(est)
+            else:
+                replay = self._initialiser.add(frame_index, tracked)
+                self.seconds[frame_index] += time.perf_counter() - t0
+                if replay is None:
+                    return PointDepths(np.zeros(n, np.float32), np.zeros(n, bool), {"initialising": n})
+                (first, first_tracked, state), rest = replay
+                self.init_frame = first
+                self._record(self.vio.start(first, first_tracked, state))
+                for f, tr in rest:  # the buffered frames again, now with a state (the last is this frame)
+                    self._record(self.vio.process(f, tr))
+        else:
+            self._record(self.vio.process(frame_index, tracked))
+        landmarks = self.vio._lm_pos
+        self.landmarks_per_frame[frame_index] = len(landmarks)
+        T_cw = invert_pose(self.poses[frame_index])
+        depth = np.zeros(n, np.float32)
+        kept = np.zeros(n, bool)
+        dropped = {"no_landmark": 0, "behind": 0}
+        for i, track_id in enumerate(tracked.ids.tolist()):
+            X = landmarks.get(track_id)
+            if X is None:
+                dropped["no_landmark"] += 1
+                continue
+            z = float(T_cw[2, :3] @ X + T_cw[2, 3])
+            if not (self.params.min_depth_m <= z <= self.params.max_depth_m):
+                dropped["behind"] += 1
+                continue
+            depth[i], kept[i] = z, True
+        if depth_gt is not None and np.any(kept):
+            h, w = depth_gt.shape
+            px = tracked.pixels[kept]
+            r = np.clip(np.rint(px[:, 1]).astype(np.int64), 0, h - 1)
+            c = np.clip(np.rint(px[:, 0]).astype(np.int64), 0, w - 1)
+            self.depth_rows.append(np.column_stack([depth[kept], depth_gt[r, c], tracked.ages[kept]]))
+        return PointDepths(depth, kept, dropped)
+
+    def finish(self) -> None:
+        from vio.report import build_report, plot_report
+
+        report = build_report(self)
+        with atomic_path(self.out) as tmp:
+            tmp.mkdir(parents=True)
+            done = np.all(np.isfinite(self.poses.reshape(len(self.poses), -1)), axis=1)
+            write_tum(tmp / "trajectory.tum", self.inputs.times[done], self.poses[done])
+            (tmp / "report.json").write_text(json.dumps(report, indent=1) + "\n")
+            plot_report(self, report, tmp / "report.png")
+        self.report = report
