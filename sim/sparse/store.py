@@ -89,18 +89,23 @@ def sparsify_sequence(seq_dir: str | Path, name: str, pattern: str, points: int,
     poses = seq.poses if pattern not in SAMPLED_PATTERNS else None
     per_frame, kept, saturated = [], [], 0
     bar = tqdm(total=len(seq), desc=f"sparsify {name}", unit="frame", disable=not progress)
-    for sf in iter_sparsify(frames_iter, depths_iter, seq.K, poses, spec, sequence=seq, name=name):
-        depth = sf.depth
-        too_far = depth > MAX_DEPTH_M
-        if np.any(too_far):  # beyond VOID's 16-bit range: dropped and counted, never clipped to a wrong value
-            saturated += int(too_far.sum())
-            depth = np.where(too_far, 0.0, depth).astype(np.float32)
-        write_depth_png(tmp / "depth" / f"{sf.index:06d}.png", depth)
-        write_validity_png(tmp / "validity" / f"{sf.index:06d}.png", depth > 0)
-        per_frame.append({"frame": sf.index, "requested": sf.requested, "shortfall": sf.shortfall,
-                          **sf.stats.to_dict(), "issues": [i.kind for i in sf.issues]})
-        kept.append(sf)
-        bar.update()
+    try:
+        for sf in iter_sparsify(frames_iter, depths_iter, seq.K, poses, spec, sequence=seq, name=name):
+            depth = sf.depth
+            too_far = depth > MAX_DEPTH_M
+            if np.any(too_far):  # beyond VOID's 16-bit range: dropped and counted, never clipped to a wrong value
+                saturated += int(too_far.sum())
+                depth = np.where(too_far, 0.0, depth).astype(np.float32)
+            write_depth_png(tmp / "depth" / f"{sf.index:06d}.png", depth)
+            write_validity_png(tmp / "validity" / f"{sf.index:06d}.png", depth > 0)
+            per_frame.append({"frame": sf.index, "requested": sf.requested, "shortfall": sf.shortfall,
+                              **sf.stats.to_dict(), "issues": [i.kind for i in sf.issues]})
+            kept.append(sf)
+            bar.update()
+    except BaseException:  # a refused input or an interrupt leaves no partial folder behind
+        bar.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     bar.close()
     issues = count_issues(kept)
     counts = [p["points"] for p in per_frame]

@@ -1,0 +1,192 @@
+"""The GTSAM fixed-lag VIO (vio/): exactness on ideal data, its outputs, bad input, failures, determinism."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim.formats.tum import read_tum
+from sim.frames import invert_pose, make_pose
+from sim.generate import GenerateConfig, generate
+from sim.sequence import load_sequence, read_meta, write_meta
+from sim.sparse.depth import DepthContext
+from sim.sparse.store import parse_spec
+from sim.sparse.trackers import TruthTracker
+from vio.metrics import ate_rmse, rpe, umeyama
+from vio.params import VioParams
+from vio.source import VioDepth
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_cli(*args):
+    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "visynth", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT, env=env, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def ideal(tmp_path_factory):
+    """6 s of handheld motion at 160x120, 20 fps, ideal 400 Hz IMU, and a `vio:60` set made by generate."""
+    d = tmp_path_factory.mktemp("vio") / "seq"
+    generate(GenerateConfig(preset="indoor", trajectory="handheld", frames=120, fps=20.0, width=160, height=120, seed=3,
+                            quality="fast", imu="ideal", sparse=("vio:60",)), d, progress=False)
+    return d
+
+
+def run_truth(seq_dir, params: VioParams, frames=None, name="t"):
+    """The VIO on perfect associations; returns (source, per-frame [(depths, kept, true depths)])."""
+    seq = load_sequence(seq_dir)
+    src = VioDepth(DepthContext(seq.K, seq.poses, 0, seq, name), params)
+    tracker = TruthTracker({"max_features": 60}, seq.K)
+    out = []
+    for i in range(len(seq) if frames is None else frames):
+        f = seq[i]
+        tracked = tracker.track_truth(f.depth, f.T_world_cam)
+        d = src.depths(i, tracked, f.depth)
+        T_cw = invert_pose(f.T_world_cam)
+        true = np.array([T_cw[2, :3] @ tracker.world_points[t] + T_cw[2, 3] for t in tracked.ids.tolist()])
+        out.append((d.depth, d.kept, true))
+    return src, out
+
+
+def test_exact_on_ideal_imu_and_perfect_tracks(ideal):
+    src, frames = run_truth(ideal, VioParams())
+    src.finish()
+    r = src.report
+    assert r["frames_estimated"] == 120 and r["counts"]["reinitialisations"] == 0
+    assert r["trajectory"]["ate_se3_rmse_m"] < 1e-3, r["trajectory"]
+    assert abs(r["trajectory"]["scale_error_percent"]) < 0.5
+    rel = np.concatenate([np.abs(d[k] - t[k]) / t[k] for d, k, t in frames])
+    assert len(rel) > 1000
+    assert np.median(rel) < 1e-3 and np.percentile(rel, 95) < 3e-3, (np.median(rel), np.percentile(rel, 95))
+    assert r["counts"]["outliers_gate"] + r["counts"]["outliers_after_solve"] == 0
+
+
+def test_a_wrong_time_shift_breaks_exactness(ideal, tmp_path):
+    """The same data with the IMU clock 20 ms off: the factors disagree, and the error shows it."""
+    d = tmp_path / "shifted"
+    shutil.copytree(ideal, d)
+    meta = read_meta(d)
+    meta["timeshift_cam_imu"] = 0.02
+    write_meta(d, meta)
+    src, _ = run_truth(d, VioParams(), frames=60)
+    src.finish()
+    good, _ = run_truth(ideal, VioParams(), frames=60, name="g")
+    good.finish()
+    assert src.report["trajectory"]["ate_se3_rmse_m"] > 5 * good.report["trajectory"]["ate_se3_rmse_m"]
+
+
+def test_visual_inertial_init_recovers_scale_and_gravity(ideal):
+    src, _ = run_truth(ideal, VioParams(init="visual-inertial", init_min_points=20), frames=80)
+    src.finish()
+    r = src.report
+    assert r["init_frame"] is not None and r["frames_estimated"] >= 50
+    assert abs(r["trajectory"]["scale_error_percent"]) < 1.0, r["trajectory"]
+    assert r["trajectory"]["ate_sim3_rmse_m"] < 5e-3
+    # its world is gravity-aligned: the estimated camera z axes tilt like the true ones
+    done = np.all(np.isfinite(src.poses.reshape(len(src.poses), -1)), axis=1)
+    est_up = src.poses[done][:, :3, :3].transpose(0, 2, 1)[:, :, 2]  # world z in camera axes
+    true_up = src.inputs.truth.poses[done][:, :3, :3].transpose(0, 2, 1)[:, :, 2]
+    assert np.degrees(np.max(np.arccos(np.clip(np.sum(est_up * true_up, axis=1), -1, 1)))) < 1.0
+
+
+def test_generate_vio_set_and_outputs(ideal):
+    seq = load_sequence(ideal)
+    settings = json.loads((ideal / "sparse" / "vio_60" / "settings.json").read_text())
+    assert settings["spec"]["pattern"] == "vins" and settings["spec"]["source"] == "vio"
+    assert "VIO" in settings["provenance"] and seq.meta["sparse"]["vio_60"]["source"] == "vio"
+    times, poses = read_tum(ideal / "vio" / "vio_60" / "trajectory.tum")
+    assert np.allclose(times, seq.times)
+    report = json.loads((ideal / "vio" / "vio_60" / "report.json").read_text())
+    for key in ("trajectory", "bias", "landmarks_per_frame", "counts", "sparse_depth", "time_per_frame_ms"):
+        assert key in report
+    assert report["init"] == "gt" and "ground-truth" in report["init_note"]
+    assert {"rpe_1m", "rpe_1s", "ate_sim3_rmse_m", "scale_error_percent"} <= set(report["trajectory"])
+    assert (ideal / "vio" / "vio_60" / "report.png").stat().st_size > 10_000
+
+
+def test_cli_truth_run_is_deterministic(ideal, tmp_path):
+    d = tmp_path / "copy"
+    shutil.copytree(ideal, d)
+    for name in ("a", "b"):
+        r = run_cli("vio", d, "--tracker", "truth", "--points", "40", "--name", name, "--quiet")
+        assert r.returncode == 0, r.stderr
+        assert "ATE" in r.stdout
+    assert (d / "vio" / "a" / "trajectory.tum").read_bytes() == (d / "vio" / "b" / "trajectory.tum").read_bytes()
+    for folder in ("depth", "validity"):
+        a = sorted((d / "sparse" / "a" / folder).glob("*.png"))
+        assert len(a) == 120
+        for p in a:
+            assert p.read_bytes() == (d / "sparse" / "b" / folder / p.name).read_bytes()
+
+
+def test_bad_input_ends_in_one_message(ideal, tmp_path):
+    d = tmp_path / "noimu"
+    shutil.copytree(ideal, d, ignore=shutil.ignore_patterns("sparse", "vio"))
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("lag_s: 2.0\nwindow: 3\n")
+    r = run_cli("vio", d, "--params", bad, "--quiet")
+    assert r.returncode == 2 and "unknown key" in r.stderr and "window" in r.stderr and "Traceback" not in r.stderr
+    # an IMU slower than the frames
+    lines = (d / "imu" / "imu0.csv").read_text().splitlines()
+    (d / "imu" / "imu0.csv").write_text("\n".join([lines[0]] + lines[1::40]) + "\n")  # 10 Hz < 20 fps
+    r = run_cli("vio", d, "--quiet")
+    assert r.returncode == 2 and "slower than" in r.stderr and "Traceback" not in r.stderr
+    # no IMU at all
+    shutil.rmtree(d / "imu")
+    meta = read_meta(d)
+    del meta["imu"]
+    write_meta(d, meta)
+    r = run_cli("vio", d, "--quiet")
+    assert r.returncode == 2 and "no IMU" in r.stderr and "Traceback" not in r.stderr
+    assert not (d / "vio").exists() and not list(d.glob("sparse/*vio*"))  # nothing half-written
+
+
+def test_frames_without_tracks_and_divergence_are_counted(ideal, tmp_path):
+    import cv2
+
+    d = tmp_path / "grey"
+    shutil.copytree(ideal, d, ignore=shutil.ignore_patterns("sparse", "vio"))
+    for i in (40, 41, 42):
+        cv2.imwrite(str(d / "image_left" / f"{i:06d}_left.png"), np.full((120, 160, 3), 128, np.uint8))
+    r = run_cli("vio", d, "--tracker", "vins", "--points", "60", "--quiet")
+    assert r.returncode == 0, r.stderr
+    report = json.loads((d / "vio" / "vio_60" / "report.json").read_text())
+    assert report["counts"]["frames_without_tracks"] == 3 and report["frames_estimated"] == 120
+    # impossible bounds: every keyframe "diverges"; each is counted and the run still finishes
+    src, _ = run_truth(ideal, VioParams(max_velocity_m_s=0.01), frames=30)
+    c = src.vio.counters
+    assert c.divergences > 3 and c.reinitialisations == c.divergences + c.failed_solves
+    assert np.all(np.isfinite(src.poses[:30]))
+
+
+def test_vio_spec_shorthand():
+    assert parse_spec("vio:150") == ("vio_150", "vins", 150, "vio")
+    assert parse_spec("vio:80:mine") == ("mine", "vins", 80, "vio")
+    assert parse_spec("xivo:100:vio") == ("xivo_100_vio", "xivo", 100, "vio")
+
+
+def test_alignment_and_rpe_on_known_motions():
+    rng = np.random.default_rng(0)
+    from scipy.spatial.transform import Rotation
+
+    n = 50
+    gt = make_pose(Rotation.random(n, random_state=1).as_matrix(), np.cumsum(rng.normal(0, 0.1, (n, 3)), axis=0))
+    R = Rotation.from_rotvec([0.1, -0.2, 0.3]).as_matrix()
+    s, t = 0.8, np.array([1.0, 2.0, 3.0])
+    est = make_pose(R @ gt[:, :3, :3], s * gt[:, :3, 3] @ R.T + t)  # a similarity of the truth
+    a = umeyama(est[:, :3, 3], gt[:, :3, 3], with_scale=True)
+    assert np.isclose(a.scale, 1 / s) and np.allclose(a.R, R.T, atol=1e-9)
+    assert ate_rmse(est, gt, with_scale=True)[0] < 1e-9
+    assert ate_rmse(est, gt, with_scale=False)[0] > 0.01
+    times = np.arange(n) * 0.1
+    assert rpe(gt, gt, times, 1.0, "s")["translation_rmse_m"] < 1e-12
+    moved = gt.copy()
+    moved[25:, :3, 3] += [0.05, 0.0, 0.0]  # one 5 cm jump: RPE sees it, over pairs that straddle it
+    assert 0.0 < rpe(moved, gt, times, 1.0, "s")["translation_rmse_m"] <= 0.05
