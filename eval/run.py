@@ -247,6 +247,7 @@ class FrameGroup:
     frames: Callable[[], Iterator[Any]]  # SourceFrame objects with ground truth (sparse depth ignored)
     poses: np.ndarray | None = None
     is_sequence: bool = True
+    sequence: Any = None  # the visynth Sequence, for sparse sources that read its other streams (vio: the IMU)
 
 
 def ground_truth_groups(dataset: DatasetArg, split: str | None = None) -> list[FrameGroup]:
@@ -272,7 +273,7 @@ def ground_truth_groups(dataset: DatasetArg, split: str | None = None) -> list[F
                                                   K=np.asarray(seq.K, np.float64),
                                                   pose=np.asarray(frame.T_world_cam, np.float64)), instances)
 
-            groups.append(FrameGroup(rel, np.asarray(seq.K, np.float64), len(seq), frames, np.asarray(seq.poses)))
+            groups.append(FrameGroup(rel, np.asarray(seq.K, np.float64), len(seq), frames, np.asarray(seq.poses), sequence=seq))
         return groups
     if kind == "tartanair":
         from sim.frames import tartanair_to_cv_pose
@@ -350,7 +351,7 @@ def pattern_frames(groups: list[FrameGroup], spec, seed: int, max_frames: int | 
             for_rgb, for_depth, for_frame = itertools.tee(frames, 3)
             poses = group.poses[:count] if group.poses is not None and spec.pattern not in SAMPLED_PATTERNS else None
             sparse = iter_sparsify((f.sample.rgb for f in for_rgb), (f.sample.depth_gt_m for f in for_depth), group.K,
-                                   poses, group_spec)
+                                   poses, group_spec, sequence=group.sequence)
             for frame, sf in zip(for_frame, sparse):
                 yield dataclasses.replace(frame, sample=with_points(frame.sample, sf.depth, sf.valid, sf.requested))
                 emitted += 1

@@ -10,7 +10,8 @@ Sparsity config::
     mono: simulated                     # as `visynth eval --mono`
     patterns: [uniform, grid, vins]     # sim.sparse patterns, or harris_kmeans (KBNet's protocol, per frame)
     densities: [50, 150, 500]           # points per frame (a tracker's feature cap)
-    sources: [gt]                       # sparse depth sources: gt | triangulated (trackers only)
+    sources: [gt]                       # sparse depth sources: gt | triangulated | vio (trackers only; vio needs
+                                        # visynth sequences with an IMU, and runs the GTSAM VIO on each)
     pattern_params: {vins: {min_distance: 20}}   # optional, per pattern
     metric: irmse                       # the plots' metric
     max_frames: 100                     # optional; also split, seed, device, norm, depth_model

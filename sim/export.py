@@ -7,7 +7,9 @@
   ``/cam0/image_raw`` (sensor_msgs/Image mono8) and ``/imu0`` (sensor_msgs/Imu): VINS-Mono and OpenVINS.
 * ``kalibr`` — ``camchain-imucam.yaml`` (T_cam_imu, timeshift_cam_imu, pinhole intrinsics, zero radtan
   distortion, resolution, rostopic) and ``imu.yaml`` (the four noise values and update_rate).
-* ``tum``    — the camera trajectory at the frame times, ``timestamp tx ty tz qx qy qz qw`` (T_world_cam).
+* ``tum``    — the camera trajectory at the frame times, ``timestamp tx ty tz qx qy qz qw`` (T_world_cam),
+  and beside it every VIO run's estimate (``vio/<name>/trajectory.tum`` -> ``vio_<name>.tum``), so
+  ``evo_ape tum trajectory.tum vio_<name>.tum -a`` compares them.
 * ``void``   — the VOID release layout with one sparse-depth set (``sim.sparse.void_export``).
 
 Clocks: images carry camera-clock stamps and the IMU its own clock (t_imu = t_cam + timeshift_cam_imu), as
@@ -164,11 +166,14 @@ def export_kalibr(seq: Sequence, out: Path) -> None:
 
 
 def export_tum(seq: Sequence, out: Path, time_offset_ns: int = 0) -> Path:
-    from sim.formats.tum import write_tum
+    from sim.formats.tum import read_tum, write_tum
 
     out.mkdir(parents=True, exist_ok=True)
     path = out / "trajectory.tum"
     write_tum(path, seq.times + time_offset_ns * 1e-9, seq.poses)
+    for estimate in sorted((seq.root / "vio").glob("*/trajectory.tum")):  # the VIO runs, on the same clock
+        times, poses = read_tum(estimate)
+        write_tum(out / f"vio_{estimate.parent.name}.tum", times + time_offset_ns * 1e-9, poses)
     return path
 
 

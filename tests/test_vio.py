@@ -39,7 +39,7 @@ def ideal(tmp_path_factory):
     return d
 
 
-def run_truth(seq_dir, params: VioParams, frames=None, name="t"):
+def run_truth(seq_dir, params: VioParams, frames=None, name=""):
     """The VIO on perfect associations; returns (source, per-frame [(depths, kept, true depths)])."""
     seq = load_sequence(seq_dir)
     src = VioDepth(DepthContext(seq.K, seq.poses, 0, seq, name), params)
@@ -77,7 +77,7 @@ def test_a_wrong_time_shift_breaks_exactness(ideal, tmp_path):
     write_meta(d, meta)
     src, _ = run_truth(d, VioParams(), frames=60)
     src.finish()
-    good, _ = run_truth(ideal, VioParams(), frames=60, name="g")
+    good, _ = run_truth(ideal, VioParams(), frames=60)
     good.finish()
     assert src.report["trajectory"]["ate_se3_rmse_m"] > 5 * good.report["trajectory"]["ate_se3_rmse_m"]
 
@@ -190,3 +190,23 @@ def test_alignment_and_rpe_on_known_motions():
     moved = gt.copy()
     moved[25:, :3, 3] += [0.05, 0.0, 0.0]  # one 5 cm jump: RPE sees it, over pairs that straddle it
     assert 0.0 < rpe(moved, gt, times, 1.0, "s")["translation_rmse_m"] <= 0.05
+
+
+def test_export_tum_writes_the_vio_beside_the_truth(ideal, tmp_path):
+    from sim.export import export
+
+    path = export(ideal, "tum", tmp_path / "tum")
+    t_gt, _ = read_tum(path)
+    t_vio, poses = read_tum(tmp_path / "tum" / "vio_vio_60.tum")
+    assert np.array_equal(t_gt, t_vio) and np.all(np.isfinite(poses))
+
+
+def test_vio_is_a_source_of_the_sparsity_study(ideal):
+    from eval.run import DatasetArg, ground_truth_groups, pattern_frames
+    from sim.sparse.sparsify import SparsifySpec
+
+    groups = ground_truth_groups(DatasetArg.parse(f"visynth:{ideal}"))
+    frames = list(pattern_frames(groups, SparsifySpec("truth", 40, "vio"), 0, 40))
+    assert len(frames) == 40
+    assert sum(int(f.sample.sparse_valid.sum()) for f in frames) > 300
+    assert sorted(p.name for p in (ideal / "vio").iterdir()) == ["vio_60"]  # a study writes nothing into the dataset

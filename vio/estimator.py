@@ -101,6 +101,7 @@ class Vio:
         K = inputs.K
         self._cal = gtsam.Cal3_S2(K[0, 0], K[1, 1], K[0, 1], K[0, 2], K[1, 2])
         self._K = K
+        self._Kinv = np.linalg.inv(K)
         self._T_imu_cam = inputs.T_imu_cam
         self._body_P_cam = gtsam.Pose3(self._T_imu_cam)
         self._imu_params = inputs.imu.preintegration_params(params)
@@ -116,9 +117,11 @@ class Vio:
         isam = gtsam.ISAM2Params()
         isam.setRelinearizeThreshold(self.params.relinearize_threshold)
         isam.relinearizeSkip = 1
-        isam.setFactorization(self.params.factorization)  # QR copes with the stiff IMU factors of a precise IMU
+        isam.setFactorization(self.params.factorization)
         self._smoother = gtsam.IncrementalFixedLagSmoother(self.params.lag_s, isam)
         self._obs: dict[int, list[tuple[int, np.ndarray]]] = {}  # track id -> keyframe observations in the window
+        self._lm_factors: dict[int, dict[int, int]] = {}  # track id -> {keyframe: projection factor's slot}
+        self._kf_time: dict[int, float] = {}
         self._lm: dict[int, int] = {}  # track id -> landmark key in the smoother
         self._lm_pos: dict[int, np.ndarray] = {}
         self._kf_pose: dict[int, np.ndarray] = {}  # keyframe -> T_world_imu estimate (keyframes in the window)
@@ -153,6 +156,7 @@ class Vio:
         self._good = (frame, state)
         self._kf_frame, self._kf_t = frame, t
         self._kf_pose[k] = state.T_world_imu
+        self._kf_time[k] = t
         self._reset_preintegration(t)
         self._kf_pixels = self._record(k, tracked)
         self.counters.keyframes += 1
@@ -200,25 +204,27 @@ class Vio:
             return True
         if dt < p.keyframe_min_interval_s:
             return False
-        common = [(self._kf_pixels[i], uv) for i, uv in zip(tracked.ids.tolist(), tracked.pixels) if i in self._kf_pixels]
+        common = [i for i, track_id in enumerate(tracked.ids.tolist()) if track_id in self._kf_pixels]
         if len(self._kf_pixels) and len(common) < p.keyframe_min_common * len(self._kf_pixels):
             return True
         if not common:
             return False
-        shift = np.mean([np.linalg.norm(b - a) for a, b in common]) * p.parallax_focal_px / self._K[0, 0]
+        before = np.array([self._kf_pixels[track_id] for track_id in tracked.ids[common].tolist()])
+        shift = np.mean(np.linalg.norm(tracked.pixels[common] - before, axis=1)) * p.parallax_focal_px / self._K[0, 0]
         return bool(shift >= p.keyframe_parallax_px)
 
     def _camera(self, T_world_imu: np.ndarray) -> gtsam.PinholeCameraCal3_S2:
         return gtsam.PinholeCameraCal3_S2(gtsam.Pose3(T_world_imu @ self._T_imu_cam), self._cal)
 
-    def _residual2(self, T_world_imu: np.ndarray, point: np.ndarray, uv: np.ndarray) -> float:
-        """Squared reprojection error in pixels (inf behind the camera)."""
+    def _residuals2(self, T_world_imu: np.ndarray, points: np.ndarray, uv: np.ndarray) -> np.ndarray:
+        """Squared reprojection errors (pixels^2) of world points (m,3) against pixels (m,2); inf behind the camera."""
         T_cw = invert_pose(T_world_imu @ self._T_imu_cam)
-        q = T_cw[:3, :3] @ point + T_cw[:3, 3]
-        if q[2] <= 1e-6:
-            return float("inf")
-        proj = self._K @ (q / q[2])
-        return float(np.sum((proj[:2] - uv) ** 2))
+        q = points.reshape(-1, 3) @ T_cw[:3, :3].T + T_cw[:3, 3]
+        out = np.full(len(q), np.inf)
+        front = q[:, 2] > 1e-6
+        proj = q[front] @ self._K.T
+        out[front] = np.sum((proj[:, :2] / proj[:, 2:3] - uv.reshape(-1, 2)[front]) ** 2, axis=1)
+        return out
 
     def _add_keyframe(self, frame: int, t: float, tracked, predicted: gtsam.NavState) -> tuple[np.ndarray, int]:
         p, c = self.params, self.counters
@@ -231,17 +237,25 @@ class Vio:
         values.insert(V(k), predicted.velocity())
         values.insert(B(k), self._state.bias)
         stamps = {X(k): t, V(k): t, B(k): t}
+        slots: list[tuple[int, int] | None] = [None]  # (track id, keyframe) of each projection factor in graph
         self._kf_pose[k] = T_pred
+        self._kf_time[k] = t
         pixels = self._record(k, tracked)
         gate2 = p.chi2_threshold * p.gate_sigma_px**2
+        known = [i for i in pixels if i in self._lm]
+        gated = {}
+        if known:
+            r2 = self._residuals2(T_pred, np.array([self._lm_pos[i] for i in known]), np.array([pixels[i] for i in known]))
+            gated = dict(zip(known, r2 > gate2))
         added: list[tuple[int, np.ndarray]] = []
         for track_id, uv in pixels.items():
             if track_id in self._lm:
-                if self._residual2(T_pred, self._lm_pos[track_id], uv) > gate2:
+                if gated[track_id]:
                     c.outliers_gate += 1
                     self._strike(track_id)
                     continue
                 graph.add(gtsam.GenericProjectionFactorCal3_S2(uv, self._pixel_noise, X(k), self._lm[track_id], self._cal, self._body_P_cam))
+                slots.append((track_id, k))
                 stamps[self._lm[track_id]] = t
                 added.append((track_id, uv))
             else:
@@ -254,11 +268,15 @@ class Vio:
                 stamps[key] = t
                 for kk, obs_uv in self._obs[track_id]:
                     graph.add(gtsam.GenericProjectionFactorCal3_S2(obs_uv, self._pixel_noise, X(kk), key, self._cal, self._body_P_cam))
+                    slots.append((track_id, kk))
                 self._lm[track_id] = key
                 self._lm_pos[track_id] = point
                 c.landmarks_created += 1
                 added.append((track_id, uv))
-        self._smoother.update(graph, values, stamps)
+        self._smoother.update(graph, values, stamps, self._factors_leaving(t, slots))
+        for position, slot in zip(self._smoother.getISAM2Result().getNewFactorsIndices(), slots):
+            if slot is not None:
+                self._lm_factors.setdefault(slot[0], {})[slot[1]] = position
         for _ in range(p.iterations - 1):
             self._smoother.update()
         estimate = self._smoother.calculateEstimate()
@@ -277,13 +295,16 @@ class Vio:
         self._refresh(estimate)
         # chi-square test of this keyframe's observations at the solved state
         limit2 = p.chi2_threshold * p.pixel_sigma_px**2
+        added = [(i, uv) for i, uv in added if i in self._lm_pos]
         observed = 0
-        for track_id, uv in added:
-            if track_id in self._lm_pos and self._residual2(state.T_world_imu, self._lm_pos[track_id], uv) > limit2:
-                c.outliers_after_solve += 1
-                self._strike(track_id)
-            else:
-                observed += 1
+        if added:
+            r2 = self._residuals2(state.T_world_imu, np.array([self._lm_pos[i] for i, _ in added]), np.array([uv for _, uv in added]))
+            for (track_id, _), bad in zip(added, r2 > limit2):
+                if bad:
+                    c.outliers_after_solve += 1
+                    self._strike(track_id)
+                else:
+                    observed += 1
         if observed >= max(p.min_landmarks, 1):
             self._tracking = True
         elif self._tracking:
@@ -292,6 +313,29 @@ class Vio:
             c.events.append({"frame": frame, "event": "tracking_lost", "landmark_observations": observed})
         self._reset_preintegration(t)
         return state.T_world_imu, observed
+
+    def _factors_leaving(self, t: float, slots) -> list[int]:
+        """The projection factors on keyframes this update will marginalise, where dropping them is safe.
+
+        Marginalising a keyframe together with its projection factors would tie every landmark it saw to the
+        rest of the window in one dense factor; window after window the system fills in and each update costs
+        the cube of all landmarks. So a landmark that keeps at least two observations on keyframes that stay
+        loses its observations on the leaving ones (their information is given up, as VINS-Mono gives up
+        its dropped frames'); only landmarks that would be left with fewer are marginalised with them."""
+        cutoff = t - self.params.lag_s
+        leaving = {kk for kk, tk in self._kf_time.items() if tk <= cutoff}
+        if not leaving:
+            return []
+        new = {}
+        for slot in slots:
+            if slot is not None:
+                new[slot[0]] = new.get(slot[0], 0) + 1
+        remove = []
+        for track_id, factors in self._lm_factors.items():
+            old = [kk for kk in factors if kk in leaving]
+            if old and len(factors) - len(old) + new.get(track_id, 0) >= 2:
+                remove += [factors.pop(kk) for kk in old]
+        return remove
 
     def _strike(self, track_id: int) -> None:
         self._strikes[track_id] = self._strikes.get(track_id, 0) + 1
@@ -310,11 +354,14 @@ class Vio:
                 self._lm_pos[track_id] = np.asarray(estimate.atPoint3(key))
             else:
                 del self._lm[track_id], self._lm_pos[track_id]
+                self._lm_factors.pop(track_id, None)
         for kk in list(self._kf_pose):
             if estimate.exists(X(kk)):
                 self._kf_pose[kk] = estimate.atPose3(X(kk)).matrix()
             else:
-                del self._kf_pose[kk]
+                del self._kf_pose[kk], self._kf_time[kk]
+                for factors in self._lm_factors.values():  # marginalised with the keyframe: no longer removable
+                    factors.pop(kk, None)
         for track_id in list(self._obs):
             kept = [(kk, uv) for kk, uv in self._obs[track_id] if kk in self._kf_pose]
             if kept:
@@ -328,9 +375,8 @@ class Vio:
         if len(obs) < p.min_observations:
             return None
         cams = [self._kf_pose[kk] @ self._T_imu_cam for kk, _ in obs]
-        Kinv = np.linalg.inv(self._K)
-        ray_first = cams[0][:3, :3] @ Kinv @ np.r_[obs[0][1], 1.0]
-        ray_last = cams[-1][:3, :3] @ Kinv @ np.r_[obs[-1][1], 1.0]
+        ray_first = cams[0][:3, :3] @ self._Kinv @ np.r_[obs[0][1], 1.0]
+        ray_last = cams[-1][:3, :3] @ self._Kinv @ np.r_[obs[-1][1], 1.0]
         if _rotation_between(ray_first, ray_last) < p.min_parallax_deg:
             return None
         try:
@@ -339,12 +385,12 @@ class Vio:
         except RuntimeError:
             return None
         limit2 = p.chi2_threshold * p.gate_sigma_px**2
-        for T_wc, (_, uv) in zip(cams, obs):
-            T_cw = invert_pose(T_wc)
-            z = T_cw[2, :3] @ point + T_cw[2, 3]
-            if not (p.min_depth_m <= z <= p.max_depth_m):
-                return None
-        if any(self._residual2(self._kf_pose[kk], point, uv) > limit2 for kk, uv in obs):
+        T_cw = invert_pose(np.array(cams))
+        q = np.einsum("nij,j->ni", T_cw[:, :3, :3], point) + T_cw[:, :3, 3]
+        if not np.all((q[:, 2] >= p.min_depth_m) & (q[:, 2] <= p.max_depth_m)):
+            return None
+        proj = q @ self._K.T
+        if np.any(np.sum((proj[:, :2] / proj[:, 2:3] - np.array([uv for _, uv in obs])) ** 2, axis=1) > limit2):
             return None
         return point
 

@@ -1,7 +1,7 @@
 """The VIO's settings: one validated dataclass, read strictly from a YAML file or a mapping.
 
 Every value has a unit in its name or comment. The defaults are a modest VINS-Mono-like set-up: keyframes
-by parallax (VINS-Mono's 10 px at its 460 px virtual focal length) or time, a 2 s fixed lag, 1 px pixel
+by parallax (20 px at VINS-Mono's 460 px virtual focal length; VINS-Mono uses 10) or time, a 2 s fixed lag, 1 px pixel
 noise behind a Huber kernel, and a chi-square gate at 99 % for two degrees of freedom.
 """
 
@@ -35,7 +35,7 @@ class VioParams:
     init: str = "gt"  # "gt": the true state at the first frame (biases zero); "visual-inertial": SfM + IMU alignment
     lag_s: float = 2.0  # the fixed lag: states older than this (behind the newest keyframe) are marginalised
     # keyframes
-    keyframe_parallax_px: float = 10.0  # mean track displacement since the last keyframe, at parallax_focal_px
+    keyframe_parallax_px: float = 20.0  # mean track displacement since the last keyframe, at parallax_focal_px
     parallax_focal_px: float = 460.0  # VINS-Mono's virtual focal length: the threshold means the same at any size
     keyframe_max_interval_s: float = 0.3  # a keyframe at least this often (the IMU factor stays short)
     keyframe_min_interval_s: float = 0.05
@@ -63,9 +63,9 @@ class VioParams:
     prior_accel_bias: float = 0.1  # m/s^2
     prior_gyro_bias: float = 0.01  # rad/s
     # smoother
-    relinearize_threshold: float = 0.01
-    iterations: int = 2  # iSAM2 updates per keyframe (1 = one Gauss-Newton step)
-    factorization: str = "QR"  # iSAM2's "QR" or "CHOLESKY" (faster, fails on poorly conditioned windows)
+    relinearize_threshold: float = 0.1  # iSAM2 relinearises a variable whose update exceeds this
+    iterations: int = 1  # iSAM2 updates per keyframe (1 = one Gauss-Newton step; the next keyframes refine)
+    factorization: str = "CHOLESKY"  # iSAM2's "CHOLESKY" (3x faster) or "QR" (copes with poorly conditioned windows)
     # failure detection
     max_velocity_m_s: float = 10.0
     max_accel_bias: float = 1.0  # m/s^2

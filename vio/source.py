@@ -35,13 +35,13 @@ class VioDepth:
     def __init__(self, context: DepthContext, params: VioParams) -> None:
         seq = context.sequence
         if seq is None:
-            raise InputError("the 'vio' depth source runs on a sequence folder (it reads the IMU stream): use "
-                             "`visynth sparsify SEQ --source vio`, `visynth vio SEQ` or `generate --sparse vio:N`")
-        if not context.name:
-            raise InputError("the 'vio' depth source needs the sparse set's name (its outputs go to vio/<name>/)")
+            raise InputError("the 'vio' depth source runs on a visynth sequence (it reads the IMU stream): use "
+                             "`visynth sparsify SEQ --source vio`, `visynth vio SEQ`, `generate --sparse vio:N`, or a "
+                             "study on visynth sequences")
         self.params = params
         self.name = context.name
-        self.out = Path(seq.root) / "vio" / context.name
+        # no name (in-memory use, e.g. a study): the run's trajectory and report are kept here, not written
+        self.out = Path(seq.root) / "vio" / context.name if context.name else None
         intr = seq.meta["intrinsics"]
         self.inputs = load_inputs(seq.root, context.K, seq.times, seq.poses, (int(intr["width"]), int(intr["height"])))
         if params.init == "gt" and self.inputs.truth is None:
@@ -121,10 +121,12 @@ class VioDepth:
         from vio.report import build_report, plot_report
 
         report = build_report(self)
+        self.report = report
+        if self.out is None:
+            return
         with atomic_path(self.out) as tmp:
             tmp.mkdir(parents=True)
             done = np.all(np.isfinite(self.poses.reshape(len(self.poses), -1)), axis=1)
             write_tum(tmp / "trajectory.tum", self.inputs.times[done], self.poses[done])
             (tmp / "report.json").write_text(json.dumps(report, indent=1) + "\n")
             plot_report(self, report, tmp / "report.png")
-        self.report = report
