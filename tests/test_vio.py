@@ -206,7 +206,7 @@ def test_vio_is_a_source_of_the_sparsity_study(ideal):
     from sim.sparse.sparsify import SparsifySpec
 
     groups = ground_truth_groups(DatasetArg.parse(f"visynth:{ideal}"))
-    frames = list(pattern_frames(groups, SparsifySpec("truth", 40, "vio"), 0, 40))
+    frames = list(pattern_frames(groups, SparsifySpec("truth", 40, "vio"), 0, 40).iterate())
     assert len(frames) == 40
     assert sum(int(f.sample.sparse_valid.sum()) for f in frames) > 300
     assert sorted(p.name for p in (ideal / "vio").iterdir()) == ["vio_60"]  # a study writes nothing into the dataset

@@ -319,12 +319,13 @@ class Vio:
 
         Marginalising a keyframe together with its projection factors would tie every landmark it saw to the
         rest of the window in one dense factor; window after window the system fills in and each update costs
-        the cube of all landmarks. So a landmark that keeps at least two observations on keyframes that stay
-        loses its observations on the leaving ones (their information is given up, as VINS-Mono gives up
-        its dropped frames'); only landmarks that would be left with fewer are marginalised with them."""
+        the cube of all landmarks. So a landmark that keeps at least ``keep_observations`` observations on
+        keyframes that stay loses its observations on the leaving ones (their information is given up, as
+        VINS-Mono gives up its dropped frames'); only landmarks left with fewer are marginalised with them."""
         cutoff = t - self.params.lag_s
         leaving = {kk for kk, tk in self._kf_time.items() if tk <= cutoff}
-        if not leaving:
+        keep = self.params.keep_observations
+        if not leaving or keep == 0:
             return []
         new = {}
         for slot in slots:
@@ -333,7 +334,7 @@ class Vio:
         remove = []
         for track_id, factors in self._lm_factors.items():
             old = [kk for kk in factors if kk in leaving]
-            if old and len(factors) - len(old) + new.get(track_id, 0) >= 2:
+            if old and len(factors) - len(old) + new.get(track_id, 0) >= keep:
                 remove += [factors.pop(kk) for kk in old]
         return remove
 

@@ -65,6 +65,10 @@ class VioParams:
     # smoother
     relinearize_threshold: float = 0.1  # iSAM2 relinearises a variable whose update exceeds this
     iterations: int = 1  # iSAM2 updates per keyframe (1 = one Gauss-Newton step; the next keyframes refine)
+    # a leaving keyframe's observations of a landmark are dropped, not marginalised, when the landmark keeps at
+    # least this many on the keyframes that stay (keeps the window sparse; see vio.estimator._factors_leaving);
+    # 0 marginalises everything: the most accurate, but the window fills in and slows down
+    keep_observations: int = 0
     factorization: str = "CHOLESKY"  # iSAM2's "CHOLESKY" (3x faster) or "QR" (copes with poorly conditioned windows)
     # failure detection
     max_velocity_m_s: float = 10.0
@@ -99,6 +103,8 @@ class VioParams:
         if self.factorization not in ("QR", "CHOLESKY"):
             raise InputError(f"vio factorization must be 'QR' or 'CHOLESKY', got {self.factorization!r}")
         _count("min_observations", self.min_observations, 2)
+        if self.keep_observations != 0:
+            _count("keep_observations", self.keep_observations, 2)
         _count("max_landmark_outliers", self.max_landmark_outliers, 1)
         _count("iterations", self.iterations, 1)
         _count("min_landmarks", self.min_landmarks, 0)
