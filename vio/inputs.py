@@ -12,6 +12,7 @@ from pathlib import Path
 
 import gtsam
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from base.errors import InputError
 from imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv, read_imu_yaml
@@ -47,7 +48,12 @@ class ImuStream:
         gyr = np.column_stack([np.interp(cuts, self.t, self.gyro[:, i]) for i in range(3)])
         acc_mid = 0.5 * (acc[1:] + acc[:-1])
         gyr_mid = 0.5 * (gyr[1:] + gyr[:-1])
-        for a, w, dt in zip(acc_mid, gyr_mid, np.diff(cuts)):
+        dts = np.diff(cuts)
+        # GTSAM applies a step's acceleration in the attitude at the step's start; turning it by half the step's
+        # rotation applies it in the attitude at the step's middle, which makes the velocity update second order
+        # too (without it, the error on a turning, gravity-loaded IMU grows by about |f| |w| dt / 2 per second).
+        acc_mid = Rotation.from_rotvec(gyr_mid * (0.5 * dts)[:, None]).apply(acc_mid)
+        for a, w, dt in zip(acc_mid, gyr_mid, dts):
             if dt > 0:
                 pim.integrateMeasurement(a, w, float(dt))
 
@@ -141,8 +147,6 @@ def load_inputs(seq_dir: str | Path, K: np.ndarray, times: np.ndarray, poses: np
     truth = None
     gt_path = root / "imu" / "imu0_gt.csv"
     if gt_path.is_file() and poses is not None:
-        from scipy.spatial.transform import Rotation
-
         gt = read_euroc_groundtruth_csv(gt_path)
         truth = GroundTruth(gt.timestamps_s, Rotation.from_quat(gt.q_world_imu_xyzw).as_matrix(), gt.p_world_imu,
                             gt.v_world_imu, gt.gyro_bias, gt.accel_bias, np.asarray(poses))
