@@ -1,5 +1,8 @@
 """ms per frame of the VIO (vins tracker + GTSAM fixed-lag back end) at 640x480 with 150 tracks, beside the
 tracker alone, on a rendered sequence with an IMU; says whether it keeps up with the sequence's frame rate.
+The tracker runs alone over the frames, then the VIO back end over its tracks (``visynth vio`` runs the two one
+after the other per frame, so their sum is the command's cost). Wall and CPU time are both printed: on a shared
+machine the wall time says more about the neighbours than about the code.
 
 Run: ``.venv/bin/python bench/vio.py [SEQ] [--frames N]`` from the repository root. Without SEQ it renders a
 5 s handheld sequence (640x480, 30 fps, d435i IMU) into a temporary folder first (not timed). Frames are
@@ -74,8 +77,10 @@ def main() -> None:
     cpu = 1e3 * (np.array(cpu_track) + np.array(cpu_vio))
     print(f"  CPU time (all threads)    tracker {1e3 * np.mean(cpu_track):.1f} + VIO {1e3 * np.mean(cpu_vio):.1f} = {cpu.mean():.1f} ms/frame "
           "(less sensitive to other processes on a shared machine)")
-    verdict = "keeps up with" if 1e3 / total.mean() >= fps else "is slower than"
-    print(f"  -> tracker + VIO {verdict} the {fps:g} fps sequence (VIO overhead x{total.mean() / track_ms.mean():.2f} over the tracker)")
+    # What the code costs, whatever the neighbours do: on two free cores the frame rate is about 1000 / CPU ms.
+    verdict = "keeps up with" if 1e3 / cpu.mean() >= fps else "falls short of"
+    print(f"  -> by CPU time, tracker + VIO run at {1e3 / cpu.mean():.1f} fps: it {verdict} the {fps:g} fps sequence "
+          f"(wall time here: {1e3 / total.mean():.1f} fps); the VIO adds x{cpu.mean() / (1e3 * np.mean(cpu_track)):.2f} to the tracker")
     if tmp is not None:
         tmp.cleanup()
 
