@@ -60,11 +60,12 @@ def test_exact_on_ideal_imu_and_perfect_tracks(ideal):
     src.finish()
     r = src.report
     assert r["frames_estimated"] == 120 and r["counts"]["reinitialisations"] == 0
-    assert r["trajectory"]["ate_se3_rmse_m"] < 1e-3, r["trajectory"]
-    assert abs(r["trajectory"]["scale_error_percent"]) < 0.5
+    # the bar is ATE < 1 mm and depth within 0.1 %; exact factors do far better, so the test is sharper
+    assert r["trajectory"]["ate_se3_rmse_m"] < 1e-4, r["trajectory"]
+    assert abs(r["trajectory"]["scale_error_percent"]) < 0.01
     rel = np.concatenate([np.abs(d[k] - t[k]) / t[k] for d, k, t in frames])
     assert len(rel) > 1000
-    assert np.median(rel) < 1e-3 and np.percentile(rel, 95) < 3e-3, (np.median(rel), np.percentile(rel, 95))
+    assert np.median(rel) < 1e-4 and np.percentile(rel, 99) < 1e-3, (np.median(rel), np.percentile(rel, 99))
     assert r["counts"]["outliers_gate"] + r["counts"]["outliers_after_solve"] == 0
 
 
