@@ -122,14 +122,17 @@ def plot_report(src, report: dict, path: Path) -> None:
     ax[1, 0].set_title(f"outliers {c['outliers_gate'] + c['outliers_after_solve']}, re-inits {c['reinitialisations']}, lost {c['tracking_lost']}")
     sd = report.get("sparse_depth")
     if sd:
-        for key, label in (("by_depth_m", "by true depth (m)"),):
-            bins = sd[key]
-            x = np.arange(len(bins))
-            ax[1, 1].bar(x, [100 * b["abs_rel_median"] for b in bins], color="tab:orange")
-            ax[1, 1].set_xticks(x, [f"{b['from']:g}-{b['to']:g}" if b["to"] else f">{b['from']:g}" for b in bins])
-            ax[1, 1].set_xlabel(label)
-        ax[1, 1].set_ylabel("median |depth error| / depth (%)")
-        ax[1, 1].set_title(f"sparse depth: {sd['points']} points, median {100 * sd['abs_rel_median']:.2f} %")
+        bins = sd["by_depth_m"]
+        x = np.arange(len(bins))
+        ax[1, 1].bar(x, [1e3 * b["abs_error_median_m"] for b in bins], color="tab:orange")
+        for xi, b in zip(x, bins):
+            ax[1, 1].annotate(f"{100 * b['abs_rel_median']:.2f} %\nn={b['points']}", (xi, 1e3 * b["abs_error_median_m"]),
+                              ha="center", va="bottom", fontsize=8)
+        ax[1, 1].set_xticks(x, [f"{b['from']:g}-{b['to']:g}" if b["to"] else f">{b['from']:g}" for b in bins])
+        ax[1, 1].set_xlabel("true depth (m)")
+        ax[1, 1].set_ylabel("median |depth error| (mm)")
+        ax[1, 1].margins(y=0.25)
+        ax[1, 1].set_title(f"sparse depth: {sd['points']} points, median {100 * sd['abs_rel_median']:.2f} % (label: relative)")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
