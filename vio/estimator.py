@@ -67,7 +67,7 @@ class FrameEstimate:
     frame: int
     T_world_cam: np.ndarray | None  # None while the visual-inertial initialisation is still collecting frames
     keyframe: bool
-    landmarks: dict[int, np.ndarray]  # track id -> world point, the landmarks in the current window
+    landmarks: dict[int, np.ndarray]  # track id -> world point: the landmarks in the window (read-only view)
     observed: int  # landmark observations added at this keyframe (0 between keyframes)
     seconds: float  # back-end time spent on this frame
 
@@ -110,6 +110,11 @@ class Vio:
         self.counters = Counters()
         self.started = False
         self._next_landmark = 0
+
+    @property
+    def state(self) -> State:
+        """The newest keyframe's estimated state."""
+        return self._state
 
     # --- set-up -------------------------------------------------------------------------------------
 
@@ -419,11 +424,10 @@ class Vio:
         if self._diverged(state):  # the prediction itself is unusable: hold the last good pose
             state = State(good.T_world_imu, np.zeros(3), good.accel_bias, good.gyro_bias)
         c.events.append({"frame": frame, "event": "reinitialised", "why": why, "from_frame": good_frame})
-        c.keyframes -= 1  # start() counts the keyframe again
         self._state = state
         self.start(frame, tracked, state, sigma_scale=10.0)
         return state.T_world_imu, 0
 
     def _estimate(self, frame: int, T_world_imu: np.ndarray, keyframe: bool, observed: int, t0: float) -> FrameEstimate:
-        return FrameEstimate(frame, T_world_imu @ self._T_imu_cam, keyframe, dict(self._lm_pos), observed,
+        return FrameEstimate(frame, T_world_imu @ self._T_imu_cam, keyframe, self._lm_pos, observed,
                              time.perf_counter() - t0)

@@ -58,6 +58,7 @@ class VioDepth:
         self.depth_rows: list[np.ndarray] = []  # (estimated depth, true depth at the pixel, track age) per point
         self.bias_rows: list[tuple[int, np.ndarray, np.ndarray]] = []  # (frame, accel bias, gyro bias) at keyframes
         self.init_frame: int | None = None
+        self.landmarks: dict[int, np.ndarray] = {}  # the VIO's landmarks after the last frame, by track id
 
     def _true_state(self, frame: int) -> State:
         truth = self.inputs.truth
@@ -69,8 +70,9 @@ class VioDepth:
         self.poses[est.frame] = est.T_world_cam
         self.keyframe[est.frame] = est.keyframe
         self.seconds[est.frame] += est.seconds
+        self.landmarks = est.landmarks
         if est.keyframe:
-            s = self.vio._state
+            s = self.vio.state
             self.bias_rows.append((est.frame, s.accel_bias.copy(), s.gyro_bias.copy()))
 
     def depths(self, frame_index: int, tracked, depth_gt: np.ndarray | None) -> PointDepths:
@@ -93,7 +95,7 @@ class VioDepth:
                     self._record(self.vio.process(f, tr))
         else:
             self._record(self.vio.process(frame_index, tracked))
-        landmarks = self.vio._lm_pos
+        landmarks = self.landmarks
         self.landmarks_per_frame[frame_index] = len(landmarks)
         T_cw = invert_pose(self.poses[frame_index])
         depth = np.zeros(n, np.float32)
