@@ -80,6 +80,8 @@ class GenerateConfig:
         names = [parse_spec(s)[0] for s in self.sparse]
         if len(set(names)) != len(names):
             raise InputError(f"--sparse: two specs share a name ({names}); give one a NAME")
+        if self.imu is None and any(parse_spec(s)[3] == "vio" for s in self.sparse):
+            raise InputError("--sparse with the vio source runs a VIO on the IMU stream; add --imu PRESET (e.g. d435i)")
         if self.t_cam_imu is not None:
             object.__setattr__(self, "t_cam_imu", tuple(float(x) for x in np.asarray(self.t_cam_imu).ravel()))
         if self.imu is None and (self.imu_rate is not None or self.t_cam_imu is not None):

@@ -168,7 +168,11 @@ def test_frames_without_tracks_and_divergence_are_counted(ideal, tmp_path):
 
 
 def test_vio_spec_shorthand():
+    from base.errors import InputError
+
     assert parse_spec("vio:150") == ("vio_150", "vins", 150, "vio")
+    with pytest.raises(InputError, match="--imu"):
+        GenerateConfig(frames=10, sparse=("vio:150",))  # refused before anything renders
     assert parse_spec("vio:80:mine") == ("mine", "vins", 80, "vio")
     assert parse_spec("xivo:100:vio") == ("xivo_100_vio", "xivo", 100, "vio")
 
