@@ -380,11 +380,12 @@ class Vio:
         obs = [(kk, uv) for kk, uv in self._obs.get(track_id, []) if kk in self._kf_pose]
         if len(obs) < p.min_observations:
             return None
-        cams = [self._kf_pose[kk] @ self._T_imu_cam for kk, _ in obs]
-        ray_first = cams[0][:3, :3] @ self._Kinv @ np.r_[obs[0][1], 1.0]
-        ray_last = cams[-1][:3, :3] @ self._Kinv @ np.r_[obs[-1][1], 1.0]
-        if _rotation_between(ray_first, ray_last) < p.min_parallax_deg:
+        R_ic = self._T_imu_cam[:3, :3]
+        ray_first = self._kf_pose[obs[0][0]][:3, :3] @ R_ic @ self._Kinv @ np.array([*obs[0][1], 1.0])
+        ray_last = self._kf_pose[obs[-1][0]][:3, :3] @ R_ic @ self._Kinv @ np.array([*obs[-1][1], 1.0])
+        if _rotation_between(ray_first, ray_last) < p.min_parallax_deg:  # (checked before any other work)
             return None
+        cams = [self._kf_pose[kk] @ self._T_imu_cam for kk, _ in obs]
         try:
             point = np.asarray(gtsam.triangulatePoint3([gtsam.Pose3(T) for T in cams], self._cal, [uv for _, uv in obs],
                                                        rank_tol=1e-9, optimize=True)).reshape(3)

@@ -98,19 +98,15 @@ class VioDepth:
         landmarks = self.landmarks
         self.landmarks_per_frame[frame_index] = len(landmarks)
         T_cw = invert_pose(self.poses[frame_index])
+        ids = tracked.ids.tolist()
+        has = np.array([i in landmarks for i in ids], bool)
         depth = np.zeros(n, np.float32)
-        kept = np.zeros(n, bool)
-        dropped = {"no_landmark": 0, "behind": 0}
-        for i, track_id in enumerate(tracked.ids.tolist()):
-            X = landmarks.get(track_id)
-            if X is None:
-                dropped["no_landmark"] += 1
-                continue
-            z = float(T_cw[2, :3] @ X + T_cw[2, 3])
-            if not (self.params.min_depth_m <= z <= self.params.max_depth_m):
-                dropped["behind"] += 1
-                continue
-            depth[i], kept[i] = z, True
+        if np.any(has):
+            X = np.array([landmarks[i] for i, h in zip(ids, has) if h])
+            depth[has] = X @ T_cw[2, :3] + T_cw[2, 3]  # z in the estimated camera frame
+        kept = has & (depth >= self.params.min_depth_m) & (depth <= self.params.max_depth_m)
+        depth[~kept] = 0.0
+        dropped = {"no_landmark": int(np.count_nonzero(~has)), "behind": int(np.count_nonzero(has & ~kept))}
         if depth_gt is not None and np.any(kept):
             h, w = depth_gt.shape
             px = tracked.pixels[kept]
