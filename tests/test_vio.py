@@ -88,6 +88,7 @@ def test_visual_inertial_init_recovers_scale_and_gravity(ideal):
     src.finish()
     r = src.report
     assert r["init_frame"] is not None and r["frames_estimated"] >= 50
+    assert r["visual_inertial_init"]["succeeded"] and json.loads(json.dumps(r))  # the report is plain JSON
     assert abs(r["trajectory"]["scale_error_percent"]) < 1.0, r["trajectory"]
     assert r["trajectory"]["ate_sim3_rmse_m"] < 5e-3
     # its world is gravity-aligned: the estimated camera z axes tilt like the true ones

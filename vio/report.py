@@ -38,6 +38,14 @@ def build_report(src) -> dict:
         "events": c.events,
         "params": {k: getattr(p, k) for k in p.__dataclass_fields__},
     }
+    ini = getattr(src, "_initialiser", None)
+    if ini is not None:  # --init visual-inertial: how it went
+        report["visual_inertial_init"] = {
+            "attempts": ini.attempts, "succeeded": src.init_frame is not None,
+            "last_failure": ini.last_failure or None,
+            "gyro_bias_estimate": getattr(ini, "gyro_bias", np.full(3, np.nan)).tolist(),
+            "sfm_scale_m_per_unit": getattr(ini, "scale", None),
+        }
     lm = src.landmarks_per_frame[done]
     report["landmarks_per_frame"] = {"mean": float(lm.mean()) if len(lm) else 0.0, "min": int(lm.min()) if len(lm) else 0,
                                      "max": int(lm.max()) if len(lm) else 0}
