@@ -22,6 +22,7 @@ atomic (temporary name in the same folder, then rename).
 
 from __future__ import annotations
 
+from base.io import atomic_write
 import io
 import os
 from dataclasses import dataclass
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from imu_synth.errors import ImuInputError
-from imu_synth.params import atomic_write_text, read_imu_yaml, write_imu_yaml
+from imu_synth.params import read_imu_yaml, write_imu_yaml
 
 __all__ = [
     "EUROC_IMU_HEADER",
@@ -102,7 +103,7 @@ def _write_table(path: Path, header: str, stamps_ns: np.ndarray, columns: np.nda
     rows = zip(stamps_ns.tolist(), *columns.T.tolist())
     buffer.write("\n".join(row_format % row for row in rows))
     buffer.write("\n")
-    atomic_write_text(path, buffer.getvalue())
+    atomic_write(path, buffer.getvalue())
 
 
 def _columns(name: str, n: int, *arrays) -> np.ndarray:

@@ -31,10 +31,10 @@ Presets are the YAML files in ``imu_synth/presets/``; each states where its figu
 
 from __future__ import annotations
 
+from base.io import atomic_write
 import dataclasses
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -257,7 +257,7 @@ def write_imu_yaml(path: str | os.PathLike, params: ImuParams) -> None:
     path = Path(path)
     text = yaml.safe_dump(params.to_mapping(), sort_keys=False)
     header = f"# IMU parameters used by visynth ({params.name or 'custom'}); Kalibr imu.yaml units\n"
-    atomic_write_text(path, header + text)
+    atomic_write(path, header + text)
 
 
 def load_imu_params(name_or_path: str | os.PathLike) -> ImuParams:
@@ -274,14 +274,3 @@ def load_imu_params(name_or_path: str | os.PathLike) -> ImuParams:
     )
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write to a temporary name in the same folder, then rename (DESIGN.md §4)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="\n") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -91,6 +91,7 @@ def _run_scene(args: argparse.Namespace) -> int:
     import numpy as np
 
     from base.errors import InputError
+    from base.io import atomic_path
     from scenes.families import make_scene
     from scenes.io import save_scene
     from scenes.plot import draw_top_down
@@ -138,11 +139,9 @@ def _run_scene(args: argparse.Namespace) -> int:
     ax3.axis("off")
     fig.colorbar(im, ax=ax3, fraction=0.035)
     fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(f".{args.out.stem}.partial.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(args.out) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    tmp.replace(args.out)
     if args.save_scene:
         save_scene(scene, args.save_scene)
     print(f"wrote {args.out}")

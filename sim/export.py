@@ -25,6 +25,7 @@ import numpy as np
 import yaml
 
 from base.errors import InputError
+from base.io import atomic_path
 from sim.sequence import Sequence, image_path, load_sequence
 
 FORMATS = ("euroc", "rosbag", "kalibr", "tum", "void")
@@ -125,9 +126,7 @@ def export_rosbag(seq: Sequence, out: Path, time_offset_ns: int = 0) -> Path:
 
     unknown = np.zeros(9)
     no_orientation = np.array([-1.0] + [0.0] * 8)  # REP 145: orientation not estimated
-    tmp = out / f".{bag.name}.partial"
-    tmp.unlink(missing_ok=True)
-    with Writer(tmp) as w:
+    with atomic_path(bag) as tmp, Writer(tmp) as w:
         c_img = w.add_connection("/cam0/image_raw", Image.__msgtype__, typestore=ts)
         c_imu = w.add_connection("/imu0", Imu.__msgtype__, typestore=ts)
         events = sorted([(int(n), 0, i) for i, n in enumerate(cam_ns)] + [(int(n), 1, i) for i, n in enumerate(imu_ns)])
@@ -145,7 +144,6 @@ def export_rosbag(seq: Sequence, out: Path, time_offset_ns: int = 0) -> Path:
                           linear_acceleration=Vector3(x=float(imu.accel[i, 0]), y=float(imu.accel[i, 1]), z=float(imu.accel[i, 2])),
                           linear_acceleration_covariance=unknown)
                 w.write(c_imu, ns, ts.serialize_ros1(msg, Imu.__msgtype__))
-    tmp.replace(bag)
     return bag
 
 

@@ -1,20 +1,20 @@
 """``visynth generate``: scene + trajectory + renderer -> one sequence on disk (``sim.sequence``).
 
 The pipeline is a pure function of the config: the same config and seed give byte-identical files.
-Rendering runs in this thread while a small thread pool encodes and writes the previous frames, so disk
-and PNG compression overlap with the GPU / llvmpipe work. Finished frames are skipped on a re-run.
+Rendering runs in this thread while ``sim.sequence.FrameWriter`` encodes and writes the previous frames on
+its own, so PNG compression and disk overlap with the GPU / llvmpipe work. Finished frames are skipped on a
+re-run.
 """
 
 from __future__ import annotations
 
-import shutil
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
 from base.errors import InputError
+from base.io import remove_temp_files
 from scenes.families import FAMILIES, make_scene
 from scenes.io import save_scene
 from base.seeding import stream
@@ -198,21 +198,14 @@ def _prepare_dir(out: Path, config_d: dict, chash: str, overwrite: bool) -> bool
                 f"{out}: holds a different sequence (config hash {meta.get('config_hash')} != {chash}); "
                 "use another --out, or --overwrite to replace it"
             )
-        _clear_sequence(out)
+        fmt.clear_sequence(out)
         return False
     if meta.get("status") == "complete":
         if overwrite:
-            _clear_sequence(out)
+            fmt.clear_sequence(out)
             return False
         return True
     return False
-
-
-def _clear_sequence(out: Path) -> None:
-    for name in ("image_left", "depth_left", "seg_left", "imu", "sparse"):
-        shutil.rmtree(out / name, ignore_errors=True)
-    for name in ("pose_left.txt", "times.txt", "trajectory.json", "scene.json", fmt.META):
-        (out / name).unlink(missing_ok=True)
 
 
 @dataclass(frozen=True)
@@ -245,7 +238,7 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
     poses = traj.poses(times)
     # Everything that can refuse the input has run: only now does anything touch the disk.
     out.mkdir(parents=True, exist_ok=True)
-    fmt.remove_partial_files(out)
+    remove_temp_files(out)
     meta = {
         "format_version": fmt.FORMAT_VERSION,
         "status": "in_progress",
@@ -275,13 +268,11 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
     fmt.write_poses(out, times, poses)
     fmt.write_meta(out, meta)
 
-    todo = [i for i in range(config.frames)
-            if not (fmt.image_path(out, i).is_file() and fmt.depth_path(out, i).is_file() and fmt.seg_path(out, i).is_file())]
+    todo = [i for i in range(config.frames) if not fmt.frame_done(out, i)]
     if todo:
         renderer = open_renderer(config.renderer, scene, camera, config.render_settings())
         if getattr(renderer, "device", None):
-            meta["renderer"]["device"] = renderer.device
-            fmt.write_meta(out, meta)
+            fmt.update_meta(out, lambda m: m["renderer"].update(device=renderer.device))
         try:
             render = _frame_source(renderer, config, traj, times)
             _render_frames(render, out, todo, progress)
@@ -291,19 +282,11 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
         from sim.imu import synthesize
 
         synthesize(out, config.imu, config.imu_rate, config.seed, config.t_cam_imu, config.imu_time_shift)
-        meta = fmt.read_meta(out)
-    meta["status"] = "complete"
-    fmt.write_meta(out, meta)
+    fmt.update_meta(out, status="complete")
     # Sparse sets are derived from the finished frames (each written atomically); a re-run after a kill
     # in this step finds the sequence complete and makes only the sets meta.json does not list yet.
     _make_sparse_sets(out, config.sparse, progress)
     return GenerateResult(out, len(todo), config.frames - len(todo), False)
-
-
-def _write_frame(out: Path, i: int, frame) -> None:
-    fmt.write_npy(fmt.depth_path(out, i), frame.depth)
-    fmt.write_npy(fmt.seg_path(out, i), frame.instance)
-    fmt.write_png(fmt.image_path(out, i), frame.rgb)  # the image last: its presence marks the frame done
 
 
 def _frame_source(renderer, config: GenerateConfig, traj, times: np.ndarray):
@@ -325,14 +308,6 @@ def _frame_source(renderer, config: GenerateConfig, traj, times: np.ndarray):
 def _render_frames(render, out: Path, todo: list[int], progress: bool) -> None:
     from tqdm import tqdm
 
-    for sub in ("image_left", "depth_left", "seg_left"):
-        (out / sub).mkdir(exist_ok=True)
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        pending = []
+    with fmt.FrameWriter(out) as writer:
         for i in tqdm(todo, desc=f"render {out.name}", unit="frame", disable=not progress):
-            frame = render(i)
-            pending.append(pool.submit(_write_frame, out, i, frame))
-            if len(pending) > 4:  # bound memory: wait for the oldest write
-                pending.pop(0).result()
-        for f in pending:
-            f.result()
+            writer.put(i, render(i))

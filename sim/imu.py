@@ -78,10 +78,7 @@ def synthesize(seq_dir: str | Path, preset: str, rate_hz: float | None = None, s
         "files": {"measurements": "imu/imu0.csv", "ground_truth": "imu/imu0_gt.csv", "parameters": "imu/imu0.yaml"},
         "frames": "IMU axes; ground truth: IMU origin and orientation in the z-up world; IMU clock t_imu = t_cam + shift",
     }
-    meta["imu"] = entry
-    meta["T_cam_imu"] = entry["T_cam_imu"]
-    meta["timeshift_cam_imu"] = entry["timeshift_cam_imu"]
-    fmt.write_meta(seq_dir, meta)
+    fmt.update_meta(seq_dir, imu=entry, T_cam_imu=entry["T_cam_imu"], timeshift_cam_imu=entry["timeshift_cam_imu"])
     return entry
 
 

@@ -16,18 +16,25 @@ disk; until then a re-run with the same config resumes, skipping finished frames
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
+import queue
+import shutil
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import cv2
 import numpy as np
 
 from base.errors import InputError
+from base.io import atomic_path, atomic_write, remove_temp_files
 from sim.camera import PinholeCamera
 from sim.frames import cv_pose_to_tartanair, tartanair_to_cv_pose
 
@@ -47,46 +54,18 @@ def seg_path(seq: Path, i: int) -> Path:
     return seq / "seg_left" / f"{i:06d}_left_seg.npy"
 
 
-def _tmp(path: Path) -> Path:
-    # Same folder (rename is atomic there), hidden, and keeping the extension OpenCV keys on.
-    return path.with_name(f".{path.stem}.partial{path.suffix}")
-
-
-def write_atomic_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp(path)
-    with open(tmp, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
-
-
-def write_atomic_text(path: Path, text: str) -> None:
-    write_atomic_bytes(path, text.encode())
-
-
 def write_png(path: Path, image: np.ndarray) -> None:
-    """RGB (or single-channel) array -> PNG, atomically."""
+    """RGB (or single-channel) array -> PNG, atomically. OpenCV's default PNG settings are its fastest
+    (level 1, SUB filter, RLE), and the files are lossless, so nothing is gained by tuning them."""
     ok, buf = cv2.imencode(".png", image[..., ::-1] if image.ndim == 3 else image)
     if not ok:
         raise OSError(f"could not encode {path}")
-    write_atomic_bytes(path, buf.tobytes())
+    atomic_write(path, buf.data)
 
 
 def write_npy(path: Path, array: np.ndarray) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp(path)
-    with open(tmp, "wb") as f:
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.save(f, array, allow_pickle=False)
-    os.replace(tmp, path)
-
-
-def remove_partial_files(seq: Path) -> int:
-    """Delete leftovers of an interrupted run (temporary names only). Returns how many."""
-    n = 0
-    for p in seq.rglob(".*.partial*"):
-        p.unlink(missing_ok=True)
-        n += 1
-    return n
 
 
 def config_hash(config: dict) -> str:
@@ -94,7 +73,9 @@ def config_hash(config: dict) -> str:
 
 
 def write_meta(seq: Path, meta: dict) -> None:
-    write_atomic_text(seq / META, json.dumps(meta, indent=1, sort_keys=True) + "\n")
+    """Write a new sequence's meta.json (``generate`` starts a sequence with it). Every later change goes
+    through ``update_meta``."""
+    atomic_write(Path(seq) / META, json.dumps(meta, indent=1, sort_keys=True) + "\n")
 
 
 def read_meta(seq: Path) -> dict | None:
@@ -107,11 +88,116 @@ def read_meta(seq: Path) -> dict | None:
         raise InputError(f"{path}: corrupt meta.json ({e})") from None
 
 
+@contextmanager
+def _locked(seq: Path) -> Iterator[None]:
+    # An advisory lock on the sequence folder itself (no lock file to leave behind): two writers of one
+    # sequence (say two `visynth sparsify` runs) never lose each other's meta.json entries.
+    fd = os.open(seq, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
+
+
+def update_meta(seq: str | os.PathLike, change: Callable[[dict], None] | None = None, **entries: Any) -> dict:
+    """The one read-modify-write of a sequence's meta.json: set the top-level ``entries``, then let
+    ``change(meta)`` edit it in place; written atomically under a lock. Returns the new meta."""
+    seq = Path(seq)
+    with _locked(seq):
+        meta = read_meta(seq)
+        if meta is None:
+            raise InputError(f"{seq}: no meta.json, so not a visynth sequence")
+        meta.update(entries)
+        if change is not None:
+            change(meta)
+        write_meta(seq, meta)
+    return meta
+
+
+# What a sequence folder holds (DESIGN.md §4); ``clear_sequence`` removes exactly this, nothing a user put there.
+FRAME_DIRS = ("image_left", "depth_left", "seg_left")
+DERIVED_DIRS = ("imu", "sparse")
+FILES = ("pose_left.txt", "times.txt", "trajectory.json", "scene.json")
+
+
+def clear_sequence(seq: str | os.PathLike) -> None:
+    """Remove a sequence's files and every writer's leftover temp file; meta.json goes first, so a clear
+    that is itself interrupted leaves a folder no reader takes for a sequence."""
+    seq = Path(seq)
+    (seq / META).unlink(missing_ok=True)
+    for name in FRAME_DIRS + DERIVED_DIRS:
+        shutil.rmtree(seq / name, ignore_errors=True)
+    for name in FILES:
+        (seq / name).unlink(missing_ok=True)
+    remove_temp_files(seq)
+
+
+def frame_done(seq: Path, i: int) -> bool:
+    """Frame ``i`` is on disk: its image is written last, but a kill between files is checked for all three."""
+    return image_path(seq, i).is_file() and depth_path(seq, i).is_file() and seg_path(seq, i).is_file()
+
+
+def write_frame(seq: Path, i: int, frame) -> None:
+    """One rendered frame (``rgb``, ``depth``, ``instance``) -> its three files, the image last."""
+    write_npy(depth_path(seq, i), frame.depth)
+    write_npy(seg_path(seq, i), frame.instance)
+    write_png(image_path(seq, i), frame.rgb)
+
+
+class FrameWriter:
+    """Encodes and writes frames on its own thread, behind a bounded queue of ``max_pending`` frames.
+
+    The render thread only hands frames over (``put``), so PNG/npy encoding and the file writes overlap
+    with the next render (OpenCV's encoder and file I/O release the GIL). The bound keeps memory flat when
+    the disk is slower than the renderer: ``put`` then waits. A failed write is raised in the render
+    thread at the next ``put`` or at ``close``; the frames after it are dropped (each file is atomic, so
+    a re-run redoes exactly the missing frames)."""
+
+    def __init__(self, seq: str | os.PathLike, max_pending: int = 4):
+        self.seq = Path(seq)
+        for name in FRAME_DIRS:
+            (self.seq / name).mkdir(parents=True, exist_ok=True)
+        self._queue: queue.Queue = queue.Queue(maxsize=max_pending)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name=f"write {self.seq.name}", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        while (item := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    write_frame(self.seq, *item)
+                except BaseException as e:  # noqa: BLE001 - handed to the render thread
+                    self._error = e
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def put(self, i: int, frame) -> None:
+        self._raise()
+        self._queue.put((i, frame))
+
+    def close(self) -> None:
+        """Wait until every queued frame is on disk; raise the first write error."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self._raise()
+
+    def __enter__(self) -> "FrameWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def write_poses(seq: Path, times: np.ndarray, T_world_cam: np.ndarray) -> None:
     rows = cv_pose_to_tartanair(T_world_cam)
     # %.17g round-trips float64 exactly, so the reader gets back the very poses that were rendered.
-    write_atomic_text(seq / "pose_left.txt", "".join(" ".join(f"{x:.17g}" for x in r) + "\n" for r in rows))
-    write_atomic_text(seq / "times.txt", "".join(f"{t:.17g}\n" for t in times))
+    atomic_write(seq / "pose_left.txt", "".join(" ".join(f"{x:.17g}" for x in r) + "\n" for r in rows))
+    atomic_write(seq / "times.txt", "".join(f"{t:.17g}\n" for t in times))
 
 
 @dataclass(frozen=True)
@@ -216,3 +302,7 @@ def package_versions() -> dict[str, Any]:
         except metadata.PackageNotFoundError:
             out[name] = None
     return out
+
+
+# training/infer.py still imports the old names (the training session moves it to base.io); drop these then.
+write_atomic_bytes = write_atomic_text = atomic_write

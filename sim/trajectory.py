@@ -30,6 +30,7 @@ from scipy.spatial.transform import Rotation
 
 from imu_synth.kinematics import MotionSample
 from base.errors import InputError
+from base.io import atomic_write
 from sim.frames import make_pose
 
 # Cumulative basis coefficients of the uniform cubic B-spline: lam(u) = C @ [1, u, u^2, u^3].
@@ -155,10 +156,7 @@ class SplineTrajectory:
             raise InputError(f"trajectory description is malformed (missing or bad {e})") from None
 
     def save(self, path: str | os.PathLike) -> None:
-        path = Path(path)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(json.dumps(self.to_dict()))  # json writes floats with repr: exact round trip
-        os.replace(tmp, path)
+        atomic_write(path, json.dumps(self.to_dict()))  # json writes floats with repr: exact round trip
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "SplineTrajectory":

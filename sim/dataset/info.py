@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from base.io import atomic_path
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -111,9 +112,7 @@ def contact_sheet(root: str | Path, out_png: str | Path, max_sequences: int = 8)
         ax_depth.set_title("depth [m] (white: none)", fontsize=7)
         fig.colorbar(im, ax=ax_depth, fraction=0.04)
     fig.tight_layout()
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_png.with_name(f".{out_png.stem}.partial.png")
-    fig.savefig(tmp, dpi=100)
+    with atomic_path(out_png) as tmp:
+        fig.savefig(tmp, dpi=100)
     plt.close(fig)
-    tmp.replace(out_png)
     return shown

@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from base.errors import InputError
-from sim.sequence import write_atomic_text
+from base.io import atomic_write
 
 MANIFEST = "manifest.json"
 FORMAT = "visynth-dataset"
@@ -63,7 +63,7 @@ class Manifest:
     def save(self, root: Path) -> None:
         d = {"format": FORMAT, "format_version": FORMAT_VERSION, "config_hash": self.config_hash,
              "config": self.config, "splits": self.splits, "sequences": [asdict(s) for s in self.sequences]}
-        write_atomic_text(Path(root) / MANIFEST, json.dumps(d, indent=1, sort_keys=True) + "\n")
+        atomic_write(Path(root) / MANIFEST, json.dumps(d, indent=1, sort_keys=True) + "\n")
 
     def counts(self) -> dict[str, int]:
         return {s: sum(r.status == s for r in self.sequences) for s in STATUSES}
@@ -113,7 +113,7 @@ def write_checksums(root: Path, record: SequenceRecord) -> tuple[int, int, str]:
     root = Path(root)
     files = sequence_files(root, record)
     text = checksum_lines(root, files)
-    write_atomic_text(record.checksum_path(root), text)
+    atomic_write(record.checksum_path(root), text)
     size = sum((root / rel).stat().st_size for rel in files)
     return len(files), size, hashlib.sha256(text.encode()).hexdigest()
 

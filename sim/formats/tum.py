@@ -10,6 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from base.errors import InputError
+from base.io import atomic_write
 from sim.frames import make_pose
 
 
@@ -45,6 +46,4 @@ def write_tum(path: str | os.PathLike, times: np.ndarray, T_world_cam: np.ndarra
     t = np.asarray(T_world_cam)[:, :3, 3]
     lines = ["# timestamp tx ty tz qx qy qz qw"]
     lines += [" ".join(f"{x:.17g}" for x in (ti, *ti_t, *qi)) for ti, ti_t, qi in zip(times, t, q)]
-    tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
+    atomic_write(path, "\n".join(lines) + "\n")

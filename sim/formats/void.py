@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from base.errors import InputError
+from base.io import atomic_write
 
 DEPTH_SCALE = 256.0  # PNG value per metre
 VALID_VALUE = 256  # validity map value for a valid pixel
@@ -36,12 +37,10 @@ def decode_depth(values: np.ndarray) -> np.ndarray:
 
 
 def _write_png_atomic(path: Path, image: np.ndarray) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    if not cv2.imwrite(str(tmp), image):
-        raise OSError(f"could not write {tmp}")
-    os.replace(tmp, path)
+    ok, buf = cv2.imencode(".png", image)
+    if not ok:
+        raise OSError(f"could not encode {path}")
+    atomic_write(path, buf.data)
 
 
 def _read_png16(path: Path) -> np.ndarray:

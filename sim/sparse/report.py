@@ -6,6 +6,7 @@ written atomically.
 
 from __future__ import annotations
 
+from base.io import atomic_path
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -20,11 +21,9 @@ from sim.sparse.sparsify import SparseFrame
 
 def _save(fig: Figure, path: Path, dpi: int) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
     FigureCanvasAgg(fig)
-    fig.savefig(tmp, dpi=dpi)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi)
     return path
 
 

@@ -13,12 +13,12 @@ A sparse set is written into a hidden temporary folder and renamed into place wh
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
 
 from base.errors import InputError
+from base.io import atomic_path
 from base.seeding import stream
 from sim import sequence as fmt
 from sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
@@ -58,8 +58,6 @@ def sparsify_sequence(seq_dir: str | Path, name: str, pattern: str, points: int,
                       pattern_params=None, source_params=None, overwrite: bool = False, progress: bool = True,
                       report: bool = False) -> dict:
     """Compute and store one sparse set for a sequence; returns its summary (also put in meta.json)."""
-    from tqdm import tqdm
-
     _check_name(name)
     seq = fmt.load_sequence(seq_dir)
     final = seq.root / "sparse" / name
@@ -72,13 +70,22 @@ def sparsify_sequence(seq_dir: str | Path, name: str, pattern: str, points: int,
             return seq.meta.get("sparse", {}).get(name, {"name": name, "unchanged": True})
         if not same and not overwrite:  # (the same recipe with --report is simply made again, with pictures)
             raise InputError(f"{final}: a different sparse set named {name!r} exists; use another --name or --overwrite")
-    tmp = seq.root / "sparse" / f".{name}.partial"
-    shutil.rmtree(tmp, ignore_errors=True)
+    if final.exists():  # made again: meta.json stops listing the old set before it goes
+        fmt.update_meta(seq.root, lambda m: m.get("sparse", {}).pop(name, None))
+    with atomic_path(final) as tmp:
+        summary = _write_set(seq, tmp, name, spec, report, progress)
+    fmt.update_meta(seq.root, lambda m: m.setdefault("sparse", {}).__setitem__(name, summary))
+    return summary
+
+
+def _write_set(seq, tmp: Path, name: str, spec: SparsifySpec, report: bool, progress: bool) -> dict:
+    from tqdm import tqdm
+
     (tmp / "depth").mkdir(parents=True)
     (tmp / "validity").mkdir()
     frames_iter = (f.rgb for f in seq)
     depths_iter = (seq[i].depth for i in range(len(seq)))
-    poses = seq.poses if pattern not in SAMPLED_PATTERNS else None
+    poses = seq.poses if spec.pattern not in SAMPLED_PATTERNS else None
     per_frame, kept, saturated = [], [], 0
     bar = tqdm(total=len(seq), desc=f"sparsify {name}", unit="frame", disable=not progress)
     for sf in iter_sparsify(frames_iter, depths_iter, seq.K, poses, spec):
@@ -97,24 +104,20 @@ def sparsify_sequence(seq_dir: str | Path, name: str, pattern: str, points: int,
     issues = count_issues(kept)
     counts = [p["points"] for p in per_frame]
     summary = {
-        "name": name, "pattern": pattern, "points": int(points), "source": source,
-        "provenance": PROVENANCE.get(source, source), "frames": len(per_frame),
+        "name": name, "pattern": spec.pattern, "points": int(spec.points), "source": spec.source,
+        "provenance": PROVENANCE.get(spec.source, spec.source), "frames": len(per_frame),
         "points_per_frame": {"mean": float(np.mean(counts)), "min": int(np.min(counts)), "max": int(np.max(counts))},
         "frame_issues": issues, "dropped_beyond_16bit_range": saturated,
     }
     settings = {"spec": spec.to_dict(), "provenance": summary["provenance"], "encoding": "VOID: 16-bit PNG, metres x 256; validity {0, 256}",
                 "sequence_seed": int(seq.meta["config"]["seed"])}
+    # Plain writes: the whole folder is renamed into place only when complete.
     (tmp / "settings.json").write_text(json.dumps(settings, indent=1, sort_keys=True) + "\n")
     (tmp / "stats.json").write_text(json.dumps({"summary": summary, "frames": per_frame}, indent=1) + "\n")
     if report:
         from sim.sparse.report import write_report
 
         write_report(tmp / "report", kept, lambda i: seq[i].rgb, overlay_every=max(len(seq) // 6, 1))
-    shutil.rmtree(final, ignore_errors=True)
-    tmp.rename(final)
-    meta = fmt.read_meta(seq.root)
-    meta.setdefault("sparse", {})[name] = summary
-    fmt.write_meta(seq.root, meta)
     return summary
 
 
