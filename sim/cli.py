@@ -44,12 +44,12 @@ def _add_generate(sub) -> None:
 
 
 def _generate_config(args: argparse.Namespace):
+    from base.config import config_keys
     from sim.generate import GenerateConfig
 
-    keys = ("preset", "trajectory", "frames", "fps", "width", "height", "fx", "fy", "cx", "cy", "seed", "scene_seed",
-            "renderer", "quality", "gl", "samples", "engine", "denoise", "meshes", "trajectory_file", "imu", "imu_rate",
-            "sparse")
-    given = {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
+    # Every GenerateConfig key that has a flag; realism is a file of settings, read below.
+    given = {k: getattr(args, k) for k in config_keys(GenerateConfig)
+             if k != "realism" and getattr(args, k, None) is not None}
     if getattr(args, "realism", None) is not None:
         from base.io import read_yaml_mapping
 
@@ -154,7 +154,8 @@ def _add_imu(imu) -> None:
     p.add_argument("--preset", required=True, help="ideal | euroc | d435i | d455, or a Kalibr imu.yaml path")
     p.add_argument("--rate", type=float, help="IMU rate in Hz (default: the preset's update_rate)")
     p.add_argument("--seed", type=int, help="noise seed (default: the sequence's root seed)")
-    p.add_argument("--time-shift", type=float, default=0.0, help="Kalibr timeshift_cam_imu in s (t_imu = t_cam + shift)")
+    p.add_argument("--time-shift", type=float, help="Kalibr timeshift_cam_imu in s (t_imu = t_cam + shift); "
+                                                    "default: the sequence's recorded one (0 if none)")
     p.set_defaults(func=_run_imu_synth)
     p = imu.add_parser("check", help="preintegrate the recorded IMU between frames with GTSAM; errors vs ground truth")
     p.add_argument("sequence", type=Path, metavar="SEQ")
@@ -166,9 +167,10 @@ def _run_imu_synth(args: argparse.Namespace) -> int:
 
     from sim.sequence import read_meta
 
-    meta = read_meta(args.sequence)
-    t_cam_imu = meta.get("T_cam_imu") if meta else None
-    entry = synthesize(args.sequence, args.preset, args.rate, args.seed, t_cam_imu, args.time_shift)
+    # A re-synthesis keeps the recorded rig (extrinsics and time shift) unless a flag changes it.
+    meta = read_meta(args.sequence) or {}
+    shift = args.time_shift if args.time_shift is not None else meta.get("timeshift_cam_imu", 0.0)
+    entry = synthesize(args.sequence, args.preset, args.rate, args.seed, meta.get("T_cam_imu"), shift)
     print(f"{args.sequence}/imu: {entry['samples']} samples at {entry['rate_hz']:g} Hz ({entry['preset']})")
     return 0
 
@@ -205,19 +207,17 @@ def _add_sparsify(sub) -> None:
 
 
 def _run_sparsify(args: argparse.Namespace) -> int:
-    from base.errors import InputError
+    from base.config import dataclass_from_mapping
     from base.io import read_yaml_mapping
+    from sim.sparse.params import ParamsFile
     from sim.sparse.store import sparsify_sequence
 
-    params = {}
+    params = ParamsFile()
     if args.params is not None:
-        params = read_yaml_mapping(args.params, "sparse parameter file")
-        unknown = set(params) - {"pattern_params", "source_params"}
-        if unknown:
-            raise InputError(f"{args.params}: unknown keys {sorted(unknown)}; expected pattern_params, source_params")
+        params = dataclass_from_mapping(ParamsFile, read_yaml_mapping(args.params, "sparse parameter file"), str(args.params))
     name = args.name or f"{args.pattern}_{args.points}_{args.source}"
-    s = sparsify_sequence(args.sequence, name, args.pattern, args.points, args.source, params.get("pattern_params"),
-                          params.get("source_params"), overwrite=args.overwrite, progress=not args.quiet,
+    s = sparsify_sequence(args.sequence, name, args.pattern, args.points, args.source, params.pattern_params,
+                          params.source_params, overwrite=args.overwrite, progress=not args.quiet,
                           report=args.report)
     ppf = s.get("points_per_frame", {})
     issues = ", ".join(f"{k}: {v}" for k, v in s.get("frame_issues", {}).items()) or "none"

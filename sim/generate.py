@@ -8,11 +8,12 @@ re-run.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from base.config import dataclass_from_mapping
 from base.errors import InputError
 from base.io import remove_temp_files
 from scenes.families import FAMILIES, make_scene
@@ -124,16 +125,11 @@ class GenerateConfig:
     def from_file(cls, path: str | Path, **overrides) -> "GenerateConfig":
         from base.io import read_yaml_mapping
 
-        d = read_yaml_mapping(path, "generate config file")
-        return cls.from_dict({**d, **{k: v for k, v in overrides.items() if v is not None}}, source=str(path))
+        return dataclass_from_mapping(cls, read_yaml_mapping(path, "generate config file"), str(path), **overrides)
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "config") -> "GenerateConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise InputError(f"{source}: unknown settings {unknown}; expected some of {sorted(known)}")
-        return cls(**d)
+        return dataclass_from_mapping(cls, d, source)
 
 
 def build_scene(config: GenerateConfig):
@@ -228,7 +224,7 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
         return GenerateResult(out, 0, config.frames, False)
 
     camera = config.camera()
-    check_camera(config.renderer, camera)
+    check_camera(config.renderer, camera, config.render_settings())
     scene = build_scene(config)
     traj = make_trajectory(config, scene)
     times = traj.t_start + np.arange(config.frames, dtype=np.float64) / float(config.fps)
@@ -263,10 +259,10 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
         },
         "versions": fmt.package_versions(),
     }
+    fmt.write_meta(out, meta)  # first: from now on the folder is this sequence, in progress (resumable)
     save_scene(scene, out / "scene.json")
     traj.save(out / "trajectory.json")
     fmt.write_poses(out, times, poses)
-    fmt.write_meta(out, meta)
 
     todo = [i for i in range(config.frames) if not fmt.frame_done(out, i)]
     if todo:

@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from imu_synth.errors import ImuInputError
 from base.errors import InputError
+from base.io import remove_temp_files
 from base.seeding import seed_sequence
 from sim import sequence as fmt
 from sim.frames import make_pose
@@ -67,6 +68,7 @@ def synthesize(seq_dir: str | Path, preset: str, rate_hz: float | None = None, s
     root_seed = int(meta["config"]["seed"]) if seed is None else int(seed)
     recording = simulate_imu(traj, T, rate, params, seed_sequence(root_seed, "imu"), float(time_shift_s))
     (seq_dir / "imu").mkdir(exist_ok=True)
+    remove_temp_files(seq_dir / "imu")  # an interrupted synthesis's
     write_recording(seq_dir / "imu", recording)
     entry = {
         "preset": str(preset),

@@ -29,11 +29,12 @@ stream per frame key and per effect, so the image noise never changes the depth 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 import cv2
 import numpy as np
 
+from base.config import dataclass_from_mapping
 from base.errors import InputError
 from base.seeding import stream
 from sim.render.base import RenderedFrame
@@ -131,10 +132,7 @@ class RealismSettings:
         _check(self.motion_blur_samples == 1 or self.exposure_time_s > 0,
                f"realism motion_blur_samples = {self.motion_blur_samples} needs exposure_time_s > 0")
         if isinstance(self.depth, dict):
-            known = {f.name for f in fields(StereoDepthSettings)}
-            bad = sorted(set(self.depth) - known)
-            _check(not bad, f"unknown realism depth settings {bad}; expected some of {sorted(known)}")
-            object.__setattr__(self, "depth", StereoDepthSettings(**self.depth))
+            object.__setattr__(self, "depth", dataclass_from_mapping(StereoDepthSettings, self.depth, "realism depth"))
         _check(self.depth is None or isinstance(self.depth, StereoDepthSettings),
                f"realism depth must be stereo-depth settings or absent, got {self.depth!r}")
 
@@ -149,13 +147,7 @@ class RealismSettings:
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "realism settings") -> "RealismSettings":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        _check(not unknown, f"{source}: unknown realism settings {unknown}; expected some of {sorted(known)}")
-        try:
-            return cls(**d)
-        except InputError as e:
-            raise InputError(f"{source}: {e}") from None
+        return dataclass_from_mapping(cls, d, source)
 
     def to_dict(self) -> dict:
         return asdict(self)

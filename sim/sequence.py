@@ -122,15 +122,18 @@ FILES = ("pose_left.txt", "times.txt", "trajectory.json", "scene.json")
 
 
 def clear_sequence(seq: str | os.PathLike) -> None:
-    """Remove a sequence's files and every writer's leftover temp file; meta.json goes first, so a clear
-    that is itself interrupted leaves a folder no reader takes for a sequence."""
+    """Remove a sequence's files and every writer's leftover temp file. meta.json is marked in progress
+    first and removed last, so a clear that is itself killed leaves an incomplete sequence that a re-run
+    resumes or clears, never a 'complete' one with files missing nor files with no meta.json."""
     seq = Path(seq)
-    (seq / META).unlink(missing_ok=True)
+    if (seq / META).is_file():
+        update_meta(seq, status="in_progress")
     for name in FRAME_DIRS + DERIVED_DIRS:
         shutil.rmtree(seq / name, ignore_errors=True)
     for name in FILES:
         (seq / name).unlink(missing_ok=True)
     remove_temp_files(seq)
+    (seq / META).unlink(missing_ok=True)
 
 
 def frame_done(seq: Path, i: int) -> bool:

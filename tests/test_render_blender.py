@@ -172,9 +172,9 @@ def test_a_small_sphere_lands_at_its_projected_pixel(fx, fy, cx, cy, W, H):
     assert np.abs(frame.depth[wall] - analytic_plane_depth(camera, FORWARD)[wall]).max() < 1e-3
 
 
-@needs_bpy
-def test_parity_with_mujoco_on_a_room():
-    """Same scene, poses and K: depth within 2 mm (median, away from edges), the same valid pixels."""
+@pytest.fixture(scope="module")
+def room_renders():
+    """The same room, poses and K rendered by MuJoCo and by Cycles: (mujoco frames, cycles frames)."""
     scene = make_scene("indoor", 3)
     traj = generate_trajectory(scene, MotionSettings("handheld", 3.0), 3)
     poses = list(traj.poses(np.linspace(traj.t_start, traj.t_end, 3)))
@@ -185,7 +185,27 @@ def test_parity_with_mujoco_on_a_room():
         mujoco = [r.render(T) for T in poses]
     finally:
         r.close()
-    for a, b in zip(mujoco, blender):
+    return mujoco, blender
+
+
+def mean_luminance(rgb: np.ndarray) -> float:
+    """Mean Rec. 709 luma of an 8-bit sRGB image, in [0, 1] (DESIGN.md §7: real rooms about 0.42)."""
+    return float((rgb.astype(np.float64) / 255.0 @ [0.2126, 0.7152, 0.0722]).mean())
+
+
+@needs_bpy
+@pytest.mark.xfail(strict=True, reason="issue 14 owns the exposure fix")
+def test_cycles_exposure_is_near_mujocos(room_renders):
+    """Not washed out: the Cycles frame's mean luminance within a factor 1.5 of MuJoCo's, the same lights.
+    (Measured today: MuJoCo 0.24-0.25, Cycles 0.62-0.63 with 15% of pixels clipped.)"""
+    for a, b in zip(*room_renders):
+        assert mean_luminance(a.rgb) / 1.5 < mean_luminance(b.rgb) < mean_luminance(a.rgb) * 1.5
+
+
+@needs_bpy
+def test_parity_with_mujoco_on_a_room(room_renders):
+    """Same scene, poses and K: depth within 2 mm (median, away from edges), the same valid pixels."""
+    for a, b in zip(*room_renders):
         edge = np.zeros(a.depth.shape, bool)
         for f in (a, b):
             edge |= ndimage.maximum_filter(f.instance, 3) != ndimage.minimum_filter(f.instance, 3)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from base.errors import InputError
+from base.io import remove_temp_files
 from base.seeding import stream
 from sim.dataset.config import DatasetConfig, FamilySpec
 from sim.dataset.executors import make_executor
@@ -188,6 +189,7 @@ def build(config: DatasetConfig, out: str | Path, workers: int | None = None, ex
     out = Path(out).absolute()  # workers may run in another folder
     planned = plan(config)  # validates everything before any file is written
     with build_lock(out):
+        remove_temp_files(out)  # an interrupted run's (this lock's holder owns the whole folder)
         manifest = _resume_manifest(out, planned)
         todo = [r for r in manifest.sequences if r.status != "complete"]
         skipped = len(manifest.sequences) - len(todo)

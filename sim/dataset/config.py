@@ -13,13 +13,14 @@ import dataclasses
 import math
 import re
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 
+from base.config import dataclass_from_mapping
 from base.errors import InputError
 
-PRESET_DIR = Path(__file__).resolve().parent / "presets"
 
 # GenerateConfig keys the dataset sets itself; the rest may be passed through ``generate:``.
 MANAGED_KEYS = frozenset({"preset", "trajectory", "seed", "renderer", "imu", "sparse", "meshes", "frames", "fps",
@@ -27,14 +28,20 @@ MANAGED_KEYS = frozenset({"preset", "trajectory", "seed", "renderer", "imu", "sp
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")  # safe as a folder name
 
 
+def _preset_files():
+    # Package data (pyproject's package-data), found through the import system: a source checkout and an
+    # installed wheel both have it; setuptools installs packages as folders, so these are real files.
+    return resources.files("sim.dataset").joinpath("presets")
+
+
 def preset_names() -> list[str]:
-    return sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
+    return sorted(p.name.removesuffix(".yaml") for p in _preset_files().iterdir() if p.name.endswith(".yaml"))
 
 
 def preset_path(name: str) -> Path:
     if name not in preset_names():
         raise InputError(f"--preset {name!r} is unknown; expected one of {', '.join(preset_names())}")
-    return PRESET_DIR / f"{name}.yaml"
+    return Path(str(_preset_files().joinpath(f"{name}.yaml")))
 
 
 def generate_fields() -> frozenset[str]:
@@ -194,21 +201,13 @@ class DatasetConfig:
         """``base_dir``: relative mesh and imu.yaml paths are taken relative to it (the config file's folder)."""
         if not isinstance(d, dict):
             raise InputError(f"{source}: a dataset config is a mapping with a `families` list")
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise InputError(f"{source}: unknown settings {unknown}; expected some of {sorted(known)}")
         fams = d.get("families")
         if not isinstance(fams, list):
             raise InputError(f"{source}: `families` must be a list of scene families")
-        fam_known = {f.name for f in dataclasses.fields(FamilySpec)}
         parsed = []
         for i, fam in enumerate(fams):
             if not isinstance(fam, dict) or "family" not in fam or "scenes" not in fam:
                 raise InputError(f"{source}: families[{i}] must be a mapping with at least `family` and `scenes`")
-            bad = sorted(set(fam) - fam_known)
-            if bad:
-                raise InputError(f"{source}: families[{i}]: unknown settings {bad}; expected some of {sorted(fam_known)}")
             fam = dict(fam)
             if base_dir is not None:  # workers (Ray: on other machines) may run in another folder
                 from imu_synth.params import preset_names as imu_presets
@@ -216,13 +215,8 @@ class DatasetConfig:
                 fam["meshes"] = [_relative_to(base_dir, m) for m in _strings(fam.get("meshes"), f"{source}: meshes")]
                 fam["imu"] = [m if m in imu_presets() else _relative_to(base_dir, m)
                               for m in _strings(fam.get("imu"), f"{source}: imu")]
-            parsed.append(fam)
-        try:
-            return cls(**{**d, "families": tuple(parsed)})
-        except TypeError as e:  # a wrongly typed nested value
-            raise InputError(f"{source}: {e}") from None
-        except InputError as e:
-            raise InputError(f"{source}: {e}") from None
+            parsed.append(dataclass_from_mapping(FamilySpec, fam, f"{source}: families[{i}]"))
+        return dataclass_from_mapping(cls, d, source, families=tuple(parsed))
 
 
 def _relative_to(base_dir: Path, path: str) -> str:

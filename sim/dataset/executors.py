@@ -26,7 +26,15 @@ from base.errors import InputError
 from sim.dataset.manifest import SequenceRecord, write_checksums
 
 EXECUTORS = ("local", "ray")
-REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def source_checkout() -> Path | None:
+    """The folder holding visynth's packages when it runs from a source checkout (Ray tasks then need it on
+    their PYTHONPATH); None for an installed visynth, which the nodes import from their own environment."""
+    import sim
+
+    root = Path(sim.__file__).resolve().parents[1]
+    return root if (root / "pyproject.toml").is_file() else None
 
 
 @dataclass(frozen=True)
@@ -141,7 +149,7 @@ class RayExecutor:
     """Ray tasks, one sequence each, on an existing cluster (``address``) or a local instance.
 
     The cluster's nodes must see the output folder and the visynth code at the same paths (a shared file
-    system), or have visynth installed; ``PYTHONPATH`` is set to this checkout for the tasks.
+    system), or have visynth installed; from a source checkout, ``PYTHONPATH`` is set to it for the tasks.
     """
 
     def __init__(self, workers: int | None, address: str | None):
@@ -151,7 +159,9 @@ class RayExecutor:
             raise InputError("--executor ray needs the `ray` package, which is not installed "
                              "(pip install ray), or use --executor local") from None
         self._ray = ray
-        env = {"PYTHONPATH": os.pathsep.join(p for p in (str(REPO_ROOT), os.environ.get("PYTHONPATH")) if p)}
+        code = source_checkout()
+        path = os.pathsep.join(p for p in (code and str(code), os.environ.get("PYTHONPATH")) if p)
+        env = {"PYTHONPATH": path} if path else {}
         for name in ("MUJOCO_GL", "PYOPENGL_PLATFORM"):
             if name in os.environ:
                 env[name] = os.environ[name]

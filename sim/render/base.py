@@ -78,12 +78,12 @@ def _backend(name: str):
     return getattr(module, cls_name)
 
 
-def check_camera(name: str, camera: PinholeCamera) -> None:
-    """Raise InputError now if back-end ``name`` cannot render this camera (a back-end may define a static
-    ``check_camera``), so a job fails before it writes anything."""
+def check_camera(name: str, camera: PinholeCamera, settings: RenderSettings | None = None) -> None:
+    """Raise InputError now if back-end ``name`` cannot render this camera with these settings (a back-end
+    may define a static ``check_camera(camera, settings)``), so a job fails before it writes anything."""
     check = getattr(_backend(name), "check_camera", None)
     if check is not None:
-        check(camera)
+        check(camera, settings or RenderSettings())
 
 
 def open_renderer(name: str, scene: Scene, camera: PinholeCamera, settings: RenderSettings | None = None) -> Renderer:

@@ -290,7 +290,7 @@ class BlenderRenderer:
     name = "blender"
 
     @staticmethod
-    def check_camera(camera: PinholeCamera) -> None:
+    def check_camera(camera: PinholeCamera, settings=None) -> None:
         """Refuse, before any work, what this back-end cannot do: the intrinsics, or no bpy at all."""
         import importlib.util
 

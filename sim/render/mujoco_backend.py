@@ -12,6 +12,8 @@ MuJoCo's camera has one focal length for both axes' pixel pitch, so fx != fy is 
 
 from __future__ import annotations
 
+import functools
+import logging
 import os
 
 import numpy as np
@@ -37,12 +39,19 @@ def _load_triton_before_mesa() -> None:
         return
     try:
         importlib.import_module("triton._C.libtriton")
-    except Exception:  # a broken Triton install is torch's business, not the renderer's
-        pass
+    except Exception as e:  # a broken Triton install is torch's business, not the renderer's; but say so
+        logging.getLogger(__name__).warning(
+            "could not preload Triton's LLVM before Mesa's (%s: %s); importing torchvision/timm after rendering "
+            "in this process may crash", type(e).__name__, e)
+
+
+@functools.cache  # once per process: one import, one warning at most
+def _load_triton_once() -> None:
+    _load_triton_before_mesa()
 
 
 def _import_mujoco(gl: str):
-    _load_triton_before_mesa()
+    _load_triton_once()
     current = os.environ.get("MUJOCO_GL")
     if current is None:
         os.environ["MUJOCO_GL"] = gl
@@ -59,13 +68,46 @@ def _import_mujoco(gl: str):
     return mujoco
 
 
-def check_camera(camera: PinholeCamera) -> None:
+def _open_gl_context(mujoco, width: int, height: int):
+    try:
+        from mujoco import gl_context
+
+        ctx = gl_context.GLContext(width, height)
+        ctx.make_current()
+        return ctx
+    except Exception as e:  # the GL platform is missing or broken
+        raise InputError(
+            f"could not open an offscreen OpenGL context with MUJOCO_GL={os.environ.get('MUJOCO_GL')} ({e}); "
+            "egl needs libegl1 + Mesa, osmesa needs the libosmesa6 package"
+        ) from None
+
+
+@functools.cache
+def max_image_side(gl: str) -> int:
+    """The largest image side this GL implementation renders offscreen: the smaller of its renderbuffer and
+    viewport limits, queried from a throwaway context (llvmpipe says 16384; GPUs differ)."""
+    mujoco = _import_mujoco(gl)
+    from OpenGL import GL
+
+    ctx = _open_gl_context(mujoco, 1, 1)
+    try:
+        return int(min(GL.glGetIntegerv(GL.GL_MAX_RENDERBUFFER_SIZE), *GL.glGetIntegerv(GL.GL_MAX_VIEWPORT_DIMS)))
+    finally:
+        ctx.free()
+
+
+def check_camera(camera: PinholeCamera, settings: RenderSettings | None = None) -> None:
     """Refuse what MuJoCo's camera cannot render, before any work is done."""
     if camera.fx != camera.fy:
         raise InputError(
             f"the MuJoCo renderer cannot render fx != fy (got fx={camera.fx}, fy={camera.fy}): its camera has one "
             "focal length for square pixels; use equal focal lengths or another renderer"
         )
+    gl = (settings or RenderSettings()).gl
+    limit = max_image_side(gl)
+    if max(camera.width, camera.height) > limit:
+        raise InputError(f"--width {camera.width} --height {camera.height}: MuJoCo's offscreen framebuffer "
+                         f"(MUJOCO_GL={gl}) holds at most {limit} x {limit} pixels; choose a smaller image")
 
 
 def build_spec(mujoco, scene: Scene, camera: PinholeCamera, quality: str):
@@ -134,7 +176,6 @@ def build_spec(mujoco, scene: Scene, camera: PinholeCamera, quality: str):
         body.add_light(name=f"light_{i}", type=ltype, pos=list(light.position), dir=list(light.direction),
                        diffuse=[c * light.intensity for c in light.color], specular=[0.1, 0.1, 0.1],
                        castshadow=bool(light.cast_shadows and quality != "fast"))
-    check_camera(camera)
     # principal_pixel is the image centre's offset from the principal point, in pixels (measured: both axes
     # take centre - c). Our pixel centres sit at integer coordinates, so the centre is ((W-1)/2, (H-1)/2).
     body.add_camera(
@@ -156,16 +197,8 @@ class MujocoRenderer:
         self.model = build_spec(mujoco, scene, camera, settings.quality).compile()
         self.data = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, self.data)
-        try:
-            from mujoco import gl_context
-
-            self._gl = gl_context.GLContext(camera.width, camera.height)
-            self._gl.make_current()
-        except Exception as e:  # the GL platform is missing or broken
-            raise InputError(
-                f"could not open an offscreen OpenGL context with MUJOCO_GL={os.environ.get('MUJOCO_GL')} ({e}); "
-                "egl needs libegl1 + Mesa, osmesa needs the libosmesa6 package"
-            ) from None
+        check_camera(camera, settings)
+        self._gl = _open_gl_context(mujoco, camera.width, camera.height)
         self._ctx = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100.value)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
         self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
 import numpy as np
 
+from base.config import dataclass_from_mapping
 from base.errors import InputError
 
 P = TypeVar("P")
@@ -21,11 +23,16 @@ def params_from(cls: type[P], value: P | Mapping[str, Any] | None, where: str) -
         return value
     if not isinstance(value, Mapping):
         raise InputError(f"{where}: expected a mapping of settings or {cls.__name__}, got {type(value).__name__}")
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(value) - names)
-    if unknown:
-        raise InputError(f"{where}: unknown setting(s) {unknown}; known: {sorted(names)}")
-    return cls(**value)
+    return dataclass_from_mapping(cls, value, where)
+
+
+@dataclass(frozen=True)
+class ParamsFile:
+    """A ``visynth sparsify --params`` file: the pattern's and the depth source's settings (checked later,
+    by the pattern's and the source's own dataclasses)."""
+
+    pattern_params: dict | None = None
+    source_params: dict | None = None
 
 
 def params_dict(params: Any) -> dict[str, Any]:

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from base.config import dataclass_from_mapping
 from base.errors import InputError
 from base.seeding import stream
 from sim.sparse.depth import (
@@ -99,11 +100,7 @@ class SparsifySpec:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "SparsifySpec":
-        known = {"pattern", "points", "source", "seed", "pattern_params", "source_params"}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise InputError(f"sparse settings: unknown key(s) {unknown}; known: {sorted(known)}")
-        return cls(**d)
+        return dataclass_from_mapping(cls, d, "sparse settings")
 
 
 @dataclass(frozen=True)

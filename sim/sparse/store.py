@@ -66,8 +66,9 @@ def sparsify_sequence(seq_dir: str | Path, name: str, pattern: str, points: int,
     if final.exists():
         old = json.loads((final / "settings.json").read_text()) if (final / "settings.json").is_file() else None
         same = old is not None and old.get("spec") == spec.to_dict()
-        if same and not overwrite and not report:
-            return seq.meta.get("sparse", {}).get(name, {"name": name, "unchanged": True})
+        listed = name in seq.meta.get("sparse", {})  # (a kill after the rename, before meta.json: made again)
+        if same and listed and not overwrite and not report:
+            return seq.meta["sparse"][name]
         if not same and not overwrite:  # (the same recipe with --report is simply made again, with pictures)
             raise InputError(f"{final}: a different sparse set named {name!r} exists; use another --name or --overwrite")
     if final.exists():  # made again: meta.json stops listing the old set before it goes
