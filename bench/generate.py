@@ -2,7 +2,10 @@
 of the same frames, in one run.  Usage: python bench/generate.py [--frames N]
 
 "raw" times only the renderer's render() calls for the sequence's own poses (RGB + depth + instance ids);
-"end to end" is the whole generate() call: scene, trajectory, rendering, PNG/npy encoding, atomic writes.
+"end to end" is the whole generate() call: scene, trajectory, renderer set-up (model, GL context, textures),
+rendering, PNG/npy encoding (sim.sequence.FrameWriter, off the render thread), atomic writes, meta.json.
+Python's one-time imports (MuJoCo, Mesa's GL, Triton's LLVM) are paid once per process before either clock
+starts, and printed on their own line: without that, whichever quality ran first would carry them.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sim.generate import GenerateConfig, build_scene, generate  # noqa: E402
 from sim.render.base import RenderSettings, open_renderer  # noqa: E402
+from sim.render.mujoco_backend import import_mujoco  # noqa: E402
 from sim.sequence import load_sequence  # noqa: E402
 
 
@@ -27,6 +31,10 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--preset", default="indoor")
     args = ap.parse_args()
+    t0 = time.perf_counter()
+    import_mujoco("egl")
+    imports = time.perf_counter() - t0
+    load0 = os.getloadavg()[0]
     print(f"visynth generate, {args.preset}, 640x480, {args.frames} frames, MUJOCO_GL={os.environ['MUJOCO_GL']}, "
           f"{os.cpu_count()} CPUs")
     print(f"{'quality':<8} {'raw render fps':>15} {'end-to-end fps':>15} {'ratio':>7}")
@@ -46,7 +54,10 @@ def main() -> None:
             raw = len(seq.poses) / (time.perf_counter() - t0)
             r.close()
         print(f"{quality:<8} {raw:>15.1f} {e2e:>15.1f} {e2e / raw:>6.0%}")
-    print("goal: end to end >= 40% of the raw render rate")
+    print(f"one-time imports, per process, in neither figure: {imports:.2f} s")
+    print(f"load average (1 min) at the start / end: {load0:.1f} / {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs "
+          "(a shared machine: other jobs' load slows both figures)")
+    print("goal: end to end >= 70% of the raw render rate at both qualities")
 
 
 if __name__ == "__main__":

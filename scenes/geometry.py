@@ -7,15 +7,23 @@ for keeping cameras clear of geometry.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from scenes.description import Primitive, Scene, TriangleMesh
 
 
+@functools.lru_cache(maxsize=4096)
+def _rotation_matrix(quat_xyzw: tuple[float, ...]) -> np.ndarray:
+    # A path search asks thousands of times per object; a scipy Rotation each time was 70% of its cost.
+    return Rotation.from_quat(quat_xyzw).as_matrix()
+
+
 def _to_local(obj: Primitive | TriangleMesh, points: np.ndarray) -> np.ndarray:
-    R = Rotation.from_quat(obj.orientation)
-    return R.inv().apply(points - np.asarray(obj.position))
+    # Row vectors: local = R^T (p - t)  <=>  (p - t) @ R
+    return (points - np.asarray(obj.position)) @ _rotation_matrix(tuple(map(float, obj.orientation)))
 
 
 def _box_sdf(p: np.ndarray, half: np.ndarray) -> np.ndarray:

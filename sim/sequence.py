@@ -104,6 +104,8 @@ def update_meta(seq: str | os.PathLike, change: Callable[[dict], None] | None = 
     """The one read-modify-write of a sequence's meta.json: set the top-level ``entries``, then let
     ``change(meta)`` edit it in place; written atomically under a lock. Returns the new meta."""
     seq = Path(seq)
+    if not (seq / META).is_file():
+        raise InputError(f"{seq}: no meta.json, so not a visynth sequence")
     with _locked(seq):
         meta = read_meta(seq)
         if meta is None:

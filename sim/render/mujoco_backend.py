@@ -50,7 +50,8 @@ def _load_triton_once() -> None:
     _load_triton_before_mesa()
 
 
-def _import_mujoco(gl: str):
+def import_mujoco(gl: str):
+    """``import mujoco`` on the GL platform ``gl`` (egl | osmesa), Triton's LLVM first (see above)."""
     _load_triton_once()
     current = os.environ.get("MUJOCO_GL")
     if current is None:
@@ -86,12 +87,18 @@ def _open_gl_context(mujoco, width: int, height: int):
 def max_image_side(gl: str) -> int:
     """The largest image side this GL implementation renders offscreen: the smaller of its renderbuffer and
     viewport limits, queried from a throwaway context (llvmpipe says 16384; GPUs differ)."""
-    mujoco = _import_mujoco(gl)
-    from OpenGL import GL
+    import ctypes
 
+    mujoco = import_mujoco(gl)
     ctx = _open_gl_context(mujoco, 1, 1)
     try:
-        return int(min(GL.glGetIntegerv(GL.GL_MAX_RENDERBUFFER_SIZE), *GL.glGetIntegerv(GL.GL_MAX_VIEWPORT_DIMS)))
+        # The GL library PyOpenGL picked for this platform, called directly: importing OpenGL.GL costs ~1 s.
+        from OpenGL.platform import PLATFORM
+
+        renderbuffer, viewport = ctypes.c_int(), (ctypes.c_int * 2)()
+        PLATFORM.GL.glGetIntegerv(0x84E8, ctypes.byref(renderbuffer))  # GL_MAX_RENDERBUFFER_SIZE
+        PLATFORM.GL.glGetIntegerv(0x0D3A, viewport)  # GL_MAX_VIEWPORT_DIMS
+        return int(min(renderbuffer.value, *viewport))
     finally:
         ctx.free()
 
@@ -191,7 +198,7 @@ class MujocoRenderer:
     check_camera = staticmethod(check_camera)
 
     def __init__(self, scene: Scene, camera: PinholeCamera, settings: RenderSettings):
-        mujoco = _import_mujoco(settings.gl)
+        mujoco = import_mujoco(settings.gl)
         self._mj = mujoco
         self.scene, self.camera, self.settings = scene, camera, settings
         self.model = build_spec(mujoco, scene, camera, settings.quality).compile()

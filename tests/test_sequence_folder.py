@@ -1,0 +1,129 @@
+"""sim.sequence as the one owner of a sequence folder: meta.json updates, clearing, the frame writer; and the
+command-line behaviour that rests on it (imu synth keeps the recorded rig, impossible image sizes)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing
+import shutil
+
+import numpy as np
+import pytest
+
+from base.config import config_keys
+from base.errors import InputError
+from base.io import TEMP_MARK, temp_path
+from sim import sequence as fmt
+from sim.generate import GenerateConfig, generate
+from sim.render.base import RenderedFrame
+from visynth.cli import build_parser, main
+
+SMALL = dict(frames=4, width=40, height=30, fps=10.0, quality="fast")
+
+
+@pytest.fixture(scope="module")
+def seq_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("seq") / "s"
+    generate(GenerateConfig(preset="indoor", seed=2, imu="euroc", imu_time_shift=0.0035, **SMALL), out, progress=False)
+    return out
+
+
+def _add_entries(seq, who: str, n: int) -> None:
+    for k in range(n):
+        fmt.update_meta(seq, lambda m: m.setdefault("log", []).append(f"{who}{k}"))
+
+
+def test_update_meta_is_one_locked_read_modify_write(tmp_path):
+    fmt.write_meta(tmp_path, {"status": "in_progress", "a": 1})
+    meta = fmt.update_meta(tmp_path, lambda m: m.update(b=2), status="complete")
+    assert meta == {"status": "complete", "a": 1, "b": 2} == fmt.read_meta(tmp_path)
+    # Two processes appending at once: the lock means neither loses the other's entries.
+    ctx = multiprocessing.get_context("fork")
+    procs = [ctx.Process(target=_add_entries, args=(tmp_path, who, 25)) for who in "xy"]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join()
+        assert p.exitcode == 0
+    log = fmt.read_meta(tmp_path)["log"]
+    assert sorted(log) == sorted(f"{w}{k}" for w in "xy" for k in range(25))
+    assert not list(tmp_path.glob(f"*{TEMP_MARK}*"))
+    with pytest.raises(InputError, match="no meta.json"):
+        fmt.update_meta(tmp_path / "nothing", status="complete")
+
+
+def test_clear_removes_the_layout_and_leftovers_but_not_a_users_files(seq_dir, tmp_path):
+    d = tmp_path / "s"
+    shutil.copytree(seq_dir, d)
+    (d / "notes.txt").write_text("mine")
+    temp_path(d / "imu" / "imu0.csv").write_text("half")  # a killed writer's leftover
+    fmt.clear_sequence(d)
+    assert sorted(p.name for p in d.iterdir()) == ["notes.txt"]
+
+
+def test_frame_writer_writes_each_frame_and_raises_a_failed_write(tmp_path):
+    rng = np.random.default_rng(0)
+    frames = [RenderedFrame(rng.integers(0, 255, (6, 8, 3), dtype=np.uint8), rng.random((6, 8), np.float32),
+                            rng.integers(0, 9, (6, 8), dtype=np.int32)) for _ in range(7)]
+    with fmt.FrameWriter(tmp_path, max_pending=2) as w:
+        for i, f in enumerate(frames):
+            w.put(i, f)
+    for i, f in enumerate(frames):
+        assert fmt.frame_done(tmp_path, i)
+        assert np.array_equal(np.load(fmt.depth_path(tmp_path, i)), f.depth)
+        assert np.array_equal(np.load(fmt.seg_path(tmp_path, i)), f.instance)
+    bad = RenderedFrame(np.zeros((6, 8, 3), np.uint8), np.zeros((6, 8), np.float32), None)  # no instance ids
+    w = fmt.FrameWriter(tmp_path / "b")
+    w.put(0, bad)
+    with pytest.raises(ValueError):
+        w.close()
+    assert not fmt.frame_done(tmp_path / "b", 0) and not list((tmp_path / "b").rglob(f"*{TEMP_MARK}*"))
+
+
+def test_imu_synth_keeps_the_recorded_time_shift(seq_dir, tmp_path, capsys):
+    d = tmp_path / "s"
+    shutil.copytree(seq_dir, d)
+    assert main(["imu", "synth", str(d), "--preset", "d455", "--rate", "100"]) == 0
+    meta = json.loads((d / "meta.json").read_text())
+    assert meta["timeshift_cam_imu"] == 0.0035 and meta["imu"]["preset"] == "d455"
+    assert meta["T_cam_imu"] == json.loads((seq_dir / "meta.json").read_text())["T_cam_imu"]
+    assert main(["imu", "synth", str(d), "--preset", "d455", "--rate", "100", "--time-shift", "0"]) == 0
+    assert json.loads((d / "meta.json").read_text())["timeshift_cam_imu"] == 0.0
+
+
+def test_generate_flags_are_config_keys():
+    """The command line's keys come from GenerateConfig: every flag of `generate` that is not about where or
+    how to run names a config key."""
+    sub = next(a for a in build_parser()._actions if a.dest == "command").choices["generate"]
+    dests = {a.dest for a in sub._actions} - {"help", "config", "out", "overwrite", "quiet"}
+    assert dests <= set(config_keys(GenerateConfig)), dests - set(config_keys(GenerateConfig))
+
+
+def test_image_beyond_the_gl_framebuffer_is_refused_before_any_write(tmp_path, capsys):
+    from sim.render.mujoco_backend import max_image_side
+
+    limit = max_image_side("egl")
+    assert limit >= 4096  # any GL 3 implementation; llvmpipe says 16384
+    out = tmp_path / "o"
+    assert main(["generate", "--frames", "1", "--width", str(limit + 1), "--height", "100", "--quiet",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "framebuffer" in err and str(limit) in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_triton_preload_failure_is_logged(monkeypatch, caplog):
+    import importlib
+    import importlib.util
+
+    from sim.render import mujoco_backend
+
+    def broken(name):
+        raise ImportError("libtriton.so: cannot open shared object file")
+
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: object())
+    monkeypatch.setattr(importlib, "import_module", broken)
+    with caplog.at_level(logging.WARNING, logger="sim.render.mujoco_backend"):
+        mujoco_backend._load_triton_before_mesa()
+    assert "libtriton.so" in caplog.text and "may crash" in caplog.text
