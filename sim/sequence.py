@@ -9,9 +9,12 @@
     <seq>/scene.json                         the scene description that was rendered
     <seq>/meta.json                          intrinsics, rates, seeds, full config, versions, status
 
-Every file is written under a temporary name in its own folder and renamed into place, so a file under
-its final name is always complete. ``meta.json`` says ``"status": "complete"`` only after every frame is on
-disk; until then a re-run with the same config resumes, skipping finished frames.
+Every file is written under a temporary name in its own folder and renamed into place (``base.io``), so a
+file under its final name is always complete. ``meta.json`` says ``"status": "complete"`` only after every
+frame is on disk; until then a re-run with the same config resumes, skipping finished frames. ``write_meta``
+starts a sequence, ``update_meta`` is every later change of meta.json (a locked read-modify-write),
+``clear_sequence`` removes one, and ``FrameWriter`` encodes and writes frames off the render thread.
+The format, atomicity and resume guarantees: docs/sequences.md.
 """
 
 from __future__ import annotations
