@@ -214,7 +214,8 @@ def _run_sparsify(args: argparse.Namespace) -> int:
 
     params = ParamsFile()
     if args.params is not None:
-        params = dataclass_from_mapping(ParamsFile, read_yaml_mapping(args.params, "sparse parameter file"), str(args.params))
+        file = read_yaml_mapping(args.params, "sparse parameter file")
+        params = dataclass_from_mapping(ParamsFile, file, str(args.params))
     name = args.name or f"{args.pattern}_{args.points}_{args.source}"
     s = sparsify_sequence(args.sequence, name, args.pattern, args.points, args.source, params.pattern_params,
                           params.source_params, overwrite=args.overwrite, progress=not args.quiet,

@@ -31,7 +31,7 @@ def seq_dir(tmp_path_factory):
 
 def _add_entries(seq, who: str, n: int) -> None:
     for k in range(n):
-        fmt.update_meta(seq, lambda m: m.setdefault("log", []).append(f"{who}{k}"))
+        fmt.update_meta(seq, lambda m, k=k: m.setdefault("log", []).append(f"{who}{k}"))
 
 
 def test_update_meta_is_one_locked_read_modify_write(tmp_path):
