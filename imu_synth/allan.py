@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import nnls
 
+from base.io import atomic_path
 from imu_synth.errors import ImuInputError
 
 FLICKER_FLOOR = 0.664  # Allan-deviation floor of flicker noise / bias instability coefficient
@@ -155,5 +156,6 @@ def plot_allan(curves: dict[str, tuple[AllanCurve, AllanFit]], path, title: str 
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)

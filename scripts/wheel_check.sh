@@ -14,12 +14,15 @@ trap 'rm -rf "$WORK"' EXIT
 
 step() { echo "wheel_check: $*"; }
 step "building the wheel"
-"$PY" -m pip wheel -q --no-deps --no-build-isolation -w "$WORK/dist" "$REPO" >"$WORK/build.log" 2>&1 \
+# From a copy of the files git knows (tracked, or new and not ignored): setuptools builds in the source
+# folder, and a stale build/ there could slip files into the wheel that the tree no longer has.
+mkdir "$WORK/src"
+git -C "$REPO" ls-files -z --cached --others --exclude-standard | tar -C "$REPO" --null -T - -cf - | tar -C "$WORK/src" -xf -
+"$PY" -m pip wheel -q --no-deps --no-build-isolation -w "$WORK/dist" "$WORK/src" >"$WORK/build.log" 2>&1 \
   || { cat "$WORK/build.log" >&2; echo "wheel_check: building the wheel failed" >&2; exit 1; }
 WHEEL=$(ls "$WORK"/dist/visynth-*.whl)
 for f in sim/dataset/presets/void-like.yaml imu_synth/presets/euroc.yaml visynth/cli.py base/io.py; do
-  "$PY" -m zipfile -l "$WHEEL" | grep -q " *$f " || "$PY" -m zipfile -l "$WHEEL" | grep -q "$f" \
-    || { echo "wheel_check: $WHEEL lacks $f" >&2; exit 1; }
+  "$PY" -m zipfile -l "$WHEEL" | grep -q "^$f " || { echo "wheel_check: $WHEEL lacks $f" >&2; exit 1; }
 done
 
 step "installing $(basename "$WHEEL") into a clean venv"

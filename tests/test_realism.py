@@ -182,9 +182,9 @@ def test_settings_validation_and_dict_round_trip():
             RealismSettings(**bad)
     with pytest.raises(InputError, match="max_m"):
         StereoDepthSettings(min_m=3.0, max_m=2.0)
-    with pytest.raises(InputError, match="unknown realism settings"):
+    with pytest.raises(InputError, match=r"realism settings: unknown key\(s\) \['blur'\]"):
         RealismSettings.from_dict({"blur": 3})
-    with pytest.raises(InputError, match="unknown realism depth settings"):
+    with pytest.raises(InputError, match=r"realism depth: unknown key\(s\) \['range'\]"):
         RealismSettings.from_dict({"depth": {"range": 3}})
     s = RealismSettings(seed=2, photons_at_white=100.0, depth=StereoDepthSettings(edge_px=3))
     assert RealismSettings.from_dict(s.to_dict()) == s
