@@ -169,7 +169,7 @@ def test_tracker_settings_are_validated():
         VinsParams(window_px=20)
     with pytest.raises(InputError, match="max_features"):
         VinsTracker({"max_features": 0})
-    with pytest.raises(InputError, match="unknown setting"):
+    with pytest.raises(InputError, match=r"xivo tracker: unknown key\(s\) \[.fast_treshold.\]"):
         XivoTracker({"fast_treshold": 10})
     with pytest.raises(InputError, match="max_tracks"):
         XivoParams(max_features=100, max_tracks=50)
