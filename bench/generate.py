@@ -6,6 +6,10 @@ of the same frames, in one run.  Usage: python bench/generate.py [--frames N]
 rendering, PNG/npy encoding (sim.sequence.FrameWriter, off the render thread), atomic writes, meta.json.
 Python's one-time imports (MuJoCo, Mesa's GL, Triton's LLVM) are paid once per process before either clock
 starts, and printed on their own line: without that, whichever quality ran first would carry them.
+
+The CPU columns (process CPU time: every thread, llvmpipe's and the frame writer's included) do not depend on
+the machine's load. On a saturated machine the wall-clock ratio falls to the CPU ratio; on idle cores the
+frame writer's encoding overlaps the render and the wall-clock ratio rises above it.
 """
 
 from __future__ import annotations
@@ -37,23 +41,26 @@ def main() -> None:
     load0 = os.getloadavg()[0]
     print(f"visynth generate, {args.preset}, 640x480, {args.frames} frames, MUJOCO_GL={os.environ['MUJOCO_GL']}, "
           f"{os.cpu_count()} CPUs")
-    print(f"{'quality':<8} {'raw render fps':>15} {'end-to-end fps':>15} {'ratio':>7}")
+    print(f"{'quality':<8} {'raw render fps':>15} {'end-to-end fps':>15} {'ratio':>7}   "
+          f"{'CPU ms/frame: raw':>18} {'end to end':>11} {'ratio':>6}")
     for quality in ("fast", "default"):
         cfg = GenerateConfig(preset=args.preset, trajectory="handheld", frames=args.frames, fps=10.0,
                              width=640, height=480, seed=0, quality=quality)
         with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             generate(cfg, Path(tmp) / "seq", progress=False)
-            e2e = args.frames / (time.perf_counter() - t0)
+            e2e, e2e_cpu = time.perf_counter() - t0, time.process_time() - c0
             seq = load_sequence(Path(tmp) / "seq")
             r = open_renderer("mujoco", build_scene(cfg), cfg.camera(), RenderSettings(quality))
             r.render(seq.poses[0])  # warm-up (context, textures upload)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for T in seq.poses:
                 r.render(T)
-            raw = len(seq.poses) / (time.perf_counter() - t0)
+            raw, raw_cpu = time.perf_counter() - t0, time.process_time() - c0
             r.close()
-        print(f"{quality:<8} {raw:>15.1f} {e2e:>15.1f} {e2e / raw:>6.0%}")
+        n = args.frames
+        print(f"{quality:<8} {n / raw:>15.1f} {n / e2e:>15.1f} {raw / e2e:>6.0%}   "
+              f"{raw_cpu / n * 1e3:>18.1f} {e2e_cpu / n * 1e3:>11.1f} {raw_cpu / e2e_cpu:>5.0%}")
     print(f"one-time imports, per process, in neither figure: {imports:.2f} s")
     print(f"load average (1 min) at the start / end: {load0:.1f} / {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs "
           "(a shared machine: other jobs' load slows both figures)")

@@ -23,8 +23,14 @@ def _fractal_noise(rng: np.random.Generator, n: int, octaves: int = 5) -> np.nda
         if cells > n:
             break
         grid = rng.random((cells, cells))
-        tiled = np.tile(grid, (3, 3))  # wrap so the tile's edges match
-        up = cv2.resize(tiled, (3 * n, 3 * n), interpolation=cv2.INTER_CUBIC)[n : 2 * n, n : 2 * n]
+        # Wrap so the tile's edges match: a margin of `pad` cells around the grid. Cubic interpolation reads
+        # 2 cells either side, so for a power-of-two tile (cells of 2^k pixels: OpenCV's sample positions are
+        # exact) a 2-cell margin gives bit for bit the values of tiling the grid 3 x 3 (pad = cells) at a
+        # third of the cost; other sizes keep the full tiling.
+        pad = 2 if n & (n - 1) == 0 else cells
+        margin, side = pad * n // cells, (cells + 2 * pad) * n // cells
+        wrapped = np.pad(grid, pad, mode="wrap")
+        up = cv2.resize(wrapped, (side, side), interpolation=cv2.INTER_CUBIC)[margin : margin + n, margin : margin + n]
         out += amp * up
         total += amp
         amp *= 0.55
