@@ -22,7 +22,6 @@ atomic (temporary name in the same folder, then rename).
 
 from __future__ import annotations
 
-from base.io import atomic_write
 import io
 import os
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from base.io import atomic_write
 from imu_synth.errors import ImuInputError
 from imu_synth.params import read_imu_yaml, write_imu_yaml
 

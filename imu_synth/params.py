@@ -31,7 +31,6 @@ Presets are the YAML files in ``imu_synth/presets/``; each states where its figu
 
 from __future__ import annotations
 
-from base.io import atomic_write
 import dataclasses
 import math
 import os
@@ -42,6 +41,7 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
+from base.io import atomic_write
 from imu_synth.errors import ImuInputError
 
 PRESET_DIR = Path(__file__).with_name("presets")

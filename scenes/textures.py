@@ -10,8 +10,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from scenes.description import Texture
 from base.seeding import stream
+from scenes.description import Texture
 
 
 def _fractal_noise(rng: np.random.Generator, n: int, octaves: int = 5) -> np.ndarray:

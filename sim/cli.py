@@ -164,7 +164,6 @@ def _add_imu(imu) -> None:
 
 def _run_imu_synth(args: argparse.Namespace) -> int:
     from sim.imu import synthesize
-
     from sim.sequence import read_meta
 
     # A re-synthesis keeps the recorded rig (extrinsics and time shift) unless a flag changes it.

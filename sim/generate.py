@@ -16,9 +16,9 @@ import numpy as np
 from base.config import dataclass_from_mapping
 from base.errors import InputError
 from base.io import remove_temp_files
+from base.seeding import stream
 from scenes.families import FAMILIES, make_scene
 from scenes.io import save_scene
-from base.seeding import stream
 from sim import sequence as fmt
 from sim.camera import PinholeCamera
 from sim.motion import GENERATORS, MotionSettings, generate_trajectory

@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from imu_synth.errors import ImuInputError
 from base.errors import InputError
 from base.io import remove_temp_files
 from base.seeding import seed_sequence
+from imu_synth.errors import ImuInputError
 from sim import sequence as fmt
 from sim.frames import make_pose
 

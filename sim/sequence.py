@@ -120,7 +120,7 @@ def update_meta(seq: str | os.PathLike, change: Callable[[dict], None] | None = 
     return meta
 
 
-# What a sequence folder holds (DESIGN.md §4); ``clear_sequence`` removes exactly this, nothing a user put there.
+# What a sequence folder holds (docs/design.md §4); ``clear_sequence`` removes exactly this, nothing a user put there.
 FRAME_DIRS = ("image_left", "depth_left", "seg_left")
 DERIVED_DIRS = ("imu", "sparse")
 FILES = ("pose_left.txt", "times.txt", "trajectory.json", "scene.json")

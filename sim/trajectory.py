@@ -28,9 +28,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from imu_synth.kinematics import MotionSample
 from base.errors import InputError
 from base.io import atomic_write
+from imu_synth.kinematics import MotionSample
 from sim.frames import make_pose
 
 # Cumulative basis coefficients of the uniform cubic B-spline: lam(u) = C @ [1, u, u^2, u^3].

@@ -11,8 +11,8 @@ import pytest
 from scipy import ndimage
 from scipy.spatial.transform import Rotation
 
-from scenes.description import Light, Material, Primitive, Scene, Texture, TriangleMesh
 from base.errors import InputError
+from scenes.description import Light, Material, Primitive, Scene, Texture, TriangleMesh
 from scenes.families import make_scene
 from sim.camera import PinholeCamera
 from sim.frames import look_at, make_pose
@@ -20,7 +20,6 @@ from sim.motion import MotionSettings, generate_trajectory
 from sim.realism import linear_to_srgb_uint8, srgb_to_linear
 from sim.render import blender_backend as bb
 from sim.render.base import RenderSettings, open_renderer
-
 
 
 def have_bpy() -> bool:
@@ -189,7 +188,7 @@ def room_renders():
 
 
 def mean_luminance(rgb: np.ndarray) -> float:
-    """Mean Rec. 709 luma of an 8-bit sRGB image, in [0, 1] (DESIGN.md §7: real rooms about 0.42)."""
+    """Mean Rec. 709 luma of an 8-bit sRGB image, in [0, 1] (docs/design.md §7: real rooms about 0.42)."""
     return float((rgb.astype(np.float64) / 255.0 @ [0.2126, 0.7152, 0.0722]).mean())
 
 

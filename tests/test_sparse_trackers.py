@@ -8,8 +8,16 @@ from base.errors import InputError
 from sim.sparse.stats import clark_evans
 from sim.sparse.synthetic import PlaneScene, plane_sequence, random_texture
 from sim.sparse.trackers import (
-    VinsParams, VinsTracker, XivoParams, XivoTracker, exclusion_mask, forward_backward_ok, fundamental_inliers,
-    greedy_min_distance, to_gray, track_frames,
+    VinsParams,
+    VinsTracker,
+    XivoParams,
+    XivoTracker,
+    exclusion_mask,
+    forward_backward_ok,
+    fundamental_inliers,
+    greedy_min_distance,
+    to_gray,
+    track_frames,
 )
 
 

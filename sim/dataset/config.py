@@ -17,10 +17,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-
 from base.config import dataclass_from_mapping
 from base.errors import InputError
-
 
 # GenerateConfig keys the dataset sets itself; the rest may be passed through ``generate:``.
 MANAGED_KEYS = frozenset({"preset", "trajectory", "seed", "renderer", "imu", "sparse", "meshes", "frames", "fps",

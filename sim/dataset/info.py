@@ -3,12 +3,12 @@
 
 from __future__ import annotations
 
-from base.io import atomic_path
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from base.io import atomic_path
 from sim.dataset.manifest import Manifest, SequenceRecord, load_manifest
 
 

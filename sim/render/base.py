@@ -12,8 +12,8 @@ from typing import Protocol
 
 import numpy as np
 
-from scenes.description import Scene
 from base.errors import InputError
+from scenes.description import Scene
 from sim.camera import PinholeCamera
 
 QUALITIES = ("fast", "default")

@@ -55,10 +55,10 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.description import Primitive, Scene, TriangleMesh
 from base.errors import InputError
-from scenes.geometry import object_sdf, scene_extent
 from base.seeding import stream
+from scenes.description import Primitive, Scene, TriangleMesh
+from scenes.geometry import object_sdf, scene_extent
 from scenes.tessellate import box_surface
 from scenes.textures import draw
 from sim.camera import PinholeCamera

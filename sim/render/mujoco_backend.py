@@ -18,8 +18,8 @@ import os
 
 import numpy as np
 
-from scenes.description import Scene, TriangleMesh
 from base.errors import InputError
+from scenes.description import Scene, TriangleMesh
 from scenes.geometry import scene_extent
 from scenes.tessellate import box_surface
 from scenes.textures import draw

@@ -6,7 +6,6 @@ written atomically.
 
 from __future__ import annotations
 
-from base.io import atomic_path
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -16,6 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 
+from base.io import atomic_path
 from sim.sparse.sparsify import SparseFrame
 
 

@@ -26,7 +26,12 @@ from base.config import dataclass_from_mapping
 from base.errors import InputError
 from base.seeding import stream
 from sim.sparse.depth import (
-    DEPTH_SOURCES, DepthContext, check_intrinsics, check_poses, make_depth_source, valid_depth,
+    DEPTH_SOURCES,
+    DepthContext,
+    check_intrinsics,
+    check_poses,
+    make_depth_source,
+    valid_depth,
 )
 from sim.sparse.params import params_dict, params_from, require_int
 from sim.sparse.patterns import SAMPLERS, sample_pattern
