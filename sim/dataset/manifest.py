@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from base.errors import InputError
-from base.io import atomic_write
+from base.io import TEMP_MARK, atomic_write
 
 MANIFEST = "manifest.json"
 FORMAT = "visynth-dataset"
@@ -98,10 +98,10 @@ def file_sha256(path: Path) -> str:
 
 
 def sequence_files(root: Path, record: SequenceRecord) -> list[str]:
-    """The sequence's files, relative to the dataset root, sorted (temporary '.partial' names excluded)."""
+    """The sequence's files, relative to the dataset root, sorted (base.io's temporary names excluded)."""
     base = record.path(root)
     return sorted(p.relative_to(root).as_posix() for p in base.rglob("*")
-                  if p.is_file() and not any(".partial" in part for part in p.relative_to(base).parts))
+                  if p.is_file() and not any(TEMP_MARK in part for part in p.relative_to(base).parts))
 
 
 def checksum_lines(root: Path, files: list[str]) -> str:
