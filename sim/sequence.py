@@ -58,8 +58,8 @@ def seg_path(seq: Path, i: int) -> Path:
 
 
 def write_png(path: Path, image: np.ndarray) -> None:
-    """RGB (or single-channel) array -> PNG, atomically. OpenCV's default PNG settings are its fastest
-    (level 1, SUB filter, RLE), and the files are lossless, so nothing is gained by tuning them."""
+    """RGB (or single-channel) array -> lossless PNG, atomically. OpenCV's default settings (level 1, SUB
+    filter, RLE) are the fastest encoding measured (docs/benchmarks.md), so none are passed."""
     ok, buf = cv2.imencode(".png", image[..., ::-1] if image.ndim == 3 else image)
     if not ok:
         raise OSError(f"could not encode {path}")
@@ -95,7 +95,10 @@ def read_meta(seq: Path) -> dict | None:
 def _locked(seq: Path) -> Iterator[None]:
     # An advisory lock on the sequence folder itself (no lock file to leave behind): two writers of one
     # sequence (say two `visynth sparsify` runs) never lose each other's meta.json entries.
-    fd = os.open(seq, os.O_RDONLY)
+    try:
+        fd = os.open(seq, os.O_RDONLY)
+    except FileNotFoundError:
+        raise InputError(f"{seq}: not a sequence folder (it does not exist)") from None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
         yield
@@ -107,8 +110,6 @@ def update_meta(seq: str | os.PathLike, change: Callable[[dict], None] | None = 
     """The one read-modify-write of a sequence's meta.json: set the top-level ``entries``, then let
     ``change(meta)`` edit it in place; written atomically under a lock. Returns the new meta."""
     seq = Path(seq)
-    if not (seq / META).is_file():
-        raise InputError(f"{seq}: no meta.json, so not a visynth sequence")
     with _locked(seq):
         meta = read_meta(seq)
         if meta is None:

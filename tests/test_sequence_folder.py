@@ -49,8 +49,11 @@ def test_update_meta_is_one_locked_read_modify_write(tmp_path):
     log = fmt.read_meta(tmp_path)["log"]
     assert sorted(log) == sorted(f"{w}{k}" for w in "xy" for k in range(25))
     assert not list(tmp_path.glob(f"*{TEMP_MARK}*"))
-    with pytest.raises(InputError, match="no meta.json"):
+    with pytest.raises(InputError, match="does not exist"):
         fmt.update_meta(tmp_path / "nothing", status="complete")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match="no meta.json"):
+        fmt.update_meta(tmp_path / "empty", status="complete")
 
 
 def test_clear_removes_the_layout_and_leftovers_but_not_a_users_files(seq_dir, tmp_path):
