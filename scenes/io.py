@@ -11,9 +11,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from scenes.description import Light, Material, Primitive, Scene, Texture, TriangleMesh
+from base.config import dataclass_from_mapping
 from base.errors import InputError
 from base.io import atomic_write
+from scenes.description import Light, Material, Primitive, Scene, Texture, TriangleMesh
 
 
 def _plain(value: Any) -> Any:
@@ -50,17 +51,6 @@ def scene_to_dict(scene: Scene) -> dict:
     }
 
 
-def _build(cls, d: dict, what: str):
-    known = {f.name for f in fields(cls)}
-    unknown = set(d) - known
-    if unknown:
-        raise InputError(f"{what}: unknown keys {sorted(unknown)}; expected some of {sorted(known)}")
-    try:
-        return cls(**d)
-    except TypeError as e:
-        raise InputError(f"{what}: {e}") from None
-
-
 def scene_from_dict(d: dict) -> Scene:
     if not isinstance(d, dict):
         raise InputError("a scene file holds a mapping with name, objects, materials, lights, free_space")
@@ -69,9 +59,9 @@ def scene_from_dict(d: dict) -> Scene:
         materials = []
         for m in d.pop("materials", []):
             m = dict(m)
-            m["texture"] = _build(Texture, m.get("texture", {}), f"material {m.get('name')!r} texture")
-            materials.append(_build(Material, m, "material"))
-        lights = [_build(Light, li, "light") for li in d.pop("lights", [])]
+            m["texture"] = dataclass_from_mapping(Texture, m.get("texture", {}), f"material {m.get('name')!r} texture")
+            materials.append(dataclass_from_mapping(Material, m, "material"))
+        lights = [dataclass_from_mapping(Light, li, "light") for li in d.pop("lights", [])]
         objects = []
         for o in d.pop("objects"):
             o = dict(o)
@@ -79,13 +69,13 @@ def scene_from_dict(d: dict) -> Scene:
             if kind == "mesh":
                 o["vertices"] = np.asarray(o["vertices"], dtype=np.float64)
                 o["faces"] = np.asarray(o["faces"], dtype=np.int64)
-                objects.append(_build(TriangleMesh, o, f"mesh {o.get('name')!r}"))
+                objects.append(dataclass_from_mapping(TriangleMesh, o, f"mesh {o.get('name')!r}"))
             elif kind == "primitive":
-                objects.append(_build(Primitive, o, f"object {o.get('name')!r}"))
+                objects.append(dataclass_from_mapping(Primitive, o, f"object {o.get('name')!r}"))
             else:
                 raise InputError(f"object {o.get('name')!r}: type {kind!r} is unknown; expected primitive or mesh")
         fs = d.pop("free_space")
-        return _build(Scene, {**d, "objects": objects, "materials": materials, "lights": lights,
+        return dataclass_from_mapping(Scene, {**d, "objects": objects, "materials": materials, "lights": lights,
                               "free_space": (tuple(fs[0]), tuple(fs[1]))}, "scene")
     except KeyError as e:
         raise InputError(f"scene description is missing {e.args[0]!r}") from None
