@@ -21,8 +21,9 @@ git -C "$REPO" ls-files -z --cached --others --exclude-standard | tar -C "$REPO"
 "$PY" -m pip wheel -q --no-deps --no-build-isolation -w "$WORK/dist" "$WORK/src" >"$WORK/build.log" 2>&1 \
   || { cat "$WORK/build.log" >&2; echo "wheel_check: building the wheel failed" >&2; exit 1; }
 WHEEL=$(ls "$WORK"/dist/visynth-*.whl)
+"$PY" -m zipfile -l "$WHEEL" >"$WORK/wheel.txt"
 for f in sim/dataset/presets/void-like.yaml imu_synth/presets/euroc.yaml visynth/cli.py base/io.py; do
-  "$PY" -m zipfile -l "$WHEEL" | grep -q "^$f " || { echo "wheel_check: $WHEEL lacks $f" >&2; exit 1; }
+  grep -q "^$f " "$WORK/wheel.txt" || { echo "wheel_check: $WHEEL lacks $f" >&2; exit 1; }
 done
 
 step "installing $(basename "$WHEEL") into a clean venv"
