@@ -77,7 +77,10 @@ def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
     import tempfile
 
     from sim.generate import GenerateConfig, generate
-    from training.data import CachedFrames, DataConfig, MonoConfig, PrecomputeSpec, SourceConfig, precompute
+    from training.cache import CachedFrames, PrecomputeSpec, precompute
+    from training.data import DataConfig
+    from training.mono import MonoChoice
+    from training.sources import SourceConfig
     from training.losses import sml_loss
     from training.sml import InputSpec
 
@@ -87,7 +90,7 @@ def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
             generate(GenerateConfig(preset="indoor", frames=16, fps=10.0, width=WIDTH, height=HEIGHT, seed=seed,
                                     quality="fast", sparse=("uniform:150:gt",)), root / f"seq{seed}", progress=False)
         data = DataConfig(train=SourceConfig(kind="visynth", root=str(root), sparse="uniform_150_gt"),
-                          mono=MonoConfig("simulated"), cache_dir=str(Path(tmp) / "cache"),
+                          mono=MonoChoice("simulated"), cache_dir=str(Path(tmp) / "cache"),
                           train_size=(HEIGHT, WIDTH), batch_size=batch, num_workers=0)
         start = time.perf_counter()
         report = precompute(PrecomputeSpec.from_config(data, (0.1, 80.0), 0), data.cache_dir, progress=False)

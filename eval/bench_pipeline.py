@@ -128,7 +128,7 @@ def bench_device(device: str, config: BenchConfig) -> DeviceTimings:
     from torch.nn import functional as F
 
     from training.align import DepthRange, global_align, sparse_inverse_depth
-    from training.data import NormStats, normalized_inputs, unit_range
+    from training.inputs import NormStats, normalized_inputs, unit_range
     from training.mono import IMAGENET_MEAN, IMAGENET_STD, load_midas_small, midas_small_input_size, midas_small_network
     from training.scaffold import scaffold, scaffold_reference
     from training.sml import InputSpec, ScaleMapLearner, load_checkpoint

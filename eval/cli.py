@@ -6,8 +6,6 @@
 
 from __future__ import annotations
 
-import argparse
-
 DEFAULT_PROTOCOL = {"void": "void", "nyuv2": "nyuv2", "tartanair": "tartanair", "visynth": "synthetic"}
 
 
@@ -45,6 +43,8 @@ def _register_eval(sub) -> None:
     p.add_argument("--figures", type=int, default=3, help="frames drawn in figures/frames.png (0: none; default 3)")
     p.add_argument("--norm", default=None, metavar="GA_MEAN,GA_STD,SC_MEAN,SC_STD",
                    help="SML input normalisation, for checkpoints that do not store it")
+    p.add_argument("--network-size", default="train",
+                   help="the size the SML runs at: train (the checkpoint's training scale; default) | native | HxW")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda")
     p.add_argument("--seed", type=int, default=0, help="root seed for drawn sparse points and the stand-in")
     p.add_argument("--save-predictions", action="store_true",
@@ -134,8 +134,12 @@ def _register_bench(sub) -> None:
 
 def bench_pipeline_command(args) -> int:
     from base.errors import InputError
-
-    from eval.bench_pipeline import BenchConfig, default_devices, format_report, run_bench
+    from eval.bench_pipeline import (
+        BenchConfig,
+        default_devices,
+        format_report,
+        run_bench,
+    )
 
     if args.device not in ("auto", "cpu", "cuda"):
         raise InputError(f"--device must be auto, cpu or cuda, got {args.device!r}")

@@ -21,23 +21,31 @@ methods leave them out, so GA and GA+SML are always averaged over the same image
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import json
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from base.errors import InputError
+from base.io import atomic_path
 from eval.metrics import METRIC_KEYS, MetricsSummary, average_metrics
 from eval.protocols import EvalProtocol, get_protocol
 from eval.reference_numbers import Setting, canonical_depth_model, matching_rows
 from eval.tables import Column, Table, metric_columns, write_text
-from base.errors import InputError
+from training.inputs import NetworkSize, SmlPredictor
+from training.mono import MonoChoice
+from training.sources import (
+    VOID_DENSITIES,
+    FrameSource,
+    SourceConfig,
+    find_visynth_sequences,
+    open_source,
+    stored_sparse_sets,
+)
 
 DATASET_KINDS = ("void", "nyuv2", "tartanair", "visynth")
-VOID_DENSITIES = (150, 500, 1500)
 METHODS = ("GA only", "GA+SML")
 STAND_IN_TAG = "STAND-IN"
 
@@ -137,304 +145,29 @@ def _stored_choice(sequence: Path, name: str) -> SparseChoice:
     return SparseChoice(name, "stored", spec.get("points"), spec.get("pattern", name))
 
 
-def find_visynth_sequences(root: Path, split: str | None = None) -> list[Path]:
-    """Complete visynth sequences under root (or root/<split>): every folder with a complete meta.json."""
-    from sim.sequence import read_meta
-
-    base = Path(root) / split if split else Path(root)
-    if not base.is_dir():
-        raise InputError(f"{base}: not a folder of visynth sequences")
-    found = []
-    for meta_path in sorted(base.rglob("meta.json")):
-        meta = read_meta(meta_path.parent)
-        if isinstance(meta, dict) and "intrinsics" in meta and meta.get("status") == "complete":
-            found.append(meta_path.parent)
-    if not found:
-        raise InputError(f"{base}: no complete visynth sequence (no folder with a complete meta.json)")
-    return found
-
-
-def stored_sparse_sets(sequence: Path) -> list[str]:
-    folder = Path(sequence) / "sparse"
-    return sorted(p.name for p in folder.glob("*") if p.is_dir() and not p.name.startswith(".")) if folder.is_dir() else []
-
-
-@dataclass(frozen=True)
-class MonoChoice:
-    """``--mono``: simulated[:SEED] | midas_small:WEIGHTS | precomputed:DIR | hf:FOLDER."""
-
-    name: str
-    options: dict
-    text: str
-
-    @classmethod
-    def parse(cls, text: str, seed: int = 0) -> "MonoChoice":
-        name, sep, value = str(text).partition(":")
-        if name == "simulated":
-            if sep and not value.isdigit():
-                raise InputError(f"--mono {text!r}: the simulated stand-in takes an integer seed, e.g. simulated:3")
-            return cls(name, {"seed": int(value) if sep else seed}, str(text))
-        keys = {"midas_small": "weights", "precomputed": "folder", "hf": "folder"}
-        if name not in keys:
-            raise InputError(f"--mono {text!r}: expected simulated[:SEED], midas_small:WEIGHTS, precomputed:DIR or hf:FOLDER")
-        if not value:
-            raise InputError(f"--mono {text!r}: {name} needs a path after ':'")
-        path = Path(value).expanduser()
-        if not path.exists():
-            raise InputError(f"--mono {text!r}: {path} does not exist")
-        return cls(name, {keys[name]: str(path.resolve())}, str(text))
-
-    def build(self, device: str = "cpu"):
-        from training.mono import make_estimator
-
-        options = dict(self.options)
-        if self.name in ("midas_small", "hf"):
-            options["device"] = device  # the networks run where the SML runs
-        return make_estimator(self.name, **options)
-
-    def depth_model(self, declared: str | None) -> str | None:
-        """The paper's name of the monocular model (None for the stand-in or an undeclared external model)."""
-        if self.name == "simulated":
-            if declared is not None:
-                raise InputError("--depth-model names the network that made the depth maps; the simulated stand-in is none")
-            return None
+def declared_depth_model(mono: MonoChoice, declared: str | None) -> str | None:
+    """The paper's name of the monocular model (None for the stand-in or an undeclared external model)."""
+    if mono.name == "simulated":
         if declared is not None:
-            return canonical_depth_model(declared)
-        return "MiDaS-small" if self.name == "midas_small" else None
+            raise InputError("--depth-model names the network that made the depth maps; the simulated stand-in is none")
+        return None
+    if declared is not None:
+        return canonical_depth_model(declared)
+    return "MiDaS-small" if mono.name == "midas_small" else None
 
 
 # ------------------------------------------------------------------------------------------- frames
 
 
-@dataclass(frozen=True)
-class FrameStream:
-    """The frames of a dataset, in order: ``iterate()`` yields training.data.SourceFrame objects."""
-
-    length: int
-    iterate: Callable[[], Iterator[Any]]
-    notes: list[str] = field(default_factory=list)
-
-
 def open_frames(dataset: DatasetArg, sparse: SparseChoice, split: str | None, max_frames: int | None,
-                seed: int) -> FrameStream:
-    """Every frame with its sparse depth: a recipe runs in memory along each sequence (``pattern_frames``);
-    stored sets, VOID's own points and NYUv2's protocols come through training.data.FrameSource."""
-    from sim.sparse.sparsify import SparsifySpec
-    from sim.sparse.store import parse_spec
-    from training.data import FrameSource, SourceConfig
-
-    if sparse.in_memory_recipe:
-        _, pattern, points, source = parse_spec(sparse.text)
-        groups = ground_truth_groups(dataset, split)
-        return pattern_frames(groups, SparsifySpec(pattern, points, source), seed, max_frames)
+                seed: int) -> FrameSource:
+    """Every frame with its sparse depth, through training.sources (the reader and seeds training uses)."""
     split = split or ("test" if dataset.kind in ("void", "nyuv2") else None)
     config = SourceConfig(
         kind=dataset.kind, root=str(dataset.path), split=split,
-        sparse=None if dataset.kind == "void" else sparse.text, density=sparse.density,
-        max_frames=max_frames,
+        sparse=None if sparse.kind == "release" else sparse.text, density=sparse.density, max_frames=max_frames,
     )
-    source = FrameSource(config, seed)
-    return FrameStream(len(source), lambda: iter(source), source.notes)
-
-
-@dataclass(frozen=True)
-class FrameGroup:
-    """Frames that form one sequence (trackers run along it); ``poses`` (N, 4, 4) T_world_cam or None."""
-
-    key: str
-    K: np.ndarray
-    length: int
-    frames: Callable[[], Iterator[Any]]  # SourceFrame objects with ground truth (sparse depth ignored)
-    poses: np.ndarray | None = None
-    is_sequence: bool = True
-
-
-def ground_truth_groups(dataset: DatasetArg, split: str | None = None) -> list[FrameGroup]:
-    """A dataset's frames with ground truth, grouped by sequence, for making sparse depth from a pattern."""
-    from training.data import SourceFrame
-
-    kind, root = dataset.kind, dataset.path
-    if kind == "visynth":
-        from sim.sequence import load_sequence
-        from training.datasets import DepthSample, check_depth_finite
-
-        groups = []
-        for folder in find_visynth_sequences(root, split):
-            seq = load_sequence(folder)
-            rel = seq.root.relative_to(root).as_posix() if seq.root != root else seq.root.name
-
-            def frames(seq=seq, rel=rel):
-                for i in range(len(seq)):
-                    frame = seq[i]
-                    depth = check_depth_finite(np.asarray(frame.depth, np.float32), f"{seq.root} frame {i}")
-                    instances = frame.instance if frame.instance is not None and frame.instance.shape == depth.shape else None
-                    yield SourceFrame(DepthSample(name=f"{rel}/{i:06d}", rgb=frame.rgb, depth_gt_m=depth,
-                                                  K=np.asarray(seq.K, np.float64),
-                                                  pose=np.asarray(frame.T_world_cam, np.float64)), instances)
-
-            groups.append(FrameGroup(rel, np.asarray(seq.K, np.float64), len(seq), frames, np.asarray(seq.poses)))
-        return groups
-    if kind == "tartanair":
-        from sim.frames import tartanair_to_cv_pose
-        from training.datasets.tartanair import TartanAirDataset
-
-        data = TartanAirDataset(root)
-        groups, start = [], 0
-        for sequence in data.sequences:
-            def frames(start=start, n=len(sequence)):
-                return (SourceFrame(data[start + i]) for i in range(n))
-
-            groups.append(FrameGroup(sequence.name, data.K, len(sequence), frames, tartanair_to_cv_pose(sequence.poses_ned)))
-            start += len(sequence)
-        return groups
-    if kind == "void":
-        from training.datasets.void import VoidDataset, read_intrinsics, read_pose
-
-        data = VoidDataset(root, 150, split or "test")
-        keys = [f.name.rsplit("/", 1)[0] for f in data.frames]
-        groups, start = [], 0
-        for key, members in itertools.groupby(range(len(keys)), key=lambda i: keys[i]):
-            members = list(members)
-            files = [data.frames[i] for i in members]
-            poses = (np.stack([read_pose(f.absolute_pose) for f in files])
-                     if all(f.absolute_pose is not None for f in files) else None)
-
-            def frames(members=members):
-                return (SourceFrame(data[i]) for i in members)
-
-            groups.append(FrameGroup(key, read_intrinsics(files[0].intrinsics), len(members), frames, poses))
-        return groups
-    from training.datasets.nyuv2 import NyuV2Dataset
-
-    data = NyuV2Dataset(root, split or "test")
-    return [FrameGroup("nyuv2", data[0].K if len(data) else np.eye(3), len(data),
-                       lambda: (SourceFrame(data[i]) for i in range(len(data))), None, is_sequence=False)]
-
-
-def pattern_frames(groups: list[FrameGroup], spec, seed: int, max_frames: int | None = None) -> FrameStream:
-    """Frames with sparse depth from a sim.sparse recipe (a SparsifySpec), run along each group in memory, or
-    from a training.datasets sparse protocol (``spec`` = a SparseProtocol: per frame, seeded by frame name).
-
-    A recipe's seed is a named stream of (seed, group key): a sequence always gets the same points, whatever
-    else is swept. Trackers need sequences (NYUv2's labeled frames are single images).
-    """
-    from base.seeding import stream
-    from sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, iter_sparsify
-
-    total = sum(g.length for g in groups)
-    length = min(total, max_frames) if max_frames else total
-    is_recipe = isinstance(spec, SparsifySpec)
-    if is_recipe and spec.pattern not in SAMPLED_PATTERNS and not all(g.is_sequence for g in groups):
-        raise InputError(f"sparse pattern {spec.pattern!r} tracks points along a sequence; this dataset's frames are "
-                         f"single images (use a sampled pattern: {', '.join(SAMPLED_PATTERNS)})")
-
-    def with_points(sample, depth_m, valid, requested):
-        return dataclasses.replace(sample, sparse_depth_m=depth_m.astype(np.float32), sparse_valid=valid.astype(bool),
-                                   sparse_requested=requested)
-
-    def iterate():
-        emitted = 0
-        for group in groups:
-            if emitted >= length:
-                return
-            count = min(group.length, length - emitted)
-            frames = itertools.islice(group.frames(), count)
-            if not is_recipe:
-                for frame in frames:
-                    drawn = spec.sample(frame.sample.rgb, frame.sample.depth_gt_m,
-                                        stream(seed, "eval", "sparse", spec.name, frame.sample.name))
-                    yield dataclasses.replace(frame, sample=with_points(frame.sample, drawn.depth_m, drawn.valid, drawn.requested))
-                    emitted += 1
-                continue
-            group_spec = dataclasses.replace(spec, seed=int(stream(seed, "eval", "sparse", group.key).integers(2**31 - 1)))
-            for_rgb, for_depth, for_frame = itertools.tee(frames, 3)
-            poses = group.poses[:count] if group.poses is not None and spec.pattern not in SAMPLED_PATTERNS else None
-            sparse = iter_sparsify((f.sample.rgb for f in for_rgb), (f.sample.depth_gt_m for f in for_depth), group.K,
-                                   poses, group_spec)
-            for frame, sf in zip(for_frame, sparse):
-                yield dataclasses.replace(frame, sample=with_points(frame.sample, sf.depth, sf.valid, sf.requested))
-                emitted += 1
-
-    return FrameStream(length, iterate)
-
-
-def estimator_frame_name(sample_name: str) -> str:
-    """The name the monocular estimator gets (training.data's convention: '/' -> '_', so precomputed maps are
-    found in one flat folder)."""
-    return sample_name.replace("/", "_")
-
-
-# ------------------------------------------------------------------------------------------- SML inference
-
-
-class SmlRunner:
-    """A trained SML and its normalisation statistics; ``predict`` maps one frame's GA depth and scaffolding to
-    the SML's metric inverse depth and regressed scales at the frame's size.
-
-    The network runs where `visynth infer` runs it (training.infer.network_size: the frame's size rounded to
-    multiples of 32; inputs built by training.data.normalized_inputs, sparse points moved to their new pixel); the
-    depth comes back to the frame's size bicubic (as VI-Depth and `visynth infer` do) and is clamped to the
-    prediction range again, since bicubic interpolation can overshoot; the scales come back bilinear.
-    """
-
-    def __init__(self, checkpoint: str | Path, prediction_range, device: str = "cpu", norm=None) -> None:
-        from training.data import NormStats
-        from training.sml import InputSpec, load_checkpoint, read_checkpoint
-
-        path = Path(checkpoint)
-        raw = read_checkpoint(path)
-        hyper = raw.get("hyper_parameters") or {}
-        self.model = load_checkpoint(path, depth_range=(prediction_range.min_depth, prediction_range.max_depth)).to(device)
-        self.model.eval()
-        if self.model.inputs is None:
-            raise InputError(f"{path}: the checkpoint's {self.model.in_channels} input channels are not named; "
-                             "only ga_depth,scaffolding (2 channels) can be assumed")
-        self.inputs: InputSpec = self.model.inputs
-        stored = hyper.get("normalization") if isinstance(hyper, dict) else None
-        if norm is not None:
-            self.stats, self.stats_source = norm, "--norm"
-        elif stored is not None:
-            self.stats, self.stats_source = NormStats.from_dict(stored, str(path)), "checkpoint"
-        else:
-            raise InputError(f"{path}: the checkpoint holds no normalisation statistics (hyper_parameters.normalization, "
-                             "written by `visynth train`); give them with --norm GA_MEAN,GA_STD,SCAFFOLD_MEAN,SCAFFOLD_STD")
-        data = hyper.get("data") if isinstance(hyper, dict) else None
-        self.trained_with = data if isinstance(data, dict) else {}
-        self.path = path
-        self.device = device
-        self.prediction_range = prediction_range
-
-    @property
-    def label(self) -> str:
-        text = self.path.name
-        mono = self.trained_with.get("mono")
-        if mono:
-            text += f" (trained with {mono}{' — ' + STAND_IN_TAG if self.trained_with.get('mono_is_stand_in') else ''})"
-        return text
-
-    def predict(self, aligned, rgb: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        import torch
-        from torch.nn import functional as F
-
-        from training.data import normalized_inputs, resize_linear, resize_sparse, unit_range
-        from training.infer import network_size
-
-        height, width = aligned.ga_inv.shape
-        size = network_size(height, width)
-        ga = resize_linear(aligned.ga_inv, size)
-        scaffold_unit = resize_linear(unit_range(aligned.scaffold), size)  # rescaled over the whole frame first
-        _, sparse_valid = resize_sparse(aligned.sparse_inv, aligned.sparse_valid, size)
-        rgb_in = resize_linear(rgb, size) if rgb is not None and {"gradients", "grayscale", "rgb"} & set(self.inputs.channels) else None
-        x = normalized_inputs(self.inputs, self.stats, ga, scaffold_unit, rgb=rgb_in, sparse_valid=sparse_valid)
-        with torch.inference_mode():
-            x_t = torch.from_numpy(x)[None].to(self.device)
-            ga_t = torch.from_numpy(np.ascontiguousarray(ga, np.float32))[None, None].to(self.device)
-            inverse, scales = self.model(x_t, ga_t)
-            if size != (height, width):
-                inverse = F.interpolate(inverse.float(), size=(height, width), mode="bicubic", align_corners=False)
-                scales = F.interpolate(scales.float(), size=(height, width), mode="bilinear", align_corners=False)
-            inverse = inverse.clamp(self.prediction_range.min_inverse, self.prediction_range.max_inverse)
-        return inverse[0, 0].float().cpu().numpy(), scales[0, 0].float().cpu().numpy()
+    return open_source(config, seed)
 
 
 # ------------------------------------------------------------------------------------------- one frame
@@ -468,10 +201,10 @@ def sparse_spread(valid: np.ndarray) -> tuple[float, float]:
     return hull_coverage(pixels, valid.shape), clark_evans(pixels, valid.shape)
 
 
-def run_frame(sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlRunner | None) -> FrameResult:
+def run_frame(sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlPredictor | None) -> FrameResult:
     """GA (+ SML) of one frame and its metrics on the protocol's pixels."""
     from training.align import AlignStatus, DepthRange
-    from training.data import align_and_scaffold
+    from training.inputs import align_and_scaffold
 
     valid_range = DepthRange(protocol.min_depth_m, protocol.max_depth_m)
     prediction_range = DepthRange(protocol.min_pred_m, protocol.max_pred_m)
@@ -514,8 +247,9 @@ class EvalConfig:
     figures: int = 3
     device: str = "auto"
     seed: int = 0
-    norm: Any = None  # training.data.NormStats overriding the checkpoint's
+    norm: Any = None  # training.inputs.NormStats overriding the checkpoint's
     save_predictions: bool = False
+    network_size: NetworkSize = NetworkSize()  # the SML's scale (default: the checkpoint's training scale)
 
     def __post_init__(self) -> None:
         if self.checkpoint is not None and not Path(self.checkpoint).is_file():
@@ -555,7 +289,7 @@ def _figure_indices(length: int, count: int) -> set[int]:
     return {int(round(v)) for v in np.linspace(0, length - 1, min(count, length))}
 
 
-def evaluate_frames(stream: FrameStream, estimator, protocol: EvalProtocol, sml: SmlRunner | None, *,
+def evaluate_frames(stream: FrameSource, estimator, protocol: EvalProtocol, sml: SmlPredictor | None, *,
                     progress: bool = True, desc: str = "eval", figure_indices: set[int] = frozenset(),
                     predictions_dir: Path | None = None, mono_cache: dict | None = None):
     """Every frame of ``stream`` through the pipeline -> (FrameResults without their arrays, FigureFrames of the
@@ -571,12 +305,11 @@ def evaluate_frames(stream: FrameStream, estimator, protocol: EvalProtocol, sml:
     figure_frames: list[FigureFrame] = []
     frames: list[FrameResult] = []
     bar = tqdm(total=stream.length, desc=desc, unit="frame", disable=not progress)
-    for index, source_frame in enumerate(stream.iterate()):
+    for index, source_frame in enumerate(stream):
         sample = source_frame.sample
         mono_inv = mono_cache.get(sample.name) if mono_cache is not None else None
         if mono_inv is None:
-            mono_inv = estimator.predict(sample.rgb, name=estimator_frame_name(sample.name), depth=sample.depth_gt_m,
-                                         instances=source_frame.instances)
+            mono_inv = source_frame.mono_inverse_depth(estimator)
             if mono_cache is not None:
                 mono_cache[sample.name] = mono_inv
         result = run_frame(sample, mono_inv, protocol, sml)
@@ -584,7 +317,8 @@ def evaluate_frames(stream: FrameStream, estimator, protocol: EvalProtocol, sml:
             arrays = {"ga_depth_m": result.ga_depth_m, "gt_depth_m": sample.depth_gt_m}
             if result.sml_depth_m is not None:
                 arrays["sml_depth_m"] = result.sml_depth_m
-            np.savez_compressed(Path(predictions_dir) / f"{index:06d}.npz", name=np.array(sample.name), **arrays)
+            with atomic_path(Path(predictions_dir) / f"{index:06d}.npz") as tmp:
+                np.savez_compressed(tmp, name=np.array(sample.name), **arrays)
         if index in figure_indices and not result.degenerate:
             figure_frames.append(FigureFrame(
                 name=sample.name, rgb=sample.rgb, sparse_depth_m=np.where(sample.sparse_valid, sample.sparse_depth_m, 0),
@@ -614,12 +348,13 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
     protocol = config.protocol
     sparse = resolve_sparse(config.dataset, config.sparse, config.split)
     mono = MonoChoice.parse(config.mono, config.seed)
-    depth_model = mono.depth_model(config.depth_model)
+    depth_model = declared_depth_model(mono, config.depth_model)
     stream = open_frames(config.dataset, sparse, config.split, config.max_frames, config.seed)
     device = resolve_device(config.device)
     sml = None
     if config.checkpoint is not None:
-        sml = SmlRunner(config.checkpoint, DepthRange(protocol.min_pred_m, protocol.max_pred_m), device, config.norm)
+        sml = SmlPredictor(config.checkpoint, prediction_range=DepthRange(protocol.min_pred_m, protocol.max_pred_m),
+                           device=device, norm=config.norm, network_size=config.network_size)
     estimator = mono.build(device)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -679,6 +414,7 @@ def _notes(config, sparse, estimator, sml, frames, source_notes, setting) -> lis
     if sml is not None:
         notes.append(f"SML: {sml.label}; input channels {', '.join(sml.inputs.channels)}; normalisation statistics from "
                      f"the {sml.stats_source}.")
+        notes.append(sml.scale_note() + ".")
         if sml.trained_with.get("mono_is_stand_in"):
             notes.append(f"{STAND_IN_TAG}: the SML was trained on a simulated stand-in monocular depth.")
     else:
@@ -756,16 +492,17 @@ def _config_dict(config, sparse, mono, estimator, sml, device) -> dict:
         "dataset": str(config.dataset), "split": config.split, "protocol": dataclasses.asdict(p),
         "sparse": dataclasses.asdict(sparse), "mono": {"choice": mono.text, "label": estimator.label,
                                                        "stand_in": bool(estimator.is_stand_in)},
-        "depth_model": mono.depth_model(config.depth_model), "checkpoint": str(config.checkpoint) if config.checkpoint else None,
+        "depth_model": declared_depth_model(mono, config.depth_model), "checkpoint": str(config.checkpoint) if config.checkpoint else None,
         "sml": None if sml is None else {"inputs": list(sml.inputs.channels), "stats": sml.stats.to_dict(),
-                                          "stats_source": sml.stats_source, "trained_with": sml.trained_with},
+                                          "stats_source": sml.stats_source, "trained_with": sml.trained_with,
+                                          **sml.scale_record()},
         "max_frames": config.max_frames, "seed": config.seed, "device": device,
     }
 
 
 def eval_config_from_args(args) -> EvalConfig:
     """argparse Namespace of `visynth eval` -> EvalConfig (every argument checked, errors as InputError)."""
-    from training.data import NormStats
+    from training.inputs import NormStats
 
     protocol = get_protocol(args.protocol)
     dataset = DatasetArg.parse(args.dataset)
@@ -775,4 +512,5 @@ def eval_config_from_args(args) -> EvalConfig:
         mono=args.mono, depth_model=args.depth_model, split=args.split, max_frames=args.max_frames,
         figures=args.figures, device=args.device, seed=args.seed,
         norm=NormStats.parse(args.norm) if args.norm else None, save_predictions=args.save_predictions,
+        network_size=NetworkSize.parse(args.network_size),
     )

@@ -32,9 +32,8 @@ Transfer config::
       trainer: {max_epochs: 20}         # the domain), e.g. model, optim, trainer, checkpoint, data.batch_size
     max_frames: 200                     # per evaluated domain; also seed, device
 
-Training runs through training.trainer.run_training (the `visynth train` code); a visynth domain with a recipe is
-first stored as a sparse set in each sequence (sim.sparse.store.sparsify_sequence, as `visynth sparsify` does),
-because training reads stored sets.
+Training runs through training.trainer.run_training (the `visynth train` code) on the frames of training.sources,
+the reader `visynth eval` uses: a recipe gives the same points, from the same seeds, in training and in evaluation.
 """
 
 from __future__ import annotations
@@ -48,10 +47,10 @@ from typing import Any
 
 import numpy as np
 
+from base.errors import InputError
 from eval.metrics import METRIC_KEYS, METRIC_UNITS
 from eval.protocols import EvalProtocol, get_protocol
 from eval.tables import METRIC_HEADERS, Column, Table, metric_columns
-from base.errors import InputError
 
 DEFAULT_PROTOCOL = {"void": "void", "nyuv2": "nyuv2", "tartanair": "tartanair", "visynth": "synthetic"}
 PROTOCOL_PATTERNS = ("harris_kmeans",)  # training.datasets.sparse_protocols, drawn per frame
@@ -64,7 +63,7 @@ def _read_yaml(path: str | os.PathLike) -> dict:
 
 
 def _from_mapping(cls, mapping: Mapping, where: str):
-    from training.data import dataclass_from_mapping
+    from base.config import dataclass_from_mapping
 
     return dataclass_from_mapping(cls, mapping, where)
 
@@ -114,11 +113,13 @@ class SparsityConfig:
     seed: int = 0
     device: str = "auto"
     norm: Any = None  # [GA_MEAN, GA_STD, SCAFFOLD_MEAN, SCAFFOLD_STD] or "a,b,c,d", for checkpoints without them
+    network_size: str = "train"  # the SML's scale, as `visynth eval --network-size`
     source: str = "config"
 
     def __post_init__(self) -> None:
-        from sim.sparse.sparsify import PATTERNS
         from sim.sparse.depth import DEPTH_SOURCES
+        from sim.sparse.sparsify import PATTERNS
+        from training.inputs import NetworkSize
 
         where = self.source
         object.__setattr__(self, "patterns", _list(self.patterns, f"{where}: patterns"))
@@ -139,6 +140,7 @@ class SparsityConfig:
             raise InputError(f"{where}: pattern_params must map swept pattern names to settings, got {self.pattern_params!r}")
         if self.max_frames is not None and (not isinstance(self.max_frames, int) or self.max_frames < 1):
             raise InputError(f"{where}: max_frames must be a positive integer, got {self.max_frames!r}")
+        NetworkSize.parse(self.network_size)
 
 
 def load_sparsity_config(path: str | os.PathLike, out: str | None = None) -> SparsityConfig:
@@ -200,19 +202,21 @@ def combinations(config: SparsityConfig) -> tuple[list[Combination], list[str]]:
 def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyResult:
     """Sweep; writes <out>/sparsity.{md,csv,json} and <out>/plots/{error_vs_density,coverage_vs_error}.png."""
     from eval.figures import coverage_vs_error_figure, error_vs_density_figure, save_figure
-    from eval.run import (DatasetArg, MonoChoice, SmlRunner, evaluate_frames, ground_truth_groups, method_summaries,
-                          pattern_frames, resolve_device, STAND_IN_TAG)
+    from eval.run import STAND_IN_TAG, DatasetArg, declared_depth_model, evaluate_frames, method_summaries, resolve_device
     from training.align import DepthRange
-    from training.data import NormStats
+    from training.inputs import NetworkSize, NormStats, SmlPredictor
+    from training.mono import MonoChoice
+    from training.sources import frame_groups, with_sparse
 
     dataset = DatasetArg.parse(config.dataset)
     protocol = _protocol(config.protocol, dataset.kind)
     mono = MonoChoice.parse(config.mono, config.seed)
-    mono.depth_model(config.depth_model)  # validates the declared model
+    declared_depth_model(mono, config.depth_model)  # validates the declared model
     combos, skipped = combinations(config)
-    groups = ground_truth_groups(dataset, config.split)
+    split = config.split or ("test" if dataset.kind in ("void", "nyuv2") else None)
+    groups = frame_groups(dataset.kind, dataset.path, split)
     for combo in combos:  # fail before any work: every pattern must be possible on these frames
-        pattern_frames(groups, _sparse_spec(config, combo), config.seed, config.max_frames)
+        with_sparse(groups, _sparse_spec(config, combo), config.seed, config.max_frames)
     checkpoint = _checkpoint(config.checkpoint, config.source)
     device = resolve_device(config.device)
     sml = None
@@ -225,7 +229,8 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
             if len(values) != 4:
                 raise InputError(f"{config.source}: norm must be [GA_MEAN, GA_STD, SCAFFOLD_MEAN, SCAFFOLD_STD]")
             norm = NormStats(*values)
-        sml = SmlRunner(checkpoint, DepthRange(protocol.min_pred_m, protocol.max_pred_m), device, norm)
+        sml = SmlPredictor(checkpoint, prediction_range=DepthRange(protocol.min_pred_m, protocol.max_pred_m),
+                           device=device, norm=norm, network_size=NetworkSize.parse(config.network_size))
     estimator = mono.build(device)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -243,7 +248,7 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
     by_density: dict[str, dict[str, list[tuple[float, float]]]] = {}
     by_coverage: dict[str, dict[str, list[tuple[float, float]]]] = {}
     for combo in combos:
-        stream = pattern_frames(groups, _sparse_spec(config, combo), config.seed, config.max_frames)
+        stream = with_sparse(groups, _sparse_spec(config, combo), config.seed, config.max_frames)
         frames, _ = evaluate_frames(stream, estimator, protocol, sml, progress=progress, desc=combo.label,
                                     mono_cache=mono_cache)
         summaries = method_summaries(frames, sml is not None)
@@ -265,7 +270,7 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
              f"{len(frames)}."]
     if estimator.is_stand_in:
         notes.insert(0, f"{STAND_IN_TAG}: the monocular depth is {estimator.label}.")
-    notes.append("GA+SML rows need an SML checkpoint." if sml is None else f"SML: {sml.label}.")
+    notes.append("GA+SML rows need an SML checkpoint." if sml is None else f"SML: {sml.label}; {sml.scale_note()}.")
     notes += skipped
     table.notes = notes
     label = f"{METRIC_HEADERS[metric]}" + (f" [{METRIC_UNITS[metric]}]" if METRIC_UNITS[metric] not in ("", "fraction") else "")
@@ -352,27 +357,22 @@ def load_transfer_config(path: str | os.PathLike, out: str | None = None) -> Tra
     return _from_mapping(TransferConfig, {**mapping, "source": str(path)}, str(path))
 
 
-def training_source(domain: Domain, progress: bool = False):
-    """A training.data.SourceConfig for a domain (a visynth recipe is first stored as a sparse set)."""
-    from eval.run import DatasetArg, find_visynth_sequences, resolve_sparse
-    from sim.sparse.store import parse_spec, sparsify_sequence
-    from training.data import SourceConfig
+def training_source(domain: Domain):
+    """A training.sources.SourceConfig for a domain: the frames and sparse points `visynth eval` scores it on (a
+    recipe runs in memory with the same seeds, so nothing is written into the dataset)."""
+    from eval.run import DatasetArg, resolve_sparse
+    from training.sources import SourceConfig
 
     dataset = DatasetArg.parse(domain.dataset)
     split = domain.train_split or ("train" if dataset.kind in ("void", "nyuv2") else None)
     choice = resolve_sparse(dataset, domain.sparse, split)
-    sparse = choice.text
-    if dataset.kind == "visynth" and choice.in_memory_recipe:
-        name, pattern, points, source = parse_spec(choice.text)
-        for sequence in find_visynth_sequences(dataset.path, split):
-            sparsify_sequence(sequence, name, pattern, points, source, progress=progress)
-        sparse = name
     return SourceConfig(kind=dataset.kind, root=str(dataset.path), split=split,
-                        sparse=None if dataset.kind == "void" else sparse, density=choice.density)
+                        sparse=None if choice.kind == "release" else choice.text, density=choice.density)
 
 
 def _train_config(config: TransferConfig, domain: Domain, progress: bool):
-    from eval.run import DatasetArg, MonoChoice
+    from eval.run import DatasetArg
+    from training.mono import MonoChoice
     from training.trainer import TrainConfig
 
     dataset = DatasetArg.parse(domain.dataset)
@@ -380,7 +380,7 @@ def _train_config(config: TransferConfig, domain: Domain, progress: bool):
     mono = MonoChoice.parse(config.mono, config.seed)
     training = {k: dict(v) if isinstance(v, Mapping) else v for k, v in config.training.items()}
     data = dict(training.get("data", {}) or {})
-    data["train"] = dataclasses.asdict(training_source(domain, progress))
+    data["train"] = dataclasses.asdict(training_source(domain))
     data["mono"] = {"name": mono.name, "options": mono.options}
     data.setdefault("cache_dir", str(Path(config.out) / "cache"))
     data.setdefault("valid_range", [protocol.min_depth_m, protocol.max_depth_m])

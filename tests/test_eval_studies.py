@@ -83,7 +83,7 @@ def test_sparsity_config_errors_name_the_setting(sequences, tmp_path):
         run_cli(["study", "sparsity", "--config", str(path)])
     path.write_text(yaml.safe_dump({"dataset": f"visynth:{sequences['indoor']}", "out": str(tmp_path),
                                     "patterns": ["uniform"], "densities": [10], "colour": "red"}))
-    with pytest.raises(InputError, match="unknown setting"):
+    with pytest.raises(InputError, match="unknown key"):
         run_cli(["study", "sparsity", "--config", str(path)])
 
 

@@ -1,4 +1,5 @@
-"""training.data: frame sources (visynth, VOID, NYUv2, TartanAir), the HDF5 precompute cache, and the Dataset."""
+"""training.sources, training.cache, training.inputs: frame sources (visynth, VOID, NYUv2, TartanAir), the HDF5
+precompute cache, the Dataset, and the model inputs."""
 
 from __future__ import annotations
 
@@ -18,19 +19,11 @@ from sim.formats.void import write_depth_png, write_validity_png
 from sim.generate import GenerateConfig, generate
 from sim.sparse.store import read_sparse
 from training.align import AlignStatus, DepthRange
-from training.data import (
-    CachedFrames,
-    DataConfig,
-    FrameSource,
-    MonoConfig,
-    PrecomputeSpec,
-    SourceConfig,
-    cover_size,
-    precompute,
-    resize_linear,
-    resize_sparse,
-    unit_range,
-)
+from training.cache import CachedFrames, PrecomputeSpec, precompute
+from training.data import DataConfig
+from training.inputs import cover_size, resize_linear, resize_sparse, unit_range
+from training.mono import MonoChoice
+from training.sources import SourceConfig, open_source
 from training.scaffold import ScaffoldStatus
 from training.sml import InputSpec
 
@@ -131,7 +124,7 @@ def test_frames_with_fewer_than_three_points_fall_back_to_identity_and_are_count
     assert split.scaffold_fallback["TOO_FEW_POINTS"] == 1
     assert any("degenerate (< 3 points, identity GA and scaffold): 1" in line for line in report.lines())
     estimator = spec.mono.build()
-    sample = list(FrameSource(spec.splits[0][1]))[1]
+    sample = list(open_source(spec.splits[0][1]))[1]
     with h5py.File(report.path) as f:
         g = f["train"]
         assert g["ga_status"][1] == AlignStatus.TOO_FEW_POINTS and g["scaffold_status"][1] == ScaffoldStatus.TOO_FEW_POINTS
@@ -199,10 +192,10 @@ def test_a_built_dataset_is_read_by_split_and_incomplete_sequences_are_skipped(s
     shutil.copytree(sequences / "b", broken)
     meta = (broken / "meta.json").read_text().replace('"complete"', '"rendering"')
     (broken / "meta.json").write_text(meta)
-    source = FrameSource(visynth(root, split="train"))
+    source = open_source(visynth(root, split="train"))
     assert len(source) == 4 and any("incomplete" in note for note in source.notes)
     assert [f.sample.name for f in source][0] == "train/scene0/seq0/000000"
-    assert len(FrameSource(visynth(root, split="val", max_frames=3))) == 3
+    assert len(open_source(visynth(root, split="val", max_frames=3))) == 3
 
 
 # ------------------------------------------------------------------------------------------- real datasets
@@ -291,23 +284,23 @@ def test_nan_depth_mismatched_sizes_and_missing_files_are_input_errors(sequences
     depth[5, 5] = np.nan
     np.save(depth_file, depth)
     with pytest.raises(InputError, match=r"000002_left_depth\.npy.*NaN"):
-        list(FrameSource(visynth(seq)))
+        list(open_source(visynth(seq)))
 
     seq2 = tmp_path / "seq2"
     shutil.copytree(sequences / "a", seq2)
     write_depth_png(seq2 / "sparse" / SPARSE / "depth" / "000001.png", np.zeros((24, 32), np.float32))
     with pytest.raises(InputError, match="frame 000001 is 32x24"):
-        list(FrameSource(visynth(seq2)))
+        list(open_source(visynth(seq2)))
 
     with pytest.raises(InputError, match="no sparse set 'vins_150_gt'.*uniform_50_gt"):
-        FrameSource(visynth(sequences / "a", "vins_150_gt"))
+        open_source(visynth(sequences / "a", "vins_150_gt"))
     with pytest.raises(InputError, match="not found"):
-        FrameSource(visynth(tmp_path / "nowhere"))
-    with pytest.raises(InputError, match="unknown setting"):
+        open_source(visynth(tmp_path / "nowhere"))
+    with pytest.raises(InputError, match="unknown key"):
         DataConfig.from_mapping({"train": {"kind": "visynth", "root": "x", "sparse": "s", "colour": 1}}, "cfg.yaml")
     with pytest.raises(InputError, match="multiples of 32"):
         DataConfig(train=visynth(sequences / "a"), train_size=(48, 64))
     with pytest.raises(InputError, match="'sparse' is required"):
         SourceConfig(kind="nyuv2", root="x.mat", split="train")
     with pytest.raises(InputError, match="unknown estimator"):
-        MonoConfig("dpt_huge")
+        MonoChoice("dpt_huge")

@@ -166,7 +166,7 @@ def test_bad_configs_and_checkpoints_are_clear_errors(sequence, tmp_path, capsys
     bad = tiny_config(sequence, tmp_path)
     bad["optim"]["learning_rate"] = 1.0
     path = write_config(tmp_path / "bad.yaml", bad)
-    with pytest.raises(InputError, match=r"bad\.yaml: optim: unknown setting\(s\) \['learning_rate'\]"):
+    with pytest.raises(InputError, match=r"bad\.yaml: optim: unknown key\(s\) \['learning_rate'\]"):
         load_config(path)
     assert visynth.cli.main(["train", "--config", str(path)]) == 2
     assert "learning_rate" in capsys.readouterr().err

@@ -57,9 +57,14 @@ def _add_infer(sub) -> None:
     p.add_argument("--mono", default="simulated",
                    help="simulated[:SEED] (stand-in from --gt-depth) | midas_small:WEIGHTS | precomputed:DIR | hf:FOLDER")
     p.add_argument("--gt-depth", type=Path, help="ground-truth depth (.npy metres or VOID PNG), for --mono simulated")
+    p.add_argument("--instances", type=Path,
+                   help="instance ids (.npy) for --mono simulated (default: the seg_left/ file when the image is a "
+                        "frame of a visynth sequence)")
     p.add_argument("--intrinsics", help="fx,fy,cx,cy or a 3x3 K.txt: also write a coloured point cloud (.ply)")
     p.add_argument("--norm", help="GA_MEAN,GA_STD,SCAFFOLD_MEAN,SCAFFOLD_STD for checkpoints without statistics")
     p.add_argument("--valid-range", help="MIN,MAX metres for sparse points (default: the checkpoint's)")
+    p.add_argument("--network-size", default="train",
+                   help="the size the SML runs at: train (the checkpoint's training scale; default) | native | HxW")
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.set_defaults(func=_run_infer)
@@ -70,16 +75,18 @@ def _run_infer(args: argparse.Namespace) -> int:
 
     # Before the heavy imports, so a mistyped path fails at once.
     for what, path in (("checkpoint", args.checkpoint), ("image", args.image), ("sparse depth", args.sparse),
-                       ("validity map", args.validity), ("ground-truth depth", args.gt_depth)):
+                       ("validity map", args.validity), ("ground-truth depth", args.gt_depth),
+                       ("instance ids", args.instances)):
         if path is not None and not path.is_file():
             raise InputError(f"{path}: {what} not found")
     from training.infer import infer
 
     result = infer(args.checkpoint, args.image, args.sparse, args.out, validity=args.validity, mono=args.mono,
-                   gt_depth=args.gt_depth, intrinsics=args.intrinsics, norm=args.norm, valid_range=args.valid_range,
-                   device=args.device)
+                   gt_depth=args.gt_depth, instances=args.instances, intrinsics=args.intrinsics, norm=args.norm,
+                   valid_range=args.valid_range, network_size=args.network_size, device=args.device)
     s = result.summary
     print(f"monocular depth: {s['mono']}")
+    print(s["network"]["note"])
     if s["degenerate"]:
         print(f"warning: only {s['sparse_points']} valid sparse points; GA and scaffolding fell back to the identity")
     if s["png_saturated_pixels"]:

@@ -11,8 +11,10 @@ Outputs in ``--out`` (named after the image):
                             degenerate-frame flags, normalisation statistics, ranges, intrinsics
 
 The sparse input is a VOID-encoded depth PNG (sim.formats.void); the validity map is optional (default: every
-non-zero sparse pixel). Inputs are built exactly as in training (training.data.normalized_inputs), at the
-image's size rounded to multiples of 32, and the SML output is resized back (bicubic), as the reference does.
+non-zero sparse pixel). The SML runs through training.inputs.SmlPredictor, the path `visynth eval` uses: inputs
+built as in training, at the checkpoint's training scale by default (``--network-size``), the output resized back
+(bicubic) as the reference does. The simulated stand-in gets the frame's instance ids, as in eval: from
+``--instances`` (a .npy of ids), or found beside an image inside a visynth sequence (seg_left/).
 """
 
 from __future__ import annotations
@@ -25,17 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from base.errors import InputError
+from base.io import atomic_path, atomic_write
 from training import align
-from training.data import (
-    NormStats,
-    align_and_scaffold,
-    depth_range,
-    normalized_inputs,
-    resize_linear,
-    resize_sparse,
-    unit_range,
-)
-from training.sml import STRIDE
+from training.data import depth_range
+from training.inputs import NetworkSize, NormStats, SmlPredictor, align_and_scaffold
+from training.mono import MonoChoice
 
 MM_PER_M = 1000.0
 PNG_MAX_MM = np.iinfo(np.uint16).max
@@ -50,11 +46,6 @@ class InferResult:
     result_json: Path
     points_ply: Path | None
     summary: dict
-
-
-def network_size(height: int, width: int) -> tuple[int, int]:
-    """The image size rounded to the nearest multiples of the SML's stride (at least one stride)."""
-    return max(STRIDE, int(round(height / STRIDE)) * STRIDE), max(STRIDE, int(round(width / STRIDE)) * STRIDE)
 
 
 def parse_intrinsics(text: str | None) -> np.ndarray | None:
@@ -99,38 +90,30 @@ def read_depth_file(path: str | os.PathLike, what: str) -> np.ndarray:
     return check_depth_finite(np.asarray(depth, np.float32), str(path))
 
 
-def make_mono(spec: str, gt_depth: str | None, device: str):
-    """--mono simulated[:SEED] | midas_small:WEIGHTS | precomputed:DIR | hf:FOLDER -> (estimator, needs_gt)."""
-    from training.mono import make_estimator
+def read_instances(path: str | os.PathLike | None, image: Path) -> tuple[np.ndarray | None, Path | None]:
+    """Instance ids for the stand-in: ``path`` (a .npy of integer ids), else the seg_left/ file of a visynth
+    sequence frame the image belongs to, else none."""
+    import re
 
-    name, _, arg = spec.partition(":")
-    if name == "simulated":
-        if gt_depth is None:
-            raise InputError("--mono simulated is a stand-in made from ground truth: give the frame's depth with --gt-depth")
-        try:
-            seed = int(arg) if arg else 0
-        except ValueError:
-            raise InputError(f"--mono {spec!r}: the seed after 'simulated:' must be an integer") from None
-        return make_estimator("simulated", seed=seed)
-    needs = {"midas_small": ("weights", "a midas_v21_small_256.pt file"), "precomputed": ("folder", "a folder of maps"),
-             "hf": ("folder", "a Hugging Face model folder")}
-    if name not in needs:
-        raise InputError(f"--mono {spec!r}: expected simulated, midas_small:WEIGHTS, precomputed:DIR or hf:FOLDER")
-    key, what = needs[name]
-    if not arg:
-        raise InputError(f"--mono {name} needs {what}: --mono {name}:PATH")
-    options = {key: arg}
-    if name in ("midas_small", "hf"):
-        options["device"] = device
-    return make_estimator(name, **options)
+    from sim.sequence import seg_path
 
-
-def checkpoint_settings(path: Path) -> dict:
-    """The visynth extras of a checkpoint (normalisation, data ranges); {} for an official VI-Depth file."""
-    from training.sml import read_checkpoint
-
-    hyper = read_checkpoint(path).get("hyper_parameters") or {}
-    return hyper if isinstance(hyper, dict) else {}
+    if path is None:
+        found = re.fullmatch(r"(\d+)_left", image.stem)
+        if not (found and image.parent.name == "image_left"):
+            return None, None
+        path = seg_path(image.parent.parent, int(found.group(1)))
+        if not path.is_file():
+            return None, None
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: instance ids file not found")
+    try:
+        ids = np.load(path, allow_pickle=False)
+    except (ValueError, OSError) as error:
+        raise InputError(f"{path}: not a readable .npy array of instance ids ({error})") from None
+    if ids.ndim != 2 or ids.dtype.kind not in "iu":
+        raise InputError(f"{path}: expected an H x W integer array of instance ids, got {ids.dtype} {ids.shape}")
+    return ids, path
 
 
 def _default_valid_range(model_range: tuple[float, float]) -> align.DepthRange:
@@ -138,26 +121,6 @@ def _default_valid_range(model_range: tuple[float, float]) -> align.DepthRange:
         return align.VOID_VALID_RANGE
     near, far = model_range
     return align.DepthRange(max(0.2, near), min(align.TARTANAIR_VALID_RANGE.max_depth, far))
-
-
-def _run_sml(model, spec, stats: NormStats, aligned, rgb: np.ndarray, device: str) -> np.ndarray:
-    import torch
-    from torch.nn import functional as F
-
-    height, width = aligned.ga_inv.shape
-    size = network_size(height, width)
-    ga = resize_linear(aligned.ga_inv, size)
-    scaffold_unit = resize_linear(unit_range(aligned.scaffold), size)
-    _, valid = resize_sparse(aligned.sparse_inv, aligned.sparse_valid, size)
-    x = normalized_inputs(spec, stats, ga, scaffold_unit, rgb=resize_linear(rgb, size), sparse_valid=valid)
-    model = model.to(device)
-    with torch.inference_mode():
-        inverse, _ = model(torch.from_numpy(x)[None].to(device), torch.from_numpy(ga)[None, None].to(device))
-        inverse = F.interpolate(inverse.float(), size=(height, width), mode="bicubic", align_corners=False)
-        if model.depth_range is not None:
-            near, far = model.depth_range
-            inverse = inverse.clamp(1.0 / far, 1.0 / near)
-    return inverse[0, 0].cpu().numpy().astype(np.float32)
 
 
 def _colour_limits(*maps: np.ndarray) -> tuple[float, float]:
@@ -191,10 +154,9 @@ def write_picture(path: Path, rgb, sparse_depth, sparse_valid, ga_depth, sml_dep
         ax.set_xticks([])
         ax.set_yticks([])
     fig.suptitle(title, fontsize=9)
-    tmp = path.with_name(f".{path.stem}.partial.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def write_ply(path: Path, depth_m: np.ndarray, rgb: np.ndarray, K: np.ndarray) -> int:
@@ -211,9 +173,7 @@ def write_ply(path: Path, depth_m: np.ndarray, rgb: np.ndarray, K: np.ndarray) -
               f"element vertex {z.size}\n"
               "property float x\nproperty float y\nproperty float z\n"
               "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n")
-    from sim.sequence import write_atomic_bytes
-
-    write_atomic_bytes(path, header.encode("ascii") + vertex.tobytes())
+    atomic_write(path, header.encode("ascii") + vertex.tobytes())
     return int(z.size)
 
 
@@ -226,53 +186,46 @@ def infer(
     validity: str | os.PathLike | None = None,
     mono: str = "simulated",
     gt_depth: str | os.PathLike | None = None,
+    instances: str | os.PathLike | None = None,
     intrinsics: str | None = None,
     norm: str | None = None,
     valid_range: str | None = None,
+    network_size: str | None = None,
     device: str = "cpu",
 ) -> InferResult:
     from sim.formats.void import read_validity_png
-    from sim.sequence import write_atomic_text, write_npy, write_png
+    from sim.sequence import write_npy, write_png
     from training.datasets import read_rgb_image
-    from training.sml import load_checkpoint
 
     checkpoint, image, sparse = Path(checkpoint), Path(image), Path(sparse)
-    model = load_checkpoint(checkpoint)  # strict; names foreign / missing keys
-    settings = checkpoint_settings(checkpoint)
-    if norm is not None:
-        stats = NormStats.parse(norm)
-    elif "normalization" in settings:
-        stats = NormStats.from_dict(settings["normalization"], f"{checkpoint}: hyper_parameters.normalization")
-    else:
-        raise InputError(f"{checkpoint}: holds no normalisation statistics (not trained by visynth); give the "
-                         "training set's --norm GA_MEAN,GA_STD,SCAFFOLD_MEAN,SCAFFOLD_STD")
+    choice = MonoChoice.parse(mono)
+    if choice.name == "simulated" and gt_depth is None:
+        raise InputError("--mono simulated is a stand-in made from ground truth: give the frame's depth with --gt-depth")
+    predictor = SmlPredictor(checkpoint, device=device, norm=NormStats.parse(norm) if norm is not None else None,
+                             network_size=NetworkSize.parse(network_size))
+    prediction = predictor.prediction_range
     if valid_range is not None:
-        near_far = valid_range.split(",")
-        valid = depth_range(near_far, "--valid-range")
-    elif isinstance(settings.get("data"), dict) and settings["data"].get("valid_range"):
-        valid = depth_range(settings["data"]["valid_range"], f"{checkpoint}: hyper_parameters.data.valid_range")
+        valid = depth_range(valid_range.split(","), "--valid-range")
+    elif predictor.trained_with.get("valid_range"):
+        valid = depth_range(predictor.trained_with["valid_range"], f"{checkpoint}: hyper_parameters.data.valid_range")
     else:
-        valid = _default_valid_range(model.depth_range or align.VOID_PREDICTION_RANGE)
-    prediction = align.DepthRange(*(model.depth_range or (align.VOID_PREDICTION_RANGE.min_depth,
-                                                           align.VOID_PREDICTION_RANGE.max_depth)))
-    if model.inputs is None:
-        raise InputError(f"{checkpoint}: a {model.in_channels}-channel network without a stored input list; "
-                         "only the 2-channel ga_depth,scaffolding layout is known for such files")
+        valid = _default_valid_range((prediction.min_depth, prediction.max_depth))
     K = parse_intrinsics(intrinsics)
 
     rgb = read_rgb_image(image)
     sparse_depth = read_depth_file(sparse, "sparse depth")
     sparse_valid = read_validity_png(validity) if validity is not None else sparse_depth > 0
     gt = read_depth_file(gt_depth, "ground-truth depth") if gt_depth is not None else None
+    ids, ids_path = read_instances(instances, image)
     for name, path, array in (("sparse depth", sparse, sparse_depth), ("validity map", validity, sparse_valid),
-                              ("ground-truth depth", gt_depth, gt)):
+                              ("ground-truth depth", gt_depth, gt), ("instance ids", ids_path, ids)):
         if array is not None and array.shape != rgb.shape[:2]:
             raise InputError(f"{path}: the {name} is {array.shape[1]}x{array.shape[0]}, the image {image} is "
                              f"{rgb.shape[1]}x{rgb.shape[0]}; they must have the same size")
-    estimator = make_mono(mono, gt_depth, device)
-    mono_inv = estimator.predict(rgb, name=image.stem, depth=gt)
+    estimator = choice.build(device)
+    mono_inv = estimator.predict(rgb, name=image.stem, depth=gt, instances=ids)
     aligned = align_and_scaffold(mono_inv, sparse_depth, sparse_valid, valid, prediction)
-    sml_inv = _run_sml(model, model.inputs, stats, aligned, rgb, device)
+    sml_inv, _ = predictor.predict(aligned, rgb)
     sml_depth = (1.0 / sml_inv).astype(np.float32)
     ga_depth = (1.0 / aligned.ga_inv).astype(np.float32)
 
@@ -296,17 +249,19 @@ def infer(
     summary = {
         "image": str(image), "sparse": str(sparse), "validity": str(validity) if validity else None,
         "checkpoint": str(checkpoint), "mono": estimator.label, "mono_is_stand_in": bool(estimator.is_stand_in),
+        "instances": str(ids_path) if ids_path is not None else None,
         "sparse_points": aligned.n_points, "degenerate": aligned.degenerate,
         "ga": {"scale": float(aligned.ga.scale), "shift": float(aligned.ga.shift),
                "status": align.AlignStatus(int(aligned.ga.status)).name},
         "scaffold_status": aligned.scaffold_status.name,
-        "normalization": stats.to_dict(),
+        "normalization": predictor.stats.to_dict(),
+        "network": {**predictor.scale_record(), "note": predictor.scale_note()},
         "valid_range_m": [valid.min_depth, valid.max_depth],
         "prediction_range_m": [prediction.min_depth, prediction.max_depth],
         "png_saturated_pixels": saturated,
         "intrinsics": K.tolist() if K is not None else None,
         "depth_m": {"min": float(sml_depth.min()), "median": float(np.median(sml_depth)), "max": float(sml_depth.max())},
     }
-    write_atomic_text(paths["result.json"], json.dumps(summary, indent=1) + "\n")
+    atomic_write(paths["result.json"], json.dumps(summary, indent=1) + "\n")
     return InferResult(paths["depth.npy"], paths["depth_mm.png"], paths["ga_depth.npy"], paths["picture.png"],
                        paths["result.json"], ply, summary)

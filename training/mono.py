@@ -7,6 +7,10 @@
 
 Every estimator has `label` (what made the depth, for every output that carries it) and `is_stand_in`
 (True only for `simulated`). `make_estimator(name, **options)` builds one by name.
+
+The `--mono` grammar NAME[:VALUE] (`visynth eval`, `visynth infer`, the studies) and a config's
+`mono: {name, options}` both become a ``MonoChoice``; ``MONO_KINDS`` says, per name, which option the value fills.
+Adding a kind is one entry there and one in ``ESTIMATORS``.
 """
 
 from __future__ import annotations
@@ -14,7 +18,8 @@ from __future__ import annotations
 import os
 import re
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -343,10 +348,10 @@ class SimulatedErrors:
     affine_shift: tuple[float, float] = (0.0, 0.5)
 
     def __post_init__(self) -> None:
-        for field in ("scale_field", "object_push", "edge_blur_px", "noise"):
-            value = getattr(self, field)
+        for name in ("scale_field", "object_push", "edge_blur_px", "noise"):
+            value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
-                raise InputError(f"simulated estimator: {field} must be a finite number >= 0, got {value!r}")
+                raise InputError(f"simulated estimator: {name} must be a finite number >= 0, got {value!r}")
         if not (isinstance(self.scale_cells, int) and self.scale_cells >= 2):
             raise InputError(f"simulated estimator: scale_cells must be an integer >= 2, got {self.scale_cells!r}")
         low, high = self.affine_scale
@@ -445,3 +450,89 @@ def make_estimator(name: str, **options) -> MonoEstimator:
     except TypeError as error:
         message = re.sub(r"^\w+\.__init__\(\) ", "", str(error))
         raise InputError(f"monocular estimator {name!r}: {message}") from None
+
+
+# --------------------------------------------------------------------------------------------------------
+# The --mono grammar
+
+
+@dataclass(frozen=True)
+class MonoKind:
+    """One NAME of the ``--mono NAME[:VALUE]`` grammar: the estimator option VALUE fills, and how it is read."""
+
+    option: str
+    what: str  # what VALUE is, for messages
+    path: bool = True  # VALUE names a file or folder: it must exist, and is stored absolute
+    required: bool = True  # simulated's seed may be left out
+    on_device: bool = False  # a network: it runs on the device the SML runs on
+
+
+MONO_KINDS = {
+    "simulated": MonoKind("seed", "an integer seed", path=False, required=False),
+    "midas_small": MonoKind("weights", f"a {MIDAS_SMALL_FILE} file", on_device=True),
+    "precomputed": MonoKind("folder", "a folder of depth maps"),
+    "hf": MonoKind("folder", "a Hugging Face model folder", on_device=True),
+}
+
+
+def mono_grammar() -> str:
+    return " | ".join(f"{name}{'[:SEED]' if not k.required else ':' + k.option.upper()}" for name, k in MONO_KINDS.items())
+
+
+@dataclass(frozen=True)
+class MonoChoice:
+    """A monocular estimator by name with its options: ``parse('midas_small:weights.pt')`` or a config's
+    ``{name, options}``; ``build`` makes it."""
+
+    name: str = "simulated"
+    options: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.name not in ESTIMATORS:
+            raise InputError(f"mono: unknown estimator {self.name!r}; choose from {sorted(ESTIMATORS)}")
+        if not isinstance(self.options, Mapping):
+            raise InputError(f"mono: options must be a mapping, got {self.options!r}")
+        object.__setattr__(self, "options", dict(self.options))
+
+    @classmethod
+    def parse(cls, text: str, seed: int | None = None) -> "MonoChoice":
+        """``--mono NAME[:VALUE]``; ``seed`` is simulated's seed when the text gives none."""
+        name, sep, value = str(text).partition(":")
+        kind = MONO_KINDS.get(name)
+        if kind is None:
+            raise InputError(f"--mono {text!r}: expected {mono_grammar()}")
+        if not value:
+            if kind.required:
+                raise InputError(f"--mono {text!r}: {name} needs {kind.what}: --mono {name}:{kind.option.upper()}")
+            return cls(name, {kind.option: seed} if seed is not None else {})
+        if not kind.path:
+            if not value.isdigit():
+                raise InputError(f"--mono {text!r}: the value after '{name}:' must be {kind.what}, e.g. {name}:3")
+            return cls(name, {kind.option: int(value)})
+        path = Path(value).expanduser()
+        if not path.exists():
+            raise InputError(f"--mono {text!r}: {path} does not exist (expected {kind.what})")
+        return cls(name, {kind.option: str(path.resolve())})
+
+    @property
+    def text(self) -> str:
+        kind = MONO_KINDS.get(self.name)
+        value = self.options.get(kind.option) if kind else None
+        return self.name if value is None else f"{self.name}:{value}"
+
+    def resolved(self, seed: int) -> "MonoChoice":
+        """Paths made absolute; the stand-in seeded with ``seed`` unless it has its own."""
+        options = dict(self.options)
+        for key in ("weights", "folder"):
+            if options.get(key) is not None:
+                options[key] = str(Path(options[key]).expanduser().resolve())
+        if self.name == "simulated":
+            options.setdefault("seed", seed)
+        return MonoChoice(self.name, options)
+
+    def build(self, device: str | None = None) -> MonoEstimator:
+        options = dict(self.options)
+        kind = MONO_KINDS.get(self.name)
+        if device is not None and kind is not None and kind.on_device:
+            options.setdefault("device", device)
+        return make_estimator(self.name, **options)

@@ -24,17 +24,17 @@ from typing import Any
 import lightning as L
 import torch
 
+from base.config import dataclass_from_mapping
 from base.errors import InputError
 from training import sml
-from training.data import (
+from training.cache import (
     CachedFrames,
-    DataConfig,
     PrecomputeSpec,
     cache_path,
-    dataclass_from_mapping,
     precompute,
     read_cache_report,
 )
+from training.data import DataConfig, load_sections
 from training.losses import GRADIENT_SCALES, GRADIENT_WEIGHT, sml_loss
 
 CHECKPOINT_DIR = "checkpoints"
@@ -170,14 +170,13 @@ class TrainConfig:
     def from_mapping(cls, mapping: Any, source: str) -> "TrainConfig":
         if not isinstance(mapping, dict) or "data" not in mapping:
             raise InputError(f"{source}: expected a mapping with at least a 'data:' section")
-        return dataclass_from_mapping(
-            cls, {**mapping, "source": source}, source,
-            data=lambda v: DataConfig.from_mapping(v, source),
-            model=lambda v: dataclass_from_mapping(ModelConfig, v, f"{source}: model"),
-            optim=lambda v: dataclass_from_mapping(OptimConfig, v, f"{source}: optim"),
-            trainer=lambda v: dataclass_from_mapping(TrainerConfig, v, f"{source}: trainer"),
-            checkpoint=lambda v: dataclass_from_mapping(CheckpointConfig, v, f"{source}: checkpoint"),
-        )
+        def load(section, kind):
+            return lambda v: dataclass_from_mapping(kind, v, f"{source}: {section}")
+
+        values = load_sections({**mapping, "source": source}, source, data=lambda v: DataConfig.from_mapping(v, source),
+                               model=load("model", ModelConfig), optim=load("optim", OptimConfig),
+                               trainer=load("trainer", TrainerConfig), checkpoint=load("checkpoint", CheckpointConfig))
+        return dataclass_from_mapping(cls, values, source)
 
     def precompute_spec(self) -> PrecomputeSpec:
         return PrecomputeSpec.from_config(self.data, self.model.depth_range, self.seed)
@@ -314,6 +313,9 @@ class SMLModule(L.LightningModule):
         hyper["data"] = {
             "mono": report.mono_label, "mono_is_stand_in": report.stand_in, "cache": str(report.path),
             "valid_range": [spec.valid_range.min_depth, spec.valid_range.max_depth],
+            # The scale the network learned at (training.inputs.NetworkSize): eval and infer run at it by default.
+            "train_size": list(datamodule.config.data.train_size),
+            "cache_size": list(spec.cache_size) if spec.cache_size else None,
             "degenerate_frames": {name: split.too_few_points for name, split in report.splits.items()},
         }
 
@@ -338,7 +340,11 @@ def resolve_strategy(trainer: TrainerConfig):
 
 def build_trainer(config: TrainConfig) -> L.Trainer:
     from lightning.fabric.utilities.exceptions import MisconfigurationException
-    from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, TQDMProgressBar
+    from lightning.pytorch.callbacks import (
+        LearningRateMonitor,
+        ModelCheckpoint,
+        TQDMProgressBar,
+    )
     from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 
     t, c = config.trainer, config.checkpoint

@@ -1,0 +1,405 @@
+"""The SML training cache: the precompute writes every frame's model inputs and targets once to one HDF5 file
+(h5py); ``CachedFrames`` (a torch Dataset) reads them back for training and validation.
+
+``precompute`` runs, once per frame of each split (frames from training.sources): the monocular estimator
+(training.mono), then GA and scaffolding (training.inputs.align_and_scaffold). The file's name hashes every
+setting (``PrecomputeSpec.digest``), so a changed setting never reuses a stale cache. Per split:
+
+    ga_inv, scaffold              H x W float32: GA inverse depth (1/m, clamped), scale map (1 outside the hull)
+    sparse_inv, sparse_valid      sparse inverse depth (1/m, 0 = none) and its validity
+    target_inv, target_valid      ground-truth inverse depth inside the valid range and its validity
+    rgb                           H x W x 3 uint8 (only with store_rgb)
+    ga_status, ga_scale, ga_shift, n_points, scaffold_status    per frame (non-OK status = identity fallback)
+    names, K
+
+The normalisation statistics the reference uses (mean / std of GA depth and of the per-frame [0, 1]-rescaled
+scaffolding) are computed over the training split only and stored in the file's attributes. Degenerate frames
+(fewer than 3 valid sparse points, or a singular / collinear fit) fall back to the identity (GA scale 1, shift 0;
+scaffold all ones), are flagged and counted, and never stop the run. The file is written under a temporary name
+and renamed when complete (base.io.atomic_path).
+
+``CachedFrames`` resizes each whole frame to cover the training size (training.inputs.cover_size) and crops it
+(random crop and horizontal flip when augmenting, a centre crop otherwise), then normalises it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from base.errors import InputError
+from base.io import atomic_path
+from training.align import MIN_POINTS, AlignStatus, DepthRange
+from training.data import DataConfig, depth_range
+from training.inputs import (
+    NormStats,
+    align_and_scaffold,
+    cover_size,
+    normalized_inputs,
+    resize_linear,
+    resize_nearest,
+    resize_sparse,
+    scale_intrinsics,
+    target_inverse_depth,
+    unit_range,
+)
+from training.mono import MonoChoice
+from training.scaffold import ScaffoldStatus
+from training.sml import InputSpec
+from training.sources import FrameSource, SourceConfig, open_source
+
+CACHE_FORMAT = "visynth-sml-cache"
+CACHE_VERSION = 2  # 2: sparse points drawn by training.sources (the seeds eval uses)
+
+
+@dataclass(frozen=True)
+class PrecomputeSpec:
+    """Everything the cache's contents depend on; its hash names the cache file."""
+
+    splits: tuple[tuple[str, SourceConfig], ...]
+    mono: MonoChoice
+    valid_range: DepthRange
+    prediction_range: DepthRange
+    cache_size: tuple[int, int] | None = None
+    store_rgb: bool = False
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        names = [name for name, _ in self.splits]
+        if not names or names[0] != "train" or len(set(names)) != len(names):
+            raise InputError(f"precompute: the splits must start with 'train' and be distinct, got {names}")
+
+    @classmethod
+    def from_config(cls, data: DataConfig, prediction_range: tuple[float, float], seed: int) -> "PrecomputeSpec":
+        return cls(
+            splits=tuple((name, source.resolved()) for name, source in data.splits()),
+            mono=data.mono.resolved(seed),
+            valid_range=depth_range(data.valid_range, "data.valid_range"),
+            prediction_range=depth_range(prediction_range, "model.depth_range"),
+            cache_size=data.cache_size,
+            store_rgb=data.store_rgb,
+            seed=seed,
+        )
+
+    def to_dict(self) -> dict:
+        return {
+            "format": CACHE_FORMAT, "version": CACHE_VERSION,
+            "splits": [[name, source.to_dict()] for name, source in self.splits],
+            "mono": {"name": self.mono.name, "options": self.mono.options},
+            "valid_range": [self.valid_range.min_depth, self.valid_range.max_depth],
+            "prediction_range": [self.prediction_range.min_depth, self.prediction_range.max_depth],
+            "cache_size": list(self.cache_size) if self.cache_size else None,
+            "store_rgb": self.store_rgb, "seed": self.seed,
+        }
+
+    def digest(self) -> str:
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+
+
+class _RunningMoments:
+    """Mean and variance over many arrays (Chan et al.'s pairwise update, float64)."""
+
+    def __init__(self) -> None:
+        self.count, self.mean, self.m2 = 0, 0.0, 0.0
+
+    def add(self, values: np.ndarray) -> None:
+        values = np.asarray(values, np.float64).ravel()
+        n = values.size
+        if n == 0:
+            return
+        mean = float(values.mean())
+        m2 = float(((values - mean) ** 2).sum())
+        total = self.count + n
+        delta = mean - self.mean
+        self.mean += delta * n / total
+        self.m2 += m2 + delta * delta * self.count * n / total
+        self.count = total
+
+    @property
+    def std(self) -> float:
+        return float(np.sqrt(self.m2 / self.count)) if self.count else 0.0
+
+
+# ------------------------------------------------------------------------------------------- precompute
+
+
+@dataclass(frozen=True)
+class SplitReport:
+    split: str
+    frames: int
+    too_few_points: int  # frames with < MIN_POINTS valid sparse points (GA and scaffold fell back to identity)
+    ga_fallback: dict  # AlignStatus name -> frames
+    scaffold_fallback: dict  # ScaffoldStatus name -> frames
+    mean_points: float
+    sparse_shortfall_frames: int  # frames where a sparse protocol could not place every point it was asked for
+    notes: tuple[str, ...] = ()
+
+    def lines(self) -> list[str]:
+        ga = ", ".join(f"{k.lower()} {v}" for k, v in self.ga_fallback.items() if v) or "none"
+        sc = ", ".join(f"{k.lower()} {v}" for k, v in self.scaffold_fallback.items() if v) or "none"
+        out = [f"{self.split}: {self.frames} frames, {self.mean_points:.1f} sparse points per frame on average; "
+               f"degenerate (< {MIN_POINTS} points, identity GA and scaffold): {self.too_few_points}; "
+               f"GA fallbacks: {ga}; scaffold fallbacks: {sc}"]
+        if self.sparse_shortfall_frames:
+            out.append(f"{self.split}: {self.sparse_shortfall_frames} frames got fewer sparse points than requested")
+        return out + [f"{self.split}: {note}" for note in self.notes]
+
+
+@dataclass(frozen=True)
+class CacheReport:
+    path: Path
+    stats: NormStats
+    mono_label: str
+    stand_in: bool
+    splits: dict  # split -> SplitReport
+    reused: bool = False
+
+    def lines(self) -> list[str]:
+        head = f"cache {self.path} ({'reused' if self.reused else 'written'}); monocular depth: {self.mono_label}"
+        if self.stand_in and "stand-in" not in self.mono_label.lower():
+            head += " [a stand-in made from ground truth, not a monocular network]"
+        s = self.stats
+        out = [head, f"normalisation (train split): GA depth {s.ga_mean:.6g} +- {s.ga_std:.6g} 1/m, "
+                     f"scaffolding [0,1] {s.scaffold_mean:.6g} +- {s.scaffold_std:.6g}"]
+        for report in self.splits.values():
+            out += report.lines()
+        return out
+
+    def to_dict(self) -> dict:
+        return {"path": str(self.path), "stats": self.stats.to_dict(), "mono_label": self.mono_label,
+                "stand_in": self.stand_in, "splits": {k: dataclasses.asdict(v) for k, v in self.splits.items()}}
+
+
+def cache_path(cache_dir: str | os.PathLike, spec: PrecomputeSpec) -> Path:
+    return Path(cache_dir).expanduser().resolve() / f"sml-cache-{spec.digest()}.h5"
+
+
+def _counts(enum_cls, codes: np.ndarray) -> dict:
+    return {s.name: int(np.sum(codes == s)) for s in enum_cls if s != 0}
+
+
+def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool) -> None:
+    import h5py
+
+    height, width = size
+    maps = {"ga_inv": np.float32, "scaffold": np.float32, "sparse_inv": np.float32, "sparse_valid": bool,
+            "target_inv": np.float32, "target_valid": bool}
+    for name, dtype in maps.items():
+        group.create_dataset(name, (n, height, width), dtype=dtype, chunks=(1, height, width), compression="lzf")
+    if store_rgb:
+        group.create_dataset("rgb", (n, height, width, 3), dtype=np.uint8, chunks=(1, height, width, 3), compression="lzf")
+    for name, dtype in (("ga_status", np.int8), ("scaffold_status", np.int8), ("n_points", np.int32),
+                        ("ga_scale", np.float64), ("ga_shift", np.float64), ("sparse_requested", np.int32)):
+        group.create_dataset(name, (n,), dtype=dtype)
+    group.create_dataset("names", (n,), dtype=h5py.string_dtype())
+    group.create_dataset("K", (n, 3, 3), dtype=np.float64)
+
+
+def _write_split(f, split: str, frames: FrameSource, estimator, spec: PrecomputeSpec, progress: bool,
+                 moments: tuple[_RunningMoments, _RunningMoments] | None) -> SplitReport:
+    from tqdm import tqdm
+
+    group = f.create_group(split)
+    size = spec.cache_size
+    n = len(frames)
+    created = False
+    bar = tqdm(total=n, desc=f"precompute {split}", unit="frame", disable=not progress)
+    written = 0
+    for k, source_frame in enumerate(frames):
+        sample = source_frame.sample
+        frame_size = (sample.height, sample.width)
+        if not created:
+            size = size or frame_size
+            _create_split(group, n, size, spec.store_rgb)
+            created = True
+        elif spec.cache_size is None and frame_size != size:
+            raise InputError(f"{sample.name}: frame is {frame_size[1]}x{frame_size[0]} but earlier {split} frames are "
+                             f"{size[1]}x{size[0]}; set data.cache_size: [H, W] to cache frames of mixed sizes")
+        mono_inv = source_frame.mono_inverse_depth(estimator)
+        aligned = align_and_scaffold(mono_inv, sample.sparse_depth_m, sample.sparse_valid,
+                                     spec.valid_range, spec.prediction_range)
+        target, target_valid = target_inverse_depth(sample.depth_gt_m, spec.valid_range)
+        ga_inv, scaffold = resize_linear(aligned.ga_inv, size), resize_linear(aligned.scaffold, size)
+        sparse_inv, sparse_valid = resize_sparse(aligned.sparse_inv, aligned.sparse_valid, size)
+        target_valid = resize_nearest(target_valid, size)
+        target = np.where(target_valid, resize_nearest(target, size), 0).astype(np.float32)
+        group["ga_inv"][k], group["scaffold"][k] = ga_inv, scaffold
+        group["sparse_inv"][k], group["sparse_valid"][k] = sparse_inv, sparse_valid
+        group["target_inv"][k], group["target_valid"][k] = target, target_valid
+        if spec.store_rgb:
+            group["rgb"][k] = resize_linear(sample.rgb, size)
+        group["ga_status"][k], group["scaffold_status"][k] = int(aligned.ga.status), int(aligned.scaffold_status)
+        group["n_points"][k] = aligned.n_points
+        group["ga_scale"][k], group["ga_shift"][k] = float(aligned.ga.scale), float(aligned.ga.shift)
+        group["sparse_requested"][k] = sample.sparse_requested if sample.sparse_requested is not None else -1
+        group["names"][k] = sample.name
+        group["K"][k] = scale_intrinsics(sample.K, frame_size, size)
+        if moments is not None:
+            moments[0].add(ga_inv)
+            moments[1].add(unit_range(scaffold))
+        written += 1
+        bar.update()
+    bar.close()
+    if written != n:
+        raise InputError(f"{split}: the source listed {n} frames but gave {written} (a file changed while reading?)")
+    n_points = group["n_points"][:]
+    requested = group["sparse_requested"][:]
+    report = SplitReport(
+        split=split, frames=n,
+        too_few_points=int(np.sum(n_points < MIN_POINTS)),
+        ga_fallback=_counts(AlignStatus, group["ga_status"][:]),
+        scaffold_fallback=_counts(ScaffoldStatus, group["scaffold_status"][:]),
+        mean_points=float(n_points.mean()),
+        sparse_shortfall_frames=int(np.sum((requested >= 0) & (n_points < requested))),
+        notes=tuple(frames.notes),
+    )
+    group.attrs["report"] = json.dumps(dataclasses.asdict(report))
+    return report
+
+
+def read_cache_report(path: str | os.PathLike, reused: bool = True) -> CacheReport:
+    """The report stored in a complete cache file."""
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: cache file not found (run the precompute: `visynth train --config FILE --precompute-only`)")
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != CACHE_FORMAT or not f.attrs.get("complete", False):
+                raise InputError(f"{path}: not a complete visynth SML cache")
+            stats = NormStats.from_dict(json.loads(f.attrs["stats"]), str(path))
+            splits = {}
+            for name in json.loads(f.attrs["split_names"]):
+                fields = json.loads(f[name].attrs["report"])
+                splits[name] = SplitReport(**{**fields, "notes": tuple(fields["notes"])})
+            return CacheReport(path, stats, str(f.attrs["mono_label"]), bool(f.attrs["stand_in"]), splits, reused)
+    except OSError as error:
+        raise InputError(f"{path}: not a readable HDF5 cache ({error}); delete it and run the precompute again") from None
+
+
+def precompute(spec: PrecomputeSpec, cache_dir: str | os.PathLike, progress: bool = True) -> CacheReport:
+    """Build (or reuse) the HDF5 cache for ``spec``; returns its report (counts of degenerate frames, stats)."""
+    import h5py
+
+    path = cache_path(cache_dir, spec)
+    if path.is_file():
+        return read_cache_report(path)
+    # Every split's frames are opened first, so a missing file is reported before any estimator runs.
+    sources = [(split, open_source(source, spec.seed)) for split, source in spec.splits]
+    estimator = spec.mono.build()
+    train_moments = (_RunningMoments(), _RunningMoments())
+    reports = {}
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"], f.attrs["version"] = CACHE_FORMAT, CACHE_VERSION
+        f.attrs["spec"] = json.dumps(spec.to_dict(), sort_keys=True, default=str)
+        f.attrs["mono_label"], f.attrs["stand_in"] = estimator.label, bool(estimator.is_stand_in)
+        f.attrs["split_names"] = json.dumps([split for split, _ in sources])
+        for split, frames in sources:
+            moments = train_moments if split == "train" else None
+            reports[split] = _write_split(f, split, frames, estimator, spec, progress, moments)
+        ga, sc = train_moments
+        # A constant channel (e.g. every frame degenerate) would divide by zero; std 1 leaves it centred.
+        stats = NormStats(ga.mean, ga.std if ga.std > 0 else 1.0, sc.mean, sc.std if sc.std > 0 else 1.0)
+        f.attrs["stats"] = json.dumps(stats.to_dict())
+        f.attrs["complete"] = True
+    return CacheReport(path, stats, estimator.label, bool(estimator.is_stand_in), reports, reused=False)
+
+
+# ------------------------------------------------------------------------------------------- torch Dataset
+
+
+class CachedFrames(torch.utils.data.Dataset):
+    """torch Dataset over one split of a cache: dicts of x (C x h x w), ga_inv, target_inv, target_valid.
+
+    augment: random crop + horizontal flip (training); otherwise a centre crop. Every frame is first resized,
+    keeping its aspect, to the smallest size that covers ``size``.
+    """
+
+    def __init__(self, path: str | os.PathLike, split: str, inputs: InputSpec, size: tuple[int, int],
+                 augment: bool = False, stats: NormStats | None = None) -> None:
+        import h5py
+
+        self.path = Path(path)
+        report = read_cache_report(self.path)
+        self.stats = stats or report.stats
+        self.inputs = inputs
+        self.size = tuple(size)
+        self.augment = augment
+        self.split = split
+        with h5py.File(self.path, "r") as f:
+            if split not in f:
+                raise InputError(f"{self.path}: the cache has no {split!r} split (has {json.loads(f.attrs['split_names'])})")
+            self._length = int(f[split]["ga_inv"].shape[0])
+            has_rgb = "rgb" in f[split]
+        needs_rgb = {"gradients", "grayscale", "rgb"} & set(inputs.channels)
+        if needs_rgb and not has_rgb:
+            raise InputError(f"{self.path}: inputs {sorted(needs_rgb)} need the RGB images; set data.store_rgb: true")
+        self._file = None
+        self._pid = None
+
+    def __len__(self) -> int:
+        return self._length
+
+    def __getstate__(self):  # an h5py handle does not survive a DataLoader worker fork / spawn
+        state = self.__dict__.copy()
+        state["_file"], state["_pid"] = None, None
+        return state
+
+    def _group(self):
+        import h5py
+
+        if self._file is None or self._pid != os.getpid():
+            self._file = h5py.File(self.path, "r")
+            self._pid = os.getpid()
+        return self._file[self.split]
+
+    def _window(self, full: tuple[int, int]) -> tuple[int, int, bool]:
+        height, width = self.size
+        if self.augment:
+            top = int(torch.randint(0, full[0] - height + 1, ()))
+            left = int(torch.randint(0, full[1] - width + 1, ()))
+            return top, left, bool(torch.rand(()) < 0.5)
+        return (full[0] - height) // 2, (full[1] - width) // 2, False
+
+    def __getitem__(self, index: int) -> dict:
+        group = self._group()
+        ga = group["ga_inv"][index]
+        scaffold_unit = unit_range(group["scaffold"][index])  # rescaled over the whole frame, as the reference
+        target, target_valid = group["target_inv"][index], group["target_valid"][index]
+        sparse_inv, sparse_valid = group["sparse_inv"][index], group["sparse_valid"][index]
+        rgb = group["rgb"][index] if "rgb" in group else None
+
+        full = cover_size(ga.shape, self.size)
+        ga, scaffold_unit = resize_linear(ga, full), resize_linear(scaffold_unit, full)
+        target_valid = resize_nearest(target_valid, full)
+        target = np.where(target_valid, resize_nearest(target, full), 0)
+        _, sparse_valid = resize_sparse(sparse_inv, sparse_valid, full)  # the points only feed a confidence map
+        rgb = resize_linear(rgb, full) if rgb is not None else None
+
+        top, left, flip = self._window(full)
+
+        def cut(a):
+            a = a[top:top + self.size[0], left:left + self.size[1]]
+            return np.ascontiguousarray(a[:, ::-1] if flip else a)
+
+        ga, scaffold_unit, target, target_valid = cut(ga), cut(scaffold_unit), cut(target), cut(target_valid)
+        sparse_valid = cut(sparse_valid)
+        rgb = cut(rgb) if rgb is not None else None
+        x = normalized_inputs(self.inputs, self.stats, ga, scaffold_unit, rgb=rgb, sparse_valid=sparse_valid)
+        return {
+            "x": torch.from_numpy(x),
+            "ga_inv": torch.from_numpy(ga.astype(np.float32))[None],
+            "target_inv": torch.from_numpy(target.astype(np.float32))[None],
+            "target_valid": torch.from_numpy(target_valid.astype(bool))[None],
+            "index": index,
+        }

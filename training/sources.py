@@ -1,0 +1,345 @@
+"""Frame sources: every dataset's frames with their sparse depth, for training, inference, evaluation and studies.
+
+One ``SourceConfig`` names where frames come from; ``open_source`` turns it into a ``FrameSource`` (len() and
+iteration over ``SourceFrame`` objects). Training's precompute, `visynth eval` and the studies all read frames
+here, so the same recipe and seed give the same sparse points everywhere.
+
+    visynth    sequences written by visynth: a folder of sequences, or a dataset built by `visynth dataset build`
+               (DIR/<split>/<scene>/<seq>/); every folder holding a complete meta.json is a sequence. ``sparse``
+               names a stored sparse set (sequence/sparse/<name>/) or is a recipe PATTERN:POINTS[:SOURCE].
+    tartanair  TartanAir (training.datasets.tartanair); ``sparse`` is a recipe PATTERN:POINTS[:SOURCE], e.g.
+               vins:150:gt (the paper's VINS-Mono-tracker proxy).
+    void       the VOID release's list files (training.datasets.void); its own sparse depth at ``density``, or a
+               recipe.
+    nyuv2      nyu_depth_v2_labeled.mat + splits.mat (training.datasets.nyuv2); ``sparse`` is a protocol
+               uniform:N | harris_kmeans:N, drawn per frame.
+
+Sparse depth made here (``with_sparse``): a sim.sparse recipe (a SparsifySpec) runs along each sequence with the
+seed ``stream(seed, "sparse", sequence key)``; a per-frame protocol (training.datasets.sparse_protocols) draws with
+``stream(seed, "sparse", protocol name, frame name)``. Nothing else seeds sparse points.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from base.errors import InputError
+from base.seeding import stream
+from training.datasets import DepthSample, check_depth_finite
+
+SOURCE_KINDS = ("visynth", "tartanair", "void", "nyuv2")
+VOID_DENSITIES = (150, 500, 1500)
+
+
+def is_recipe(sparse: str | None) -> bool:
+    """A sim.sparse recipe PATTERN:POINTS[:SOURCE] (a stored set's name or a protocol has no such form)."""
+    from sim.sparse.sparsify import PATTERNS
+
+    return sparse is not None and ":" in sparse and sparse.partition(":")[0] in PATTERNS
+
+
+@dataclass(frozen=True)
+class SourceConfig:
+    """Where one split's frames come from (see the module docstring for each kind)."""
+
+    kind: str
+    root: str
+    split: str | None = None  # visynth: DIR/<split>/ of a built dataset; void / nyuv2: train | test
+    sparse: str | None = None
+    density: int = 150  # void: the release's own points at this density
+    splits_file: str | None = None  # nyuv2: default splits.mat beside the .mat
+    sequences: tuple[str, ...] | None = None  # tartanair: sequence names relative to the root
+    max_frames: int | None = None  # keep only the first N frames (quick runs)
+
+    def __post_init__(self) -> None:
+        if self.kind not in SOURCE_KINDS:
+            raise InputError(f"data source kind {self.kind!r} is unknown; expected one of {list(SOURCE_KINDS)}")
+        if not isinstance(self.root, str) or not self.root:
+            raise InputError(f"data source {self.kind}: 'root' must name a folder or file, got {self.root!r}")
+        if self.sequences is not None:
+            object.__setattr__(self, "sequences", tuple(str(s) for s in self.sequences))
+        if self.max_frames is not None and (not isinstance(self.max_frames, int) or self.max_frames < 1):
+            raise InputError(f"data source {self.kind}: max_frames must be a positive integer, got {self.max_frames!r}")
+        needs_sparse = {"visynth": "a stored sparse set name (e.g. uniform_50_gt) or a recipe PATTERN:POINTS[:SOURCE]",
+                        "tartanair": "a sim.sparse recipe PATTERN:POINTS[:SOURCE], e.g. vins:150:gt",
+                        "nyuv2": "a protocol uniform:N or harris_kmeans:N"}
+        if self.kind in needs_sparse and not self.sparse:
+            raise InputError(f"data source {self.kind} ({self.root}): 'sparse' is required: {needs_sparse[self.kind]}")
+        if self.kind == "tartanair" and not is_recipe(self.sparse):
+            raise InputError(f"data source tartanair ({self.root}): sparse {self.sparse!r} is not a recipe; "
+                             f"expected {needs_sparse['tartanair']}")
+        if self.kind == "void":
+            if self.sparse and not is_recipe(self.sparse):
+                raise InputError(f"data source void ({self.root}): sparse {self.sparse!r}: VOID ships its own sparse "
+                                 "depth (choose it with 'density'); 'sparse' may only be a recipe PATTERN:POINTS[:SOURCE]")
+            if self.density not in VOID_DENSITIES:
+                raise InputError(f"data source void ({self.root}): density must be one of {list(VOID_DENSITIES)}, "
+                                 f"got {self.density!r}")
+        if self.kind in ("void", "nyuv2") and self.split is None:
+            raise InputError(f"data source {self.kind} ({self.root}): 'split' is required (train or test)")
+
+    def resolved(self) -> "SourceConfig":
+        """The same source with absolute paths (relative ones are taken from the working directory)."""
+        splits_file = str(Path(self.splits_file).expanduser().resolve()) if self.splits_file else None
+        return dataclasses.replace(self, root=str(Path(self.root).expanduser().resolve()), splits_file=splits_file)
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["sequences"] = list(self.sequences) if self.sequences is not None else None
+        return d
+
+
+@dataclass(frozen=True)
+class SourceFrame:
+    sample: DepthSample
+    instances: np.ndarray | None = None  # instance ids (visynth only; the simulated estimator uses them)
+
+    @property
+    def mono_name(self) -> str:
+        """The name the monocular estimator gets: '/' -> '_', so precomputed maps sit in one flat folder."""
+        return self.sample.name.replace("/", "_")
+
+    def mono_inverse_depth(self, estimator) -> np.ndarray:
+        """This frame through a training.mono estimator (the stand-in also gets the ground truth and the ids)."""
+        return estimator.predict(self.sample.rgb, name=self.mono_name, depth=self.sample.depth_gt_m,
+                                 instances=self.instances)
+
+
+@dataclass(frozen=True)
+class FrameSource:
+    """Frames in order: len() and iteration over SourceFrame objects; ``notes`` tells what was skipped."""
+
+    length: int
+    iterate: Callable[[], Iterator[SourceFrame]]
+    notes: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return self.length
+
+    def __iter__(self) -> Iterator[SourceFrame]:
+        return itertools.islice(self.iterate(), self.length)
+
+
+@dataclass(frozen=True)
+class FrameGroup:
+    """Frames that form one sequence (trackers run along it); ``poses`` (N, 4, 4) T_world_cam or None."""
+
+    key: str
+    K: np.ndarray
+    length: int
+    frames: Callable[[], Iterator[SourceFrame]]  # with ground truth; sparse depth, if any, is the dataset's own
+    poses: np.ndarray | None = None
+    is_sequence: bool = True
+
+
+# ------------------------------------------------------------------------------------------- visynth sequences
+
+
+def find_visynth_sequences(root: str | Path, split: str | None = None, notes: list[str] | None = None) -> list[Path]:
+    """Complete visynth sequences under root (or root/<split>): every folder with a complete meta.json.
+    Incomplete ones are skipped, with a line in ``notes``."""
+    from sim.sequence import read_meta
+
+    base = Path(root) / split if split else Path(root)
+    if not base.is_dir():
+        what = f"split folder {split!r} of a built dataset" if split else "folder of visynth sequences"
+        raise InputError(f"{base}: not found (expected the {what})")
+    found = []
+    for meta_path in sorted(base.rglob("meta.json")):
+        meta = read_meta(meta_path.parent)
+        if not isinstance(meta, dict) or "intrinsics" not in meta:
+            continue  # some other tool's meta.json
+        if meta.get("status") != "complete":
+            if notes is not None:
+                notes.append(f"skipped incomplete sequence {meta_path.parent} (status {meta.get('status')!r})")
+            continue
+        found.append(meta_path.parent)
+    if not found:
+        raise InputError(f"{base}: no complete visynth sequence (no folder with a complete meta.json)")
+    return found
+
+
+def stored_sparse_sets(sequence: str | Path) -> list[str]:
+    """The names of a sequence's stored sparse sets (sequence/sparse/<name>/)."""
+    folder = Path(sequence) / "sparse"
+    return sorted(p.name for p in folder.glob("*") if p.is_dir() and not p.name.startswith(".")) if folder.is_dir() else []
+
+
+def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None) -> SourceFrame:
+    from sim.sequence import depth_path
+    from sim.sparse.store import read_sparse
+
+    frame = seq[i]
+    depth_file = depth_path(seq.root, i)
+    depth = np.asarray(frame.depth)
+    if depth.dtype.kind != "f" or depth.shape != frame.rgb.shape[:2]:
+        raise InputError(f"{depth_file}: expected float metres of shape {frame.rgb.shape[:2]}, got {depth.dtype} {depth.shape}")
+    depth = check_depth_finite(depth.astype(np.float32, copy=False), str(depth_file))
+    sparse = valid = None
+    if sparse_name is not None:
+        sparse, valid = read_sparse(seq.root, sparse_name, i)
+        if sparse.shape != depth.shape or valid.shape != depth.shape:
+            raise InputError(f"{seq.root / 'sparse' / sparse_name}: frame {i:06d} is {sparse.shape[1]}x{sparse.shape[0]} "
+                             f"(validity {valid.shape[1]}x{valid.shape[0]}), the image is {depth.shape[1]}x{depth.shape[0]}")
+    instances = frame.instance if frame.instance is not None and frame.instance.shape == depth.shape else None
+    sample = DepthSample(name=f"{rel}/{i:06d}", rgb=frame.rgb, depth_gt_m=depth, K=np.asarray(seq.K, np.float64),
+                         sparse_depth_m=sparse, sparse_valid=valid, pose=np.asarray(frame.T_world_cam, np.float64))
+    return SourceFrame(sample, instances)
+
+
+def _visynth_groups(root: Path, split: str | None, sparse_name: str | None, notes: list[str]) -> list[FrameGroup]:
+    from sim.sequence import load_sequence
+
+    groups = []
+    for folder in find_visynth_sequences(root, split, notes):
+        seq = load_sequence(folder)
+        if sparse_name is not None and sparse_name not in stored_sparse_sets(seq.root):
+            present = stored_sparse_sets(seq.root)
+            raise InputError(f"{seq.root}: no sparse set {sparse_name!r} (has {', '.join(present) or 'none'}; make one "
+                             "with `visynth sparsify` or `visynth generate --sparse`, or give a recipe PATTERN:POINTS)")
+        rel = seq.root.relative_to(root).as_posix() if seq.root != root else seq.root.name
+
+        def frames(seq=seq, rel=rel):
+            return (_visynth_frame(seq, rel, i, sparse_name) for i in range(len(seq)))
+
+        groups.append(FrameGroup(rel, np.asarray(seq.K, np.float64), len(seq), frames, np.asarray(seq.poses)))
+    return groups
+
+
+# ------------------------------------------------------------------------------------------- groups per dataset
+
+
+def frame_groups(kind: str, root: str | Path, split: str | None = None, *, stored: str | None = None, density: int = 150,
+                 splits_file: str | None = None, sequences: tuple[str, ...] | None = None,
+                 notes: list[str] | None = None) -> list[FrameGroup]:
+    """A dataset's frames with ground truth, grouped by sequence. visynth frames carry the points of the stored
+    set ``stored`` (if given); VOID frames carry the release's own points at ``density``."""
+    notes = [] if notes is None else notes
+    root = Path(root).expanduser().resolve()
+    if kind == "visynth":
+        return _visynth_groups(root, split, stored, notes)
+    if kind == "tartanair":
+        from sim.frames import tartanair_to_cv_pose
+        from training.datasets.tartanair import TartanAirDataset
+
+        data = TartanAirDataset(root, sequences)
+        groups, start = [], 0
+        for sequence in data.sequences:
+            def frames(start=start, n=len(sequence)):
+                return (SourceFrame(data[start + i]) for i in range(n))
+
+            groups.append(FrameGroup(sequence.name, data.K, len(sequence), frames, tartanair_to_cv_pose(sequence.poses_ned)))
+            start += len(sequence)
+        return groups
+    if kind == "void":
+        from training.datasets.void import VoidDataset, read_intrinsics, read_pose
+
+        data = VoidDataset(root, density, split)
+        keys = [f.name.rsplit("/", 1)[0] for f in data.frames]
+        groups = []
+        for key, members in itertools.groupby(range(len(keys)), key=lambda i: keys[i]):
+            members = list(members)
+            files = [data.frames[i] for i in members]
+            poses = (np.stack([read_pose(f.absolute_pose) for f in files])
+                     if all(f.absolute_pose is not None for f in files) else None)
+
+            def frames(members=members):
+                return (SourceFrame(data[i]) for i in members)
+
+            groups.append(FrameGroup(key, read_intrinsics(files[0].intrinsics), len(members), frames, poses))
+        return groups
+    from training.datasets.nyuv2 import NyuV2Dataset
+
+    data = NyuV2Dataset(root, split, splits_file)
+    return [FrameGroup("nyuv2", data[0].K if len(data) else np.eye(3), len(data),
+                       lambda: (SourceFrame(data[i]) for i in range(len(data))), None, is_sequence=False)]
+
+
+# ------------------------------------------------------------------------------------------- sparse depth
+
+
+def sparse_spec(text: str, kind: str):
+    """A source's ``sparse`` text -> what ``with_sparse`` draws: a SparsifySpec (a recipe) or a SparseProtocol
+    (nyuv2); None when the frames carry their own points (a stored set, VOID's release)."""
+    if kind == "nyuv2":
+        from training.datasets.sparse_protocols import parse_sparse_protocol
+
+        return parse_sparse_protocol(text)
+    if not is_recipe(text):
+        return None
+    from sim.sparse.sparsify import SparsifySpec
+    from sim.sparse.store import parse_spec
+
+    _, pattern, points, source = parse_spec(text)
+    return SparsifySpec(pattern, points, source)
+
+
+def sequence_seed(seed: int, key: str) -> int:
+    """The seed a recipe runs with along the sequence ``key``: a sequence always gets the same points."""
+    return int(stream(seed, "sparse", key).integers(2**31 - 1))
+
+
+def with_sparse(groups: list[FrameGroup], spec, seed: int, max_frames: int | None = None,
+                notes: list[str] | None = None) -> FrameSource:
+    """The groups' frames with sparse depth drawn by ``spec``: a sim.sparse recipe (SparsifySpec) run along each
+    group, or a per-frame protocol (a SparseProtocol); ``spec`` None keeps the frames' own points."""
+    from sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, iter_sparsify
+
+    total = sum(g.length for g in groups)
+    length = min(total, max_frames) if max_frames else total
+    recipe = isinstance(spec, SparsifySpec)
+    if recipe and spec.pattern not in SAMPLED_PATTERNS and not all(g.is_sequence for g in groups):
+        raise InputError(f"sparse pattern {spec.pattern!r} tracks points along a sequence; this dataset's frames are "
+                         f"single images (use a sampled pattern: {', '.join(SAMPLED_PATTERNS)})")
+
+    def with_points(frame: SourceFrame, depth_m, valid, requested) -> SourceFrame:
+        sample = dataclasses.replace(frame.sample, sparse_depth_m=depth_m.astype(np.float32),
+                                     sparse_valid=valid.astype(bool), sparse_requested=requested)
+        return dataclasses.replace(frame, sample=sample)
+
+    def iterate():
+        emitted = 0
+        for group in groups:
+            if emitted >= length:
+                return
+            count = min(group.length, length - emitted)
+            frames = itertools.islice(group.frames(), count)
+            emitted += count
+            if spec is None:
+                yield from frames
+            elif not recipe:
+                for frame in frames:
+                    s = frame.sample
+                    drawn = spec.sample(s.rgb, s.depth_gt_m, stream(seed, "sparse", spec.name, s.name))
+                    yield with_points(frame, drawn.depth_m, drawn.valid, drawn.requested)
+            else:
+                group_spec = dataclasses.replace(spec, seed=sequence_seed(seed, group.key))
+                poses = group.poses[:count] if group.poses is not None and spec.pattern not in SAMPLED_PATTERNS else None
+                # Three views of one lazy stream (each file is read once): images, depths, and the frames themselves.
+                for_rgb, for_depth, for_frame = itertools.tee(frames, 3)
+                sparse = iter_sparsify((f.sample.rgb for f in for_rgb), (f.sample.depth_gt_m for f in for_depth),
+                                       group.K, poses, group_spec)
+                for frame, drawn in zip(for_frame, sparse):
+                    yield with_points(frame, drawn.depth, drawn.valid, drawn.requested)
+
+    return FrameSource(length, iterate, notes if notes is not None else [])
+
+
+def open_source(config: SourceConfig, seed: int = 0) -> FrameSource:
+    """Every frame of ``config`` with its sparse depth (see the module docstring)."""
+    notes: list[str] = []
+    config = config.resolved()
+    stored = config.sparse if config.kind == "visynth" and not is_recipe(config.sparse) else None
+    groups = frame_groups(config.kind, config.root, config.split, stored=stored, density=config.density,
+                          splits_file=config.splits_file, sequences=config.sequences, notes=notes)
+    source = with_sparse(groups, sparse_spec(config.sparse, config.kind) if config.sparse else None, seed,
+                         config.max_frames, notes)
+    if len(source) == 0:
+        raise InputError(f"{config.root}: the {config.kind} source has no frames")
+    return source
