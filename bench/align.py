@@ -4,11 +4,13 @@
 
 Prints ms per frame (best of --repeats runs, so that other load on the machine inflates neither side) for
 GA (numpy per frame and batched, torch batched; the baseline is VI-Depth's full-image
-``compute_scale_and_shift_ls``) and for scaffolding (the fast numpy path and the torch
-path on the CPU, and on CUDA when present; the baseline is scipy griddata at every pixel, as VI-Depth does),
-with 150 / 500 / 1500 uniformly random sparse points. It checks that the exact scaffolds equal griddata's,
-counts the frames whose knots hold a cocircular group (there griddata's split is Qhull's to make), and the
-share of pixels where the 'own ties' scaffold (our split of those groups, no Qhull) differs from griddata.
+``compute_scale_and_shift_ls``) and for scaffolding (the default numpy path, which never calls Qhull; the
+``match_griddata_ties=True`` path, which reproduces griddata bit for bit; the torch path on the CPU, and on CUDA
+when present; the baseline is scipy griddata at every pixel, as VI-Depth does), with 150 / 500 / 1500 uniformly
+random sparse points. It states how the default agrees with griddata: the frames whose knots hold a cocircular
+group (there the split of those knots is a choice, griddata's made by Qhull's insertion order), the share of
+pixels inside such groups (training.scaffold.cocircular_region), and outside them the share of pixels that differ
+and the largest difference; plus the largest difference of the exact path anywhere.
 """
 
 from __future__ import annotations
@@ -121,33 +123,46 @@ def main(argv=None) -> int:
         row += [torch_batch_ms(align.global_align_torch, (z, v, m), device, args.repeats) for device in devices]
         print(f"{n:>7} {row[0]:>12.3f} {row[1]:>8.3f} {row[2]:>9.3f}" + "".join(f" {r:>11.3f}" for r in row[3:]))
 
-    print("\nScale-map scaffolding (knots from GA, interpolation, 1 outside the hull). 'exact': griddata's values"
-          " (our Delaunay; Qhull for frames with cocircular knots); 'own ties': our split of cocircular knots too")
-    print(f"{'points':>7} {'griddata':>9} {'exact':>7} {'speed-up':>9} {'own ties':>9} {'speed-up':>9}"
-          f" {'tie frames':>11} {'Qhull alone':>12}" + "".join(f" {'torch ' + d:>11}" for d in devices)
-          + f" {'max |exact - griddata|':>23} {'own != griddata':>16}")
+    print("\nScale-map scaffolding (knots from GA, interpolation, 1 outside the hull). 'default': our own Delaunay"
+          " (match_griddata_ties=False, no Qhull); 'exact': griddata's values (Qhull for frames with cocircular knots)")
+    print(f"{'points':>7} {'griddata':>9} {'default':>8} {'speed-up':>9} {'exact':>7} {'speed-up':>9}"
+          f" {'Qhull alone':>12}" + "".join(f" {'torch ' + d:>11}" for d in devices)
+          + f" {'tie frames':>11} {'in groups':>10} {'differ outside':>15} {'max |d| outside':>16}"
+          f" {'max |exact - griddata|':>23}")
     for n in DENSITIES:
         z, v, m = make_frames(n, args.frames)
         ga, _ = align.global_align(z, v, m)
-        worst, differing, tie_frames = 0.0, 0.0, 0
+        worst_exact = worst_outside = in_groups = differ_outside = 0.0
+        tie_frames = 0
         for i in range(len(z)):
             reference = scaffold.scaffold_reference(ga[i], v[i], m[i])
-            worst = max(worst, float(np.abs(scaffold.scaffold(ga[i], v[i], m[i]) - reference).max()))
-            own = scaffold.scaffold(ga[i], v[i], m[i], match_griddata_ties=False)
-            differing += float(np.mean(np.abs(own - reference) > 1e-5)) / len(z)
-            tie_frames += delaunay(np.column_stack(np.nonzero(m[i])[::-1]))[1]
+            exact = scaffold.scaffold(ga[i], v[i], m[i], match_griddata_ties=True)
+            worst_exact = max(worst_exact, float(np.abs(exact - reference).max()))
+            own = scaffold.scaffold(ga[i], v[i], m[i])
+            xy = np.column_stack(np.nonzero(m[i])[::-1]).astype(np.int64)
+            simplices, has_tie = delaunay(xy)
+            tie_frames += has_tie
+            region = scaffold.cocircular_region(xy, simplices, m[i].shape)
+            outside = np.abs(own - reference)[~region]
+            in_groups += float(region.mean()) / len(z)
+            differ_outside += float(np.mean(outside > 1e-5)) / len(z)
+            worst_outside = max(worst_outside, float(outside.max()))
         reference_ms = ms_per_frame(lambda i: scaffold.scaffold_reference(ga[i], v[i], m[i]), len(z), args.repeats)
-        exact_ms = ms_per_frame(lambda i: scaffold.scaffold(ga[i], v[i], m[i]), len(z), args.repeats)
-        own_ms = ms_per_frame(
-            lambda i: scaffold.scaffold(ga[i], v[i], m[i], match_griddata_ties=False), len(z), args.repeats
+        own_ms = ms_per_frame(lambda i: scaffold.scaffold(ga[i], v[i], m[i]), len(z), args.repeats)
+        exact_ms = ms_per_frame(
+            lambda i: scaffold.scaffold(ga[i], v[i], m[i], match_griddata_ties=True), len(z), args.repeats
         )
         # The floor of any path that must reproduce griddata's split of cocircular knots: its own Qhull call.
         points = [np.column_stack(np.nonzero(m[i])[::-1]).astype(np.float64) for i in range(len(z))]
         qhull_ms = ms_per_frame(lambda i: Delaunay(points[i]), len(z), args.repeats)
         torch_ms = [torch_batch_ms(scaffold.scaffold_torch, (ga, v, m), device, args.repeats) for device in devices]
-        print(f"{n:>7} {reference_ms:>9.2f} {exact_ms:>7.2f} {reference_ms / exact_ms:>8.1f}x {own_ms:>9.2f}"
-              f" {reference_ms / own_ms:>8.1f}x {f'{tie_frames}/{len(z)}':>11} {qhull_ms:>12.2f}"
-              + "".join(f" {t:>11.2f}" for t in torch_ms) + f" {worst:>23.2e} {100 * differing:>15.3f}%")
+        print(f"{n:>7} {reference_ms:>9.2f} {own_ms:>8.2f} {reference_ms / own_ms:>8.1f}x {exact_ms:>7.2f}"
+              f" {reference_ms / exact_ms:>8.1f}x {qhull_ms:>12.2f}" + "".join(f" {t:>11.2f}" for t in torch_ms)
+              + f" {f'{tie_frames}/{len(z)}':>11} {100 * in_groups:>9.3f}% {100 * differ_outside:>14.4f}%"
+              f" {worst_outside:>16.2e} {worst_exact:>23.2e}")
+    print("differ outside: pixels outside the cocircular groups where default and griddata differ by > 1e-5 (griddata"
+          " returns its fill value on some hull-boundary pixels by rounding; inside the groups both are valid"
+          " Delaunay interpolants of the same knots)")
     return 0
 
 

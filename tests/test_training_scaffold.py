@@ -68,10 +68,11 @@ def test_fast_paths_equal_griddata_on_random_inputs(shape, n_points, clustered, 
     knots = sc.knots_from_maps(ga, sparse, valid)
     rows, cols = np.mgrid[0 : shape[0], 0 : shape[1]]
     reference = griddata(knots.xy, knots.values, (cols, rows), method="linear", fill_value=1.0)
-    fast = sc.scaffold(ga, sparse, valid)
+    fast = sc.scaffold(ga, sparse, valid, match_griddata_ties=True)
     assert fast.dtype == np.float32 and fast.shape == shape
     _assert_matches_griddata(fast, reference, knots.xy, knots.values)
-    on_torch = sc.scaffold_torch(torch.from_numpy(ga), torch.from_numpy(sparse), torch.from_numpy(valid))
+    on_torch = sc.scaffold_torch(torch.from_numpy(ga), torch.from_numpy(sparse), torch.from_numpy(valid),
+                                 match_griddata_ties=True)
     assert on_torch.scale_maps.dtype == torch.float32 and tuple(on_torch.scale_maps.shape) == shape
     _assert_matches_griddata(on_torch.scale_maps.numpy(), reference, knots.xy, knots.values)
     np.testing.assert_allclose(sc.scaffold_reference(ga, sparse, valid), reference.astype(np.float32))
@@ -245,27 +246,6 @@ def test_bad_input_raises_input_error():
         sc.scaffold_torch(torch.from_numpy(ga), torch.from_numpy(sparse[:-1]), torch.from_numpy(valid))
 
 
-def _tie_region(xy, simplices, shape):
-    """Pixels of the triangles on either side of a cocircular (tied) edge: where Delaunay splits may differ."""
-    from training.delaunay import _incircle
-
-    opposite = {}
-    for t in simplices.tolist():
-        for k in range(3):
-            opposite[(t[(k + 1) % 3], t[(k + 2) % 3])] = (t, t[k])
-    region = np.zeros(shape, bool)
-    rows, cols = np.mgrid[0 : shape[0], 0 : shape[1]]
-    for (a, b), (t, _) in opposite.items():
-        if (b, a) in opposite and _incircle(xy, *t, opposite[(b, a)][1]) == 0:
-            for tri in (t, opposite[(b, a)][0]):
-                p, q, r = xy[tri]
-                edges = [
-                    (v[0] - u[0]) * (rows - u[1]) - (v[1] - u[1]) * (cols - u[0]) for u, v in ((p, q), (q, r), (r, p))
-                ]
-                region |= (edges[0] >= 0) & (edges[1] >= 0) & (edges[2] >= 0)  # closed, counter-clockwise
-    return region
-
-
 def test_own_ties_equal_griddata_outside_cocircular_groups_and_interpolate_our_delaunay_inside():
     import matplotlib.tri as mtri
 
@@ -277,10 +257,11 @@ def test_own_ties_equal_griddata_outside_cocircular_groups_and_interpolate_our_d
     knots = sc.knots_from_maps(ga, sparse, valid)
     simplices, has_tie = delaunay(knots.xy)
     assert has_tie  # this density on integer pixels: cocircular knots are all but certain
-    own = sc.scaffold(ga, sparse, valid, match_griddata_ties=False)
+    own = sc.scaffold(ga, sparse, valid)  # the default: our own split, no Qhull
+    assert np.array_equal(own, sc.scaffold(ga, sparse, valid, match_griddata_ties=False))
     rows, cols = np.mgrid[0 : shape[0], 0 : shape[1]]
     reference = griddata(knots.xy, knots.values, (cols, rows), method="linear", fill_value=1.0)
-    region = _tie_region(knots.xy, simplices, shape)
+    region = sc.cocircular_region(knots.xy, simplices, shape)
     assert 0 < region.sum() < 0.2 * region.size
     outside = np.where(region, 0.0, own), np.where(region, 0.0, reference)
     _assert_matches_griddata(outside[0].astype(np.float32), outside[1], knots.xy, knots.values)
@@ -291,8 +272,8 @@ def test_own_ties_equal_griddata_outside_cocircular_groups_and_interpolate_our_d
     found = ~np.ma.getmaskarray(theirs)
     assert found[region].mean() > 0.95
     np.testing.assert_allclose(own[found], theirs.data[found], rtol=1e-5, atol=1e-6)
-    # And the default keeps griddata's own split there.
-    _assert_matches_griddata(sc.scaffold(ga, sparse, valid), reference, knots.xy, knots.values)
+    # And match_griddata_ties=True keeps griddata's own split there.
+    _assert_matches_griddata(sc.scaffold(ga, sparse, valid, match_griddata_ties=True), reference, knots.xy, knots.values)
 
 
 def test_qhull_runs_only_for_frames_whose_delaunay_is_not_unique(monkeypatch):
@@ -302,11 +283,11 @@ def test_qhull_runs_only_for_frames_whose_delaunay_is_not_unique(monkeypatch):
     square = np.array([[0, 0], [8, 0], [8, 8], [0, 8], [3, 20]], np.int64)  # the square's corners are cocircular
     kite = np.array([[0, 5], [6, 0], [12, 5], [6, 8], [3, 20]], np.int64)
     values = np.linspace(0.5, 2.0, 5)
-    sc.interpolate_knots(Knots(xy=kite, values=values), (24, 16))
+    sc.interpolate_knots(Knots(xy=kite, values=values), (24, 16), match_griddata_ties=True)
     assert calls == []
-    sc.interpolate_knots(Knots(xy=square, values=values), (24, 16), match_griddata_ties=False)
+    sc.interpolate_knots(Knots(xy=square, values=values), (24, 16))  # the default never calls Qhull
     assert calls == []
-    sc.interpolate_knots(Knots(xy=square, values=values), (24, 16))
+    sc.interpolate_knots(Knots(xy=square, values=values), (24, 16), match_griddata_ties=True)
     assert calls == [5]
 
 

@@ -13,14 +13,15 @@ closed: a pixel exactly on its boundary is inside. (griddata decides those pixel
 point-location walk and now and then returns the fill value there, even at a knot; that is the only place
 the two differ.)
 
-Which triangulation: ``training.delaunay`` (exact integer predicates, several times faster than Qhull) says
-whether the Delaunay triangulation is unique. When it is, it is the one griddata's Qhull call builds too.
-When it is not (four or more knots on one empty circle, which integer pixel grids produce often: nearly
-every frame at 1500 points), griddata's split of those knots is an artefact of Qhull's insertion order that
-only Qhull reproduces; so by default (``match_griddata_ties=True``) such a frame is triangulated by the very
-Qhull call griddata makes (``scipy.spatial.Delaunay`` of the same points, same options). With
-``match_griddata_ties=False`` it keeps our own split: another Delaunay triangulation, equal to griddata
-everywhere except inside those cocircular groups, and no Qhull call at all.
+Which triangulation: by default (``match_griddata_ties=False``) our own, ``training.delaunay`` (exact integer
+predicates, several times faster than Qhull): a valid Delaunay triangulation, deterministic, and no Qhull call
+(Qhull only for hand-made knots with repeated positions, or images wider than the exact predicates allow). When
+the Delaunay triangulation is unique it is the one griddata's Qhull call builds too, so the two agree at every
+pixel. When it is not (four or more knots on one empty circle, which integer pixel grids produce often: nearly
+every frame at 1500 points), griddata's split of those knots is an artefact of Qhull's insertion order; ours
+is another valid split, so the maps differ only inside those cocircular groups (``cocircular_region``).
+``match_griddata_ties=True`` reproduces griddata bit for bit: such a frame is triangulated by the very Qhull
+call griddata makes (``scipy.spatial.Delaunay`` of the same points, same options).
 
 Paths: ``scaffold`` / ``scaffold_result`` (numpy in, numpy out; the scan conversion is a numba kernel) and
 ``scaffold_torch`` (a batch of tensors on any device: triangulation and row spans on the CPU, the per-pixel
@@ -41,7 +42,7 @@ import numpy as np
 from scipy.spatial import Delaunay, QhullError
 
 from base.errors import InputError
-from training.delaunay import MAX_SIDE, delaunay
+from training.delaunay import MAX_SIDE, _incircle, delaunay
 
 MIN_KNOTS = 3
 
@@ -146,7 +147,7 @@ def knots_from_maps(ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarra
 # ---------------------------------------------------------------------------------------------- triangulation
 
 
-def _triangulate(xy: np.ndarray, match_griddata_ties: bool = True) -> tuple[np.ndarray, ScaffoldStatus]:
+def _triangulate(xy: np.ndarray, match_griddata_ties: bool = False) -> tuple[np.ndarray, ScaffoldStatus]:
     """A Delaunay triangulation of the knots (simplices n_tri x 3), griddata's own when asked, or a degenerate
     status."""
     if xy.shape[0] < MIN_KNOTS:
@@ -172,6 +173,29 @@ def _triangulate(xy: np.ndarray, match_griddata_ties: bool = True) -> tuple[np.n
     except QhullError:
         return np.empty((0, 3), np.int64), ScaffoldStatus.COLLINEAR
     return tri.simplices.astype(np.int64), ScaffoldStatus.OK
+
+
+def cocircular_region(xy: np.ndarray, simplices: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """H x W mask of the pixels in triangles on either side of a cocircular (tied) edge of ``simplices``: the
+    only place two Delaunay triangulations of ``xy`` (ours and griddata's Qhull) may split the knots differently."""
+    opposite = {}
+    for t in simplices.tolist():
+        for k in range(3):
+            opposite[(t[(k + 1) % 3], t[(k + 2) % 3])] = (t, t[k])
+    region = np.zeros(shape, bool)
+    for (a, b), (t, _) in opposite.items():
+        if (b, a) not in opposite or _incircle(xy, *t, opposite[(b, a)][1]) != 0:
+            continue
+        for tri in (t, opposite[(b, a)][0]):
+            corners = xy[tri]
+            (x0, y0), (x1, y1) = corners.min(axis=0), corners.max(axis=0)
+            rows, cols = np.mgrid[y0 : y1 + 1, x0 : x1 + 1]
+            p, q, r = corners
+            inside = np.ones(rows.shape, bool)
+            for u, v in ((p, q), (q, r), (r, p)):  # closed triangle, counter-clockwise
+                inside &= (v[0] - u[0]) * (rows - u[1]) - (v[1] - u[1]) * (cols - u[0]) >= 0
+            region[y0 : y1 + 1, x0 : x1 + 1] |= inside
+    return region
 
 
 # ---------------------------------------------------------------------------------------------- scan conversion
@@ -297,9 +321,9 @@ def _span_lines(xy, simplices, values, height):
 # ---------------------------------------------------------------------------------------------- numpy path
 
 
-def interpolate_knots(knots: Knots, shape: tuple[int, int], *, match_griddata_ties: bool = True) -> ScaffoldResult:
+def interpolate_knots(knots: Knots, shape: tuple[int, int], *, match_griddata_ties: bool = False) -> ScaffoldResult:
     """The scaffold of ``knots`` over an H x W image: griddata-linear inside the hull, 1.0 outside.
-    ``match_griddata_ties``: split cocircular knots as griddata does (see the module notes)."""
+    ``match_griddata_ties=True``: split cocircular knots as griddata does (see the module notes)."""
     height, width = shape
     inside = (knots.xy >= 0).all() and (knots.xy[:, 0] < width).all() and (knots.xy[:, 1] < height).all()
     if not inside:
@@ -312,7 +336,7 @@ def interpolate_knots(knots: Knots, shape: tuple[int, int], *, match_griddata_ti
 
 
 def scaffold_result(
-    ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarray, *, match_griddata_ties: bool = True
+    ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarray, *, match_griddata_ties: bool = False
 ) -> ScaffoldResult:
     """Scaffold of one frame with its degenerate-case flag."""
     knots = knots_from_maps(ga_inv, sparse_inv, valid)
@@ -320,10 +344,10 @@ def scaffold_result(
 
 
 def scaffold(
-    ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarray, *, match_griddata_ties: bool = True
+    ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarray, *, match_griddata_ties: bool = False
 ) -> np.ndarray:
     """Public API: H x W float32 scale map (1.0 outside the knots' convex hull; all ones when degenerate).
-    ``match_griddata_ties=False`` skips Qhull on frames with cocircular knots (see the module notes)."""
+    ``match_griddata_ties=True`` reproduces griddata's split of cocircular knots with Qhull (module notes)."""
     return scaffold_result(ga_inv, sparse_inv, valid, match_griddata_ties=match_griddata_ties).scale_map
 
 
@@ -372,7 +396,7 @@ def _fill_spans(out, span_ints: np.ndarray, span_lines: np.ndarray) -> None:
     out[start_offset[:, 0] + j] = torch.addcmul(line[:, 0], line[:, 1], j.to(torch.float32))
 
 
-def scaffold_torch(ga_inv, sparse_inv, valid, *, match_griddata_ties: bool = True) -> ScaffoldBatch:
+def scaffold_torch(ga_inv, sparse_inv, valid, *, match_griddata_ties: bool = False) -> ScaffoldBatch:
     """Scaffolds of a batch of tensors (B x H x W, or one H x W frame) on their own device.
 
     The triangulation and the scan conversion into row spans (each with its interpolant: value at the first
