@@ -1,7 +1,16 @@
-"""SML inference time at 384x288 (batch 1, after warm-up), beside MiDaS small (the mono network) at the same size;
-then the training data path: cached-frame DataLoader throughput beside the training step it feeds.
+"""SML inference time at 384x288 (batch 1, after warm-up): VI-Depth's released forward (the baseline), our network
+as built, and our prediction path's network (training.inputs.inference_network: BatchNorm folded, channels-last);
+beside MiDaS small (the mono network) at the same size; then the training data path: cached-frame DataLoader
+throughput beside the training step it feeds.
 
-    .venv/bin/python bench/sml.py [--repeats 20] [--warmup 5] [--threads N] [--skip-training]
+    .venv/bin/python bench/sml.py [--repeats 20] [--warmup 5] [--threads 2] [--skip-training]
+
+The baseline re-implements VI-Depth's ``MidasNet_small_videpth`` forward as released (modules/midas): the encoder
+from gen-efficientnet (``geffnet``, ``exportable=True``, which is what its torch.hub call builds), the MiDaS
+decoder blocks with their activation modules and FloatFunctional adds, and its head. It loads our network's
+random weights (the keys are the same), and the bench checks that it returns the same depth and scales before
+timing. The three networks are timed interleaved on the same input with the same threads, so load on the
+machine biases none of them. (geffnet is the optional `bench` extra: pip install geffnet.)
 
 The training part renders two small visynth sequences (384x288, uniform 150-point sparse depth), runs the
 precompute (simulated stand-in mono depth, GA, scaffolding -> HDF5), and times samples/s of the DataLoader
@@ -24,6 +33,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 
+from torch import nn  # noqa: E402
+from torch.nn import functional as F  # noqa: E402
+
+from training.inputs import inference_network  # noqa: E402
 from training.mono import midas_small_network  # noqa: E402
 from training.sml import ScaleMapLearner  # noqa: E402
 
@@ -48,29 +61,162 @@ def time_ms(run, device: str, warmup: int, repeats: int) -> tuple[float, float]:
     return statistics.median(times), min(times)
 
 
+class _ResidualConvUnit(nn.Module):
+    """MiDaS ResidualConvUnit_custom (bn=False): activation, conv, activation, conv, FloatFunctional add."""
+
+    def __init__(self, features: int, activation: nn.Module) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(features, features, 3, 1, 1, bias=True)
+        self.conv2 = nn.Conv2d(features, features, 3, 1, 1, bias=True)
+        self.activation = activation
+        self.skip_add = torch.ao.nn.quantized.FloatFunctional()
+
+    def forward(self, x):
+        out = self.conv2(self.activation(self.conv1(self.activation(x))))
+        return self.skip_add.add(out, x)
+
+
+class _FeatureFusionBlock(nn.Module):
+    """MiDaS FeatureFusionBlock_custom (deconv=False, bn=False, expand, align_corners=True)."""
+
+    def __init__(self, features: int, activation: nn.Module, expand: bool) -> None:
+        super().__init__()
+        out_features = features // 2 if expand else features
+        self.out_conv = nn.Conv2d(features, out_features, 1, 1, 0, bias=True)
+        self.resConfUnit1 = _ResidualConvUnit(features, activation)
+        self.resConfUnit2 = _ResidualConvUnit(features, activation)
+        self.skip_add = torch.ao.nn.quantized.FloatFunctional()
+
+    def forward(self, *xs):
+        output = xs[0]
+        if len(xs) == 2:
+            output = self.skip_add.add(output, self.resConfUnit1(xs[1]))
+        output = self.resConfUnit2(output)
+        output = F.interpolate(output, scale_factor=2, mode="bilinear", align_corners=True)
+        return self.out_conv(output)
+
+
+class _Interpolate(nn.Module):
+    def forward(self, x):
+        return F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=False)
+
+
+class ViDepthSml(nn.Module):
+    """VI-Depth's released SML forward (MidasNet_small_videpth), for timing beside ours."""
+
+    def __init__(self, in_channels: int = 2, min_pred: float = 0.1, max_pred: float = 8.0) -> None:
+        import geffnet
+
+        super().__init__()
+        self.min_pred, self.max_pred = min_pred, max_pred
+        self.first = nn.Sequential(nn.Conv2d(in_channels, 3, 3, 1, 1), nn.BatchNorm2d(3), nn.ReLU())
+        effnet = geffnet.create_model("tf_efficientnet_lite3", pretrained=False, exportable=True)
+        self.pretrained = nn.Module()
+        self.pretrained.layer1 = nn.Sequential(effnet.conv_stem, effnet.bn1, effnet.act1, *effnet.blocks[0:2])
+        self.pretrained.layer2 = nn.Sequential(*effnet.blocks[2:3])
+        self.pretrained.layer3 = nn.Sequential(*effnet.blocks[3:5])
+        self.pretrained.layer4 = nn.Sequential(*effnet.blocks[5:7])
+        features = 64
+        self.scratch = nn.Module()
+        for n, (cin, cout) in enumerate(zip((32, 48, 136, 384), (64, 128, 256, 512)), start=1):
+            setattr(self.scratch, f"layer{n}_rn", nn.Conv2d(cin, cout, 3, 1, 1, bias=False))
+        self.scratch.activation = nn.ReLU(False)
+        for n, width in zip((4, 3, 2), (512, 256, 128)):
+            setattr(self.scratch, f"refinenet{n}", _FeatureFusionBlock(width, self.scratch.activation, expand=True))
+        self.scratch.refinenet1 = _FeatureFusionBlock(features, self.scratch.activation, expand=False)
+        self.scratch.output_conv = nn.Module()
+        self.scratch.output_conv.output_conv = nn.Sequential(
+            nn.Conv2d(features, features // 2, 3, 1, 1), _Interpolate(), nn.Conv2d(features // 2, 32, 3, 1, 1),
+            self.scratch.activation, nn.Conv2d(32, 1, 1, 1, 0), nn.Identity(), nn.Identity(),
+        )
+
+    def forward(self, x, d):
+        x = self.first(x)
+        layer_1 = self.pretrained.layer1(x)
+        layer_2 = self.pretrained.layer2(layer_1)
+        layer_3 = self.pretrained.layer3(layer_2)
+        layer_4 = self.pretrained.layer4(layer_3)
+        path_4 = self.scratch.refinenet4(self.scratch.layer4_rn(layer_4))
+        path_3 = self.scratch.refinenet3(path_4, self.scratch.layer3_rn(layer_3))
+        path_2 = self.scratch.refinenet2(path_3, self.scratch.layer2_rn(layer_2))
+        path_1 = self.scratch.refinenet1(path_2, self.scratch.layer1_rn(layer_1))
+        scales = F.relu(1.0 + self.scratch.output_conv.output_conv(path_1))
+        pred = torch.clamp(d * scales, 1.0 / self.max_pred, 1.0 / self.min_pred)
+        return pred, scales
+
+
+def vi_depth_baseline(ours: ScaleMapLearner):
+    """VI-Depth's forward with our weights, or None (and why) when geffnet is not installed."""
+    try:
+        baseline = ViDepthSml()
+    except ImportError:
+        return None
+    state = {k: v for k, v in ours.state_dict().items()}
+    baseline.load_state_dict(state, strict=True)
+    return baseline.eval()
+
+
+def time_interleaved(runs: dict, device: str, warmup: int, repeats: int) -> dict[str, tuple[float, float]]:
+    """Median and minimum ms per call of each callable, timed in turn (so a busy machine slows them alike)."""
+    def sync():
+        if device == "cuda":
+            torch.cuda.synchronize()
+
+    for run in runs.values():
+        for _ in range(warmup):
+            run()
+    sync()
+    times = {name: [] for name in runs}
+    for _ in range(repeats):
+        for name, run in runs.items():
+            start = time.perf_counter()
+            run()
+            sync()
+            times[name].append(1000.0 * (time.perf_counter() - start))
+    return {name: (statistics.median(t), min(t)) for name, t in times.items()}
+
+
 def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tuple[str, float, float]]:
     torch.manual_seed(0)
     sml = ScaleMapLearner().eval().to(device)
+    with torch.no_grad():  # non-trivial BatchNorm statistics, so folding them is tested on real numbers
+        for module in sml.modules():
+            if isinstance(module, nn.BatchNorm2d):
+                module.running_mean.uniform_(-0.5, 0.5)
+                module.running_var.uniform_(0.5, 2.0)
+    fast = inference_network(sml)
+    baseline = vi_depth_baseline(sml)
     midas = midas_small_network().eval().to(device)
     x = torch.rand(1, 2, HEIGHT, WIDTH, device=device)
+    x_fast = x.contiguous(memory_format=torch.channels_last)
     ga_inv = 0.2 + torch.rand(1, 1, HEIGHT, WIDTH, device=device)
     rgb = torch.randn(1, 3, HEIGHT, WIDTH, device=device)
 
     def context():
         return torch.autocast("cuda", dtype=torch.float16) if amp else torch.autocast(device, enabled=False)
 
-    def run_sml():
-        with torch.inference_mode(), context():
-            sml(x, ga_inv)
+    def call(network, *inputs):
+        def run():
+            with torch.inference_mode(), context():
+                return network(*inputs)
+        return run
 
-    def run_midas():
-        with torch.inference_mode(), context():
-            midas(rgb)
-
-    return [
-        ("SML (2 inputs, 21.3 M)", *time_ms(run_sml, device, warmup, repeats)),
-        ("MiDaS small (mono)", *time_ms(run_midas, device, warmup, repeats)),
-    ]
+    runs = {"SML, ours as built": call(sml, x, ga_inv), "SML, prediction path": call(fast, x_fast, ga_inv)}
+    if baseline is not None:
+        baseline = baseline.to(device)
+        runs = {"SML, VI-Depth released": call(baseline, x, ga_inv), **runs}
+        if not amp:
+            ref, fast_out = runs["SML, VI-Depth released"](), runs["SML, prediction path"]()
+            ours_out = runs["SML, ours as built"]()
+            for name, out in (("ours as built", ours_out), ("prediction path", fast_out)):
+                depth_err = float((out[0] - ref[0]).abs().max() / ref[0].abs().max())
+                scale_err = float((out[1] - ref[1]).abs().max() / ref[1].abs().max())
+                print(f"{device}: {name} vs VI-Depth released: max relative difference depth {depth_err:.1e}, "
+                      f"scales {scale_err:.1e}")
+    else:
+        print("VI-Depth baseline skipped: its encoder needs geffnet (pip install geffnet, the `bench` extra)")
+    runs["MiDaS small (mono)"] = call(midas, rgb)
+    return [(name, *timing) for name, timing in time_interleaved(runs, device, warmup, repeats).items()]
 
 
 def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
@@ -146,14 +292,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"SML inference at {WIDTH}x{HEIGHT}, batch 1, median (min) of {args.repeats} after {args.warmup} warm-up")
     print(f"torch {torch.__version__}; CPU threads {torch.get_num_threads()}"
           + (f"; GPU {torch.cuda.get_device_name(0)}" if torch.cuda.is_available() else "; no GPU"))
-    print(f"{'device':<12} {'network':<26} {'ms/frame':>10} {'min ms':>8} {'fps':>7}")
+    print(f"{'device':<12} {'network':<26} {'ms/frame':>10} {'min ms':>8} {'fps':>7} {'vs VI-Depth':>12}")
     for device, amp in settings:
         rows = bench_device(device, amp, args.warmup, args.repeats)
         name = f"{device}{' fp16' if amp else ' fp32'}"
+        reference = next((median for network, median, _ in rows if network == "SML, VI-Depth released"), None)
         for network, median, fastest in rows:
-            print(f"{name:<12} {network:<26} {median:>10.2f} {fastest:>8.2f} {1000.0 / median:>7.1f}")
-        ratio = rows[0][1] / rows[1][1]
-        print(f"{name:<12} {'SML / MiDaS small':<26} {ratio:>10.2f}x")
+            versus = f"{reference / median:>11.2f}x" if reference and network.startswith("SML") else ""
+            print(f"{name:<12} {network:<26} {median:>10.2f} {fastest:>8.2f} {1000.0 / median:>7.1f} {versus:>12}")
     if not args.skip_training:
         print()
         bench_training("cuda" if torch.cuda.is_available() else "cpu")

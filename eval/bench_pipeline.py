@@ -128,7 +128,7 @@ def bench_device(device: str, config: BenchConfig) -> DeviceTimings:
     from torch.nn import functional as F
 
     from training.align import DepthRange, global_align, sparse_inverse_depth
-    from training.inputs import NormStats, normalized_inputs, unit_range
+    from training.inputs import NormStats, inference_network, normalized_inputs, unit_range
     from training.mono import IMAGENET_MEAN, IMAGENET_STD, load_midas_small, midas_small_input_size, midas_small_network
     from training.scaffold import scaffold, scaffold_reference
     from training.sml import InputSpec, ScaleMapLearner, load_checkpoint
@@ -139,6 +139,7 @@ def bench_device(device: str, config: BenchConfig) -> DeviceTimings:
     midas = (load_midas_small(config.midas_weights) if config.midas_weights else midas_small_network()).eval().to(device)
     sml = (load_checkpoint(config.sml_checkpoint) if config.sml_checkpoint else ScaleMapLearner()).eval().to(device)
     spec = sml.inputs or InputSpec()
+    network = inference_network(sml)  # as the prediction path runs it (BatchNorm folded, channels-last)
     if set(spec.channels) - {"ga_depth", "scaffolding", "confidence"}:
         raise InputError(f"bench pipeline: the SML's inputs {list(spec.channels)} need RGB channels the bench does not build")
     rgb, _depth, sparse_depth, sparse_valid, mono_inv = synthetic_frame(config.height, config.width, config.points, config.seed)
@@ -179,13 +180,13 @@ def bench_device(device: str, config: BenchConfig) -> DeviceTimings:
         x = normalized_inputs(spec, stats, ga_inv, unit_range(scale_map), sparse_valid=valid)
         t5 = time.perf_counter()
         times["sml_inputs"] = t5 - t4
-        x_dev = torch.from_numpy(x)[None].to(device)
+        x_dev = torch.from_numpy(x)[None].to(device).contiguous(memory_format=torch.channels_last)
         ga_dev = torch.from_numpy(np.ascontiguousarray(ga_inv, np.float32))[None, None].to(device)
         sync()
         t6 = time.perf_counter()
         times["h2d_copy"] = t6 - t5
         with torch.inference_mode():
-            sml(x_dev, ga_dev)
+            network(x_dev, ga_dev)
         sync()
         t7 = time.perf_counter()
         times["sml_inference"] = t7 - t6

@@ -248,6 +248,17 @@ class NetworkSize:
         return network_size(*frame)
 
 
+def inference_network(model):
+    """The network as the prediction path runs it: BatchNorm folded into the convolutions and channels-last
+    memory (oneDNN's fast convolution path on the CPU; cuDNN's on NVIDIA GPUs). Same outputs up to float rounding;
+    bench/sml.py times it beside VI-Depth's released forward."""
+    import torch
+
+    from training.sml import fold_batch_norm
+
+    return fold_batch_norm(model).to(memory_format=torch.channels_last)
+
+
 def _train_size(data: dict, where: str) -> tuple[int, int] | None:
     value = data.get("train_size")
     if value is None:
@@ -263,6 +274,7 @@ class SmlPredictor:
     """A trained SML with its normalisation statistics and training scale: the one path from a frame's GA depth
     and scaffolding to the SML's metric inverse depth and scales (training.infer, eval.run and the studies).
 
+    ``model`` is the checkpoint's network; ``network`` the copy that runs (training.inputs.inference_network).
     The frame's maps are resized to ``network_size`` (sparse points moved to their new pixel), stacked by
     ``normalized_inputs`` as in training, run, and brought back to the frame's size: depth bicubic (as VI-Depth
     does) then clamped to the prediction range again, since bicubic interpolation can overshoot; scales bilinear.
@@ -278,6 +290,7 @@ class SmlPredictor:
         hyper = hyper if isinstance(hyper, dict) else {}
         depth_range = None if prediction_range is None else (prediction_range.min_depth, prediction_range.max_depth)
         self.model = load_checkpoint(path, depth_range=depth_range).to(device).eval()
+        self.network = inference_network(self.model)
         if self.model.inputs is None:
             raise InputError(f"{path}: the checkpoint's {self.model.in_channels} input channels are not named; "
                              "only ga_depth,scaffolding (2 channels) can be assumed")
@@ -339,9 +352,9 @@ class SmlPredictor:
         rgb_in = resize_linear(rgb, size) if rgb is not None and RGB_CHANNELS & set(self.inputs.channels) else None
         x = normalized_inputs(self.inputs, self.stats, ga, scaffold_unit, rgb=rgb_in, sparse_valid=sparse_valid)
         with torch.inference_mode():
-            x_t = torch.from_numpy(x)[None].to(self.device)
+            x_t = torch.from_numpy(x)[None].to(self.device).contiguous(memory_format=torch.channels_last)
             ga_t = torch.from_numpy(np.ascontiguousarray(ga, np.float32))[None, None].to(self.device)
-            inverse, scales = self.model(x_t, ga_t)
+            inverse, scales = self.network(x_t, ga_t)
             if size != (height, width):
                 inverse = F.interpolate(inverse.float(), size=(height, width), mode="bicubic", align_corners=False)
                 scales = F.interpolate(scales.float(), size=(height, width), mode="bilinear", align_corners=False)

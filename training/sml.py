@@ -390,6 +390,27 @@ class ScaleMapLearner(nn.Module):
         return inverse_depth, scales
 
 
+def fold_batch_norm(model: nn.Module) -> nn.Module:
+    """An inference copy of ``model`` with every BatchNorm folded into the convolution before it (eval-mode
+    statistics; torch.nn.utils.fusion.fuse_conv_bn_eval), so a forward skips one pass over each feature map.
+    timm's BatchNormAct2d keeps its activation. Outputs equal the original's up to float rounding."""
+    import copy
+
+    from timm.layers import BatchNormAct2d
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    folded = copy.deepcopy(model).eval()
+    for module in folded.modules():
+        # Within the encoder's blocks, Sequentials and `first`, a BatchNorm follows its convolution in registration order.
+        names = list(module._modules)
+        for conv_name, bn_name in zip(names, names[1:]):
+            conv, bn = module._modules[conv_name], module._modules[bn_name]
+            if isinstance(conv, nn.Conv2d) and type(bn) in (nn.BatchNorm2d, BatchNormAct2d):
+                module._modules[conv_name] = fuse_conv_bn_eval(conv, bn)
+                module._modules[bn_name] = nn.Sequential(bn.drop, bn.act) if isinstance(bn, BatchNormAct2d) else nn.Identity()
+    return folded
+
+
 def _check_depth_range(depth_range) -> tuple[float, float] | None:
     if depth_range is None:
         return None
