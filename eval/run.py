@@ -16,6 +16,10 @@ methods leave them out, so GA and GA+SML are always averaged over the same image
     tartanair  a sim.sparse recipe PATTERN:POINTS[:SOURCE], run along each sequence, e.g. vins:150 (required)
     visynth    NAME of a stored sparse set (sequence/sparse/NAME/; the default when every sequence has the
                same single set), or a recipe PATTERN:POINTS[:SOURCE] computed in memory (sim.sparse.iter_sparsify)
+
+Frames come from training.sources and the SML runs through training.inputs.SmlPredictor, the reader, seeds and
+prediction path training and `visynth infer` use: the same recipe and seed give the same points as in training,
+and the SML runs at the checkpoint's training scale unless ``--network-size`` says otherwise (the notes say which).
 """
 
 from __future__ import annotations

@@ -304,3 +304,23 @@ def test_nan_depth_mismatched_sizes_and_missing_files_are_input_errors(sequences
         SourceConfig(kind="nyuv2", root="x.mat", split="train")
     with pytest.raises(InputError, match="unknown estimator"):
         MonoChoice("dpt_huge")
+
+
+def test_the_same_recipe_and_seed_give_the_same_points_in_training_and_in_eval(sequences, tmp_path):
+    from eval.run import DatasetArg, open_frames, resolve_sparse
+
+    recipe = "uniform:20:gt"
+    report = precompute(spec_for(visynth(sequences, recipe)), tmp_path, progress=False)
+    dataset = DatasetArg.parse(f"visynth:{sequences}")
+    evaluated = list(open_frames(dataset, resolve_sparse(dataset, recipe), None, None, seed=0))
+    with h5py.File(report.path) as f:
+        train = f["train"]
+        assert [n.decode() for n in train["names"][:]] == [frame.sample.name for frame in evaluated]
+        for k, frame in enumerate(evaluated):
+            assert frame.sample.sparse_valid.sum() == 20
+            np.testing.assert_array_equal(train["sparse_valid"][k], frame.sample.sparse_valid)
+            valid = frame.sample.sparse_valid
+            np.testing.assert_allclose(train["sparse_inv"][k][valid], 1.0 / frame.sample.sparse_depth_m[valid], rtol=1e-6)
+    # The points are the seed's: another seed moves them, and a recipe is not the stored set of the same name.
+    reseeded = list(open_frames(dataset, resolve_sparse(dataset, recipe), None, None, seed=1))
+    assert all(not np.array_equal(a.sample.sparse_valid, b.sample.sparse_valid) for a, b in zip(evaluated, reseeded))

@@ -13,6 +13,7 @@ import pytest
 import torch
 
 import visynth.cli
+from base.errors import InputError
 from sim.formats.void import write_depth_png, write_validity_png
 from training.align import DepthRange, fit_global_alignment, sparse_inverse_depth
 from training.mono import make_estimator
@@ -165,3 +166,70 @@ def test_the_command_exits_2_without_a_traceback(frame, tmp_path):
         cwd=REPO, capture_output=True, text=True, timeout=240)
     assert done.returncode == 2
     assert "none.ckpt: checkpoint not found" in done.stderr and "Traceback" not in done.stderr
+
+
+def _with_train_size(path: Path, train_size) -> Path:
+    content = torch.load(path, weights_only=True)
+    content["hyper_parameters"]["data"]["train_size"] = list(train_size)
+    torch.save(content, path)
+    return path
+
+
+def test_network_size_covers_the_train_size_as_the_training_crops_did():
+    from training.inputs import NetworkSize
+
+    train = NetworkSize.parse("train")
+    assert train.resolve((192, 256), (96, 128)) == (96, 128)  # the 2x case: scored at the scale it learned
+    assert train.resolve((480, 640), (384, 384)) == (384, 512)  # covered, aspect kept, multiples of 32
+    assert train.resolve((100, 150), (32, 64)) == (32, 64)
+    assert train.resolve((100, 150), None) == (96, 160)  # no record: native, rounded to the stride
+    assert NetworkSize.parse("native").resolve((192, 256), (96, 128)) == (192, 256)
+    assert NetworkSize.parse("64x96").resolve((192, 256), (96, 128)) == (64, 96)
+    for bad in ("30x32", "big", "0x32"):
+        with pytest.raises(InputError, match="--network-size"):
+            NetworkSize.parse(bad)
+
+
+def test_infer_runs_at_the_checkpoints_train_scale_by_default_and_says_so(frame, tmp_path):
+    ckpt = _with_train_size(checkpoint(tmp_path / "half.ckpt"), (32, 32))  # learned at half this frame's scale
+    results = {}
+    for name, extra in (("train", ()), ("fixed", ("--network-size", "32x32")), ("native", ("--network-size", "native"))):
+        assert run(frame, tmp_path / name, ckpt, *extra) == 0
+        summary = json.loads((tmp_path / name / "frame_result.json").read_text())
+        results[name] = (summary["network"], np.load(tmp_path / name / "frame_depth.npy"))
+    assert results["train"][0]["sizes_used"] == [[32, 32, 1]] and results["train"][0]["train_size"] == [32, 32]
+    assert "training scale" in results["train"][0]["note"]
+    assert results["native"][0]["sizes_used"] == [[64, 64, 1]] and "native" in results["native"][0]["note"]
+    np.testing.assert_array_equal(results["train"][1], results["fixed"][1])
+    assert not np.allclose(results["train"][1], results["native"][1])  # another scale is another input
+    assert run(frame, tmp_path / "bad", ckpt, "--network-size", "30x32") == 2
+
+
+def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path):
+    from sim.generate import GenerateConfig, generate
+    from sim.sequence import depth_path, image_path, seg_path
+
+    seq = tmp_path / "seq"
+    generate(GenerateConfig(preset="indoor", frames=1, width=64, height=64, quality="fast", seed=3,
+                            sparse=("uniform:60:gt",)), seq, progress=False)
+    ckpt = checkpoint(tmp_path / "sml.ckpt")
+    image, depth, ids = image_path(seq, 0), np.load(depth_path(seq, 0)), np.load(seg_path(seq, 0))
+    assert len(np.unique(ids)) > 1
+    sparse = seq / "sparse" / "uniform_60_gt" / "depth" / "000000.png"
+    gt = tmp_path / "gt.npy"
+    np.save(gt, depth)
+    base = ["infer", "--checkpoint", str(ckpt), "--image", str(image), "--sparse", str(sparse), "--gt-depth", str(gt)]
+    assert visynth.cli.main([*base, "--out", str(tmp_path / "found")]) == 0
+    summary = json.loads((tmp_path / "found" / f"{image.stem}_result.json").read_text())
+    assert summary["instances"] == str(seg_path(seq, 0))
+    np.save(tmp_path / "one_object.npy", np.zeros_like(ids))
+    assert visynth.cli.main([*base, "--instances", str(tmp_path / "one_object.npy"), "--out", str(tmp_path / "one")]) == 0
+    rgb = cv2.cvtColor(cv2.imread(str(image)), cv2.COLOR_BGR2RGB)
+    for out, instances in (("found", ids), ("one", np.zeros_like(ids))):
+        mono = make_estimator("simulated", seed=0).predict(rgb, name=image.stem, depth=depth, instances=instances)
+        ga = np.load(tmp_path / out / f"{image.stem}_ga_depth.npy")
+        valid = (ga > 0.1 * 1.01) & (ga < 8.0 * 0.99)  # not clamped
+        # GA is an affine map of the stand-in's output, so its inverse correlates perfectly with the right one.
+        assert np.corrcoef(1.0 / ga[valid], mono[valid])[0, 1] > 1 - 1e-6
+    assert not np.allclose(np.load(tmp_path / "found" / f"{image.stem}_ga_depth.npy"),
+                           np.load(tmp_path / "one" / f"{image.stem}_ga_depth.npy"))

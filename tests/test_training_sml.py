@@ -369,3 +369,29 @@ def test_seeded_construction_is_reproducible():
     b = ScaleMapLearner()
     assert all(torch.equal(a.state_dict()[k], v) for k, v in b.state_dict().items())
 
+
+
+def test_folding_batch_norm_keeps_the_outputs_and_leaves_no_batch_norm():
+    from training.inputs import inference_network
+    from training.sml import fold_batch_norm
+
+    torch.manual_seed(0)
+    model = ScaleMapLearner().eval()
+    with torch.no_grad():  # statistics far from the identity, so a missed or wrong fold shows
+        for module in model.modules():
+            if isinstance(module, torch.nn.BatchNorm2d):
+                module.running_mean.uniform_(-0.5, 0.5)
+                module.running_var.uniform_(0.5, 2.0)
+                module.weight.uniform_(0.5, 1.5)
+                module.bias.uniform_(-0.2, 0.2)
+    folded = fold_batch_norm(model)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in folded.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules())  # the original is untouched
+    x, ga = torch.rand(1, 2, 64, 96), 0.2 + torch.rand(1, 1, 64, 96)
+    fast = inference_network(model)
+    with torch.inference_mode():
+        (depth, scales), (depth_f, scales_f) = model(x, ga), folded(x, ga)
+        depth_cl, scales_cl = fast(x.contiguous(memory_format=torch.channels_last), ga)
+    for a, b in ((scales, scales_f), (depth, depth_f), (scales, scales_cl), (depth, depth_cl)):
+        assert float((a - b).abs().max()) <= 1e-5 * float(a.abs().max())
+    assert float((scales - 1).abs().max()) > 1e-3  # the network does something, so equality means something

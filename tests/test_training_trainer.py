@@ -96,6 +96,9 @@ def test_checkpoint_is_in_the_official_layout_with_statistics(trained):
     assert norm["ga_std"] > 0 and norm["scaffold_std"] > 0
     assert checkpoint["hyper_parameters"]["data"]["mono_is_stand_in"] is True
     assert checkpoint["hyper_parameters"]["optim"]["weight_decay"] == 1e-3
+    # The scale the network learned at, which eval and infer run it at by default (training.inputs.NetworkSize).
+    config = load_config(trained[1])
+    assert checkpoint["hyper_parameters"]["data"]["train_size"] == list(config.data.train_size)
 
 
 def test_resume_continues_the_step_and_epoch_count(trained, sequence, tmp_path):

@@ -41,7 +41,7 @@ def depth_range(value: Any, what: str) -> DepthRange:
         raise InputError(f"{what}: {error}") from None
 
 
-def _size(value: Any, what: str) -> tuple[int, int]:
+def image_size(value: Any, what: str) -> tuple[int, int]:
     height, width = _pair(value, what, kind=lambda v: v)
     if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in (height, width)):
         raise InputError(f"{what}: expected [height, width] as positive integers, got {value!r}")
@@ -78,7 +78,7 @@ class DataConfig:
             raise InputError("data.train: a source is required (kind, root, ...)")
         depth_range(self.valid_range, "data.valid_range")
         object.__setattr__(self, "valid_range", _pair(self.valid_range, "data.valid_range"))
-        object.__setattr__(self, "train_size", _size(self.train_size, "data.train_size"))
+        object.__setattr__(self, "train_size", image_size(self.train_size, "data.train_size"))
         if any(v % STRIDE for v in self.train_size):
             raise InputError(f"data.train_size: height and width must be multiples of {STRIDE}, got {list(self.train_size)}")
         cells = (self.train_size[0] // STRIDE) * (self.train_size[1] // STRIDE)
@@ -86,7 +86,7 @@ class DataConfig:
             raise InputError(f"data: batch_size {self.batch_size} of {list(self.train_size)} crops leaves BatchNorm one "
                              f"value per channel at the encoder's 1/{STRIDE} level; use batch_size >= 2 or a larger crop")
         if self.cache_size is not None:
-            object.__setattr__(self, "cache_size", _size(self.cache_size, "data.cache_size"))
+            object.__setattr__(self, "cache_size", image_size(self.cache_size, "data.cache_size"))
         for name in ("batch_size",):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:

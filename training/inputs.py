@@ -136,20 +136,15 @@ class NormStats:
             raise InputError(f"--norm {text!r}: expected four numbers GA_MEAN,GA_STD,SCAFFOLD_MEAN,SCAFFOLD_STD")
         return cls(*values)
 
-def normalized_inputs(
-    spec: InputSpec,
-    stats: NormStats,
-    ga_inv: np.ndarray,
-    scaffold_unit: np.ndarray,
-    *,
-    rgb: np.ndarray | None = None,
-    sparse_valid: np.ndarray | None = None,
-) -> np.ndarray:
+
+def normalized_inputs(spec: InputSpec, stats: NormStats, ga_inv: np.ndarray, scaffold_unit: np.ndarray,
+                      **images) -> np.ndarray:
     """The SML's C x H x W input: GA depth and the [0, 1]-rescaled scaffolding standardised with ``stats``, then
-    the other named channels (training and inference both build their inputs here)."""
+    the other named channels, made from ``images`` (rgb=, sparse_valid=; training.sml.stack_inputs). Training and
+    inference both build their inputs here."""
     ga_n = (np.asarray(ga_inv, np.float32) - np.float32(stats.ga_mean)) / np.float32(stats.ga_std)
     sc_n = (np.asarray(scaffold_unit, np.float32) - np.float32(stats.scaffold_mean)) / np.float32(stats.scaffold_std)
-    return stack_inputs(spec, ga_n, sc_n, rgb=rgb, sparse_valid=sparse_valid)
+    return stack_inputs(spec, ga_n, sc_n, **images)
 
 
 # ------------------------------------------------------------------------------------------- resizing
@@ -260,14 +255,10 @@ def inference_network(model):
 
 
 def _train_size(data: dict, where: str) -> tuple[int, int] | None:
+    from training.data import image_size
+
     value = data.get("train_size")
-    if value is None:
-        return None
-    try:
-        height, width = (int(v) for v in value)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: hyper_parameters.data.train_size must be [H, W], got {value!r}") from None
-    return height, width
+    return None if value is None else image_size(value, f"{where}: hyper_parameters.data.train_size")
 
 
 class SmlPredictor:

@@ -7,7 +7,7 @@
     parallel    Lightning DDP (``strategy: ddp``; devices and num_nodes from the config)
 
 A YAML config (training/configs/*.yaml) maps onto ``TrainConfig``; every key is checked. ``run_training`` runs
-the precompute (training.data), then fits; checkpoints (ModelCheckpoint) hold the network under ``model.`` in
+the precompute (training.cache), then fits; checkpoints (ModelCheckpoint) hold the network under ``model.`` in
 the official VI-Depth layout, so ``training.sml.load_checkpoint`` reads them strictly, plus the normalisation
 statistics in ``hyper_parameters["normalization"]`` for inference. CSV and TensorBoard logs go to
 ``trainer.out_dir``.
