@@ -114,8 +114,10 @@ def test_transfer_study_end_to_end(sequences, tmp_path):
     assert {r["protocol"] for r in rows if r["evaluated_on"] == "void"} == {"void"}
     assert {r["protocol"] for r in rows if r["evaluated_on"] != "void"} == {"synthetic"}
     assert {int(r["images"]) for r in rows} == {2}
-    # Training read a stored sparse set, made from the recipe in the training sequence.
-    assert (sequences["indoor"] / "seq" / "sparse" / "uniform_30_gt" / "settings.json").is_file()
+    # Training ran the recipe in memory, as eval does (same points, same seeds): nothing was written into the dataset.
+    assert not (sequences["indoor"] / "seq" / "sparse").exists()
+    checkpoint = next((out / "train" / "indoor" / "checkpoints").glob("*.ckpt"))
+    assert torch.load(checkpoint, weights_only=True)["hyper_parameters"]["data"]["train_size"] == [32, 32]
     assert list((out / "train" / "indoor" / "checkpoints").glob("*.ckpt"))
     markdown = (out / "transfer.md").read_text()
     assert "STAND-IN" in markdown and "zero-shot" in markdown
