@@ -29,6 +29,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from base.errors import InputError
+from base.io import atomic_path
 from base.seeding import stream
 from training import sml
 
@@ -104,10 +105,8 @@ def midas_small_input_size(height: int, width: int, bound: int = MIDAS_SMALL_SIZ
 def save_midas_small(network, path: str | Path) -> Path:
     """Write a MiDaS small network as a plain state dict, the layout of the official .pt file."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(network.state_dict(), tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        torch.save(network.state_dict(), tmp)
     return path
 
 

@@ -33,6 +33,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from base.errors import InputError
+from base.io import atomic_path
 
 ENCODER_NAME = "tf_efficientnet_lite3"
 ENCODER_CHANNELS = (32, 48, 136, 384)  # layer1..4 outputs, strides 4 / 8 / 16 / 32
@@ -517,7 +518,6 @@ def save_checkpoint(model: ScaleMapLearner, path: str | Path, *, epoch: int = 0,
     import lightning
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     checkpoint = {
         "epoch": int(epoch),
         "global_step": int(global_step),
@@ -525,7 +525,6 @@ def save_checkpoint(model: ScaleMapLearner, path: str | Path, *, epoch: int = 0,
         "state_dict": {CHECKPOINT_PREFIX + k: v.detach().cpu() for k, v in model.state_dict().items()},
         "hyper_parameters": {"sml": model.config()},
     }
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(checkpoint, tmp)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        torch.save(checkpoint, tmp)
     return path
