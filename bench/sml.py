@@ -32,7 +32,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
-
 from torch import nn  # noqa: E402
 from torch.nn import functional as F  # noqa: E402
 
@@ -225,10 +224,10 @@ def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
     from sim.generate import GenerateConfig, generate
     from training.cache import CachedFrames, PrecomputeSpec, precompute
     from training.data import DataConfig
-    from training.mono import MonoChoice
-    from training.sources import SourceConfig
     from training.losses import sml_loss
+    from training.mono import MonoChoice
     from training.sml import InputSpec
+    from training.sources import SourceConfig
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "seqs"
@@ -241,8 +240,10 @@ def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
         start = time.perf_counter()
         report = precompute(PrecomputeSpec.from_config(data, (0.1, 80.0), 0), data.cache_dir, progress=False)
         frames = len(CachedFrames(report.path, "train", InputSpec.parse("ga_depth,scaffolding"), (HEIGHT, WIDTH)))
-        print(f"precompute (stand-in mono + GA + scaffolding -> HDF5): {frames / (time.perf_counter() - start):.1f} frames/s")
-        dataset = CachedFrames(report.path, "train", InputSpec.parse("ga_depth,scaffolding"), (HEIGHT, WIDTH), augment=True)
+        rate = frames / (time.perf_counter() - start)
+        print(f"precompute (stand-in mono + GA + scaffolding -> HDF5): {rate:.1f} frames/s")
+        inputs = InputSpec.parse("ga_depth,scaffolding")
+        dataset = CachedFrames(report.path, "train", inputs, (HEIGHT, WIDTH), augment=True)
         for workers in (0, 2):
             loader = torch.utils.data.DataLoader(dataset, batch_size=batch, shuffle=True, num_workers=workers,
                                                  persistent_workers=workers > 0)

@@ -23,9 +23,9 @@ from training.cache import CachedFrames, PrecomputeSpec, precompute
 from training.data import DataConfig
 from training.inputs import cover_size, resize_linear, resize_sparse, unit_range
 from training.mono import MonoChoice
-from training.sources import SourceConfig, open_source
 from training.scaffold import ScaffoldStatus
 from training.sml import InputSpec
+from training.sources import SourceConfig, open_source
 
 SPARSE = "uniform_50_gt"
 
@@ -320,7 +320,8 @@ def test_the_same_recipe_and_seed_give_the_same_points_in_training_and_in_eval(s
             assert frame.sample.sparse_valid.sum() == 20
             np.testing.assert_array_equal(train["sparse_valid"][k], frame.sample.sparse_valid)
             valid = frame.sample.sparse_valid
-            np.testing.assert_allclose(train["sparse_inv"][k][valid], 1.0 / frame.sample.sparse_depth_m[valid], rtol=1e-6)
+            expected = 1.0 / frame.sample.sparse_depth_m[valid]
+            np.testing.assert_allclose(train["sparse_inv"][k][valid], expected, rtol=1e-6)
     # The points are the seed's: another seed moves them, and a recipe is not the stored set of the same name.
     reseeded = list(open_frames(dataset, resolve_sparse(dataset, recipe), None, None, seed=1))
     assert all(not np.array_equal(a.sample.sparse_valid, b.sample.sparse_valid) for a, b in zip(evaluated, reseeded))

@@ -193,7 +193,8 @@ def test_network_size_covers_the_train_size_as_the_training_crops_did():
 def test_infer_runs_at_the_checkpoints_train_scale_by_default_and_says_so(frame, tmp_path):
     ckpt = _with_train_size(checkpoint(tmp_path / "half.ckpt"), (32, 32))  # learned at half this frame's scale
     results = {}
-    for name, extra in (("train", ()), ("fixed", ("--network-size", "32x32")), ("native", ("--network-size", "native"))):
+    sizes = (("train", ()), ("fixed", ("--network-size", "32x32")), ("native", ("--network-size", "native")))
+    for name, extra in sizes:
         assert run(frame, tmp_path / name, ckpt, *extra) == 0
         summary = json.loads((tmp_path / name / "frame_result.json").read_text())
         results[name] = (summary["network"], np.load(tmp_path / name / "frame_depth.npy"))
@@ -223,7 +224,8 @@ def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path)
     summary = json.loads((tmp_path / "found" / f"{image.stem}_result.json").read_text())
     assert summary["instances"] == str(seg_path(seq, 0))
     np.save(tmp_path / "one_object.npy", np.zeros_like(ids))
-    assert visynth.cli.main([*base, "--instances", str(tmp_path / "one_object.npy"), "--out", str(tmp_path / "one")]) == 0
+    one_object = ["--instances", str(tmp_path / "one_object.npy")]
+    assert visynth.cli.main([*base, *one_object, "--out", str(tmp_path / "one")]) == 0
     rgb = cv2.cvtColor(cv2.imread(str(image)), cv2.COLOR_BGR2RGB)
     for out, instances in (("found", ids), ("one", np.zeros_like(ids))):
         mono = make_estimator("simulated", seed=0).predict(rgb, name=image.stem, depth=depth, instances=instances)

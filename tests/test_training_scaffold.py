@@ -273,7 +273,8 @@ def test_own_ties_equal_griddata_outside_cocircular_groups_and_interpolate_our_d
     assert found[region].mean() > 0.95
     np.testing.assert_allclose(own[found], theirs.data[found], rtol=1e-5, atol=1e-6)
     # And match_griddata_ties=True keeps griddata's own split there.
-    _assert_matches_griddata(sc.scaffold(ga, sparse, valid, match_griddata_ties=True), reference, knots.xy, knots.values)
+    exact = sc.scaffold(ga, sparse, valid, match_griddata_ties=True)
+    _assert_matches_griddata(exact, reference, knots.xy, knots.values)
 
 
 def test_qhull_runs_only_for_frames_whose_delaunay_is_not_unique(monkeypatch):

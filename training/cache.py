@@ -196,7 +196,8 @@ def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool) -> None
     for name, dtype in maps.items():
         group.create_dataset(name, (n, height, width), dtype=dtype, chunks=(1, height, width), compression="lzf")
     if store_rgb:
-        group.create_dataset("rgb", (n, height, width, 3), dtype=np.uint8, chunks=(1, height, width, 3), compression="lzf")
+        group.create_dataset("rgb", (n, height, width, 3), dtype=np.uint8, chunks=(1, height, width, 3),
+                             compression="lzf")
     for name, dtype in (("ga_status", np.int8), ("scaffold_status", np.int8), ("n_points", np.int32),
                         ("ga_scale", np.float64), ("ga_shift", np.float64), ("sparse_requested", np.int32)):
         group.create_dataset(name, (n,), dtype=dtype)
@@ -272,7 +273,8 @@ def read_cache_report(path: str | os.PathLike, reused: bool = True) -> CacheRepo
 
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{path}: cache file not found (run the precompute: `visynth train --config FILE --precompute-only`)")
+        raise InputError(f"{path}: cache file not found "
+                         "(run the precompute: `visynth train --config FILE --precompute-only`)")
     try:
         with h5py.File(path, "r") as f:
             if f.attrs.get("format") != CACHE_FORMAT or not f.attrs.get("complete", False):
@@ -284,7 +286,8 @@ def read_cache_report(path: str | os.PathLike, reused: bool = True) -> CacheRepo
                 splits[name] = SplitReport(**{**fields, "notes": tuple(fields["notes"])})
             return CacheReport(path, stats, str(f.attrs["mono_label"]), bool(f.attrs["stand_in"]), splits, reused)
     except OSError as error:
-        raise InputError(f"{path}: not a readable HDF5 cache ({error}); delete it and run the precompute again") from None
+        raise InputError(f"{path}: not a readable HDF5 cache ({error}); "
+                         "delete it and run the precompute again") from None
 
 
 def precompute(spec: PrecomputeSpec, cache_dir: str | os.PathLike, progress: bool = True) -> CacheReport:
@@ -338,7 +341,8 @@ class CachedFrames(torch.utils.data.Dataset):
         self.split = split
         with h5py.File(self.path, "r") as f:
             if split not in f:
-                raise InputError(f"{self.path}: the cache has no {split!r} split (has {json.loads(f.attrs['split_names'])})")
+                present = json.loads(f.attrs["split_names"])
+                raise InputError(f"{self.path}: the cache has no {split!r} split (has {present})")
             self._length = int(f[split]["ga_inv"].shape[0])
             has_rgb = "rgb" in f[split]
         needs_rgb = {"gradients", "grayscale", "rgb"} & set(inputs.channels)

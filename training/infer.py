@@ -200,7 +200,8 @@ def infer(
     checkpoint, image, sparse = Path(checkpoint), Path(image), Path(sparse)
     choice = MonoChoice.parse(mono)
     if choice.name == "simulated" and gt_depth is None:
-        raise InputError("--mono simulated is a stand-in made from ground truth: give the frame's depth with --gt-depth")
+        raise InputError("--mono simulated is a stand-in made from ground truth: "
+                         "give the frame's depth with --gt-depth")
     predictor = SmlPredictor(checkpoint, device=device, norm=NormStats.parse(norm) if norm is not None else None,
                              network_size=NetworkSize.parse(network_size))
     prediction = predictor.prediction_range

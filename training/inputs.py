@@ -74,7 +74,8 @@ def align_and_scaffold(
     """Relative inverse depth + sparse metric depth -> GA inverse depth and scale-map scaffolding."""
     mono_inv = np.asarray(mono_inv, np.float32)
     if mono_inv.shape != np.shape(sparse_depth_m):
-        raise InputError(f"monocular depth is {mono_inv.shape}, sparse depth is {np.shape(sparse_depth_m)}; they must match")
+        raise InputError(f"monocular depth is {mono_inv.shape}, sparse depth is {np.shape(sparse_depth_m)}; "
+                         "they must match")
     sparse_inv, valid = sparse_inverse_depth(sparse_depth_m, sparse_valid, valid_range)
     ga_inv, fit = global_align(mono_inv, sparse_inv, valid, prediction_range)
     scaffolded = scaffold_result(ga_inv, sparse_inv, valid)
@@ -290,10 +291,12 @@ class SmlPredictor:
         if norm is not None:
             self.stats, self.stats_source = norm, "--norm"
         elif stored is not None:
-            self.stats, self.stats_source = NormStats.from_dict(stored, f"{path}: hyper_parameters.normalization"), "checkpoint"
+            self.stats = NormStats.from_dict(stored, f"{path}: hyper_parameters.normalization")
+            self.stats_source = "checkpoint"
         else:
-            raise InputError(f"{path}: the checkpoint holds no normalisation statistics (hyper_parameters.normalization, "
-                             "written by `visynth train`); give them with --norm GA_MEAN,GA_STD,SCAFFOLD_MEAN,SCAFFOLD_STD")
+            raise InputError(f"{path}: the checkpoint holds no normalisation statistics (hyper_parameters."
+                             "normalization, written by `visynth train`); give them with "
+                             "--norm GA_MEAN,GA_STD,SCAFFOLD_MEAN,SCAFFOLD_STD")
         data = hyper.get("data")
         self.trained_with: dict = data if isinstance(data, dict) else {}
         self.train_size = _train_size(self.trained_with, str(path))
@@ -326,7 +329,8 @@ class SmlPredictor:
         return f"SML network size {used or 'none yet'}: {why}; train size {trained}"
 
     def scale_record(self) -> dict:
-        return {"network_size": str(self.network_size), "train_size": list(self.train_size) if self.train_size else None,
+        return {"network_size": str(self.network_size),
+                "train_size": list(self.train_size) if self.train_size else None,
                 "sizes_used": [[h, w, n] for (h, w), n in sorted(self.sizes_used.items())]}
 
     def predict(self, aligned: AlignedInputs, rgb: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:

@@ -475,7 +475,7 @@ MONO_KINDS = {
 
 
 def mono_grammar() -> str:
-    return " | ".join(f"{name}{'[:SEED]' if not k.required else ':' + k.option.upper()}" for name, k in MONO_KINDS.items())
+    return " | ".join(name + ("[:SEED]" if not k.required else f":{k.option.upper()}") for name, k in MONO_KINDS.items())
 
 
 @dataclass(frozen=True)

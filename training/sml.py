@@ -402,13 +402,15 @@ def fold_batch_norm(model: nn.Module) -> nn.Module:
 
     folded = copy.deepcopy(model).eval()
     for module in folded.modules():
-        # Within the encoder's blocks, Sequentials and `first`, a BatchNorm follows its convolution in registration order.
+        # In the encoder's blocks, the Sequentials and `first`, a BatchNorm follows its convolution in registration
+        # order (the test checks the folded network against the original).
         names = list(module._modules)
         for conv_name, bn_name in zip(names, names[1:]):
             conv, bn = module._modules[conv_name], module._modules[bn_name]
             if isinstance(conv, nn.Conv2d) and type(bn) in (nn.BatchNorm2d, BatchNormAct2d):
                 module._modules[conv_name] = fuse_conv_bn_eval(conv, bn)
-                module._modules[bn_name] = nn.Sequential(bn.drop, bn.act) if isinstance(bn, BatchNormAct2d) else nn.Identity()
+                keep = nn.Sequential(bn.drop, bn.act) if isinstance(bn, BatchNormAct2d) else nn.Identity()
+                module._modules[bn_name] = keep
     return folded
 
 

@@ -77,7 +77,8 @@ class SourceConfig:
         if self.kind == "void":
             if self.sparse and not is_recipe(self.sparse):
                 raise InputError(f"data source void ({self.root}): sparse {self.sparse!r}: VOID ships its own sparse "
-                                 "depth (choose it with 'density'); 'sparse' may only be a recipe PATTERN:POINTS[:SOURCE]")
+                                 "depth (choose it with 'density'); 'sparse' may only be a recipe "
+                                 "PATTERN:POINTS[:SOURCE]")
             if self.density not in VOID_DENSITIES:
                 raise InputError(f"data source void ({self.root}): density must be one of {list(VOID_DENSITIES)}, "
                                  f"got {self.density!r}")
@@ -168,7 +169,9 @@ def find_visynth_sequences(root: str | Path, split: str | None = None, notes: li
 def stored_sparse_sets(sequence: str | Path) -> list[str]:
     """The names of a sequence's stored sparse sets (sequence/sparse/<name>/)."""
     folder = Path(sequence) / "sparse"
-    return sorted(p.name for p in folder.glob("*") if p.is_dir() and not p.name.startswith(".")) if folder.is_dir() else []
+    if not folder.is_dir():
+        return []
+    return sorted(p.name for p in folder.glob("*") if p.is_dir() and not p.name.startswith("."))
 
 
 def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None) -> SourceFrame:
@@ -179,14 +182,16 @@ def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None) -> SourceFram
     depth_file = depth_path(seq.root, i)
     depth = np.asarray(frame.depth)
     if depth.dtype.kind != "f" or depth.shape != frame.rgb.shape[:2]:
-        raise InputError(f"{depth_file}: expected float metres of shape {frame.rgb.shape[:2]}, got {depth.dtype} {depth.shape}")
+        raise InputError(f"{depth_file}: expected float metres of shape {frame.rgb.shape[:2]}, "
+                         f"got {depth.dtype} {depth.shape}")
     depth = check_depth_finite(depth.astype(np.float32, copy=False), str(depth_file))
     sparse = valid = None
     if sparse_name is not None:
         sparse, valid = read_sparse(seq.root, sparse_name, i)
         if sparse.shape != depth.shape or valid.shape != depth.shape:
-            raise InputError(f"{seq.root / 'sparse' / sparse_name}: frame {i:06d} is {sparse.shape[1]}x{sparse.shape[0]} "
-                             f"(validity {valid.shape[1]}x{valid.shape[0]}), the image is {depth.shape[1]}x{depth.shape[0]}")
+            raise InputError(f"{seq.root / 'sparse' / sparse_name}: frame {i:06d} is "
+                             f"{sparse.shape[1]}x{sparse.shape[0]} (validity {valid.shape[1]}x{valid.shape[0]}), "
+                             f"the image is {depth.shape[1]}x{depth.shape[0]}")
     instances = frame.instance if frame.instance is not None and frame.instance.shape == depth.shape else None
     sample = DepthSample(name=f"{rel}/{i:06d}", rgb=frame.rgb, depth_gt_m=depth, K=np.asarray(seq.K, np.float64),
                          sparse_depth_m=sparse, sparse_valid=valid, pose=np.asarray(frame.T_world_cam, np.float64))
@@ -215,8 +220,8 @@ def _visynth_groups(root: Path, split: str | None, sparse_name: str | None, note
 # ------------------------------------------------------------------------------------------- groups per dataset
 
 
-def frame_groups(kind: str, root: str | Path, split: str | None = None, *, stored: str | None = None, density: int = 150,
-                 splits_file: str | None = None, sequences: tuple[str, ...] | None = None,
+def frame_groups(kind: str, root: str | Path, split: str | None = None, *, stored: str | None = None,
+                 density: int = 150, splits_file: str | None = None, sequences: tuple[str, ...] | None = None,
                  notes: list[str] | None = None) -> list[FrameGroup]:
     """A dataset's frames with ground truth, grouped by sequence. visynth frames carry the points of the stored
     set ``stored`` (if given); VOID frames carry the release's own points at ``density``."""
@@ -234,7 +239,8 @@ def frame_groups(kind: str, root: str | Path, split: str | None = None, *, store
             def frames(start=start, n=len(sequence)):
                 return (SourceFrame(data[start + i]) for i in range(n))
 
-            groups.append(FrameGroup(sequence.name, data.K, len(sequence), frames, tartanair_to_cv_pose(sequence.poses_ned)))
+            poses = tartanair_to_cv_pose(sequence.poses_ned)
+            groups.append(FrameGroup(sequence.name, data.K, len(sequence), frames, poses))
             start += len(sequence)
         return groups
     if kind == "void":
@@ -320,7 +326,8 @@ def with_sparse(groups: list[FrameGroup], spec, seed: int, max_frames: int | Non
                     yield with_points(frame, drawn.depth_m, drawn.valid, drawn.requested)
             else:
                 group_spec = dataclasses.replace(spec, seed=sequence_seed(seed, group.key))
-                poses = group.poses[:count] if group.poses is not None and spec.pattern not in SAMPLED_PATTERNS else None
+                tracked = group.poses is not None and spec.pattern not in SAMPLED_PATTERNS
+                poses = group.poses[:count] if tracked else None
                 # Three views of one lazy stream (each file is read once): images, depths, and the frames themselves.
                 for_rgb, for_depth, for_frame = itertools.tee(frames, 3)
                 sparse = iter_sparsify((f.sample.rgb for f in for_rgb), (f.sample.depth_gt_m for f in for_depth),
