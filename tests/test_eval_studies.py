@@ -83,7 +83,7 @@ def test_sparsity_config_errors_name_the_setting(sequences, tmp_path):
         run_cli(["study", "sparsity", "--config", str(path)])
     path.write_text(yaml.safe_dump({"dataset": f"visynth:{sequences['indoor']}", "out": str(tmp_path),
                                     "patterns": ["uniform"], "densities": [10], "colour": "red"}))
-    with pytest.raises(InputError, match="unknown setting"):
+    with pytest.raises(InputError, match="unknown key"):
         run_cli(["study", "sparsity", "--config", str(path)])
 
 
@@ -114,8 +114,10 @@ def test_transfer_study_end_to_end(sequences, tmp_path):
     assert {r["protocol"] for r in rows if r["evaluated_on"] == "void"} == {"void"}
     assert {r["protocol"] for r in rows if r["evaluated_on"] != "void"} == {"synthetic"}
     assert {int(r["images"]) for r in rows} == {2}
-    # Training read a stored sparse set, made from the recipe in the training sequence.
-    assert (sequences["indoor"] / "seq" / "sparse" / "uniform_30_gt" / "settings.json").is_file()
+    # Training ran the recipe in memory, as eval does (same points, same seeds): nothing was written into the dataset.
+    assert not (sequences["indoor"] / "seq" / "sparse").exists()
+    checkpoint = next((out / "train" / "indoor" / "checkpoints").glob("*.ckpt"))
+    assert torch.load(checkpoint, weights_only=True)["hyper_parameters"]["data"]["train_size"] == [32, 32]
     assert list((out / "train" / "indoor" / "checkpoints").glob("*.ckpt"))
     markdown = (out / "transfer.md").read_text()
     assert "STAND-IN" in markdown and "zero-shot" in markdown
