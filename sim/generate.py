@@ -1,23 +1,24 @@
 """``visynth generate``: scene + trajectory + renderer -> one sequence on disk (``sim.sequence``).
 
 The pipeline is a pure function of the config: the same config and seed give byte-identical files.
-Rendering runs in this thread while a small thread pool encodes and writes the previous frames, so disk
-and PNG compression overlap with the GPU / llvmpipe work. Finished frames are skipped on a re-run.
+Rendering runs in this thread while ``sim.sequence.FrameWriter`` encodes and writes the previous frames on
+its own, so PNG compression and disk overlap with the GPU / llvmpipe work. Finished frames are skipped on a
+re-run.
 """
 
 from __future__ import annotations
 
-import shutil
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from base.config import dataclass_from_mapping
 from base.errors import InputError
+from base.io import remove_temp_files
+from base.seeding import stream
 from scenes.families import FAMILIES, make_scene
 from scenes.io import save_scene
-from base.seeding import stream
 from sim import sequence as fmt
 from sim.camera import PinholeCamera
 from sim.motion import GENERATORS, MotionSettings, generate_trajectory
@@ -126,16 +127,11 @@ class GenerateConfig:
     def from_file(cls, path: str | Path, **overrides) -> "GenerateConfig":
         from base.io import read_yaml_mapping
 
-        d = read_yaml_mapping(path, "generate config file")
-        return cls.from_dict({**d, **{k: v for k, v in overrides.items() if v is not None}}, source=str(path))
+        return dataclass_from_mapping(cls, read_yaml_mapping(path, "generate config file"), str(path), **overrides)
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "config") -> "GenerateConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise InputError(f"{source}: unknown settings {unknown}; expected some of {sorted(known)}")
-        return cls(**d)
+        return dataclass_from_mapping(cls, d, source)
 
 
 def build_scene(config: GenerateConfig):
@@ -200,21 +196,14 @@ def _prepare_dir(out: Path, config_d: dict, chash: str, overwrite: bool) -> bool
                 f"{out}: holds a different sequence (config hash {meta.get('config_hash')} != {chash}); "
                 "use another --out, or --overwrite to replace it"
             )
-        _clear_sequence(out)
+        fmt.clear_sequence(out)
         return False
     if meta.get("status") == "complete":
         if overwrite:
-            _clear_sequence(out)
+            fmt.clear_sequence(out)
             return False
         return True
     return False
-
-
-def _clear_sequence(out: Path) -> None:
-    for name in ("image_left", "depth_left", "seg_left", "imu", "sparse"):
-        shutil.rmtree(out / name, ignore_errors=True)
-    for name in ("pose_left.txt", "times.txt", "trajectory.json", "scene.json", fmt.META):
-        (out / name).unlink(missing_ok=True)
 
 
 @dataclass(frozen=True)
@@ -237,7 +226,7 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
         return GenerateResult(out, 0, config.frames, False)
 
     camera = config.camera()
-    check_camera(config.renderer, camera)
+    check_camera(config.renderer, camera, config.render_settings())
     scene = build_scene(config)
     traj = make_trajectory(config, scene)
     times = traj.t_start + np.arange(config.frames, dtype=np.float64) / float(config.fps)
@@ -247,7 +236,7 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
     poses = traj.poses(times)
     # Everything that can refuse the input has run: only now does anything touch the disk.
     out.mkdir(parents=True, exist_ok=True)
-    fmt.remove_partial_files(out)
+    remove_temp_files(out)
     meta = {
         "format_version": fmt.FORMAT_VERSION,
         "status": "in_progress",
@@ -272,18 +261,16 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
         },
         "versions": fmt.package_versions(),
     }
+    fmt.write_meta(out, meta)  # first: from now on the folder is this sequence, in progress (resumable)
     save_scene(scene, out / "scene.json")
     traj.save(out / "trajectory.json")
     fmt.write_poses(out, times, poses)
-    fmt.write_meta(out, meta)
 
-    todo = [i for i in range(config.frames)
-            if not (fmt.image_path(out, i).is_file() and fmt.depth_path(out, i).is_file() and fmt.seg_path(out, i).is_file())]
+    todo = [i for i in range(config.frames) if not fmt.frame_done(out, i)]
     if todo:
         renderer = open_renderer(config.renderer, scene, camera, config.render_settings())
         if getattr(renderer, "device", None):
-            meta["renderer"]["device"] = renderer.device
-            fmt.write_meta(out, meta)
+            fmt.update_meta(out, lambda m: m["renderer"].update(device=renderer.device))
         try:
             render = _frame_source(renderer, config, traj, times)
             _render_frames(render, out, todo, progress)
@@ -293,19 +280,11 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
         from sim.imu import synthesize
 
         synthesize(out, config.imu, config.imu_rate, config.seed, config.t_cam_imu, config.imu_time_shift)
-        meta = fmt.read_meta(out)
-    meta["status"] = "complete"
-    fmt.write_meta(out, meta)
+    fmt.update_meta(out, status="complete")
     # Sparse sets are derived from the finished frames (each written atomically); a re-run after a kill
     # in this step finds the sequence complete and makes only the sets meta.json does not list yet.
     _make_sparse_sets(out, config.sparse, progress)
     return GenerateResult(out, len(todo), config.frames - len(todo), False)
-
-
-def _write_frame(out: Path, i: int, frame) -> None:
-    fmt.write_npy(fmt.depth_path(out, i), frame.depth)
-    fmt.write_npy(fmt.seg_path(out, i), frame.instance)
-    fmt.write_png(fmt.image_path(out, i), frame.rgb)  # the image last: its presence marks the frame done
 
 
 def _frame_source(renderer, config: GenerateConfig, traj, times: np.ndarray):
@@ -327,14 +306,6 @@ def _frame_source(renderer, config: GenerateConfig, traj, times: np.ndarray):
 def _render_frames(render, out: Path, todo: list[int], progress: bool) -> None:
     from tqdm import tqdm
 
-    for sub in ("image_left", "depth_left", "seg_left"):
-        (out / sub).mkdir(exist_ok=True)
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        pending = []
+    with fmt.FrameWriter(out) as writer:
         for i in tqdm(todo, desc=f"render {out.name}", unit="frame", disable=not progress):
-            frame = render(i)
-            pending.append(pool.submit(_write_frame, out, i, frame))
-            if len(pending) > 4:  # bound memory: wait for the oldest write
-                pending.pop(0).result()
-        for f in pending:
-            f.result()
+            writer.put(i, render(i))

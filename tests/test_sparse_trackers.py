@@ -8,8 +8,16 @@ from base.errors import InputError
 from sim.sparse.stats import clark_evans
 from sim.sparse.synthetic import PlaneScene, plane_sequence, random_texture
 from sim.sparse.trackers import (
-    VinsParams, VinsTracker, XivoParams, XivoTracker, exclusion_mask, forward_backward_ok, fundamental_inliers,
-    greedy_min_distance, to_gray, track_frames,
+    VinsParams,
+    VinsTracker,
+    XivoParams,
+    XivoTracker,
+    exclusion_mask,
+    forward_backward_ok,
+    fundamental_inliers,
+    greedy_min_distance,
+    to_gray,
+    track_frames,
 )
 
 
@@ -169,7 +177,7 @@ def test_tracker_settings_are_validated():
         VinsParams(window_px=20)
     with pytest.raises(InputError, match="max_features"):
         VinsTracker({"max_features": 0})
-    with pytest.raises(InputError, match="unknown setting"):
+    with pytest.raises(InputError, match=r"xivo tracker: unknown key\(s\) \[.fast_treshold.\]"):
         XivoTracker({"fast_treshold": 10})
     with pytest.raises(InputError, match="max_tracks"):
         XivoParams(max_features=100, max_tracks=50)

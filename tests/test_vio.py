@@ -208,11 +208,10 @@ def test_export_tum_writes_the_vio_beside_the_truth(ideal, tmp_path):
 
 
 def test_vio_is_a_source_of_the_sparsity_study(ideal):
-    from eval.run import DatasetArg, ground_truth_groups, pattern_frames
     from sim.sparse.sparsify import SparsifySpec
+    from training.sources import frame_groups, with_sparse
 
-    groups = ground_truth_groups(DatasetArg.parse(f"visynth:{ideal}"))
-    frames = list(pattern_frames(groups, SparsifySpec("truth", 40, "vio"), 0, 40).iterate())
+    frames = list(with_sparse(frame_groups("visynth", ideal), SparsifySpec("truth", 40, "vio"), 0, 40))
     assert len(frames) == 40
     assert sum(int(f.sample.sparse_valid.sum()) for f in frames) > 300
     assert sorted(p.name for p in (ideal / "vio").iterdir()) == ["vio_60"]  # a study writes nothing into the dataset

@@ -22,10 +22,16 @@ from typing import Any
 
 import numpy as np
 
+from base.config import dataclass_from_mapping
 from base.errors import InputError
 from base.seeding import stream
 from sim.sparse.depth import (
-    DEPTH_SOURCES, DepthContext, check_intrinsics, check_poses, make_depth_source, valid_depth,
+    DEPTH_SOURCES,
+    DepthContext,
+    check_intrinsics,
+    check_poses,
+    make_depth_source,
+    valid_depth,
 )
 from sim.sparse.params import params_dict, params_from, require_int
 from sim.sparse.patterns import SAMPLERS, sample_pattern
@@ -99,11 +105,7 @@ class SparsifySpec:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "SparsifySpec":
-        known = {"pattern", "points", "source", "seed", "pattern_params", "source_params"}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise InputError(f"sparse settings: unknown key(s) {unknown}; known: {sorted(known)}")
-        return cls(**d)
+        return dataclass_from_mapping(cls, d, "sparse settings")
 
 
 @dataclass(frozen=True)
