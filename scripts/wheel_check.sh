@@ -2,7 +2,10 @@
 # Builds visynth's wheel, installs it into a clean virtual environment (no system site-packages, no source
 # tree on the path) and runs the installed command: `visynth dataset build --preset void-like --help`, the
 # preset itself (package data), and one tiny generate. Proves a non-editable install ships what it needs.
-# Dependencies come from pip's usual sources (on these machines the local wheelhouse and index in pip.conf).
+# The wheel goes in with --no-deps; its dependencies are borrowed from the interpreter that built it (a .pth
+# line names that environment's site-packages, whose own .pth files -- the editable install's hook among
+# them -- are not processed, so the source tree stays invisible), and `pip check` proves the wheel's declared
+# requirements are met. Installing torch afresh would cost CI twenty minutes and prove nothing about us.
 # Usage: scripts/wheel_check.sh [PYTHON]   (default: .venv/bin/python, the interpreter that builds the wheel)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,9 +30,13 @@ for f in sim/dataset/presets/void-like.yaml imu_synth/presets/euroc.yaml visynth
 done
 
 step "installing $(basename "$WHEEL") into a clean venv"
-"$PY" -m venv "$WORK/venv"  # --system-site-packages is off by default
-"$WORK/venv/bin/python" -m pip install -q "$WHEEL" >"$WORK/install.log" 2>&1 \
+"$PY" -m venv --without-pip "$WORK/venv"  # no system site-packages; its own old pip/setuptools would shadow ours
+"$PY" -c "import sysconfig; print(sysconfig.get_paths()['purelib'])" \
+  >"$("$WORK/venv/bin/python" -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")/_deps.pth"
+"$PY" -m pip --python "$WORK/venv/bin/python" install -q --no-deps "$WHEEL" >"$WORK/install.log" 2>&1 \
   || { grep -v "^WARNING: Location" "$WORK/install.log" >&2; echo "wheel_check: pip install failed" >&2; exit 1; }
+"$PY" -m pip --python "$WORK/venv/bin/python" check >"$WORK/check.log" 2>&1 \
+  || { cat "$WORK/check.log" >&2; echo "wheel_check: the wheel's requirements are not met" >&2; exit 1; }
 
 # Run from an empty folder with a clean PYTHONPATH, so only the installed copy can be imported.
 cd "$WORK"
@@ -41,7 +48,8 @@ step "visynth dataset build --preset void-like --help"
 import sim
 from pathlib import Path
 from sim.dataset.config import load_config, preset_names, preset_path
-assert "site-packages" in sim.__file__, f"imported the source tree, not the wheel: {sim.__file__}"
+import sys
+assert sim.__file__.startswith(sys.prefix), f"imported {sim.__file__}, not the wheel installed in {sys.prefix}"
 assert preset_names() == ["tartanair-style", "void-like"], preset_names()
 config = load_config(preset_path("void-like"))
 print(f"wheel_check: presets from the wheel: {preset_names()} (void-like: {len(config.families)} families)")
