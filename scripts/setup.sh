@@ -33,7 +33,7 @@ pip_install() {
 }
 pip_install --upgrade pip
 # torch/torchvision ranges match the wheels kept on these machines, so pip takes them from local disk.
-pip_install -e ".[test,blender,ray]"
+pip_install -e ".[test,blender,ray,bench]"
 .venv/bin/python - <<'PY'
 import mujoco, torch, timm, cv2, numpy, scipy, gtsam, rosbags, OpenEXR, h5py, lightning
 assert numpy.__version__.startswith("1.26"), numpy.__version__
