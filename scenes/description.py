@@ -15,8 +15,10 @@ import numpy as np
 from base.errors import InputError
 
 SHAPES = ("box", "sphere", "cylinder")
-TEXTURES = ("flat", "checker", "noise", "bricks", "stripes", "speckle")
-LIGHTS = ("directional", "point")
+TEXTURES = ("flat", "checker", "noise", "bricks", "stripes", "speckle",  # pattern kinds
+            "wood", "plaster", "fabric", "leather", "carpet", "tiles", "marble", "concrete", "brick",  # materials
+            "metal", "glass", "asphalt", "grass", "bark", "foliage")
+LIGHTS = ("directional", "point", "area")
 
 
 def _vec(value: Any, n: int, what: str) -> tuple[float, ...]:
@@ -79,6 +81,8 @@ class Material:
     texture: Texture = field(default_factory=Texture)
     roughness: float = 0.6
     specular: float = 0.2
+    bump_m: float = 0.0  # relief of the texture's height field (scenes.textures.height), metres; Cycles bump
+    emission: float = 0.0  # self-lit surfaces (lamp shades, window panes): radiance = emission x albedo
 
     def __post_init__(self) -> None:
         if not self.name:
@@ -87,6 +91,10 @@ class Material:
             v = getattr(self, what)
             if not 0.0 <= v <= 1.0:
                 raise InputError(f"material {self.name!r}: {what} must be in [0, 1], got {v!r}")
+        if not (np.isfinite(self.bump_m) and 0.0 <= self.bump_m <= 0.05):
+            raise InputError(f"material {self.name!r}: bump_m must be 0-0.05 m of relief, got {self.bump_m!r}")
+        if not (np.isfinite(self.emission) and 0.0 <= self.emission <= 100.0):
+            raise InputError(f"material {self.name!r}: emission must be 0-100, got {self.emission!r}")
 
 
 @dataclass(frozen=True)
@@ -156,14 +164,28 @@ class TriangleMesh:
 
 @dataclass(frozen=True)
 class Light:
+    """A light. ``intensity``: the irradiance (x pi) it gives a white surface facing it, as MuJoCo shows it:
+    a directional light everywhere; a point or area light at ``falloff_m`` metres, falling off with the
+    inverse square beyond (``falloff_m`` = 0: no falloff in MuJoCo; Blender matches it at the median
+    distance to the scene's surfaces). An area light is a rectangle ``size`` (w, h) metres facing
+    ``direction`` (a ceiling panel, a lamp shade's opening): Cycles samples its area, MuJoCo a spot there."""
+
     kind: str
     position: tuple[float, float, float] = (0.0, 0.0, 3.0)
     direction: tuple[float, float, float] = (0.0, 0.0, -1.0)
     color: tuple[float, float, float] = (1.0, 1.0, 1.0)
     intensity: float = 1.0
     cast_shadows: bool = True
+    falloff_m: float = 0.0
+    size: tuple[float, float] = (0.5, 0.5)
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.falloff_m) and self.falloff_m >= 0):
+            raise InputError(f"light falloff_m must be non-negative metres, got {self.falloff_m!r}")
+        size = _vec(self.size, 2, "light size")
+        if min(size) <= 0:
+            raise InputError(f"light size must be positive metres, got {self.size!r}")
+        object.__setattr__(self, "size", size)
         if self.kind not in LIGHTS:
             raise InputError(f"light kind {self.kind!r} is unknown; expected one of {', '.join(LIGHTS)}")
         object.__setattr__(self, "position", _vec(self.position, 3, "light position"))

@@ -1,8 +1,10 @@
 """Seeded procedural scene families. ``make_scene("indoor", seed)`` is a pure function of its arguments.
 
-* ``indoor``: VOID-like rooms of 3-8 m with furniture-like clutter, posters and textured surfaces that give
+* ``indoor``: furnished rooms of real types and sizes (``scenes.rooms``);
+* ``outdoor``: streets with buildings, street furniture, cars and trees (``scenes.streets``);
+* ``indoor-basic``: the first primitive family: VOID-like rooms of 3-8 m with furniture-like clutter, posters and textured surfaces that give
   corner trackers something to follow, plus deliberately plain (untextured) walls and ceiling.
-* ``outdoor``: TartanAir-like town blocks over ~200 m: buildings, terrain mounds and a ground plane, so
+* ``outdoor-basic``: TartanAir-like town blocks over ~200 m: buildings, terrain mounds and a ground plane, so
   depths reach well beyond 50 m.
 """
 
@@ -15,7 +17,7 @@ from scenes.description import Light, Material, Primitive, Scene, Texture
 from base.errors import InputError
 from base.seeding import stream
 
-FAMILIES = ("indoor", "outdoor")
+FAMILIES = ("indoor", "outdoor", "indoor-basic", "outdoor-basic")
 
 
 def _colour(rng: np.random.Generator, lo: float = 0.1, hi: float = 0.9) -> tuple[float, float, float]:
@@ -39,7 +41,7 @@ def _yaw(angle: float) -> tuple[float, float, float, float]:
     return tuple(float(x) for x in Rotation.from_euler("z", angle).as_quat())
 
 
-def indoor(seed: int) -> Scene:
+def indoor_basic(seed: int) -> Scene:
     rng = stream(seed, "scene", "indoor")
     W, D = (float(x) for x in rng.uniform(3.0, 8.0, 2))
     H = float(rng.uniform(2.4, 3.2))
@@ -111,11 +113,11 @@ def indoor(seed: int) -> Scene:
         Light("directional", (0, 0, H), tuple(float(x) for x in rng.normal([0.3, 0.2, -1.0], 0.2)), intensity=0.4, cast_shadows=False),
     ]
     free = ((-W / 2 + 0.3, -D / 2 + 0.3, 0.4), (W / 2 - 0.3, D / 2 - 0.3, H - 0.3))
-    return Scene(f"indoor_{seed:06d}", tuple(objects), tuple(materials), tuple(lights), free,
-                 sky_color=(0.0, 0.0, 0.0), ambient=0.45, family="indoor", seed=seed)
+    return Scene(f"indoor_basic_{seed:06d}", tuple(objects), tuple(materials), tuple(lights), free,
+                 sky_color=(0.0, 0.0, 0.0), ambient=0.45, family="indoor-basic", seed=seed)
 
 
-def outdoor(seed: int) -> Scene:
+def outdoor_basic(seed: int) -> Scene:
     rng = stream(seed, "scene", "outdoor")
     cell, n = 24.0, 8  # town blocks on an 8 x 8 grid of 24 m cells: ~190 m across
     half_town = cell * n / 2
@@ -145,13 +147,20 @@ def outdoor(seed: int) -> Scene:
     sun = tuple(float(x) for x in rng.normal([0.4, 0.3, -1.0], 0.15))
     lights = [Light("directional", (0, 0, 100), sun, color=(1.0, 0.96, 0.88), intensity=0.9)]
     free = ((-half_town, -half_town, 1.5), (half_town, half_town, 30.0))
-    return Scene(f"outdoor_{seed:06d}", tuple(objects), tuple(materials), tuple(lights), free,
-                 sky_color=(0.55, 0.7, 0.92), ambient=0.4, family="outdoor", seed=seed)
+    return Scene(f"outdoor_basic_{seed:06d}", tuple(objects), tuple(materials), tuple(lights), free,
+                 sky_color=(0.55, 0.7, 0.92), ambient=0.4, family="outdoor-basic", seed=seed)
 
 
-def make_scene(family: str, seed: int) -> Scene:
+def make_scene(family: str, seed: int, clutter: float = 1.0) -> Scene:
+    """``clutter`` scales the small objects of the ``indoor`` and ``outdoor`` worlds (1 = lived-in)."""
+    from scenes import rooms, streets
+
     if family not in FAMILIES:
         raise InputError(f"scene preset {family!r} is unknown; expected one of {', '.join(FAMILIES)}")
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"seed must be a non-negative integer, got {seed!r}")
-    return {"indoor": indoor, "outdoor": outdoor}[family](int(seed))
+    if family == "indoor":
+        return rooms.indoor(int(seed), clutter)
+    if family == "outdoor":
+        return streets.outdoor(int(seed), clutter)
+    return {"indoor-basic": indoor_basic, "outdoor-basic": outdoor_basic}[family](int(seed))

@@ -40,10 +40,71 @@ def object_sdf(obj: Primitive | TriangleMesh, points: np.ndarray) -> np.ndarray:
     raise AssertionError(obj.shape)
 
 
+class _Solids:
+    """The scene's solids stacked by shape (rotations, centres, sizes as arrays), so that the distance
+    from N points to M solids is a few array operations rather than M Python calls."""
+
+    def __init__(self, scene: Scene):
+        self.groups = []
+        for shape in ("box", "sphere", "cylinder", "mesh"):
+            objs = [o for o in scene.objects if (isinstance(o, TriangleMesh) and shape == "mesh")
+                    or (isinstance(o, Primitive) and o.shape == shape)]
+            if not objs:
+                continue
+            R = Rotation.from_quat([o.orientation for o in objs]).as_matrix()  # (M,3,3) local -> world
+            if shape == "mesh":
+                lo = np.array([o.vertices.min(axis=0) for o in objs])
+                hi = np.array([o.vertices.max(axis=0) for o in objs])
+                centre = np.asarray([o.position for o in objs]) + np.einsum("mij,mj->mi", R, (lo + hi) / 2)
+                size = np.maximum((hi - lo) / 2, 1e-6)
+                shape = "box"
+            else:
+                centre = np.asarray([o.position for o in objs], dtype=np.float64)
+                size = np.array([o.size + (0.0,) * (3 - len(o.size)) for o in objs])
+            radius = {"box": np.linalg.norm(size, axis=1), "sphere": size[:, 0],
+                      "cylinder": np.hypot(size[:, 0], size[:, 1])}[shape]
+            self.groups.append((shape, R, centre, size, radius))
+        self.centre = np.concatenate([g[2] for g in self.groups])
+        self.radius = np.concatenate([g[4] for g in self.groups])
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        best = np.full(len(points), np.inf)
+        for start in range(0, len(points), 256):  # bounded memory: 256 points x M solids at a time
+            p = points[start : start + 256]
+            # Every surface point of a solid lies within its bounding radius r of its centre c, so its distance
+            # is within |p - c| +- r: only solids whose lower bound beats some point's best upper bound count.
+            dc = np.linalg.norm(p[:, None, :] - self.centre[None], axis=-1)
+            upper = (dc + self.radius).min(axis=1)
+            near = np.any(dc - self.radius <= upper[:, None], axis=0)
+            offset = 0
+            for shape, R, centre, size, radius in self.groups:
+                keep = near[offset : offset + len(centre)]
+                offset += len(centre)
+                if not keep.any():
+                    continue
+                R, centre, size = R[keep], centre[keep], size[keep]
+                local = np.matmul((p[:, None, :] - centre[None])[:, :, None, :], R[None])[:, :, 0, :]  # (n,M,3)
+                if shape == "box":
+                    q = np.abs(local) - size[None]
+                    d = np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+                elif shape == "sphere":
+                    d = np.linalg.norm(local, axis=-1) - size[None, :, 0]
+                else:
+                    q = np.stack([np.linalg.norm(local[..., :2], axis=-1) - size[None, :, 0],
+                                  np.abs(local[..., 2]) - size[None, :, 1]], axis=-1)
+                    d = np.minimum(q.max(axis=-1), 0.0) + np.linalg.norm(np.maximum(q, 0.0), axis=-1)
+                best[start : start + 256] = np.minimum(best[start : start + 256], d.min(axis=1))
+        return best
+
+
 def signed_distance(scene: Scene, points: np.ndarray) -> np.ndarray:
     """Distance (m) from each world point (N,3) to the nearest solid of the scene; negative inside one."""
     points = np.atleast_2d(np.asarray(points, dtype=np.float64))
-    return np.min([object_sdf(o, points) for o in scene.objects], axis=0)
+    solids = scene.__dict__.get("_solids")
+    if solids is None:  # built once per scene (scenes are immutable), kept on the instance
+        solids = _Solids(scene)
+        object.__setattr__(scene, "_solids", solids)
+    return solids.distance(points)
 
 
 def object_corners(obj: Primitive | TriangleMesh) -> np.ndarray:

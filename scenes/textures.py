@@ -1,6 +1,10 @@
 """Procedural textures drawn into RGB images, identically for every renderer back-end.
 
-One image is one tile of ``period_m`` metres; renderers repeat it across surfaces in world units.
+One image is one tile of ``period_m`` metres; renderers repeat it across surfaces in world units. Every
+kind is a pattern ``w`` in [0, 1] that mixes ``color_a`` (w = 0) and ``color_b`` (w = 1), and a height
+field (``height``, in [0, 1], tileable like the image) that Cycles turns into bump: grout and mortar lie
+low, wood grain and fabric weave ripple. The material kinds (wood ... foliage) follow Infinigen's recipe:
+noise, waves and cells, warped and thresholded; each is the look of the real surface at its usual scale.
 """
 
 from __future__ import annotations
@@ -14,17 +18,24 @@ from scenes.description import Texture
 from base.seeding import stream
 
 
-def _fractal_noise(rng: np.random.Generator, n: int, octaves: int = 5) -> np.ndarray:
-    """Tileable value noise in [0, 1]: random grids at doubling frequency, cubic-upsampled with wrap-around."""
+def _fractal_noise(rng: np.random.Generator, n: int, octaves: int = 5, base: int = 4,
+                   aspect: tuple[int, int] = (1, 1)) -> np.ndarray:
+    """Tileable value noise in [0, 1]: random grids at doubling frequency, cubic-upsampled with wrap-around.
+    ``aspect`` (rows, cols) stretches the cells: (1, 8) gives streaks along v (grain, brushed metal)."""
     out = np.zeros((n, n))
     amp, total = 1.0, 0.0
     for o in range(octaves):
-        cells = 4 * 2**o
-        if cells > n:
+        cells = base * 2**o
+        rows, cols = max(1, cells // aspect[0]), max(1, cells // aspect[1])
+        if max(rows, cols) > n:
             break
-        grid = rng.random((cells, cells))
-        tiled = np.tile(grid, (3, 3))  # wrap so the tile's edges match
-        up = cv2.resize(tiled, (3 * n, 3 * n), interpolation=cv2.INTER_CUBIC)[n : 2 * n, n : 2 * n]
+        grid = rng.random((rows, cols))
+        # Wrap two cells around the grid (what cubic interpolation reads), upsample, keep the middle tile.
+        sy, sx = n / rows, n / cols
+        padded = np.pad(grid, 2, mode="wrap")
+        big = cv2.resize(padded, (int(round((cols + 4) * sx)), int(round((rows + 4) * sy))), interpolation=cv2.INTER_CUBIC)
+        oy, ox = int(round(2 * sy)), int(round(2 * sx))
+        up = big[oy : oy + n, ox : ox + n]
         out += amp * up
         total += amp
         amp *= 0.55
@@ -32,35 +43,143 @@ def _fractal_noise(rng: np.random.Generator, n: int, octaves: int = 5) -> np.nda
     return np.clip((out - out.min()) / max(np.ptp(out), 1e-9), 0.0, 1.0)
 
 
-@lru_cache(maxsize=256)
-def draw(texture: Texture) -> np.ndarray:
-    """The texture tile as uint8 RGB (resolution x resolution x 3). Cached: textures are immutable."""
+def _stretch(x: np.ndarray, gain: float) -> np.ndarray:
+    return np.clip((x - 0.5) * gain + 0.5, 0.0, 1.0)
+
+
+def _grout(u: np.ndarray, v: np.ndarray, cols: int, rows: int, width: float, offset_rows: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Joints of a tile / brick grid: (joint mask, tile index) with joints ``width`` tile-fractions wide."""
+    row = np.floor(v * rows)
+    uu = u * cols + (0.5 * (row % 2) if offset_rows else 0.0)
+    col = np.floor(uu) % cols
+    joint = ((v * rows) % 1.0 < width) | (uu % 1.0 < width * cols / rows)  # the same width in metres
+    return joint, (row * cols + col).astype(np.int64)
+
+
+def _pattern(texture: Texture) -> tuple[np.ndarray, np.ndarray]:
+    """(w, height), both (n, n) in [0, 1]."""
     n = texture.resolution
-    a = np.asarray(texture.color_a)
-    b = np.asarray(texture.color_b)
     rng = stream(texture.seed, "texture", texture.kind)
     u, v = np.meshgrid(np.arange(n) / n, np.arange(n) / n)
-    if texture.kind == "flat":
+    kind = texture.kind
+    if kind == "flat":
         w = np.zeros((n, n))
-    elif texture.kind == "checker":
+        return w, w
+    if kind == "checker":
         w = ((np.floor(u * 2) + np.floor(v * 2)) % 2).astype(np.float64)
-    elif texture.kind == "stripes":
+        return w, w
+    if kind == "stripes":
         w = (np.floor(u * 4) % 2).astype(np.float64)
-    elif texture.kind == "noise":
+        return w, w
+    if kind == "noise":
         # Contrast-stretched fractal noise: mottled like plaster, wood or fabric, with corners at every scale.
-        w = np.clip((_fractal_noise(rng, n, octaves=7) - 0.5) * 2.2 + 0.5, 0.0, 1.0)
-    elif texture.kind == "speckle":
+        w = _stretch(_fractal_noise(rng, n, octaves=7), 2.2)
+        return w, w
+    if kind == "speckle":
         # High-contrast blobs: corner trackers love it (like posters and clutter in real rooms).
         w = (_fractal_noise(rng, n, octaves=6) > 0.5).astype(np.float64)
-    elif texture.kind == "bricks":
+        return w, w
+    if kind == "bricks":
         rows = 4
         row = np.floor(v * rows)
         shifted = (u * 2 + 0.5 * (row % 2)) % 1.0
         mortar = (np.abs((v * rows) % 1.0) < 0.08) | (shifted < 0.04)
         w = np.where(mortar, 1.0, 0.15 * _fractal_noise(rng, n))
-    else:  # validated in Texture
-        raise AssertionError(texture.kind)
+        return w, 1.0 - w
+    if kind == "brick":
+        # Stretcher bond, each brick its own shade, mortar joints low in the bump (a 0.3 m tile: 4 courses).
+        joint, idx = _grout(u, v, 2, 4, 0.1, True)
+        per_brick = rng.random(8)[idx % 8]
+        face = 0.25 * per_brick + 0.2 * _fractal_noise(rng, n)
+        w = np.where(joint, 1.0, face)
+        return w, np.where(joint, 0.0, 0.8 + 0.2 * _fractal_noise(rng, n, base=16))
+    if kind == "wood":
+        # Growth rings warped by low-frequency noise, along v (the grain), with fine pores and plank joints.
+        warp = _fractal_noise(rng, n, octaves=4, base=8, aspect=(8, 1))
+        rings = 0.5 + 0.5 * np.sin(2 * np.pi * (u * 6 + 1.5 * warp))
+        pores = _fractal_noise(rng, n, octaves=3, base=32, aspect=(1, 16))
+        plank = (u * 4) % 1.0 < 0.012
+        w = np.where(plank, 1.0, 0.55 * rings**3 + 0.35 * pores)
+        return w, np.where(plank, 0.0, 0.6 + 0.2 * rings + 0.2 * pores)
+    if kind == "plaster":
+        # Painted plaster: nearly flat colour, a faint trowel mottle, and fine roller stipple in the bump.
+        mottle = _fractal_noise(rng, n, octaves=5, base=4)
+        stipple = _fractal_noise(rng, n, octaves=2, base=64)
+        return 0.18 * mottle + 0.06 * stipple, 0.3 * mottle + 0.7 * stipple
+    if kind == "fabric":
+        weave = 0.5 + 0.25 * (np.sin(2 * np.pi * u * 96) + np.sin(2 * np.pi * v * 96))
+        mottle = _fractal_noise(rng, n, octaves=4, base=8)
+        return 0.25 * weave + 0.45 * mottle, weave
+    if kind == "leather":
+        # Creased grain: the ridges of warped noise (cells of |n - 0.5|).
+        creases = 1.0 - np.abs(2.0 * _fractal_noise(rng, n, octaves=5, base=16) - 1.0)
+        return 0.5 * creases**4 + 0.2 * _fractal_noise(rng, n, octaves=3), creases
+    if kind == "carpet":
+        pile = _fractal_noise(rng, n, octaves=2, base=96)
+        mottle = _fractal_noise(rng, n, octaves=4, base=4)
+        return 0.35 * pile + 0.4 * mottle, pile
+    if kind == "tiles":
+        # Square tiles (a 0.6 m tile holds 2 x 2 tiles of 300 mm) with 5 mm grout, each tile a slightly
+        # different shade.
+        joint, idx = _grout(u, v, 2, 2, 0.017, False)
+        shade = rng.random(4)[idx % 4]
+        w = np.where(joint, 1.0, 0.15 * shade + 0.1 * _fractal_noise(rng, n, octaves=5))
+        return w, np.where(joint, 0.0, 1.0)
+    if kind == "marble":
+        turb = _fractal_noise(rng, n, octaves=6, base=4)
+        veins = np.abs(np.sin(np.pi * (u + v + 2.5 * turb)))
+        w = 0.7 * (1.0 - veins) ** 3 + 0.15 * turb
+        return w, np.full((n, n), 1.0) - 0.1 * w
+    if kind == "concrete":
+        base = _fractal_noise(rng, n, octaves=7, base=4)
+        pits = (_fractal_noise(rng, n, octaves=2, base=64) > 0.82).astype(np.float64)
+        return 0.45 * base + 0.5 * pits, 0.6 * base - 0.4 * pits + 0.4
+    if kind == "metal":
+        # Brushed metal: fine streaks along u.
+        brushed = _fractal_noise(rng, n, octaves=4, base=64, aspect=(64, 1))
+        return 0.35 * brushed + 0.1 * _fractal_noise(rng, n, octaves=3), brushed
+    if kind == "glass":
+        g = 0.2 * _fractal_noise(rng, n, octaves=3, base=2)
+        return g, np.zeros((n, n))
+    if kind == "asphalt":
+        grains = _fractal_noise(rng, n, octaves=2, base=128)
+        stones = (grains > 0.7).astype(np.float64)
+        return 0.35 * stones + 0.3 * _fractal_noise(rng, n, octaves=5), grains
+    if kind == "grass":
+        blades = _fractal_noise(rng, n, octaves=3, base=64, aspect=(1, 8))
+        patches = _fractal_noise(rng, n, octaves=4, base=4)
+        return 0.5 * _stretch(blades, 2.0) + 0.4 * patches, blades
+    if kind == "bark":
+        warp = _fractal_noise(rng, n, octaves=4, base=4)
+        ridges = 0.5 + 0.5 * np.sin(2 * np.pi * (u * 10 + 1.5 * warp))
+        cracks = _fractal_noise(rng, n, octaves=3, base=16, aspect=(8, 1))
+        return 0.6 * ridges**2 + 0.3 * cracks, ridges
+    if kind == "foliage":
+        leaves = _fractal_noise(rng, n, octaves=3, base=32)
+        clumps = _fractal_noise(rng, n, octaves=4, base=4)
+        w = 0.6 * (leaves > 0.55) + 0.3 * clumps
+        return w, leaves
+    raise AssertionError(kind)  # validated in Texture
+
+
+@lru_cache(maxsize=512)
+def _drawn(texture: Texture) -> tuple[np.ndarray, np.ndarray]:
+    w, h = _pattern(texture)
+    a = np.asarray(texture.color_a)
+    b = np.asarray(texture.color_b)
     img = (1.0 - w)[..., None] * a + w[..., None] * b
-    out = np.clip(np.rint(img * 255.0), 0, 255).astype(np.uint8)
-    out.setflags(write=False)
-    return out
+    rgb = np.clip(np.rint(img * 255.0), 0, 255).astype(np.uint8)
+    height = np.clip(h, 0.0, 1.0).astype(np.float32)
+    rgb.setflags(write=False)
+    height.setflags(write=False)
+    return rgb, height
+
+
+def draw(texture: Texture) -> np.ndarray:
+    """The texture tile as uint8 RGB (resolution x resolution x 3), linear colours. Cached: textures are immutable."""
+    return _drawn(texture)[0]
+
+
+def height(texture: Texture) -> np.ndarray:
+    """The tile's height field (resolution x resolution, float32 in [0, 1]) on the same pixels as ``draw``."""
+    return _drawn(texture)[1]

@@ -16,13 +16,14 @@ import os
 
 import numpy as np
 
-from scenes.description import Scene, TriangleMesh
+from scenes.description import Light, Scene, TriangleMesh
 from base.errors import InputError
 from scenes.geometry import scene_extent
 from scenes.tessellate import box_surface
 from scenes.textures import draw
 from sim.camera import PinholeCamera
 from sim.frames import cv_to_gl_pose, quat_xyzw_to_wxyz
+from sim.realism import linear_to_srgb, linear_to_srgb_uint8
 from sim.render.base import RenderedFrame, RenderSettings
 
 
@@ -68,6 +69,22 @@ def check_camera(camera: PinholeCamera) -> None:
         )
 
 
+def light_settings(mujoco, light: Light, quality: str) -> dict:
+    """A scene light as MuJoCo's: an area light becomes a spot at its centre, shining along its normal over
+    a wide cone; a light with ``falloff_m`` falls off with the inverse square beyond it (attenuation
+    c0 + c2 d^2 with c0 + c2 f^2 = 1, and c0 = 0.3 so that it stays bounded next to the lamp)."""
+    kind = {"directional": mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, "point": mujoco.mjtLightType.mjLIGHT_POINT,
+            "area": mujoco.mjtLightType.mjLIGHT_SPOT}[light.kind]
+    out = dict(type=kind, pos=list(light.position), dir=list(light.direction),
+               diffuse=[c * light.intensity for c in light.color], specular=[0.1, 0.1, 0.1],
+               castshadow=bool(light.cast_shadows and quality != "fast"))
+    if light.falloff_m > 0 and light.kind != "directional":
+        out["attenuation"] = [0.3, 0.0, 0.7 / light.falloff_m**2]
+    if light.kind == "area":
+        out["cutoff"], out["exponent"] = 85.0, 1.0
+    return out
+
+
 def build_spec(mujoco, scene: Scene, camera: PinholeCamera, quality: str):
     """Scene -> MjSpec. Geom k is object k, so geom ids map to instance ids by +1."""
     spec = mujoco.MjSpec()
@@ -92,11 +109,14 @@ def build_spec(mujoco, scene: Scene, camera: PinholeCamera, quality: str):
     del sky
     for mat in scene.materials:
         tex = mat.texture
-        kwargs = dict(name=mat.name, specular=mat.specular, shininess=1.0 - mat.roughness, reflectance=0.0)
+        kwargs = dict(name=mat.name, specular=mat.specular, shininess=1.0 - mat.roughness, reflectance=0.0,
+                      emission=min(mat.emission, 1.0))
+        # MuJoCo's shading is display-referred (no sRGB encoding of its output), so it gets the colours
+        # sRGB-encoded, as real-time renderers take albedo textures: then a lit albedo shows as Cycles shows it.
         if tex.kind == "flat":
-            spec.add_material(rgba=[*tex.color_a, 1.0], **kwargs)
+            spec.add_material(rgba=[*linear_to_srgb(np.asarray(tex.color_a)), 1.0], **kwargs)
             continue
-        image = draw(tex)
+        image = linear_to_srgb_uint8(draw(tex) / 255.0)
         t = spec.add_texture(name=f"tex_{mat.name}", type=mujoco.mjtTexture.mjTEXTURE_2D,
                              width=image.shape[1], height=image.shape[0], nchannel=3)
         t.data = image.tobytes()
@@ -104,9 +124,8 @@ def build_spec(mujoco, scene: Scene, camera: PinholeCamera, quality: str):
         # MuJoCo's uniform mapping at the same world scale.
         m = spec.add_material(rgba=[1.0, 1.0, 1.0, 1.0], texuniform=True,
                               texrepeat=[1.0 / tex.period_m, 1.0 / tex.period_m], **kwargs)
-        spec.add_material(name=f"{mat.name}__uv", rgba=[1.0, 1.0, 1.0, 1.0], texrepeat=[1.0, 1.0],
-                          specular=mat.specular, shininess=1.0 - mat.roughness, reflectance=0.0
-                          ).textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex_{mat.name}"
+        spec.add_material(rgba=[1.0, 1.0, 1.0, 1.0], texrepeat=[1.0, 1.0],
+                          **{**kwargs, "name": f"{mat.name}__uv"}).textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex_{mat.name}"
         m.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex_{mat.name}"
     body = spec.worldbody
     for obj in scene.objects:
@@ -130,10 +149,7 @@ def build_spec(mujoco, scene: Scene, camera: PinholeCamera, quality: str):
             size = list(obj.size) + [0.0] * (3 - len(obj.size))
             body.add_geom(type=gtype, size=size, **common)
     for i, light in enumerate(scene.lights):
-        ltype = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL if light.kind == "directional" else mujoco.mjtLightType.mjLIGHT_POINT
-        body.add_light(name=f"light_{i}", type=ltype, pos=list(light.position), dir=list(light.direction),
-                       diffuse=[c * light.intensity for c in light.color], specular=[0.1, 0.1, 0.1],
-                       castshadow=bool(light.cast_shadows and quality != "fast"))
+        body.add_light(name=f"light_{i}", **light_settings(mujoco, light, quality))
     check_camera(camera)
     # principal_pixel is the image centre's offset from the principal point, in pixels (measured: both axes
     # take centre - c). Our pixel centres sit at integer coordinates, so the centre is ((W-1)/2, (H-1)/2).

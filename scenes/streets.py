@@ -1,0 +1,2 @@
+def outdoor(seed, clutter=1.0):
+    raise NotImplementedError
