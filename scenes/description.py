@@ -8,6 +8,7 @@ are quaternions (x, y, z, w). Every dataclass validates itself and round-trips t
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,8 @@ LIGHTS = ("directional", "point", "area")
 
 
 def _vec(value: Any, n: int, what: str) -> tuple[float, ...]:
+    if isinstance(value, (tuple, list)) and len(value) == n and all(type(x) is float and math.isfinite(x) for x in value):
+        return tuple(value)  # the common case, without numpy (scenes hold thousands of parts)
     try:
         arr = np.asarray(value, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
@@ -40,7 +43,7 @@ def _colour(value: Any, what: str) -> tuple[float, float, float]:
 
 def _unit_quat(value: Any, what: str) -> tuple[float, float, float, float]:
     q = np.asarray(_vec(value, 4, what))
-    n = np.linalg.norm(q)
+    n = math.sqrt(float(q @ q))
     if n < 1e-9:
         raise InputError(f"{what} must be a non-zero quaternion (x, y, z, w), got {value!r}")
     q = q if abs(n - 1.0) < 1e-12 else q / n  # normalise once, so a round trip is exact

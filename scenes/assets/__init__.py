@@ -78,7 +78,8 @@ class Palette:
 
 
 def yaw_quat(angle: float) -> tuple[float, float, float, float]:
-    return tuple(float(x) for x in Rotation.from_euler("z", angle).as_quat())
+    """The quaternion (x, y, z, w) of a turn by ``angle`` about z."""
+    return (0.0, 0.0, float(np.sin(angle / 2)), float(np.cos(angle / 2)))
 
 
 _AXIS = {"z": (0.0, 0.0, 0.0, 1.0), "x": tuple(Rotation.from_euler("y", np.pi / 2).as_quat()),
@@ -103,15 +104,17 @@ class Builder:
 
 def place(asset: Asset, name: str, position, yaw: float = 0.0) -> list[Primitive]:
     """The asset's parts as world objects ``"<name>.<part>"``, its origin at ``position``, turned by ``yaw``."""
-    R = Rotation.from_euler("z", yaw)
-    p0 = np.asarray(position, dtype=np.float64)
-    out = []
-    for part in asset.parts:
-        pos = R.apply(np.asarray(part.position)) + p0
-        q = (R * Rotation.from_quat(part.orientation)).as_quat()
-        out.append(Primitive(f"{name}.{part.name}", part.shape, part.size, tuple(float(x) for x in pos),
-                             tuple(float(x) for x in q), part.material))
-    return out
+    c, s = np.cos(yaw), np.sin(yaw)
+    pos = np.array([p.position for p in asset.parts])
+    world = np.stack([c * pos[:, 0] - s * pos[:, 1], s * pos[:, 0] + c * pos[:, 1], pos[:, 2]], axis=1)
+    world += np.asarray(position, dtype=np.float64)
+    # yaw (0, 0, sz, cz) times each part's q = (x, y, z, w): the Hamilton product, written out.
+    sz, cz = np.sin(yaw / 2), np.cos(yaw / 2)
+    q = np.array([p.orientation for p in asset.parts])
+    x, y, z, w = q.T
+    quats = np.stack([cz * x - sz * y, cz * y + sz * x, cz * z + sz * w, cz * w - sz * z], axis=1)
+    return [Primitive(f"{name}.{part.name}", part.shape, part.size, tuple(map(float, p)), tuple(map(float, qq)),
+                      part.material) for part, p, qq in zip(asset.parts, world, quats)]
 
 
 def surfaces_world(asset: Asset, position, yaw: float) -> list[tuple[np.ndarray, tuple[float, float], float]]:
