@@ -18,6 +18,8 @@ from sim.camera import PinholeCamera
 
 QUALITIES = ("fast", "default")
 ENGINES = ("cycles", "eevee", "workbench")  # Blender's; MuJoCo has one rasteriser
+EXPOSURES = ("fixed", "auto")
+METER_KEY = 0.18  # auto-exposure: the log-average luminance is exposed to middle grey (ISO 2720 reflected-light metering)
 
 # name -> "module:Class", imported on first use so that an optional back-end (bpy) costs nothing unused.
 BACKENDS = {
@@ -32,6 +34,10 @@ class RenderSettings:
 
     ``gl`` picks MuJoCo's OpenGL platform (egl: Mesa/GPU EGL, the default; osmesa: needs libosmesa6).
     ``samples``, ``engine``, ``denoise`` and ``seed`` are for path tracers (Blender) and ignored by MuJoCo.
+    ``exposure`` (Blender): 'fixed' shows linear light as it is (the Standard view: a sun of intensity 1
+    lights albedo 0.5 to 0.5); 'auto' meters each frame as a camera's auto-exposure does (the log-average
+    luminance goes to middle grey, 0.18) and tone-maps with the AgX view transform, which rolls highlights
+    off instead of clipping them.
     """
 
     quality: str = "default"
@@ -40,8 +46,11 @@ class RenderSettings:
     engine: str = "cycles"
     denoise: bool = False
     seed: int = 0
+    exposure: str = "fixed"
 
     def __post_init__(self) -> None:
+        if self.exposure not in EXPOSURES:
+            raise InputError(f"exposure {self.exposure!r} is unknown; expected one of {', '.join(EXPOSURES)}")
         if self.quality not in QUALITIES:
             raise InputError(f"quality {self.quality!r} is unknown; expected one of {', '.join(QUALITIES)}")
         if self.gl not in ("egl", "osmesa"):

@@ -60,11 +60,11 @@ from base.errors import InputError
 from scenes.geometry import object_sdf, scene_extent
 from base.seeding import stream
 from scenes.tessellate import box_surface
-from scenes.textures import draw
+from scenes.textures import draw, height
 from sim.camera import PinholeCamera
 from sim.frames import cv_to_gl_pose
-from sim.realism import linear_to_srgb_uint8
-from sim.render.base import RenderedFrame, RenderSettings
+from sim.realism import LUMA_REC709, linear_to_srgb_uint8
+from sim.render.base import METER_KEY, RenderedFrame, RenderSettings
 
 INSTALL_HINT = "pip install bpy==5.0.1 (or pip install 'visynth[blender]'); bpy 5.0.1 needs numpy < 2"
 ENGINES = {"cycles": "CYCLES", "eevee": "BLENDER_EEVEE", "workbench": "BLENDER_WORKBENCH"}
@@ -197,8 +197,10 @@ def camera_params(camera: PinholeCamera) -> BlenderCameraParams:
 
 
 def point_light_reference_m(scene: Scene, light) -> float:
-    """Where a Blender point light matches MuJoCo's (which does not fall off): the median distance from
-    the light to the scene's surfaces, 0.5-20 m."""
+    """Where a Blender point or area light matches MuJoCo's: its ``falloff_m`` if it has one, else (MuJoCo's
+    does not fall off) the median distance from the light to the scene's surfaces, 0.5-20 m."""
+    if light.falloff_m > 0:
+        return float(light.falloff_m)
     d = [float(object_sdf(o, np.asarray(light.position)[None])[0]) for o in scene.objects]
     return float(np.clip(np.median(np.abs(d)), 0.5, 20.0))
 
@@ -317,6 +319,7 @@ class BlenderRenderer:
         self._bpy = bpy
         self.scene, self.camera, self.settings = scene, camera, settings
         self._tmp = Path(tempfile.mkdtemp(prefix="visynth_blender_"))
+        self._tone_image = None
         self._log = self._tmp / "blender.log"
         _open_renderer = self
         try:
@@ -414,22 +417,38 @@ class BlenderRenderer:
         bsdf = next(n for n in nt.nodes if n.type == "BSDF_PRINCIPLED")
         bsdf.inputs["Roughness"].default_value = m.roughness
         bsdf.inputs["Specular IOR Level"].default_value = m.specular
+        if m.emission > 0:
+            bsdf.inputs["Emission Strength"].default_value = m.emission
         if tex.kind == "flat":
             bsdf.inputs["Base Color"].default_value = (*tex.color_a, 1.0)
+            bsdf.inputs["Emission Color"].default_value = (*tex.color_a, 1.0)
             return mat
-        pixels = draw(tex)
-        n = pixels.shape[0]
-        image = bpy.data.images.new(f"tex_{m.name}", width=pixels.shape[1], height=n, alpha=False)
+        node = self._image_node(nt, f"tex_{m.name}", draw(tex) / 255.0)
+        nt.links.new(node.outputs["Color"], bsdf.inputs["Base Color"])
+        if m.emission > 0:
+            nt.links.new(node.outputs["Color"], bsdf.inputs["Emission Color"])
+        nt.nodes.active = node  # Workbench's texture colour mode draws the active image node
+        if m.bump_m > 0:  # relief from the texture's own height field, on the same UVs
+            h = self._image_node(nt, f"height_{m.name}", height(tex))
+            bump = nt.nodes.new("ShaderNodeBump")
+            bump.inputs["Distance"].default_value = m.bump_m
+            bump.inputs["Strength"].default_value = 1.0
+            nt.links.new(h.outputs["Color"], bump.inputs["Height"])
+            nt.links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
+        return mat
+
+    def _image_node(self, nt, name: str, values: np.ndarray):
+        """An image texture node holding ``values`` (H x W x 3 or H x W, linear, 0-1), repeated across UVs."""
+        n, w = values.shape[:2]
+        image = self._bpy.data.images.new(name, width=w, height=n, alpha=False, float_buffer=values.ndim == 2)
         image.colorspace_settings.name = "Non-Color"  # the texture holds linear colours already
-        rgba = np.ones((n, pixels.shape[1], 4), np.float32)
-        rgba[..., :3] = pixels / 255.0  # row 0 at v = 0, as MuJoCo (OpenGL) uploads it: the same texture phase
-        image.pixels.foreach_set(rgba.ravel())
+        rgba = np.ones((n, w, 4), np.float32)
+        rgba[..., :3] = values[..., None] if values.ndim == 2 else values
+        image.pixels.foreach_set(rgba.ravel())  # row 0 at v = 0, as MuJoCo (OpenGL) uploads it: the same phase
         image.pack()
         node = nt.nodes.new("ShaderNodeTexImage")
         node.image, node.interpolation, node.extension = image, "Linear", "REPEAT"
-        nt.links.new(node.outputs["Color"], bsdf.inputs["Base Color"])
-        nt.nodes.active = node  # Workbench's texture colour mode draws the active image node
-        return mat
+        return node
 
     def _world(self):
         world = self._bpy.data.worlds.new("visynth_world")
@@ -457,6 +476,11 @@ class BlenderRenderer:
             if light.kind == "directional":
                 data = bpy.data.lights.new(f"light_{i}", "SUN")
                 data.energy = light.intensity * np.pi  # irradiance E lights albedo a to a * E / pi
+            elif light.kind == "area":
+                data = bpy.data.lights.new(f"light_{i}", "AREA")
+                data.shape, (data.size, data.size_y) = "RECTANGLE", light.size
+                # A Lambertian panel of power P gives P / (pi d^2) on its axis: ``intensity * pi`` at the reference.
+                data.energy = light.intensity * np.pi**2 * point_light_reference_m(self.scene, light) ** 2
             else:
                 data = bpy.data.lights.new(f"light_{i}", "POINT")
                 # Power P gives irradiance P / (4 pi d^2): match ``intensity * pi`` at the reference distance.
@@ -558,13 +582,44 @@ class BlenderRenderer:
         self.last_seconds = {"image": t1 - t0, "ground_truth": time.perf_counter() - t1}
         path = self._tmp
         linear = np.stack([_channel(image, f"Combined.{c}", path) for c in "RGB"], axis=-1)
-        rgb = linear_to_srgb_uint8(linear)
+        rgb = self._tone_map(linear) if self.settings.exposure == "auto" else linear_to_srgb_uint8(linear)
         instance = np.rint(_channel(truth, "Object Index.X", path)).astype(np.int32)
         z = _channel(truth, "Depth.Z", path)
         valid = (instance > 0) & np.isfinite(z) & (z > 0) & (z < self._far * 0.999)
         depth = np.where(valid, z, 0.0).astype(np.float32)
         instance = np.where(valid, instance, 0).astype(np.int32)
         return RenderedFrame(rgb, depth, instance)
+
+    def _tone_map(self, linear: np.ndarray) -> np.ndarray:
+        """Auto-exposure and the AgX view transform, as Blender applies them (its own OpenColorIO config):
+        the frame's log-average luminance is metered to middle grey, ``last_exposure_ev`` records it."""
+        from PIL import Image
+
+        Y = np.maximum(linear @ LUMA_REC709, 1e-4)
+        ev = float(np.clip(np.log2(METER_KEY / np.exp(np.mean(np.log(Y)))), -10.0, 10.0))
+        self.last_exposure_ev = ev
+        s = self._image_scene
+        s.view_settings.view_transform, s.view_settings.exposure = "AgX", ev
+        H, W = linear.shape[:2]
+        if self._tone_image is None:
+            self._tone_image = self._bpy.data.images.new("visynth_tone", W, H, float_buffer=True, alpha=False)
+        rgba = np.ones((H, W, 4), np.float32)
+        rgba[..., :3] = np.flipud(linear)  # Blender images are stored bottom row first
+        self._tone_image.pixels.foreach_set(rgba.ravel())
+        out = self._tmp / "tone.png"
+        settings = s.render.image_settings
+        saved = settings.media_type, settings.file_format, settings.color_depth
+        try:
+            settings.media_type, settings.file_format, settings.color_depth = "IMAGE", "PNG", "8"
+            with _blender_output_to(self._log):
+                self._tone_image.save_render(str(out), scene=s)
+        finally:
+            settings.media_type, settings.file_format = saved[0], saved[1]
+            settings.color_depth = saved[2]
+            s.view_settings.view_transform, s.view_settings.exposure = "Standard", 0.0
+        rgb = np.asarray(Image.open(out).convert("RGB"))
+        out.unlink()
+        return rgb
 
     def close(self) -> None:
         global _open_renderer
