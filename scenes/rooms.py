@@ -259,7 +259,7 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
                 room.add(r_, w.point(s, 0.0), w.yaw)
         if rng.random() < 0.6:
             top = float(min(H - 0.08, a.half[2] + 0.15))
-            room.add(fixtures.curtain(rng, pal, 2 * a.half[0], top), w.point(s, 0.0), w.yaw, footprint=False)
+            room.add(fixtures.curtain(rng, pal, 2 * a.half[0], top), w.point(s, 0.0), w.yaw)
         if sun_dir is None:  # the sun shines in through the first window, from outside and above
             inward = w.point(0.0, 1.0) - w.point(0.0, 0.0)
             elev = float(rng.uniform(0.35, 0.9))
@@ -323,9 +323,13 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
             art = pal.add(_artwork(rng, f"art_{n_art}"))
             a = fixtures.picture(rng, pal, art)
             s = w.fit(rng, 2 * a.half[0])
-            if s is not None:
-                w.reserve(s - a.half[0] - 0.1, s + a.half[0] + 0.1)
-                room.add(a, w.point(s, 0.0), w.yaw, footprint=False)
+            if s is None:
+                continue
+            p = w.point(s, a.half[1])
+            if room.overlaps(p - a.half[0], p + a.half[0]):  # furniture on the next wall reaches this corner
+                continue
+            w.reserve(s - a.half[0] - 0.1, s + a.half[0] + 0.1)
+            room.add(a, w.point(s, 0.0), w.yaw, footprint=False)
     # Floor clutter: boxes, bins and plants near the walls, wherever there is room.
     for _ in range(int(rng.poisson(clutter * W * D * 0.12))):
         kind = [small.box, small.bin_, small.plant][int(rng.integers(3))]

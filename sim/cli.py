@@ -11,7 +11,9 @@ def _add_generate(sub) -> None:
                        description="Render one sequence (TartanAir-style layout plus trajectory and meta.json) "
                                    "directly into --out. Flags override the same keys of --config.")
     p.add_argument("--config", type=Path, help="YAML file with the same keys as the flags")
-    p.add_argument("--preset", help="scene family: indoor | outdoor")
+    p.add_argument("--preset", help="scene family: indoor | outdoor (furnished rooms, streets) | indoor-basic | outdoor-basic")
+    p.add_argument("--clutter", type=float, help="small objects in the indoor / outdoor worlds: 0 none, 1 lived-in (default), up to 5")
+    p.add_argument("--exposure", help="blender: auto (metered per frame, AgX view; default) | fixed (linear light, Standard view)")
     p.add_argument("--trajectory", help="handheld | drone | orbit")
     p.add_argument("--frames", type=int)
     p.add_argument("--fps", type=float)
@@ -47,7 +49,7 @@ def _generate_config(args: argparse.Namespace):
     from sim.generate import GenerateConfig
 
     keys = ("preset", "trajectory", "frames", "fps", "width", "height", "fx", "fy", "cx", "cy", "seed", "scene_seed",
-            "renderer", "quality", "gl", "samples", "engine", "denoise", "meshes", "trajectory_file", "imu", "imu_rate",
+            "renderer", "quality", "gl", "samples", "engine", "denoise", "exposure", "clutter", "meshes", "trajectory_file", "imu", "imu_rate",
             "sparse")
     given = {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
     if getattr(args, "realism", None) is not None:

@@ -44,6 +44,8 @@ class GenerateConfig:
     samples: int = 16
     engine: str = "cycles"  # blender: cycles | eevee | workbench
     denoise: bool = False  # blender/cycles: OpenImageDenoise
+    exposure: str = "auto"  # blender: auto (metered per frame, AgX view) | fixed (linear light, Standard view)
+    clutter: float = 1.0  # small objects in the indoor / outdoor worlds (0 = none, 1 = lived-in, up to 5)
     realism: dict | None = None  # sim.realism.RealismSettings keys (noise, exposure, blur, depth artefacts)
     clearance: float = 0.25
     meshes: tuple[str, ...] = field(default_factory=tuple)  # extra mesh files placed in the scene
@@ -86,6 +88,8 @@ class GenerateConfig:
             raise InputError("--imu-rate / t_cam_imu need --imu PRESET")
         if self.imu_rate is not None and not self.imu_rate >= self.fps:
             raise InputError(f"--imu-rate {self.imu_rate} Hz is below the frame rate {self.fps} Hz")
+        if not (isinstance(self.clutter, (int, float)) and 0.0 <= self.clutter <= 5.0):
+            raise InputError(f"--clutter must be a number 0-5 (1 = lived-in), got {self.clutter!r}")
         self.camera()  # validates the intrinsics
         self.render_settings()  # validates engine, samples, gl
         if self.realism is not None:
@@ -100,7 +104,7 @@ class GenerateConfig:
 
     def render_settings(self) -> RenderSettings:
         return RenderSettings(quality=self.quality, gl=self.gl, samples=self.samples, engine=self.engine,
-                              denoise=bool(self.denoise), seed=self.seed)
+                              denoise=bool(self.denoise), seed=self.seed, exposure=self.exposure)
 
     def realism_settings(self):
         from sim.realism import RealismSettings
@@ -138,7 +142,7 @@ class GenerateConfig:
 
 def build_scene(config: GenerateConfig):
     scene_seed = config.seed if config.scene_seed is None else config.scene_seed
-    scene = make_scene(config.preset, scene_seed)
+    scene = make_scene(config.preset, scene_seed, config.clutter)
     if not config.meshes:
         return scene
     from dataclasses import replace

@@ -11,7 +11,7 @@ from scenes.mesh import load_mesh
 from scenes.textures import draw
 
 
-@pytest.mark.parametrize("family", ["indoor", "outdoor"])
+@pytest.mark.parametrize("family", ["indoor", "outdoor", "indoor-basic", "outdoor-basic"])
 def test_families_round_trip_and_are_seeded(family, tmp_path):
     s = make_scene(family, 7)
     assert scene_from_dict(scene_to_dict(s)) == s
@@ -22,9 +22,9 @@ def test_families_round_trip_and_are_seeded(family, tmp_path):
     assert make_scene(family, 8) != s
 
 
-def test_indoor_is_void_like():
+def test_indoor_basic_is_void_like():
     for seed in range(5):
-        s = make_scene("indoor", seed)
+        s = make_scene("indoor-basic", seed)
         lo, hi = np.asarray(s.free_space[0]), np.asarray(s.free_space[1])
         room = hi[:2] - lo[:2] + 0.6
         assert np.all(room >= 3.0 - 1e-9) and np.all(room <= 8.0 + 1e-9)
@@ -32,8 +32,9 @@ def test_indoor_is_void_like():
         assert "flat" in kinds and len(kinds - {"flat"}) >= 2  # plain surfaces and textured ones
 
 
-def test_outdoor_reaches_beyond_50m():
-    s = make_scene("outdoor", 0)
+@pytest.mark.parametrize("family", ["outdoor", "outdoor-basic"])
+def test_outdoor_reaches_beyond_50m(family):
+    s = make_scene(family, 0)
     assert scene_extent(s) > 150
     assert any(o.name.startswith("building") for o in s.objects)
 

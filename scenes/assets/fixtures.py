@@ -103,7 +103,7 @@ def rug(rng: U, pal: Palette) -> Asset:
 
 def curtain(rng: U, pal: Palette, width: float, top: float) -> Asset:
     """Two curtains drawn open at the sides of a window ``width`` wide, hanging from ``top`` to the floor,
-    in folds (a row of slim boxes of alternating depth), on a rail."""
+    in folds (a row of slim boxes of alternating depth), on a rail 0.2 m out (clear of the sill)."""
     fab = pal.pick("fabric_colour" if rng.random() < 0.5 else "fabric")
     b = Builder()
     fold = 0.06
@@ -113,9 +113,9 @@ def curtain(rng: U, pal: Palette, width: float, top: float) -> Asset:
         for i in range(n):
             x = sx * (width / 2 + 0.2 - panel + (i + 0.5) * fold)
             depth = 0.03 if i % 2 else 0.05
-            b.box(f"fold_{side}_{i}", (x, 0.08 + depth / 2, (top - 0.02) / 2 + 0.01), (fold / 2, depth / 2, (top - 0.02) / 2), fab)
-    b.cylinder("rail", (0, 0.1, top + 0.02), 0.012, width / 2 + 0.3, pal.pick("metal"), axis="x")
-    return Asset("curtain", tuple(b.parts), (width / 2 + 0.35, 0.14, top + 0.04))
+            b.box(f"fold_{side}_{i}", (x, 0.19 + depth / 2, (top - 0.02) / 2 + 0.01), (fold / 2, depth / 2, (top - 0.02) / 2), fab)
+    b.cylinder("rail", (0, 0.21, top + 0.02), 0.012, width / 2 + 0.3, pal.pick("metal"), axis="x")
+    return Asset("curtain", tuple(b.parts), (width / 2 + 0.35, 0.25, top + 0.04))
 
 
 def picture(rng: U, pal: Palette, art) -> Asset:

@@ -1,0 +1,112 @@
+"""The furnished rooms and streets: real dimensions, no overlaps, instance ids per part and whole,
+free space clear, determinism, measured albedo ranges."""
+
+import numpy as np
+import pytest
+
+from base.errors import InputError
+from scenes.assets import Palette, furniture, place, whole
+from scenes.families import make_scene
+from scenes.geometry import object_corners, object_sdf, signed_distance
+from scenes.materials import LIBRARY, draw_material
+from scenes.rooms import ROOM_TYPES
+from base.seeding import stream
+
+
+def _top(objs):
+    return max(float(object_corners(o)[:, 2].max()) for o in objs)
+
+
+def test_furniture_has_real_dimensions():
+    """Seat, table and desk heights, bed and bookcase sizes in the ranges of Neufert / EN 527 / DESIGN.md §7."""
+    for seed in range(20):
+        rng, pal = stream(seed, "t"), Palette(stream(seed, "p"))
+        ch = furniture.chair(rng, pal)
+        seat = next(p for p in ch.parts if p.name == "seat")
+        assert 0.43 <= seat.position[2] + seat.size[2] <= 0.48 + 1e-9
+        t = furniture.table(rng, pal)
+        assert 0.72 <= _top(place(t, "t", (0, 0, 0))) <= 0.76 + 1e-9
+        d = furniture.desk(rng, pal)
+        top = next(p for p in d.parts if p.name == "top")
+        assert 0.72 <= top.position[2] + top.size[2] <= 0.76 + 1e-9 and 0.6 <= 2 * top.size[1] <= 0.8
+        b = furniture.bed(rng, pal)
+        mattress = next(p for p in b.parts if p.name == "mattress")
+        assert 0.9 - 1e-9 <= 2 * mattress.size[0] <= 1.8 + 1e-9 and 1.9 - 1e-9 <= 2 * mattress.size[1] <= 2.1 + 1e-9
+        bc = furniture.bookcase(rng, pal)
+        assert 0.25 <= 2 * bc.half[1] <= 0.4 and sum(p.name.startswith("book_") for p in bc.parts) >= 5
+
+
+@pytest.mark.parametrize("family", ["indoor", "outdoor"])
+def test_worlds_are_seeded_and_clutter_counts(family):
+    a, b = make_scene(family, 11), make_scene(family, 11)
+    assert a == b and make_scene(family, 12) != a
+    assert len(make_scene(family, 11, clutter=3.0).objects) > len(make_scene(family, 11, clutter=0.0).objects)
+    with pytest.raises(InputError, match="clutter"):
+        make_scene(family, 1, clutter=-1.0)
+
+
+def test_rooms_have_real_sizes_parts_and_clear_free_space():
+    types = set()
+    for seed in range(8):
+        s = make_scene("indoor", seed)
+        lo, hi = np.asarray(s.free_space[0]), np.asarray(s.free_space[1])
+        W, D = hi[:2] - lo[:2] + 0.6
+        assert any(rt.width[0] - 1e-9 <= W <= rt.width[1] + 1e-9 and rt.depth[0] - 1e-9 <= D <= rt.depth[1] + 1e-9
+                   for rt in ROOM_TYPES.values())
+        assert 2.4 <= hi[2] + 0.3 <= 3.0 + 1e-9
+        wholes = {whole(o.name) for o in s.objects}
+        assert len(s.objects) >= 100 and len(wholes) >= 20  # parts and the wholes they belong to
+        types |= {w.rsplit("_", 1)[0] for w in wholes}
+        # The middle of the room is open: the camera starts there with room to spare.
+        centre = (lo + hi) / 2
+        centre[2] = 1.4
+        grid = np.stack(np.meshgrid(*[np.linspace(-0.3, 0.3, 4)] * 2, [0.0], indexing="ij"), -1).reshape(-1, 3) + centre
+        assert np.mean(signed_distance(s, grid) > 0.25) > 0.5
+    assert {"bookcase", "cabinet", "door", "window", "plant"} <= types
+
+
+def test_furniture_does_not_overlap():
+    """Things do not interpenetrate: points deep inside each part (a 60 % shrunk copy) lie inside no part
+    of another whole."""
+    from scipy.spatial.transform import Rotation
+
+    for seed in range(4):
+        s = make_scene("indoor", seed)
+        parts = [o for o in s.objects if "." in o.name and o.shape == "box" and min(o.size) > 0.02]
+        rng = np.random.default_rng(seed)
+        pts = np.concatenate([Rotation.from_quat(o.orientation).apply(rng.uniform(-0.6, 0.6, (20, 3)) * np.asarray(o.size))
+                              + np.asarray(o.position) for o in parts])
+        owner = np.repeat([whole(o.name) for o in parts], 20)
+        for other in s.objects:
+            if "." not in other.name:
+                continue
+            inside = (object_sdf(other, pts) < -1e-6) & (owner != whole(other.name))
+            assert not inside.any(), (other.name, sorted(set(owner[inside])))
+
+
+def test_streets_have_real_cross_sections():
+    for seed in range(3):
+        s = make_scene("outdoor", seed)
+        road = next(o for o in s.objects if o.name == "road")
+        assert 5.5 <= 2 * road.size[1] <= 7.3 and 160 <= 2 * (road.size[0] - 40) <= 220
+        kerb = next(o for o in s.objects if o.name == "kerb_north")
+        assert 0.10 <= float(object_corners(kerb)[:, 2].max()) <= 0.15 + 1e-9
+        cars = [o for o in s.objects if o.name.startswith("car_") and o.name.endswith(".body")]
+        assert cars and all(3.6 <= 2 * o.size[0] <= 4.9 for o in cars)
+        assert sum(o.name.startswith("building_") and ".window_" in o.name for o in s.objects) > 50
+
+
+def test_albedos_in_measured_ranges_and_not_candy():
+    """Every library draw stays in its measured range; asphalt stays 0.04-0.12, paint 0.3-0.85, and no
+    material is saturated like a candy colour (HSV saturation of the linear albedo < 0.9)."""
+    for cls, c in LIBRARY.items():
+        lo = np.minimum(c.albedo_lo, c.albedo_hi) - 1e-9
+        hi = np.maximum(c.albedo_lo, c.albedo_hi) + 0.06 * 3
+        for k in range(10):
+            m = draw_material(stream(k, cls), "m", cls, 8)
+            a = np.asarray(m.texture.color_a)
+            assert np.all(a >= np.maximum(lo - 0.2, 0.005)) and np.all(a <= hi), (cls, a)
+            assert 1 - a.min() / a.max() < 0.9, (cls, a)
+    for k in range(10):
+        assert 0.04 <= max(draw_material(stream(k), "a", "asphalt", 8).texture.color_a) <= 0.13
+        assert 0.3 <= max(draw_material(stream(k), "p", "plaster", 8).texture.color_a) <= 0.85
