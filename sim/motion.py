@@ -187,8 +187,10 @@ def _look_at_targets(rng, positions: np.ndarray, targets: np.ndarray, dt: float,
 def _orbit(rng, scene: Scene, n: int, dt: float, margin: float, outdoor: bool, shrink: float) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = np.asarray(scene.free_space[0], float), np.asarray(scene.free_space[1], float)
     if outdoor:
-        centre = np.array([*rng.uniform(lo[:2] * 0.5, hi[:2] * 0.5), 0.0])
-        radius = rng.uniform(25.0, 45.0) * shrink
+        # 25-45 m circles over a town; in a street (a narrow free box) the circle shrinks to fit across it.
+        radius = min(rng.uniform(25.0, 45.0), 0.45 * float(np.min(hi[:2] - lo[:2]))) * shrink
+        centre = np.array([*rng.uniform(np.minimum(lo[:2] * 0.5, 0.0), np.maximum(hi[:2] * 0.5, 0.0)), 0.0])
+        centre[:2] = np.clip(centre[:2], lo[:2] + radius, hi[:2] - radius)
         height = rng.uniform(8.0, 20.0)
         speed = rng.uniform(3.0, 6.0)
     else:

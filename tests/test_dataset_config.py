@@ -164,3 +164,26 @@ def test_config_round_trip():
     cfg = DatasetConfig.from_dict(BASE)
     again = DatasetConfig.from_dict(cfg.to_dict())
     assert again == cfg and "attempts" not in cfg.content_dict()
+
+
+def test_camera_distributions_draw_per_sequence(tmp_path):
+    """hfov, resolution and realism drawn per sequence, seeded, within the ranges; a family's own wins."""
+    import math
+
+    d = {**BASE, "camera": {"hfov_deg": [55, 95], "resolution": [[64, 48], [48, 36]], "realism": {"read_noise": [0.0, 0.01]}}}
+    d["families"] = [dict(BASE["families"][0]), {**BASE["families"][1], "camera": {"hfov_deg": 90}}]
+    m = plan(load_config(write(tmp_path, d)))
+    again = plan(load_config(write(tmp_path, d, "again.yaml")))
+    assert [r.generate for r in m.sequences] == [r.generate for r in again.sequences]
+    indoor = [r.generate for r in m.sequences if r.family == "indoor"]
+    hfov = [math.degrees(2 * math.atan(g["width"] / 2 / g["fx"])) for g in indoor]
+    assert all(55 - 1e-9 <= h <= 95 + 1e-9 for h in hfov) and max(hfov) - min(hfov) > 5
+    assert {(g["width"], g["height"]) for g in indoor} == {(64, 48), (48, 36)}
+    assert all(g["fx"] == g["fy"] and g["cx"] == g["width"] / 2 for g in indoor)
+    assert all(0.0 <= g["realism"]["read_noise"] <= 0.01 for g in indoor) and len({g["realism"]["read_noise"] for g in indoor}) > 1
+    outdoor = [r.generate for r in m.sequences if r.family == "outdoor"]
+    assert all(math.isclose(g["fx"], g["width"] / 2) and g["width"] == 32 and g.get("realism") is None for g in outdoor)
+    for bad, message in (({"hfov_deg": [95, 55]}, "hfov_deg"), ({"resolution": [[64]]}, "resolution"),
+                         ({"realism": {"motion_blur_samples": [1, 3]}}, "realism"), ({"fov": 1}, "unknown")):
+        with pytest.raises(InputError, match=message):
+            load_config(write(tmp_path, {**BASE, "camera": bad}, "bad.yaml"))

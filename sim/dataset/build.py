@@ -64,13 +64,17 @@ def assign_splits(config: DatasetConfig) -> dict[str, list[str]]:
 
 
 def _generate_dict(config: DatasetConfig, fam: FamilySpec, seed: int, trajectory: str, renderer: str,
-                   imu: str | None, where: str) -> dict:
+                   imu: str | None, where: str, scene_id: str = "", sequence_id: str = "") -> dict:
     from imu_synth.errors import ImuInputError
+    from sim.dataset.camera import apply
     from sim.generate import GenerateConfig
 
     d = {**dict(config.generate), **dict(fam.generate), "preset": fam.family, "trajectory": trajectory,
          "renderer": renderer, "seed": seed, "frames": config.frames, "fps": config.fps, "width": config.width,
          "height": config.height, "quality": config.quality, "imu": imu, "meshes": fam.meshes, "sparse": fam.sparse}
+    camera = fam.camera if fam.camera is not None else config.camera
+    if camera is not None:  # intrinsics and realism drawn for this sequence
+        d = apply(camera.draw(config.seed, scene_id, sequence_id), d)
     try:
         return GenerateConfig.from_dict(d, source=where).to_dict()
     except (InputError, ImuInputError) as e:
@@ -106,7 +110,7 @@ def plan(config: DatasetConfig) -> Manifest:
                 if fam.imu:
                     imu = fam.imu[int(stream(config.seed, "dataset", "imu", sid, seq_id).integers(len(fam.imu)))]
                 where = f"families[{fam.name}] scene {sid} sequence {seq_id}"
-                gen = _generate_dict(config, fam, seed, trajectory, renderer, imu, where)
+                gen = _generate_dict(config, fam, seed, trajectory, renderer, imu, where, sid, seq_id)
                 records.append(SequenceRecord(split_of[sid], sid, seq_id, fam.family, seed, config.frames, gen))
     records.sort(key=lambda r: (config.split_names.index(r.split), r.scene, r.sequence))
     return Manifest(config.to_dict(), config_hash(config.content_dict()), splits, records)

@@ -88,6 +88,7 @@ class FamilySpec:
     sparse: tuple[str, ...] = ()
     meshes: tuple[str, ...] = ()  # extra mesh files placed in every scene of this family
     generate: tuple[tuple[str, Any], ...] = ()
+    camera: Any = None  # sim.dataset.camera.CameraDistribution (hfov, resolution, realism drawn per sequence)
 
     def __post_init__(self) -> None:
         from scenes.families import FAMILIES
@@ -113,6 +114,10 @@ class FamilySpec:
             object.__setattr__(self, key, _strings(getattr(self, key), f"{where}: {key}"))
         if isinstance(self.generate, dict):
             object.__setattr__(self, "generate", _generate_overrides(self.generate, f"{where}: generate"))
+        if self.camera is not None:
+            from sim.dataset.camera import CameraDistribution
+
+            object.__setattr__(self, "camera", CameraDistribution.from_dict(self.camera, f"{where}: camera"))
 
     def sequence_names(self) -> list[tuple[str, str, str]]:
         """(sequence id, trajectory, renderer) for each sequence of one scene."""
@@ -131,6 +136,7 @@ class DatasetConfig:
     splits: tuple[tuple[str, float], ...] = (("train", 0.8), ("val", 0.1), ("test", 0.1))
     attempts: int = 3  # tries per sequence and run before it is recorded as failed
     generate: tuple[tuple[str, Any], ...] = ()
+    camera: Any = None  # every family's camera distribution, unless the family gives its own
 
     def __post_init__(self) -> None:
         from sim.render.base import QUALITIES
@@ -161,6 +167,10 @@ class DatasetConfig:
         object.__setattr__(self, "splits", tuple((k, float(v)) for k, v in splits))
         if isinstance(self.generate, dict):
             object.__setattr__(self, "generate", _generate_overrides(self.generate, "generate"))
+        if self.camera is not None:
+            from sim.dataset.camera import CameraDistribution
+
+            object.__setattr__(self, "camera", CameraDistribution.from_dict(self.camera, "camera"))
 
     @property
     def split_names(self) -> tuple[str, ...]:
@@ -176,6 +186,8 @@ class DatasetConfig:
                     v = dict(v)
                 elif f.name == "families":
                     v = [plain(x) for x in v]
+                elif f.name == "camera":
+                    v = None if v is None else v.to_dict()
                 elif isinstance(v, tuple):
                     v = list(v)
                 d[f.name] = v

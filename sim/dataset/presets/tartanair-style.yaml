@@ -12,6 +12,9 @@ quality: default        # shadows and anti-aliasing
 attempts: 3             # tries per sequence before it is recorded as failed
 splits: {train: 0.8, val: 0.1, test: 0.1}   # by scene: a scene is in exactly one split
 generate: {}            # any other `visynth generate` setting for every sequence (fx, gl, samples, clearance...)
+camera:                 # drawn per sequence: pretraining covers VOID/NYUv2 (~63 deg) to TartanAir (90 deg)
+  hfov_deg: [55, 95]
+  realism: {read_noise: [0.0, 0.01], exposure_ev: [-0.3, 0.3]}
 families:
   - family: indoor
     scenes: 60

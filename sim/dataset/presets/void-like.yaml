@@ -12,6 +12,9 @@ quality: default
 attempts: 3
 splits: {train: 0.86, test: 0.14}   # 56 scenes -> 48 train, 8 test
 generate: {}
+camera:                 # the D435i's colour camera: fx ~ 514 px at 640 px, a 63.8 deg horizontal field of view
+  hfov_deg: [63.8, 63.8]
+  realism: {read_noise: [0.0, 0.008]}
 families:
   - family: indoor
     scenes: 56

@@ -1,0 +1,135 @@
+"""How real the worlds look, against NYUv2's rooms: the realism bands of issue 14, measured over 5 seeds,
+indoor and outdoor, for both renderers, in one run; plus the time to build a scene.
+
+    python bench/realism.py [--seeds 5] [--cycles-size 160x120] [--samples 8]
+
+Per seed: the sample job's hand-held trajectory (3 frames, 1 s apart, as the lead's check renders them).
+MuJoCo renders at 640x480; Cycles (8 spp, denoised, auto-exposure + AgX) at a small size so the run takes
+minutes on CPUs. The depth figures (edge density, instance shares and counts) are geometry: both renderers
+see the same depth to <= 2 mm (tests/test_render_blender.py), so they are measured on the 640x480 MuJoCo
+frames, where the band is defined; luminance, clipping and saturation are measured on each renderer's own
+images. The metric code is the lead's reference check (the before-stop hook), unchanged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from sim.generate import GenerateConfig, build_scene, make_trajectory  # noqa: E402
+from sim.render.base import RenderSettings, open_renderer  # noqa: E402
+
+BANDS = {  # issue 14's acceptance bands; NYUv2's figures beside them (DESIGN.md §7)
+    "edge": ("depth-edge density", ">= 0.01", "0.006-0.012"),
+    "top5": ("5-largest-instance share", "<= 0.8", "cluttered"),
+    "instances": ("instances per frame", ">= 20", "~24"),
+    "lum": ("mean luminance", "0.3-0.6", "0.42"),
+    "clip": ("clipped pixels", "<= 10 %", "2-10 %"),
+    "sat": ("mean HSV saturation", "0.15-0.35", "0.27"),
+}
+
+
+def photometric(rgb: np.ndarray) -> dict:
+    """Luminance, clipped share, saturation of one uint8 RGB frame (the reference check's formulas)."""
+    x = rgb / 255.0
+    bgr = np.ascontiguousarray(rgb[..., ::-1])
+    return {"lum": float((x @ [0.2126, 0.7152, 0.0722]).mean()),
+            "clip": float(((x > 0.98).any(-1) | (x < 0.02).all(-1)).mean()),
+            "sat": float(cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)[..., 1].mean() / 255)}
+
+
+def geometric(depth: np.ndarray, seg: np.ndarray) -> dict:
+    """Depth-edge density, 5-largest-instance share and instance count of one frame."""
+    lap = cv2.Laplacian(np.log(np.maximum(depth, 1e-3)).astype(np.float32), cv2.CV_32F)
+    c = np.sort(np.bincount(seg.ravel().astype(np.int64)))[::-1]
+    return {"edge": float((np.abs(lap) > 0.1)[depth > 0].mean()), "top5": float(c[:5].sum() / seg.size),
+            "instances": float((c > 0).sum())}
+
+
+def sequence_poses(preset: str, seed: int):
+    cfg = GenerateConfig(preset=preset, trajectory="handheld", frames=3, fps=1.0, width=640, height=480, seed=seed)
+    t0 = time.perf_counter()
+    scene = build_scene(cfg)
+    build_s = time.perf_counter() - t0
+    traj = make_trajectory(cfg, scene)
+    poses = traj.poses(traj.t_start + np.arange(cfg.frames) / cfg.fps)
+    return cfg, scene, poses, build_s
+
+
+def render(renderer: str, scene, camera, poses, settings: RenderSettings):
+    r = open_renderer(renderer, scene, camera, settings)
+    try:
+        return [r.render(T) for T in poses]
+    finally:
+        r.close()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--cycles-size", default="160x120")
+    ap.add_argument("--samples", type=int, default=8)
+    ap.add_argument("--families", default="indoor,outdoor,indoor-basic")
+    ap.add_argument("--no-cycles", action="store_true")
+    args = ap.parse_args()
+    cw, ch = (int(v) for v in args.cycles_size.split("x"))
+    rows = []
+    for fam in args.families.split(","):
+        figures: dict[str, list[float]] = {}
+        build, compile_ = [], []
+        for seed in range(args.seeds):
+            cfg, scene, poses, build_s = sequence_poses(fam, seed)
+            build.append(build_s)
+            t0 = time.perf_counter()
+            r = open_renderer("mujoco", scene, cfg.camera(), RenderSettings("default"))
+            compile_.append(time.perf_counter() - t0)
+            frames = [r.render(T) for T in poses]
+            r.close()
+            for f in frames:
+                for k, v in {**geometric(f.depth, f.instance), **photometric(f.rgb)}.items():
+                    figures.setdefault(f"mujoco {k}", []).append(v)
+            if not args.no_cycles:
+                from sim.camera import PinholeCamera
+
+                cam = PinholeCamera(cw / 2, cw / 2, cw / 2, ch / 2, cw, ch)  # the same 90 degree hfov
+                t0 = time.perf_counter()
+                for f in render("blender", scene, cam, poses[1:2], RenderSettings(samples=args.samples, denoise=True,
+                                                                                  exposure="auto", seed=seed)):
+                    for k, v in photometric(f.rgb).items():
+                        figures.setdefault(f"cycles {k}", []).append(v)
+                figures.setdefault("cycles s/frame", []).append(time.perf_counter() - t0)
+            print(f"  {fam} seed {seed}: {len(scene.objects)} objects, scene {build_s:.2f} s + MuJoCo compile "
+                  f"{compile_[-1]:.2f} s", flush=True)
+        rows.append((fam, figures, build, compile_))
+    print(f"\nRealism bands, {args.seeds} seeds x 3 frames (MuJoCo 640x480; Cycles {cw}x{ch}, {args.samples} spp, "
+          f"denoised, auto-exposure + AgX, 1 frame per seed). Mean [min-max] over frames.")
+    print(f"{'':<28}{'band':>11}{'NYUv2':>13}" + "".join(f"{f + ' ' + r:>22}" for f, _, _, _ in rows for r in ("mujoco", "cycles")))
+    for key, (label, band, nyu) in BANDS.items():
+        line = f"{label:<28}{band:>11}{nyu:>13}"
+        for _, figures, _, _ in rows:
+            for r in ("mujoco", "cycles"):
+                v = figures.get(f"{r} {key}") or (figures.get(f"mujoco {key}") if key in ("edge", "top5", "instances") else None)
+                if not v:
+                    line += f"{'-':>22}"
+                    continue
+                scale = 100 if key == "clip" else 1
+                fmt = ".0f" if key in ("instances", "clip") else ".3f" if key == "edge" else ".2f"
+                line += f"{f'{np.mean(v) * scale:{fmt}} [{np.min(v) * scale:{fmt}}-{np.max(v) * scale:{fmt}}]':>22}"
+        print(line)
+    print("\nScene building (make_scene) and MuJoCo compile, s per scene (goal: building < 2 s):")
+    for fam, figures, build, compile_ in rows:
+        extra = f", Cycles {np.mean(figures['cycles s/frame']):.1f} s/frame incl. opening" if "cycles s/frame" in figures else ""
+        print(f"  {fam:<14} build {np.mean(build):.2f} (max {np.max(build):.2f}), compile {np.mean(compile_):.2f}{extra}")
+
+
+if __name__ == "__main__":
+    main()
