@@ -34,6 +34,8 @@ def _add_generate(sub) -> None:
     p.add_argument("--realism", type=Path, help="YAML of sim.realism settings: noise, exposure, motion blur, "
                                                "rolling shutter, active-stereo depth artefacts")
     p.add_argument("--trajectory-file", help="a TUM trajectory (t tx ty tz qx qy qz qw) to fit a spline to and follow")
+    p.add_argument("--assets", help="a folder of OBJ/GLB/PLY meshes (+ optional assets.yaml: category, scale, "
+                                    "placement floor|wall|surface) to scatter into the scene")
     p.add_argument("--mesh", action="append", dest="meshes", help="add a mesh file (OBJ/GLB/PLY) to the scene; repeatable")
     p.add_argument("--imu", help="simulate an IMU: preset ideal | euroc | d435i | d455, or a Kalibr imu.yaml")
     p.add_argument("--imu-rate", type=float, help="IMU rate in Hz (default: the preset's update_rate)")
@@ -49,7 +51,7 @@ def _generate_config(args: argparse.Namespace):
     from sim.generate import GenerateConfig
 
     keys = ("preset", "trajectory", "frames", "fps", "width", "height", "fx", "fy", "cx", "cy", "seed", "scene_seed",
-            "renderer", "quality", "gl", "samples", "engine", "denoise", "exposure", "clutter", "meshes", "trajectory_file", "imu", "imu_rate",
+            "renderer", "quality", "gl", "samples", "engine", "denoise", "exposure", "clutter", "assets", "meshes", "trajectory_file", "imu", "imu_rate",
             "sparse")
     given = {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
     if getattr(args, "realism", None) is not None:

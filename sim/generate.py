@@ -49,6 +49,7 @@ class GenerateConfig:
     realism: dict | None = None  # sim.realism.RealismSettings keys (noise, exposure, blur, depth artefacts)
     clearance: float = 0.25
     meshes: tuple[str, ...] = field(default_factory=tuple)  # extra mesh files placed in the scene
+    assets: str | None = None  # a folder of meshes (+ assets.yaml) scattered into the scene (scenes.user_assets)
     trajectory_file: str | None = None  # a TUM file: fit a spline to it instead of generating a path
     imu: str | None = None  # an IMU preset name or a Kalibr imu.yaml path; None = no IMU
     imu_rate: float | None = None  # Hz; default: the preset's update_rate
@@ -143,6 +144,10 @@ class GenerateConfig:
 def build_scene(config: GenerateConfig):
     scene_seed = config.seed if config.scene_seed is None else config.scene_seed
     scene = make_scene(config.preset, scene_seed, config.clutter)
+    if config.assets:
+        from scenes.user_assets import scatter
+
+        scene, _placed, _skipped = scatter(scene, config.assets, scene_seed)
     if not config.meshes:
         return scene
     from dataclasses import replace
