@@ -318,7 +318,7 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
     # Pictures on free stretches of wall.
     n_art = 0
     for w in walls:
-        for _ in range(int(rng.integers(0, 3))):
+        for _ in range(int(rng.integers(1, 4))):
             n_art += 1
             art = pal.add(_artwork(rng, f"art_{n_art}"))
             a = fixtures.picture(rng, pal, art)

@@ -102,10 +102,11 @@ def _pattern(texture: Texture) -> tuple[np.ndarray, np.ndarray]:
         w = np.where(plank, 1.0, 0.55 * rings**3 + 0.35 * pores)
         return w, np.where(plank, 0.0, 0.6 + 0.2 * rings + 0.2 * pores)
     if kind == "plaster":
-        # Painted plaster: nearly flat colour, a faint trowel mottle, and fine roller stipple in the bump.
-        mottle = _fractal_noise(rng, n, octaves=5, base=4)
+        # Painted plaster: a trowel mottle at every scale (what a tracker finds on a lived-in wall: scuffs,
+        # patches, uneven paint), and fine roller stipple in the bump.
+        mottle = _fractal_noise(rng, n, octaves=7, base=4)
         stipple = _fractal_noise(rng, n, octaves=2, base=64)
-        return 0.18 * mottle + 0.06 * stipple, 0.3 * mottle + 0.7 * stipple
+        return 0.45 * _stretch(mottle, 1.6) + 0.15 * stipple, 0.3 * mottle + 0.7 * stipple
     if kind == "fabric":
         weave = 0.5 + 0.25 * (np.sin(2 * np.pi * u * 96) + np.sin(2 * np.pi * v * 96))
         mottle = _fractal_noise(rng, n, octaves=4, base=8)

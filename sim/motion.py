@@ -51,9 +51,11 @@ class MotionSettings:
 
 def _smooth_noise(rng: np.random.Generator, n: int, sigma_knots: float, scale: float) -> np.ndarray:
     """Zero-mean, unit-ish random process, low-passed over ~sigma_knots knots, times scale."""
-    x = gaussian_filter1d(rng.normal(size=n + 8 * int(sigma_knots) + 8), sigma_knots, mode="wrap")
-    x = x[4 * int(sigma_knots) + 4 :][:n]
-    return scale * x / max(float(np.std(x)), 1e-9)
+    x = gaussian_filter1d(rng.normal(size=max(n, 64) + 8 * int(sigma_knots) + 8), sigma_knots, mode="wrap")
+    # The process's own spread (of the whole filtered series): a short window of a slow process is nearly
+    # constant, and dividing by that window's spread would blow it up (a 1 s hand-held clip rolled 45 deg).
+    std = max(float(np.std(x)), 1e-9)
+    return scale * x[4 * int(sigma_knots) + 4 :][:n] / std
 
 
 def _is_outdoor(scene: Scene) -> bool:
@@ -142,18 +144,24 @@ def _orientations(rng, positions: np.ndarray, n: int, dt: float, follow_path: bo
 
 def _gaze_targets(scene: Scene) -> np.ndarray:
     """Centres of the textured things worth looking at (furniture, posters, buildings): not the floor or
-    ground, not plain surfaces. Empty when the scene has none."""
+    ground, not plain surfaces, not things lying on the floor. An object made of parts ("bookcase_3.shelf_0",
+    scenes.assets.whole) counts once, at its whole's centre. Empty when the scene has none."""
+    from scenes.assets import whole
     from scenes.geometry import object_corners
 
     lo, hi = np.asarray(scene.free_space[0]), np.asarray(scene.free_space[1])
     limit = 0.25 * float(np.max(hi[:2] - lo[:2]))
-    out = []
+    wholes: dict[str, list[np.ndarray]] = {}
     for o in scene.objects:
         if scene.material(o.material).texture.kind == "flat":
             continue
-        c = object_corners(o)
-        if float(np.max(np.ptp(c, axis=0))) / 2 < limit:
-            out.append(c.mean(axis=0))
+        wholes.setdefault(whole(o.name), []).append(object_corners(o))
+    out = []
+    for corners in wholes.values():
+        c = np.concatenate(corners)
+        centre = (c.min(axis=0) + c.max(axis=0)) / 2
+        if float(np.max(np.ptp(c, axis=0))) / 2 < limit and (len(corners) == 1 or centre[2] > 0.3):
+            out.append(centre)
     return np.array(out).reshape(-1, 3)
 
 
@@ -177,7 +185,9 @@ def _look_at_targets(rng, positions: np.ndarray, targets: np.ndarray, dt: float,
     dirs = gaussian_filter1d(dirs, sigma, axis=0, mode="nearest")
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     yaw = np.arctan2(dirs[:, 1], dirs[:, 0]) + _smooth_noise(rng, n, sigma / 2, jitter)
-    pitch = np.arcsin(np.clip(dirs[:, 2], -0.95, 0.95)) + _smooth_noise(rng, n, sigma / 2, jitter)
+    # A person holds the camera near level: the gaze dips at most 30 degrees and rises at most 20.
+    pitch = np.clip(np.arcsin(np.clip(dirs[:, 2], -0.95, 0.95)), np.radians(-30), np.radians(20))
+    pitch = pitch + _smooth_noise(rng, n, sigma / 2, jitter)
     fwd = np.stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)], axis=-1)
     R = look_at(np.zeros((n, 3)), fwd)
     R = R @ Rotation.from_rotvec(np.outer(_smooth_noise(rng, n, sigma, roll_amp), [0.0, 0.0, 1.0])).as_matrix()
