@@ -42,7 +42,7 @@ class RoomType:
 
 ROOM_TYPES = {
     "bedroom": RoomType("bedroom", (3.0, 4.5), (3.0, 4.5), ("wood_floor", "carpet"),
-                        ("bed", "cabinet", "bookcase", "cabinet", "desk", "plant"), None),
+                        ("bed", "cabinet", "bookcase", "cabinet", "desk", "plant", "floor_lamp"), None),
     "office": RoomType("office", (3.0, 6.0), (3.0, 5.0), ("carpet", "wood_floor", "tiles"),
                        ("desk", "bookcase", "cabinet", "desk", "bookcase", "plant"), None),
     "kitchen": RoomType("kitchen", (2.5, 4.0), (3.0, 5.0), ("tiles", "wood_floor"),
@@ -55,8 +55,8 @@ ROOM_TYPES = {
 
 
 def _factory(kind: str, rng, pal: Palette, room_len: float) -> Asset:
-    if kind == "kitchen_counter":
-        return furniture.kitchen_counter(rng, pal, float(min(room_len - 0.2, rng.uniform(1.8, 3.6))))
+    if kind == "kitchen_counter":  # as long as the longest free stretch allows, 1.2-3.6 m
+        return furniture.kitchen_counter(rng, pal, float(np.clip(room_len - 0.2, 1.2, rng.uniform(1.8, 3.6))))
     if kind == "plant":
         return small.plant(rng, pal, large=True)
     if kind == "bin":
@@ -111,6 +111,12 @@ class Wall:
         return float(rng.uniform(a + gap + width / 2, b - gap - width / 2))
 
 
+def _extent(asset: Asset, yaw: float) -> np.ndarray:
+    """Half-extents (x, y) of the asset's footprint turned by ``yaw``, in the room's axes."""
+    c, s = abs(np.cos(yaw)), abs(np.sin(yaw))
+    return np.array([asset.half[0] * c + asset.half[1] * s, asset.half[0] * s + asset.half[1] * c])
+
+
 class _Room:
     def __init__(self, rng, pal: Palette):
         self.rng, self.pal = rng, pal
@@ -128,9 +134,8 @@ class _Room:
         pos = np.array([pos2[0], pos2[1], z])
         self.objects += place(asset, name or self.name(asset.kind), pos, yaw)
         if footprint:
-            c, s = abs(np.cos(yaw)), abs(np.sin(yaw))
-            hx, hy = asset.half[0] * c + asset.half[1] * s, asset.half[0] * s + asset.half[1] * c
-            self.footprints.append((pos2 - [hx, hy], pos2 + [hx, hy]))
+            ext = _extent(asset, yaw)
+            self.footprints.append((pos2 - ext, pos2 + ext))
         self.surfaces += surfaces_world(asset, pos, yaw)
 
     def overlaps(self, lo: np.ndarray, hi: np.ndarray) -> bool:
@@ -222,7 +227,7 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
             s = beyond.fit(rng, 2 * a.half[0])
             if s is not None:
                 beyond.reserve(s - a.half[0] - 0.05, s + a.half[0] + 0.05)
-                room.add(a, beyond.point(s, a.half[1] + 0.01), beyond.yaw)
+                room.add(a, beyond.point(s, a.half[1] + 0.02), beyond.yaw)
         room.footprints.clear()
     elif shape == "L":
         bx, by = float(rng.uniform(0.3, 0.42)) * W, float(rng.uniform(0.3, 0.42)) * D
@@ -267,21 +272,22 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
     order = list(rtype.furniture)
     first = order[0]
     rng.shuffle(order[1:])
-    for i, kind in enumerate(order * 3):  # the program two or three times over, until the walls are full
-        if i >= 2 * len(order) and rng.random() > 0.5:
+    for i, kind in enumerate(order * 4):  # the program over and over, until the walls are full
+        if i >= 3 * len(order) and rng.random() > 0.5:
             continue
-        a = _factory(kind, rng, pal, min(w.length for w in walls))
+        longest = max([b - a_ for w in walls for a_, b in w.free] + [0.0])
+        a = _factory(kind, rng, pal, longest)
         cand = sorted(walls, key=lambda w: -max([b - a_ for a_, b in w.free] + [0]))
         placed = False
-        for w in cand[:3] if kind != first else cand:
+        for w in cand:
             s = w.fit(rng, 2 * a.half[0])
             if s is None:
                 continue
-            p = w.point(s, a.half[1] + 0.01)
-            lo, hi = p - max(a.half[:2]), p + max(a.half[:2])
-            if room.overlaps(lo + 0.02, hi - 0.02):
+            p = w.point(s, a.half[1] + 0.02)
+            ext = _extent(a, w.yaw)
+            if room.overlaps(p - ext + 0.02, p + ext - 0.02):
                 continue
-            w.reserve(s - a.half[0] - float(rng.uniform(0.05, 0.3)), s + a.half[0] + float(rng.uniform(0.05, 0.3)))
+            w.reserve(s - a.half[0] - float(rng.uniform(0.03, 0.2)), s + a.half[0] + float(rng.uniform(0.03, 0.2)))
             room.add(a, p, w.yaw)
             if kind in ("desk",):  # a chair at the desk, pulled out a little
                 room.add(furniture.chair(rng, pal), w.point(s, 2 * a.half[1] + 0.15), w.yaw + np.pi)
@@ -291,7 +297,7 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
                     if 0.3 < sn < w.length - 0.3:
                         ns = furniture.cabinet(rng, pal)
                         if ns.half[0] < 0.3 and ns.half[2] < 0.75:
-                            room.add(ns, w.point(sn, ns.half[1] + 0.01), w.yaw)
+                            room.add(ns, w.point(sn, ns.half[1] + 0.02), w.yaw)
             if kind == "sofa" and W * D > 16 and rng.random() < 0.8:  # coffee table on a rug in front
                 front = w.point(s, 2 * a.half[1] + 0.6)
                 rug = fixtures.rug(rng, pal)
@@ -300,7 +306,7 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
             placed = True
             break
         del placed
-    if rtype.group == "dining" or (rtype.group == "lounge" and W * D > 22):
+    if rtype.group == "dining" or (rtype.group == "lounge" and W * D > 16) or (rtype.name == "office" and W * D > 15):
         # A dining table with chairs in the middle of a large enough room, off-centre so the camera passes it.
         t = furniture.table(rng, pal)
         centre = np.array([rng.uniform(-0.25, 0.25) * W, rng.uniform(-0.25, 0.25) * D])
@@ -330,8 +336,27 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
                 continue
             w.reserve(s - a.half[0] - 0.1, s + a.half[0] + 0.1)
             room.add(a, w.point(s, 0.0), w.yaw, footprint=False)
+    # Wall shelves above free stretches or low furniture (their own footprint check keeps corners clear).
+    for w in walls:
+        for _ in range(int(rng.integers(0, 3))):
+            a = fixtures.wall_shelf(rng, pal)
+            s = w.fit(rng, 2 * a.half[0])
+            if s is None:
+                continue
+            p = w.point(s, a.half[1])
+            if room.overlaps(p - a.half[0], p + a.half[0]):
+                continue
+            w.reserve(s - a.half[0] - 0.1, s + a.half[0] + 0.1)
+            room.add(a, w.point(s, 0.0), w.yaw, footprint=False)
+    # Skirting boards (80-120 mm high, 15 mm proud) along every wall: the line where wall meets floor.
+    skirting = pal.pick("wood" if rng.random() < 0.4 else "plaster")
+    sk_h = float(rng.uniform(0.08, 0.12))
+    for k, w in enumerate(walls):
+        mid = (w.a + w.b) / 2 + 0.0075 * (w.point(0.0, 1.0) - w.point(0.0, 0.0))
+        objs.append(Primitive(f"skirting_{k}", "box", (w.length / 2, 0.0075, sk_h / 2), (float(mid[0]), float(mid[1]), sk_h / 2),
+                              (0.0, 0.0, float(np.sin(w.yaw / 2)), float(np.cos(w.yaw / 2))), skirting))
     # Floor clutter: boxes, bins and plants near the walls, wherever there is room.
-    for _ in range(int(rng.poisson(clutter * W * D * 0.12))):
+    for _ in range(int(rng.poisson(clutter * W * D * 0.25))):
         kind = [small.box, small.bin_, small.plant][int(rng.integers(3))]
         a = kind(rng, pal)
         w = walls[int(rng.integers(len(walls)))]
@@ -360,13 +385,13 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
             panel = pal.pick("lampshade")
             objs.append(Primitive(f"ceiling_light_{k}", "box", (0.25, 0.25, 0.01), (x, y, H - 0.01), material=panel))
         lights.append(Light("area", (x, y, H - drop - 0.21 if drop else H - 0.03), (0.0, 0.0, -1.0), lamp_rgb,
-                            intensity=float(rng.uniform(0.55, 0.8)), cast_shadows=k == 0, falloff_m=1.6, size=(0.4, 0.4)))
+                            intensity=float(rng.uniform(0.65, 0.9)), cast_shadows=k == 0, falloff_m=1.6, size=(0.4, 0.4)))
     if sun_dir is not None:
         lights.append(Light("directional", (0, 0, H), tuple(sun_dir), blackbody_rgb(float(rng.uniform(5000, 6500))),
                             intensity=float(rng.uniform(0.2, 0.45)), cast_shadows=False))
     free = ((-W / 2 + 0.3, -D / 2 + 0.3, 0.4), (W / 2 - 0.3, D / 2 - 0.3, H - 0.3))
     return Scene(f"indoor_{seed:06d}", tuple(objs), tuple(pal.materials), tuple(lights), free,
-                 sky_color=(0.0, 0.0, 0.0), ambient=float(rng.uniform(0.25, 0.35)), family="indoor", seed=seed)
+                 sky_color=(0.0, 0.0, 0.0), ambient=float(rng.uniform(0.3, 0.4)), family="indoor", seed=seed)
 
 
 def _artwork(rng, name: str):

@@ -102,9 +102,9 @@ def outdoor(seed: int, clutter: float = 1.0) -> Scene:
     elev, azim = float(rng.uniform(np.radians(20), np.radians(60))), float(rng.uniform(-np.pi, np.pi))
     sun = (-np.cos(elev) * np.cos(azim), -np.cos(elev) * np.sin(azim), -np.sin(elev))
     lights = [Light("directional", (0, 0, 100), sun, blackbody_rgb(float(rng.uniform(5000, 6000))),
-                    intensity=float(rng.uniform(0.6, 0.8)))]
+                    intensity=float(rng.uniform(0.7, 0.9)))]
     # The camera moves above the road and its kerbs, between 1.5 m and just above the lowest roofs.
     free = ((-L / 2 + 5, -road_hw - walk / 2, 1.5), (L / 2 - 5, road_hw + walk / 2, 25.0))
     sky = tuple(float(x) for x in np.clip(np.array([0.45, 0.6, 0.85]) + rng.normal(0, 0.04, 3), 0, 1))
     return Scene(f"outdoor_{seed:06d}", tuple(objs), tuple(pal.materials), tuple(lights), free,
-                 sky_color=sky, ambient=float(rng.uniform(0.35, 0.45)), family="outdoor", seed=seed)
+                 sky_color=sky, ambient=float(rng.uniform(0.42, 0.5)), family="outdoor", seed=seed)

@@ -144,7 +144,7 @@ def _orientations(rng, positions: np.ndarray, n: int, dt: float, follow_path: bo
 
 def _gaze_targets(scene: Scene) -> np.ndarray:
     """Centres of the textured things worth looking at (furniture, posters, buildings): not the floor or
-    ground, not plain surfaces, not things lying on the floor. An object made of parts ("bookcase_3.shelf_0",
+    ground, not plain surfaces, not self-lit things, not things lying on the floor. An object made of parts ("bookcase_3.shelf_0",
     scenes.assets.whole) counts once, at its whole's centre. Empty when the scene has none."""
     from scenes.assets import whole
     from scenes.geometry import object_corners
@@ -152,15 +152,20 @@ def _gaze_targets(scene: Scene) -> np.ndarray:
     lo, hi = np.asarray(scene.free_space[0]), np.asarray(scene.free_space[1])
     limit = 0.25 * float(np.max(hi[:2] - lo[:2]))
     wholes: dict[str, list[np.ndarray]] = {}
+    lit: set[str] = set()
     for o in scene.objects:
-        if scene.material(o.material).texture.kind == "flat":
+        m = scene.material(o.material)
+        if m.emission > 0:  # windows and lamps: a person looks past them, and a camera would be dazzled
+            lit.add(whole(o.name))
+        if m.texture.kind == "flat":
             continue
         wholes.setdefault(whole(o.name), []).append(object_corners(o))
     out = []
-    for corners in wholes.values():
+    for name, corners in wholes.items():
         c = np.concatenate(corners)
         centre = (c.min(axis=0) + c.max(axis=0)) / 2
-        if float(np.max(np.ptp(c, axis=0))) / 2 < limit and (len(corners) == 1 or centre[2] > 0.3):
+        if (float(np.max(np.ptp(c, axis=0))) / 2 < limit and name not in lit
+                and (len(corners) == 1 or centre[2] > 0.3)):
             out.append(centre)
     return np.array(out).reshape(-1, 3)
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenes.assets import Asset, Builder, Palette
+from scenes.assets import Asset, Builder, Palette, Surface
 
 U = np.random.Generator
 
@@ -131,3 +131,23 @@ def picture(rng: U, pal: Palette, art) -> Asset:
     for i, sz in enumerate((1, -1)):
         b.box(f"frame_{i + 2}", (0, d / 2 + 0.003, z + sz * (h / 2 + f / 2)), (w / 2, d / 2 + 0.003, f / 2), frame)
     return Asset("picture", tuple(b.parts), (w / 2 + f, d + 0.006, z + h / 2 + f))
+
+
+def wall_shelf(rng: U, pal: Palette) -> Asset:
+    """A floating wall shelf 0.6-1.2 m long, 0.2-0.25 m deep, 1.2-1.8 m up, with books and things on it."""
+    wood = pal.pick("wood")
+    hx, hy, z = rng.uniform(0.3, 0.6), rng.uniform(0.1, 0.125), rng.uniform(1.2, 1.8)
+    b = Builder()
+    b.box("board", (0, hy, z), (hx, hy, 0.012), wood)
+    for i, sx in enumerate((1, -1)):
+        b.box(f"bracket_{i}", (sx * (hx - 0.08), 0.06, z - 0.08), (0.01, 0.06, 0.07), pal.pick("metal"))
+    x = -hx + 0.02
+    j = 0
+    while x < hx * rng.uniform(0.0, 0.8):
+        t = rng.uniform(0.015, 0.05)
+        bh = rng.uniform(0.16, 0.26)
+        b.box(f"book_{j}", (x + t / 2, hy, z + 0.012 + bh / 2), (t / 2, min(0.09, hy - 0.01), bh / 2),
+              pal.pick("book_colour" if rng.random() < 0.5 else "book"))
+        x += t + 0.002
+        j += 1
+    return Asset("wall_shelf", tuple(b.parts), (hx, 2 * hy, z + 0.3), (Surface((x / 2 + hx / 2, hy, z + 0.012), (max((hx - x) / 2 - 0.02, 0.01), hy - 0.02)),))
