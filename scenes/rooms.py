@@ -146,7 +146,7 @@ def _small_on_surfaces(room: _Room, clutter: float) -> None:
     rng = room.rng
     for centre, half, yaw in list(room.surfaces):
         area = 4 * half[0] * half[1]
-        n = int(rng.poisson(clutter * min(8.0 * area, 6.0)))
+        n = int(rng.poisson(clutter * min(14.0 * area, 10.0)))
         taken: list[tuple[np.ndarray, float]] = []
         R = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
         for _ in range(n):
@@ -204,6 +204,8 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
     objs.append(Primitive("floor", "box", (total_hx + WALL_T, D / 2 + WALL_T, 0.05), (cx_all, 0, -0.05), material=floor_mat))
     objs.append(Primitive("ceiling", "box", (total_hx + WALL_T, D / 2 + WALL_T, 0.05), (cx_all, 0, H + 0.05), material=ceiling_mat))
     wall_of = [wall_mats[int(rng.integers(2))] for _ in range(4)]
+    if rng.random() < 0.4:  # a feature wall of exposed brick (lofts, offices, kitchens)
+        wall_of[int(rng.integers(4))] = pal.pick("brick")
     x_far = W / 2 + extra_x
     objs.append(Primitive("wall_south", "box", (total_hx + WALL_T, WALL_T / 2, H / 2), (cx_all, -D / 2 - WALL_T / 2, H / 2), material=wall_of[0]))
     objs.append(Primitive("wall_north", "box", (total_hx + WALL_T, WALL_T / 2, H / 2), (cx_all, D / 2 + WALL_T / 2, H / 2), material=wall_of[2]))
@@ -306,7 +308,7 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
             placed = True
             break
         del placed
-    if rtype.group == "dining" or (rtype.group == "lounge" and W * D > 16) or (rtype.name == "office" and W * D > 15):
+    if rtype.group == "dining" or (rtype.group == "lounge" and W * D > 14) or (rtype.name == "office" and W * D > 12):
         # A dining table with chairs in the middle of a large enough room, off-centre so the camera passes it.
         t = furniture.table(rng, pal)
         centre = np.array([rng.uniform(-0.25, 0.25) * W, rng.uniform(-0.25, 0.25) * D])
@@ -324,7 +326,7 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
     # Pictures on free stretches of wall.
     n_art = 0
     for w in walls:
-        for _ in range(int(rng.integers(1, 4))):
+        for _ in range(int(rng.integers(2, 5))):
             n_art += 1
             art = pal.add(_artwork(rng, f"art_{n_art}"))
             a = fixtures.picture(rng, pal, art)
@@ -338,7 +340,7 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
             room.add(a, w.point(s, 0.0), w.yaw, footprint=False)
     # Wall shelves above free stretches or low furniture (their own footprint check keeps corners clear).
     for w in walls:
-        for _ in range(int(rng.integers(0, 3))):
+        for _ in range(int(rng.integers(1, 3))):
             a = fixtures.wall_shelf(rng, pal)
             s = w.fit(rng, 2 * a.half[0])
             if s is None:
@@ -356,7 +358,7 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
         objs.append(Primitive(f"skirting_{k}", "box", (w.length / 2, 0.0075, sk_h / 2), (float(mid[0]), float(mid[1]), sk_h / 2),
                               (0.0, 0.0, float(np.sin(w.yaw / 2)), float(np.cos(w.yaw / 2))), skirting))
     # Floor clutter: boxes, bins and plants near the walls, wherever there is room.
-    for _ in range(int(rng.poisson(clutter * W * D * 0.25))):
+    for _ in range(int(rng.poisson(clutter * W * D * 0.4))):
         kind = [small.box, small.bin_, small.plant][int(rng.integers(3))]
         a = kind(rng, pal)
         w = walls[int(rng.integers(len(walls)))]
@@ -391,7 +393,7 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
                             intensity=float(rng.uniform(0.2, 0.45)), cast_shadows=False))
     free = ((-W / 2 + 0.3, -D / 2 + 0.3, 0.4), (W / 2 - 0.3, D / 2 - 0.3, H - 0.3))
     return Scene(f"indoor_{seed:06d}", tuple(objs), tuple(pal.materials), tuple(lights), free,
-                 sky_color=(0.0, 0.0, 0.0), ambient=float(rng.uniform(0.3, 0.4)), family="indoor", seed=seed)
+                 sky_color=(0.0, 0.0, 0.0), ambient=float(rng.uniform(0.36, 0.45)), family="indoor", seed=seed)
 
 
 def _artwork(rng, name: str):

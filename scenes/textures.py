@@ -105,8 +105,8 @@ def _pattern(texture: Texture) -> tuple[np.ndarray, np.ndarray]:
         # Painted plaster: a trowel mottle at every scale (what a tracker finds on a lived-in wall: scuffs,
         # patches, uneven paint), and fine roller stipple in the bump.
         mottle = _fractal_noise(rng, n, octaves=7, base=4)
-        stipple = _fractal_noise(rng, n, octaves=2, base=64)
-        return 0.45 * _stretch(mottle, 1.6) + 0.15 * stipple, 0.3 * mottle + 0.7 * stipple
+        stipple = _fractal_noise(rng, n, octaves=2, base=32)
+        return 0.3 * _stretch(mottle, 1.6) + 0.35 * _stretch(stipple, 1.5), 0.3 * mottle + 0.7 * stipple
     if kind == "fabric":
         weave = 0.5 + 0.25 * (np.sin(2 * np.pi * u * 96) + np.sin(2 * np.pi * v * 96))
         mottle = _fractal_noise(rng, n, octaves=4, base=8)
