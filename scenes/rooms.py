@@ -262,7 +262,8 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
         room.add(a, w.point(s, 0.0), w.yaw)
         if rng.random() < 0.7:
             r_ = fixtures.radiator(rng, pal)
-            if r_.half[0] < a.half[0]:
+            below_sill = min(p.position[2] - p.size[2] for p in a.parts) - 0.02
+            if r_.half[0] < a.half[0] and r_.half[2] < below_sill:  # it fits under the sill
                 room.add(r_, w.point(s, 0.0), w.yaw)
         if rng.random() < 0.6:
             top = float(min(H - 0.08, a.half[2] + 0.15))
