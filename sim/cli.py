@@ -78,7 +78,7 @@ def _run_generate(args: argparse.Namespace) -> int:
 
 def _add_scene(sub) -> None:
     p = sub.add_parser("scene", help="draw a top-down map of a procedural scene with a sample view")
-    p.add_argument("--preset", required=True, help="indoor | outdoor")
+    p.add_argument("--preset", required=True, help="indoor | outdoor | indoor-basic | outdoor-basic")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--trajectory", default="handheld", help="the path drawn on the map: handheld | drone | orbit")
     p.add_argument("--seconds", type=float, default=20.0, help="length of the drawn path")
