@@ -28,7 +28,7 @@ import numpy as np  # noqa: E402
 from sim.generate import GenerateConfig, build_scene, make_trajectory  # noqa: E402
 from sim.render.base import RenderSettings, open_renderer  # noqa: E402
 
-BANDS = {  # issue 14's acceptance bands; NYUv2's figures beside them (DESIGN.md §7)
+BANDS = {  # issue 14's acceptance bands; NYUv2's figures beside them (docs/design.md §7)
     "edge": ("depth-edge density", ">= 0.01", "0.006-0.012"),
     "top5": ("5-largest-instance share", "<= 0.8", "cluttered"),
     "instances": ("instances per frame", ">= 20", "~24"),

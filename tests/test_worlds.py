@@ -18,7 +18,7 @@ def _top(objs):
 
 
 def test_furniture_has_real_dimensions():
-    """Seat, table and desk heights, bed and bookcase sizes in the ranges of Neufert / EN 527 / DESIGN.md §7."""
+    """Seat, table and desk heights, bed and bookcase sizes in the ranges of Neufert / EN 527 / docs/design.md §7."""
     for seed in range(20):
         rng, pal = stream(seed, "t"), Palette(stream(seed, "p"))
         ch = furniture.chair(rng, pal)

@@ -1,7 +1,7 @@
 """Room fixtures. Wall-mounted ones (doors, windows, radiators, curtains, pictures) have their origin on
 the wall's face at floor level, +y pointing into the room. Dimensions and sources:
 
-* doors: leaf 0.8-0.9 x 2.0-2.1 m (DIN 18101; DESIGN.md §7), frame (architrave) 50-80 mm wide;
+* doors: leaf 0.8-0.9 x 2.0-2.1 m (DIN 18101; docs/design.md §7), frame (architrave) 50-80 mm wide;
 * windows: sill at 0.8-1.0 m, 1.0-1.6 m wide, 1.2-1.5 m tall (Neufert, windows); frame 50-70 mm;
 * panel radiators: 0.3-0.9 m tall, 0.6-1.6 m long, 0.1 m deep, 0.1-0.15 m above the floor (EN 442);
 * lamps: floor lamps 1.5-1.8 m, shades 0.3-0.5 m across; ceiling pendants 0.3-0.5 m below the ceiling;

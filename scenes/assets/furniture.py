@@ -6,8 +6,8 @@
   0.45-0.60 m; kitchen worktop 0.90 m high, 0.60 m deep (also EN 1116), wall units 0.30-0.35 m deep
   with their bottom at 1.4-1.5 m;
 * EN 527-1 (office work tables): desk height 0.72-0.76 m (fixed), depth 0.6-0.8 m, width 1.0-1.6 m;
-* EN 1725 / DESIGN.md §7: beds 0.9-1.8 m wide, 1.9-2.1 m long;
-* shelves 0.25-0.40 m deep (DESIGN.md §7); IKEA Billy 0.80 x 0.28 x 2.02 m with 0.32-0.38 m shelf spacing;
+* EN 1725 / docs/design.md §7: beds 0.9-1.8 m wide, 1.9-2.1 m long;
+* shelves 0.25-0.40 m deep (docs/design.md §7); IKEA Billy 0.80 x 0.28 x 2.02 m with 0.32-0.38 m shelf spacing;
 * books: octavo to quarto, 0.18-0.30 m tall, 0.12-0.22 m deep, 15-60 mm thick;
 * 24-inch monitor: panel 0.53 x 0.32 m, 0.1-0.15 m above the desk; keyboard 0.44 x 0.13 x 0.03 m.
 """
