@@ -28,6 +28,17 @@ from sim.camera import PinholeCamera  # noqa: E402
 from sim.render.base import RenderSettings  # noqa: E402
 
 
+def encode(sheet: np.ndarray) -> bytes:
+    """PNG with a 256-colour palette (median cut, dithered): a third of the size, so the sheet stays < 1 MB."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(sheet).quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(buf, "PNG", optimize=True)
+    return buf.getvalue()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=Path("docs/img/worlds.png"))
@@ -57,8 +68,7 @@ def main() -> None:
                 rows.append(row)
     sheet = np.concatenate(rows, axis=0)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    ok, png = cv2.imencode(".png", np.ascontiguousarray(sheet[..., ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, 9])
-    atomic_write(args.out, png.tobytes())
+    atomic_write(args.out, encode(sheet))
     print(f"{args.out}: {sheet.shape[1]}x{sheet.shape[0]}, {args.out.stat().st_size / 1e6:.2f} MB")
 
 
