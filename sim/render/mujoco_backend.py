@@ -71,13 +71,15 @@ def check_camera(camera: PinholeCamera) -> None:
 
 def light_settings(mujoco, light: Light, quality: str) -> dict:
     """A scene light as MuJoCo's: an area light becomes a spot at its centre, shining along its normal over
-    a wide cone; a light with ``falloff_m`` falls off with the inverse square beyond it (attenuation
+    a wide cone (without shadows); a light with ``falloff_m`` falls off with the inverse square beyond it (attenuation
     c0 + c2 d^2 with c0 + c2 f^2 = 1, and c0 = 0.3 so that it stays bounded next to the lamp)."""
     kind = {"directional": mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, "point": mujoco.mjtLightType.mjLIGHT_POINT,
             "area": mujoco.mjtLightType.mjLIGHT_SPOT}[light.kind]
     out = dict(type=kind, pos=list(light.position), dir=list(light.direction),
                diffuse=[c * light.intensity for c in light.color], specular=[0.1, 0.1, 0.1],
-               castshadow=bool(light.cast_shadows and quality != "fast"))
+               # An area light's spot spans a 170 degree cone: its shadow map would be coarse and smeared, and on
+               # software GL it costs a full extra render per frame (3x slower); Cycles draws its shadows.
+               castshadow=bool(light.cast_shadows and quality != "fast" and light.kind != "area"))
     if light.falloff_m > 0 and light.kind != "directional":
         out["attenuation"] = [0.3, 0.0, 0.7 / light.falloff_m**2]
     if light.kind == "area":
