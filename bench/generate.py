@@ -1,5 +1,7 @@
 """frames/s of `visynth generate` at 640x480 (fast and default quality) beside the raw MuJoCo render rate
-of the same frames, in one run.  Usage: python bench/generate.py [--frames N]
+of the same frames, in one run, for each preset named (by default the furnished ``indoor`` worlds beside
+the primitive ``indoor-basic`` rooms they replaced: the new worlds must stay within 2x of the old rate).
+Usage: python bench/generate.py [--frames N] [--presets indoor-basic,indoor]
 
 "raw" times only the renderer's render() calls for the sequence's own poses (RGB + depth + instance ids);
 "end to end" is the whole generate() call: scene, trajectory, renderer set-up (model, GL context, textures),
@@ -33,38 +35,44 @@ from sim.sequence import load_sequence  # noqa: E402
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=60)
-    ap.add_argument("--preset", default="indoor")
+    ap.add_argument("--presets", default="indoor-basic,indoor")
     args = ap.parse_args()
     t0 = time.perf_counter()
     import_mujoco("egl")
     imports = time.perf_counter() - t0
     load0 = os.getloadavg()[0]
-    print(f"visynth generate, {args.preset}, 640x480, {args.frames} frames, MUJOCO_GL={os.environ['MUJOCO_GL']}, "
-          f"{os.cpu_count()} CPUs")
-    print(f"{'quality':<8} {'raw render fps':>15} {'end-to-end fps':>15} {'ratio':>7}   "
+    presets = args.presets.split(",")
+    print(f"visynth generate, {', '.join(presets)}, 640x480, {args.frames} frames, "
+          f"MUJOCO_GL={os.environ['MUJOCO_GL']}, {os.cpu_count()} CPUs")
+    print(f"{'preset':<14} {'quality':<8} {'raw render fps':>15} {'end-to-end fps':>15} {'ratio':>7} {'vs first':>9}   "
           f"{'CPU ms/frame: raw':>18} {'end to end':>11} {'ratio':>6}")
-    for quality in ("fast", "default"):
-        cfg = GenerateConfig(preset=args.preset, trajectory="handheld", frames=args.frames, fps=10.0,
-                             width=640, height=480, seed=0, quality=quality)
-        with tempfile.TemporaryDirectory() as tmp:
-            t0, c0 = time.perf_counter(), time.process_time()
-            generate(cfg, Path(tmp) / "seq", progress=False)
-            e2e, e2e_cpu = time.perf_counter() - t0, time.process_time() - c0
-            seq = load_sequence(Path(tmp) / "seq")
-            r = open_renderer("mujoco", build_scene(cfg), cfg.camera(), RenderSettings(quality))
-            r.render(seq.poses[0])  # warm-up (context, textures upload)
-            t0, c0 = time.perf_counter(), time.process_time()
-            for T in seq.poses:
-                r.render(T)
-            raw, raw_cpu = time.perf_counter() - t0, time.process_time() - c0
-            r.close()
-        n = args.frames
-        print(f"{quality:<8} {n / raw:>15.1f} {n / e2e:>15.1f} {raw / e2e:>6.0%}   "
-              f"{raw_cpu / n * 1e3:>18.1f} {e2e_cpu / n * 1e3:>11.1f} {raw_cpu / e2e_cpu:>5.0%}")
+    first: dict[str, float] = {}
+    n = args.frames
+    for preset in presets:
+        for quality in ("fast", "default"):
+            cfg = GenerateConfig(preset=preset, trajectory="handheld", frames=n, fps=10.0,
+                                 width=640, height=480, seed=0, quality=quality)
+            with tempfile.TemporaryDirectory() as tmp:
+                t0, c0 = time.perf_counter(), time.process_time()
+                generate(cfg, Path(tmp) / "seq", progress=False)
+                e2e, e2e_cpu = time.perf_counter() - t0, time.process_time() - c0
+                seq = load_sequence(Path(tmp) / "seq")
+                r = open_renderer("mujoco", build_scene(cfg), cfg.camera(), RenderSettings(quality))
+                r.render(seq.poses[0])  # warm-up (context, textures upload)
+                t0, c0 = time.perf_counter(), time.process_time()
+                for T in seq.poses:
+                    r.render(T)
+                raw, raw_cpu = time.perf_counter() - t0, time.process_time() - c0
+                r.close()
+            first.setdefault(quality, n / e2e)
+            print(f"{preset:<14} {quality:<8} {n / raw:>15.1f} {n / e2e:>15.1f} {raw / e2e:>6.0%} "
+                  f"{n / e2e / first[quality]:>8.0%}   "
+                  f"{raw_cpu / n * 1e3:>18.1f} {e2e_cpu / n * 1e3:>11.1f} {raw_cpu / e2e_cpu:>5.0%}")
     print(f"one-time imports, per process, in neither figure: {imports:.2f} s")
     print(f"load average (1 min) at the start / end: {load0:.1f} / {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs "
           "(a shared machine: other jobs' load slows both figures)")
-    print("goal: end to end >= 70% of the raw render rate at both qualities")
+    print("goals: end to end >= 70% of the raw render rate at both qualities; "
+          "each preset's end-to-end rate >= 50% of the first's")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,9 @@ def _add_generate(sub) -> None:
                        description="Render one sequence (TartanAir-style layout plus trajectory and meta.json) "
                                    "directly into --out. Flags override the same keys of --config.")
     p.add_argument("--config", type=Path, help="YAML file with the same keys as the flags")
-    p.add_argument("--preset", help="scene family: indoor | outdoor")
+    p.add_argument("--preset", help="scene family: indoor | outdoor (furnished rooms, streets) | indoor-basic | outdoor-basic")
+    p.add_argument("--clutter", type=float, help="small objects in the indoor / outdoor worlds: 0 none, 1 lived-in (default), up to 5")
+    p.add_argument("--exposure", help="blender: auto (metered per frame, AgX view; default) | fixed (linear light, Standard view)")
     p.add_argument("--trajectory", help="handheld | drone | orbit")
     p.add_argument("--frames", type=int)
     p.add_argument("--fps", type=float)
@@ -32,6 +34,8 @@ def _add_generate(sub) -> None:
     p.add_argument("--realism", type=Path, help="YAML of sim.realism settings: noise, exposure, motion blur, "
                                                "rolling shutter, active-stereo depth artefacts")
     p.add_argument("--trajectory-file", help="a TUM trajectory (t tx ty tz qx qy qz qw) to fit a spline to and follow")
+    p.add_argument("--assets", help="a folder of OBJ/GLB/PLY meshes (+ optional assets.yaml: category, scale, "
+                                    "placement floor|wall|surface) to scatter into the scene")
     p.add_argument("--mesh", action="append", dest="meshes", help="add a mesh file (OBJ/GLB/PLY) to the scene; repeatable")
     p.add_argument("--imu", help="simulate an IMU: preset ideal | euroc | d435i | d455, or a Kalibr imu.yaml")
     p.add_argument("--imu-rate", type=float, help="IMU rate in Hz (default: the preset's update_rate)")
@@ -74,7 +78,7 @@ def _run_generate(args: argparse.Namespace) -> int:
 
 def _add_scene(sub) -> None:
     p = sub.add_parser("scene", help="draw a top-down map of a procedural scene with a sample view")
-    p.add_argument("--preset", required=True, help="indoor | outdoor")
+    p.add_argument("--preset", required=True, help="indoor | outdoor | indoor-basic | outdoor-basic")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--trajectory", default="handheld", help="the path drawn on the map: handheld | drone | orbit")
     p.add_argument("--seconds", type=float, default=20.0, help="length of the drawn path")
