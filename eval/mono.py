@@ -116,9 +116,10 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
 
     from eval.cli import DEFAULT_PROTOCOL
     from eval.protocols import get_protocol
-    from eval.run import DatasetArg, ground_truth_groups
+    from eval.run import DatasetArg
     from training.mono import make_estimator
     from training.mono_train import read_baseline
+    from training.sources import frame_groups
 
     kind, weights = parse_network(config.checkpoint)
     dataset = DatasetArg.parse(config.dataset)
@@ -131,7 +132,8 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
     if baseline is None:
         raise InputError(f"{baseline_file}: the checkpoint carries no mean inverse-depth image (not from train-mono)")
     estimator = make_estimator(kind, weights=weights, device=config.device)
-    groups = ground_truth_groups(dataset, config.split)
+    split = config.split or ("test" if dataset.kind in ("void", "nyuv2") else None)
+    groups = frame_groups(dataset.kind, dataset.path, split)
     total = sum(g.length for g in groups)
     if config.max_frames is not None:
         total = min(total, config.max_frames)

@@ -11,7 +11,9 @@ def _add_generate(sub) -> None:
                        description="Render one sequence (TartanAir-style layout plus trajectory and meta.json) "
                                    "directly into --out. Flags override the same keys of --config.")
     p.add_argument("--config", type=Path, help="YAML file with the same keys as the flags")
-    p.add_argument("--preset", help="scene family: indoor | outdoor")
+    p.add_argument("--preset", help="scene family: indoor | outdoor (furnished rooms, streets) | indoor-basic | outdoor-basic")
+    p.add_argument("--clutter", type=float, help="small objects in the indoor / outdoor worlds: 0 none, 1 lived-in (default), up to 5")
+    p.add_argument("--exposure", help="blender: auto (metered per frame, AgX view; default) | fixed (linear light, Standard view)")
     p.add_argument("--trajectory", help="handheld | drone | orbit")
     p.add_argument("--frames", type=int)
     p.add_argument("--fps", type=float)
@@ -32,11 +34,13 @@ def _add_generate(sub) -> None:
     p.add_argument("--realism", type=Path, help="YAML of sim.realism settings: noise, exposure, motion blur, "
                                                "rolling shutter, active-stereo depth artefacts")
     p.add_argument("--trajectory-file", help="a TUM trajectory (t tx ty tz qx qy qz qw) to fit a spline to and follow")
+    p.add_argument("--assets", help="a folder of OBJ/GLB/PLY meshes (+ optional assets.yaml: category, scale, "
+                                    "placement floor|wall|surface) to scatter into the scene")
     p.add_argument("--mesh", action="append", dest="meshes", help="add a mesh file (OBJ/GLB/PLY) to the scene; repeatable")
     p.add_argument("--imu", help="simulate an IMU: preset ideal | euroc | d435i | d455, or a Kalibr imu.yaml")
     p.add_argument("--imu-rate", type=float, help="IMU rate in Hz (default: the preset's update_rate)")
     p.add_argument("--sparse", action="append", metavar="SPEC",
-                   help="sparse depth PATTERN:POINTS[:SOURCE[:NAME]], e.g. vins:150:gt; repeatable")
+                   help="sparse depth PATTERN:POINTS[:SOURCE[:NAME]], e.g. vins:150:gt, or vio:POINTS[:NAME] (the GTSAM VIO on vins tracks); repeatable")
     p.add_argument("--out", type=Path, required=True, help="the sequence folder to write")
     p.add_argument("--overwrite", action="store_true", help="replace a finished or different sequence in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -44,12 +48,12 @@ def _add_generate(sub) -> None:
 
 
 def _generate_config(args: argparse.Namespace):
+    from base.config import config_keys
     from sim.generate import GenerateConfig
 
-    keys = ("preset", "trajectory", "frames", "fps", "width", "height", "fx", "fy", "cx", "cy", "seed", "scene_seed",
-            "renderer", "quality", "gl", "samples", "engine", "denoise", "meshes", "trajectory_file", "imu", "imu_rate",
-            "sparse")
-    given = {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
+    # Every GenerateConfig key that has a flag; realism is a file of settings, read below.
+    given = {k: getattr(args, k) for k in config_keys(GenerateConfig)
+             if k != "realism" and getattr(args, k, None) is not None}
     if getattr(args, "realism", None) is not None:
         from base.io import read_yaml_mapping
 
@@ -74,7 +78,7 @@ def _run_generate(args: argparse.Namespace) -> int:
 
 def _add_scene(sub) -> None:
     p = sub.add_parser("scene", help="draw a top-down map of a procedural scene with a sample view")
-    p.add_argument("--preset", required=True, help="indoor | outdoor")
+    p.add_argument("--preset", required=True, help="indoor | outdoor | indoor-basic | outdoor-basic")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--trajectory", default="handheld", help="the path drawn on the map: handheld | drone | orbit")
     p.add_argument("--seconds", type=float, default=20.0, help="length of the drawn path")
@@ -91,6 +95,7 @@ def _run_scene(args: argparse.Namespace) -> int:
     import numpy as np
 
     from base.errors import InputError
+    from base.io import atomic_path
     from scenes.families import make_scene
     from scenes.io import save_scene
     from scenes.plot import draw_top_down
@@ -138,11 +143,9 @@ def _run_scene(args: argparse.Namespace) -> int:
     ax3.axis("off")
     fig.colorbar(im, ax=ax3, fraction=0.035)
     fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(f".{args.out.stem}.partial.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_path(args.out) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    tmp.replace(args.out)
     if args.save_scene:
         save_scene(scene, args.save_scene)
     print(f"wrote {args.out}")
@@ -155,7 +158,8 @@ def _add_imu(imu) -> None:
     p.add_argument("--preset", required=True, help="ideal | euroc | d435i | d455, or a Kalibr imu.yaml path")
     p.add_argument("--rate", type=float, help="IMU rate in Hz (default: the preset's update_rate)")
     p.add_argument("--seed", type=int, help="noise seed (default: the sequence's root seed)")
-    p.add_argument("--time-shift", type=float, default=0.0, help="Kalibr timeshift_cam_imu in s (t_imu = t_cam + shift)")
+    p.add_argument("--time-shift", type=float, help="Kalibr timeshift_cam_imu in s (t_imu = t_cam + shift); "
+                                                    "default: the sequence's recorded one (0 if none)")
     p.set_defaults(func=_run_imu_synth)
     p = imu.add_parser("check", help="preintegrate the recorded IMU between frames with GTSAM; errors vs ground truth")
     p.add_argument("sequence", type=Path, metavar="SEQ")
@@ -164,12 +168,12 @@ def _add_imu(imu) -> None:
 
 def _run_imu_synth(args: argparse.Namespace) -> int:
     from sim.imu import synthesize
-
     from sim.sequence import read_meta
 
-    meta = read_meta(args.sequence)
-    t_cam_imu = meta.get("T_cam_imu") if meta else None
-    entry = synthesize(args.sequence, args.preset, args.rate, args.seed, t_cam_imu, args.time_shift)
+    # A re-synthesis keeps the recorded rig (extrinsics and time shift) unless a flag changes it.
+    meta = read_meta(args.sequence) or {}
+    shift = args.time_shift if args.time_shift is not None else meta.get("timeshift_cam_imu", 0.0)
+    entry = synthesize(args.sequence, args.preset, args.rate, args.seed, meta.get("T_cam_imu"), shift)
     print(f"{args.sequence}/imu: {entry['samples']} samples at {entry['rate_hz']:g} Hz ({entry['preset']})")
     return 0
 
@@ -194,9 +198,9 @@ def _add_sparsify(sub) -> None:
                                    "lidar, edges) and writes sparse/NAME/{depth,validity}/000000.png, settings.json "
                                    "and stats.json into the sequence.")
     p.add_argument("sequence", type=Path, metavar="SEQ")
-    p.add_argument("--pattern", required=True, help="vins | xivo | uniform | grid | clustered | lidar | edges")
+    p.add_argument("--pattern", required=True, help="vins | xivo | truth | uniform | grid | clustered | lidar | edges")
     p.add_argument("--points", type=int, required=True, help="exact count (samplers) or max features (trackers)")
-    p.add_argument("--source", default="gt", help="gt | triangulated (trackers only)")
+    p.add_argument("--source", default="gt", help="gt | triangulated | vio (trackers only; vio: see `visynth vio`)")
     p.add_argument("--name", help="folder name under sparse/ (default PATTERN_POINTS_SOURCE)")
     p.add_argument("--params", type=Path, help="YAML with pattern_params / source_params mappings")
     p.add_argument("--report", action="store_true", help="draw points over frames and the statistics plots")
@@ -206,19 +210,18 @@ def _add_sparsify(sub) -> None:
 
 
 def _run_sparsify(args: argparse.Namespace) -> int:
-    from base.errors import InputError
+    from base.config import dataclass_from_mapping
     from base.io import read_yaml_mapping
+    from sim.sparse.params import ParamsFile
     from sim.sparse.store import sparsify_sequence
 
-    params = {}
+    params = ParamsFile()
     if args.params is not None:
-        params = read_yaml_mapping(args.params, "sparse parameter file")
-        unknown = set(params) - {"pattern_params", "source_params"}
-        if unknown:
-            raise InputError(f"{args.params}: unknown keys {sorted(unknown)}; expected pattern_params, source_params")
+        file = read_yaml_mapping(args.params, "sparse parameter file")
+        params = dataclass_from_mapping(ParamsFile, file, str(args.params))
     name = args.name or f"{args.pattern}_{args.points}_{args.source}"
-    s = sparsify_sequence(args.sequence, name, args.pattern, args.points, args.source, params.get("pattern_params"),
-                          params.get("source_params"), overwrite=args.overwrite, progress=not args.quiet,
+    s = sparsify_sequence(args.sequence, name, args.pattern, args.points, args.source, params.pattern_params,
+                          params.source_params, overwrite=args.overwrite, progress=not args.quiet,
                           report=args.report)
     ppf = s.get("points_per_frame", {})
     issues = ", ".join(f"{k}: {v}" for k, v in s.get("frame_issues", {}).items()) or "none"

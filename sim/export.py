@@ -13,7 +13,9 @@
   ``cv::FileStorage``, which OpenVINS reads them with: a ``%YAML:1.0`` first line, block style with indented
   sequences, ``cam0: T_imu_cam`` (camera to IMU) and the noise under ``imu0:`` with the IMU intrinsics
   OpenVINS requires (identity Tw, Ta, R_IMUtoACC, R_IMUtoGYRO; zero Tg).
-* ``tum``    — the camera trajectory at the frame times, ``timestamp tx ty tz qx qy qz qw`` (T_world_cam).
+* ``tum``    — the camera trajectory at the frame times, ``timestamp tx ty tz qx qy qz qw`` (T_world_cam),
+  and beside it every VIO run's estimate (``vio/<name>/trajectory.tum`` -> ``vio_<name>.tum``), so
+  ``evo_ape tum trajectory.tum vio_<name>.tum -a`` compares them.
 * ``void``   — the VOID release layout with one sparse-depth set (``sim.sparse.void_export``); SEQ may be a
   dataset build's folder, which exports every complete sequence in its build split.
 
@@ -200,11 +202,14 @@ def export_openvins(seq: Sequence, out: Path) -> None:
 
 
 def export_tum(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS) -> Path:
-    from sim.formats.tum import write_tum
+    from sim.formats.tum import read_tum, write_tum
 
     out.mkdir(parents=True, exist_ok=True)
     path = out / "trajectory.tum"
     write_tum(path, seq.times, seq.poses, stamps_ns=stamps_ns(seq.times, time_offset_ns))
+    for estimate in sorted((seq.root / "vio").glob("*/trajectory.tum")):  # the VIO runs, on the same clock
+        times, poses = read_tum(estimate)
+        write_tum(out / f"vio_{estimate.parent.name}.tum", times, poses, stamps_ns=stamps_ns(times, time_offset_ns))
     return path
 
 

@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from imu_synth.errors import ImuInputError
 from base.errors import InputError
+from base.io import remove_temp_files
 from base.seeding import seed_sequence
+from imu_synth.errors import ImuInputError
 from sim import sequence as fmt
 from sim.frames import make_pose
 
@@ -67,6 +68,7 @@ def synthesize(seq_dir: str | Path, preset: str, rate_hz: float | None = None, s
     root_seed = int(meta["config"]["seed"]) if seed is None else int(seed)
     recording = simulate_imu(traj, T, rate, params, seed_sequence(root_seed, "imu"), float(time_shift_s))
     (seq_dir / "imu").mkdir(exist_ok=True)
+    remove_temp_files(seq_dir / "imu")  # an interrupted synthesis's
     write_recording(seq_dir / "imu", recording)
     entry = {
         "preset": str(preset),
@@ -78,10 +80,7 @@ def synthesize(seq_dir: str | Path, preset: str, rate_hz: float | None = None, s
         "files": {"measurements": "imu/imu0.csv", "ground_truth": "imu/imu0_gt.csv", "parameters": "imu/imu0.yaml"},
         "frames": "IMU axes; ground truth: IMU origin and orientation in the z-up world; IMU clock t_imu = t_cam + shift",
     }
-    meta["imu"] = entry
-    meta["T_cam_imu"] = entry["T_cam_imu"]
-    meta["timeshift_cam_imu"] = entry["timeshift_cam_imu"]
-    fmt.write_meta(seq_dir, meta)
+    fmt.update_meta(seq_dir, imu=entry, T_cam_imu=entry["T_cam_imu"], timeshift_cam_imu=entry["timeshift_cam_imu"])
     return entry
 
 

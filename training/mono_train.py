@@ -39,22 +39,22 @@ import numpy as np
 import torch
 from torch import nn
 
+from base.config import dataclass_from_mapping as _from_mapping
 from base.errors import InputError
 from base.seeding import stream
 from training import sml
-from training.data import (
-    SourceConfig,
-    _pair,
-    _size,
-    cover_size,
-    dataclass_from_mapping,
-    depth_range,
-    resize_linear,
-    resize_nearest,
-)
+from training.data import _pair, depth_range, load_sections
+from training.data import image_size as _size
+from training.inputs import cover_size, resize_linear, resize_nearest
 from training.losses import ALIGNMENTS, GRADIENT_WEIGHT, MONO_GRADIENT_SCALES, TRIM_FRACTION, ssi_loss
 from training.mono import IMAGENET_MEAN, IMAGENET_STD, MidasNetConfig, MidasSmall, save_midas_small
 from training.trainer import CheckpointConfig, OptimConfig, TrainerConfig, _positive_float, build_trainer
+
+
+def dataclass_from_mapping(cls, mapping: Any, where: str, **loaders):
+    """base.config's strict loader, with nested sections (``key=loader``) turned into their dataclasses first."""
+    return _from_mapping(cls, load_sections(mapping, where, **loaders), where)
+
 
 CACHE_FORMAT = "visynth-mono-cache"
 CACHE_VERSION = 1
@@ -88,12 +88,36 @@ class MonoSource:
         if self.no_surface == "zero" and self.kind != "visynth":
             raise InputError(f"data source {self.kind} ({self.root}): no_surface: zero is for rendered visynth data "
                              "only (a 0 in real depth is a sensor hole, not the sky)")
-        self.frame_source_config()  # the kind, root and split checks of training.data
+        from training.sources import SOURCE_KINDS
 
-    def frame_source_config(self) -> SourceConfig:
-        return SourceConfig(kind=self.kind, root=self.root, split=self.split, density=self.density,
-                            splits_file=self.splits_file, sequences=self.sequences, max_frames=self.max_frames,
-                            depth_only=True)
+        if self.kind not in SOURCE_KINDS:
+            raise InputError(f"data source kind {self.kind!r} is unknown; expected one of {list(SOURCE_KINDS)}")
+        if not isinstance(self.root, str) or not self.root:
+            raise InputError(f"data source {self.kind}: 'root' must name a folder or file, got {self.root!r}")
+        if self.kind in ("void", "nyuv2") and self.split is None:
+            raise InputError(f"data source {self.kind} ({self.root}): 'split' is required (train or test)")
+        if self.sequences is not None:
+            object.__setattr__(self, "sequences", tuple(str(s) for s in self.sequences))
+        if self.max_frames is not None and (not isinstance(self.max_frames, int) or self.max_frames < 1):
+            raise InputError(f"data source {self.kind}: max_frames must be a positive integer, got {self.max_frames!r}")
+
+    def resolved(self) -> "MonoSource":
+        splits_file = str(Path(self.splits_file).expanduser().resolve()) if self.splits_file else None
+        return dataclasses.replace(self, root=str(Path(self.root).expanduser().resolve()), splits_file=splits_file)
+
+    def frames(self) -> tuple[int, Any]:
+        """(count, iterator) of the source's frames with ground truth (training.sources.frame_groups: no sparse
+        depth is read or made)."""
+        import itertools
+
+        from training.sources import frame_groups
+
+        groups = frame_groups(self.kind, self.root, self.split, density=self.density, splits_file=self.splits_file,
+                              sequences=self.sequences)
+        count = sum(g.length for g in groups)
+        if self.max_frames is not None:
+            count = min(count, self.max_frames)
+        return count, itertools.islice(itertools.chain.from_iterable(g.frames() for g in groups), count)
 
 
 @dataclass(frozen=True)
@@ -267,7 +291,7 @@ def target_inverse(depth_m: np.ndarray, valid_range: tuple[float, float],
 def mono_cache_path(cache_dir: str | os.PathLike, source: MonoSource, size: tuple[int, int] | None,
                     valid_range: tuple[float, float], seed: int) -> Path:
     spec = {"format": CACHE_FORMAT, "version": CACHE_VERSION,
-            "source": source.frame_source_config().resolved().to_dict(),
+            "source": dataclasses.asdict(source.resolved()),
             "no_surface": source.no_surface, "size": list(size) if size else None, "valid_range": list(valid_range),
             "seed": seed}
     digest = hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()[:16]
@@ -281,14 +305,15 @@ def build_mono_cache(source: MonoSource, cache_dir, size, valid_range, seed: int
     from tqdm import tqdm
 
     from base.io import atomic_path
-    from training.data import FrameSource
 
     path = mono_cache_path(cache_dir, source, size, valid_range, seed)
     if path.is_file():
         return path
-    frames = FrameSource(source.frame_source_config(), seed)
+    n, frames = source.frames()
+    if n == 0:
+        raise InputError(f"{source.root}: the {source.kind} source has no frames")
     path.parent.mkdir(parents=True, exist_ok=True)
-    n, empty = len(frames), 0
+    empty = 0
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"], f.attrs["version"] = CACHE_FORMAT, CACHE_VERSION
         f.attrs["source"] = json.dumps(dataclasses.asdict(source), default=str)

@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from base.errors import InputError
-from sim.sequence import write_atomic_text
+from base.io import TEMP_MARK, atomic_write
 
 MANIFEST = "manifest.json"
 FORMAT = "visynth-dataset"
@@ -63,7 +63,7 @@ class Manifest:
     def save(self, root: Path) -> None:
         d = {"format": FORMAT, "format_version": FORMAT_VERSION, "config_hash": self.config_hash,
              "config": self.config, "splits": self.splits, "sequences": [asdict(s) for s in self.sequences]}
-        write_atomic_text(Path(root) / MANIFEST, json.dumps(d, indent=1, sort_keys=True) + "\n")
+        atomic_write(Path(root) / MANIFEST, json.dumps(d, indent=1, sort_keys=True) + "\n")
 
     def counts(self) -> dict[str, int]:
         return {s: sum(r.status == s for r in self.sequences) for s in STATUSES}
@@ -98,10 +98,10 @@ def file_sha256(path: Path) -> str:
 
 
 def sequence_files(root: Path, record: SequenceRecord) -> list[str]:
-    """The sequence's files, relative to the dataset root, sorted (temporary '.partial' names excluded)."""
+    """The sequence's files, relative to the dataset root, sorted (base.io's temporary names excluded)."""
     base = record.path(root)
     return sorted(p.relative_to(root).as_posix() for p in base.rglob("*")
-                  if p.is_file() and not any(".partial" in part for part in p.relative_to(base).parts))
+                  if p.is_file() and not any(TEMP_MARK in part for part in p.relative_to(base).parts))
 
 
 def checksum_lines(root: Path, files: list[str]) -> str:
@@ -113,7 +113,7 @@ def write_checksums(root: Path, record: SequenceRecord) -> tuple[int, int, str]:
     root = Path(root)
     files = sequence_files(root, record)
     text = checksum_lines(root, files)
-    write_atomic_text(record.checksum_path(root), text)
+    atomic_write(record.checksum_path(root), text)
     size = sum((root / rel).stat().st_size for rel in files)
     return len(files), size, hashlib.sha256(text.encode()).hexdigest()
 

@@ -12,17 +12,20 @@ MuJoCo's camera has one focal length for both axes' pixel pitch, so fx != fy is 
 
 from __future__ import annotations
 
+import functools
+import logging
 import os
 
 import numpy as np
 
-from scenes.description import Scene, TriangleMesh
 from base.errors import InputError
+from scenes.description import Light, Scene, TriangleMesh
 from scenes.geometry import scene_extent
 from scenes.tessellate import box_surface
 from scenes.textures import draw
 from sim.camera import PinholeCamera
 from sim.frames import cv_to_gl_pose, quat_xyzw_to_wxyz
+from sim.realism import linear_to_srgb, linear_to_srgb_uint8
 from sim.render.base import RenderedFrame, RenderSettings
 
 
@@ -37,12 +40,20 @@ def _load_triton_before_mesa() -> None:
         return
     try:
         importlib.import_module("triton._C.libtriton")
-    except Exception:  # a broken Triton install is torch's business, not the renderer's
-        pass
+    except Exception as e:  # a broken Triton install is torch's business, not the renderer's; but say so
+        logging.getLogger(__name__).warning(
+            "could not preload Triton's LLVM before Mesa's (%s: %s); importing torchvision/timm after rendering "
+            "in this process may crash", type(e).__name__, e)
 
 
-def _import_mujoco(gl: str):
+@functools.cache  # once per process: one import, one warning at most
+def _load_triton_once() -> None:
     _load_triton_before_mesa()
+
+
+def import_mujoco(gl: str):
+    """``import mujoco`` on the GL platform ``gl`` (egl | osmesa), Triton's LLVM first (see above)."""
+    _load_triton_once()
     current = os.environ.get("MUJOCO_GL")
     if current is None:
         os.environ["MUJOCO_GL"] = gl
@@ -59,13 +70,70 @@ def _import_mujoco(gl: str):
     return mujoco
 
 
-def check_camera(camera: PinholeCamera) -> None:
+def _open_gl_context(mujoco, width: int, height: int):
+    try:
+        from mujoco import gl_context
+
+        ctx = gl_context.GLContext(width, height)
+        ctx.make_current()
+        return ctx
+    except Exception as e:  # the GL platform is missing or broken
+        raise InputError(
+            f"could not open an offscreen OpenGL context with MUJOCO_GL={os.environ.get('MUJOCO_GL')} ({e}); "
+            "egl needs libegl1 + Mesa, osmesa needs the libosmesa6 package"
+        ) from None
+
+
+@functools.cache
+def max_image_side(gl: str) -> int:
+    """The largest image side this GL implementation renders offscreen: the smaller of its renderbuffer and
+    viewport limits, queried from a throwaway context (llvmpipe says 16384; GPUs differ)."""
+    import ctypes
+
+    mujoco = import_mujoco(gl)
+    ctx = _open_gl_context(mujoco, 1, 1)
+    try:
+        # The GL library PyOpenGL picked for this platform, called directly: importing OpenGL.GL costs ~1 s.
+        from OpenGL.platform import PLATFORM
+
+        renderbuffer, viewport = ctypes.c_int(), (ctypes.c_int * 2)()
+        PLATFORM.GL.glGetIntegerv(0x84E8, ctypes.byref(renderbuffer))  # GL_MAX_RENDERBUFFER_SIZE
+        PLATFORM.GL.glGetIntegerv(0x0D3A, viewport)  # GL_MAX_VIEWPORT_DIMS
+        return int(min(renderbuffer.value, *viewport))
+    finally:
+        ctx.free()
+
+
+def check_camera(camera: PinholeCamera, settings: RenderSettings | None = None) -> None:
     """Refuse what MuJoCo's camera cannot render, before any work is done."""
     if camera.fx != camera.fy:
         raise InputError(
             f"the MuJoCo renderer cannot render fx != fy (got fx={camera.fx}, fy={camera.fy}): its camera has one "
             "focal length for square pixels; use equal focal lengths or another renderer"
         )
+    gl = (settings or RenderSettings()).gl
+    limit = max_image_side(gl)
+    if max(camera.width, camera.height) > limit:
+        raise InputError(f"--width {camera.width} --height {camera.height}: MuJoCo's offscreen framebuffer "
+                         f"(MUJOCO_GL={gl}) holds at most {limit} x {limit} pixels; choose a smaller image")
+
+
+def light_settings(mujoco, light: Light, quality: str) -> dict:
+    """A scene light as MuJoCo's: an area light becomes a spot at its centre, shining along its normal over
+    a wide cone (without shadows); a light with ``falloff_m`` falls off with the inverse square beyond it (attenuation
+    c0 + c2 d^2 with c0 + c2 f^2 = 1, and c0 = 0.3 so that it stays bounded next to the lamp)."""
+    kind = {"directional": mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, "point": mujoco.mjtLightType.mjLIGHT_POINT,
+            "area": mujoco.mjtLightType.mjLIGHT_SPOT}[light.kind]
+    out = dict(type=kind, pos=list(light.position), dir=list(light.direction),
+               diffuse=[c * light.intensity for c in light.color], specular=[0.1, 0.1, 0.1],
+               # An area light's spot spans a 170 degree cone: its shadow map would be coarse and smeared, and on
+               # software GL it costs a full extra render per frame (3x slower); Cycles draws its shadows.
+               castshadow=bool(light.cast_shadows and quality != "fast" and light.kind != "area"))
+    if light.falloff_m > 0 and light.kind != "directional":
+        out["attenuation"] = [0.3, 0.0, 0.7 / light.falloff_m**2]
+    if light.kind == "area":
+        out["cutoff"], out["exponent"] = 85.0, 1.0
+    return out
 
 
 def build_spec(mujoco, scene: Scene, camera: PinholeCamera, quality: str):
@@ -92,11 +160,14 @@ def build_spec(mujoco, scene: Scene, camera: PinholeCamera, quality: str):
     del sky
     for mat in scene.materials:
         tex = mat.texture
-        kwargs = dict(name=mat.name, specular=mat.specular, shininess=1.0 - mat.roughness, reflectance=0.0)
+        kwargs = dict(name=mat.name, specular=mat.specular, shininess=1.0 - mat.roughness, reflectance=0.0,
+                      emission=min(mat.emission, 1.0))
+        # MuJoCo's shading is display-referred (no sRGB encoding of its output), so it gets the colours
+        # sRGB-encoded, as real-time renderers take albedo textures: then a lit albedo shows as Cycles shows it.
         if tex.kind == "flat":
-            spec.add_material(rgba=[*tex.color_a, 1.0], **kwargs)
+            spec.add_material(rgba=[*linear_to_srgb(np.asarray(tex.color_a)), 1.0], **kwargs)
             continue
-        image = draw(tex)
+        image = linear_to_srgb_uint8(draw(tex) / 255.0)
         t = spec.add_texture(name=f"tex_{mat.name}", type=mujoco.mjtTexture.mjTEXTURE_2D,
                              width=image.shape[1], height=image.shape[0], nchannel=3)
         t.data = image.tobytes()
@@ -104,9 +175,8 @@ def build_spec(mujoco, scene: Scene, camera: PinholeCamera, quality: str):
         # MuJoCo's uniform mapping at the same world scale.
         m = spec.add_material(rgba=[1.0, 1.0, 1.0, 1.0], texuniform=True,
                               texrepeat=[1.0 / tex.period_m, 1.0 / tex.period_m], **kwargs)
-        spec.add_material(name=f"{mat.name}__uv", rgba=[1.0, 1.0, 1.0, 1.0], texrepeat=[1.0, 1.0],
-                          specular=mat.specular, shininess=1.0 - mat.roughness, reflectance=0.0
-                          ).textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex_{mat.name}"
+        spec.add_material(rgba=[1.0, 1.0, 1.0, 1.0], texrepeat=[1.0, 1.0],
+                          **{**kwargs, "name": f"{mat.name}__uv"}).textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex_{mat.name}"
         m.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex_{mat.name}"
     body = spec.worldbody
     for obj in scene.objects:
@@ -130,11 +200,7 @@ def build_spec(mujoco, scene: Scene, camera: PinholeCamera, quality: str):
             size = list(obj.size) + [0.0] * (3 - len(obj.size))
             body.add_geom(type=gtype, size=size, **common)
     for i, light in enumerate(scene.lights):
-        ltype = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL if light.kind == "directional" else mujoco.mjtLightType.mjLIGHT_POINT
-        body.add_light(name=f"light_{i}", type=ltype, pos=list(light.position), dir=list(light.direction),
-                       diffuse=[c * light.intensity for c in light.color], specular=[0.1, 0.1, 0.1],
-                       castshadow=bool(light.cast_shadows and quality != "fast"))
-    check_camera(camera)
+        body.add_light(name=f"light_{i}", **light_settings(mujoco, light, quality))
     # principal_pixel is the image centre's offset from the principal point, in pixels (measured: both axes
     # take centre - c). Our pixel centres sit at integer coordinates, so the centre is ((W-1)/2, (H-1)/2).
     body.add_camera(
@@ -150,22 +216,14 @@ class MujocoRenderer:
     check_camera = staticmethod(check_camera)
 
     def __init__(self, scene: Scene, camera: PinholeCamera, settings: RenderSettings):
-        mujoco = _import_mujoco(settings.gl)
+        mujoco = import_mujoco(settings.gl)
         self._mj = mujoco
         self.scene, self.camera, self.settings = scene, camera, settings
         self.model = build_spec(mujoco, scene, camera, settings.quality).compile()
         self.data = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, self.data)
-        try:
-            from mujoco import gl_context
-
-            self._gl = gl_context.GLContext(camera.width, camera.height)
-            self._gl.make_current()
-        except Exception as e:  # the GL platform is missing or broken
-            raise InputError(
-                f"could not open an offscreen OpenGL context with MUJOCO_GL={os.environ.get('MUJOCO_GL')} ({e}); "
-                "egl needs libegl1 + Mesa, osmesa needs the libosmesa6 package"
-            ) from None
+        check_camera(camera, settings)
+        self._gl = _open_gl_context(mujoco, camera.width, camera.height)
         self._ctx = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100.value)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
         self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR

@@ -22,10 +22,16 @@ from typing import Any
 
 import numpy as np
 
+from base.config import dataclass_from_mapping
 from base.errors import InputError
 from base.seeding import stream
 from sim.sparse.depth import (
-    DEPTH_SOURCES, DepthContext, check_intrinsics, check_poses, make_depth_source, valid_depth,
+    DEPTH_SOURCES,
+    DepthContext,
+    check_intrinsics,
+    check_poses,
+    make_depth_source,
+    valid_depth,
 )
 from sim.sparse.params import params_dict, params_from, require_int
 from sim.sparse.patterns import SAMPLERS, sample_pattern
@@ -99,11 +105,7 @@ class SparsifySpec:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "SparsifySpec":
-        known = {"pattern", "points", "source", "seed", "pattern_params", "source_params"}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise InputError(f"sparse settings: unknown key(s) {unknown}; known: {sorted(known)}")
-        return cls(**d)
+        return dataclass_from_mapping(cls, d, "sparse settings")
 
 
 @dataclass(frozen=True)
@@ -181,9 +183,11 @@ def _assemble(
 
 def iter_sparsify(
     frames: Iterable[np.ndarray], depths: Iterable[np.ndarray | None] | None, K: Any, poses: Any = None,
-    spec: SparsifySpec | None = None,
+    spec: SparsifySpec | None = None, sequence: Any = None, name: str = "",
 ) -> Iterator[SparseFrame]:
-    """Sparse frames one by one (memory stays flat on long sequences); see ``sparsify_frames``."""
+    """Sparse frames one by one (memory stays flat on long sequences); see ``sparsify_frames``.
+    ``sequence`` and ``name`` (the loaded sequence and the set's name) are for sources that need more than
+    the frames (the ``vio`` source reads the IMU)."""
     spec = spec or SparsifySpec()
     K = check_intrinsics(K)
     poses = None if poses is None else check_poses(poses)
@@ -192,10 +196,15 @@ def iter_sparsify(
             yield _sampled_frame(index, rgb, depth_gt, spec)
         return
     tracker = make_tracker(spec.pattern, spec.pattern_params, K)
-    source = make_depth_source(spec.source, DepthContext(K, poses, spec.seed), spec.source_params)
+    source = make_depth_source(spec.source, DepthContext(K, poses, spec.seed, sequence, name), spec.source_params)
     for index, (rgb, depth_gt) in enumerate(_pairs(frames, depths)):
         rgb, depth_gt = _check_frame(index, rgb, depth_gt)
-        tracked = tracker.track(rgb)
+        if getattr(tracker, "needs_truth", False):  # perfect associations from depth and poses
+            if depth_gt is None or poses is None:
+                raise InputError(f"pattern {spec.pattern!r} projects true 3-D points, so it needs depth maps and poses")
+            tracked = tracker.track_truth(depth_gt, poses[index])
+        else:
+            tracked = tracker.track(rgb)
         point_depths = source.depths(index, tracked, depth_gt)
         issues = []
         if len(tracked) == 0 and tracker.live_tracks:
@@ -210,6 +219,9 @@ def iter_sparsify(
             index, rgb.shape[:2], tracked.pixels[kept], tracked.ids[kept], tracked.ages[kept], point_depths.depth[kept],
             depth_gt, spec.points, issues,
         )
+    finish = getattr(source, "finish", None)
+    if finish is not None:
+        finish()
 
 
 def _sampled_frame(index: int, rgb: Any, depth_gt: Any, spec: SparsifySpec) -> SparseFrame:
