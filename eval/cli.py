@@ -1,4 +1,4 @@
-"""eval's subcommands: `visynth eval`, `visynth study sparsity|transfer`, `visynth bench pipeline`.
+"""eval's subcommands: `visynth eval`, `visynth study sparsity|transfer`, `visynth bench pipeline`, `visynth demo`.
 
 ``register(sub)`` adds them to the `visynth` parser (visynth.cli wires it); handlers return an exit status and raise
 ``InputError`` for bad input (the `visynth` command prints it and exits 2). Heavy imports stay inside handlers.
@@ -15,6 +15,43 @@ def register(sub) -> None:
     _register_eval(sub)
     _register_study(sub)
     _register_bench(sub)
+    _register_demo(sub)
+
+
+# ------------------------------------------------------------------------------------------- demo
+
+
+def _register_demo(sub) -> None:
+    p = sub.add_parser(
+        "demo", help="the main job: build data, train the SML, evaluate GA vs GA+SML on held-out scenes, report",
+        description="Builds a MuJoCo training set and held-out test sets (training condition, sparsity shift, and a "
+                    "Blender/Cycles renderer shift when bpy is installed), checks the IMU, trains the SML, evaluates GA "
+                    "against GA+SML on each test set and writes DIR/report.md and a self-contained DIR/report.html. "
+                    "Re-running the same command resumes: finished stages are skipped.")
+    p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    p.add_argument("--quick", action="store_true", help="the smaller profile (under 5 minutes on 2 CPU cores)")
+    p.add_argument("--profile", default=None, help=argparse.SUPPRESS)  # full | quick | tiny (the tests')
+    p.add_argument("--mono", default="simulated",
+                   help="monocular depth: simulated[:SEED] (a stand-in from ground truth, labelled so) | "
+                        "midas_small:WEIGHTS | hf:FOLDER (default: simulated)")
+    p.add_argument("--workers", type=int, default=None, help="sequences rendered at once (default: half the cores)")
+    p.add_argument("--seed", type=int, default=0, help="root seed of data, training and evaluation (default 0)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=demo_command)
+
+
+def demo_command(args) -> int:
+    from base.errors import InputError
+
+    from eval.demo import DemoConfig, run_demo
+
+    if args.quick and args.profile not in (None, "quick"):
+        raise InputError(f"--quick and --profile {args.profile} contradict each other; give one")
+    profile = args.profile or ("quick" if args.quick else "full")
+    result = run_demo(DemoConfig(out=args.out, profile=profile, seed=args.seed, mono=args.mono, workers=args.workers),
+                      progress=not args.quiet)
+    print(result.summary_line())
+    return 0
 
 
 # ------------------------------------------------------------------------------------------- eval

@@ -1,0 +1,465 @@
+"""`visynth demo`: the sim-to-real loop in one command — data, sparse depth, IMU check, SML training,
+GA vs GA+SML on held-out scenes under three conditions, and a report (eval.report).
+
+Stages, in order; each writes ``DIR/stages/<stage>.json`` (atomically) when its outputs are complete, and a
+re-run skips every stage that has one, so a killed run started again finishes with the same numbers:
+
+    data     `visynth dataset build` of the profile's ``data`` config (train / test split by scene) and, when bpy
+             is installed, of its ``blender`` config (new scenes rendered with Cycles); the build resumes itself
+    sparse   `visynth sparsify` with the profile's recipes: VINS-style points from ground truth on every
+             sequence, XIVO-style triangulated points (VIO-like error) on the test sequences
+    imu      `visynth imu check` (GTSAM preintegration against ground truth) on one test sequence, and the
+             `visynth imu allan` fit on a still recording of that sequence's IMU preset
+    train    `visynth train` on the train split (a killed training starts again from scratch, so a resumed
+             run gives the numbers an uninterrupted one gives)
+    eval     `visynth eval`, GA only and GA+SML on the same pixels, on each test set
+    report   DIR/report.md and the self-contained DIR/report.html (always rewritten)
+
+Profiles (eval/demo_profiles/*.yaml, package data): ``full`` (default), ``quick`` (``--quick``) and ``tiny``
+(the test suite's, hidden). The settings a run was started with are kept in DIR/demo.json; another profile, seed or
+monocular model in the same DIR is refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import resource
+import shutil
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from base.errors import InputError
+from base.io import atomic_write, read_yaml_mapping, temp_path
+
+PROFILE_DIR = Path(__file__).resolve().parent / "demo_profiles"
+PROFILES = ("full", "quick", "tiny")
+STAGES = ("data", "sparse", "imu", "train", "eval", "report")
+DEMO_FILE = "demo.json"
+METRICS_FILE = "metrics.json"
+
+
+# ------------------------------------------------------------------------------------------- settings
+
+
+def _merge(base: Mapping, override: Mapping) -> dict:
+    """``override`` deep-merged onto ``base`` (mappings merge key by key; anything else replaces)."""
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = _merge(base[key], value) if isinstance(value, Mapping) and isinstance(base.get(key), Mapping) else value
+    return out
+
+
+def load_profile(name: str) -> dict:
+    """A profile's settings, with its ``base`` profile merged underneath."""
+    if name not in PROFILES:
+        raise InputError(f"demo profile {name!r} is unknown; expected one of {', '.join(PROFILES)}")
+    mapping = read_yaml_mapping(PROFILE_DIR / f"{name}.yaml", "demo profile")
+    base = mapping.pop("base", None)
+    return _merge(load_profile(base), mapping) if base else mapping
+
+
+@dataclass(frozen=True)
+class SparseRecipe:
+    """A stored sparse set made with `visynth sparsify` settings (sim.sparse.store.sparsify_sequence)."""
+
+    pattern: str
+    points: int
+    source: str = "gt"
+    params: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return f"{self.pattern}_{self.points}_{self.source}"
+
+    def command(self, sequence: str) -> str:
+        return (f"visynth sparsify {sequence} --pattern {self.pattern} --points {self.points} --source {self.source} "
+                f"--params PARAMS.yaml  # pattern_params: {json.dumps(self.params)}")
+
+
+@dataclass(frozen=True)
+class TestSet:
+    """One evaluation condition: a built dataset's test split with one sparse set."""
+
+    key: str
+    title: str
+    dataset: str  # data | blender
+    sparse: str  # a SparseRecipe key
+    condition: str
+
+
+TEST_SETS = (
+    TestSet("training_condition", "held-out scenes, training condition", "data", "vins",
+            "the training condition: MuJoCo renders, VINS-style points with ground-truth depth"),
+    TestSet("sparsity_shift", "held-out scenes, sparsity shift", "data", "xivo",
+            "sparsity shift: XIVO-style FAST corners on texture, depth triangulated from tracks (VIO-like error)"),
+    TestSet("renderer_shift", "held-out scenes, renderer shift", "blender", "vins",
+            "renderer shift: new scenes path-traced by Blender/Cycles at low samples, VINS-style points"),
+)
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    out: Path
+    profile: str = "full"
+    seed: int = 0
+    mono: str = "simulated"
+    workers: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.profile not in PROFILES:
+            raise InputError(f"demo profile {self.profile!r} is unknown; expected one of {', '.join(PROFILES)}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise InputError(f"--seed must be a non-negative integer, got {self.seed!r}")
+        if self.workers is not None and (not isinstance(self.workers, int) or self.workers < 1):
+            raise InputError(f"--workers must be a positive integer, got {self.workers!r}")
+        object.__setattr__(self, "out", Path(self.out).expanduser().absolute())
+
+    def identity(self) -> dict:
+        """What the results depend on (workers only change the speed)."""
+        return {"profile": self.profile, "seed": self.seed, "mono": self.mono}
+
+
+@dataclass
+class Demo:
+    """Paths and settings of one demo run."""
+
+    config: DemoConfig
+    settings: dict
+
+    @property
+    def out(self) -> Path:
+        return self.config.out
+
+    def path(self, *parts: str) -> Path:
+        return self.out.joinpath(*parts)
+
+    def dataset_dir(self, name: str) -> Path:
+        return self.path("data", name)
+
+    def config_file(self, name: str) -> Path:
+        return self.path("configs", f"{name}.yaml")
+
+    def recipes(self) -> dict[str, SparseRecipe]:
+        out = {}
+        for key, value in self.settings["sparse"].items():
+            try:
+                out[key] = SparseRecipe(**value)
+            except TypeError as error:
+                raise InputError(f"demo profile {self.config.profile}: sparse.{key}: {error}") from None
+        return out
+
+    def test_sets(self) -> list[TestSet]:
+        return [t for t in TEST_SETS if t.dataset != "blender" or blender_available()]
+
+
+def blender_available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("bpy") is not None
+
+
+# ------------------------------------------------------------------------------------------- stages
+
+
+@dataclass(frozen=True)
+class StageTime:
+    stage: str
+    wall_s: float
+    cpu_s: float  # this process and its finished children (build workers)
+    skipped: bool  # done by an earlier run; its times are that run's
+
+
+def _cpu_seconds() -> float:
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def _stage_file(demo: Demo, stage: str) -> Path:
+    return demo.path("stages", f"{stage}.json")
+
+
+def _write_json(path: Path, value: Any) -> None:
+    atomic_write(path, json.dumps(value, indent=2, sort_keys=True, default=str) + "\n")
+
+
+def read_json(path: Path, what: str) -> Any:
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: {what} not found") from None
+    except (OSError, json.JSONDecodeError) as error:
+        raise InputError(f"{path}: {what} is unreadable ({error})") from None
+
+
+def stage_data(demo: Demo, progress: bool) -> dict:
+    """Build the datasets through `visynth dataset build`'s code (it resumes an interrupted build)."""
+    from sim.dataset.build import build
+    from sim.dataset.config import load_config
+
+    built = {}
+    names = ["data"] + (["blender"] if blender_available() else [])
+    for name in names:
+        settings = dict(demo.settings[name])
+        settings["seed"] = demo.config.seed + int(settings.pop("seed_offset", 0))
+        path = demo.config_file(name)
+        atomic_write(path, yaml.safe_dump(settings, sort_keys=False))
+        summary = build(load_config(path), demo.dataset_dir(name), workers=demo.config.workers, progress=progress)
+        if summary.failed:
+            failures = "; ".join(f"{sid}: {error}" for sid, error in summary.failures)
+            raise InputError(f"{demo.dataset_dir(name)}: {summary.failed} sequence(s) failed ({failures}); "
+                             "re-run the demo to retry them")
+        built[name] = {"sequences": summary.total, "config": str(path),
+                       "command": f"visynth dataset build --config {path} --out {demo.dataset_dir(name)}"}
+    return {"datasets": built, "blender": "blender" in names}
+
+
+def sequences_of(demo: Demo, dataset: str, split: str | None = None) -> list[Path]:
+    from sim.dataset.manifest import load_manifest
+
+    root = demo.dataset_dir(dataset)
+    manifest = load_manifest(root)
+    return [r.path(root) for r in manifest.sequences if r.status == "complete" and (split is None or r.split == split)]
+
+
+def stage_sparse(demo: Demo, progress: bool) -> dict:
+    """Store the profile's sparse sets (`visynth sparsify`'s code; a set already made with the same recipe is kept)."""
+    from tqdm import tqdm
+
+    from sim.sparse.store import sparsify_sequence
+
+    recipes = demo.recipes()
+    jobs = [(seq, recipes["vins"]) for seq in sequences_of(demo, "data")]
+    jobs += [(seq, recipes["xivo"]) for seq in sequences_of(demo, "data", "test")]
+    if blender_available():
+        jobs += [(seq, recipes["vins"]) for seq in sequences_of(demo, "blender")]
+    points: dict[str, list[float]] = {}
+    for seq, recipe in tqdm(jobs, desc="sparse", unit="set", disable=not progress):
+        summary = sparsify_sequence(seq, recipe.name, recipe.pattern, recipe.points, recipe.source,
+                                    pattern_params=recipe.params, progress=False)
+        points.setdefault(recipe.name, []).append(float(summary.get("points_per_frame", {}).get("mean", 0.0)))
+    return {"sets": len(jobs), "mean_points_per_frame": {k: sum(v) / len(v) for k, v in points.items()}}
+
+
+def stage_imu(demo: Demo, progress: bool) -> dict:
+    """GTSAM preintegration check on one test sequence, and the Allan fit of a still recording of its IMU."""
+    import numpy as np
+
+    from eval.report import imu_check_figure, save_png
+    from imu_synth.allan import allan_deviation, fit_allan, plot_allan
+    from imu_synth.formats import write_euroc_imu_csv
+    from imu_synth.params import read_imu_yaml
+    from imu_synth.simulate import simulate_imu
+    from sim.imu import check
+
+    sequence = sequences_of(demo, "data", "test")[0]
+    errors = check(sequence)
+    save_png(imu_check_figure(errors, sequence.name), demo.path("imu", "check.png"))
+    params = read_imu_yaml(sequence / "imu" / "imu0.yaml")
+    minutes = float(demo.settings["allan_minutes"])
+    recording = simulate_imu(StillCamera(60.0 * minutes), None, params.update_rate, params, demo.config.seed)
+    csv = demo.path("imu", "still_imu0.csv")
+    with_tmp = temp_path(csv)
+    write_euroc_imu_csv(with_tmp, recording.timestamps, recording.gyro, recording.accel)
+    os.replace(with_tmp, csv)
+    fits = {}
+    curves = {}
+    for name, values in (("gyro", recording.gyro), ("accel", recording.accel)):
+        curve = allan_deviation(values, params.update_rate)
+        fit = fit_allan(curve)
+        curves[name] = (curve, fit)
+        fits[name] = {"noise_density": float(np.mean(fit.noise_density)), "random_walk": float(np.mean(fit.random_walk))}
+    allan_png = demo.path("imu", "allan.png")
+    plot_allan(curves, allan_png, title=f"Allan deviation of a still {params.name} IMU, {minutes:g} min at "
+                                        f"{params.update_rate:g} Hz")
+    preset = {"gyro": {"noise_density": params.gyroscope_noise_density, "random_walk": params.gyroscope_random_walk},
+              "accel": {"noise_density": params.accelerometer_noise_density,
+                        "random_walk": params.accelerometer_random_walk}}
+    return {
+        "sequence": str(sequence),
+        "check": {"intervals": int(len(errors.rotation_rad)),
+                  "rotation_rad": {"mean": float(np.mean(errors.rotation_rad)), "max": float(np.max(errors.rotation_rad))},
+                  "position_m": {"mean": float(np.mean(errors.position_m)), "max": float(np.max(errors.position_m))},
+                  "velocity_m_s": {"mean": float(np.mean(errors.velocity_m_s)), "max": float(np.max(errors.velocity_m_s))}},
+        "allan": {"minutes": minutes, "rate_hz": float(params.update_rate), "fit": fits, "preset": preset},
+        "commands": [f"visynth imu check {sequence}", f"visynth imu allan {csv} --out {demo.path('imu', 'allan.png')}"],
+    }
+
+
+class StillCamera:
+    """A camera at rest at the origin for ``duration`` seconds (imu_synth.kinematics.MotionSource): what an
+    Allan-variance recording is — the sensor on a table, so only its noise and bias drift remain."""
+
+    def __init__(self, duration: float) -> None:
+        self.t_start, self.t_end = 0.0, float(duration)
+
+    def evaluate(self, t):
+        import numpy as np
+
+        from imu_synth.kinematics import MotionSample
+
+        n, zeros = len(t), np.zeros((len(t), 3))
+        return MotionSample(np.asarray(t, float), np.broadcast_to(np.eye(3), (n, 3, 3)), zeros, zeros, zeros, zeros, zeros)
+
+
+def train_config_mapping(demo: Demo) -> dict:
+    """The `visynth train` config of the demo: the profile's ``train`` section plus its data and mono."""
+    from eval.run import MonoChoice
+
+    mono = MonoChoice.parse(demo.config.mono, demo.config.seed)
+    mapping = json.loads(json.dumps(demo.settings["train"]))  # a deep copy
+    data = mapping.setdefault("data", {})
+    data["train"] = {"kind": "visynth", "root": str(demo.dataset_dir("data")), "split": "train",
+                     "sparse": demo.recipes()["vins"].name}
+    data["mono"] = {"name": mono.name, "options": mono.options}
+    data["cache_dir"] = str(demo.path("train_cache"))
+    mapping.setdefault("trainer", {})["out_dir"] = str(demo.path("train"))
+    mapping["seed"] = demo.config.seed
+    return mapping
+
+
+def stage_train(demo: Demo, progress: bool) -> dict:
+    from training.trainer import load_config, run_training
+
+    path = demo.config_file("train")
+    atomic_write(path, yaml.safe_dump(train_config_mapping(demo), sort_keys=False))
+    config = load_config(path)
+    # A training killed part-way starts again from scratch: resuming mid-run would draw other batches than an
+    # uninterrupted run, and the demo promises the same numbers either way. The cache (atomic) is kept.
+    shutil.rmtree(demo.path("train"), ignore_errors=True)
+    result = run_training(dataclasses.replace(config, trainer=dataclasses.replace(config.trainer, progress_bar=progress)),
+                          progress=progress)
+    kept = sorted(demo.path("train", "checkpoints").glob("*.ckpt"))
+    if not kept:
+        raise InputError(f"{demo.path('train')}: training produced no checkpoint")
+    return {"checkpoint": str(kept[-1]), "epoch": result.epoch, "global_step": result.global_step,
+            "log_dir": str(result.log_dir) if result.log_dir else None, "config": str(path),
+            "command": f"visynth train --config {path}"}
+
+
+def stage_eval(demo: Demo, progress: bool) -> dict:
+    """`visynth eval` on every test set; each one's results land in DIR/eval/<set>/ (results.json etc.)."""
+    from eval.protocols import get_protocol
+    from eval.run import DatasetArg, EvalConfig, run_eval
+
+    checkpoint = Path(read_json(_stage_file(demo, "train"), "train stage record")["checkpoint"])
+    recipes = demo.recipes()
+    done = {}
+    for test in demo.test_sets():
+        folder = demo.path("eval", test.key)
+        marker = folder / "done.json"
+        sparse = recipes[test.sparse].name
+        dataset = demo.dataset_dir(test.dataset)
+        command = (f"visynth eval --checkpoint {checkpoint} --dataset visynth:{dataset} --split test --sparse {sparse} "
+                   f"--mono {demo.config.mono} --seed {demo.config.seed} --figures {demo.settings['figures']} "
+                   f"--device cpu --out {folder}")
+        if not marker.is_file():
+            shutil.rmtree(folder, ignore_errors=True)
+            run_eval(EvalConfig(
+                dataset=DatasetArg.parse(f"visynth:{dataset}"), protocol=get_protocol("synthetic"), out=folder,
+                checkpoint=checkpoint, sparse=sparse, mono=demo.config.mono, split="test",
+                figures=int(demo.settings["figures"]), device="cpu", seed=demo.config.seed,
+            ), progress=progress)
+            _write_json(marker, {"command": command})
+        done[test.key] = {"results": str(folder / "results.json"), "command": command}
+    return done
+
+
+STAGE_FUNCTIONS: dict[str, Callable[[Demo, bool], dict]] = {
+    "data": stage_data, "sparse": stage_sparse, "imu": stage_imu, "train": stage_train, "eval": stage_eval,
+}
+
+
+# ------------------------------------------------------------------------------------------- metrics
+
+
+def collect_metrics(demo: Demo) -> dict:
+    """DIR/metrics.json: per test set, each method's means and image counts, straight from its results.json,
+    and the iRMSE change of GA+SML against GA."""
+    sets = {}
+    for test in demo.test_sets():
+        results = read_json(demo.path("eval", test.key, "results.json"), "evaluation results")
+        summaries = results.get("summaries", {})
+        entry = {"title": test.title, "condition": test.condition, "results": str(demo.path("eval", test.key, "results.json")),
+                 "methods": summaries}
+        ga, sml = summaries.get("GA only", {}).get("means", {}), summaries.get("GA+SML", {}).get("means", {})
+        if ga.get("irmse") and sml.get("irmse") is not None:
+            entry["irmse_reduction"] = 1.0 - sml["irmse"] / ga["irmse"]
+        sets[test.key] = entry
+    return {"test_sets": sets, "identity": demo.config.identity()}
+
+
+# ------------------------------------------------------------------------------------------- the run
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    out: Path
+    metrics: dict
+    times: list[StageTime]
+    report_md: Path
+    report_html: Path
+
+    def summary_line(self) -> str:
+        total = sum(t.wall_s for t in self.times)
+        sets = self.metrics["test_sets"]
+        changes = ", ".join(f"{key.replace('_', ' ')} {-100 * s['irmse_reduction']:+.1f} %" for key, s in sets.items()
+                            if "irmse_reduction" in s)
+        return (f"visynth demo: iRMSE of GA+SML against GA on held-out scenes: {changes or 'not measured'}; "
+                f"{total:.0f} s in all; report {self.report_md}")
+
+
+def _check_identity(demo: Demo) -> None:
+    path = demo.path(DEMO_FILE)
+    wanted = demo.config.identity()
+    if path.is_file():
+        found = read_json(path, "demo settings").get("identity")
+        if found != wanted:
+            raise InputError(f"{demo.out}: holds a demo run with other settings ({found}); this run asks for {wanted}. "
+                             "Use another --out, or delete the folder")
+    elif demo.out.is_dir() and any(p for p in demo.out.iterdir() if not p.name.startswith(".")):
+        raise InputError(f"{demo.out}: the folder is not empty and holds no {DEMO_FILE}; choose an empty or new --out")
+    _write_json(path, {"identity": wanted, "settings": demo.settings})
+
+
+def run_demo(config: DemoConfig, progress: bool = True) -> DemoResult:
+    from eval.report import write_report
+    from eval.run import MonoChoice
+
+    MonoChoice.parse(config.mono, config.seed)  # a bad --mono fails before anything is written
+    demo = Demo(config, load_profile(config.profile))
+    demo.recipes()
+    config.out.mkdir(parents=True, exist_ok=True)
+    _check_identity(demo)
+    times_path = demo.path("stages", "times.json")
+    recorded = read_json(times_path, "stage times") if times_path.is_file() else {}
+    times: list[StageTime] = []
+    for stage, function in STAGE_FUNCTIONS.items():
+        marker = _stage_file(demo, stage)
+        if marker.is_file():
+            old = recorded.get(stage, {})
+            times.append(StageTime(stage, float(old.get("wall_s", 0.0)), float(old.get("cpu_s", 0.0)), True))
+            continue
+        if progress:
+            print(f"[demo] stage {stage}", flush=True)
+        wall, cpu = time.perf_counter(), _cpu_seconds()
+        record = function(demo, progress)
+        elapsed = StageTime(stage, time.perf_counter() - wall, _cpu_seconds() - cpu, False)
+        _write_json(marker, record)
+        recorded[stage] = {"wall_s": elapsed.wall_s, "cpu_s": elapsed.cpu_s}
+        _write_json(times_path, recorded)
+        times.append(elapsed)
+    wall, cpu = time.perf_counter(), _cpu_seconds()
+    metrics = collect_metrics(demo)
+    _write_json(demo.path(METRICS_FILE), metrics)
+    md, html = write_report(demo, metrics, times)
+    times.append(StageTime("report", time.perf_counter() - wall, _cpu_seconds() - cpu, False))
+    recorded["report"] = {"wall_s": times[-1].wall_s, "cpu_s": times[-1].cpu_s}
+    _write_json(times_path, recorded)
+    return DemoResult(config.out, metrics, times, md, html)
