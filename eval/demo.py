@@ -96,11 +96,11 @@ class TestSet:
 
 TEST_SETS = (
     TestSet("training_condition", "held-out scenes, training condition", "data", "vins",
-            "the training condition: MuJoCo renders, VINS-style points with ground-truth depth"),
+            "training condition (MuJoCo renders, VINS-style points with ground-truth depth)"),
     TestSet("sparsity_shift", "held-out scenes, sparsity shift", "data", "xivo",
-            "sparsity shift: XIVO-style FAST corners on texture, depth triangulated from tracks (VIO-like error)"),
+            "sparsity shift (XIVO-style FAST corners on texture, depth triangulated from tracks: VIO-like error)"),
     TestSet("renderer_shift", "held-out scenes, renderer shift", "blender", "vins",
-            "renderer shift: new scenes path-traced by Blender/Cycles at low samples, VINS-style points"),
+            "renderer shift (new scenes path-traced by Blender/Cycles at low samples, VINS-style points)"),
 )
 
 

@@ -24,9 +24,9 @@ DECIMALS = {"mae": 2, "rmse": 2, "imae": 2, "irmse": 2, "iabsrel": 3, "absrel": 
 # The paper's rows shown beside each test set, by (table, dataset, method, training set); never comparable with a
 # stand-in run, and labelled so.
 PAPER_ROWS = {
-    "training_condition": ("tartanair", 150, "vins", "DPT-Hybrid", ("GA only", "GA+SML"), "TartanAir"),
-    "sparsity_shift": ("void", 150, "void", "DPT-Hybrid", ("GA only", "GA+SML"), "VOID"),
-    "renderer_shift": ("void", 150, "void", "DPT-Hybrid", ("GA only", "GA+SML"), "TartanAir (zero-shot)"),
+    "training_condition": ("Table I", "tartanair", 150, "vins", "DPT-Hybrid", "TartanAir"),
+    "sparsity_shift": ("Table II", "void", 150, "void", "DPT-Hybrid", "VOID"),
+    "renderer_shift": ("Table II", "void", 150, "void", "DPT-Hybrid", "TartanAir (zero-shot)"),
 }
 
 
@@ -141,12 +141,14 @@ def ours_row(method: str, summary: dict) -> list[str]:
 def paper_rows(test_key: str) -> list[list[str]]:
     from eval.reference_numbers import REFERENCE_ROWS
 
-    dataset, points, sparsifier, model, methods, trained = PAPER_ROWS[test_key]
+    table, dataset, points, sparsifier, model, trained = PAPER_ROWS[test_key]
     out = []
     for row in REFERENCE_ROWS:
         if (row.dataset, row.points, row.sparsifier, row.depth_model) != (dataset, points, sparsifier, model):
             continue
-        if row.method not in methods or (row.method == "GA+SML" and row.training_set != trained):
+        if not row.table.startswith(f"{table} ") or row.method not in ("GA only", "GA+SML"):
+            continue
+        if row.method == "GA+SML" and row.training_set != trained:
             continue
         if row.method == "GA+SML" and (row.sml_inputs, row.regress) != (("ga_depth", "scaffolding"), ("scale",)):
             continue
@@ -236,7 +238,7 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
             if key == "training_condition" or "irmse_reduction" not in entry:
                 continue
             r = entry["irmse_reduction"]
-            lines.append(f"- Under the {entry['title'].split(', ')[-1]} ({entry['condition']}), GA+SML "
+            lines.append(f"- Under the {entry['condition']}: GA+SML "
                          f"{'lowers' if r > 0 else 'raises'} iRMSE against GA by {number(abs(100 * r), 1)} % "
                          f"({'better' if r > 0 else 'worse'} than GA alone).")
         if not stages["data"].get("blender"):
@@ -254,7 +256,7 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
                  ", not on these scenes, so they are **not comparable**."), ""]
     header = ["source", "method", "images"] + metric_header()
     for key, entry in sets.items():
-        lines += [f"### {entry['title']}", "", entry["condition"] + ".", ""]
+        lines += [f"### {entry['title']}", "", f"The {entry['condition']}.", ""]
         rows = [ours_row(method, summary) for method, summary in entry["methods"].items()]
         lines += _table(header, rows + paper_rows(key)) + [""]
         results = Path(entry["results"])

@@ -1,0 +1,128 @@
+"""`visynth demo` end to end on the hidden `tiny` profile (64 x 48, a few frames, two training steps): every number
+in report.md equals the metrics files it came from, report.html holds no external reference, finished stages are
+skipped, and a run killed during training and started again ends with the same metrics."""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from base.errors import InputError
+from eval.demo import DemoConfig, load_profile, run_demo
+from eval.metrics import METRIC_KEYS
+from eval.report import DECIMALS, number
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo") / "run"
+    result = run_demo(DemoConfig(out=out, profile="tiny", seed=0, workers=1), progress=False)
+    return out, result
+
+
+def _sections(text: str) -> dict[str, list[list[str]]]:
+    """### heading -> the table rows under it (cells stripped)."""
+    sections, current = {}, None
+    for line in text.splitlines():
+        if line.startswith("### "):
+            current = sections.setdefault(line[4:].strip(), [])
+        elif current is not None and line.startswith("| ") and not line.startswith("| source"):
+            current.append([c.strip() for c in line.strip().strip("|").split("|")])
+    return sections
+
+
+def test_report_numbers_come_from_the_results_files(tiny_run):
+    out, result = tiny_run
+    text = (out / "report.md").read_text()
+    metrics = json.loads((out / "metrics.json").read_text())
+    sections = _sections(text)
+    assert set(metrics["test_sets"]) >= {"training_condition", "sparsity_shift"}
+    for key, entry in metrics["test_sets"].items():
+        results = json.loads((out / "eval" / key / "results.json").read_text())["summaries"]
+        assert entry["methods"] == results  # metrics.json is a copy of the evaluation's own file
+        rows = [r for r in sections[entry["title"]] if r[0] == "ours"]
+        assert [r[1] for r in rows] == ["GA only", "GA+SML"]
+        for row in rows:
+            summary = results[row[1]]
+            assert row[2] == str(summary["n_scored"])
+            assert row[3:] == [number(summary["means"].get(k), DECIMALS[k]) for k in METRIC_KEYS]
+        assert any(r[0].startswith("PAPER") for r in sections[entry["title"]])  # the paper's rows, labelled
+        ga, sml = results["GA only"]["means"]["irmse"], results["GA+SML"]["means"]["irmse"]
+        assert entry["irmse_reduction"] == pytest.approx(1 - sml / ga)
+    head = metrics["test_sets"]["training_condition"]
+    percent = number(abs(100 * head["irmse_reduction"]), 1)
+    assert re.search(rf"iRMSE against GA by {re.escape(percent)} %", text)
+    assert text.splitlines()[2].startswith("**Monocular input: the `simulated` stand-in**")
+    for heading in ("## Train and test geometry", "## IMU", "## Training", "## Runtime", "## Commands and configs",
+                    "## Scale it up"):
+        assert heading in text
+    assert "visynth demo: iRMSE of GA+SML against GA" in result.summary_line()
+
+
+def test_report_html_is_self_contained(tiny_run):
+    out, _ = tiny_run
+    html = (out / "report.html").read_text()
+    assert not re.search(r"""(src|href)\s*=\s*["'](?!data:)""", html)
+    assert "url(" not in html and "@import" not in html
+    md_images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", (out / "report.md").read_text())
+    embedded = re.findall(r'src="data:image/png;base64,([^"]+)"', html)
+    assert len(embedded) == len(md_images) >= 6  # contact sheet, sparse, IMU check, Allan, training, error maps
+    for path, data in zip(md_images, embedded):
+        assert base64.b64decode(data) == (out / path).read_bytes()
+
+
+def test_rerun_skips_finished_stages(tiny_run):
+    out, first = tiny_run
+    again = run_demo(DemoConfig(out=out, profile="tiny", seed=0), progress=False)
+    assert [t.skipped for t in again.times] == [True] * 5 + [False]  # only the report is written again
+    assert again.metrics == first.metrics
+
+
+def test_killed_during_training_resumes_to_the_same_metrics(tiny_run, tmp_path):
+    out, first = tiny_run
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    # What a kill during `train` leaves: no train / eval records, no evaluations, a half-written training folder.
+    for stage in ("train", "eval"):
+        (copy / "stages" / f"{stage}.json").unlink()
+    shutil.rmtree(copy / "eval")
+    for ckpt in (copy / "train" / "checkpoints").glob("*.ckpt"):
+        ckpt.write_bytes(b"truncated")
+    resumed = run_demo(DemoConfig(out=copy, profile="tiny", seed=0), progress=False)
+    assert [t.skipped for t in resumed.times[:3]] == [True] * 3 and not resumed.times[3].skipped
+    for key, entry in first.metrics["test_sets"].items():
+        for method, summary in entry["methods"].items():
+            for metric, value in summary["means"].items():
+                assert resumed.metrics["test_sets"][key]["methods"][method]["means"][metric] == pytest.approx(
+                    value, rel=5e-5), (key, method, metric)
+
+
+def test_other_settings_in_the_same_folder_are_refused(tiny_run):
+    out, _ = tiny_run
+    with pytest.raises(InputError, match="other settings"):
+        run_demo(DemoConfig(out=out, profile="tiny", seed=1), progress=False)
+
+
+def test_bad_settings_fail_before_writing(tmp_path):
+    with pytest.raises(InputError, match="profile"):
+        DemoConfig(out=tmp_path / "x", profile="huge")
+    with pytest.raises(InputError, match="--mono"):
+        run_demo(DemoConfig(out=tmp_path / "y", profile="tiny", mono="midas_small:/no/such/weights.pt"), progress=False)
+    assert not (tmp_path / "y").exists()
+    (tmp_path / "z").mkdir()
+    (tmp_path / "z" / "other.txt").write_text("not a demo")
+    with pytest.raises(InputError, match="not empty"):
+        run_demo(DemoConfig(out=tmp_path / "z", profile="tiny"), progress=False)
+
+
+def test_profiles_share_one_geometry_per_run():
+    for name in ("full", "quick", "tiny"):
+        p = load_profile(name)
+        h, w = p["train"]["data"]["train_size"]
+        assert (p["data"]["width"], p["data"]["height"]) == (p["blender"]["width"], p["blender"]["height"])
+        assert h <= p["data"]["height"] and w <= p["data"]["width"] and h % 32 == 0 and w % 32 == 0
