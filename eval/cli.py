@@ -73,8 +73,9 @@ def _register_eval(sub) -> None:
                    help="void: 150|500|1500 (default 150); nyuv2: uniform:N|harris_kmeans:N; tartanair: PATTERN:POINTS"
                         "[:SOURCE]; visynth: a stored set NAME or PATTERN:POINTS[:SOURCE]")
     p.add_argument("--mono", default="simulated",
-                   help="simulated[:SEED] (a stand-in from ground truth, labelled as such) | midas_small:WEIGHTS | "
-                        "precomputed:DIR | hf:FOLDER (default: simulated)")
+                   help="simulated[:SEED][:KEY=VALUE,...] (a stand-in from ground truth, labelled as such; KEY a "
+                        "training.mono.SimulatedErrors field) | midas_small:WEIGHTS | precomputed:DIR | hf:FOLDER "
+                        "(default: simulated)")
     p.add_argument("--depth-model", default=None,
                    help="the network that made precomputed / hf depth (e.g. dpt_hybrid), to show the paper's rows")
     p.add_argument("--split", default=None, help="void / nyuv2: train | test (default test); visynth: DIR/<split>/")

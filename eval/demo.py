@@ -121,9 +121,12 @@ class DemoConfig:
             raise InputError(f"--workers must be a positive integer, got {self.workers!r}")
         object.__setattr__(self, "out", Path(self.out).expanduser().absolute())
 
-    def identity(self) -> dict:
-        """What the results depend on (workers only change the speed)."""
-        return {"profile": self.profile, "seed": self.seed, "mono": self.mono}
+    def identity(self, settings: Mapping) -> dict:
+        """What the results depend on (workers only change the speed): a changed profile file counts too."""
+        import hashlib
+
+        digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
+        return {"profile": self.profile, "seed": self.seed, "mono": self.mono, "settings_sha256": digest}
 
 
 @dataclass
@@ -154,6 +157,16 @@ class Demo:
             except TypeError as error:
                 raise InputError(f"demo profile {self.config.profile}: sparse.{key}: {error}") from None
         return out
+
+    def mono(self) -> str:
+        """The `--mono` spec every stage uses: a bare ``simulated`` gets the profile's stand-in error model."""
+        errors = self.settings.get("stand_in_errors") or {}
+        if self.config.mono != "simulated" or not errors:
+            return self.config.mono
+        return f"simulated:{self.config.seed}:" + ",".join(f"{k}={v}" for k, v in errors.items())
+
+    def identity(self) -> dict:
+        return self.config.identity(self.settings)
 
     def test_sets(self) -> list[TestSet]:
         return [t for t in TEST_SETS if t.dataset != "blender" or blender_available()]
@@ -312,7 +325,7 @@ def train_config_mapping(demo: Demo) -> dict:
     """The `visynth train` config of the demo: the profile's ``train`` section plus its data and mono."""
     from eval.run import MonoChoice
 
-    mono = MonoChoice.parse(demo.config.mono, demo.config.seed)
+    mono = MonoChoice.parse(demo.mono(), demo.config.seed)
     mapping = json.loads(json.dumps(demo.settings["train"]))  # a deep copy
     data = mapping.setdefault("data", {})
     data["train"] = {"kind": "visynth", "root": str(demo.dataset_dir("data")), "split": "train",
@@ -357,13 +370,13 @@ def stage_eval(demo: Demo, progress: bool) -> dict:
         sparse = recipes[test.sparse].name
         dataset = demo.dataset_dir(test.dataset)
         command = (f"visynth eval --checkpoint {checkpoint} --dataset visynth:{dataset} --split test --sparse {sparse} "
-                   f"--mono {demo.config.mono} --seed {demo.config.seed} --figures {demo.settings['figures']} "
+                   f"--mono {demo.mono()} --seed {demo.config.seed} --figures {demo.settings['figures']} "
                    f"--device cpu --out {folder}")
         if not marker.is_file():
             shutil.rmtree(folder, ignore_errors=True)
             run_eval(EvalConfig(
                 dataset=DatasetArg.parse(f"visynth:{dataset}"), protocol=get_protocol("synthetic"), out=folder,
-                checkpoint=checkpoint, sparse=sparse, mono=demo.config.mono, split="test",
+                checkpoint=checkpoint, sparse=sparse, mono=demo.mono(), split="test",
                 figures=int(demo.settings["figures"]), device="cpu", seed=demo.config.seed,
             ), progress=progress)
             _write_json(marker, {"command": command})
@@ -392,7 +405,7 @@ def collect_metrics(demo: Demo) -> dict:
         if ga.get("irmse") and sml.get("irmse") is not None:
             entry["irmse_reduction"] = 1.0 - sml["irmse"] / ga["irmse"]
         sets[test.key] = entry
-    return {"test_sets": sets, "identity": demo.config.identity()}
+    return {"test_sets": sets, "identity": demo.identity(), "mono": demo.mono()}
 
 
 # ------------------------------------------------------------------------------------------- the run
@@ -417,7 +430,7 @@ class DemoResult:
 
 def _check_identity(demo: Demo) -> None:
     path = demo.path(DEMO_FILE)
-    wanted = demo.config.identity()
+    wanted = demo.identity()
     if path.is_file():
         found = read_json(path, "demo settings").get("identity")
         if found != wanted:
@@ -432,8 +445,8 @@ def run_demo(config: DemoConfig, progress: bool = True) -> DemoResult:
     from eval.report import write_report
     from eval.run import MonoChoice
 
-    MonoChoice.parse(config.mono, config.seed)  # a bad --mono fails before anything is written
     demo = Demo(config, load_profile(config.profile))
+    MonoChoice.parse(demo.mono(), config.seed)  # a bad --mono fails before anything is written
     demo.recipes()
     config.out.mkdir(parents=True, exist_ok=True)
     _check_identity(demo)

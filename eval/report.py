@@ -215,8 +215,9 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
     lines = ["# visynth demo: synthetic data → SML → metric depth beyond global alignment", ""]
     if mono.get("stand_in"):
         lines.append(f"**Monocular input: the `simulated` stand-in** ({mono.get('label')}) — a relative inverse depth "
-                     "made from ground truth with a seeded error model; no monocular network ran. Give real weights "
-                     "with `--mono midas_small:WEIGHTS` (see *Scale it up*).")
+                     f"made from ground truth with a seeded error model (`--mono {metrics['mono']}`; "
+                     "training.mono.SimulatedErrors); no monocular network ran. Give real weights with "
+                     "`--mono midas_small:WEIGHTS` (see *Scale it up*).")
     else:
         lines.append(f"**Monocular input: {mono.get('label')}** (`--mono {demo.config.mono}`).")
     identity = metrics["identity"]

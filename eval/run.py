@@ -161,7 +161,7 @@ def stored_sparse_sets(sequence: Path) -> list[str]:
 
 @dataclass(frozen=True)
 class MonoChoice:
-    """``--mono``: simulated[:SEED] | midas_small:WEIGHTS | precomputed:DIR | hf:FOLDER."""
+    """``--mono``: simulated[:SEED][:KEY=VALUE,...] | midas_small:WEIGHTS | precomputed:DIR | hf:FOLDER."""
 
     name: str
     options: dict
@@ -171,9 +171,26 @@ class MonoChoice:
     def parse(cls, text: str, seed: int = 0) -> "MonoChoice":
         name, sep, value = str(text).partition(":")
         if name == "simulated":
-            if sep and not value.isdigit():
+            # simulated[:SEED][:KEY=VALUE,...]: error settings are training.mono.SimulatedErrors fields (numbers).
+            seed_text, _, errors_text = value.partition(":")
+            if sep and seed_text and not seed_text.isdigit():
                 raise InputError(f"--mono {text!r}: the simulated stand-in takes an integer seed, e.g. simulated:3")
-            return cls(name, {"seed": int(value) if sep else seed}, str(text))
+            import yaml
+
+            options = {"seed": int(seed_text) if seed_text else seed}
+            for item in filter(None, errors_text.split(",")):
+                key, eq, number = item.partition("=")
+                try:
+                    options[key] = yaml.safe_load(number)
+                except yaml.YAMLError:
+                    eq = ""
+                if not eq or isinstance(options[key], bool) or not isinstance(options[key], (int, float)):
+                    raise InputError(f"--mono {text!r}: stand-in errors are KEY=NUMBER pairs, e.g. "
+                                     "simulated:0:scale_field=0.15,object_push=0.15")
+            from training.mono import make_estimator
+
+            make_estimator(name, **options)  # an unknown or invalid error setting fails here
+            return cls(name, options, str(text))
         keys = {"midas_small": "weights", "precomputed": "folder", "hf": "folder"}
         if name not in keys:
             raise InputError(f"--mono {text!r}: expected simulated[:SEED], midas_small:WEIGHTS, precomputed:DIR or hf:FOLDER")

@@ -126,3 +126,22 @@ def test_profiles_share_one_geometry_per_run():
         h, w = p["train"]["data"]["train_size"]
         assert (p["data"]["width"], p["data"]["height"]) == (p["blender"]["width"], p["blender"]["height"])
         assert h <= p["data"]["height"] and w <= p["data"]["width"] and h % 32 == 0 and w % 32 == 0
+
+
+def test_stand_in_error_model_reaches_every_stage(tmp_path):
+    from eval.demo import Demo
+    from eval.run import MonoChoice
+    from training.mono import SimulatedErrors
+
+    demo = Demo(DemoConfig(out=tmp_path / "d", profile="quick", seed=3), load_profile("quick"))
+    errors = load_profile("quick")["stand_in_errors"]
+    choice = MonoChoice.parse(demo.mono(), 3)
+    assert choice.options == {"seed": 3, **errors}
+    assert choice.build().errors == SimulatedErrors(**errors)
+    assert demo.mono() == demo.mono() and "scale_field" in demo.mono()
+    with pytest.raises(InputError, match="KEY=NUMBER"):
+        MonoChoice.parse("simulated:0:scale_field=big")
+    with pytest.raises(InputError, match="bogus"):
+        MonoChoice.parse("simulated:0:bogus=1")
+    real = Demo(DemoConfig(out=tmp_path / "e", mono="simulated:5"), load_profile("full"))
+    assert real.mono() == "simulated:5"  # an explicit spec is used as given

@@ -35,8 +35,12 @@ sparse:
 train:                                # a `visynth train` config without data.train / data.mono (the demo adds them)
   data: {train_size: [96, 128], augment: true, batch_size: 4, num_workers: 0, valid_range: [0.2, 50.0]}
   model: {inputs: [ga_depth, scaffolding], depth_range: [0.1, 80.0], encoder_weights: null}
-  optim: {lr: 1.0e-3, step_epochs: 3}
-  trainer: {max_epochs: 4, accelerator: cpu, devices: 1, strategy: auto, log_every_n_steps: 5, num_sanity_val_steps: 0}
+  optim: {lr: 1.0e-3, step_epochs: 2}
+  trainer: {max_epochs: 3, accelerator: cpu, devices: 1, strategy: auto, log_every_n_steps: 5, num_sanity_val_steps: 0}
   checkpoint: {every_n_epochs: 1, save_top_k: 1}
+# The `simulated` stand-in's error model (training.mono.SimulatedErrors; used when --mono is plain `simulated`):
+# a smooth log-scale field and per-object pushes of 0.15 (log std), so that GA alone errs as much as the paper's
+# GA-only rows (iAbsRel 0.10 on VOID, 0.13 on TartanAir with DPT-Hybrid); the default 0.08 gives about 0.08.
+stand_in_errors: {scale_field: 0.15, object_push: 0.15}
 allan_minutes: 30                     # a still recording of the test sequence's IMU preset, for the Allan fit
 figures: 3                            # frames drawn per test set

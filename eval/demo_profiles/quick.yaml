@@ -13,6 +13,6 @@ blender:
   families:
     - {family: indoor, scenes: 1, trajectories: [handheld], renderers: [blender], imu: [d435i]}
 train:
-  trainer: {max_epochs: 2}
+  trainer: {max_epochs: 3}
 allan_minutes: 10
 figures: 2
