@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import resource
 import shutil
 import time
@@ -36,7 +35,7 @@ from typing import Any
 import yaml
 
 from base.errors import InputError
-from base.io import atomic_write, read_yaml_mapping, temp_path
+from base.io import atomic_path, atomic_write, read_yaml_mapping
 
 PROFILE_DIR = Path(__file__).resolve().parent / "demo_profiles"
 PROFILES = ("full", "quick", "tiny")
@@ -143,6 +142,10 @@ class Demo:
     def path(self, *parts: str) -> Path:
         return self.out.joinpath(*parts)
 
+    def rel(self, path: Path) -> str:
+        """A path inside DIR as the stage records keep it (relative, so a moved DIR still resumes)."""
+        return Path(path).relative_to(self.out).as_posix()
+
     def dataset_dir(self, name: str) -> Path:
         return self.path("data", name)
 
@@ -228,7 +231,7 @@ def stage_data(demo: Demo, progress: bool) -> dict:
             failures = "; ".join(f"{sid}: {error}" for sid, error in summary.failures)
             raise InputError(f"{demo.dataset_dir(name)}: {summary.failed} sequence(s) failed ({failures}); "
                              "re-run the demo to retry them")
-        built[name] = {"sequences": summary.total, "config": str(path),
+        built[name] = {"sequences": summary.total, "config": demo.rel(path),
                        "command": f"visynth dataset build --config {path} --out {demo.dataset_dir(name)}"}
     return {"datasets": built, "blender": "blender" in names}
 
@@ -263,6 +266,7 @@ def stage_sparse(demo: Demo, progress: bool) -> dict:
 def stage_imu(demo: Demo, progress: bool) -> dict:
     """GTSAM preintegration check on one test sequence, and the Allan fit of a still recording of its IMU."""
     import numpy as np
+    from tqdm import tqdm
 
     from eval.report import imu_check_figure, save_png
     from imu_synth.allan import allan_deviation, fit_allan, plot_allan
@@ -271,23 +275,26 @@ def stage_imu(demo: Demo, progress: bool) -> dict:
     from imu_synth.simulate import simulate_imu
     from sim.imu import check
 
+    bar = tqdm(total=4, desc="imu", unit="step", disable=not progress)
     sequence = sequences_of(demo, "data", "test")[0]
     errors = check(sequence)
     save_png(imu_check_figure(errors, sequence.name), demo.path("imu", "check.png"))
+    bar.update()
     params = read_imu_yaml(sequence / "imu" / "imu0.yaml")
     minutes = float(demo.settings["allan_minutes"])
     recording = simulate_imu(StillCamera(60.0 * minutes), None, params.update_rate, params, demo.config.seed)
     csv = demo.path("imu", "still_imu0.csv")
-    with_tmp = temp_path(csv)
-    write_euroc_imu_csv(with_tmp, recording.timestamps, recording.gyro, recording.accel)
-    os.replace(with_tmp, csv)
-    fits = {}
-    curves = {}
+    with atomic_path(csv) as tmp:
+        write_euroc_imu_csv(tmp, recording.timestamps, recording.gyro, recording.accel)
+    bar.update()
+    fits, curves = {}, {}
     for name, values in (("gyro", recording.gyro), ("accel", recording.accel)):
         curve = allan_deviation(values, params.update_rate)
         fit = fit_allan(curve)
         curves[name] = (curve, fit)
         fits[name] = {"noise_density": float(np.mean(fit.noise_density)), "random_walk": float(np.mean(fit.random_walk))}
+        bar.update()
+    bar.close()
     allan_png = demo.path("imu", "allan.png")
     plot_allan(curves, allan_png, title=f"Allan deviation of a still {params.name} IMU, {minutes:g} min at "
                                         f"{params.update_rate:g} Hz")
@@ -295,13 +302,13 @@ def stage_imu(demo: Demo, progress: bool) -> dict:
               "accel": {"noise_density": params.accelerometer_noise_density,
                         "random_walk": params.accelerometer_random_walk}}
     return {
-        "sequence": str(sequence),
+        "sequence": demo.rel(sequence),
         "check": {"intervals": int(len(errors.rotation_rad)),
                   "rotation_rad": {"mean": float(np.mean(errors.rotation_rad)), "max": float(np.max(errors.rotation_rad))},
                   "position_m": {"mean": float(np.mean(errors.position_m)), "max": float(np.max(errors.position_m))},
                   "velocity_m_s": {"mean": float(np.mean(errors.velocity_m_s)), "max": float(np.max(errors.velocity_m_s))}},
         "allan": {"minutes": minutes, "rate_hz": float(params.update_rate), "fit": fits, "preset": preset},
-        "commands": [f"visynth imu check {sequence}", f"visynth imu allan {csv} --out {demo.path('imu', 'allan.png')}"],
+        "commands": [f"visynth imu check {sequence}", f"visynth imu allan {csv} --out {allan_png}"],
     }
 
 
@@ -351,8 +358,8 @@ def stage_train(demo: Demo, progress: bool) -> dict:
     kept = sorted(demo.path("train", "checkpoints").glob("*.ckpt"))
     if not kept:
         raise InputError(f"{demo.path('train')}: training produced no checkpoint")
-    return {"checkpoint": str(kept[-1]), "epoch": result.epoch, "global_step": result.global_step,
-            "log_dir": str(result.log_dir) if result.log_dir else None, "config": str(path),
+    return {"checkpoint": demo.rel(kept[-1]), "epoch": result.epoch, "global_step": result.global_step,
+            "log_dir": demo.rel(result.log_dir) if result.log_dir else None, "config": demo.rel(path),
             "command": f"visynth train --config {path}"}
 
 
@@ -361,7 +368,7 @@ def stage_eval(demo: Demo, progress: bool) -> dict:
     from eval.protocols import get_protocol
     from eval.run import DatasetArg, EvalConfig, run_eval
 
-    checkpoint = Path(read_json(_stage_file(demo, "train"), "train stage record")["checkpoint"])
+    checkpoint = demo.path(read_json(_stage_file(demo, "train"), "train stage record")["checkpoint"])
     recipes = demo.recipes()
     done = {}
     for test in demo.test_sets():
@@ -380,7 +387,7 @@ def stage_eval(demo: Demo, progress: bool) -> dict:
                 figures=int(demo.settings["figures"]), device="cpu", seed=demo.config.seed,
             ), progress=progress)
             _write_json(marker, {"command": command})
-        done[test.key] = {"results": str(folder / "results.json"), "command": command}
+        done[test.key] = {"results": demo.rel(folder / "results.json"), "command": command}
     return done
 
 
@@ -399,8 +406,8 @@ def collect_metrics(demo: Demo) -> dict:
     for test in demo.test_sets():
         results = read_json(demo.path("eval", test.key, "results.json"), "evaluation results")
         summaries = results.get("summaries", {})
-        entry = {"title": test.title, "condition": test.condition, "results": str(demo.path("eval", test.key, "results.json")),
-                 "methods": summaries}
+        entry = {"title": test.title, "condition": test.condition, "methods": summaries,
+                 "results": demo.rel(demo.path("eval", test.key, "results.json"))}
         ga, sml = summaries.get("GA only", {}).get("means", {}), summaries.get("GA+SML", {}).get("means", {})
         if ga.get("irmse") and sml.get("irmse") is not None:
             entry["irmse_reduction"] = 1.0 - sml["irmse"] / ga["irmse"]

@@ -208,7 +208,7 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
 
     def figure(path: Path, alt: str) -> str:
         figures.append(path)
-        return f"![{alt}]({path.relative_to(demo.out).as_posix()})"
+        return f"![{alt}]({demo.rel(path)})"
 
     first = _eval_config(demo, next(iter(sets)))
     mono = first.get("mono", {})
@@ -260,9 +260,9 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
         lines += [f"### {entry['title']}", "", f"The {entry['condition']}.", ""]
         rows = [ours_row(method, summary) for method, summary in entry["methods"].items()]
         lines += _table(header, rows + paper_rows(key)) + [""]
-        results = Path(entry["results"])
-        lines.append(f"Numbers from `{results.relative_to(demo.out).as_posix()}`; per-frame values in "
-                     f"`{(results.parent / 'frames.csv').relative_to(demo.out).as_posix()}`.")
+        results = demo.path(entry["results"])
+        lines.append(f"Numbers from `{entry['results']}`; per-frame values in "
+                     f"`{demo.rel(results.parent / 'frames.csv')}`.")
         errors = results.parent / "figures" / "frames.png"
         if errors.is_file():
             lines += ["", figure(errors, f"error maps, {entry['title']}")]
@@ -291,7 +291,7 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
     allan = imu["allan"]
     lines += ["## IMU", "",
               f"GTSAM preintegration of the recorded IMU over {check['intervals']} frame intervals of "
-              f"`{Path(imu['sequence']).relative_to(demo.out).as_posix()}`, against ground truth: rotation error "
+              f"`{imu['sequence']}`, against ground truth: rotation error "
               f"mean {check['rotation_rad']['mean']:.3e} rad (max {check['rotation_rad']['max']:.3e}), position "
               f"mean {check['position_m']['mean']:.3e} m (max {check['position_m']['max']:.3e}), velocity mean "
               f"{check['velocity_m_s']['mean']:.3e} m/s (max {check['velocity_m_s']['max']:.3e}).", "",
@@ -310,9 +310,9 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
     train = stages["train"]
     lines += ["## Training", "",
               f"`visynth train` for {train['epoch'] + 1 if train['epoch'] is not None else '—'} epoch(s), "
-              f"{train['global_step']} steps; checkpoint `{Path(train['checkpoint']).relative_to(demo.out).as_posix()}`.", ""]
-    if train.get("log_dir") and (Path(train["log_dir"]).parent / "csv").is_dir():
-        logs = sorted((Path(train["log_dir"]).parent / "csv").glob("*/metrics.csv"))
+              f"{train['global_step']} steps; checkpoint `{train['checkpoint']}`.", ""]
+    if train.get("log_dir") and (demo.path(train["log_dir"]).parent / "csv").is_dir():
+        logs = sorted((demo.path(train["log_dir"]).parent / "csv").glob("*/metrics.csv"))
         if logs:
             save_png(training_curves_figure(logs[-1]), fig_dir / "training.png")
             lines += [figure(fig_dir / "training.png", "training curves"), ""]
@@ -336,7 +336,7 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
     for name in ("data", "blender", "train"):
         path = demo.config_file(name)
         if path.is_file():
-            lines += [f"`{path.relative_to(demo.out).as_posix()}`:", "", "```yaml", path.read_text().rstrip(), "```", ""]
+            lines += [f"`{demo.rel(path)}`:", "", "```yaml", path.read_text().rstrip(), "```", ""]
 
     lines += ["## Scale it up", "",
               "- **Real monocular depth**: `visynth demo --mono midas_small:midas_v21_small_256.pt` (MiDaS v2.1 small "

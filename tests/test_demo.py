@@ -8,7 +8,6 @@ import base64
 import json
 import re
 import shutil
-from pathlib import Path
 
 import pytest
 
