@@ -309,8 +309,8 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
 
     train = stages["train"]
     lines += ["## Training", "",
-              f"`visynth train` for {train['epoch'] + 1 if train['epoch'] is not None else '—'} epoch(s), "
-              f"{train['global_step']} steps; checkpoint `{train['checkpoint']}`.", ""]
+              f"`visynth train`: {train['global_step']} optimiser steps (Lightning's epoch counter at the end: "
+              f"{train['epoch']}); checkpoint `{train['checkpoint']}`.", ""]
     if train.get("log_dir") and (demo.path(train["log_dir"]).parent / "csv").is_dir():
         logs = sorted((demo.path(train["log_dir"]).parent / "csv").glob("*/metrics.csv"))
         if logs:
