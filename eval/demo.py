@@ -355,6 +355,12 @@ def stage_train(demo: Demo, progress: bool) -> dict:
     shutil.rmtree(demo.path("train"), ignore_errors=True)
     result = run_training(dataclasses.replace(config, trainer=dataclasses.replace(config.trainer, progress_bar=progress)),
                           progress=progress)
+    # Lightning ends fit() quietly on SIGTERM; a stage record must never call a cut-short training complete.
+    t = config.trainer
+    finished = (t.max_steps > 0 and result.global_step >= t.max_steps) or result.epoch >= t.max_epochs
+    if not finished:
+        raise InputError(f"{demo.path('train')}: training stopped early (epoch {result.epoch}, step "
+                         f"{result.global_step}; interrupted?); run the demo again to train from the start")
     kept = sorted(demo.path("train", "checkpoints").glob("*.ckpt"))
     if not kept:
         raise InputError(f"{demo.path('train')}: training produced no checkpoint")

@@ -144,3 +144,23 @@ def test_stand_in_error_model_reaches_every_stage(tmp_path):
         MonoChoice.parse("simulated:0:bogus=1")
     real = Demo(DemoConfig(out=tmp_path / "e", mono="simulated:5"), load_profile("full"))
     assert real.mono() == "simulated:5"  # an explicit spec is used as given
+
+
+def test_a_training_cut_short_is_never_recorded_complete(tmp_path, monkeypatch):
+    """Lightning ends fit() quietly on SIGTERM; the train stage must fail rather than hand a half-trained SML on."""
+    import training.trainer
+    from eval.demo import Demo, stage_train
+    from training.trainer import TrainResult
+
+    demo = Demo(DemoConfig(out=tmp_path / "d", profile="tiny"), load_profile("tiny"))
+    (tmp_path / "d" / "train" / "checkpoints").mkdir(parents=True)
+    (tmp_path / "d" / "train" / "checkpoints" / "sml.ckpt").write_bytes(b"x")
+
+    def cut_short(config, progress=True, **_):
+        (tmp_path / "d" / "train" / "checkpoints").mkdir(parents=True, exist_ok=True)
+        (tmp_path / "d" / "train" / "checkpoints" / "sml.ckpt").write_bytes(b"x")
+        return TrainResult((), epoch=0, global_step=1, log_dir=None)
+
+    monkeypatch.setattr(training.trainer, "run_training", cut_short)
+    with pytest.raises(InputError, match="stopped early"):
+        stage_train(demo, progress=False)
