@@ -330,7 +330,7 @@ class StillCamera:
 
 def train_config_mapping(demo: Demo) -> dict:
     """The `visynth train` config of the demo: the profile's ``train`` section plus its data and mono."""
-    from eval.run import MonoChoice
+    from training.mono import MonoChoice
 
     mono = MonoChoice.parse(demo.mono(), demo.config.seed)
     mapping = json.loads(json.dumps(demo.settings["train"]))  # a deep copy
@@ -456,7 +456,7 @@ def _check_identity(demo: Demo) -> None:
 
 def run_demo(config: DemoConfig, progress: bool = True) -> DemoResult:
     from eval.report import write_report
-    from eval.run import MonoChoice
+    from training.mono import MonoChoice
 
     demo = Demo(config, load_profile(config.profile))
     MonoChoice.parse(demo.mono(), config.seed)  # a bad --mono fails before anything is written

@@ -129,7 +129,7 @@ def test_profiles_share_one_geometry_per_run():
 
 def test_stand_in_error_model_reaches_every_stage(tmp_path):
     from eval.demo import Demo
-    from eval.run import MonoChoice
+    from training.mono import MonoChoice
     from training.mono import SimulatedErrors
 
     demo = Demo(DemoConfig(out=tmp_path / "d", profile="quick", seed=3), load_profile("quick"))

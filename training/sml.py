@@ -33,6 +33,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from base.errors import InputError
+from base.io import atomic_path
 
 ENCODER_NAME = "tf_efficientnet_lite3"
 ENCODER_CHANNELS = (32, 48, 136, 384)  # layer1..4 outputs, strides 4 / 8 / 16 / 32
@@ -390,6 +391,29 @@ class ScaleMapLearner(nn.Module):
         return inverse_depth, scales
 
 
+def fold_batch_norm(model: nn.Module) -> nn.Module:
+    """An inference copy of ``model`` with every BatchNorm folded into the convolution before it (eval-mode
+    statistics; torch.nn.utils.fusion.fuse_conv_bn_eval), so a forward skips one pass over each feature map.
+    timm's BatchNormAct2d keeps its activation. Outputs equal the original's up to float rounding."""
+    import copy
+
+    from timm.layers import BatchNormAct2d
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    folded = copy.deepcopy(model).eval()
+    for module in folded.modules():
+        # In the encoder's blocks, the Sequentials and `first`, a BatchNorm follows its convolution in registration
+        # order (the test checks the folded network against the original).
+        names = list(module._modules)
+        for conv_name, bn_name in zip(names, names[1:]):
+            conv, bn = module._modules[conv_name], module._modules[bn_name]
+            if isinstance(conv, nn.Conv2d) and type(bn) in (nn.BatchNorm2d, BatchNormAct2d):
+                module._modules[conv_name] = fuse_conv_bn_eval(conv, bn)
+                keep = nn.Sequential(bn.drop, bn.act) if isinstance(bn, BatchNormAct2d) else nn.Identity()
+                module._modules[bn_name] = keep
+    return folded
+
+
 def _check_depth_range(depth_range) -> tuple[float, float] | None:
     if depth_range is None:
         return None
@@ -496,7 +520,6 @@ def save_checkpoint(model: ScaleMapLearner, path: str | Path, *, epoch: int = 0,
     import lightning
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     checkpoint = {
         "epoch": int(epoch),
         "global_step": int(global_step),
@@ -504,7 +527,6 @@ def save_checkpoint(model: ScaleMapLearner, path: str | Path, *, epoch: int = 0,
         "state_dict": {CHECKPOINT_PREFIX + k: v.detach().cpu() for k, v in model.state_dict().items()},
         "hyper_parameters": {"sml": model.config()},
     }
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(checkpoint, tmp)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        torch.save(checkpoint, tmp)
     return path

@@ -55,10 +55,10 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.description import Primitive, Scene, TriangleMesh
 from base.errors import InputError
-from scenes.geometry import object_sdf, scene_extent
 from base.seeding import stream
+from scenes.description import Primitive, Scene, TriangleMesh
+from scenes.geometry import object_sdf, scene_extent
 from scenes.tessellate import box_surface
 from scenes.textures import draw
 from sim.camera import PinholeCamera
@@ -290,7 +290,7 @@ class BlenderRenderer:
     name = "blender"
 
     @staticmethod
-    def check_camera(camera: PinholeCamera) -> None:
+    def check_camera(camera: PinholeCamera, settings=None) -> None:
         """Refuse, before any work, what this back-end cannot do: the intrinsics, or no bpy at all."""
         import importlib.util
 
