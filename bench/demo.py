@@ -53,7 +53,10 @@ def main() -> int:
         result = run_demo(DemoConfig(out=root, profile="quick" if args.quick else "full"), progress=False)
         print(result.summary_line())
     identity = json.loads((root / "demo.json").read_text())["identity"]
-    times = json.loads((root / "stages" / "times.json").read_text())
+    from eval.demo import STAGES
+
+    recorded = json.loads((root / "stages" / "times.json").read_text())  # stored in name order
+    times = {stage: recorded[stage] for stage in STAGES if stage in recorded}
     print(table(times, identity["profile"]))
     return 0
 
