@@ -193,10 +193,9 @@ def mean_luminance(rgb: np.ndarray) -> float:
 
 
 @needs_bpy
-@pytest.mark.xfail(strict=True, reason="issue 14 owns the exposure fix")
 def test_cycles_exposure_is_near_mujocos(room_renders):
     """Not washed out: the Cycles frame's mean luminance within a factor 1.5 of MuJoCo's, the same lights.
-    (Measured today: MuJoCo 0.24-0.25, Cycles 0.62-0.63 with 15% of pixels clipped.)"""
+    (Before issue 14's metered exposure: MuJoCo 0.24-0.25, Cycles 0.62-0.63 with 15% of pixels clipped.)"""
     for a, b in zip(*room_renders):
         assert mean_luminance(a.rgb) / 1.5 < mean_luminance(b.rgb) < mean_luminance(a.rgb) * 1.5
 

@@ -590,6 +590,24 @@ def mono_grammar() -> str:
     return " | ".join(name + ("[:SEED]" if not k.required else f":{k.option.upper()}") for name, k in MONO_KINDS.items())
 
 
+def _error_settings(text: str, errors_text: str) -> dict:
+    """``KEY=NUMBER,...`` -> {KEY: number} (the stand-in's SimulatedErrors fields)."""
+    import yaml
+
+    out = {}
+    for item in filter(None, errors_text.split(",")):
+        key, eq, number = item.partition("=")
+        try:
+            value = yaml.safe_load(number)
+        except yaml.YAMLError:
+            value = None
+        if not eq or isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(f"--mono {text!r}: stand-in errors are KEY=NUMBER pairs, e.g. "
+                             "simulated:0:scale_field=0.15,object_push=0.15")
+        out[key] = value
+    return out
+
+
 @dataclass(frozen=True)
 class MonoChoice:
     """A monocular estimator by name with its options: ``parse('midas_small:weights.pt')`` or a config's
@@ -617,9 +635,15 @@ class MonoChoice:
                 raise InputError(f"--mono {text!r}: {name} needs {kind.what}: --mono {name}:{kind.option.upper()}")
             return cls(name, {kind.option: seed} if seed is not None else {})
         if not kind.path:
-            if not value.isdigit():
+            # simulated:SEED[:KEY=VALUE,...]: the stand-in's error model, SimulatedErrors fields (numbers).
+            seed_text, _, errors_text = value.partition(":")
+            if seed_text and not seed_text.isdigit():
                 raise InputError(f"--mono {text!r}: the value after '{name}:' must be {kind.what}, e.g. {name}:3")
-            return cls(name, {kind.option: int(value)})
+            options = {kind.option: int(seed_text)} if seed_text else ({kind.option: seed} if seed is not None else {})
+            options.update(_error_settings(text, errors_text))
+            choice = cls(name, options)
+            choice.build()  # an unknown or invalid error setting fails here
+            return choice
         path = Path(value).expanduser()
         if not path.exists():
             raise InputError(f"--mono {text!r}: {path} does not exist (expected {kind.what})")
@@ -629,6 +653,9 @@ class MonoChoice:
     def text(self) -> str:
         kind = MONO_KINDS.get(self.name)
         value = self.options.get(kind.option) if kind else None
+        errors = ",".join(f"{k}={v}" for k, v in self.options.items() if kind is None or k != kind.option)
+        if self.name == "simulated" and errors:
+            return f"{self.name}:{'' if value is None else value}:{errors}"
         return self.name if value is None else f"{self.name}:{value}"
 
     def resolved(self, seed: int) -> "MonoChoice":
