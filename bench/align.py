@@ -99,9 +99,11 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args(argv)
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
-    print(f"640x480, {args.frames} frames; ms per frame: per-frame columns are each frame's best of "
-          f"{args.repeats} runs, batch columns the best batch of {args.repeats} over {args.frames} "
-          f"(torch {torch.__version__}, {torch.get_num_threads()} threads)")
+    print(
+        f"640x480, {args.frames} frames; ms per frame: per-frame columns are each frame's best of "
+        f"{args.repeats} runs, batch columns the best batch of {args.repeats} over {args.frames} "
+        f"(torch {torch.__version__}, {torch.get_num_threads()} threads)"
+    )
 
     print("\nGlobal alignment (fit + apply + clamp to 0.1..8 m)")
     header = f"{'points':>7} {'VI-Depth np':>12} {'numpy':>8} {'np batch':>9}" + "".join(
@@ -123,12 +125,17 @@ def main(argv=None) -> int:
         row += [torch_batch_ms(align.global_align_torch, (z, v, m), device, args.repeats) for device in devices]
         print(f"{n:>7} {row[0]:>12.3f} {row[1]:>8.3f} {row[2]:>9.3f}" + "".join(f" {r:>11.3f}" for r in row[3:]))
 
-    print("\nScale-map scaffolding (knots from GA, interpolation, 1 outside the hull). 'default': our own Delaunay"
-          " (match_griddata_ties=False, no Qhull); 'exact': griddata's values (Qhull for frames with cocircular knots)")
-    print(f"{'points':>7} {'griddata':>9} {'default':>8} {'speed-up':>9} {'exact':>7} {'speed-up':>9}"
-          f" {'Qhull alone':>12}" + "".join(f" {'torch ' + d:>11}" for d in devices)
-          + f" {'tie frames':>11} {'in groups':>10} {'differ outside':>15} {'max |d| outside':>16}"
-          f" {'max |exact - griddata|':>23}")
+    print(
+        "\nScale-map scaffolding (knots from GA, interpolation, 1 outside the hull). 'default': our own Delaunay"
+        " (match_griddata_ties=False, no Qhull); 'exact': griddata's values (Qhull for frames with cocircular knots)"
+    )
+    print(
+        f"{'points':>7} {'griddata':>9} {'default':>8} {'speed-up':>9} {'exact':>7} {'speed-up':>9}"
+        f" {'Qhull alone':>12}"
+        + "".join(f" {'torch ' + d:>11}" for d in devices)
+        + f" {'tie frames':>11} {'in groups':>10} {'differ outside':>15} {'max |d| outside':>16}"
+        f" {'max |exact - griddata|':>23}"
+    )
     for n in DENSITIES:
         z, v, m = make_frames(n, args.frames)
         ga, _ = align.global_align(z, v, m)
@@ -156,13 +163,18 @@ def main(argv=None) -> int:
         points = [np.column_stack(np.nonzero(m[i])[::-1]).astype(np.float64) for i in range(len(z))]
         qhull_ms = ms_per_frame(lambda i: Delaunay(points[i]), len(z), args.repeats)
         torch_ms = [torch_batch_ms(scaffold.scaffold_torch, (ga, v, m), device, args.repeats) for device in devices]
-        print(f"{n:>7} {reference_ms:>9.2f} {own_ms:>8.2f} {reference_ms / own_ms:>8.1f}x {exact_ms:>7.2f}"
-              f" {reference_ms / exact_ms:>8.1f}x {qhull_ms:>12.2f}" + "".join(f" {t:>11.2f}" for t in torch_ms)
-              + f" {f'{tie_frames}/{len(z)}':>11} {100 * in_groups:>9.3f}% {100 * differ_outside:>14.4f}%"
-              f" {worst_outside:>16.2e} {worst_exact:>23.2e}")
-    print("differ outside: pixels outside the cocircular groups where default and griddata differ by > 1e-5 (griddata"
-          " returns its fill value on some hull-boundary pixels by rounding; inside the groups both are valid"
-          " Delaunay interpolants of the same knots)")
+        print(
+            f"{n:>7} {reference_ms:>9.2f} {own_ms:>8.2f} {reference_ms / own_ms:>8.1f}x {exact_ms:>7.2f}"
+            f" {reference_ms / exact_ms:>8.1f}x {qhull_ms:>12.2f}"
+            + "".join(f" {t:>11.2f}" for t in torch_ms)
+            + f" {f'{tie_frames}/{len(z)}':>11} {100 * in_groups:>9.3f}% {100 * differ_outside:>14.4f}%"
+            f" {worst_outside:>16.2e} {worst_exact:>23.2e}"
+        )
+    print(
+        "differ outside: pixels outside the cocircular groups where default and griddata differ by > 1e-5 (griddata"
+        " returns its fill value on some hull-boundary pixels by rounding; inside the groups both are valid"
+        " Delaunay interpolants of the same knots)"
+    )
     return 0
 
 

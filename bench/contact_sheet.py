@@ -56,15 +56,25 @@ def main() -> None:
         _, scene, poses, _ = sequence_poses(fam, seed)
         pose = poses[2:3]
         m = render("mujoco", scene, cam, pose, RenderSettings("default"))[0].rgb
-        c = render("blender", scene, cam, pose, RenderSettings(samples=args.samples, denoise=True, exposure="auto", seed=seed))[0].rgb
+        c = render(
+            "blender", scene, cam, pose, RenderSettings(samples=args.samples, denoise=True, exposure="auto", seed=seed)
+        )[0].rgb
         tiles[fam, seed] = (m, c)
     for fam in ("indoor", "outdoor"):
         for start in range(0, args.per_family, per_row):
             seeds = range(start, min(start + per_row, args.per_family))
             for k, label in ((0, "MuJoCo"), (1, "Cycles")):
                 row = np.concatenate([tiles[fam, s][k] for s in seeds], axis=1).copy()
-                cv2.putText(row, f"{fam} {label} seeds {seeds[0]}-{seeds[-1]}", (4, 12), cv2.FONT_HERSHEY_SIMPLEX,
-                            0.35, (255, 255, 255), 1, cv2.LINE_AA)
+                cv2.putText(
+                    row,
+                    f"{fam} {label} seeds {seeds[0]}-{seeds[-1]}",
+                    (4, 12),
+                    cv2.FONT_HERSHEY_SIMPLEX,
+                    0.35,
+                    (255, 255, 255),
+                    1,
+                    cv2.LINE_AA,
+                )
                 rows.append(row)
     sheet = np.concatenate(rows, axis=0)
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -43,13 +43,25 @@ def main() -> int:
     args = ap.parse_args()
     width, height = (int(x) for x in args.size.lower().split("x"))
     family = {"scenes": args.scenes, "trajectories": ["handheld"], "imu": ["d455"], "sparse": ["vins:150:gt"]}
-    config = DatasetConfig.from_dict({
-        "seed": 0, "frames": args.frames, "fps": 10.0, "width": width, "height": height, "quality": args.quality,
-        "families": [{"family": "indoor", **family}, {"family": "outdoor", **{**family, "trajectories": ["drone"]}}],
-    })
+    config = DatasetConfig.from_dict(
+        {
+            "seed": 0,
+            "frames": args.frames,
+            "fps": 10.0,
+            "width": width,
+            "height": height,
+            "quality": args.quality,
+            "families": [
+                {"family": "indoor", **family},
+                {"family": "outdoor", **{**family, "trajectories": ["drone"]}},
+            ],
+        }
+    )
     n_seq = 2 * args.scenes
-    print(f"dataset build: {n_seq} sequences x {args.frames} frames at {width}x{height}, quality {args.quality}, "
-          f"IMU d455, sparse vins:150:gt; executor {args.executor}; {os.cpu_count()} CPU cores")
+    print(
+        f"dataset build: {n_seq} sequences x {args.frames} frames at {width}x{height}, quality {args.quality}, "
+        f"IMU d455, sparse vins:150:gt; executor {args.executor}; {os.cpu_count()} CPU cores"
+    )
     print(f"{'workers':>8}{'wall s':>10}{'sequences/hour':>16}{'frames/s':>10}{'speed-up':>12}")
     base = None
     digests = set()

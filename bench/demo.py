@@ -30,11 +30,13 @@ def table(times: dict[str, dict], profile: str) -> str:
         lines.append(f"{stage:<8}{t['wall_s']:>10.1f}{t['cpu_s']:>10.1f}{100 * t['wall_s'] / total_wall:>7.1f}%")
     slowest = max(times, key=lambda s: times[s]["wall_s"])
     budget = BUDGET_S[profile]
-    lines += [f"{'total':<8}{total_wall:>10.1f}{total_cpu:>10.1f}{100.0:>7.1f}%",
-              f"budget ({profile}, 2 CPU cores): {budget} s; total wall {total_wall:.0f} s = {100 * total_wall / budget:.0f} % "
-              f"of it (CPU {total_cpu:.0f} s = {100 * total_cpu / (2 * budget):.0f} % of 2 cores x budget); "
-              f"slowest stage: {slowest}",
-              f"load average now: {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores"]
+    lines += [
+        f"{'total':<8}{total_wall:>10.1f}{total_cpu:>10.1f}{100.0:>7.1f}%",
+        f"budget ({profile}, 2 CPU cores): {budget} s; total wall {total_wall:.0f} s = {100 * total_wall / budget:.0f} % "
+        f"of it (CPU {total_cpu:.0f} s = {100 * total_cpu / (2 * budget):.0f} % of 2 cores x budget); "
+        f"slowest stage: {slowest}",
+        f"load average now: {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores",
+    ]
     return "\n".join(lines)
 
 

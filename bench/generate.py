@@ -42,16 +42,21 @@ def main() -> None:
     imports = time.perf_counter() - t0
     load0 = os.getloadavg()[0]
     presets = args.presets.split(",")
-    print(f"visynth generate, {', '.join(presets)}, 640x480, {args.frames} frames, "
-          f"MUJOCO_GL={os.environ['MUJOCO_GL']}, {os.cpu_count()} CPUs")
-    print(f"{'preset':<14} {'quality':<8} {'raw render fps':>15} {'end-to-end fps':>15} {'ratio':>7} {'vs first':>9}   "
-          f"{'CPU ms/frame: raw':>18} {'end to end':>11} {'ratio':>6}")
+    print(
+        f"visynth generate, {', '.join(presets)}, 640x480, {args.frames} frames, "
+        f"MUJOCO_GL={os.environ['MUJOCO_GL']}, {os.cpu_count()} CPUs"
+    )
+    print(
+        f"{'preset':<14} {'quality':<8} {'raw render fps':>15} {'end-to-end fps':>15} {'ratio':>7} {'vs first':>9}   "
+        f"{'CPU ms/frame: raw':>18} {'end to end':>11} {'ratio':>6}"
+    )
     first: dict[str, float] = {}
     n = args.frames
     for preset in presets:
         for quality in ("fast", "default"):
-            cfg = GenerateConfig(preset=preset, trajectory="handheld", frames=n, fps=10.0,
-                                 width=640, height=480, seed=0, quality=quality)
+            cfg = GenerateConfig(
+                preset=preset, trajectory="handheld", frames=n, fps=10.0, width=640, height=480, seed=0, quality=quality
+            )
             with tempfile.TemporaryDirectory() as tmp:
                 t0, c0 = time.perf_counter(), time.process_time()
                 generate(cfg, Path(tmp) / "seq", progress=False)
@@ -65,14 +70,20 @@ def main() -> None:
                 raw, raw_cpu = time.perf_counter() - t0, time.process_time() - c0
                 r.close()
             first.setdefault(quality, n / e2e)
-            print(f"{preset:<14} {quality:<8} {n / raw:>15.1f} {n / e2e:>15.1f} {raw / e2e:>6.0%} "
-                  f"{n / e2e / first[quality]:>8.0%}   "
-                  f"{raw_cpu / n * 1e3:>18.1f} {e2e_cpu / n * 1e3:>11.1f} {raw_cpu / e2e_cpu:>5.0%}")
+            print(
+                f"{preset:<14} {quality:<8} {n / raw:>15.1f} {n / e2e:>15.1f} {raw / e2e:>6.0%} "
+                f"{n / e2e / first[quality]:>8.0%}   "
+                f"{raw_cpu / n * 1e3:>18.1f} {e2e_cpu / n * 1e3:>11.1f} {raw_cpu / e2e_cpu:>5.0%}"
+            )
     print(f"one-time imports, per process, in neither figure: {imports:.2f} s")
-    print(f"load average (1 min) at the start / end: {load0:.1f} / {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs "
-          "(a shared machine: other jobs' load slows both figures)")
-    print("goals: end to end >= 70% of the raw render rate at both qualities; "
-          "each preset's end-to-end rate >= 50% of the first's")
+    print(
+        f"load average (1 min) at the start / end: {load0:.1f} / {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs "
+        "(a shared machine: other jobs' load slows both figures)"
+    )
+    print(
+        "goals: end to end >= 70% of the raw render rate at both qualities; "
+        "each preset's end-to-end rate >= 50% of the first's"
+    )
 
 
 if __name__ == "__main__":

@@ -28,11 +28,9 @@ from scipy.spatial.transform import Rotation
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from imu_synth import ImuExtras, ImuParams, load_imu_params, simulate_imu  # noqa: E402
-from imu_synth.kinematics import MotionSample as Sample
 from imu_synth.allan import allan_deviation, fit_allan  # noqa: E402
+from imu_synth.kinematics import MotionSample as Sample
 from imu_synth.simulate import CHUNK  # noqa: E402
-
-
 
 
 class SpinningOrbit:
@@ -71,8 +69,13 @@ def full_noise() -> ImuParams:
         source="bench: every extra on",
     )
     return ImuParams(
-        base.accelerometer_noise_density, base.accelerometer_random_walk, base.gyroscope_noise_density,
-        base.gyroscope_random_walk, base.update_rate, extras=extras, name="bench-full",
+        base.accelerometer_noise_density,
+        base.accelerometer_random_walk,
+        base.gyroscope_noise_density,
+        base.gyroscope_random_walk,
+        base.update_rate,
+        extras=extras,
+        name="bench-full",
     )
 
 
@@ -102,23 +105,32 @@ def throughput(hours: float, rate: float, repeats: int) -> None:
     n = int(hours * 3600.0 * rate) + 1
     rows = []
     for label, params in (("full noise", full_noise()), ("ideal only", load_imu_params("ideal"))):
+
         def run(seed, params=params):
             assert len(simulate_imu(motion, T_cam_imu(), rate_hz=rate, params=params, seed=seed)) == n
+
         rows.append((label, *_timed(run, repeats)))
     t = np.arange(n) / rate
     block = CHUNK
-    rows.append(("motion only",
-                 *_timed(lambda _: [motion.evaluate(t[i:i + block]) for i in range(0, n, block)], repeats)))
+    rows.append(
+        ("motion only", *_timed(lambda _: [motion.evaluate(t[i : i + block]) for i in range(0, n, block)], repeats))
+    )
     load = os.getloadavg()[0]
-    print(f"IMU synthesis, simulate_imu end to end, {hours:g} h at {rate:g} Hz = {n} samples "
-          f"({repeats} runs; {os.cpu_count()} CPUs, load average {load:.1f}):")
+    print(
+        f"IMU synthesis, simulate_imu end to end, {hours:g} h at {rate:g} Hz = {n} samples "
+        f"({repeats} runs; {os.cpu_count()} CPUs, load average {load:.1f}):"
+    )
     for label, best, median, cpu in rows:
-        print(f"  {label:<11} best {best:6.3f} s = {n / best:9.3e} samples/s   median {median:6.3f} s = "
-              f"{n / median:9.3e} samples/s   cpu {cpu:6.3f} s = {n / cpu:9.3e} samples/s")
+        print(
+            f"  {label:<11} best {best:6.3f} s = {n / best:9.3e} samples/s   median {median:6.3f} s = "
+            f"{n / median:9.3e} samples/s   cpu {cpu:6.3f} s = {n / cpu:9.3e} samples/s"
+        )
     print("  (motion only: the bench trajectory's own evaluate(), which simulate_imu includes)")
     best_rate = n / rows[0][1]
-    print(f"  goal >= 1e6 samples/s with full noise (best run): {'met' if best_rate >= 1e6 else 'NOT met'} "
-          f"({best_rate:.3e}; noise adds {rows[0][1] / rows[1][1]:.2f}x the ideal-only time)")
+    print(
+        f"  goal >= 1e6 samples/s with full noise (best run): {'met' if best_rate >= 1e6 else 'NOT met'} "
+        f"({best_rate:.3e}; noise adds {rows[0][1] / rows[1][1]:.2f}x the ideal-only time)"
+    )
 
 
 def allan_figures(hours: float, rate: float) -> None:
@@ -129,26 +141,37 @@ def allan_figures(hours: float, rate: float) -> None:
             n, zeros = len(t), np.zeros((len(t), 3))
             return Sample(t, np.broadcast_to(np.eye(3), (n, 3, 3)), zeros, zeros, zeros, zeros, zeros)
 
-    print(f"\nAllan deviation of a static {hours:g} h record at {rate:g} Hz "
-          "(fitted / preset, per axis x y z; N read at tau = 1 s, K at tau = 3 s):")
+    print(
+        f"\nAllan deviation of a static {hours:g} h record at {rate:g} Hz "
+        "(fitted / preset, per axis x y z; N read at tau = 1 s, K at tau = 3 s):"
+    )
     for preset in ("euroc", "d435i", "d455"):
         p = load_imu_params(preset)
         start = time.perf_counter()
         rec = simulate_imu(Still(), rate_hz=rate, params=p, seed=2024)
         gyro, accel = fit_allan(allan_deviation(rec.gyro, rate)), fit_allan(allan_deviation(rec.accel, rate))
         seconds = time.perf_counter() - start
-        crossover = np.sqrt(3) * np.array([p.gyroscope_noise_density / p.gyroscope_random_walk,
-                                           p.accelerometer_noise_density / p.accelerometer_random_walk])
-        print(f"  {preset:<6} ({seconds:4.1f} s; crossover sqrt(3) N/K: gyro {crossover[0]:.0f} s, "
-              f"accel {crossover[1]:.0f} s)")
-        for name, fit, n_true, k_true in (("gyro", gyro, p.gyroscope_noise_density, p.gyroscope_random_walk),
-                                          ("accel", accel, p.accelerometer_noise_density,
-                                           p.accelerometer_random_walk)):
+        crossover = np.sqrt(3) * np.array(
+            [
+                p.gyroscope_noise_density / p.gyroscope_random_walk,
+                p.accelerometer_noise_density / p.accelerometer_random_walk,
+            ]
+        )
+        print(
+            f"  {preset:<6} ({seconds:4.1f} s; crossover sqrt(3) N/K: gyro {crossover[0]:.0f} s, "
+            f"accel {crossover[1]:.0f} s)"
+        )
+        for name, fit, n_true, k_true in (
+            ("gyro", gyro, p.gyroscope_noise_density, p.gyroscope_random_walk),
+            ("accel", accel, p.accelerometer_noise_density, p.accelerometer_random_walk),
+        ):
             n_ratio, k_ratio = fit.noise_density / n_true, fit.random_walk / k_true
             verdict = "N within 5%" if np.all(np.abs(n_ratio - 1) < 0.05) else "N OFF by > 5%"
             verdict += ", K within 20%" if np.all(np.abs(k_ratio - 1) < 0.2) else ", K off by > 20%"
-            print(f"    {name:<5} N {n_true:.4e}: {' '.join(f'{r:.3f}' for r in n_ratio)}   "
-                  f"K {k_true:.4e}: {' '.join(f'{r:.3f}' for r in k_ratio)}   ({verdict})")
+            print(
+                f"    {name:<5} N {n_true:.4e}: {' '.join(f'{r:.3f}' for r in n_ratio)}   "
+                f"K {k_true:.4e}: {' '.join(f'{r:.3f}' for r in k_ratio)}   ({verdict})"
+            )
 
 
 def main() -> None:
@@ -158,8 +181,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--allan-hours", type=float, default=3.0)
     parser.add_argument("--allan-rate", type=float, default=200.0)
-    parser.add_argument("--long-hours", type=float, default=30.0,
-                        help="a second, longer static record (0 = none): the random walk needs many crossover times")
+    parser.add_argument(
+        "--long-hours",
+        type=float,
+        default=30.0,
+        help="a second, longer static record (0 = none): the random walk needs many crossover times",
+    )
     parser.add_argument("--long-rate", type=float, default=4.0)
     parser.add_argument("--skip-allan", action="store_true")
     args = parser.parse_args()

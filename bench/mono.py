@@ -33,8 +33,10 @@ BATCH = 8
 
 def networks(small: str) -> dict[str, MidasNetConfig]:
     encoder, _, features = small.partition(":")
-    return {"MiDaS-small (tf_efficientnet_lite3, 64)": MidasNetConfig(),
-            f"small ({encoder}, {features or 64})": MidasNetConfig(encoder, int(features or 64))}
+    return {
+        "MiDaS-small (tf_efficientnet_lite3, 64)": MidasNetConfig(),
+        f"small ({encoder}, {features or 64})": MidasNetConfig(encoder, int(features or 64)),
+    }
 
 
 def bench_network(config: MidasNetConfig, device: str, repeats: int) -> tuple[float, float, float | None]:
@@ -58,6 +60,7 @@ def bench_network(config: MidasNetConfig, device: str, repeats: int) -> tuple[fl
             loss.backward()
             optimizer.step()
             optimizer.zero_grad(set_to_none=True)
+
         return run
 
     fp32_ms, _ = time_ms(step(False), device, warmup=1, repeats=max(2, repeats // 2))
@@ -105,8 +108,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
-    print(f"train-mono at {HEIGHT}x{WIDTH}, batch {BATCH} for training; torch {torch.__version__}, "
-          f"{torch.get_num_threads()} CPU thread(s)")
+    print(
+        f"train-mono at {HEIGHT}x{WIDTH}, batch {BATCH} for training; torch {torch.__version__}, "
+        f"{torch.get_num_threads()} CPU thread(s)"
+    )
     print(f"{'device':6} {'network':44} {'infer ms':>9} {'train samples/s':>16} {'fp16 samples/s':>15}")
     step_rates = {}
     for device in devices:
@@ -120,8 +125,11 @@ def main(argv: list[str] | None = None) -> int:
             rate = bench_loader(Path(tmp), workers)
             fastest = max(step_rates.items(), key=lambda kv: kv[1])
             verdict = "keeps up with" if rate >= fastest[1] else "is slower than"
-            print(f"loader, {workers} worker(s): {rate:7.1f} samples/s (augmented 256x320 crops); it {verdict} the "
-                  f"fastest step above ({fastest[0][1]} on {fastest[0][0]}: {fastest[1]:.1f} samples/s)", flush=True)
+            print(
+                f"loader, {workers} worker(s): {rate:7.1f} samples/s (augmented 256x320 crops); it {verdict} the "
+                f"fastest step above ({fastest[0][1]} on {fastest[0][0]}: {fastest[1]:.1f} samples/s)",
+                flush=True,
+            )
     return 0
 
 

@@ -42,17 +42,22 @@ def photometric(rgb: np.ndarray) -> dict:
     """Luminance, clipped share, saturation of one uint8 RGB frame (the reference check's formulas)."""
     x = rgb / 255.0
     bgr = np.ascontiguousarray(rgb[..., ::-1])
-    return {"lum": float((x @ [0.2126, 0.7152, 0.0722]).mean()),
-            "clip": float(((x > 0.98).any(-1) | (x < 0.02).all(-1)).mean()),
-            "sat": float(cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)[..., 1].mean() / 255)}
+    return {
+        "lum": float((x @ [0.2126, 0.7152, 0.0722]).mean()),
+        "clip": float(((x > 0.98).any(-1) | (x < 0.02).all(-1)).mean()),
+        "sat": float(cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)[..., 1].mean() / 255),
+    }
 
 
 def geometric(depth: np.ndarray, seg: np.ndarray) -> dict:
     """Depth-edge density, 5-largest-instance share and instance count of one frame."""
     lap = cv2.Laplacian(np.log(np.maximum(depth, 1e-3)).astype(np.float32), cv2.CV_32F)
     c = np.sort(np.bincount(seg.ravel().astype(np.int64)))[::-1]
-    return {"edge": float((np.abs(lap) > 0.1)[depth > 0].mean()), "top5": float(c[:5].sum() / seg.size),
-            "instances": float((c > 0).sum())}
+    return {
+        "edge": float((np.abs(lap) > 0.1)[depth > 0].mean()),
+        "top5": float(c[:5].sum() / seg.size),
+        "instances": float((c > 0).sum()),
+    }
 
 
 def sequence_poses(preset: str, seed: int):
@@ -102,22 +107,37 @@ def main() -> None:
 
                 cam = PinholeCamera(cw / 2, cw / 2, cw / 2, ch / 2, cw, ch)  # the same 90 degree hfov
                 t0 = time.perf_counter()
-                for f in render("blender", scene, cam, poses[1:2], RenderSettings(samples=args.samples, denoise=True,
-                                                                                  exposure="auto", seed=seed)):
+                for f in render(
+                    "blender",
+                    scene,
+                    cam,
+                    poses[1:2],
+                    RenderSettings(samples=args.samples, denoise=True, exposure="auto", seed=seed),
+                ):
                     for k, v in photometric(f.rgb).items():
                         figures.setdefault(f"cycles {k}", []).append(v)
                 figures.setdefault("cycles s/frame", []).append(time.perf_counter() - t0)
-            print(f"  {fam} seed {seed}: {len(scene.objects)} objects, scene {build_s:.2f} s + MuJoCo compile "
-                  f"{compile_[-1]:.2f} s", flush=True)
+            print(
+                f"  {fam} seed {seed}: {len(scene.objects)} objects, scene {build_s:.2f} s + MuJoCo compile "
+                f"{compile_[-1]:.2f} s",
+                flush=True,
+            )
         rows.append((fam, figures, build, compile_))
-    print(f"\nRealism bands, {args.seeds} seeds x 3 frames (MuJoCo 640x480; Cycles {cw}x{ch}, {args.samples} spp, "
-          f"denoised, auto-exposure + AgX, 1 frame per seed). Mean [min-max] over frames.")
-    print(f"{'':<28}{'band':>11}{'NYUv2':>13}" + "".join(f"{f + ' ' + r:>22}" for f, _, _, _ in rows for r in ("mujoco", "cycles")))
+    print(
+        f"\nRealism bands, {args.seeds} seeds x 3 frames (MuJoCo 640x480; Cycles {cw}x{ch}, {args.samples} spp, "
+        f"denoised, auto-exposure + AgX, 1 frame per seed). Mean [min-max] over frames."
+    )
+    print(
+        f"{'':<28}{'band':>11}{'NYUv2':>13}"
+        + "".join(f"{f + ' ' + r:>22}" for f, _, _, _ in rows for r in ("mujoco", "cycles"))
+    )
     for key, (label, band, nyu) in BANDS.items():
         line = f"{label:<28}{band:>11}{nyu:>13}"
         for _, figures, _, _ in rows:
             for r in ("mujoco", "cycles"):
-                v = figures.get(f"{r} {key}") or (figures.get(f"mujoco {key}") if key in ("edge", "top5", "instances") else None)
+                v = figures.get(f"{r} {key}") or (
+                    figures.get(f"mujoco {key}") if key in ("edge", "top5", "instances") else None
+                )
                 if not v:
                     line += f"{'-':>22}"
                     continue
@@ -127,8 +147,14 @@ def main() -> None:
         print(line)
     print("\nScene building (make_scene) and MuJoCo compile, s per scene (goal: building < 2 s):")
     for fam, figures, build, compile_ in rows:
-        extra = f", Cycles {np.mean(figures['cycles s/frame']):.1f} s/frame incl. opening" if "cycles s/frame" in figures else ""
-        print(f"  {fam:<14} build {np.mean(build):.2f} (max {np.max(build):.2f}), compile {np.mean(compile_):.2f}{extra}")
+        extra = (
+            f", Cycles {np.mean(figures['cycles s/frame']):.1f} s/frame incl. opening"
+            if "cycles s/frame" in figures
+            else ""
+        )
+        print(
+            f"  {fam:<14} build {np.mean(build):.2f} (max {np.max(build):.2f}), compile {np.mean(compile_):.2f}{extra}"
+        )
 
 
 if __name__ == "__main__":

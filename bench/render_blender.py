@@ -53,8 +53,15 @@ def run(name: str, scene, camera, settings: RenderSettings, poses: np.ndarray) -
             times.append(time.perf_counter() - t0)
             cpu.append(cpu_s() - c0)
             truth.append(getattr(r, "last_seconds", {}).get("ground_truth", float("nan")))
-        return dict(open=t_open, first=first, per_frame=float(np.mean(times)), cpu=float(np.mean(cpu)), truth=float(np.mean(truth)),
-                    rss=rss_mb(), device=getattr(r, "device", "EGL" if name == "mujoco" else "?"))
+        return dict(
+            open=t_open,
+            first=first,
+            per_frame=float(np.mean(times)),
+            cpu=float(np.mean(cpu)),
+            truth=float(np.mean(truth)),
+            rss=rss_mb(),
+            device=getattr(r, "device", "EGL" if name == "mujoco" else "?"),
+        )
     finally:
         r.close()
 
@@ -70,22 +77,28 @@ def main() -> None:
     poses = traj.poses(np.linspace(traj.t_start, traj.t_end, args.frames + 1))
     camera = PinholeCamera.default_for(640, 480)
     print(f"load average before: {os.getloadavg()[0]:.1f}")
-    print(f"renderers at 640x480, {args.preset} scene, {args.frames} timed frames + 1 warm-up, "
-          f"{os.cpu_count()} CPUs ({platform.processor() or platform.machine()}), MUJOCO_GL={os.environ['MUJOCO_GL']}")
+    print(
+        f"renderers at 640x480, {args.preset} scene, {args.frames} timed frames + 1 warm-up, "
+        f"{os.cpu_count()} CPUs ({platform.processor() or platform.machine()}), MUJOCO_GL={os.environ['MUJOCO_GL']}"
+    )
     rows = [
         ("mujoco (baseline, default quality)", "mujoco", RenderSettings("default")),
         (f"blender cycles {args.samples} spp", "blender", RenderSettings(samples=args.samples)),
         (f"blender cycles {args.samples} spp + denoise", "blender", RenderSettings(samples=args.samples, denoise=True)),
         ("blender workbench", "blender", RenderSettings(engine="workbench", samples=8)),
     ]
-    print(f"{'renderer':<36} {'device':>6} {'open s':>7} {'first s':>8} {'s/frame':>8} {'cpu s':>7} {'of it GT':>9} {'x mujoco':>9} {'RSS MB':>7}")
+    print(
+        f"{'renderer':<36} {'device':>6} {'open s':>7} {'first s':>8} {'s/frame':>8} {'cpu s':>7} {'of it GT':>9} {'x mujoco':>9} {'RSS MB':>7}"
+    )
     base = None
     for label, name, settings in rows:
         m = run(name, scene, camera, settings, poses)
         base = base or m["per_frame"]
         truth = "-" if np.isnan(m["truth"]) else f"{m['truth']:.3f}"
-        print(f"{label:<36} {m['device']:>6} {m['open']:>7.2f} {m['first']:>8.2f} {m['per_frame']:>8.3f} "
-              f"{m['cpu']:>7.2f} {truth:>9} {m['per_frame'] / base:>9.0f} {m['rss']:>7.0f}")
+        print(
+            f"{label:<36} {m['device']:>6} {m['open']:>7.2f} {m['first']:>8.2f} {m['per_frame']:>8.3f} "
+            f"{m['cpu']:>7.2f} {truth:>9} {m['per_frame'] / base:>9.0f} {m['rss']:>7.0f}"
+        )
 
 
 if __name__ == "__main__":

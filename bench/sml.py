@@ -44,6 +44,7 @@ WIDTH, HEIGHT = 384, 288
 
 def time_ms(run, device: str, warmup: int, repeats: int) -> tuple[float, float]:
     """Median and minimum milliseconds per call."""
+
     def sync():
         if device == "cuda":
             torch.cuda.synchronize()
@@ -125,8 +126,13 @@ class ViDepthSml(nn.Module):
         self.scratch.refinenet1 = _FeatureFusionBlock(features, self.scratch.activation, expand=False)
         self.scratch.output_conv = nn.Module()
         self.scratch.output_conv.output_conv = nn.Sequential(
-            nn.Conv2d(features, features // 2, 3, 1, 1), _Interpolate(), nn.Conv2d(features // 2, 32, 3, 1, 1),
-            self.scratch.activation, nn.Conv2d(32, 1, 1, 1, 0), nn.Identity(), nn.Identity(),
+            nn.Conv2d(features, features // 2, 3, 1, 1),
+            _Interpolate(),
+            nn.Conv2d(features // 2, 32, 3, 1, 1),
+            self.scratch.activation,
+            nn.Conv2d(32, 1, 1, 1, 0),
+            nn.Identity(),
+            nn.Identity(),
         )
 
     def forward(self, x, d):
@@ -157,6 +163,7 @@ def vi_depth_baseline(ours: ScaleMapLearner):
 
 def time_interleaved(runs: dict, device: str, warmup: int, repeats: int) -> dict[str, tuple[float, float]]:
     """Median and minimum ms per call of each callable, timed in turn (so a busy machine slows them alike)."""
+
     def sync():
         if device == "cuda":
             torch.cuda.synchronize()
@@ -198,6 +205,7 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
         def run():
             with torch.inference_mode(), context():
                 return network(*inputs)
+
         return run
 
     runs = {"SML, ours as built": call(sml, x, ga_inv), "SML, prediction path": call(fast, x_fast, ga_inv)}
@@ -210,8 +218,10 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
             for name, out in (("ours as built", ours_out), ("prediction path", fast_out)):
                 depth_err = float((out[0] - ref[0]).abs().max() / ref[0].abs().max())
                 scale_err = float((out[1] - ref[1]).abs().max() / ref[1].abs().max())
-                print(f"{device}: {name} vs VI-Depth released: max relative difference depth {depth_err:.1e}, "
-                      f"scales {scale_err:.1e}")
+                print(
+                    f"{device}: {name} vs VI-Depth released: max relative difference depth {depth_err:.1e}, "
+                    f"scales {scale_err:.1e}"
+                )
     else:
         print("VI-Depth baseline skipped: its encoder needs geffnet (pip install geffnet, the `bench` extra)")
     runs["MiDaS small (mono)"] = call(midas, rgb)
@@ -232,11 +242,28 @@ def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "seqs"
         for seed in (0, 1):
-            generate(GenerateConfig(preset="indoor", frames=16, fps=10.0, width=WIDTH, height=HEIGHT, seed=seed,
-                                    quality="fast", sparse=("uniform:150:gt",)), root / f"seq{seed}", progress=False)
-        data = DataConfig(train=SourceConfig(kind="visynth", root=str(root), sparse="uniform_150_gt"),
-                          mono=MonoChoice("simulated"), cache_dir=str(Path(tmp) / "cache"),
-                          train_size=(HEIGHT, WIDTH), batch_size=batch, num_workers=0)
+            generate(
+                GenerateConfig(
+                    preset="indoor",
+                    frames=16,
+                    fps=10.0,
+                    width=WIDTH,
+                    height=HEIGHT,
+                    seed=seed,
+                    quality="fast",
+                    sparse=("uniform:150:gt",),
+                ),
+                root / f"seq{seed}",
+                progress=False,
+            )
+        data = DataConfig(
+            train=SourceConfig(kind="visynth", root=str(root), sparse="uniform_150_gt"),
+            mono=MonoChoice("simulated"),
+            cache_dir=str(Path(tmp) / "cache"),
+            train_size=(HEIGHT, WIDTH),
+            batch_size=batch,
+            num_workers=0,
+        )
         start = time.perf_counter()
         report = precompute(PrecomputeSpec.from_config(data, (0.1, 80.0), 0), data.cache_dir, progress=False)
         frames = len(CachedFrames(report.path, "train", InputSpec.parse("ga_depth,scaffolding"), (HEIGHT, WIDTH)))
@@ -245,8 +272,9 @@ def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
         inputs = InputSpec.parse("ga_depth,scaffolding")
         dataset = CachedFrames(report.path, "train", inputs, (HEIGHT, WIDTH), augment=True)
         for workers in (0, 2):
-            loader = torch.utils.data.DataLoader(dataset, batch_size=batch, shuffle=True, num_workers=workers,
-                                                 persistent_workers=workers > 0)
+            loader = torch.utils.data.DataLoader(
+                dataset, batch_size=batch, shuffle=True, num_workers=workers, persistent_workers=workers > 0
+            )
             for _ in loader:  # warm-up epoch (and worker start-up)
                 pass
             start, n = time.perf_counter(), 0
@@ -273,8 +301,10 @@ def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
         if device == "cuda":
             torch.cuda.synchronize()
         seconds = (time.perf_counter() - start) / steps
-        print(f"training step ({device}, batch {batch}, {HEIGHT}x{WIDTH}): {1000 * seconds:8.1f} ms = "
-              f"{batch / seconds:8.1f} samples/s  (the loader must beat this to keep the step fed)")
+        print(
+            f"training step ({device}, batch {batch}, {HEIGHT}x{WIDTH}): {1000 * seconds:8.1f} ms = "
+            f"{batch / seconds:8.1f} samples/s  (the loader must beat this to keep the step fed)"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -291,8 +321,10 @@ def main(argv: list[str] | None = None) -> int:
     if torch.cuda.is_available():
         settings += [("cuda", False), ("cuda", True)]
     print(f"SML inference at {WIDTH}x{HEIGHT}, batch 1, median (min) of {args.repeats} after {args.warmup} warm-up")
-    print(f"torch {torch.__version__}; CPU threads {torch.get_num_threads()}"
-          + (f"; GPU {torch.cuda.get_device_name(0)}" if torch.cuda.is_available() else "; no GPU"))
+    print(
+        f"torch {torch.__version__}; CPU threads {torch.get_num_threads()}"
+        + (f"; GPU {torch.cuda.get_device_name(0)}" if torch.cuda.is_available() else "; no GPU")
+    )
     print(f"{'device':<12} {'network':<26} {'ms/frame':>10} {'min ms':>8} {'fps':>7} {'vs VI-Depth':>12}")
     for device, amp in settings:
         rows = bench_device(device, amp, args.warmup, args.repeats)

@@ -50,7 +50,9 @@ def plain_lk_shi_tomasi(frames: list[np.ndarray]) -> list[int]:
     return counts
 
 
-def time_interleaved(runs: dict[str, object], frames: list[np.ndarray], repeats: int) -> dict[str, tuple[float, object]]:
+def time_interleaved(
+    runs: dict[str, object], frames: list[np.ndarray], repeats: int
+) -> dict[str, tuple[float, object]]:
     """Best ms/frame of each run over ``repeats`` rounds, the runs interleaved within each round so a busy
     machine slows them alike."""
     best: dict[str, tuple[float, object]] = {name: (np.inf, None) for name in runs}
@@ -68,6 +70,7 @@ def tracker_run(make):
     def run(frames):
         tracker = make()
         return [len(tracker.track(f)) for f in frames]
+
     return run
 
 
@@ -82,12 +85,16 @@ def main() -> None:
     runs = {
         "plain OpenCV LK + Shi-Tomasi (baseline)": plain_lk_shi_tomasi,
         "vins (VINS-Mono front end)": tracker_run(lambda: VinsTracker(VinsParams(max_features=POINTS), K)),
-        "vins + forward-backward check": tracker_run(lambda: VinsTracker(VinsParams(max_features=POINTS, forward_backward=True), K)),
+        "vins + forward-backward check": tracker_run(
+            lambda: VinsTracker(VinsParams(max_features=POINTS, forward_backward=True), K)
+        ),
         "xivo (FAST, small mask, mature tracks)": tracker_run(lambda: XivoTracker(XivoParams(max_features=POINTS), K)),
     }
     best = time_interleaved(runs, frames, args.repeats)
-    print(f"{args.frames} synthetic frames {W}x{H}, {POINTS} points, best of {args.repeats} interleaved rounds, "
-          f"OpenCV {cv2.__version__}, 1 thread")
+    print(
+        f"{args.frames} synthetic frames {W}x{H}, {POINTS} points, best of {args.repeats} interleaved rounds, "
+        f"OpenCV {cv2.__version__}, 1 thread"
+    )
     print(f"{'method':42s} {'ms/frame':>9s} {'points/frame':>13s}")
     baseline_ms = next(iter(best.values()))[0]
     for name, (ms, counts) in best.items():

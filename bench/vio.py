@@ -43,8 +43,21 @@ def main() -> None:
         tmp = tempfile.TemporaryDirectory()
         seq_dir = Path(tmp.name) / "seq"
         print("rendering a 5 s 640x480 sequence (not timed) ...")
-        generate(GenerateConfig(preset="indoor", trajectory="handheld", frames=150, fps=30.0, width=640, height=480,
-                                seed=7, quality="fast", imu="d435i"), seq_dir, progress=False)
+        generate(
+            GenerateConfig(
+                preset="indoor",
+                trajectory="handheld",
+                frames=150,
+                fps=30.0,
+                width=640,
+                height=480,
+                seed=7,
+                quality="fast",
+                imu="d435i",
+            ),
+            seq_dir,
+            progress=False,
+        )
     seq = load_sequence(seq_dir)
     n = len(seq) if args.frames is None else min(args.frames, len(seq))
     frames = [seq[i] for i in range(n)]
@@ -69,18 +82,30 @@ def main() -> None:
     track_ms, vio_ms = 1e3 * np.array(t_track), 1e3 * np.array(t_vio)
     total = track_ms + vio_ms
     fps = seq.fps
-    print(f"{n} frames {w}x{h}, {np.mean([len(t) for t in tracked]):.0f} tracks per frame (max {args.points}), "
-          f"{src.vio.counters.keyframes} keyframes; sequence frame rate {fps:g} fps ({1e3 / fps:.1f} ms/frame)")
-    print(f"  tracker alone (vins)      {track_ms.mean():7.1f} ms/frame  ({1e3 / track_ms.mean():6.1f} fps)   p95 {np.percentile(track_ms, 95):6.1f} ms")
-    print(f"  VIO back end alone        {vio_ms.mean():7.1f} ms/frame  ({1e3 / vio_ms.mean():6.1f} fps)   p95 {np.percentile(vio_ms, 95):6.1f} ms")
-    print(f"  tracker + VIO             {total.mean():7.1f} ms/frame  ({1e3 / total.mean():6.1f} fps)   p95 {np.percentile(total, 95):6.1f} ms")
+    print(
+        f"{n} frames {w}x{h}, {np.mean([len(t) for t in tracked]):.0f} tracks per frame (max {args.points}), "
+        f"{src.vio.counters.keyframes} keyframes; sequence frame rate {fps:g} fps ({1e3 / fps:.1f} ms/frame)"
+    )
+    print(
+        f"  tracker alone (vins)      {track_ms.mean():7.1f} ms/frame  ({1e3 / track_ms.mean():6.1f} fps)   p95 {np.percentile(track_ms, 95):6.1f} ms"
+    )
+    print(
+        f"  VIO back end alone        {vio_ms.mean():7.1f} ms/frame  ({1e3 / vio_ms.mean():6.1f} fps)   p95 {np.percentile(vio_ms, 95):6.1f} ms"
+    )
+    print(
+        f"  tracker + VIO             {total.mean():7.1f} ms/frame  ({1e3 / total.mean():6.1f} fps)   p95 {np.percentile(total, 95):6.1f} ms"
+    )
     cpu = 1e3 * (np.array(cpu_track) + np.array(cpu_vio))
-    print(f"  CPU time (all threads)    tracker {1e3 * np.mean(cpu_track):.1f} + VIO {1e3 * np.mean(cpu_vio):.1f} = {cpu.mean():.1f} ms/frame "
-          "(less sensitive to other processes on a shared machine)")
+    print(
+        f"  CPU time (all threads)    tracker {1e3 * np.mean(cpu_track):.1f} + VIO {1e3 * np.mean(cpu_vio):.1f} = {cpu.mean():.1f} ms/frame "
+        "(less sensitive to other processes on a shared machine)"
+    )
     # What the code costs, whatever the neighbours do: on two free cores the frame rate is about 1000 / CPU ms.
     verdict = "keeps up with" if 1e3 / cpu.mean() >= fps else "falls short of"
-    print(f"  -> by CPU time, tracker + VIO run at {1e3 / cpu.mean():.1f} fps: it {verdict} the {fps:g} fps sequence "
-          f"(wall time here: {1e3 / total.mean():.1f} fps); the VIO adds x{cpu.mean() / (1e3 * np.mean(cpu_track)):.2f} to the tracker")
+    print(
+        f"  -> by CPU time, tracker + VIO run at {1e3 / cpu.mean():.1f} fps: it {verdict} the {fps:g} fps sequence "
+        f"(wall time here: {1e3 / total.mean():.1f} fps); the VIO adds x{cpu.mean() / (1e3 * np.mean(cpu_track)):.2f} to the tracker"
+    )
     if tmp is not None:
         tmp.cleanup()
 

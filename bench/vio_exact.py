@@ -44,11 +44,17 @@ def main() -> None:
     src.finish()
     r, rel = src.report, np.concatenate(rel)
     tr = r["trajectory"]
-    print(f"{args.sequence}: {len(seq)} frames, {tr['duration_s']:.1f} s, path {tr['path_length_m']:.2f} m, IMU {seq.meta['imu']['preset']}")
-    print(f"  ATE SE(3) {1e3 * tr['ate_se3_rmse_m']:.3f} mm   Sim(3) {1e3 * tr['ate_sim3_rmse_m']:.3f} mm   "
-          f"scale error {tr['scale_error_percent']:+.4f} %   RPE 1 m {1e3 * tr['rpe_1m']['translation_rmse_m']:.3f} mm")
-    print(f"  sparse depth vs the true point depth: {len(rel)} points, median {100 * np.median(rel):.4f} %, "
-          f"mean {100 * rel.mean():.4f} %, 95th pct {100 * np.percentile(rel, 95):.4f} %, within 0.1 %: {100 * np.mean(rel < 1e-3):.1f} % of points")
+    print(
+        f"{args.sequence}: {len(seq)} frames, {tr['duration_s']:.1f} s, path {tr['path_length_m']:.2f} m, IMU {seq.meta['imu']['preset']}"
+    )
+    print(
+        f"  ATE SE(3) {1e3 * tr['ate_se3_rmse_m']:.3f} mm   Sim(3) {1e3 * tr['ate_sim3_rmse_m']:.3f} mm   "
+        f"scale error {tr['scale_error_percent']:+.4f} %   RPE 1 m {1e3 * tr['rpe_1m']['translation_rmse_m']:.3f} mm"
+    )
+    print(
+        f"  sparse depth vs the true point depth: {len(rel)} points, median {100 * np.median(rel):.4f} %, "
+        f"mean {100 * rel.mean():.4f} %, 95th pct {100 * np.percentile(rel, 95):.4f} %, within 0.1 %: {100 * np.mean(rel < 1e-3):.1f} % of points"
+    )
     print(f"  counts {r['counts']}")
 
 

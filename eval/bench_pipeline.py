@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from eval.reference_numbers import RUNTIME_REFERENCE, RUNTIME_TABLE
 from base.errors import InputError
+from eval.reference_numbers import RUNTIME_REFERENCE, RUNTIME_TABLE
 
 STAGES = (
     ("depth_inference", "Depth inference (MiDaS-small)"),
@@ -52,11 +52,15 @@ class BenchConfig:
         for name in ("height", "width"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 32 or value % 32:
-                raise InputError(f"bench pipeline: --{name} must be a positive multiple of 32 (the SML's stride), got {value!r}")
+                raise InputError(
+                    f"bench pipeline: --{name} must be a positive multiple of 32 (the SML's stride), got {value!r}"
+                )
         if not isinstance(self.points, int) or self.points < 3:
             raise InputError(f"bench pipeline: --points must be an integer >= 3, got {self.points!r}")
         if self.points > self.height * self.width // 4:
-            raise InputError(f"bench pipeline: --points {self.points} is too many for a {self.width}x{self.height} frame")
+            raise InputError(
+                f"bench pipeline: --points {self.points} is too many for a {self.width}x{self.height} frame"
+            )
         if not isinstance(self.runs, int) or self.runs < 1:
             raise InputError(f"bench pipeline: --runs must be a positive integer, got {self.runs!r}")
         if not isinstance(self.warmup, int) or self.warmup < 0:
@@ -136,13 +140,19 @@ def bench_device(device: str, config: BenchConfig) -> DeviceTimings:
     if device == "cuda" and not torch.cuda.is_available():
         raise InputError("bench pipeline: --device cuda, but torch sees no CUDA device")
     torch.manual_seed(config.seed)
-    midas = (load_midas_small(config.midas_weights) if config.midas_weights else midas_small_network()).eval().to(device)
+    midas = (
+        (load_midas_small(config.midas_weights) if config.midas_weights else midas_small_network()).eval().to(device)
+    )
     sml = (load_checkpoint(config.sml_checkpoint) if config.sml_checkpoint else ScaleMapLearner()).eval().to(device)
     spec = sml.inputs or InputSpec()
     network = inference_network(sml)  # as the prediction path runs it (BatchNorm folded, channels-last)
     if set(spec.channels) - {"ga_depth", "scaffolding", "confidence"}:
-        raise InputError(f"bench pipeline: the SML's inputs {list(spec.channels)} need RGB channels the bench does not build")
-    rgb, _depth, sparse_depth, sparse_valid, mono_inv = synthetic_frame(config.height, config.width, config.points, config.seed)
+        raise InputError(
+            f"bench pipeline: the SML's inputs {list(spec.channels)} need RGB channels the bench does not build"
+        )
+    rgb, _depth, sparse_depth, sparse_valid, mono_inv = synthetic_frame(
+        config.height, config.width, config.points, config.seed
+    )
     valid_range, prediction_range = DepthRange(0.2, 5.0), DepthRange(0.1, 8.0)  # VOID's
     stats = NormStats(0.5, 0.3, 0.5, 0.2)  # any finite values cost the same
     net_h, net_w = midas_small_input_size(config.height, config.width)
@@ -243,8 +253,9 @@ def format_report(results: list[DeviceTimings], config: BenchConfig) -> str:
     lines.append("|" + "|".join("---" for _ in headers) + "|")
     for key, label in STAGES:
         cells = [label]
-        cells += [f"{r.stages[key].mean_ms:.2f}" + (" *" if r.device == "cpu" and key in COPY_STAGES else "")
-                  for r in results]
+        cells += [
+            f"{r.stages[key].mean_ms:.2f}" + (" *" if r.device == "cpu" and key in COPY_STAGES else "") for r in results
+        ]
         cells += [f"{r.stages[key].median_ms:.2f}" for r in results]
         ref = orin.stages_ms.get(key), orin_trt.stages_ms.get(key)
         cells += [f"{v:.1f}" if v is not None else "—" for v in ref]
@@ -260,12 +271,18 @@ def format_report(results: list[DeviceTimings], config: BenchConfig) -> str:
     lines.append("Baseline for the scaffolding stage (VI-Depth's scipy griddata at every pixel, same frame):")
     for r in results:
         ours = r.stages["scaffolding"].mean_ms
-        lines.append(f"  {r.device}: griddata {r.baseline_scaffolding_ms:.2f} ms vs ours {ours:.2f} ms "
-                     f"({r.baseline_scaffolding_ms / ours:.1f}x faster)" if ours > 0 else "")
+        lines.append(
+            f"  {r.device}: griddata {r.baseline_scaffolding_ms:.2f} ms vs ours {ours:.2f} ms "
+            f"({r.baseline_scaffolding_ms / ours:.1f}x faster)"
+            if ours > 0
+            else ""
+        )
     lines.append("")
     lines.append("* on the CPU there is no device copy; the row times the host-side tensor conversion only.")
-    lines.append(f"Paper: {RUNTIME_TABLE}; our SML runs in plain PyTorch (fp32), not TensorRT. Our 'SML input "
-                 "channels' row is work the paper's table does not list separately.")
+    lines.append(
+        f"Paper: {RUNTIME_TABLE}; our SML runs in plain PyTorch (fp32), not TensorRT. Our 'SML input "
+        "channels' row is work the paper's table does not list separately."
+    )
     return "\n".join(lines)
 
 

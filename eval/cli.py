@@ -25,17 +25,22 @@ def register(sub) -> None:
 
 def _register_demo(sub) -> None:
     p = sub.add_parser(
-        "demo", help="the main job: build data, train the SML, evaluate GA vs GA+SML on held-out scenes, report",
+        "demo",
+        help="the main job: build data, train the SML, evaluate GA vs GA+SML on held-out scenes, report",
         description="Builds a MuJoCo training set and held-out test sets (training condition, sparsity shift, and a "
-                    "Blender/Cycles renderer shift when bpy is installed), checks the IMU, trains the SML, evaluates GA "
-                    "against GA+SML on each test set and writes DIR/report.md and a self-contained DIR/report.html. "
-                    "Re-running the same command resumes: finished stages are skipped.")
+        "Blender/Cycles renderer shift when bpy is installed), checks the IMU, trains the SML, evaluates GA "
+        "against GA+SML on each test set and writes DIR/report.md and a self-contained DIR/report.html. "
+        "Re-running the same command resumes: finished stages are skipped.",
+    )
     p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     p.add_argument("--quick", action="store_true", help="the smaller profile (under 5 minutes on 2 CPU cores)")
     p.add_argument("--profile", default=None, help=argparse.SUPPRESS)  # full | quick | tiny (the tests')
-    p.add_argument("--mono", default="simulated",
-                   help="monocular depth: simulated[:SEED] (a stand-in from ground truth, labelled so) | "
-                        "midas_small:WEIGHTS | visynth:CKPT (a train-mono network) | hf:FOLDER (default: simulated)")
+    p.add_argument(
+        "--mono",
+        default="simulated",
+        help="monocular depth: simulated[:SEED] (a stand-in from ground truth, labelled so) | "
+        "midas_small:WEIGHTS | visynth:CKPT (a train-mono network) | hf:FOLDER (default: simulated)",
+    )
     p.add_argument("--workers", type=int, default=None, help="sequences rendered at once (default: half the cores)")
     p.add_argument("--seed", type=int, default=0, help="root seed of data, training and evaluation (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -44,14 +49,15 @@ def _register_demo(sub) -> None:
 
 def demo_command(args) -> int:
     from base.errors import InputError
-
     from eval.demo import DemoConfig, run_demo
 
     if args.quick and args.profile not in (None, "quick"):
         raise InputError(f"--quick and --profile {args.profile} contradict each other; give one")
     profile = args.profile or ("quick" if args.quick else "full")
-    result = run_demo(DemoConfig(out=args.out, profile=profile, seed=args.seed, mono=args.mono, workers=args.workers),
-                      progress=not args.quiet)
+    result = run_demo(
+        DemoConfig(out=args.out, profile=profile, seed=args.seed, mono=args.mono, workers=args.workers),
+        progress=not args.quiet,
+    )
     print(result.summary_line())
     return 0
 
@@ -61,36 +67,67 @@ def demo_command(args) -> int:
 
 def _register_eval(sub) -> None:
     p = sub.add_parser(
-        "eval", help="evaluate GA only and GA+SML on a dataset (tables, figures, the paper's numbers beside ours)",
+        "eval",
+        help="evaluate GA only and GA+SML on a dataset (tables, figures, the paper's numbers beside ours)",
         description="Evaluate GA only and GA+SML on the same pixels; writes results.md / .csv / .json, frames.csv "
-                    "(per-frame metrics) and figures/frames.png in the paper's row layout.",
+        "(per-frame metrics) and figures/frames.png in the paper's row layout.",
     )
-    p.add_argument("--checkpoint", required=True, metavar="CKPT",
-                   help="SML checkpoint (from `visynth train`, or an official VI-Depth one), or 'none' for GA only")
-    p.add_argument("--dataset", required=True, metavar="KIND:PATH",
-                   help="void:RELEASE_ROOT | nyuv2:LABELED_MAT | tartanair:ROOT | visynth:FOLDER")
-    p.add_argument("--protocol", default=None, help="void | nyuv2 | tartanair | synthetic (default: the dataset's own; "
-                                                    "visynth: synthetic)")
-    p.add_argument("--sparse", default=None,
-                   help="void: 150|500|1500 (default 150); nyuv2: uniform:N|harris_kmeans:N; tartanair: PATTERN:POINTS"
-                        "[:SOURCE]; visynth: a stored set NAME or PATTERN:POINTS[:SOURCE]")
-    p.add_argument("--mono", default="simulated",
-                   help="simulated[:SEED][:KEY=VALUE,...] (a stand-in from ground truth, labelled as such; KEY a "
-                        "training.mono.SimulatedErrors field) | midas_small:WEIGHTS | precomputed:DIR | hf:FOLDER "
-                        "(default: simulated)")
-    p.add_argument("--depth-model", default=None,
-                   help="the network that made precomputed / hf depth (e.g. dpt_hybrid), to show the paper's rows")
+    p.add_argument(
+        "--checkpoint",
+        required=True,
+        metavar="CKPT",
+        help="SML checkpoint (from `visynth train`, or an official VI-Depth one), or 'none' for GA only",
+    )
+    p.add_argument(
+        "--dataset",
+        required=True,
+        metavar="KIND:PATH",
+        help="void:RELEASE_ROOT | nyuv2:LABELED_MAT | tartanair:ROOT | visynth:FOLDER",
+    )
+    p.add_argument(
+        "--protocol",
+        default=None,
+        help="void | nyuv2 | tartanair | synthetic (default: the dataset's own; visynth: synthetic)",
+    )
+    p.add_argument(
+        "--sparse",
+        default=None,
+        help="void: 150|500|1500 (default 150); nyuv2: uniform:N|harris_kmeans:N; tartanair: PATTERN:POINTS"
+        "[:SOURCE]; visynth: a stored set NAME or PATTERN:POINTS[:SOURCE]",
+    )
+    p.add_argument(
+        "--mono",
+        default="simulated",
+        help="simulated[:SEED][:KEY=VALUE,...] (a stand-in from ground truth, labelled as such; KEY a "
+        "training.mono.SimulatedErrors field) | midas_small:WEIGHTS | precomputed:DIR | hf:FOLDER "
+        "(default: simulated)",
+    )
+    p.add_argument(
+        "--depth-model",
+        default=None,
+        help="the network that made precomputed / hf depth (e.g. dpt_hybrid), to show the paper's rows",
+    )
     p.add_argument("--split", default=None, help="void / nyuv2: train | test (default test); visynth: DIR/<split>/")
     p.add_argument("--max-frames", type=int, default=None, help="evaluate only the first N frames")
     p.add_argument("--figures", type=int, default=3, help="frames drawn in figures/frames.png (0: none; default 3)")
-    p.add_argument("--norm", default=None, metavar="GA_MEAN,GA_STD,SC_MEAN,SC_STD",
-                   help="SML input normalisation, for checkpoints that do not store it")
-    p.add_argument("--network-size", default="train",
-                   help="the size the SML runs at: train (the checkpoint's training scale; default) | native | HxW")
+    p.add_argument(
+        "--norm",
+        default=None,
+        metavar="GA_MEAN,GA_STD,SC_MEAN,SC_STD",
+        help="SML input normalisation, for checkpoints that do not store it",
+    )
+    p.add_argument(
+        "--network-size",
+        default="train",
+        help="the size the SML runs at: train (the checkpoint's training scale; default) | native | HxW",
+    )
     p.add_argument("--device", default="auto", help="auto | cpu | cuda")
     p.add_argument("--seed", type=int, default=0, help="root seed for drawn sparse points and the stand-in")
-    p.add_argument("--save-predictions", action="store_true",
-                   help="also write predictions/NNNNNN.npz (GA, SML and ground-truth depth of each scored frame)")
+    p.add_argument(
+        "--save-predictions",
+        action="store_true",
+        help="also write predictions/NNNNNN.npz (GA, SML and ground-truth depth of each scored frame)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=eval_command)
@@ -120,19 +157,33 @@ def eval_command(args) -> int:
 
 def _register_eval_mono(sub) -> None:
     p = sub.add_parser(
-        "eval-mono", help="zero-shot relative-depth evaluation of a monocular network (MiDaS protocol)",
+        "eval-mono",
+        help="zero-shot relative-depth evaluation of a monocular network (MiDaS protocol)",
         description="Per image: least-squares scale and shift in inverse depth, then AbsRel and delta1 in depth, beside "
-                    "a trivial baseline (the training set's mean inverse-depth image, aligned the same way). Writes "
-                    "results.md / .csv / .json, frames.csv and figures/mono.png. See docs/mono.md.")
-    p.add_argument("--checkpoint", required=True, metavar="CKPT|visynth:CKPT|midas_small:WEIGHTS",
-                   help="a `visynth train-mono` checkpoint, or MiDaS-small weights (midas_v21_small_256.pt)")
-    p.add_argument("--dataset", required=True, metavar="KIND:PATH",
-                   help="void:RELEASE_ROOT | nyuv2:LABELED_MAT | tartanair:ROOT | visynth:FOLDER")
+        "a trivial baseline (the training set's mean inverse-depth image, aligned the same way). Writes "
+        "results.md / .csv / .json, frames.csv and figures/mono.png. See docs/mono.md.",
+    )
+    p.add_argument(
+        "--checkpoint",
+        required=True,
+        metavar="CKPT|visynth:CKPT|midas_small:WEIGHTS",
+        help="a `visynth train-mono` checkpoint, or MiDaS-small weights (midas_v21_small_256.pt)",
+    )
+    p.add_argument(
+        "--dataset",
+        required=True,
+        metavar="KIND:PATH",
+        help="void:RELEASE_ROOT | nyuv2:LABELED_MAT | tartanair:ROOT | visynth:FOLDER",
+    )
     p.add_argument("--split", default=None, help="void / nyuv2: train | test (default test); visynth: DIR/<split>/")
     p.add_argument("--protocol", default=None, help="void | nyuv2 | tartanair | synthetic (default: the dataset's own)")
-    p.add_argument("--baseline", default=None, metavar="CKPT",
-                   help="the train-mono checkpoint whose training-set mean inverse-depth image is the baseline "
-                        "(default: --checkpoint's own; required for midas_small weights)")
+    p.add_argument(
+        "--baseline",
+        default=None,
+        metavar="CKPT",
+        help="the train-mono checkpoint whose training-set mean inverse-depth image is the baseline "
+        "(default: --checkpoint's own; required for midas_small weights)",
+    )
     p.add_argument("--max-frames", type=int, default=None, help="evaluate only the first N frames")
     p.add_argument("--figures", type=int, default=4, help="frames drawn in figures/mono.png (0: none)")
     p.add_argument("--device", default="cpu", help="cpu | cuda")
@@ -149,9 +200,17 @@ def eval_mono_command(args) -> int:
         raise InputError(f"--max-frames must be a positive integer, got {args.max_frames}")
     if args.figures < 0:
         raise InputError(f"--figures must be >= 0, got {args.figures}")
-    config = MonoEvalConfig(checkpoint=args.checkpoint, dataset=args.dataset, out=args.out, split=args.split,
-                            protocol=args.protocol, baseline=args.baseline, max_frames=args.max_frames,
-                            figures=args.figures, device=args.device)
+    config = MonoEvalConfig(
+        checkpoint=args.checkpoint,
+        dataset=args.dataset,
+        out=args.out,
+        split=args.split,
+        protocol=args.protocol,
+        baseline=args.baseline,
+        max_frames=args.max_frames,
+        figures=args.figures,
+        device=args.device,
+    )
     return _print_result(run_mono_eval(config, progress=not args.quiet))
 
 
@@ -161,16 +220,22 @@ def eval_mono_command(args) -> int:
 def _register_study(sub) -> None:
     p = sub.add_parser("study", help="sparsity and sim-to-real transfer studies")
     studies = p.add_subparsers(dest="study", required=True, metavar="STUDY")
-    s = studies.add_parser("sparsity", help="sweep sparse patterns x densities (x depth sources): GA and GA+SML each",
-                           description="Sweep sparse patterns x densities (x sparse depth sources) over a dataset; "
-                                       "writes sparsity.md / .csv / .json and plots (error vs density, coverage vs error).")
+    s = studies.add_parser(
+        "sparsity",
+        help="sweep sparse patterns x densities (x depth sources): GA and GA+SML each",
+        description="Sweep sparse patterns x densities (x sparse depth sources) over a dataset; "
+        "writes sparsity.md / .csv / .json and plots (error vs density, coverage vs error).",
+    )
     s.add_argument("--config", required=True, help="YAML study config (see eval.studies.SparsityConfig)")
     s.add_argument("--out", default=None, help="output folder (overrides the config's out)")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=sparsity_command)
-    t = studies.add_parser("transfer", help="train on one domain, evaluate zero-shot on the others: one table",
-                           description="Train the SML on each training domain (with `visynth train`'s trainer) and "
-                                       "evaluate it on every domain; writes transfer.md / .csv / .json.")
+    t = studies.add_parser(
+        "transfer",
+        help="train on one domain, evaluate zero-shot on the others: one table",
+        description="Train the SML on each training domain (with `visynth train`'s trainer) and "
+        "evaluate it on every domain; writes transfer.md / .csv / .json.",
+    )
     t.add_argument("--config", required=True, help="YAML study config (see eval.studies.TransferConfig)")
     t.add_argument("--out", default=None, help="output folder (overrides the config's out)")
     t.add_argument("--quiet", action="store_true")
@@ -199,9 +264,12 @@ def transfer_command(args) -> int:
 def _register_bench(sub) -> None:
     p = sub.add_parser("bench", help="runtime benchmarks")
     benches = p.add_subparsers(dest="bench", required=True, metavar="BENCH")
-    b = benches.add_parser("pipeline", help="per-stage runtime: depth inference, GA, scaffolding, SML (paper's table)",
-                           description="Per-stage runtime of the whole pipeline, beside the paper's Jetson numbers; "
-                                       "on the CPU, and on the GPU when torch sees one.")
+    b = benches.add_parser(
+        "pipeline",
+        help="per-stage runtime: depth inference, GA, scaffolding, SML (paper's table)",
+        description="Per-stage runtime of the whole pipeline, beside the paper's Jetson numbers; "
+        "on the CPU, and on the GPU when torch sees one.",
+    )
     b.add_argument("--device", default="auto", help="auto (CPU, plus CUDA when available) | cpu | cuda")
     b.add_argument("--runs", type=int, default=100, help="timed runs (default 100, as the paper)")
     b.add_argument("--warmup", type=int, default=20, help="warm-up runs dropped first (default 20, as the paper)")
@@ -231,8 +299,15 @@ def bench_pipeline_command(args) -> int:
         if args.threads < 1:
             raise InputError(f"--threads must be a positive integer, got {args.threads}")
         torch.set_num_threads(args.threads)
-    config = BenchConfig(height=args.height, width=args.width, points=args.points, runs=args.runs, warmup=args.warmup,
-                         midas_weights=args.midas_weights, sml_checkpoint=args.sml_checkpoint)
+    config = BenchConfig(
+        height=args.height,
+        width=args.width,
+        points=args.points,
+        runs=args.runs,
+        warmup=args.warmup,
+        midas_weights=args.midas_weights,
+        sml_checkpoint=args.sml_checkpoint,
+    )
     devices = default_devices() if args.device == "auto" else [args.device]
     print(format_report(run_bench(config, devices), config))
     return 0

@@ -51,7 +51,9 @@ def _merge(base: Mapping, override: Mapping) -> dict:
     """``override`` deep-merged onto ``base`` (mappings merge key by key; anything else replaces)."""
     out = dict(base)
     for key, value in override.items():
-        out[key] = _merge(base[key], value) if isinstance(value, Mapping) and isinstance(base.get(key), Mapping) else value
+        out[key] = (
+            _merge(base[key], value) if isinstance(value, Mapping) and isinstance(base.get(key), Mapping) else value
+        )
     return out
 
 
@@ -78,8 +80,10 @@ class SparseRecipe:
         return f"{self.pattern}_{self.points}_{self.source}"
 
     def command(self, sequence: str) -> str:
-        return (f"visynth sparsify {sequence} --pattern {self.pattern} --points {self.points} --source {self.source} "
-                f"--params PARAMS.yaml  # pattern_params: {json.dumps(self.params)}")
+        return (
+            f"visynth sparsify {sequence} --pattern {self.pattern} --points {self.points} --source {self.source} "
+            f"--params PARAMS.yaml  # pattern_params: {json.dumps(self.params)}"
+        )
 
 
 @dataclass(frozen=True)
@@ -94,12 +98,27 @@ class TestSet:
 
 
 TEST_SETS = (
-    TestSet("training_condition", "held-out scenes, training condition", "data", "vins",
-            "training condition (MuJoCo renders, VINS-style points with ground-truth depth)"),
-    TestSet("sparsity_shift", "held-out scenes, sparsity shift", "data", "xivo",
-            "sparsity shift (XIVO-style FAST corners on texture, depth triangulated from tracks: VIO-like error)"),
-    TestSet("renderer_shift", "held-out scenes, renderer shift", "blender", "vins",
-            "renderer shift (new scenes path-traced by Blender/Cycles at low samples, VINS-style points)"),
+    TestSet(
+        "training_condition",
+        "held-out scenes, training condition",
+        "data",
+        "vins",
+        "training condition (MuJoCo renders, VINS-style points with ground-truth depth)",
+    ),
+    TestSet(
+        "sparsity_shift",
+        "held-out scenes, sparsity shift",
+        "data",
+        "xivo",
+        "sparsity shift (XIVO-style FAST corners on texture, depth triangulated from tracks: VIO-like error)",
+    ),
+    TestSet(
+        "renderer_shift",
+        "held-out scenes, renderer shift",
+        "blender",
+        "vins",
+        "renderer shift (new scenes path-traced by Blender/Cycles at low samples, VINS-style points)",
+    ),
 )
 
 
@@ -229,10 +248,15 @@ def stage_data(demo: Demo, progress: bool) -> dict:
         summary = build(load_config(path), demo.dataset_dir(name), workers=demo.config.workers, progress=progress)
         if summary.failed:
             failures = "; ".join(f"{sid}: {error}" for sid, error in summary.failures)
-            raise InputError(f"{demo.dataset_dir(name)}: {summary.failed} sequence(s) failed ({failures}); "
-                             "re-run the demo to retry them")
-        built[name] = {"sequences": summary.total, "config": demo.rel(path),
-                       "command": f"visynth dataset build --config {path} --out {demo.dataset_dir(name)}"}
+            raise InputError(
+                f"{demo.dataset_dir(name)}: {summary.failed} sequence(s) failed ({failures}); "
+                "re-run the demo to retry them"
+            )
+        built[name] = {
+            "sequences": summary.total,
+            "config": demo.rel(path),
+            "command": f"visynth dataset build --config {path} --out {demo.dataset_dir(name)}",
+        }
     return {"datasets": built, "blender": "blender" in names}
 
 
@@ -257,8 +281,9 @@ def stage_sparse(demo: Demo, progress: bool) -> dict:
         jobs += [(seq, recipes["vins"]) for seq in sequences_of(demo, "blender")]
     points: dict[str, list[float]] = {}
     for seq, recipe in tqdm(jobs, desc="sparse", unit="set", disable=not progress):
-        summary = sparsify_sequence(seq, recipe.name, recipe.pattern, recipe.points, recipe.source,
-                                    pattern_params=recipe.params, progress=False)
+        summary = sparsify_sequence(
+            seq, recipe.name, recipe.pattern, recipe.points, recipe.source, pattern_params=recipe.params, progress=False
+        )
         points.setdefault(recipe.name, []).append(float(summary.get("points_per_frame", {}).get("mean", 0.0)))
     return {"sets": len(jobs), "mean_points_per_frame": {k: sum(v) / len(v) for k, v in points.items()}}
 
@@ -292,21 +317,30 @@ def stage_imu(demo: Demo, progress: bool) -> dict:
         curve = allan_deviation(values, params.update_rate)
         fit = fit_allan(curve)
         curves[name] = (curve, fit)
-        fits[name] = {"noise_density": float(np.mean(fit.noise_density)), "random_walk": float(np.mean(fit.random_walk))}
+        fits[name] = {
+            "noise_density": float(np.mean(fit.noise_density)),
+            "random_walk": float(np.mean(fit.random_walk)),
+        }
         bar.update()
     bar.close()
     allan_png = demo.path("imu", "allan.png")
-    plot_allan(curves, allan_png, title=f"Allan deviation of a still {params.name} IMU, {minutes:g} min at "
-                                        f"{params.update_rate:g} Hz")
-    preset = {"gyro": {"noise_density": params.gyroscope_noise_density, "random_walk": params.gyroscope_random_walk},
-              "accel": {"noise_density": params.accelerometer_noise_density,
-                        "random_walk": params.accelerometer_random_walk}}
+    plot_allan(
+        curves,
+        allan_png,
+        title=f"Allan deviation of a still {params.name} IMU, {minutes:g} min at {params.update_rate:g} Hz",
+    )
+    preset = {
+        "gyro": {"noise_density": params.gyroscope_noise_density, "random_walk": params.gyroscope_random_walk},
+        "accel": {"noise_density": params.accelerometer_noise_density, "random_walk": params.accelerometer_random_walk},
+    }
     return {
         "sequence": demo.rel(sequence),
-        "check": {"intervals": int(len(errors.rotation_rad)),
-                  "rotation_rad": {"mean": float(np.mean(errors.rotation_rad)), "max": float(np.max(errors.rotation_rad))},
-                  "position_m": {"mean": float(np.mean(errors.position_m)), "max": float(np.max(errors.position_m))},
-                  "velocity_m_s": {"mean": float(np.mean(errors.velocity_m_s)), "max": float(np.max(errors.velocity_m_s))}},
+        "check": {
+            "intervals": int(len(errors.rotation_rad)),
+            "rotation_rad": {"mean": float(np.mean(errors.rotation_rad)), "max": float(np.max(errors.rotation_rad))},
+            "position_m": {"mean": float(np.mean(errors.position_m)), "max": float(np.max(errors.position_m))},
+            "velocity_m_s": {"mean": float(np.mean(errors.velocity_m_s)), "max": float(np.max(errors.velocity_m_s))},
+        },
         "allan": {"minutes": minutes, "rate_hz": float(params.update_rate), "fit": fits, "preset": preset},
         "commands": [f"visynth imu check {sequence}", f"visynth imu allan {csv} --out {allan_png}"],
     }
@@ -325,7 +359,9 @@ class StillCamera:
         from imu_synth.kinematics import MotionSample
 
         n, zeros = len(t), np.zeros((len(t), 3))
-        return MotionSample(np.asarray(t, float), np.broadcast_to(np.eye(3), (n, 3, 3)), zeros, zeros, zeros, zeros, zeros)
+        return MotionSample(
+            np.asarray(t, float), np.broadcast_to(np.eye(3), (n, 3, 3)), zeros, zeros, zeros, zeros, zeros
+        )
 
 
 def train_config_mapping(demo: Demo) -> dict:
@@ -335,8 +371,12 @@ def train_config_mapping(demo: Demo) -> dict:
     mono = MonoChoice.parse(demo.mono(), demo.config.seed)
     mapping = json.loads(json.dumps(demo.settings["train"]))  # a deep copy
     data = mapping.setdefault("data", {})
-    data["train"] = {"kind": "visynth", "root": str(demo.dataset_dir("data")), "split": "train",
-                     "sparse": demo.recipes()["vins"].name}
+    data["train"] = {
+        "kind": "visynth",
+        "root": str(demo.dataset_dir("data")),
+        "split": "train",
+        "sparse": demo.recipes()["vins"].name,
+    }
     data["mono"] = {"name": mono.name, "options": mono.options}
     data["cache_dir"] = str(demo.path("train_cache"))
     mapping.setdefault("trainer", {})["out_dir"] = str(demo.path("train"))
@@ -353,20 +393,29 @@ def stage_train(demo: Demo, progress: bool) -> dict:
     # A training killed part-way starts again from scratch: resuming mid-run would draw other batches than an
     # uninterrupted run, and the demo promises the same numbers either way. The cache (atomic) is kept.
     shutil.rmtree(demo.path("train"), ignore_errors=True)
-    result = run_training(dataclasses.replace(config, trainer=dataclasses.replace(config.trainer, progress_bar=progress)),
-                          progress=progress)
+    result = run_training(
+        dataclasses.replace(config, trainer=dataclasses.replace(config.trainer, progress_bar=progress)),
+        progress=progress,
+    )
     # Lightning ends fit() quietly on SIGTERM; a stage record must never call a cut-short training complete.
     t = config.trainer
     finished = (t.max_steps > 0 and result.global_step >= t.max_steps) or result.epoch >= t.max_epochs
     if not finished:
-        raise InputError(f"{demo.path('train')}: training stopped early (epoch {result.epoch}, step "
-                         f"{result.global_step}; interrupted?); run the demo again to train from the start")
+        raise InputError(
+            f"{demo.path('train')}: training stopped early (epoch {result.epoch}, step "
+            f"{result.global_step}; interrupted?); run the demo again to train from the start"
+        )
     kept = sorted(demo.path("train", "checkpoints").glob("*.ckpt"))
     if not kept:
         raise InputError(f"{demo.path('train')}: training produced no checkpoint")
-    return {"checkpoint": demo.rel(kept[-1]), "epoch": result.epoch, "global_step": result.global_step,
-            "log_dir": demo.rel(result.log_dir) if result.log_dir else None, "config": demo.rel(path),
-            "command": f"visynth train --config {path}"}
+    return {
+        "checkpoint": demo.rel(kept[-1]),
+        "epoch": result.epoch,
+        "global_step": result.global_step,
+        "log_dir": demo.rel(result.log_dir) if result.log_dir else None,
+        "config": demo.rel(path),
+        "command": f"visynth train --config {path}",
+    }
 
 
 def stage_eval(demo: Demo, progress: bool) -> dict:
@@ -382,23 +431,39 @@ def stage_eval(demo: Demo, progress: bool) -> dict:
         marker = folder / "done.json"
         sparse = recipes[test.sparse].name
         dataset = demo.dataset_dir(test.dataset)
-        command = (f"visynth eval --checkpoint {checkpoint} --dataset visynth:{dataset} --split test --sparse {sparse} "
-                   f"--mono {demo.mono()} --seed {demo.config.seed} --figures {demo.settings['figures']} "
-                   f"--device cpu --out {folder}")
+        command = (
+            f"visynth eval --checkpoint {checkpoint} --dataset visynth:{dataset} --split test --sparse {sparse} "
+            f"--mono {demo.mono()} --seed {demo.config.seed} --figures {demo.settings['figures']} "
+            f"--device cpu --out {folder}"
+        )
         if not marker.is_file():
             shutil.rmtree(folder, ignore_errors=True)
-            run_eval(EvalConfig(
-                dataset=DatasetArg.parse(f"visynth:{dataset}"), protocol=get_protocol("synthetic"), out=folder,
-                checkpoint=checkpoint, sparse=sparse, mono=demo.mono(), split="test",
-                figures=int(demo.settings["figures"]), device="cpu", seed=demo.config.seed,
-            ), progress=progress)
+            run_eval(
+                EvalConfig(
+                    dataset=DatasetArg.parse(f"visynth:{dataset}"),
+                    protocol=get_protocol("synthetic"),
+                    out=folder,
+                    checkpoint=checkpoint,
+                    sparse=sparse,
+                    mono=demo.mono(),
+                    split="test",
+                    figures=int(demo.settings["figures"]),
+                    device="cpu",
+                    seed=demo.config.seed,
+                ),
+                progress=progress,
+            )
             _write_json(marker, {"command": command})
         done[test.key] = {"results": demo.rel(folder / "results.json"), "command": command}
     return done
 
 
 STAGE_FUNCTIONS: dict[str, Callable[[Demo, bool], dict]] = {
-    "data": stage_data, "sparse": stage_sparse, "imu": stage_imu, "train": stage_train, "eval": stage_eval,
+    "data": stage_data,
+    "sparse": stage_sparse,
+    "imu": stage_imu,
+    "train": stage_train,
+    "eval": stage_eval,
 }
 
 
@@ -412,8 +477,12 @@ def collect_metrics(demo: Demo) -> dict:
     for test in demo.test_sets():
         results = read_json(demo.path("eval", test.key, "results.json"), "evaluation results")
         summaries = results.get("summaries", {})
-        entry = {"title": test.title, "condition": test.condition, "methods": summaries,
-                 "results": demo.rel(demo.path("eval", test.key, "results.json"))}
+        entry = {
+            "title": test.title,
+            "condition": test.condition,
+            "methods": summaries,
+            "results": demo.rel(demo.path("eval", test.key, "results.json")),
+        }
         ga, sml = summaries.get("GA only", {}).get("means", {}), summaries.get("GA+SML", {}).get("means", {})
         if ga.get("irmse") and sml.get("irmse") is not None:
             entry["irmse_reduction"] = 1.0 - sml["irmse"] / ga["irmse"]
@@ -435,10 +504,15 @@ class DemoResult:
     def summary_line(self) -> str:
         total = sum(t.wall_s for t in self.times)
         sets = self.metrics["test_sets"]
-        changes = ", ".join(f"{key.replace('_', ' ')} {-100 * s['irmse_reduction']:+.1f} %" for key, s in sets.items()
-                            if "irmse_reduction" in s)
-        return (f"visynth demo: iRMSE of GA+SML against GA on held-out scenes: {changes or 'not measured'}; "
-                f"{total:.0f} s in all; report {self.report_md}")
+        changes = ", ".join(
+            f"{key.replace('_', ' ')} {-100 * s['irmse_reduction']:+.1f} %"
+            for key, s in sets.items()
+            if "irmse_reduction" in s
+        )
+        return (
+            f"visynth demo: iRMSE of GA+SML against GA on held-out scenes: {changes or 'not measured'}; "
+            f"{total:.0f} s in all; report {self.report_md}"
+        )
 
 
 def _check_identity(demo: Demo) -> None:
@@ -447,8 +521,10 @@ def _check_identity(demo: Demo) -> None:
     if path.is_file():
         found = read_json(path, "demo settings").get("identity")
         if found != wanted:
-            raise InputError(f"{demo.out}: holds a demo run with other settings ({found}); this run asks for {wanted}. "
-                             "Use another --out, or delete the folder")
+            raise InputError(
+                f"{demo.out}: holds a demo run with other settings ({found}); this run asks for {wanted}. "
+                "Use another --out, or delete the folder"
+            )
     elif demo.out.is_dir() and any(p for p in demo.out.iterdir() if not p.name.startswith(".")):
         raise InputError(f"{demo.out}: the folder is not empty and holds no {DEMO_FILE}; choose an empty or new --out")
     _write_json(path, {"identity": wanted, "settings": demo.settings})

@@ -60,7 +60,9 @@ def inverse_depth(depth_m: np.ndarray) -> np.ndarray:
     return out
 
 
-def signed_inverse_error_per_km(pred_depth_m: np.ndarray, gt_depth_m: np.ndarray, valid: np.ndarray) -> np.ma.MaskedArray:
+def signed_inverse_error_per_km(
+    pred_depth_m: np.ndarray, gt_depth_m: np.ndarray, valid: np.ndarray
+) -> np.ma.MaskedArray:
     """z* - z^ in 1/km (ground truth minus prediction, as in eval.metrics' units); masked outside ``valid``.
 
     Positive where the prediction is farther than the ground truth (drawn red), negative where it is closer (blue).
@@ -73,8 +75,17 @@ def signed_inverse_error_per_km(pred_depth_m: np.ndarray, gt_depth_m: np.ndarray
 
 
 def _columns(has_sml: bool) -> list[str]:
-    columns = ["RGB", "sparse", "scaffolding", "regressed scales", "GA depth", "SML depth", "ground truth",
-               "GA error", "SML error"]
+    columns = [
+        "RGB",
+        "sparse",
+        "scaffolding",
+        "regressed scales",
+        "GA depth",
+        "SML depth",
+        "ground truth",
+        "GA error",
+        "SML error",
+    ]
     if not has_sml:
         columns = [c for c in columns if c not in ("regressed scales", "SML depth", "SML error")]
     return columns
@@ -100,7 +111,9 @@ def pipeline_figure(frames: Sequence[FigureFrame], title: str = ""):
     height, width = frames[0].gt_depth_m.shape
     panel_w = 1.9
     panel_h = panel_w * height / width + 0.55
-    fig = Figure(figsize=(panel_w * len(columns), panel_h * len(frames) + (0.4 if title else 0.0)), layout="constrained")
+    fig = Figure(
+        figsize=(panel_w * len(columns), panel_h * len(frames) + (0.4 if title else 0.0)), layout="constrained"
+    )
     if title:
         fig.suptitle(title, fontsize=9)
     axes = np.asarray(fig.subplots(len(frames), len(columns), squeeze=False))
@@ -108,7 +121,7 @@ def pipeline_figure(frames: Sequence[FigureFrame], title: str = ""):
         row = dict(zip(columns, axes[r]))
         gt_inv = inverse_depth(frame.gt_depth_m)
         shown = gt_inv[frame.eval_valid] if np.any(frame.eval_valid) else gt_inv[gt_inv > 0]
-        lo, hi = (np.percentile(shown, [2, 98]) if shown.size else (0.0, 1.0))
+        lo, hi = np.percentile(shown, [2, 98]) if shown.size else (0.0, 1.0)
         depth_norm = colors.Normalize(vmin=float(lo), vmax=float(max(hi, lo + 1e-6)))
         depth_cmap = _cmap(DEPTH_CMAP)
 
@@ -116,8 +129,15 @@ def pipeline_figure(frames: Sequence[FigureFrame], title: str = ""):
         sparse_ax = row["sparse"]
         sparse_ax.imshow(np.zeros((height, width)), cmap="gray", vmin=0, vmax=1)
         rows_, cols_ = np.nonzero(frame.sparse_depth_m > 0)
-        sparse_ax.scatter(cols_, rows_, c=inverse_depth(frame.sparse_depth_m)[rows_, cols_], cmap=depth_cmap,
-                          norm=depth_norm, s=max(4.0, 6.0 * width / 640), linewidths=0)
+        sparse_ax.scatter(
+            cols_,
+            rows_,
+            c=inverse_depth(frame.sparse_depth_m)[rows_, cols_],
+            cmap=depth_cmap,
+            norm=depth_norm,
+            s=max(4.0, 6.0 * width / 640),
+            linewidths=0,
+        )
         sparse_ax.set_xlim(-0.5, width - 0.5)
         sparse_ax.set_ylim(height - 0.5, -0.5)
         sparse_ax.text(0.02, 0.02, f"{len(rows_)} points", color="white", fontsize=6, transform=sparse_ax.transAxes)
@@ -144,8 +164,14 @@ def pipeline_figure(frames: Sequence[FigureFrame], title: str = ""):
         for key, error in errors.items():
             error_im = row[key].imshow(error, cmap=error_cmap, norm=error_norm)
             rms = float(np.sqrt(np.mean(np.ma.compressed(error) ** 2))) if error.count() else float("nan")
-            row[key].text(0.02, 0.02, f"iRMSE {rms:.2f}", fontsize=6, transform=row[key].transAxes,
-                          bbox={"facecolor": "white", "alpha": 0.7, "pad": 1, "linewidth": 0})
+            row[key].text(
+                0.02,
+                0.02,
+                f"iRMSE {rms:.2f}",
+                fontsize=6,
+                transform=row[key].transAxes,
+                bbox={"facecolor": "white", "alpha": 0.7, "pad": 1, "linewidth": 0},
+            )
 
         for c, (name, ax) in enumerate(row.items()):
             ax.set_xticks([])
@@ -186,7 +212,9 @@ def save_figure(fig, path: str | os.PathLike, dpi: int = 150) -> Path:
 # ------------------------------------------------------------------------------------------------ study plots
 
 
-def error_vs_density_figure(series: dict[str, dict[str, list[tuple[float, float]]]], metric_label: str, title: str = ""):
+def error_vs_density_figure(
+    series: dict[str, dict[str, list[tuple[float, float]]]], metric_label: str, title: str = ""
+):
     """``series[pattern][method] = [(points per frame, error), ...]``: one line per pattern and method
     (GA dashed, GA+SML solid), error against density on a log x axis."""
     from matplotlib.figure import Figure
@@ -200,8 +228,14 @@ def error_vs_density_figure(series: dict[str, dict[str, list[tuple[float, float]
             if not points:
                 continue
             x, y = zip(*points)
-            ax.plot(x, y, marker="o", color=colour, linestyle="--" if method == "GA only" else "-",
-                    label=f"{pattern} · {method}")
+            ax.plot(
+                x,
+                y,
+                marker="o",
+                color=colour,
+                linestyle="--" if method == "GA only" else "-",
+                label=f"{pattern} · {method}",
+            )
     from matplotlib import ticker
 
     ax.set_xscale("log")
@@ -216,7 +250,9 @@ def error_vs_density_figure(series: dict[str, dict[str, list[tuple[float, float]
     return fig
 
 
-def coverage_vs_error_figure(points: dict[str, dict[str, list[tuple[float, float]]]], metric_label: str, title: str = ""):
+def coverage_vs_error_figure(
+    points: dict[str, dict[str, list[tuple[float, float]]]], metric_label: str, title: str = ""
+):
     """``points[pattern][method] = [(hull coverage, error), ...]`` per frame: a scatter, GA hollow, GA+SML filled."""
     from matplotlib.figure import Figure
 
@@ -230,8 +266,15 @@ def coverage_vs_error_figure(points: dict[str, dict[str, list[tuple[float, float
                 continue
             x, y = zip(*values)
             filled = method != "GA only"
-            ax.scatter(x, y, s=14, color=colour if filled else "none", edgecolors=colour, linewidths=0.8,
-                       label=f"{pattern} · {method}")
+            ax.scatter(
+                x,
+                y,
+                s=14,
+                color=colour if filled else "none",
+                edgecolors=colour,
+                linewidths=0.8,
+                label=f"{pattern} · {method}",
+            )
     ax.set_xlabel("convex-hull coverage of the sparse points (fraction of the image)")
     ax.set_ylabel(metric_label)
     ax.set_xlim(-0.02, 1.02)

@@ -54,8 +54,9 @@ def parse_network(text: str) -> tuple[str, Path]:
     return kind, path.resolve()
 
 
-def align_inverse(pred_inv: np.ndarray, gt_depth: np.ndarray, valid: np.ndarray, min_pred: float,
-                  max_pred: float) -> np.ndarray | None:
+def align_inverse(
+    pred_inv: np.ndarray, gt_depth: np.ndarray, valid: np.ndarray, min_pred: float, max_pred: float
+) -> np.ndarray | None:
     """Least-squares scale and shift of pred to 1/gt over valid, then depth in [min_pred, max_pred] metres.
     None when the fit is impossible (fewer than two distinct values)."""
     from training.align import fit_global_alignment
@@ -92,10 +93,13 @@ def _figure(rows: list[dict], path: Path, title: str) -> Path:
         inv = [np.ma.masked_where(~valid, 1.0 / np.where(valid, row["gt"], 1.0)), 1.0 / row["pred"], 1.0 / row["base"]]
         lo, hi = np.percentile(inv[0].compressed(), [2, 98]) if valid.any() else (0, 1)
         error = np.ma.masked_where(~valid, np.abs(row["pred"] - row["gt"]) / np.where(valid, row["gt"], 1.0))
-        panels = [(row["rgb"], {}), (inv[0], {"cmap": "magma", "vmin": lo, "vmax": hi}),
-                  (inv[1], {"cmap": "magma", "vmin": lo, "vmax": hi}),
-                  (inv[2], {"cmap": "magma", "vmin": lo, "vmax": hi}),
-                  (error, {"cmap": "viridis", "vmin": 0, "vmax": 0.3})]
+        panels = [
+            (row["rgb"], {}),
+            (inv[0], {"cmap": "magma", "vmin": lo, "vmax": hi}),
+            (inv[1], {"cmap": "magma", "vmin": lo, "vmax": hi}),
+            (inv[2], {"cmap": "magma", "vmin": lo, "vmax": hi}),
+            (error, {"cmap": "viridis", "vmin": 0, "vmax": 0.3}),
+        ]
         for c, (image, style) in enumerate(panels):
             ax = axes[r, c]
             shown = ax.imshow(image, **style)
@@ -126,8 +130,10 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
     protocol = get_protocol(config.protocol or DEFAULT_PROTOCOL.get(dataset.kind, "synthetic"))
     baseline_file = Path(config.baseline).expanduser() if config.baseline else (weights if kind == "visynth" else None)
     if baseline_file is None:
-        raise InputError("--baseline CKPT is needed with midas_small weights: the trivial baseline is the mean "
-                         "inverse-depth image of a training set, which a train-mono checkpoint carries")
+        raise InputError(
+            "--baseline CKPT is needed with midas_small weights: the trivial baseline is the mean "
+            "inverse-depth image of a training set, which a train-mono checkpoint carries"
+        )
     baseline = read_baseline(baseline_file)
     if baseline is None:
         raise InputError(f"{baseline_file}: the checkpoint carries no mean inverse-depth image (not from train-mono)")
@@ -163,47 +169,89 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
                 per_frame.append({"name": sample.name, **metrics})
                 base_frame.append(base_metrics)
                 if index in shown:
-                    figure_rows.append({"name": sample.name, "rgb": sample.rgb, "gt": sample.depth_gt_m, "valid": valid,
-                                        "pred": pred, "base": base, "absrel": metrics["absrel"],
-                                        "base_absrel": base_metrics["absrel"]})
+                    figure_rows.append(
+                        {
+                            "name": sample.name,
+                            "rgb": sample.rgb,
+                            "gt": sample.depth_gt_m,
+                            "valid": valid,
+                            "pred": pred,
+                            "base": base,
+                            "absrel": metrics["absrel"],
+                            "base_absrel": base_metrics["absrel"],
+                        }
+                    )
             index += 1
             bar.update()
     bar.close()
     if not per_frame and flat:
-        raise InputError(f"{weights}: the network's prediction is constant on {flat} of {index} frames, so no scale "
-                         "and "
-                         "shift can be fitted (an untrained or collapsed network?)")
+        raise InputError(
+            f"{weights}: the network's prediction is constant on {flat} of {index} frames, so no scale "
+            "and "
+            "shift can be fitted (an untrained or collapsed network?)"
+        )
     if not per_frame:
-        raise InputError(f"{dataset}: none of the {index} frames has ground-truth depth inside the {protocol.name} "
-                         f"protocol's range ({protocol.min_depth_m}-{protocol.max_depth_m} m); "
-                         "eval-mono needs ground truth")
+        raise InputError(
+            f"{dataset}: none of the {index} frames has ground-truth depth inside the {protocol.name} "
+            f"protocol's range ({protocol.min_depth_m}-{protocol.max_depth_m} m); "
+            "eval-mono needs ground truth"
+        )
 
     ours = average_metrics({k: v for k, v in f.items() if k != "name"} for f in per_frame)
     theirs = average_metrics(base_frame)
-    columns = [Column("method", "method"), Column("absrel", "AbsRel", 4), Column("delta1", "δ<1.25", 4),
-               Column("delta_error_pct", "δ>1.25 [%]", 2), Column("frames", "frames")]
-    table = Table(f"Zero-shot relative depth on {dataset.kind}:{dataset.path.name} ({protocol.name} protocol; "
-                  "per-image LS scale and shift in inverse depth)", columns)
+    columns = [
+        Column("method", "method"),
+        Column("absrel", "AbsRel", 4),
+        Column("delta1", "δ<1.25", 4),
+        Column("delta_error_pct", "δ>1.25 [%]", 2),
+        Column("frames", "frames"),
+    ]
+    table = Table(
+        f"Zero-shot relative depth on {dataset.kind}:{dataset.path.name} ({protocol.name} protocol; "
+        "per-image LS scale and shift in inverse depth)",
+        columns,
+    )
     for label, summary in ((estimator.label, ours), ("trivial baseline: training mean inverse-depth image", theirs)):
-        table.add(method=label, absrel=summary.means["absrel"], delta1=summary.means["delta1"],
-                  delta_error_pct=100 * (1 - summary.means["delta1"]), frames=summary.n_scored)
+        table.add(
+            method=label,
+            absrel=summary.means["absrel"],
+            delta1=summary.means["delta1"],
+            delta_error_pct=100 * (1 - summary.means["delta1"]),
+            frames=summary.n_scored,
+        )
     ratio = ours.means["absrel"] / theirs.means["absrel"]
     table.notes.append(f"network / baseline AbsRel = {ratio:.3f}")
     if flat:
-        table.notes.append(f"{flat} frame(s) with a constant prediction (or ground truth) could not be aligned "
-                           "and were skipped")
+        table.notes.append(
+            f"{flat} frame(s) with a constant prediction (or ground truth) could not be aligned and were skipped"
+        )
     if skipped:
         table.notes.append(f"{skipped} frame(s) without ground truth in range were skipped")
     out = Path(config.out)
     paths = table.write(out, "results", ratio=ratio, checkpoint=str(weights), baseline=str(baseline_file))
     per_frame_columns = [Column("name", "frame"), Column("absrel", "AbsRel", 4), Column("delta1", "δ<1.25", 4)]
-    frames_table = Table("per frame", per_frame_columns,
-                         [{"name": f["name"], "absrel": f["absrel"], "delta1": f["delta1"]} for f in per_frame])
+    frames_table = Table(
+        "per frame",
+        per_frame_columns,
+        [{"name": f["name"], "absrel": f["absrel"], "delta1": f["delta1"]} for f in per_frame],
+    )
     write_text(out / "frames.csv", frames_table.to_csv())
     paths["frames"] = out / "frames.csv"
     if figure_rows:
         paths["figure"] = _figure(figure_rows, out / "figures" / "mono.png", table.title)
-    write_text(out / "config.json", json.dumps({"checkpoint": str(weights), "kind": kind, "dataset": str(dataset),
-                                                "protocol": protocol.name, "split": config.split,
-                                                "baseline": str(baseline_file)}, indent=1) + "\n")
+    write_text(
+        out / "config.json",
+        json.dumps(
+            {
+                "checkpoint": str(weights),
+                "kind": kind,
+                "dataset": str(dataset),
+                "protocol": protocol.name,
+                "split": config.split,
+                "baseline": str(baseline_file),
+            },
+            indent=1,
+        )
+        + "\n",
+    )
     return MonoEvalResult(table, paths, len(per_frame), skipped, flat)

@@ -23,8 +23,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from eval.metrics import compute_metrics
 from base.errors import InputError
+from eval.metrics import compute_metrics
 
 
 @dataclass(frozen=True)
@@ -98,11 +98,21 @@ class EvalProtocol:
 
 
 VOID = EvalProtocol(
-    "void", 0.2, 5.0, 0.1, 8.0, None,
+    "void",
+    0.2,
+    5.0,
+    0.1,
+    8.0,
+    None,
     "Wong et al. 2020 (VOID) / KBNet; VI-Depth evaluate.py; paper §IV Metrics",
 )
 NYUV2 = EvalProtocol(
-    "nyuv2", 0.2, 5.0, 0.1, 8.0, (416, 576),
+    "nyuv2",
+    0.2,
+    5.0,
+    0.1,
+    8.0,
+    (416, 576),
     "KBNet bash/void/run_kbnet_nyu_v2.sh and setup/setup_dataset_nyu_v2.py (the paper's VOID->NYUv2 comparison)",
 )
 TARTANAIR = EvalProtocol("tartanair", 0.2, 50.0, 0.1, 80.0, None, "paper §IV Metrics")

@@ -62,8 +62,11 @@ def _figure(*size):
 def imu_check_figure(errors, name: str):
     fig, axes = _figure(1, 3, (12, 3.2))
     t = errors.t_end - errors.t_end[0]
-    for ax, values, title in zip(axes[0], (errors.rotation_rad, errors.position_m, errors.velocity_m_s),
-                                 ("rotation error [rad]", "position error [m]", "velocity error [m/s]")):
+    for ax, values, title in zip(
+        axes[0],
+        (errors.rotation_rad, errors.position_m, errors.velocity_m_s),
+        ("rotation error [rad]", "position error [m]", "velocity error [m/s]"),
+    ):
         ax.semilogy(t, np.maximum(values, 1e-12), ".-", lw=1)
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("interval end [s]")
@@ -121,7 +124,8 @@ def sparse_overlay_figure(sequence: Path, sets: list[tuple[str, str]]):
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     return ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"] + [
-        "| " + " | ".join(r) + " |" for r in rows]
+        "| " + " | ".join(r) + " |" for r in rows
+    ]
 
 
 def metric_header() -> list[str]:
@@ -153,8 +157,10 @@ def paper_rows(test_key: str) -> list[list[str]]:
         if row.method == "GA+SML" and (row.sml_inputs, row.regress) != (("ga_depth", "scaffolding"), ("scale",)):
             continue
         label = f"PAPER {row.table}: {row.setting()}"
-        out.append([label, row.method, str(row.samples or "—")] +
-                   [number(row.metrics.get(k), DECIMALS[k]) if k in row.metrics else "—" for k in METRIC_KEYS])
+        out.append(
+            [label, row.method, str(row.samples or "—")]
+            + [number(row.metrics.get(k), DECIMALS[k]) if k in row.metrics else "—" for k in METRIC_KEYS]
+        )
     return out
 
 
@@ -171,24 +177,33 @@ def _geometry(demo) -> tuple[list[str], dict]:
             found.add((k["width"], k["height"], round(hfov, 2), round(vfov, 2)))
         return found
 
-    groups = {"training": describe(sequences_of(demo, "data", "train")),
-              "test (MuJoCo)": describe(sequences_of(demo, "data", "test"))}
+    groups = {
+        "training": describe(sequences_of(demo, "data", "train")),
+        "test (MuJoCo)": describe(sequences_of(demo, "data", "test")),
+    }
     if (demo.dataset_dir("blender") / "manifest.json").is_file():
         groups["test (Blender)"] = describe(sequences_of(demo, "blender"))
     lines = []
     for what, found in groups.items():
-        shown = "; ".join(f"{w} x {h} px, horizontal FOV {number(hf, 1)}°, vertical {number(vf, 1)}°" for w, h, hf, vf in sorted(found))
+        shown = "; ".join(
+            f"{w} x {h} px, horizontal FOV {number(hf, 1)}°, vertical {number(vf, 1)}°"
+            for w, h, hf, vf in sorted(found)
+        )
         lines.append(f"- {what}: {shown}")
     all_found = set().union(*groups.values())
     crop = demo.settings["train"]["data"].get("train_size")
     if len(all_found) == 1:
         w, h, _, _ = next(iter(all_found))
         same = list(crop) == [h, w] if crop else True
-        lines.append("- The SML is evaluated at the resolution and field of view it was trained at"
-                     + ("." if same else f", except that training crops {crop[0]} x {crop[1]} px windows of the frames."))
+        lines.append(
+            "- The SML is evaluated at the resolution and field of view it was trained at"
+            + ("." if same else f", except that training crops {crop[0]} x {crop[1]} px windows of the frames.")
+        )
     else:
-        lines.append("- **The geometries differ** (listed above): the SML is evaluated at a resolution or field of "
-                     "view it was not trained at.")
+        lines.append(
+            "- **The geometries differ** (listed above): the SML is evaluated at a resolution or field of "
+            "view it was not trained at."
+        )
     return lines, groups
 
 
@@ -200,8 +215,10 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
     """report.md's text and the figure files it links (relative to DIR)."""
     from eval.demo import read_json
 
-    stages = {name: read_json(demo.path("stages", f"{name}.json"), f"{name} stage record")
-              for name in ("data", "sparse", "imu", "train", "eval")}
+    stages = {
+        name: read_json(demo.path("stages", f"{name}.json"), f"{name} stage record")
+        for name in ("data", "sparse", "imu", "train", "eval")
+    }
     sets = metrics["test_sets"]
     figures: list[Path] = []
     fig_dir = demo.path("figures")
@@ -214,10 +231,12 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
     mono = first.get("mono", {})
     lines = ["# visynth demo: synthetic data → SML → metric depth beyond global alignment", ""]
     if mono.get("stand_in"):
-        lines.append(f"**Monocular input: the `simulated` stand-in** ({mono.get('label')}) — a relative inverse depth "
-                     f"made from ground truth with a seeded error model (`--mono {metrics['mono']}`; "
-                     "training.mono.SimulatedErrors); no monocular network ran. Give real weights with "
-                     "`--mono midas_small:WEIGHTS` (see *Scale it up*).")
+        lines.append(
+            f"**Monocular input: the `simulated` stand-in** ({mono.get('label')}) — a relative inverse depth "
+            f"made from ground truth with a seeded error model (`--mono {metrics['mono']}`; "
+            "training.mono.SimulatedErrors); no monocular network ran. Give real weights with "
+            "`--mono midas_small:WEIGHTS` (see *Scale it up*)."
+        )
     else:
         lines.append(f"**Monocular input: {mono.get('label')}** (`--mono {demo.config.mono}`).")
     identity = metrics["identity"]
@@ -228,41 +247,57 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
         ga = head["methods"]["GA only"]
         sml = head["methods"]["GA+SML"]
         verb = "lowers" if head["irmse_reduction"] > 0 else "raises"
-        lines += ["## Result", "",
-                  f"On held-out scenes under the training condition, GA+SML **{verb} iRMSE against GA by "
-                  f"{number(abs(100 * head['irmse_reduction']), 1)} %** ({number(ga['means']['irmse'])} → "
-                  f"{number(sml['means']['irmse'])} 1/km) over {sml['n_scored']} frames of "
-                  f"{ga['n_images']} ({ga['n_images'] - sml['n_scored']} degenerate frames left out of both methods). "
-                  "Obtained by `visynth eval` on the test split of the dataset below: the scenes of the test split are "
-                  "never in the training split; per-image metrics on the same pixels, averaged over images.", ""]
+        lines += [
+            "## Result",
+            "",
+            f"On held-out scenes under the training condition, GA+SML **{verb} iRMSE against GA by "
+            f"{number(abs(100 * head['irmse_reduction']), 1)} %** ({number(ga['means']['irmse'])} → "
+            f"{number(sml['means']['irmse'])} 1/km) over {sml['n_scored']} frames of "
+            f"{ga['n_images']} ({ga['n_images'] - sml['n_scored']} degenerate frames left out of both methods). "
+            "Obtained by `visynth eval` on the test split of the dataset below: the scenes of the test split are "
+            "never in the training split; per-image metrics on the same pixels, averaged over images.",
+            "",
+        ]
         for key, entry in sets.items():
             if key == "training_condition" or "irmse_reduction" not in entry:
                 continue
             r = entry["irmse_reduction"]
-            lines.append(f"- Under the {entry['condition']}: GA+SML "
-                         f"{'lowers' if r > 0 else 'raises'} iRMSE against GA by {number(abs(100 * r), 1)} % "
-                         f"({'better' if r > 0 else 'worse'} than GA alone).")
+            lines.append(
+                f"- Under the {entry['condition']}: GA+SML "
+                f"{'lowers' if r > 0 else 'raises'} iRMSE against GA by {number(abs(100 * r), 1)} % "
+                f"({'better' if r > 0 else 'worse'} than GA alone)."
+            )
         if not stages["data"].get("blender"):
-            lines.append("- Renderer shift: **skipped** — bpy (Blender as a Python module) is not installed "
-                         "(`pip install visynth[blender]`).")
+            lines.append(
+                "- Renderer shift: **skipped** — bpy (Blender as a Python module) is not installed "
+                "(`pip install visynth[blender]`)."
+            )
         lines.append("")
 
     geometry, _ = _geometry(demo)
     lines += ["## Train and test geometry", ""] + geometry + [""]
 
-    lines += ["## GA vs GA+SML per test set", "",
-              "Rows marked PAPER are the paper's numbers (Wofk et al., ICRA 2023) for the nearest setting, shown for "
-              "scale only: they were measured on TartanAir / VOID with DPT-Hybrid at 640 x 480"
-              + (", not on these scenes with a stand-in, so they are **not comparable**." if mono.get("stand_in") else
-                 ", not on these scenes, so they are **not comparable**."), ""]
+    lines += [
+        "## GA vs GA+SML per test set",
+        "",
+        "Rows marked PAPER are the paper's numbers (Wofk et al., ICRA 2023) for the nearest setting, shown for "
+        "scale only: they were measured on TartanAir / VOID with DPT-Hybrid at 640 x 480"
+        + (
+            ", not on these scenes with a stand-in, so they are **not comparable**."
+            if mono.get("stand_in")
+            else ", not on these scenes, so they are **not comparable**."
+        ),
+        "",
+    ]
     header = ["source", "method", "images"] + metric_header()
     for key, entry in sets.items():
         lines += [f"### {entry['title']}", "", f"The {entry['condition']}.", ""]
         rows = [ours_row(method, summary) for method, summary in entry["methods"].items()]
         lines += _table(header, rows + paper_rows(key)) + [""]
         results = demo.path(entry["results"])
-        lines.append(f"Numbers from `{entry['results']}`; per-frame values in "
-                     f"`{demo.rel(results.parent / 'frames.csv')}`.")
+        lines.append(
+            f"Numbers from `{entry['results']}`; per-frame values in `{demo.rel(results.parent / 'frames.csv')}`."
+        )
         errors = results.parent / "figures" / "frames.png"
         if errors.is_file():
             lines += ["", figure(errors, f"error maps, {entry['title']}")]
@@ -273,44 +308,74 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
 
     sheet = contact_sheet(demo.dataset_dir("data"), fig_dir / "contact_sheet.png", max_sequences=4)
     figures_line = figure(fig_dir / "contact_sheet.png", "contact sheet")
-    lines += [f"The MuJoCo dataset ({stages['data']['datasets']['data']['sequences']} sequences; contact sheet of "
-              f"{len(sheet)}):", "", figures_line, ""]
+    lines += [
+        f"The MuJoCo dataset ({stages['data']['datasets']['data']['sequences']} sequences; contact sheet of "
+        f"{len(sheet)}):",
+        "",
+        figures_line,
+        "",
+    ]
     from eval.demo import sequences_of
 
     test_seq = sequences_of(demo, "data", "test")[0]
     recipes = demo.recipes()
-    save_png(sparse_overlay_figure(test_seq, [(recipes["vins"].name, "training condition"),
-                                              (recipes["xivo"].name, "sparsity shift")]), fig_dir / "sparse.png")
+    save_png(
+        sparse_overlay_figure(
+            test_seq, [(recipes["vins"].name, "training condition"), (recipes["xivo"].name, "sparsity shift")]
+        ),
+        fig_dir / "sparse.png",
+    )
     mean_points = stages["sparse"]["mean_points_per_frame"]
-    lines += ["Sparse depth on a test frame (VINS-style from ground truth; XIVO-style triangulated). Mean points per "
-              "frame: " + ", ".join(f"{name} {number(v, 1)}" for name, v in mean_points.items()) + ".", "",
-              figure(fig_dir / "sparse.png", "sparse overlays"), ""]
+    lines += [
+        "Sparse depth on a test frame (VINS-style from ground truth; XIVO-style triangulated). Mean points per "
+        "frame: " + ", ".join(f"{name} {number(v, 1)}" for name, v in mean_points.items()) + ".",
+        "",
+        figure(fig_dir / "sparse.png", "sparse overlays"),
+        "",
+    ]
 
     imu = stages["imu"]
     check = imu["check"]
     allan = imu["allan"]
-    lines += ["## IMU", "",
-              f"GTSAM preintegration of the recorded IMU over {check['intervals']} frame intervals of "
-              f"`{imu['sequence']}`, against ground truth: rotation error "
-              f"mean {check['rotation_rad']['mean']:.3e} rad (max {check['rotation_rad']['max']:.3e}), position "
-              f"mean {check['position_m']['mean']:.3e} m (max {check['position_m']['max']:.3e}), velocity mean "
-              f"{check['velocity_m_s']['mean']:.3e} m/s (max {check['velocity_m_s']['max']:.3e}).", "",
-              figure(demo.path("imu", "check.png"), "IMU check"), "",
-              f"Allan fit of a {number(allan['minutes'], 0)}-minute still recording of the same IMU preset at "
-              f"{number(allan['rate_hz'], 0)} Hz, against the preset (Kalibr units):", ""]
+    lines += [
+        "## IMU",
+        "",
+        f"GTSAM preintegration of the recorded IMU over {check['intervals']} frame intervals of "
+        f"`{imu['sequence']}`, against ground truth: rotation error "
+        f"mean {check['rotation_rad']['mean']:.3e} rad (max {check['rotation_rad']['max']:.3e}), position "
+        f"mean {check['position_m']['mean']:.3e} m (max {check['position_m']['max']:.3e}), velocity mean "
+        f"{check['velocity_m_s']['mean']:.3e} m/s (max {check['velocity_m_s']['max']:.3e}).",
+        "",
+        figure(demo.path("imu", "check.png"), "IMU check"),
+        "",
+        f"Allan fit of a {number(allan['minutes'], 0)}-minute still recording of the same IMU preset at "
+        f"{number(allan['rate_hz'], 0)} Hz, against the preset (Kalibr units):",
+        "",
+    ]
     rows = []
     for sensor in ("gyro", "accel"):
         for what in ("noise_density", "random_walk"):
             fitted, preset = allan["fit"][sensor][what], allan["preset"][sensor][what]
-            rows.append([sensor, what.replace("_", " "), f"{fitted:.4e}", f"{preset:.4e}",
-                         number(100 * (fitted / preset - 1), 1) if preset else "—"])
+            rows.append(
+                [
+                    sensor,
+                    what.replace("_", " "),
+                    f"{fitted:.4e}",
+                    f"{preset:.4e}",
+                    number(100 * (fitted / preset - 1), 1) if preset else "—",
+                ]
+            )
     lines += _table(["sensor", "quantity", "fitted", "preset", "difference [%]"], rows)
     lines += ["", figure(demo.path("imu", "allan.png"), "Allan deviation"), ""]
 
     train = stages["train"]
-    lines += ["## Training", "",
-              f"`visynth train`: {train['global_step']} optimiser steps (Lightning's epoch counter at the end: "
-              f"{train['epoch']}); checkpoint `{train['checkpoint']}`.", ""]
+    lines += [
+        "## Training",
+        "",
+        f"`visynth train`: {train['global_step']} optimiser steps (Lightning's epoch counter at the end: "
+        f"{train['epoch']}); checkpoint `{train['checkpoint']}`.",
+        "",
+    ]
     if train.get("log_dir") and (demo.path(train["log_dir"]).parent / "csv").is_dir():
         logs = sorted((demo.path(train["log_dir"]).parent / "csv").glob("*/metrics.csv"))
         if logs:
@@ -318,12 +383,24 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
             lines += [figure(fig_dir / "training.png", "training curves"), ""]
 
     total = sum(t.wall_s for t in times) or float("nan")
-    lines += ["## Runtime", "",
-              "Wall-clock and CPU seconds per stage (CPU: this process and its finished workers). A stage marked "
-              "'earlier run' was done by a run this one resumed. On a machine shared with other jobs the wall time "
-              "is longer than the CPU time would suggest.", ""]
-    rows = [[t.stage, number(t.wall_s, 1), number(t.cpu_s, 1), number(100 * t.wall_s / total, 1),
-             "earlier run" if t.skipped else "this run"] for t in times]
+    lines += [
+        "## Runtime",
+        "",
+        "Wall-clock and CPU seconds per stage (CPU: this process and its finished workers). A stage marked "
+        "'earlier run' was done by a run this one resumed. On a machine shared with other jobs the wall time "
+        "is longer than the CPU time would suggest.",
+        "",
+    ]
+    rows = [
+        [
+            t.stage,
+            number(t.wall_s, 1),
+            number(t.cpu_s, 1),
+            number(100 * t.wall_s / total, 1),
+            "earlier run" if t.skipped else "this run",
+        ]
+        for t in times
+    ]
     rows.append(["total", number(total, 1), number(sum(t.cpu_s for t in times), 1), "100.0", ""])
     lines += _table(["stage", "wall [s]", "CPU [s]", "share of wall [%]", "done by"], rows) + [""]
 
@@ -338,17 +415,20 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
         if path.is_file():
             lines += [f"`{demo.rel(path)}`:", "", "```yaml", path.read_text().rstrip(), "```", ""]
 
-    lines += ["## Scale it up", "",
-              "- **Real monocular depth**: `visynth demo --mono midas_small:midas_v21_small_256.pt` (MiDaS v2.1 small "
-              "weights), or `--mono hf:FOLDER` for a DPT model from Hugging Face; the report then says which.",
-              "- **A TartanAir-style pretraining set**: `visynth dataset build --preset tartanair-style --out "
-              "data/tartanair-style --executor ray` (240 sequences, 72 000 frames at 640 x 480), then "
-              "`visynth train --config training/configs/tartanair.yaml` with the paper's settings.",
-              "- **A GPU**: `trainer: {accelerator: auto}` trains in mixed precision at 384 x 384 with batch 256 across "
-              "GPUs (DDP); `visynth bench pipeline` times each stage on it.",
-              "- **Real data**: `visynth eval --dataset void:/data/void_release --sparse 150` and `--dataset "
-              "nyuv2:nyu_depth_v2_labeled.mat --sparse uniform:500` put the paper's rows beside yours, comparable.",
-              ""]
+    lines += [
+        "## Scale it up",
+        "",
+        "- **Real monocular depth**: `visynth demo --mono midas_small:midas_v21_small_256.pt` (MiDaS v2.1 small "
+        "weights), or `--mono hf:FOLDER` for a DPT model from Hugging Face; the report then says which.",
+        "- **A TartanAir-style pretraining set**: `visynth dataset build --preset tartanair-style --out "
+        "data/tartanair-style --executor ray` (240 sequences, 72 000 frames at 640 x 480), then "
+        "`visynth train --config training/configs/tartanair.yaml` with the paper's settings.",
+        "- **A GPU**: `trainer: {accelerator: auto}` trains in mixed precision at 384 x 384 with batch 256 across "
+        "GPUs (DDP); `visynth bench pipeline` times each stage on it.",
+        "- **Real data**: `visynth eval --dataset void:/data/void_release --sparse 150` and `--dataset "
+        "nyuv2:nyu_depth_v2_labeled.mat --sparse uniform:500` put the paper's rows beside yours, comparable.",
+        "",
+    ]
     return "\n".join(lines), figures
 
 
@@ -364,11 +444,15 @@ def markdown_to_html(text: str, root: Path, title: str) -> str:
         return f"![{match.group(1)}](data:image/png;base64,{data})"
 
     body = markdown.markdown(_IMAGE.sub(inline, text), extensions=["tables", "fenced_code"])
-    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;line-height:1.4}"
-             "table{border-collapse:collapse;font-size:13px}td,th{border:1px solid #bbb;padding:3px 6px}"
-             "img{max-width:100%}pre{background:#f4f4f4;padding:8px;overflow-x:auto;font-size:12px}")
-    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{title}</title><style>{style}</style></head>"
-            f"<body>\n{body}\n</body></html>\n")
+    style = (
+        "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;line-height:1.4}"
+        "table{border-collapse:collapse;font-size:13px}td,th{border:1px solid #bbb;padding:3px 6px}"
+        "img{max-width:100%}pre{background:#f4f4f4;padding:8px;overflow-x:auto;font-size:12px}"
+    )
+    return (
+        f'<!DOCTYPE html>\n<html><head><meta charset="utf-8"><title>{title}</title><style>{style}</style></head>'
+        f"<body>\n{body}\n</body></html>\n"
+    )
 
 
 def write_report(demo, metrics: dict, times) -> tuple[Path, Path]:

@@ -66,8 +66,10 @@ class DatasetArg:
     def parse(cls, text: str) -> "DatasetArg":
         kind, sep, path = str(text).partition(":")
         if kind not in DATASET_KINDS:
-            raise InputError(f"--dataset {text!r}: unknown dataset kind {kind!r}; expected KIND:PATH with KIND one of "
-                             f"{', '.join(DATASET_KINDS)}")
+            raise InputError(
+                f"--dataset {text!r}: unknown dataset kind {kind!r}; expected KIND:PATH with KIND one of "
+                f"{', '.join(DATASET_KINDS)}"
+            )
         if not sep or not path:
             raise InputError(f"--dataset {text!r}: expected KIND:PATH, e.g. void:/data/void_release")
         resolved = Path(path).expanduser()
@@ -100,23 +102,29 @@ def resolve_sparse(dataset: DatasetArg, text: str | None, split: str | None = No
     if kind == "void":
         value = "150" if text is None else str(text)
         if not value.isdigit() or int(value) not in VOID_DENSITIES:
-            raise InputError(f"--sparse {value!r}: VOID ships its own sparse depth; choose its density, one of "
-                             f"{', '.join(map(str, VOID_DENSITIES))}")
+            raise InputError(
+                f"--sparse {value!r}: VOID ships its own sparse depth; choose its density, one of "
+                f"{', '.join(map(str, VOID_DENSITIES))}"
+            )
         return SparseChoice(value, "release", int(value), "void", int(value))
     if kind == "nyuv2":
         from training.datasets.sparse_protocols import parse_sparse_protocol
 
         if text is None:
-            raise InputError("--sparse is required for nyuv2 (it has no sparse depth): uniform:N or harris_kmeans:N, "
-                             "e.g. uniform:500 (NLSPN) or harris_kmeans:1500 (KBNet)")
+            raise InputError(
+                "--sparse is required for nyuv2 (it has no sparse depth): uniform:N or harris_kmeans:N, "
+                "e.g. uniform:500 (NLSPN) or harris_kmeans:1500 (KBNet)"
+            )
         protocol = parse_sparse_protocol(text)
         return SparseChoice(str(text), "protocol", int(protocol.n_points), "unstated")
     if text is not None and ":" in str(text):
         return _recipe(str(text), "recipe")
     if kind == "tartanair":
-        raise InputError(f"--sparse {text!r}: TartanAir has no sparse depth; give a recipe PATTERN:POINTS[:SOURCE], e.g. vins:150"
-                         if text is not None else
-                         "--sparse is required for tartanair: a recipe PATTERN:POINTS[:SOURCE], e.g. vins:150 (the paper's proxy)")
+        raise InputError(
+            f"--sparse {text!r}: TartanAir has no sparse depth; give a recipe PATTERN:POINTS[:SOURCE], e.g. vins:150"
+            if text is not None
+            else "--sparse is required for tartanair: a recipe PATTERN:POINTS[:SOURCE], e.g. vins:150 (the paper's proxy)"
+        )
     # visynth: a stored set
     sequences = find_visynth_sequences(dataset.path, split)
     sets = [set(stored_sparse_sets(seq)) for seq in sequences]
@@ -124,13 +132,17 @@ def resolve_sparse(dataset: DatasetArg, text: str | None, split: str | None = No
         common = set.intersection(*sets) if sets else set()
         if len(common) != 1 or any(len(s) != 1 for s in sets):
             listed = sorted(set.union(*sets)) if sets else []
-            raise InputError(f"{dataset.path}: choose the sparse depth with --sparse NAME (stored sets: "
-                             f"{', '.join(listed) or 'none'}) or a recipe PATTERN:POINTS[:SOURCE], e.g. vins:150")
+            raise InputError(
+                f"{dataset.path}: choose the sparse depth with --sparse NAME (stored sets: "
+                f"{', '.join(listed) or 'none'}) or a recipe PATTERN:POINTS[:SOURCE], e.g. vins:150"
+            )
         text = common.pop()
     for seq, names in zip(sequences, sets):
         if text not in names:
-            raise InputError(f"{seq}: no stored sparse set {text!r} (has {', '.join(sorted(names)) or 'none'}); make it "
-                             "with `visynth sparsify` or use a recipe PATTERN:POINTS[:SOURCE]")
+            raise InputError(
+                f"{seq}: no stored sparse set {text!r} (has {', '.join(sorted(names)) or 'none'}); make it "
+                "with `visynth sparsify` or use a recipe PATTERN:POINTS[:SOURCE]"
+            )
     return _stored_choice(sequences[0], str(text))
 
 
@@ -163,13 +175,18 @@ def declared_depth_model(mono: MonoChoice, declared: str | None) -> str | None:
 # ------------------------------------------------------------------------------------------- frames
 
 
-def open_frames(dataset: DatasetArg, sparse: SparseChoice, split: str | None, max_frames: int | None,
-                seed: int) -> FrameSource:
+def open_frames(
+    dataset: DatasetArg, sparse: SparseChoice, split: str | None, max_frames: int | None, seed: int
+) -> FrameSource:
     """Every frame with its sparse depth, through training.sources (the reader and seeds training uses)."""
     split = split or ("test" if dataset.kind in ("void", "nyuv2") else None)
     config = SourceConfig(
-        kind=dataset.kind, root=str(dataset.path), split=split,
-        sparse=None if sparse.kind == "release" else sparse.text, density=sparse.density, max_frames=max_frames,
+        kind=dataset.kind,
+        root=str(dataset.path),
+        split=split,
+        sparse=None if sparse.kind == "release" else sparse.text,
+        density=sparse.density,
+        max_frames=max_frames,
     )
     return open_source(config, seed)
 
@@ -227,9 +244,18 @@ def run_frame(sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlPred
             metrics["GA+SML"] = protocol.evaluate(sml_depth, sample.depth_gt_m)
     coverage, spread = sparse_spread(aligned.sparse_valid)
     return FrameResult(
-        name=sample.name, n_points=aligned.n_points, coverage=coverage, clark_evans=spread,
-        ga_status=ga_status.name, scaffold_status=aligned.scaffold_status.name, degenerate=degenerate,
-        metrics=metrics, ga_depth_m=ga_depth, sml_depth_m=sml_depth, scales=scales, scaffold=aligned.scaffold,
+        name=sample.name,
+        n_points=aligned.n_points,
+        coverage=coverage,
+        clark_evans=spread,
+        ga_status=ga_status.name,
+        scaffold_status=aligned.scaffold_status.name,
+        degenerate=degenerate,
+        metrics=metrics,
+        ga_depth_m=ga_depth,
+        sml_depth_m=sml_depth,
+        scales=scales,
+        scaffold=aligned.scaffold,
         eval_valid=eval_valid,
     )
 
@@ -293,9 +319,18 @@ def _figure_indices(length: int, count: int) -> set[int]:
     return {int(round(v)) for v in np.linspace(0, length - 1, min(count, length))}
 
 
-def evaluate_frames(stream: FrameSource, estimator, protocol: EvalProtocol, sml: SmlPredictor | None, *,
-                    progress: bool = True, desc: str = "eval", figure_indices: set[int] = frozenset(),
-                    predictions_dir: Path | None = None, mono_cache: dict | None = None):
+def evaluate_frames(
+    stream: FrameSource,
+    estimator,
+    protocol: EvalProtocol,
+    sml: SmlPredictor | None,
+    *,
+    progress: bool = True,
+    desc: str = "eval",
+    figure_indices: set[int] = frozenset(),
+    predictions_dir: Path | None = None,
+    mono_cache: dict | None = None,
+):
     """Every frame of ``stream`` through the pipeline -> (FrameResults without their arrays, FigureFrames of the
     frames in ``figure_indices``). ``mono_cache`` (frame name -> monocular map) lets sweeps run the monocular
     estimator once per frame; ``predictions_dir`` receives NNNNNN.npz (GA, SML, ground-truth depth) per scored frame.
@@ -324,14 +359,30 @@ def evaluate_frames(stream: FrameSource, estimator, protocol: EvalProtocol, sml:
             with atomic_path(Path(predictions_dir) / f"{index:06d}.npz") as tmp:
                 np.savez_compressed(tmp, name=np.array(sample.name), **arrays)
         if index in figure_indices and not result.degenerate:
-            figure_frames.append(FigureFrame(
-                name=sample.name, rgb=sample.rgb, sparse_depth_m=np.where(sample.sparse_valid, sample.sparse_depth_m, 0),
-                scaffolding=result.scaffold, ga_depth_m=result.ga_depth_m, gt_depth_m=sample.depth_gt_m,
-                eval_valid=result.eval_valid, scales=result.scales, sml_depth_m=result.sml_depth_m,
-                caption=f"{sample.name}\n{result.n_points} points",
-            ))
-        frames.append(dataclasses.replace(result, ga_depth_m=np.empty(0), sml_depth_m=None, scales=None,
-                                          scaffold=np.empty(0), eval_valid=np.empty(0, bool)))
+            figure_frames.append(
+                FigureFrame(
+                    name=sample.name,
+                    rgb=sample.rgb,
+                    sparse_depth_m=np.where(sample.sparse_valid, sample.sparse_depth_m, 0),
+                    scaffolding=result.scaffold,
+                    ga_depth_m=result.ga_depth_m,
+                    gt_depth_m=sample.depth_gt_m,
+                    eval_valid=result.eval_valid,
+                    scales=result.scales,
+                    sml_depth_m=result.sml_depth_m,
+                    caption=f"{sample.name}\n{result.n_points} points",
+                )
+            )
+        frames.append(
+            dataclasses.replace(
+                result,
+                ga_depth_m=np.empty(0),
+                sml_depth_m=None,
+                scales=None,
+                scaffold=np.empty(0),
+                eval_valid=np.empty(0, bool),
+            )
+        )
         bar.update()
     bar.close()
     return frames, figure_frames
@@ -357,13 +408,22 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
     device = resolve_device(config.device)
     sml = None
     if config.checkpoint is not None:
-        sml = SmlPredictor(config.checkpoint, prediction_range=DepthRange(protocol.min_pred_m, protocol.max_pred_m),
-                           device=device, norm=config.norm, network_size=config.network_size)
+        sml = SmlPredictor(
+            config.checkpoint,
+            prediction_range=DepthRange(protocol.min_pred_m, protocol.max_pred_m),
+            device=device,
+            norm=config.norm,
+            network_size=config.network_size,
+        )
     estimator = mono.build(device)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     frames, figure_frames = evaluate_frames(
-        stream, estimator, protocol, sml, progress=progress,
+        stream,
+        estimator,
+        protocol,
+        sml,
+        progress=progress,
         figure_indices=_figure_indices(stream.length, config.figures),
         predictions_dir=out / "predictions" if config.save_predictions else None,
     )
@@ -372,16 +432,26 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
     methods = list(summaries)
     stand_in = bool(estimator.is_stand_in)
     setting = Setting(
-        dataset=config.dataset.kind, points=sparse.points, sparsifier=sparse.sparsifier, depth_model=depth_model,
+        dataset=config.dataset.kind,
+        points=sparse.points,
+        sparsifier=sparse.sparsifier,
+        depth_model=depth_model,
         sml_inputs=tuple(sml.inputs.channels) if sml else ("ga_depth", "scaffolding"),
-        regress=("scale", "shift") if sml and sml.model.has_shift_head else ("scale",), with_sml=sml is not None,
+        regress=("scale", "shift") if sml and sml.model.has_shift_head else ("scale",),
+        with_sml=sml is not None,
     )
     notes = _notes(config, sparse, estimator, sml, frames, stream.notes, setting)
     table = _results_table(config, sparse, estimator, sml, summaries, setting, notes)
-    paths = table.write(out, "results", config=_config_dict(config, sparse, mono, estimator, sml, device),
-                        summaries={m: {"means": s.means, "n_images": s.n_images, "n_empty": s.n_empty,
-                                       "n_scored": s.n_scored} for m, s in summaries.items()},
-                        frames=[_frame_row(f) for f in frames])
+    paths = table.write(
+        out,
+        "results",
+        config=_config_dict(config, sparse, mono, estimator, sml, device),
+        summaries={
+            m: {"means": s.means, "n_images": s.n_images, "n_empty": s.n_empty, "n_scored": s.n_scored}
+            for m, s in summaries.items()
+        },
+        frames=[_frame_row(f) for f in frames],
+    )
     paths["frames"] = out / "frames.csv"
     write_text(paths["frames"], _frames_table(frames, methods).to_csv())
     if figure_frames:
@@ -395,29 +465,41 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
 def _notes(config, sparse, estimator, sml, frames, source_notes, setting) -> list[str]:
     notes = []
     if estimator.is_stand_in:
-        notes.append(f"{STAND_IN_TAG}: the monocular depth is {estimator.label}; these numbers measure the pipeline on "
-                     "a simulated monocular map, not a monocular network, and are not comparable with the paper's.")
+        notes.append(
+            f"{STAND_IN_TAG}: the monocular depth is {estimator.label}; these numbers measure the pipeline on "
+            "a simulated monocular map, not a monocular network, and are not comparable with the paper's."
+        )
     else:
         notes.append(f"Monocular depth: {estimator.label}.")
     degenerate = [f for f in frames if f.degenerate]
-    notes.append(f"{len(frames) - len(degenerate)} of {len(frames)} frames scored; GA only and GA+SML are averaged over "
-                 "the same frames and the same pixels (per image, then over images).")
+    notes.append(
+        f"{len(frames) - len(degenerate)} of {len(frames)} frames scored; GA only and GA+SML are averaged over "
+        "the same frames and the same pixels (per image, then over images)."
+    )
     if degenerate:
         kinds = {}
         for f in degenerate:
             kinds[f.ga_status] = kinds.get(f.ga_status, 0) + 1
-        shown = ", ".join(f.name for f in degenerate[:5]) + (f" (+{len(degenerate) - 5} more)" if len(degenerate) > 5 else "")
-        notes.append(f"{len(degenerate)} degenerate frame(s) left out of both methods (GA could not be fitted: "
-                     f"{', '.join(f'{k.lower()} {v}' for k, v in kinds.items())}): {shown}.")
+        shown = ", ".join(f.name for f in degenerate[:5]) + (
+            f" (+{len(degenerate) - 5} more)" if len(degenerate) > 5 else ""
+        )
+        notes.append(
+            f"{len(degenerate)} degenerate frame(s) left out of both methods (GA could not be fitted: "
+            f"{', '.join(f'{k.lower()} {v}' for k, v in kinds.items())}): {shown}."
+        )
     collinear = sum(1 for f in frames if not f.degenerate and f.scaffold_status != "OK")
     if collinear:
         notes.append(f"{collinear} scored frame(s) had a degenerate scaffolding (collinear points: all ones).")
     points = [f.n_points for f in frames]
     if points:
-        notes.append(f"Sparse points in the valid range per frame: mean {np.mean(points):.1f}, min {min(points)}, max {max(points)}.")
+        notes.append(
+            f"Sparse points in the valid range per frame: mean {np.mean(points):.1f}, min {min(points)}, max {max(points)}."
+        )
     if sml is not None:
-        notes.append(f"SML: {sml.label}; input channels {', '.join(sml.inputs.channels)}; normalisation statistics from "
-                     f"the {sml.stats_source}.")
+        notes.append(
+            f"SML: {sml.label}; input channels {', '.join(sml.inputs.channels)}; normalisation statistics from "
+            f"the {sml.stats_source}."
+        )
         notes.append(sml.scale_note() + ".")
         if sml.trained_with.get("mono_is_stand_in"):
             notes.append(f"{STAND_IN_TAG}: the SML was trained on a simulated stand-in monocular depth.")
@@ -440,38 +522,66 @@ def _why_no_reference(config, sparse, setting) -> str:
         return "the monocular model is not declared (--depth-model, e.g. dpt_hybrid)."
     if config.dataset.kind == "visynth":
         return "the paper has no numbers on visynth data."
-    return (f"the paper reports no row for {config.dataset.kind} with {sparse.points} points ({sparse.sparsifier}) "
-            f"and {setting.depth_model}.")
+    return (
+        f"the paper reports no row for {config.dataset.kind} with {sparse.points} points ({sparse.sparsifier}) "
+        f"and {setting.depth_model}."
+    )
 
 
 def _ours_setting(config, sparse, estimator) -> str:
-    parts = [f"{config.dataset.kind} {config.split or ('test' if config.dataset.kind in ('void', 'nyuv2') else 'all')}",
-             f"protocol {config.protocol.name}", f"sparse {sparse.text}"]
+    parts = [
+        f"{config.dataset.kind} {config.split or ('test' if config.dataset.kind in ('void', 'nyuv2') else 'all')}",
+        f"protocol {config.protocol.name}",
+        f"sparse {sparse.text}",
+    ]
     parts.append(f"mono {estimator.label}" + (f" [{STAND_IN_TAG}]" if estimator.is_stand_in else ""))
     return "; ".join(parts)
 
 
 def _results_table(config, sparse, estimator, sml, summaries, setting, notes) -> Table:
-    columns = [Column("source", "source"), Column("method", "method"), Column("trained_on", "SML trained on"),
-               Column("setting", "setting"), Column("images", "images")] + metric_columns()
+    columns = [
+        Column("source", "source"),
+        Column("method", "method"),
+        Column("trained_on", "SML trained on"),
+        Column("setting", "setting"),
+        Column("images", "images"),
+    ] + metric_columns()
     title = f"Evaluation: {config.dataset} (protocol {config.protocol.name}, sparse {sparse.text})"
     if estimator.is_stand_in:
         title += f" [{STAND_IN_TAG} monocular depth]"
     table = Table(title, columns, notes=notes)
     ours_setting = _ours_setting(config, sparse, estimator)
     for method, summary in summaries.items():
-        table.add(source="ours", method=method, trained_on=sml.label if method == "GA+SML" else "",
-                  setting=ours_setting, images=summary.n_scored, **summary.means)
+        table.add(
+            source="ours",
+            method=method,
+            trained_on=sml.label if method == "GA+SML" else "",
+            setting=ours_setting,
+            images=summary.n_scored,
+            **summary.means,
+        )
     for row in matching_rows(setting):
-        table.add(source=row.source(), method=row.method, trained_on=row.training_set, setting=row.setting(),
-                  images=row.samples, **row.metrics)
+        table.add(
+            source=row.source(),
+            method=row.method,
+            trained_on=row.training_set,
+            setting=row.setting(),
+            images=row.samples,
+            **row.metrics,
+        )
     return table
 
 
 def _frames_table(frames: list[FrameResult], methods: list[str]) -> Table:
-    columns = [Column("name", "name"), Column("points", "points"), Column("coverage", "coverage"),
-               Column("clark_evans", "Clark-Evans"), Column("ga_status", "GA status"), Column("scaffold_status", "scaffold status"),
-               Column("scored", "scored")]
+    columns = [
+        Column("name", "name"),
+        Column("points", "points"),
+        Column("coverage", "coverage"),
+        Column("clark_evans", "Clark-Evans"),
+        Column("ga_status", "GA status"),
+        Column("scaffold_status", "scaffold status"),
+        Column("scored", "scored"),
+    ]
     for method in methods:
         prefix = "ga" if method == "GA only" else "sml"
         columns += [Column(f"{prefix}_{k}", f"{method} {k}") for k in METRIC_KEYS]
@@ -482,8 +592,15 @@ def _frames_table(frames: list[FrameResult], methods: list[str]) -> Table:
 
 
 def _frame_row(f: FrameResult) -> dict:
-    row = {"name": f.name, "points": f.n_points, "coverage": f.coverage, "clark_evans": f.clark_evans, "ga_status": f.ga_status,
-           "scaffold_status": f.scaffold_status, "scored": not f.degenerate}
+    row = {
+        "name": f.name,
+        "points": f.n_points,
+        "coverage": f.coverage,
+        "clark_evans": f.clark_evans,
+        "ga_status": f.ga_status,
+        "scaffold_status": f.scaffold_status,
+        "scored": not f.degenerate,
+    }
     for method, values in f.metrics.items():
         prefix = "ga" if method == "GA only" else "sml"
         row.update({f"{prefix}_{k}": v for k, v in values.items()})
@@ -493,14 +610,25 @@ def _frame_row(f: FrameResult) -> dict:
 def _config_dict(config, sparse, mono, estimator, sml, device) -> dict:
     p = config.protocol
     return {
-        "dataset": str(config.dataset), "split": config.split, "protocol": dataclasses.asdict(p),
-        "sparse": dataclasses.asdict(sparse), "mono": {"choice": mono.text, "label": estimator.label,
-                                                       "stand_in": bool(estimator.is_stand_in)},
-        "depth_model": declared_depth_model(mono, config.depth_model), "checkpoint": str(config.checkpoint) if config.checkpoint else None,
-        "sml": None if sml is None else {"inputs": list(sml.inputs.channels), "stats": sml.stats.to_dict(),
-                                          "stats_source": sml.stats_source, "trained_with": sml.trained_with,
-                                          **sml.scale_record()},
-        "max_frames": config.max_frames, "seed": config.seed, "device": device,
+        "dataset": str(config.dataset),
+        "split": config.split,
+        "protocol": dataclasses.asdict(p),
+        "sparse": dataclasses.asdict(sparse),
+        "mono": {"choice": mono.text, "label": estimator.label, "stand_in": bool(estimator.is_stand_in)},
+        "depth_model": declared_depth_model(mono, config.depth_model),
+        "checkpoint": str(config.checkpoint) if config.checkpoint else None,
+        "sml": None
+        if sml is None
+        else {
+            "inputs": list(sml.inputs.channels),
+            "stats": sml.stats.to_dict(),
+            "stats_source": sml.stats_source,
+            "trained_with": sml.trained_with,
+            **sml.scale_record(),
+        },
+        "max_frames": config.max_frames,
+        "seed": config.seed,
+        "device": device,
     }
 
 
@@ -512,9 +640,19 @@ def eval_config_from_args(args) -> EvalConfig:
     dataset = DatasetArg.parse(args.dataset)
     checkpoint = None if str(args.checkpoint).lower() == "none" else Path(args.checkpoint).expanduser()
     return EvalConfig(
-        dataset=dataset, protocol=protocol, out=Path(args.out), checkpoint=checkpoint, sparse=args.sparse,
-        mono=args.mono, depth_model=args.depth_model, split=args.split, max_frames=args.max_frames,
-        figures=args.figures, device=args.device, seed=args.seed,
-        norm=NormStats.parse(args.norm) if args.norm else None, save_predictions=args.save_predictions,
+        dataset=dataset,
+        protocol=protocol,
+        out=Path(args.out),
+        checkpoint=checkpoint,
+        sparse=args.sparse,
+        mono=args.mono,
+        depth_model=args.depth_model,
+        split=args.split,
+        max_frames=args.max_frames,
+        figures=args.figures,
+        device=args.device,
+        seed=args.seed,
+        norm=NormStats.parse(args.norm) if args.norm else None,
+        save_predictions=args.save_predictions,
         network_size=NetworkSize.parse(args.network_size),
     )

@@ -138,7 +138,9 @@ class SparsityConfig:
         if self.metric not in METRIC_KEYS:
             raise InputError(f"{where}: metric {self.metric!r} is unknown; choose from {list(METRIC_KEYS)}")
         if not isinstance(self.pattern_params, Mapping) or any(k not in self.patterns for k in self.pattern_params):
-            raise InputError(f"{where}: pattern_params must map swept pattern names to settings, got {self.pattern_params!r}")
+            raise InputError(
+                f"{where}: pattern_params must map swept pattern names to settings, got {self.pattern_params!r}"
+            )
         if self.max_frames is not None and (not isinstance(self.max_frames, int) or self.max_frames < 1):
             raise InputError(f"{where}: max_frames must be a positive integer, got {self.max_frames!r}")
         NetworkSize.parse(self.network_size)
@@ -180,8 +182,9 @@ def _sparse_spec(config: SparsityConfig, combo: Combination):
         return PROTOCOLS[combo.pattern](n_points=combo.points)
     from sim.sparse.sparsify import SparsifySpec
 
-    return SparsifySpec(combo.pattern, combo.points, combo.source,
-                        pattern_params=config.pattern_params.get(combo.pattern))
+    return SparsifySpec(
+        combo.pattern, combo.points, combo.source, pattern_params=config.pattern_params.get(combo.pattern)
+    )
 
 
 def combinations(config: SparsityConfig) -> tuple[list[Combination], list[str]]:
@@ -192,7 +195,9 @@ def combinations(config: SparsityConfig) -> tuple[list[Combination], list[str]]:
     for pattern in config.patterns:
         for source in config.sources:
             if source != "gt" and (pattern in SAMPLED_PATTERNS or pattern in PROTOCOL_PATTERNS):
-                skipped.append(f"{pattern} with source {source}: a sampled pattern has no tracks to triangulate (skipped)")
+                skipped.append(
+                    f"{pattern} with source {source}: a sampled pattern has no tracks to triangulate (skipped)"
+                )
                 continue
             kept += [Combination(pattern, points, source) for points in config.densities]
     if not kept:
@@ -203,7 +208,14 @@ def combinations(config: SparsityConfig) -> tuple[list[Combination], list[str]]:
 def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyResult:
     """Sweep; writes <out>/sparsity.{md,csv,json} and <out>/plots/{error_vs_density,coverage_vs_error}.png."""
     from eval.figures import coverage_vs_error_figure, error_vs_density_figure, save_figure
-    from eval.run import STAND_IN_TAG, DatasetArg, declared_depth_model, evaluate_frames, method_summaries, resolve_device
+    from eval.run import (
+        STAND_IN_TAG,
+        DatasetArg,
+        declared_depth_model,
+        evaluate_frames,
+        method_summaries,
+        resolve_device,
+    )
     from training.align import DepthRange
     from training.inputs import NetworkSize, NormStats, SmlPredictor
     from training.mono import MonoChoice
@@ -230,17 +242,30 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
             if len(values) != 4:
                 raise InputError(f"{config.source}: norm must be [GA_MEAN, GA_STD, SCAFFOLD_MEAN, SCAFFOLD_STD]")
             norm = NormStats(*values)
-        sml = SmlPredictor(checkpoint, prediction_range=DepthRange(protocol.min_pred_m, protocol.max_pred_m),
-                           device=device, norm=norm, network_size=NetworkSize.parse(config.network_size))
+        sml = SmlPredictor(
+            checkpoint,
+            prediction_range=DepthRange(protocol.min_pred_m, protocol.max_pred_m),
+            device=device,
+            norm=norm,
+            network_size=NetworkSize.parse(config.network_size),
+        )
     estimator = mono.build(device)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
 
     mono_cache: dict = {}
     metric = config.metric
-    columns = [Column("pattern", "pattern"), Column("points", "points"), Column("source", "source"),
-               Column("method", "method"), Column("mean_points", "points/frame", 1), Column("coverage", "coverage", 3),
-               Column("clark_evans", "Clark-Evans", 2), Column("scored", "frames"), Column("degenerate", "degenerate")]
+    columns = [
+        Column("pattern", "pattern"),
+        Column("points", "points"),
+        Column("source", "source"),
+        Column("method", "method"),
+        Column("mean_points", "points/frame", 1),
+        Column("coverage", "coverage", 3),
+        Column("clark_evans", "Clark-Evans", 2),
+        Column("scored", "frames"),
+        Column("degenerate", "degenerate"),
+    ]
     columns += metric_columns()
     title = f"Sparsity study: {dataset} (protocol {protocol.name}, mono {estimator.label})"
     if estimator.is_stand_in:
@@ -250,38 +275,57 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
     by_coverage: dict[str, dict[str, list[tuple[float, float]]]] = {}
     for combo in combos:
         stream = with_sparse(groups, _sparse_spec(config, combo), config.seed, config.max_frames)
-        frames, _ = evaluate_frames(stream, estimator, protocol, sml, progress=progress, desc=combo.label,
-                                    mono_cache=mono_cache)
+        frames, _ = evaluate_frames(
+            stream, estimator, protocol, sml, progress=progress, desc=combo.label, mono_cache=mono_cache
+        )
         summaries = method_summaries(frames, sml is not None)
         points = [f.n_points for f in frames]
         coverage = [f.coverage for f in frames]
         spread = [f.clark_evans for f in frames]
         series = combo.pattern if len(config.sources) == 1 else f"{combo.pattern} ({combo.source})"
         for method, summary in summaries.items():
-            table.add(pattern=combo.pattern, points=combo.points, source=combo.source, method=method,
-                      mean_points=float(np.mean(points)), coverage=float(np.mean(coverage)),
-                      clark_evans=_nanmean(spread), scored=summary.n_scored,
-                      degenerate=sum(f.degenerate for f in frames), **summary.means)
-            by_density.setdefault(series, {}).setdefault(method, []).append((float(np.mean(points)), summary.means[metric]))
+            table.add(
+                pattern=combo.pattern,
+                points=combo.points,
+                source=combo.source,
+                method=method,
+                mean_points=float(np.mean(points)),
+                coverage=float(np.mean(coverage)),
+                clark_evans=_nanmean(spread),
+                scored=summary.n_scored,
+                degenerate=sum(f.degenerate for f in frames),
+                **summary.means,
+            )
+            by_density.setdefault(series, {}).setdefault(method, []).append(
+                (float(np.mean(points)), summary.means[metric])
+            )
             by_coverage.setdefault(series, {}).setdefault(method, []).extend(
-                (f.coverage, f.metrics[method][metric]) for f in frames if not f.degenerate)
+                (f.coverage, f.metrics[method][metric]) for f in frames if not f.degenerate
+            )
 
-    notes = [f"Per combination, metrics are averaged over its scored frames (frames with fewer than 3 valid sparse "
-             f"points cannot be aligned and are left out of both methods; see 'degenerate'). Frames per combination: "
-             f"{len(frames)}."]
+    notes = [
+        f"Per combination, metrics are averaged over its scored frames (frames with fewer than 3 valid sparse "
+        f"points cannot be aligned and are left out of both methods; see 'degenerate'). Frames per combination: "
+        f"{len(frames)}."
+    ]
     if estimator.is_stand_in:
         notes.insert(0, f"{STAND_IN_TAG}: the monocular depth is {estimator.label}.")
     notes.append("GA+SML rows need an SML checkpoint." if sml is None else f"SML: {sml.label}; {sml.scale_note()}.")
     notes += skipped
     table.notes = notes
-    label = f"{METRIC_HEADERS[metric]}" + (f" [{METRIC_UNITS[metric]}]" if METRIC_UNITS[metric] not in ("", "fraction") else "")
+    label = f"{METRIC_HEADERS[metric]}" + (
+        f" [{METRIC_UNITS[metric]}]" if METRIC_UNITS[metric] not in ("", "fraction") else ""
+    )
     paths = table.write(out, "sparsity", config=_plain_config(config))
     suffix = f" [{STAND_IN_TAG}]" if estimator.is_stand_in else ""
     paths["error_vs_density"] = save_figure(
-        error_vs_density_figure(by_density, label, f"{label} against density{suffix}"), out / "plots" / "error_vs_density.png")
+        error_vs_density_figure(by_density, label, f"{label} against density{suffix}"),
+        out / "plots" / "error_vs_density.png",
+    )
     paths["coverage_vs_error"] = save_figure(
         coverage_vs_error_figure(by_coverage, label, f"coverage against {label} (per frame){suffix}"),
-        out / "plots" / "coverage_vs_error.png")
+        out / "plots" / "coverage_vs_error.png",
+    )
     return StudyResult(table, paths, notes, table.rows)
 
 
@@ -337,8 +381,10 @@ class TransferConfig:
             raise InputError(f"{where}: training must be a mapping (a `visynth train` config without data.train)")
         data = self.training.get("data", {}) or {}
         if not isinstance(data, Mapping) or {"train", "val", "mono"} & set(data):
-            raise InputError(f"{where}: training.data must not set train, val or mono (they come from the domains and "
-                             "the study's mono)")
+            raise InputError(
+                f"{where}: training.data must not set train, val or mono (they come from the domains and "
+                "the study's mono)"
+            )
 
     def domain(self, name: str) -> Domain:
         return next(d for d in self.domains if d.name == name)
@@ -367,8 +413,13 @@ def training_source(domain: Domain):
     dataset = DatasetArg.parse(domain.dataset)
     split = domain.train_split or ("train" if dataset.kind in ("void", "nyuv2") else None)
     choice = resolve_sparse(dataset, domain.sparse, split)
-    return SourceConfig(kind=dataset.kind, root=str(dataset.path), split=split,
-                        sparse=None if choice.kind == "release" else choice.text, density=choice.density)
+    return SourceConfig(
+        kind=dataset.kind,
+        root=str(dataset.path),
+        split=split,
+        sparse=None if choice.kind == "release" else choice.text,
+        density=choice.density,
+    )
 
 
 def _train_config(config: TransferConfig, domain: Domain, progress: bool):
@@ -409,9 +460,15 @@ def run_transfer_study(config: TransferConfig, progress: bool = True) -> StudyRe
     for domain in config.domains:  # every domain's data and settings are checked before any training
         dataset = DatasetArg.parse(domain.dataset)
         targets.append((domain, dataset, _protocol(domain.protocol, dataset.kind)))
-    columns = [Column("trained_on", "trained on"), Column("evaluated_on", "evaluated on"),
-               Column("transfer", "transfer"), Column("method", "method"), Column("protocol", "protocol"),
-               Column("sparse", "sparse"), Column("images", "images")] + metric_columns()
+    columns = [
+        Column("trained_on", "trained on"),
+        Column("evaluated_on", "evaluated on"),
+        Column("transfer", "transfer"),
+        Column("method", "method"),
+        Column("protocol", "protocol"),
+        Column("sparse", "sparse"),
+        Column("images", "images"),
+    ] + metric_columns()
     table = Table("Transfer study", columns)
     notes: list[str] = []
     ga_done: set[str] = set()
@@ -424,15 +481,28 @@ def run_transfer_study(config: TransferConfig, progress: bool = True) -> StudyRe
         kept = list(result.checkpoints) if result is not None else []
         kept = kept or list((Path(train_config.trainer.out_dir) / CHECKPOINT_DIR).glob("*.ckpt"))
         if not kept:
-            raise InputError(f"{config.source}: training on {train_name} produced no checkpoint (check training.checkpoint)")
+            raise InputError(
+                f"{config.source}: training on {train_name} produced no checkpoint (check training.checkpoint)"
+            )
         checkpoint = max(kept, key=lambda p: p.stat().st_mtime)
         notes.append(f"SML trained on {train_name}: {checkpoint} (epoch {result.epoch}, step {result.global_step}).")
         for target, dataset, protocol in targets:
-            evaluation = run_eval(EvalConfig(
-                dataset=dataset, protocol=protocol, out=out / "eval" / f"{train_name}_on_{target.name}",
-                checkpoint=checkpoint, sparse=target.sparse, mono=config.mono, split=target.eval_split,
-                max_frames=config.max_frames, figures=1, device=config.device, seed=config.seed,
-            ), progress=progress)
+            evaluation = run_eval(
+                EvalConfig(
+                    dataset=dataset,
+                    protocol=protocol,
+                    out=out / "eval" / f"{train_name}_on_{target.name}",
+                    checkpoint=checkpoint,
+                    sparse=target.sparse,
+                    mono=config.mono,
+                    split=target.eval_split,
+                    max_frames=config.max_frames,
+                    figures=1,
+                    device=config.device,
+                    seed=config.seed,
+                ),
+                progress=progress,
+            )
             stand_in |= evaluation.stand_in
             in_domain = target.name == train_name
             for method, summary in evaluation.summaries.items():
@@ -440,17 +510,27 @@ def run_transfer_study(config: TransferConfig, progress: bool = True) -> StudyRe
                     if target.name in ga_done:
                         continue
                     ga_done.add(target.name)
-                table.add(trained_on="—" if method == "GA only" else train_name, evaluated_on=target.name,
-                          transfer="no training" if method == "GA only" else ("in-domain" if in_domain else "zero-shot"),
-                          method=method, protocol=protocol.name, sparse=evaluation.sparse.text, images=summary.n_scored,
-                          **summary.means)
+                table.add(
+                    trained_on="—" if method == "GA only" else train_name,
+                    evaluated_on=target.name,
+                    transfer="no training" if method == "GA only" else ("in-domain" if in_domain else "zero-shot"),
+                    method=method,
+                    protocol=protocol.name,
+                    sparse=evaluation.sparse.text,
+                    images=summary.n_scored,
+                    **summary.means,
+                )
             degenerate = sum(f.degenerate for f in evaluation.frames)
             if degenerate:
                 notes.append(f"{target.name}: {degenerate} degenerate frame(s) left out of both methods.")
     if stand_in:
-        notes.insert(0, f"{STAND_IN_TAG}: the monocular depth ({config.mono}) is a simulated stand-in from ground truth.")
-    notes.append("In-domain rows are scored on the evaluation split of the training domain (the same frames when "
-                 "the domain has no separate splits).")
+        notes.insert(
+            0, f"{STAND_IN_TAG}: the monocular depth ({config.mono}) is a simulated stand-in from ground truth."
+        )
+    notes.append(
+        "In-domain rows are scored on the evaluation split of the training domain (the same frames when "
+        "the domain has no separate splits)."
+    )
     table.notes = notes
     table.rows.sort(key=lambda r: (r["evaluated_on"], r["method"] != "GA only", r["trained_on"]))
     paths = table.write(out, "transfer", config=_plain_config(config))

@@ -17,8 +17,15 @@ from eval.metrics import METRIC_KEYS, METRIC_UNITS
 
 # How the paper prints each metric: two decimals in mm and 1/km, three for the relative errors.
 METRIC_DECIMALS = {"mae": 2, "rmse": 2, "imae": 2, "irmse": 2, "iabsrel": 3, "absrel": 3, "delta1": 3}
-METRIC_HEADERS = {"mae": "MAE", "rmse": "RMSE", "imae": "iMAE", "irmse": "iRMSE", "iabsrel": "iAbsRel",
-                  "absrel": "AbsRel", "delta1": "δ<1.25"}
+METRIC_HEADERS = {
+    "mae": "MAE",
+    "rmse": "RMSE",
+    "imae": "iMAE",
+    "irmse": "iRMSE",
+    "iabsrel": "iAbsRel",
+    "absrel": "AbsRel",
+    "delta1": "δ<1.25",
+}
 MISSING = "—"
 
 
@@ -78,8 +85,13 @@ class Table:
         return buffer.getvalue()
 
     def to_json(self, **extra: Any) -> str:
-        payload = {"title": self.title, "columns": [c.key for c in self.columns], "rows": self.rows,
-                   "notes": self.notes, **extra}
+        payload = {
+            "title": self.title,
+            "columns": [c.key for c in self.columns],
+            "rows": self.rows,
+            "notes": self.notes,
+            **extra,
+        }
         return json.dumps(_plain(payload), indent=1, allow_nan=False) + "\n"
 
     def write(self, out_dir: str | os.PathLike, stem: str, **json_extra: Any) -> dict[str, Path]:

@@ -121,6 +121,11 @@ def check_recording(recording, interval_starts, interval_ends) -> Preintegration
     truth = recording.truth
     states = ImuStates(truth.R_world_imu, truth.p_world_imu, truth.v_world_imu, truth.gyro_bias, truth.accel_bias)
     return preintegration_errors(
-        truth.t_imu, recording.gyro, recording.accel, states, interval_starts, interval_ends,
+        truth.t_imu,
+        recording.gyro,
+        recording.accel,
+        states,
+        interval_starts,
+        interval_ends,
         gravity=recording.params.extras.gravity,
     )

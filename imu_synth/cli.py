@@ -27,10 +27,14 @@ def register(subparsers) -> argparse._SubParsersAction:
         "imu.yaml units, and writes a log-log plot.",
     )
     allan.add_argument("file", type=Path, metavar="FILE", help="EuRoC imu0 csv")
-    allan.add_argument("--out", type=Path, default=None, metavar="PNG",
-                       help="plot path (default: FILE with the suffix .allan.png)")
-    allan.add_argument("--bias-instability", action="store_true",
-                       help="also fit a flat bias-instability floor (real sensors), so it does not leak into N, K")
+    allan.add_argument(
+        "--out", type=Path, default=None, metavar="PNG", help="plot path (default: FILE with the suffix .allan.png)"
+    )
+    allan.add_argument(
+        "--bias-instability",
+        action="store_true",
+        help="also fit a flat bias-instability floor (real sensors), so it does not leak into N, K",
+    )
     allan.set_defaults(func=allan_command)
     return imu_commands
 
@@ -52,8 +56,10 @@ def allan_command(args: argparse.Namespace) -> int:
     out_of_order = int(np.sum(steps <= 0))
     gaps = int(np.sum(steps > 1.5 * period_ns))
     duration = n / rate
-    print(f"{args.file}: {n} samples at {rate:.6g} Hz ({duration:.1f} s); "
-          f"{gaps} gap(s) longer than 1.5 periods, {out_of_order} repeated or out-of-order stamp(s)")
+    print(
+        f"{args.file}: {n} samples at {rate:.6g} Hz ({duration:.1f} s); "
+        f"{gaps} gap(s) longer than 1.5 periods, {out_of_order} repeated or out-of-order stamp(s)"
+    )
     if gaps or out_of_order:
         print("  note: the Allan deviation treats the samples as evenly spaced at the median period")
 
@@ -62,7 +68,10 @@ def allan_command(args: argparse.Namespace) -> int:
         curve = allan_deviation(values, rate)
         results[name] = (curve, fit_allan(curve, with_floor=args.bias_instability))
 
-    units = {"gyro": ("rad/s/sqrt(Hz)", "rad/s^2/sqrt(Hz)", "rad/s"), "accel": ("m/s^2/sqrt(Hz)", "m/s^3/sqrt(Hz)", "m/s^2")}
+    units = {
+        "gyro": ("rad/s/sqrt(Hz)", "rad/s^2/sqrt(Hz)", "rad/s"),
+        "accel": ("m/s^2/sqrt(Hz)", "m/s^3/sqrt(Hz)", "m/s^2"),
+    }
     header = f"{'sensor':<7}{'axis':<6}{'noise density (tau=1 s)':>26}{'random walk (tau=3 s)':>26}"
     if args.bias_instability:
         header += f"{'bias instability':>20}"
@@ -70,8 +79,10 @@ def allan_command(args: argparse.Namespace) -> int:
     for name, (_, fit) in results.items():
         n_unit, k_unit, b_unit = units[name]
         for axis in range(3):
-            line = (f"{name:<7}{'xyz'[axis]:<6}{fit.noise_density[axis]:>11.4e} {n_unit:<14}"
-                    f"{fit.random_walk[axis]:>11.4e} {k_unit:<14}")
+            line = (
+                f"{name:<7}{'xyz'[axis]:<6}{fit.noise_density[axis]:>11.4e} {n_unit:<14}"
+                f"{fit.random_walk[axis]:>11.4e} {k_unit:<14}"
+            )
             if args.bias_instability:
                 line += f"{fit.bias_instability[axis]:>11.4e} {b_unit}"
             print(line)

@@ -154,15 +154,18 @@ def _read_table(path: str | os.PathLike, n_columns: int, what: str) -> tuple[np.
         raise ImuInputError(f"{path}: the {what} has a header but no data rows")
     if any(line.count(",") != n_columns - 1 for line in lines):
         bad = next(i for i, line in enumerate(lines) if line.count(",") != n_columns - 1)
-        raise ImuInputError(f"{path}: corrupt {what}: data row {bad + 1} has {lines[bad].count(',') + 1} columns, "
-                            f"expected {n_columns}")
+        raise ImuInputError(
+            f"{path}: corrupt {what}: data row {bad + 1} has {lines[bad].count(',') + 1} columns, expected {n_columns}"
+        )
     try:
         # Stamps as integers from their text: through float64 a 1.4e18 ns stamp would lose its last digits.
         stamps = np.array([line.split(",", 1)[0].strip() for line in lines]).astype(np.int64)
         values = np.loadtxt(lines, delimiter=",", usecols=range(1, n_columns), dtype=np.float64, ndmin=2)
     except ValueError as err:
-        raise ImuInputError(f"{path}: corrupt {what} ({err}); expected {n_columns} comma-separated numbers per row, "
-                            "an integer nanosecond timestamp first") from None
+        raise ImuInputError(
+            f"{path}: corrupt {what} ({err}); expected {n_columns} comma-separated numbers per row, "
+            "an integer nanosecond timestamp first"
+        ) from None
     if not np.all(np.isfinite(values)):
         raise ImuInputError(f"{path}: the {what} holds non-finite values (nan/inf)")
     return stamps, values
@@ -201,8 +204,13 @@ def write_recording(folder: str | os.PathLike, recording, stem: str = "imu0") ->
     truth = recording.truth
     write_euroc_imu_csv(paths["imu"], recording.timestamps, recording.gyro, recording.accel)
     write_euroc_groundtruth_csv(
-        paths["groundtruth"], truth.t_imu, truth.p_world_imu, truth.q_world_imu_xyzw, truth.v_world_imu,
-        truth.gyro_bias, truth.accel_bias,
+        paths["groundtruth"],
+        truth.t_imu,
+        truth.p_world_imu,
+        truth.q_world_imu_xyzw,
+        truth.v_world_imu,
+        truth.gyro_bias,
+        truth.accel_bias,
     )
     write_imu_yaml(paths["params"], recording.params)
     return paths

@@ -135,9 +135,7 @@ def check_sample(sample: MotionSample, n: int) -> None:
             raise ImuInputError(f"motion sample {name} has non-finite values")
 
 
-def imu_kinematics(
-    sample: MotionSample, extrinsics: CameraImuExtrinsics, gravity_world: np.ndarray
-) -> ImuKinematics:
+def imu_kinematics(sample: MotionSample, extrinsics: CameraImuExtrinsics, gravity_world: np.ndarray) -> ImuKinematics:
     """Ideal IMU measurements and IMU-origin state from the camera's motion (formulas in the module doc).
 
     The specific force is evaluated as R_ciᵀ (R_wcᵀ (a_wc − g) + α × r + ω × (ω × r)), the same quantity

@@ -117,8 +117,9 @@ class NoiseProcess:
     def _turn_on(sigma: float, rng: np.random.Generator) -> np.ndarray:
         return rng.standard_normal(3) * sigma if sigma > 0 else np.zeros(3)
 
-    def _bias_block(self, n: int, walk: np.ndarray, turn_on: np.ndarray, step_std: float,
-                    rng: np.random.Generator) -> np.ndarray:
+    def _bias_block(
+        self, n: int, walk: np.ndarray, turn_on: np.ndarray, step_std: float, rng: np.random.Generator
+    ) -> np.ndarray:
         """Biases of the next n samples, b_{k+1} = b_k + step_std · w_k; sample 0 of the record has b_0.
 
         The steps are summed in one running sequence (continued from ``walk``, updated in place) and the
@@ -148,8 +149,11 @@ class NoiseProcess:
         gyro += gyro_bias
         _add_white(gyro, self.gyro_white_std, s.gyro_white)
 
-        accel = (specific_force_imu @ self.M_a.T if not np.array_equal(self.M_a, np.eye(3))
-                 else np.array(specific_force_imu, dtype=float))
+        accel = (
+            specific_force_imu @ self.M_a.T
+            if not np.array_equal(self.M_a, np.eye(3))
+            else np.array(specific_force_imu, dtype=float)
+        )
         accel += accel_bias
         _add_white(accel, self.accel_white_std, s.accel_white)
 

@@ -161,7 +161,7 @@ def _plain(value):
 def params_from_mapping(data: Any, where: str) -> ImuParams:
     """Validate a parsed imu.yaml (``where`` names the file in every message)."""
     if isinstance(data, Mapping) and len(data) == 1:
-        (only_key, only_value), = data.items()
+        ((only_key, only_value),) = data.items()
         if str(only_key).startswith("imu") and isinstance(only_value, Mapping):
             data = only_value  # a Kalibr / OpenVINS chain file: imu0: {...}
     if not isinstance(data, Mapping):
@@ -272,5 +272,3 @@ def load_imu_params(name_or_path: str | os.PathLike) -> ImuParams:
     raise ImuInputError(
         f"IMU parameters {text!r}: neither a preset ({', '.join(preset_names())}) nor an existing imu.yaml file"
     )
-
-

@@ -117,8 +117,10 @@ def simulate_imu(
     if not isinstance(params, ImuParams):
         params = load_imu_params(params)
     rate = params.update_rate if rate_hz is None else rate_hz
-    if isinstance(rate, bool) or not isinstance(rate, (int, float, np.floating, np.integer)) or not (
-        math.isfinite(rate) and rate > 0
+    if (
+        isinstance(rate, bool)
+        or not isinstance(rate, (int, float, np.floating, np.integer))
+        or not (math.isfinite(rate) and rate > 0)
     ):
         raise ImuInputError(f"IMU rate must be a positive number of Hz, got {rate!r}")
     rate = float(rate)

@@ -7,8 +7,8 @@ are quaternions (x, y, z, w). Every dataclass validates itself and round-trips t
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 import math
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -16,14 +16,38 @@ import numpy as np
 from base.errors import InputError
 
 SHAPES = ("box", "sphere", "cylinder")
-TEXTURES = ("flat", "checker", "noise", "bricks", "stripes", "speckle",  # pattern kinds
-            "wood", "plaster", "fabric", "leather", "carpet", "tiles", "marble", "concrete", "brick",  # materials
-            "metal", "glass", "asphalt", "grass", "bark", "foliage")
+TEXTURES = (
+    "flat",
+    "checker",
+    "noise",
+    "bricks",
+    "stripes",
+    "speckle",  # pattern kinds
+    "wood",
+    "plaster",
+    "fabric",
+    "leather",
+    "carpet",
+    "tiles",
+    "marble",
+    "concrete",
+    "brick",  # materials
+    "metal",
+    "glass",
+    "asphalt",
+    "grass",
+    "bark",
+    "foliage",
+)
 LIGHTS = ("directional", "point", "area")
 
 
 def _vec(value: Any, n: int, what: str) -> tuple[float, ...]:
-    if isinstance(value, (tuple, list)) and len(value) == n and all(type(x) is float and math.isfinite(x) for x in value):
+    if (
+        isinstance(value, (tuple, list))
+        and len(value) == n
+        and all(type(x) is float and math.isfinite(x) for x in value)
+    ):
         return tuple(value)  # the common case, without numpy (scenes hold thousands of parts)
     try:
         arr = np.asarray(value, dtype=np.float64).reshape(-1)
@@ -113,7 +137,9 @@ class Primitive:
 
     def __post_init__(self) -> None:
         if self.shape not in SHAPES:
-            raise InputError(f"object {self.name!r}: shape {self.shape!r} is unknown; expected one of {', '.join(SHAPES)}")
+            raise InputError(
+                f"object {self.name!r}: shape {self.shape!r} is unknown; expected one of {', '.join(SHAPES)}"
+            )
         n = {"box": 3, "sphere": 1, "cylinder": 2}[self.shape]
         size = _vec(self.size, n, f"object {self.name!r} size ({self.shape})")
         if min(size) <= 0:

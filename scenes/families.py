@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenes.description import Light, Material, Primitive, Scene, Texture
 from base.errors import InputError
 from base.seeding import stream
+from scenes.description import Light, Material, Primitive, Scene, Texture
 
 FAMILIES = ("indoor", "outdoor", "indoor-basic", "outdoor-basic")
 
@@ -59,8 +59,12 @@ def indoor_basic(seed: int) -> Scene:
     ]
     # One wall stays plain on purpose: real rooms have blank walls where trackers find nothing.
     plain_wall = int(rng.integers(4))
-    walls = [((0, D / 2 + t / 2, H / 2), (W / 2 + t, t / 2, H / 2)), ((0, -D / 2 - t / 2, H / 2), (W / 2 + t, t / 2, H / 2)),
-             ((W / 2 + t / 2, 0, H / 2), (t / 2, D / 2, H / 2)), ((-W / 2 - t / 2, 0, H / 2), (t / 2, D / 2, H / 2))]
+    walls = [
+        ((0, D / 2 + t / 2, H / 2), (W / 2 + t, t / 2, H / 2)),
+        ((0, -D / 2 - t / 2, H / 2), (W / 2 + t, t / 2, H / 2)),
+        ((W / 2 + t / 2, 0, H / 2), (t / 2, D / 2, H / 2)),
+        ((-W / 2 - t / 2, 0, H / 2), (t / 2, D / 2, H / 2)),
+    ]
     for i, (pos, half) in enumerate(walls):
         mat = "plain_wall" if i == plain_wall else ("wall_a" if i % 2 == 0 else "wall_b")
         objects.append(Primitive(f"wall_{i}", "box", half, pos, material=mat))
@@ -73,11 +77,19 @@ def indoor_basic(seed: int) -> Scene:
         if wall < 2:
             sign = 1 if wall == 0 else -1
             x = float(rng.uniform(-W / 2 + w, W / 2 - w))
-            objects.append(Primitive(f"poster_{i}", "box", (w / 2, 0.01, h / 2), (x, sign * (D / 2 - 0.01), z), material=f"poster_{i}"))
+            objects.append(
+                Primitive(
+                    f"poster_{i}", "box", (w / 2, 0.01, h / 2), (x, sign * (D / 2 - 0.01), z), material=f"poster_{i}"
+                )
+            )
         else:
             sign = 1 if wall == 2 else -1
             y = float(rng.uniform(-D / 2 + w, D / 2 - w))
-            objects.append(Primitive(f"poster_{i}", "box", (0.01, w / 2, h / 2), (sign * (W / 2 - 0.01), y, z), material=f"poster_{i}"))
+            objects.append(
+                Primitive(
+                    f"poster_{i}", "box", (0.01, w / 2, h / 2), (sign * (W / 2 - 0.01), y, z), material=f"poster_{i}"
+                )
+            )
     # Furniture-like clutter, kept near the walls so the middle of the room stays walkable.
     n_items = int(rng.integers(5, 11))
     for i in range(n_items):
@@ -109,12 +121,32 @@ def indoor_basic(seed: int) -> Scene:
             r = float(rng.uniform(0.1, 0.3))
             objects.append(Primitive(mname, "sphere", (r,), (x, y, r), material=mname))
     lights = [
-        Light("point", (float(rng.uniform(-W / 4, W / 4)), float(rng.uniform(-D / 4, D / 4)), H - 0.3), color=(1.0, 0.97, 0.9), intensity=0.7),
-        Light("directional", (0, 0, H), tuple(float(x) for x in rng.normal([0.3, 0.2, -1.0], 0.2)), intensity=0.4, cast_shadows=False),
+        Light(
+            "point",
+            (float(rng.uniform(-W / 4, W / 4)), float(rng.uniform(-D / 4, D / 4)), H - 0.3),
+            color=(1.0, 0.97, 0.9),
+            intensity=0.7,
+        ),
+        Light(
+            "directional",
+            (0, 0, H),
+            tuple(float(x) for x in rng.normal([0.3, 0.2, -1.0], 0.2)),
+            intensity=0.4,
+            cast_shadows=False,
+        ),
     ]
     free = ((-W / 2 + 0.3, -D / 2 + 0.3, 0.4), (W / 2 - 0.3, D / 2 - 0.3, H - 0.3))
-    return Scene(f"indoor_basic_{seed:06d}", tuple(objects), tuple(materials), tuple(lights), free,
-                 sky_color=(0.0, 0.0, 0.0), ambient=0.45, family="indoor-basic", seed=seed)
+    return Scene(
+        f"indoor_basic_{seed:06d}",
+        tuple(objects),
+        tuple(materials),
+        tuple(lights),
+        free,
+        sky_color=(0.0, 0.0, 0.0),
+        ambient=0.45,
+        family="indoor-basic",
+        seed=seed,
+    )
 
 
 def outdoor_basic(seed: int) -> Scene:
@@ -143,12 +175,25 @@ def outdoor_basic(seed: int) -> Scene:
                 hx, hy = float(rng.uniform(4.0, 8.0)), float(rng.uniform(4.0, 8.0))
                 hz = float(rng.uniform(4.0, 22.0))
                 mat = f"facade_{int(rng.integers(6))}"
-                objects.append(Primitive(f"building_{i}_{j}", "box", (hx, hy, hz), (cx, cy, hz), _yaw(float(rng.uniform(-0.2, 0.2))), mat))
+                objects.append(
+                    Primitive(
+                        f"building_{i}_{j}", "box", (hx, hy, hz), (cx, cy, hz), _yaw(float(rng.uniform(-0.2, 0.2))), mat
+                    )
+                )
     sun = tuple(float(x) for x in rng.normal([0.4, 0.3, -1.0], 0.15))
     lights = [Light("directional", (0, 0, 100), sun, color=(1.0, 0.96, 0.88), intensity=0.9)]
     free = ((-half_town, -half_town, 1.5), (half_town, half_town, 30.0))
-    return Scene(f"outdoor_basic_{seed:06d}", tuple(objects), tuple(materials), tuple(lights), free,
-                 sky_color=(0.55, 0.7, 0.92), ambient=0.4, family="outdoor-basic", seed=seed)
+    return Scene(
+        f"outdoor_basic_{seed:06d}",
+        tuple(objects),
+        tuple(materials),
+        tuple(lights),
+        free,
+        sky_color=(0.55, 0.7, 0.92),
+        ambient=0.4,
+        family="outdoor-basic",
+        seed=seed,
+    )
 
 
 def make_scene(family: str, seed: int, clutter: float = 1.0) -> Scene:

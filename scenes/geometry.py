@@ -55,8 +55,11 @@ class _Solids:
     def __init__(self, scene: Scene):
         self.groups = []
         for shape in ("box", "sphere", "cylinder", "mesh"):
-            objs = [o for o in scene.objects if (isinstance(o, TriangleMesh) and shape == "mesh")
-                    or (isinstance(o, Primitive) and o.shape == shape)]
+            objs = [
+                o
+                for o in scene.objects
+                if (isinstance(o, TriangleMesh) and shape == "mesh") or (isinstance(o, Primitive) and o.shape == shape)
+            ]
             if not objs:
                 continue
             R = Rotation.from_quat([o.orientation for o in objs]).as_matrix()  # (M,3,3) local -> world
@@ -69,8 +72,11 @@ class _Solids:
             else:
                 centre = np.asarray([o.position for o in objs], dtype=np.float64)
                 size = np.array([o.size + (0.0,) * (3 - len(o.size)) for o in objs])
-            radius = {"box": np.linalg.norm(size, axis=1), "sphere": size[:, 0],
-                      "cylinder": np.hypot(size[:, 0], size[:, 1])}[shape]
+            radius = {
+                "box": np.linalg.norm(size, axis=1),
+                "sphere": size[:, 0],
+                "cylinder": np.hypot(size[:, 0], size[:, 1]),
+            }[shape]
             self.groups.append((shape, R, centre, size, radius))
         self.centre = np.concatenate([g[2] for g in self.groups])
         self.radius = np.concatenate([g[4] for g in self.groups])
@@ -98,8 +104,13 @@ class _Solids:
                 elif shape == "sphere":
                     d = np.linalg.norm(local, axis=-1) - size[None, :, 0]
                 else:
-                    q = np.stack([np.linalg.norm(local[..., :2], axis=-1) - size[None, :, 0],
-                                  np.abs(local[..., 2]) - size[None, :, 1]], axis=-1)
+                    q = np.stack(
+                        [
+                            np.linalg.norm(local[..., :2], axis=-1) - size[None, :, 0],
+                            np.abs(local[..., 2]) - size[None, :, 1],
+                        ],
+                        axis=-1,
+                    )
                     d = np.minimum(q.max(axis=-1), 0.0) + np.linalg.norm(np.maximum(q, 0.0), axis=-1)
                 best[start : start + 256] = np.minimum(best[start : start + 256], d.min(axis=1))
         return best

@@ -75,8 +75,17 @@ def scene_from_dict(d: dict) -> Scene:
             else:
                 raise InputError(f"object {o.get('name')!r}: type {kind!r} is unknown; expected primitive or mesh")
         fs = d.pop("free_space")
-        return dataclass_from_mapping(Scene, {**d, "objects": objects, "materials": materials, "lights": lights,
-                              "free_space": (tuple(fs[0]), tuple(fs[1]))}, "scene")
+        return dataclass_from_mapping(
+            Scene,
+            {
+                **d,
+                "objects": objects,
+                "materials": materials,
+                "lights": lights,
+                "free_space": (tuple(fs[0]), tuple(fs[1])),
+            },
+            "scene",
+        )
     except KeyError as e:
         raise InputError(f"scene description is missing {e.args[0]!r}") from None
 

@@ -7,14 +7,20 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.description import TriangleMesh
 from base.errors import InputError
+from scenes.description import TriangleMesh
 
 FORMATS = (".obj", ".glb", ".gltf", ".ply", ".stl", ".off")
 
 
-def load_mesh(path: str | os.PathLike, name: str | None = None, material: str = "default",
-              position=(0.0, 0.0, 0.0), orientation=(0.0, 0.0, 0.0, 1.0), scale: float = 1.0) -> TriangleMesh:
+def load_mesh(
+    path: str | os.PathLike,
+    name: str | None = None,
+    material: str = "default",
+    position=(0.0, 0.0, 0.0),
+    orientation=(0.0, 0.0, 0.0, 1.0),
+    scale: float = 1.0,
+) -> TriangleMesh:
     """Read a mesh file into one TriangleMesh (a multi-part scene file is merged into one mesh)."""
     import trimesh
 

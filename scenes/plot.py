@@ -28,10 +28,28 @@ def draw_top_down(ax, scene: Scene) -> None:
             continue  # ceilings would hide the room
         xy = corners[:, :2]
         hull = xy[ConvexHull(xy).vertices] if np.ptp(xy, axis=0).min() > 1e-9 else xy
-        ax.add_patch(Polygon(hull, closed=True, facecolor=material_colour(scene, obj.material),
-                             edgecolor="k", linewidth=0.4, alpha=0.9))
-    ax.add_patch(Rectangle(lo[:2], hi[0] - lo[0], hi[1] - lo[1], fill=False, linestyle="--", edgecolor="tab:green",
-                           linewidth=1.0, label="camera free space"))
+        ax.add_patch(
+            Polygon(
+                hull,
+                closed=True,
+                facecolor=material_colour(scene, obj.material),
+                edgecolor="k",
+                linewidth=0.4,
+                alpha=0.9,
+            )
+        )
+    ax.add_patch(
+        Rectangle(
+            lo[:2],
+            hi[0] - lo[0],
+            hi[1] - lo[1],
+            fill=False,
+            linestyle="--",
+            edgecolor="tab:green",
+            linewidth=1.0,
+            label="camera free space",
+        )
+    )
     pts = np.concatenate([object_corners(o)[:, :2] for o in scene.objects])
     pad = 0.05 * np.ptp(pts, axis=0).max()
     ax.set_xlim(pts[:, 0].min() - pad, pts[:, 0].max() + pad)

@@ -22,8 +22,7 @@ import numpy as np
 
 from base.errors import InputError
 from base.seeding import stream
-from scenes.assets import Asset, Palette, Surface, place, surfaces_world
-from scenes.assets import fixtures, furniture, small
+from scenes.assets import Asset, Palette, fixtures, furniture, place, small, surfaces_world
 from scenes.description import Light, Primitive, Scene
 from scenes.lighting import blackbody_rgb
 
@@ -41,16 +40,41 @@ class RoomType:
 
 
 ROOM_TYPES = {
-    "bedroom": RoomType("bedroom", (3.0, 4.5), (3.0, 4.5), ("wood_floor", "carpet"),
-                        ("bed", "cabinet", "bookcase", "cabinet", "desk", "plant", "floor_lamp"), None),
-    "office": RoomType("office", (3.0, 6.0), (3.0, 5.0), ("carpet", "wood_floor", "tiles"),
-                       ("desk", "bookcase", "cabinet", "desk", "bookcase", "plant"), None),
-    "kitchen": RoomType("kitchen", (2.5, 4.0), (3.0, 5.0), ("tiles", "wood_floor"),
-                        ("kitchen_counter", "cabinet", "plant", "bin"), "dining"),
-    "living_room": RoomType("living_room", (4.0, 7.0), (3.5, 6.0), ("wood_floor", "carpet"),
-                            ("sofa", "bookcase", "cabinet", "floor_lamp", "bookcase", "plant", "cabinet"), "lounge"),
-    "corridor": RoomType("corridor", (1.6, 2.2), (5.0, 9.0), ("tiles", "wood_floor"),
-                         ("cabinet", "plant", "bookcase"), None),
+    "bedroom": RoomType(
+        "bedroom",
+        (3.0, 4.5),
+        (3.0, 4.5),
+        ("wood_floor", "carpet"),
+        ("bed", "cabinet", "bookcase", "cabinet", "desk", "plant", "floor_lamp"),
+        None,
+    ),
+    "office": RoomType(
+        "office",
+        (3.0, 6.0),
+        (3.0, 5.0),
+        ("carpet", "wood_floor", "tiles"),
+        ("desk", "bookcase", "cabinet", "desk", "bookcase", "plant"),
+        None,
+    ),
+    "kitchen": RoomType(
+        "kitchen",
+        (2.5, 4.0),
+        (3.0, 5.0),
+        ("tiles", "wood_floor"),
+        ("kitchen_counter", "cabinet", "plant", "bin"),
+        "dining",
+    ),
+    "living_room": RoomType(
+        "living_room",
+        (4.0, 7.0),
+        (3.5, 6.0),
+        ("wood_floor", "carpet"),
+        ("sofa", "bookcase", "cabinet", "floor_lamp", "bookcase", "plant", "cabinet"),
+        "lounge",
+    ),
+    "corridor": RoomType(
+        "corridor", (1.6, 2.2), (5.0, 9.0), ("tiles", "wood_floor"), ("cabinet", "plant", "bookcase"), None
+    ),
 }
 
 
@@ -129,8 +153,15 @@ class _Room:
         self.count += 1
         return f"{kind}_{self.count}"
 
-    def add(self, asset: Asset, pos2: np.ndarray, yaw: float, z: float = 0.0, name: str | None = None,
-            footprint: bool = True) -> None:
+    def add(
+        self,
+        asset: Asset,
+        pos2: np.ndarray,
+        yaw: float,
+        z: float = 0.0,
+        name: str | None = None,
+        footprint: bool = True,
+    ) -> None:
         pos = np.array([pos2[0], pos2[1], z])
         self.objects += place(asset, name or self.name(asset.kind), pos, yaw)
         if footprint:
@@ -201,25 +232,75 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
         shape = "L"
     total_hx = (W + extra_x) / 2
     cx_all = extra_x / 2
-    objs.append(Primitive("floor", "box", (total_hx + WALL_T, D / 2 + WALL_T, 0.05), (cx_all, 0, -0.05), material=floor_mat))
-    objs.append(Primitive("ceiling", "box", (total_hx + WALL_T, D / 2 + WALL_T, 0.05), (cx_all, 0, H + 0.05), material=ceiling_mat))
+    objs.append(
+        Primitive("floor", "box", (total_hx + WALL_T, D / 2 + WALL_T, 0.05), (cx_all, 0, -0.05), material=floor_mat)
+    )
+    objs.append(
+        Primitive(
+            "ceiling", "box", (total_hx + WALL_T, D / 2 + WALL_T, 0.05), (cx_all, 0, H + 0.05), material=ceiling_mat
+        )
+    )
     wall_of = [wall_mats[int(rng.integers(2))] for _ in range(4)]
     if rng.random() < 0.4:  # a feature wall of exposed brick (lofts, offices, kitchens)
         wall_of[int(rng.integers(4))] = pal.pick("brick")
     x_far = W / 2 + extra_x
-    objs.append(Primitive("wall_south", "box", (total_hx + WALL_T, WALL_T / 2, H / 2), (cx_all, -D / 2 - WALL_T / 2, H / 2), material=wall_of[0]))
-    objs.append(Primitive("wall_north", "box", (total_hx + WALL_T, WALL_T / 2, H / 2), (cx_all, D / 2 + WALL_T / 2, H / 2), material=wall_of[2]))
-    objs.append(Primitive("wall_west", "box", (WALL_T / 2, D / 2, H / 2), (-W / 2 - WALL_T / 2, 0, H / 2), material=wall_of[3]))
-    objs.append(Primitive("wall_east", "box", (WALL_T / 2, D / 2, H / 2), (x_far + WALL_T / 2, 0, H / 2), material=wall_of[1]))
+    objs.append(
+        Primitive(
+            "wall_south",
+            "box",
+            (total_hx + WALL_T, WALL_T / 2, H / 2),
+            (cx_all, -D / 2 - WALL_T / 2, H / 2),
+            material=wall_of[0],
+        )
+    )
+    objs.append(
+        Primitive(
+            "wall_north",
+            "box",
+            (total_hx + WALL_T, WALL_T / 2, H / 2),
+            (cx_all, D / 2 + WALL_T / 2, H / 2),
+            material=wall_of[2],
+        )
+    )
+    objs.append(
+        Primitive("wall_west", "box", (WALL_T / 2, D / 2, H / 2), (-W / 2 - WALL_T / 2, 0, H / 2), material=wall_of[3])
+    )
+    objs.append(
+        Primitive("wall_east", "box", (WALL_T / 2, D / 2, H / 2), (x_far + WALL_T / 2, 0, H / 2), material=wall_of[1])
+    )
     if shape == "two_rooms":
         # The shared wall at x = W/2, with a doorway 0.9 x 2.05 m (DIN 18101 opening) at a random spot.
         y0 = float(rng.uniform(-D / 2 + 0.7, D / 2 - 0.7))
         dw, dh = 0.9, 2.05
         lo_len, hi_len = (y0 - dw / 2) - (-D / 2), D / 2 - (y0 + dw / 2)
         x = W / 2 + WALL_T / 2
-        objs.append(Primitive("wall_shared_a", "box", (WALL_T / 2, lo_len / 2, H / 2), (x, -D / 2 + lo_len / 2, H / 2), material=wall_of[1]))
-        objs.append(Primitive("wall_shared_b", "box", (WALL_T / 2, hi_len / 2, H / 2), (x, D / 2 - hi_len / 2, H / 2), material=wall_of[1]))
-        objs.append(Primitive("wall_shared_lintel", "box", (WALL_T / 2, dw / 2, (H - dh) / 2), (x, y0, (H + dh) / 2), material=wall_of[1]))
+        objs.append(
+            Primitive(
+                "wall_shared_a",
+                "box",
+                (WALL_T / 2, lo_len / 2, H / 2),
+                (x, -D / 2 + lo_len / 2, H / 2),
+                material=wall_of[1],
+            )
+        )
+        objs.append(
+            Primitive(
+                "wall_shared_b",
+                "box",
+                (WALL_T / 2, hi_len / 2, H / 2),
+                (x, D / 2 - hi_len / 2, H / 2),
+                material=wall_of[1],
+            )
+        )
+        objs.append(
+            Primitive(
+                "wall_shared_lintel",
+                "box",
+                (WALL_T / 2, dw / 2, (H - dh) / 2),
+                (x, y0, (H + dh) / 2),
+                material=wall_of[1],
+            )
+        )
         walls[1].reserve(y0 + D / 2 - dw / 2 - 0.1, y0 + D / 2 + dw / 2 + 0.1)
         # Furnish the room beyond a little: things along its far wall, seen through the doorway.
         beyond = Wall(np.array([x_far, -D / 2]), np.array([x_far, D / 2]), [(0.0, D)], True)
@@ -233,7 +314,15 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
         room.footprints.clear()
     elif shape == "L":
         bx, by = float(rng.uniform(0.3, 0.42)) * W, float(rng.uniform(0.3, 0.42)) * D
-        objs.append(Primitive("wall_corner", "box", (bx / 2, by / 2, H / 2), (W / 2 - bx / 2, D / 2 - by / 2, H / 2), material=wall_of[1]))
+        objs.append(
+            Primitive(
+                "wall_corner",
+                "box",
+                (bx / 2, by / 2, H / 2),
+                (W / 2 - bx / 2, D / 2 - by / 2, H / 2),
+                material=wall_of[1],
+            )
+        )
         walls[1].reserve(D - by - 0.02, D)
         walls[2].reserve(0.0, bx + 0.02)
         walls.append(Wall(np.array([W / 2, D / 2 - by]), np.array([W / 2 - bx, D / 2 - by]), [(0.0, bx)], False))
@@ -356,8 +445,16 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
     sk_h = float(rng.uniform(0.08, 0.12))
     for k, w in enumerate(walls):
         mid = (w.a + w.b) / 2 + 0.0075 * (w.point(0.0, 1.0) - w.point(0.0, 0.0))
-        objs.append(Primitive(f"skirting_{k}", "box", (w.length / 2, 0.0075, sk_h / 2), (float(mid[0]), float(mid[1]), sk_h / 2),
-                              (0.0, 0.0, float(np.sin(w.yaw / 2)), float(np.cos(w.yaw / 2))), skirting))
+        objs.append(
+            Primitive(
+                f"skirting_{k}",
+                "box",
+                (w.length / 2, 0.0075, sk_h / 2),
+                (float(mid[0]), float(mid[1]), sk_h / 2),
+                (0.0, 0.0, float(np.sin(w.yaw / 2)), float(np.cos(w.yaw / 2))),
+                skirting,
+            )
+        )
     # Floor clutter: boxes, bins and plants near the walls, wherever there is room.
     for _ in range(int(rng.poisson(clutter * W * D * 0.4))):
         kind = [small.box, small.bin_, small.plant][int(rng.integers(3))]
@@ -387,14 +484,41 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
         else:
             panel = pal.pick("lampshade")
             objs.append(Primitive(f"ceiling_light_{k}", "box", (0.25, 0.25, 0.01), (x, y, H - 0.01), material=panel))
-        lights.append(Light("area", (x, y, H - drop - 0.21 if drop else H - 0.03), (0.0, 0.0, -1.0), lamp_rgb,
-                            intensity=float(rng.uniform(0.65, 0.9)), cast_shadows=k == 0, falloff_m=1.6, size=(0.4, 0.4)))
+        lights.append(
+            Light(
+                "area",
+                (x, y, H - drop - 0.21 if drop else H - 0.03),
+                (0.0, 0.0, -1.0),
+                lamp_rgb,
+                intensity=float(rng.uniform(0.65, 0.9)),
+                cast_shadows=k == 0,
+                falloff_m=1.6,
+                size=(0.4, 0.4),
+            )
+        )
     if sun_dir is not None:
-        lights.append(Light("directional", (0, 0, H), tuple(sun_dir), blackbody_rgb(float(rng.uniform(5000, 6500))),
-                            intensity=float(rng.uniform(0.2, 0.45)), cast_shadows=False))
+        lights.append(
+            Light(
+                "directional",
+                (0, 0, H),
+                tuple(sun_dir),
+                blackbody_rgb(float(rng.uniform(5000, 6500))),
+                intensity=float(rng.uniform(0.2, 0.45)),
+                cast_shadows=False,
+            )
+        )
     free = ((-W / 2 + 0.3, -D / 2 + 0.3, 0.4), (W / 2 - 0.3, D / 2 - 0.3, H - 0.3))
-    return Scene(f"indoor_{seed:06d}", tuple(objs), tuple(pal.materials), tuple(lights), free,
-                 sky_color=(0.0, 0.0, 0.0), ambient=float(rng.uniform(0.36, 0.45)), family="indoor", seed=seed)
+    return Scene(
+        f"indoor_{seed:06d}",
+        tuple(objs),
+        tuple(pal.materials),
+        tuple(lights),
+        free,
+        sky_color=(0.0, 0.0, 0.0),
+        ambient=float(rng.uniform(0.36, 0.45)),
+        family="indoor",
+        seed=seed,
+    )
 
 
 def _artwork(rng, name: str):
@@ -404,6 +528,12 @@ def _artwork(rng, name: str):
     base = np.clip(rng.uniform(0.05, 0.5) * rng.uniform(0.6, 1.4, 3), 0.02, 0.9)
     other = np.clip(base * rng.uniform(0.3, 1.8, 3), 0.0, 0.9)
     kind = str(rng.choice(["noise", "speckle", "marble", "foliage", "concrete"]))
-    tex = Texture(kind, tuple(float(x) for x in base), tuple(float(x) for x in other), float(rng.uniform(0.3, 0.8)),
-                  int(rng.integers(0, 2**31)), 256)
+    tex = Texture(
+        kind,
+        tuple(float(x) for x in base),
+        tuple(float(x) for x in other),
+        float(rng.uniform(0.3, 0.8)),
+        int(rng.integers(0, 2**31)),
+        256,
+    )
     return Material(name, tex, roughness=0.5, specular=0.3)

@@ -13,8 +13,7 @@ import numpy as np
 
 from base.errors import InputError
 from base.seeding import stream
-from scenes.assets import Palette, place
-from scenes.assets import street
+from scenes.assets import Palette, place, street
 from scenes.description import Light, Primitive, Scene
 from scenes.lighting import blackbody_rgb
 
@@ -33,16 +32,42 @@ def outdoor(seed: int, clutter: float = 1.0) -> Scene:
     asphalt, paving, kerb, grass = pal.pick("asphalt"), pal.pick("paving"), pal.pick("concrete"), pal.pick("grass")
     objs.append(Primitive("road", "box", (L / 2 + 40, road_hw, 0.05), (0, 0, -0.05), material=asphalt))
     for side, sy in (("north", 1), ("south", -1)):
-        objs.append(Primitive(f"kerb_{side}", "box", (L / 2, 0.075, kerb_h / 2 + 0.05), (0, sy * (road_hw + 0.075), kerb_h / 2 - 0.05), material=kerb))
-        objs.append(Primitive(f"pavement_{side}", "box", (L / 2, walk / 2 - 0.075, kerb_h / 2 + 0.05),
-                              (0, sy * (road_hw + 0.15 + walk / 2 - 0.075), kerb_h / 2 - 0.05), material=paving))
+        objs.append(
+            Primitive(
+                f"kerb_{side}",
+                "box",
+                (L / 2, 0.075, kerb_h / 2 + 0.05),
+                (0, sy * (road_hw + 0.075), kerb_h / 2 - 0.05),
+                material=kerb,
+            )
+        )
+        objs.append(
+            Primitive(
+                f"pavement_{side}",
+                "box",
+                (L / 2, walk / 2 - 0.075, kerb_h / 2 + 0.05),
+                (0, sy * (road_hw + 0.15 + walk / 2 - 0.075), kerb_h / 2 - 0.05),
+                material=paving,
+            )
+        )
     objs.append(Primitive("ground", "box", (L / 2 + 80, 120.0, 0.5), (0, 0, -0.56), material=grass))
     # Uneven terrain beyond both ends of the street: grassy mounds.
     for k in range(int(rng.integers(6, 12))):
         end = float(rng.choice([-1, 1]))
         rad = float(rng.uniform(3.0, 10.0))
-        objs.append(Primitive(f"mound_{k}", "sphere", (rad,), (end * float(rng.uniform(L / 2 + 8, L / 2 + 60)),
-                                                              float(rng.uniform(-40, 40)), -rad * float(rng.uniform(0.6, 0.85))), material=grass))
+        objs.append(
+            Primitive(
+                f"mound_{k}",
+                "sphere",
+                (rad,),
+                (
+                    end * float(rng.uniform(L / 2 + 8, L / 2 + 60)),
+                    float(rng.uniform(-40, 40)),
+                    -rad * float(rng.uniform(0.6, 0.85)),
+                ),
+                material=grass,
+            )
+        )
     count = 0
 
     def put(asset, pos, yaw):
@@ -68,7 +93,11 @@ def outdoor(seed: int, clutter: float = 1.0) -> Scene:
     for sy in (1, -1):
         for k in range(2):
             w = float(rng.uniform(10.0, 18.0))
-            put(street.building(rng, pal, w), (cross, sy * (edge + 20.0 + 25.0 * k), 0.0), np.pi / 2 if sy > 0 else -np.pi / 2)
+            put(
+                street.building(rng, pal, w),
+                (cross, sy * (edge + 20.0 + 25.0 * k), 0.0),
+                np.pi / 2 if sy > 0 else -np.pi / 2,
+            )
     # Street furniture on the pavements; cars parked along the kerbs; trees in the footway.
     for sy in (1, -1):
         yaw_side = 0.0 if sy < 0 else np.pi
@@ -101,10 +130,26 @@ def outdoor(seed: int, clutter: float = 1.0) -> Scene:
     # Sun and sky: the sun 20-60 degrees high, 5000-6000 K; the sky fills the shadows.
     elev, azim = float(rng.uniform(np.radians(20), np.radians(60))), float(rng.uniform(-np.pi, np.pi))
     sun = (-np.cos(elev) * np.cos(azim), -np.cos(elev) * np.sin(azim), -np.sin(elev))
-    lights = [Light("directional", (0, 0, 100), sun, blackbody_rgb(float(rng.uniform(5000, 6000))),
-                    intensity=float(rng.uniform(0.7, 0.9)))]
+    lights = [
+        Light(
+            "directional",
+            (0, 0, 100),
+            sun,
+            blackbody_rgb(float(rng.uniform(5000, 6000))),
+            intensity=float(rng.uniform(0.7, 0.9)),
+        )
+    ]
     # The camera moves above the road and its kerbs, between 1.5 m and just above the lowest roofs.
     free = ((-L / 2 + 5, -road_hw - walk / 2, 1.5), (L / 2 - 5, road_hw + walk / 2, 25.0))
     sky = tuple(float(x) for x in np.clip(np.array([0.45, 0.6, 0.85]) + rng.normal(0, 0.04, 3), 0, 1))
-    return Scene(f"outdoor_{seed:06d}", tuple(objs), tuple(pal.materials), tuple(lights), free,
-                 sky_color=sky, ambient=float(rng.uniform(0.42, 0.5)), family="outdoor", seed=seed)
+    return Scene(
+        f"outdoor_{seed:06d}",
+        tuple(objs),
+        tuple(pal.materials),
+        tuple(lights),
+        free,
+        sky_color=sky,
+        ambient=float(rng.uniform(0.42, 0.5)),
+        family="outdoor",
+        seed=seed,
+    )

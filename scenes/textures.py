@@ -18,8 +18,9 @@ from base.seeding import stream
 from scenes.description import Texture
 
 
-def _fractal_noise(rng: np.random.Generator, n: int, octaves: int = 5, base: int = 4,
-                   aspect: tuple[int, int] = (1, 1)) -> np.ndarray:
+def _fractal_noise(
+    rng: np.random.Generator, n: int, octaves: int = 5, base: int = 4, aspect: tuple[int, int] = (1, 1)
+) -> np.ndarray:
     """Tileable value noise in [0, 1]: random grids at doubling frequency, cubic-upsampled with wrap-around.
     ``aspect`` (rows, cols) stretches the cells: (1, 8) gives streaks along v (grain, brushed metal)."""
     out = np.zeros((n, n))
@@ -33,7 +34,9 @@ def _fractal_noise(rng: np.random.Generator, n: int, octaves: int = 5, base: int
         # Wrap two cells around the grid (what cubic interpolation reads), upsample, keep the middle tile.
         sy, sx = n / rows, n / cols
         padded = np.pad(grid, 2, mode="wrap")
-        big = cv2.resize(padded, (int(round((cols + 4) * sx)), int(round((rows + 4) * sy))), interpolation=cv2.INTER_CUBIC)
+        big = cv2.resize(
+            padded, (int(round((cols + 4) * sx)), int(round((rows + 4) * sy))), interpolation=cv2.INTER_CUBIC
+        )
         oy, ox = int(round(2 * sy)), int(round(2 * sx))
         up = big[oy : oy + n, ox : ox + n]
         out += amp * up
@@ -47,7 +50,9 @@ def _stretch(x: np.ndarray, gain: float) -> np.ndarray:
     return np.clip((x - 0.5) * gain + 0.5, 0.0, 1.0)
 
 
-def _grout(u: np.ndarray, v: np.ndarray, cols: int, rows: int, width: float, offset_rows: bool) -> tuple[np.ndarray, np.ndarray]:
+def _grout(
+    u: np.ndarray, v: np.ndarray, cols: int, rows: int, width: float, offset_rows: bool
+) -> tuple[np.ndarray, np.ndarray]:
     """Joints of a tile / brick grid: (joint mask, tile index) with joints ``width`` tile-fractions wide."""
     row = np.floor(v * rows)
     uu = u * cols + (0.5 * (row % 2) if offset_rows else 0.0)

@@ -40,9 +40,11 @@ def sheet(seq_dir: Path, out_png: Path, frames: list[int] | None = None) -> None
     for row, k in enumerate(frames):
         f = seq[k]
         grey = f.rgb.mean(axis=2).astype(np.uint8)
-        panels = [("RGB", f.rgb, {}), ("depth [m]", np.where(f.depth > 0, f.depth, np.nan),
-                                       {"cmap": "turbo", "vmin": 0, "vmax": depth_max}),
-                  ("instance ids", np.ma.masked_equal(f.instance, 0), {"cmap": "tab20", "interpolation": "nearest"})]
+        panels = [
+            ("RGB", f.rgb, {}),
+            ("depth [m]", np.where(f.depth > 0, f.depth, np.nan), {"cmap": "turbo", "vmin": 0, "vmax": depth_max}),
+            ("instance ids", np.ma.masked_equal(f.instance, 0), {"cmap": "tab20", "interpolation": "nearest"}),
+        ]
         for col, (title, image, kw) in enumerate(panels):
             ax = fig.add_subplot(grid[row, col])
             im = ax.imshow(image, **kw)
@@ -65,7 +67,7 @@ def sheet(seq_dir: Path, out_png: Path, frames: list[int] | None = None) -> None
         imu = read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")
         t = (imu.timestamps_ns - imu.timestamps_ns[0]) / 1e9
         for j, (data, label) in enumerate(((imu.gyro, "gyro [rad/s]"), (imu.accel, "specific force [m/s²]"))):
-            ax = fig.add_subplot(grid[-1, j * half // 2:(j + 1) * half // 2 or 1])
+            ax = fig.add_subplot(grid[-1, j * half // 2 : (j + 1) * half // 2 or 1])
             for axis, colour in zip(range(3), ("tab:red", "tab:green", "tab:blue")):
                 ax.plot(t, data[:, axis], lw=0.6, color=colour, label="xyz"[axis])
             for k in frames:
@@ -81,13 +83,23 @@ def sheet(seq_dir: Path, out_png: Path, frames: list[int] | None = None) -> None
     step = max(1, len(seq) // 12)
     forward = seq.poses[::step, :3, 2]  # the optical axis in the world
     extent = float(np.ptp(p[:, :2], axis=0).max()) or 1.0
-    ax.quiver(p[::step, 0], p[::step, 1], forward[:, 0], forward[:, 1], angles="xy", scale_units="xy",
-              scale=8 / extent, width=0.003, color="tab:orange")  # arrows an eighth of the path's extent
+    ax.quiver(
+        p[::step, 0],
+        p[::step, 1],
+        forward[:, 0],
+        forward[:, 1],
+        angles="xy",
+        scale_units="xy",
+        scale=8 / extent,
+        width=0.003,
+        color="tab:orange",
+    )  # arrows an eighth of the path's extent
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_title("camera path from above (world x, y in m; arrows: view direction)", fontsize=7)
     ax.tick_params(labelsize=6)
-    fig.suptitle(f"{seq.root.name}: {len(seq)} frames at {seq.fps:g} Hz, {seq.camera.width}x{seq.camera.height}",
-                 fontsize=9)
+    fig.suptitle(
+        f"{seq.root.name}: {len(seq)} frames at {seq.fps:g} Hz, {seq.camera.width}x{seq.camera.height}", fontsize=9
+    )
     fig.tight_layout()
     with atomic_path(out_png) as tmp:
         fig.savefig(tmp, dpi=80)

@@ -43,7 +43,9 @@ class PinholeCamera:
     @classmethod
     def from_dict(cls, d: dict) -> "PinholeCamera":
         try:
-            return cls(float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]), int(d["width"]), int(d["height"]))
+            return cls(
+                float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]), int(d["width"]), int(d["height"])
+            )
         except KeyError as e:
             raise InputError(f"intrinsics need fx, fy, cx, cy, width, height; missing {e.args[0]!r}") from None
 

@@ -7,13 +7,24 @@ from pathlib import Path
 
 
 def _add_generate(sub) -> None:
-    p = sub.add_parser("generate", help="render one RGB-D sequence along a smooth camera trajectory",
-                       description="Render one sequence (TartanAir-style layout plus trajectory and meta.json) "
-                                   "directly into --out. Flags override the same keys of --config.")
+    p = sub.add_parser(
+        "generate",
+        help="render one RGB-D sequence along a smooth camera trajectory",
+        description="Render one sequence (TartanAir-style layout plus trajectory and meta.json) "
+        "directly into --out. Flags override the same keys of --config.",
+    )
     p.add_argument("--config", type=Path, help="YAML file with the same keys as the flags")
-    p.add_argument("--preset", help="scene family: indoor | outdoor (furnished rooms, streets) | indoor-basic | outdoor-basic")
-    p.add_argument("--clutter", type=float, help="small objects in the indoor / outdoor worlds: 0 none, 1 lived-in (default), up to 5")
-    p.add_argument("--exposure", help="blender: auto (metered per frame, AgX view; default) | fixed (linear light, Standard view)")
+    p.add_argument(
+        "--preset", help="scene family: indoor | outdoor (furnished rooms, streets) | indoor-basic | outdoor-basic"
+    )
+    p.add_argument(
+        "--clutter",
+        type=float,
+        help="small objects in the indoor / outdoor worlds: 0 none, 1 lived-in (default), up to 5",
+    )
+    p.add_argument(
+        "--exposure", help="blender: auto (metered per frame, AgX view; default) | fixed (linear light, Standard view)"
+    )
     p.add_argument("--trajectory", help="handheld | drone | orbit")
     p.add_argument("--frames", type=int)
     p.add_argument("--fps", type=float)
@@ -24,23 +35,38 @@ def _add_generate(sub) -> None:
     p.add_argument("--cx", type=float, help="principal point x in pixels (default width/2)")
     p.add_argument("--cy", type=float, help="principal point y in pixels (default height/2)")
     p.add_argument("--seed", type=int, help="root seed: motion, IMU noise, sparse draws (and the scene)")
-    p.add_argument("--scene-seed", type=int, help="the scene's own seed (default: --seed): several sequences, one scene")
+    p.add_argument(
+        "--scene-seed", type=int, help="the scene's own seed (default: --seed): several sequences, one scene"
+    )
     p.add_argument("--renderer", help="mujoco (default) | blender")
     p.add_argument("--quality", help="fast (no shadows, no anti-aliasing) | default")
     p.add_argument("--gl", help="MuJoCo OpenGL platform: egl (default) | osmesa")
     p.add_argument("--samples", type=int, help="path-tracing samples (blender)")
     p.add_argument("--engine", help="blender engine: cycles (default) | eevee | workbench")
     p.add_argument("--denoise", action="store_true", default=None, help="blender/cycles: denoise with OpenImageDenoise")
-    p.add_argument("--realism", type=Path, help="YAML of sim.realism settings: noise, exposure, motion blur, "
-                                               "rolling shutter, active-stereo depth artefacts")
+    p.add_argument(
+        "--realism",
+        type=Path,
+        help="YAML of sim.realism settings: noise, exposure, motion blur, "
+        "rolling shutter, active-stereo depth artefacts",
+    )
     p.add_argument("--trajectory-file", help="a TUM trajectory (t tx ty tz qx qy qz qw) to fit a spline to and follow")
-    p.add_argument("--assets", help="a folder of OBJ/GLB/PLY meshes (+ optional assets.yaml: category, scale, "
-                                    "placement floor|wall|surface) to scatter into the scene")
-    p.add_argument("--mesh", action="append", dest="meshes", help="add a mesh file (OBJ/GLB/PLY) to the scene; repeatable")
+    p.add_argument(
+        "--assets",
+        help="a folder of OBJ/GLB/PLY meshes (+ optional assets.yaml: category, scale, "
+        "placement floor|wall|surface) to scatter into the scene",
+    )
+    p.add_argument(
+        "--mesh", action="append", dest="meshes", help="add a mesh file (OBJ/GLB/PLY) to the scene; repeatable"
+    )
     p.add_argument("--imu", help="simulate an IMU: preset ideal | euroc | d435i | d455, or a Kalibr imu.yaml")
     p.add_argument("--imu-rate", type=float, help="IMU rate in Hz (default: the preset's update_rate)")
-    p.add_argument("--sparse", action="append", metavar="SPEC",
-                   help="sparse depth PATTERN:POINTS[:SOURCE[:NAME]], e.g. vins:150:gt, or vio:POINTS[:NAME] (the GTSAM VIO on vins tracks); repeatable")
+    p.add_argument(
+        "--sparse",
+        action="append",
+        metavar="SPEC",
+        help="sparse depth PATTERN:POINTS[:SOURCE[:NAME]], e.g. vins:150:gt, or vio:POINTS[:NAME] (the GTSAM VIO on vins tracks); repeatable",
+    )
     p.add_argument("--out", type=Path, required=True, help="the sequence folder to write")
     p.add_argument("--overwrite", action="store_true", help="replace a finished or different sequence in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -52,8 +78,11 @@ def _generate_config(args: argparse.Namespace):
     from sim.generate import GenerateConfig
 
     # Every GenerateConfig key that has a flag; realism is a file of settings, read below.
-    given = {k: getattr(args, k) for k in config_keys(GenerateConfig)
-             if k != "realism" and getattr(args, k, None) is not None}
+    given = {
+        k: getattr(args, k)
+        for k in config_keys(GenerateConfig)
+        if k != "realism" and getattr(args, k, None) is not None
+    }
     if getattr(args, "realism", None) is not None:
         from base.io import read_yaml_mapping
 
@@ -158,8 +187,11 @@ def _add_imu(imu) -> None:
     p.add_argument("--preset", required=True, help="ideal | euroc | d435i | d455, or a Kalibr imu.yaml path")
     p.add_argument("--rate", type=float, help="IMU rate in Hz (default: the preset's update_rate)")
     p.add_argument("--seed", type=int, help="noise seed (default: the sequence's root seed)")
-    p.add_argument("--time-shift", type=float, help="Kalibr timeshift_cam_imu in s (t_imu = t_cam + shift); "
-                                                    "default: the sequence's recorded one (0 if none)")
+    p.add_argument(
+        "--time-shift",
+        type=float,
+        help="Kalibr timeshift_cam_imu in s (t_imu = t_cam + shift); default: the sequence's recorded one (0 if none)",
+    )
     p.set_defaults(func=_run_imu_synth)
     p = imu.add_parser("check", help="preintegrate the recorded IMU between frames with GTSAM; errors vs ground truth")
     p.add_argument("sequence", type=Path, metavar="SEQ")
@@ -184,8 +216,10 @@ def _run_imu_check(args: argparse.Namespace) -> int:
     from sim.imu import check
 
     e = check(args.sequence)
-    print(f"{args.sequence}: GTSAM preintegration over {len(e.rotation_rad)} frame intervals "
-          f"({np.median(np.diff(e.t_end)) * 1000:.1f} ms each)")
+    print(
+        f"{args.sequence}: GTSAM preintegration over {len(e.rotation_rad)} frame intervals "
+        f"({np.median(np.diff(e.t_end)) * 1000:.1f} ms each)"
+    )
     print(f"  rotation error  mean {np.mean(e.rotation_rad):.3e} rad   max {np.max(e.rotation_rad):.3e} rad")
     print(f"  position error  mean {np.mean(e.position_m):.3e} m     max {np.max(e.position_m):.3e} m")
     print(f"  velocity error  mean {np.mean(e.velocity_m_s):.3e} m/s   max {np.max(e.velocity_m_s):.3e} m/s")
@@ -193,10 +227,13 @@ def _run_imu_check(args: argparse.Namespace) -> int:
 
 
 def _add_sparsify(sub) -> None:
-    p = sub.add_parser("sparsify", help="VIO-like sparse metric depth for a sequence (VOID encoding)",
-                       description="Tracks features (vins, xivo) or samples a pattern (uniform, grid, clustered, "
-                                   "lidar, edges) and writes sparse/NAME/{depth,validity}/000000.png, settings.json "
-                                   "and stats.json into the sequence.")
+    p = sub.add_parser(
+        "sparsify",
+        help="VIO-like sparse metric depth for a sequence (VOID encoding)",
+        description="Tracks features (vins, xivo) or samples a pattern (uniform, grid, clustered, "
+        "lidar, edges) and writes sparse/NAME/{depth,validity}/000000.png, settings.json "
+        "and stats.json into the sequence.",
+    )
     p.add_argument("sequence", type=Path, metavar="SEQ")
     p.add_argument("--pattern", required=True, help="vins | xivo | truth | uniform | grid | clustered | lidar | edges")
     p.add_argument("--points", type=int, required=True, help="exact count (samplers) or max features (trackers)")
@@ -220,29 +257,48 @@ def _run_sparsify(args: argparse.Namespace) -> int:
         file = read_yaml_mapping(args.params, "sparse parameter file")
         params = dataclass_from_mapping(ParamsFile, file, str(args.params))
     name = args.name or f"{args.pattern}_{args.points}_{args.source}"
-    s = sparsify_sequence(args.sequence, name, args.pattern, args.points, args.source, params.pattern_params,
-                          params.source_params, overwrite=args.overwrite, progress=not args.quiet,
-                          report=args.report)
+    s = sparsify_sequence(
+        args.sequence,
+        name,
+        args.pattern,
+        args.points,
+        args.source,
+        params.pattern_params,
+        params.source_params,
+        overwrite=args.overwrite,
+        progress=not args.quiet,
+        report=args.report,
+    )
     ppf = s.get("points_per_frame", {})
     issues = ", ".join(f"{k}: {v}" for k, v in s.get("frame_issues", {}).items()) or "none"
-    print(f"{args.sequence}/sparse/{name}: {ppf.get('mean', 0):.1f} points per frame "
-          f"(min {ppf.get('min')}, max {ppf.get('max')}); frame issues: {issues}")
+    print(
+        f"{args.sequence}/sparse/{name}: {ppf.get('mean', 0):.1f} points per frame "
+        f"(min {ppf.get('min')}, max {ppf.get('max')}); frame issues: {issues}"
+    )
     return 0
 
 
 def _add_export(sub) -> None:
     from sim.formats.stamps import EPOCH_OFFSET_NS
 
-    p = sub.add_parser("export", help="write a sequence as EuRoC/ASL, a ROS1 bag, Kalibr or OpenVINS yaml, TUM or VOID",
-                       description="Write SEQ in a layout a third-party tool reads (docs/formats.md).")
+    p = sub.add_parser(
+        "export",
+        help="write a sequence as EuRoC/ASL, a ROS1 bag, Kalibr or OpenVINS yaml, TUM or VOID",
+        description="Write SEQ in a layout a third-party tool reads (docs/formats.md).",
+    )
     p.add_argument("sequence", type=Path, metavar="SEQ", help="a sequence folder (for void also a dataset build)")
     p.add_argument("--format", required=True, help="euroc | rosbag | kalibr | openvins | tum | void")
     p.add_argument("--sparse", help="the sparse set to export (void)")
-    p.add_argument("--split", help="void: the list a single sequence goes to (default: its dataset build's split, "
-                                   "else test)")
-    p.add_argument("--time-offset-ns", type=int, default=EPOCH_OFFSET_NS,
-                   help=f"added to every exported stamp; >= 1e9 (default {EPOCH_OFFSET_NS}: a fixed epoch, so "
-                        "names have 19 digits and no stamp is ROS's unset 0)")
+    p.add_argument(
+        "--split", help="void: the list a single sequence goes to (default: its dataset build's split, else test)"
+    )
+    p.add_argument(
+        "--time-offset-ns",
+        type=int,
+        default=EPOCH_OFFSET_NS,
+        help=f"added to every exported stamp; >= 1e9 (default {EPOCH_OFFSET_NS}: a fixed epoch, so "
+        "names have 19 digits and no stamp is ROS's unset 0)",
+    )
     p.add_argument("--out", type=Path, required=True)
     p.set_defaults(func=_run_export)
 
@@ -259,8 +315,10 @@ def _run_export(args: argparse.Namespace) -> int:
 
         for name, s in sorted(read_note(path)["sequences"].items()):
             left = len(s["no_sparse_points"])
-            print(f"  {name}: {s['split']}, {s['listed']} of {s['frames']} frames listed"
-                  + (f" ({left} without sparse points left out; see {path / 'visynth_export.json'})" if left else ""))
+            print(
+                f"  {name}: {s['split']}, {s['listed']} of {s['frames']} frames listed"
+                + (f" ({left} without sparse points left out; see {path / 'visynth_export.json'})" if left else "")
+            )
     return 0
 
 

@@ -43,14 +43,19 @@ from sim.sequence import Sequence, image_path, load_sequence
 
 FORMATS = ("euroc", "rosbag", "kalibr", "openvins", "tum", "void")
 IMU_FORMATS = ("euroc", "rosbag", "kalibr", "openvins")
-IMU_NOISE_KEYS = ("accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
-                  "gyroscope_random_walk")
+IMU_NOISE_KEYS = (
+    "accelerometer_noise_density",
+    "accelerometer_random_walk",
+    "gyroscope_noise_density",
+    "gyroscope_random_walk",
+)
 
 
 def _needs_imu(seq: Sequence, fmt: str) -> dict:
     if "imu" not in seq.meta:
-        raise InputError(f"{seq.root}: --format {fmt} needs an IMU stream; "
-                         f"run `visynth imu synth {seq.root} --preset P`")
+        raise InputError(
+            f"{seq.root}: --format {fmt} needs an IMU stream; run `visynth imu synth {seq.root} --preset P`"
+        )
     return seq.meta["imu"]
 
 
@@ -99,21 +104,42 @@ def export_euroc(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS
     atomic_write(cam / "data.csv", "\n".join(rows) + "\n")
     c = seq.camera
     T_imu_cam = np.linalg.inv(np.asarray(imu["T_cam_imu"]))
-    _dump_yaml(cam / "sensor.yaml", {
-        "sensor_type": "camera", "comment": "visynth synthetic camera (T_BS: camera in the IMU body frame)",
-        "T_BS": {"cols": 4, "rows": 4, "data": T_imu_cam.ravel().tolist()},
-        "rate_hz": float(seq.fps), "resolution": [c.width, c.height], "camera_model": "pinhole",
-        "intrinsics": [c.fx, c.fy, c.cx, c.cy], "distortion_model": "radial-tangential",
-        "distortion_coefficients": [0.0, 0.0, 0.0, 0.0],
-    }, "%YAML:1.0\n")
+    _dump_yaml(
+        cam / "sensor.yaml",
+        {
+            "sensor_type": "camera",
+            "comment": "visynth synthetic camera (T_BS: camera in the IMU body frame)",
+            "T_BS": {"cols": 4, "rows": 4, "data": T_imu_cam.ravel().tolist()},
+            "rate_hz": float(seq.fps),
+            "resolution": [c.width, c.height],
+            "camera_model": "pinhole",
+            "intrinsics": [c.fx, c.fy, c.cx, c.cy],
+            "distortion_model": "radial-tangential",
+            "distortion_coefficients": [0.0, 0.0, 0.0, 0.0],
+        },
+        "%YAML:1.0\n",
+    )
     _shift_csv(seq.root / "imu" / "imu0.csv", mav / "imu0" / "data.csv", time_offset_ns)
     p = _imu_params(seq)
-    _dump_yaml(mav / "imu0" / "sensor.yaml", {
-        "sensor_type": "imu", "comment": f"visynth synthetic IMU, preset {imu['preset']}",
-        "T_BS": {"cols": 4, "rows": 4, "data": np.eye(4).ravel().tolist()}, "rate_hz": float(imu["rate_hz"]),
-        **{k: p[k] for k in ("gyroscope_noise_density", "gyroscope_random_walk", "accelerometer_noise_density",
-                             "accelerometer_random_walk")},
-    }, "%YAML:1.0\n")
+    _dump_yaml(
+        mav / "imu0" / "sensor.yaml",
+        {
+            "sensor_type": "imu",
+            "comment": f"visynth synthetic IMU, preset {imu['preset']}",
+            "T_BS": {"cols": 4, "rows": 4, "data": np.eye(4).ravel().tolist()},
+            "rate_hz": float(imu["rate_hz"]),
+            **{
+                k: p[k]
+                for k in (
+                    "gyroscope_noise_density",
+                    "gyroscope_random_walk",
+                    "accelerometer_noise_density",
+                    "accelerometer_random_walk",
+                )
+            },
+        },
+        "%YAML:1.0\n",
+    )
     _shift_csv(seq.root / "imu" / "imu0_gt.csv", mav / "state_groundtruth_estimate0" / "data.csv", time_offset_ns)
 
 
@@ -152,17 +178,27 @@ def export_rosbag(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_N
         for ns, kind, i in tqdm(events, desc="rosbag export", unit="msg", disable=None):
             if kind == 0:
                 g = _grey(seq, i)
-                msg = Image(header=Header(seq=i, stamp=stamp(ns), frame_id="cam0"), height=g.shape[0], width=g.shape[1],
-                            encoding="mono8", is_bigendian=0, step=g.shape[1], data=g.ravel())
+                msg = Image(
+                    header=Header(seq=i, stamp=stamp(ns), frame_id="cam0"),
+                    height=g.shape[0],
+                    width=g.shape[1],
+                    encoding="mono8",
+                    is_bigendian=0,
+                    step=g.shape[1],
+                    data=g.ravel(),
+                )
                 w.write(c_img, ns, ts.serialize_ros1(msg, Image.__msgtype__))
             else:
                 gyro, accel = imu.gyro[i].tolist(), imu.accel[i].tolist()
-                msg = Imu(header=Header(seq=i, stamp=stamp(ns), frame_id="imu0"),
-                          orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=no_orientation,
-                          angular_velocity=Vector3(x=gyro[0], y=gyro[1], z=gyro[2]),
-                          angular_velocity_covariance=unknown,
-                          linear_acceleration=Vector3(x=accel[0], y=accel[1], z=accel[2]),
-                          linear_acceleration_covariance=unknown)
+                msg = Imu(
+                    header=Header(seq=i, stamp=stamp(ns), frame_id="imu0"),
+                    orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
+                    orientation_covariance=no_orientation,
+                    angular_velocity=Vector3(x=gyro[0], y=gyro[1], z=gyro[2]),
+                    angular_velocity_covariance=unknown,
+                    linear_acceleration=Vector3(x=accel[0], y=accel[1], z=accel[2]),
+                    linear_acceleration_covariance=unknown,
+                )
                 w.write(c_imu, ns, ts.serialize_ros1(msg, Imu.__msgtype__))
     return bag
 
@@ -170,15 +206,27 @@ def export_rosbag(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_N
 def export_kalibr(seq: Sequence, out: Path) -> None:
     imu = _needs_imu(seq, "kalibr")
     c = seq.camera
-    _dump_yaml(out / "camchain-imucam.yaml", {"cam0": {
-        "T_cam_imu": np.asarray(imu["T_cam_imu"]).tolist(), "cam_overlaps": [], "camera_model": "pinhole",
-        "distortion_coeffs": [0.0, 0.0, 0.0, 0.0], "distortion_model": "radtan",
-        "intrinsics": [c.fx, c.fy, c.cx, c.cy], "resolution": [c.width, c.height], "rostopic": "/cam0/image_raw",
-        "timeshift_cam_imu": float(imu["timeshift_cam_imu"]),
-    }})
+    _dump_yaml(
+        out / "camchain-imucam.yaml",
+        {
+            "cam0": {
+                "T_cam_imu": np.asarray(imu["T_cam_imu"]).tolist(),
+                "cam_overlaps": [],
+                "camera_model": "pinhole",
+                "distortion_coeffs": [0.0, 0.0, 0.0, 0.0],
+                "distortion_model": "radtan",
+                "intrinsics": [c.fx, c.fy, c.cx, c.cy],
+                "resolution": [c.width, c.height],
+                "rostopic": "/cam0/image_raw",
+                "timeshift_cam_imu": float(imu["timeshift_cam_imu"]),
+            }
+        },
+    )
     p = _imu_params(seq)
-    _dump_yaml(out / "imu.yaml", {**{k: p[k] for k in IMU_NOISE_KEYS}, "rostopic": "/imu0",
-                                  "update_rate": float(imu["rate_hz"])})
+    _dump_yaml(
+        out / "imu.yaml",
+        {**{k: p[k] for k in IMU_NOISE_KEYS}, "rostopic": "/imu0", "update_rate": float(imu["rate_hz"])},
+    )
 
 
 def export_openvins(seq: Sequence, out: Path) -> None:
@@ -187,18 +235,43 @@ def export_openvins(seq: Sequence, out: Path) -> None:
     imu = _needs_imu(seq, "openvins")
     c = seq.camera
     eye3 = np.eye(3).tolist()
-    _dump_yaml(out / "kalibr_imucam_chain.yaml", {"cam0": {
-        "T_imu_cam": np.linalg.inv(np.asarray(imu["T_cam_imu"])).tolist(),  # camera -> IMU, what OpenVINS reads
-        "cam_overlaps": [], "camera_model": "pinhole", "distortion_coeffs": [0.0, 0.0, 0.0, 0.0],
-        "distortion_model": "radtan", "intrinsics": [c.fx, c.fy, c.cx, c.cy], "resolution": [c.width, c.height],
-        "rostopic": "/cam0/image_raw", "timeshift_cam_imu": float(imu["timeshift_cam_imu"]),
-    }}, "%YAML:1.0\n")
+    _dump_yaml(
+        out / "kalibr_imucam_chain.yaml",
+        {
+            "cam0": {
+                "T_imu_cam": np.linalg.inv(np.asarray(imu["T_cam_imu"])).tolist(),  # camera -> IMU, what OpenVINS reads
+                "cam_overlaps": [],
+                "camera_model": "pinhole",
+                "distortion_coeffs": [0.0, 0.0, 0.0, 0.0],
+                "distortion_model": "radtan",
+                "intrinsics": [c.fx, c.fy, c.cx, c.cy],
+                "resolution": [c.width, c.height],
+                "rostopic": "/cam0/image_raw",
+                "timeshift_cam_imu": float(imu["timeshift_cam_imu"]),
+            }
+        },
+        "%YAML:1.0\n",
+    )
     p = _imu_params(seq)
-    _dump_yaml(out / "kalibr_imu_chain.yaml", {"imu0": {
-        "T_i_b": np.eye(4).tolist(), **{k: float(p[k]) for k in IMU_NOISE_KEYS}, "rostopic": "/imu0",
-        "time_offset": 0.0, "update_rate": float(imu["rate_hz"]), "model": "kalibr",
-        "Tw": eye3, "R_IMUtoGYRO": eye3, "Ta": eye3, "R_IMUtoACC": eye3, "Tg": np.zeros((3, 3)).tolist(),
-    }}, "%YAML:1.0\n")
+    _dump_yaml(
+        out / "kalibr_imu_chain.yaml",
+        {
+            "imu0": {
+                "T_i_b": np.eye(4).tolist(),
+                **{k: float(p[k]) for k in IMU_NOISE_KEYS},
+                "rostopic": "/imu0",
+                "time_offset": 0.0,
+                "update_rate": float(imu["rate_hz"]),
+                "model": "kalibr",
+                "Tw": eye3,
+                "R_IMUtoGYRO": eye3,
+                "Ta": eye3,
+                "R_IMUtoACC": eye3,
+                "Tg": np.zeros((3, 3)).tolist(),
+            }
+        },
+        "%YAML:1.0\n",
+    )
 
 
 def export_tum(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS) -> Path:
@@ -220,8 +293,14 @@ def _check_stamps(seq: Sequence, fmt: str, time_offset_ns: int) -> None:
     check_offset(first, time_offset_ns)
 
 
-def export(seq_dir: str | Path, fmt: str, out: str | Path, sparse: str | None = None,
-           time_offset_ns: int = EPOCH_OFFSET_NS, split: str | None = None) -> Path:
+def export(
+    seq_dir: str | Path,
+    fmt: str,
+    out: str | Path,
+    sparse: str | None = None,
+    time_offset_ns: int = EPOCH_OFFSET_NS,
+    split: str | None = None,
+) -> Path:
     """Write SEQ (for ``void`` also a dataset build's folder) in format ``fmt`` under ``out``; returns the
     main file or folder written."""
     if fmt not in FORMATS:
@@ -236,8 +315,10 @@ def export(seq_dir: str | Path, fmt: str, out: str | Path, sparse: str | None = 
 
     if manifest_path(Path(seq_dir)).is_file():
         if fmt != "void":
-            raise InputError(f"{seq_dir} is a dataset build; --format {fmt} exports one sequence "
-                             "(DIR/<split>/<scene>/<sequence>); only --format void takes a whole dataset")
+            raise InputError(
+                f"{seq_dir} is a dataset build; --format {fmt} exports one sequence "
+                "(DIR/<split>/<scene>/<sequence>); only --format void takes a whole dataset"
+            )
         if split is not None:
             raise InputError("--split does not apply to a dataset build: each sequence keeps its build split")
         from sim.sparse.void_export import export_void_dataset

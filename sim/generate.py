@@ -107,8 +107,15 @@ class GenerateConfig:
         return PinholeCamera(fx, fy, cx, cy, self.width, self.height)
 
     def render_settings(self) -> RenderSettings:
-        return RenderSettings(quality=self.quality, gl=self.gl, samples=self.samples, engine=self.engine,
-                              denoise=bool(self.denoise), seed=self.seed, exposure=self.exposure)
+        return RenderSettings(
+            quality=self.quality,
+            gl=self.gl,
+            samples=self.samples,
+            engine=self.engine,
+            denoise=bool(self.denoise),
+            seed=self.seed,
+            exposure=self.exposure,
+        )
 
     def realism_settings(self):
         from sim.realism import RealismSettings
@@ -173,7 +180,9 @@ def make_trajectory(config: GenerateConfig, scene):
 
         times, poses = read_tum(config.trajectory_file)
         return fit_spline(times - times[0], poses)  # the sequence clock starts at the file's first pose
-    return generate_trajectory(scene, MotionSettings(config.trajectory, config.duration_s, config.clearance), config.seed)
+    return generate_trajectory(
+        scene, MotionSettings(config.trajectory, config.duration_s, config.clearance), config.seed
+    )
 
 
 def missing_sparse_sets(out: Path, specs) -> list[str]:
@@ -197,7 +206,9 @@ def _prepare_dir(out: Path, config_d: dict, chash: str, overwrite: bool) -> bool
     meta = fmt.read_meta(out) if out.exists() else None
     if meta is None:
         if out.exists() and any(p for p in out.iterdir() if not p.name.startswith(".")):
-            raise InputError(f"{out}: the folder is not empty and holds no visynth sequence; choose an empty or new folder")
+            raise InputError(
+                f"{out}: the folder is not empty and holds no visynth sequence; choose an empty or new folder"
+            )
         return False
     if meta.get("config_hash") != chash:
         if not overwrite:
@@ -240,8 +251,10 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
     traj = make_trajectory(config, scene)
     times = traj.t_start + np.arange(config.frames, dtype=np.float64) / float(config.fps)
     if times[-1] > traj.t_end + 1e-9:
-        raise InputError(f"{config.frames} frames at {config.fps} fps need {config.duration_s:.3f} s, but the "
-                         f"trajectory covers only {traj.t_end - traj.t_start:.3f} s")
+        raise InputError(
+            f"{config.frames} frames at {config.fps} fps need {config.duration_s:.3f} s, but the "
+            f"trajectory covers only {traj.t_end - traj.t_start:.3f} s"
+        )
     poses = traj.poses(times)
     # Everything that can refuse the input has run: only now does anything touch the disk.
     out.mkdir(parents=True, exist_ok=True)
@@ -256,14 +269,20 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
         "num_frames": config.frames,
         "seeds": {"root": config.seed, "streams": "base.seeding.stream(root, name...)"},
         "scene": {"name": scene.name, "family": scene.family, "file": "scene.json", "objects": len(scene.objects)},
-        "renderer": {"name": config.renderer, "quality": config.quality,
-                     **({"samples": config.samples, "engine": config.engine, "denoise": bool(config.denoise)}
-                        if config.renderer == "blender" else {})},
+        "renderer": {
+            "name": config.renderer,
+            "quality": config.quality,
+            **(
+                {"samples": config.samples, "engine": config.engine, "denoise": bool(config.denoise)}
+                if config.renderer == "blender"
+                else {}
+            ),
+        },
         **({"realism": {"settings": config.realism_settings().to_dict()}} if config.realism is not None else {}),
         "conventions": {
             "depth": "planar depth along the optical axis, float32 metres, 0 = no surface",
             "pose_left.txt": "TartanAir: tx ty tz qx qy qz qw, NED world (x, -y, -z of visynth's z-up world), "
-                             "body x forward y right z down",
+            "body x forward y right z down",
             "trajectory.json": "T_world_cam, world z up, camera OpenCV (x right, y down, z forward)",
             "time": "seconds; frame k at times.txt[k]",
             "instance ids": "seg_left: 1-based index into scene.json objects, 0 = background",

@@ -35,15 +35,24 @@ def parse_t_cam_imu(value) -> np.ndarray:
     if a.size == 16:
         T = a.reshape(4, 4)
         R = T[:3, :3]
-        if not (np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.isclose(np.linalg.det(R), 1.0, atol=1e-6)
-                and np.allclose(T[3], [0, 0, 0, 1])):
+        if not (
+            np.allclose(R @ R.T, np.eye(3), atol=1e-6)
+            and np.isclose(np.linalg.det(R), 1.0, atol=1e-6)
+            and np.allclose(T[3], [0, 0, 0, 1])
+        ):
             raise InputError("t_cam_imu must be a rigid transform (orthonormal rotation, last row 0 0 0 1)")
         return T
     raise InputError(f"t_cam_imu must be 16 numbers (4x4) or 7 (tx ty tz qx qy qz qw), got {a.size}")
 
 
-def synthesize(seq_dir: str | Path, preset: str, rate_hz: float | None = None, seed: int | None = None,
-               t_cam_imu=None, time_shift_s: float = 0.0) -> dict:
+def synthesize(
+    seq_dir: str | Path,
+    preset: str,
+    rate_hz: float | None = None,
+    seed: int | None = None,
+    t_cam_imu=None,
+    time_shift_s: float = 0.0,
+) -> dict:
     """(Re)write the IMU files of a sequence from its trajectory; returns the meta entry it recorded."""
     from imu_synth.formats import write_recording
     from imu_synth.params import load_imu_params
@@ -63,7 +72,9 @@ def synthesize(seq_dir: str | Path, preset: str, rate_hz: float | None = None, s
     rate = float(rate_hz) if rate_hz is not None else float(params.update_rate)
     fps = float(meta["fps"])
     if not rate >= fps:
-        raise ImuInputError(f"IMU rate {rate:g} Hz is below the frame rate {fps:g} Hz; an IMU samples faster than the camera")
+        raise ImuInputError(
+            f"IMU rate {rate:g} Hz is below the frame rate {fps:g} Hz; an IMU samples faster than the camera"
+        )
     T = parse_t_cam_imu(t_cam_imu)
     root_seed = int(meta["config"]["seed"]) if seed is None else int(seed)
     recording = simulate_imu(traj, T, rate, params, seed_sequence(root_seed, "imu"), float(time_shift_s))
@@ -96,9 +107,12 @@ def check(seq_dir: str | Path):
     imu = read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")
     gt = read_euroc_groundtruth_csv(seq.root / "imu" / "imu0_gt.csv")
     params = read_imu_yaml(seq.root / "imu" / "imu0.yaml")
-    states = ImuStates.from_quaternions(gt.q_world_imu_xyzw, gt.p_world_imu, gt.v_world_imu, gt.gyro_bias, gt.accel_bias)
+    states = ImuStates.from_quaternions(
+        gt.q_world_imu_xyzw, gt.p_world_imu, gt.v_world_imu, gt.gyro_bias, gt.accel_bias
+    )
     shift = float(seq.meta["imu"]["timeshift_cam_imu"])
     t = seq.times + shift
     t = t[(t >= gt.timestamps_s[0]) & (t <= gt.timestamps_s[-1])]
-    return preintegration_errors(gt.timestamps_s, imu.gyro, imu.accel, states, t[:-1], t[1:],
-                                 gravity=params.extras.gravity)
+    return preintegration_errors(
+        gt.timestamps_s, imu.gyro, imu.accel, states, t[:-1], t[1:], gravity=params.extras.gravity
+    )

@@ -22,10 +22,10 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
-from scenes.description import Scene
 from base.errors import InputError
-from scenes.geometry import signed_distance
 from base.seeding import stream
+from scenes.description import Scene
+from scenes.geometry import signed_distance
 from sim.frames import look_at
 from sim.trajectory import SplineTrajectory
 
@@ -119,8 +119,18 @@ def _walk(rng, scene: Scene, n: int, dt: float, speed: np.ndarray, z_range, marg
     return out
 
 
-def _orientations(rng, positions: np.ndarray, n: int, dt: float, follow_path: bool, yaw_amp: float,
-                  pitch_mean: float, pitch_amp: float, roll_amp: float, sigma: float) -> np.ndarray:
+def _orientations(
+    rng,
+    positions: np.ndarray,
+    n: int,
+    dt: float,
+    follow_path: bool,
+    yaw_amp: float,
+    pitch_mean: float,
+    pitch_amp: float,
+    roll_amp: float,
+    sigma: float,
+) -> np.ndarray:
     """Control quaternions (n,4) of a gaze that is level on average and wanders smoothly.
 
     ``follow_path``: the gaze yaw follows the (smoothed) direction of travel plus a wandering offset, as a
@@ -164,14 +174,14 @@ def _gaze_targets(scene: Scene) -> np.ndarray:
     for name, corners in wholes.items():
         c = np.concatenate(corners)
         centre = (c.min(axis=0) + c.max(axis=0)) / 2
-        if (float(np.max(np.ptp(c, axis=0))) / 2 < limit and name not in lit
-                and (len(corners) == 1 or centre[2] > 0.3)):
+        if float(np.max(np.ptp(c, axis=0))) / 2 < limit and name not in lit and (len(corners) == 1 or centre[2] > 0.3):
             out.append(centre)
     return np.array(out).reshape(-1, 3)
 
 
-def _look_at_targets(rng, positions: np.ndarray, targets: np.ndarray, dt: float, jitter: float,
-                     roll_amp: float, sigma: float) -> np.ndarray:
+def _look_at_targets(
+    rng, positions: np.ndarray, targets: np.ndarray, dt: float, jitter: float, roll_amp: float, sigma: float
+) -> np.ndarray:
     """A person's gaze: fixate a target for 2-4 s, then turn to another (smoothly), with small head jitter."""
     n = len(positions)
     dirs = np.empty((n, 3))
@@ -199,7 +209,9 @@ def _look_at_targets(rng, positions: np.ndarray, targets: np.ndarray, dt: float,
     return Rotation.from_matrix(R).as_quat()
 
 
-def _orbit(rng, scene: Scene, n: int, dt: float, margin: float, outdoor: bool, shrink: float) -> tuple[np.ndarray, np.ndarray]:
+def _orbit(
+    rng, scene: Scene, n: int, dt: float, margin: float, outdoor: bool, shrink: float
+) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = np.asarray(scene.free_space[0], float), np.asarray(scene.free_space[1], float)
     if outdoor:
         # 25-45 m circles over a town; in a street (a narrow free box) the circle shrinks to fit across it.
@@ -216,7 +228,9 @@ def _orbit(rng, scene: Scene, n: int, dt: float, margin: float, outdoor: bool, s
     phase = rng.uniform(0, 2 * np.pi)
     direction = rng.choice([-1.0, 1.0])
     ang = phase + direction * speed / radius * dt * np.arange(n)
-    positions = np.stack([centre[0] + radius * np.cos(ang), centre[1] + radius * np.sin(ang), np.full(n, height)], axis=-1)
+    positions = np.stack(
+        [centre[0] + radius * np.cos(ang), centre[1] + radius * np.sin(ang), np.full(n, height)], axis=-1
+    )
     R = look_at(positions, np.broadcast_to(centre, positions.shape))
     return positions, Rotation.from_matrix(R).as_quat()
 
@@ -241,15 +255,35 @@ def generate_trajectory(scene: Scene, settings: MotionSettings, seed: int) -> Sp
                 if len(targets) and not outdoor:
                     quats = _look_at_targets(rng, positions, targets, dt, np.radians(4), np.radians(3), sigma=6.0)
                 else:
-                    quats = _orientations(rng, positions, n, dt, False, np.radians(25), np.radians(-8),
-                                          np.radians(8), np.radians(3), sigma=8.0)
+                    quats = _orientations(
+                        rng,
+                        positions,
+                        n,
+                        dt,
+                        False,
+                        np.radians(25),
+                        np.radians(-8),
+                        np.radians(8),
+                        np.radians(3),
+                        sigma=8.0,
+                    )
             else:  # drone
                 base = (5.5, 1.5) if outdoor else (1.2, 0.3)
                 speed = np.clip(base[0] + _smooth_noise(rng, n, 12.0, base[1]), base[0] * 0.55, base[0] * 1.45)
                 z_range = (max(z_lo, 3.0), min(z_hi, 25.0)) if outdoor else (max(z_lo, 0.6), z_hi)
                 positions = _walk(rng, scene, n, dt, speed, z_range, margin, climb=0.6 if outdoor else 0.25)
-                quats = _orientations(rng, positions, n, dt, True, np.radians(40), np.radians(-15 if outdoor else -5),
-                                      np.radians(12), np.radians(10), sigma=8.0)
+                quats = _orientations(
+                    rng,
+                    positions,
+                    n,
+                    dt,
+                    True,
+                    np.radians(40),
+                    np.radians(-15 if outdoor else -5),
+                    np.radians(12),
+                    np.radians(10),
+                    sigma=8.0,
+                )
         traj = SplineTrajectory(-dt, dt, positions, quats)
         ts = np.linspace(traj.t_start, traj.t_end, max(200, int(settings.duration_s * 100)))
         p = traj.evaluate(ts).p_world

@@ -93,11 +93,18 @@ class StereoDepthSettings:
             v = getattr(self, name)
             _check(_finite(v) and v >= 0, f"realism depth {name} must be a non-negative number, got {v!r}")
         _check(self.max_m > self.min_m, f"realism depth max_m ({self.max_m}) must exceed min_m ({self.min_m})")
-        _check(self.far_dropout_start_m <= self.max_m,
-               f"realism depth far_dropout_start_m ({self.far_dropout_start_m}) must not exceed max_m ({self.max_m})")
-        _check(self.dark_threshold < 1.0, f"realism depth dark_threshold must be below 1 (full scale), got {self.dark_threshold!r}")
-        _check(isinstance(self.edge_px, (int, np.integer)) and not isinstance(self.edge_px, bool) and self.edge_px >= 0,
-               f"realism depth edge_px must be a non-negative integer, got {self.edge_px!r}")
+        _check(
+            self.far_dropout_start_m <= self.max_m,
+            f"realism depth far_dropout_start_m ({self.far_dropout_start_m}) must not exceed max_m ({self.max_m})",
+        )
+        _check(
+            self.dark_threshold < 1.0,
+            f"realism depth dark_threshold must be below 1 (full scale), got {self.dark_threshold!r}",
+        )
+        _check(
+            isinstance(self.edge_px, (int, np.integer)) and not isinstance(self.edge_px, bool) and self.edge_px >= 0,
+            f"realism depth edge_px must be a non-negative integer, got {self.edge_px!r}",
+        )
 
 
 @dataclass(frozen=True)
@@ -116,25 +123,35 @@ class RealismSettings:
     depth: StereoDepthSettings | None = None  # no depth artefacts when None
 
     def __post_init__(self) -> None:
-        _check(isinstance(self.seed, (int, np.integer)) and not isinstance(self.seed, bool) and self.seed >= 0,
-               f"realism seed must be a non-negative integer, got {self.seed!r}")
+        _check(
+            isinstance(self.seed, (int, np.integer)) and not isinstance(self.seed, bool) and self.seed >= 0,
+            f"realism seed must be a non-negative integer, got {self.seed!r}",
+        )
         _check(_finite(self.exposure_ev), f"realism exposure_ev must be a finite number, got {self.exposure_ev!r}")
         _check(_finite(self.gamma) and self.gamma > 0, f"realism gamma must be positive, got {self.gamma!r}")
-        _check(self.photons_at_white is None or (_finite(self.photons_at_white) and self.photons_at_white > 0),
-               f"realism photons_at_white must be positive (or absent for no shot noise), got {self.photons_at_white!r}")
+        _check(
+            self.photons_at_white is None or (_finite(self.photons_at_white) and self.photons_at_white > 0),
+            f"realism photons_at_white must be positive (or absent for no shot noise), got {self.photons_at_white!r}",
+        )
         for name in ("read_noise", "exposure_time_s", "rolling_shutter_s"):
             v = getattr(self, name)
             _check(_finite(v) and v >= 0, f"realism {name} must be a non-negative number, got {v!r}")
         for name in ("motion_blur_samples", "rolling_shutter_bands"):
             v = getattr(self, name)
-            _check(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1,
-                   f"realism {name} must be a positive integer, got {v!r}")
-        _check(self.motion_blur_samples == 1 or self.exposure_time_s > 0,
-               f"realism motion_blur_samples = {self.motion_blur_samples} needs exposure_time_s > 0")
+            _check(
+                isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1,
+                f"realism {name} must be a positive integer, got {v!r}",
+            )
+        _check(
+            self.motion_blur_samples == 1 or self.exposure_time_s > 0,
+            f"realism motion_blur_samples = {self.motion_blur_samples} needs exposure_time_s > 0",
+        )
         if isinstance(self.depth, dict):
             object.__setattr__(self, "depth", dataclass_from_mapping(StereoDepthSettings, self.depth, "realism depth"))
-        _check(self.depth is None or isinstance(self.depth, StereoDepthSettings),
-               f"realism depth must be stereo-depth settings or absent, got {self.depth!r}")
+        _check(
+            self.depth is None or isinstance(self.depth, StereoDepthSettings),
+            f"realism depth must be stereo-depth settings or absent, got {self.depth!r}",
+        )
 
     @property
     def rerenders(self) -> bool:
@@ -143,7 +160,13 @@ class RealismSettings:
 
     @property
     def changes_image(self) -> bool:
-        return self.rerenders or self.exposure_ev != 0 or self.gamma != 1 or self.photons_at_white is not None or self.read_noise > 0
+        return (
+            self.rerenders
+            or self.exposure_ev != 0
+            or self.gamma != 1
+            or self.photons_at_white is not None
+            or self.read_noise > 0
+        )
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "realism settings") -> "RealismSettings":
@@ -174,7 +197,7 @@ def band_of_row(height: int, bands: int) -> np.ndarray:
 def sensor_signal(linear: np.ndarray, settings: RealismSettings, rng: np.random.Generator) -> np.ndarray:
     """Linear light (H, W, 3) -> what the sensor reads, in linear full-scale units: exposure, then shot
     noise (Poisson in photo-electrons) and read noise (Gaussian); not yet saturated."""
-    x = np.asarray(linear, dtype=np.float64) * 2.0 ** settings.exposure_ev
+    x = np.asarray(linear, dtype=np.float64) * 2.0**settings.exposure_ev
     if settings.photons_at_white is not None:
         n = settings.photons_at_white
         x = rng.poisson(np.maximum(x, 0.0) * n) / n
@@ -229,8 +252,9 @@ def depth_edges(depth: np.ndarray, relative_jump: float) -> np.ndarray:
     return edge & (d > 0)
 
 
-def stereo_depth_artefacts(depth: np.ndarray, rgb: np.ndarray, settings: StereoDepthSettings,
-                           rng: np.random.Generator) -> tuple[np.ndarray, DepthArtefactReport]:
+def stereo_depth_artefacts(
+    depth: np.ndarray, rgb: np.ndarray, settings: StereoDepthSettings, rng: np.random.Generator
+) -> tuple[np.ndarray, DepthArtefactReport]:
     """Ground-truth depth (H, W metres, 0 = none) and the clean image -> active-stereo-like depth + counts."""
     d = np.asarray(depth, dtype=np.float64)
     valid = d > 0
@@ -255,8 +279,9 @@ def stereo_depth_artefacts(depth: np.ndarray, rgb: np.ndarray, settings: StereoD
         out = out + rng.normal(0.0, 1.0, size=d.shape) * settings.noise_at_1m_m * d**2
         keep &= out > 0
     out = np.where(keep, out, 0.0).astype(np.float32)
-    report = DepthArtefactReport(int(valid.sum()), int(keep.sum()), int(near.sum()), int(far.sum()),
-                                 int(dark.sum()), int(edge.sum()))
+    report = DepthArtefactReport(
+        int(valid.sum()), int(keep.sum()), int(near.sum()), int(far.sum()), int(dark.sum()), int(edge.sum())
+    )
     return out, report
 
 
@@ -264,12 +289,15 @@ def stereo_depth_artefacts(depth: np.ndarray, rgb: np.ndarray, settings: StereoD
 
 
 def _streams(settings: RealismSettings, key) -> tuple[np.random.Generator, np.random.Generator]:
-    return (stream(int(settings.seed), "realism", "image", str(key)),
-            stream(int(settings.seed), "realism", "depth", str(key)))
+    return (
+        stream(int(settings.seed), "realism", "image", str(key)),
+        stream(int(settings.seed), "realism", "depth", str(key)),
+    )
 
 
-def _finish(frame: RenderedFrame, linear: np.ndarray | None, settings: RealismSettings,
-            key) -> tuple[RenderedFrame, DepthArtefactReport | None]:
+def _finish(
+    frame: RenderedFrame, linear: np.ndarray | None, settings: RealismSettings, key
+) -> tuple[RenderedFrame, DepthArtefactReport | None]:
     image_rng, depth_rng = _streams(settings, key)
     rgb = frame.rgb
     if settings.changes_image:
@@ -280,7 +308,9 @@ def _finish(frame: RenderedFrame, linear: np.ndarray | None, settings: RealismSe
     return RenderedFrame(rgb, depth, frame.instance), report
 
 
-def apply(frame: RenderedFrame, settings: RealismSettings, key: int | str = 0) -> tuple[RenderedFrame, DepthArtefactReport | None]:
+def apply(
+    frame: RenderedFrame, settings: RealismSettings, key: int | str = 0
+) -> tuple[RenderedFrame, DepthArtefactReport | None]:
     """Exposure, noise, gamma and depth artefacts on one rendered frame (``key``: the frame's index,
     which picks its random streams). Motion blur and rolling shutter need ``capture``."""
     if settings.rerenders:
@@ -288,8 +318,13 @@ def apply(frame: RenderedFrame, settings: RealismSettings, key: int | str = 0) -
     return _finish(frame, None, settings, key)
 
 
-def capture(render: Callable[[np.ndarray], RenderedFrame], pose_at: Callable[[float], np.ndarray], t: float,
-            settings: RealismSettings, key: int | str = 0) -> tuple[RenderedFrame, DepthArtefactReport | None]:
+def capture(
+    render: Callable[[np.ndarray], RenderedFrame],
+    pose_at: Callable[[float], np.ndarray],
+    t: float,
+    settings: RealismSettings,
+    key: int | str = 0,
+) -> tuple[RenderedFrame, DepthArtefactReport | None]:
     """One frame at time ``t`` with every effect asked for. ``render(T_world_cam)`` renders a pose;
     ``pose_at(t)`` gives the camera pose at a time (it is asked for times within half the exposure plus
     half the read-out of ``t``). Depth and instance ids are the render at ``t``."""

@@ -296,8 +296,10 @@ def load_sequence(path: str | os.PathLike) -> Sequence:
     if meta is None:
         raise InputError(f"{root}: no meta.json, so not a visynth sequence")
     if meta.get("status") != "complete":
-        raise InputError(f"{root}: the sequence is incomplete (status {meta.get('status')!r}); re-run the same "
-                         "`visynth generate` command to finish it")
+        raise InputError(
+            f"{root}: the sequence is incomplete (status {meta.get('status')!r}); re-run the same "
+            "`visynth generate` command to finish it"
+        )
     return Sequence(root, meta)
 
 

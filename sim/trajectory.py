@@ -175,8 +175,9 @@ def _basis_matrix(u: np.ndarray) -> np.ndarray:
     return lam[:, :4] - lam[:, 1:]
 
 
-def fit_spline(times: np.ndarray, T_world_cam: np.ndarray, dt: float | None = None,
-               smoothing: float = 1e-6) -> SplineTrajectory:
+def fit_spline(
+    times: np.ndarray, T_world_cam: np.ndarray, dt: float | None = None, smoothing: float = 1e-6
+) -> SplineTrajectory:
     """Fit a spline to timestamped poses (N,4,4): linear least squares for position, then Gauss-Newton
     (scipy least_squares, sparse Jacobian) on the rotation control points, started from slerp."""
     from scipy.optimize import least_squares

@@ -26,16 +26,26 @@ from sim.sequence import load_sequence, write_poses
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = {
-    "seed": 5, "frames": 3, "fps": 10.0, "width": 32, "height": 24, "quality": "fast", "attempts": 2,
+    "seed": 5,
+    "frames": 3,
+    "fps": 10.0,
+    "width": 32,
+    "height": 24,
+    "quality": "fast",
+    "attempts": 2,
     "splits": {"train": 0.5, "val": 0.5},
-    "families": [{"family": "indoor", "scenes": 2, "trajectories": ["handheld"], "imu": ["euroc"],
-                  "sparse": ["uniform:10:gt"]}],
+    "families": [
+        {"family": "indoor", "scenes": 2, "trajectories": ["handheld"], "imu": ["euroc"], "sparse": ["uniform:10:gt"]}
+    ],
 }  # two sequences, one per split
 
 
 def tree_digest(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def parser():
@@ -91,17 +101,36 @@ def test_two_workers_give_the_same_bytes(reference, tiny_config, tmp_path):
 
 def test_ray_gives_the_same_bytes(reference, tiny_config, tmp_path):
     pytest.importorskip("ray")
-    assert run_handler("build", "--config", tiny_config, "--out", tmp_path / "ds", "--executor", "ray",
-                       "--workers", "2", "--quiet") == 0
+    assert (
+        run_handler(
+            "build", "--config", tiny_config, "--out", tmp_path / "ds", "--executor", "ray", "--workers", "2", "--quiet"
+        )
+        == 0
+    )
     assert tree_digest(tmp_path / "ds") == tree_digest(reference)
 
 
 def test_killed_build_resumes_to_the_same_files(reference, tiny_config, tmp_path):
     out = tmp_path / "ds"
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, *dataset_entry(), "build", "--config", str(tiny_config), "--out", str(out),
-                             "--workers", "1", "--quiet"], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            *dataset_entry(),
+            "build",
+            "--config",
+            str(tiny_config),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 120
     while time.time() < deadline and proc.poll() is None:
         try:
@@ -126,8 +155,13 @@ def test_killed_build_resumes_to_the_same_files(reference, tiny_config, tmp_path
 def test_failing_sequence_is_retried_then_recorded(tmp_path, capsys):
     broken = tmp_path / "broken.glb"
     broken.write_bytes(b"glTF\x02\x00\x00\x00garbage")  # a real failure: a corrupt mesh fails when the scene loads
-    cfg = {**TINY, "families": [{"family": "indoor", "scenes": 1},
-                                {"family": "indoor", "name": "cluttered", "scenes": 1, "meshes": ["broken.glb"]}]}
+    cfg = {
+        **TINY,
+        "families": [
+            {"family": "indoor", "scenes": 1},
+            {"family": "indoor", "name": "cluttered", "scenes": 1, "meshes": ["broken.glb"]},
+        ],
+    }
     path = tmp_path / "c.yaml"
     path.write_text(yaml.safe_dump(cfg))
     out = tmp_path / "ds"

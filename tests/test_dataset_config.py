@@ -19,9 +19,17 @@ def write(tmp_path, d, name="c.yaml"):
     return path
 
 
-BASE = {"seed": 1, "frames": 3, "width": 32, "height": 24, "quality": "fast",
-        "families": [{"family": "indoor", "scenes": 4, "trajectories": ["handheld", "drone"], "imu": ["euroc", "d455"]},
-                     {"family": "outdoor", "scenes": 3, "trajectories": ["drone"]}]}
+BASE = {
+    "seed": 1,
+    "frames": 3,
+    "width": 32,
+    "height": 24,
+    "quality": "fast",
+    "families": [
+        {"family": "indoor", "scenes": 4, "trajectories": ["handheld", "drone"], "imu": ["euroc", "d455"]},
+        {"family": "outdoor", "scenes": 3, "trajectories": ["drone"]},
+    ],
+}
 
 
 def test_presets_are_the_real_settings():
@@ -53,21 +61,34 @@ def test_presets_shrink_for_tests():
     assert m.config_hash != plan(load_config(preset_path("tartanair-style"))).config_hash
 
 
-@pytest.mark.parametrize("n, fractions, expected", [
-    (10, (0.8, 0.1, 0.1), [8, 1, 1]),
-    (56, (0.86, 0.14), [48, 8]),
-    (3, (0.5, 0.5), [2, 1]),
-    (7, (0.8, 0.1, 0.1), [5, 1, 1]),  # remainders .6 .7 .7: the two largest get the spare scenes
-    (1, (0.1, 0.9), [0, 1]),
-])
+@pytest.mark.parametrize(
+    "n, fractions, expected",
+    [
+        (10, (0.8, 0.1, 0.1), [8, 1, 1]),
+        (56, (0.86, 0.14), [48, 8]),
+        (3, (0.5, 0.5), [2, 1]),
+        (7, (0.8, 0.1, 0.1), [5, 1, 1]),  # remainders .6 .7 .7: the two largest get the spare scenes
+        (1, (0.1, 0.9), [0, 1]),
+    ],
+)
 def test_split_counts(n, fractions, expected):
     splits = tuple((f"s{i}", f) for i, f in enumerate(fractions))
     assert split_counts(n, splits) == expected
 
 
 def test_splits_are_by_scene_and_seeded(tmp_path):
-    cfg = load_config(write(tmp_path, {**BASE, "families": [{"family": "indoor", "scenes": 20, "trajectories": ["handheld", "orbit"]},
-                                                            {"family": "outdoor", "scenes": 10}]}))
+    cfg = load_config(
+        write(
+            tmp_path,
+            {
+                **BASE,
+                "families": [
+                    {"family": "indoor", "scenes": 20, "trajectories": ["handheld", "orbit"]},
+                    {"family": "outdoor", "scenes": 10},
+                ],
+            },
+        )
+    )
     m = plan(cfg)
     split_of = {}
     for split, ids in m.splits.items():
@@ -76,10 +97,19 @@ def test_splits_are_by_scene_and_seeded(tmp_path):
             split_of[sid] = split
     assert len(split_of) == 30
     assert all(split_of[r.scene] == r.split for r in m.sequences)  # and all its sequences with it
-    per_family = {(f, s): sum(1 for sid, x in split_of.items() if sid.startswith(f) and x == s)
-                  for f in ("indoor", "outdoor") for s in ("train", "val", "test")}
-    assert per_family == {("indoor", "train"): 16, ("indoor", "val"): 2, ("indoor", "test"): 2,
-                          ("outdoor", "train"): 8, ("outdoor", "val"): 1, ("outdoor", "test"): 1}
+    per_family = {
+        (f, s): sum(1 for sid, x in split_of.items() if sid.startswith(f) and x == s)
+        for f in ("indoor", "outdoor")
+        for s in ("train", "val", "test")
+    }
+    assert per_family == {
+        ("indoor", "train"): 16,
+        ("indoor", "val"): 2,
+        ("indoor", "test"): 2,
+        ("outdoor", "train"): 8,
+        ("outdoor", "val"): 1,
+        ("outdoor", "test"): 1,
+    }
     other = assign_splits(dataclasses.replace(cfg, seed=2))
     assert other != m.splits and sorted(sum(other.values(), [])) == sorted(split_of)
     assert plan(cfg) == m  # a pure function of the config
@@ -104,27 +134,38 @@ def test_seeds_derive_from_the_root_seed(tmp_path):
 
 
 def test_generate_settings_pass_through(tmp_path):
-    cfg = load_config(write(tmp_path, {**BASE, "generate": {"clearance": 0.4, "fx": 20.0},
-                                       "families": [{**BASE["families"][0], "generate": {"clearance": 0.6}}]}))
+    cfg = load_config(
+        write(
+            tmp_path,
+            {
+                **BASE,
+                "generate": {"clearance": 0.4, "fx": 20.0},
+                "families": [{**BASE["families"][0], "generate": {"clearance": 0.6}}],
+            },
+        )
+    )
     r = plan(cfg).sequences[0]
     assert r.generate["clearance"] == 0.6 and r.generate["fx"] == 20.0  # family over top level
 
 
-@pytest.mark.parametrize("change, message", [
-    ({"framez": 3}, "framez"),
-    ({"splits": {"train": 0.7, "test": 0.2}}, "sum to 1"),
-    ({"quality": "ultra"}, "quality"),
-    ({"families": [{"family": "moon", "scenes": 1}]}, "moon"),
-    ({"families": [{"family": "indoor", "scenes": 0}]}, "scenes"),
-    ({"families": [{"family": "indoor", "scenes": 1, "trajectories": ["jetpack"]}]}, "jetpack"),
-    ({"families": [{"family": "indoor", "scenes": 1}, {"family": "indoor", "scenes": 2}]}, "distinct `name`"),
-    ({"families": [{"family": "indoor", "scenes": 1, "colour": "red"}]}, "colour"),
-    ({"generate": {"seed": 3}}, "seed"),
-    ({"families": [{"family": "indoor", "scenes": 1, "imu": ["nosuchimu"]}]}, "nosuchimu"),
-    ({"families": [{"family": "indoor", "scenes": 1, "sparse": ["vins:lots"]}]}, "vins:lots"),
-    ({"families": [{"family": "indoor", "scenes": 1, "meshes": ["no/chair.obj"]}]}, "chair.obj"),
-    ({"generate": {"imu_rate": 5.0}}, "imu-rate 5.0 Hz is below the frame rate"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"framez": 3}, "framez"),
+        ({"splits": {"train": 0.7, "test": 0.2}}, "sum to 1"),
+        ({"quality": "ultra"}, "quality"),
+        ({"families": [{"family": "moon", "scenes": 1}]}, "moon"),
+        ({"families": [{"family": "indoor", "scenes": 0}]}, "scenes"),
+        ({"families": [{"family": "indoor", "scenes": 1, "trajectories": ["jetpack"]}]}, "jetpack"),
+        ({"families": [{"family": "indoor", "scenes": 1}, {"family": "indoor", "scenes": 2}]}, "distinct `name`"),
+        ({"families": [{"family": "indoor", "scenes": 1, "colour": "red"}]}, "colour"),
+        ({"generate": {"seed": 3}}, "seed"),
+        ({"families": [{"family": "indoor", "scenes": 1, "imu": ["nosuchimu"]}]}, "nosuchimu"),
+        ({"families": [{"family": "indoor", "scenes": 1, "sparse": ["vins:lots"]}]}, "vins:lots"),
+        ({"families": [{"family": "indoor", "scenes": 1, "meshes": ["no/chair.obj"]}]}, "chair.obj"),
+        ({"generate": {"imu_rate": 5.0}}, "imu-rate 5.0 Hz is below the frame rate"),
+    ],
+)
 def test_bad_configs_name_the_setting(tmp_path, change, message):
     path = write(tmp_path, {**BASE, **change})
     with pytest.raises(InputError, match=message.replace("(", r"\(")) as e:
@@ -138,9 +179,14 @@ def test_cli_arguments(tmp_path):
     with pytest.raises(SystemExit):  # --config and --preset exclude each other
         parser.parse_args(["dataset", "build", "--config", "a.yaml", "--preset", "void-like", "--out", "x"])
     path = write(tmp_path, BASE)
-    for extra, message in ((["--executor", "spark"], "spark"), (["--ray-address", "auto"], "needs --executor ray"),
-                           (["--workers", "0"], "--workers")):
-        args = parser.parse_args(["dataset", "build", "--config", str(path), "--out", str(tmp_path / "o"), "--quiet", *extra])
+    for extra, message in (
+        (["--executor", "spark"], "spark"),
+        (["--ray-address", "auto"], "needs --executor ray"),
+        (["--workers", "0"], "--workers"),
+    ):
+        args = parser.parse_args(
+            ["dataset", "build", "--config", str(path), "--out", str(tmp_path / "o"), "--quiet", *extra]
+        )
         with pytest.raises(InputError, match=message):
             args.func(args)
     args = parser.parse_args(["dataset", "build", "--preset", "nope", "--out", str(tmp_path / "o")])
@@ -170,7 +216,10 @@ def test_camera_distributions_draw_per_sequence(tmp_path):
     """hfov, resolution and realism drawn per sequence, seeded, within the ranges; a family's own wins."""
     import math
 
-    d = {**BASE, "camera": {"hfov_deg": [55, 95], "resolution": [[64, 48], [48, 36]], "realism": {"read_noise": [0.0, 0.01]}}}
+    d = {
+        **BASE,
+        "camera": {"hfov_deg": [55, 95], "resolution": [[64, 48], [48, 36]], "realism": {"read_noise": [0.0, 0.01]}},
+    }
     d["families"] = [dict(BASE["families"][0]), {**BASE["families"][1], "camera": {"hfov_deg": 90}}]
     m = plan(load_config(write(tmp_path, d)))
     again = plan(load_config(write(tmp_path, d, "again.yaml")))
@@ -180,10 +229,17 @@ def test_camera_distributions_draw_per_sequence(tmp_path):
     assert all(55 - 1e-9 <= h <= 95 + 1e-9 for h in hfov) and max(hfov) - min(hfov) > 5
     assert {(g["width"], g["height"]) for g in indoor} == {(64, 48), (48, 36)}
     assert all(g["fx"] == g["fy"] and g["cx"] == g["width"] / 2 for g in indoor)
-    assert all(0.0 <= g["realism"]["read_noise"] <= 0.01 for g in indoor) and len({g["realism"]["read_noise"] for g in indoor}) > 1
+    assert (
+        all(0.0 <= g["realism"]["read_noise"] <= 0.01 for g in indoor)
+        and len({g["realism"]["read_noise"] for g in indoor}) > 1
+    )
     outdoor = [r.generate for r in m.sequences if r.family == "outdoor"]
     assert all(math.isclose(g["fx"], g["width"] / 2) and g["width"] == 32 and g.get("realism") is None for g in outdoor)
-    for bad, message in (({"hfov_deg": [95, 55]}, "hfov_deg"), ({"resolution": [[64]]}, "resolution"),
-                         ({"realism": {"motion_blur_samples": [1, 3]}}, "realism"), ({"fov": 1}, "unknown")):
+    for bad, message in (
+        ({"hfov_deg": [95, 55]}, "hfov_deg"),
+        ({"resolution": [[64]]}, "resolution"),
+        ({"realism": {"motion_blur_samples": [1, 3]}}, "realism"),
+        ({"fov": 1}, "unknown"),
+    ):
         with pytest.raises(InputError, match=message):
             load_config(write(tmp_path, {**BASE, "camera": bad}, "bad.yaml"))

@@ -57,8 +57,14 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
     percent = number(abs(100 * head["irmse_reduction"]), 1)
     assert re.search(rf"iRMSE against GA by {re.escape(percent)} %", text)
     assert text.splitlines()[2].startswith("**Monocular input: the `simulated` stand-in**")
-    for heading in ("## Train and test geometry", "## IMU", "## Training", "## Runtime", "## Commands and configs",
-                    "## Scale it up"):
+    for heading in (
+        "## Train and test geometry",
+        "## IMU",
+        "## Training",
+        "## Runtime",
+        "## Commands and configs",
+        "## Scale it up",
+    ):
         assert heading in text
     assert "visynth demo: iRMSE of GA+SML against GA" in result.summary_line()
 
@@ -98,7 +104,8 @@ def test_killed_during_training_resumes_to_the_same_metrics(tiny_run, tmp_path):
         for method, summary in entry["methods"].items():
             for metric, value in summary["means"].items():
                 assert resumed.metrics["test_sets"][key]["methods"][method]["means"][metric] == pytest.approx(
-                    value, rel=5e-5), (key, method, metric)
+                    value, rel=5e-5
+                ), (key, method, metric)
 
 
 def test_other_settings_in_the_same_folder_are_refused(tiny_run):
@@ -129,8 +136,7 @@ def test_profiles_share_one_geometry_per_run():
 
 def test_stand_in_error_model_reaches_every_stage(tmp_path):
     from eval.demo import Demo
-    from training.mono import MonoChoice
-    from training.mono import SimulatedErrors
+    from training.mono import MonoChoice, SimulatedErrors
 
     demo = Demo(DemoConfig(out=tmp_path / "d", profile="quick", seed=3), load_profile("quick"))
     errors = load_profile("quick")["stand_in_errors"]

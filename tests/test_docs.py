@@ -30,7 +30,7 @@ def command_lines(text: str) -> list[str]:
             line = line.split("#", 1)[0].strip()
             if line.startswith(("visynth ", ".venv/bin/visynth ", "$V ")):
                 out.append(line.split("visynth ", 1)[-1] if "visynth " in line else line[3:])
-    out += [m[len("visynth "):] for m in re.findall(r"`(visynth [^`]+)`", text)]
+    out += [m[len("visynth ") :] for m in re.findall(r"`(visynth [^`]+)`", text)]
     return out
 
 
@@ -57,7 +57,7 @@ def test_every_documented_subcommand_and_flag_exists():
                 if words and not words[0].isupper():  # COMMAND is a placeholder
                     problems.append(f"{doc.name}: unknown subcommand in `visynth {line}`")
                 continue
-            rest = words[len(path):]
+            rest = words[len(path) :]
             if subcommands(parser) and rest and rest[0] != "...":  # a bare group (`visynth imu`) names the group
                 problems.append(f"{doc.name}: `visynth {line}` names no subcommand of {' '.join(path)}")
             known = flags(parser)
@@ -128,6 +128,10 @@ def test_every_flag_of_every_subcommand_is_documented():
         for name, p in sub.items():
             yield from leaves(p, [*path, name])
 
-    missing = [f"visynth {' '.join(path)} {flag}" for path, parser in leaves(build_parser(), [])
-               for flag in sorted(flags(parser)) if flag.startswith("--") and flag != "--help" and flag not in text]
+    missing = [
+        f"visynth {' '.join(path)} {flag}"
+        for path, parser in leaves(build_parser(), [])
+        for flag in sorted(flags(parser))
+        if flag.startswith("--") and flag != "--help" and flag not in text
+    ]
     assert not missing, "undocumented flags: " + ", ".join(missing)

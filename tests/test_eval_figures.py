@@ -19,8 +19,17 @@ from eval.figures import (
 )
 from eval.tables import Column, Table, metric_columns, read_csv_rows
 
-PAPER_ROW = ["RGB", "sparse", "scaffolding", "regressed scales", "GA depth", "SML depth", "ground truth",
-             "GA error", "SML error"]
+PAPER_ROW = [
+    "RGB",
+    "sparse",
+    "scaffolding",
+    "regressed scales",
+    "GA depth",
+    "SML depth",
+    "ground truth",
+    "GA error",
+    "SML error",
+]
 
 
 def test_signed_error_is_gt_minus_prediction_in_per_km():
@@ -43,8 +52,13 @@ def _frame(rng, h=24, w=32, with_sml=True):
     sparse = np.zeros_like(gt)
     sparse[5, 5], sparse[10, 20], sparse[20, 8] = gt[5, 5], gt[10, 20], gt[20, 8]
     return FigureFrame(
-        name="f", rgb=rng.integers(0, 255, (h, w, 3), dtype=np.uint8), sparse_depth_m=sparse,
-        scaffolding=np.ones((h, w), np.float32) * 1.05, ga_depth_m=ga, gt_depth_m=gt, eval_valid=valid,
+        name="f",
+        rgb=rng.integers(0, 255, (h, w, 3), dtype=np.uint8),
+        sparse_depth_m=sparse,
+        scaffolding=np.ones((h, w), np.float32) * 1.05,
+        ga_depth_m=ga,
+        gt_depth_m=gt,
+        eval_valid=valid,
         scales=np.full((h, w), 0.95, np.float32) if with_sml else None,
         sml_depth_m=(gt * 0.95).astype(np.float32) if with_sml else None,
     )
@@ -86,8 +100,10 @@ def test_ga_only_figure_drops_the_sml_panels():
 
 
 def test_study_plots_draw_one_series_per_pattern_and_method():
-    series = {"uniform": {"GA only": [(10, 50.0), (40, 45.0)], "GA+SML": [(10, 40.0), (40, 30.0)]},
-              "vins": {"GA only": [(8, 60.0)], "GA+SML": [(8, float("nan"))]}}
+    series = {
+        "uniform": {"GA only": [(10, 50.0), (40, 45.0)], "GA+SML": [(10, 40.0), (40, 30.0)]},
+        "vins": {"GA only": [(8, 60.0)], "GA+SML": [(8, float("nan"))]},
+    }
     fig = error_vs_density_figure(series, "iRMSE [1/km]")
     lines = fig.axes[0].get_lines()
     assert len(lines) == 3  # the all-NaN series is left out

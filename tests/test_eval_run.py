@@ -16,12 +16,12 @@ import pytest
 import scipy.io
 import torch
 
-from visynth.cli import build_parser
+from base.errors import InputError
 from eval.metrics import METRIC_KEYS, compute_metrics
 from eval.protocols import get_protocol
-from base.errors import InputError
 from sim.formats.void import write_depth_png, write_validity_png
 from training.sml import ScaleMapLearner, save_checkpoint
+from visynth.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 H, W = 48, 64
@@ -33,7 +33,7 @@ def scene_depth(rng: np.random.Generator, h: int = H, w: int = W) -> np.ndarray:
     rows, cols = np.mgrid[0:h, 0:w].astype(np.float64)
     depth = 1.0 + 3.0 * cols / w + 0.5 * rows / h
     r0, c0 = rng.integers(0, h // 2), rng.integers(0, w // 2)
-    depth[r0:r0 + h // 3, c0:c0 + w // 3] = rng.uniform(0.6, 1.2)
+    depth[r0 : r0 + h // 3, c0 : c0 + w // 3] = rng.uniform(0.6, 1.2)
     depth[:3] = 0.0
     depth[-4:, -6:] = 6.5
     return depth.astype(np.float32)
@@ -131,9 +131,30 @@ def check_table_against_predictions(out: Path, protocol_name: str, methods: dict
 
 def test_void_eval_table_figure_and_metrics(data, tmp_path):
     out = tmp_path / "void_eval"
-    assert run_cli(["eval", "--checkpoint", str(data["checkpoint"]), "--dataset", f"void:{data['void']}",
-                    "--protocol", "void", "--sparse", "150", "--norm", NORM, "--save-predictions", "--figures", "3",
-                    "--quiet", "--out", str(out)]) == 0
+    assert (
+        run_cli(
+            [
+                "eval",
+                "--checkpoint",
+                str(data["checkpoint"]),
+                "--dataset",
+                f"void:{data['void']}",
+                "--protocol",
+                "void",
+                "--sparse",
+                "150",
+                "--norm",
+                NORM,
+                "--save-predictions",
+                "--figures",
+                "3",
+                "--quiet",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     markdown = (out / "results.md").read_text()
     assert "| ours | GA only |" in markdown and "| ours | GA+SML |" in markdown
     assert "STAND-IN" in markdown  # the default simulated monocular depth is labelled everywhere
@@ -151,9 +172,28 @@ def test_void_eval_table_figure_and_metrics(data, tmp_path):
 
 def test_nyu_eval_table_and_figure(data, tmp_path):
     out = tmp_path / "nyu_eval"
-    assert run_cli(["eval", "--checkpoint", str(data["checkpoint"]), "--dataset", f"nyuv2:{data['nyu']}",
-                    "--protocol", "void", "--sparse", "uniform:30", "--norm", NORM, "--save-predictions",
-                    "--quiet", "--out", str(out)]) == 0
+    assert (
+        run_cli(
+            [
+                "eval",
+                "--checkpoint",
+                str(data["checkpoint"]),
+                "--dataset",
+                f"nyuv2:{data['nyu']}",
+                "--protocol",
+                "void",
+                "--sparse",
+                "uniform:30",
+                "--norm",
+                NORM,
+                "--save-predictions",
+                "--quiet",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     rows = read_csv(out / "results.csv")
     assert [r["method"] for r in rows if r["source"] == "ours"] == ["GA only", "GA+SML"]
     assert (out / "figures" / "frames.png").is_file()
@@ -172,16 +212,41 @@ def test_ga_only_and_paper_rows_beside_ours(data, tmp_path):
         gt = cv2.imread(str(frames / "ground_truth" / f"{name}.png"), cv2.IMREAD_UNCHANGED) / 256.0
         np.save(maps / f"room_{name}.npy", np.where(gt > 0, 2.0 / np.maximum(gt, 1e-6) + 0.3, 0).astype(np.float32))
     out = tmp_path / "with_sml"
-    run_cli(["eval", "--checkpoint", str(data["checkpoint"]), "--dataset", f"void:{data['void']}", "--norm", NORM,
-             "--mono", f"precomputed:{maps}", "--depth-model", "dpt_hybrid", "--figures", "0", "--quiet",
-             "--save-predictions", "--out", str(out)])
+    run_cli(
+        [
+            "eval",
+            "--checkpoint",
+            str(data["checkpoint"]),
+            "--dataset",
+            f"void:{data['void']}",
+            "--norm",
+            NORM,
+            "--mono",
+            f"precomputed:{maps}",
+            "--depth-model",
+            "dpt_hybrid",
+            "--figures",
+            "0",
+            "--quiet",
+            "--save-predictions",
+            "--out",
+            str(out),
+        ]
+    )
     # The SML depth of a frame is what `visynth infer` gives for it (one way to run the network).
     from training.infer import infer
 
     (maps / "1000.npy").write_bytes((maps / "room_1000.npy").read_bytes())  # infer names maps by the image stem
-    single = infer(data["checkpoint"], frames / "image/1000.png", frames / "sparse_depth/1000.png", tmp_path / "infer",
-                   validity=frames / "validity_map/1000.png", mono=f"precomputed:{maps}", norm=NORM,
-                   valid_range="0.2,5.0")
+    single = infer(
+        data["checkpoint"],
+        frames / "image/1000.png",
+        frames / "sparse_depth/1000.png",
+        tmp_path / "infer",
+        validity=frames / "validity_map/1000.png",
+        mono=f"precomputed:{maps}",
+        norm=NORM,
+        valid_range="0.2,5.0",
+    )
     saved = np.load(out / "predictions" / "000000.npz")
     np.testing.assert_allclose(saved["sml_depth_m"], np.load(single.depth_npy), rtol=1e-6)
     np.testing.assert_allclose(saved["ga_depth_m"], np.load(single.ga_npy), rtol=1e-6)
@@ -195,8 +260,22 @@ def test_ga_only_and_paper_rows_beside_ours(data, tmp_path):
     assert float(ours["GA only"]["imae"]) < 1e-3
 
     out = tmp_path / "ga_only"
-    run_cli(["eval", "--checkpoint", "none", "--dataset", f"void:{data['void']}", "--mono", f"precomputed:{maps}",
-             "--depth-model", "DPT-Hybrid", "--quiet", "--out", str(out)])
+    run_cli(
+        [
+            "eval",
+            "--checkpoint",
+            "none",
+            "--dataset",
+            f"void:{data['void']}",
+            "--mono",
+            f"precomputed:{maps}",
+            "--depth-model",
+            "DPT-Hybrid",
+            "--quiet",
+            "--out",
+            str(out),
+        ]
+    )
     rows = read_csv(out / "results.csv")
     assert {r["method"] for r in rows} == {"GA only"}
     assert {(float(r["imae"]), float(r["irmse"])) for r in rows if r["source"] != "ours"} >= {(75.74, 106.37)}
@@ -205,24 +284,43 @@ def test_ga_only_and_paper_rows_beside_ours(data, tmp_path):
 
 def test_stand_in_never_gets_paper_rows(data, tmp_path):
     out = tmp_path / "stand_in"
-    run_cli(["eval", "--checkpoint", "none", "--dataset", f"void:{data['void']}", "--figures", "0", "--quiet",
-             "--out", str(out)])
+    run_cli(
+        [
+            "eval",
+            "--checkpoint",
+            "none",
+            "--dataset",
+            f"void:{data['void']}",
+            "--figures",
+            "0",
+            "--quiet",
+            "--out",
+            str(out),
+        ]
+    )
     rows = read_csv(out / "results.csv")
     assert {r["source"] for r in rows} == {"ours"}
     assert "none shown — the monocular depth is a simulated stand-in" in (out / "results.md").read_text()
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--dataset", "kitti:/tmp"], "unknown dataset kind 'kitti'"),
-    (["--dataset", "void:/no/such/release"], "does not exist"),
-    (["--protocol", "kitti"], "unknown evaluation protocol 'kitti'"),
-    (["--sparse", "300"], "choose its density"),
-    (["--mono", "dpt:/x"], "expected simulated"),
-    (["--checkpoint", "/no/such.ckpt"], "file not found"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--dataset", "kitti:/tmp"], "unknown dataset kind 'kitti'"),
+        (["--dataset", "void:/no/such/release"], "does not exist"),
+        (["--protocol", "kitti"], "unknown evaluation protocol 'kitti'"),
+        (["--sparse", "300"], "choose its density"),
+        (["--mono", "dpt:/x"], "expected simulated"),
+        (["--checkpoint", "/no/such.ckpt"], "file not found"),
+    ],
+)
 def test_bad_input_is_an_input_error(data, tmp_path, argv, message):
-    base = {"--checkpoint": "none", "--dataset": f"void:{data['void']}", "--protocol": "void",
-            "--out": str(tmp_path / "x")}
+    base = {
+        "--checkpoint": "none",
+        "--dataset": f"void:{data['void']}",
+        "--protocol": "void",
+        "--out": str(tmp_path / "x"),
+    }
     base.update(dict(zip(argv[::2], argv[1::2])))
     with pytest.raises(InputError, match=message):
         run_cli(["eval", "--quiet", *[v for kv in base.items() for v in kv]])
@@ -230,8 +328,18 @@ def test_bad_input_is_an_input_error(data, tmp_path, argv, message):
 
 def test_checkpoint_without_normalisation_needs_norm(data, tmp_path):
     with pytest.raises(InputError, match="--norm"):
-        run_cli(["eval", "--checkpoint", str(data["checkpoint"]), "--dataset", f"void:{data['void']}", "--quiet",
-                 "--out", str(tmp_path / "x")])
+        run_cli(
+            [
+                "eval",
+                "--checkpoint",
+                str(data["checkpoint"]),
+                "--dataset",
+                f"void:{data['void']}",
+                "--quiet",
+                "--out",
+                str(tmp_path / "x"),
+            ]
+        )
 
 
 BAD_EVAL_INPUT = [
@@ -245,8 +353,19 @@ BAD_EVAL_INPUT = [
 def test_visynth_main_exits_2_with_one_message(data, tmp_path, capsys, dataset, protocol, message):
     import visynth.cli
 
-    code = visynth.cli.main(["eval", "--checkpoint", "none", "--dataset", dataset or f"void:{data['void']}",
-                          "--protocol", protocol, "--out", str(tmp_path / "x")])
+    code = visynth.cli.main(
+        [
+            "eval",
+            "--checkpoint",
+            "none",
+            "--dataset",
+            dataset or f"void:{data['void']}",
+            "--protocol",
+            protocol,
+            "--out",
+            str(tmp_path / "x"),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and message in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
@@ -254,13 +373,26 @@ def test_visynth_main_exits_2_with_one_message(data, tmp_path, capsys, dataset, 
 
 def test_python_m_eval_cli_exits_2_without_traceback(tmp_path):
     # One real process (starting the command costs seconds): the exit status and stderr as a user sees them.
-    argv = [sys.executable, "-m", "visynth", "eval", "--checkpoint", "none", "--dataset", "kitti:/tmp",
-            "--protocol", "void", "--out", str(tmp_path / "x")]
+    argv = [
+        sys.executable,
+        "-m",
+        "visynth",
+        "eval",
+        "--checkpoint",
+        "none",
+        "--dataset",
+        "kitti:/tmp",
+        "--protocol",
+        "void",
+        "--out",
+        str(tmp_path / "x"),
+    ]
     done = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().splitlines() == [
         "visynth eval: error: --dataset 'kitti:/tmp': unknown dataset kind 'kitti'; expected KIND:PATH with KIND one of "
-        "void, nyuv2, tartanair, visynth"]
+        "void, nyuv2, tartanair, visynth"
+    ]
 
 
 def test_bench_pipeline_reports_every_stage(capsys):
@@ -299,8 +431,21 @@ def test_reference_rows_match_only_their_exact_setting():
     assert matching_rows(Setting("void", 150, "void", None)) == []
     assert matching_rows(Setting("visynth", 150, "vins", "DPT-Hybrid")) == []
     # Every row's numbers are unique to its setting: no two rows with one setting and method disagree silently.
-    keys = [(r.table, r.dataset, r.points, r.sparsifier, r.depth_model, r.method, r.training_set, r.sml_inputs,
-             r.regress, r.note) for r in REFERENCE_ROWS]
+    keys = [
+        (
+            r.table,
+            r.dataset,
+            r.points,
+            r.sparsifier,
+            r.depth_model,
+            r.method,
+            r.training_set,
+            r.sml_inputs,
+            r.regress,
+            r.note,
+        )
+        for r in REFERENCE_ROWS
+    ]
     assert len(keys) == len(set(keys))
     with pytest.raises(InputError, match="unknown depth model"):
         canonical_depth_model("resnet")

@@ -8,12 +8,11 @@ from pathlib import Path
 import pytest
 import torch  # noqa: F401  (torch and timm are imported before MuJoCo renders: importing them after EGL crashes)
 import yaml
+from test_eval_run import NORM, write_void_release
 
-from visynth.cli import build_parser
 from base.errors import InputError
 from training.sml import ScaleMapLearner, save_checkpoint
-
-from test_eval_run import NORM, write_void_release
+from visynth.cli import build_parser
 
 
 @pytest.fixture(scope="module")
@@ -22,11 +21,18 @@ def sequences(tmp_path_factory):
 
     base = tmp_path_factory.mktemp("study_data")
     for name, preset, seed in (("indoor", "indoor", 0), ("outdoor", "outdoor", 1)):
-        generate(GenerateConfig(preset=preset, frames=4, width=64, height=48, quality="fast", seed=seed),
-                 base / name / "seq", progress=False)
+        generate(
+            GenerateConfig(preset=preset, frames=4, width=64, height=48, quality="fast", seed=seed),
+            base / name / "seq",
+            progress=False,
+        )
     torch.manual_seed(0)
-    return {"indoor": base / "indoor", "outdoor": base / "outdoor", "void": write_void_release(base / "void"),
-            "checkpoint": save_checkpoint(ScaleMapLearner(), base / "random_sml.ckpt")}
+    return {
+        "indoor": base / "indoor",
+        "outdoor": base / "outdoor",
+        "void": write_void_release(base / "void"),
+        "checkpoint": save_checkpoint(ScaleMapLearner(), base / "random_sml.ckpt"),
+    }
 
 
 def run_cli(argv):
@@ -41,9 +47,14 @@ def read_csv(path: Path) -> list[dict]:
 
 def test_sparsity_study_end_to_end(sequences, tmp_path):
     config = {
-        "dataset": f"visynth:{sequences['indoor']}", "checkpoint": str(sequences["checkpoint"]),
-        "norm": [float(v) for v in NORM.split(",")], "patterns": ["uniform", "vins"], "densities": [10, 30],
-        "sources": ["gt", "triangulated"], "max_frames": 2, "out": str(tmp_path / "ignored"),
+        "dataset": f"visynth:{sequences['indoor']}",
+        "checkpoint": str(sequences["checkpoint"]),
+        "norm": [float(v) for v in NORM.split(",")],
+        "patterns": ["uniform", "vins"],
+        "densities": [10, 30],
+        "sources": ["gt", "triangulated"],
+        "max_frames": 2,
+        "out": str(tmp_path / "ignored"),
     }
     path = tmp_path / "sparsity.yaml"
     path.write_text(yaml.safe_dump(config))
@@ -52,8 +63,14 @@ def test_sparsity_study_end_to_end(sequences, tmp_path):
     rows = read_csv(out / "sparsity.csv")
     combos = {(r["pattern"], r["points"], r["source"]) for r in rows}
     # uniform x triangulated cannot exist (a sampler has no tracks) and is skipped, with a note.
-    assert combos == {("uniform", "10", "gt"), ("uniform", "30", "gt"), ("vins", "10", "gt"), ("vins", "30", "gt"),
-                      ("vins", "10", "triangulated"), ("vins", "30", "triangulated")}
+    assert combos == {
+        ("uniform", "10", "gt"),
+        ("uniform", "30", "gt"),
+        ("vins", "10", "gt"),
+        ("vins", "30", "gt"),
+        ("vins", "10", "triangulated"),
+        ("vins", "30", "triangulated"),
+    }
     assert sorted(r["method"] for r in rows) == ["GA only"] * 6 + ["GA+SML"] * 6
     assert "uniform with source triangulated" in (out / "sparsity.md").read_text()
     for r in rows:
@@ -67,22 +84,57 @@ def test_sparsity_study_end_to_end(sequences, tmp_path):
 
     # The study's GA row for uniform:10 is what `visynth eval` gives for the same setting (same seeded points).
     eval_out = tmp_path / "eval"
-    run_cli(["eval", "--checkpoint", "none", "--dataset", f"visynth:{sequences['indoor']}", "--sparse", "uniform:10",
-             "--max-frames", "2", "--figures", "0", "--quiet", "--out", str(eval_out)])
+    run_cli(
+        [
+            "eval",
+            "--checkpoint",
+            "none",
+            "--dataset",
+            f"visynth:{sequences['indoor']}",
+            "--sparse",
+            "uniform:10",
+            "--max-frames",
+            "2",
+            "--figures",
+            "0",
+            "--quiet",
+            "--out",
+            str(eval_out),
+        ]
+    )
     evaluated = next(r for r in read_csv(eval_out / "results.csv") if r["source"] == "ours")
-    study_row = next(r for r in rows if (r["pattern"], r["points"], r["source"], r["method"]) == ("uniform", "10", "gt", "GA only"))
+    study_row = next(
+        r for r in rows if (r["pattern"], r["points"], r["source"], r["method"]) == ("uniform", "10", "gt", "GA only")
+    )
     for key in ("mae", "rmse", "imae", "irmse", "iabsrel"):
         assert float(study_row[key]) == pytest.approx(float(evaluated[key]), rel=1e-12)
 
 
 def test_sparsity_config_errors_name_the_setting(sequences, tmp_path):
     path = tmp_path / "bad.yaml"
-    path.write_text(yaml.safe_dump({"dataset": f"visynth:{sequences['indoor']}", "out": str(tmp_path),
-                                    "patterns": ["spiral"], "densities": [10]}))
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "dataset": f"visynth:{sequences['indoor']}",
+                "out": str(tmp_path),
+                "patterns": ["spiral"],
+                "densities": [10],
+            }
+        )
+    )
     with pytest.raises(InputError, match="unknown pattern"):
         run_cli(["study", "sparsity", "--config", str(path)])
-    path.write_text(yaml.safe_dump({"dataset": f"visynth:{sequences['indoor']}", "out": str(tmp_path),
-                                    "patterns": ["uniform"], "densities": [10], "colour": "red"}))
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "dataset": f"visynth:{sequences['indoor']}",
+                "out": str(tmp_path),
+                "patterns": ["uniform"],
+                "densities": [10],
+                "colour": "red",
+            }
+        )
+    )
     with pytest.raises(InputError, match="unknown key"):
         run_cli(["study", "sparsity", "--config", str(path)])
 
@@ -97,8 +149,10 @@ def test_transfer_study_end_to_end(sequences, tmp_path):
         ],
         "train_on": ["indoor"],
         "max_frames": 2,
-        "training": {"data": {"train_size": [32, 32], "batch_size": 2, "num_workers": 0},
-                     "trainer": {"max_epochs": 1, "max_steps": 2, "num_sanity_val_steps": 0, "log_every_n_steps": 1}},
+        "training": {
+            "data": {"train_size": [32, 32], "batch_size": 2, "num_workers": 0},
+            "trainer": {"max_epochs": 1, "max_steps": 2, "num_sanity_val_steps": 0, "log_every_n_steps": 1},
+        },
     }
     path = tmp_path / "transfer.yaml"
     path.write_text(yaml.safe_dump(config))
@@ -107,9 +161,12 @@ def test_transfer_study_end_to_end(sequences, tmp_path):
     rows = read_csv(out / "transfer.csv")
     labels = {(r["trained_on"], r["evaluated_on"], r["method"], r["transfer"]) for r in rows}
     assert labels == {
-        ("—", "indoor", "GA only", "no training"), ("indoor", "indoor", "GA+SML", "in-domain"),
-        ("—", "outdoor", "GA only", "no training"), ("indoor", "outdoor", "GA+SML", "zero-shot"),
-        ("—", "void", "GA only", "no training"), ("indoor", "void", "GA+SML", "zero-shot"),
+        ("—", "indoor", "GA only", "no training"),
+        ("indoor", "indoor", "GA+SML", "in-domain"),
+        ("—", "outdoor", "GA only", "no training"),
+        ("indoor", "outdoor", "GA+SML", "zero-shot"),
+        ("—", "void", "GA only", "no training"),
+        ("indoor", "void", "GA+SML", "zero-shot"),
     }
     assert {r["protocol"] for r in rows if r["evaluated_on"] == "void"} == {"void"}
     assert {r["protocol"] for r in rows if r["evaluated_on"] != "void"} == {"synthetic"}

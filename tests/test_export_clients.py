@@ -31,9 +31,23 @@ BLANKED = 4  # a frame whose sparse set is emptied, as a tracker with nothing to
 @pytest.fixture(scope="module")
 def seq_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("clients") / "room"
-    generate(GenerateConfig(preset="indoor", trajectory="handheld", frames=12, fps=1.0, width=48, height=36,
-                            quality="fast", seed=3, imu="euroc", imu_rate=20.0, sparse=("uniform:20:gt",)),
-             d, progress=False)
+    generate(
+        GenerateConfig(
+            preset="indoor",
+            trajectory="handheld",
+            frames=12,
+            fps=1.0,
+            width=48,
+            height=36,
+            quality="fast",
+            seed=3,
+            imu="euroc",
+            imu_rate=20.0,
+            sparse=("uniform:20:gt",),
+        ),
+        d,
+        progress=False,
+    )
     sparse_dir = d / "sparse" / "uniform_20_gt"
     write_depth_png(sparse_dir / "depth" / f"{BLANKED:06d}.png", np.zeros((36, 48)))
     write_validity_png(sparse_dir / "validity" / f"{BLANKED:06d}.png", np.zeros((36, 48), bool))
@@ -42,8 +56,14 @@ def seq_dir(tmp_path_factory):
 
 def run_cli(*args):
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "visynth", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "visynth", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=300,
+    )
 
 
 def kalibr_stamp(name: str) -> int:
@@ -117,10 +137,14 @@ def kbnet_load_validity_map(path):
 
 def kbnet_setup(release_dir: str):
     """The checks and the split logic of KBNet's setup_dataset_void.py, run from the folder above data/."""
-    train = {k: kbnet_read_paths(os.path.join(release_dir, f"train_{k}.txt"))
-             for k in ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics")}
-    test = {k: kbnet_read_paths(os.path.join(release_dir, f"test_{k}.txt"))
-            for k in ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics")}
+    train = {
+        k: kbnet_read_paths(os.path.join(release_dir, f"train_{k}.txt"))
+        for k in ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics")
+    }
+    test = {
+        k: kbnet_read_paths(os.path.join(release_dir, f"test_{k}.txt"))
+        for k in ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics")
+    }
     for lists in (train, test):
         assert len({len(v) for v in lists.values()}) == 1
     placed = {"train": [], "test": [], "unused": []}
@@ -147,8 +171,9 @@ def test_void_export_as_kbnet_sets_it_up(seq_dir, tmp_path, monkeypatch):
     from sim.sparse.void_export import read_note
 
     monkeypatch.chdir(tmp_path)
-    r = run_cli("export", seq_dir, "--format", "void", "--sparse", "uniform_20_gt", "--out",
-                tmp_path / "data" / "void_release")
+    r = run_cli(
+        "export", seq_dir, "--format", "void", "--sparse", "uniform_20_gt", "--out", tmp_path / "data" / "void_release"
+    )
     assert r.returncode == 0, r.stderr
     assert "room: test, 11 of 12 frames listed (1 without sparse points left out" in r.stdout
     train, test, placed = kbnet_setup(os.path.join("data", "void_release", "void_20"))
@@ -166,8 +191,14 @@ def test_void_export_as_kbnet_sets_it_up(seq_dir, tmp_path, monkeypatch):
     assert np.allclose([np.loadtxt(p) for p in poses], seq.poses, atol=1e-8)
     # re-exported as training data (on another clock), the sequence moves from test_* to train_*, and its
     # folder is replaced whole: no frame of the first export is left for the globs
-    export(seq_dir, "void", tmp_path / "data" / "void_release", sparse="uniform_20_gt", split="train",
-           time_offset_ns=5 * 10**9)
+    export(
+        seq_dir,
+        "void",
+        tmp_path / "data" / "void_release",
+        sparse="uniform_20_gt",
+        split="train",
+        time_offset_ns=5 * 10**9,
+    )
     train, test, placed = kbnet_setup(os.path.join("data", "void_release", "void_20"))
     assert len(train["image"]) == len(seq) - len(empty) and test["image"] == []
     assert sum(map(len, placed.values())) == len(seq) and os.path.basename(placed["train"][0]) == "0000000005.0000.png"
@@ -179,10 +210,23 @@ def test_void_export_of_a_dataset_build_follows_its_splits(tmp_path, monkeypatch
     from sim.dataset.manifest import load_manifest
 
     cfg = tmp_path / "tiny.yaml"
-    cfg.write_text(yaml.safe_dump({
-        "seed": 5, "frames": 3, "fps": 10.0, "width": 32, "height": 24, "quality": "fast", "attempts": 1,
-        "splits": {"train": 0.34, "val": 0.33, "test": 0.33},
-        "families": [{"family": "indoor", "scenes": 3, "trajectories": ["handheld"], "sparse": ["uniform:10:gt"]}]}))
+    cfg.write_text(
+        yaml.safe_dump(
+            {
+                "seed": 5,
+                "frames": 3,
+                "fps": 10.0,
+                "width": 32,
+                "height": 24,
+                "quality": "fast",
+                "attempts": 1,
+                "splits": {"train": 0.34, "val": 0.33, "test": 0.33},
+                "families": [
+                    {"family": "indoor", "scenes": 3, "trajectories": ["handheld"], "sparse": ["uniform:10:gt"]}
+                ],
+            }
+        )
+    )
     build(load_config(cfg), tmp_path / "ds", workers=1, progress=False)
     monkeypatch.chdir(tmp_path)
     release = export(tmp_path / "ds", "void", Path("data") / "void_release", sparse="uniform_10_gt")
@@ -226,24 +270,36 @@ def test_openvins_reads_the_chain_files_with_filestorage(seq_dir, tmp_path):
     assert cam.getNode("timeshift_cam_imu").real() == imu["timeshift_cam_imu"]
     fs = cv2.FileStorage(str(tmp_path / "o" / "kalibr_imu_chain.yaml"), cv2.FILE_STORAGE_READ)
     imu0 = fs.getNode("imu0")
-    for key in ("gyroscope_noise_density", "gyroscope_random_walk", "accelerometer_noise_density",
-                "accelerometer_random_walk"):
+    for key in (
+        "gyroscope_noise_density",
+        "gyroscope_random_walk",
+        "accelerometer_noise_density",
+        "accelerometer_random_walk",
+    ):
         assert imu0.getNode(key).real() == pytest.approx(params[key], rel=1e-12)
-    for key, want in (("Tw", np.eye(3)), ("Ta", np.eye(3)), ("R_IMUtoACC", np.eye(3)), ("R_IMUtoGYRO", np.eye(3)),
-                      ("Tg", np.zeros((3, 3)))):
+    for key, want in (
+        ("Tw", np.eye(3)),
+        ("Ta", np.eye(3)),
+        ("R_IMUtoACC", np.eye(3)),
+        ("R_IMUtoGYRO", np.eye(3)),
+        ("Tg", np.zeros((3, 3))),
+    ):
         node = imu0.getNode(key)
         assert np.array_equal([[node.at(r).at(k).real() for k in range(3)] for r in range(3)], want)
     assert imu0.getNode("update_rate").real() == 20.0 and imu0.getNode("rostopic").string() == "/imu0"
     # and visynth's own Kalibr reader takes the OpenVINS form back
     assert read_imu_yaml(tmp_path / "o" / "kalibr_imu_chain.yaml").gyroscope_noise_density == pytest.approx(
-        params["gyroscope_noise_density"])
+        params["gyroscope_noise_density"]
+    )
 
 
 def test_export_refuses_bad_stamps_and_splits(seq_dir, tmp_path):
-    for args, words in ((["--format", "euroc", "--time-offset-ns", "0"], "--time-offset-ns 0"),
-                        (["--format", "rosbag", "--time-offset-ns", "999999999"], ">= 1000000000 ns"),
-                        (["--format", "euroc", "--split", "train"], "--split is for --format void"),
-                        (["--format", "void", "--sparse", "uniform_20_gt", "--split", "../x"], "--split '../x'")):
+    for args, words in (
+        (["--format", "euroc", "--time-offset-ns", "0"], "--time-offset-ns 0"),
+        (["--format", "rosbag", "--time-offset-ns", "999999999"], ">= 1000000000 ns"),
+        (["--format", "euroc", "--split", "train"], "--split is for --format void"),
+        (["--format", "void", "--sparse", "uniform_20_gt", "--split", "../x"], "--split '../x'"),
+    ):
         out = tmp_path / f"out{len(words)}"
         r = run_cli("export", seq_dir, *args, "--out", out)
         assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, r.stderr

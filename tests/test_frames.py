@@ -1,8 +1,17 @@
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from sim.frames import (cv_pose_to_tartanair, cv_to_gl_pose, gl_to_cv_pose, invert_pose, look_at, make_pose,
-                        quat_wxyz_to_xyzw, quat_xyzw_to_wxyz, tartanair_to_cv_pose)
+from sim.frames import (
+    cv_pose_to_tartanair,
+    cv_to_gl_pose,
+    gl_to_cv_pose,
+    invert_pose,
+    look_at,
+    make_pose,
+    quat_wxyz_to_xyzw,
+    quat_xyzw_to_wxyz,
+    tartanair_to_cv_pose,
+)
 
 
 def random_poses(n=20, seed=0):

@@ -22,13 +22,22 @@ SMALL = dict(frames=6, fps=10.0, width=96, height=72, quality="fast")
 
 def run_cli(*args, timeout=300):
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "visynth", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "visynth", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=timeout,
+    )
 
 
 def tree_digest(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +45,11 @@ def sequences(tmp_path_factory):
     out = {}
     for preset in ("indoor", "outdoor"):
         d = tmp_path_factory.mktemp(preset)
-        generate(GenerateConfig(preset=preset, trajectory="handheld", seed=4, **{**SMALL, "width": 128, "height": 96}),
-                 d / "seq", progress=False)
+        generate(
+            GenerateConfig(preset=preset, trajectory="handheld", seed=4, **{**SMALL, "width": 128, "height": 96}),
+            d / "seq",
+            progress=False,
+        )
         out[preset] = d / "seq"
     return out
 
@@ -134,16 +146,39 @@ def test_reader_contents(sequences):
 
 
 def test_deterministic_and_resumes_after_sigkill(tmp_path):
-    args = ["generate", "--preset", "indoor", "--trajectory", "handheld", "--frames", "40", "--fps", "20",
-            "--width", "96", "--height", "72", "--seed", "9", "--quality", "fast", "--quiet"]
+    args = [
+        "generate",
+        "--preset",
+        "indoor",
+        "--trajectory",
+        "handheld",
+        "--frames",
+        "40",
+        "--fps",
+        "20",
+        "--width",
+        "96",
+        "--height",
+        "72",
+        "--seed",
+        "9",
+        "--quality",
+        "fast",
+        "--quiet",
+    ]
     full = tmp_path / "full"
     r = run_cli(*args, "--out", full)
     assert r.returncode == 0, r.stderr
     # kill a second run mid-sequence, watching that no file under a final name is ever partial
     part = tmp_path / "part"
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "visynth", *args, "--out", str(part)], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "visynth", *args, "--out", str(part)],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 120
     while time.time() < deadline and len(list((part / "image_left").glob("*.png"))) < 5:
         time.sleep(0.01)
@@ -175,13 +210,16 @@ def test_imported_mesh_is_rendered(tmp_path):
     assert any(n.startswith("mesh_0_obelisk") for n in names)
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--preset", "moon"], "preset"),
-    (["--width", "0"], "width"),
-    (["--height", "-4"], "height"),
-    (["--fx", "100", "--fy", "90"], "fx != fy"),
-    (["--mesh", "/nonexistent/chair.obj"], "chair.obj"),
-])
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--preset", "moon"], "preset"),
+        (["--width", "0"], "width"),
+        (["--height", "-4"], "height"),
+        (["--fx", "100", "--fy", "90"], "fx != fy"),
+        (["--mesh", "/nonexistent/chair.obj"], "chair.obj"),
+    ],
+)
 def test_bad_input_exits_2_with_one_message(tmp_path, extra, message):
     base = ["generate", "--frames", "2", "--width", "32", "--height", "24", "--quality", "fast", "--quiet"]
     r = run_cli(*base, *extra, "--out", tmp_path / "o")
@@ -218,8 +256,17 @@ def test_config_file_keys(tmp_path):
 
 
 def test_scene_command_draws_a_map(tmp_path):
-    r = run_cli("scene", "--preset", "indoor", "--seed", "2", "--out", tmp_path / "map.png",
-                "--save-scene", tmp_path / "scene.yaml")
+    r = run_cli(
+        "scene",
+        "--preset",
+        "indoor",
+        "--seed",
+        "2",
+        "--out",
+        tmp_path / "map.png",
+        "--save-scene",
+        tmp_path / "scene.yaml",
+    )
     assert r.returncode == 0, r.stderr
     img = cv2.imread(str(tmp_path / "map.png"))
     assert img is not None and img.shape[1] > 800
@@ -228,12 +275,31 @@ def test_scene_command_draws_a_map(tmp_path):
 
 def test_osmesa_gives_the_same_depth_as_egl(tmp_path):
     """OSMesa is selectable (its own process: the GL platform is fixed per process)."""
-    base = ["generate", "--frames", "2", "--width", "48", "--height", "36", "--quality", "fast", "--quiet", "--seed", "3"]
+    base = [
+        "generate",
+        "--frames",
+        "2",
+        "--width",
+        "48",
+        "--height",
+        "36",
+        "--quality",
+        "fast",
+        "--quiet",
+        "--seed",
+        "3",
+    ]
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
     outs = {}
     for gl in ("egl", "osmesa"):
-        r = subprocess.run([sys.executable, "-m", "visynth", *base, "--gl", gl, "--out", str(tmp_path / gl)],
-                           capture_output=True, text=True, cwd=ROOT, env={**env, "PYTHONPATH": str(ROOT)}, timeout=300)
+        r = subprocess.run(
+            [sys.executable, "-m", "visynth", *base, "--gl", gl, "--out", str(tmp_path / gl)],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+            env={**env, "PYTHONPATH": str(ROOT)},
+            timeout=300,
+        )
         assert r.returncode == 0, r.stderr
         outs[gl] = load_sequence(tmp_path / gl)[1].depth
     assert np.median(np.abs(outs["egl"] - outs["osmesa"])) < 1e-4
@@ -242,7 +308,9 @@ def test_osmesa_gives_the_same_depth_as_egl(tmp_path):
 @pytest.mark.parametrize("preset", ["indoor", "outdoor"])
 @pytest.mark.parametrize("kind", ["handheld", "drone", "orbit"])
 def test_cameras_keep_looking_at_geometry(tmp_path, preset, kind):
-    cfg = GenerateConfig(preset=preset, trajectory=kind, frames=10, fps=2.0, width=32, height=24, quality="fast", seed=6)
+    cfg = GenerateConfig(
+        preset=preset, trajectory=kind, frames=10, fps=2.0, width=32, height=24, quality="fast", seed=6
+    )
     generate(cfg, tmp_path / "s", progress=False)
     seq = load_sequence(tmp_path / "s")
     valid = [np.mean(f.depth > 0) for f in seq]

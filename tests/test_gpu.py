@@ -33,8 +33,9 @@ def test_scaffold_torch_on_cuda_equals_the_numpy_path(match_griddata_ties):
     rng = np.random.default_rng(1)
     for n_points in (150, 1500):
         ga, sparse, valid = _frames(rng, 3, (480, 640), n_points)
-        on_gpu = sc.scaffold_torch(*(torch.from_numpy(a).cuda() for a in (ga, sparse, valid)),
-                                   match_griddata_ties=match_griddata_ties)
+        on_gpu = sc.scaffold_torch(
+            *(torch.from_numpy(a).cuda() for a in (ga, sparse, valid)), match_griddata_ties=match_griddata_ties
+        )
         assert on_gpu.scale_maps.device.type == "cuda" and not on_gpu.fallback.any()
         for b in range(3):
             expected = sc.scaffold(ga[b], sparse[b], valid[b], match_griddata_ties=match_griddata_ties)
@@ -84,13 +85,25 @@ def test_training_on_a_gpu_uses_16_bit_mixed_precision_and_saves_a_checkpoint(tm
         "seed": 0,
         "data": {
             "train": {"kind": "void", "root": str(tmp_path / "void"), "density": 150, "split": "train"},
-            "mono": {"name": "simulated"}, "cache_dir": str(tmp_path / "cache"), "train_size": [32, 32],
-            "augment": False, "batch_size": 2, "num_workers": 0,
+            "mono": {"name": "simulated"},
+            "cache_dir": str(tmp_path / "cache"),
+            "train_size": [32, 32],
+            "augment": False,
+            "batch_size": 2,
+            "num_workers": 0,
         },
         "model": {"depth_range": [0.1, 8.0]},
         "checkpoint": {"every_n_epochs": None, "every_n_train_steps": 6},
-        "trainer": {"out_dir": str(tmp_path / "run"), "max_steps": 6, "max_epochs": -1, "accelerator": "gpu",
-                    "devices": 1, "log_every_n_steps": 1, "progress_bar": False, "num_sanity_val_steps": 0},
+        "trainer": {
+            "out_dir": str(tmp_path / "run"),
+            "max_steps": 6,
+            "max_epochs": -1,
+            "accelerator": "gpu",
+            "devices": 1,
+            "log_every_n_steps": 1,
+            "progress_bar": False,
+            "num_sanity_val_steps": 0,
+        },
     }
     path = tmp_path / "gpu.yaml"
     path.write_text(yaml.safe_dump(config))

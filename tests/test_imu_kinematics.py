@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 from imu_synth import ImuInputError, MotionSource, simulate_imu
-from imu_synth.kinematics import MotionSample as Sample
 from imu_synth.check import check_recording
+from imu_synth.kinematics import MotionSample as Sample
 
 G = 9.80665
-
-
 
 
 # Camera looking along world +y, level: camera x -> world +x, camera y (down) -> world -z, z -> +y.
@@ -84,8 +81,13 @@ class SinusoidMotion:
         R2t_ez = np.einsum("nji,j->ni", Ry, ez)
         du1 = -np.cross(wx, u1) + np.einsum("nji,nj->ni", Rx, -np.cross(ey * dtheta[:, None], R2t_ez))
         du2 = -np.cross(wx, u2)
-        alpha = (u1 * ddpsi[:, None] + du1 * dpsi[:, None] + u2 * ddtheta[:, None] + du2 * dtheta[:, None]
-                 + u3 * ddphi[:, None])
+        alpha = (
+            u1 * ddpsi[:, None]
+            + du1 * dpsi[:, None]
+            + u2 * ddtheta[:, None]
+            + du2 * dtheta[:, None]
+            + u3 * ddphi[:, None]
+        )
         return Sample(t, R_LEVEL @ Rz @ Ry @ Rx, p, v, a, omega, alpha)
 
 
@@ -97,8 +99,11 @@ def handheld_motion(duration=2.0):
             ([0.20, 0.03], [0.25, 1.1], [1.0, 2.0]),
             ([0.05, 0.02], [0.9, 1.7], [0.3, 0.1]),
         ],
-        angle_terms=[([0.30, 0.05], [0.2, 0.9], [0.2, 0.0]), ([0.10, 0.03], [0.5, 1.2], [1.0, 0.5]),
-                     ([0.08, 0.02], [0.4, 1.5], [0.0, 2.5])],
+        angle_terms=[
+            ([0.30, 0.05], [0.2, 0.9], [0.2, 0.0]),
+            ([0.10, 0.03], [0.5, 1.2], [1.0, 0.5]),
+            ([0.08, 0.02], [0.4, 1.5], [0.0, 2.5]),
+        ],
         duration=duration,
     )
 
@@ -106,8 +111,11 @@ def handheld_motion(duration=2.0):
 def drone_motion(duration=2.0):
     """Faster, smoother translation (metres at a fraction of a Hz), a steady yaw sweep, small tilts."""
     return SinusoidMotion(
-        position_terms=[([2.0, 0.1], [0.15, 0.6], [0.0, 1.0]), ([1.5, 0.1], [0.12, 0.5], [1.5, 0.0]),
-                        ([0.3], [0.2], [0.7])],
+        position_terms=[
+            ([2.0, 0.1], [0.15, 0.6], [0.0, 1.0]),
+            ([1.5, 0.1], [0.12, 0.5], [1.5, 0.0]),
+            ([0.3], [0.2], [0.7]),
+        ],
         angle_terms=[([1.0], [0.08], [0.0]), ([0.06, 0.02], [0.3, 1.0], [0.0, 1.0]), ([0.06], [0.35], [2.0])],
         duration=duration,
     )
@@ -172,8 +180,15 @@ def test_static_level_camera_reads_gravity_upwards():
 
         def evaluate(self, t):
             n = len(t)
-            return Sample(t, np.tile(R_LEVEL, (n, 1, 1)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
-                          np.zeros((n, 3)), np.zeros((n, 3)))
+            return Sample(
+                t,
+                np.tile(R_LEVEL, (n, 1, 1)),
+                np.zeros((n, 3)),
+                np.zeros((n, 3)),
+                np.zeros((n, 3)),
+                np.zeros((n, 3)),
+                np.zeros((n, 3)),
+            )
 
     rec = simulate_imu(Still(), rate_hz=100.0)
     # Specific force points up (world +z) = camera -y (OpenCV y is down).

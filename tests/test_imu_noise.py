@@ -8,12 +8,10 @@ import numpy as np
 import pytest
 
 from imu_synth import ImuExtras, ImuInputError, ImuParams, NoiseStreams, load_imu_params, simulate_imu
-from imu_synth.kinematics import MotionSample as Sample
 from imu_synth.allan import allan_deviation, fit_allan
+from imu_synth.kinematics import MotionSample as Sample
 
 G = 9.80665
-
-
 
 
 class Still:
@@ -28,13 +26,17 @@ class Still:
         zeros = np.zeros((n, 3))
         # A constant body rate at identity attitude is only consistent for an instant; the noise tests
         # use it as a known gyro input, not as a trajectory.
-        return Sample(t, np.broadcast_to(np.eye(3), (n, 3, 3)), zeros, zeros, zeros,
-                      np.tile(self.omega, (n, 1)), zeros)
+        return Sample(t, np.broadcast_to(np.eye(3), (n, 3, 3)), zeros, zeros, zeros, np.tile(self.omega, (n, 1)), zeros)
 
 
 def params(**values) -> ImuParams:
-    kalibr = dict(accelerometer_noise_density=0.0, accelerometer_random_walk=0.0, gyroscope_noise_density=0.0,
-                  gyroscope_random_walk=0.0, update_rate=200.0)
+    kalibr = dict(
+        accelerometer_noise_density=0.0,
+        accelerometer_random_walk=0.0,
+        gyroscope_noise_density=0.0,
+        gyroscope_random_walk=0.0,
+        update_rate=200.0,
+    )
     extras = {k: values.pop(k) for k in list(values) if k in {f.name for f in dataclasses.fields(ImuExtras)}}
     kalibr.update(values)
     return ImuParams(**kalibr, extras=ImuExtras(**extras), name="test")
@@ -74,8 +76,9 @@ def test_bias_random_walk_variance_grows_as_sigma_squared_t():
 
 def test_turn_on_bias_has_the_set_spread():
     p = params(gyroscope_turn_on_bias=0.01, accelerometer_turn_on_bias=0.05)
-    first = np.array([simulate_imu(Still(0.01), rate_hz=200.0, params=p, seed=s).truth.gyro_bias[0]
-                      for s in range(400)])
+    first = np.array(
+        [simulate_imu(Still(0.01), rate_hz=200.0, params=p, seed=s).truth.gyro_bias[0] for s in range(400)]
+    )
     assert abs(first.std() / 0.01 - 1) < 0.1
     rec = simulate_imu(Still(1.0), rate_hz=200.0, params=p, seed=1)
     # Without a random walk the turn-on bias stays put.
@@ -83,9 +86,15 @@ def test_turn_on_bias_has_the_set_spread():
     assert np.all(rec.truth.accel_bias[0] != 0)
 
 
-FULL = dict(gyroscope_noise_density=2e-4, gyroscope_random_walk=2e-5, accelerometer_noise_density=2e-3,
-            accelerometer_random_walk=3e-3, gyroscope_turn_on_bias=0.01, accelerometer_turn_on_bias=0.05,
-            timestamp_jitter=1e-4)
+FULL = dict(
+    gyroscope_noise_density=2e-4,
+    gyroscope_random_walk=2e-5,
+    accelerometer_noise_density=2e-3,
+    accelerometer_random_walk=3e-3,
+    gyroscope_turn_on_bias=0.01,
+    accelerometer_turn_on_bias=0.05,
+    timestamp_jitter=1e-4,
+)
 
 
 def test_same_seed_same_recording_other_seed_other_draws():
@@ -111,8 +120,12 @@ def test_same_seed_same_recording_other_seed_other_draws():
 def test_streams_are_independent_per_sensor():
     motion = Still(5.0, omega=(0.1, -0.2, 0.3))
     base = simulate_imu(motion, rate_hz=200.0, params=params(**FULL), seed=7)
-    louder_accel = simulate_imu(motion, rate_hz=200.0, seed=7, params=params(
-        **{**FULL, "accelerometer_noise_density": 5e-2, "accelerometer_random_walk": 0.0}))
+    louder_accel = simulate_imu(
+        motion,
+        rate_hz=200.0,
+        seed=7,
+        params=params(**{**FULL, "accelerometer_noise_density": 5e-2, "accelerometer_random_walk": 0.0}),
+    )
     np.testing.assert_array_equal(louder_accel.gyro, base.gyro)
     np.testing.assert_array_equal(louder_accel.timestamps, base.timestamps)
     assert not np.array_equal(louder_accel.accel, base.accel)
@@ -120,8 +133,11 @@ def test_streams_are_independent_per_sensor():
     no_gyro_walk = simulate_imu(motion, rate_hz=200.0, seed=7, params=params(**{**FULL, "gyroscope_random_walk": 0.0}))
     np.testing.assert_array_equal(no_gyro_walk.accel, base.accel)
     # Gyro white noise is unchanged too: measured minus (ideal + bias) is the same draw.
-    np.testing.assert_allclose(no_gyro_walk.gyro - no_gyro_walk.truth.gyro_bias - no_gyro_walk.truth.omega_imu,
-                               base.gyro - base.truth.gyro_bias - base.truth.omega_imu, atol=1e-15)
+    np.testing.assert_allclose(
+        no_gyro_walk.gyro - no_gyro_walk.truth.gyro_bias - no_gyro_walk.truth.omega_imu,
+        base.gyro - base.truth.gyro_bias - base.truth.omega_imu,
+        atol=1e-15,
+    )
 
     no_jitter = simulate_imu(motion, rate_hz=200.0, seed=7, params=params(**{**FULL, "timestamp_jitter": 0.0}))
     np.testing.assert_array_equal(no_jitter.gyro, base.gyro)
@@ -136,8 +152,12 @@ def test_scale_misalignment_and_g_sensitivity():
     omega = np.array([0.1, -0.2, 0.3])
     misalignment = ((0.0, 0.01, -0.02), (0.005, 0.0, 0.01), (0.0, -0.01, 0.0))
     g_sensitivity = ((0.0, 1e-3, 0.0), (0.0, 0.0, 2e-3), (3e-3, 0.0, 0.0))
-    p = params(gyroscope_scale_error=(0.01, -0.02, 0.03), gyroscope_misalignment=misalignment,
-               gyroscope_g_sensitivity=g_sensitivity, accelerometer_scale_error=(0.0, 0.0, -0.01))
+    p = params(
+        gyroscope_scale_error=(0.01, -0.02, 0.03),
+        gyroscope_misalignment=misalignment,
+        gyroscope_g_sensitivity=g_sensitivity,
+        accelerometer_scale_error=(0.0, 0.0, -0.01),
+    )
     rec = simulate_imu(Still(0.05, omega=omega), rate_hz=200.0, params=p)
     M = np.diag([1.01, 0.98, 1.03]) @ (np.eye(3) + np.array(misalignment))
     f = np.array([0.0, 0.0, G])  # at rest, identity attitude: specific force straight up
@@ -146,8 +166,13 @@ def test_scale_misalignment_and_g_sensitivity():
 
 
 def test_saturation_quantisation_and_jitter():
-    p = params(gyroscope_saturation=0.25, gyroscope_quantisation=1e-3, accelerometer_quantisation=0.01,
-               accelerometer_noise_density=1e-3, timestamp_jitter=1e-3)
+    p = params(
+        gyroscope_saturation=0.25,
+        gyroscope_quantisation=1e-3,
+        accelerometer_quantisation=0.01,
+        accelerometer_noise_density=1e-3,
+        timestamp_jitter=1e-3,
+    )
     rate = 200.0
     rec = simulate_imu(Still(10.0, omega=(0.1234567, -0.5, 0.3)), rate_hz=rate, params=p, seed=2)
     np.testing.assert_allclose(rec.gyro, np.tile([0.123, -0.25, 0.25], (len(rec), 1)), atol=1e-15)
@@ -175,8 +200,10 @@ def test_allan_deviation_recovers_preset_noise(preset):
     p = load_imu_params(preset)
     rate, hours = 4.0, 30.0
     rec = simulate_imu(Still(hours * 3600), rate_hz=rate, params=p, seed=2024)
-    for values, density, walk in ((rec.gyro, p.gyroscope_noise_density, p.gyroscope_random_walk),
-                                  (rec.accel, p.accelerometer_noise_density, p.accelerometer_random_walk)):
+    for values, density, walk in (
+        (rec.gyro, p.gyroscope_noise_density, p.gyroscope_random_walk),
+        (rec.accel, p.accelerometer_noise_density, p.accelerometer_random_walk),
+    ):
         fit = fit_allan(allan_deviation(values, rate))
         np.testing.assert_allclose(fit.noise_density, density, rtol=0.05)
         np.testing.assert_allclose(fit.random_walk, walk, rtol=0.2)

@@ -51,8 +51,16 @@ def _write(tmp_path, data, name="imu.yaml", header=""):
     return path
 
 
-@pytest.mark.parametrize("missing", ["accelerometer_noise_density", "accelerometer_random_walk",
-                                     "gyroscope_noise_density", "gyroscope_random_walk", "update_rate"])
+@pytest.mark.parametrize(
+    "missing",
+    [
+        "accelerometer_noise_density",
+        "accelerometer_random_walk",
+        "gyroscope_noise_density",
+        "gyroscope_random_walk",
+        "update_rate",
+    ],
+)
 def test_missing_key_names_file_and_key(tmp_path, missing):
     path = _write(tmp_path, {k: v for k, v in KALIBR.items() if k != missing})
     with pytest.raises(ImuInputError) as err:

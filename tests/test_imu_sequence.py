@@ -22,14 +22,26 @@ from sim.motion import MotionSettings, generate_trajectory
 from sim.sequence import load_sequence
 
 ROOT = Path(__file__).resolve().parents[1]
-T_CAM_IMU = make_pose(Rotation.from_euler("xyz", [10, -20, 95], degrees=True).as_matrix(), np.array([0.05, -0.03, 0.08]))
+T_CAM_IMU = make_pose(
+    Rotation.from_euler("xyz", [10, -20, 95], degrees=True).as_matrix(), np.array([0.05, -0.03, 0.08])
+)
 
 
 @pytest.fixture(scope="module")
 def seq_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("imuseq") / "seq"
-    cfg = GenerateConfig(preset="indoor", trajectory="handheld", frames=12, fps=10.0, width=48, height=36,
-                         quality="fast", seed=2, imu="euroc", imu_time_shift=0.0)
+    cfg = GenerateConfig(
+        preset="indoor",
+        trajectory="handheld",
+        frames=12,
+        fps=10.0,
+        width=48,
+        height=36,
+        quality="fast",
+        seed=2,
+        imu="euroc",
+        imu_time_shift=0.0,
+    )
     generate(cfg, d, progress=False)
     return d
 
@@ -71,8 +83,10 @@ def test_imu_files_and_resynthesis(seq_dir, tmp_path):
     d = tmp_path / "copy"
     shutil.copytree(seq_dir, d)
     header = (d / "imu" / "imu0.csv").read_text().splitlines()[0]
-    assert header == ("#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
-                      "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]")
+    assert header == (
+        "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+        "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"
+    )
     params = yaml.safe_load((d / "imu" / "imu0.yaml").read_text())
     assert params["gyroscope_noise_density"] == pytest.approx(1.6968e-4)
     r = run_cli("imu", "synth", d, "--preset", "d455", "--rate", "400")
@@ -87,8 +101,14 @@ def test_imu_files_and_resynthesis(seq_dir, tmp_path):
 
 def run_cli(*args):
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "visynth", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "visynth", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=300,
+    )
 
 
 def test_euroc_export(seq_dir, tmp_path):
@@ -100,8 +120,16 @@ def test_euroc_export(seq_dir, tmp_path):
     assert (mav / "cam0" / "data" / "1700000000300000000.png").is_file()
     assert (mav / "imu0" / "data.csv").read_text().splitlines()[0].startswith("#timestamp [ns],w_RS_S_x [rad s^-1]")
     gt_header = (mav / "state_groundtruth_estimate0" / "data.csv").read_text().splitlines()[0]
-    assert gt_header.split(",")[:8] == ["#timestamp", " p_RS_R_x [m]", " p_RS_R_y [m]", " p_RS_R_z [m]",
-                                        " q_RS_w []", " q_RS_x []", " q_RS_y []", " q_RS_z []"]
+    assert gt_header.split(",")[:8] == [
+        "#timestamp",
+        " p_RS_R_x [m]",
+        " p_RS_R_y [m]",
+        " p_RS_R_z [m]",
+        " q_RS_w []",
+        " q_RS_x []",
+        " q_RS_y []",
+        " q_RS_z []",
+    ]
     cam_yaml = yaml.safe_load((mav / "cam0" / "sensor.yaml").read_text().replace("%YAML:1.0\n", ""))
     T_BS = np.asarray(cam_yaml["T_BS"]["data"]).reshape(4, 4)
     assert np.allclose(T_BS, np.linalg.inv(DEFAULT_T_CAM_IMU))
@@ -139,8 +167,13 @@ def test_kalibr_and_tum_exports(seq_dir, tmp_path):
     assert np.allclose(chain["T_cam_imu"], DEFAULT_T_CAM_IMU) and chain["timeshift_cam_imu"] == 0.0
     assert chain["intrinsics"] == [24.0, 24.0, 24.0, 18.0]
     imu = yaml.safe_load((tmp_path / "k" / "imu.yaml").read_text())
-    assert set(imu) >= {"accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
-                        "gyroscope_random_walk", "update_rate"}
+    assert set(imu) >= {
+        "accelerometer_noise_density",
+        "accelerometer_random_walk",
+        "gyroscope_noise_density",
+        "gyroscope_random_walk",
+        "update_rate",
+    }
     path = export(seq_dir, "tum", tmp_path / "t")
     # a reader written from the TUM description: 'timestamp tx ty tz qx qy qz qw', '#' comments
     rows = np.array([[float(x) for x in l.split()] for l in path.read_text().splitlines() if not l.startswith("#")])
@@ -153,8 +186,24 @@ def test_kalibr_and_tum_exports(seq_dir, tmp_path):
 
 
 def test_bad_imu_input(seq_dir, tmp_path):
-    r = run_cli("generate", "--frames", "2", "--width", "32", "--height", "24", "--fps", "30", "--imu", "euroc",
-                "--imu-rate", "20", "--quiet", "--out", tmp_path / "x")
+    r = run_cli(
+        "generate",
+        "--frames",
+        "2",
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "--fps",
+        "30",
+        "--imu",
+        "euroc",
+        "--imu-rate",
+        "20",
+        "--quiet",
+        "--out",
+        tmp_path / "x",
+    )
     assert r.returncode == 2 and "below the frame rate" in r.stderr and "Traceback" not in r.stderr
     bad = tmp_path / "bad.yaml"
     bad.write_text("gyroscope_noise_density: -1\n")

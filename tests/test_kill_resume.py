@@ -27,10 +27,26 @@ from base.io import TEMP_MARK
 from sim.generate import GenerateConfig, generate
 
 ROOT = Path(__file__).resolve().parents[1]
-GEN = ["generate", "--preset", "indoor", "--frames", "5", "--width", "40", "--height", "30", "--fps", "10",
-       "--seed", "5", "--quality", "fast", "--quiet"]
+GEN = [
+    "generate",
+    "--preset",
+    "indoor",
+    "--frames",
+    "5",
+    "--width",
+    "40",
+    "--height",
+    "30",
+    "--fps",
+    "10",
+    "--seed",
+    "5",
+    "--quality",
+    "fast",
+    "--quiet",
+]
 
-KILLER = textwrap.dedent('''
+KILLER = textwrap.dedent("""
     import os, signal
     _at, _counter, _when = int(os.environ["KILL_AT"]), os.environ["KILL_COUNTER"], os.environ["KILL_WHEN"]
     _replace = os.replace
@@ -49,12 +65,15 @@ KILLER = textwrap.dedent('''
             os.killpg(os.getpgrp(), signal.SIGKILL)
 
     os.replace = replace
-''')
+""")
 
 
 def tree_digest(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file() and p.name != ".build.lock"}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.name != ".build.lock"
+    }
 
 
 def temp_files(root: Path) -> list[str]:
@@ -64,10 +83,24 @@ def temp_files(root: Path) -> list[str]:
 def run(args, hook: Path, kill_at: int = 0, when: str = "after") -> tuple[int, int]:
     """Run ``visynth ARGS`` in its own process group; returns (return code, commits it made)."""
     counter = hook / f"commits-{os.urandom(4).hex()}"
-    env = {**os.environ, "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl", "PYTHONPATH": f"{hook}{os.pathsep}{ROOT}",
-           "KILL_AT": str(kill_at), "KILL_COUNTER": str(counter), "KILL_WHEN": when}
-    proc = subprocess.run([sys.executable, "-m", "visynth", *map(str, args)], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=600, start_new_session=True)
+    env = {
+        **os.environ,
+        "MUJOCO_GL": "egl",
+        "PYOPENGL_PLATFORM": "egl",
+        "PYTHONPATH": f"{hook}{os.pathsep}{ROOT}",
+        "KILL_AT": str(kill_at),
+        "KILL_COUNTER": str(counter),
+        "KILL_WHEN": when,
+    }
+    proc = subprocess.run(
+        [sys.executable, "-m", "visynth", *map(str, args)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        start_new_session=True,
+    )
     commits = counter.stat().st_size if counter.exists() else 0
     assert proc.returncode in (0, -signal.SIGKILL), proc.stderr
     return proc.returncode, commits
@@ -84,16 +117,21 @@ def hook(tmp_path_factory) -> Path:
 def sequence(tmp_path_factory) -> Path:
     """A finished sequence for the writers that add to one (imu synth, sparsify)."""
     out = tmp_path_factory.mktemp("base") / "seq"
-    generate(GenerateConfig(preset="indoor", frames=5, width=40, height=30, fps=10.0, seed=5, quality="fast"),
-             out, progress=False)
+    generate(
+        GenerateConfig(preset="indoor", frames=5, width=40, height=30, fps=10.0, seed=5, quality="fast"),
+        out,
+        progress=False,
+    )
     return out
 
 
 def dataset_config(tmp: Path) -> Path:
     path = tmp / "tiny.yaml"
-    path.write_text("seed: 1\nframes: 3\nfps: 10\nwidth: 32\nheight: 24\nquality: fast\n"
-                    "splits: {train: 0.5, test: 0.5}\n"
-                    "families:\n  - {family: indoor, scenes: 2, imu: [euroc], sparse: ['uniform:20']}\n")
+    path.write_text(
+        "seed: 1\nframes: 3\nfps: 10\nwidth: 32\nheight: 24\nquality: fast\n"
+        "splits: {train: 0.5, test: 0.5}\n"
+        "families:\n  - {family: indoor, scenes: 2, imu: [euroc], sparse: ['uniform:20']}\n"
+    )
     return path
 
 
@@ -102,8 +140,20 @@ WRITERS = {
     "generate": (lambda out: [*GEN, "--imu", "euroc", "--sparse", "uniform:30", "--out", out], False),
     "imu synth": (lambda out: ["imu", "synth", out, "--preset", "d455", "--rate", "200"], True),
     "sparsify": (lambda out: ["sparsify", out, "--pattern", "vins", "--points", "40", "--quiet"], True),
-    "dataset build": (lambda out: ["dataset", "build", "--config", dataset_config(out.parent), "--out", out,
-                                   "--workers", "1", "--quiet"], False),
+    "dataset build": (
+        lambda out: [
+            "dataset",
+            "build",
+            "--config",
+            dataset_config(out.parent),
+            "--out",
+            out,
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+        False,
+    ),
 }
 
 
@@ -120,8 +170,12 @@ def test_killed_writer_resumes_to_the_identical_result(writer, hook, sequence, t
     rng = np.random.default_rng(zlib.crc32(writer.encode()))  # seeded: a failure reproduces
     killed = 0
     for _ in range(2):
-        rc, _ = run(make_args(target), hook, kill_at=int(rng.integers(1, commits + 1)),
-                    when=str(rng.choice(["before", "after"])))
+        rc, _ = run(
+            make_args(target),
+            hook,
+            kill_at=int(rng.integers(1, commits + 1)),
+            when=str(rng.choice(["before", "after"])),
+        )
         killed += rc == -signal.SIGKILL
     assert killed >= 1, "at least the first run must have been killed"
     rc, _ = run(make_args(target), hook)

@@ -40,7 +40,11 @@ def test_defaults_change_nothing():
     f = frame()
     out, report = apply(f, RealismSettings())
     assert report is None
-    assert np.array_equal(out.rgb, f.rgb) and np.array_equal(out.depth, f.depth) and np.array_equal(out.instance, f.instance)
+    assert (
+        np.array_equal(out.rgb, f.rgb)
+        and np.array_equal(out.depth, f.depth)
+        and np.array_equal(out.instance, f.instance)
+    )
     calls = []
     out2, _ = capture(lambda T: calls.append(T) or f, lambda t: np.eye(4), 0.3, RealismSettings())
     assert len(calls) == 1 and np.array_equal(out2.rgb, f.rgb)
@@ -74,7 +78,9 @@ def test_noise_is_seeded_per_frame_and_independent_of_depth_settings():
     b, _ = apply(f, s, key=7)
     c, _ = apply(f, s, key=8)
     d, _ = apply(f, RealismSettings(seed=5, photons_at_white=200.0, read_noise=0.01), key=7)
-    e, _ = apply(f, RealismSettings(seed=4, photons_at_white=200.0, read_noise=0.01, depth=StereoDepthSettings()), key=7)
+    e, _ = apply(
+        f, RealismSettings(seed=4, photons_at_white=200.0, read_noise=0.01, depth=StereoDepthSettings()), key=7
+    )
     assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.rgb, e.rgb)
     assert not np.array_equal(a.rgb, c.rgb) and not np.array_equal(a.rgb, d.rgb)
 
@@ -97,6 +103,7 @@ def pose_moving(speed_px_per_s, x0=10.0):
         T = np.eye(4)
         T[0, 3] = x0 + speed_px_per_s * t
         return T
+
     return pose_at
 
 
@@ -129,8 +136,10 @@ def test_rolling_shutter_exposes_row_bands_at_their_own_times():
     expected = 0.5 + 0.4 * ((band_of_row(H, 4) + 0.5) / 4 - 0.5)  # 0.35, 0.45, 0.55, 0.65 top to bottom
     assert np.allclose(rows, expected, atol=0.004)
     assert band_of_row(H, 4).tolist() == [0] * 12 + [1] * 12 + [2] * 12 + [3] * 12
-    times = sample_times(0.5, RealismSettings(rolling_shutter_s=0.4, rolling_shutter_bands=4,
-                                              exposure_time_s=0.02, motion_blur_samples=2))
+    times = sample_times(
+        0.5,
+        RealismSettings(rolling_shutter_s=0.4, rolling_shutter_bands=4, exposure_time_s=0.02, motion_blur_samples=2),
+    )
     assert times.shape == (4, 2) and np.allclose(times[:, 1] - times[:, 0], 0.01)
 
 
@@ -147,7 +156,9 @@ def test_depth_artefacts_remove_far_near_dark_and_edge_pixels():
     assert out.dtype == np.float32
     assert np.all(out[:, :4] == 0) and np.all(out[40:, 50:] == 0) and np.all(out[2:6, 44:60] == 0)
     assert np.all(out[22:28, 23:37] == np.float32(0.6))  # box interior survives
-    assert np.all(out[19:21, 20:40] == 0) and np.all(out[29:31, 20:40] == 0)  # 2 px either side of its top / bottom edges
+    assert np.all(out[19:21, 20:40] == 0) and np.all(
+        out[29:31, 20:40] == 0
+    )  # 2 px either side of its top / bottom edges
     assert np.all(out[24, 17] == 1.0) and out[24, 18] == 0  # 2 px band: columns 18,19 | 20,21
     assert report.far == H * 4 and report.dark == 4 * 16 and report.near == 8 * 14
     assert report.valid_before == H * W and report.valid_after == int((out > 0).sum())
@@ -160,9 +171,12 @@ def test_far_dropout_ramp_and_depth_noise_grow_with_depth():
     s = StereoDepthSettings(dark_threshold=0.0, edge_px=0)
     out, report = stereo_depth_artefacts(depth, linear_to_srgb_uint8(lin), s, np.random.default_rng(3))
     assert abs(report.far / depth.size - 0.5) < 0.01
-    noisy, _ = stereo_depth_artefacts(np.full((300, 300), 2.0), linear_to_srgb_uint8(np.full((300, 300, 3), 0.5)),
-                                      StereoDepthSettings(dark_threshold=0.0, edge_px=0, noise_at_1m_m=0.005),
-                                      np.random.default_rng(4))
+    noisy, _ = stereo_depth_artefacts(
+        np.full((300, 300), 2.0),
+        linear_to_srgb_uint8(np.full((300, 300, 3), 0.5)),
+        StereoDepthSettings(dark_threshold=0.0, edge_px=0, noise_at_1m_m=0.005),
+        np.random.default_rng(4),
+    )
     assert np.isclose(noisy.std(), 0.005 * 4.0, rtol=0.03)  # sigma(z) = sigma(1 m) * z^2
 
 
@@ -176,8 +190,16 @@ def test_depth_edges_mark_both_sides_and_sky():
 
 
 def test_settings_validation_and_dict_round_trip():
-    for bad in (dict(gamma=0), dict(photons_at_white=-1.0), dict(read_noise=-0.1), dict(motion_blur_samples=0),
-                dict(motion_blur_samples=3), dict(rolling_shutter_bands=0), dict(seed=-1), dict(exposure_ev=float("nan"))):
+    for bad in (
+        dict(gamma=0),
+        dict(photons_at_white=-1.0),
+        dict(read_noise=-0.1),
+        dict(motion_blur_samples=0),
+        dict(motion_blur_samples=3),
+        dict(rolling_shutter_bands=0),
+        dict(seed=-1),
+        dict(exposure_ev=float("nan")),
+    ):
         with pytest.raises(InputError, match="realism"):
             RealismSettings(**bad)
     with pytest.raises(InputError, match="max_m"):

@@ -30,7 +30,9 @@ def have_bpy() -> bool:
 
 
 HAVE_BPY = have_bpy()
-needs_bpy = pytest.mark.skipif(not HAVE_BPY, reason="bpy is not installed (pip install bpy==5.0.1): the Blender back-end is optional")
+needs_bpy = pytest.mark.skipif(
+    not HAVE_BPY, reason="bpy is not installed (pip install bpy==5.0.1): the Blender back-end is optional"
+)
 WALL_X = 3.0
 FORWARD = make_pose(look_at(np.zeros(3), [1.0, 0, 0]), np.zeros(3))
 
@@ -38,8 +40,10 @@ FORWARD = make_pose(look_at(np.zeros(3), [1.0, 0, 0]), np.zeros(3))
 def plane_scene(texture=None, light=None, ambient=0.3):
     return Scene(
         "plane",
-        (Primitive("wall", "box", (0.05, 20, 20), (WALL_X + 0.05, 0, 0), material="m"),
-         Primitive("ball", "sphere", (0.05,), (2.0, 0.3, -0.2), material="m2")),
+        (
+            Primitive("wall", "box", (0.05, 20, 20), (WALL_X + 0.05, 0, 0), material="m"),
+            Primitive("ball", "sphere", (0.05,), (2.0, 0.3, -0.2), material="m2"),
+        ),
         (Material("m", texture or Texture("checker", period_m=0.5)), Material("m2")),
         (light or Light("directional"),),
         ((-1, -1, -1), (1, 1, 1)),
@@ -111,7 +115,9 @@ def test_camera_parameters_from_K():
     assert centred.shift_x == 0 and centred.shift_y == 0 and np.isclose(centred.lens_mm, 50.0 * 36.0 / 64)
     p = bb.camera_params(PinholeCamera(60.0, 40.0, 20.0, 30.0, 64, 48))
     assert np.isclose(p.shift_x, (31.5 - 20.0) / 64) and np.isclose(p.shift_y, (30.0 - 23.5) * 1.5 / 64)
-    assert np.isclose(p.pixel_aspect_y / p.pixel_aspect_x, 60.0 / 40.0) and min(p.pixel_aspect_x, p.pixel_aspect_y) == 1.0
+    assert (
+        np.isclose(p.pixel_aspect_y / p.pixel_aspect_x, 60.0 / 40.0) and min(p.pixel_aspect_x, p.pixel_aspect_y) == 1.0
+    )
 
 
 def test_bpy_missing_says_how_to_install(monkeypatch):
@@ -124,15 +130,29 @@ def test_cli_without_bpy_exits_2_with_the_install_command(monkeypatch, tmp_path,
     from visynth.cli import main
 
     monkeypatch.setitem(sys.modules, "bpy", None)
-    argv = ["generate", "--renderer", "blender", "--frames", "1", "--width", "32", "--height", "24",
-            "--out", str(tmp_path / "seq"), "--quiet"]
+    argv = [
+        "generate",
+        "--renderer",
+        "blender",
+        "--frames",
+        "1",
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "--out",
+        str(tmp_path / "seq"),
+        "--quiet",
+    ]
     assert main(argv) == 2
     assert "pip install bpy==5.0.1" in capsys.readouterr().err
 
 
 def test_unknown_engine_is_one_clear_input_error():
     with pytest.raises(InputError, match=r"engine 'povray' is unknown; expected one of cycles, eevee, workbench"):
-        open_renderer("blender", plane_scene(), PinholeCamera(40.0, 40.0, 32.0, 24.0, 64, 48), RenderSettings(engine="povray"))
+        open_renderer(
+            "blender", plane_scene(), PinholeCamera(40.0, 40.0, 32.0, 24.0, 64, 48), RenderSettings(engine="povray")
+        )
 
 
 # ---------------------------------------------------------------- rendering (bpy)
@@ -157,8 +177,10 @@ def test_depth_is_metric_on_a_plane_head_on_and_oblique():
 
 
 @needs_bpy
-@pytest.mark.parametrize("fx,fy,cx,cy,W,H", [(100.0, 100.0, 70.3, 41.7, 128, 96), (100.0, 100.0, 50.1, 60.2, 128, 96),
-                                             (90.0, 120.0, 30.2, 70.9, 64, 112)])
+@pytest.mark.parametrize(
+    "fx,fy,cx,cy,W,H",
+    [(100.0, 100.0, 70.3, 41.7, 128, 96), (100.0, 100.0, 50.1, 60.2, 128, 96), (90.0, 120.0, 30.2, 70.9, 64, 112)],
+)
 def test_a_small_sphere_lands_at_its_projected_pixel(fx, fy, cx, cy, W, H):
     scene = plane_scene()
     camera = PinholeCamera(fx, fy, cx, cy, W, H)
@@ -222,7 +244,14 @@ def test_texture_repeats_every_period_in_world_metres_like_mujoco():
     """A checker floor seen from 3 m above with fx = 60: one tile of 0.4 m spans 8 pixels in both renderers."""
     floor = Primitive("floor", "box", (20, 20, 0.05), (0, 0, -0.05), material="s")
     tex = Texture("checker", (0.9, 0.9, 0.9), (0.1, 0.1, 0.1), period_m=0.4)
-    scene = Scene("t", (floor,), (Material("s", tex),), (Light("directional", intensity=0.5),), ((-1, -1, -1), (1, 1, 1)), ambient=0.2)
+    scene = Scene(
+        "t",
+        (floor,),
+        (Material("s", tex),),
+        (Light("directional", intensity=0.5),),
+        ((-1, -1, -1), (1, 1, 1)),
+        ambient=0.2,
+    )
     camera = PinholeCamera(60.0, 60.0, 63.5, 63.5, 128, 128)
     down = make_pose(look_at(np.zeros(3), [0, 0, -1.0], up=(0, 1, 0)), np.array([0, 0, 3.0]))
 
@@ -249,8 +278,14 @@ def test_texture_repeats_every_period_in_world_metres_like_mujoco():
         r.close()
     assert tile_px(wall.rgb) == (8.0, 8.0) == tile_px(mujoco_wall.rgb)
     # And in phase: an asymmetric texture (bricks) lands on the same pixels in both (up to path-tracing noise).
-    bricks = Scene("b", (floor,), (Material("s", Texture("bricks", (0.9, 0.9, 0.9), (0.1, 0.1, 0.1), period_m=0.8)),),
-                   scene.lights, scene.free_space, ambient=0.2)
+    bricks = Scene(
+        "b",
+        (floor,),
+        (Material("s", Texture("bricks", (0.9, 0.9, 0.9), (0.1, 0.1, 0.1), period_m=0.8)),),
+        scene.lights,
+        scene.free_space,
+        ambient=0.2,
+    )
     shifted = make_pose(down[:3, :3], np.array([0.1, 0.2, 3.0]))
     b = render_once(bricks, camera, shifted, samples=4).rgb[..., 0]
     r = open_renderer("mujoco", bricks, camera, RenderSettings("fast"))
@@ -301,7 +336,10 @@ def test_engines_share_ground_truth_and_seed_denoise_quality_act():
         assert not np.array_equal(f.rgb, base.rgb)
     # Denoising smooths path-tracing noise: neighbouring pixels of one checker square agree better.
     square = (slice(2, 12), slice(2, 12))
-    assert np.abs(np.diff(denoised.rgb[square].astype(float), axis=1)).mean() < np.abs(np.diff(base.rgb[square].astype(float), axis=1)).mean()
+    assert (
+        np.abs(np.diff(denoised.rgb[square].astype(float), axis=1)).mean()
+        < np.abs(np.diff(base.rgb[square].astype(float), axis=1)).mean()
+    )
 
 
 @needs_bpy
@@ -317,11 +355,15 @@ def test_a_sequence_reuses_one_blender_scene_and_one_renderer_per_process():
         with pytest.raises(InputError, match="already open"):
             open_renderer("blender", scene, camera, RenderSettings(samples=1))
         r.render(poses[0])
-        counts = [len(c) for c in (bpy.data.objects, bpy.data.meshes, bpy.data.images, bpy.data.materials, bpy.data.scenes)]
+        counts = [
+            len(c) for c in (bpy.data.objects, bpy.data.meshes, bpy.data.images, bpy.data.materials, bpy.data.scenes)
+        ]
         tmp = r._tmp
         for T in poses[1:]:
             frame = r.render(T)
-        assert [len(c) for c in (bpy.data.objects, bpy.data.meshes, bpy.data.images, bpy.data.materials, bpy.data.scenes)] == counts
+        assert [
+            len(c) for c in (bpy.data.objects, bpy.data.meshes, bpy.data.images, bpy.data.materials, bpy.data.scenes)
+        ] == counts
         assert counts[0] == len(scene.objects) + len(scene.lights) + 1  # + the camera
         assert sorted(p.name for p in tmp.iterdir()) == ["blender.log"]  # frames are read and deleted
         assert set(np.unique(frame.instance)) <= set(range(len(scene.objects) + 1))
@@ -332,8 +374,10 @@ def test_a_sequence_reuses_one_blender_scene_and_one_renderer_per_process():
 
 
 @needs_bpy
-@pytest.mark.skipif(not os.environ.get("VISYNTH_TEST_EEVEE"), reason="EEVEE compiles its shaders for minutes on "
-                    "software OpenGL; set VISYNTH_TEST_EEVEE=1 to run it")
+@pytest.mark.skipif(
+    not os.environ.get("VISYNTH_TEST_EEVEE"),
+    reason="EEVEE compiles its shaders for minutes on software OpenGL; set VISYNTH_TEST_EEVEE=1 to run it",
+)
 def test_eevee_renders_the_same_ground_truth():
     scene = plane_scene()
     camera = PinholeCamera(40.0, 40.0, 32.0, 24.0, 64, 48)

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from scenes.description import Light, Material, Primitive, Scene, Texture
 from base.errors import InputError
+from scenes.description import Light, Material, Primitive, Scene, Texture
 from sim.camera import PinholeCamera
 from sim.frames import look_at, make_pose
 from sim.render.base import RenderSettings, open_renderer
@@ -14,8 +14,10 @@ WALL_X = 3.0
 def plane_scene():
     return Scene(
         "plane",
-        (Primitive("wall", "box", (0.05, 20, 20), (WALL_X + 0.05, 0, 0), material="m"),
-         Primitive("ball", "sphere", (0.05,), (2.0, 0.3, -0.2), material="m2")),
+        (
+            Primitive("wall", "box", (0.05, 20, 20), (WALL_X + 0.05, 0, 0), material="m"),
+            Primitive("ball", "sphere", (0.05,), (2.0, 0.3, -0.2), material="m2"),
+        ),
         (Material("m", Texture("checker", period_m=0.5)), Material("m2")),
         (Light("directional"),),
         ((-1, -1, -1), (1, 1, 1)),
@@ -34,7 +36,9 @@ def analytic_plane_depth(camera, T):
 def test_depth_is_metric_on_a_plane(yaw_pitch):
     camera = PinholeCamera(90.0, 90.0, 41.3, 27.8, 80, 60)
     scene = plane_scene()
-    R = Rotation.from_euler("zy", [yaw_pitch[0], -yaw_pitch[1]], degrees=True).as_matrix() @ look_at(np.zeros(3), [1.0, 0, 0])
+    R = Rotation.from_euler("zy", [yaw_pitch[0], -yaw_pitch[1]], degrees=True).as_matrix() @ look_at(
+        np.zeros(3), [1.0, 0, 0]
+    )
     T = make_pose(R, np.array([0.1, -0.2, 0.05]))
     r = open_renderer("mujoco", scene, camera, RenderSettings("fast"))
     try:
@@ -114,6 +118,12 @@ def test_a_process_that_renders_can_then_load_torchvision():
         "print('ok', float(frame.depth.max()))\n"
     )
     repo = Path(__file__).resolve().parents[1]
-    done = subprocess.run([sys.executable, "-c", script], cwd=repo, capture_output=True, text=True, timeout=240,
-                          env={**__import__("os").environ, "PYTHONPATH": str(repo)})
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        cwd=repo,
+        capture_output=True,
+        text=True,
+        timeout=240,
+        env={**__import__("os").environ, "PYTHONPATH": str(repo)},
+    )
     assert done.returncode == 0 and done.stdout.startswith("ok"), (done.returncode, done.stderr[-2000:])

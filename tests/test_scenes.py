@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from scenes.description import Material, Primitive, Scene, Texture
 from base.errors import InputError
+from scenes.description import Material, Primitive, Scene, Texture
 from scenes.families import make_scene
 from scenes.geometry import object_sdf, scene_extent, signed_distance
 from scenes.io import load_scene, save_scene, scene_from_dict, scene_to_dict

@@ -67,8 +67,14 @@ def test_clear_removes_the_layout_and_leftovers_but_not_a_users_files(seq_dir, t
 
 def test_frame_writer_writes_each_frame_and_raises_a_failed_write(tmp_path):
     rng = np.random.default_rng(0)
-    frames = [RenderedFrame(rng.integers(0, 255, (6, 8, 3), dtype=np.uint8), rng.random((6, 8), np.float32),
-                            rng.integers(0, 9, (6, 8), dtype=np.int32)) for _ in range(7)]
+    frames = [
+        RenderedFrame(
+            rng.integers(0, 255, (6, 8, 3), dtype=np.uint8),
+            rng.random((6, 8), np.float32),
+            rng.integers(0, 9, (6, 8), dtype=np.int32),
+        )
+        for _ in range(7)
+    ]
     with fmt.FrameWriter(tmp_path, max_pending=2) as w:
         for i, f in enumerate(frames):
             w.put(i, f)
@@ -109,8 +115,10 @@ def test_image_beyond_the_gl_framebuffer_is_refused_before_any_write(tmp_path, c
     limit = max_image_side("egl")
     assert limit >= 4096  # any GL 3 implementation; llvmpipe says 16384
     out = tmp_path / "o"
-    assert main(["generate", "--frames", "1", "--width", str(limit + 1), "--height", "100", "--quiet",
-                 "--out", str(out)]) == 2
+    assert (
+        main(["generate", "--frames", "1", "--width", str(limit + 1), "--height", "100", "--quiet", "--out", str(out)])
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert "framebuffer" in err and str(limit) in err and len(err.splitlines()) == 1
     assert not out.exists()

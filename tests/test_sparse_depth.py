@@ -7,14 +7,22 @@ from scipy.spatial.transform import Rotation
 from base.errors import InputError
 from sim.frames import invert_pose, make_pose
 from sim.sparse.depth import (
-    DEPTH_SOURCES, DepthContext, GtDepthParams, TriangulatedDepth, TriangulationParams, make_depth_source,
-    sample_depth, vio_like_poses,
+    DEPTH_SOURCES,
+    DepthContext,
+    GtDepthParams,
+    TriangulatedDepth,
+    TriangulationParams,
+    make_depth_source,
+    sample_depth,
+    vio_like_poses,
 )
 from sim.sparse.trackers import TrackedFrame
 
 W, H = 320, 240
 K = np.array([[250.0, 0.0, 159.5], [0.0, 250.0, 119.5], [0.0, 0.0, 1.0]])
-NOISE_FREE = dict(pixel_noise_px=0.0, position_noise_m=0.0, rotation_noise_rad=0.0, position_drift_m=0.0, yaw_drift_rad=0.0)
+NOISE_FREE = dict(
+    pixel_noise_px=0.0, position_noise_m=0.0, rotation_noise_rad=0.0, position_drift_m=0.0, yaw_drift_rad=0.0
+)
 
 
 def point_scene(seed, n_points=400, n_frames=12, depth_range=(2.0, 30.0), step_m=0.08, rotate=True):
@@ -25,7 +33,9 @@ def point_scene(seed, n_points=400, n_frames=12, depth_range=(2.0, 30.0), step_m
     X = np.column_stack([rng.uniform(-0.6, 0.6, n_points) * z, rng.uniform(-0.45, 0.45, n_points) * z, z])
     k = np.arange(n_frames)
     spin = np.column_stack([0.002 * k, -0.004 * k, 0.001 * k]) if rotate else np.zeros((n_frames, 3))
-    poses = make_pose(Rotation.from_rotvec(spin).as_matrix(), np.column_stack([step_m * k, 0.125 * step_m * k, 0.25 * step_m * k]))
+    poses = make_pose(
+        Rotation.from_rotvec(spin).as_matrix(), np.column_stack([step_m * k, 0.125 * step_m * k, 0.25 * step_m * k])
+    )
     T_cw = invert_pose(poses)
     ages = np.zeros(n_points, np.int64)
     tracks, truth = [], []
@@ -113,14 +123,20 @@ def test_outliers_are_persistent_per_track_at_the_requested_rate():
 
 def test_vio_like_poses_drift_as_a_random_walk_from_the_first_frame():
     n, runs, step = 50, 300, 0.01
-    poses = make_pose(np.repeat(np.eye(3)[None], n, 0), np.column_stack([np.linspace(0, 5, n), np.zeros(n), np.ones(n)]))
+    poses = make_pose(
+        np.repeat(np.eye(3)[None], n, 0), np.column_stack([np.linspace(0, 5, n), np.zeros(n), np.ones(n)])
+    )
     params = TriangulationParams(position_noise_m=0.0, rotation_noise_rad=0.0, position_drift_m=step, yaw_drift_rad=0.0)
-    errors = np.stack([vio_like_poses(poses, params, np.random.default_rng(s))[:, :3, 3] - poses[:, :3, 3] for s in range(runs)])
+    errors = np.stack(
+        [vio_like_poses(poses, params, np.random.default_rng(s))[:, :3, 3] - poses[:, :3, 3] for s in range(runs)]
+    )
     np.testing.assert_allclose(errors[:, 0], 0.0)
     std = errors.std(axis=(0, 2))
     np.testing.assert_allclose(std[1:], step * np.sqrt(np.arange(1, n)), rtol=0.15)
     # Yaw drift turns the estimate about world z through the first camera centre only.
-    yaw_only = TriangulationParams(position_noise_m=0.0, rotation_noise_rad=0.0, position_drift_m=0.0, yaw_drift_rad=0.01)
+    yaw_only = TriangulationParams(
+        position_noise_m=0.0, rotation_noise_rad=0.0, position_drift_m=0.0, yaw_drift_rad=0.01
+    )
     est = vio_like_poses(poses, yaw_only, np.random.default_rng(0))
     np.testing.assert_allclose(est[0], poses[0], atol=1e-12)
     rel = Rotation.from_matrix(est[:, :3, :3] @ np.swapaxes(poses[:, :3, :3], 1, 2)).as_rotvec()

@@ -21,15 +21,34 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run_cli(*args):
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "visynth", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "visynth", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=300,
+    )
 
 
 @pytest.fixture(scope="module")
 def indoor(tmp_path_factory):
     d = tmp_path_factory.mktemp("sp") / "seq"
-    generate(GenerateConfig(preset="indoor", trajectory="handheld", frames=8, fps=10.0, width=640, height=480,
-                            seed=2, quality="fast", sparse=("vins:150:gt", "uniform:500")), d, progress=False)
+    generate(
+        GenerateConfig(
+            preset="indoor",
+            trajectory="handheld",
+            frames=8,
+            fps=10.0,
+            width=640,
+            height=480,
+            seed=2,
+            quality="fast",
+            sparse=("vins:150:gt", "uniform:500"),
+        ),
+        d,
+        progress=False,
+    )
     return d
 
 
@@ -89,23 +108,32 @@ def test_bad_sparse_input(indoor, tmp_path):
     r = run_cli("sparsify", tmp_path / "nothing", "--pattern", "uniform", "--points", "5")
     assert r.returncode == 2 and "nothing" in r.stderr
     assert parse_spec("vins:150") == ("vins_150_gt", "vins", 150, "gt")
-    r = run_cli("generate", "--frames", "2", "--width", "32", "--height", "24", "--sparse", "vins", "--out", tmp_path / "x")
+    r = run_cli(
+        "generate", "--frames", "2", "--width", "32", "--height", "24", "--sparse", "vins", "--out", tmp_path / "x"
+    )
     assert r.returncode == 2 and "PATTERN:POINTS" in r.stderr
 
 
 def read_void_release(root: Path, release: str, split: str = "test"):
     """A VOID reader written from the dataset's description: list files relative to the release root;
     depth PNGs are uint16 metres x 256; validity maps {0, 256}; K.txt 3x3; absolute_pose 4x4 camera-to-world."""
-    lists = {k: (root / release / f"{split}_{k}.txt").read_text().split()
-             for k in ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics", "absolute_pose")}
+    lists = {
+        k: (root / release / f"{split}_{k}.txt").read_text().split()
+        for k in ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics", "absolute_pose")
+    }
     out = []
     for i in range(len(lists["image"])):
-        out.append(dict(
-            rgb=cv2.imread(str(root / lists["image"][i]))[..., ::-1],
-            sparse=cv2.imread(str(root / lists["sparse_depth"][i]), cv2.IMREAD_UNCHANGED).astype(np.float32) / 256.0,
-            valid=cv2.imread(str(root / lists["validity_map"][i]), cv2.IMREAD_UNCHANGED) == 256,
-            gt=cv2.imread(str(root / lists["ground_truth"][i]), cv2.IMREAD_UNCHANGED).astype(np.float32) / 256.0,
-            K=np.loadtxt(root / lists["intrinsics"][i]), pose=np.loadtxt(root / lists["absolute_pose"][i])))
+        out.append(
+            dict(
+                rgb=cv2.imread(str(root / lists["image"][i]))[..., ::-1],
+                sparse=cv2.imread(str(root / lists["sparse_depth"][i]), cv2.IMREAD_UNCHANGED).astype(np.float32)
+                / 256.0,
+                valid=cv2.imread(str(root / lists["validity_map"][i]), cv2.IMREAD_UNCHANGED) == 256,
+                gt=cv2.imread(str(root / lists["ground_truth"][i]), cv2.IMREAD_UNCHANGED).astype(np.float32) / 256.0,
+                K=np.loadtxt(root / lists["intrinsics"][i]),
+                pose=np.loadtxt(root / lists["absolute_pose"][i]),
+            )
+        )
     return out
 
 
@@ -137,8 +165,17 @@ def test_generate_remakes_sparse_sets_lost_to_a_kill(indoor, tmp_path):
     (d / "meta.json").write_text(json.dumps(meta))
     shutil.rmtree(d / "sparse" / "uniform_500_gt")
     before = (d / "sparse" / "vins_150_gt" / "stats.json").stat().st_mtime_ns
-    cfg = GenerateConfig(preset="indoor", trajectory="handheld", frames=8, fps=10.0, width=640, height=480,
-                         seed=2, quality="fast", sparse=("vins:150:gt", "uniform:500"))
+    cfg = GenerateConfig(
+        preset="indoor",
+        trajectory="handheld",
+        frames=8,
+        fps=10.0,
+        width=640,
+        height=480,
+        seed=2,
+        quality="fast",
+        sparse=("vins:150:gt", "uniform:500"),
+    )
     result = generate(cfg, d, progress=False)
     assert not result.already_complete and result.rendered == 0
     assert (d / "sparse" / "uniform_500_gt" / "depth" / "000007.png").is_file()

@@ -13,7 +13,9 @@ from sim.sparse.report import overlay_figure, statistics_figure, write_report
 from sim.sparse.sparsify import NO_DEPTH, NO_FEATURES, SHORTFALL
 from sim.sparse.synthetic import plane_sequence
 
-NOISE_FREE = dict(pixel_noise_px=0.0, position_noise_m=0.0, rotation_noise_rad=0.0, position_drift_m=0.0, yaw_drift_rad=0.0)
+NOISE_FREE = dict(
+    pixel_noise_px=0.0, position_noise_m=0.0, rotation_noise_rad=0.0, position_drift_m=0.0, yaw_drift_rad=0.0
+)
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +77,9 @@ def test_vins_triangulated_without_noise_matches_the_plane(plane):
 
 def test_sampler_shortfall_in_the_pipeline_and_per_frame_seeding(plane):
     rgb, depth, K, poses, _ = plane
-    sparse_valid = [np.where(np.arange(d.size).reshape(d.shape) % 97 == 0, d, 0.0).astype(np.float32) for d in depth[:3]]
+    sparse_valid = [
+        np.where(np.arange(d.size).reshape(d.shape) % 97 == 0, d, 0.0).astype(np.float32) for d in depth[:3]
+    ]
     frames = sparsify_frames(rgb[:3], sparse_valid, K, pattern="uniform", points=1500)
     for frame, d in zip(frames, sparse_valid):
         check_frame_consistency(frame, d)
@@ -102,8 +106,14 @@ def test_sparse_maps_round_trip_through_the_void_encoding(plane, tmp_path):
 
 
 def test_spec_settings_round_trip_and_validation():
-    spec = SparsifySpec(pattern="xivo", points=300, source="triangulated", seed=3,
-                        pattern_params={"min_track_age": 3}, source_params={"outlier_rate": 0.1})
+    spec = SparsifySpec(
+        pattern="xivo",
+        points=300,
+        source="triangulated",
+        seed=3,
+        pattern_params={"min_track_age": 3},
+        source_params={"outlier_rate": 0.1},
+    )
     record = json.loads(json.dumps(spec.to_dict()))
     assert record["pattern_params"]["max_features"] == 300 and record["pattern_params"]["min_track_age"] == 3
     assert record["source_params"]["outlier_rate"] == 0.1 and record["source_params"]["min_age"] == 5
@@ -132,7 +142,9 @@ def test_report_pictures(plane, tmp_path):
     rgb, depth, K, poses, _ = plane
     frames = sparsify_frames(rgb[:5], depth[:5], K, poses, pattern="vins")
     fig = overlay_figure(rgb[2], frames[2])
-    np.testing.assert_array_equal(fig.axes[0].collections[0].get_offsets(), np.column_stack([frames[2].cols, frames[2].rows]))
+    np.testing.assert_array_equal(
+        fig.axes[0].collections[0].get_offsets(), np.column_stack([frames[2].cols, frames[2].rows])
+    )
     stats = statistics_figure(frames)
     assert len(stats.axes) == 6
     np.testing.assert_array_equal(stats.axes[0].lines[0].get_ydata(), [f.stats.points for f in frames])

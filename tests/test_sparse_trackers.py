@@ -134,7 +134,9 @@ def test_fundamental_ransac_rejects_mismatched_points():
 
 def test_exclusion_mask_is_an_exact_disc_and_greedy_prefers_the_given_order():
     rng = np.random.default_rng(0)
-    pts = np.vstack([[[50.3, 40.7], [0.0, 0.0], [119.6, 99.2], [60.0, 20.0]], rng.uniform([-5, -5], [125, 105], (20, 2))])
+    pts = np.vstack(
+        [[[50.3, 40.7], [0.0, 0.0], [119.6, 99.2], [60.0, 20.0]], rng.uniform([-5, -5], [125, 105], (20, 2))]
+    )
     v, u = np.mgrid[0:100, 0:120]
     for radius in (10.0, 7.3, 0.8):
         mask = exclusion_mask((100, 120), pts, radius)

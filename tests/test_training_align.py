@@ -63,8 +63,9 @@ def test_batched_numpy_and_torch_equal_per_frame():
     assert fit_t.n_points.tolist() == batch.n_points.tolist()
 
     # Leading batch dims of any rank.
-    nested = align.fit_global_alignment(z.reshape(1, 3, *z.shape[1:]), target.reshape(1, 3, *z.shape[1:]),
-                                        mask.reshape(1, 3, *z.shape[1:]))
+    nested = align.fit_global_alignment(
+        z.reshape(1, 3, *z.shape[1:]), target.reshape(1, 3, *z.shape[1:]), mask.reshape(1, 3, *z.shape[1:])
+    )
     assert nested.scale.shape == (1, 3)
     np.testing.assert_allclose(nested.scale[0], batch.scale)
 

@@ -35,8 +35,13 @@ def sequences(tmp_path_factory):
     """Two tiny rendered sequences that differ (other seeds, so other rooms): train and val."""
     root = tmp_path_factory.mktemp("seqs")
     for name, seed in (("a", 0), ("b", 5)):
-        generate(GenerateConfig(preset="indoor", frames=4, width=64, height=48, quality="fast", seed=seed,
-                                sparse=("uniform:50:gt",)), root / name, progress=False)
+        generate(
+            GenerateConfig(
+                preset="indoor", frames=4, width=64, height=48, quality="fast", seed=seed, sparse=("uniform:50:gt",)
+            ),
+            root / name,
+            progress=False,
+        )
     return root
 
 
@@ -127,11 +132,17 @@ def test_frames_with_fewer_than_three_points_fall_back_to_identity_and_are_count
     sample = list(open_source(spec.splits[0][1]))[1]
     with h5py.File(report.path) as f:
         g = f["train"]
-        assert g["ga_status"][1] == AlignStatus.TOO_FEW_POINTS and g["scaffold_status"][1] == ScaffoldStatus.TOO_FEW_POINTS
+        assert (
+            g["ga_status"][1] == AlignStatus.TOO_FEW_POINTS and g["scaffold_status"][1] == ScaffoldStatus.TOO_FEW_POINTS
+        )
         assert (g["ga_scale"][1], g["ga_shift"][1]) == (1.0, 0.0)
         np.testing.assert_array_equal(g["scaffold"][1], 1.0)
-        mono = estimator.predict(sample.sample.rgb, name=str(g["names"][1].decode()).replace("/", "_"),
-                                 depth=sample.sample.depth_gt_m, instances=sample.instances)
+        mono = estimator.predict(
+            sample.sample.rgb,
+            name=str(g["names"][1].decode()).replace("/", "_"),
+            depth=sample.sample.depth_gt_m,
+            instances=sample.instances,
+        )
         np.testing.assert_allclose(g["ga_inv"][1], np.clip(mono, 1 / 80.0, 1 / 0.1), rtol=1e-6)
         assert all(g["ga_status"][i] == AlignStatus.OK for i in (0, 2, 3))
 
@@ -149,11 +160,13 @@ def test_dataset_resizes_crops_flips_and_normalises(sequences, tmp_path):
     full = cover_size(ga.shape, (64, 64))
     assert full == (64, 85)  # aspect kept: 48 x 64 covers 64 x 64 at 4/3
     left = (85 - 64) // 2
-    expected_ga = resize_linear(ga, full)[:, left:left + 64]
+    expected_ga = resize_linear(ga, full)[:, left : left + 64]
     np.testing.assert_allclose(item["ga_inv"][0].numpy(), expected_ga, rtol=1e-6)
     np.testing.assert_allclose(item["x"][0].numpy(), (expected_ga - stats.ga_mean) / stats.ga_std, rtol=1e-5, atol=1e-5)
-    expected_sc = resize_linear(unit_range(scaffold), full)[:, left:left + 64]
-    np.testing.assert_allclose(item["x"][1].numpy(), (expected_sc - stats.scaffold_mean) / stats.scaffold_std, atol=1e-5)
+    expected_sc = resize_linear(unit_range(scaffold), full)[:, left : left + 64]
+    np.testing.assert_allclose(
+        item["x"][1].numpy(), (expected_sc - stats.scaffold_mean) / stats.scaffold_std, atol=1e-5
+    )
     assert item["target_valid"].sum() <= target_valid.sum() * (64 * 85) / (48 * 64) + 1
     # A flipped crop is the mirror image of the same crop, channel by channel and in its targets.
     augmented = CachedFrames(report.path, "train", spec, (64, 64), augment=True)
@@ -162,8 +175,10 @@ def test_dataset_resizes_crops_flips_and_normalises(sequences, tmp_path):
     for key in ("x", "ga_inv", "target_inv", "target_valid"):
         torch.testing.assert_close(flipped[key], torch.flip(item[key], dims=[-1]))
     torch.manual_seed(0)
-    crops = {tuple(CachedFrames(report.path, "train", spec, (32, 32), augment=True)[0]["ga_inv"].flatten()[:3].tolist())
-             for _ in range(6)}
+    crops = {
+        tuple(CachedFrames(report.path, "train", spec, (32, 32), augment=True)[0]["ga_inv"].flatten()[:3].tolist())
+        for _ in range(6)
+    }
     assert len(crops) > 1  # random crops differ
 
 

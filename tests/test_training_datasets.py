@@ -54,9 +54,15 @@ H_VOID, W_VOID = 24, 32
 def write_void_release(root: Path, with_pose_list: bool = True) -> dict:
     """A VOID-150 release with two sequences; returns what was written, keyed by '<seq>/<ts>'."""
     rng = np.random.default_rng(RNG_SEED)
-    written, lists = {}, {split: {k: [] for k in
-                                  ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics",
-                                   "absolute_pose")} for split in ("train", "test")}
+    written, lists = (
+        {},
+        {
+            split: {
+                k: [] for k in ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics", "absolute_pose")
+            }
+            for split in ("train", "test")
+        },
+    )
     for seq, split in (("birthplace_of_internet", "train"), ("classroom6", "test")):
         seq_rel = Path("void_150") / "data" / seq
         K = np.array([[514.6, 0.0, 15.3], [0.0, 515.1, 11.7], [0.0, 0.0, 1.0]])
@@ -74,8 +80,12 @@ def write_void_release(root: Path, with_pose_list: bool = True) -> dict:
             write_validity_png(root / seq_rel / "validity_map" / f"{ts}.png", valid)
             (root / seq_rel / "absolute_pose").mkdir(exist_ok=True)
             np.savetxt(root / seq_rel / "absolute_pose" / f"{ts}.txt", pose)
-            for kind, folder in (("image", "image"), ("sparse_depth", "sparse_depth"),
-                                 ("validity_map", "validity_map"), ("ground_truth", "ground_truth")):
+            for kind, folder in (
+                ("image", "image"),
+                ("sparse_depth", "sparse_depth"),
+                ("validity_map", "validity_map"),
+                ("ground_truth", "ground_truth"),
+            ):
                 lists[split][kind].append(f"{seq_rel.as_posix()}/{folder}/{ts}.png")
             lists[split]["intrinsics"].append(f"{seq_rel.as_posix()}/K.txt")
             lists[split]["absolute_pose"].append(f"{seq_rel.as_posix()}/absolute_pose/{ts}.txt")
@@ -163,8 +173,9 @@ def test_nyu_round_trip_small(tmp_path):
     rgb, depth = nyu_frames(4, 48, 64)
     write_nyu_mat(tmp_path / "nyu_depth_v2_labeled.mat", rgb, depth)
     # Column vectors of MATLAB doubles, 1-based, as in the official splits.mat.
-    scipy.io.savemat(tmp_path / "splits.mat", {"trainNdxs": np.array([[1.0], [3.0]]),
-                                               "testNdxs": np.array([[2.0], [4.0]])})
+    scipy.io.savemat(
+        tmp_path / "splits.mat", {"trainNdxs": np.array([[1.0], [3.0]]), "testNdxs": np.array([[2.0], [4.0]])}
+    )
     test = NyuV2Dataset(tmp_path / "nyu_depth_v2_labeled.mat", split="test")
     train = NyuV2Dataset(tmp_path / "nyu_depth_v2_labeled.mat", split="train", splits_path=tmp_path / "splits.mat")
     assert len(test) == 2 and len(train) == 2

@@ -81,8 +81,11 @@ def test_cocircular_knots_are_flagged_and_split_validly():
         [(i, 2 * i) for i in range(30)] + [(10, 3)],  # a line, then one point off it
         [(10, 3)] + [(i, 2 * i) for i in range(30)],  # the point off the line first
         [(i, 0) for i in range(20)] + [(i, 7) for i in range(0, 20, 3)],  # two parallel lines
-        [(0, y) for y in range(0, 48, 3)] + [(63, y) for y in range(0, 48, 4)] + [(x, 0) for x in range(1, 63, 5)]
-        + [(x, 47) for x in range(2, 63, 7)] + [(20, 20), (40, 30)],  # many collinear points on the hull
+        [(0, y) for y in range(0, 48, 3)]
+        + [(63, y) for y in range(0, 48, 4)]
+        + [(x, 0) for x in range(1, 63, 5)]
+        + [(x, 47) for x in range(2, 63, 7)]
+        + [(20, 20), (40, 30)],  # many collinear points on the hull
     ],
 )
 def test_collinear_runs_inside_and_on_the_hull(xy):

@@ -61,9 +61,24 @@ def checkpoint(path: Path, zero_head: bool = False, stats: bool = True) -> Path:
 
 def run(frame, out: Path, ckpt: Path, *extra: str) -> int:
     root = frame["root"]
-    return visynth.cli.main(["infer", "--checkpoint", str(ckpt), "--image", str(root / "frame.png"),
-                          "--sparse", str(root / "sparse.png"), "--validity", str(root / "validity.png"),
-                          "--gt-depth", str(root / "gt.npy"), "--out", str(out), *extra])
+    return visynth.cli.main(
+        [
+            "infer",
+            "--checkpoint",
+            str(ckpt),
+            "--image",
+            str(root / "frame.png"),
+            "--sparse",
+            str(root / "sparse.png"),
+            "--validity",
+            str(root / "validity.png"),
+            "--gt-depth",
+            str(root / "gt.npy"),
+            "--out",
+            str(out),
+            *extra,
+        ]
+    )
 
 
 def expected_ga_depth(frame, sparse_valid=None) -> np.ndarray:
@@ -92,7 +107,9 @@ def test_infer_writes_agreeing_png_npy_picture_and_points(frame, tmp_path):
     data = (out / "frame_points.ply").read_bytes()
     header, body = data.split(b"end_header\n")
     assert b"element vertex 4096" in header
-    vertices = np.frombuffer(body, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")])
+    vertices = np.frombuffer(
+        body, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")]
+    )
     k = 5 * W + 7  # pixel (row 5, column 7)
     assert vertices["z"][k] == pytest.approx(depth[5, 7], rel=1e-6)
     assert vertices["x"][k] == pytest.approx((7 - 31.5) / 60 * depth[5, 7], rel=1e-5)
@@ -112,15 +129,29 @@ def test_too_few_sparse_points_fall_back_to_identity_and_are_reported(frame, tmp
     two[10, 10] = two[50, 40] = True
     write_depth_png(tmp_path / "sparse2.png", np.where(two, frame["depth"], 0))
     ckpt = checkpoint(tmp_path / "sml.ckpt")
-    code = visynth.cli.main(["infer", "--checkpoint", str(ckpt), "--image", str(frame["root"] / "frame.png"),
-                          "--sparse", str(tmp_path / "sparse2.png"), "--gt-depth", str(frame["root"] / "gt.npy"),
-                          "--out", str(tmp_path / "out")])
+    code = visynth.cli.main(
+        [
+            "infer",
+            "--checkpoint",
+            str(ckpt),
+            "--image",
+            str(frame["root"] / "frame.png"),
+            "--sparse",
+            str(tmp_path / "sparse2.png"),
+            "--gt-depth",
+            str(frame["root"] / "gt.npy"),
+            "--out",
+            str(tmp_path / "out"),
+        ]
+    )
     assert code == 0 and "fell back to the identity" in capsys.readouterr().out
     summary = json.loads((tmp_path / "out" / "frame_result.json").read_text())
     assert summary["degenerate"] and summary["ga"]["status"] == "TOO_FEW_POINTS"
     assert (summary["ga"]["scale"], summary["ga"]["shift"]) == (1.0, 0.0)
     mono = make_estimator("simulated", seed=0).predict(frame["rgb"], name="frame", depth=frame["depth"])
-    np.testing.assert_allclose(np.load(tmp_path / "out" / "frame_ga_depth.npy"), 1 / np.clip(mono, 1 / 8, 10), rtol=1e-6)
+    np.testing.assert_allclose(
+        np.load(tmp_path / "out" / "frame_ga_depth.npy"), 1 / np.clip(mono, 1 / 8, 10), rtol=1e-6
+    )
 
 
 def test_bad_input_is_one_clear_message_and_exit_status_2(frame, tmp_path, capsys):
@@ -133,37 +164,112 @@ def test_bad_input_is_one_clear_message_and_exit_status_2(frame, tmp_path, capsy
         assert needle in err and "Traceback" not in err, err
 
     write_depth_png(tmp_path / "small.png", np.zeros((32, 32), np.float32))
-    fails(visynth.cli.main(["infer", "--checkpoint", str(good), "--image", str(root / "frame.png"), "--sparse",
-                         str(tmp_path / "small.png"), "--gt-depth", str(root / "gt.npy"), "--out", str(tmp_path / "o")]),
-          "must have the same size")
+    fails(
+        visynth.cli.main(
+            [
+                "infer",
+                "--checkpoint",
+                str(good),
+                "--image",
+                str(root / "frame.png"),
+                "--sparse",
+                str(tmp_path / "small.png"),
+                "--gt-depth",
+                str(root / "gt.npy"),
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        ),
+        "must have the same size",
+    )
 
     nan = frame["depth"].copy()
     nan[3, 3] = np.nan
     np.save(tmp_path / "nan.npy", nan)
-    fails(visynth.cli.main(["infer", "--checkpoint", str(good), "--image", str(root / "frame.png"), "--sparse",
-                         str(root / "sparse.png"), "--gt-depth", str(tmp_path / "nan.npy"), "--out", str(tmp_path / "o")]),
-          "NaN")
+    fails(
+        visynth.cli.main(
+            [
+                "infer",
+                "--checkpoint",
+                str(good),
+                "--image",
+                str(root / "frame.png"),
+                "--sparse",
+                str(root / "sparse.png"),
+                "--gt-depth",
+                str(tmp_path / "nan.npy"),
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        ),
+        "NaN",
+    )
 
     content = torch.load(good, weights_only=True)
     content["state_dict"]["model.extra_head.weight"] = torch.zeros(1)
     torch.save(content, tmp_path / "foreign.ckpt")
     fails(run(frame, tmp_path / "o", tmp_path / "foreign.ckpt"), "foreign key(s): model.extra_head.weight")
 
-    fails(visynth.cli.main(["infer", "--checkpoint", str(good), "--image", str(tmp_path / "absent.png"), "--sparse",
-                         str(root / "sparse.png"), "--gt-depth", str(root / "gt.npy"), "--out", str(tmp_path / "o")]),
-          "absent.png: image not found")
+    fails(
+        visynth.cli.main(
+            [
+                "infer",
+                "--checkpoint",
+                str(good),
+                "--image",
+                str(tmp_path / "absent.png"),
+                "--sparse",
+                str(root / "sparse.png"),
+                "--gt-depth",
+                str(root / "gt.npy"),
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        ),
+        "absent.png: image not found",
+    )
     fails(run(frame, tmp_path / "o", checkpoint(tmp_path / "plain.ckpt", stats=False)), "--norm")
-    fails(visynth.cli.main(["infer", "--checkpoint", str(good), "--image", str(root / "frame.png"), "--sparse",
-                         str(root / "sparse.png"), "--out", str(tmp_path / "o")]), "--gt-depth")
+    fails(
+        visynth.cli.main(
+            [
+                "infer",
+                "--checkpoint",
+                str(good),
+                "--image",
+                str(root / "frame.png"),
+                "--sparse",
+                str(root / "sparse.png"),
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        ),
+        "--gt-depth",
+    )
     fails(run(frame, tmp_path / "o", good, "--mono", "midas_small"), "needs a midas_v21_small_256.pt")
 
 
 def test_the_command_exits_2_without_a_traceback(frame, tmp_path):
     root = frame["root"]
     done = subprocess.run(
-        [sys.executable, "-m", "visynth", "infer", "--checkpoint", str(tmp_path / "none.ckpt"), "--image",
-         str(root / "frame.png"), "--sparse", str(root / "sparse.png"), "--out", str(tmp_path / "o")],
-        cwd=REPO, capture_output=True, text=True, timeout=240)
+        [
+            sys.executable,
+            "-m",
+            "visynth",
+            "infer",
+            "--checkpoint",
+            str(tmp_path / "none.ckpt"),
+            "--image",
+            str(root / "frame.png"),
+            "--sparse",
+            str(root / "sparse.png"),
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert done.returncode == 2
     assert "none.ckpt: checkpoint not found" in done.stderr and "Traceback" not in done.stderr
 
@@ -211,8 +317,13 @@ def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path)
     from sim.sequence import depth_path, image_path, seg_path
 
     seq = tmp_path / "seq"
-    generate(GenerateConfig(preset="indoor", frames=1, width=64, height=64, quality="fast", seed=3,
-                            sparse=("uniform:60:gt",)), seq, progress=False)
+    generate(
+        GenerateConfig(
+            preset="indoor", frames=1, width=64, height=64, quality="fast", seed=3, sparse=("uniform:60:gt",)
+        ),
+        seq,
+        progress=False,
+    )
     ckpt = checkpoint(tmp_path / "sml.ckpt")
     image, depth, ids = image_path(seq, 0), np.load(depth_path(seq, 0)), np.load(seg_path(seq, 0))
     assert len(np.unique(ids)) > 1
@@ -233,5 +344,7 @@ def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path)
         valid = (ga > 0.1 * 1.01) & (ga < 8.0 * 0.99)  # not clamped
         # GA is an affine map of the stand-in's output, so its inverse correlates perfectly with the right one.
         assert np.corrcoef(1.0 / ga[valid], mono[valid])[0, 1] > 1 - 1e-6
-    assert not np.allclose(np.load(tmp_path / "found" / f"{image.stem}_ga_depth.npy"),
-                           np.load(tmp_path / "one" / f"{image.stem}_ga_depth.npy"))
+    assert not np.allclose(
+        np.load(tmp_path / "found" / f"{image.stem}_ga_depth.npy"),
+        np.load(tmp_path / "one" / f"{image.stem}_ga_depth.npy"),
+    )

@@ -101,13 +101,23 @@ def _tiny_dpt_folder(folder):
     transformers = pytest.importorskip("transformers", reason="transformers is an optional extra")
     try:
         config = transformers.DPTConfig(
-            hidden_size=32, num_hidden_layers=4, num_attention_heads=2, intermediate_size=37, image_size=32,
-            patch_size=8, backbone_out_indices=[0, 1, 2, 3], neck_hidden_sizes=[8, 8, 16, 16],
-            fusion_hidden_size=16, reassemble_factors=[4, 2, 1, 0.5], head_in_index=-1,
+            hidden_size=32,
+            num_hidden_layers=4,
+            num_attention_heads=2,
+            intermediate_size=37,
+            image_size=32,
+            patch_size=8,
+            backbone_out_indices=[0, 1, 2, 3],
+            neck_hidden_sizes=[8, 8, 16, 16],
+            fusion_hidden_size=16,
+            reassemble_factors=[4, 2, 1, 0.5],
+            head_in_index=-1,
         )
         torch.manual_seed(0)
         transformers.DPTForDepthEstimation(config).save_pretrained(folder)
-        transformers.DPTImageProcessor(size={"height": 32, "width": 32}, keep_aspect_ratio=False).save_pretrained(folder)
+        transformers.DPTImageProcessor(size={"height": 32, "width": 32}, keep_aspect_ratio=False).save_pretrained(
+            folder
+        )
     except Exception as error:  # an incompatible transformers version: the extra cannot be tested here
         pytest.skip(f"transformers cannot build a tiny random DPT offline: {error}")
     return folder
@@ -151,7 +161,7 @@ def test_pfm_round_trip_one_and_three_channels(tmp_path):
     raw = (tmp_path / "g.pfm").read_bytes()
     assert raw.startswith(b"Pf\n7 5\n-1.0\n")
     # Rows are stored bottom-up: the first stored row is the image's last row.
-    first_row = np.frombuffer(raw[len(b"Pf\n7 5\n-1.0\n"):][: 7 * 4], dtype="<f4")
+    first_row = np.frombuffer(raw[len(b"Pf\n7 5\n-1.0\n") :][: 7 * 4], dtype="<f4")
     assert np.array_equal(first_row, gray[-1])
 
 
@@ -191,7 +201,7 @@ def test_precomputed_depth_kind_resize_and_bad_maps(tmp_path):
     np.save(tmp_path / "a.npy", depth)
     out = make_estimator("precomputed", folder=tmp_path, kind="depth").predict(_rgb(), name="a")
     assert out.shape == (H, W)
-    assert np.allclose(out[H // 2:, W // 2:], 0.5)  # 1 / 2 m, resized to the image
+    assert np.allclose(out[H // 2 :, W // 2 :], 0.5)  # 1 / 2 m, resized to the image
     np.save(tmp_path / "nan.npy", np.full((H, W), np.nan, np.float32))
     with pytest.raises(InputError, match="NaN or inf"):
         make_estimator("precomputed", folder=tmp_path).predict(_rgb(), name="nan")

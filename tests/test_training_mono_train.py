@@ -35,13 +35,21 @@ def reference_layout() -> dict[str, tuple[int, ...]]:
     [5] ReLU, [6] Identity."""
     layout = {}
     effnet = timm.create_model("tf_efficientnet_lite3", pretrained=False)  # the backbone, without act1 (no weights)
-    where = {"conv_stem": "layer1.0", "bn1": "layer1.1", "blocks.0": "layer1.3", "blocks.1": "layer1.4",
-             "blocks.2": "layer2.0", "blocks.3": "layer3.0", "blocks.4": "layer3.1", "blocks.5": "layer4.0",
-             "blocks.6": "layer4.1"}
+    where = {
+        "conv_stem": "layer1.0",
+        "bn1": "layer1.1",
+        "blocks.0": "layer1.3",
+        "blocks.1": "layer1.4",
+        "blocks.2": "layer2.0",
+        "blocks.3": "layer3.0",
+        "blocks.4": "layer3.1",
+        "blocks.5": "layer4.0",
+        "blocks.6": "layer4.1",
+    }
     for key, value in effnet.state_dict().items():
         for prefix, target in where.items():
             if key.startswith(prefix + "."):
-                layout[f"pretrained.{target}.{key[len(prefix) + 1:]}"] = tuple(value.shape)
+                layout[f"pretrained.{target}.{key[len(prefix) + 1 :]}"] = tuple(value.shape)
     for n, (cin, cout) in enumerate(zip((32, 48, 136, 384), (64, 128, 256, 512)), start=1):
         layout[f"scratch.layer{n}_rn.weight"] = (cout, cin, 3, 3)
     for n, (f, out) in {4: (512, 256), 3: (256, 128), 2: (128, 64), 1: (64, 64)}.items():
@@ -74,13 +82,18 @@ def test_default_network_has_exactly_the_published_midas_small_layout(official):
 def test_train_mono_checkpoint_and_exported_file_load_strictly_as_midas_small(official, tmp_path):
     state = {sml.CHECKPOINT_PREFIX + k: v for k, v in official.state_dict().items()}
     ckpt = tmp_path / "m.ckpt"
-    torch.save({"state_dict": state, "hyper_parameters": {"mono": {"network": {"encoder": sml.ENCODER_NAME,
-                                                                              "features": 64}}}}, ckpt)
+    torch.save(
+        {"state_dict": state, "hyper_parameters": {"mono": {"network": {"encoder": sml.ENCODER_NAME, "features": 64}}}},
+        ckpt,
+    )
     x = torch.randn(1, 3, 64, 96)
     with torch.no_grad():
         expected = official(x)
-        for loaded in (mono.load_midas_small(ckpt), mono.load_visynth_mono(ckpt)[0],
-                       mono.load_midas_small(mono.save_midas_small(official, tmp_path / "m.pt"))):
+        for loaded in (
+            mono.load_midas_small(ckpt),
+            mono.load_visynth_mono(ckpt)[0],
+            mono.load_midas_small(mono.save_midas_small(official, tmp_path / "m.pt")),
+        ):
             assert torch.equal(loaded(x), expected)
     foreign = dict(state, **{"model.scratch.extra.weight": torch.zeros(1)})
     torch.save({"state_dict": foreign}, tmp_path / "bad.ckpt")
@@ -138,7 +151,8 @@ def test_ssi_loss_ignores_scale_and_shift_and_invalid_pixels(alignment):
     assert moved.total.item() == pytest.approx(base.total.item(), rel=1e-4)
     garbage = torch.where(mask, pred, torch.full_like(pred, 1e6))
     assert ssi_loss(garbage, torch.where(mask, target, torch.inf), mask, alignment).total.item() == pytest.approx(
-        base.total.item(), rel=1e-5)
+        base.total.item(), rel=1e-5
+    )
 
 
 def test_trimmed_loss_is_the_mean_of_the_smallest_80_percent_of_normalised_residuals():
@@ -194,8 +208,13 @@ def write_tartanair(root: Path, n: int, seed: int, depth_scale: float = 1.0) -> 
 
 
 def run_visynth(*args, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "visynth", *args], cwd=cwd, capture_output=True, text=True,
-                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1"})
+    return subprocess.run(
+        [sys.executable, "-m", "visynth", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1"},
+    )
 
 
 @pytest.fixture(scope="module")
@@ -204,13 +223,26 @@ def trained(tmp_path_factory):
     train, val = write_tartanair(tmp / "train", 6, 0), write_tartanair(tmp / "val", 2, 1)
     config = {
         "seed": 0,
-        "data": {"sources": [{"kind": "tartanair", "root": str(train)}, {"kind": "tartanair", "root": str(val),
-                                                                          "weight": 0.5}],
-                 "val": {"kind": "tartanair", "root": str(val)}, "cache_dir": str(tmp / "cache"),
-                 "train_size": [32, 64], "batch_size": 2, "num_workers": 0},
+        "data": {
+            "sources": [
+                {"kind": "tartanair", "root": str(train)},
+                {"kind": "tartanair", "root": str(val), "weight": 0.5},
+            ],
+            "val": {"kind": "tartanair", "root": str(val)},
+            "cache_dir": str(tmp / "cache"),
+            "train_size": [32, 64],
+            "batch_size": 2,
+            "num_workers": 0,
+        },
         "model": {"encoder": "mobilenetv3_small_100", "features": 16},
-        "trainer": {"out_dir": str(tmp / "run"), "max_epochs": 1, "max_steps": 2, "num_sanity_val_steps": 0,
-                    "progress_bar": False, "accelerator": "cpu"},
+        "trainer": {
+            "out_dir": str(tmp / "run"),
+            "max_epochs": 1,
+            "max_steps": 2,
+            "num_sanity_val_steps": 0,
+            "progress_bar": False,
+            "accelerator": "cpu",
+        },
         "checkpoint": {"save_last": True},
     }
     (tmp / "mono.yaml").write_text(yaml.safe_dump(config))
@@ -256,8 +288,19 @@ def test_train_mono_resumes_and_refuses_a_foreign_checkpoint(trained):
 def test_eval_mono_reports_network_and_baseline_rows_and_a_figure(trained):
     tmp, _ = trained
     last = tmp / "run" / "checkpoints" / "last.ckpt"
-    result = run_visynth("eval-mono", "--checkpoint", str(last), "--dataset", f"tartanair:{tmp / 'val'}",
-                         "--figures", "1", "--quiet", "--out", str(tmp / "eval"), cwd=tmp)
+    result = run_visynth(
+        "eval-mono",
+        "--checkpoint",
+        str(last),
+        "--dataset",
+        f"tartanair:{tmp / 'val'}",
+        "--figures",
+        "1",
+        "--quiet",
+        "--out",
+        str(tmp / "eval"),
+        cwd=tmp,
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     payload = json.loads((tmp / "eval" / "results.json").read_text())
     rows = {row["method"]: row for row in payload["rows"]}
@@ -280,18 +323,44 @@ def test_aligned_metrics_of_an_affine_prediction_are_exact():
 def test_bad_input_ends_in_one_message_and_exit_status_2(trained, tmp_path):
     tmp, _ = trained
     last = tmp / "run" / "checkpoints" / "last.ckpt"
-    result = run_visynth("eval-mono", "--checkpoint", "midas_small:/no/such.pt",
-                         "--dataset", f"tartanair:{tmp / 'val'}",
-                         "--out", str(tmp_path / "e"), cwd=tmp)
+    result = run_visynth(
+        "eval-mono",
+        "--checkpoint",
+        "midas_small:/no/such.pt",
+        "--dataset",
+        f"tartanair:{tmp / 'val'}",
+        "--out",
+        str(tmp_path / "e"),
+        cwd=tmp,
+    )
     assert result.returncode == 2 and "/no/such.pt" in result.stderr and "not found" in result.stderr
     # Foreign keys: a train-mono checkpoint of a small encoder is not MiDaS-small.
-    result = run_visynth("eval-mono", "--checkpoint", f"midas_small:{last}", "--baseline", str(last),
-                         "--dataset", f"tartanair:{tmp / 'val'}", "--out", str(tmp_path / "e"), cwd=tmp)
+    result = run_visynth(
+        "eval-mono",
+        "--checkpoint",
+        f"midas_small:{last}",
+        "--baseline",
+        str(last),
+        "--dataset",
+        f"tartanair:{tmp / 'val'}",
+        "--out",
+        str(tmp_path / "e"),
+        cwd=tmp,
+    )
     assert result.returncode == 2 and "foreign key" in result.stderr and "Traceback" not in result.stderr
     # A dataset without ground truth in range (all depth beyond the protocol's 50 m).
     far = write_tartanair(tmp_path / "far", 2, 3, depth_scale=100.0)
-    result = run_visynth("eval-mono", "--checkpoint", str(last), "--dataset", f"tartanair:{far}", "--quiet",
-                         "--out", str(tmp_path / "e"), cwd=tmp)
+    result = run_visynth(
+        "eval-mono",
+        "--checkpoint",
+        str(last),
+        "--dataset",
+        f"tartanair:{far}",
+        "--quiet",
+        "--out",
+        str(tmp_path / "e"),
+        cwd=tmp,
+    )
     assert result.returncode == 2 and "needs ground truth" in result.stderr
     config = yaml.safe_load((tmp / "mono.yaml").read_text())
     config["data"]["sources"] = [{"kind": "tartanair", "root": str(far)}]

@@ -59,8 +59,14 @@ def _assert_matches_griddata(fast, reference, xy, values):
 
 @pytest.mark.parametrize(
     "shape, n_points, clustered, seed",
-    [((48, 64), 3, False, 0), ((48, 64), 7, False, 1), ((60, 80), 40, True, 2), ((120, 160), 150, False, 3),
-     ((120, 160), 500, True, 4), ((480, 640), 1500, False, 5)],
+    [
+        ((48, 64), 3, False, 0),
+        ((48, 64), 7, False, 1),
+        ((60, 80), 40, True, 2),
+        ((120, 160), 150, False, 3),
+        ((120, 160), 500, True, 4),
+        ((480, 640), 1500, False, 5),
+    ],
 )
 def test_fast_paths_equal_griddata_on_random_inputs(shape, n_points, clustered, seed):
     rng = np.random.default_rng(seed)
@@ -71,8 +77,9 @@ def test_fast_paths_equal_griddata_on_random_inputs(shape, n_points, clustered, 
     fast = sc.scaffold(ga, sparse, valid, match_griddata_ties=True)
     assert fast.dtype == np.float32 and fast.shape == shape
     _assert_matches_griddata(fast, reference, knots.xy, knots.values)
-    on_torch = sc.scaffold_torch(torch.from_numpy(ga), torch.from_numpy(sparse), torch.from_numpy(valid),
-                                 match_griddata_ties=True)
+    on_torch = sc.scaffold_torch(
+        torch.from_numpy(ga), torch.from_numpy(sparse), torch.from_numpy(valid), match_griddata_ties=True
+    )
     assert on_torch.scale_maps.dtype == torch.float32 and tuple(on_torch.scale_maps.shape) == shape
     _assert_matches_griddata(on_torch.scale_maps.numpy(), reference, knots.xy, knots.values)
     np.testing.assert_allclose(sc.scaffold_reference(ga, sparse, valid), reference.astype(np.float32))
@@ -266,8 +273,9 @@ def test_own_ties_equal_griddata_outside_cocircular_groups_and_interpolate_our_d
     outside = np.where(region, 0.0, own), np.where(region, 0.0, reference)
     _assert_matches_griddata(outside[0].astype(np.float32), outside[1], knots.xy, knots.values)
     # Inside too it is linear interpolation over a Delaunay triangulation: ours, evaluated by matplotlib.
-    interpolator = mtri.LinearTriInterpolator(mtri.Triangulation(knots.xy[:, 0], knots.xy[:, 1], simplices),
-                                              knots.values)
+    interpolator = mtri.LinearTriInterpolator(
+        mtri.Triangulation(knots.xy[:, 0], knots.xy[:, 1], simplices), knots.values
+    )
     theirs = interpolator(cols.astype(float), rows.astype(float))
     found = ~np.ma.getmaskarray(theirs)
     assert found[region].mean() > 0.95

@@ -51,7 +51,9 @@ def test_parameter_count_is_midas_small_with_a_two_channel_stem(model):
 def test_state_dict_keys_follow_the_official_layout(model):
     state = model.state_dict()
     prefixes = ("first.", "pretrained.layer1.", "pretrained.layer2.", "pretrained.layer3.", "pretrained.layer4.")
-    prefixes += tuple(f"scratch.layer{n}_rn." for n in range(1, 5)) + tuple(f"scratch.refinenet{n}." for n in range(1, 5))
+    prefixes += tuple(f"scratch.layer{n}_rn." for n in range(1, 5)) + tuple(
+        f"scratch.refinenet{n}." for n in range(1, 5)
+    )
     prefixes += ("scratch.output_conv.output_conv.",)
     assert all(key.startswith(prefixes) for key in state)
     assert state["first.0.weight"].shape == (3, 2, 3, 3)
@@ -206,8 +208,13 @@ def test_checkpoint_written_by_a_lightning_trainer_loads(tmp_path):
     data = torch.utils.data.TensorDataset(*_inputs(batch=2))
     module = Module()
     trainer = lightning.Trainer(
-        max_steps=1, accelerator="cpu", logger=False, enable_checkpointing=False,
-        enable_progress_bar=False, enable_model_summary=False, default_root_dir=tmp_path,
+        max_steps=1,
+        accelerator="cpu",
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        default_root_dir=tmp_path,
     )
     trainer.fit(module, torch.utils.data.DataLoader(data, batch_size=2))
     path = tmp_path / "trained.ckpt"
@@ -274,8 +281,13 @@ def test_unreadable_and_untrusted_files(tmp_path, model):
         load_checkpoint(garbage)
     # A pickled object of an arbitrary class is refused unless the caller trusts the file.
     path = tmp_path / "objects.ckpt"
-    torch.save({"state_dict": {f"model.{k}": v for k, v in model.state_dict().items()},
-                "hyper_parameters": {"root": Path("/data")}}, path)
+    torch.save(
+        {
+            "state_dict": {f"model.{k}": v for k, v in model.state_dict().items()},
+            "hyper_parameters": {"root": Path("/data")},
+        },
+        path,
+    )
     with pytest.raises(InputError, match="trusted=True"):
         load_checkpoint(path)
     assert isinstance(load_checkpoint(path, trusted=True), ScaleMapLearner)
@@ -340,7 +352,7 @@ def test_stack_inputs_builds_each_named_channel():
     ga = rng.uniform(0.2, 2.0, (H, W)).astype(np.float32)
     scaffold = rng.uniform(0.5, 1.5, (H, W)).astype(np.float32)
     rgb = np.zeros((H, W, 3), np.uint8)
-    rgb[:, W // 2:] = (200, 100, 50)  # one vertical edge
+    rgb[:, W // 2 :] = (200, 100, 50)  # one vertical edge
     valid = np.zeros((H, W), bool)
     valid[10, 20] = True
     spec = InputSpec(("ga_depth", "scaffolding", "confidence", "gradients", "grayscale", "rgb"))
@@ -352,7 +364,7 @@ def test_stack_inputs_builds_each_named_channel():
     assert confidence[10, 27] == 0 and confidence[40, 20] == 0  # radius 3 + blur 2
     gradients = stacked[3]
     assert gradients.max() == pytest.approx(1.0)
-    assert np.all(gradients[:, : W // 2 - 2] == 0) and np.all(gradients[:, W // 2 + 2:] == 0)
+    assert np.all(gradients[:, : W // 2 - 2] == 0) and np.all(gradients[:, W // 2 + 2 :] == 0)
     gray = 0.299 * 200 + 0.587 * 100 + 0.114 * 50
     assert stacked[4, 0, -1] == pytest.approx(gray / 255.0, abs=1 / 255)
     assert np.allclose(stacked[5:, 0, -1], np.array([200, 100, 50]) / 255.0)
@@ -368,7 +380,6 @@ def test_seeded_construction_is_reproducible():
     torch.manual_seed(11)
     b = ScaleMapLearner()
     assert all(torch.equal(a.state_dict()[k], v) for k, v in b.state_dict().items())
-
 
 
 def test_folding_batch_norm_keeps_the_outputs_and_leaves_no_batch_norm():

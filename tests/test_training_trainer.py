@@ -33,8 +33,11 @@ def one_thread():
 @pytest.fixture(scope="module")
 def sequence(tmp_path_factory):
     out = tmp_path_factory.mktemp("seq") / "seq"
-    generate(GenerateConfig(preset="indoor", frames=4, width=64, height=48, quality="fast",
-                            sparse=("uniform:50:gt",)), out, progress=False)
+    generate(
+        GenerateConfig(preset="indoor", frames=4, width=64, height=48, quality="fast", sparse=("uniform:50:gt",)),
+        out,
+        progress=False,
+    )
     return out
 
 
@@ -45,14 +48,25 @@ def tiny_config(sequence: Path, work: Path, **sections) -> dict:
             "train": {"kind": "visynth", "root": str(sequence), "sparse": "uniform_50_gt"},
             # A stand-in whose errors are a smooth scale field only: the part a short run can learn exactly.
             "mono": {"name": "simulated", "options": {"noise": 0.0, "edge_blur_px": 0.0, "object_push": 0.0}},
-            "cache_dir": str(work / "cache"), "train_size": [32, 64], "augment": False, "batch_size": 4,
+            "cache_dir": str(work / "cache"),
+            "train_size": [32, 64],
+            "augment": False,
+            "batch_size": 4,
             "num_workers": 0,
         },
         "model": {"depth_range": [0.1, 80.0]},
         "optim": {"lr": 5.0e-4, "step_epochs": 1000},
         "checkpoint": {"every_n_epochs": None, "every_n_train_steps": 40},
-        "trainer": {"out_dir": str(work / "run"), "max_steps": 40, "max_epochs": -1, "accelerator": "cpu",
-                    "devices": 1, "log_every_n_steps": 1, "progress_bar": False, "num_sanity_val_steps": 0},
+        "trainer": {
+            "out_dir": str(work / "run"),
+            "max_steps": 40,
+            "max_epochs": -1,
+            "accelerator": "cpu",
+            "devices": 1,
+            "log_every_n_steps": 1,
+            "progress_bar": False,
+            "num_sanity_val_steps": 0,
+        },
     }
     for section, values in sections.items():
         config[section] = {**config.get(section, {}), **values} if isinstance(values, dict) else values
@@ -105,8 +119,12 @@ def test_resume_continues_the_step_and_epoch_count(trained, sequence, tmp_path):
     work, _, result = trained
     first = read_checkpoint(result.checkpoints[0])
     assert (first["epoch"], first["global_step"]) == (39, 40)
-    config = tiny_config(sequence, work, trainer={"out_dir": str(tmp_path / "resumed"), "max_steps": 43},
-                         checkpoint={"every_n_train_steps": 43})
+    config = tiny_config(
+        sequence,
+        work,
+        trainer={"out_dir": str(tmp_path / "resumed"), "max_steps": 43},
+        checkpoint={"every_n_train_steps": 43},
+    )
     path = write_config(tmp_path / "resume.yaml", config)
     resumed = run_training(load_config(path), resume=result.checkpoints[0])
     assert resumed.global_step == 43
@@ -119,9 +137,13 @@ def test_resume_continues_the_step_and_epoch_count(trained, sequence, tmp_path):
 
 def test_two_process_cpu_ddp_trains_and_saves_one_checkpoint(sequence, tmp_path):
     config = tiny_config(
-        sequence, tmp_path,
-        data={"train": {"kind": "visynth", "root": str(sequence), "sparse": "uniform_50_gt", "max_frames": 2},
-              "train_size": [32, 64], "batch_size": 1},
+        sequence,
+        tmp_path,
+        data={
+            "train": {"kind": "visynth", "root": str(sequence), "sparse": "uniform_50_gt", "max_frames": 2},
+            "train_size": [32, 64],
+            "batch_size": 1,
+        },
         trainer={"strategy": "ddp", "ddp_backend": "gloo", "devices": 2, "max_steps": 2},
         checkpoint={"every_n_train_steps": 2},
     )
@@ -129,8 +151,14 @@ def test_two_process_cpu_ddp_trains_and_saves_one_checkpoint(sequence, tmp_path)
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     for key in ("LOCAL_RANK", "RANK", "WORLD_SIZE", "MASTER_PORT"):
         env.pop(key, None)
-    done = subprocess.run([sys.executable, "-m", "visynth", "train", "--config", str(path)], cwd=REPO, env=env,
-                          capture_output=True, text=True, timeout=480)
+    done = subprocess.run(
+        [sys.executable, "-m", "visynth", "train", "--config", str(path)],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=480,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     checkpoints = list((tmp_path / "run" / "checkpoints").glob("*.ckpt"))
     assert len(checkpoints) == 1, checkpoints
@@ -193,7 +221,12 @@ def test_bad_configs_and_checkpoints_are_clear_errors(sequence, tmp_path, capsys
 
 
 def test_the_command_exits_2_without_a_traceback(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "visynth", "train", "--config", str(tmp_path / "absent.yaml")],
-                          cwd=REPO, capture_output=True, text=True, timeout=240)
+    done = subprocess.run(
+        [sys.executable, "-m", "visynth", "train", "--config", str(tmp_path / "absent.yaml")],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert done.returncode == 2
     assert "absent.yaml: config file not found" in done.stderr and "Traceback" not in done.stderr

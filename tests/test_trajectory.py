@@ -105,8 +105,16 @@ def test_tum_round_trip_and_import_into_generate(tmp_path):
     write_tum(tmp_path / "in.tum", t + 1000.0, T)  # absolute stamps, as real files have
     t2, T2 = read_tum(tmp_path / "in.tum")
     assert np.array_equal(t2, t + 1000.0) and np.allclose(T2, T, atol=1e-12)
-    cfg = GenerateConfig(preset="indoor-basic", frames=20, fps=10.0, width=32, height=24, quality="fast", seed=1,
-                         trajectory_file=str(tmp_path / "in.tum"))
+    cfg = GenerateConfig(
+        preset="indoor-basic",
+        frames=20,
+        fps=10.0,
+        width=32,
+        height=24,
+        quality="fast",
+        seed=1,
+        trajectory_file=str(tmp_path / "in.tum"),
+    )
     generate(cfg, tmp_path / "seq", progress=False)
     seq = load_sequence(tmp_path / "seq")
     k = np.searchsorted(t, seq.times)

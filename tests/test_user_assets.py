@@ -19,12 +19,17 @@ def _folder(tmp_path, table):
 
 
 def test_assets_are_placed_where_asked_and_clear(tmp_path):
-    d = _folder(tmp_path, {"crate.glb": {"category": "crate", "count": 3},
-                           "mug.obj": {"placement": "surface", "up": "z", "count": 2, "material": "ceramic"}})
+    d = _folder(
+        tmp_path,
+        {
+            "crate.glb": {"category": "crate", "count": 3},
+            "mug.obj": {"placement": "surface", "up": "z", "count": 2, "material": "ceramic"},
+        },
+    )
     base = make_scene("indoor", 3)
     scene, placed, skipped = scatter(base, d, 3)
     assert placed + skipped == 5 and placed >= 4
-    new = scene.objects[len(base.objects):]
+    new = scene.objects[len(base.objects) :]
     for o in new:
         c = object_corners(o)
         if o.name.startswith("crate"):

@@ -26,16 +26,36 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run_cli(*args):
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "visynth", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "visynth", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=600,
+    )
 
 
 @pytest.fixture(scope="module")
 def ideal(tmp_path_factory):
     """6 s of handheld motion at 160x120, 20 fps, ideal 400 Hz IMU, and a `vio:60` set made by generate."""
     d = tmp_path_factory.mktemp("vio") / "seq"
-    generate(GenerateConfig(preset="indoor", trajectory="handheld", frames=120, fps=20.0, width=160, height=120, seed=3,
-                            quality="fast", imu="ideal", sparse=("vio:60",)), d, progress=False)
+    generate(
+        GenerateConfig(
+            preset="indoor",
+            trajectory="handheld",
+            frames=120,
+            fps=20.0,
+            width=160,
+            height=120,
+            seed=3,
+            quality="fast",
+            imu="ideal",
+            sparse=("vio:60",),
+        ),
+        d,
+        progress=False,
+    )
     return d
 
 

@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 
 from base.errors import InputError
+from base.seeding import stream
 from scenes.assets import Palette, furniture, place, whole
 from scenes.families import make_scene
 from scenes.geometry import object_corners, object_sdf, signed_distance
 from scenes.materials import LIBRARY, draw_material
 from scenes.rooms import ROOM_TYPES
-from base.seeding import stream
 
 
 def _top(objs):
@@ -51,8 +51,10 @@ def test_rooms_have_real_sizes_parts_and_clear_free_space():
         s = make_scene("indoor", seed)
         lo, hi = np.asarray(s.free_space[0]), np.asarray(s.free_space[1])
         W, D = hi[:2] - lo[:2] + 0.6
-        assert any(rt.width[0] - 1e-9 <= W <= rt.width[1] + 1e-9 and rt.depth[0] - 1e-9 <= D <= rt.depth[1] + 1e-9
-                   for rt in ROOM_TYPES.values())
+        assert any(
+            rt.width[0] - 1e-9 <= W <= rt.width[1] + 1e-9 and rt.depth[0] - 1e-9 <= D <= rt.depth[1] + 1e-9
+            for rt in ROOM_TYPES.values()
+        )
         assert 2.4 <= hi[2] + 0.3 <= 3.0 + 1e-9
         wholes = {whole(o.name) for o in s.objects}
         assert len(s.objects) >= 100 and len(wholes) >= 20  # parts and the wholes they belong to
@@ -74,8 +76,13 @@ def test_furniture_does_not_overlap():
         s = make_scene("indoor", seed)
         parts = [o for o in s.objects if "." in o.name and o.shape == "box" and min(o.size) > 0.02]
         rng = np.random.default_rng(seed)
-        pts = np.concatenate([Rotation.from_quat(o.orientation).apply(rng.uniform(-0.6, 0.6, (20, 3)) * np.asarray(o.size))
-                              + np.asarray(o.position) for o in parts])
+        pts = np.concatenate(
+            [
+                Rotation.from_quat(o.orientation).apply(rng.uniform(-0.6, 0.6, (20, 3)) * np.asarray(o.size))
+                + np.asarray(o.position)
+                for o in parts
+            ]
+        )
         owner = np.repeat([whole(o.name) for o in parts], 20)
         for other in s.objects:
             if "." not in other.name:

@@ -272,9 +272,7 @@ def fit_scale_shift_huber(
         scale, shift = new_scale, new_shift
         if step <= 1e-12 * (abs(scale) + abs(shift)):
             break
-    return GlobalAlignment(
-        scale=np.asarray(scale), shift=np.asarray(shift), n_points=fit.n_points, status=fit.status
-    )
+    return GlobalAlignment(scale=np.asarray(scale), shift=np.asarray(shift), n_points=fit.n_points, status=fit.status)
 
 
 # ---------------------------------------------------------------------------------------------- torch

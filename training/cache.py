@@ -90,19 +90,19 @@ class PrecomputeSpec:
 
     def to_dict(self) -> dict:
         return {
-            "format": CACHE_FORMAT, "version": CACHE_VERSION,
+            "format": CACHE_FORMAT,
+            "version": CACHE_VERSION,
             "splits": [[name, source.to_dict()] for name, source in self.splits],
             "mono": {"name": self.mono.name, "options": self.mono.options},
             "valid_range": [self.valid_range.min_depth, self.valid_range.max_depth],
             "prediction_range": [self.prediction_range.min_depth, self.prediction_range.max_depth],
             "cache_size": list(self.cache_size) if self.cache_size else None,
-            "store_rgb": self.store_rgb, "seed": self.seed,
+            "store_rgb": self.store_rgb,
+            "seed": self.seed,
         }
 
     def digest(self) -> str:
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True, default=str).encode()).hexdigest()[:16]
-
-
 
 
 class _RunningMoments:
@@ -146,9 +146,11 @@ class SplitReport:
     def lines(self) -> list[str]:
         ga = ", ".join(f"{k.lower()} {v}" for k, v in self.ga_fallback.items() if v) or "none"
         sc = ", ".join(f"{k.lower()} {v}" for k, v in self.scaffold_fallback.items() if v) or "none"
-        out = [f"{self.split}: {self.frames} frames, {self.mean_points:.1f} sparse points per frame on average; "
-               f"degenerate (< {MIN_POINTS} points, identity GA and scaffold): {self.too_few_points}; "
-               f"GA fallbacks: {ga}; scaffold fallbacks: {sc}"]
+        out = [
+            f"{self.split}: {self.frames} frames, {self.mean_points:.1f} sparse points per frame on average; "
+            f"degenerate (< {MIN_POINTS} points, identity GA and scaffold): {self.too_few_points}; "
+            f"GA fallbacks: {ga}; scaffold fallbacks: {sc}"
+        ]
         if self.sparse_shortfall_frames:
             out.append(f"{self.split}: {self.sparse_shortfall_frames} frames got fewer sparse points than requested")
         return out + [f"{self.split}: {note}" for note in self.notes]
@@ -168,15 +170,23 @@ class CacheReport:
         if self.stand_in and "stand-in" not in self.mono_label.lower():
             head += " [a stand-in made from ground truth, not a monocular network]"
         s = self.stats
-        out = [head, f"normalisation (train split): GA depth {s.ga_mean:.6g} +- {s.ga_std:.6g} 1/m, "
-                     f"scaffolding [0,1] {s.scaffold_mean:.6g} +- {s.scaffold_std:.6g}"]
+        out = [
+            head,
+            f"normalisation (train split): GA depth {s.ga_mean:.6g} +- {s.ga_std:.6g} 1/m, "
+            f"scaffolding [0,1] {s.scaffold_mean:.6g} +- {s.scaffold_std:.6g}",
+        ]
         for report in self.splits.values():
             out += report.lines()
         return out
 
     def to_dict(self) -> dict:
-        return {"path": str(self.path), "stats": self.stats.to_dict(), "mono_label": self.mono_label,
-                "stand_in": self.stand_in, "splits": {k: dataclasses.asdict(v) for k, v in self.splits.items()}}
+        return {
+            "path": str(self.path),
+            "stats": self.stats.to_dict(),
+            "mono_label": self.mono_label,
+            "stand_in": self.stand_in,
+            "splits": {k: dataclasses.asdict(v) for k, v in self.splits.items()},
+        }
 
 
 def cache_path(cache_dir: str | os.PathLike, spec: PrecomputeSpec) -> Path:
@@ -191,22 +201,42 @@ def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool) -> None
     import h5py
 
     height, width = size
-    maps = {"ga_inv": np.float32, "scaffold": np.float32, "sparse_inv": np.float32, "sparse_valid": bool,
-            "target_inv": np.float32, "target_valid": bool}
+    maps = {
+        "ga_inv": np.float32,
+        "scaffold": np.float32,
+        "sparse_inv": np.float32,
+        "sparse_valid": bool,
+        "target_inv": np.float32,
+        "target_valid": bool,
+    }
     for name, dtype in maps.items():
         group.create_dataset(name, (n, height, width), dtype=dtype, chunks=(1, height, width), compression="lzf")
     if store_rgb:
-        group.create_dataset("rgb", (n, height, width, 3), dtype=np.uint8, chunks=(1, height, width, 3),
-                             compression="lzf")
-    for name, dtype in (("ga_status", np.int8), ("scaffold_status", np.int8), ("n_points", np.int32),
-                        ("ga_scale", np.float64), ("ga_shift", np.float64), ("sparse_requested", np.int32)):
+        group.create_dataset(
+            "rgb", (n, height, width, 3), dtype=np.uint8, chunks=(1, height, width, 3), compression="lzf"
+        )
+    for name, dtype in (
+        ("ga_status", np.int8),
+        ("scaffold_status", np.int8),
+        ("n_points", np.int32),
+        ("ga_scale", np.float64),
+        ("ga_shift", np.float64),
+        ("sparse_requested", np.int32),
+    ):
         group.create_dataset(name, (n,), dtype=dtype)
     group.create_dataset("names", (n,), dtype=h5py.string_dtype())
     group.create_dataset("K", (n, 3, 3), dtype=np.float64)
 
 
-def _write_split(f, split: str, frames: FrameSource, estimator, spec: PrecomputeSpec, progress: bool,
-                 moments: tuple[_RunningMoments, _RunningMoments] | None) -> SplitReport:
+def _write_split(
+    f,
+    split: str,
+    frames: FrameSource,
+    estimator,
+    spec: PrecomputeSpec,
+    progress: bool,
+    moments: tuple[_RunningMoments, _RunningMoments] | None,
+) -> SplitReport:
     from tqdm import tqdm
 
     group = f.create_group(split)
@@ -223,11 +253,14 @@ def _write_split(f, split: str, frames: FrameSource, estimator, spec: Precompute
             _create_split(group, n, size, spec.store_rgb)
             created = True
         elif spec.cache_size is None and frame_size != size:
-            raise InputError(f"{sample.name}: frame is {frame_size[1]}x{frame_size[0]} but earlier {split} frames are "
-                             f"{size[1]}x{size[0]}; set data.cache_size: [H, W] to cache frames of mixed sizes")
+            raise InputError(
+                f"{sample.name}: frame is {frame_size[1]}x{frame_size[0]} but earlier {split} frames are "
+                f"{size[1]}x{size[0]}; set data.cache_size: [H, W] to cache frames of mixed sizes"
+            )
         mono_inv = source_frame.mono_inverse_depth(estimator)
-        aligned = align_and_scaffold(mono_inv, sample.sparse_depth_m, sample.sparse_valid,
-                                     spec.valid_range, spec.prediction_range)
+        aligned = align_and_scaffold(
+            mono_inv, sample.sparse_depth_m, sample.sparse_valid, spec.valid_range, spec.prediction_range
+        )
         target, target_valid = target_inverse_depth(sample.depth_gt_m, spec.valid_range)
         ga_inv, scaffold = resize_linear(aligned.ga_inv, size), resize_linear(aligned.scaffold, size)
         sparse_inv, sparse_valid = resize_sparse(aligned.sparse_inv, aligned.sparse_valid, size)
@@ -255,7 +288,8 @@ def _write_split(f, split: str, frames: FrameSource, estimator, spec: Precompute
     n_points = group["n_points"][:]
     requested = group["sparse_requested"][:]
     report = SplitReport(
-        split=split, frames=n,
+        split=split,
+        frames=n,
         too_few_points=int(np.sum(n_points < MIN_POINTS)),
         ga_fallback=_counts(AlignStatus, group["ga_status"][:]),
         scaffold_fallback=_counts(ScaffoldStatus, group["scaffold_status"][:]),
@@ -273,8 +307,9 @@ def read_cache_report(path: str | os.PathLike, reused: bool = True) -> CacheRepo
 
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{path}: cache file not found "
-                         "(run the precompute: `visynth train --config FILE --precompute-only`)")
+        raise InputError(
+            f"{path}: cache file not found (run the precompute: `visynth train --config FILE --precompute-only`)"
+        )
     try:
         with h5py.File(path, "r") as f:
             if f.attrs.get("format") != CACHE_FORMAT or not f.attrs.get("complete", False):
@@ -286,8 +321,9 @@ def read_cache_report(path: str | os.PathLike, reused: bool = True) -> CacheRepo
                 splits[name] = SplitReport(**{**fields, "notes": tuple(fields["notes"])})
             return CacheReport(path, stats, str(f.attrs["mono_label"]), bool(f.attrs["stand_in"]), splits, reused)
     except OSError as error:
-        raise InputError(f"{path}: not a readable HDF5 cache ({error}); "
-                         "delete it and run the precompute again") from None
+        raise InputError(
+            f"{path}: not a readable HDF5 cache ({error}); delete it and run the precompute again"
+        ) from None
 
 
 def precompute(spec: PrecomputeSpec, cache_dir: str | os.PathLike, progress: bool = True) -> CacheReport:
@@ -328,8 +364,15 @@ class CachedFrames(torch.utils.data.Dataset):
     keeping its aspect, to the smallest size that covers ``size``.
     """
 
-    def __init__(self, path: str | os.PathLike, split: str, inputs: InputSpec, size: tuple[int, int],
-                 augment: bool = False, stats: NormStats | None = None) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        split: str,
+        inputs: InputSpec,
+        size: tuple[int, int],
+        augment: bool = False,
+        stats: NormStats | None = None,
+    ) -> None:
         import h5py
 
         self.path = Path(path)
@@ -393,7 +436,7 @@ class CachedFrames(torch.utils.data.Dataset):
         top, left, flip = self._window(full)
 
         def cut(a):
-            a = a[top:top + self.size[0], left:left + self.size[1]]
+            a = a[top : top + self.size[0], left : left + self.size[1]]
             return np.ascontiguousarray(a[:, ::-1] if flip else a)
 
         ga, scaffold_unit, target, target_valid = cut(ga), cut(scaffold_unit), cut(target), cut(target_valid)

@@ -14,14 +14,19 @@ def register(sub) -> None:
 
 def _add_train(sub) -> None:
     p = sub.add_parser(
-        "train", help="train the ScaleMapLearner (precompute GA + scaffolding once, then Lightning)",
+        "train",
+        help="train the ScaleMapLearner (precompute GA + scaffolding once, then Lightning)",
         description="Precompute the SML inputs into an HDF5 cache (reused while the data settings are unchanged), "
-                    "then train with PyTorch Lightning: checkpoints, CSV and TensorBoard logs under trainer.out_dir. "
-                    "See training/configs/*.yaml.")
-    p.add_argument("--config", type=Path, required=True, help="training config YAML (training/configs/tartanair.yaml ...)")
+        "then train with PyTorch Lightning: checkpoints, CSV and TensorBoard logs under trainer.out_dir. "
+        "See training/configs/*.yaml.",
+    )
+    p.add_argument(
+        "--config", type=Path, required=True, help="training config YAML (training/configs/tartanair.yaml ...)"
+    )
     p.add_argument("--resume", type=Path, metavar="CKPT", help="continue a run from one of its checkpoints")
-    p.add_argument("--precompute-only", action="store_true",
-                   help="build the cache and stop (do this before a long multi-node run)")
+    p.add_argument(
+        "--precompute-only", action="store_true", help="build the cache and stop (do this before a long multi-node run)"
+    )
     p.set_defaults(func=_run_train)
 
 
@@ -48,11 +53,13 @@ def _run_train(args: argparse.Namespace) -> int:
 
 def _add_train_mono(sub) -> None:
     p = sub.add_parser(
-        "train-mono", help="train the monocular relative-depth network (MidasNet_small, the MiDaS recipe)",
+        "train-mono",
+        help="train the monocular relative-depth network (MidasNet_small, the MiDaS recipe)",
         description="Cache RGB + ground-truth inverse depth of every source once, then train MidasNet_small with the "
-                    "scale-and-shift-invariant + gradient-matching loss (Lightning): checkpoints, CSV and TensorBoard "
-                    "logs under trainer.out_dir, and midas_small.pt in the official layout. See "
-                    "training/configs/mono*.yaml and docs/mono.md.")
+        "scale-and-shift-invariant + gradient-matching loss (Lightning): checkpoints, CSV and TensorBoard "
+        "logs under trainer.out_dir, and midas_small.pt in the official layout. See "
+        "training/configs/mono*.yaml and docs/mono.md.",
+    )
     p.add_argument("--config", type=Path, required=True, help="train-mono config YAML (training/configs/mono.yaml ...)")
     p.add_argument("--resume", type=Path, metavar="CKPT", help="continue a run from one of its checkpoints")
     p.set_defaults(func=_run_train_mono)
@@ -81,24 +88,35 @@ def _run_train_mono(args: argparse.Namespace) -> int:
 
 def _add_infer(sub) -> None:
     p = sub.add_parser(
-        "infer", help="metric depth for one image: monocular depth, GA, scaffolding, SML",
+        "infer",
+        help="metric depth for one image: monocular depth, GA, scaffolding, SML",
         description="Writes <stem>_depth.npy (float32 m), <stem>_depth_mm.png (16-bit mm), <stem>_ga_depth.npy, "
-                    "<stem>_picture.png and <stem>_result.json into --out.")
+        "<stem>_picture.png and <stem>_result.json into --out.",
+    )
     p.add_argument("--checkpoint", type=Path, required=True, help="an SML checkpoint (visynth or official VI-Depth)")
     p.add_argument("--image", type=Path, required=True, help="the RGB image")
     p.add_argument("--sparse", type=Path, required=True, help="sparse depth: VOID 16-bit PNG (metres x 256) or .npy")
     p.add_argument("--validity", type=Path, help="VOID validity map PNG (default: every non-zero sparse pixel)")
-    p.add_argument("--mono", default="simulated",
-                   help="simulated[:SEED] (stand-in from --gt-depth) | midas_small:WEIGHTS | precomputed:DIR | hf:FOLDER")
+    p.add_argument(
+        "--mono",
+        default="simulated",
+        help="simulated[:SEED] (stand-in from --gt-depth) | midas_small:WEIGHTS | precomputed:DIR | hf:FOLDER",
+    )
     p.add_argument("--gt-depth", type=Path, help="ground-truth depth (.npy metres or VOID PNG), for --mono simulated")
-    p.add_argument("--instances", type=Path,
-                   help="instance ids (.npy) for --mono simulated (default: the seg_left/ file when the image is a "
-                        "frame of a visynth sequence)")
+    p.add_argument(
+        "--instances",
+        type=Path,
+        help="instance ids (.npy) for --mono simulated (default: the seg_left/ file when the image is a "
+        "frame of a visynth sequence)",
+    )
     p.add_argument("--intrinsics", help="fx,fy,cx,cy or a 3x3 K.txt: also write a coloured point cloud (.ply)")
     p.add_argument("--norm", help="GA_MEAN,GA_STD,SCAFFOLD_MEAN,SCAFFOLD_STD for checkpoints without statistics")
     p.add_argument("--valid-range", help="MIN,MAX metres for sparse points (default: the checkpoint's)")
-    p.add_argument("--network-size", default="train",
-                   help="the size the SML runs at: train (the checkpoint's training scale; default) | native | HxW")
+    p.add_argument(
+        "--network-size",
+        default="train",
+        help="the size the SML runs at: train (the checkpoint's training scale; default) | native | HxW",
+    )
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.set_defaults(func=_run_infer)
@@ -108,24 +126,50 @@ def _run_infer(args: argparse.Namespace) -> int:
     from base.errors import InputError
 
     # Before the heavy imports, so a mistyped path fails at once.
-    for what, path in (("checkpoint", args.checkpoint), ("image", args.image), ("sparse depth", args.sparse),
-                       ("validity map", args.validity), ("ground-truth depth", args.gt_depth),
-                       ("instance ids", args.instances)):
+    for what, path in (
+        ("checkpoint", args.checkpoint),
+        ("image", args.image),
+        ("sparse depth", args.sparse),
+        ("validity map", args.validity),
+        ("ground-truth depth", args.gt_depth),
+        ("instance ids", args.instances),
+    ):
         if path is not None and not path.is_file():
             raise InputError(f"{path}: {what} not found")
     from training.infer import infer
 
-    result = infer(args.checkpoint, args.image, args.sparse, args.out, validity=args.validity, mono=args.mono,
-                   gt_depth=args.gt_depth, instances=args.instances, intrinsics=args.intrinsics, norm=args.norm,
-                   valid_range=args.valid_range, network_size=args.network_size, device=args.device)
+    result = infer(
+        args.checkpoint,
+        args.image,
+        args.sparse,
+        args.out,
+        validity=args.validity,
+        mono=args.mono,
+        gt_depth=args.gt_depth,
+        instances=args.instances,
+        intrinsics=args.intrinsics,
+        norm=args.norm,
+        valid_range=args.valid_range,
+        network_size=args.network_size,
+        device=args.device,
+    )
     s = result.summary
     print(f"monocular depth: {s['mono']}")
     print(s["network"]["note"])
     if s["degenerate"]:
         print(f"warning: only {s['sparse_points']} valid sparse points; GA and scaffolding fell back to the identity")
     if s["png_saturated_pixels"]:
-        print(f"warning: {s['png_saturated_pixels']} pixels beyond 65.535 m saturate the 16-bit mm PNG (the .npy is exact)")
-    for path in (result.depth_npy, result.depth_png, result.ga_npy, result.picture, result.points_ply, result.result_json):
+        print(
+            f"warning: {s['png_saturated_pixels']} pixels beyond 65.535 m saturate the 16-bit mm PNG (the .npy is exact)"
+        )
+    for path in (
+        result.depth_npy,
+        result.depth_png,
+        result.ga_npy,
+        result.picture,
+        result.points_ply,
+        result.result_json,
+    ):
         if path is not None:
             print(f"wrote {path}")
     return 0

@@ -69,8 +69,13 @@ class DataConfig:
         def load(section, kind):
             return lambda v: dataclass_from_mapping(kind, v, f"{where}: data.{section}")
 
-        values = load_sections(mapping, f"{where}: data", train=load("train", SourceConfig),
-                               val=load("val", SourceConfig), mono=load("mono", MonoChoice))
+        values = load_sections(
+            mapping,
+            f"{where}: data",
+            train=load("train", SourceConfig),
+            val=load("val", SourceConfig),
+            mono=load("mono", MonoChoice),
+        )
         return dataclass_from_mapping(cls, values, f"{where}: data")
 
     def __post_init__(self) -> None:
@@ -80,13 +85,16 @@ class DataConfig:
         object.__setattr__(self, "valid_range", _pair(self.valid_range, "data.valid_range"))
         object.__setattr__(self, "train_size", image_size(self.train_size, "data.train_size"))
         if any(v % STRIDE for v in self.train_size):
-            raise InputError(f"data.train_size: height and width must be multiples of {STRIDE}, "
-                             f"got {list(self.train_size)}")
+            raise InputError(
+                f"data.train_size: height and width must be multiples of {STRIDE}, got {list(self.train_size)}"
+            )
         cells = (self.train_size[0] // STRIDE) * (self.train_size[1] // STRIDE)
         if isinstance(self.batch_size, int) and self.batch_size * cells < 2:
-            raise InputError(f"data: batch_size {self.batch_size} of {list(self.train_size)} crops leaves BatchNorm "
-                             f"one value per channel at the encoder's 1/{STRIDE} level; use batch_size >= 2 or a "
-                             "larger crop")
+            raise InputError(
+                f"data: batch_size {self.batch_size} of {list(self.train_size)} crops leaves BatchNorm "
+                f"one value per channel at the encoder's 1/{STRIDE} level; use batch_size >= 2 or a "
+                "larger crop"
+            )
         if self.cache_size is not None:
             object.__setattr__(self, "cache_size", image_size(self.cache_size, "data.cache_size"))
         for name in ("batch_size",):

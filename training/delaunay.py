@@ -209,8 +209,9 @@ def _triangulate(xy):
             end_at[edge_b[e] if edge_b[e] != INFINITE else n] = slot[e]
         for e in range(n_edges):
             a, b, u, s = edge_a[e], edge_b[e], edge_outer[e], slot[e]
-            _set_triangle(verts, nbrs, s, a, b, p, u, start_at[b if b != INFINITE else n],
-                          end_at[a if a != INFINITE else n])
+            _set_triangle(
+                verts, nbrs, s, a, b, p, u, start_at[b if b != INFINITE else n], end_at[a if a != INFINITE else n]
+            )
             # The outer triangle's neighbour across (a, b) is now s: the slot opposite its third vertex.
             for h in range(3):
                 v = verts[u, h]

@@ -165,14 +165,18 @@ def write_ply(path: Path, depth_m: np.ndarray, rgb: np.ndarray, K: np.ndarray) -
     z = depth_m[rows, cols].astype(np.float32)
     x = (cols - K[0, 2]) / K[0, 0] * z
     y = (rows - K[1, 2]) / K[1, 1] * z
-    vertex = np.empty(z.size, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")])
+    vertex = np.empty(
+        z.size, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    )
     vertex["x"], vertex["y"], vertex["z"] = x, y, z
     colour = rgb[rows, cols]
     vertex["red"], vertex["green"], vertex["blue"] = colour[:, 0], colour[:, 1], colour[:, 2]
-    header = ("ply\nformat binary_little_endian 1.0\n"
-              f"element vertex {z.size}\n"
-              "property float x\nproperty float y\nproperty float z\n"
-              "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n")
+    header = (
+        "ply\nformat binary_little_endian 1.0\n"
+        f"element vertex {z.size}\n"
+        "property float x\nproperty float y\nproperty float z\n"
+        "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n"
+    )
     atomic_write(path, header.encode("ascii") + vertex.tobytes())
     return int(z.size)
 
@@ -200,10 +204,15 @@ def infer(
     checkpoint, image, sparse = Path(checkpoint), Path(image), Path(sparse)
     choice = MonoChoice.parse(mono)
     if choice.name == "simulated" and gt_depth is None:
-        raise InputError("--mono simulated is a stand-in made from ground truth: "
-                         "give the frame's depth with --gt-depth")
-    predictor = SmlPredictor(checkpoint, device=device, norm=NormStats.parse(norm) if norm is not None else None,
-                             network_size=NetworkSize.parse(network_size))
+        raise InputError(
+            "--mono simulated is a stand-in made from ground truth: give the frame's depth with --gt-depth"
+        )
+    predictor = SmlPredictor(
+        checkpoint,
+        device=device,
+        norm=NormStats.parse(norm) if norm is not None else None,
+        network_size=NetworkSize.parse(network_size),
+    )
     prediction = predictor.prediction_range
     if valid_range is not None:
         valid = depth_range(valid_range.split(","), "--valid-range")
@@ -218,11 +227,17 @@ def infer(
     sparse_valid = read_validity_png(validity) if validity is not None else sparse_depth > 0
     gt = read_depth_file(gt_depth, "ground-truth depth") if gt_depth is not None else None
     ids, ids_path = read_instances(instances, image)
-    for name, path, array in (("sparse depth", sparse, sparse_depth), ("validity map", validity, sparse_valid),
-                              ("ground-truth depth", gt_depth, gt), ("instance ids", ids_path, ids)):
+    for name, path, array in (
+        ("sparse depth", sparse, sparse_depth),
+        ("validity map", validity, sparse_valid),
+        ("ground-truth depth", gt_depth, gt),
+        ("instance ids", ids_path, ids),
+    ):
         if array is not None and array.shape != rgb.shape[:2]:
-            raise InputError(f"{path}: the {name} is {array.shape[1]}x{array.shape[0]}, the image {image} is "
-                             f"{rgb.shape[1]}x{rgb.shape[0]}; they must have the same size")
+            raise InputError(
+                f"{path}: the {name} is {array.shape[1]}x{array.shape[0]}, the image {image} is "
+                f"{rgb.shape[1]}x{rgb.shape[0]}; they must have the same size"
+            )
     estimator = choice.build(device)
     mono_inv = estimator.predict(rgb, name=image.stem, depth=gt, instances=ids)
     aligned = align_and_scaffold(mono_inv, sparse_depth, sparse_valid, valid, prediction)
@@ -233,7 +248,9 @@ def infer(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     stem = image.stem
-    paths = {k: out / f"{stem}_{k}" for k in ("depth.npy", "depth_mm.png", "ga_depth.npy", "picture.png", "result.json")}
+    paths = {
+        k: out / f"{stem}_{k}" for k in ("depth.npy", "depth_mm.png", "ga_depth.npy", "picture.png", "result.json")
+    }
     millimetres = np.rint(sml_depth.astype(np.float64) * MM_PER_M)
     saturated = int(np.sum(millimetres > PNG_MAX_MM))
     write_npy(paths["depth.npy"], sml_depth)
@@ -248,12 +265,20 @@ def infer(
         ply = out / f"{stem}_points.ply"
         write_ply(ply, sml_depth, rgb, K)
     summary = {
-        "image": str(image), "sparse": str(sparse), "validity": str(validity) if validity else None,
-        "checkpoint": str(checkpoint), "mono": estimator.label, "mono_is_stand_in": bool(estimator.is_stand_in),
+        "image": str(image),
+        "sparse": str(sparse),
+        "validity": str(validity) if validity else None,
+        "checkpoint": str(checkpoint),
+        "mono": estimator.label,
+        "mono_is_stand_in": bool(estimator.is_stand_in),
         "instances": str(ids_path) if ids_path is not None else None,
-        "sparse_points": aligned.n_points, "degenerate": aligned.degenerate,
-        "ga": {"scale": float(aligned.ga.scale), "shift": float(aligned.ga.shift),
-               "status": align.AlignStatus(int(aligned.ga.status)).name},
+        "sparse_points": aligned.n_points,
+        "degenerate": aligned.degenerate,
+        "ga": {
+            "scale": float(aligned.ga.scale),
+            "shift": float(aligned.ga.shift),
+            "status": align.AlignStatus(int(aligned.ga.status)).name,
+        },
         "scaffold_status": aligned.scaffold_status.name,
         "normalization": predictor.stats.to_dict(),
         "network": {**predictor.scale_record(), "note": predictor.scale_note()},
@@ -261,8 +286,19 @@ def infer(
         "prediction_range_m": [prediction.min_depth, prediction.max_depth],
         "png_saturated_pixels": saturated,
         "intrinsics": K.tolist() if K is not None else None,
-        "depth_m": {"min": float(sml_depth.min()), "median": float(np.median(sml_depth)), "max": float(sml_depth.max())},
+        "depth_m": {
+            "min": float(sml_depth.min()),
+            "median": float(np.median(sml_depth)),
+            "max": float(sml_depth.max()),
+        },
     }
     atomic_write(paths["result.json"], json.dumps(summary, indent=1) + "\n")
-    return InferResult(paths["depth.npy"], paths["depth_mm.png"], paths["ga_depth.npy"], paths["picture.png"],
-                       paths["result.json"], ply, summary)
+    return InferResult(
+        paths["depth.npy"],
+        paths["depth_mm.png"],
+        paths["ga_depth.npy"],
+        paths["picture.png"],
+        paths["result.json"],
+        ply,
+        summary,
+    )

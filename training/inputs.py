@@ -74,8 +74,9 @@ def align_and_scaffold(
     """Relative inverse depth + sparse metric depth -> GA inverse depth and scale-map scaffolding."""
     mono_inv = np.asarray(mono_inv, np.float32)
     if mono_inv.shape != np.shape(sparse_depth_m):
-        raise InputError(f"monocular depth is {mono_inv.shape}, sparse depth is {np.shape(sparse_depth_m)}; "
-                         "they must match")
+        raise InputError(
+            f"monocular depth is {mono_inv.shape}, sparse depth is {np.shape(sparse_depth_m)}; they must match"
+        )
     sparse_inv, valid = sparse_inverse_depth(sparse_depth_m, sparse_valid, valid_range)
     ga_inv, fit = global_align(mono_inv, sparse_inv, valid, prediction_range)
     scaffolded = scaffold_result(ga_inv, sparse_inv, valid)
@@ -123,8 +124,9 @@ class NormStats:
         try:
             return cls(**{f.name: float(d[f.name]) for f in dataclasses.fields(cls)})
         except (KeyError, TypeError, ValueError):
-            raise InputError(f"{where}: expected normalisation statistics {[f.name for f in dataclasses.fields(cls)]}, "
-                             f"got {d!r}") from None
+            raise InputError(
+                f"{where}: expected normalisation statistics {[f.name for f in dataclasses.fields(cls)]}, got {d!r}"
+            ) from None
 
     @classmethod
     def parse(cls, text: str) -> "NormStats":
@@ -138,8 +140,9 @@ class NormStats:
         return cls(*values)
 
 
-def normalized_inputs(spec: InputSpec, stats: NormStats, ga_inv: np.ndarray, scaffold_unit: np.ndarray,
-                      **images) -> np.ndarray:
+def normalized_inputs(
+    spec: InputSpec, stats: NormStats, ga_inv: np.ndarray, scaffold_unit: np.ndarray, **images
+) -> np.ndarray:
     """The SML's C x H x W input: GA depth and the [0, 1]-rescaled scaffolding standardised with ``stats``, then
     the other named channels, made from ``images`` (rgb=, sparse_valid=; training.sml.stack_inputs). Training and
     inference both build their inputs here."""
@@ -229,8 +232,10 @@ class NetworkSize:
             return cls(text)
         found = re.fullmatch(r"(\d+)x(\d+)", text)
         if not found or any(int(v) % STRIDE or int(v) == 0 for v in found.groups()):
-            raise InputError(f"--network-size {text!r}: expected train, native or HxW with H and W positive "
-                             f"multiples of {STRIDE}, e.g. 288x384")
+            raise InputError(
+                f"--network-size {text!r}: expected train, native or HxW with H and W positive "
+                f"multiples of {STRIDE}, e.g. 288x384"
+            )
         return cls("fixed", (int(found.group(1)), int(found.group(2))))
 
     def __str__(self) -> str:
@@ -273,8 +278,15 @@ class SmlPredictor:
     ``prediction_range`` None: the checkpoint's own depth range. ``norm`` overrides the stored statistics.
     """
 
-    def __init__(self, checkpoint: str | Path, *, prediction_range: DepthRange | None = None, device: str = "cpu",
-                 norm: NormStats | None = None, network_size: NetworkSize | None = None) -> None:
+    def __init__(
+        self,
+        checkpoint: str | Path,
+        *,
+        prediction_range: DepthRange | None = None,
+        device: str = "cpu",
+        norm: NormStats | None = None,
+        network_size: NetworkSize | None = None,
+    ) -> None:
         from training.sml import load_checkpoint, read_checkpoint
 
         path = Path(checkpoint)
@@ -284,8 +296,10 @@ class SmlPredictor:
         self.model = load_checkpoint(path, depth_range=depth_range).to(device).eval()
         self.network = inference_network(self.model)
         if self.model.inputs is None:
-            raise InputError(f"{path}: the checkpoint's {self.model.in_channels} input channels are not named; "
-                             "only ga_depth,scaffolding (2 channels) can be assumed")
+            raise InputError(
+                f"{path}: the checkpoint's {self.model.in_channels} input channels are not named; "
+                "only ga_depth,scaffolding (2 channels) can be assumed"
+            )
         self.inputs: InputSpec = self.model.inputs
         stored = hyper.get("normalization")
         if norm is not None:
@@ -294,9 +308,11 @@ class SmlPredictor:
             self.stats = NormStats.from_dict(stored, f"{path}: hyper_parameters.normalization")
             self.stats_source = "checkpoint"
         else:
-            raise InputError(f"{path}: the checkpoint holds no normalisation statistics (hyper_parameters."
-                             "normalization, written by `visynth train`); give them with "
-                             "--norm GA_MEAN,GA_STD,SCAFFOLD_MEAN,SCAFFOLD_STD")
+            raise InputError(
+                f"{path}: the checkpoint holds no normalisation statistics (hyper_parameters."
+                "normalization, written by `visynth train`); give them with "
+                "--norm GA_MEAN,GA_STD,SCAFFOLD_MEAN,SCAFFOLD_STD"
+            )
         data = hyper.get("data")
         self.trained_with: dict = data if isinstance(data, dict) else {}
         self.train_size = _train_size(self.trained_with, str(path))
@@ -322,16 +338,21 @@ class SmlPredictor:
         used = ", ".join(f"{h}x{w} ({n} frame{'s' if n != 1 else ''})" for (h, w), n in sorted(self.sizes_used.items()))
         trained = f"{self.train_size[0]}x{self.train_size[1]}" if self.train_size else "not recorded"
         mode = self.network_size.mode
-        why = {"train": "the checkpoint's training scale (each frame resized to cover its train size)"
-                        if self.train_size else "native size: the checkpoint records no training scale",
-               "native": "native size (--network-size native)",
-               "fixed": f"a fixed size (--network-size {self.network_size})"}[mode]
+        why = {
+            "train": "the checkpoint's training scale (each frame resized to cover its train size)"
+            if self.train_size
+            else "native size: the checkpoint records no training scale",
+            "native": "native size (--network-size native)",
+            "fixed": f"a fixed size (--network-size {self.network_size})",
+        }[mode]
         return f"SML network size {used or 'none yet'}: {why}; train size {trained}"
 
     def scale_record(self) -> dict:
-        return {"network_size": str(self.network_size),
-                "train_size": list(self.train_size) if self.train_size else None,
-                "sizes_used": [[h, w, n] for (h, w), n in sorted(self.sizes_used.items())]}
+        return {
+            "network_size": str(self.network_size),
+            "train_size": list(self.train_size) if self.train_size else None,
+            "sizes_used": [[h, w, n] for (h, w), n in sorted(self.sizes_used.items())],
+        }
 
     def predict(self, aligned: AlignedInputs, rgb: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """(metric inverse depth, scales), both H x W float32 at the frame's size."""

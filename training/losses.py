@@ -106,8 +106,9 @@ TRIM_FRACTION = 0.2  # the trimmed loss drops the largest 20% residuals of each 
 ALIGNMENTS = ("ls", "trimmed")
 
 
-def fit_scale_shift_batch(pred: torch.Tensor, target: torch.Tensor,
-                          mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def fit_scale_shift_batch(
+    pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Per image, the least-squares (s, t) minimising sum_valid (s pred + t - target)^2 (2x2 normal equations,
     MiDaS's compute_scale_and_shift). Images with a singular system (< 2 distinct valid values) get s = 0, t = 0,
     so they add nothing but a zero-gradient term."""

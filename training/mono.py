@@ -172,7 +172,7 @@ def _train_mono_checkpoint(state: dict) -> dict | None:
     """The network state of a `visynth train-mono` checkpoint (Lightning, `model.`-prefixed), else None."""
     inner = state.get("state_dict") if isinstance(state, dict) else None
     if isinstance(inner, dict) and inner and all(k.startswith(sml.CHECKPOINT_PREFIX) for k in inner):
-        return {k[len(sml.CHECKPOINT_PREFIX):]: v for k, v in inner.items()}
+        return {k[len(sml.CHECKPOINT_PREFIX) :]: v for k, v in inner.items()}
     return None
 
 
@@ -201,8 +201,10 @@ def load_visynth_mono(path: str | Path) -> tuple[MidasSmall, dict]:
     state = _train_mono_checkpoint(checkpoint)
     saved = (checkpoint.get("hyper_parameters") or {}).get("mono") if isinstance(checkpoint, dict) else None
     if state is None or not isinstance(saved, dict) or not isinstance(saved.get("network"), dict):
-        raise InputError(f"{path}: not a `visynth train-mono` checkpoint (no 'model.*' state_dict with "
-                         "hyper_parameters['mono']['network']); for MiDaS weights use midas_small:FILE")
+        raise InputError(
+            f"{path}: not a `visynth train-mono` checkpoint (no 'model.*' state_dict with "
+            "hyper_parameters['mono']['network']); for MiDaS weights use midas_small:FILE"
+        )
     try:
         config = MidasNetConfig(**saved["network"])
     except TypeError as error:
@@ -397,7 +399,9 @@ class PrecomputedEstimator(MonoEstimator):
     A map of another size with the same aspect ratio is resized to the image (bicubic).
     """
 
-    def __init__(self, folder: str | Path, kind: str = "inverse_depth", png_scale: float = 1.0, label: str | None = None):
+    def __init__(
+        self, folder: str | Path, kind: str = "inverse_depth", png_scale: float = 1.0, label: str | None = None
+    ):
         self.folder = Path(folder)
         if not self.folder.is_dir():
             raise InputError(f"{self.folder}: precomputed depth folder not found")
@@ -587,7 +591,9 @@ MONO_KINDS = {
 
 
 def mono_grammar() -> str:
-    return " | ".join(name + ("[:SEED]" if not k.required else f":{k.option.upper()}") for name, k in MONO_KINDS.items())
+    return " | ".join(
+        name + ("[:SEED]" if not k.required else f":{k.option.upper()}") for name, k in MONO_KINDS.items()
+    )
 
 
 def _error_settings(text: str, errors_text: str) -> dict:
@@ -602,8 +608,10 @@ def _error_settings(text: str, errors_text: str) -> dict:
         except yaml.YAMLError:
             value = None
         if not eq or isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise InputError(f"--mono {text!r}: stand-in errors are KEY=NUMBER pairs, e.g. "
-                             "simulated:0:scale_field=0.15,object_push=0.15")
+            raise InputError(
+                f"--mono {text!r}: stand-in errors are KEY=NUMBER pairs, e.g. "
+                "simulated:0:scale_field=0.15,object_push=0.15"
+            )
         out[key] = value
     return out
 

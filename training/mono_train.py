@@ -83,11 +83,15 @@ class MonoSource:
     def __post_init__(self) -> None:
         _positive_float(self.weight, f"data source {self.kind} ({self.root}): weight")
         if self.no_surface not in NO_SURFACE:
-            raise InputError(f"data source {self.kind} ({self.root}): no_surface must be one of {list(NO_SURFACE)}, "
-                             f"got {self.no_surface!r}")
+            raise InputError(
+                f"data source {self.kind} ({self.root}): no_surface must be one of {list(NO_SURFACE)}, "
+                f"got {self.no_surface!r}"
+            )
         if self.no_surface == "zero" and self.kind != "visynth":
-            raise InputError(f"data source {self.kind} ({self.root}): no_surface: zero is for rendered visynth data "
-                             "only (a 0 in real depth is a sensor hole, not the sky)")
+            raise InputError(
+                f"data source {self.kind} ({self.root}): no_surface: zero is for rendered visynth data "
+                "only (a 0 in real depth is a sensor hole, not the sky)"
+            )
         from training.sources import SOURCE_KINDS
 
         if self.kind not in SOURCE_KINDS:
@@ -112,8 +116,14 @@ class MonoSource:
 
         from training.sources import frame_groups
 
-        groups = frame_groups(self.kind, self.root, self.split, density=self.density, splits_file=self.splits_file,
-                              sequences=self.sequences)
+        groups = frame_groups(
+            self.kind,
+            self.root,
+            self.split,
+            density=self.density,
+            splits_file=self.splits_file,
+            sequences=self.sequences,
+        )
         count = sum(g.length for g in groups)
         if self.max_frames is not None:
             count = min(count, self.max_frames)
@@ -167,8 +177,9 @@ class MonoDataConfig:
         object.__setattr__(self, "valid_range", _pair(self.valid_range, "data.valid_range"))
         object.__setattr__(self, "train_size", _size(self.train_size, "data.train_size"))
         if any(v % sml.STRIDE for v in self.train_size):
-            raise InputError(f"data.train_size: height and width must be multiples of {sml.STRIDE}, "
-                             f"got {list(self.train_size)}")
+            raise InputError(
+                f"data.train_size: height and width must be multiples of {sml.STRIDE}, got {list(self.train_size)}"
+            )
         if self.cache_size is not None:
             object.__setattr__(self, "cache_size", _size(self.cache_size, "data.cache_size"))
         for name, minimum in (("batch_size", 2), ("num_workers", 0)):
@@ -189,9 +200,14 @@ class MonoDataConfig:
                 raise InputError(f"{where}: data.sources: expected a list of sources, got {type(value).__name__}")
             return tuple(source(f"data.sources[{i}]")(v) for i, v in enumerate(value))
 
-        return dataclass_from_mapping(cls, mapping, f"{where}: data", sources=sources, val=source("data.val"),
-                                      augment=lambda v: dataclass_from_mapping(AugmentConfig, v,
-                                                                               f"{where}: data.augment"))
+        return dataclass_from_mapping(
+            cls,
+            mapping,
+            f"{where}: data",
+            sources=sources,
+            val=source("data.val"),
+            augment=lambda v: dataclass_from_mapping(AugmentConfig, v, f"{where}: data.augment"),
+        )
 
 
 @dataclass(frozen=True)
@@ -250,7 +266,9 @@ class MonoTrainConfig:
         trainer = {"out_dir": "runs/mono", **(mapping.get("trainer") or {})}
         optim = {"lr": 1e-4, "step_epochs": 10, **(mapping.get("optim") or {})}
         return dataclass_from_mapping(
-            cls, {**mapping, "trainer": trainer, "optim": optim, "source": source}, source,
+            cls,
+            {**mapping, "trainer": trainer, "optim": optim, "source": source},
+            source,
             data=lambda v: MonoDataConfig.from_mapping(v, source),
             model=lambda v: dataclass_from_mapping(MonoModelConfig, v, f"{source}: model"),
             loss=lambda v: dataclass_from_mapping(LossConfig, v, f"{source}: loss"),
@@ -275,8 +293,9 @@ def load_mono_config(path: str | os.PathLike) -> MonoTrainConfig:
 # ------------------------------------------------------------------------------------------- cache
 
 
-def target_inverse(depth_m: np.ndarray, valid_range: tuple[float, float],
-                   no_surface: str) -> tuple[np.ndarray, np.ndarray]:
+def target_inverse(
+    depth_m: np.ndarray, valid_range: tuple[float, float], no_surface: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Ground truth metres -> (inverse depth, validity): valid inside the range; depth 0 with no_surface 'zero'
     is valid with inverse depth 0."""
     depth = np.asarray(depth_m, np.float32)
@@ -288,12 +307,22 @@ def target_inverse(depth_m: np.ndarray, valid_range: tuple[float, float],
     return inverse, valid
 
 
-def mono_cache_path(cache_dir: str | os.PathLike, source: MonoSource, size: tuple[int, int] | None,
-                    valid_range: tuple[float, float], seed: int) -> Path:
-    spec = {"format": CACHE_FORMAT, "version": CACHE_VERSION,
-            "source": dataclasses.asdict(source.resolved()),
-            "no_surface": source.no_surface, "size": list(size) if size else None, "valid_range": list(valid_range),
-            "seed": seed}
+def mono_cache_path(
+    cache_dir: str | os.PathLike,
+    source: MonoSource,
+    size: tuple[int, int] | None,
+    valid_range: tuple[float, float],
+    seed: int,
+) -> Path:
+    spec = {
+        "format": CACHE_FORMAT,
+        "version": CACHE_VERSION,
+        "source": dataclasses.asdict(source.resolved()),
+        "no_surface": source.no_surface,
+        "size": list(size) if size else None,
+        "valid_range": list(valid_range),
+        "seed": seed,
+    }
     digest = hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()[:16]
     return Path(cache_dir).expanduser().resolve() / f"mono-cache-{digest}.h5"
 
@@ -327,8 +356,10 @@ def build_mono_cache(source: MonoSource, cache_dir, size, valid_range, seed: int
                 f.create_dataset("valid", (n, *shape), bool, chunks=(1, *shape), compression="lzf")
                 f.create_dataset("names", (n,), h5py.string_dtype())
             elif shape != f["inv"].shape[1:]:
-                raise InputError(f"{sample.name}: frame is {sample.width}x{sample.height} but earlier frames of "
-                                 f"{source.root} are {f['inv'].shape[2]}x{f['inv'].shape[1]}; set data.cache_size")
+                raise InputError(
+                    f"{sample.name}: frame is {sample.width}x{sample.height} but earlier frames of "
+                    f"{source.root} are {f['inv'].shape[2]}x{f['inv'].shape[1]}; set data.cache_size"
+                )
             inverse, valid = target_inverse(sample.depth_gt_m, valid_range, source.no_surface)
             valid = resize_nearest(valid, shape)
             f["inv"][k] = np.where(valid, resize_nearest(inverse, shape), 0)
@@ -339,8 +370,10 @@ def build_mono_cache(source: MonoSource, cache_dir, size, valid_range, seed: int
             bar.update()
         bar.close()
         if empty == n:
-            raise InputError(f"{source.root}: none of the {n} {source.kind} frames has ground-truth depth inside "
-                             f"{list(valid_range)} m; monocular training needs ground truth")
+            raise InputError(
+                f"{source.root}: none of the {n} {source.kind} frames has ground-truth depth inside "
+                f"{list(valid_range)} m; monocular training needs ground truth"
+            )
         f.attrs["empty_frames"] = empty
         f.attrs["complete"] = True
     return path
@@ -354,8 +387,11 @@ def _augment_rgb(rgb: np.ndarray, aug: AugmentConfig, rng: np.random.Generator) 
     from sim.realism import RealismSettings, expose, srgb_to_linear
 
     photons = float(rng.uniform(*aug.photons_at_white)) if aug.photons_at_white else None
-    settings = RealismSettings(exposure_ev=float(rng.uniform(-aug.exposure_ev, aug.exposure_ev)),
-                               photons_at_white=photons, read_noise=float(rng.uniform(0, aug.read_noise)))
+    settings = RealismSettings(
+        exposure_ev=float(rng.uniform(-aug.exposure_ev, aug.exposure_ev)),
+        photons_at_white=photons,
+        read_noise=float(rng.uniform(0, aug.read_noise)),
+    )
     linear = srgb_to_linear(rgb)
     if aug.saturation > 0:
         gray = linear.mean(axis=2, keepdims=True)
@@ -380,8 +416,9 @@ class MonoFrames(torch.utils.data.Dataset):
     otherwise a centre crop of the covering size.
     """
 
-    def __init__(self, paths: list[Path], size: tuple[int, int], augment: AugmentConfig | None = None,
-                 seed: int = 0) -> None:
+    def __init__(
+        self, paths: list[Path], size: tuple[int, int], augment: AugmentConfig | None = None, seed: int = 0
+    ) -> None:
         import h5py
 
         self.paths = [Path(p) for p in paths]
@@ -442,14 +479,18 @@ class MonoFrames(torch.utils.data.Dataset):
         inv = np.where(valid, resize_nearest(inv, full), 0)
 
         def cut(a):
-            a = a[top:top + height, left:left + width]
+            a = a[top : top + height, left : left + width]
             return np.ascontiguousarray(a[:, ::-1] if flip else a)
 
         rgb, inv, valid = cut(rgb), cut(inv), cut(valid)
         if rng is not None:
             rgb = _augment_rgb(rgb, self.augment, rng)
-        return {"x": to_network_input(rgb), "target_inv": torch.from_numpy(inv.astype(np.float32))[None],
-                "target_valid": torch.from_numpy(valid.astype(bool))[None], "index": index}
+        return {
+            "x": to_network_input(rgb),
+            "target_inv": torch.from_numpy(inv.astype(np.float32))[None],
+            "target_valid": torch.from_numpy(valid.astype(bool))[None],
+            "index": index,
+        }
 
 
 def mean_inverse_depth_image(frames: MonoFrames, progress: bool = False) -> np.ndarray:
@@ -494,8 +535,9 @@ class MonoDataModule(L.LightningDataModule):
     def setup(self, stage: str | None = None) -> None:
         if not self.train_paths:
             d = self.config.data
-            self.train_paths = [mono_cache_path(d.cache_dir, s, d.cache_size, d.valid_range, self.config.seed)
-                                for s in d.sources]
+            self.train_paths = [
+                mono_cache_path(d.cache_dir, s, d.cache_size, d.valid_range, self.config.seed) for s in d.sources
+            ]
             if d.val is not None:
                 self.val_path = mono_cache_path(d.cache_dir, d.val, d.cache_size, d.valid_range, self.config.seed)
         d = self.config.data
@@ -515,9 +557,15 @@ class MonoDataModule(L.LightningDataModule):
 
     def _loader(self, dataset, sampler=None):
         workers = self.config.data.num_workers
-        return torch.utils.data.DataLoader(dataset, batch_size=self.config.data.batch_size, sampler=sampler,
-                                           num_workers=workers, persistent_workers=False, drop_last=sampler is not None,
-                                           pin_memory=torch.cuda.is_available())
+        return torch.utils.data.DataLoader(
+            dataset,
+            batch_size=self.config.data.batch_size,
+            sampler=sampler,
+            num_workers=workers,
+            persistent_workers=False,
+            drop_last=sampler is not None,
+            pin_memory=torch.cuda.is_available(),
+        )
 
     def train_dataloader(self):
         self.train_set.epoch = self.trainer.current_epoch if self.trainer is not None else 0
@@ -554,19 +602,33 @@ class MonoModule(L.LightningModule):
         self.loss = config.loss
         self.optim = config.optim
         self.max_depth = config.data.valid_range[1]
-        self.save_hyperparameters({"mono": {"network": m.network().to_dict(),
-                                            "input_bound": max(config.data.train_size),
-                                            "train_size": list(config.data.train_size),
-                                            "valid_range": list(config.data.valid_range)},
-                                   "loss": dataclasses.asdict(config.loss), "optim": dataclasses.asdict(config.optim)})
+        self.save_hyperparameters(
+            {
+                "mono": {
+                    "network": m.network().to_dict(),
+                    "input_bound": max(config.data.train_size),
+                    "train_size": list(config.data.train_size),
+                    "valid_range": list(config.data.valid_range),
+                },
+                "loss": dataclasses.asdict(config.loss),
+                "optim": dataclasses.asdict(config.optim),
+            }
+        )
 
     def forward(self, x):
         return self.model(x)
 
     def _terms(self, batch):
         pred = self.model(batch["x"])
-        terms = ssi_loss(pred, batch["target_inv"][:, 0], batch["target_valid"][:, 0], self.loss.alignment,
-                         self.loss.gradient_weight, self.loss.gradient_scales, self.loss.trim)
+        terms = ssi_loss(
+            pred,
+            batch["target_inv"][:, 0],
+            batch["target_valid"][:, 0],
+            self.loss.alignment,
+            self.loss.gradient_weight,
+            self.loss.gradient_scales,
+            self.loss.trim,
+        )
         return pred, terms
 
     def training_step(self, batch, batch_idx):
@@ -586,8 +648,13 @@ class MonoModule(L.LightningModule):
 
     def configure_optimizers(self):
         fused = self.device.type in ("cpu", "cuda")
-        optimizer = torch.optim.AdamW(self.model.parameters(), lr=self.optim.lr, betas=self.optim.betas,
-                                      weight_decay=self.optim.weight_decay, fused=fused)
+        optimizer = torch.optim.AdamW(
+            self.model.parameters(),
+            lr=self.optim.lr,
+            betas=self.optim.betas,
+            weight_decay=self.optim.weight_decay,
+            fused=fused,
+        )
         scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=self.optim.step_epochs, gamma=self.optim.gamma)
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "epoch"}}
 
@@ -630,17 +697,21 @@ def check_mono_resume(path: str | os.PathLike, config: MonoModelConfig) -> Path:
     checkpoint = sml.read_checkpoint(path)
     missing = [k for k in ("state_dict", "optimizer_states", "loops", "epoch", "global_step") if k not in checkpoint]
     if missing:
-        raise InputError(f"{path}: not a Lightning training checkpoint (no {', '.join(missing)}), so training cannot "
-                         "resume from it; to start from its weights set model.init_weights instead")
+        raise InputError(
+            f"{path}: not a Lightning training checkpoint (no {', '.join(missing)}), so training cannot "
+            "resume from it; to start from its weights set model.init_weights instead"
+        )
     network, _ = load_visynth_mono(path)
     if network.config != config.network():
-        raise InputError(f"{path}: the checkpoint's network is {network.config}; "
-                         f"the config asks for {config.network()}")
+        raise InputError(
+            f"{path}: the checkpoint's network is {network.config}; the config asks for {config.network()}"
+        )
     return path
 
 
-def run_mono_training(config: MonoTrainConfig, resume: str | os.PathLike | None = None,
-                      progress: bool | None = None) -> MonoTrainResult:
+def run_mono_training(
+    config: MonoTrainConfig, resume: str | os.PathLike | None = None, progress: bool | None = None
+) -> MonoTrainResult:
     progress = config.trainer.progress_bar if progress is None else progress
     L.seed_everything(config.seed, workers=True, verbose=False)
     if resume is not None:
@@ -656,5 +727,11 @@ def run_mono_training(config: MonoTrainConfig, resume: str | os.PathLike | None 
     exported = None
     if trainer.is_global_zero and config.model.network().is_official:
         exported = save_midas_small(module.model, out / "midas_small.pt")
-    return MonoTrainResult(kept, exported, trainer.current_epoch, trainer.global_step,
-                           Path(trainer.log_dir) if trainer.log_dir else None, trainer.is_global_zero)
+    return MonoTrainResult(
+        kept,
+        exported,
+        trainer.current_epoch,
+        trainer.global_step,
+        Path(trainer.log_dir) if trainer.log_dir else None,
+        trainer.is_global_zero,
+    )

@@ -139,7 +139,9 @@ def knots_from_maps(ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarra
     ga_inv, sparse_inv, valid = np.asarray(ga_inv), np.asarray(sparse_inv), np.asarray(valid)
     valid = _check_maps(ga_inv, sparse_inv, valid)
     index = np.flatnonzero(valid)
-    values = _knot_values(ga_inv.reshape(-1)[index].astype(np.float64), sparse_inv.reshape(-1)[index].astype(np.float64))
+    values = _knot_values(
+        ga_inv.reshape(-1)[index].astype(np.float64), sparse_inv.reshape(-1)[index].astype(np.float64)
+    )
     rows, cols = np.divmod(index, valid.shape[1])
     return Knots(xy=np.column_stack([cols, rows]).astype(np.int64, copy=False), values=values)
 

@@ -390,7 +390,12 @@ class ScaleMapLearner(nn.Module):
         return scales, shift
 
     def forward(self, x: torch.Tensor, ga_inv: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        if ga_inv.ndim != 4 or ga_inv.shape[1] != 1 or ga_inv.shape[0] != x.shape[0] or ga_inv.shape[-2:] != x.shape[-2:]:
+        if (
+            ga_inv.ndim != 4
+            or ga_inv.shape[1] != 1
+            or ga_inv.shape[0] != x.shape[0]
+            or ga_inv.shape[-2:] != x.shape[-2:]
+        ):
             raise InputError(
                 f"SML: GA inverse depth must be B x 1 x H x W matching the input {tuple(x.shape)}, "
                 f"got {tuple(ga_inv.shape)}"
@@ -490,7 +495,7 @@ def _network_state(checkpoint: dict, path: Path) -> dict:
             f"{path}: {len(foreign)} key(s) outside '{CHECKPOINT_PREFIX}*', e.g. {_describe_keys(foreign)}; "
             "an SML checkpoint holds only the network under 'model.'"
         )
-    return {k[len(CHECKPOINT_PREFIX):]: v for k, v in state.items()}
+    return {k[len(CHECKPOINT_PREFIX) :]: v for k, v in state.items()}
 
 
 def load_checkpoint(

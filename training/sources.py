@@ -67,22 +67,30 @@ class SourceConfig:
             object.__setattr__(self, "sequences", tuple(str(s) for s in self.sequences))
         if self.max_frames is not None and (not isinstance(self.max_frames, int) or self.max_frames < 1):
             raise InputError(f"data source {self.kind}: max_frames must be a positive integer, got {self.max_frames!r}")
-        needs_sparse = {"visynth": "a stored sparse set name (e.g. uniform_50_gt) or a recipe PATTERN:POINTS[:SOURCE]",
-                        "tartanair": "a sim.sparse recipe PATTERN:POINTS[:SOURCE], e.g. vins:150:gt",
-                        "nyuv2": "a protocol uniform:N or harris_kmeans:N"}
+        needs_sparse = {
+            "visynth": "a stored sparse set name (e.g. uniform_50_gt) or a recipe PATTERN:POINTS[:SOURCE]",
+            "tartanair": "a sim.sparse recipe PATTERN:POINTS[:SOURCE], e.g. vins:150:gt",
+            "nyuv2": "a protocol uniform:N or harris_kmeans:N",
+        }
         if self.kind in needs_sparse and not self.sparse:
             raise InputError(f"data source {self.kind} ({self.root}): 'sparse' is required: {needs_sparse[self.kind]}")
         if self.kind == "tartanair" and not is_recipe(self.sparse):
-            raise InputError(f"data source tartanair ({self.root}): sparse {self.sparse!r} is not a recipe; "
-                             f"expected {needs_sparse['tartanair']}")
+            raise InputError(
+                f"data source tartanair ({self.root}): sparse {self.sparse!r} is not a recipe; "
+                f"expected {needs_sparse['tartanair']}"
+            )
         if self.kind == "void":
             if self.sparse and not is_recipe(self.sparse):
-                raise InputError(f"data source void ({self.root}): sparse {self.sparse!r}: VOID ships its own sparse "
-                                 "depth (choose it with 'density'); 'sparse' may only be a recipe "
-                                 "PATTERN:POINTS[:SOURCE]")
+                raise InputError(
+                    f"data source void ({self.root}): sparse {self.sparse!r}: VOID ships its own sparse "
+                    "depth (choose it with 'density'); 'sparse' may only be a recipe "
+                    "PATTERN:POINTS[:SOURCE]"
+                )
             if self.density not in VOID_DENSITIES:
-                raise InputError(f"data source void ({self.root}): density must be one of {list(VOID_DENSITIES)}, "
-                                 f"got {self.density!r}")
+                raise InputError(
+                    f"data source void ({self.root}): density must be one of {list(VOID_DENSITIES)}, "
+                    f"got {self.density!r}"
+                )
         if self.kind in ("void", "nyuv2") and self.split is None:
             raise InputError(f"data source {self.kind} ({self.root}): 'split' is required (train or test)")
 
@@ -109,8 +117,9 @@ class SourceFrame:
 
     def mono_inverse_depth(self, estimator) -> np.ndarray:
         """This frame through a training.mono estimator (the stand-in also gets the ground truth and the ids)."""
-        return estimator.predict(self.sample.rgb, name=self.mono_name, depth=self.sample.depth_gt_m,
-                                 instances=self.instances)
+        return estimator.predict(
+            self.sample.rgb, name=self.mono_name, depth=self.sample.depth_gt_m, instances=self.instances
+        )
 
 
 @dataclass(frozen=True)
@@ -184,19 +193,29 @@ def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None) -> SourceFram
     depth_file = depth_path(seq.root, i)
     depth = np.asarray(frame.depth)
     if depth.dtype.kind != "f" or depth.shape != frame.rgb.shape[:2]:
-        raise InputError(f"{depth_file}: expected float metres of shape {frame.rgb.shape[:2]}, "
-                         f"got {depth.dtype} {depth.shape}")
+        raise InputError(
+            f"{depth_file}: expected float metres of shape {frame.rgb.shape[:2]}, got {depth.dtype} {depth.shape}"
+        )
     depth = check_depth_finite(depth.astype(np.float32, copy=False), str(depth_file))
     sparse = valid = None
     if sparse_name is not None:
         sparse, valid = read_sparse(seq.root, sparse_name, i)
         if sparse.shape != depth.shape or valid.shape != depth.shape:
-            raise InputError(f"{seq.root / 'sparse' / sparse_name}: frame {i:06d} is "
-                             f"{sparse.shape[1]}x{sparse.shape[0]} (validity {valid.shape[1]}x{valid.shape[0]}), "
-                             f"the image is {depth.shape[1]}x{depth.shape[0]}")
+            raise InputError(
+                f"{seq.root / 'sparse' / sparse_name}: frame {i:06d} is "
+                f"{sparse.shape[1]}x{sparse.shape[0]} (validity {valid.shape[1]}x{valid.shape[0]}), "
+                f"the image is {depth.shape[1]}x{depth.shape[0]}"
+            )
     instances = frame.instance if frame.instance is not None and frame.instance.shape == depth.shape else None
-    sample = DepthSample(name=f"{rel}/{i:06d}", rgb=frame.rgb, depth_gt_m=depth, K=np.asarray(seq.K, np.float64),
-                         sparse_depth_m=sparse, sparse_valid=valid, pose=np.asarray(frame.T_world_cam, np.float64))
+    sample = DepthSample(
+        name=f"{rel}/{i:06d}",
+        rgb=frame.rgb,
+        depth_gt_m=depth,
+        K=np.asarray(seq.K, np.float64),
+        sparse_depth_m=sparse,
+        sparse_valid=valid,
+        pose=np.asarray(frame.T_world_cam, np.float64),
+    )
     return SourceFrame(sample, instances)
 
 
@@ -208,23 +227,35 @@ def _visynth_groups(root: Path, split: str | None, sparse_name: str | None, note
         seq = load_sequence(folder)
         if sparse_name is not None and sparse_name not in stored_sparse_sets(seq.root):
             present = stored_sparse_sets(seq.root)
-            raise InputError(f"{seq.root}: no sparse set {sparse_name!r} (has {', '.join(present) or 'none'}; make one "
-                             "with `visynth sparsify` or `visynth generate --sparse`, or give a recipe PATTERN:POINTS)")
+            raise InputError(
+                f"{seq.root}: no sparse set {sparse_name!r} (has {', '.join(present) or 'none'}; make one "
+                "with `visynth sparsify` or `visynth generate --sparse`, or give a recipe PATTERN:POINTS)"
+            )
         rel = seq.root.relative_to(root).as_posix() if seq.root != root else seq.root.name
 
         def frames(seq=seq, rel=rel):
             return (_visynth_frame(seq, rel, i, sparse_name) for i in range(len(seq)))
 
-        groups.append(FrameGroup(rel, np.asarray(seq.K, np.float64), len(seq), frames, np.asarray(seq.poses), sequence=seq))
+        groups.append(
+            FrameGroup(rel, np.asarray(seq.K, np.float64), len(seq), frames, np.asarray(seq.poses), sequence=seq)
+        )
     return groups
 
 
 # ------------------------------------------------------------------------------------------- groups per dataset
 
 
-def frame_groups(kind: str, root: str | Path, split: str | None = None, *, stored: str | None = None,
-                 density: int = 150, splits_file: str | None = None, sequences: tuple[str, ...] | None = None,
-                 notes: list[str] | None = None) -> list[FrameGroup]:
+def frame_groups(
+    kind: str,
+    root: str | Path,
+    split: str | None = None,
+    *,
+    stored: str | None = None,
+    density: int = 150,
+    splits_file: str | None = None,
+    sequences: tuple[str, ...] | None = None,
+    notes: list[str] | None = None,
+) -> list[FrameGroup]:
     """A dataset's frames with ground truth, grouped by sequence. visynth frames carry the points of the stored
     set ``stored`` (if given); VOID frames carry the release's own points at ``density``."""
     notes = [] if notes is None else notes
@@ -238,6 +269,7 @@ def frame_groups(kind: str, root: str | Path, split: str | None = None, *, store
         data = TartanAirDataset(root, sequences)
         groups, start = [], 0
         for sequence in data.sequences:
+
             def frames(start=start, n=len(sequence)):
                 return (SourceFrame(data[start + i]) for i in range(n))
 
@@ -254,8 +286,11 @@ def frame_groups(kind: str, root: str | Path, split: str | None = None, *, store
         for key, members in itertools.groupby(range(len(keys)), key=lambda i: keys[i]):
             members = list(members)
             files = [data.frames[i] for i in members]
-            poses = (np.stack([read_pose(f.absolute_pose) for f in files])
-                     if all(f.absolute_pose is not None for f in files) else None)
+            poses = (
+                np.stack([read_pose(f.absolute_pose) for f in files])
+                if all(f.absolute_pose is not None for f in files)
+                else None
+            )
 
             def frames(members=members):
                 return (SourceFrame(data[i]) for i in members)
@@ -265,8 +300,16 @@ def frame_groups(kind: str, root: str | Path, split: str | None = None, *, store
     from training.datasets.nyuv2 import NyuV2Dataset
 
     data = NyuV2Dataset(root, split, splits_file)
-    return [FrameGroup("nyuv2", data[0].K if len(data) else np.eye(3), len(data),
-                       lambda: (SourceFrame(data[i]) for i in range(len(data))), None, is_sequence=False)]
+    return [
+        FrameGroup(
+            "nyuv2",
+            data[0].K if len(data) else np.eye(3),
+            len(data),
+            lambda: (SourceFrame(data[i]) for i in range(len(data))),
+            None,
+            is_sequence=False,
+        )
+    ]
 
 
 # ------------------------------------------------------------------------------------------- sparse depth
@@ -293,8 +336,9 @@ def sequence_seed(seed: int, key: str) -> int:
     return int(stream(seed, "sparse", key).integers(2**31 - 1))
 
 
-def with_sparse(groups: list[FrameGroup], spec, seed: int, max_frames: int | None = None,
-                notes: list[str] | None = None) -> FrameSource:
+def with_sparse(
+    groups: list[FrameGroup], spec, seed: int, max_frames: int | None = None, notes: list[str] | None = None
+) -> FrameSource:
     """The groups' frames with sparse depth drawn by ``spec``: a sim.sparse recipe (SparsifySpec) run along each
     group, or a per-frame protocol (a SparseProtocol); ``spec`` None keeps the frames' own points."""
     from sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, iter_sparsify
@@ -303,12 +347,18 @@ def with_sparse(groups: list[FrameGroup], spec, seed: int, max_frames: int | Non
     length = min(total, max_frames) if max_frames else total
     recipe = isinstance(spec, SparsifySpec)
     if recipe and spec.pattern not in SAMPLED_PATTERNS and not all(g.is_sequence for g in groups):
-        raise InputError(f"sparse pattern {spec.pattern!r} tracks points along a sequence; this dataset's frames are "
-                         f"single images (use a sampled pattern: {', '.join(SAMPLED_PATTERNS)})")
+        raise InputError(
+            f"sparse pattern {spec.pattern!r} tracks points along a sequence; this dataset's frames are "
+            f"single images (use a sampled pattern: {', '.join(SAMPLED_PATTERNS)})"
+        )
 
     def with_points(frame: SourceFrame, depth_m, valid, requested) -> SourceFrame:
-        sample = dataclasses.replace(frame.sample, sparse_depth_m=depth_m.astype(np.float32),
-                                     sparse_valid=valid.astype(bool), sparse_requested=requested)
+        sample = dataclasses.replace(
+            frame.sample,
+            sparse_depth_m=depth_m.astype(np.float32),
+            sparse_valid=valid.astype(bool),
+            sparse_requested=requested,
+        )
         return dataclasses.replace(frame, sample=sample)
 
     def iterate():
@@ -332,8 +382,14 @@ def with_sparse(groups: list[FrameGroup], spec, seed: int, max_frames: int | Non
                 poses = group.poses[:count] if tracked else None
                 # Three views of one lazy stream (each file is read once): images, depths, and the frames themselves.
                 for_rgb, for_depth, for_frame = itertools.tee(frames, 3)
-                sparse = iter_sparsify((f.sample.rgb for f in for_rgb), (f.sample.depth_gt_m for f in for_depth),
-                                       group.K, poses, group_spec, sequence=group.sequence)
+                sparse = iter_sparsify(
+                    (f.sample.rgb for f in for_rgb),
+                    (f.sample.depth_gt_m for f in for_depth),
+                    group.K,
+                    poses,
+                    group_spec,
+                    sequence=group.sequence,
+                )
                 for frame, drawn in zip(for_frame, sparse):
                     yield with_points(frame, drawn.depth, drawn.valid, drawn.requested)
 
@@ -345,10 +401,19 @@ def open_source(config: SourceConfig, seed: int = 0) -> FrameSource:
     notes: list[str] = []
     config = config.resolved()
     stored = config.sparse if config.kind == "visynth" and not is_recipe(config.sparse) else None
-    groups = frame_groups(config.kind, config.root, config.split, stored=stored, density=config.density,
-                          splits_file=config.splits_file, sequences=config.sequences, notes=notes)
-    source = with_sparse(groups, sparse_spec(config.sparse, config.kind) if config.sparse else None, seed,
-                         config.max_frames, notes)
+    groups = frame_groups(
+        config.kind,
+        config.root,
+        config.split,
+        stored=stored,
+        density=config.density,
+        splits_file=config.splits_file,
+        sequences=config.sequences,
+        notes=notes,
+    )
+    source = with_sparse(
+        groups, sparse_spec(config.sparse, config.kind) if config.sparse else None, seed, config.max_frames, notes
+    )
     if len(source) == 0:
         raise InputError(f"{config.root}: the {config.kind} source has no frames")
     return source

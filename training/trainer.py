@@ -171,12 +171,19 @@ class TrainConfig:
     def from_mapping(cls, mapping: Any, source: str) -> "TrainConfig":
         if not isinstance(mapping, dict) or "data" not in mapping:
             raise InputError(f"{source}: expected a mapping with at least a 'data:' section")
+
         def load(section, kind):
             return lambda v: dataclass_from_mapping(kind, v, f"{source}: {section}")
 
-        values = load_sections({**mapping, "source": source}, source, data=lambda v: DataConfig.from_mapping(v, source),
-                               model=load("model", ModelConfig), optim=load("optim", OptimConfig),
-                               trainer=load("trainer", TrainerConfig), checkpoint=load("checkpoint", CheckpointConfig))
+        values = load_sections(
+            {**mapping, "source": source},
+            source,
+            data=lambda v: DataConfig.from_mapping(v, source),
+            model=load("model", ModelConfig),
+            optim=load("optim", OptimConfig),
+            trainer=load("trainer", TrainerConfig),
+            checkpoint=load("checkpoint", CheckpointConfig),
+        )
         return dataclass_from_mapping(cls, values, source)
 
     def precompute_spec(self) -> PrecomputeSpec:
@@ -231,8 +238,12 @@ class SMLDataModule(L.LightningDataModule):
     def _loader(self, dataset, shuffle: bool):
         workers = self.config.data.num_workers
         return torch.utils.data.DataLoader(
-            dataset, batch_size=self.config.data.batch_size, shuffle=shuffle, num_workers=workers,
-            persistent_workers=workers > 0, pin_memory=torch.cuda.is_available(),
+            dataset,
+            batch_size=self.config.data.batch_size,
+            shuffle=shuffle,
+            num_workers=workers,
+            persistent_workers=workers > 0,
+            pin_memory=torch.cuda.is_available(),
         )
 
     def train_dataloader(self):
@@ -245,16 +256,23 @@ class SMLDataModule(L.LightningDataModule):
 def build_network(config: ModelConfig) -> sml.ScaleMapLearner:
     if config.init_checkpoint is not None:
         network = sml.load_checkpoint(config.init_checkpoint, depth_range=config.depth_range)
-        wanted = sml.ScaleMapLearner.for_inputs(config.spec, shift_head=config.shift_head,
-                                                depth_range=config.depth_range).config()
+        wanted = sml.ScaleMapLearner.for_inputs(
+            config.spec, shift_head=config.shift_head, depth_range=config.depth_range
+        ).config()
         if network.in_channels != wanted["in_channels"] or network.has_shift_head != config.shift_head:
-            raise InputError(f"{config.init_checkpoint}: the checkpoint has {network.in_channels} input channel(s) and "
-                             f"shift head {network.has_shift_head}; the config asks for {list(config.inputs)} "
-                             f"({wanted['in_channels']}) and shift head {config.shift_head}")
+            raise InputError(
+                f"{config.init_checkpoint}: the checkpoint has {network.in_channels} input channel(s) and "
+                f"shift head {network.has_shift_head}; the config asks for {list(config.inputs)} "
+                f"({wanted['in_channels']}) and shift head {config.shift_head}"
+            )
         network.inputs = config.spec
         return network.train()
-    return sml.ScaleMapLearner.for_inputs(config.spec, shift_head=config.shift_head, depth_range=config.depth_range,
-                                          encoder_weights=config.encoder_weights)
+    return sml.ScaleMapLearner.for_inputs(
+        config.spec,
+        shift_head=config.shift_head,
+        depth_range=config.depth_range,
+        encoder_weights=config.encoder_weights,
+    )
 
 
 class SMLModule(L.LightningModule):
@@ -271,8 +289,9 @@ class SMLModule(L.LightningModule):
 
     def _losses(self, batch):
         pred, _ = self.model(batch["x"], batch["ga_inv"])
-        terms = sml_loss(pred, batch["target_inv"], batch["target_valid"],
-                         self.optim.gradient_weight, self.optim.gradient_scales)
+        terms = sml_loss(
+            pred, batch["target_inv"], batch["target_valid"], self.optim.gradient_weight, self.optim.gradient_scales
+        )
         return pred, terms
 
     def training_step(self, batch, batch_idx):
@@ -298,8 +317,13 @@ class SMLModule(L.LightningModule):
     def configure_optimizers(self):
         # The fused kernel is several times faster than the per-tensor loop on the CPU and is CUDA's fast path.
         fused = self.device.type in ("cpu", "cuda")
-        optimizer = torch.optim.AdamW(self.model.parameters(), lr=self.optim.lr, betas=self.optim.betas,
-                                      weight_decay=self.optim.weight_decay, fused=fused)
+        optimizer = torch.optim.AdamW(
+            self.model.parameters(),
+            lr=self.optim.lr,
+            betas=self.optim.betas,
+            weight_decay=self.optim.weight_decay,
+            fused=fused,
+        )
         scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=self.optim.step_epochs, gamma=self.optim.gamma)
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "epoch"}}
 
@@ -312,7 +336,9 @@ class SMLModule(L.LightningModule):
         hyper["normalization"] = report.stats.to_dict()
         spec = datamodule.spec
         hyper["data"] = {
-            "mono": report.mono_label, "mono_is_stand_in": report.stand_in, "cache": str(report.path),
+            "mono": report.mono_label,
+            "mono_is_stand_in": report.stand_in,
+            "cache": str(report.path),
             "valid_range": [spec.valid_range.min_depth, spec.valid_range.max_depth],
             # The scale the network learned at (training.inputs.NetworkSize): eval and infer run at it by default.
             "train_size": list(datamodule.config.data.train_size),
@@ -353,8 +379,13 @@ def build_trainer(config, filename: str = "sml-{epoch:03d}-{step:07d}") -> L.Tra
     t, c = config.trainer, config.checkpoint
     out = Path(t.out_dir)
     checkpoint = ModelCheckpoint(
-        dirpath=out / CHECKPOINT_DIR, filename=filename, monitor=c.monitor, mode=c.mode,
-        save_top_k=c.save_top_k, every_n_epochs=c.every_n_epochs, every_n_train_steps=c.every_n_train_steps,
+        dirpath=out / CHECKPOINT_DIR,
+        filename=filename,
+        monitor=c.monitor,
+        mode=c.mode,
+        save_top_k=c.save_top_k,
+        every_n_epochs=c.every_n_epochs,
+        every_n_train_steps=c.every_n_train_steps,
         save_last=c.save_last,
     )
     callbacks = [checkpoint, LearningRateMonitor(logging_interval="epoch")]
@@ -363,13 +394,23 @@ def build_trainer(config, filename: str = "sml-{epoch:03d}-{step:07d}") -> L.Tra
     loggers = [CSVLogger(out, name="csv"), TensorBoardLogger(out, name="tensorboard", default_hp_metric=False)]
     try:
         return L.Trainer(
-            accelerator=t.accelerator, devices=t.devices, num_nodes=t.num_nodes, strategy=resolve_strategy(t),
-            precision=resolve_precision(t, config.source), max_epochs=t.max_epochs, max_steps=t.max_steps,
+            accelerator=t.accelerator,
+            devices=t.devices,
+            num_nodes=t.num_nodes,
+            strategy=resolve_strategy(t),
+            precision=resolve_precision(t, config.source),
+            max_epochs=t.max_epochs,
+            max_steps=t.max_steps,
             max_time=t.max_time,
-            log_every_n_steps=t.log_every_n_steps, num_sanity_val_steps=t.num_sanity_val_steps,
-            limit_val_batches=None if config.data.val is not None else 0, gradient_clip_val=t.gradient_clip_val,
-            enable_progress_bar=t.progress_bar, enable_model_summary=t.progress_bar, callbacks=callbacks,
-            logger=loggers, default_root_dir=out,
+            log_every_n_steps=t.log_every_n_steps,
+            num_sanity_val_steps=t.num_sanity_val_steps,
+            limit_val_batches=None if config.data.val is not None else 0,
+            gradient_clip_val=t.gradient_clip_val,
+            enable_progress_bar=t.progress_bar,
+            enable_model_summary=t.progress_bar,
+            callbacks=callbacks,
+            logger=loggers,
+            default_root_dir=out,
         )
     except (MisconfigurationException, ValueError) as error:
         raise InputError(f"{config.source}: trainer settings: {error}") from None
@@ -381,13 +422,17 @@ def check_resume_checkpoint(path: str | os.PathLike, config: ModelConfig) -> Pat
     checkpoint = sml.read_checkpoint(path)
     missing = [k for k in ("state_dict", "optimizer_states", "loops", "epoch", "global_step") if k not in checkpoint]
     if missing:
-        raise InputError(f"{path}: not a Lightning training checkpoint (no {', '.join(missing)}), so training cannot "
-                         "resume from it; to start from its weights set model.init_checkpoint instead")
+        raise InputError(
+            f"{path}: not a Lightning training checkpoint (no {', '.join(missing)}), so training cannot "
+            "resume from it; to start from its weights set model.init_checkpoint instead"
+        )
     network = sml.load_checkpoint(path)  # strict key check, with foreign / missing keys named
     wanted = config.spec.count
     if network.in_channels != wanted or network.has_shift_head != config.shift_head:
-        raise InputError(f"{path}: the checkpoint's network has {network.in_channels} input channel(s) and shift head "
-                         f"{network.has_shift_head}; the config asks for {wanted} and {config.shift_head}")
+        raise InputError(
+            f"{path}: the checkpoint's network has {network.in_channels} input channel(s) and shift head "
+            f"{network.has_shift_head}; the config asks for {wanted} and {config.shift_head}"
+        )
     return path
 
 
@@ -405,8 +450,12 @@ def _spawned_by_launcher() -> bool:
     return any(key in os.environ for key in ("LOCAL_RANK", "RANK", "SLURM_PROCID"))
 
 
-def run_training(config: TrainConfig, resume: str | os.PathLike | None = None, precompute_only: bool = False,
-                 progress: bool | None = None) -> TrainResult | None:
+def run_training(
+    config: TrainConfig,
+    resume: str | os.PathLike | None = None,
+    precompute_only: bool = False,
+    progress: bool | None = None,
+) -> TrainResult | None:
     """Precompute (or reuse) the cache, then fit. Returns None with ``precompute_only``."""
     progress = config.trainer.progress_bar if progress is None else progress
     L.seed_everything(config.seed, workers=True, verbose=False)
@@ -423,5 +472,10 @@ def run_training(config: TrainConfig, resume: str | os.PathLike | None = None, p
     trainer = build_trainer(config)
     trainer.fit(module, datamodule=datamodule, ckpt_path=str(resume) if resume is not None else None, weights_only=True)
     kept = sorted(Path(config.trainer.out_dir, CHECKPOINT_DIR).glob("*.ckpt"))
-    return TrainResult(tuple(kept), trainer.current_epoch, trainer.global_step,
-                       Path(trainer.log_dir) if trainer.log_dir else None, trainer.is_global_zero)
+    return TrainResult(
+        tuple(kept),
+        trainer.current_epoch,
+        trainer.global_step,
+        Path(trainer.log_dir) if trainer.log_dir else None,
+        trainer.is_global_zero,
+    )

@@ -8,17 +8,30 @@ from pathlib import Path
 
 
 def register(sub) -> None:
-    p = sub.add_parser("vio", help="GTSAM fixed-lag visual-inertial odometry on a sequence: sparse depth + trajectory + report",
-                       description="Tracks the frames, runs a sliding-window VIO (CombinedImuFactor + projection factors, "
-                                   "iSAM2 fixed lag) on the tracks and the sequence's IMU, and writes sparse/NAME (depth of "
-                                   "the landmarks in the estimated camera frame) and vio/NAME/{trajectory.tum,report.json,"
-                                   "report.png}. See docs/vio.md.")
+    p = sub.add_parser(
+        "vio",
+        help="GTSAM fixed-lag visual-inertial odometry on a sequence: sparse depth + trajectory + report",
+        description="Tracks the frames, runs a sliding-window VIO (CombinedImuFactor + projection factors, "
+        "iSAM2 fixed lag) on the tracks and the sequence's IMU, and writes sparse/NAME (depth of "
+        "the landmarks in the estimated camera frame) and vio/NAME/{trajectory.tum,report.json,"
+        "report.png}. See docs/vio.md.",
+    )
     p.add_argument("sequence", type=Path, metavar="SEQ")
-    p.add_argument("--tracker", default="vins", choices=("vins", "xivo", "truth"),
-                   help="front end: vins, xivo, or truth (perfect associations, projections of true 3-D points)")
+    p.add_argument(
+        "--tracker",
+        default="vins",
+        choices=("vins", "xivo", "truth"),
+        help="front end: vins, xivo, or truth (perfect associations, projections of true 3-D points)",
+    )
     p.add_argument("--points", type=int, default=150, help="the tracker's max features (default 150)")
-    p.add_argument("--name", help="name of the sparse set and of vio/NAME (default vio_POINTS for vins, else vio_TRACKER_POINTS)")
-    p.add_argument("--init", choices=("gt", "visual-inertial"), help="gt (default): the true first state; visual-inertial: from nothing")
+    p.add_argument(
+        "--name", help="name of the sparse set and of vio/NAME (default vio_POINTS for vins, else vio_TRACKER_POINTS)"
+    )
+    p.add_argument(
+        "--init",
+        choices=("gt", "visual-inertial"),
+        help="gt (default): the true first state; visual-inertial: from nothing",
+    )
     p.add_argument("--params", type=Path, help="YAML of VIO settings (vio.params.VioParams keys)")
     p.add_argument("--tracker-params", type=Path, help="YAML of the tracker's settings")
     p.add_argument("--overwrite", action="store_true")
@@ -34,19 +47,32 @@ def _run(args: argparse.Namespace) -> int:
     params = VioParams.from_file(args.params, init=args.init)
     tracker_params = read_yaml_mapping(args.tracker_params, "tracker params file") if args.tracker_params else None
     name = args.name or (f"vio_{args.points}" if args.tracker == "vins" else f"vio_{args.tracker}_{args.points}")
-    summary = sparsify_sequence(args.sequence, name, args.tracker, args.points, "vio", tracker_params, params,
-                                overwrite=args.overwrite, progress=not args.quiet)
+    summary = sparsify_sequence(
+        args.sequence,
+        name,
+        args.tracker,
+        args.points,
+        "vio",
+        tracker_params,
+        params,
+        overwrite=args.overwrite,
+        progress=not args.quiet,
+    )
     import json
 
     report = json.loads((Path(args.sequence) / "vio" / name / "report.json").read_text())
     tr, c = report.get("trajectory", {}), report["counts"]
     ppf = summary.get("points_per_frame", {})
     if tr:
-        print(f"{args.sequence}/vio/{name}: ATE {1e3 * tr['ate_se3_rmse_m']:.1f} mm SE(3), {1e3 * tr['ate_sim3_rmse_m']:.1f} mm "
-              f"Sim(3) over {tr['path_length_m']:.2f} m ({tr['ate_se3_percent_of_path']:.2f} %); scale error "
-              f"{tr['scale_error_percent']:+.2f} %")
-    print(f"  {ppf.get('mean', 0):.1f} points per frame; keyframes {c['keyframes']}, outliers "
-          f"{c['outliers_gate'] + c['outliers_after_solve']}, re-initialisations {c['reinitialisations']}, tracking lost "
-          f"{c['tracking_lost']}, frames without tracks {c['frames_without_tracks']}; back end "
-          f"{report['time_per_frame_ms']['mean']:.1f} ms/frame")
+        print(
+            f"{args.sequence}/vio/{name}: ATE {1e3 * tr['ate_se3_rmse_m']:.1f} mm SE(3), {1e3 * tr['ate_sim3_rmse_m']:.1f} mm "
+            f"Sim(3) over {tr['path_length_m']:.2f} m ({tr['ate_se3_percent_of_path']:.2f} %); scale error "
+            f"{tr['scale_error_percent']:+.2f} %"
+        )
+    print(
+        f"  {ppf.get('mean', 0):.1f} points per frame; keyframes {c['keyframes']}, outliers "
+        f"{c['outliers_gate'] + c['outliers_after_solve']}, re-initialisations {c['reinitialisations']}, tracking lost "
+        f"{c['tracking_lost']}, frames without tracks {c['frames_without_tracks']}; back end "
+        f"{report['time_per_frame_ms']['mean']:.1f} ms/frame"
+    )
     return 0

@@ -35,7 +35,6 @@ import numpy as np
 from gtsam.symbol_shorthand import B, L, V, X
 
 from sim.frames import invert_pose
-
 from vio.inputs import VioInputs
 from vio.params import VioParams
 
@@ -59,7 +58,12 @@ class State:
 
     @classmethod
     def from_gtsam(cls, nav: gtsam.NavState, bias: gtsam.imuBias.ConstantBias) -> "State":
-        return cls(nav.pose().matrix(), np.asarray(nav.velocity()), np.asarray(bias.accelerometer()), np.asarray(bias.gyroscope()))
+        return cls(
+            nav.pose().matrix(),
+            np.asarray(nav.velocity()),
+            np.asarray(bias.accelerometer()),
+            np.asarray(bias.gyroscope()),
+        )
 
 
 @dataclass(frozen=True)
@@ -106,7 +110,9 @@ class Vio:
         self._body_P_cam = gtsam.Pose3(self._T_imu_cam)
         self._imu_params = inputs.imu.preintegration_params(params)
         self._pixel_noise = gtsam.noiseModel.Robust.Create(
-            gtsam.noiseModel.mEstimator.Huber.Create(params.huber_k), gtsam.noiseModel.Isotropic.Sigma(2, params.pixel_sigma_px))
+            gtsam.noiseModel.mEstimator.Huber.Create(params.huber_k),
+            gtsam.noiseModel.Isotropic.Sigma(2, params.pixel_sigma_px),
+        )
         self.counters = Counters()
         self.started = False
         self._next_landmark = 0
@@ -147,8 +153,12 @@ class Vio:
         graph = gtsam.NonlinearFactorGraph()
         s = sigma_scale
         pose_sigmas = np.r_[np.full(3, p.prior_rotation_rad * s), np.full(3, p.prior_position_m * s)]
-        graph.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(state.T_world_imu), gtsam.noiseModel.Diagonal.Sigmas(pose_sigmas)))
-        graph.add(gtsam.PriorFactorVector(V(k), state.velocity, gtsam.noiseModel.Isotropic.Sigma(3, p.prior_velocity_m_s * s)))
+        graph.add(
+            gtsam.PriorFactorPose3(X(k), gtsam.Pose3(state.T_world_imu), gtsam.noiseModel.Diagonal.Sigmas(pose_sigmas))
+        )
+        graph.add(
+            gtsam.PriorFactorVector(V(k), state.velocity, gtsam.noiseModel.Isotropic.Sigma(3, p.prior_velocity_m_s * s))
+        )
         bias_sigmas = np.r_[np.full(3, p.prior_accel_bias), np.full(3, p.prior_gyro_bias)]
         graph.add(gtsam.PriorFactorConstantBias(B(k), state.bias, gtsam.noiseModel.Diagonal.Sigmas(bias_sigmas)))
         values = gtsam.Values()
@@ -250,7 +260,9 @@ class Vio:
         known = [i for i in pixels if i in self._lm]
         gated = {}
         if known:
-            r2 = self._residuals2(T_pred, np.array([self._lm_pos[i] for i in known]), np.array([pixels[i] for i in known]))
+            r2 = self._residuals2(
+                T_pred, np.array([self._lm_pos[i] for i in known]), np.array([pixels[i] for i in known])
+            )
             gated = dict(zip(known, r2 > gate2))
         added: list[tuple[int, np.ndarray]] = []
         for track_id, uv in pixels.items():
@@ -259,7 +271,11 @@ class Vio:
                     c.outliers_gate += 1
                     self._strike(track_id)
                     continue
-                graph.add(gtsam.GenericProjectionFactorCal3_S2(uv, self._pixel_noise, X(k), self._lm[track_id], self._cal, self._body_P_cam))
+                graph.add(
+                    gtsam.GenericProjectionFactorCal3_S2(
+                        uv, self._pixel_noise, X(k), self._lm[track_id], self._cal, self._body_P_cam
+                    )
+                )
                 slots.append((track_id, k))
                 stamps[self._lm[track_id]] = t
                 added.append((track_id, uv))
@@ -272,7 +288,11 @@ class Vio:
                 values.insert(key, point)
                 stamps[key] = t
                 for kk, obs_uv in self._obs[track_id]:
-                    graph.add(gtsam.GenericProjectionFactorCal3_S2(obs_uv, self._pixel_noise, X(kk), key, self._cal, self._body_P_cam))
+                    graph.add(
+                        gtsam.GenericProjectionFactorCal3_S2(
+                            obs_uv, self._pixel_noise, X(kk), key, self._cal, self._body_P_cam
+                        )
+                    )
                     slots.append((track_id, kk))
                 self._lm[track_id] = key
                 self._lm_pos[track_id] = point
@@ -303,7 +323,9 @@ class Vio:
         added = [(i, uv) for i, uv in added if i in self._lm_pos]
         observed = 0
         if added:
-            r2 = self._residuals2(state.T_world_imu, np.array([self._lm_pos[i] for i, _ in added]), np.array([uv for _, uv in added]))
+            r2 = self._residuals2(
+                state.T_world_imu, np.array([self._lm_pos[i] for i, _ in added]), np.array([uv for _, uv in added])
+            )
             for (track_id, _), bad in zip(added, r2 > limit2):
                 if bad:
                     c.outliers_after_solve += 1
@@ -387,8 +409,11 @@ class Vio:
             return None
         cams = [self._kf_pose[kk] @ self._T_imu_cam for kk, _ in obs]
         try:
-            point = np.asarray(gtsam.triangulatePoint3([gtsam.Pose3(T) for T in cams], self._cal, [uv for _, uv in obs],
-                                                       rank_tol=1e-9, optimize=True)).reshape(3)
+            point = np.asarray(
+                gtsam.triangulatePoint3(
+                    [gtsam.Pose3(T) for T in cams], self._cal, [uv for _, uv in obs], rank_tol=1e-9, optimize=True
+                )
+            ).reshape(3)
         except RuntimeError:
             return None
         limit2 = p.chi2_threshold * p.gate_sigma_px**2
@@ -403,8 +428,12 @@ class Vio:
 
     def _diverged(self, state: State) -> str:
         p = self.params
-        if not (np.all(np.isfinite(state.T_world_imu)) and np.all(np.isfinite(state.velocity))
-                and np.all(np.isfinite(state.accel_bias)) and np.all(np.isfinite(state.gyro_bias))):
+        if not (
+            np.all(np.isfinite(state.T_world_imu))
+            and np.all(np.isfinite(state.velocity))
+            and np.all(np.isfinite(state.accel_bias))
+            and np.all(np.isfinite(state.gyro_bias))
+        ):
             return "non-finite state"
         if np.linalg.norm(state.velocity) > p.max_velocity_m_s:
             return f"speed {np.linalg.norm(state.velocity):.3g} m/s > {p.max_velocity_m_s}"
@@ -430,5 +459,6 @@ class Vio:
         return state.T_world_imu, 0
 
     def _estimate(self, frame: int, T_world_imu: np.ndarray, keyframe: bool, observed: int, t0: float) -> FrameEstimate:
-        return FrameEstimate(frame, T_world_imu @ self._T_imu_cam, keyframe, self._lm_pos, observed,
-                             time.perf_counter() - t0)
+        return FrameEstimate(
+            frame, T_world_imu @ self._T_imu_cam, keyframe, self._lm_pos, observed, time.perf_counter() - t0
+        )

@@ -26,7 +26,6 @@ from gtsam.symbol_shorthand import L, X
 from scipy.spatial.transform import Rotation
 
 from sim.frames import invert_pose, make_pose
-
 from vio.estimator import State
 from vio.inputs import VioInputs
 from vio.params import VioParams
@@ -51,7 +50,7 @@ class VisualInertialInit:
         self.attempts += 1
         state = self._try()
         if state is None:
-            self.buffer = self.buffer[max(1, len(self.buffer) // 4):]  # slide on and try again later
+            self.buffer = self.buffer[max(1, len(self.buffer) // 4) :]  # slide on and try again later
             return None
         first = self.buffer[0]
         return (first[0], first[1], state), self.buffer[1:]
@@ -79,7 +78,7 @@ class VisualInertialInit:
         if last < 2:
             self.last_failure = f"fewer than init_min_points ({p.init_min_points}) tracks last over 3 keyframes"
             return None
-        del kfs[last + 1:], obs[last + 1:]
+        del kfs[last + 1 :], obs[last + 1 :]
         common = sorted(set(obs[0]) & set(obs[-1]))
         a = np.array([obs[0][i] for i in common])
         b = np.array([obs[-1][i] for i in common])
@@ -94,7 +93,9 @@ class VisualInertialInit:
         # rays of the last camera rotated into the first: the parallax the SfM rests on
         angles = np.degrees(np.arccos(np.clip(np.sum(_unit(ra) * _unit(rb @ R), axis=1), -1, 1)))
         if inl.sum() < p.init_min_points or np.median(angles[inl]) < p.init_min_parallax_deg:
-            self.last_failure = f"parallax {np.median(angles[inl]) if inl.any() else 0:.2f} deg, {int(inl.sum())} inliers"
+            self.last_failure = (
+                f"parallax {np.median(angles[inl]) if inl.any() else 0:.2f} deg, {int(inl.sum())} inliers"
+            )
             return None
         # cv2: x_last = R x_first + t  ->  T_c0_clast = inv([R t])
         poses = {0: np.eye(4), len(kfs) - 1: invert_pose(make_pose(R, t.ravel()))}
@@ -104,13 +105,21 @@ class VisualInertialInit:
             if len(ids) < 8:
                 self.last_failure = f"keyframe {j} sees {len(ids)} triangulated points"
                 return None
-            ok, rvec, tvec, inliers = cv2.solvePnPRansac(np.array([points[i] for i in ids]), np.array([obs[j][i] for i in ids]),
-                                                         K, None, reprojectionError=2.0, flags=cv2.SOLVEPNP_ITERATIVE)
+            ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+                np.array([points[i] for i in ids]),
+                np.array([obs[j][i] for i in ids]),
+                K,
+                None,
+                reprojectionError=2.0,
+                flags=cv2.SOLVEPNP_ITERATIVE,
+            )
             if not ok or inliers is None or len(inliers) < 8:
                 self.last_failure = f"PnP failed on keyframe {j}"
                 return None
             poses[j] = invert_pose(make_pose(cv2.Rodrigues(rvec)[0], tvec.ravel()))
-            for i, X_ in self._triangulate(obs, poses, 0, j, [i for i in obs[j] if i in obs[0] and i not in points]).items():
+            for i, X_ in self._triangulate(
+                obs, poses, 0, j, [i for i in obs[j] if i in obs[0] and i not in points]
+            ).items():
                 points[i] = X_
         return self._bundle_adjust(obs, poses, points, len(kfs) - 1)
 
@@ -132,7 +141,9 @@ class VisualInertialInit:
     def _bundle_adjust(self, obs, poses, points, last):
         K = self.inputs.K
         cal = gtsam.Cal3_S2(K[0, 0], K[1, 1], K[0, 1], K[0, 2], K[1, 2])
-        noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(1.345), gtsam.noiseModel.Isotropic.Sigma(2, 1.0))
+        noise = gtsam.noiseModel.Robust.Create(
+            gtsam.noiseModel.mEstimator.Huber.Create(1.345), gtsam.noiseModel.Isotropic.Sigma(2, 1.0)
+        )
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         keys = {x: n for n, x in enumerate(sorted(points))}
         for k, T in poses.items():
@@ -177,9 +188,11 @@ class VisualInertialInit:
         for _ in range(2):
             rows, rhs = [], []
             for i in range(len(kfs) - 1):
+
                 def resid(b):
                     dR = self._preintegrate(t[i], t[i + 1], b).deltaRij().matrix()
                     return Rotation.from_matrix(dR.T @ R_b[i].T @ R_b[i + 1]).as_rotvec()
+
                 r0 = resid(bg)
                 J = np.column_stack([(resid(bg + 1e-4 * e) - r0) / 1e-4 for e in np.eye(3)])
                 rows.append(J)
@@ -224,9 +237,9 @@ class VisualInertialInit:
             Rc_k, Rc_j = poses[k][:3, :3], poses[k + 1][:3, :3]
             # position: s (c_j - c_k) - v_k dt - 1/2 g dt^2 = R_bk dp + Rc_k t_ci - Rc_j t_ci
             row = np.zeros((3, cols))
-            row[:, 3 * k:3 * k + 3] = -dt * np.eye(3)
+            row[:, 3 * k : 3 * k + 3] = -dt * np.eye(3)
             gblock = -0.5 * dt**2 * (np.eye(3) if g_ref is None else Bt)
-            row[:, 3 * n:3 * n + ng] = gblock
+            row[:, 3 * n : 3 * n + ng] = gblock
             row[:, -1] = c_j - c_k
             rhs = R_b[k] @ pim.deltaPij() + Rc_k @ t_ci - Rc_j @ t_ci
             if g_ref is not None:
@@ -235,17 +248,17 @@ class VisualInertialInit:
             y.append(rhs)
             # velocity: v_j - v_k - g dt = R_bk dv
             row = np.zeros((3, cols))
-            row[:, 3 * k:3 * k + 3] = -np.eye(3)
-            row[:, 3 * (k + 1):3 * (k + 1) + 3] = np.eye(3)
-            row[:, 3 * n:3 * n + ng] = -dt * (np.eye(3) if g_ref is None else Bt)
+            row[:, 3 * k : 3 * k + 3] = -np.eye(3)
+            row[:, 3 * (k + 1) : 3 * (k + 1) + 3] = np.eye(3)
+            row[:, 3 * n : 3 * n + ng] = -dt * (np.eye(3) if g_ref is None else Bt)
             rhs = R_b[k] @ pim.deltaVij()
             if g_ref is not None:
                 rhs = rhs + dt * g_ref
             A.append(row)
             y.append(rhs)
         x = np.linalg.lstsq(np.vstack(A), np.concatenate(y), rcond=None)[0]
-        v = x[:3 * n].reshape(n, 3)
-        g = x[3 * n:3 * n + 3] if g_ref is None else g_ref + Bt @ x[3 * n:3 * n + 2]
+        v = x[: 3 * n].reshape(n, 3)
+        g = x[3 * n : 3 * n + 3] if g_ref is None else g_ref + Bt @ x[3 * n : 3 * n + 2]
         return v, g, float(x[-1])
 
 

@@ -19,7 +19,6 @@ from imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv, re
 from imu_synth.params import ImuParams
 from sim.frames import invert_pose, make_pose
 from sim.sequence import read_meta
-
 from vio.params import VioParams
 
 
@@ -116,39 +115,63 @@ class VioInputs:
         return float(self.times[frame] + self.time_shift_s)
 
 
-def load_inputs(seq_dir: str | Path, K: np.ndarray, times: np.ndarray, poses: np.ndarray | None,
-                size: tuple[int, int]) -> VioInputs:
+def load_inputs(
+    seq_dir: str | Path, K: np.ndarray, times: np.ndarray, poses: np.ndarray | None, size: tuple[int, int]
+) -> VioInputs:
     """The VIO's inputs from a sequence folder; bad or missing IMU data ends in one ``InputError``."""
     root = Path(seq_dir)
     meta = read_meta(root)
     if meta is None:
         raise InputError(f"{root}: no meta.json, so not a visynth sequence")
     if "imu" not in meta or not (root / "imu" / "imu0.csv").is_file():
-        raise InputError(f"{root}: the sequence has no IMU (imu/imu0.csv); the vio source needs one: run "
-                         f"`visynth imu synth {root} --preset d435i` or generate with --imu")
+        raise InputError(
+            f"{root}: the sequence has no IMU (imu/imu0.csv); the vio source needs one: run "
+            f"`visynth imu synth {root} --preset d435i` or generate with --imu"
+        )
     raw = read_euroc_imu_csv(root / "imu" / "imu0.csv")
     params = read_imu_yaml(root / "imu" / "imu0.yaml")
     t = raw.timestamps_s
     if len(t) < 2 or np.any(np.diff(t) <= 0):
-        raise InputError(f"{root / 'imu' / 'imu0.csv'}: IMU timestamps must be strictly increasing (at least 2 samples)")
+        raise InputError(
+            f"{root / 'imu' / 'imu0.csv'}: IMU timestamps must be strictly increasing (at least 2 samples)"
+        )
     fps = float(meta.get("fps", 1.0 / np.median(np.diff(times)) if len(times) > 1 else 1.0))
     imu_rate = (len(t) - 1) / (t[-1] - t[0])
     if imu_rate < fps * (1 - 1e-6):
-        raise InputError(f"{root / 'imu' / 'imu0.csv'}: the IMU runs at {imu_rate:.4g} Hz, slower than the {fps:.4g} Hz "
-                         "frames; a VIO needs IMU samples between frames")
+        raise InputError(
+            f"{root / 'imu' / 'imu0.csv'}: the IMU runs at {imu_rate:.4g} Hz, slower than the {fps:.4g} Hz "
+            "frames; a VIO needs IMU samples between frames"
+        )
     T_cam_imu = np.asarray(meta.get("T_cam_imu", meta["imu"].get("T_cam_imu")), dtype=np.float64)
     if T_cam_imu.shape != (4, 4):
         raise InputError(f"{root / 'meta.json'}: T_cam_imu must be a 4x4 matrix")
     shift = float(meta.get("timeshift_cam_imu", meta["imu"].get("timeshift_cam_imu", 0.0)))
     t_imu = np.asarray(times, dtype=np.float64) + shift
     if t_imu[0] < t[0] - 1e-9 or t_imu[-1] > t[-1] + 1e-9:
-        raise InputError(f"{root / 'imu' / 'imu0.csv'}: the IMU covers [{t[0]:.6f}, {t[-1]:.6f}] s but the frames need "
-                         f"[{t_imu[0]:.6f}, {t_imu[-1]:.6f}] s (IMU clock)")
+        raise InputError(
+            f"{root / 'imu' / 'imu0.csv'}: the IMU covers [{t[0]:.6f}, {t[-1]:.6f}] s but the frames need "
+            f"[{t_imu[0]:.6f}, {t_imu[-1]:.6f}] s (IMU clock)"
+        )
     truth = None
     gt_path = root / "imu" / "imu0_gt.csv"
     if gt_path.is_file() and poses is not None:
         gt = read_euroc_groundtruth_csv(gt_path)
-        truth = GroundTruth(gt.timestamps_s, Rotation.from_quat(gt.q_world_imu_xyzw).as_matrix(), gt.p_world_imu,
-                            gt.v_world_imu, gt.gyro_bias, gt.accel_bias, np.asarray(poses))
-    return VioInputs(root, np.asarray(K, dtype=np.float64), size, np.asarray(times, dtype=np.float64), T_cam_imu, shift,
-                     ImuStream(t, raw.accel, raw.gyro, params), truth)
+        truth = GroundTruth(
+            gt.timestamps_s,
+            Rotation.from_quat(gt.q_world_imu_xyzw).as_matrix(),
+            gt.p_world_imu,
+            gt.v_world_imu,
+            gt.gyro_bias,
+            gt.accel_bias,
+            np.asarray(poses),
+        )
+    return VioInputs(
+        root,
+        np.asarray(K, dtype=np.float64),
+        size,
+        np.asarray(times, dtype=np.float64),
+        T_cam_imu,
+        shift,
+        ImuStream(t, raw.accel, raw.gyro, params),
+        truth,
+    )

@@ -65,5 +65,8 @@ def rpe(est: np.ndarray, gt: np.ndarray, times: np.ndarray, delta: float, unit: 
     E = invert_pose(rel_gt) @ rel_est
     trans = np.linalg.norm(E[:, :3, 3], axis=1)
     rot = np.degrees(np.linalg.norm(Rotation.from_matrix(E[:, :3, :3]).as_rotvec(), axis=1))
-    return {"pairs": int(len(i)), "translation_rmse_m": float(np.sqrt(np.mean(trans**2))),
-            "rotation_rmse_deg": float(np.sqrt(np.mean(rot**2)))}
+    return {
+        "pairs": int(len(i)),
+        "translation_rmse_m": float(np.sqrt(np.mean(trans**2))),
+        "rotation_rmse_deg": float(np.sqrt(np.mean(rot**2))),
+    }

@@ -19,7 +19,12 @@ INITS = ("gt", "visual-inertial")
 
 
 def _positive(where: str, value: Any, minimum: float = 0.0, strict: bool = True) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value or value in (float("inf"), -float("inf")):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or value != value
+        or value in (float("inf"), -float("inf"))
+    ):
         raise InputError(f"vio {where} must be a finite number, got {value!r}")
     if value < minimum or (strict and value == minimum):
         raise InputError(f"vio {where} must be {'>' if strict else '>='} {minimum}, got {value!r}")
@@ -83,11 +88,33 @@ class VioParams:
     def __post_init__(self) -> None:
         if self.init not in INITS:
             raise InputError(f"vio init must be one of {list(INITS)}, got {self.init!r}")
-        for name in ("lag_s", "keyframe_parallax_px", "parallax_focal_px", "keyframe_max_interval_s", "pixel_sigma_px",
-                     "huber_k", "chi2_threshold", "gate_sigma_px", "min_depth_m", "imu_noise_inflation", "accel_noise_floor",
-                     "gyro_noise_floor", "accel_walk_floor", "gyro_walk_floor", "prior_position_m", "prior_rotation_rad",
-                     "prior_velocity_m_s", "prior_accel_bias", "prior_gyro_bias", "relinearize_threshold",
-                     "max_velocity_m_s", "max_accel_bias", "max_gyro_bias", "init_window_s", "init_min_parallax_deg"):
+        for name in (
+            "lag_s",
+            "keyframe_parallax_px",
+            "parallax_focal_px",
+            "keyframe_max_interval_s",
+            "pixel_sigma_px",
+            "huber_k",
+            "chi2_threshold",
+            "gate_sigma_px",
+            "min_depth_m",
+            "imu_noise_inflation",
+            "accel_noise_floor",
+            "gyro_noise_floor",
+            "accel_walk_floor",
+            "gyro_walk_floor",
+            "prior_position_m",
+            "prior_rotation_rad",
+            "prior_velocity_m_s",
+            "prior_accel_bias",
+            "prior_gyro_bias",
+            "relinearize_threshold",
+            "max_velocity_m_s",
+            "max_accel_bias",
+            "max_gyro_bias",
+            "init_window_s",
+            "init_min_parallax_deg",
+        ):
             _positive(name, getattr(self, name))
         _positive("keyframe_min_interval_s", self.keyframe_min_interval_s, 0.0, strict=False)
         _positive("min_parallax_deg", self.min_parallax_deg, 0.0, strict=False)
@@ -98,8 +125,10 @@ class VioParams:
         if self.keyframe_min_interval_s > self.keyframe_max_interval_s:
             raise InputError("vio keyframe_min_interval_s must be <= keyframe_max_interval_s")
         if self.lag_s <= self.keyframe_max_interval_s:
-            raise InputError(f"vio lag_s ({self.lag_s}) must exceed keyframe_max_interval_s ({self.keyframe_max_interval_s}), "
-                             "or the window would hold a single keyframe")
+            raise InputError(
+                f"vio lag_s ({self.lag_s}) must exceed keyframe_max_interval_s ({self.keyframe_max_interval_s}), "
+                "or the window would hold a single keyframe"
+            )
         if self.factorization not in ("QR", "CHOLESKY"):
             raise InputError(f"vio factorization must be 'QR' or 'CHOLESKY', got {self.factorization!r}")
         _count("min_observations", self.min_observations, 2)
@@ -111,7 +140,9 @@ class VioParams:
         _count("init_min_points", self.init_min_points, 8)
 
     @classmethod
-    def from_mapping(cls, mapping: Mapping[str, Any] | None, where: str = "vio params", **overrides: Any) -> "VioParams":
+    def from_mapping(
+        cls, mapping: Mapping[str, Any] | None, where: str = "vio params", **overrides: Any
+    ) -> "VioParams":
         return dataclass_from_mapping(cls, mapping, where, **overrides)
 
     @classmethod

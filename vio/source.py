@@ -22,7 +22,6 @@ from base.io import atomic_path
 from sim.formats.tum import write_tum
 from sim.frames import invert_pose
 from sim.sparse.depth import DepthContext, PointDepths
-
 from vio.estimator import State, Vio
 from vio.inputs import load_inputs
 from vio.params import VioParams
@@ -35,9 +34,11 @@ class VioDepth:
     def __init__(self, context: DepthContext, params: VioParams) -> None:
         seq = context.sequence
         if seq is None:
-            raise InputError("the 'vio' depth source runs on a visynth sequence (it reads the IMU stream): use "
-                             "`visynth sparsify SEQ --source vio`, `visynth vio SEQ`, `generate --sparse vio:N`, or a "
-                             "study on visynth sequences")
+            raise InputError(
+                "the 'vio' depth source runs on a visynth sequence (it reads the IMU stream): use "
+                "`visynth sparsify SEQ --source vio`, `visynth vio SEQ`, `generate --sparse vio:N`, or a "
+                "study on visynth sequences"
+            )
         self.params = params
         self.name = context.name
         # no name (in-memory use, e.g. a study): the run's trajectory and report are kept here, not written
@@ -45,7 +46,9 @@ class VioDepth:
         intr = seq.meta["intrinsics"]
         self.inputs = load_inputs(seq.root, context.K, seq.times, seq.poses, (int(intr["width"]), int(intr["height"])))
         if params.init == "gt" and self.inputs.truth is None:
-            raise InputError(f"{seq.root}: --init gt needs the true IMU state (imu/imu0_gt.csv); use --init visual-inertial")
+            raise InputError(
+                f"{seq.root}: --init gt needs the true IMU state (imu/imu0_gt.csv); use --init visual-inertial"
+            )
         self.vio = Vio(self.inputs, params)
         if params.init == "visual-inertial":
             from vio.init import VisualInertialInit

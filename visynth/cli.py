@@ -20,11 +20,13 @@ from base.errors import InputError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="visynth", description="synthetic visual-inertial depth data and the "
-                                     "ScaleMapLearner training/evaluation harness")
+    parser = argparse.ArgumentParser(
+        prog="visynth",
+        description="synthetic visual-inertial depth data and the ScaleMapLearner training/evaluation harness",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     imu_commands = imu_synth.cli.register(sub)  # `imu allan` acts on IMU files ...
-    sim.cli.register(sub, imu_commands)         # ... `imu synth|check` on sequences, so sim adds those
+    sim.cli.register(sub, imu_commands)  # ... `imu synth|check` on sequences, so sim adds those
     sim.dataset.cli.register(sub)
     vio.cli.register(sub)
     training.cli.register(sub)

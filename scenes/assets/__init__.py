@@ -82,8 +82,11 @@ def yaw_quat(angle: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, float(np.sin(angle / 2)), float(np.cos(angle / 2)))
 
 
-_AXIS = {"z": (0.0, 0.0, 0.0, 1.0), "x": tuple(Rotation.from_euler("y", np.pi / 2).as_quat()),
-         "y": tuple(Rotation.from_euler("x", np.pi / 2).as_quat())}
+_AXIS = {
+    "z": (0.0, 0.0, 0.0, 1.0),
+    "x": tuple(Rotation.from_euler("y", np.pi / 2).as_quat()),
+    "y": tuple(Rotation.from_euler("x", np.pi / 2).as_quat()),
+}
 
 
 @dataclass
@@ -113,8 +116,12 @@ def place(asset: Asset, name: str, position, yaw: float = 0.0) -> list[Primitive
     q = np.array([p.orientation for p in asset.parts])
     x, y, z, w = q.T
     quats = np.stack([cz * x - sz * y, cz * y + sz * x, cz * z + sz * w, cz * w - sz * z], axis=1)
-    return [Primitive(f"{name}.{part.name}", part.shape, part.size, tuple(map(float, p)), tuple(map(float, qq)),
-                      part.material) for part, p, qq in zip(asset.parts, world, quats)]
+    return [
+        Primitive(
+            f"{name}.{part.name}", part.shape, part.size, tuple(map(float, p)), tuple(map(float, qq)), part.material
+        )
+        for part, p, qq in zip(asset.parts, world, quats)
+    ]
 
 
 def surfaces_world(asset: Asset, position, yaw: float) -> list[tuple[np.ndarray, tuple[float, float], float]]:

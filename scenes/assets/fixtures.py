@@ -113,7 +113,12 @@ def curtain(rng: U, pal: Palette, width: float, top: float) -> Asset:
         for i in range(n):
             x = sx * (width / 2 + 0.2 - panel + (i + 0.5) * fold)
             depth = 0.03 if i % 2 else 0.05
-            b.box(f"fold_{side}_{i}", (x, 0.19 + depth / 2, (top - 0.02) / 2 + 0.01), (fold / 2, depth / 2, (top - 0.02) / 2), fab)
+            b.box(
+                f"fold_{side}_{i}",
+                (x, 0.19 + depth / 2, (top - 0.02) / 2 + 0.01),
+                (fold / 2, depth / 2, (top - 0.02) / 2),
+                fab,
+            )
     b.cylinder("rail", (0, 0.21, top + 0.02), 0.012, width / 2 + 0.3, pal.pick("metal"), axis="x")
     return Asset("curtain", tuple(b.parts), (width / 2 + 0.35, 0.25, top + 0.04))
 
@@ -146,8 +151,17 @@ def wall_shelf(rng: U, pal: Palette) -> Asset:
     while x < hx * rng.uniform(0.0, 0.8):
         t = rng.uniform(0.015, 0.05)
         bh = rng.uniform(0.16, 0.26)
-        b.box(f"book_{j}", (x + t / 2, hy, z + 0.012 + bh / 2), (t / 2, min(0.09, hy - 0.01), bh / 2),
-              pal.pick("book_colour" if rng.random() < 0.5 else "book"))
+        b.box(
+            f"book_{j}",
+            (x + t / 2, hy, z + 0.012 + bh / 2),
+            (t / 2, min(0.09, hy - 0.01), bh / 2),
+            pal.pick("book_colour" if rng.random() < 0.5 else "book"),
+        )
         x += t + 0.002
         j += 1
-    return Asset("wall_shelf", tuple(b.parts), (hx, 2 * hy, z + 0.3), (Surface((x / 2 + hx / 2, hy, z + 0.012), (max((hx - x) / 2 - 0.02, 0.01), hy - 0.02)),))
+    return Asset(
+        "wall_shelf",
+        tuple(b.parts),
+        (hx, 2 * hy, z + 0.3),
+        (Surface((x / 2 + hx / 2, hy, z + 0.012), (max((hx - x) / 2 - 0.02, 0.01), hy - 0.02)),),
+    )

@@ -44,7 +44,12 @@ def table(rng: U, pal: Palette, coffee: bool = False) -> Asset:
     if not coffee and rng.random() < 0.6:  # apron rails under the top
         b.box("apron_0", (0, hy - 0.06, h - t - 0.04), (hx - 0.06, 0.01, 0.04), wood)
         b.box("apron_1", (0, -hy + 0.06, h - t - 0.04), (hx - 0.06, 0.01, 0.04), wood)
-    return Asset("coffee_table" if coffee else "table", tuple(b.parts), (hx, hy, h), (Surface((0, 0, h), (hx - 0.05, hy - 0.05)),))
+    return Asset(
+        "coffee_table" if coffee else "table",
+        tuple(b.parts),
+        (hx, hy, h),
+        (Surface((0, 0, h), (hx - 0.05, hy - 0.05)),),
+    )
 
 
 def chair(rng: U, pal: Palette) -> Asset:
@@ -64,7 +69,11 @@ def chair(rng: U, pal: Palette) -> Asset:
 
 
 def sofa(rng: U, pal: Palette) -> Asset:
-    fab = pal.pick("fabric") if rng.random() < 0.6 else (pal.pick("leather") if rng.random() < 0.5 else pal.pick("fabric_colour"))
+    fab = (
+        pal.pick("fabric")
+        if rng.random() < 0.6
+        else (pal.pick("leather") if rng.random() < 0.5 else pal.pick("fabric_colour"))
+    )
     hx, hy = rng.uniform(0.8, 1.2), rng.uniform(0.43, 0.5)
     seat, back, arm = rng.uniform(0.40, 0.45), rng.uniform(0.75, 0.9), rng.uniform(0.55, 0.65)
     aw = rng.uniform(0.08, 0.15)
@@ -73,8 +82,18 @@ def sofa(rng: U, pal: Palette) -> Asset:
     n = 2 if hx < 1.0 else 3
     cw = (hx - aw) / n
     for i in range(n):
-        b.box(f"cushion_{i}", (-hx + aw + cw * (2 * i + 1), 0.05, (seat + 0.28) / 2), (cw - 0.01, hy - 0.08, (seat - 0.28) / 2), fab)
-        b.box(f"back_cushion_{i}", (-hx + aw + cw * (2 * i + 1), -hy + 0.14, (seat + back) / 2 - 0.02), (cw - 0.01, 0.08, (back - seat) / 2 - 0.02), fab)
+        b.box(
+            f"cushion_{i}",
+            (-hx + aw + cw * (2 * i + 1), 0.05, (seat + 0.28) / 2),
+            (cw - 0.01, hy - 0.08, (seat - 0.28) / 2),
+            fab,
+        )
+        b.box(
+            f"back_cushion_{i}",
+            (-hx + aw + cw * (2 * i + 1), -hy + 0.14, (seat + back) / 2 - 0.02),
+            (cw - 0.01, 0.08, (back - seat) / 2 - 0.02),
+            fab,
+        )
     b.box("back", (0, -hy + 0.05, back / 2), (hx, 0.05, back / 2), fab)
     for i, sx in enumerate((1, -1)):
         b.box(f"arm_{i}", (sx * (hx - aw / 2), 0.0, arm / 2), (aw / 2, hy, arm / 2), fab)
@@ -128,7 +147,12 @@ def bookcase(rng: U, pal: Palette) -> Asset:
             bh = min(rng.uniform(0.18, 0.30), room - 0.01)
             bd = min(rng.uniform(0.12, 0.22), 2 * hy - 0.02)
             mat = pal.pick("book_colour" if rng.random() < 0.5 else "book")
-            b.box(f"book_{k}_{j}", (x + thick / 2, hy - bd / 2 - 0.005, z + t / 2 + bh / 2), (thick / 2, bd / 2, bh / 2), mat)
+            b.box(
+                f"book_{k}_{j}",
+                (x + thick / 2, hy - bd / 2 - 0.005, z + t / 2 + bh / 2),
+                (thick / 2, bd / 2, bh / 2),
+                mat,
+            )
             x += thick + 0.002
             j += 1
     return Asset("bookcase", tuple(b.parts), (hx, hy, h), (Surface((0, 0, h), (hx - 0.04, hy - 0.03)),))
@@ -178,7 +202,9 @@ def desk(rng: U, pal: Palette) -> Asset:
     b.box("monitor_screen", (mx, -hy + 0.121, h + lift + ph), (pw - 0.01, 0.002, ph - 0.01), screen)
     b.box("keyboard", (mx, 0.05, h + 0.012), (0.22, 0.065, 0.012), plastic)
     b.box("mouse", (mx + 0.3, 0.06, h + 0.015), (0.03, 0.055, 0.015), plastic)
-    return Asset("desk", tuple(b.parts), (hx, hy, h + lift + 2 * ph), (Surface((0, 0.2 * hy, h), (hx - 0.35, 0.4 * hy)),))
+    return Asset(
+        "desk", tuple(b.parts), (hx, hy, h + lift + 2 * ph), (Surface((0, 0.2 * hy, h), (hx - 0.35, 0.4 * hy)),)
+    )
 
 
 def kitchen_counter(rng: U, pal: Palette, length: float) -> Asset:
@@ -202,4 +228,9 @@ def kitchen_counter(rng: U, pal: Palette, length: float) -> Asset:
             b.box(f"wall_unit_{i}", (x, -hy + 0.175, 1.8), (w / 2 - 0.004, 0.175, 0.35), front)
     if rng.random() < 0.7:  # a sink
         b.box("sink", (rng.uniform(-0.5, 0.5) * (hx - 0.4), 0.0, 0.9), (0.3, 0.22, 0.012), metal)
-    return Asset("kitchen_counter", tuple(b.parts), (hx, hy, 2.15 if upper else 0.905), (Surface((0, 0.05, 0.905), (hx - 0.05, hy - 0.1)),))
+    return Asset(
+        "kitchen_counter",
+        tuple(b.parts),
+        (hx, hy, 2.15 if upper else 0.905),
+        (Surface((0, 0.05, 0.905), (hx - 0.05, hy - 0.1)),),
+    )

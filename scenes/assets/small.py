@@ -41,7 +41,9 @@ def plant(rng: U, pal: Palette, large: bool = False) -> Asset:
     height = rng.uniform(0.7, 1.5) if large else rng.uniform(0.25, 0.5)
     b = Builder()
     b.cylinder("pot", (0, 0, ph / 2), pr, ph / 2, pot)
-    b.cylinder("stem", (0, 0, ph + (height - ph) * 0.35), 0.012 if large else 0.006, (height - ph) * 0.35, pal.pick("bark"))
+    b.cylinder(
+        "stem", (0, 0, ph + (height - ph) * 0.35), 0.012 if large else 0.006, (height - ph) * 0.35, pal.pick("bark")
+    )
     n = int(rng.integers(3, 7))
     crown = max(pr * 1.4, (height - ph) * 0.3)
     for i in range(n):
@@ -73,8 +75,13 @@ def book_stack(rng: U, pal: Palette) -> Asset:
     for i in range(int(rng.integers(1, 5))):
         t = rng.uniform(0.015, 0.05)
         x, y = rng.uniform(0.09, 0.15), rng.uniform(0.06, 0.11)
-        b.box(f"book_{i}", (rng.uniform(-0.01, 0.01), rng.uniform(-0.01, 0.01), z + t / 2), (x, y, t / 2),
-              pal.pick("book_colour" if rng.random() < 0.5 else "book"), yaw=float(rng.uniform(-0.2, 0.2)))
+        b.box(
+            f"book_{i}",
+            (rng.uniform(-0.01, 0.01), rng.uniform(-0.01, 0.01), z + t / 2),
+            (x, y, t / 2),
+            pal.pick("book_colour" if rng.random() < 0.5 else "book"),
+            yaw=float(rng.uniform(-0.2, 0.2)),
+        )
         z += t
         hx, hy = max(hx, x + 0.03), max(hy, y + 0.03)
     return Asset("books", tuple(b.parts), (hx, hy, z))

@@ -35,7 +35,11 @@ def building(rng: U, pal: Palette, width: float) -> Asset:
     ww, wh = rng.uniform(1.0, 1.4), rng.uniform(1.3, 1.7)
     door_col = int(rng.integers(n))
     frame = pal.pick("plaster")
-    balcony_floors = set(rng.choice(np.arange(1, floors), size=min(floors - 1, int(rng.integers(0, 3))), replace=False).tolist()) if floors > 1 else set()
+    balcony_floors = (
+        set(rng.choice(np.arange(1, floors), size=min(floors - 1, int(rng.integers(0, 3))), replace=False).tolist())
+        if floors > 1
+        else set()
+    )
     for f in range(floors):
         z = f * storey + (1.0 if f else 0.0)
         for c in range(n):
@@ -117,7 +121,9 @@ def tree(rng: U, pal: Palette) -> Asset:
     b.cylinder("trunk", (0, 0, h * 0.35), r, h * 0.35, bark)
     for i in range(int(rng.integers(2, 5))):
         off = rng.uniform(-0.4, 0.4, 2) * crown
-        b.sphere(f"crown_{i}", (off[0], off[1], h - crown * rng.uniform(0.8, 1.1)), crown * rng.uniform(0.6, 0.9), leaves)
+        b.sphere(
+            f"crown_{i}", (off[0], off[1], h - crown * rng.uniform(0.8, 1.1)), crown * rng.uniform(0.6, 0.9), leaves
+        )
     return Asset("tree", tuple(b.parts), (crown * 1.3, crown * 1.3, h))
 
 
@@ -126,5 +132,10 @@ def bush(rng: U, pal: Palette) -> Asset:
     b = Builder()
     r = rng.uniform(0.3, 0.75)
     for i in range(int(rng.integers(1, 4))):
-        b.sphere(f"bush_{i}", (rng.uniform(-0.5, 0.5) * r, rng.uniform(-0.5, 0.5) * r, r * 0.6), r * rng.uniform(0.7, 1.0), leaves)
+        b.sphere(
+            f"bush_{i}",
+            (rng.uniform(-0.5, 0.5) * r, rng.uniform(-0.5, 0.5) * r, r * 0.6),
+            r * rng.uniform(0.7, 1.0),
+            leaves,
+        )
     return Asset("bush", tuple(b.parts), (r * 1.5, r * 1.5, r * 1.6))

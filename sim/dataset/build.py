@@ -59,20 +59,42 @@ def assign_splits(config: DatasetConfig) -> dict[str, list[str]]:
         order = stream(config.seed, "dataset", "splits", fam.name).permutation(len(ids))
         start = 0
         for (split, _), count in zip(config.splits, split_counts(len(ids), config.splits)):
-            out[split] += [ids[i] for i in order[start:start + count]]
+            out[split] += [ids[i] for i in order[start : start + count]]
             start += count
     return {k: sorted(v) for k, v in out.items()}
 
 
-def _generate_dict(config: DatasetConfig, fam: FamilySpec, seed: int, trajectory: str, renderer: str,
-                   imu: str | None, where: str, scene_id: str = "", sequence_id: str = "") -> dict:
+def _generate_dict(
+    config: DatasetConfig,
+    fam: FamilySpec,
+    seed: int,
+    trajectory: str,
+    renderer: str,
+    imu: str | None,
+    where: str,
+    scene_id: str = "",
+    sequence_id: str = "",
+) -> dict:
     from imu_synth.errors import ImuInputError
     from sim.dataset.camera import apply
     from sim.generate import GenerateConfig
 
-    d = {**dict(config.generate), **dict(fam.generate), "preset": fam.family, "trajectory": trajectory,
-         "renderer": renderer, "seed": seed, "frames": config.frames, "fps": config.fps, "width": config.width,
-         "height": config.height, "quality": config.quality, "imu": imu, "meshes": fam.meshes, "sparse": fam.sparse}
+    d = {
+        **dict(config.generate),
+        **dict(fam.generate),
+        "preset": fam.family,
+        "trajectory": trajectory,
+        "renderer": renderer,
+        "seed": seed,
+        "frames": config.frames,
+        "fps": config.fps,
+        "width": config.width,
+        "height": config.height,
+        "quality": config.quality,
+        "imu": imu,
+        "meshes": fam.meshes,
+        "sparse": fam.sparse,
+    }
     camera = fam.camera if fam.camera is not None else config.camera
     if camera is not None:  # intrinsics and realism drawn for this sequence
         d = apply(camera.draw(config.seed, scene_id, sequence_id), d)
@@ -144,8 +166,10 @@ def _resume_manifest(out: Path, planned: Manifest) -> Manifest:
         return planned
     old = load_manifest(out)
     if old.config_hash != planned.config_hash:
-        raise InputError(f"{out}: holds a dataset of another config (config hash {old.config_hash} != "
-                         f"{planned.config_hash}); use another --out")
+        raise InputError(
+            f"{out}: holds a dataset of another config (config hash {old.config_hash} != "
+            f"{planned.config_hash}); use another --out"
+        )
     previous = {r.id: r for r in old.sequences}
     for r in planned.sequences:
         p = previous.get(r.id)
@@ -184,8 +208,14 @@ def _record(r: SequenceRecord, outcome, tries: int, attempts: int) -> bool:
     return r.status == "pending"
 
 
-def build(config: DatasetConfig, out: str | Path, workers: int | None = None, executor: str = "local",
-          ray_address: str | None = None, progress: bool = True) -> BuildSummary:
+def build(
+    config: DatasetConfig,
+    out: str | Path,
+    workers: int | None = None,
+    executor: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+) -> BuildSummary:
     import sys
 
     from tqdm import tqdm
@@ -202,8 +232,9 @@ def build(config: DatasetConfig, out: str | Path, workers: int | None = None, ex
         ran = rendered = 0
         tries: dict[str, int] = {}  # attempts in this run
         queue, inflight = deque(todo), {}
-        bar = tqdm(total=len(manifest.sequences), initial=skipped, unit="seq", desc=f"build {out.name}",
-                   disable=not progress)
+        bar = tqdm(
+            total=len(manifest.sequences), initial=skipped, unit="seq", desc=f"build {out.name}", disable=not progress
+        )
         try:
             manifest.save(out)
             while queue or inflight:
@@ -214,8 +245,10 @@ def build(config: DatasetConfig, out: str | Path, workers: int | None = None, ex
                     r = inflight.pop(handle)
                     tries[r.id] = tries.get(r.id, 0) + 1
                     if _record(r, outcome, tries[r.id], config.attempts):
-                        bar.write(f"{r.id}: attempt {tries[r.id]} of {config.attempts} failed, retrying: {r.error}",
-                                  file=sys.stderr)
+                        bar.write(
+                            f"{r.id}: attempt {tries[r.id]} of {config.attempts} failed, retrying: {r.error}",
+                            file=sys.stderr,
+                        )
                         queue.append(r)  # behind the others: a transient cause has time to pass
                     else:
                         if outcome.ok:
@@ -231,5 +264,14 @@ def build(config: DatasetConfig, out: str | Path, workers: int | None = None, ex
                 ex.close()
     counts = manifest.counts()
     failures = tuple((r.id, r.error or "") for r in manifest.sequences if r.status == "failed")
-    return BuildSummary(out, len(manifest.sequences), counts["complete"], counts["failed"], skipped, ran, rendered,
-                        time.perf_counter() - t0, failures)
+    return BuildSummary(
+        out,
+        len(manifest.sequences),
+        counts["complete"],
+        counts["failed"],
+        skipped,
+        ran,
+        rendered,
+        time.perf_counter() - t0,
+        failures,
+    )

@@ -24,8 +24,11 @@ from base.seeding import stream
 def _range(value: Any, where: str, lo: float, hi: float) -> tuple[float, float]:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         value = [value, value]
-    if (not isinstance(value, (list, tuple)) or len(value) != 2
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+    if (
+        not isinstance(value, (list, tuple))
+        or len(value) != 2
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    ):
         raise InputError(f"{where}: expected a number or [low, high], got {value!r}")
     a, b = float(value[0]), float(value[1])
     if not (lo <= a <= b <= hi):
@@ -54,10 +57,15 @@ class CameraDistribution:
             raise InputError(f"{where}: unknown settings {bad}; expected some of ['hfov_deg', 'realism', 'resolution']")
         hfov = None if d.get("hfov_deg") is None else _range(d["hfov_deg"], f"{where}: hfov_deg", 10.0, 170.0)
         res = d.get("resolution") or []
-        if not isinstance(res, list) or not all(isinstance(r, (list, tuple)) and len(r) == 2 and
-                                                all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in r)
-                                                for r in res):
-            raise InputError(f"{where}: resolution must be a list of [width, height] pairs of positive integers, got {res!r}")
+        if not isinstance(res, list) or not all(
+            isinstance(r, (list, tuple))
+            and len(r) == 2
+            and all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in r)
+            for r in res
+        ):
+            raise InputError(
+                f"{where}: resolution must be a list of [width, height] pairs of positive integers, got {res!r}"
+            )
         realism = d.get("realism") or {}
         if not isinstance(realism, dict):
             raise InputError(f"{where}: realism must be a mapping of sim.realism settings, got {realism!r}")
@@ -69,8 +77,11 @@ class CameraDistribution:
         return cls(hfov, tuple((int(w), int(h)) for w, h in res), ranges)
 
     def to_dict(self) -> dict:
-        return {"hfov_deg": None if self.hfov_deg is None else list(self.hfov_deg),
-                "resolution": [list(r) for r in self.resolution], "realism": {k: list(v) for k, v in self.realism}}
+        return {
+            "hfov_deg": None if self.hfov_deg is None else list(self.hfov_deg),
+            "resolution": [list(r) for r in self.resolution],
+            "realism": {k: list(v) for k, v in self.realism},
+        }
 
     def draw(self, root_seed: int, scene_id: str, sequence_id: str) -> dict:
         """GenerateConfig settings for one sequence: width/height, fx/fy/cx/cy, realism."""

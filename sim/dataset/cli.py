@@ -8,23 +8,31 @@ from pathlib import Path
 
 
 def register(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("dataset", help="whole datasets: many scenes and sequences, splits, a manifest",
-                              description="Build, inspect and verify datasets of many sequences.")
+    p = subparsers.add_parser(
+        "dataset",
+        help="whole datasets: many scenes and sequences, splits, a manifest",
+        description="Build, inspect and verify datasets of many sequences.",
+    )
     sub = p.add_subparsers(dest="dataset_command", required=True, metavar="SUBCOMMAND")
 
-    b = sub.add_parser("build", help="generate every sequence of a dataset config (resumes an interrupted build)",
-                       description="Generate DIR/<split>/<scene_id>/<sequence_id>/ for every sequence of the config, "
-                                   "with DIR/manifest.json. Re-running the same command resumes; failed sequences are "
-                                   "retried.")
+    b = sub.add_parser(
+        "build",
+        help="generate every sequence of a dataset config (resumes an interrupted build)",
+        description="Generate DIR/<split>/<scene_id>/<sequence_id>/ for every sequence of the config, "
+        "with DIR/manifest.json. Re-running the same command resumes; failed sequences are "
+        "retried.",
+    )
     src = b.add_mutually_exclusive_group(required=True)
     src.add_argument("--config", type=Path, help="dataset config YAML (copy one of sim/dataset/presets/)")
     src.add_argument("--preset", help="a shipped config: tartanair-style | void-like")
     b.add_argument("--out", type=Path, required=True, help="the dataset folder")
-    b.add_argument("--workers", type=int, help="sequences at once (default: half the CPU cores locally, "
-                                               "the cluster's CPUs on Ray)")
+    b.add_argument(
+        "--workers", type=int, help="sequences at once (default: half the CPU cores locally, the cluster's CPUs on Ray)"
+    )
     b.add_argument("--executor", default="local", help="local (process pool, default) | ray")
-    b.add_argument("--ray-address", help="an existing Ray cluster (e.g. ray://head:10001 or auto); "
-                                         "default: a local Ray instance")
+    b.add_argument(
+        "--ray-address", help="an existing Ray cluster (e.g. ray://head:10001 or auto); default: a local Ray instance"
+    )
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=_run_build)
 
@@ -48,11 +56,19 @@ def _run_build(args: argparse.Namespace) -> int:
     from sim.dataset.config import load_config, preset_path
 
     config = load_config(args.config if args.config is not None else preset_path(args.preset))
-    s = build(config, args.out, workers=args.workers, executor=args.executor, ray_address=args.ray_address,
-              progress=not args.quiet)
+    s = build(
+        config,
+        args.out,
+        workers=args.workers,
+        executor=args.executor,
+        ray_address=args.ray_address,
+        progress=not args.quiet,
+    )
     rate = f"; {s.frames_rendered / s.seconds:.1f} frames/s" if s.frames_rendered and s.seconds > 0 else ""
-    print(f"{s.out}: {s.complete} of {s.total} sequences complete ({s.skipped} already done, {s.ran} made now, "
-          f"{s.frames_rendered} frames rendered in {s.seconds:.1f} s{rate}), {s.failed} failed")
+    print(
+        f"{s.out}: {s.complete} of {s.total} sequences complete ({s.skipped} already done, {s.ran} made now, "
+        f"{s.frames_rendered} frames rendered in {s.seconds:.1f} s{rate}), {s.failed} failed"
+    )
     for sid, error in s.failures:
         print(f"  failed: {sid}: {error}", file=sys.stderr)
     return 1 if s.failed else 0
@@ -78,8 +94,10 @@ def _run_verify(args: argparse.Namespace) -> int:
 
     report = verify_dataset(args.dataset, pairs=args.pairs, workers=args.workers)
     if report.ok:
-        print(f"{report.root}: OK ({report.sequences} sequences, {report.frames} frames: checksums, completeness, "
-              f"splits and depth/pose consistency)")
+        print(
+            f"{report.root}: OK ({report.sequences} sequences, {report.frames} frames: checksums, completeness, "
+            f"splits and depth/pose consistency)"
+        )
         return 0
     print(f"visynth dataset verify: {report.root}: {len(report.problems)} problem(s):", file=sys.stderr)
     for line in report.problems:

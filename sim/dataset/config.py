@@ -21,8 +21,23 @@ from base.config import dataclass_from_mapping
 from base.errors import InputError
 
 # GenerateConfig keys the dataset sets itself; the rest may be passed through ``generate:``.
-MANAGED_KEYS = frozenset({"preset", "trajectory", "seed", "renderer", "imu", "sparse", "meshes", "frames", "fps",
-                          "width", "height", "quality", "trajectory_file"})
+MANAGED_KEYS = frozenset(
+    {
+        "preset",
+        "trajectory",
+        "seed",
+        "renderer",
+        "imu",
+        "sparse",
+        "meshes",
+        "frames",
+        "fps",
+        "width",
+        "height",
+        "quality",
+        "trajectory_file",
+    }
+)
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")  # safe as a folder name
 
 
@@ -73,8 +88,10 @@ def _generate_overrides(value: Any, where: str) -> tuple[tuple[str, Any], ...]:
     allowed = generate_fields() - MANAGED_KEYS
     bad = sorted(set(value) - allowed)
     if bad:
-        raise InputError(f"{where}: {bad} cannot be set here; expected some of {sorted(allowed)} "
-                         f"(the dataset sets {sorted(MANAGED_KEYS & generate_fields())} itself)")
+        raise InputError(
+            f"{where}: {bad} cannot be set here; expected some of {sorted(allowed)} "
+            f"(the dataset sets {sorted(MANAGED_KEYS & generate_fields())} itself)"
+        )
     return tuple(sorted(value.items()))
 
 
@@ -164,8 +181,10 @@ class DatasetConfig:
         splits = self.splits
         if isinstance(splits, dict):
             splits = tuple(splits.items())
-        if not splits or not all(isinstance(k, str) and _NAME.match(k) and isinstance(v, (int, float))
-                                 and not isinstance(v, bool) and v >= 0 for k, v in splits):
+        if not splits or not all(
+            isinstance(k, str) and _NAME.match(k) and isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0
+            for k, v in splits
+        ):
             raise InputError(f"splits: expected a mapping of split names to fractions >= 0, got {self.splits!r}")
         if len({k for k, _ in splits}) != len(splits) or not math.isclose(sum(v for _, v in splits), 1.0, abs_tol=1e-6):
             raise InputError(f"splits: the fractions {dict(splits)} must sum to 1 (distinct split names)")
@@ -183,6 +202,7 @@ class DatasetConfig:
 
     def to_dict(self) -> dict:
         """Plain data (lists, dicts) for the manifest and the config hash."""
+
         def plain(obj) -> dict:
             d = {}
             for f in dataclasses.fields(obj):
@@ -223,8 +243,10 @@ class DatasetConfig:
                 from imu_synth.params import preset_names as imu_presets
 
                 fam["meshes"] = [_relative_to(base_dir, m) for m in _strings(fam.get("meshes"), f"{source}: meshes")]
-                fam["imu"] = [m if m in imu_presets() else _relative_to(base_dir, m)
-                              for m in _strings(fam.get("imu"), f"{source}: imu")]
+                fam["imu"] = [
+                    m if m in imu_presets() else _relative_to(base_dir, m)
+                    for m in _strings(fam.get("imu"), f"{source}: imu")
+                ]
             parsed.append(dataclass_from_mapping(FamilySpec, fam, f"{source}: families[{i}]"))
         return dataclass_from_mapping(cls, d, source, families=tuple(parsed))
 

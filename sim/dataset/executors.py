@@ -97,9 +97,13 @@ class LocalExecutor:
 
     def _ensure_pool(self) -> cf.ProcessPoolExecutor:
         if self._pool is None:
-            self._pool = cf.ProcessPoolExecutor(self.capacity, mp_context=multiprocessing.get_context("spawn"),
-                                                max_tasks_per_child=1, initializer=_die_with_parent,
-                                                initargs=(os.getpid(),))
+            self._pool = cf.ProcessPoolExecutor(
+                self.capacity,
+                mp_context=multiprocessing.get_context("spawn"),
+                max_tasks_per_child=1,
+                initializer=_die_with_parent,
+                initargs=(os.getpid(),),
+            )
         return self._pool
 
     def submit(self, root: Path, record: SequenceRecord) -> cf.Future:
@@ -114,8 +118,16 @@ class LocalExecutor:
             except BrokenProcessPool:
                 # A worker died without a Python exception (killed, out of memory, a GL driver crash). The
                 # pool cannot say whose task it was, so every sequence in flight counts one failed attempt.
-                out.append((f, Outcome(False, "the worker process died (killed, out of memory, or a crash in "
-                                              "native code) while this sequence was in flight")))
+                out.append(
+                    (
+                        f,
+                        Outcome(
+                            False,
+                            "the worker process died (killed, out of memory, or a crash in "
+                            "native code) while this sequence was in flight",
+                        ),
+                    )
+                )
                 self._discard_pool()
         return out
 
@@ -156,8 +168,10 @@ class RayExecutor:
         try:
             import ray
         except ImportError:
-            raise InputError("--executor ray needs the `ray` package, which is not installed "
-                             "(pip install ray), or use --executor local") from None
+            raise InputError(
+                "--executor ray needs the `ray` package, which is not installed "
+                "(pip install ray), or use --executor local"
+            ) from None
         self._ray = ray
         code = source_checkout()
         path = os.pathsep.join(p for p in (code and str(code), os.environ.get("PYTHONPATH")) if p)

@@ -35,8 +35,13 @@ class DatasetInfo:
     @property
     def total(self) -> SplitInfo:
         s = self.splits
-        return SplitInfo("total", *(sum(getattr(x, k) for x in s) for k in
-                                    ("scenes", "sequences", "complete", "failed", "pending", "frames", "bytes")))
+        return SplitInfo(
+            "total",
+            *(
+                sum(getattr(x, k) for x in s)
+                for k in ("scenes", "sequences", "complete", "failed", "pending", "frames", "bytes")
+            ),
+        )
 
 
 def dataset_info(root: str | Path) -> DatasetInfo:
@@ -46,9 +51,18 @@ def dataset_info(root: str | Path) -> DatasetInfo:
     for name, scene_ids in m.splits.items():
         recs = [r for r in m.sequences if r.split == name]
         done = [r for r in recs if r.status == "complete"]
-        splits.append(SplitInfo(name, len(scene_ids), len(recs), len(done), sum(r.status == "failed" for r in recs),
-                                sum(r.status == "pending" for r in recs), sum(r.frames for r in done),
-                                sum(r.bytes or 0 for r in done)))
+        splits.append(
+            SplitInfo(
+                name,
+                len(scene_ids),
+                len(recs),
+                len(done),
+                sum(r.status == "failed" for r in recs),
+                sum(r.status == "pending" for r in recs),
+                sum(r.frames for r in done),
+                sum(r.bytes or 0 for r in done),
+            )
+        )
     families = {f["name"]: f["scenes"] for f in m.config["families"]}
     failures = tuple((r.id, r.attempts, r.error or "") for r in m.sequences if r.status == "failed")
     return DatasetInfo(root, m.config_hash, families, tuple(splits), failures)
@@ -63,12 +77,16 @@ def _size(n: int) -> str:
 
 
 def format_info(info: DatasetInfo) -> str:
-    lines = [f"{info.root}: config hash {info.config_hash}; scene families "
-             + ", ".join(f"{k} ({v} scenes)" for k, v in info.families.items()),
-             f"{'split':<8}{'scenes':>8}{'sequences':>11}{'complete':>10}{'failed':>8}{'pending':>9}{'frames':>9}{'size':>12}"]
+    lines = [
+        f"{info.root}: config hash {info.config_hash}; scene families "
+        + ", ".join(f"{k} ({v} scenes)" for k, v in info.families.items()),
+        f"{'split':<8}{'scenes':>8}{'sequences':>11}{'complete':>10}{'failed':>8}{'pending':>9}{'frames':>9}{'size':>12}",
+    ]
     for s in (*info.splits, info.total):
-        lines.append(f"{s.name:<8}{s.scenes:>8}{s.sequences:>11}{s.complete:>10}{s.failed:>8}{s.pending:>9}"
-                     f"{s.frames:>9}{_size(s.bytes):>12}")
+        lines.append(
+            f"{s.name:<8}{s.scenes:>8}{s.sequences:>11}{s.complete:>10}{s.failed:>8}{s.pending:>9}"
+            f"{s.frames:>9}{_size(s.bytes):>12}"
+        )
     if info.failures:
         lines.append(f"{len(info.failures)} failed sequence(s):")
         lines += [f"  {sid} (after {attempts} attempts): {error}" for sid, attempts, error in info.failures]

@@ -61,8 +61,14 @@ class Manifest:
     sequences: list[SequenceRecord] = field(default_factory=list)
 
     def save(self, root: Path) -> None:
-        d = {"format": FORMAT, "format_version": FORMAT_VERSION, "config_hash": self.config_hash,
-             "config": self.config, "splits": self.splits, "sequences": [asdict(s) for s in self.sequences]}
+        d = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "config_hash": self.config_hash,
+            "config": self.config,
+            "splits": self.splits,
+            "sequences": [asdict(s) for s in self.sequences],
+        }
         atomic_write(Path(root) / MANIFEST, json.dumps(d, indent=1, sort_keys=True) + "\n")
 
     def counts(self) -> dict[str, int]:
@@ -100,8 +106,11 @@ def file_sha256(path: Path) -> str:
 def sequence_files(root: Path, record: SequenceRecord) -> list[str]:
     """The sequence's files, relative to the dataset root, sorted (base.io's temporary names excluded)."""
     base = record.path(root)
-    return sorted(p.relative_to(root).as_posix() for p in base.rglob("*")
-                  if p.is_file() and not any(TEMP_MARK in part for part in p.relative_to(base).parts))
+    return sorted(
+        p.relative_to(root).as_posix()
+        for p in base.rglob("*")
+        if p.is_file() and not any(TEMP_MARK in part for part in p.relative_to(base).parts)
+    )
 
 
 def checksum_lines(root: Path, files: list[str]) -> str:

@@ -86,14 +86,18 @@ def consistency_problem(seq, pairs: int) -> str | None:
         return None  # one frame: nothing to compare
     good = [c for c in checks if c.informative]
     if not good:
-        return (f"depth/pose check: no sampled frame pair overlaps enough to compare (overlaps "
-                f"{', '.join(f'{c.overlap:.2f}' for c in checks)} < {MIN_OVERLAP})")
+        return (
+            f"depth/pose check: no sampled frame pair overlaps enough to compare (overlaps "
+            f"{', '.join(f'{c.overlap:.2f}' for c in checks)} < {MIN_OVERLAP})"
+        )
     err = float(np.median([c.median_rel_error for c in good]))
     if not err < MAX_MEDIAN_REL_ERROR:
         worst = max(good, key=lambda c: c.median_rel_error)
-        return (f"depth/pose check: median relative depth error {err:.4f} >= {MAX_MEDIAN_REL_ERROR} over "
-                f"{len(good)} frame pairs (worst: frames {worst.frame}-{worst.frame + 1}, {worst.median_rel_error:.4f}); "
-                "depth, poses and intrinsics disagree")
+        return (
+            f"depth/pose check: median relative depth error {err:.4f} >= {MAX_MEDIAN_REL_ERROR} over "
+            f"{len(good)} frame pairs (worst: frames {worst.frame}-{worst.frame + 1}, {worst.median_rel_error:.4f}); "
+            "depth, poses and intrinsics disagree"
+        )
     return None
 
 
@@ -120,8 +124,11 @@ def check_sequence(root: Path, r: SequenceRecord, pairs: int) -> list[str]:
     missing = sorted(set(sums) - on_disk)
     extra = sorted(on_disk - set(sums))
     changed = sorted(rel for rel in set(sums) & on_disk if file_sha256(root / rel) != sums[rel])
-    for label, items in (("missing files", missing), ("files not in its checksum list", extra),
-                         ("checksum mismatch", changed)):
+    for label, items in (
+        ("missing files", missing),
+        ("files not in its checksum list", extra),
+        ("checksum mismatch", changed),
+    ):
         if items:
             problems.append(f"{r.id}: {label}: {_names(items)}")
     try:
@@ -133,8 +140,10 @@ def check_sequence(root: Path, r: SequenceRecord, pairs: int) -> list[str]:
         found = sorted(p.name for p in (base / sub).glob(pattern))
         expected = [(fmt.image_path if sub == "image_left" else fmt.depth_path)(base, i).name for i in range(r.frames)]
         if found != expected:
-            problems.append(f"{r.id}: {sub} holds {len(found)} frames, expected {r.frames} "
-                            f"(missing {_names(sorted(set(expected) - set(found)))}; extra {_names(sorted(set(found) - set(expected)))})")
+            problems.append(
+                f"{r.id}: {sub} holds {len(found)} frames, expected {r.frames} "
+                f"(missing {_names(sorted(set(expected) - set(found)))}; extra {_names(sorted(set(found) - set(expected)))})"
+            )
     if len(seq) != r.frames:
         problems.append(f"{r.id}: times.txt / pose_left.txt have {len(seq)} rows, expected {r.frames}")
     from sim.generate import missing_sparse_sets
@@ -172,7 +181,9 @@ def check_layout(root: Path, manifest: Manifest) -> list[str]:
                 rel = f"{split}/{scene_dir.name}/{seq_dir.name}"
                 if rel not in known:
                     problems.append(f"{rel}: a folder the manifest does not list")
-    problems += [f"scene {sid} has folders in several splits: {', '.join(s)}" for sid, s in on_disk.items() if len(s) > 1]
+    problems += [
+        f"scene {sid} has folders in several splits: {', '.join(s)}" for sid, s in on_disk.items() if len(s) > 1
+    ]
     return problems
 
 

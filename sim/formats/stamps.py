@@ -33,9 +33,11 @@ def stamps_ns(times_s, offset_ns: int = EPOCH_OFFSET_NS) -> np.ndarray:
 def check_offset(first_ns: int, offset_ns: int) -> None:
     """Refuse an offset that puts an exported stamp below 1 s (ROS's unset zero, names under 10 digits)."""
     if first_ns < MIN_STAMP_NS:
-        raise InputError(f"--time-offset-ns {offset_ns} puts the first exported stamp at {first_ns} ns; stamps must "
-                         f"be >= {MIN_STAMP_NS} ns (1 s): ROS reads 0 as 'unset' and kalibr_bagcreater needs names "
-                         f"of >= 10 digits (the default offset is {EPOCH_OFFSET_NS})")
+        raise InputError(
+            f"--time-offset-ns {offset_ns} puts the first exported stamp at {first_ns} ns; stamps must "
+            f"be >= {MIN_STAMP_NS} ns (1 s): ROS reads 0 as 'unset' and kalibr_bagcreater needs names "
+            f"of >= 10 digits (the default offset is {EPOCH_OFFSET_NS})"
+        )
 
 
 def euroc_name(ns: int) -> str:
@@ -47,4 +49,4 @@ def void_name(ns: int) -> str:
     """A VOID file stem: seconds with 4 decimals (rounded), the seconds zero-padded to 10 digits."""
     unit = 10 ** (9 - VOID_DECIMALS)
     q = (int(ns) + unit // 2) // unit
-    return f"{q // 10 ** VOID_DECIMALS:0{VOID_SECOND_DIGITS}d}.{q % 10 ** VOID_DECIMALS:0{VOID_DECIMALS}d}"
+    return f"{q // 10**VOID_DECIMALS:0{VOID_SECOND_DIGITS}d}.{q % 10**VOID_DECIMALS:0{VOID_DECIMALS}d}"

@@ -28,7 +28,9 @@ def read_tum(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         try:
             values = [float(x) for x in parts]
         except ValueError:
-            raise InputError(f"{path}:{n}: expected 8 numbers 'timestamp tx ty tz qx qy qz qw', got {line[:60]!r}") from None
+            raise InputError(
+                f"{path}:{n}: expected 8 numbers 'timestamp tx ty tz qx qy qz qw', got {line[:60]!r}"
+            ) from None
         if len(values) != 8:
             raise InputError(f"{path}:{n}: expected 8 numbers 'timestamp tx ty tz qx qy qz qw', got {len(values)}")
         rows.append(values)
@@ -40,8 +42,9 @@ def read_tum(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     return a[:, 0], make_pose(Rotation.from_quat(a[:, 4:]).as_matrix(), a[:, 1:4])
 
 
-def write_tum(path: str | os.PathLike, times: np.ndarray, T_world_cam: np.ndarray,
-              stamps_ns: np.ndarray | None = None) -> None:
+def write_tum(
+    path: str | os.PathLike, times: np.ndarray, T_world_cam: np.ndarray, stamps_ns: np.ndarray | None = None
+) -> None:
     """``times`` in seconds; or, with integer nanosecond ``stamps_ns`` (exports, whose epoch stamps float64
     cannot hold to the ns), the timestamp column is written from those exactly (``sec.nnnnnnnnn``)."""
     q = Rotation.from_matrix(np.asarray(T_world_cam)[:, :3, :3]).as_quat()

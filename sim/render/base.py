@@ -19,7 +19,9 @@ from sim.camera import PinholeCamera
 QUALITIES = ("fast", "default")
 ENGINES = ("cycles", "eevee", "workbench")  # Blender's; MuJoCo has one rasteriser
 EXPOSURES = ("fixed", "auto")
-METER_KEY = 0.18  # auto-exposure: the log-average luminance is exposed to middle grey (ISO 2720 reflected-light metering)
+METER_KEY = (
+    0.18  # auto-exposure: the log-average luminance is exposed to middle grey (ISO 2720 reflected-light metering)
+)
 
 # name -> "module:Class", imported on first use so that an optional back-end (bpy) costs nothing unused.
 BACKENDS = {

@@ -89,9 +89,12 @@ class SurfaceMesh:
     @staticmethod
     def concat(parts: list["SurfaceMesh"]) -> "SurfaceMesh":
         offsets = np.cumsum([0] + [len(p.vertices) for p in parts[:-1]])
-        return SurfaceMesh(np.concatenate([p.vertices for p in parts]),
-                           np.concatenate([p.faces + o for p, o in zip(parts, offsets)]),
-                           np.concatenate([p.uv_m for p in parts]), np.concatenate([p.smooth for p in parts]))
+        return SurfaceMesh(
+            np.concatenate([p.vertices for p in parts]),
+            np.concatenate([p.faces + o for p, o in zip(parts, offsets)]),
+            np.concatenate([p.uv_m for p in parts]),
+            np.concatenate([p.smooth for p in parts]),
+        )
 
 
 def _grid(points: np.ndarray, uv: np.ndarray, smooth: bool) -> SurfaceMesh:
@@ -189,10 +192,12 @@ def camera_params(camera: PinholeCamera) -> BlenderCameraParams:
     if max(aspect_x, aspect_y) > 200.0:
         raise InputError(f"camera fx/fy = {camera.fx / camera.fy:.4g}: Blender's pixel aspect ratio stops at 200")
     return BlenderCameraParams(
-        lens_mm=camera.fx * SENSOR_WIDTH_MM / W, sensor_width_mm=SENSOR_WIDTH_MM,
+        lens_mm=camera.fx * SENSOR_WIDTH_MM / W,
+        sensor_width_mm=SENSOR_WIDTH_MM,
         shift_x=((W - 1) / 2.0 - camera.cx) / W,
         shift_y=(camera.cy - (H - 1) / 2.0) * (camera.fx / camera.fy) / W,
-        pixel_aspect_x=aspect_x, pixel_aspect_y=aspect_y,
+        pixel_aspect_x=aspect_x,
+        pixel_aspect_y=aspect_y,
     )
 
 
@@ -309,13 +314,17 @@ class BlenderRenderer:
         if settings.engine not in ENGINES:
             raise InputError(f"engine {settings.engine!r} is unknown; expected one of {', '.join(ENGINES)}")
         if len(scene.objects) > MAX_PASS_INDEX:
-            raise InputError(f"scene {scene.name!r} has {len(scene.objects)} objects; "
-                             f"the blender renderer's object index pass holds at most {MAX_PASS_INDEX}")
+            raise InputError(
+                f"scene {scene.name!r} has {len(scene.objects)} objects; "
+                f"the blender renderer's object index pass holds at most {MAX_PASS_INDEX}"
+            )
         self._params = camera_params(camera)  # validates the intrinsics before starting Blender
         bpy = _import_bpy()
         if _open_renderer is not None:
-            raise InputError("a BlenderRenderer is already open in this process (bpy is one global Blender "
-                             "instance); close() it first, or render in another process")
+            raise InputError(
+                "a BlenderRenderer is already open in this process (bpy is one global Blender "
+                "instance); close() it first, or render in another process"
+            )
         self._bpy = bpy
         self.scene, self.camera, self.settings = scene, camera, settings
         self._tmp = Path(tempfile.mkdtemp(prefix="visynth_blender_"))
@@ -541,7 +550,9 @@ class BlenderRenderer:
                 nt.nodes.remove(n)
         emit = nt.nodes.new("ShaderNodeEmission")
         emit.inputs["Strength"].default_value = 0.0
-        nt.links.new(emit.outputs["Emission"], next(n for n in nt.nodes if n.type == "OUTPUT_MATERIAL").inputs["Surface"])
+        nt.links.new(
+            emit.outputs["Emission"], next(n for n in nt.nodes if n.type == "OUTPUT_MATERIAL").inputs["Surface"]
+        )
         layer.material_override = black  # no textures, no light sampling: a pure ray cast
         s.render.filepath = str(self._tmp / "ground_truth.exr")
 

@@ -43,7 +43,10 @@ def _load_triton_before_mesa() -> None:
     except Exception as e:  # a broken Triton install is torch's business, not the renderer's; but say so
         logging.getLogger(__name__).warning(
             "could not preload Triton's LLVM before Mesa's (%s: %s); importing torchvision/timm after rendering "
-            "in this process may crash", type(e).__name__, e)
+            "in this process may crash",
+            type(e).__name__,
+            e,
+        )
 
 
 @functools.cache  # once per process: one import, one warning at most
@@ -62,7 +65,9 @@ def import_mujoco(gl: str):
         import sys
 
         if "mujoco" in sys.modules:
-            raise InputError(f"MuJoCo was already started with MUJOCO_GL={current}; cannot switch to {gl} in one process")
+            raise InputError(
+                f"MuJoCo was already started with MUJOCO_GL={current}; cannot switch to {gl} in one process"
+            )
         os.environ["MUJOCO_GL"] = gl
         os.environ["PYOPENGL_PLATFORM"] = gl
     import mujoco
@@ -114,21 +119,31 @@ def check_camera(camera: PinholeCamera, settings: RenderSettings | None = None) 
     gl = (settings or RenderSettings()).gl
     limit = max_image_side(gl)
     if max(camera.width, camera.height) > limit:
-        raise InputError(f"--width {camera.width} --height {camera.height}: MuJoCo's offscreen framebuffer "
-                         f"(MUJOCO_GL={gl}) holds at most {limit} x {limit} pixels; choose a smaller image")
+        raise InputError(
+            f"--width {camera.width} --height {camera.height}: MuJoCo's offscreen framebuffer "
+            f"(MUJOCO_GL={gl}) holds at most {limit} x {limit} pixels; choose a smaller image"
+        )
 
 
 def light_settings(mujoco, light: Light, quality: str) -> dict:
     """A scene light as MuJoCo's: an area light becomes a spot at its centre, shining along its normal over
     a wide cone (without shadows); a light with ``falloff_m`` falls off with the inverse square beyond it (attenuation
     c0 + c2 d^2 with c0 + c2 f^2 = 1, and c0 = 0.3 so that it stays bounded next to the lamp)."""
-    kind = {"directional": mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, "point": mujoco.mjtLightType.mjLIGHT_POINT,
-            "area": mujoco.mjtLightType.mjLIGHT_SPOT}[light.kind]
-    out = dict(type=kind, pos=list(light.position), dir=list(light.direction),
-               diffuse=[c * light.intensity for c in light.color], specular=[0.1, 0.1, 0.1],
-               # An area light's spot spans a 170 degree cone: its shadow map would be coarse and smeared, and on
-               # software GL it costs a full extra render per frame (3x slower); Cycles draws its shadows.
-               castshadow=bool(light.cast_shadows and quality != "fast" and light.kind != "area"))
+    kind = {
+        "directional": mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+        "point": mujoco.mjtLightType.mjLIGHT_POINT,
+        "area": mujoco.mjtLightType.mjLIGHT_SPOT,
+    }[light.kind]
+    out = dict(
+        type=kind,
+        pos=list(light.position),
+        dir=list(light.direction),
+        diffuse=[c * light.intensity for c in light.color],
+        specular=[0.1, 0.1, 0.1],
+        # An area light's spot spans a 170 degree cone: its shadow map would be coarse and smeared, and on
+        # software GL it costs a full extra render per frame (3x slower); Cycles draws its shadows.
+        castshadow=bool(light.cast_shadows and quality != "fast" and light.kind != "area"),
+    )
     if light.falloff_m > 0 and light.kind != "directional":
         out["attenuation"] = [0.3, 0.0, 0.7 / light.falloff_m**2]
     if light.kind == "area":
@@ -155,48 +170,81 @@ def build_spec(mujoco, scene: Scene, camera: PinholeCamera, quality: str):
     vis.headlight.ambient = [scene.ambient] * 3
     vis.headlight.diffuse = [0.0, 0.0, 0.0]
     vis.headlight.specular = [0.0, 0.0, 0.0]
-    sky = spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_FLAT,
-                           width=8, height=8, rgb1=list(scene.sky_color), rgb2=list(scene.sky_color))
+    sky = spec.add_texture(
+        name="sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_FLAT,
+        width=8,
+        height=8,
+        rgb1=list(scene.sky_color),
+        rgb2=list(scene.sky_color),
+    )
     del sky
     for mat in scene.materials:
         tex = mat.texture
-        kwargs = dict(name=mat.name, specular=mat.specular, shininess=1.0 - mat.roughness, reflectance=0.0,
-                      emission=min(mat.emission, 1.0))
+        kwargs = dict(
+            name=mat.name,
+            specular=mat.specular,
+            shininess=1.0 - mat.roughness,
+            reflectance=0.0,
+            emission=min(mat.emission, 1.0),
+        )
         # MuJoCo's shading is display-referred (no sRGB encoding of its output), so it gets the colours
         # sRGB-encoded, as real-time renderers take albedo textures: then a lit albedo shows as Cycles shows it.
         if tex.kind == "flat":
             spec.add_material(rgba=[*linear_to_srgb(np.asarray(tex.color_a)), 1.0], **kwargs)
             continue
         image = linear_to_srgb_uint8(draw(tex) / 255.0)
-        t = spec.add_texture(name=f"tex_{mat.name}", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                             width=image.shape[1], height=image.shape[0], nchannel=3)
+        t = spec.add_texture(
+            name=f"tex_{mat.name}",
+            type=mujoco.mjtTexture.mjTEXTURE_2D,
+            width=image.shape[1],
+            height=image.shape[0],
+            nchannel=3,
+        )
         t.data = image.tobytes()
         # Boxes are meshes whose UVs already count texture tiles (scenes.tessellate); round primitives use
         # MuJoCo's uniform mapping at the same world scale.
-        m = spec.add_material(rgba=[1.0, 1.0, 1.0, 1.0], texuniform=True,
-                              texrepeat=[1.0 / tex.period_m, 1.0 / tex.period_m], **kwargs)
-        spec.add_material(rgba=[1.0, 1.0, 1.0, 1.0], texrepeat=[1.0, 1.0],
-                          **{**kwargs, "name": f"{mat.name}__uv"}).textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex_{mat.name}"
+        m = spec.add_material(
+            rgba=[1.0, 1.0, 1.0, 1.0], texuniform=True, texrepeat=[1.0 / tex.period_m, 1.0 / tex.period_m], **kwargs
+        )
+        spec.add_material(
+            rgba=[1.0, 1.0, 1.0, 1.0], texrepeat=[1.0, 1.0], **{**kwargs, "name": f"{mat.name}__uv"}
+        ).textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex_{mat.name}"
         m.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"tex_{mat.name}"
     body = spec.worldbody
     for obj in scene.objects:
-        common = dict(name=obj.name, pos=list(obj.position), quat=list(quat_xyzw_to_wxyz(obj.orientation)),
-                      material=obj.material, contype=0, conaffinity=0)
+        common = dict(
+            name=obj.name,
+            pos=list(obj.position),
+            quat=list(quat_xyzw_to_wxyz(obj.orientation)),
+            material=obj.material,
+            contype=0,
+            conaffinity=0,
+        )
         if isinstance(obj, TriangleMesh):
-            spec.add_mesh(name=f"mesh_{obj.name}", uservert=obj.vertices.ravel().tolist(),
-                          userface=obj.faces.ravel().tolist())
+            spec.add_mesh(
+                name=f"mesh_{obj.name}", uservert=obj.vertices.ravel().tolist(), userface=obj.faces.ravel().tolist()
+            )
             body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"mesh_{obj.name}", **common)
         elif obj.shape == "box":
             tex = scene.material(obj.material).texture
             v, f, uv = box_surface(np.asarray(obj.size), tex.period_m)
-            spec.add_mesh(name=f"mesh_{obj.name}", uservert=v.ravel().tolist(), userface=f.ravel().tolist(),
-                          usertexcoord=uv.ravel().tolist())
+            spec.add_mesh(
+                name=f"mesh_{obj.name}",
+                uservert=v.ravel().tolist(),
+                userface=f.ravel().tolist(),
+                usertexcoord=uv.ravel().tolist(),
+            )
             if tex.kind != "flat":
                 common["material"] = f"{obj.material}__uv"
             body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"mesh_{obj.name}", **common)
         else:
-            gtype = {"box": mujoco.mjtGeom.mjGEOM_BOX, "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
-                     "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER}[obj.shape]
+            gtype = {
+                "box": mujoco.mjtGeom.mjGEOM_BOX,
+                "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+                "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+            }[obj.shape]
             size = list(obj.size) + [0.0] * (3 - len(obj.size))
             body.add_geom(type=gtype, size=size, **common)
     for i, light in enumerate(scene.lights):
@@ -204,7 +252,9 @@ def build_spec(mujoco, scene: Scene, camera: PinholeCamera, quality: str):
     # principal_pixel is the image centre's offset from the principal point, in pixels (measured: both axes
     # take centre - c). Our pixel centres sit at integer coordinates, so the centre is ((W-1)/2, (H-1)/2).
     body.add_camera(
-        name="cam", resolution=[camera.width, camera.height], sensor_size=[float(camera.width), float(camera.height)],
+        name="cam",
+        resolution=[camera.width, camera.height],
+        sensor_size=[float(camera.width), float(camera.height)],
         focal_pixel=[camera.fx, camera.fy],
         principal_pixel=[(camera.width - 1) / 2.0 - camera.cx, (camera.height - 1) / 2.0 - camera.cy],
     )
@@ -259,7 +309,9 @@ class MujocoRenderer:
         mj = self._mj
         self._gl.make_current()
         self._set_pose(T_world_cam)
-        mj.mjv_updateScene(self.model, self.data, self._opt, self._pert, self._cam, mj.mjtCatBit.mjCAT_ALL.value, self._scn)
+        mj.mjv_updateScene(
+            self.model, self.data, self._opt, self._pert, self._cam, mj.mjtCatBit.mjCAT_ALL.value, self._scn
+        )
         mj.mjr_render(self._rect, self._scn, self._ctx)
         mj.mjr_readPixels(self._rgb, None, self._rect, self._ctx)
         rgb = np.flipud(self._rgb).copy()
@@ -284,7 +336,9 @@ class MujocoRenderer:
         z = np.flipud(self._zbuf).astype(np.float64)
         with np.errstate(divide="ignore"):
             depth = self._d / (z + self._c)
-        depth = np.where((instance > 0) & np.isfinite(depth) & (depth < self._far * 0.999), depth, 0.0).astype(np.float32)
+        depth = np.where((instance > 0) & np.isfinite(depth) & (depth < self._far * 0.999), depth, 0.0).astype(
+            np.float32
+        )
         return RenderedFrame(rgb, depth, instance)
 
     def close(self) -> None:

@@ -7,15 +7,44 @@ Start with ``sparsify_frames`` (or ``iter_sparsify`` for long sequences): RGB fr
 from sim.sparse.depth import DEPTH_SOURCES, DepthContext, DepthSource, PointDepths, make_depth_source
 from sim.sparse.patterns import SAMPLERS, SampledPixels, sample_pattern
 from sim.sparse.sparsify import (
-    PATTERNS, SAMPLED_PATTERNS, TRACKED_PATTERNS, FrameIssue, SparseFrame, SparsifySpec, count_issues,
-    iter_sparsify, sparsify_frames,
+    PATTERNS,
+    SAMPLED_PATTERNS,
+    TRACKED_PATTERNS,
+    FrameIssue,
+    SparseFrame,
+    SparsifySpec,
+    count_issues,
+    iter_sparsify,
+    sparsify_frames,
 )
 from sim.sparse.stats import FrameStats, frame_stats
 from sim.sparse.trackers import TRACKERS, TrackedFrame, VinsParams, VinsTracker, XivoParams, XivoTracker, make_tracker
 
 __all__ = [
-    "DEPTH_SOURCES", "DepthContext", "DepthSource", "FrameIssue", "FrameStats", "PATTERNS", "PointDepths",
-    "SAMPLED_PATTERNS", "SAMPLERS", "SampledPixels", "SparseFrame", "SparsifySpec", "TRACKED_PATTERNS", "TRACKERS",
-    "TrackedFrame", "VinsParams", "VinsTracker", "XivoParams", "XivoTracker", "count_issues", "frame_stats",
-    "iter_sparsify", "make_depth_source", "make_tracker", "sample_pattern", "sparsify_frames",
+    "DEPTH_SOURCES",
+    "DepthContext",
+    "DepthSource",
+    "FrameIssue",
+    "FrameStats",
+    "PATTERNS",
+    "PointDepths",
+    "SAMPLED_PATTERNS",
+    "SAMPLERS",
+    "SampledPixels",
+    "SparseFrame",
+    "SparsifySpec",
+    "TRACKED_PATTERNS",
+    "TRACKERS",
+    "TrackedFrame",
+    "VinsParams",
+    "VinsTracker",
+    "XivoParams",
+    "XivoTracker",
+    "count_issues",
+    "frame_stats",
+    "iter_sparsify",
+    "make_depth_source",
+    "make_tracker",
+    "sample_pattern",
+    "sparsify_frames",
 ]

@@ -30,7 +30,6 @@ defaults are a modest VIO, not a calibrated model of any one system — set them
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Callable, Protocol
 
 import gtsam
@@ -90,7 +89,9 @@ def check_poses(poses: Any) -> np.ndarray:
     if poses.ndim != 3 or poses.shape[1:] != (4, 4) or not np.all(np.isfinite(poses)):
         raise InputError(f"poses must be a finite (N, 4, 4) array of T_world_cam, got shape {poses.shape}")
     R = poses[:, :3, :3]
-    if not np.allclose(R @ np.swapaxes(R, 1, 2), np.eye(3), atol=1e-4) or not np.allclose(np.linalg.det(R), 1.0, atol=1e-4):
+    if not np.allclose(R @ np.swapaxes(R, 1, 2), np.eye(3), atol=1e-4) or not np.allclose(
+        np.linalg.det(R), 1.0, atol=1e-4
+    ):
         raise InputError("poses must be rigid transforms (orthonormal rotations with determinant +1)")
     if not np.allclose(poses[:, 3], [0, 0, 0, 1]):
         raise InputError("poses must have a last row of [0, 0, 0, 1]")
@@ -127,11 +128,13 @@ def sample_depth(depth_gt: np.ndarray, pixels: np.ndarray, params: GtDepthParams
         x0 = np.clip(np.floor(u).astype(np.int64), 0, w - 2)
         y0 = np.clip(np.floor(v).astype(np.int64), 0, h - 2)
         fx, fy = np.clip(u - x0, 0, 1), np.clip(v - y0, 0, 1)
-        q = np.stack([depth_gt[y0, x0], depth_gt[y0, x0 + 1], depth_gt[y0 + 1, x0], depth_gt[y0 + 1, x0 + 1]], axis=1).astype(np.float64)
+        q = np.stack(
+            [depth_gt[y0, x0], depth_gt[y0, x0 + 1], depth_gt[y0 + 1, x0], depth_gt[y0 + 1, x0 + 1]], axis=1
+        ).astype(np.float64)
         ok = np.all(valid_depth(q), axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             smooth = ok & ((q.max(axis=1) - q.min(axis=1)) <= params.edge_tolerance * q.min(axis=1))
-        blend = (q[:, 0] * (1 - fx) * (1 - fy) + q[:, 1] * fx * (1 - fy) + q[:, 2] * (1 - fx) * fy + q[:, 3] * fx * fy)
+        blend = q[:, 0] * (1 - fx) * (1 - fy) + q[:, 1] * fx * (1 - fy) + q[:, 2] * (1 - fx) * fy + q[:, 3] * fx * fy
         d = np.where(smooth, blend, d)
     ok = valid_depth(d)
     return np.where(ok, d, 0.0).astype(np.float32), ok
@@ -168,7 +171,14 @@ class TriangulationParams:
     outlier_max_factor: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("pixel_noise_px", "position_noise_m", "rotation_noise_rad", "position_drift_m", "yaw_drift_rad", "min_parallax_deg"):
+        for name in (
+            "pixel_noise_px",
+            "position_noise_m",
+            "rotation_noise_rad",
+            "position_drift_m",
+            "yaw_drift_rad",
+            "min_parallax_deg",
+        ):
             require_float(f"triangulated {name}", getattr(self, name), 0.0)
         require_int("triangulated min_age", self.min_age, 2)
         require_int("triangulated max_views", self.max_views, 2)
@@ -226,7 +236,9 @@ class TriangulatedDepth:
 
     def _observe(self, frame_index: int, tracked: TrackedFrame) -> None:
         pixels = tracked.pixels + self._pixel_rng.normal(0.0, self.params.pixel_noise_px, tracked.pixels.shape)
-        rays = np.column_stack([pixels, np.ones(len(pixels))]) @ (self.estimated_poses[frame_index, :3, :3] @ self._Kinv).T
+        rays = (
+            np.column_stack([pixels, np.ones(len(pixels))]) @ (self.estimated_poses[frame_index, :3, :3] @ self._Kinv).T
+        )
         rays /= np.linalg.norm(rays, axis=1, keepdims=True)
         live = {}
         for track_id, uv, ray in zip(tracked.ids.tolist(), pixels, rays):
@@ -239,7 +251,9 @@ class TriangulatedDepth:
         if track_id not in self._outlier_factor:  # drawn once per track: outliers persist, like a bad landmark
             factor = 1.0
             if self._outlier_rng.random() < self.params.outlier_rate:
-                log_factor = self._outlier_rng.uniform(np.log(self.params.outlier_min_factor), np.log(self.params.outlier_max_factor))
+                log_factor = self._outlier_rng.uniform(
+                    np.log(self.params.outlier_min_factor), np.log(self.params.outlier_max_factor)
+                )
                 factor = float(np.exp(log_factor * self._outlier_rng.choice([-1.0, 1.0])))
             self._outlier_factor[track_id] = factor
         return self._outlier_factor[track_id]
@@ -255,7 +269,11 @@ class TriangulatedDepth:
         frames = [f for f, _, _ in observations]
         pixels = np.array([uv for _, uv, _ in observations])
         try:
-            X = np.asarray(gtsam.triangulatePoint3([self._world_from_cam[f] for f in frames], self._cal, list(pixels), rank_tol=1e-9, optimize=p.refine)).reshape(3)
+            X = np.asarray(
+                gtsam.triangulatePoint3(
+                    [self._world_from_cam[f] for f in frames], self._cal, list(pixels), rank_tol=1e-9, optimize=p.refine
+                )
+            ).reshape(3)
         except RuntimeError:  # gtsam's under-constrained / cheirality exceptions
             return None, "degenerate"
         T_cw = self._cam_from_world[frames]
@@ -271,7 +289,9 @@ class TriangulatedDepth:
 
     def depths(self, frame_index: int, tracked: TrackedFrame, depth_gt: np.ndarray | None) -> PointDepths:
         if frame_index <= self._last_frame:
-            raise InputError(f"triangulated depth needs frames in order; got frame {frame_index} after {self._last_frame}")
+            raise InputError(
+                f"triangulated depth needs frames in order; got frame {frame_index} after {self._last_frame}"
+            )
         if not 0 <= frame_index < len(self.estimated_poses):
             raise InputError(f"frame {frame_index} has no pose (poses cover {len(self.estimated_poses)} frames)")
         self._last_frame = frame_index

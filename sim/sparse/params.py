@@ -45,8 +45,14 @@ def require_int(where: str, value: Any, minimum: int) -> None:
         raise InputError(f"{where} must be an integer >= {minimum}, got {value!r}")
 
 
-def require_float(where: str, value: Any, minimum: float = 0.0, *, strict: bool = False, maximum: float | None = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not np.isfinite(value):
+def require_float(
+    where: str, value: Any, minimum: float = 0.0, *, strict: bool = False, maximum: float | None = None
+) -> None:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not np.isfinite(value)
+    ):
         raise InputError(f"{where} must be a finite number, got {value!r}")
     if value < minimum or (strict and value == minimum):
         raise InputError(f"{where} must be {'>' if strict else '>='} {minimum}, got {value!r}")

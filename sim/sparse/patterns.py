@@ -92,7 +92,9 @@ def _weighted_without_replacement(weights: np.ndarray, n: int, rng: np.random.Ge
     return positive[np.argpartition(-keys, n - 1)[:n]]
 
 
-def _uniform(valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndarray | None, params: UniformParams) -> np.ndarray:
+def _uniform(
+    valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndarray | None, params: UniformParams
+) -> np.ndarray:
     idx = np.flatnonzero(valid)
     return rng.choice(idx, size=min(n, len(idx)), replace=False) if len(idx) > n else idx
 
@@ -105,7 +107,9 @@ def _grid_nodes(shape: tuple[int, int], step: float, offset: np.ndarray) -> np.n
     return (ys[:, None] * w + xs[None, :]).reshape(-1)
 
 
-def _grid(valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndarray | None, params: GridParams) -> np.ndarray:
+def _grid(
+    valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndarray | None, params: GridParams
+) -> np.ndarray:
     flat_valid = valid.reshape(-1)
     if np.count_nonzero(flat_valid) <= n:
         return np.flatnonzero(flat_valid)
@@ -127,7 +131,9 @@ def _grid(valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndarray |
     return nodes[np.rint(np.linspace(0, len(nodes) - 1, n)).astype(np.int64)]
 
 
-def _clustered(valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndarray | None, params: ClusteredParams) -> np.ndarray:
+def _clustered(
+    valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndarray | None, params: ClusteredParams
+) -> np.ndarray:
     idx = np.flatnonzero(valid)
     if len(idx) <= n:
         return idx
@@ -141,7 +147,9 @@ def _clustered(valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndar
     return _weighted_without_replacement(weights, n, rng)
 
 
-def _lidar(valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndarray | None, params: LidarParams) -> np.ndarray:
+def _lidar(
+    valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndarray | None, params: LidarParams
+) -> np.ndarray:
     h, w = valid.shape
     lines = min(params.lines, h)
     phase = rng.random() if params.random_phase else 0.5
@@ -154,7 +162,11 @@ def _lidar(valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndarray 
     share = n * counts / counts.sum()
     take = np.floor(share).astype(np.int64)
     take[np.argsort(-(share - take), kind="stable")[: n - take.sum()]] += 1
-    picks = [r * w + c[np.rint(np.linspace(0, len(c) - 1, k)).astype(np.int64)] for r, c, k in zip(rows, cols_per_row, take) if k > 0]
+    picks = [
+        r * w + c[np.rint(np.linspace(0, len(c) - 1, k)).astype(np.int64)]
+        for r, c, k in zip(rows, cols_per_row, take)
+        if k > 0
+    ]
     return np.concatenate(picks)
 
 
@@ -167,7 +179,9 @@ def image_gradient(rgb: np.ndarray) -> np.ndarray:
     return np.hypot(gx, gy)
 
 
-def _edges(valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndarray | None, params: EdgesParams) -> np.ndarray:
+def _edges(
+    valid: np.ndarray, n: int, rng: np.random.Generator, rgb: np.ndarray | None, params: EdgesParams
+) -> np.ndarray:
     if rgb is None:
         raise InputError("the 'edges' pattern needs the RGB frame")
     magnitude = image_gradient(rgb).reshape(-1).astype(np.float64)

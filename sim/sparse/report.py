@@ -37,7 +37,9 @@ def depth_range(frames: Sequence[SparseFrame]) -> tuple[float, float]:
     return float(lo), float(max(hi, lo * 1.01))
 
 
-def overlay_figure(rgb: np.ndarray, frame: SparseFrame, vmin: float | None = None, vmax: float | None = None, cmap: str = "turbo") -> Figure:
+def overlay_figure(
+    rgb: np.ndarray, frame: SparseFrame, vmin: float | None = None, vmax: float | None = None, cmap: str = "turbo"
+) -> Figure:
     """The frame at its own resolution (100 px per inch) with its sparse points on top, coloured by depth
     (a log scale when the range spans a decade or more), and a colour bar to the right."""
     h, w = rgb.shape[:2]
@@ -49,11 +51,19 @@ def overlay_figure(rgb: np.ndarray, frame: SparseFrame, vmin: float | None = Non
     ax.imshow(rgb, interpolation="nearest")
     norm = LogNorm(vmin, vmax) if vmax >= 10 * vmin else Normalize(vmin, vmax)
     marker = max(4.0, w / 60.0)
-    points = ax.scatter(frame.cols, frame.rows, c=frame.point_depth, s=marker, cmap=cmap, norm=norm, edgecolors="black", linewidths=0.3)
+    points = ax.scatter(
+        frame.cols, frame.rows, c=frame.point_depth, s=marker, cmap=cmap, norm=norm, edgecolors="black", linewidths=0.3
+    )
     ax.set_xlim(-0.5, w - 0.5)
     ax.set_ylim(h - 0.5, -0.5)
     ax.set_axis_off()
-    fig.text(0.01, 1 - 4 / fig_h, f"frame {frame.index}: {len(frame.ids)} points, coverage {frame.stats.coverage:.2f}", fontsize=8, va="top")
+    fig.text(
+        0.01,
+        1 - 4 / fig_h,
+        f"frame {frame.index}: {len(frame.ids)} points, coverage {frame.stats.coverage:.2f}",
+        fontsize=8,
+        va="top",
+    )
     cax = fig.add_axes(((w + 12) / fig_w, 0.05, 12 / fig_w, 0.8 * h / fig_h))
     fig.colorbar(points, cax=cax, label="depth [m]")
     cax.tick_params(labelsize=7)
@@ -95,8 +105,11 @@ def statistics_figure(frames: Sequence[SparseFrame]) -> Figure:
 
 
 def write_report(
-    out_dir: str | os.PathLike, frames: Sequence[SparseFrame], image_of: Callable[[int], np.ndarray],
-    overlay_every: int = 10, dpi: int = 100,
+    out_dir: str | os.PathLike,
+    frames: Sequence[SparseFrame],
+    image_of: Callable[[int], np.ndarray],
+    overlay_every: int = 10,
+    dpi: int = 100,
 ) -> list[Path]:
     """``statistics.png`` plus ``overlay/<frame>.png`` for every ``overlay_every``-th frame;
     ``image_of(index)`` returns that frame's RGB. Returns the written paths."""
@@ -104,5 +117,11 @@ def write_report(
     written = [_save(statistics_figure(frames), out / "statistics.png", dpi)]
     vmin, vmax = depth_range(frames)
     for frame in frames[:: max(int(overlay_every), 1)]:
-        written.append(_save(overlay_figure(image_of(frame.index), frame, vmin, vmax), out / "overlay" / f"{frame.index:06d}.png", dpi))
+        written.append(
+            _save(
+                overlay_figure(image_of(frame.index), frame, vmin, vmax),
+                out / "overlay" / f"{frame.index:06d}.png",
+                dpi,
+            )
+        )
     return written

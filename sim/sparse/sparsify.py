@@ -77,10 +77,14 @@ class SparsifySpec:
         require_int("sparse points", self.points, 1)
         require_int("sparse seed", self.seed, 0)
         if self.pattern in SAMPLED_PATTERNS and self.source != "gt":
-            raise InputError(f"pattern {self.pattern!r} samples pixels without tracks, so its depth source must be 'gt', got {self.source!r}")
+            raise InputError(
+                f"pattern {self.pattern!r} samples pixels without tracks, so its depth source must be 'gt', got {self.source!r}"
+            )
         object.__setattr__(self, "pattern_params", self._resolve_pattern_params())
         spec = DEPTH_SOURCES[self.source]
-        object.__setattr__(self, "source_params", params_from(spec.params, self.source_params, f"{self.source} depth source"))
+        object.__setattr__(
+            self, "source_params", params_from(spec.params, self.source_params, f"{self.source} depth source")
+        )
 
     def _resolve_pattern_params(self) -> Any:
         where = f"{self.pattern} pattern"
@@ -92,15 +96,21 @@ class SparsifySpec:
             given = params_dict(given)
         given = dict(given or {})
         if given.get("max_features", self.points) != self.points:
-            raise InputError(f"{where}: max_features ({given['max_features']}) is set by points ({self.points}); set points instead")
+            raise InputError(
+                f"{where}: max_features ({given['max_features']}) is set by points ({self.points}); set points instead"
+            )
         given["max_features"] = self.points
         return params_from(cls, given, where)
 
     def to_dict(self) -> dict:
         """Every setting, defaults included (for a sparse pattern's settings file)."""
         return {
-            "pattern": self.pattern, "points": self.points, "source": self.source, "seed": self.seed,
-            "pattern_params": params_dict(self.pattern_params), "source_params": params_dict(self.source_params),
+            "pattern": self.pattern,
+            "points": self.points,
+            "source": self.source,
+            "seed": self.seed,
+            "pattern_params": params_dict(self.pattern_params),
+            "source_params": params_dict(self.source_params),
         }
 
     @classmethod
@@ -159,8 +169,15 @@ def _check_frame(index: int, rgb: Any, depth_gt: Any) -> tuple[np.ndarray, np.nd
 
 
 def _assemble(
-    index: int, shape: tuple[int, int], pixels: np.ndarray, ids: np.ndarray, ages: np.ndarray, depth: np.ndarray,
-    depth_gt: np.ndarray | None, requested: int, issues: list[FrameIssue],
+    index: int,
+    shape: tuple[int, int],
+    pixels: np.ndarray,
+    ids: np.ndarray,
+    ages: np.ndarray,
+    depth: np.ndarray,
+    depth_gt: np.ndarray | None,
+    requested: int,
+    issues: list[FrameIssue],
 ) -> SparseFrame:
     h, w = shape
     rows = np.rint(pixels[:, 1]).astype(np.int64)
@@ -169,21 +186,43 @@ def _assemble(
     # Two points on one pixel: keep the first (trackers list their longest tracks first).
     _, first = np.unique(rows[inside] * w + cols[inside], return_index=True)
     keep = np.flatnonzero(inside)[np.sort(first)]
-    pixels, rows, cols, ids, ages, depth = pixels[keep], rows[keep], cols[keep], ids[keep], ages[keep], depth[keep].astype(np.float32)
+    pixels, rows, cols, ids, ages, depth = (
+        pixels[keep],
+        rows[keep],
+        cols[keep],
+        ids[keep],
+        ages[keep],
+        depth[keep].astype(np.float32),
+    )
     sparse = np.zeros(shape, np.float32)
     sparse[rows, cols] = depth
     gt_at_points = None if depth_gt is None else depth_gt[rows, cols]
     for issue in issues:
         log.info("sparse frame %d: %s", issue.frame, issue.message)  # counted; the caller reports the totals
     return SparseFrame(
-        index=index, depth=sparse, valid=sparse > 0, pixels=pixels, rows=rows, cols=cols, ids=ids, ages=ages,
-        point_depth=depth, requested=requested, stats=frame_stats(pixels, depth, shape, gt_at_points), issues=tuple(issues),
+        index=index,
+        depth=sparse,
+        valid=sparse > 0,
+        pixels=pixels,
+        rows=rows,
+        cols=cols,
+        ids=ids,
+        ages=ages,
+        point_depth=depth,
+        requested=requested,
+        stats=frame_stats(pixels, depth, shape, gt_at_points),
+        issues=tuple(issues),
     )
 
 
 def iter_sparsify(
-    frames: Iterable[np.ndarray], depths: Iterable[np.ndarray | None] | None, K: Any, poses: Any = None,
-    spec: SparsifySpec | None = None, sequence: Any = None, name: str = "",
+    frames: Iterable[np.ndarray],
+    depths: Iterable[np.ndarray | None] | None,
+    K: Any,
+    poses: Any = None,
+    spec: SparsifySpec | None = None,
+    sequence: Any = None,
+    name: str = "",
 ) -> Iterator[SparseFrame]:
     """Sparse frames one by one (memory stays flat on long sequences); see ``sparsify_frames``.
     ``sequence`` and ``name`` (the loaded sequence and the set's name) are for sources that need more than
@@ -208,16 +247,29 @@ def iter_sparsify(
         point_depths = source.depths(index, tracked, depth_gt)
         issues = []
         if len(tracked) == 0 and tracker.live_tracks:
-            issues.append(FrameIssue(index, YOUNG_TRACKS, f"{tracker.live_tracks} {spec.pattern} tracks, none old enough to report yet"))
+            issues.append(
+                FrameIssue(
+                    index, YOUNG_TRACKS, f"{tracker.live_tracks} {spec.pattern} tracks, none old enough to report yet"
+                )
+            )
         elif len(tracked) == 0:
             issues.append(FrameIssue(index, NO_FEATURES, f"the {spec.pattern} tracker found no trackable texture"))
         elif not np.any(point_depths.kept):
             why = ", ".join(f"{k} {v}" for k, v in sorted(point_depths.dropped.items()) if v) or "none kept"
-            issues.append(FrameIssue(index, NO_DEPTH, f"{len(tracked)} tracks but no depth from '{spec.source}' ({why})"))
+            issues.append(
+                FrameIssue(index, NO_DEPTH, f"{len(tracked)} tracks but no depth from '{spec.source}' ({why})")
+            )
         kept = point_depths.kept
         yield _assemble(
-            index, rgb.shape[:2], tracked.pixels[kept], tracked.ids[kept], tracked.ages[kept], point_depths.depth[kept],
-            depth_gt, spec.points, issues,
+            index,
+            rgb.shape[:2],
+            tracked.pixels[kept],
+            tracked.ids[kept],
+            tracked.ages[kept],
+            point_depths.depth[kept],
+            depth_gt,
+            spec.points,
+            issues,
         )
     finish = getattr(source, "finish", None)
     if finish is not None:
@@ -238,15 +290,30 @@ def _sampled_frame(index: int, rgb: Any, depth_gt: Any, spec: SparsifySpec) -> S
     pixels = np.column_stack([sampled.cols, sampled.rows]).astype(np.float64)
     m = len(sampled)
     return _assemble(
-        index, rgb.shape[:2], pixels, np.full(m, -1, np.int64), np.zeros(m, np.int64), depth_gt[sampled.rows, sampled.cols],
-        depth_gt, spec.points, issues,
+        index,
+        rgb.shape[:2],
+        pixels,
+        np.full(m, -1, np.int64),
+        np.zeros(m, np.int64),
+        depth_gt[sampled.rows, sampled.cols],
+        depth_gt,
+        spec.points,
+        issues,
     )
 
 
 def sparsify_frames(
-    frames: Iterable[np.ndarray], depths: Iterable[np.ndarray | None] | None, K: Any, poses: Any = None,
-    pattern: str = "vins", points: int = 150, source: str = "gt", seed: int = 0,
-    pattern_params: Any = None, source_params: Any = None, spec: SparsifySpec | None = None,
+    frames: Iterable[np.ndarray],
+    depths: Iterable[np.ndarray | None] | None,
+    K: Any,
+    poses: Any = None,
+    pattern: str = "vins",
+    points: int = 150,
+    source: str = "gt",
+    seed: int = 0,
+    pattern_params: Any = None,
+    source_params: Any = None,
+    spec: SparsifySpec | None = None,
 ) -> list[SparseFrame]:
     """Sparse depth for every frame (frames in order).
 

@@ -34,7 +34,10 @@ class FrameStats:
 
     def to_dict(self) -> dict:
         """JSON-ready (nan -> None)."""
-        return {k: (None if isinstance(v, float) and math.isnan(v) else (list(v) if isinstance(v, tuple) else v)) for k, v in asdict(self).items()}
+        return {
+            k: (None if isinstance(v, float) and math.isnan(v) else (list(v) if isinstance(v, tuple) else v))
+            for k, v in asdict(self).items()
+        }
 
 
 def hull_coverage(pixels: np.ndarray, shape: tuple[int, int]) -> float:
@@ -62,7 +65,10 @@ def clark_evans(pixels: np.ndarray, shape: tuple[int, int]) -> float:
 
 
 def frame_stats(
-    pixels: np.ndarray, depth: np.ndarray, shape: tuple[int, int], depth_gt_at_points: np.ndarray | None = None,
+    pixels: np.ndarray,
+    depth: np.ndarray,
+    shape: tuple[int, int],
+    depth_gt_at_points: np.ndarray | None = None,
     depth_bins_m: np.ndarray = DEFAULT_DEPTH_BINS,
 ) -> FrameStats:
     """Statistics of one frame's points: ``pixels`` (n, 2) as (u, v), their depths (n,), the image shape

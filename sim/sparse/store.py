@@ -28,7 +28,7 @@ PROVENANCE = {
     "gt": "ground-truth rendered depth at the tracked / sampled pixel (the paper's TartanAir proxy)",
     "triangulated": "multi-view triangulation of each track from VIO-like noisy poses and pixels (sim.sparse.depth)",
     "vio": "landmarks of the GTSAM fixed-lag VIO (vio/) on the tracks and the sequence's IMU, depth in the VIO's "
-           "current estimated camera frame (its trajectory and report: vio/<name>/)",
+    "current estimated camera frame (its trajectory and report: vio/<name>/)",
 }
 
 
@@ -62,15 +62,25 @@ def depth_seed(root_seed: int, name: str) -> int:
     return int(stream(root_seed, "sparse", name).integers(2**31 - 1))
 
 
-def sparsify_sequence(seq_dir: str | Path, name: str, pattern: str, points: int, source: str = "gt",
-                      pattern_params=None, source_params=None, overwrite: bool = False, progress: bool = True,
-                      report: bool = False) -> dict:
+def sparsify_sequence(
+    seq_dir: str | Path,
+    name: str,
+    pattern: str,
+    points: int,
+    source: str = "gt",
+    pattern_params=None,
+    source_params=None,
+    overwrite: bool = False,
+    progress: bool = True,
+    report: bool = False,
+) -> dict:
     """Compute and store one sparse set for a sequence; returns its summary (also put in meta.json)."""
     _check_name(name)
     seq = fmt.load_sequence(seq_dir)
     final = seq.root / "sparse" / name
-    spec = SparsifySpec(pattern, int(points), source, depth_seed(int(seq.meta["config"]["seed"]), name),
-                        pattern_params, source_params)
+    spec = SparsifySpec(
+        pattern, int(points), source, depth_seed(int(seq.meta["config"]["seed"]), name), pattern_params, source_params
+    )
     if final.exists():
         old = json.loads((final / "settings.json").read_text()) if (final / "settings.json").is_file() else None
         same = old is not None and old.get("spec") == spec.to_dict()
@@ -78,7 +88,9 @@ def sparsify_sequence(seq_dir: str | Path, name: str, pattern: str, points: int,
         if same and listed and not overwrite and not report:
             return seq.meta["sparse"][name]
         if not same and not overwrite:  # (the same recipe with --report is simply made again, with pictures)
-            raise InputError(f"{final}: a different sparse set named {name!r} exists; use another --name or --overwrite")
+            raise InputError(
+                f"{final}: a different sparse set named {name!r} exists; use another --name or --overwrite"
+            )
     if final.exists():  # made again: meta.json stops listing the old set before it goes
         fmt.update_meta(seq.root, lambda m: m.get("sparse", {}).pop(name, None))
     with atomic_path(final) as tmp:
@@ -106,8 +118,15 @@ def _write_set(seq, tmp: Path, name: str, spec: SparsifySpec, report: bool, prog
                 depth = np.where(too_far, 0.0, depth).astype(np.float32)
             write_depth_png(tmp / "depth" / f"{sf.index:06d}.png", depth)
             write_validity_png(tmp / "validity" / f"{sf.index:06d}.png", depth > 0)
-            per_frame.append({"frame": sf.index, "requested": sf.requested, "shortfall": sf.shortfall,
-                              **sf.stats.to_dict(), "issues": [i.kind for i in sf.issues]})
+            per_frame.append(
+                {
+                    "frame": sf.index,
+                    "requested": sf.requested,
+                    "shortfall": sf.shortfall,
+                    **sf.stats.to_dict(),
+                    "issues": [i.kind for i in sf.issues],
+                }
+            )
             kept.append(sf)
             bar.update()
     finally:  # (a refused input or an interrupt: the caller's atomic_path removes the partial folder)
@@ -115,13 +134,22 @@ def _write_set(seq, tmp: Path, name: str, spec: SparsifySpec, report: bool, prog
     issues = count_issues(kept)
     counts = [p["points"] for p in per_frame]
     summary = {
-        "name": name, "pattern": spec.pattern, "points": int(spec.points), "source": spec.source,
-        "provenance": PROVENANCE.get(spec.source, spec.source), "frames": len(per_frame),
+        "name": name,
+        "pattern": spec.pattern,
+        "points": int(spec.points),
+        "source": spec.source,
+        "provenance": PROVENANCE.get(spec.source, spec.source),
+        "frames": len(per_frame),
         "points_per_frame": {"mean": float(np.mean(counts)), "min": int(np.min(counts)), "max": int(np.max(counts))},
-        "frame_issues": issues, "dropped_beyond_16bit_range": saturated,
+        "frame_issues": issues,
+        "dropped_beyond_16bit_range": saturated,
     }
-    settings = {"spec": spec.to_dict(), "provenance": summary["provenance"], "encoding": "VOID: 16-bit PNG, metres x 256; validity {0, 256}",
-                "sequence_seed": int(seq.meta["config"]["seed"])}
+    settings = {
+        "spec": spec.to_dict(),
+        "provenance": summary["provenance"],
+        "encoding": "VOID: 16-bit PNG, metres x 256; validity {0, 256}",
+        "sequence_seed": int(seq.meta["config"]["seed"]),
+    }
     # Plain writes: the whole folder is renamed into place only when complete.
     (tmp / "settings.json").write_text(json.dumps(settings, indent=1, sort_keys=True) + "\n")
     (tmp / "stats.json").write_text(json.dumps({"summary": summary, "frames": per_frame}, indent=1) + "\n")
@@ -139,4 +167,6 @@ def read_sparse(seq_dir: str | Path, name: str, index: int) -> tuple[np.ndarray,
     folder = Path(seq_dir) / "sparse" / name
     if not folder.is_dir():
         raise InputError(f"{folder}: no sparse set named {name!r} (make it with `visynth sparsify`)")
-    return read_depth_png(folder / "depth" / f"{index:06d}.png"), read_validity_png(folder / "validity" / f"{index:06d}.png")
+    return read_depth_png(folder / "depth" / f"{index:06d}.png"), read_validity_png(
+        folder / "validity" / f"{index:06d}.png"
+    )

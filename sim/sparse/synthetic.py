@@ -60,7 +60,9 @@ def pinhole_K(width: int, height: int, fov_x_deg: float = 70.0) -> np.ndarray:
     return np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
 
 
-def camera_path(n: int, step_m: tuple[float, float, float] = (0.02, 0.01, 0.0), yaw_step_rad: float = 0.0) -> np.ndarray:
+def camera_path(
+    n: int, step_m: tuple[float, float, float] = (0.02, 0.01, 0.0), yaw_step_rad: float = 0.0
+) -> np.ndarray:
     """n poses T_world_cam looking along +z world (OpenCV axes = world axes at rest), moving by ``step_m``
     and turning about the optical axis by ``yaw_step_rad`` per frame."""
     k = np.arange(n, dtype=np.float64)
@@ -73,8 +75,13 @@ def camera_path(n: int, step_m: tuple[float, float, float] = (0.02, 0.01, 0.0), 
 
 
 def plane_sequence(
-    n: int, size: tuple[int, int] = (320, 240), seed: int = 0, step_m: tuple[float, float, float] = (0.02, 0.01, 0.0),
-    yaw_step_rad: float = 0.0, distance: float = 4.0, blobs: bool = False,
+    n: int,
+    size: tuple[int, int] = (320, 240),
+    seed: int = 0,
+    step_m: tuple[float, float, float] = (0.02, 0.01, 0.0),
+    yaw_step_rad: float = 0.0,
+    distance: float = 4.0,
+    blobs: bool = False,
 ) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray, np.ndarray, PlaneScene]:
     """(RGB frames, depth maps, K, poses, scene) of a textured plane seen from a moving camera."""
     rng = np.random.default_rng(seed)

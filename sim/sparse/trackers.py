@@ -44,7 +44,9 @@ class TrackedFrame:
     def __post_init__(self) -> None:
         n = len(self.ids)
         if self.ids.shape != (n,) or self.pixels.shape != (n, 2) or self.ages.shape != (n,):
-            raise ValueError(f"TrackedFrame arrays disagree: ids {self.ids.shape}, pixels {self.pixels.shape}, ages {self.ages.shape}")
+            raise ValueError(
+                f"TrackedFrame arrays disagree: ids {self.ids.shape}, pixels {self.pixels.shape}, ages {self.ages.shape}"
+            )
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -174,21 +176,34 @@ def track_lk(prev_gray: np.ndarray, gray: np.ndarray, pts: np.ndarray, p: FlowPa
     if len(pts) == 0:
         return np.zeros((0, 2), np.float32), np.zeros(0, bool)
     new, status, _ = cv2.calcOpticalFlowPyrLK(
-        prev_gray, gray, pts.reshape(-1, 1, 2).astype(np.float32), None,
-        winSize=(p.window_px, p.window_px), maxLevel=p.pyramid_levels, criteria=_lk_criteria(p),
+        prev_gray,
+        gray,
+        pts.reshape(-1, 1, 2).astype(np.float32),
+        None,
+        winSize=(p.window_px, p.window_px),
+        maxLevel=p.pyramid_levels,
+        criteria=_lk_criteria(p),
     )
     return new.reshape(-1, 2), status.reshape(-1).astype(bool)
 
 
-def forward_backward_ok(prev_gray: np.ndarray, gray: np.ndarray, prev_pts: np.ndarray, pts: np.ndarray, p: FlowParams) -> np.ndarray:
+def forward_backward_ok(
+    prev_gray: np.ndarray, gray: np.ndarray, prev_pts: np.ndarray, pts: np.ndarray, p: FlowParams
+) -> np.ndarray:
     """VINS-Fusion's reverse check: track ``pts`` back into ``prev_gray`` (starting from ``prev_pts``, one
     pyramid level, as VINS-Fusion does) and keep points that land within ``fb_max_error_px`` of where they
     started."""
     if len(pts) == 0:
         return np.zeros(0, bool)
     back, status, _ = cv2.calcOpticalFlowPyrLK(
-        gray, prev_gray, pts.reshape(-1, 1, 2).astype(np.float32), prev_pts.reshape(-1, 1, 2).astype(np.float32).copy(),
-        winSize=(p.window_px, p.window_px), maxLevel=1, criteria=_lk_criteria(p), flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+        gray,
+        prev_gray,
+        pts.reshape(-1, 1, 2).astype(np.float32),
+        prev_pts.reshape(-1, 1, 2).astype(np.float32).copy(),
+        winSize=(p.window_px, p.window_px),
+        maxLevel=1,
+        criteria=_lk_criteria(p),
+        flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
     )
     error = np.linalg.norm(back.reshape(-1, 2) - prev_pts.reshape(-1, 2), axis=1)
     return status.reshape(-1).astype(bool) & (error <= p.fb_max_error_px)
@@ -213,7 +228,9 @@ def in_border(pts: np.ndarray, shape: tuple[int, int], border_px: int) -> np.nda
     return (x >= border_px) & (x < w - border_px) & (y >= border_px) & (y < h - border_px)
 
 
-def fundamental_inliers(prev_pts: np.ndarray, pts: np.ndarray, K: np.ndarray | None, shape: tuple[int, int], p: FlowParams) -> np.ndarray:
+def fundamental_inliers(
+    prev_pts: np.ndarray, pts: np.ndarray, K: np.ndarray | None, shape: tuple[int, int], p: FlowParams
+) -> np.ndarray:
     """Fundamental-matrix RANSAC between consecutive frames (VINS-Mono's rejectWithF); fewer than 8 points
     or a degenerate fit keep everything, as VINS-Mono does."""
     n = len(pts)
@@ -238,7 +255,9 @@ def fundamental_inliers(prev_pts: np.ndarray, pts: np.ndarray, K: np.ndarray | N
     return inliers.reshape(-1).astype(bool)
 
 
-def greedy_min_distance(pts: np.ndarray, order: np.ndarray, min_distance_px: float, limit: int | None = None) -> np.ndarray:
+def greedy_min_distance(
+    pts: np.ndarray, order: np.ndarray, min_distance_px: float, limit: int | None = None
+) -> np.ndarray:
     """Visit ``pts`` in ``order`` and keep each one that is at least ``min_distance_px`` from every point
     kept before it (stopping after ``limit`` kept); returns the kept indices in visiting order."""
     order = np.asarray(order, dtype=np.int64)
@@ -299,7 +318,9 @@ def keep_spread(pts: np.ndarray, ages: np.ndarray, min_distance_px: float) -> np
 def _clahe(params: VinsParams | XivoParams):
     if not params.clahe:
         return None
-    return cv2.createCLAHE(clipLimit=params.clahe_clip_limit, tileGridSize=(params.clahe_tile_grid, params.clahe_tile_grid))
+    return cv2.createCLAHE(
+        clipLimit=params.clahe_clip_limit, tileGridSize=(params.clahe_tile_grid, params.clahe_tile_grid)
+    )
 
 
 # --- trackers ----------------------------------------------------------------------------------------
@@ -396,8 +417,12 @@ class VinsTracker(_FlowTracker):
 
     def _detect(self, gray: np.ndarray, mask: np.ndarray, wanted: int) -> None:
         corners = cv2.goodFeaturesToTrack(
-            gray, maxCorners=wanted, qualityLevel=self.params.quality_level,
-            minDistance=self.params.min_distance_px, mask=mask, blockSize=self.params.block_size,
+            gray,
+            maxCorners=wanted,
+            qualityLevel=self.params.quality_level,
+            minDistance=self.params.min_distance_px,
+            mask=mask,
+            blockSize=self.params.block_size,
         )
         if corners is not None:
             self._add(corners.reshape(-1, 2))
@@ -410,7 +435,9 @@ class XivoTracker(_FlowTracker):
 
     def __init__(self, params: XivoParams | dict | None = None, K: np.ndarray | None = None) -> None:
         super().__init__(params_from(XivoParams, params, "xivo tracker"), K)
-        self._fast = cv2.FastFeatureDetector_create(threshold=self.params.fast_threshold, nonmaxSuppression=self.params.fast_nonmax)
+        self._fast = cv2.FastFeatureDetector_create(
+            threshold=self.params.fast_threshold, nonmaxSuppression=self.params.fast_nonmax
+        )
 
     def _wanted(self) -> int:
         return self.params.tracks_alive - len(self._pts)
@@ -427,7 +454,9 @@ class XivoTracker(_FlowTracker):
         while True:
             candidates = strongest_first[:prefix]
             order = np.arange(len(candidates))
-            accepted = candidates[greedy_min_distance(corners[candidates], order, self.params.min_distance_px, limit=wanted)]
+            accepted = candidates[
+                greedy_min_distance(corners[candidates], order, self.params.min_distance_px, limit=wanted)
+            ]
             if len(accepted) == wanted or prefix >= len(corners):
                 break
             prefix *= 2
@@ -479,11 +508,18 @@ class TruthTracker:
         cl = np.clip(np.rint(uv[:, 0]).astype(np.int64) if len(uv) else np.zeros(0, np.int64), 0, w - 1)
         seen = depth[r, cl] if len(uv) else np.zeros(0)
         visible &= (seen > 0) & (np.abs(seen - z) <= p.occlusion_tolerance * np.maximum(z, 1e-9))
-        self.points, self._ids, self._ages, uv = self.points[visible], self._ids[visible], self._ages[visible] + 1, uv[visible]
+        self.points, self._ids, self._ages, uv = (
+            self.points[visible],
+            self._ids[visible],
+            self._ages[visible] + 1,
+            uv[visible],
+        )
         wanted = p.max_features - len(self._ids)
         if wanted > 0:
             step = p.min_distance_px
-            grid_u, grid_v = np.meshgrid(np.arange(p.border_px, w - p.border_px, step), np.arange(p.border_px, h - p.border_px, step))
+            grid_u, grid_v = np.meshgrid(
+                np.arange(p.border_px, w - p.border_px, step), np.arange(p.border_px, h - p.border_px, step)
+            )
             cand = np.column_stack([grid_u.ravel(), grid_v.ravel()]).round().astype(np.int64)
             free = exclusion_mask((h, w), uv, p.min_distance_px)[cand[:, 1], cand[:, 0]] > 0
             d = depth[cand[:, 1], cand[:, 0]]
@@ -514,7 +550,9 @@ def make_tracker(name: str, params: FlowParams | TruthParams | dict | None = Non
     return TRACKERS[name](params, K)
 
 
-def track_frames(name: str, frames, params: FlowParams | dict | None = None, K: np.ndarray | None = None) -> list[TrackedFrame]:
+def track_frames(
+    name: str, frames, params: FlowParams | dict | None = None, K: np.ndarray | None = None
+) -> list[TrackedFrame]:
     """Run tracker ``name`` over ``frames`` (an iterable of images) in order."""
     tracker = make_tracker(name, params, K)
     return [tracker.track(frame) for frame in frames]

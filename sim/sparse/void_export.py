@@ -79,8 +79,9 @@ def dataset_split(seq_root: Path) -> tuple[str, str] | None:
     return None
 
 
-def _write_sequence(seq: Sequence, sparse_name: str, out: Path, release: str, name: str, split: str,
-                    offset_ns: int) -> tuple[SequenceExport, dict[str, list[str]]]:
+def _write_sequence(
+    seq: Sequence, sparse_name: str, out: Path, release: str, name: str, split: str, offset_ns: int
+) -> tuple[SequenceExport, dict[str, list[str]]]:
     stamps = stamps_ns(seq.times, offset_ns)
     check_offset(int(stamps.min()), offset_ns)
     names = [void_name(ns) for ns in stamps]
@@ -135,8 +136,9 @@ def _update_lists(out: Path, release: str, exported: list[tuple[SequenceExport, 
     atomic_write(note_path, json.dumps(note, indent=1, sort_keys=True) + "\n")
 
 
-def export_void(seq: Sequence, sparse_name: str, out: str | Path, split: str | None = None,
-                time_offset_ns: int = EPOCH_OFFSET_NS) -> Path:
+def export_void(
+    seq: Sequence, sparse_name: str, out: str | Path, split: str | None = None, time_offset_ns: int = EPOCH_OFFSET_NS
+) -> Path:
     """One sequence; its split is its dataset build's, else ``split`` (default ``test``)."""
     out = Path(out)
     info = _sparse_info(seq, sparse_name)
@@ -148,8 +150,9 @@ def export_void(seq: Sequence, sparse_name: str, out: str | Path, split: str | N
     return out / release
 
 
-def export_void_dataset(dataset_root: str | Path, sparse_name: str, out: str | Path,
-                        time_offset_ns: int = EPOCH_OFFSET_NS) -> Path:
+def export_void_dataset(
+    dataset_root: str | Path, sparse_name: str, out: str | Path, time_offset_ns: int = EPOCH_OFFSET_NS
+) -> Path:
     """Every complete sequence of a dataset build, each in its build split."""
     from sim.dataset.manifest import load_manifest
 
@@ -160,11 +163,15 @@ def export_void_dataset(dataset_root: str | Path, sparse_name: str, out: str | P
     seqs = [(r, load_sequence(r.path(dataset_root))) for r in records]
     points = {_sparse_info(s, sparse_name)["points"] for _, s in seqs}  # all checked before anything is written
     if len(points) != 1:
-        raise InputError(f"{dataset_root}: sparse set {sparse_name!r} has different budgets {sorted(points)} across "
-                         "sequences; a VOID release holds one density")
+        raise InputError(
+            f"{dataset_root}: sparse set {sparse_name!r} has different budgets {sorted(points)} across "
+            "sequences; a VOID release holds one density"
+        )
     release = f"void_{points.pop()}"
-    exported = [_write_sequence(s, sparse_name, out, release, f"{r.scene}_{r.sequence}", r.split, time_offset_ns)
-                for r, s in tqdm(seqs, desc="void export", unit="seq", disable=None)]
+    exported = [
+        _write_sequence(s, sparse_name, out, release, f"{r.scene}_{r.sequence}", r.split, time_offset_ns)
+        for r, s in tqdm(seqs, desc="void export", unit="seq", disable=None)
+    ]
     _update_lists(out, release, exported)
     return out / release
 

@@ -84,8 +84,10 @@ def intrinsics_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
 def check_depth_finite(depth_m: np.ndarray, source: str) -> np.ndarray:
     """Ground truth must be finite and non-negative (0 = no value); anything else means a corrupt file."""
     if not np.all(np.isfinite(depth_m)):
-        raise InputError(f"{source}: depth holds {int(np.count_nonzero(~np.isfinite(depth_m)))} NaN/inf values "
-                         "(expected finite metres, 0 = no value)")
+        raise InputError(
+            f"{source}: depth holds {int(np.count_nonzero(~np.isfinite(depth_m)))} NaN/inf values "
+            "(expected finite metres, 0 = no value)"
+        )
     if np.any(depth_m < 0):
         raise InputError(f"{source}: depth holds negative values (expected metres >= 0, 0 = no value)")
     return depth_m
