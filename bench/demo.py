@@ -32,7 +32,8 @@ def table(times: dict[str, dict], profile: str) -> str:
     budget = BUDGET_S[profile]
     lines += [
         f"{'total':<8}{total_wall:>10.1f}{total_cpu:>10.1f}{100.0:>7.1f}%",
-        f"budget ({profile}, 2 CPU cores): {budget} s; total wall {total_wall:.0f} s = {100 * total_wall / budget:.0f} % "
+        f"budget ({profile}, 2 CPU cores): {budget} s; "
+        f"total wall {total_wall:.0f} s = {100 * total_wall / budget:.0f} % "
         f"of it (CPU {total_cpu:.0f} s = {100 * total_cpu / (2 * budget):.0f} % of 2 cores x budget); "
         f"slowest stage: {slowest}",
         f"load average now: {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores",

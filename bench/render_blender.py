@@ -88,7 +88,8 @@ def main() -> None:
         ("blender workbench", "blender", RenderSettings(engine="workbench", samples=8)),
     ]
     print(
-        f"{'renderer':<36} {'device':>6} {'open s':>7} {'first s':>8} {'s/frame':>8} {'cpu s':>7} {'of it GT':>9} {'x mujoco':>9} {'RSS MB':>7}"
+        f"{'renderer':<36} {'device':>6} {'open s':>7} {'first s':>8} {'s/frame':>8} "
+        f"{'cpu s':>7} {'of it GT':>9} {'x mujoco':>9} {'RSS MB':>7}"
     )
     base = None
     for label, name, settings in rows:

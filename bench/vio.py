@@ -87,24 +87,29 @@ def main() -> None:
         f"{src.vio.counters.keyframes} keyframes; sequence frame rate {fps:g} fps ({1e3 / fps:.1f} ms/frame)"
     )
     print(
-        f"  tracker alone (vins)      {track_ms.mean():7.1f} ms/frame  ({1e3 / track_ms.mean():6.1f} fps)   p95 {np.percentile(track_ms, 95):6.1f} ms"
+        f"  tracker alone (vins)      {track_ms.mean():7.1f} ms/frame  ({1e3 / track_ms.mean():6.1f} fps)   "
+        f"p95 {np.percentile(track_ms, 95):6.1f} ms"
     )
     print(
-        f"  VIO back end alone        {vio_ms.mean():7.1f} ms/frame  ({1e3 / vio_ms.mean():6.1f} fps)   p95 {np.percentile(vio_ms, 95):6.1f} ms"
+        f"  VIO back end alone        {vio_ms.mean():7.1f} ms/frame  ({1e3 / vio_ms.mean():6.1f} fps)   "
+        f"p95 {np.percentile(vio_ms, 95):6.1f} ms"
     )
     print(
-        f"  tracker + VIO             {total.mean():7.1f} ms/frame  ({1e3 / total.mean():6.1f} fps)   p95 {np.percentile(total, 95):6.1f} ms"
+        f"  tracker + VIO             {total.mean():7.1f} ms/frame  ({1e3 / total.mean():6.1f} fps)   "
+        f"p95 {np.percentile(total, 95):6.1f} ms"
     )
     cpu = 1e3 * (np.array(cpu_track) + np.array(cpu_vio))
     print(
-        f"  CPU time (all threads)    tracker {1e3 * np.mean(cpu_track):.1f} + VIO {1e3 * np.mean(cpu_vio):.1f} = {cpu.mean():.1f} ms/frame "
+        f"  CPU time (all threads)    tracker {1e3 * np.mean(cpu_track):.1f} + VIO {1e3 * np.mean(cpu_vio):.1f} "
+        f"= {cpu.mean():.1f} ms/frame "
         "(less sensitive to other processes on a shared machine)"
     )
     # What the code costs, whatever the neighbours do: on two free cores the frame rate is about 1000 / CPU ms.
     verdict = "keeps up with" if 1e3 / cpu.mean() >= fps else "falls short of"
     print(
         f"  -> by CPU time, tracker + VIO run at {1e3 / cpu.mean():.1f} fps: it {verdict} the {fps:g} fps sequence "
-        f"(wall time here: {1e3 / total.mean():.1f} fps); the VIO adds x{cpu.mean() / (1e3 * np.mean(cpu_track)):.2f} to the tracker"
+        f"(wall time here: {1e3 / total.mean():.1f} fps); "
+        f"the VIO adds x{cpu.mean() / (1e3 * np.mean(cpu_track)):.2f} to the tracker"
     )
     if tmp is not None:
         tmp.cleanup()

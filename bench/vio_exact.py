@@ -45,7 +45,8 @@ def main() -> None:
     r, rel = src.report, np.concatenate(rel)
     tr = r["trajectory"]
     print(
-        f"{args.sequence}: {len(seq)} frames, {tr['duration_s']:.1f} s, path {tr['path_length_m']:.2f} m, IMU {seq.meta['imu']['preset']}"
+        f"{args.sequence}: {len(seq)} frames, {tr['duration_s']:.1f} s, path {tr['path_length_m']:.2f} m, "
+        f"IMU {seq.meta['imu']['preset']}"
     )
     print(
         f"  ATE SE(3) {1e3 * tr['ate_se3_rmse_m']:.3f} mm   Sim(3) {1e3 * tr['ate_sim3_rmse_m']:.3f} mm   "
@@ -53,7 +54,8 @@ def main() -> None:
     )
     print(
         f"  sparse depth vs the true point depth: {len(rel)} points, median {100 * np.median(rel):.4f} %, "
-        f"mean {100 * rel.mean():.4f} %, 95th pct {100 * np.percentile(rel, 95):.4f} %, within 0.1 %: {100 * np.mean(rel < 1e-3):.1f} % of points"
+        f"mean {100 * rel.mean():.4f} %, 95th pct {100 * np.percentile(rel, 95):.4f} %, "
+        f"within 0.1 %: {100 * np.mean(rel < 1e-3):.1f} % of points"
     )
     print(f"  counts {r['counts']}")
 

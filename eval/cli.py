@@ -159,7 +159,8 @@ def _register_eval_mono(sub) -> None:
     p = sub.add_parser(
         "eval-mono",
         help="zero-shot relative-depth evaluation of a monocular network (MiDaS protocol)",
-        description="Per image: least-squares scale and shift in inverse depth, then AbsRel and delta1 in depth, beside "
+        description="Per image: least-squares scale and shift in inverse depth, then AbsRel and delta1 in depth, "
+        "beside "
         "a trivial baseline (the training set's mean inverse-depth image, aligned the same way). Writes "
         "results.md / .csv / .json, frames.csv and figures/mono.png. See docs/mono.md.",
     )

@@ -123,7 +123,10 @@ def resolve_sparse(dataset: DatasetArg, text: str | None, split: str | None = No
         raise InputError(
             f"--sparse {text!r}: TartanAir has no sparse depth; give a recipe PATTERN:POINTS[:SOURCE], e.g. vins:150"
             if text is not None
-            else "--sparse is required for tartanair: a recipe PATTERN:POINTS[:SOURCE], e.g. vins:150 (the paper's proxy)"
+            else (
+                "--sparse is required for tartanair: a recipe PATTERN:POINTS[:SOURCE], "
+                "e.g. vins:150 (the paper's proxy)"
+            )
         )
     # visynth: a stored set
     sequences = find_visynth_sequences(dataset.path, split)
@@ -493,7 +496,8 @@ def _notes(config, sparse, estimator, sml, frames, source_notes, setting) -> lis
     points = [f.n_points for f in frames]
     if points:
         notes.append(
-            f"Sparse points in the valid range per frame: mean {np.mean(points):.1f}, min {min(points)}, max {max(points)}."
+            f"Sparse points in the valid range per frame: mean {np.mean(points):.1f}, "
+            f"min {min(points)}, max {max(points)}."
         )
     if sml is not None:
         notes.append(

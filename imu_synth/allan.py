@@ -8,9 +8,9 @@ Where the lines sit is fitted, not read off a single tangent point: Kalibr's mod
 bias random walk) has the Allan variance ``σ²(τ) = N²/τ + K²τ/3``, linear in (N², K²) >= 0. It is fitted
 by non-negative least squares on errors relative to the model (iteratively reweighted), each τ weighted
 by its number of independent windows (T/τ), so the long-τ points, whose estimates scatter most, count
-least; near the crossover both lines inform the fit. ``with_floor=True`` adds a flat term B² (a bias-instability floor, which real sensors
-have and Kalibr's model lacks) so that it does not leak into N or K; ``bias_instability`` reports it with
-the usual flicker reading ``floor / 0.664``.
+least; near the crossover both lines inform the fit. ``with_floor=True`` adds a flat term B² (a bias-instability
+floor, which real sensors have and Kalibr's model lacks) so that it does not leak into N or K;
+``bias_instability`` reports it with the usual flicker reading ``floor / 0.664``.
 
 A random walk is only seen on averaging times past the crossover τc = √3·N/K, so K needs records many
 times τc long (τc is about 6 minutes for the d435i gyro preset): the white-noise density converges fast,

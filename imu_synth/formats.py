@@ -1,16 +1,18 @@
 """IMU files, written and read here only: EuRoC imu0 csv, EuRoC ground-truth csv, Kalibr imu.yaml.
 
 - ``imu0.csv`` — EuRoC/ASL ``mav0/imu0/data.csv``: int64 nanosecond stamps (IMU clock), gyro (rad/s) and
-  accelerometer specific force (m/s²) in IMU axes (EuRoC's sensor frame S)::
+  accelerometer specific force (m/s²) in IMU axes (EuRoC's sensor frame S); header (one line in the file)::
 
-    #timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]
+    #timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],
+    a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]
 
 - ``imu0_gt.csv`` — EuRoC ``state_groundtruth_estimate0/data.csv`` columns: the IMU's true state at each
   sample's true instant (IMU clock), in the world frame of docs/design.md §3 (EuRoC's R): IMU-origin position
   (m), orientation IMU->world as a quaternion **w first** (EuRoC's order; in code quaternions are scipy's
-  x, y, z, w), IMU-origin velocity (m/s), gyro bias (rad/s) and accelerometer bias (m/s²)::
+  x, y, z, w), IMU-origin velocity (m/s), gyro bias (rad/s) and accelerometer bias (m/s²); header (one line)::
 
-    #timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], v_RS_R_x [m s^-1], ...
+    #timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [],
+    v_RS_R_x [m s^-1], ...
 
 - ``imu0.yaml`` — the Kalibr imu.yaml of the parameters used (:mod:`imu_synth.params` owns that format;
   its reader and writer are re-exported here).

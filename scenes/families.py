@@ -2,8 +2,9 @@
 
 * ``indoor``: furnished rooms of real types and sizes (``scenes.rooms``);
 * ``outdoor``: streets with buildings, street furniture, cars and trees (``scenes.streets``);
-* ``indoor-basic``: the first primitive family: VOID-like rooms of 3-8 m with furniture-like clutter, posters and textured surfaces that give
-  corner trackers something to follow, plus deliberately plain (untextured) walls and ceiling.
+* ``indoor-basic``: the first primitive family: VOID-like rooms of 3-8 m with furniture-like clutter, posters and
+  textured surfaces that give corner trackers something to follow, plus deliberately plain (untextured) walls and
+  ceiling.
 * ``outdoor-basic``: TartanAir-like town blocks over ~200 m: buildings, terrain mounds and a ground plane, so
   depths reach well beyond 50 m.
 """

@@ -1,7 +1,7 @@
 """Light colour: colour temperature (kelvin) -> linear RGB of a blackbody, normalised to its largest channel.
 
-Approximately tabulated after Mitchell Charity's blackbody colour table ("What color is a blackbody?", CIE 1964 10-degree
-observer, sRGB primaries, linear values before gamma), and interpolated in between: warm incandescent
+Approximately tabulated after Mitchell Charity's blackbody colour table ("What color is a blackbody?", CIE 1964
+10-degree observer, sRGB primaries, linear values before gamma), and interpolated in between: warm incandescent
 2700 K, halogen 3000 K, neutral white LED 4000 K, daylight 5000-6500 K.
 """
 

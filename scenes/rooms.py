@@ -170,7 +170,7 @@ class _Room:
         self.surfaces += surfaces_world(asset, pos, yaw)
 
     def overlaps(self, lo: np.ndarray, hi: np.ndarray) -> bool:
-        return any(np.all(lo < h) and np.all(hi > l) for l, h in self.footprints)
+        return any(np.all(lo < high) and np.all(hi > low) for low, high in self.footprints)
 
 
 def _small_on_surfaces(room: _Room, clutter: float) -> None:
@@ -362,7 +362,6 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
             elev = float(rng.uniform(0.35, 0.9))
             sun_dir = np.array([inward[0] * np.cos(elev), inward[1] * np.cos(elev), -np.sin(elev)])
     order = list(rtype.furniture)
-    first = order[0]
     rng.shuffle(order[1:])
     for i, kind in enumerate(order * 4):  # the program over and over, until the walls are full
         if i >= 3 * len(order) and rng.random() > 0.5:

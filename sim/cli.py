@@ -65,7 +65,10 @@ def _add_generate(sub) -> None:
         "--sparse",
         action="append",
         metavar="SPEC",
-        help="sparse depth PATTERN:POINTS[:SOURCE[:NAME]], e.g. vins:150:gt, or vio:POINTS[:NAME] (the GTSAM VIO on vins tracks); repeatable",
+        help=(
+            "sparse depth PATTERN:POINTS[:SOURCE[:NAME]], e.g. vins:150:gt, "
+            "or vio:POINTS[:NAME] (the GTSAM VIO on vins tracks); repeatable"
+        ),
     )
     p.add_argument("--out", type=Path, required=True, help="the sequence folder to write")
     p.add_argument("--overwrite", action="store_true", help="replace a finished or different sequence in --out")

@@ -89,7 +89,9 @@ def synthesize(
         "T_cam_imu": T.tolist(),
         "timeshift_cam_imu": float(time_shift_s),
         "files": {"measurements": "imu/imu0.csv", "ground_truth": "imu/imu0_gt.csv", "parameters": "imu/imu0.yaml"},
-        "frames": "IMU axes; ground truth: IMU origin and orientation in the z-up world; IMU clock t_imu = t_cam + shift",
+        "frames": (
+            "IMU axes; ground truth: IMU origin and orientation in the z-up world; IMU clock t_imu = t_cam + shift"
+        ),
     }
     fmt.update_meta(seq_dir, imu=entry, T_cam_imu=entry["T_cam_imu"], timeshift_cam_imu=entry["timeshift_cam_imu"])
     return entry

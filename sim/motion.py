@@ -154,8 +154,8 @@ def _orientations(
 
 def _gaze_targets(scene: Scene) -> np.ndarray:
     """Centres of the textured things worth looking at (furniture, posters, buildings): not the floor or
-    ground, not plain surfaces, not self-lit things, not things lying on the floor. An object made of parts ("bookcase_3.shelf_0",
-    scenes.assets.whole) counts once, at its whole's centre. Empty when the scene has none."""
+    ground, not plain surfaces, not self-lit things, not things lying on the floor. An object made of parts
+    ("bookcase_3.shelf_0", scenes.assets.whole) counts once, at its whole's centre. Empty when the scene has none."""
     from scenes.assets import whole
     from scenes.geometry import object_corners
 

@@ -390,7 +390,8 @@ def test_python_m_eval_cli_exits_2_without_traceback(tmp_path):
     done = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().splitlines() == [
-        "visynth eval: error: --dataset 'kitti:/tmp': unknown dataset kind 'kitti'; expected KIND:PATH with KIND one of "
+        "visynth eval: error: --dataset 'kitti:/tmp': unknown dataset kind 'kitti'; "
+        "expected KIND:PATH with KIND one of "
         "void, nyuv2, tartanair, visynth"
     ]
 

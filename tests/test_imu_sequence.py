@@ -176,10 +176,12 @@ def test_kalibr_and_tum_exports(seq_dir, tmp_path):
     }
     path = export(seq_dir, "tum", tmp_path / "t")
     # a reader written from the TUM description: 'timestamp tx ty tz qx qy qz qw', '#' comments
-    rows = np.array([[float(x) for x in l.split()] for l in path.read_text().splitlines() if not l.startswith("#")])
+    rows = np.array(
+        [[float(x) for x in line.split()] for line in path.read_text().splitlines() if not line.startswith("#")]
+    )
     seq = load_sequence(seq_dir)
     assert np.allclose(rows[:, 0] - 1.7e9, seq.times, atol=1e-6)  # the default epoch offset, in seconds
-    stamps = [l.split()[0] for l in path.read_text().splitlines() if not l.startswith("#")]
+    stamps = [line.split()[0] for line in path.read_text().splitlines() if not line.startswith("#")]
     assert stamps[1] == "1700000000.100000000"  # exact to the ns, from the integer stamp (float64 cannot hold it)
     assert np.allclose(rows[:, 1:4], seq.poses[:, :3, 3])
     assert np.allclose(Rotation.from_quat(rows[:, 4:]).as_matrix(), seq.poses[:, :3, :3])

@@ -160,7 +160,8 @@ def _run_infer(args: argparse.Namespace) -> int:
         print(f"warning: only {s['sparse_points']} valid sparse points; GA and scaffolding fell back to the identity")
     if s["png_saturated_pixels"]:
         print(
-            f"warning: {s['png_saturated_pixels']} pixels beyond 65.535 m saturate the 16-bit mm PNG (the .npy is exact)"
+            f"warning: {s['png_saturated_pixels']} pixels beyond 65.535 m saturate the 16-bit mm PNG "
+            "(the .npy is exact)"
         )
     for path in (
         result.depth_npy,

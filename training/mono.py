@@ -418,7 +418,8 @@ class PrecomputedEstimator(MonoEstimator):
         if not matches:
             present = sorted(p.name for p in self.folder.iterdir() if p.suffix.lower() in PRECOMPUTED_SUFFIXES)[:3]
             raise InputError(
-                f"{self.folder}: no {name}.npy / .pfm / .png for frame {name!r} (files look like {present or 'nothing'})"
+                f"{self.folder}: no {name}.npy / .pfm / .png for frame {name!r} "
+                f"(files look like {present or 'nothing'})"
             )
         return matches[0]
 

@@ -65,7 +65,8 @@ def _run(args: argparse.Namespace) -> int:
     ppf = summary.get("points_per_frame", {})
     if tr:
         print(
-            f"{args.sequence}/vio/{name}: ATE {1e3 * tr['ate_se3_rmse_m']:.1f} mm SE(3), {1e3 * tr['ate_sim3_rmse_m']:.1f} mm "
+            f"{args.sequence}/vio/{name}: ATE {1e3 * tr['ate_se3_rmse_m']:.1f} mm SE(3), "
+            f"{1e3 * tr['ate_sim3_rmse_m']:.1f} mm "
             f"Sim(3) over {tr['path_length_m']:.2f} m ({tr['ate_se3_percent_of_path']:.2f} %); scale error "
             f"{tr['scale_error_percent']:+.2f} %"
         )

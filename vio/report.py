@@ -148,7 +148,8 @@ def plot_report(src, report: dict, path: Path) -> None:
         ax[0, 0].legend()
         tr = report.get("trajectory", {})
         ax[0, 0].set_title(
-            f"top view: ATE {1e3 * tr.get('ate_se3_rmse_m', np.nan):.1f} mm over {tr.get('path_length_m', np.nan):.1f} m"
+            f"top view: ATE {1e3 * tr.get('ate_se3_rmse_m', np.nan):.1f} mm "
+            f"over {tr.get('path_length_m', np.nan):.1f} m"
         )
         err = np.linalg.norm(aligned - gt[:, :3, 3], axis=1)
         ax[0, 1].plot(src.inputs.times[done], 1e3 * err, "r-")
@@ -162,7 +163,8 @@ def plot_report(src, report: dict, path: Path) -> None:
     ax[1, 0].set_ylabel("landmarks in the window")
     c = report["counts"]
     ax[1, 0].set_title(
-        f"outliers {c['outliers_gate'] + c['outliers_after_solve']}, re-inits {c['reinitialisations']}, lost {c['tracking_lost']}"
+        f"outliers {c['outliers_gate'] + c['outliers_after_solve']}, re-inits {c['reinitialisations']}, "
+        f"lost {c['tracking_lost']}"
     )
     sd = report.get("sparse_depth")
     if sd:

@@ -142,7 +142,8 @@ def check_sequence(root: Path, r: SequenceRecord, pairs: int) -> list[str]:
         if found != expected:
             problems.append(
                 f"{r.id}: {sub} holds {len(found)} frames, expected {r.frames} "
-                f"(missing {_names(sorted(set(expected) - set(found)))}; extra {_names(sorted(set(found) - set(expected)))})"
+                f"(missing {_names(sorted(set(expected) - set(found)))}; "
+                f"extra {_names(sorted(set(found) - set(expected)))})"
             )
     if len(seq) != r.frames:
         problems.append(f"{r.id}: times.txt / pose_left.txt have {len(seq)} rows, expected {r.frames}")

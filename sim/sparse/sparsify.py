@@ -78,7 +78,8 @@ class SparsifySpec:
         require_int("sparse seed", self.seed, 0)
         if self.pattern in SAMPLED_PATTERNS and self.source != "gt":
             raise InputError(
-                f"pattern {self.pattern!r} samples pixels without tracks, so its depth source must be 'gt', got {self.source!r}"
+                f"pattern {self.pattern!r} samples pixels without tracks, "
+                f"so its depth source must be 'gt', got {self.source!r}"
             )
         object.__setattr__(self, "pattern_params", self._resolve_pattern_params())
         spec = DEPTH_SOURCES[self.source]

@@ -45,7 +45,8 @@ class TrackedFrame:
         n = len(self.ids)
         if self.ids.shape != (n,) or self.pixels.shape != (n, 2) or self.ages.shape != (n,):
             raise ValueError(
-                f"TrackedFrame arrays disagree: ids {self.ids.shape}, pixels {self.pixels.shape}, ages {self.ages.shape}"
+                f"TrackedFrame arrays disagree: ids {self.ids.shape}, pixels {self.pixels.shape}, "
+                f"ages {self.ages.shape}"
             )
 
     def __len__(self) -> int:
