@@ -311,7 +311,3 @@ def package_versions() -> dict[str, Any]:
         except metadata.PackageNotFoundError:
             out[name] = None
     return out
-
-
-# training/infer.py still imports the old names (the training session moves it to base.io); drop these then.
-write_atomic_bytes = write_atomic_text = atomic_write
