@@ -113,6 +113,14 @@ TEST_SETS = (
         "sparsity shift (XIVO-style FAST corners on texture, depth triangulated from tracks: VIO-like error)",
     ),
     TestSet(
+        "vio_shift",
+        "held-out scenes, VIO sparse depth",
+        "data",
+        "vio",
+        "sparsity shift from a real estimator (VINS-style tracks; depth from the GTSAM fixed-lag VIO's landmarks in "
+        "its own estimated camera frame: scale drift, re-linearised landmarks)",
+    ),
+    TestSet(
         "renderer_shift",
         "held-out scenes, renderer shift",
         "blender",
@@ -276,7 +284,7 @@ def stage_sparse(demo: Demo, progress: bool) -> dict:
 
     recipes = demo.recipes()
     jobs = [(seq, recipes["vins"]) for seq in sequences_of(demo, "data")]
-    jobs += [(seq, recipes["xivo"]) for seq in sequences_of(demo, "data", "test")]
+    jobs += [(seq, recipes[key]) for key in ("xivo", "vio") for seq in sequences_of(demo, "data", "test")]
     if blender_available():
         jobs += [(seq, recipes["vins"]) for seq in sequences_of(demo, "blender")]
     points: dict[str, list[float]] = {}

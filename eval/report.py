@@ -26,6 +26,7 @@ DECIMALS = {"mae": 2, "rmse": 2, "imae": 2, "irmse": 2, "iabsrel": 3, "absrel": 
 PAPER_ROWS = {
     "training_condition": ("Table I", "tartanair", 150, "vins", "DPT-Hybrid", "TartanAir"),
     "sparsity_shift": ("Table II", "void", 150, "void", "DPT-Hybrid", "VOID"),
+    "vio_shift": ("Table II", "void", 150, "void", "DPT-Hybrid", "VOID"),  # VOID: XIVO, a real VIO
     "renderer_shift": ("Table II", "void", 150, "void", "DPT-Hybrid", "TartanAir (zero-shot)"),
 }
 

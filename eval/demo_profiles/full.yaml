@@ -32,6 +32,7 @@ sparse:
   # The trackers' pixel settings scaled from 640 px to 128 px wide (x 0.2), so 150 features fit as at 640 x 480.
   vins: {pattern: vins, points: 150, source: gt, params: {min_distance_px: 6.0, window_px: 9}}
   xivo: {pattern: xivo, points: 150, source: triangulated, params: {min_distance_px: 1.0, window_px: 9}}
+  vio: {pattern: vins, points: 150, source: vio, params: {min_distance_px: 6.0, window_px: 9}}   # vio/ (issue 13)
 train:                                # a `visynth train` config without data.train / data.mono (the demo adds them)
   data: {train_size: [96, 128], augment: true, batch_size: 4, num_workers: 0, valid_range: [0.2, 50.0]}
   model: {inputs: [ga_depth, scaffolding], depth_range: [0.1, 80.0], encoder_weights: null}

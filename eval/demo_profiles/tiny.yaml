@@ -18,6 +18,7 @@ blender:
 sparse:
   vins: {points: 40, params: {min_distance_px: 3.0, window_px: 7}}
   xivo: {points: 40, params: {min_distance_px: 1.0, window_px: 7, min_track_age: 2}}
+  vio: {points: 40, params: {min_distance_px: 3.0, window_px: 7}}
 train:
   data: {train_size: [32, 64], batch_size: 2}
   trainer: {max_epochs: 1, max_steps: 2}
