@@ -1,13 +1,16 @@
 """Files written atomically, and the strict YAML reader every config file goes through.
 
-Every visynth writer puts its bytes under ONE temporary-name scheme, ``.<stem>.partial<suffix>`` in the same
-folder (a rename is atomic only within one file system; the extension is kept because OpenCV and numpy key on
-it), then renames into place. So a killed job leaves nothing under a final name, and ``remove_temp_files``
-finds every leftover of every writer.
+Every visynth writer puts its bytes under ONE temporary-name scheme, ``.<stem>.partial-<pid><suffix>`` in the
+same folder (a rename is atomic only within one file system; the extension is kept because OpenCV and numpy
+key on it; the process id keeps two jobs that make the same file, e.g. two trainings filling one cache, off
+each other's bytes), then renames into place. So a killed job leaves nothing under a final name; the next
+writer of the same file removes a dead process's leftover of it, and ``remove_temp_files`` finds every
+leftover of every writer.
 """
 
 from __future__ import annotations
 
+import glob
 import os
 import shutil
 from collections.abc import Iterator
@@ -22,9 +25,9 @@ TEMP_MARK = ".partial"
 
 
 def temp_path(path: str | os.PathLike) -> Path:
-    """The temporary name ``path`` is written under before the rename."""
+    """The temporary name this process writes ``path`` under before the rename."""
     path = Path(path)
-    return path.with_name(f".{path.stem}{TEMP_MARK}{path.suffix}")
+    return path.with_name(f".{path.stem}{TEMP_MARK}-{os.getpid()}{path.suffix}")
 
 
 @contextmanager
@@ -35,6 +38,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = temp_path(path)
     _remove(tmp)
+    _remove_dead_writers_files(path)
     try:
         yield tmp
         if tmp.is_dir() and path.is_dir():
@@ -43,6 +47,26 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     except BaseException:
         _remove(tmp)
         raise
+
+
+def _remove_dead_writers_files(path: Path) -> None:
+    """Remove what killed processes left half-written under ``path``'s temporary names (a resumed job's
+    leftovers); a live process's file stays, it is still being written."""
+    head = f".{path.stem}{TEMP_MARK}-"
+    for p in path.parent.glob(glob.escape(head) + "*" + glob.escape(path.suffix)):
+        pid = p.name[len(head) : len(p.name) - len(path.suffix)]
+        if pid.isdigit() and not _alive(int(pid)):
+            _remove(p)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
 
 def atomic_write(path: str | os.PathLike, data: bytes | str) -> None:

@@ -192,6 +192,19 @@ def _bottom(asset: Asset) -> float:
     return min(p.position[2] - p.size[2] for p in asset.parts)
 
 
+def _hang(room: "_Room", rng, w, a: Asset, clearance: float) -> None:
+    """Hang wall asset ``a`` on a free stretch of wall ``w`` above 1 m, if one holds it and nothing standing there
+    comes within ``clearance`` of its lowest point; it then keeps 0.1 m of wall to either side."""
+    s = w.fit(rng, 2 * a.half[0], high=True)
+    if s is None:
+        return
+    p = w.point(s, a.half[1])
+    if room.overlaps(p - a.half[0], p + a.half[0], above=_bottom(a) - clearance):  # something tall stands there
+        return
+    w.reserve(s - a.half[0] - 0.1, s + a.half[0] + 0.1, low=False)
+    room.add(a, w.point(s, 0.0), w.yaw, footprint=False)
+
+
 def _extent(asset: Asset, yaw: float) -> np.ndarray:
     """Half-extents (x, y) of the asset's footprint turned by ``yaw``, in the room's axes."""
     c, s = abs(np.cos(yaw)), abs(np.sin(yaw))
@@ -492,41 +505,17 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
         for _ in range(int(rng.integers(2, 5))):
             n_art += 1
             art = pal.add(_artwork(rng, f"art_{n_art}"))
-            a = fixtures.picture(rng, pal, art)
-            s = w.fit(rng, 2 * a.half[0], high=True)
-            if s is None:
-                continue
-            p = w.point(s, a.half[1])
-            if room.overlaps(p - a.half[0], p + a.half[0], above=_bottom(a) - 0.08):  # something tall stands there
-                continue
-            w.reserve(s - a.half[0] - 0.1, s + a.half[0] + 0.1, low=False)
-            room.add(a, w.point(s, 0.0), w.yaw, footprint=False)
+            _hang(room, rng, w, fixtures.picture(rng, pal, art), 0.08)
     # Pinboards with notes and prints (offices, kitchens, bedrooms), where a wall has room.
     if rtype.name in ("office", "kitchen", "bedroom", "corridor"):
         for _ in range(int(rng.integers(1, 3))):
             w = walls[int(rng.integers(len(walls)))]
-            a = fixtures.pinboard(rng, pal)
-            s = w.fit(rng, 2 * a.half[0], high=True)
-            if s is None:
-                continue
-            p = w.point(s, a.half[1])
-            if room.overlaps(p - a.half[0], p + a.half[0], above=_bottom(a) - 0.08):
-                continue
-            w.reserve(s - a.half[0] - 0.1, s + a.half[0] + 0.1, low=False)
-            room.add(a, w.point(s, 0.0), w.yaw, footprint=False)
+            _hang(room, rng, w, fixtures.pinboard(rng, pal), 0.08)
     # Wall shelves above free stretches or low furniture (their own footprint check keeps corners clear).
     for w in walls:
         for _ in range(int(rng.integers(1, 3))):
-            a = fixtures.wall_shelf(rng, pal)
-            s = w.fit(rng, 2 * a.half[0], high=True)
-            if s is None:
-                continue
-            p = w.point(s, a.half[1])
             # A shelf reaches 0.25 m out: what stands below, and the plants and bottles on it (up to 0.5 m), clear it.
-            if room.overlaps(p - a.half[0], p + a.half[0], above=_bottom(a) - 0.6):
-                continue
-            w.reserve(s - a.half[0] - 0.1, s + a.half[0] + 0.1, low=False)
-            room.add(a, w.point(s, 0.0), w.yaw, footprint=False)
+            _hang(room, rng, w, fixtures.wall_shelf(rng, pal), 0.6)
     # Skirting boards (80-120 mm high, 15 mm proud) along every wall: the line where wall meets floor.
     skirting = pal.pick("wood" if rng.random() < 0.4 else "plaster")
     sk_h = float(rng.uniform(0.08, 0.12))

@@ -97,6 +97,26 @@ def _glyphs(rng: np.random.Generator, n: int, lines: int, text_share: float) -> 
     return ink[v_idx][:, u_idx] * (in_line[:, None] & in_glyph[None, :] & st)
 
 
+def _motif(rng: np.random.Generator, m: int, shapes: int) -> np.ndarray:
+    """A printed motif (0/1, m x m): ``shapes`` ellipses mirrored about the middle column, like a damask's or a
+    floral print's."""
+    mu, mv = np.meshgrid(np.abs(np.arange(m) / m - 0.5), np.arange(m) / m)
+    motif = np.zeros((m, m))
+    for _ in range(shapes):
+        cu, cv_, r = rng.uniform(0, 0.4), rng.uniform(0.1, 0.9), rng.uniform(0.03, 0.12)
+        motif = np.maximum(motif, ((mu - cu) ** 2 + ((mv - cv_) * rng.uniform(0.5, 2)) ** 2 < r**2) * 1.0)
+    return motif
+
+
+def _half_drop(motif: np.ndarray, repeats: int) -> np.ndarray:
+    """``motif`` repeated ``repeats`` x ``repeats``, every other column dropped by half a motif."""
+    m = motif.shape[0]
+    tile = np.tile(motif, (repeats, repeats))
+    for c in range(1, repeats, 2):
+        tile[:, c * m : (c + 1) * m] = np.roll(tile[:, c * m : (c + 1) * m], m // 2, axis=0)
+    return tile
+
+
 def _span(centre: float, radius: float, n: int) -> slice:
     """The pixels k (coordinate k / n) that can lie within ``radius`` of ``centre``, with a pixel to spare."""
     return slice(max(0, int(np.floor((centre - radius) * n)) - 1), min(n, int(np.ceil((centre + radius) * n)) + 2))
@@ -173,7 +193,21 @@ def _pattern(texture: Texture) -> tuple[np.ndarray, np.ndarray]:
         weave = 0.5 + 0.25 * (np.sin(2 * np.pi * u * 96) + np.sin(2 * np.pi * v * 96))
         mottle = _fractal_noise(rng, n, octaves=4, base=8)
         slubs = _flecks(rng, n, 64, 0.12)
-        return 0.15 * weave + 0.3 * mottle + 0.55 * slubs, weave
+        plain = 0.15 * weave + 0.3 * mottle + 0.55 * slubs
+        # Two of three are patterned, as most duvet covers, cushions and throws are: a woven check of 2-7 cm
+        # squares (gingham, tartan: warp and weft bands, darkest where they cross) or a printed motif (two per
+        # 0.15-0.3 m tile, its shapes 1-4 cm). A plain weave is flat to a camera at 1-3 m; a check or print has
+        # a corner at every crossing and shape.
+        style = int(rng.integers(3))
+        if style == 1:
+            repeats = int(rng.integers(4, 9))
+            warp = ((u * repeats) % 1.0 < rng.uniform(0.3, 0.6)).astype(np.float64)
+            weft = ((v * repeats) % 1.0 < rng.uniform(0.3, 0.6)).astype(np.float64)
+            return 0.45 * (warp + weft) + 0.1 * plain, weave
+        if style == 2:
+            motif = _half_drop(_motif(rng, n // 2, int(rng.integers(4, 9))), 2)
+            return 0.9 * motif + 0.1 * plain, weave
+        return plain, weave
     if kind == "leather":
         # Creased grain: the ridges of warped noise (cells of |n - 0.5|).
         creases = 1.0 - np.abs(2.0 * _fractal_noise(rng, n, octaves=5, base=16) - 1.0)
@@ -206,15 +240,7 @@ def _pattern(texture: Texture) -> tuple[np.ndarray, np.ndarray]:
     if kind == "wallpaper":
         # A printed wallpaper: a motif (a few shapes, mirrored like a damask) repeated 4 x 4 per tile in a
         # half-drop, over a faint ground.
-        m = n // 4
-        mu, mv = np.meshgrid(np.abs(np.arange(m) / m - 0.5), np.arange(m) / m)
-        motif = np.zeros((m, m))
-        for _ in range(int(rng.integers(4, 9))):
-            cu, cv_, r = rng.uniform(0, 0.4), rng.uniform(0.1, 0.9), rng.uniform(0.03, 0.12)
-            motif = np.maximum(motif, ((mu - cu) ** 2 + ((mv - cv_) * rng.uniform(0.5, 2)) ** 2 < r**2) * 1.0)
-        tile = np.tile(motif, (4, 4))
-        for c in range(1, 4, 2):  # half-drop every other column
-            tile[:, c * m : (c + 1) * m] = np.roll(tile[:, c * m : (c + 1) * m], m // 2, axis=0)
+        tile = _half_drop(_motif(rng, n // 4, int(rng.integers(4, 9))), 4)
         w = 0.9 * tile + 0.1 * _fractal_noise(rng, n, octaves=4, base=8)
         return w, 1.0 - 0.2 * tile
     if kind == "collage":

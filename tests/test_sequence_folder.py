@@ -58,6 +58,37 @@ def test_update_meta_is_one_locked_read_modify_write(tmp_path):
         fmt.update_meta(tmp_path / "empty", status="complete")
 
 
+def _write_many(path, byte: bytes, times: int) -> None:
+    from base.io import atomic_write
+
+    for _ in range(times):
+        atomic_write(path, byte * 1_000_000)
+
+
+def test_two_processes_writing_one_file_each_rename_a_whole_file_of_their_own(tmp_path):
+    """Two jobs that make the same file (two trainings filling one cache) write under their own temporary
+    names: neither renames the other's half-written bytes or loses its own file mid-rename."""
+    target = tmp_path / "cache.h5"
+    ctx = multiprocessing.get_context("fork")
+    procs = [ctx.Process(target=_write_many, args=(target, b, 30)) for b in (b"x", b"y")]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join()
+        assert p.exitcode == 0
+    data = target.read_bytes()
+    assert len(data) == 1_000_000 and data.count(data[:1]) == len(data)
+    assert not list(tmp_path.glob(f"*{TEMP_MARK}*"))
+    # The next writer removes a dead process's leftover of the file, never a live one's.
+    dead = ctx.Process(target=os.getpid)
+    dead.start()
+    dead.join()
+    leftover, live = (target.with_name(f".cache{TEMP_MARK}-{pid}.h5") for pid in (dead.pid, os.getppid()))
+    leftover.write_bytes(b"half"), live.write_bytes(b"being written")
+    _write_many(target, b"z", 1)
+    assert not leftover.exists() and live.read_bytes() == b"being written"
+
+
 def test_clear_removes_the_layout_and_leftovers_but_not_a_users_files(seq_dir, tmp_path):
     d = tmp_path / "s"
     shutil.copytree(seq_dir, d)

@@ -143,13 +143,17 @@ def _fast_corners_per_10k(cls: str, seed: int, distance_m: float = 2.0, fx: floa
 
 
 def test_textures_have_detail_at_the_scale_a_corner_detector_sees():
-    """Carpet flecks, tile speckle and grout, wallpaper prints, book and box print, a brick's spots and shades
-    give a FAST detector corners at room distances (real surfaces have texture at every scale); painted
-    plaster stays plain, as real walls."""
+    """Carpet flecks, tile speckle and grout, wallpaper prints, book and box print, a brick's spots and shades,
+    a fabric's check or print give a FAST detector corners at room distances (real surfaces have texture at
+    every scale); painted plaster stays plain, as real walls."""
     for cls in ("carpet", "tiles", "wallpaper", "paper", "book", "brick"):
         assert np.mean([_fast_corners_per_10k(cls, k) for k in range(8)]) > 20, cls
     for cls in ("plaster", "paint_tinted"):
         assert np.mean([_fast_corners_per_10k(cls, k) for k in range(8)]) < 1, cls
+    # Bedding and upholstery: most carry a woven check or a print, which a camera at 2 m sees corners on
+    # (dark ones fewer); a plain weave is below a pixel there and shows none.
+    fabric = np.array([_fast_corners_per_10k(cls, k) for cls in ("fabric", "fabric_colour") for k in range(12)])
+    assert np.mean(fabric > 20) >= 0.25 and np.mean(fabric < 1) >= 0.25
 
 
 def test_a_brick_face_reflects_the_measured_brick_albedo():
