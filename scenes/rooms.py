@@ -84,7 +84,7 @@ ROOM_TYPES = {
         (2.5, 4.0),
         (3.0, 5.0),
         ("tiles", "wood_floor"),
-        ("kitchen_counter", "cabinet", "plant", "bin", "stool", "stool", "side_table"),
+        ("kitchen_counter", "cabinet", "plant", "bin", "breakfast_bar", "side_table"),
     ),
     "living_room": RoomType(
         "living_room",
@@ -484,6 +484,11 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
             room.add(a, p, w.yaw)
             if kind in ("desk",):  # a chair at the desk, pulled out a little
                 room.add(furniture.chair(rng, pal), w.point(s, 2 * a.half[1] + 0.15), w.yaw + np.pi)
+            if kind == "breakfast_bar":  # a stool per 0.6 m of edge, its seat half under the top
+                n = int(2 * a.half[0] // 0.6)
+                for k in range(n):
+                    stool = furniture.stool(rng, pal)
+                    room.add(stool, w.point(s + (k - (n - 1) / 2) * 0.6, 2 * a.half[1] - 0.05), w.yaw)
             if kind == "bed":  # nightstands on both sides (0.5-0.6 m tall cabinets)
                 for side in (-1, 1):
                     sn = s + side * (a.half[0] + 0.3)

@@ -247,11 +247,15 @@ def _pattern(texture: Texture) -> tuple[np.ndarray, np.ndarray]:
         # A photograph or painting: overlapping shapes of many tones at every scale, over a soft gradient
         # (the things a picture shows), and fine grain: edges and corners everywhere, as in a real photo.
         w = 0.5 * _fractal_noise(rng, n, octaves=3, base=2)
-        for _ in range(int(rng.integers(25, 60))):
-            cu, cv_, r = rng.uniform(0, 1), rng.uniform(0, 1), rng.uniform(0.02, 0.2)
+        # Large shapes first (what the picture shows), then the details a photo is full of: 150-300 of 1-6 %
+        # of the picture (a face, a leaf, a window), each a few pixels across at room distances.
+        sizes = [rng.uniform(0.02, 0.2) for _ in range(int(rng.integers(25, 60)))]
+        sizes += [rng.uniform(0.008, 0.03) for _ in range(int(rng.integers(150, 300)))]
+        for r in sizes:
+            cu, cv_ = rng.uniform(0, 1), rng.uniform(0, 1)
             box = rng.random() < 0.5
             ry = r * rng.uniform(0.3, 1.5) if box else r
-            # Each shape is tested only inside its bounding rows and columns (the tile holds ~50 of them).
+            # Each shape is tested only inside its bounding rows and columns (a tile holds up to 360).
             rows, cols = _span(cv_, ry, n), _span(cu, r, n)
             du, dv = u[rows, cols] - cu, v[rows, cols] - cv_
             shape = (np.abs(du) < r) & (np.abs(dv) < ry) if box else du**2 + dv**2 < r**2

@@ -3,8 +3,8 @@
 Each generator lays out spline control poses (``sim.trajectory``) at a fixed knot spacing:
 
 * ``handheld``: walking speed 0.3-1.2 m/s; indoors the gaze fixates textured things (furniture, posters)
-  for 2-4 s each and turns between them at head-like rates, with small jitter and roll, like VOID's
-  hand-held D435i; outdoors it wanders smoothly around a level horizon.
+  in plain view of the camera for 2-4 s each and turns between them at head-like rates, with small jitter
+  and roll, like VOID's hand-held D435i; outdoors it wanders smoothly around a level horizon.
 * ``drone``: faster (1-2.5 m/s indoors, 3-8 m/s outdoors), larger yaw sweeps, pitch and banking roll.
 * ``orbit``: a circle around a point of interest, always looking at it.
 
@@ -16,6 +16,7 @@ densely; a path that still violates the margin is redrawn from the next sub-stre
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,7 +26,7 @@ from scipy.spatial.transform import Rotation
 from base.errors import InputError
 from base.seeding import stream
 from scenes.description import Scene
-from scenes.geometry import signed_distance
+from scenes.geometry import object_corners, signed_distance
 from sim.frames import look_at
 from sim.trajectory import SplineTrajectory
 
@@ -152,45 +153,91 @@ def _orientations(
     return Rotation.from_matrix(R).as_quat()
 
 
-def _gaze_targets(scene: Scene) -> np.ndarray:
-    """Centres of the textured things worth looking at (furniture, posters, buildings): not the floor or
-    ground, not plain surfaces, not self-lit things, not things lying on the floor. An object made of parts
-    ("bookcase_3.shelf_0", scenes.assets.whole) counts once, at its whole's centre. Empty when the scene has none."""
+def _gaze_targets(scene: Scene, corners: list[np.ndarray]) -> tuple[np.ndarray, list[str]]:
+    """Centres of the textured things worth looking at (furniture, posters, buildings), and the wholes they
+    are: not the floor or ground, not plain surfaces, not self-lit things, not things lying on the floor. An
+    object made of parts ("bookcase_3.shelf_0", scenes.assets.whole) counts once, at its whole's centre.
+    Empty when the scene has none. ``corners``: each object's (``scenes.geometry.object_corners``)."""
     from scenes.assets import whole
-    from scenes.geometry import object_corners
 
     lo, hi = np.asarray(scene.free_space[0]), np.asarray(scene.free_space[1])
     limit = 0.25 * float(np.max(hi[:2] - lo[:2]))
     wholes: dict[str, list[np.ndarray]] = {}
     lit: set[str] = set()
-    for o in scene.objects:
+    for o, c in zip(scene.objects, corners):
         m = scene.material(o.material)
         if m.emission > 0:  # windows and lamps: a person looks past them, and a camera would be dazzled
             lit.add(whole(o.name))
         if m.texture.kind == "flat":
             continue
-        wholes.setdefault(whole(o.name), []).append(object_corners(o))
-    out = []
+        wholes.setdefault(whole(o.name), []).append(c)
+    out, names = [], []
     for name, corners in wholes.items():
         c = np.concatenate(corners)
         centre = (c.min(axis=0) + c.max(axis=0)) / 2
         if float(np.max(np.ptp(c, axis=0))) / 2 < limit and name not in lit and (len(corners) == 1 or centre[2] > 0.3):
             out.append(centre)
-    return np.array(out).reshape(-1, 3)
+            names.append(name)
+    return np.array(out).reshape(-1, 3), names
+
+
+def _line_of_sight(
+    scene: Scene, corners: list[np.ndarray], targets: np.ndarray, names: list[str]
+) -> Callable[[np.ndarray, int], bool]:
+    """``clear(position, k)``: whether the segment from ``position`` to target ``k`` passes through no other
+    thing than target k's own whole. Tested against every object's axis-aligned bounding box (the slab
+    method), so it errs towards blocked: a rotated box's bounds are larger than the box."""
+    from scenes.assets import whole
+
+    lo = np.array([c.min(axis=0) for c in corners]).reshape(-1, 3)
+    hi = np.array([c.max(axis=0) for c in corners]).reshape(-1, 3)
+    owner = np.array([whole(o.name) for o in scene.objects])
+
+    def clear(position: np.ndarray, k: int) -> bool:
+        d = targets[k] - position
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0, t1 = (lo - position) / d, (hi - position) / d  # where the line crosses each slab (inf: parallel)
+        enter = np.nanmax(np.minimum(t0, t1), axis=1)
+        leave = np.nanmin(np.maximum(t0, t1), axis=1)
+        start = 0.05 / max(float(np.linalg.norm(d)), 1e-9)  # from 5 cm in front of the camera to the target
+        hit = (enter < leave) & (leave > start) & (enter < 1.0) & (owner != names[k])
+        return not hit.any()
+
+    return clear
 
 
 def _look_at_targets(
-    rng, positions: np.ndarray, targets: np.ndarray, dt: float, jitter: float, roll_amp: float, sigma: float
+    rng,
+    positions: np.ndarray,
+    targets: np.ndarray,
+    dt: float,
+    jitter: float,
+    roll_amp: float,
+    sigma: float,
+    clear: Callable[[np.ndarray, int], bool] | None = None,
 ) -> np.ndarray:
     """A person's gaze: fixate a target for 2-4 s, then turn to another (smoothly), with small head jitter.
     A target is chosen in proportion to the things around it (itself and every other target within 1 m):
-    a person filming a room dwells on a laden shelf or a set table more than on a lone picture."""
+    a person filming a room dwells on a laden shelf or a set table more than on a lone picture. With
+    ``clear`` (``_line_of_sight``) only a target in plain view from where the fixation starts is chosen: a
+    person does not film a shelf through two lamp shades (when none is in view, any is)."""
     n = len(positions)
     dirs = np.empty((n, 3))
     k = 0
     near = np.linalg.norm(targets[:, None, :] - targets[None, :, :], axis=-1) < 1.0
     weights = near.sum(axis=1) / near.sum()
-    current = int(rng.choice(len(targets), p=weights))
+
+    def choose(position: np.ndarray) -> int:
+        w = weights.copy()
+        while True:
+            pick = int(rng.choice(len(targets), p=w / w.sum()))
+            if clear is None or clear(position, pick):
+                return pick
+            w[pick] = 0.0
+            if not w.any():
+                return int(rng.choice(len(targets), p=weights))
+
+    current = choose(positions[0])
     while k < n:
         hold = int(rng.uniform(2.0, 4.0) / dt)
         for j in range(k, min(n, k + hold)):
@@ -200,7 +247,8 @@ def _look_at_targets(
                 d = targets[current] - positions[j]
             dirs[j] = d / np.linalg.norm(d)
         k += hold
-        current = int(rng.choice(len(targets), p=weights))
+        if k < n:
+            current = choose(positions[k])
     dirs = gaussian_filter1d(dirs, sigma, axis=0, mode="nearest")
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     yaw = np.arctan2(dirs[:, 1], dirs[:, 0]) + _smooth_noise(rng, n, sigma / 2, jitter)
@@ -246,6 +294,10 @@ def generate_trajectory(scene: Scene, settings: MotionSettings, seed: int) -> Sp
     outdoor = _is_outdoor(scene)
     margin = settings.clearance_m * (4.0 if outdoor else 1.0)
     z_lo, z_hi = scene.free_space[0][2], scene.free_space[1][2]
+    if settings.kind == "handheld" and not outdoor:  # what the gaze may fixate, the same for every attempt
+        corners = [object_corners(o) for o in scene.objects]
+        targets, names = _gaze_targets(scene, corners)
+        clear = _line_of_sight(scene, corners, targets, names)
     for attempt in range(settings.max_attempts):
         rng = stream(seed, "trajectory", settings.kind, str(attempt))
         if settings.kind == "orbit":
@@ -255,9 +307,10 @@ def generate_trajectory(scene: Scene, settings: MotionSettings, seed: int) -> Sp
                 speed = np.clip(0.75 + _smooth_noise(rng, n, 15.0, 0.25), 0.3, 1.2)
                 z_range = (max(z_lo, 1.1), min(z_hi, 1.7)) if not outdoor else (1.6, 2.2)
                 positions = _walk(rng, scene, n, dt, speed, z_range, margin, climb=0.05)
-                targets = _gaze_targets(scene)
-                if len(targets) and not outdoor:
-                    quats = _look_at_targets(rng, positions, targets, dt, np.radians(4), np.radians(3), sigma=6.0)
+                if not outdoor and len(targets):
+                    quats = _look_at_targets(
+                        rng, positions, targets, dt, np.radians(4), np.radians(3), sigma=6.0, clear=clear
+                    )
                 else:
                     quats = _orientations(
                         rng,

@@ -52,7 +52,10 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
             assert row[3:] == [number(summary["means"].get(k), DECIMALS[k]) for k in METRIC_KEYS]
         assert any(r[0].startswith("PAPER") for r in sections[entry["title"]])  # the paper's rows, labelled
         ga, sml = results["GA only"]["means"]["irmse"], results["GA+SML"]["means"]["irmse"]
-        assert entry["irmse_reduction"] == pytest.approx(1 - sml / ga)
+        if ga is None or sml is None:  # a test set whose every frame was degenerate (too few sparse points)
+            assert results["GA only"]["n_scored"] == 0 and "irmse_reduction" not in entry
+        else:
+            assert entry["irmse_reduction"] == pytest.approx(1 - sml / ga)
     head = metrics["test_sets"]["training_condition"]
     percent = number(abs(100 * head["irmse_reduction"]), 1)
     assert re.search(rf"iRMSE against GA by {re.escape(percent)} %", text)
@@ -103,9 +106,8 @@ def test_killed_during_training_resumes_to_the_same_metrics(tiny_run, tmp_path):
     for key, entry in first.metrics["test_sets"].items():
         for method, summary in entry["methods"].items():
             for metric, value in summary["means"].items():
-                assert resumed.metrics["test_sets"][key]["methods"][method]["means"][metric] == pytest.approx(
-                    value, rel=5e-5
-                ), (key, method, metric)
+                again = resumed.metrics["test_sets"][key]["methods"][method]["means"][metric]
+                assert again == (None if value is None else pytest.approx(value, rel=5e-5)), (key, method, metric)
 
 
 def test_other_settings_in_the_same_folder_are_refused(tiny_run):

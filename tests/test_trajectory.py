@@ -151,3 +151,45 @@ def test_handheld_gaze_dwells_where_things_are_gathered():
     at_picture = np.mean(forward[:, 0] < -0.9)
     assert at_picture < 0.04
     assert np.mean(forward[:, 0] > 0.9) > 0.9
+
+
+def test_handheld_gaze_fixates_only_what_is_in_plain_view():
+    """A picture behind a lamp shade is not filmed through it: the line-of-sight test sees the shade between
+    the camera and the picture (but not the picture's own frame), and a gaze given that test never fixates
+    the hidden target, however many things surround it."""
+    from scenes.description import Material, Primitive, Scene
+    from scenes.geometry import object_corners
+    from sim.motion import _line_of_sight, _look_at_targets
+
+    camera = np.array([0.0, 0.0, 1.4])
+    hidden, seen = np.array([3.0, 0.0, 1.4]), np.array([0.0, 3.0, 1.4])
+    scene = Scene(
+        "s",
+        (
+            Primitive("lamp_0.shade", "cylinder", (0.2, 0.15), (1.5, 0.0, 1.4)),
+            Primitive("picture_1.art", "box", (0.02, 0.4, 0.3), tuple(hidden)),
+            Primitive("picture_1.frame", "box", (0.03, 0.45, 0.35), tuple(hidden + [0.01, 0, 0])),
+            Primitive("picture_2.art", "box", (0.4, 0.02, 0.3), tuple(seen)),
+        ),
+        (Material("default"),),
+        (),
+        ((-4, -4, 0), (4, 4, 3)),
+    )
+    corners = [object_corners(o) for o in scene.objects]
+    clear = _line_of_sight(scene, corners, np.stack([hidden, seen]), ["picture_1", "picture_2"])
+    assert not clear(camera, 0) and clear(camera, 1)
+    assert clear(camera + [0.0, 1.0, 0.0], 0)  # from a step aside the shade is out of the way
+
+    crowd = np.concatenate([hidden + np.outer(np.linspace(-0.4, 0.4, 9), [0, 1, 0]), [seen]])  # 9 hidden, 1 seen
+    quats = _look_at_targets(
+        np.random.default_rng(0),
+        np.zeros((2000, 3)) + camera,
+        crowd,
+        0.1,
+        np.radians(4),
+        np.radians(3),
+        6.0,
+        clear=lambda p, k: k == 9,
+    )
+    forward = Rotation.from_quat(quats).apply([0.0, 0.0, 1.0])
+    assert np.mean(forward[:, 1] > 0.9) > 0.95 and not np.any(forward[:, 0] > 0.9)

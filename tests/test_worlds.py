@@ -34,6 +34,33 @@ def test_furniture_has_real_dimensions():
         assert 0.9 - 1e-9 <= 2 * mattress.size[0] <= 1.8 + 1e-9 and 1.9 - 1e-9 <= 2 * mattress.size[1] <= 2.1 + 1e-9
         bc = furniture.bookcase(rng, pal)
         assert 0.25 <= 2 * bc.half[1] <= 0.4 and sum(p.name.startswith("book_") for p in bc.parts) >= 5
+        bar = furniture.breakfast_bar(rng, pal)
+        top = next(p for p in bar.parts if p.name == "top")
+        assert 0.9 <= top.position[2] + top.size[2] <= 1.05 + 1e-9 and 0.3 - 1e-9 <= 2 * top.size[1] <= 0.45 + 1e-9
+
+
+def test_kitchen_stools_stand_at_a_breakfast_bar():
+    """A kitchen's bar stools stand at a breakfast bar on the wall (0.6 m of edge each), seats below its top,
+    not in a row against a bare wall."""
+    from scenes.rooms import indoor
+
+    bars = 0
+    for seed in range(16):
+        s = indoor(seed, room_type="kitchen")
+        tops = [o for o in s.objects if o.name.startswith("breakfast_bar_") and o.name.endswith(".top")]
+        seats = [o for o in s.objects if o.name.startswith("stool_") and o.name.endswith(".seat")]
+        for top in tops:
+            bars += 1
+            lo, hi = object_corners(top).min(0), object_corners(top).max(0)
+            at = [
+                o
+                for o in seats
+                if np.all(np.asarray(o.position[:2]) > lo[:2] - 0.2)
+                and np.all(np.asarray(o.position[:2]) < hi[:2] + 0.2)
+            ]
+            assert len(at) >= 2 and all(o.position[2] + o.size[1] < lo[2] for o in at), seed
+        assert len(seats) <= 3 * len(tops), seed  # every stool is at a bar
+    assert bars >= 4
 
 
 @pytest.mark.parametrize("family", ["indoor", "outdoor"])

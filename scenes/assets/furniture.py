@@ -9,7 +9,9 @@
 * EN 1725 / docs/design.md §7: beds 0.9-1.8 m wide, 1.9-2.1 m long;
 * shelves 0.25-0.40 m deep (docs/design.md §7); IKEA Billy 0.80 x 0.28 x 2.02 m with 0.32-0.38 m shelf spacing;
 * books: octavo to quarto, 0.18-0.30 m tall, 0.12-0.22 m deep, 15-60 mm thick;
-* 24-inch monitor: panel 0.53 x 0.32 m, 0.1-0.15 m above the desk; keyboard 0.44 x 0.13 x 0.03 m.
+* 24-inch monitor: panel 0.53 x 0.32 m, 0.1-0.15 m above the desk; keyboard 0.44 x 0.13 x 0.03 m;
+* breakfast bar (Neufert, kitchens): a counter 0.9-1.05 m high, 0.3-0.45 m deep, 0.6 m of edge per stool, the
+  seat 0.25-0.35 m below the top.
 """
 
 from __future__ import annotations
@@ -212,6 +214,23 @@ def cabinet(rng: U, pal: Palette) -> Asset:
             b.box(f"door_{i}", (sx * hx / 2, hy - 0.005, h / 2 + 0.03), (hx / 2 - 0.006, 0.01, h / 2 - 0.035), wood)
             b.box(f"handle_{i}", (sx * 0.04, hy + 0.012, h * 0.6), (0.008, 0.008, 0.06), knob)
     return Asset("cabinet", tuple(b.parts), (hx, hy, h), (Surface((0, 0, h), (hx - 0.03, hy - 0.03)),))
+
+
+def breakfast_bar(rng: U, pal: Palette) -> Asset:
+    """A wall-mounted breakfast bar: a top 1.2-1.8 m long on two or three brackets, its back on the wall (the
+    asset's -y side), for the stools placed at it (``scenes.rooms``). Cups, bowls and bottles stand on it."""
+    top = pal.pick("marble") if rng.random() < 0.4 else pal.pick("wood")
+    metal = pal.pick("metal")
+    hx, hy = rng.uniform(0.6, 0.9), rng.uniform(0.15, 0.225)
+    h, t = rng.uniform(0.9, 1.05), rng.uniform(0.03, 0.04)
+    b = Builder()
+    b.box("top", (0, 0, h - t / 2), (hx, hy, t / 2), top)
+    n = 2 if hx < 0.75 else 3
+    for i in range(n):  # brackets: a 0.25 m arm under the top, on the wall
+        x = -hx + 0.1 + i * (2 * hx - 0.2) / (n - 1)
+        b.box(f"bracket_{i}", (x, -hy + 0.13, h - t - 0.02), (0.012, 0.12, 0.02), metal)
+        b.box(f"bracket_plate_{i}", (x, -hy + 0.006, h - t - 0.12), (0.02, 0.006, 0.1), metal)
+    return Asset("breakfast_bar", tuple(b.parts), (hx, hy, h), (Surface((0, 0, h), (hx - 0.05, hy - 0.05)),))
 
 
 def desk(rng: U, pal: Palette) -> Asset:
