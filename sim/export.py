@@ -202,24 +202,27 @@ def export_rosbag(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_N
     return bag
 
 
+def _cam0(seq: Sequence, imu: dict, transform: dict) -> dict:
+    """Kalibr's ``cam0`` entry of a camera-IMU chain; ``transform`` names the extrinsic the reader wants."""
+    c = seq.camera
+    return {
+        **transform,
+        "cam_overlaps": [],
+        "camera_model": "pinhole",
+        "distortion_coeffs": [0.0, 0.0, 0.0, 0.0],
+        "distortion_model": "radtan",
+        "intrinsics": [c.fx, c.fy, c.cx, c.cy],
+        "resolution": [c.width, c.height],
+        "rostopic": "/cam0/image_raw",
+        "timeshift_cam_imu": float(imu["timeshift_cam_imu"]),
+    }
+
+
 def export_kalibr(seq: Sequence, out: Path) -> None:
     imu = _needs_imu(seq, "kalibr")
-    c = seq.camera
     _dump_yaml(
         out / "camchain-imucam.yaml",
-        {
-            "cam0": {
-                "T_cam_imu": np.asarray(imu["T_cam_imu"]).tolist(),
-                "cam_overlaps": [],
-                "camera_model": "pinhole",
-                "distortion_coeffs": [0.0, 0.0, 0.0, 0.0],
-                "distortion_model": "radtan",
-                "intrinsics": [c.fx, c.fy, c.cx, c.cy],
-                "resolution": [c.width, c.height],
-                "rostopic": "/cam0/image_raw",
-                "timeshift_cam_imu": float(imu["timeshift_cam_imu"]),
-            }
-        },
+        {"cam0": _cam0(seq, imu, {"T_cam_imu": np.asarray(imu["T_cam_imu"]).tolist()})},
     )
     p = _imu_params(seq)
     _dump_yaml(
@@ -232,25 +235,9 @@ def export_openvins(seq: Sequence, out: Path) -> None:
     """The Kalibr chain files in the form OpenVINS parses (VioManagerOptions: ``cam0/T_imu_cam``,
     ``cam0/timeshift_cam_imu``, ``imu0/<noise>``, ``imu0/{Tw,Ta,R_IMUtoACC,R_IMUtoGYRO,Tg}``)."""
     imu = _needs_imu(seq, "openvins")
-    c = seq.camera
     eye3 = np.eye(3).tolist()
-    _dump_yaml(
-        out / "kalibr_imucam_chain.yaml",
-        {
-            "cam0": {
-                "T_imu_cam": np.linalg.inv(np.asarray(imu["T_cam_imu"])).tolist(),  # camera -> IMU, what OpenVINS reads
-                "cam_overlaps": [],
-                "camera_model": "pinhole",
-                "distortion_coeffs": [0.0, 0.0, 0.0, 0.0],
-                "distortion_model": "radtan",
-                "intrinsics": [c.fx, c.fy, c.cx, c.cy],
-                "resolution": [c.width, c.height],
-                "rostopic": "/cam0/image_raw",
-                "timeshift_cam_imu": float(imu["timeshift_cam_imu"]),
-            }
-        },
-        "%YAML:1.0\n",
-    )
+    T_imu_cam = np.linalg.inv(np.asarray(imu["T_cam_imu"])).tolist()  # camera -> IMU, what OpenVINS reads
+    _dump_yaml(out / "kalibr_imucam_chain.yaml", {"cam0": _cam0(seq, imu, {"T_imu_cam": T_imu_cam})}, "%YAML:1.0\n")
     p = _imu_params(seq)
     _dump_yaml(
         out / "kalibr_imu_chain.yaml",
