@@ -3,15 +3,15 @@
 Every visynth writer puts its bytes under ONE temporary-name scheme, ``.<stem>.partial-<pid><suffix>`` in the
 same folder (a rename is atomic only within one file system; the extension is kept because OpenCV and numpy
 key on it; the process id keeps two jobs that make the same file, e.g. two trainings filling one cache, off
-each other's bytes), then renames into place. So a killed job leaves nothing under a final name; the next
-writer of the same file removes a dead process's leftover of it, and ``remove_temp_files`` finds every
+each other's bytes), then renames into place. So a killed job leaves nothing under a final name; a process's
+first write into a folder removes what dead processes left there, and ``remove_temp_files`` finds every
 leftover of every writer.
 """
 
 from __future__ import annotations
 
-import glob
 import os
+import re
 import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -22,6 +22,7 @@ import yaml
 from base.errors import InputError
 
 TEMP_MARK = ".partial"
+_WRITER_PID = re.compile(re.escape(TEMP_MARK) + r"-(\d+)")
 
 
 def temp_path(path: str | os.PathLike) -> Path:
@@ -38,7 +39,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = temp_path(path)
     _remove(tmp)
-    _remove_dead_writers_files(path)
+    _remove_dead_writers_files(path.parent)
     try:
         yield tmp
         if tmp.is_dir() and path.is_dir():
@@ -49,13 +50,19 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         raise
 
 
-def _remove_dead_writers_files(path: Path) -> None:
-    """Remove what killed processes left half-written under ``path``'s temporary names (a resumed job's
-    leftovers); a live process's file stays, it is still being written."""
-    head = f".{path.stem}{TEMP_MARK}-"
-    for p in path.parent.glob(glob.escape(head) + "*" + glob.escape(path.suffix)):
-        pid = p.name[len(head) : len(p.name) - len(path.suffix)]
-        if pid.isdigit() and not _alive(int(pid)):
+_SWEPT: set[Path] = set()  # folders this process has cleared of dead writers' leftovers
+
+
+def _remove_dead_writers_files(folder: Path) -> None:
+    """Remove what killed processes left half-written in ``folder`` (a resumed job's leftovers), once per
+    process and folder: the listing is not repeated on every frame a sequence writes. A live process's file
+    stays, it is still being written."""
+    if folder in _SWEPT:
+        return
+    _SWEPT.add(folder)
+    for p in folder.glob(f".*{TEMP_MARK}-*"):
+        pid = _WRITER_PID.search(p.name)
+        if pid and not _alive(int(pid.group(1))):
             _remove(p)
 
 

@@ -79,7 +79,7 @@ def test_two_processes_writing_one_file_each_rename_a_whole_file_of_their_own(tm
     data = target.read_bytes()
     assert len(data) == 1_000_000 and data.count(data[:1]) == len(data)
     assert not list(tmp_path.glob(f"*{TEMP_MARK}*"))
-    # The next writer removes a dead process's leftover of the file, never a live one's.
+    # The next writer there removes a dead process's leftover, never a live one's.
     dead = ctx.Process(target=os.getpid)
     dead.start()
     dead.join()
