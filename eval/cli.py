@@ -12,8 +12,6 @@ import argparse
 from base.cli import add_command, add_command_group, add_quiet_argument, add_seed_argument, add_workers_argument
 from training.cli import add_mono_argument, add_network_size_argument
 
-DEFAULT_PROTOCOL = {"void": "void", "nyuv2": "nyuv2", "tartanair": "tartanair", "visynth": "synthetic"}
-
 
 def register(sub) -> None:
     _register_eval(sub)
@@ -153,12 +151,10 @@ def _print_result(result) -> int:
 def eval_command(args) -> int:
     from training.sources import DatasetArg
 
-    kind = DatasetArg.parse(args.dataset).kind  # before the heavy imports: a mistyped dataset fails at once
+    dataset = DatasetArg.parse(args.dataset)  # before the heavy imports: a mistyped dataset fails at once
     from eval.run import eval_config_from_args, run_eval
 
-    if args.protocol is None:
-        args.protocol = DEFAULT_PROTOCOL.get(kind, "synthetic")
-    config = eval_config_from_args(args)
+    config = eval_config_from_args(args, dataset)
     result = run_eval(config, progress=not args.quiet)
     return _print_result(result)
 

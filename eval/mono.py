@@ -119,14 +119,13 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
     kind, weights = parse_network(config.checkpoint)  # before the heavy imports: a mistyped path fails at once
     from tqdm import tqdm
 
-    from eval.cli import DEFAULT_PROTOCOL
-    from eval.protocols import get_protocol
+    from eval.protocols import protocol_for
     from training.mono import make_estimator
     from training.mono_train import read_baseline
     from training.sources import DatasetArg, frame_groups
 
     dataset = DatasetArg.parse(config.dataset)
-    protocol = get_protocol(config.protocol or DEFAULT_PROTOCOL.get(dataset.kind, "synthetic"))
+    protocol = protocol_for(dataset.kind, config.protocol)
     baseline_file = Path(config.baseline).expanduser() if config.baseline else (weights if kind == "visynth" else None)
     if baseline_file is None:
         raise InputError(

@@ -136,6 +136,15 @@ PROTOCOLS = {p.name: p for p in (VOID, NYUV2, TARTANAIR, SYNTHETIC)}
 CONFIGURABLE = tuple(config_keys(ProtocolSettings))
 
 
+# The protocol a dataset kind is evaluated under when none is named (training.sources.DATASET_KINDS).
+DATASET_PROTOCOL = {"void": "void", "nyuv2": "nyuv2", "tartanair": "tartanair", "visynth": "synthetic"}
+
+
+def protocol_for(dataset_kind: str, name: str | None = None) -> "EvalProtocol":
+    """The protocol named, or else the dataset kind's own."""
+    return get_protocol(name or DATASET_PROTOCOL[dataset_kind])
+
+
 def get_protocol(name: str, **settings) -> EvalProtocol:
     """A protocol by name; only ``synthetic`` takes settings (the others are fixed by their sources)."""
     if name not in PROTOCOLS:

@@ -36,7 +36,7 @@ from base.config import flag_values
 from base.errors import InputError
 from base.io import atomic_path
 from eval.metrics import METRIC_KEYS, MetricsSummary, average_metrics
-from eval.protocols import EvalProtocol, get_protocol
+from eval.protocols import EvalProtocol, protocol_for
 from eval.reference_numbers import Setting, canonical_depth_model, matching_rows
 from eval.tables import Column, Table, metric_columns, write_text
 from training.inputs import NetworkSize, SmlPredictor
@@ -619,17 +619,18 @@ def _config_dict(config, sparse, mono, estimator, sml, device) -> dict:
     }
 
 
-def eval_config_from_args(args) -> EvalConfig:
-    """argparse Namespace of `visynth eval` -> EvalConfig (every argument checked, errors as InputError): the
-    arguments named like EvalConfig's fields pass as they are, the rest are parsed first."""
+def eval_config_from_args(args, dataset: DatasetArg) -> EvalConfig:
+    """argparse Namespace of `visynth eval` (its ``--dataset`` already parsed) -> EvalConfig (every argument
+    checked, errors as InputError): the arguments named like EvalConfig's fields pass as they are, the rest
+    are parsed first; without ``--protocol``, the dataset's own."""
     from training.inputs import NormStats
 
     passed = flag_values(EvalConfig, args)
     return EvalConfig(
         **{
             **passed,
-            "dataset": DatasetArg.parse(args.dataset),
-            "protocol": get_protocol(args.protocol),
+            "dataset": dataset,
+            "protocol": protocol_for(dataset.kind, args.protocol),
             "out": Path(args.out),
             "checkpoint": None if str(args.checkpoint).lower() == "none" else Path(args.checkpoint).expanduser(),
             "norm": NormStats.parse(args.norm) if args.norm else None,

@@ -50,10 +50,9 @@ import numpy as np
 
 from base.errors import InputError
 from eval.metrics import METRIC_KEYS, METRIC_UNITS
-from eval.protocols import EvalProtocol, get_protocol
+from eval.protocols import protocol_for
 from eval.tables import METRIC_HEADERS, Column, Table, metric_columns
 
-DEFAULT_PROTOCOL = {"void": "void", "nyuv2": "nyuv2", "tartanair": "tartanair", "visynth": "synthetic"}
 PROTOCOL_PATTERNS = ("harris_kmeans",)  # training.datasets.sparse_protocols, drawn per frame
 
 
@@ -78,10 +77,6 @@ def _list(value: Any, what: str, kind=str) -> tuple:
         return tuple(kind(v) for v in value)
     except (TypeError, ValueError):
         raise InputError(f"{what}: expected a list of {kind.__name__}, got {value!r}") from None
-
-
-def _protocol(name: str | None, kind: str) -> EvalProtocol:
-    return get_protocol(name or DEFAULT_PROTOCOL[kind])
 
 
 def _checkpoint(value: Any, where: str) -> Path | None:
@@ -221,7 +216,7 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
     from training.sources import DatasetArg, frame_groups, with_sparse
 
     dataset = DatasetArg.parse(config.dataset)
-    protocol = _protocol(config.protocol, dataset.kind)
+    protocol = protocol_for(dataset.kind, config.protocol)
     mono = MonoChoice.parse(config.mono, config.seed)
     declared_depth_model(mono, config.depth_model)  # validates the declared model
     combos, skipped = combinations(config)
@@ -427,7 +422,7 @@ def _train_config(config: TransferConfig, domain: Domain, progress: bool):
     from training.trainer import TrainConfig
 
     dataset = DatasetArg.parse(domain.dataset)
-    protocol = _protocol(domain.protocol, dataset.kind)
+    protocol = protocol_for(dataset.kind, domain.protocol)
     mono = MonoChoice.parse(config.mono, config.seed)
     training = {k: dict(v) if isinstance(v, Mapping) else v for k, v in config.training.items()}
     data = dict(training.get("data", {}) or {})
@@ -459,7 +454,7 @@ def run_transfer_study(config: TransferConfig, progress: bool = True) -> StudyRe
     targets = []
     for domain in config.domains:  # every domain's data and settings are checked before any training
         dataset = DatasetArg.parse(domain.dataset)
-        targets.append((domain, dataset, _protocol(domain.protocol, dataset.kind)))
+        targets.append((domain, dataset, protocol_for(dataset.kind, domain.protocol)))
     columns = [
         Column("trained_on", "trained on"),
         Column("evaluated_on", "evaluated on"),
