@@ -220,7 +220,8 @@ def _look_at_targets(
     A target is chosen in proportion to the things around it (itself and every other target within 1 m):
     a person filming a room dwells on a laden shelf or a set table more than on a lone picture. With
     ``clear`` (``_line_of_sight``) only a target in plain view from where the fixation starts is chosen: a
-    person does not film a shelf through two lamp shades (when none is in view, any is)."""
+    person does not film a shelf through two lamp shades (when none is in view, any is). Within 0.8 m of its
+    target the gaze turns to the farthest target in plain view (the farthest of all when none is)."""
     n = len(positions)
     dirs = np.empty((n, 3))
     k = 0
@@ -237,13 +238,17 @@ def _look_at_targets(
             if not w.any():
                 return int(rng.choice(len(targets), p=weights))
 
+    def farthest_in_view(position: np.ndarray) -> int:
+        order = np.argsort(-np.linalg.norm(targets - position, axis=1), kind="stable")
+        return next((int(i) for i in order if clear is None or clear(position, int(i))), int(order[0]))
+
     current = choose(positions[0])
     while k < n:
         hold = int(rng.uniform(2.0, 4.0) / dt)
         for j in range(k, min(n, k + hold)):
             d = targets[current] - positions[j]
-            if np.linalg.norm(d) < 0.8:  # too close to look at: pick the farthest target instead
-                current = int(np.argmax(np.linalg.norm(targets - positions[j], axis=1)))
+            if np.linalg.norm(d) < 0.8:  # too close to look at: turn to the farthest one in plain view
+                current = farthest_in_view(positions[j])
                 d = targets[current] - positions[j]
             dirs[j] = d / np.linalg.norm(d)
         k += hold

@@ -193,3 +193,25 @@ def test_handheld_gaze_fixates_only_what_is_in_plain_view():
     )
     forward = Rotation.from_quat(quats).apply([0.0, 0.0, 1.0])
     assert np.mean(forward[:, 1] > 0.9) > 0.95 and not np.any(forward[:, 0] > 0.9)
+
+
+def test_handheld_gaze_too_close_turns_to_the_farthest_target_in_plain_view():
+    """Within 0.8 m of every target it might fixate, the gaze turns away to the farthest target it can see:
+    here the farthest (6 m off, +x) is hidden, so it turns to the one at 4 m (+y), never to the hidden one."""
+    from sim.motion import _look_at_targets
+
+    camera = np.array([0.0, 0.0, 1.4])
+    targets = np.array([[0.5, 0.0, 1.4], [6.0, 0.0, 1.4], [0.0, 4.0, 1.4]])  # near, far but hidden, far in view
+    quats = _look_at_targets(
+        np.random.default_rng(1),
+        np.zeros((600, 3)) + camera,
+        targets,
+        0.1,
+        np.radians(4),
+        np.radians(3),
+        6.0,
+        clear=lambda p, k: k != 1,
+    )
+    forward = Rotation.from_quat(quats).apply([0.0, 0.0, 1.0])
+    assert not np.any(forward[:, 0] > 0.9)
+    assert np.mean(forward[:, 1] > 0.9) > 0.9
