@@ -1,7 +1,17 @@
 """frames/s of `visynth generate` at 640x480 (fast and default quality) beside the raw MuJoCo render rate
 of the same frames, in one run, for each preset named (by default the furnished ``indoor`` worlds beside
 the primitive ``indoor-basic`` rooms they replaced: the new worlds must stay within 2x of the old rate).
-Usage: python bench/generate.py [--frames N] [--presets indoor-basic,indoor] [--repeats R]
+Usage: python bench/generate.py [--frames N] [--seeds S] [--presets indoor-basic,indoor] [--repeats R]
+                                [--baseline TREE:PRESET]
+
+``--baseline TREE:PRESET`` times PRESET as another checkout of visynth makes it (a ``git worktree`` of an
+older commit, e.g. the one before the furnished worlds: ``git worktree add /tmp/old 0b727af^``, whose
+``indoor`` preset is today's ``indoor-basic``), in a child process of this script with TREE's code on the
+path, and prints it first, as the row the others are compared with ("vs first").
+
+Each figure is over scenes 0..S-1 (5 by default): frames rendered over the seconds they took, all scenes together.
+A furnished room's cost moves with what it holds (seed 0's 139 objects render at 1.7x the rate of seed 3's 410),
+so one scene would say little about the family.
 
 "raw" times only the renderer's render() calls for the sequence's own poses (RGB + depth + instance ids), with
 the render settings generate uses (its default auto-exposure included);
@@ -20,77 +30,135 @@ frame writer's encoding overlaps the render and the wall-clock ratio rises above
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import numpy as np
 
-from scenes.textures import clear_cache  # noqa: E402
+os.environ.setdefault("MUJOCO_GL", "egl")
+# --tree DIR: time another checkout's code (the child process of --baseline); read before the imports below.
+TREE = (
+    Path(sys.argv[sys.argv.index("--tree") + 1]) if "--tree" in sys.argv[:-1] else Path(__file__).resolve().parents[1]
+)
+sys.path.insert(0, str(TREE))
+
 from sim.generate import GenerateConfig, build_scene, generate  # noqa: E402
 from sim.render.base import RenderSettings, open_renderer  # noqa: E402
-from sim.render.mujoco_backend import import_mujoco  # noqa: E402
 from sim.sequence import load_sequence  # noqa: E402
 
+try:  # older checkouts (--tree) drew no textures, so they keep no cache of them
+    from scenes.textures import clear_cache  # noqa: E402
+except ImportError:
 
-def warm_up_gl() -> None:
+    def clear_cache() -> None:
+        pass
+
+
+def warm_up_gl(preset: str) -> None:
     """Open and close one tiny renderer: the process's one-time GL costs, outside both clocks."""
-    cfg = GenerateConfig(preset="indoor-basic", frames=1, width=64, height=48)
+    cfg = GenerateConfig(preset=preset, frames=1, width=64, height=48)
     r = open_renderer("mujoco", build_scene(cfg), cfg.camera(), RenderSettings("fast"))
     r.close()
+
+
+def time_scene(cfg: GenerateConfig, repeats: int) -> np.ndarray:
+    """One scene's (end-to-end s, its CPU s, raw render s, its CPU s), each the best of ``repeats``: the
+    machine's other load only ever slows a run."""
+    best = np.full(4, np.inf)
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as tmp:
+            clear_cache()  # a new sequence draws its scene's textures (a dataset's scenes differ)
+            t0, c0 = time.perf_counter(), time.process_time()
+            generate(cfg, Path(tmp) / "seq", progress=False)
+            e2e = (time.perf_counter() - t0, time.process_time() - c0)
+            seq = load_sequence(Path(tmp) / "seq")
+            r = open_renderer("mujoco", build_scene(cfg), cfg.camera(), cfg.render_settings())
+            r.render(seq.poses[0])  # warm-up (context, textures upload)
+            t0, c0 = time.perf_counter(), time.process_time()
+            for T in seq.poses:
+                r.render(T)
+            raw = (time.perf_counter() - t0, time.process_time() - c0)
+            r.close()
+        best = np.minimum(best, [*e2e, *raw])
+    return best
+
+
+def time_preset(preset: str, quality: str, seeds: int, frames: int, repeats: int) -> list[float]:
+    """(end-to-end s, its CPU s, raw render s, its CPU s) summed over scenes 0..seeds-1."""
+    totals = np.zeros(4)
+    for seed in range(seeds):
+        cfg = GenerateConfig(
+            preset=preset,
+            trajectory="handheld",
+            frames=frames,
+            fps=10.0,
+            width=640,
+            height=480,
+            seed=seed,
+            quality=quality,
+        )
+        totals += time_scene(cfg, repeats)
+    return totals.tolist()
+
+
+def baseline_rows(spec: str, args) -> dict[str, list[float]]:
+    """--baseline TREE:PRESET: this script run on TREE's code in a child process, its seconds per quality."""
+    tree, sep, preset = spec.rpartition(":")
+    if not sep or not Path(tree, "sim", "generate.py").is_file():
+        raise SystemExit(f"--baseline {spec!r}: expected TREE:PRESET with TREE a visynth checkout")
+    command = [sys.executable, __file__, "--tree", tree, "--presets", preset, "--json"]
+    command += ["--seeds", str(args.seeds), "--frames", str(args.frames), "--repeats", str(args.repeats)]
+    out = subprocess.run(command, check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])[preset]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--presets", default="indoor-basic,indoor")
-    ap.add_argument("--repeats", type=int, default=1, help="runs of each; the best time of each is shown")
+    ap.add_argument("--seeds", type=int, default=5, help="scenes per preset (seeds 0..S-1)")
+    ap.add_argument("--repeats", type=int, default=1, help="runs of each scene; the best time of each is kept")
+    ap.add_argument("--baseline", help="TREE:PRESET, another checkout's preset, timed first (see the docstring)")
+    ap.add_argument("--tree", help=argparse.SUPPRESS)  # read before the imports (TREE)
+    ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # the child's output to its parent
     args = ap.parse_args()
+    presets = args.presets.split(",")
+    rows: list[tuple[str, str, list[float]]] = []
+    if args.baseline:  # first, while this process has imported no GL: the child pays its own set-up
+        name = f"{args.baseline.rpartition(':')[2]} @ {Path(args.baseline.rpartition(':')[0]).name}"
+        rows += [(name, q, t) for q, t in baseline_rows(args.baseline, args).items()]
     t0 = time.perf_counter()
-    import_mujoco("egl")
-    warm_up_gl()
+    warm_up_gl(presets[0])
     imports = time.perf_counter() - t0
     load0 = os.getloadavg()[0]
-    presets = args.presets.split(",")
+    for preset in presets:
+        for quality in ("fast", "default"):
+            rows.append((preset, quality, time_preset(preset, quality, args.seeds, args.frames, args.repeats)))
+    if args.json:
+        print(json.dumps({p: {q: t for p_, q, t in rows if p_ == p} for p in presets}))
+        return
     print(
-        f"visynth generate, {', '.join(presets)}, 640x480, {args.frames} frames, best of {args.repeats}, "
-        f"MUJOCO_GL={os.environ['MUJOCO_GL']}, {os.cpu_count()} CPUs"
+        f"visynth generate, {', '.join(r[0] for r in rows[::2])}, 640x480, {args.seeds} scenes x {args.frames} "
+        f"frames, best of {args.repeats} per scene, MUJOCO_GL={os.environ['MUJOCO_GL']}, {os.cpu_count()} CPUs"
     )
     print(
-        f"{'preset':<14} {'quality':<8} {'raw render fps':>15} {'end-to-end fps':>15} {'ratio':>7} {'vs first':>9}   "
+        f"{'preset':<22} {'quality':<8} {'raw render fps':>15} {'end-to-end fps':>15} {'ratio':>7} {'vs first':>9}   "
         f"{'CPU ms/frame: raw':>18} {'end to end':>11} {'ratio':>6}"
     )
     first: dict[str, float] = {}
-    n = args.frames
-    for preset in presets:
-        for quality in ("fast", "default"):
-            cfg = GenerateConfig(
-                preset=preset, trajectory="handheld", frames=n, fps=10.0, width=640, height=480, seed=0, quality=quality
-            )
-            e2e = e2e_cpu = raw = raw_cpu = float("inf")
-            for _ in range(args.repeats):  # the best of each: the machine's other load only ever slows a run
-                with tempfile.TemporaryDirectory() as tmp:
-                    clear_cache()  # a new sequence draws its scene's textures (a dataset's scenes differ)
-                    t0, c0 = time.perf_counter(), time.process_time()
-                    generate(cfg, Path(tmp) / "seq", progress=False)
-                    e2e, e2e_cpu = min(e2e, time.perf_counter() - t0), min(e2e_cpu, time.process_time() - c0)
-                    seq = load_sequence(Path(tmp) / "seq")
-                    r = open_renderer("mujoco", build_scene(cfg), cfg.camera(), cfg.render_settings())
-                    r.render(seq.poses[0])  # warm-up (context, textures upload)
-                    t0, c0 = time.perf_counter(), time.process_time()
-                    for T in seq.poses:
-                        r.render(T)
-                    raw, raw_cpu = min(raw, time.perf_counter() - t0), min(raw_cpu, time.process_time() - c0)
-                    r.close()
-            first.setdefault(quality, n / e2e)
-            print(
-                f"{preset:<14} {quality:<8} {n / raw:>15.1f} {n / e2e:>15.1f} {raw / e2e:>6.0%} "
-                f"{n / e2e / first[quality]:>8.0%}   "
-                f"{raw_cpu / n * 1e3:>18.1f} {e2e_cpu / n * 1e3:>11.1f} {raw_cpu / e2e_cpu:>5.0%}"
-            )
+    frames = args.frames * args.seeds
+    for preset, quality, (e2e, e2e_cpu, raw, raw_cpu) in rows:
+        first.setdefault(quality, frames / e2e)
+        print(
+            f"{preset:<22} {quality:<8} {frames / raw:>15.1f} {frames / e2e:>15.1f} {raw / e2e:>6.0%} "
+            f"{frames / e2e / first[quality]:>8.0%}   "
+            f"{raw_cpu / frames * 1e3:>18.1f} {e2e_cpu / frames * 1e3:>11.1f} {raw_cpu / e2e_cpu:>5.0%}"
+        )
     print(f"one-time imports and GL set-up, per process, in neither figure: {imports:.2f} s")
     print(
         f"load average (1 min) at the start / end: {load0:.1f} / {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs "

@@ -112,6 +112,39 @@ def test_renderers_sharing_the_threads_gl_context_keep_their_own_frames():
     assert (alone[0].instance == 2).any() and not (alone[1].instance == 2).any()  # the ball is only in scene a
 
 
+def test_instance_ids_of_many_objects_from_any_pose():
+    """300 balls on a wall (ids past 255 need the segment colour's second byte): each ball's centre projects
+    onto a pixel carrying its own id, and the id table built on the first frame still holds on the next
+    pose (the renderer's frames equal a fresh renderer's)."""
+    balls = tuple(
+        Primitive(f"ball_{k}", "sphere", (0.04,), (WALL_X - 0.05, -1.45 + 0.1 * (k % 30), -0.45 + 0.1 * (k // 30)), material="m2")
+        for k in range(300)
+    )
+    p = plane_scene()
+    scene = Scene("balls", p.objects[:1] + balls, p.materials, p.lights, p.free_space)
+    camera = PinholeCamera(200.0, 200.0, 159.5, 119.5, 320, 240)
+    poses = [make_pose(look_at(np.zeros(3), [1.0, 0, 0]), np.array([0.0, y, 0.0])) for y in (0.0, 0.3)]
+    r = open_renderer("mujoco", scene, camera, RenderSettings("fast"))
+    try:
+        frames = [r.render(T) for T in poses]
+    finally:
+        r.close()
+    fresh = open_renderer("mujoco", scene, camera, RenderSettings("fast"))
+    try:
+        again = fresh.render(poses[1])
+    finally:
+        fresh.close()
+    assert np.array_equal(frames[1].instance, again.instance) and np.array_equal(frames[1].depth, again.depth)
+    for T, frame in zip(poses, frames):
+        seen = 0
+        for ball in balls:
+            (u, v), z = camera.project(T[:3, :3].T @ (np.asarray(ball.position) - T[:3, 3]))
+            if 0 <= u < camera.width - 1 and 0 <= v < camera.height - 1:
+                assert frame.instance[int(round(v)), int(round(u))] == scene.instance_id(ball.name)
+                seen += 1
+        assert seen > 200 and frame.instance.max() > 255
+
+
 def test_fx_ne_fy_refused_with_reason():
     with pytest.raises(InputError, match="fx != fy"):
         open_renderer("mujoco", plane_scene(), PinholeCamera(100.0, 90.0, 32, 24, 64, 48))

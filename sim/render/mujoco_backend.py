@@ -316,6 +316,29 @@ class MujocoRenderer:
         self._far = float(far)
         # geom id -> instance id (object k is geom k; instance ids are 1-based, 0 = background)
         self._geom_to_instance = np.arange(1, self.model.ngeom + 1, dtype=np.int32)
+        self._lut: np.ndarray | None = None  # segment id + 1 -> instance id (_segment_lut)
+
+    def _segment_ids(self) -> np.ndarray:
+        """The segmentation pass's colours as MuJoCo segment ids + 1 (0 = background), rows as GL reads them."""
+        seg = self._seg
+        ids = seg[..., 0].astype(np.int32)
+        ids |= seg[..., 1].astype(np.int32) << 8
+        if self._scn.ngeom >= 1 << 16:  # a third byte only past 65,535 drawn geoms
+            ids |= seg[..., 2].astype(np.int32) << 16
+        return np.minimum(ids, self._scn.ngeom, out=ids)
+
+    def _segment_lut(self) -> np.ndarray:
+        """Segment id + 1 -> instance id. mjv_updateScene adds the same geoms in the same order on every frame of
+        a static scene (it culls nothing), so the table is built once; a change in their number rebuilds it."""
+        mj = self._mj
+        if self._lut is None or len(self._lut) != self._scn.ngeom + 1:
+            lut = np.zeros(self._scn.ngeom + 1, dtype=np.int32)
+            for g in range(self._scn.ngeom):
+                geom = self._scn.geoms[g]
+                if geom.segid >= 0 and geom.objtype == mj.mjtObj.mjOBJ_GEOM and 0 <= geom.objid < self.model.ngeom:
+                    lut[geom.segid + 1] = self._geom_to_instance[geom.objid]
+            self._lut = lut
+        return self._lut
 
     def _set_pose(self, T_world_cam: np.ndarray) -> None:
         T_gl = cv_to_gl_pose(np.asarray(T_world_cam, dtype=np.float64))
@@ -346,20 +369,14 @@ class MujocoRenderer:
         finally:
             flags[mj.mjtRndFlag.mjRND_SEGMENT] = False
             flags[mj.mjtRndFlag.mjRND_IDCOLOR] = False
-        seg = np.flipud(self._seg).astype(np.int32)
-        segid = seg[..., 0] + (seg[..., 1] << 8) + (seg[..., 2] << 16)  # 0 = background, else scene geom index + 1
-        lut = np.zeros(self._scn.ngeom + 1, dtype=np.int32)
-        for g in range(self._scn.ngeom):
-            geom = self._scn.geoms[g]
-            if geom.segid >= 0 and geom.objtype == mj.mjtObj.mjOBJ_GEOM and 0 <= geom.objid < self.model.ngeom:
-                lut[geom.segid + 1] = self._geom_to_instance[geom.objid]
-        instance = lut[np.clip(segid, 0, len(lut) - 1)]
-        z = np.flipud(self._zbuf).astype(np.float64)
+        instance = self._segment_lut()[self._segment_ids()][::-1].copy()  # GL rows run bottom-up
+        # depth = d / (z + c) in float64, in place; no surface (id 0), at or past the far plane: 0.
+        depth = self._zbuf[::-1].astype(np.float64)
+        depth += self._c
         with np.errstate(divide="ignore"):
-            depth = self._d / (z + self._c)
-        depth = np.where((instance > 0) & np.isfinite(depth) & (depth < self._far * 0.999), depth, 0.0).astype(
-            np.float32
-        )
+            np.divide(self._d, depth, out=depth)
+        depth[(instance == 0) | ~(depth < self._far * 0.999)] = 0.0  # ~(<) also catches inf and nan
+        depth = depth.astype(np.float32)
         return RenderedFrame(rgb, depth, instance)
 
     def close(self) -> None:
