@@ -117,7 +117,13 @@ def test_instance_ids_of_many_objects_from_any_pose():
     onto a pixel carrying its own id, and the id table built on the first frame still holds on the next
     pose (the renderer's frames equal a fresh renderer's)."""
     balls = tuple(
-        Primitive(f"ball_{k}", "sphere", (0.04,), (WALL_X - 0.05, -1.45 + 0.1 * (k % 30), -0.45 + 0.1 * (k // 30)), material="m2")
+        Primitive(
+            f"ball_{k}",
+            "sphere",
+            (0.04,),
+            (WALL_X - 0.05, -1.45 + 0.1 * (k % 30), -0.45 + 0.1 * (k // 30)),
+            material="m2",
+        )
         for k in range(300)
     )
     p = plane_scene()

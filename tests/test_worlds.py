@@ -242,3 +242,34 @@ def test_every_texture_kind_draws_finite_mixes_of_its_two_colours(resolution):
         assert rgb.shape == (resolution, resolution, 3) and np.isfinite(h).all() and 0 <= h.min() <= h.max() <= 1
         lo, hi = 255 * np.minimum(a, b) - 0.5, 255 * np.maximum(a, b) + 0.5
         assert (rgb >= lo).all() and (rgb <= hi).all(), kind
+
+
+def test_trackers_on_a_furnished_room_reach_void_and_vins_counts():
+    """The issue's tracker acceptance on one furnished room (seed 3, the row of bench/realism.py
+    --tracker-frames 45: a 1.5 s hand-held clip at 30 Hz, 640x480, the D435i's 63.8 degrees): `xivo`
+    reaches VOID's cap of 1500 points once its tracks are old enough to report, and `vins` holds its 150 on
+    more than half the frames. A room of plain walls would give neither (the bench measures every seed)."""
+    from sim.generate import GenerateConfig, build_scene, make_trajectory
+    from sim.render.base import open_renderer
+    from sim.sparse.trackers import XivoParams, make_tracker
+
+    fx = 320.0 / np.tan(np.radians(63.8) / 2)
+    cfg = GenerateConfig(
+        preset="indoor", trajectory="handheld", frames=45, fps=30.0, width=640, height=480, seed=3, fx=fx
+    )
+    scene = build_scene(cfg)
+    traj = make_trajectory(cfg, scene)
+    K = cfg.camera().K
+    vins, xivo = make_tracker("vins", {"max_features": 150}, K), make_tracker("xivo", {"max_features": 1500}, K)
+    r = open_renderer("mujoco", scene, cfg.camera(), cfg.render_settings())
+    counts = []
+    try:
+        for T in traj.poses(traj.t_start + np.arange(cfg.frames) / cfg.fps):
+            rgb = r.render(T).rgb
+            counts.append((len(vins.track(rgb)), len(xivo.track(rgb))))
+    finally:
+        r.close()
+    vins_n, xivo_n = np.array(counts).T
+    assert np.all(xivo_n[: XivoParams.min_track_age - 1] == 0)  # the warm-up: no track is old enough yet
+    assert xivo_n.max() == 1500
+    assert np.mean(vins_n >= 150) > 0.5
