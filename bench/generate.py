@@ -113,8 +113,10 @@ def baseline_rows(spec: str, args) -> dict[str, list[float]]:
         raise SystemExit(f"--baseline {spec!r}: expected TREE:PRESET with TREE a visynth checkout")
     command = [sys.executable, __file__, "--tree", tree, "--presets", preset, "--json"]
     command += ["--seeds", str(args.seeds), "--frames", str(args.frames), "--repeats", str(args.repeats)]
-    out = subprocess.run(command, check=True, capture_output=True, text=True).stdout
-    return json.loads(out.strip().splitlines()[-1])[preset]
+    child = subprocess.run(command, capture_output=True, text=True)
+    if child.returncode != 0:
+        raise SystemExit(f"--baseline {spec!r}: the child run failed:\n{child.stderr[-2000:]}")
+    return json.loads(child.stdout.strip().splitlines()[-1])[preset]
 
 
 def main() -> None:

@@ -140,7 +140,7 @@ CONFIGURABLE = tuple(config_keys(ProtocolSettings))
 DATASET_PROTOCOL = {"void": "void", "nyuv2": "nyuv2", "tartanair": "tartanair", "visynth": "synthetic"}
 
 
-def protocol_for(dataset_kind: str, name: str | None = None) -> "EvalProtocol":
+def protocol_for(dataset_kind: str, name: str | None = None) -> EvalProtocol:
     """The protocol named, or else the dataset kind's own."""
     return get_protocol(name or DATASET_PROTOCOL[dataset_kind])
 
