@@ -135,19 +135,33 @@ def test_tum_errors(tmp_path):
         read_tum(tmp_path / "none.txt")
 
 
+def _gaze_forward(seed: int, camera: np.ndarray, frames: int, targets: np.ndarray, clear=None) -> np.ndarray:
+    """The hand-held gaze from a camera standing at ``camera`` (10 Hz, 4 degrees of jitter, 3 of roll):
+    the optical axis (OpenCV +z) of every frame, in the world."""
+    from sim.motion import _look_at_targets
+
+    quats = _look_at_targets(
+        np.random.default_rng(seed),
+        np.zeros((frames, 3)) + camera,
+        targets,
+        0.1,
+        np.radians(4),
+        np.radians(3),
+        6.0,
+        clear=clear,
+    )
+    return Rotation.from_quat(quats).apply([0.0, 0.0, 1.0])
+
+
 def test_handheld_gaze_dwells_where_things_are_gathered():
     """Targets are chosen in proportion to the things within 1 m of them: nine objects on one shelf draw the
     gaze 81 times as often as a lone picture across the room (a uniform choice: 1 in 10)."""
-    from sim.motion import _look_at_targets
 
     shelf = np.array([[3.0, 0.1 * k - 0.4, 1.2] for k in range(9)])
     picture = np.array([[-3.0, 0.0, 1.5]])
     targets = np.concatenate([shelf, picture])
     n = 4000  # 400 s at 10 Hz: about 130 fixations
-    quats = _look_at_targets(
-        np.random.default_rng(0), np.zeros((n, 3)) + [0, 0, 1.4], targets, 0.1, np.radians(4), np.radians(3), 6.0
-    )
-    forward = Rotation.from_quat(quats).apply([0.0, 0.0, 1.0])  # the camera's optical axis (OpenCV: +z)
+    forward = _gaze_forward(0, np.array([0.0, 0.0, 1.4]), n, targets)
     at_picture = np.mean(forward[:, 0] < -0.9)
     assert at_picture < 0.04
     assert np.mean(forward[:, 0] > 0.9) > 0.9
@@ -159,7 +173,7 @@ def test_handheld_gaze_fixates_only_what_is_in_plain_view():
     the hidden target, however many things surround it."""
     from scenes.description import Material, Primitive, Scene
     from scenes.geometry import object_corners
-    from sim.motion import _line_of_sight, _look_at_targets
+    from sim.motion import _line_of_sight
 
     camera = np.array([0.0, 0.0, 1.4])
     hidden, seen = np.array([3.0, 0.0, 1.4]), np.array([0.0, 3.0, 1.4])
@@ -181,37 +195,16 @@ def test_handheld_gaze_fixates_only_what_is_in_plain_view():
     assert clear(camera + [0.0, 1.0, 0.0], 0)  # from a step aside the shade is out of the way
 
     crowd = np.concatenate([hidden + np.outer(np.linspace(-0.4, 0.4, 9), [0, 1, 0]), [seen]])  # 9 hidden, 1 seen
-    quats = _look_at_targets(
-        np.random.default_rng(0),
-        np.zeros((2000, 3)) + camera,
-        crowd,
-        0.1,
-        np.radians(4),
-        np.radians(3),
-        6.0,
-        clear=lambda p, k: k == 9,
-    )
-    forward = Rotation.from_quat(quats).apply([0.0, 0.0, 1.0])
+    forward = _gaze_forward(0, camera, 2000, crowd, clear=lambda p, k: k == 9)
     assert np.mean(forward[:, 1] > 0.9) > 0.95 and not np.any(forward[:, 0] > 0.9)
 
 
 def test_handheld_gaze_too_close_turns_to_the_farthest_target_in_plain_view():
     """Within 0.8 m of every target it might fixate, the gaze turns away to the farthest target it can see:
     here the farthest (6 m off, +x) is hidden, so it turns to the one at 4 m (+y), never to the hidden one."""
-    from sim.motion import _look_at_targets
 
     camera = np.array([0.0, 0.0, 1.4])
     targets = np.array([[0.5, 0.0, 1.4], [6.0, 0.0, 1.4], [0.0, 4.0, 1.4]])  # near, far but hidden, far in view
-    quats = _look_at_targets(
-        np.random.default_rng(1),
-        np.zeros((600, 3)) + camera,
-        targets,
-        0.1,
-        np.radians(4),
-        np.radians(3),
-        6.0,
-        clear=lambda p, k: k != 1,
-    )
-    forward = Rotation.from_quat(quats).apply([0.0, 0.0, 1.0])
+    forward = _gaze_forward(1, camera, 600, targets, clear=lambda p, k: k != 1)
     assert not np.any(forward[:, 0] > 0.9)
     assert np.mean(forward[:, 1] > 0.9) > 0.9
