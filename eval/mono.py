@@ -106,10 +106,12 @@ def _figure(rows: list[dict], path: Path, title: str) -> Path:
             ax.set_xticks([]), ax.set_yticks([])
             if r == 0:
                 ax.set_title(columns[c], fontsize=9)
-            if c == 0:
-                ax.set_ylabel(f"{row['name']}\nAbsRel {row['absrel']:.3f} / base {row['base_absrel']:.3f}", fontsize=7)
             if c == 4:
                 fig.colorbar(shown, ax=ax, fraction=0.046)
+        # Under the panels, horizontal: a frame name set along the side overran its row.
+        labels = {0: row["name"], 2: f"AbsRel {row['absrel']:.3f}", 3: f"AbsRel {row['base_absrel']:.3f}"}
+        for c, label in labels.items():
+            axes[r, c].set_xlabel(label, fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)

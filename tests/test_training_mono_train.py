@@ -370,6 +370,32 @@ def test_aligned_metrics_of_an_affine_prediction_are_exact():
     assert align_inverse(np.ones_like(depth), depth, valid, 0.1, 80.0) is None  # a flat prediction has no fit
 
 
+BASIC_CONFIGS = (
+    "mono_dataset_basic.yaml",
+    "mono_cpu_basic.yaml",
+    "mono_sml_learned_basic.yaml",
+    "mono_sml_simulated_basic.yaml",
+)
+
+
+def test_the_primitive_room_runs_are_the_acceptance_recipes_on_other_data():
+    """docs/mono.md compares the furnished and the primitive rooms under one recipe: each X_basic.yaml is X.yaml
+    but for the worlds (indoor-basic), the data folder (runs/mono_basic), the weights and the output folders."""
+    from sim.dataset.config import load_config
+    from training.mono_train import load_mono_config
+
+    configs = ROOT / "training" / "configs"
+    assert sorted(p.name for p in configs.glob("*_basic.yaml")) == sorted(BASIC_CONFIGS)
+    for name in BASIC_CONFIGS:
+        text = (configs / name).read_text()
+        assert "runs/mono_small" not in text and "family: indoor\n" not in text
+        furnished_text = text.replace("runs/mono_basic", "runs/mono_small").replace("indoor-basic", "indoor")
+        furnished = yaml.safe_load(furnished_text.replace("_basic", ""))
+        assert furnished == yaml.safe_load((configs / name.replace("_basic", "")).read_text()), name
+    assert [f.family for f in load_config(configs / "mono_dataset_basic.yaml").families] == ["indoor-basic"]
+    assert load_mono_config(configs / "mono_cpu_basic.yaml").data.val.root == "runs/mono_basic"
+
+
 def test_bad_input_ends_in_one_message_and_exit_status_2(trained, tmp_path, capsys, monkeypatch):
     tmp, _ = trained
     monkeypatch.chdir(tmp)
