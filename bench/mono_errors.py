@@ -32,7 +32,7 @@ def coarse_ground_truth(gt_depth: np.ndarray, valid: np.ndarray, factor: int) ->
     return cv2.resize(small, (width, height), interpolation=cv2.INTER_LINEAR)
 
 
-def main() -> None:
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoint", required=True, help="a train-mono checkpoint (CKPT or visynth:CKPT)")
     parser.add_argument("--dataset", required=True, help="KIND:PATH with ground truth, as eval-mono takes it")
@@ -42,6 +42,7 @@ def main() -> None:
 
     from tqdm import tqdm
 
+    from base.errors import InputError
     from eval.metrics import compute_metrics
     from eval.mono import align_inverse, parse_network
     from eval.protocols import protocol_for
@@ -78,7 +79,7 @@ def main() -> None:
             scores[f"ground truth at 1/{k}"].append(absrel(coarse_ground_truth(gt, valid, k), gt, valid)[0])
 
     if not scores["network"]:
-        raise SystemExit(f"{dataset}: no frame with ground truth in the {protocol.name} protocol's range")
+        raise InputError(f"{dataset}: no frame with ground truth in the {protocol.name} protocol's range")
     print(f"{estimator.label} on {dataset} ({len(scores['network'])} frames, {protocol.name} protocol)")
     print(f"{'prediction':28s} AbsRel")
     for name, values in scores.items():
@@ -93,7 +94,14 @@ def main() -> None:
             )
     per_frame = np.array(scores["network"])
     print("\nper-frame network AbsRel, percentiles 10/50/90:", np.percentile(per_frame, [10, 50, 90]).round(3))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    from base.errors import InputError
+
+    try:
+        raise SystemExit(main())
+    except InputError as error:  # a missing checkpoint or dataset: one message, status 2, as visynth gives it
+        print(f"bench/mono_errors.py: error: {error}", file=sys.stderr)
+        raise SystemExit(2) from None
