@@ -11,6 +11,7 @@ coarse layout of the scene, not at its edges: a sharper decoder would not help i
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 from pathlib import Path
 
@@ -53,8 +54,10 @@ def main() -> int:
     dataset = DatasetArg.parse(args.dataset)
     protocol = protocol_for(dataset.kind, None)
     estimator = make_estimator(kind, weights=weights)
-    frames = [f for g in frame_groups(dataset.kind, dataset.path, args.split) for f in g.frames()]
-    frames = frames[: args.max_frames]
+    groups = frame_groups(dataset.kind, dataset.path, args.split)
+    total = sum(g.length for g in groups) if args.max_frames is None else args.max_frames
+    # Frames are read one at a time (a SourceFrame holds its arrays): --max-frames reads no more than it scores.
+    frames = itertools.islice((f for g in groups for f in g.frames()), args.max_frames)
 
     def absrel(pred_inv, gt, valid):
         aligned = align_inverse(pred_inv, gt, valid, protocol.min_pred_m, protocol.max_pred_m)
@@ -62,7 +65,7 @@ def main() -> int:
 
     scores = {name: [] for name in ["network", *(f"ground truth at 1/{k}" for k in FACTORS)]}
     band_pixels, band_error = np.zeros(len(BANDS_M) - 1), np.zeros(len(BANDS_M) - 1)
-    for frame in tqdm(frames, desc="mono errors", unit="frame"):
+    for frame in tqdm(frames, total=total, desc="mono errors", unit="frame"):
         sample = frame.sample
         gt, valid = sample.depth_gt_m, protocol.valid_mask(sample.depth_gt_m)
         if np.count_nonzero(valid) < 2:
