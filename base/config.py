@@ -12,7 +12,7 @@ import inspect
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
-from base.errors import InputError
+from visynth.base.errors import InputError
 
 T = TypeVar("T")
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import yaml
 
-from base.errors import InputError
+from visynth.base.errors import InputError
 
 TEMP_MARK = ".partial"
 _WRITER_PID = re.compile(re.escape(TEMP_MARK) + r"-(\d+)")

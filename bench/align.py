@@ -22,9 +22,9 @@ import numpy as np
 import torch
 from scipy.spatial import Delaunay
 
-from base.seeding import stream
-from training import align, scaffold
-from training.delaunay import delaunay
+from visynth.base.seeding import stream
+from visynth.training import align, scaffold
+from visynth.training.delaunay import delaunay
 
 HEIGHT, WIDTH = 480, 640
 DENSITIES = (150, 500, 1500)

@@ -12,20 +12,18 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
-from tqdm import tqdm  # noqa: E402
+import cv2
+import numpy as np
+from tqdm import tqdm
 
-from base.io import atomic_write  # noqa: E402
-from bench.realism import render, sequence_poses  # noqa: E402
-from sim.camera import PinholeCamera  # noqa: E402
-from sim.render.base import RenderSettings  # noqa: E402
+from bench.realism import render, sequence_poses
+from visynth.base.io import atomic_write
+from visynth.sim.camera import PinholeCamera
+from visynth.sim.render.base import RenderSettings
 
 
 def encode(sheet: np.ndarray) -> bytes:

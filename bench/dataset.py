@@ -17,7 +17,6 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
@@ -30,8 +29,8 @@ def tree_digest(root: Path) -> str:
 
 
 def main() -> int:
-    from sim.dataset.build import build
-    from sim.dataset.config import DatasetConfig
+    from visynth.sim.dataset.build import build
+    from visynth.sim.dataset.config import DatasetConfig
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])

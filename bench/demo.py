@@ -17,8 +17,6 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 BUDGET_S = {"full": 20 * 60, "quick": 5 * 60, "tiny": 5 * 60}
 
 
@@ -50,13 +48,13 @@ def main() -> int:
     if args.read is not None:
         root = args.read
     else:
-        from eval.demo import DemoConfig, run_demo
+        from visynth.eval.demo import DemoConfig, run_demo
 
         root = args.out or Path(tempfile.mkdtemp(prefix="visynth-demo-bench-")) / "demo"
         result = run_demo(DemoConfig(out=root, profile="quick" if args.quick else "full"), progress=False)
         print(result.summary_line())
     identity = json.loads((root / "demo.json").read_text())["identity"]
-    from eval.demo import STAGES
+    from visynth.eval.demo import STAGES
 
     recorded = json.loads((root / "stages" / "times.json").read_text())  # stored in name order
     times = {stage: recorded[stage] for stage in STAGES if stage in recorded}

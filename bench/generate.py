@@ -6,8 +6,9 @@ Usage: python bench/generate.py [--frames N] [--seeds S] [--presets indoor-basic
 
 ``--baseline TREE:PRESET`` times PRESET as another checkout of visynth makes it (a ``git worktree`` of an
 older commit, e.g. the one before the furnished worlds: ``git worktree add /tmp/old 0b727af^``, whose
-``indoor`` preset is today's ``indoor-basic``), in a child process of this script with TREE's code on the
-path, and prints it first, as the row the others are compared with ("vs first").
+``indoor`` preset is today's ``indoor-basic``), by TREE's own copy of this script in TREE's own environment
+(``TREE/.venv``, made by ``bash TREE/scripts/setup.sh``) in a child process, and prints it first, as the row the
+others are compared with ("vs first").
 
 Each figure is over scenes 0..S-1 (5 by default): frames rendered over the seconds they took, all scenes together.
 A furnished room's cost moves with what it holds (seed 0's 139 objects render at 1.7x the rate of seed 3's 410),
@@ -33,7 +34,6 @@ import argparse
 import json
 import os
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -41,22 +41,11 @@ from pathlib import Path
 import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-# --tree DIR: time another checkout's code (the child process of --baseline); read before the imports below.
-TREE = (
-    Path(sys.argv[sys.argv.index("--tree") + 1]) if "--tree" in sys.argv[:-1] else Path(__file__).resolve().parents[1]
-)
-sys.path.insert(0, str(TREE))
 
-from sim.generate import GenerateConfig, build_scene, generate  # noqa: E402
-from sim.render.base import RenderSettings, open_renderer  # noqa: E402
-from sim.sequence import load_sequence  # noqa: E402
-
-try:  # older checkouts (--tree) drew no textures, so they keep no cache of them
-    from scenes.textures import clear_cache  # noqa: E402
-except ImportError:
-
-    def clear_cache() -> None:
-        pass
+from visynth.scenes.textures import clear_cache
+from visynth.sim.generate import GenerateConfig, build_scene, generate
+from visynth.sim.render.base import RenderSettings, open_renderer
+from visynth.sim.sequence import load_sequence
 
 
 def warm_up_gl(preset: str) -> None:
@@ -107,11 +96,14 @@ def time_preset(preset: str, quality: str, seeds: int, frames: int, repeats: int
 
 
 def baseline_rows(spec: str, args) -> dict[str, list[float]]:
-    """--baseline TREE:PRESET: this script run on TREE's code in a child process, its seconds per quality."""
+    """--baseline TREE:PRESET: TREE's copy of this script in TREE's environment, its seconds per quality."""
     tree, sep, preset = spec.rpartition(":")
-    if not sep or not Path(tree, "sim", "generate.py").is_file():
-        raise SystemExit(f"--baseline {spec!r}: expected TREE:PRESET with TREE a visynth checkout")
-    command = [sys.executable, __file__, "--tree", tree, "--presets", preset, "--json"]
+    script, python = Path(tree, "bench", "generate.py"), Path(tree, ".venv", "bin", "python")
+    if not sep or not script.is_file() or not python.is_file():
+        raise SystemExit(
+            f"--baseline {spec!r}: expected TREE:PRESET with TREE a visynth checkout set up by its scripts/setup.sh"
+        )
+    command = [str(python), str(script), "--presets", preset, "--json"]
     command += ["--seeds", str(args.seeds), "--frames", str(args.frames), "--repeats", str(args.repeats)]
     child = subprocess.run(command, capture_output=True, text=True)
     if child.returncode != 0:
@@ -126,7 +118,6 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=5, help="scenes per preset (seeds 0..S-1)")
     ap.add_argument("--repeats", type=int, default=1, help="runs of each scene; the best time of each is kept")
     ap.add_argument("--baseline", help="TREE:PRESET, another checkout's preset, timed first (see the docstring)")
-    ap.add_argument("--tree", help=argparse.SUPPRESS)  # read before the imports (TREE)
     ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # the child's output to its parent
     args = ap.parse_args()
     presets = args.presets.split(",")

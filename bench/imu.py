@@ -18,19 +18,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from imu_synth import ImuExtras, ImuParams, load_imu_params, simulate_imu  # noqa: E402
-from imu_synth.allan import allan_deviation, fit_allan  # noqa: E402
-from imu_synth.kinematics import MotionSample as Sample
-from imu_synth.simulate import CHUNK  # noqa: E402
+from visynth.imu_synth import ImuExtras, ImuParams, load_imu_params, simulate_imu
+from visynth.imu_synth.allan import allan_deviation, fit_allan
+from visynth.imu_synth.kinematics import MotionSample as Sample
+from visynth.imu_synth.simulate import CHUNK
 
 
 class SpinningOrbit:

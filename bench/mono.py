@@ -14,19 +14,16 @@ random frames written to a temporary folder and cached by training.mono_train.bu
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import numpy as np
+import torch
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
-
-from bench.sml import time_ms  # noqa: E402
-from training.losses import ssi_loss  # noqa: E402
-from training.mono import MidasNetConfig, MidasSmall  # noqa: E402
+from bench.sml import time_ms
+from visynth.training.losses import ssi_loss
+from visynth.training.mono import MidasNetConfig, MidasSmall
 
 HEIGHT, WIDTH = 256, 320
 BATCH = 8
@@ -88,7 +85,7 @@ def bench_loader(
 ) -> float:
     import cv2
 
-    from training.mono_train import AugmentConfig, MonoFrames, MonoSource, build_mono_cache
+    from visynth.training.mono_train import AugmentConfig, MonoFrames, MonoSource, build_mono_cache
 
     height, width = size
     root = tmp / f"frames-{height}x{width}-{batch}"

@@ -13,12 +13,9 @@ from __future__ import annotations
 import argparse
 import itertools
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
+import cv2
+import numpy as np
 
 FACTORS = (4, 8, 16, 32)
 BANDS_M = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0, np.inf)
@@ -43,12 +40,12 @@ def main() -> int:
 
     from tqdm import tqdm
 
-    from base.errors import InputError
-    from eval.metrics import compute_metrics
-    from eval.mono import align_inverse, parse_network
-    from eval.protocols import protocol_for
-    from training.mono import make_estimator
-    from training.sources import DatasetArg, frame_groups
+    from visynth.base.errors import InputError
+    from visynth.eval.metrics import compute_metrics
+    from visynth.eval.mono import align_inverse, parse_network
+    from visynth.eval.protocols import protocol_for
+    from visynth.training.mono import make_estimator
+    from visynth.training.sources import DatasetArg, frame_groups
 
     kind, weights = parse_network(args.checkpoint)
     dataset = DatasetArg.parse(args.dataset)
@@ -101,7 +98,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from base.errors import InputError
+    from visynth.base.errors import InputError
 
     try:
         raise SystemExit(main())

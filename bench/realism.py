@@ -25,19 +25,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
-from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
+import cv2
+import numpy as np
 
-from sim.generate import GenerateConfig, build_scene, make_trajectory  # noqa: E402
-from sim.render.base import RenderSettings, open_renderer  # noqa: E402
-from sim.sparse.trackers import XivoParams, make_tracker  # noqa: E402
+from visynth.sim.generate import GenerateConfig, build_scene, make_trajectory
+from visynth.sim.render.base import RenderSettings, open_renderer
+from visynth.sim.sparse.trackers import XivoParams, make_tracker
 
 BANDS = {  # issue 14's acceptance bands; NYUv2's figures beside them (docs/design.md §7)
     "edge": ("depth-edge density", ">= 0.01", "0.006-0.012"),
@@ -206,7 +203,7 @@ def main() -> None:
             seq = {k: float(np.mean([g[k] for g in shape])) for k in shape[0]}
             missed = [k for k, within in GEOMETRIC_BANDS.items() if not within(seq[k])]
             if not args.no_cycles:
-                from sim.camera import PinholeCamera
+                from visynth.sim.camera import PinholeCamera
 
                 cam = PinholeCamera(cw / 2, cw / 2, cw / 2, ch / 2, cw, ch)  # the same 90 degree hfov
                 t0 = time.perf_counter()

@@ -13,19 +13,16 @@ import argparse
 import os
 import platform
 import resource
-import sys
 import time
-from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from scenes.families import make_scene  # noqa: E402
-from sim.camera import PinholeCamera  # noqa: E402
-from sim.motion import MotionSettings, generate_trajectory  # noqa: E402
-from sim.render.base import RenderSettings, open_renderer  # noqa: E402
+from visynth.scenes.families import make_scene
+from visynth.sim.camera import PinholeCamera
+from visynth.sim.motion import MotionSettings, generate_trajectory
+from visynth.sim.render.base import RenderSettings, open_renderer
 
 
 def rss_mb() -> float:

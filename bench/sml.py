@@ -25,19 +25,16 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import torch
+from torch import nn
+from torch.nn import functional as F
 
-import torch  # noqa: E402
-from torch import nn  # noqa: E402
-from torch.nn import functional as F  # noqa: E402
-
-from training.inputs import inference_network  # noqa: E402
-from training.mono import midas_small_network  # noqa: E402
-from training.sml import ScaleMapLearner  # noqa: E402
+from visynth.training.inputs import inference_network
+from visynth.training.mono import midas_small_network
+from visynth.training.sml import ScaleMapLearner
 
 WIDTH, HEIGHT = 384, 288
 
@@ -231,13 +228,13 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
 def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
     import tempfile
 
-    from sim.generate import GenerateConfig, generate
-    from training.cache import CachedFrames, PrecomputeSpec, precompute
-    from training.data import DataConfig
-    from training.losses import sml_loss
-    from training.mono import MonoChoice
-    from training.sml import InputSpec
-    from training.sources import SourceConfig
+    from visynth.sim.generate import GenerateConfig, generate
+    from visynth.training.cache import CachedFrames, PrecomputeSpec, precompute
+    from visynth.training.data import DataConfig
+    from visynth.training.losses import sml_loss
+    from visynth.training.mono import MonoChoice
+    from visynth.training.sml import InputSpec
+    from visynth.training.sources import SourceConfig
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "seqs"

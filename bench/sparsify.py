@@ -13,8 +13,8 @@ import time
 import cv2
 import numpy as np
 
-from sim.sparse.synthetic import random_texture
-from sim.sparse.trackers import VinsParams, VinsTracker, XivoParams, XivoTracker
+from visynth.sim.sparse.synthetic import random_texture
+from visynth.sim.sparse.trackers import VinsParams, VinsTracker, XivoParams, XivoTracker
 
 W, H, POINTS = 640, 480, 150
 

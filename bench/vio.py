@@ -12,21 +12,17 @@ decoded into memory before timing, so disk and PNG decoding are not counted; bot
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-# Run as a script, this file's folder comes first on sys.path and its name would hide the vio package.
-sys.path = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from sim.sequence import load_sequence  # noqa: E402
-from sim.sparse.depth import DepthContext  # noqa: E402
-from sim.sparse.trackers import VinsTracker  # noqa: E402
-from vio.params import VioParams  # noqa: E402
-from vio.source import VioDepth  # noqa: E402
+from visynth.sim.sequence import load_sequence
+from visynth.sim.sparse.depth import DepthContext
+from visynth.sim.sparse.trackers import VinsTracker
+from visynth.vio.params import VioParams
+from visynth.vio.source import VioDepth
 
 
 def main() -> None:
@@ -38,7 +34,7 @@ def main() -> None:
     tmp = None
     seq_dir = args.sequence
     if seq_dir is None:
-        from sim.generate import GenerateConfig, generate
+        from visynth.sim.generate import GenerateConfig, generate
 
         tmp = tempfile.TemporaryDirectory()
         seq_dir = Path(tmp.name) / "seq"

@@ -8,21 +8,17 @@ Run: ``.venv/bin/python bench/vio_exact.py SEQ [--points N]`` (SEQ made with ``-
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-# Run as a script, this file's folder comes first on sys.path and the name vio.py beside it would hide the package.
-sys.path = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+import numpy as np
+from tqdm import tqdm
 
-import numpy as np  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
-from sim.frames import invert_pose  # noqa: E402
-from sim.sequence import load_sequence  # noqa: E402
-from sim.sparse.depth import DepthContext  # noqa: E402
-from sim.sparse.trackers import TruthTracker  # noqa: E402
-from vio.params import VioParams  # noqa: E402
-from vio.source import VioDepth  # noqa: E402
+from visynth.sim.frames import invert_pose
+from visynth.sim.sequence import load_sequence
+from visynth.sim.sparse.depth import DepthContext
+from visynth.sim.sparse.trackers import TruthTracker
+from visynth.vio.params import VioParams
+from visynth.vio.source import VioDepth
 
 
 def main() -> None:

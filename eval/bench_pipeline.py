@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from base.errors import InputError
-from eval.reference_numbers import RUNTIME_REFERENCE, RUNTIME_TABLE
+from visynth.base.errors import InputError
+from visynth.eval.reference_numbers import RUNTIME_REFERENCE, RUNTIME_TABLE
 
 STAGES = (
     ("depth_inference", "Depth inference (MiDaS-small)"),
@@ -95,8 +95,8 @@ class DeviceTimings:
 def synthetic_frame(height: int, width: int, points: int, seed: int):
     """A floor, a back wall and two boxes (metric planar depth), an RGB image, ``points`` sparse pixels and a
     monocular-like relative inverse depth (the simulated stand-in), all seeded."""
-    from base.seeding import stream
-    from training.mono import SimulatedEstimator
+    from visynth.base.seeding import stream
+    from visynth.training.mono import SimulatedEstimator
 
     rng = stream(seed, "bench", "pipeline", "frame")
     rows, cols = np.mgrid[0:height, 0:width].astype(np.float64)
@@ -131,11 +131,17 @@ def bench_device(device: str, config: BenchConfig) -> DeviceTimings:
     import torch
     from torch.nn import functional as F
 
-    from training.align import DepthRange, global_align, sparse_inverse_depth
-    from training.inputs import NormStats, inference_network, normalized_inputs, unit_range
-    from training.mono import IMAGENET_MEAN, IMAGENET_STD, load_midas_small, midas_small_input_size, midas_small_network
-    from training.scaffold import scaffold, scaffold_reference
-    from training.sml import InputSpec, ScaleMapLearner, load_checkpoint
+    from visynth.training.align import DepthRange, global_align, sparse_inverse_depth
+    from visynth.training.inputs import NormStats, inference_network, normalized_inputs, unit_range
+    from visynth.training.mono import (
+        IMAGENET_MEAN,
+        IMAGENET_STD,
+        load_midas_small,
+        midas_small_input_size,
+        midas_small_network,
+    )
+    from visynth.training.scaffold import scaffold, scaffold_reference
+    from visynth.training.sml import InputSpec, ScaleMapLearner, load_checkpoint
 
     if device == "cuda" and not torch.cuda.is_available():
         raise InputError("bench pipeline: --device cuda, but torch sees no CUDA device")
@@ -239,7 +245,7 @@ def format_report(results: list[DeviceTimings], config: BenchConfig) -> str:
     orin, orin_trt = _paper_column("MiDaS-s"), _paper_column("MiDaS-s-TRT")
     headers = ["stage"] + [f"{r.device} mean ms" for r in results] + [f"{r.device} median ms" for r in results]
     headers += ["paper Orin MiDaS-s", "paper Orin MiDaS-s-TRT"]
-    from training.mono import midas_small_input_size
+    from visynth.training.mono import midas_small_input_size
 
     net_h, net_w = midas_small_input_size(config.height, config.width)
     lines = [

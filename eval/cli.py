@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import argparse
 
-from base.cli import add_command, add_command_group, add_quiet_argument, add_seed_argument, add_workers_argument
-from training.cli import add_mono_argument, add_network_size_argument
+from visynth.base.cli import add_command, add_command_group, add_quiet_argument, add_seed_argument, add_workers_argument
+from visynth.training.cli import add_mono_argument, add_network_size_argument
 
 
 def register(sub) -> None:
@@ -69,8 +69,8 @@ def _register_demo(sub) -> None:
 
 
 def demo_command(args) -> int:
-    from base.errors import InputError
-    from eval.demo import DemoConfig, run_demo
+    from visynth.base.errors import InputError
+    from visynth.eval.demo import DemoConfig, run_demo
 
     if args.quick and args.profile not in (None, "quick"):
         raise InputError(f"--quick and --profile {args.profile} contradict each other; give one")
@@ -149,10 +149,10 @@ def _print_result(result) -> int:
 
 
 def eval_command(args) -> int:
-    from training.sources import DatasetArg
+    from visynth.training.sources import DatasetArg
 
     dataset = DatasetArg.parse(args.dataset)  # before the heavy imports: a mistyped dataset fails at once
-    from eval.run import eval_config_from_args, run_eval
+    from visynth.eval.run import eval_config_from_args, run_eval
 
     config = eval_config_from_args(args, dataset)
     result = run_eval(config, progress=not args.quiet)
@@ -197,9 +197,9 @@ def _register_eval_mono(sub) -> None:
 
 
 def eval_mono_command(args) -> int:
-    from base.config import flag_values
-    from base.errors import InputError
-    from eval.mono import MonoEvalConfig, run_mono_eval
+    from visynth.base.config import flag_values
+    from visynth.base.errors import InputError
+    from visynth.eval.mono import MonoEvalConfig, run_mono_eval
 
     if args.max_frames is not None and args.max_frames < 1:
         raise InputError(f"--max-frames must be a positive integer, got {args.max_frames}")
@@ -237,7 +237,7 @@ def _register_study(sub) -> None:
 
 
 def study_command(args) -> int:
-    from eval import studies
+    from visynth.eval import studies
 
     load, run = {
         "sparsity": (studies.load_sparsity_config, studies.run_sparsity_study),
@@ -271,9 +271,9 @@ def _register_bench(sub) -> None:
 
 
 def bench_pipeline_command(args) -> int:
-    from base.config import flag_values
-    from base.errors import InputError
-    from eval.bench_pipeline import (
+    from visynth.base.config import flag_values
+    from visynth.base.errors import InputError
+    from visynth.eval.bench_pipeline import (
         BenchConfig,
         default_devices,
         format_report,

@@ -34,8 +34,8 @@ from typing import Any
 
 import yaml
 
-from base.errors import InputError
-from base.io import atomic_path, atomic_write, read_yaml_mapping
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path, atomic_write, read_yaml_mapping
 
 PROFILE_DIR = Path(__file__).resolve().parent / "demo_profiles"
 PROFILES = ("full", "quick", "tiny")
@@ -243,8 +243,8 @@ def read_json(path: Path, what: str) -> Any:
 
 def stage_data(demo: Demo, progress: bool) -> dict:
     """Build the datasets through `visynth dataset build`'s code (it resumes an interrupted build)."""
-    from sim.dataset.build import build
-    from sim.dataset.config import load_config
+    from visynth.sim.dataset.build import build
+    from visynth.sim.dataset.config import load_config
 
     built = {}
     names = ["data"] + (["blender"] if blender_available() else [])
@@ -269,7 +269,7 @@ def stage_data(demo: Demo, progress: bool) -> dict:
 
 
 def sequences_of(demo: Demo, dataset: str, split: str | None = None) -> list[Path]:
-    from sim.dataset.manifest import load_manifest
+    from visynth.sim.dataset.manifest import load_manifest
 
     root = demo.dataset_dir(dataset)
     manifest = load_manifest(root)
@@ -280,7 +280,7 @@ def stage_sparse(demo: Demo, progress: bool) -> dict:
     """Store the profile's sparse sets (`visynth sparsify`'s code; a set already made with the same recipe is kept)."""
     from tqdm import tqdm
 
-    from sim.sparse.store import sparsify_sequence
+    from visynth.sim.sparse.store import sparsify_sequence
 
     recipes = demo.recipes()
     jobs = [(seq, recipes["vins"]) for seq in sequences_of(demo, "data")]
@@ -301,12 +301,12 @@ def stage_imu(demo: Demo, progress: bool) -> dict:
     import numpy as np
     from tqdm import tqdm
 
-    from eval.report import imu_check_figure, save_png
-    from imu_synth.allan import allan_deviation, fit_allan, plot_allan
-    from imu_synth.formats import write_euroc_imu_csv
-    from imu_synth.params import read_imu_yaml
-    from imu_synth.simulate import simulate_imu
-    from sim.imu import check
+    from visynth.eval.report import imu_check_figure, save_png
+    from visynth.imu_synth.allan import allan_deviation, fit_allan, plot_allan
+    from visynth.imu_synth.formats import write_euroc_imu_csv
+    from visynth.imu_synth.params import read_imu_yaml
+    from visynth.imu_synth.simulate import simulate_imu
+    from visynth.sim.imu import check
 
     bar = tqdm(total=4, desc="imu", unit="step", disable=not progress)
     sequence = sequences_of(demo, "data", "test")[0]
@@ -364,7 +364,7 @@ class StillCamera:
     def evaluate(self, t):
         import numpy as np
 
-        from imu_synth.kinematics import MotionSample
+        from visynth.imu_synth.kinematics import MotionSample
 
         n, zeros = len(t), np.zeros((len(t), 3))
         return MotionSample(
@@ -374,7 +374,7 @@ class StillCamera:
 
 def train_config_mapping(demo: Demo) -> dict:
     """The `visynth train` config of the demo: the profile's ``train`` section plus its data and mono."""
-    from training.mono import MonoChoice
+    from visynth.training.mono import MonoChoice
 
     mono = MonoChoice.parse(demo.mono(), demo.config.seed)
     mapping = json.loads(json.dumps(demo.settings["train"]))  # a deep copy
@@ -393,7 +393,7 @@ def train_config_mapping(demo: Demo) -> dict:
 
 
 def stage_train(demo: Demo, progress: bool) -> dict:
-    from training.trainer import load_config, run_training
+    from visynth.training.trainer import load_config, run_training
 
     path = demo.config_file("train")
     atomic_write(path, yaml.safe_dump(train_config_mapping(demo), sort_keys=False))
@@ -428,9 +428,9 @@ def stage_train(demo: Demo, progress: bool) -> dict:
 
 def stage_eval(demo: Demo, progress: bool) -> dict:
     """`visynth eval` on every test set; each one's results land in DIR/eval/<set>/ (results.json etc.)."""
-    from eval.protocols import get_protocol
-    from eval.run import EvalConfig, run_eval
-    from training.sources import DatasetArg
+    from visynth.eval.protocols import get_protocol
+    from visynth.eval.run import EvalConfig, run_eval
+    from visynth.training.sources import DatasetArg
 
     checkpoint = demo.path(read_json(_stage_file(demo, "train"), "train stage record")["checkpoint"])
     recipes = demo.recipes()
@@ -540,8 +540,8 @@ def _check_identity(demo: Demo) -> None:
 
 
 def run_demo(config: DemoConfig, progress: bool = True) -> DemoResult:
-    from eval.report import write_report
-    from training.mono import MonoChoice
+    from visynth.eval.report import write_report
+    from visynth.training.mono import MonoChoice
 
     demo = Demo(config, load_profile(config.profile))
     MonoChoice.parse(demo.mono(), config.seed)  # a bad --mono fails before anything is written

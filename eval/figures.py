@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.metrics import M_TO_KM
+from visynth.eval.metrics import M_TO_KM
 
 DEPTH_CMAP = "magma"
 SCALE_CMAP = "PuOr_r"

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from base.errors import InputError
+from visynth.base.errors import InputError
 
 METRIC_KEYS = ("mae", "rmse", "imae", "irmse", "iabsrel", "absrel", "delta1")
 METRIC_UNITS = {

@@ -23,9 +23,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from base.errors import InputError
-from eval.metrics import average_metrics, compute_metrics
-from eval.tables import Column, Table, write_text
+from visynth.base.errors import InputError
+from visynth.eval.metrics import average_metrics, compute_metrics
+from visynth.eval.tables import Column, Table, write_text
 
 NETWORK_KINDS = ("visynth", "midas_small")
 
@@ -59,7 +59,7 @@ def align_inverse(
 ) -> np.ndarray | None:
     """Least-squares scale and shift of pred to 1/gt over valid, then depth in [min_pred, max_pred] metres.
     None when the fit is impossible (fewer than two distinct values)."""
-    from training.align import fit_global_alignment
+    from visynth.training.align import fit_global_alignment
 
     target = np.where(valid, 1.0 / np.where(valid, gt_depth, 1.0), 0.0)
     fit = fit_global_alignment(np.asarray(pred_inv, np.float64), target, valid)
@@ -84,7 +84,7 @@ def _figure(rows: list[dict], path: Path, title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from eval.figures import save_figure
+    from visynth.eval.figures import save_figure
 
     columns = ["image", "ground truth 1/d", "network (aligned) 1/d", "baseline (aligned) 1/d", "network |d-g|/g"]
     fig, axes = plt.subplots(len(rows), len(columns), figsize=(3.0 * len(columns), 2.4 * len(rows)), squeeze=False)
@@ -121,10 +121,10 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
     kind, weights = parse_network(config.checkpoint)  # before the heavy imports: a mistyped path fails at once
     from tqdm import tqdm
 
-    from eval.protocols import protocol_for
-    from training.mono import make_estimator
-    from training.mono_train import read_baseline
-    from training.sources import DatasetArg, frame_groups
+    from visynth.eval.protocols import protocol_for
+    from visynth.training.mono import make_estimator
+    from visynth.training.mono_train import read_baseline
+    from visynth.training.sources import DatasetArg, frame_groups
 
     dataset = DatasetArg.parse(config.dataset)
     protocol = protocol_for(dataset.kind, config.protocol)

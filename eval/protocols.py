@@ -23,9 +23,9 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from base.config import config_keys, dataclass_from_mapping
-from base.errors import InputError
-from eval.metrics import compute_metrics
+from visynth.base.config import config_keys, dataclass_from_mapping
+from visynth.base.errors import InputError
+from visynth.eval.metrics import compute_metrics
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from base.errors import InputError
+from visynth.base.errors import InputError
 
 PAPER = "Wofk et al., Monocular Visual-Inertial Depth Estimation, ICRA 2023"
 

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from base.io import atomic_write
-from eval.metrics import METRIC_KEYS, METRIC_UNITS
-from eval.tables import METRIC_HEADERS
+from visynth.base.io import atomic_write
+from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
+from visynth.eval.tables import METRIC_HEADERS
 
 DECIMALS = {"mae": 2, "rmse": 2, "imae": 2, "irmse": 2, "iabsrel": 3, "absrel": 3, "delta1": 3}
 # The paper's rows shown beside each test set, by (table, dataset, method, training set); never comparable with a
@@ -42,7 +42,7 @@ def number(value, decimals: int = 2) -> str:
 
 
 def save_png(fig, path: Path, dpi: int = 110) -> Path:
-    from eval.figures import save_figure
+    from visynth.eval.figures import save_figure
 
     save_figure(fig, path, dpi=dpi)
     import matplotlib.pyplot as plt
@@ -101,8 +101,8 @@ def training_curves_figure(metrics_csv: Path):
 
 def sparse_overlay_figure(sequence: Path, sets: list[tuple[str, str]]):
     """The middle frame of a sequence with each sparse set's points, coloured by depth."""
-    from sim.sequence import load_sequence
-    from sim.sparse.store import read_sparse
+    from visynth.sim.sequence import load_sequence
+    from visynth.sim.sparse.store import read_sparse
 
     seq = load_sequence(sequence)
     k = len(seq) // 2
@@ -144,7 +144,7 @@ def ours_row(method: str, summary: dict) -> list[str]:
 
 
 def paper_rows(test_key: str) -> list[list[str]]:
-    from eval.reference_numbers import REFERENCE_ROWS
+    from visynth.eval.reference_numbers import REFERENCE_ROWS
 
     table, dataset, points, sparsifier, model, trained = PAPER_ROWS[test_key]
     out = []
@@ -167,7 +167,7 @@ def paper_rows(test_key: str) -> list[list[str]]:
 
 def _geometry(demo) -> tuple[list[str], dict]:
     """Train and test image geometry from the sequences' meta.json; says plainly whether they agree."""
-    from eval.demo import sequences_of
+    from visynth.eval.demo import sequences_of
 
     def describe(seqs):
         found = set()
@@ -214,7 +214,7 @@ def _eval_config(demo, key: str) -> dict:
 
 def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
     """report.md's text and the figure files it links (relative to DIR)."""
-    from eval.demo import read_json
+    from visynth.eval.demo import read_json
 
     stages = {
         name: read_json(demo.path("stages", f"{name}.json"), f"{name} stage record")
@@ -305,7 +305,7 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
         lines.append("")
 
     lines += ["## Data", ""]
-    from sim.dataset.info import contact_sheet
+    from visynth.sim.dataset.info import contact_sheet
 
     sheet = contact_sheet(demo.dataset_dir("data"), fig_dir / "contact_sheet.png", max_sequences=4)
     figures_line = figure(fig_dir / "contact_sheet.png", "contact sheet")
@@ -316,7 +316,7 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
         figures_line,
         "",
     ]
-    from eval.demo import sequences_of
+    from visynth.eval.demo import sequences_of
 
     test_seq = sequences_of(demo, "data", "test")[0]
     recipes = demo.recipes()

@@ -32,16 +32,16 @@ from typing import Any
 
 import numpy as np
 
-from base.config import flag_values
-from base.errors import InputError
-from base.io import atomic_path
-from eval.metrics import METRIC_KEYS, MetricsSummary, average_metrics
-from eval.protocols import EvalProtocol, protocol_for
-from eval.reference_numbers import Setting, canonical_depth_model, matching_rows
-from eval.tables import Column, Table, metric_columns, write_text
-from training.inputs import NetworkSize, SmlPredictor
-from training.mono import MonoChoice
-from training.sources import (
+from visynth.base.config import flag_values
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path
+from visynth.eval.metrics import METRIC_KEYS, MetricsSummary, average_metrics
+from visynth.eval.protocols import EvalProtocol, protocol_for
+from visynth.eval.reference_numbers import Setting, canonical_depth_model, matching_rows
+from visynth.eval.tables import Column, Table, metric_columns, write_text
+from visynth.training.inputs import NetworkSize, SmlPredictor
+from visynth.training.mono import MonoChoice
+from visynth.training.sources import (
     VOID_DENSITIES,
     DatasetArg,
     FrameSource,
@@ -85,7 +85,7 @@ def resolve_sparse(dataset: DatasetArg, text: str | None, split: str | None = No
             )
         return SparseChoice(value, "release", int(value), "void", int(value))
     if kind == "nyuv2":
-        from training.datasets.sparse_protocols import parse_sparse_protocol
+        from visynth.training.datasets.sparse_protocols import parse_sparse_protocol
 
         if text is None:
             raise InputError(
@@ -127,8 +127,8 @@ def resolve_sparse(dataset: DatasetArg, text: str | None, split: str | None = No
 
 
 def _recipe(text: str, kind: str) -> SparseChoice:
-    from sim.sparse.sparsify import SparsifySpec
-    from sim.sparse.store import parse_spec
+    from visynth.sim.sparse.sparsify import SparsifySpec
+    from visynth.sim.sparse.store import parse_spec
 
     _, pattern, points, source = parse_spec(text)
     SparsifySpec(pattern, points, source)  # validates the pattern, count and source
@@ -200,7 +200,7 @@ class FrameResult:
 
 def sparse_spread(valid: np.ndarray) -> tuple[float, float]:
     """(convex-hull coverage of the image, Clark-Evans ratio) of the valid sparse points (sim.sparse.stats)."""
-    from sim.sparse.stats import clark_evans, hull_coverage
+    from visynth.sim.sparse.stats import clark_evans, hull_coverage
 
     rows, cols = np.nonzero(valid)
     pixels = np.column_stack([cols, rows]).astype(np.float64)
@@ -209,8 +209,8 @@ def sparse_spread(valid: np.ndarray) -> tuple[float, float]:
 
 def run_frame(sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlPredictor | None) -> FrameResult:
     """GA (+ SML) of one frame and its metrics on the protocol's pixels."""
-    from training.align import AlignStatus, DepthRange
-    from training.inputs import align_and_scaffold
+    from visynth.training.align import AlignStatus, DepthRange
+    from visynth.training.inputs import align_and_scaffold
 
     valid_range = DepthRange(protocol.min_depth_m, protocol.max_depth_m)
     prediction_range = DepthRange(protocol.min_pred_m, protocol.max_pred_m)
@@ -322,7 +322,7 @@ def evaluate_frames(
     """
     from tqdm import tqdm
 
-    from eval.figures import FigureFrame
+    from visynth.eval.figures import FigureFrame
 
     if predictions_dir is not None:
         Path(predictions_dir).mkdir(parents=True, exist_ok=True)
@@ -382,8 +382,8 @@ def method_summaries(frames: list[FrameResult], with_sml: bool) -> dict[str, Met
 
 def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
     """Evaluate and write <out>/results.{md,csv,json}, <out>/frames.csv, <out>/figures/frames.png."""
-    from eval.figures import pipeline_figure, save_figure
-    from training.align import DepthRange
+    from visynth.eval.figures import pipeline_figure, save_figure
+    from visynth.training.align import DepthRange
 
     protocol = config.protocol
     sparse = resolve_sparse(config.dataset, config.sparse, config.split)
@@ -623,7 +623,7 @@ def eval_config_from_args(args, dataset: DatasetArg) -> EvalConfig:
     """argparse Namespace of `visynth eval` (its ``--dataset`` already parsed) -> EvalConfig (every argument
     checked, errors as InputError): the arguments named like EvalConfig's fields pass as they are, the rest
     are parsed first; without ``--protocol``, the dataset's own."""
-    from training.inputs import NormStats
+    from visynth.training.inputs import NormStats
 
     passed = flag_values(EvalConfig, args)
     return EvalConfig(

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from eval.metrics import METRIC_KEYS, METRIC_UNITS
+from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
 
 # How the paper prints each metric: two decimals in mm and 1/km, three for the relative errors.
 METRIC_DECIMALS = {"mae": 2, "rmse": 2, "imae": 2, "irmse": 2, "iabsrel": 3, "absrel": 3, "delta1": 3}

@@ -6,11 +6,11 @@ extras), ``params`` (Kalibr imu.yaml, presets), ``simulate`` (:func:`simulate_im
 csv files), ``allan`` (Allan deviation), ``check`` (GTSAM preintegration check), ``cli`` (``imu allan``).
 """
 
-from imu_synth.errors import ImuInputError
-from imu_synth.kinematics import MotionSample, MotionSource
-from imu_synth.noise import NoiseStreams
-from imu_synth.params import ImuExtras, ImuParams, load_imu_params, preset_names
-from imu_synth.simulate import ImuRecording, ImuTruth, simulate_imu
+from visynth.imu_synth.errors import ImuInputError
+from visynth.imu_synth.kinematics import MotionSample, MotionSource
+from visynth.imu_synth.noise import NoiseStreams
+from visynth.imu_synth.params import ImuExtras, ImuParams, load_imu_params, preset_names
+from visynth.imu_synth.simulate import ImuRecording, ImuTruth, simulate_imu
 
 __all__ = [
     "ImuInputError",

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import nnls
 
-from base.io import atomic_path
-from imu_synth.errors import ImuInputError
+from visynth.base.io import atomic_path
+from visynth.imu_synth.errors import ImuInputError
 
 FLICKER_FLOOR = 0.664  # Allan-deviation floor of flicker noise / bias instability coefficient
 

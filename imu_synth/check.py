@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imu_synth.errors import ImuInputError
-from imu_synth.params import STANDARD_GRAVITY
+from visynth.imu_synth.errors import ImuInputError
+from visynth.imu_synth.params import STANDARD_GRAVITY
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from base.cli import add_command, add_command_group
-from imu_synth.errors import ImuInputError
+from visynth.base.cli import add_command, add_command_group
+from visynth.imu_synth.errors import ImuInputError
 
 MIN_SAMPLES = 100
 
@@ -43,8 +43,8 @@ def register(subparsers) -> argparse._SubParsersAction:
 
 
 def allan_command(args: argparse.Namespace) -> int:
-    from imu_synth.allan import allan_deviation, fit_allan, plot_allan
-    from imu_synth.formats import read_euroc_imu_csv
+    from visynth.imu_synth.allan import allan_deviation, fit_allan, plot_allan
+    from visynth.imu_synth.formats import read_euroc_imu_csv
 
     data = read_euroc_imu_csv(args.file)
     n = len(data.timestamps_ns)

@@ -1,6 +1,6 @@
 """imu_synth's user-facing error: an ``InputError`` that says it came from the IMU library."""
 
-from base.errors import InputError
+from visynth.base.errors import InputError
 
 
 class ImuInputError(InputError):

@@ -31,9 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from base.io import atomic_write
-from imu_synth.errors import ImuInputError
-from imu_synth.params import read_imu_yaml, write_imu_yaml
+from visynth.base.io import atomic_write
+from visynth.imu_synth.errors import ImuInputError
+from visynth.imu_synth.params import read_imu_yaml, write_imu_yaml
 
 __all__ = [
     "EUROC_IMU_HEADER",

@@ -37,7 +37,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from imu_synth.errors import ImuInputError
+from visynth.imu_synth.errors import ImuInputError
 
 
 @dataclass(frozen=True)

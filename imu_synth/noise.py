@@ -26,8 +26,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from imu_synth.errors import ImuInputError
-from imu_synth.params import ImuParams
+from visynth.imu_synth.errors import ImuInputError
+from visynth.imu_synth.params import ImuParams
 
 
 @dataclass(frozen=True)

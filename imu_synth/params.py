@@ -41,8 +41,8 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from base.io import atomic_write
-from imu_synth.errors import ImuInputError
+from visynth.base.io import atomic_write
+from visynth.imu_synth.errors import ImuInputError
 
 PRESET_DIR = Path(__file__).with_name("presets")
 STANDARD_GRAVITY = 9.80665  # m/s^2

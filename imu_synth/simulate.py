@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from imu_synth.errors import ImuInputError
-from imu_synth.kinematics import CameraImuExtrinsics, MotionSource, check_sample, imu_kinematics
-from imu_synth.noise import NoiseProcess, NoiseStreams
-from imu_synth.params import ImuParams, load_imu_params
+from visynth.imu_synth.errors import ImuInputError
+from visynth.imu_synth.kinematics import CameraImuExtrinsics, MotionSource, check_sample, imu_kinematics
+from visynth.imu_synth.noise import NoiseProcess, NoiseStreams
+from visynth.imu_synth.params import ImuParams, load_imu_params
 
 CHUNK = 1 << 14  # samples per block: temporaries stay cache-sized (measured faster than 2^16 and up)
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from base.errors import InputError
+from visynth.base.errors import InputError
 
 SHAPES = ("box", "sphere", "cylinder")
 TEXTURES = (

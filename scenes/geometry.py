@@ -12,7 +12,7 @@ import functools
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenes.description import Primitive, Scene, TriangleMesh
+from visynth.scenes.description import Primitive, Scene, TriangleMesh
 
 
 @functools.lru_cache(maxsize=4096)

@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from base.config import dataclass_from_mapping
-from base.errors import InputError
-from base.io import atomic_write
-from scenes.description import Light, Material, Primitive, Scene, Texture, TriangleMesh
+from visynth.base.config import dataclass_from_mapping
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_write
+from visynth.scenes.description import Light, Material, Primitive, Scene, Texture, TriangleMesh
 
 
 def _plain(value: Any) -> Any:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenes.description import Material, Texture
+from visynth.scenes.description import Material, Texture
 
 RGB = tuple[float, float, float]
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from base.errors import InputError
-from scenes.description import TriangleMesh
+from visynth.base.errors import InputError
+from visynth.scenes.description import TriangleMesh
 
 FORMATS = (".obj", ".glb", ".gltf", ".ply", ".stl", ".off")
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenes.description import Scene
-from scenes.geometry import object_corners
-from scenes.textures import draw
+from visynth.scenes.description import Scene
+from visynth.scenes.geometry import object_corners
+from visynth.scenes.textures import draw
 
 
 def material_colour(scene: Scene, name: str) -> np.ndarray:

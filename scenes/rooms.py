@@ -22,11 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from base.errors import InputError
-from base.seeding import stream
-from scenes.assets import Asset, Palette, fixtures, furniture, place, small, surfaces_world
-from scenes.description import Light, Primitive, Scene
-from scenes.lighting import blackbody_rgb
+from visynth.base.errors import InputError
+from visynth.base.seeding import stream
+from visynth.scenes.assets import Asset, Palette, fixtures, furniture, place, small, surfaces_world
+from visynth.scenes.description import Light, Primitive, Scene
+from visynth.scenes.lighting import blackbody_rgb
 
 WALL_T = 0.12
 
@@ -607,7 +607,7 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
 
 def _artwork(rng, name: str):
     """A picture's content: a photo-like or painted texture in muted colours."""
-    from scenes.description import Material, Texture
+    from visynth.scenes.description import Material, Texture
 
     base = np.clip(rng.uniform(0.1, 0.6) * rng.uniform(0.7, 1.3, 3), 0.02, 0.9)
     other = np.clip(base * rng.uniform(0.05, 0.25) * rng.uniform(0.8, 1.2, 3), 0.0, 0.9)  # prints span their range

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from base.errors import InputError
-from base.seeding import stream
-from scenes.assets import Palette, place, street
-from scenes.description import Light, Primitive, Scene
-from scenes.lighting import blackbody_rgb
+from visynth.base.errors import InputError
+from visynth.base.seeding import stream
+from visynth.scenes.assets import Palette, place, street
+from visynth.scenes.description import Light, Primitive, Scene
+from visynth.scenes.lighting import blackbody_rgb
 
 
 def outdoor(seed: int, clutter: float = 1.0) -> Scene:

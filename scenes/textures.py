@@ -17,8 +17,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from base.seeding import stream
-from scenes.description import Texture
+from visynth.base.seeding import stream
+from visynth.scenes.description import Texture
 
 
 def _fractal_noise(

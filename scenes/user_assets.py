@@ -26,15 +26,15 @@ from pathlib import Path
 
 import numpy as np
 
-from base.config import dataclass_from_mapping
-from base.errors import InputError
-from base.io import read_yaml_mapping
-from base.seeding import stream
-from scenes.assets import yaw_quat
-from scenes.description import Primitive, Scene, TriangleMesh
-from scenes.geometry import object_corners, object_sdf, signed_distance
-from scenes.materials import LIBRARY, draw_material
-from scenes.mesh import FORMATS, load_mesh
+from visynth.base.config import dataclass_from_mapping
+from visynth.base.errors import InputError
+from visynth.base.io import read_yaml_mapping
+from visynth.base.seeding import stream
+from visynth.scenes.assets import yaw_quat
+from visynth.scenes.description import Primitive, Scene, TriangleMesh
+from visynth.scenes.geometry import object_corners, object_sdf, signed_distance
+from visynth.scenes.materials import LIBRARY, draw_material
+from visynth.scenes.mesh import FORMATS, load_mesh
 
 PLACEMENTS = ("floor", "surface", "wall")
 

@@ -10,7 +10,14 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 out="${OUT:-out/gpu_check}"
 mkdir -p "$out"
-export PYTHONPATH="$PWD" PYTHONUNBUFFERED=1
+# visynth.* from this checkout without installing it: a link tree (what setuptools' strict editable mode builds),
+# visynth/ holding the command's files and each top-level folder under its namespace name (setup.py).
+links=$(mktemp -d)
+trap 'rm -rf "$links"' EXIT
+mkdir "$links/visynth"
+ln -s "$PWD"/visynth/*.py "$links/visynth/"
+for d in base scenes sim imu_synth vio training eval; do ln -s "$PWD/$d" "$links/visynth/$d"; done
+export PYTHONPATH="$links" PYTHONUNBUFFERED=1
 py="${PYTHON:-python3}"
 "$py" - <<'PY' || exit 2
 import sys

@@ -16,15 +16,14 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from PIL import Image  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from PIL import Image
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from base.errors import InputError  # noqa: E402
-from base.io import atomic_path  # noqa: E402
-from sim.sequence import load_sequence  # noqa: E402
-from sim.sparse.store import read_sparse  # noqa: E402
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path
+from visynth.sim.sequence import load_sequence
+from visynth.sim.sparse.store import read_sparse
 
 
 def sheet(seq_dir: Path, out_png: Path, frames: list[int] | None = None) -> None:
@@ -62,7 +61,7 @@ def sheet(seq_dir: Path, out_png: Path, frames: list[int] | None = None) -> None
             ax.axis("off")
     half = cols // 2
     if "imu" in seq.meta:
-        from imu_synth.formats import read_euroc_imu_csv
+        from visynth.imu_synth.formats import read_euroc_imu_csv
 
         imu = read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")
         t = (imu.timestamps_ns - imu.timestamps_ns[0]) / 1e9

@@ -25,9 +25,12 @@ git -C "$REPO" ls-files -z --cached --others --exclude-standard | tar -C "$REPO"
   || { cat "$WORK/build.log" >&2; echo "wheel_check: building the wheel failed" >&2; exit 1; }
 WHEEL=$(ls "$WORK"/dist/visynth-*.whl)
 "$PY" -m zipfile -l "$WHEEL" >"$WORK/wheel.txt"
-for f in sim/dataset/presets/void-like.yaml imu_synth/presets/euroc.yaml visynth/cli.py base/io.py; do
+for f in visynth/sim/dataset/presets/void-like.yaml visynth/imu_synth/presets/euroc.yaml visynth/cli.py visynth/base/io.py; do
   grep -q "^$f " "$WORK/wheel.txt" || { echo "wheel_check: $WHEEL lacks $f" >&2; exit 1; }
 done
+# One import namespace: the wheel's only top-level names are visynth and its metadata.
+tops=$(awk 'NR > 1 {split($1, p, "/"); print p[1]}' "$WORK/wheel.txt" | sort -u | grep -v '\.dist-info$' | tr '\n' ' ')
+[ "$tops" = "visynth " ] || { echo "wheel_check: top-level names in the wheel: $tops(expected visynth only)" >&2; exit 1; }
 
 step "installing $(basename "$WHEEL") into a clean venv"
 "$PY" -m venv --without-pip "$WORK/venv"  # no system site-packages; its own old pip/setuptools would shadow ours
@@ -45,11 +48,13 @@ V="$WORK/venv/bin"
 step "visynth dataset build --preset void-like --help"
 "$V/visynth" dataset build --preset void-like --help >/dev/null
 "$V/python" - <<'PY'
-import sim
-from pathlib import Path
-from sim.dataset.config import load_config, preset_names, preset_path
+import importlib.util
 import sys
+import visynth.sim as sim
+from visynth.sim.dataset.config import load_config, preset_names, preset_path
 assert sim.__file__.startswith(sys.prefix), f"imported {sim.__file__}, not the wheel installed in {sys.prefix}"
+shadowing = [n for n in ("base", "scenes", "sim", "imu_synth", "vio", "training", "eval") if importlib.util.find_spec(n)]
+assert not shadowing, f"the wheel installs generic top-level packages: {shadowing}"
 assert preset_names() == ["tartanair-style", "void-like"], preset_names()
 config = load_config(preset_path("void-like"))
 print(f"wheel_check: presets from the wheel: {preset_names()} (void-like: {len(config.families)} families)")
@@ -57,7 +62,7 @@ PY
 step "one tiny generate"
 "$V/visynth" generate --frames 2 --width 32 --height 24 --quality fast --imu euroc --quiet --out "$WORK/seq"
 "$V/python" -c "
-from sim.sequence import load_sequence
+from visynth.sim.sequence import load_sequence
 s = load_sequence('$WORK/seq')
 assert len(s) == 2 and s[1].depth.shape == (24, 32) and 'imu' in s.meta
 print('wheel_check: generated', s.root, 'from the installed wheel')"

@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from base.errors import InputError
+from visynth.base.errors import InputError
 
 
 @dataclass(frozen=True)

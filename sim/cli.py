@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from base.cli import add_command, add_overwrite_argument, add_quiet_argument, add_seed_argument, add_sequence_argument
+from visynth.base.cli import (
+    add_command,
+    add_overwrite_argument,
+    add_quiet_argument,
+    add_seed_argument,
+    add_sequence_argument,
+)
 
 
 def _add_generate(sub) -> None:
@@ -81,13 +87,13 @@ def _add_generate(sub) -> None:
 
 
 def _generate_config(args: argparse.Namespace):
-    from base.config import flag_values
-    from sim.generate import GenerateConfig
+    from visynth.base.config import flag_values
+    from visynth.sim.generate import GenerateConfig
 
     # Every GenerateConfig key whose flag is given; realism is a file of settings, read below.
     given = {k: v for k, v in flag_values(GenerateConfig, args).items() if k != "realism" and v is not None}
     if getattr(args, "realism", None) is not None:
-        from base.io import read_yaml_mapping
+        from visynth.base.io import read_yaml_mapping
 
         given["realism"] = read_yaml_mapping(args.realism, "realism settings file")
     if args.config is not None:
@@ -96,7 +102,7 @@ def _generate_config(args: argparse.Namespace):
 
 
 def _run_generate(args: argparse.Namespace) -> int:
-    from sim.generate import generate
+    from visynth.sim.generate import generate
 
     config = _generate_config(args)
     result = generate(config, args.out, overwrite=args.overwrite, progress=not args.quiet)
@@ -125,14 +131,14 @@ def _run_scene(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from base.errors import InputError
-    from base.io import atomic_path
-    from scenes.families import make_scene
-    from scenes.io import save_scene
-    from scenes.plot import draw_top_down
-    from sim.camera import PinholeCamera
-    from sim.motion import MotionSettings, generate_trajectory
-    from sim.render.base import RenderSettings, open_renderer
+    from visynth.base.errors import InputError
+    from visynth.base.io import atomic_path
+    from visynth.scenes.families import make_scene
+    from visynth.scenes.io import save_scene
+    from visynth.scenes.plot import draw_top_down
+    from visynth.sim.camera import PinholeCamera
+    from visynth.sim.motion import MotionSettings, generate_trajectory
+    from visynth.sim.render.base import RenderSettings, open_renderer
 
     if args.out.suffix.lower() != ".png":
         raise InputError(f"--out {args.out}: expected a .png file name")
@@ -203,8 +209,8 @@ def _add_imu(imu) -> None:
 
 
 def _run_imu_synth(args: argparse.Namespace) -> int:
-    from sim.imu import synthesize
-    from sim.sequence import read_meta
+    from visynth.sim.imu import synthesize
+    from visynth.sim.sequence import read_meta
 
     # A re-synthesis keeps the recorded rig (extrinsics and time shift) unless a flag changes it.
     meta = read_meta(args.sequence) or {}
@@ -217,7 +223,7 @@ def _run_imu_synth(args: argparse.Namespace) -> int:
 def _run_imu_check(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from sim.imu import check
+    from visynth.sim.imu import check
 
     e = check(args.sequence)
     print(
@@ -252,10 +258,10 @@ def _add_sparsify(sub) -> None:
 
 
 def _run_sparsify(args: argparse.Namespace) -> int:
-    from base.config import dataclass_from_mapping
-    from base.io import read_yaml_mapping
-    from sim.sparse.params import ParamsFile
-    from sim.sparse.store import sparsify_sequence
+    from visynth.base.config import dataclass_from_mapping
+    from visynth.base.io import read_yaml_mapping
+    from visynth.sim.sparse.params import ParamsFile
+    from visynth.sim.sparse.store import sparsify_sequence
 
     params = ParamsFile()
     if args.params is not None:
@@ -284,7 +290,7 @@ def _run_sparsify(args: argparse.Namespace) -> int:
 
 
 def _add_export(sub) -> None:
-    from sim.formats.stamps import EPOCH_OFFSET_NS
+    from visynth.sim.formats.stamps import EPOCH_OFFSET_NS
 
     p = add_command(
         sub,
@@ -310,14 +316,14 @@ def _add_export(sub) -> None:
 
 
 def _run_export(args: argparse.Namespace) -> int:
-    from sim.export import export
+    from visynth.sim.export import export
 
     path = export(args.sequence, args.format, args.out, args.sparse, args.time_offset_ns, args.split)
     print(f"wrote {path}")
     if args.format in ("euroc", "rosbag", "tum", "void"):
         print(f"  stamps: the sequence clock + {args.time_offset_ns} ns (--time-offset-ns)")
     if args.format == "void":
-        from sim.sparse.void_export import read_note
+        from visynth.sim.sparse.void_export import read_note
 
         for name, s in sorted(read_note(path)["sequences"].items()):
             left = len(s["no_sparse_points"])

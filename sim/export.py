@@ -36,10 +36,10 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from base.errors import InputError
-from base.io import atomic_path, atomic_write
-from sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, euroc_name, stamps_ns
-from sim.sequence import Sequence, image_path, load_sequence, write_png
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path, atomic_write
+from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, euroc_name, stamps_ns
+from visynth.sim.sequence import Sequence, image_path, load_sequence, write_png
 
 FORMATS = ("euroc", "rosbag", "kalibr", "openvins", "tum", "void")
 IMU_FORMATS = ("euroc", "rosbag", "kalibr", "openvins")
@@ -80,7 +80,7 @@ def _dump_yaml(path: Path, data: dict, header: str = "") -> None:
 
 
 def _imu_table(seq: Sequence):
-    from imu_synth.formats import read_euroc_imu_csv
+    from visynth.imu_synth.formats import read_euroc_imu_csv
 
     return read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")
 
@@ -261,7 +261,7 @@ def export_openvins(seq: Sequence, out: Path) -> None:
 
 
 def export_tum(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS) -> Path:
-    from sim.formats.tum import read_tum, write_tum
+    from visynth.sim.formats.tum import read_tum, write_tum
 
     out.mkdir(parents=True, exist_ok=True)
     path = out / "trajectory.tum"
@@ -297,7 +297,7 @@ def export(
         raise InputError(f"--split {split!r}: expected a name of letters, digits and '_' (it prefixes list files)")
     if fmt == "void" and not sparse:
         raise InputError("--format void needs --sparse NAME (a sparse set made by `visynth sparsify`)")
-    from sim.dataset.manifest import manifest_path
+    from visynth.sim.dataset.manifest import manifest_path
 
     if manifest_path(Path(seq_dir)).is_file():
         if fmt != "void":
@@ -307,7 +307,7 @@ def export(
             )
         if split is not None:
             raise InputError("--split does not apply to a dataset build: each sequence keeps its build split")
-        from sim.sparse.void_export import export_void_dataset
+        from visynth.sim.sparse.void_export import export_void_dataset
 
         return export_void_dataset(seq_dir, sparse, out, time_offset_ns)
     seq = load_sequence(seq_dir)
@@ -331,7 +331,7 @@ def export(
     elif fmt == "tum":
         return export_tum(seq, out, time_offset_ns)
     else:
-        from sim.sparse.void_export import export_void
+        from visynth.sim.sparse.void_export import export_void
 
         return export_void(seq, sparse, out, split, time_offset_ns)
     return out

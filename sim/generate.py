@@ -14,16 +14,16 @@ from pathlib import Path
 
 import numpy as np
 
-from base.config import dataclass_from_mapping
-from base.errors import InputError
-from base.io import remove_temp_files
-from base.seeding import stream
-from scenes.families import FAMILIES, make_scene
-from scenes.io import save_scene
-from sim import sequence as fmt
-from sim.camera import PinholeCamera
-from sim.motion import GENERATORS, MotionSettings, generate_trajectory
-from sim.render.base import BACKENDS, QUALITIES, RenderSettings, check_camera, open_renderer
+from visynth.base.config import dataclass_from_mapping
+from visynth.base.errors import InputError
+from visynth.base.io import remove_temp_files
+from visynth.base.seeding import stream
+from visynth.scenes.families import FAMILIES, make_scene
+from visynth.scenes.io import save_scene
+from visynth.sim import sequence as fmt
+from visynth.sim.camera import PinholeCamera
+from visynth.sim.motion import GENERATORS, MotionSettings, generate_trajectory
+from visynth.sim.render.base import BACKENDS, QUALITIES, RenderSettings, check_camera, open_renderer
 
 
 @dataclass(frozen=True)
@@ -80,7 +80,7 @@ class GenerateConfig:
             raise InputError(f"--scene-seed must be a non-negative integer, got {self.scene_seed!r}")
         object.__setattr__(self, "meshes", tuple(self.meshes))
         object.__setattr__(self, "sparse", tuple(self.sparse))
-        from sim.sparse.store import parse_spec
+        from visynth.sim.sparse.store import parse_spec
 
         names = [parse_spec(s)[0] for s in self.sparse]
         if len(set(names)) != len(names):
@@ -119,7 +119,7 @@ class GenerateConfig:
         )
 
     def realism_settings(self):
-        from sim.realism import RealismSettings
+        from visynth.sim.realism import RealismSettings
 
         if not isinstance(self.realism, dict):
             raise InputError("realism must be a mapping of sim.realism.RealismSettings keys")
@@ -138,7 +138,7 @@ class GenerateConfig:
 
     @classmethod
     def from_file(cls, path: str | Path, **overrides) -> "GenerateConfig":
-        from base.io import read_yaml_mapping
+        from visynth.base.io import read_yaml_mapping
 
         return dataclass_from_mapping(cls, read_yaml_mapping(path, "generate config file"), str(path), **overrides)
 
@@ -151,15 +151,15 @@ def build_scene(config: GenerateConfig):
     scene_seed = config.seed if config.scene_seed is None else config.scene_seed
     scene = make_scene(config.preset, scene_seed, config.clutter)
     if config.assets:
-        from scenes.user_assets import scatter
+        from visynth.scenes.user_assets import scatter
 
         scene, _placed, _skipped = scatter(scene, config.assets, scene_seed)
     if not config.meshes:
         return scene
     from dataclasses import replace
 
-    from scenes.description import Material, Texture
-    from scenes.mesh import load_mesh
+    from visynth.scenes.description import Material, Texture
+    from visynth.scenes.mesh import load_mesh
 
     lo, hi = np.asarray(scene.free_space[0]), np.asarray(scene.free_space[1])
     rng = stream(scene_seed, "meshes")
@@ -176,8 +176,8 @@ def build_scene(config: GenerateConfig):
 
 def make_trajectory(config: GenerateConfig, scene):
     if config.trajectory_file:
-        from sim.formats.tum import read_tum
-        from sim.trajectory import fit_spline
+        from visynth.sim.formats.tum import read_tum
+        from visynth.sim.trajectory import fit_spline
 
         times, poses = read_tum(config.trajectory_file)
         return fit_spline(times - times[0], poses)  # the sequence clock starts at the file's first pose
@@ -188,14 +188,14 @@ def make_trajectory(config: GenerateConfig, scene):
 
 def missing_sparse_sets(out: Path, specs) -> list[str]:
     """The spec strings whose sparse set the sequence's meta.json does not list (yet)."""
-    from sim.sparse.store import parse_spec
+    from visynth.sim.sparse.store import parse_spec
 
     done = (fmt.read_meta(out) or {}).get("sparse", {})
     return [text for text in specs if parse_spec(text)[0] not in done]
 
 
 def _make_sparse_sets(out: Path, specs, progress: bool) -> None:
-    from sim.sparse.store import parse_spec, sparsify_sequence
+    from visynth.sim.sparse.store import parse_spec, sparsify_sequence
 
     for text in specs:
         name, pattern, points, source = parse_spec(text)
@@ -259,7 +259,7 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
     finally:
         renderer.close()
     if config.imu is not None:
-        from sim.imu import synthesize
+        from visynth.sim.imu import synthesize
 
         synthesize(out, config.imu, config.imu_rate, config.seed, config.t_cam_imu, config.imu_time_shift)
     fmt.update_meta(out, status="complete")
@@ -332,7 +332,7 @@ def _frame_source(renderer, config: GenerateConfig, traj, times: np.ndarray):
     if config.realism is None:
         poses = traj.poses(times)
         return lambda i: renderer.render(poses[i])
-    from sim.realism import capture
+    from visynth.sim.realism import capture
 
     settings = config.realism_settings()
 

@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from base.errors import InputError
-from base.io import remove_temp_files
-from base.seeding import seed_sequence
-from imu_synth.errors import ImuInputError
-from sim import sequence as fmt
-from sim.frames import make_pose
+from visynth.base.errors import InputError
+from visynth.base.io import remove_temp_files
+from visynth.base.seeding import seed_sequence
+from visynth.imu_synth.errors import ImuInputError
+from visynth.sim import sequence as fmt
+from visynth.sim.frames import make_pose
 
 DEFAULT_T_CAM_IMU = make_pose(Rotation.from_euler("z", 90, degrees=True).as_matrix(), np.array([-0.03, 0.0, -0.01]))
 
@@ -54,9 +54,9 @@ def synthesize(
     time_shift_s: float = 0.0,
 ) -> dict:
     """(Re)write the IMU files of a sequence from its trajectory; returns the meta entry it recorded."""
-    from imu_synth.formats import write_recording
-    from imu_synth.params import load_imu_params
-    from imu_synth.simulate import simulate_imu
+    from visynth.imu_synth.formats import write_recording
+    from visynth.imu_synth.params import load_imu_params
+    from visynth.imu_synth.simulate import simulate_imu
 
     seq_dir = Path(seq_dir)
     meta = fmt.read_meta(seq_dir)
@@ -65,7 +65,7 @@ def synthesize(
     traj_path = seq_dir / "trajectory.json"
     if not traj_path.is_file():
         raise InputError(f"{seq_dir}: the sequence has no trajectory.json, so its IMU cannot be simulated")
-    from sim.trajectory import SplineTrajectory
+    from visynth.sim.trajectory import SplineTrajectory
 
     traj = SplineTrajectory.load(traj_path)
     params = load_imu_params(preset)
@@ -99,9 +99,9 @@ def synthesize(
 
 def check(seq_dir: str | Path):
     """Preintegrate the recorded IMU between consecutive frames with GTSAM; errors against ground truth."""
-    from imu_synth.check import ImuStates, preintegration_errors
-    from imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv
-    from imu_synth.params import read_imu_yaml
+    from visynth.imu_synth.check import ImuStates, preintegration_errors
+    from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv
+    from visynth.imu_synth.params import read_imu_yaml
 
     seq = fmt.load_sequence(seq_dir)
     if "imu" not in seq.meta:

@@ -34,11 +34,11 @@ from dataclasses import asdict, dataclass
 import cv2
 import numpy as np
 
-from base.config import dataclass_from_mapping
-from base.errors import InputError
-from base.seeding import stream
-from scenes.lighting import blackbody_rgb
-from sim.render.base import METER_KEY, RenderedFrame
+from visynth.base.config import dataclass_from_mapping
+from visynth.base.errors import InputError
+from visynth.base.seeding import stream
+from visynth.scenes.lighting import blackbody_rgb
+from visynth.sim.render.base import METER_KEY, RenderedFrame
 
 LUMA_REC709 = np.array([0.2126, 0.7152, 0.0722])
 

@@ -40,10 +40,10 @@ import cv2
 import deflate
 import numpy as np
 
-from base.errors import InputError
-from base.io import atomic_path, atomic_write, remove_temp_files
-from sim.camera import PinholeCamera
-from sim.frames import cv_pose_to_tartanair, tartanair_to_cv_pose
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path, atomic_write, remove_temp_files
+from visynth.sim.camera import PinholeCamera
+from visynth.sim.frames import cv_pose_to_tartanair, tartanair_to_cv_pose
 
 FORMAT_VERSION = 1
 META = "meta.json"
@@ -302,7 +302,7 @@ class Sequence:
 
     @cached_property
     def trajectory(self):
-        from sim.trajectory import SplineTrajectory
+        from visynth.sim.trajectory import SplineTrajectory
 
         path = self.root / "trajectory.json"
         if not path.is_file():
@@ -311,7 +311,7 @@ class Sequence:
 
     @cached_property
     def scene(self):
-        from scenes.io import load_scene
+        from visynth.scenes.io import load_scene
 
         return load_scene(self.root / "scene.json")
 

@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from base.errors import InputError
-from base.io import atomic_write
-from imu_synth.kinematics import MotionSample
-from sim.frames import make_pose
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_write
+from visynth.imu_synth.kinematics import MotionSample
+from visynth.sim.frames import make_pose
 
 # Cumulative basis coefficients of the uniform cubic B-spline: lam(u) = C @ [1, u, u^2, u^3].
 _C = np.array([[6.0, 0, 0, 0], [5, 3, -3, 1], [1, 3, 3, -2], [0, 0, 0, 1]]) / 6.0

@@ -8,14 +8,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-from sim.generate import GenerateConfig, generate
+from visynth.sim.generate import GenerateConfig, generate
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_cli(*args, timeout: float = 300) -> subprocess.CompletedProcess:
     """`python -m visynth ARGS` from the checkout, offscreen MuJoCo; stdout and stderr captured as text."""
-    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "MUJOCO_GL": "egl"}
     return subprocess.run(
         [sys.executable, "-m", "visynth", *map(str, args)],
         capture_output=True,

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from base.errors import InputError
-from sim.camera import PinholeCamera
+from visynth.base.errors import InputError
+from visynth.sim.camera import PinholeCamera
 
 
 def test_project_backproject_round_trip():

@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 import yaml
 
-from sim.dataset import cli as dataset_cli
-from sim.dataset.build import build
-from sim.dataset.config import load_config
-from sim.dataset.manifest import load_manifest
-from sim.dataset.verify import MAX_MEDIAN_REL_ERROR, check_pair, consistency_problem
-from sim.sequence import load_sequence, write_poses
+from visynth.sim.dataset import cli as dataset_cli
+from visynth.sim.dataset.build import build
+from visynth.sim.dataset.config import load_config
+from visynth.sim.dataset.manifest import load_manifest
+from visynth.sim.dataset.verify import MAX_MEDIAN_REL_ERROR, check_pair, consistency_problem
+from visynth.sim.sequence import load_sequence, write_poses
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = {
@@ -112,7 +112,7 @@ def test_ray_gives_the_same_bytes(reference, tiny_config, tmp_path):
 
 def test_killed_build_resumes_to_the_same_files(reference, tiny_config, tmp_path):
     out = tmp_path / "ds"
-    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "MUJOCO_GL": "egl"}
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -216,7 +216,7 @@ def test_verify_finds_broken_files(reference, tmp_path, capsys):
 
 
 def test_depth_pose_check_fails_on_wrong_geometry(reference, tmp_path):
-    from sim.camera import PinholeCamera
+    from visynth.sim.camera import PinholeCamera
 
     r = load_manifest(reference).sequences[0]
     seq = load_sequence(r.path(reference))
@@ -238,8 +238,8 @@ def test_depth_pose_check_fails_on_wrong_geometry(reference, tmp_path):
 
 def test_resume_computes_sparse_sets_an_interruption_left_out(reference, tmp_path):
     """generate() writes status complete before the sparse sets; a kill there must not lose them."""
-    from sim.dataset.executors import run_sequence
-    from sim.sequence import read_meta, write_meta
+    from visynth.sim.dataset.executors import run_sequence
+    from visynth.sim.sequence import read_meta, write_meta
 
     ds = tmp_path / "ds"
     shutil.copytree(reference, ds)

@@ -6,11 +6,11 @@ import dataclasses
 import pytest
 import yaml
 
-from base.errors import InputError
-from sim.dataset import cli as dataset_cli
-from sim.dataset.build import assign_splits, plan, scene_seed, split_counts
-from sim.dataset.config import DatasetConfig, load_config, preset_names, preset_path
-from sim.generate import GenerateConfig
+from visynth.base.errors import InputError
+from visynth.sim.dataset import cli as dataset_cli
+from visynth.sim.dataset.build import assign_splits, plan, scene_seed, split_counts
+from visynth.sim.dataset.config import DatasetConfig, load_config, preset_names, preset_path
+from visynth.sim.generate import GenerateConfig
 
 
 def write(tmp_path, d, name="c.yaml"):
@@ -200,7 +200,7 @@ def test_cli_arguments(tmp_path):
 def test_foreign_out_dir_is_refused(tmp_path):
     (tmp_path / "o").mkdir()
     (tmp_path / "o" / "holiday.jpg").write_bytes(b"x")
-    from sim.dataset.build import build
+    from visynth.sim.dataset.build import build
 
     with pytest.raises(InputError, match="not empty"):
         build(load_config(write(tmp_path, BASE)), tmp_path / "o", progress=False)

@@ -11,10 +11,10 @@ import shutil
 
 import pytest
 
-from base.errors import InputError
-from eval.demo import DemoConfig, load_profile, run_demo
-from eval.metrics import METRIC_KEYS
-from eval.report import DECIMALS, number
+from visynth.base.errors import InputError
+from visynth.eval.demo import DemoConfig, load_profile, run_demo
+from visynth.eval.metrics import METRIC_KEYS
+from visynth.eval.report import DECIMALS, number
 
 
 @pytest.fixture(scope="module")
@@ -137,8 +137,8 @@ def test_profiles_share_one_geometry_per_run():
 
 
 def test_stand_in_error_model_reaches_every_stage(tmp_path):
-    from eval.demo import Demo
-    from training.mono import MonoChoice, SimulatedErrors
+    from visynth.eval.demo import Demo
+    from visynth.training.mono import MonoChoice, SimulatedErrors
 
     demo = Demo(DemoConfig(out=tmp_path / "d", profile="quick", seed=3), load_profile("quick"))
     errors = load_profile("quick")["stand_in_errors"]
@@ -156,9 +156,9 @@ def test_stand_in_error_model_reaches_every_stage(tmp_path):
 
 def test_a_training_cut_short_is_never_recorded_complete(tmp_path, monkeypatch):
     """Lightning ends fit() quietly on SIGTERM; the train stage must fail rather than hand a half-trained SML on."""
-    import training.trainer
-    from eval.demo import Demo, stage_train
-    from training.trainer import TrainResult
+    import visynth.training.trainer
+    from visynth.eval.demo import Demo, stage_train
+    from visynth.training.trainer import TrainResult
 
     demo = Demo(DemoConfig(out=tmp_path / "d", profile="tiny"), load_profile("tiny"))
     (tmp_path / "d" / "train" / "checkpoints").mkdir(parents=True)
@@ -169,6 +169,6 @@ def test_a_training_cut_short_is_never_recorded_complete(tmp_path, monkeypatch):
         (tmp_path / "d" / "train" / "checkpoints" / "sml.ckpt").write_bytes(b"x")
         return TrainResult((), epoch=0, global_step=1, log_dir=None)
 
-    monkeypatch.setattr(training.trainer, "run_training", cut_short)
+    monkeypatch.setattr(visynth.training.trainer, "run_training", cut_short)
     with pytest.raises(InputError, match="stopped early"):
         stage_train(demo, progress=False)

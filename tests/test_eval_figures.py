@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from eval.figures import (
+from visynth.eval.figures import (
     ERROR_CMAP,
     FigureFrame,
     coverage_vs_error_figure,
@@ -17,7 +17,7 @@ from eval.figures import (
     save_figure,
     signed_inverse_error_per_km,
 )
-from eval.tables import Column, Table, metric_columns, read_csv_rows
+from visynth.eval.tables import Column, Table, metric_columns, read_csv_rows
 
 PAPER_ROW = [
     "RGB",

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from base.errors import InputError
-from eval.metrics import METRIC_KEYS, average_metrics, compute_metrics
-from eval.protocols import NYUV2, TARTANAIR, VOID, get_protocol
+from visynth.base.errors import InputError
+from visynth.eval.metrics import METRIC_KEYS, average_metrics, compute_metrics
+from visynth.eval.protocols import NYUV2, TARTANAIR, VOID, get_protocol
 
 # Four pixels, metres.
 PRED = np.array([[2.0, 1.0], [4.0, 0.5]])

@@ -16,12 +16,12 @@ import pytest
 import scipy.io
 import torch
 
-from base.errors import InputError
-from eval.metrics import METRIC_KEYS, compute_metrics
-from eval.protocols import get_protocol
-from sim.formats.void import write_depth_png, write_validity_png
-from training.sml import ScaleMapLearner, save_checkpoint
+from visynth.base.errors import InputError
 from visynth.cli import build_parser
+from visynth.eval.metrics import METRIC_KEYS, compute_metrics
+from visynth.eval.protocols import get_protocol
+from visynth.sim.formats.void import write_depth_png, write_validity_png
+from visynth.training.sml import ScaleMapLearner, save_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 H, W = 48, 64
@@ -234,7 +234,7 @@ def test_ga_only_and_paper_rows_beside_ours(data, tmp_path):
         ]
     )
     # The SML depth of a frame is what `visynth infer` gives for it (one way to run the network).
-    from training.infer import infer
+    from visynth.training.infer import infer
 
     (maps / "1000.npy").write_bytes((maps / "room_1000.npy").read_bytes())  # infer names maps by the image stem
     single = infer(
@@ -397,7 +397,7 @@ def test_python_m_eval_cli_exits_2_without_traceback(tmp_path):
 
 
 def test_bench_pipeline_reports_every_stage(capsys):
-    from eval.bench_pipeline import STAGES, BenchConfig, bench_device, format_report
+    from visynth.eval.bench_pipeline import STAGES, BenchConfig, bench_device, format_report
 
     config = BenchConfig(height=64, width=64, points=20, runs=1, warmup=0)
     timings = bench_device("cpu", config)
@@ -413,7 +413,7 @@ def test_bench_pipeline_reports_every_stage(capsys):
 
 
 def test_reference_rows_match_only_their_exact_setting():
-    from eval.reference_numbers import REFERENCE_ROWS, Setting, canonical_depth_model, matching_rows
+    from visynth.eval.reference_numbers import REFERENCE_ROWS, Setting, canonical_depth_model, matching_rows
 
     rows = matching_rows(Setting("void", 150, "void", "DPT-Hybrid"))
     values = {(r.method, r.training_set, r.samples): (r.metrics["imae"], r.metrics["irmse"]) for r in rows}

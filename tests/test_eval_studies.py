@@ -10,14 +10,14 @@ import torch  # noqa: F401  (torch and timm are imported before MuJoCo renders: 
 import yaml
 from test_eval_run import NORM, write_void_release
 
-from base.errors import InputError
-from training.sml import ScaleMapLearner, save_checkpoint
+from visynth.base.errors import InputError
 from visynth.cli import build_parser
+from visynth.training.sml import ScaleMapLearner, save_checkpoint
 
 
 @pytest.fixture(scope="module")
 def sequences(tmp_path_factory):
-    from sim.generate import GenerateConfig, generate
+    from visynth.sim.generate import GenerateConfig, generate
 
     base = tmp_path_factory.mktemp("study_data")
     for name, preset, seed in (("indoor", "indoor", 0), ("outdoor", "outdoor", 1)):

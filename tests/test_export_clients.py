@@ -15,12 +15,12 @@ import yaml
 from helpers import generated, run_cli
 from PIL import Image
 
-from base.errors import InputError
-from sim.export import export
-from sim.formats.stamps import EPOCH_OFFSET_NS, euroc_name, void_name
-from sim.formats.void import write_depth_png, write_validity_png
-from sim.sequence import load_sequence
-from sim.sparse.store import read_sparse
+from visynth.base.errors import InputError
+from visynth.sim.export import export
+from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, euroc_name, void_name
+from visynth.sim.formats.void import write_depth_png, write_validity_png
+from visynth.sim.sequence import load_sequence
+from visynth.sim.sparse.store import read_sparse
 
 BLANKED = 4  # a frame whose sparse set is emptied, as a tracker with nothing to track leaves it
 
@@ -137,7 +137,7 @@ def kbnet_setup(release_dir: str):
 
 
 def test_void_export_as_kbnet_sets_it_up(seq_dir, tmp_path, monkeypatch):
-    from sim.sparse.void_export import read_note
+    from visynth.sim.sparse.void_export import read_note
 
     monkeypatch.chdir(tmp_path)
     r = run_cli(
@@ -174,9 +174,9 @@ def test_void_export_as_kbnet_sets_it_up(seq_dir, tmp_path, monkeypatch):
 
 
 def test_void_export_of_a_dataset_build_follows_its_splits(tmp_path, monkeypatch):
-    from sim.dataset.build import build
-    from sim.dataset.config import load_config
-    from sim.dataset.manifest import load_manifest
+    from visynth.sim.dataset.build import build
+    from visynth.sim.dataset.config import load_config
+    from visynth.sim.dataset.manifest import load_manifest
 
     cfg = tmp_path / "tiny.yaml"
     cfg.write_text(
@@ -218,7 +218,7 @@ def test_void_export_of_a_dataset_build_follows_its_splits(tmp_path, monkeypatch
 
 
 def test_openvins_reads_the_chain_files_with_filestorage(seq_dir, tmp_path):
-    from imu_synth.params import read_imu_yaml
+    from visynth.imu_synth.params import read_imu_yaml
 
     export(seq_dir, "openvins", tmp_path / "o")
     seq = load_sequence(seq_dir)

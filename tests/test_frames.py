@@ -1,7 +1,7 @@
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from sim.frames import (
+from visynth.sim.frames import (
     cv_pose_to_tartanair,
     cv_to_gl_pose,
     gl_to_cv_pose,

@@ -13,9 +13,9 @@ import trimesh
 from helpers import run_cli, run_in_process
 from scipy.spatial.transform import Rotation
 
-from base.errors import InputError
-from sim.generate import GenerateConfig, generate
-from sim.sequence import load_sequence
+from visynth.base.errors import InputError
+from visynth.sim.generate import GenerateConfig, generate
+from visynth.sim.sequence import load_sequence
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = dict(frames=6, fps=10.0, width=96, height=72, quality="fast")
@@ -69,7 +69,7 @@ def test_depth_poses_and_intrinsics_agree(sequences, preset):
 
 
 def _median_with_focal(seq, factor):
-    from sim.camera import PinholeCamera
+    from visynth.sim.camera import PinholeCamera
 
     c = seq.camera
     cam = PinholeCamera(c.fx * factor, c.fy * factor, c.cx, c.cy, c.width, c.height)
@@ -160,7 +160,7 @@ def test_deterministic_and_resumes_after_sigkill(tmp_path):
     assert r.returncode == 0, r.stderr
     # kill a second run mid-sequence, watching that no file under a final name is ever partial
     part = tmp_path / "part"
-    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "MUJOCO_GL": "egl"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "visynth", *args, "--out", str(part)],
         cwd=ROOT,
@@ -290,7 +290,7 @@ def test_osmesa_gives_the_same_depth_as_egl(tmp_path):
             capture_output=True,
             text=True,
             cwd=ROOT,
-            env={**env, "PYTHONPATH": str(ROOT)},
+            env={**env},
             timeout=300,
         )
         assert r.returncode == 0, r.stderr

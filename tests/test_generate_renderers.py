@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.generate import GenerateConfig, generate
-from sim.sequence import load_sequence
+from visynth.sim.generate import GenerateConfig, generate
+from visynth.sim.sequence import load_sequence
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = dict(preset="indoor", trajectory="handheld", frames=3, fps=10.0, width=48, height=36, seed=5, quality="fast")
@@ -48,7 +48,7 @@ def test_realism_is_seeded_and_makes_depth_holes(tmp_path):
 
 
 def test_bad_engine_and_realism_key_exit_2(tmp_path):
-    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "MUJOCO_GL": "egl"}
     base = [sys.executable, "-m", "visynth", "generate", "--frames", "2", "--width", "32", "--height", "24", "--quiet"]
     r = subprocess.run(
         [*base, "--engine", "povray", "--out", str(tmp_path / "x")], capture_output=True, text=True, env=env, cwd=ROOT
@@ -64,7 +64,7 @@ def test_bad_engine_and_realism_key_exit_2(tmp_path):
 
 @pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="bpy not installed (pip install bpy==5.0.1)")
 def test_generate_with_blender_matches_mujoco_depth(tmp_path):
-    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "MUJOCO_GL": "egl"}
     args = [
         "--preset",
         "indoor",

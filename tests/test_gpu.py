@@ -28,7 +28,7 @@ def _frames(rng, batch, shape, n_points):
 
 @pytest.mark.parametrize("match_griddata_ties", [True, False])
 def test_scaffold_torch_on_cuda_equals_the_numpy_path(match_griddata_ties):
-    from training import scaffold as sc
+    from visynth.training import scaffold as sc
 
     rng = np.random.default_rng(1)
     for n_points in (150, 1500):
@@ -43,7 +43,7 @@ def test_scaffold_torch_on_cuda_equals_the_numpy_path(match_griddata_ties):
 
 
 def test_global_alignment_on_cuda_equals_numpy():
-    from training.align import global_align, global_align_torch
+    from visynth.training.align import global_align, global_align_torch
 
     rng = np.random.default_rng(2)
     pred = rng.uniform(0.5, 3.0, (4, 96, 128)).astype(np.float32)
@@ -56,7 +56,7 @@ def test_global_alignment_on_cuda_equals_numpy():
 
 
 def test_sml_on_cuda_matches_the_cpu_and_autocast_stays_close():
-    from training.sml import ScaleMapLearner
+    from visynth.training.sml import ScaleMapLearner
 
     torch.manual_seed(0)
     model = ScaleMapLearner().eval()
@@ -77,8 +77,8 @@ def test_sml_on_cuda_matches_the_cpu_and_autocast_stays_close():
 def test_training_on_a_gpu_uses_16_bit_mixed_precision_and_saves_a_checkpoint(tmp_path):
     from test_training_datasets import write_void_release
 
-    from training.sml import load_checkpoint
-    from training.trainer import build_trainer, load_config, run_training
+    from visynth.training.sml import load_checkpoint
+    from visynth.training.trainer import build_trainer, load_config, run_training
 
     write_void_release(tmp_path / "void")
     config = {

@@ -7,10 +7,10 @@ import argparse
 import numpy as np
 import pytest
 
-from imu_synth import ImuInputError, load_imu_params, simulate_imu
-from imu_synth.cli import register
-from imu_synth.formats import EUROC_IMU_HEADER, write_euroc_imu_csv
-from imu_synth.kinematics import MotionSample as Sample
+from visynth.imu_synth import ImuInputError, load_imu_params, simulate_imu
+from visynth.imu_synth.cli import register
+from visynth.imu_synth.formats import EUROC_IMU_HEADER, write_euroc_imu_csv
+from visynth.imu_synth.kinematics import MotionSample as Sample
 
 
 class Still:

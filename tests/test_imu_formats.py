@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from imu_synth import ImuInputError, simulate_imu
-from imu_synth.formats import (
+from visynth.imu_synth import ImuInputError, simulate_imu
+from visynth.imu_synth.formats import (
     EUROC_GROUNDTRUTH_HEADER,
     EUROC_IMU_HEADER,
     read_euroc_groundtruth_csv,
@@ -87,7 +87,7 @@ def test_groundtruth_csv_round_trip_and_w_first(tmp_path):
 
 
 def test_write_recording_files_match_the_recording(tmp_path):
-    from imu_synth.kinematics import MotionSample as Sample
+    from visynth.imu_synth.kinematics import MotionSample as Sample
 
     class Spin:
         t_start, t_end = 0.0, 0.5

@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from imu_synth import ImuExtras, ImuInputError, ImuParams, NoiseStreams, load_imu_params, simulate_imu
-from imu_synth.allan import allan_deviation, fit_allan
-from imu_synth.kinematics import MotionSample as Sample
+from visynth.imu_synth import ImuExtras, ImuInputError, ImuParams, NoiseStreams, load_imu_params, simulate_imu
+from visynth.imu_synth.allan import allan_deviation, fit_allan
+from visynth.imu_synth.kinematics import MotionSample as Sample
 
 G = 9.80665
 
@@ -216,7 +216,7 @@ def test_allan_of_a_noise_free_signal_is_zero():
 
 
 def test_noise_does_not_depend_on_the_block_size():
-    from imu_synth.noise import NoiseProcess, apply_noise
+    from visynth.imu_synth.noise import NoiseProcess, apply_noise
 
     p = params(**FULL, gyroscope_scale_error=(0.01, 0.0, 0.0), gyroscope_quantisation=1e-4)
     rng = np.random.default_rng(0)

@@ -7,8 +7,8 @@ import math
 import pytest
 import yaml
 
-from imu_synth import ImuInputError, load_imu_params, preset_names
-from imu_synth.params import ImuExtras, ImuParams, read_imu_yaml, write_imu_yaml
+from visynth.imu_synth import ImuInputError, load_imu_params, preset_names
+from visynth.imu_synth.params import ImuExtras, ImuParams, read_imu_yaml, write_imu_yaml
 
 KALIBR = {
     "accelerometer_noise_density": 2.0e-3,

@@ -7,15 +7,15 @@ import yaml
 from helpers import generated, run_cli
 from scipy.spatial.transform import Rotation
 
-from imu_synth.check import check_recording
-from imu_synth.simulate import simulate_imu
-from scenes.families import make_scene
-from sim.export import export
-from sim.frames import make_pose
-from sim.generate import GenerateConfig, generate
-from sim.imu import DEFAULT_T_CAM_IMU
-from sim.motion import MotionSettings, generate_trajectory
-from sim.sequence import load_sequence
+from visynth.imu_synth.check import check_recording
+from visynth.imu_synth.simulate import simulate_imu
+from visynth.scenes.families import make_scene
+from visynth.sim.export import export
+from visynth.sim.frames import make_pose
+from visynth.sim.generate import GenerateConfig, generate
+from visynth.sim.imu import DEFAULT_T_CAM_IMU
+from visynth.sim.motion import MotionSettings, generate_trajectory
+from visynth.sim.sequence import load_sequence
 
 T_CAM_IMU = make_pose(
     Rotation.from_euler("xyz", [10, -20, 95], degrees=True).as_matrix(), np.array([0.05, -0.03, 0.08])
@@ -29,7 +29,7 @@ def seq_dir(tmp_path_factory):
 
 
 def test_ground_truth_composed_with_extrinsics_gives_camera_poses(seq_dir):
-    from imu_synth.formats import read_euroc_groundtruth_csv
+    from visynth.imu_synth.formats import read_euroc_groundtruth_csv
 
     seq = load_sequence(seq_dir)
     gt = read_euroc_groundtruth_csv(seq_dir / "imu" / "imu0_gt.csv")
@@ -125,7 +125,7 @@ def test_rosbag_reads_back(seq_dir, tmp_path):
     t, m = imgs[2]
     assert t == 10**9 + 200_000_000 and m.header.stamp.sec == 1 and m.header.stamp.nanosec == 200_000_000
     assert m.encoding == "mono8" and (m.height, m.width) == (36, 48)
-    from imu_synth.formats import read_euroc_imu_csv
+    from visynth.imu_synth.formats import read_euroc_imu_csv
 
     csv = read_euroc_imu_csv(seq_dir / "imu" / "imu0.csv")
     assert imus[5][1].angular_velocity.x == csv.gyro[5, 0] and imus[5][1].linear_acceleration.z == csv.accel[5, 2]

@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from base.io import TEMP_MARK
-from sim.generate import GenerateConfig, generate
+from visynth.base.io import TEMP_MARK
+from visynth.sim.generate import GenerateConfig, generate
 
 ROOT = Path(__file__).resolve().parents[1]
 GEN = [
@@ -87,7 +87,7 @@ def run(args, hook: Path, kill_at: int = 0, when: str = "after") -> tuple[int, i
         **os.environ,
         "MUJOCO_GL": "egl",
         "PYOPENGL_PLATFORM": "egl",
-        "PYTHONPATH": f"{hook}{os.pathsep}{ROOT}",
+        "PYTHONPATH": str(hook),  # its sitecustomize.py, the kill hook
         "KILL_AT": str(kill_at),
         "KILL_COUNTER": str(counter),
         "KILL_WHEN": when,

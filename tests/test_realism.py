@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from base.errors import InputError
-from sim.realism import (
+from visynth.base.errors import InputError
+from visynth.sim.realism import (
     LUMA_REC709,
     DepthArtefactReport,
     RealismSettings,
@@ -19,7 +19,7 @@ from sim.realism import (
     srgb_to_linear,
     stereo_depth_artefacts,
 )
-from sim.render.base import RenderedFrame
+from visynth.sim.render.base import RenderedFrame
 
 H, W = 48, 64
 
@@ -68,9 +68,9 @@ def test_white_balance_takes_out_its_share_of_the_lights_colour():
     """White (D65) light needs no gains; under a 2700 K lamp a grey surface keeps 1 - AWB_STRENGTH of its
     cast (in log chromaticity, from D65) and its luminance; the scene's light mixes its lamps by intensity
     with the white ambient."""
-    from scenes.description import Light
-    from scenes.lighting import blackbody_rgb, illuminant_rgb
-    from sim.realism import AWB_STRENGTH, white_balance_gains
+    from visynth.scenes.description import Light
+    from visynth.scenes.lighting import blackbody_rgb, illuminant_rgb
+    from visynth.sim.realism import AWB_STRENGTH, white_balance_gains
 
     d65 = np.array(blackbody_rgb(6500.0))
 

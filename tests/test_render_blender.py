@@ -11,15 +11,15 @@ import pytest
 from scipy import ndimage
 from scipy.spatial.transform import Rotation
 
-from base.errors import InputError
-from scenes.description import Light, Material, Primitive, Scene, Texture, TriangleMesh
-from scenes.families import make_scene
-from sim.camera import PinholeCamera
-from sim.frames import look_at, make_pose
-from sim.motion import MotionSettings, generate_trajectory
-from sim.realism import linear_to_srgb_uint8, srgb_to_linear
-from sim.render import blender_backend as bb
-from sim.render.base import RenderSettings, open_renderer
+from visynth.base.errors import InputError
+from visynth.scenes.description import Light, Material, Primitive, Scene, Texture, TriangleMesh
+from visynth.scenes.families import make_scene
+from visynth.sim.camera import PinholeCamera
+from visynth.sim.frames import look_at, make_pose
+from visynth.sim.motion import MotionSettings, generate_trajectory
+from visynth.sim.realism import linear_to_srgb_uint8, srgb_to_linear
+from visynth.sim.render import blender_backend as bb
+from visynth.sim.render.base import RenderSettings, open_renderer
 
 
 def have_bpy() -> bool:
@@ -390,7 +390,7 @@ def test_eevee_renders_the_same_ground_truth():
 def test_auto_white_balance_takes_out_part_of_a_warm_lamps_cast():
     """A grey wall under a 2700 K light: 'fixed' shows the lamp's orange; 'auto' white-balances half of the
     cast away (sim.realism.AWB_STRENGTH), so the frame is less orange, and still warm."""
-    from scenes.lighting import blackbody_rgb
+    from visynth.scenes.lighting import blackbody_rgb
 
     lamp = Light("directional", direction=(1.0, 0.0, 0.0), color=blackbody_rgb(2700.0))
     scene = plane_scene(texture=Texture("flat", color_a=(0.5, 0.5, 0.5)), light=lamp, ambient=0.0)

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from base.errors import InputError
-from scenes.description import Light, Material, Primitive, Scene, Texture
-from sim.camera import PinholeCamera
-from sim.frames import look_at, make_pose
-from sim.render.base import RenderSettings, open_renderer
+from visynth.base.errors import InputError
+from visynth.scenes.description import Light, Material, Primitive, Scene, Texture
+from visynth.sim.camera import PinholeCamera
+from visynth.sim.frames import look_at, make_pose
+from visynth.sim.render.base import RenderSettings, open_renderer
 
 WALL_X = 3.0
 
@@ -171,12 +171,11 @@ def test_a_process_that_renders_can_then_load_torchvision():
     if importlib.util.find_spec("torchvision") is None:
         pytest.skip("torchvision is not installed")
     script = (
-        "import sys; sys.path.insert(0, 'tests')\n"
         "import numpy as np\n"
         "from test_render_mujoco import plane_scene\n"
-        "from sim.camera import PinholeCamera\n"
-        "from sim.frames import look_at, make_pose\n"
-        "from sim.render.base import RenderSettings, open_renderer\n"
+        "from visynth.sim.camera import PinholeCamera\n"
+        "from visynth.sim.frames import look_at, make_pose\n"
+        "from visynth.sim.render.base import RenderSettings, open_renderer\n"
         "r = open_renderer('mujoco', plane_scene(), PinholeCamera(30.0, 30.0, 16.0, 12.0, 32, 24),"
         " RenderSettings('fast'))\n"
         "frame = r.render(make_pose(look_at(np.zeros(3), [1.0, 0, 0]), np.zeros(3)))\n"
@@ -187,11 +186,10 @@ def test_a_process_that_renders_can_then_load_torchvision():
     repo = Path(__file__).resolve().parents[1]
     done = subprocess.run(
         [sys.executable, "-c", script],
-        cwd=repo,
+        cwd=repo / "tests",  # `python -c` imports from its folder: test_render_mujoco's plane_scene
         capture_output=True,
         text=True,
         timeout=240,
-        env={**__import__("os").environ, "PYTHONPATH": str(repo)},
     )
     assert done.returncode == 0 and done.stdout.startswith("ok"), (done.returncode, done.stderr[-2000:])
 
@@ -200,7 +198,7 @@ def test_auto_exposure_meters_each_frame_to_middle_grey():
     """A camera's auto-exposure: the same view in a light 2.7x dimmer comes out about as bright, each frame
     re-metered lands at middle grey, the map from the fixed frame's codes is one non-decreasing table (one
     gain on linear light, the same for each channel), and depth and instances do not change."""
-    from sim.realism import metered_ev, srgb_to_linear
+    from visynth.sim.realism import metered_ev, srgb_to_linear
 
     camera = PinholeCamera(40.0, 40.0, 32.0, 24.0, 64, 48)
     T = make_pose(look_at(np.zeros(3), [1.0, 0.1, 0]), np.zeros(3))
@@ -225,7 +223,7 @@ def test_auto_exposure_meters_each_frame_to_middle_grey():
 
 
 def test_metered_ev_takes_the_log_average_to_middle_grey():
-    from sim.realism import HIGHLIGHT_HEADROOM, auto_expose_srgb8, linear_to_srgb, metered_ev, srgb_to_linear
+    from visynth.sim.realism import HIGHLIGHT_HEADROOM, auto_expose_srgb8, linear_to_srgb, metered_ev, srgb_to_linear
 
     assert metered_ev(np.full((4, 4, 3), 0.18)) == pytest.approx(0.0, abs=1e-9)
     assert metered_ev(np.full((4, 4, 3), 0.045)) == pytest.approx(2.0)

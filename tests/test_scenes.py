@@ -2,13 +2,13 @@ import numpy as np
 import pytest
 import trimesh
 
-from base.errors import InputError
-from scenes.description import Material, Primitive, Scene, Texture
-from scenes.families import make_scene
-from scenes.geometry import object_sdf, scene_extent, signed_distance
-from scenes.io import load_scene, save_scene, scene_from_dict, scene_to_dict
-from scenes.mesh import load_mesh
-from scenes.textures import draw
+from visynth.base.errors import InputError
+from visynth.scenes.description import Material, Primitive, Scene, Texture
+from visynth.scenes.families import make_scene
+from visynth.scenes.geometry import object_sdf, scene_extent, signed_distance
+from visynth.scenes.io import load_scene, save_scene, scene_from_dict, scene_to_dict
+from visynth.scenes.mesh import load_mesh
+from visynth.scenes.textures import draw
 
 
 @pytest.mark.parametrize("family", ["indoor", "outdoor", "indoor-basic", "outdoor-basic"])

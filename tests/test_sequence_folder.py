@@ -13,13 +13,13 @@ import time
 import numpy as np
 import pytest
 
-from base.config import config_keys
-from base.errors import InputError
-from base.io import TEMP_MARK, temp_path
-from sim import sequence as fmt
-from sim.generate import GenerateConfig, generate
-from sim.render.base import RenderedFrame
+from visynth.base.config import config_keys
+from visynth.base.errors import InputError
+from visynth.base.io import TEMP_MARK, temp_path
 from visynth.cli import build_parser, main
+from visynth.sim import sequence as fmt
+from visynth.sim.generate import GenerateConfig, generate
+from visynth.sim.render.base import RenderedFrame
 
 SMALL = dict(frames=4, width=40, height=30, fps=10.0, quality="fast")
 
@@ -59,7 +59,7 @@ def test_update_meta_is_one_locked_read_modify_write(tmp_path):
 
 
 def _write_many(path, byte: bytes, times: int) -> None:
-    from base.io import atomic_write
+    from visynth.base.io import atomic_write
 
     for _ in range(times):
         atomic_write(path, byte * 1_000_000)
@@ -193,7 +193,7 @@ def test_generate_flags_are_config_keys():
 
 
 def test_image_beyond_the_gl_framebuffer_is_refused_before_any_write(tmp_path, capsys):
-    from sim.render.mujoco_backend import max_image_side
+    from visynth.sim.render.mujoco_backend import max_image_side
 
     limit = max_image_side("egl")
     assert limit >= 4096  # any GL 3 implementation; llvmpipe says 16384
@@ -211,13 +211,13 @@ def test_triton_preload_failure_is_logged(monkeypatch, caplog):
     import importlib
     import importlib.util
 
-    from sim.render import mujoco_backend
+    from visynth.sim.render import mujoco_backend
 
     def broken(name):
         raise ImportError("libtriton.so: cannot open shared object file")
 
     monkeypatch.setattr(importlib.util, "find_spec", lambda name: object())
     monkeypatch.setattr(importlib, "import_module", broken)
-    with caplog.at_level(logging.WARNING, logger="sim.render.mujoco_backend"):
+    with caplog.at_level(logging.WARNING, logger="visynth.sim.render.mujoco_backend"):
         mujoco_backend._load_triton_before_mesa()
     assert "libtriton.so" in caplog.text and "may crash" in caplog.text

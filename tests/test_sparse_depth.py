@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from base.errors import InputError
-from sim.frames import invert_pose, make_pose
-from sim.sparse.depth import (
+from visynth.base.errors import InputError
+from visynth.sim.frames import invert_pose, make_pose
+from visynth.sim.sparse.depth import (
     DEPTH_SOURCES,
     DepthContext,
     GtDepthParams,
@@ -16,7 +16,7 @@ from sim.sparse.depth import (
     sample_depth,
     vio_like_poses,
 )
-from sim.sparse.trackers import TrackedFrame
+from visynth.sim.sparse.trackers import TrackedFrame
 
 W, H = 320, 240
 K = np.array([[250.0, 0.0, 159.5], [0.0, 250.0, 119.5], [0.0, 0.0, 1.0]])

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from base.errors import InputError
-from sim.sparse.patterns import SAMPLERS, image_gradient, sample_pattern
-from sim.sparse.stats import clark_evans
-from sim.sparse.synthetic import random_texture
+from visynth.base.errors import InputError
+from visynth.sim.sparse.patterns import SAMPLERS, image_gradient, sample_pattern
+from visynth.sim.sparse.stats import clark_evans
+from visynth.sim.sparse.synthetic import random_texture
 
 H, W = 120, 160
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from helpers import handheld_config, run_cli
 
-from sim.export import export
-from sim.generate import generate
-from sim.sequence import load_sequence
-from sim.sparse.store import parse_spec, read_sparse
+from visynth.sim.export import export
+from visynth.sim.generate import generate
+from visynth.sim.sequence import load_sequence
+from visynth.sim.sparse.store import parse_spec, read_sparse
 
 INDOOR = handheld_config(frames=8, fps=10.0, width=640, height=480, seed=2, sparse=("vins:150:gt", "uniform:500"))
 
@@ -121,7 +121,7 @@ def test_void_export_reads_back(indoor, tmp_path):
         assert np.allclose(f["gt"], seq[i].depth, atol=0.5 / 256 + 1e-6)
         assert np.allclose(f["K"], seq.K) and np.allclose(f["pose"], seq.poses[i], atol=1e-8)
     # and the training loader written from the same description agrees
-    from training.datasets.void import VoidDataset
+    from visynth.training.datasets.void import VoidDataset
 
     ds = VoidDataset(tmp_path / "void", density=150, split="test")
     s = ds[2]

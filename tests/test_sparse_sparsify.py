@@ -6,12 +6,12 @@ import cv2
 import numpy as np
 import pytest
 
-from base.errors import InputError
-from sim.formats.void import read_depth_png, read_validity_png, write_depth_png, write_validity_png
-from sim.sparse import SparsifySpec, count_issues, iter_sparsify, sparsify_frames
-from sim.sparse.report import overlay_figure, statistics_figure, write_report
-from sim.sparse.sparsify import NO_DEPTH, NO_FEATURES, SHORTFALL
-from sim.sparse.synthetic import plane_sequence
+from visynth.base.errors import InputError
+from visynth.sim.formats.void import read_depth_png, read_validity_png, write_depth_png, write_validity_png
+from visynth.sim.sparse import SparsifySpec, count_issues, iter_sparsify, sparsify_frames
+from visynth.sim.sparse.report import overlay_figure, statistics_figure, write_report
+from visynth.sim.sparse.sparsify import NO_DEPTH, NO_FEATURES, SHORTFALL
+from visynth.sim.sparse.synthetic import plane_sequence
 
 NOISE_FREE = dict(
     pixel_noise_px=0.0, position_noise_m=0.0, rotation_noise_rad=0.0, position_drift_m=0.0, yaw_drift_rad=0.0
@@ -35,7 +35,7 @@ def check_frame_consistency(frame, depth_gt=None):
 
 @pytest.mark.parametrize("pattern", ["vins", "xivo"])
 def test_flat_grey_frames_give_empty_maps_and_counted_warnings(pattern, caplog):
-    caplog.set_level("INFO", logger="sim.sparse.sparsify")  # each issue is logged; the totals are reported
+    caplog.set_level("INFO", logger="visynth.sim.sparse.sparsify")  # each issue is logged; the totals are reported
     grey = [np.full((120, 160, 3), 128, np.uint8)] * 5
     depth = [np.full((120, 160), 2.0, np.float32)] * 5
     frames = sparsify_frames(grey, depth, np.array([[100.0, 0, 80], [0, 100.0, 60], [0, 0, 1]]), pattern=pattern)

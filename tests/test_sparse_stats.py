@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from sim.sparse.stats import clark_evans, frame_stats, hull_coverage, mean_nearest_neighbour
+from visynth.sim.sparse.stats import clark_evans, frame_stats, hull_coverage, mean_nearest_neighbour
 
 SHAPE = (100, 200)  # H, W
 

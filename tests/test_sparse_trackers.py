@@ -4,10 +4,10 @@ import cv2
 import numpy as np
 import pytest
 
-from base.errors import InputError
-from sim.sparse.stats import clark_evans
-from sim.sparse.synthetic import PlaneScene, plane_sequence, random_texture
-from sim.sparse.trackers import (
+from visynth.base.errors import InputError
+from visynth.sim.sparse.stats import clark_evans
+from visynth.sim.sparse.synthetic import PlaneScene, plane_sequence, random_texture
+from visynth.sim.sparse.trackers import (
     VinsParams,
     VinsTracker,
     XivoParams,

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 import torch
 
-from base.errors import InputError
-from training import align
-from training.align import AlignStatus
+from visynth.base.errors import InputError
+from visynth.training import align
+from visynth.training.align import AlignStatus
 
 
 def _frame(rng, shape=(24, 32), n_points=40, scale=2.5, shift=0.3, noise=0.0):

@@ -14,18 +14,18 @@ import pytest
 import scipy.io
 import torch
 
-from base.errors import InputError
-from sim.formats.void import write_depth_png, write_validity_png
-from sim.generate import GenerateConfig, generate
-from sim.sparse.store import read_sparse
-from training.align import AlignStatus, DepthRange
-from training.cache import CachedFrames, PrecomputeSpec, precompute
-from training.data import DataConfig
-from training.inputs import cover_size, resize_linear, resize_sparse, unit_range
-from training.mono import MonoChoice
-from training.scaffold import ScaffoldStatus
-from training.sml import InputSpec
-from training.sources import SourceConfig, open_source
+from visynth.base.errors import InputError
+from visynth.sim.formats.void import write_depth_png, write_validity_png
+from visynth.sim.generate import GenerateConfig, generate
+from visynth.sim.sparse.store import read_sparse
+from visynth.training.align import AlignStatus, DepthRange
+from visynth.training.cache import CachedFrames, PrecomputeSpec, precompute
+from visynth.training.data import DataConfig
+from visynth.training.inputs import cover_size, resize_linear, resize_sparse, unit_range
+from visynth.training.mono import MonoChoice
+from visynth.training.scaffold import ScaffoldStatus
+from visynth.training.sml import InputSpec
+from visynth.training.sources import SourceConfig, open_source
 
 SPARSE = "uniform_50_gt"
 
@@ -322,8 +322,8 @@ def test_nan_depth_mismatched_sizes_and_missing_files_are_input_errors(sequences
 
 
 def test_the_same_recipe_and_seed_give_the_same_points_in_training_and_in_eval(sequences, tmp_path):
-    from eval.run import open_frames, resolve_sparse
-    from training.sources import DatasetArg
+    from visynth.eval.run import open_frames, resolve_sparse
+    from visynth.training.sources import DatasetArg
 
     recipe = "uniform:20:gt"
     report = precompute(spec_for(visynth(sequences, recipe)), tmp_path, progress=False)

@@ -12,19 +12,19 @@ import numpy as np
 import pytest
 import scipy.io
 
-from base.errors import InputError
-from base.seeding import stream
-from sim.formats.void import write_depth_png, write_validity_png
-from training.datasets import DepthSample
-from training.datasets.nyuv2 import NYU_K, NyuV2Dataset
-from training.datasets.sparse_protocols import (
+from visynth.base.errors import InputError
+from visynth.base.seeding import stream
+from visynth.sim.formats.void import write_depth_png, write_validity_png
+from visynth.training.datasets import DepthSample
+from visynth.training.datasets.nyuv2 import NYU_K, NyuV2Dataset
+from visynth.training.datasets.sparse_protocols import (
     HarrisKMeans,
     UniformRandom,
     _snap_to_distinct,
     parse_sparse_protocol,
 )
-from training.datasets.tartanair import TARTANAIR_K, TartanAirDataset, find_sequences
-from training.datasets.void import VoidDataset
+from visynth.training.datasets.tartanair import TARTANAIR_K, TartanAirDataset, find_sequences
+from visynth.training.datasets.void import VoidDataset
 
 RNG_SEED = 7
 

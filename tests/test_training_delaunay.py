@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull, Delaunay
 
-from training.delaunay import MAX_SIDE, delaunay
+from visynth.training.delaunay import MAX_SIDE, delaunay
 
 
 def _orient(a, b, c):

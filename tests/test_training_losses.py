@@ -3,8 +3,8 @@ import math
 import pytest
 import torch
 
-from base.errors import InputError
-from training.losses import gradient_matching, l1_inverse_depth, sml_loss
+from visynth.base.errors import InputError
+from visynth.training.losses import gradient_matching, l1_inverse_depth, sml_loss
 
 
 def _example():

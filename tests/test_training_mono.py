@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from base.errors import InputError
-from training import mono
-from training.mono import make_estimator
+from visynth.base.errors import InputError
+from visynth.training import mono
+from visynth.training.mono import make_estimator
 
 H, W = 48, 64
 

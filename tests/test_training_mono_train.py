@@ -15,9 +15,9 @@ import torch
 import yaml
 from helpers import run_in_process
 
-from base.errors import InputError
-from training import mono, sml
-from training.losses import fit_scale_shift_batch, ssi_loss
+from visynth.base.errors import InputError
+from visynth.training import mono, sml
+from visynth.training.losses import fit_scale_shift_batch, ssi_loss
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -187,7 +187,7 @@ def test_trimmed_loss_is_the_mean_of_the_smallest_80_percent_of_normalised_resid
 
 
 def test_gradient_term_sums_four_scales_of_the_aligned_residual():
-    from training.losses import gradient_matching
+    from visynth.training.losses import gradient_matching
 
     target, mask = _maps(shape=(2, 32, 32))
     pred = target + 0.05 * torch.randn(target.shape, generator=torch.Generator().manual_seed(3))
@@ -226,7 +226,7 @@ def run_visynth(*args, cwd: Path) -> subprocess.CompletedProcess:
         cwd=cwd,
         capture_output=True,
         text=True,
-        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1"},
+        env={"PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1"},
     )
 
 
@@ -270,7 +270,7 @@ def test_train_mono_writes_a_checkpoint_that_carries_its_network_and_baseline(tr
     assert f"--mono visynth:{last}" in result.stdout
     network, saved = mono.load_visynth_mono(last)
     assert saved["network"] == {"encoder": "mobilenetv3_small_100", "features": 16} and saved["input_bound"] == 64
-    from training.mono_train import read_baseline
+    from visynth.training.mono_train import read_baseline
 
     baseline = read_baseline(last)
     assert baseline.shape == (32, 64) and np.all(np.isfinite(baseline))
@@ -284,7 +284,7 @@ def test_train_mono_writes_a_checkpoint_that_carries_its_network_and_baseline(tr
 
 
 def test_in_memory_frames_equal_the_frames_read_from_the_cache_file(trained):
-    from training.mono_train import AugmentConfig, MonoFrames
+    from visynth.training.mono_train import AugmentConfig, MonoFrames
 
     tmp, _ = trained
     caches = sorted((tmp / "cache").glob("mono-cache-*.h5"))
@@ -298,7 +298,7 @@ def test_in_memory_frames_equal_the_frames_read_from_the_cache_file(trained):
             assert torch.equal(a[key], b[key]), (index, key)
     assert not torch.equal(on_disk[0]["x"], on_disk[1]["x"])  # the frames differ, so equality says something
     with pytest.raises(InputError, match="data.in_memory: expected true or false"):
-        from training.mono_train import MonoDataConfig
+        from visynth.training.mono_train import MonoDataConfig
 
         MonoDataConfig.from_mapping({"sources": [{"kind": "tartanair", "root": str(tmp)}], "in_memory": "yes"}, "x")
 
@@ -306,7 +306,7 @@ def test_in_memory_frames_equal_the_frames_read_from_the_cache_file(trained):
 def test_each_epoch_draws_new_augmentations(trained):
     from types import SimpleNamespace
 
-    from training.mono_train import AugmentConfig, MonoFrames, MonoModule, load_mono_config
+    from visynth.training.mono_train import AugmentConfig, MonoFrames, MonoModule, load_mono_config
 
     tmp, _ = trained
     frames = MonoFrames(sorted((tmp / "cache").glob("mono-cache-*.h5")), (32, 64), AugmentConfig(), seed=0)
@@ -361,7 +361,7 @@ def test_eval_mono_reports_network_and_baseline_rows_and_a_figure(trained, capsy
 
 
 def test_aligned_metrics_of_an_affine_prediction_are_exact():
-    from eval.mono import align_inverse
+    from visynth.eval.mono import align_inverse
 
     depth = np.linspace(1.0, 4.0, 48 * 64).reshape(48, 64)
     valid = np.ones(depth.shape, bool)
@@ -381,8 +381,8 @@ BASIC_CONFIGS = (
 def test_the_primitive_room_runs_are_the_acceptance_recipes_on_other_data():
     """docs/mono.md compares the furnished and the primitive rooms under one recipe: each X_basic.yaml is X.yaml
     but for the worlds (indoor-basic), the data folder (runs/mono_basic), the weights and the output folders."""
-    from sim.dataset.config import load_config
-    from training.mono_train import load_mono_config
+    from visynth.sim.dataset.config import load_config
+    from visynth.training.mono_train import load_mono_config
 
     configs = ROOT / "training" / "configs"
     assert sorted(p.name for p in configs.glob("*_basic.yaml")) == sorted(BASIC_CONFIGS)

@@ -6,9 +6,9 @@ import torch
 from scipy.interpolate import griddata
 from scipy.spatial import Delaunay
 
-from base.errors import InputError
-from training import scaffold as sc
-from training.scaffold import Knots, ScaffoldStatus
+from visynth.base.errors import InputError
+from visynth.training import scaffold as sc
+from visynth.training.scaffold import Knots, ScaffoldStatus
 
 
 def _maps(rng, shape, n_points, clustered=False):
@@ -256,7 +256,7 @@ def test_bad_input_raises_input_error():
 def test_own_ties_equal_griddata_outside_cocircular_groups_and_interpolate_our_delaunay_inside():
     import matplotlib.tri as mtri
 
-    from training.delaunay import delaunay
+    from visynth.training.delaunay import delaunay
 
     rng = np.random.default_rng(21)
     shape = (240, 320)
@@ -316,7 +316,7 @@ def test_device_span_fill_equals_the_cpu_kernel():
 
 
 def test_images_wider_than_the_exact_predicates_allow_go_to_qhull(monkeypatch):
-    from training.delaunay import MAX_SIDE
+    from visynth.training.delaunay import MAX_SIDE
 
     calls = []
     real = sc.Delaunay

@@ -9,9 +9,9 @@ import pytest
 import timm
 import torch
 
-from base.errors import InputError
-from training import sml
-from training.sml import InputSpec, ScaleMapLearner, load_checkpoint, save_checkpoint
+from visynth.base.errors import InputError
+from visynth.training import sml
+from visynth.training.sml import InputSpec, ScaleMapLearner, load_checkpoint, save_checkpoint
 
 H, W = 64, 64
 
@@ -383,8 +383,8 @@ def test_seeded_construction_is_reproducible():
 
 
 def test_folding_batch_norm_keeps_the_outputs_and_leaves_no_batch_norm():
-    from training.inputs import inference_network
-    from training.sml import fold_batch_norm
+    from visynth.training.inputs import inference_network
+    from visynth.training.sml import fold_batch_norm
 
     torch.manual_seed(0)
     model = ScaleMapLearner().eval()

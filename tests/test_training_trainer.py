@@ -13,10 +13,10 @@ import pytest
 import torch
 import yaml
 
-from base.errors import InputError
-from sim.generate import GenerateConfig, generate
-from training.sml import ScaleMapLearner, load_checkpoint, read_checkpoint, save_checkpoint
-from training.trainer import TrainerConfig, load_config, resolve_precision, run_training
+from visynth.base.errors import InputError
+from visynth.sim.generate import GenerateConfig, generate
+from visynth.training.sml import ScaleMapLearner, load_checkpoint, read_checkpoint, save_checkpoint
+from visynth.training.trainer import TrainerConfig, load_config, resolve_precision, run_training
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "training" / "configs"
@@ -238,7 +238,7 @@ def test_the_command_exits_2_without_a_traceback(tmp_path):
 def test_onecycle_schedule_warms_up_to_the_learning_rate_then_anneals():
     from types import SimpleNamespace
 
-    from training.trainer import LossModule, OptimConfig
+    from visynth.training.trainer import LossModule, OptimConfig
 
     class Tiny(LossModule):
         def __init__(self, optim):

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from scenes.families import make_scene
-from scenes.geometry import signed_distance
-from sim.motion import MotionSettings, generate_trajectory
-from sim.trajectory import SplineTrajectory, fit_spline
+from visynth.scenes.families import make_scene
+from visynth.scenes.geometry import signed_distance
+from visynth.sim.motion import MotionSettings, generate_trajectory
+from visynth.sim.trajectory import SplineTrajectory, fit_spline
 
 
 def random_spline(n=14, seed=0, dt=0.4):
@@ -95,9 +95,9 @@ def test_generation_is_deterministic():
 
 
 def test_tum_round_trip_and_import_into_generate(tmp_path):
-    from sim.formats.tum import read_tum, write_tum
-    from sim.generate import GenerateConfig, generate
-    from sim.sequence import load_sequence
+    from visynth.sim.formats.tum import read_tum, write_tum
+    from visynth.sim.generate import GenerateConfig, generate
+    from visynth.sim.sequence import load_sequence
 
     scene_traj = generate_trajectory(make_scene("indoor-basic", 1), MotionSettings("handheld", 3.0), 1)
     t = np.arange(0.0, 3.0, 1 / 30)
@@ -124,8 +124,8 @@ def test_tum_round_trip_and_import_into_generate(tmp_path):
 
 
 def test_tum_errors(tmp_path):
-    from base.errors import InputError
-    from sim.formats.tum import read_tum
+    from visynth.base.errors import InputError
+    from visynth.sim.formats.tum import read_tum
 
     bad = tmp_path / "bad.txt"
     bad.write_text("0 1 2 3\n")
@@ -138,7 +138,7 @@ def test_tum_errors(tmp_path):
 def _gaze_forward(seed: int, camera: np.ndarray, frames: int, targets: np.ndarray, clear=None) -> np.ndarray:
     """The hand-held gaze from a camera standing at ``camera`` (10 Hz, 4 degrees of jitter, 3 of roll):
     the optical axis (OpenCV +z) of every frame, in the world."""
-    from sim.motion import _look_at_targets
+    from visynth.sim.motion import _look_at_targets
 
     quats = _look_at_targets(
         np.random.default_rng(seed),
@@ -171,9 +171,9 @@ def test_handheld_gaze_fixates_only_what_is_in_plain_view():
     """A picture behind a lamp shade is not filmed through it: the line-of-sight test sees the shade between
     the camera and the picture (but not the picture's own frame), and a gaze given that test never fixates
     the hidden target, however many things surround it."""
-    from scenes.description import Material, Primitive, Scene
-    from scenes.geometry import object_corners
-    from sim.motion import _line_of_sight
+    from visynth.scenes.description import Material, Primitive, Scene
+    from visynth.scenes.geometry import object_corners
+    from visynth.sim.motion import _line_of_sight
 
     camera = np.array([0.0, 0.0, 1.4])
     hidden, seen = np.array([3.0, 0.0, 1.4]), np.array([0.0, 3.0, 1.4])

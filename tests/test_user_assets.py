@@ -5,10 +5,10 @@ import pytest
 import trimesh
 import yaml
 
-from base.errors import InputError
-from scenes.families import make_scene
-from scenes.geometry import object_corners, signed_distance
-from scenes.user_assets import read_asset_dir, scatter
+from visynth.base.errors import InputError
+from visynth.scenes.families import make_scene
+from visynth.scenes.geometry import object_corners, signed_distance
+from visynth.scenes.user_assets import read_asset_dir, scatter
 
 
 def _folder(tmp_path, table):

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 from helpers import generated, run_cli
 
-from sim.formats.tum import read_tum
-from sim.frames import invert_pose, make_pose
-from sim.generate import GenerateConfig
-from sim.sequence import load_sequence, read_meta, write_meta
-from sim.sparse.depth import DepthContext
-from sim.sparse.store import parse_spec
-from sim.sparse.trackers import TruthTracker
-from vio.metrics import ate_rmse, rpe, umeyama
-from vio.params import VioParams
-from vio.source import VioDepth
+from visynth.sim.formats.tum import read_tum
+from visynth.sim.frames import invert_pose, make_pose
+from visynth.sim.generate import GenerateConfig
+from visynth.sim.sequence import load_sequence, read_meta, write_meta
+from visynth.sim.sparse.depth import DepthContext
+from visynth.sim.sparse.store import parse_spec
+from visynth.sim.sparse.trackers import TruthTracker
+from visynth.vio.metrics import ate_rmse, rpe, umeyama
+from visynth.vio.params import VioParams
+from visynth.vio.source import VioDepth
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -160,7 +160,7 @@ def test_frames_without_tracks_and_divergence_are_counted(ideal, tmp_path):
 
 
 def test_vio_spec_shorthand():
-    from base.errors import InputError
+    from visynth.base.errors import InputError
 
     assert parse_spec("vio:150") == ("vio_150", "vins", 150, "vio")
     with pytest.raises(InputError, match="--imu"):
@@ -190,7 +190,7 @@ def test_alignment_and_rpe_on_known_motions():
 
 
 def test_export_tum_writes_the_vio_beside_the_truth(ideal, tmp_path):
-    from sim.export import export
+    from visynth.sim.export import export
 
     path = export(ideal, "tum", tmp_path / "tum")
     t_gt, _ = read_tum(path)
@@ -199,8 +199,8 @@ def test_export_tum_writes_the_vio_beside_the_truth(ideal, tmp_path):
 
 
 def test_vio_is_a_source_of_the_sparsity_study(ideal):
-    from sim.sparse.sparsify import SparsifySpec
-    from training.sources import frame_groups, with_sparse
+    from visynth.sim.sparse.sparsify import SparsifySpec
+    from visynth.training.sources import frame_groups, with_sparse
 
     frames = list(with_sparse(frame_groups("visynth", ideal), SparsifySpec("truth", 40, "vio"), 0, 40))
     assert len(frames) == 40

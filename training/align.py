@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from base.errors import InputError
+from visynth.base.errors import InputError
 
 MIN_POINTS = 3
 # Relative size of the spread of z (S_zz / sum z^2) below which the normal equations count as singular.

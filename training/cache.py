@@ -34,11 +34,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from base.errors import InputError
-from base.io import atomic_path
-from training.align import MIN_POINTS, AlignStatus, DepthRange
-from training.data import DataConfig, depth_range
-from training.inputs import (
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path
+from visynth.training.align import MIN_POINTS, AlignStatus, DepthRange
+from visynth.training.data import DataConfig, depth_range
+from visynth.training.inputs import (
     NormStats,
     align_and_scaffold,
     cover_size,
@@ -50,10 +50,10 @@ from training.inputs import (
     target_inverse_depth,
     unit_range,
 )
-from training.mono import MonoChoice
-from training.scaffold import ScaffoldStatus
-from training.sml import InputSpec
-from training.sources import FrameSource, SourceConfig, open_source
+from visynth.training.mono import MonoChoice
+from visynth.training.scaffold import ScaffoldStatus
+from visynth.training.sml import InputSpec
+from visynth.training.sources import FrameSource, SourceConfig, open_source
 
 CACHE_FORMAT = "visynth-sml-cache"
 CACHE_VERSION = 2  # 2: sparse points drawn by training.sources (the seeds eval uses)

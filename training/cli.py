@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from base.cli import add_command
+from visynth.base.cli import add_command
 
 # The --mono grammar (training.mono.MONO_KINDS; written out here so that building the parser imports no torch).
 MONO_HELP = (
@@ -59,7 +59,7 @@ def _add_config_and_resume_arguments(p: argparse.ArgumentParser, config_help: st
 
 def _check_files(*named_paths: tuple[str, Path | None]) -> None:
     """Before the heavy imports, so that a mistyped path fails at once: each given (what, path) is a file."""
-    from base.errors import InputError
+    from visynth.base.errors import InputError
 
     for what, path in named_paths:
         if path is not None and not path.is_file():
@@ -85,7 +85,7 @@ def _print_trained(result, checkpoint_hint: str = "") -> None:
 
 def _run_train(args: argparse.Namespace) -> int:
     _check_config_and_resume(args)
-    from training.trainer import load_config, run_training
+    from visynth.training.trainer import load_config, run_training
 
     result = run_training(load_config(args.config), resume=args.resume, precompute_only=args.precompute_only)
     if result is None:
@@ -111,7 +111,7 @@ def _add_train_mono(sub) -> None:
 
 def _run_train_mono(args: argparse.Namespace) -> int:
     _check_config_and_resume(args)
-    from training.mono_train import load_mono_config, run_mono_training
+    from visynth.training.mono_train import load_mono_config, run_mono_training
 
     _print_trained(run_mono_training(load_mono_config(args.config), resume=args.resume), "--mono visynth:")
     return 0
@@ -155,8 +155,8 @@ def _run_infer(args: argparse.Namespace) -> int:
         ("ground-truth depth", args.gt_depth),
         ("instance ids", args.instances),
     )
-    from base.config import flag_values
-    from training.infer import infer
+    from visynth.base.config import flag_values
+    from visynth.training.infer import infer
 
     result = infer(args.checkpoint, args.image, args.sparse, args.out, **flag_values(infer, args))
     s = result.summary

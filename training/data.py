@@ -8,12 +8,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from base.config import dataclass_from_mapping
-from base.errors import InputError
-from training.align import DepthRange
-from training.mono import MonoChoice
-from training.sml import STRIDE
-from training.sources import SourceConfig
+from visynth.base.config import dataclass_from_mapping
+from visynth.base.errors import InputError
+from visynth.training.align import DepthRange
+from visynth.training.mono import MonoChoice
+from visynth.training.sml import STRIDE
+from visynth.training.sources import SourceConfig
 
 
 def load_sections(mapping: Any, where: str, **loaders) -> dict:

@@ -26,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from base.errors import InputError
-from base.io import atomic_path, atomic_write
-from training import align
-from training.data import depth_range
-from training.inputs import NetworkSize, NormStats, SmlPredictor, align_and_scaffold
-from training.mono import MonoChoice
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path, atomic_write
+from visynth.training import align
+from visynth.training.data import depth_range
+from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor, align_and_scaffold
+from visynth.training.mono import MonoChoice
 
 MM_PER_M = 1000.0
 PNG_MAX_MM = np.iinfo(np.uint16).max
@@ -52,11 +52,11 @@ def parse_intrinsics(text: str | None) -> np.ndarray | None:
     """'fx,fy,cx,cy' or a 3x3 numpy text file (VOID's K.txt) -> K."""
     if text is None:
         return None
-    from training.datasets import intrinsics_matrix
+    from visynth.training.datasets import intrinsics_matrix
 
     path = Path(text)
     if path.is_file():
-        from training.datasets.void import read_intrinsics
+        from visynth.training.datasets.void import read_intrinsics
 
         return read_intrinsics(path)
     try:
@@ -70,8 +70,8 @@ def parse_intrinsics(text: str | None) -> np.ndarray | None:
 
 def read_depth_file(path: str | os.PathLike, what: str) -> np.ndarray:
     """Metric depth from a .npy (metres) or a VOID 16-bit PNG (metres x 256)."""
-    from sim.formats.void import read_depth_png
-    from training.datasets import check_depth_finite
+    from visynth.sim.formats.void import read_depth_png
+    from visynth.training.datasets import check_depth_finite
 
     path = Path(path)
     if not path.is_file():
@@ -95,7 +95,7 @@ def sequence_frame(image: Path) -> tuple[Path, int] | None:
     beside the sequence's meta.json), else None."""
     import re
 
-    from sim.sequence import META
+    from visynth.sim.sequence import META
 
     found = re.fullmatch(r"(\d+)_left", image.stem)
     if found and image.parent.name == "image_left" and (image.parent.parent / META).is_file():
@@ -106,7 +106,7 @@ def sequence_frame(image: Path) -> tuple[Path, int] | None:
 def mono_frame_name(image: Path) -> str:
     """The name the monocular estimator gets (the stand-in seeds its errors by it): for a sequence's frame the
     name eval and training give that frame (training.sources), so the stand-in errs alike in all three."""
-    from training.sources import frame_name, mono_name, sequence_key
+    from visynth.training.sources import frame_name, mono_name, sequence_key
 
     frame = sequence_frame(image)
     if frame is None:
@@ -118,7 +118,7 @@ def mono_frame_name(image: Path) -> str:
 def read_instances(path: str | os.PathLike | None, image: Path) -> tuple[np.ndarray | None, Path | None]:
     """Instance ids for the stand-in: ``path`` (a .npy of integer ids), else the seg_left/ file of a visynth
     sequence frame the image belongs to, else none."""
-    from sim.sequence import seg_path
+    from visynth.sim.sequence import seg_path
 
     if path is None:
         frame = sequence_frame(image)
@@ -220,9 +220,9 @@ def infer(
     network_size: str | None = None,
     device: str = "cpu",
 ) -> InferResult:
-    from sim.formats.void import read_validity_png
-    from sim.sequence import write_npy, write_png
-    from training.datasets import read_rgb_image
+    from visynth.sim.formats.void import read_validity_png
+    from visynth.sim.sequence import write_npy, write_png
+    from visynth.training.datasets import read_rgb_image
 
     checkpoint, image, sparse = Path(checkpoint), Path(image), Path(sparse)
     choice = MonoChoice.parse(mono)

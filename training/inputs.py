@@ -26,16 +26,16 @@ from typing import Any
 import cv2
 import numpy as np
 
-from base.errors import InputError
-from training.align import (
+from visynth.base.errors import InputError
+from visynth.training.align import (
     MIN_POINTS,
     DepthRange,
     GlobalAlignment,
     global_align,
     sparse_inverse_depth,
 )
-from training.scaffold import ScaffoldStatus, scaffold_result
-from training.sml import STRIDE, InputSpec, stack_inputs
+from visynth.training.scaffold import ScaffoldStatus, scaffold_result
+from visynth.training.sml import STRIDE, InputSpec, stack_inputs
 
 RGB_CHANNELS = frozenset({"gradients", "grayscale", "rgb"})  # input channels made from the image
 
@@ -255,13 +255,13 @@ def inference_network(model):
     bench/sml.py times it beside VI-Depth's released forward."""
     import torch
 
-    from training.sml import fold_batch_norm
+    from visynth.training.sml import fold_batch_norm
 
     return fold_batch_norm(model).to(memory_format=torch.channels_last)
 
 
 def _train_size(data: dict, where: str) -> tuple[int, int] | None:
-    from training.data import image_size
+    from visynth.training.data import image_size
 
     value = data.get("train_size")
     return None if value is None else image_size(value, f"{where}: hyper_parameters.data.train_size")
@@ -287,7 +287,7 @@ class SmlPredictor:
         norm: NormStats | None = None,
         network_size: NetworkSize | None = None,
     ) -> None:
-        from training.sml import load_checkpoint, read_checkpoint
+        from visynth.training.sml import load_checkpoint, read_checkpoint
 
         path = Path(checkpoint)
         hyper = read_checkpoint(path).get("hyper_parameters") or {}

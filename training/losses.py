@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
-from base.errors import InputError
+from visynth.base.errors import InputError
 
 GRADIENT_WEIGHT = 0.5
 GRADIENT_SCALES = 3

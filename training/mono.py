@@ -31,10 +31,10 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from base.errors import InputError
-from base.io import atomic_path
-from base.seeding import stream
-from training import sml
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path
+from visynth.base.seeding import stream
+from visynth.training import sml
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)

@@ -39,16 +39,16 @@ import numpy as np
 import torch
 from torch import nn
 
-from base.config import dataclass_from_mapping as _from_mapping
-from base.errors import InputError
-from base.seeding import stream
-from training import sml
-from training.data import _pair, depth_range, load_sections
-from training.data import image_size as _size
-from training.inputs import cover_size, resize_linear, resize_nearest
-from training.losses import ALIGNMENTS, GRADIENT_WEIGHT, MONO_GRADIENT_SCALES, TRIM_FRACTION, ssi_loss
-from training.mono import IMAGENET_MEAN, IMAGENET_STD, MidasNetConfig, MidasSmall, save_midas_small
-from training.trainer import (
+from visynth.base.config import dataclass_from_mapping as _from_mapping
+from visynth.base.errors import InputError
+from visynth.base.seeding import stream
+from visynth.training import sml
+from visynth.training.data import _pair, depth_range, load_sections
+from visynth.training.data import image_size as _size
+from visynth.training.inputs import cover_size, resize_linear, resize_nearest
+from visynth.training.losses import ALIGNMENTS, GRADIENT_WEIGHT, MONO_GRADIENT_SCALES, TRIM_FRACTION, ssi_loss
+from visynth.training.mono import IMAGENET_MEAN, IMAGENET_STD, MidasNetConfig, MidasSmall, save_midas_small
+from visynth.training.trainer import (
     CheckpointConfig,
     LossModule,
     OptimConfig,
@@ -101,7 +101,7 @@ class MonoSource:
                 f"data source {self.kind} ({self.root}): no_surface: zero is for rendered visynth data "
                 "only (a 0 in real depth is a sensor hole, not the sky)"
             )
-        from training.sources import DATASET_KINDS
+        from visynth.training.sources import DATASET_KINDS
 
         if self.kind not in DATASET_KINDS:
             raise InputError(f"data source kind {self.kind!r} is unknown; expected one of {list(DATASET_KINDS)}")
@@ -123,7 +123,7 @@ class MonoSource:
         depth is read or made)."""
         import itertools
 
-        from training.sources import frame_groups
+        from visynth.training.sources import frame_groups
 
         options = {"density": self.density, "splits_file": self.splits_file, "sequences": self.sequences}
         groups = frame_groups(self.kind, self.root, self.split, **options)
@@ -333,7 +333,7 @@ def build_mono_cache(source: MonoSource, cache_dir, size, valid_range, seed: int
     import h5py
     from tqdm import tqdm
 
-    from base.io import atomic_path
+    from visynth.base.io import atomic_path
 
     path = mono_cache_path(cache_dir, source, size, valid_range, seed)
     if path.is_file():
@@ -384,7 +384,7 @@ def build_mono_cache(source: MonoSource, cache_dir, size, valid_range, seed: int
 
 def _augment_rgb(rgb: np.ndarray, aug: AugmentConfig, rng: np.random.Generator) -> np.ndarray:
     """Exposure, saturation, sensor noise (sim.realism, in linear light) and blur."""
-    from sim.realism import RealismSettings, expose, srgb_to_linear
+    from visynth.sim.realism import RealismSettings, expose, srgb_to_linear
 
     photons = float(rng.uniform(*aug.photons_at_white)) if aug.photons_at_white else None
     settings = RealismSettings(
@@ -592,7 +592,7 @@ class MonoDataModule(L.LightningDataModule):
 
 def aligned_absrel(pred: torch.Tensor, target_inv: torch.Tensor, valid: torch.Tensor, max_depth: float) -> torch.Tensor:
     """Per image: LS scale / shift in inverse depth, then mean |d - g| / g over pixels with a surface (batch mean)."""
-    from training.losses import fit_scale_shift_batch
+    from visynth.training.losses import fit_scale_shift_batch
 
     pred, target_inv, valid = pred.float(), target_inv.float(), valid & (target_inv > 0)
     scale, shift = fit_scale_shift_batch(pred, target_inv, valid)
@@ -669,7 +669,7 @@ class MonoModule(LossModule):
 
 def init_from(network: MidasSmall, path: Path) -> None:
     """Start from a MiDaS-small file or a train-mono checkpoint of the same architecture (strict)."""
-    from training.mono import _train_mono_checkpoint
+    from visynth.training.mono import _train_mono_checkpoint
 
     raw = sml.read_checkpoint(path) if path.suffix == ".ckpt" else sml.read_weights_file(path, "MiDaS-small weights")
     state = _train_mono_checkpoint(raw) or raw
@@ -694,7 +694,7 @@ class MonoTrainResult:
 
 
 def check_mono_resume(path: str | os.PathLike, config: MonoModelConfig) -> Path:
-    from training.mono import load_visynth_mono
+    from visynth.training.mono import load_visynth_mono
 
     path = Path(path)
     read_training_checkpoint(path, "model.init_weights")

@@ -41,8 +41,8 @@ import numba
 import numpy as np
 from scipy.spatial import Delaunay, QhullError
 
-from base.errors import InputError
-from training.delaunay import MAX_SIDE, _incircle, delaunay
+from visynth.base.errors import InputError
+from visynth.training.delaunay import MAX_SIDE, _incircle, delaunay
 
 MIN_KNOTS = 3
 

@@ -32,8 +32,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from base.errors import InputError
-from base.io import atomic_path
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path
 
 ENCODER_NAME = "tf_efficientnet_lite3"
 ENCODER_CHANNELS = (32, 48, 136, 384)  # layer1..4 outputs, strides 4 / 8 / 16 / 32

@@ -30,9 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from base.errors import InputError
-from base.seeding import stream
-from training.datasets import DepthSample, check_depth_finite
+from visynth.base.errors import InputError
+from visynth.base.seeding import stream
+from visynth.training.datasets import DepthSample, check_depth_finite
 
 DATASET_KINDS = ("void", "nyuv2", "tartanair", "visynth")  # the frame sources, one per dataset layout
 VOID_DENSITIES = (150, 500, 1500)
@@ -40,7 +40,7 @@ VOID_DENSITIES = (150, 500, 1500)
 
 def is_recipe(sparse: str | None) -> bool:
     """A sim.sparse recipe PATTERN:POINTS[:SOURCE] (a stored set's name or a protocol has no such form)."""
-    from sim.sparse.sparsify import PATTERNS
+    from visynth.sim.sparse.sparsify import PATTERNS
 
     return sparse is not None and ":" in sparse and sparse.partition(":")[0] in PATTERNS
 
@@ -181,7 +181,7 @@ class FrameGroup:
 def find_visynth_sequences(root: str | Path, split: str | None = None, notes: list[str] | None = None) -> list[Path]:
     """Complete visynth sequences under root (or root/<split>): every folder with a complete meta.json.
     Incomplete ones are skipped, with a line in ``notes``."""
-    from sim.sequence import read_meta
+    from visynth.sim.sequence import read_meta
 
     base = Path(root) / split if split else Path(root)
     if not base.is_dir():
@@ -211,8 +211,8 @@ def stored_sparse_sets(sequence: str | Path) -> list[str]:
 
 
 def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None) -> SourceFrame:
-    from sim.sequence import depth_path
-    from sim.sparse.store import read_sparse
+    from visynth.sim.sequence import depth_path
+    from visynth.sim.sparse.store import read_sparse
 
     frame = seq[i]
     depth_file = depth_path(seq.root, i)
@@ -258,7 +258,7 @@ def sequence_key(folder: Path, root: Path) -> str:
     """A sequence's name in frame names and sparse seeds: its path below the built dataset that holds it (the
     folder with manifest.json), else below ``root``. So DIR with ``split: train`` and DIR/train name, and
     seed, a sequence alike."""
-    from sim.dataset.manifest import MANIFEST
+    from visynth.sim.dataset.manifest import MANIFEST
 
     for base in Path(folder).parents:
         if (base / MANIFEST).is_file():
@@ -267,7 +267,7 @@ def sequence_key(folder: Path, root: Path) -> str:
 
 
 def _visynth_groups(root: Path, split: str | None, sparse_name: str | None, notes: list[str]) -> list[FrameGroup]:
-    from sim.sequence import load_sequence
+    from visynth.sim.sequence import load_sequence
 
     groups = []
     for folder in find_visynth_sequences(root, split, notes):
@@ -310,8 +310,8 @@ def frame_groups(
     if kind == "visynth":
         return _visynth_groups(root, split, stored, notes)
     if kind == "tartanair":
-        from sim.frames import tartanair_to_cv_pose
-        from training.datasets.tartanair import TartanAirDataset
+        from visynth.sim.frames import tartanair_to_cv_pose
+        from visynth.training.datasets.tartanair import TartanAirDataset
 
         data = TartanAirDataset(root, sequences)
         groups, start = [], 0
@@ -325,7 +325,7 @@ def frame_groups(
             start += len(sequence)
         return groups
     if kind == "void":
-        from training.datasets.void import VoidDataset, read_intrinsics, read_pose
+        from visynth.training.datasets.void import VoidDataset, read_intrinsics, read_pose
 
         data = VoidDataset(root, density, split)
         keys = [f.name.rsplit("/", 1)[0] for f in data.frames]
@@ -344,7 +344,7 @@ def frame_groups(
 
             groups.append(FrameGroup(key, read_intrinsics(files[0].intrinsics), len(members), frames, poses))
         return groups
-    from training.datasets.nyuv2 import NyuV2Dataset
+    from visynth.training.datasets.nyuv2 import NyuV2Dataset
 
     data = NyuV2Dataset(root, split, splits_file)
     return [
@@ -366,13 +366,13 @@ def sparse_spec(text: str, kind: str):
     """A source's ``sparse`` text -> what ``with_sparse`` draws: a SparsifySpec (a recipe) or a SparseProtocol
     (nyuv2); None when the frames carry their own points (a stored set, VOID's release)."""
     if kind == "nyuv2":
-        from training.datasets.sparse_protocols import parse_sparse_protocol
+        from visynth.training.datasets.sparse_protocols import parse_sparse_protocol
 
         return parse_sparse_protocol(text)
     if not is_recipe(text):
         return None
-    from sim.sparse.sparsify import SparsifySpec
-    from sim.sparse.store import parse_spec
+    from visynth.sim.sparse.sparsify import SparsifySpec
+    from visynth.sim.sparse.store import parse_spec
 
     _, pattern, points, source = parse_spec(text)
     return SparsifySpec(pattern, points, source)
@@ -388,7 +388,7 @@ def with_sparse(
 ) -> FrameSource:
     """The groups' frames with sparse depth drawn by ``spec``: a sim.sparse recipe (SparsifySpec) run along each
     group, or a per-frame protocol (a SparseProtocol); ``spec`` None keeps the frames' own points."""
-    from sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, iter_sparsify
+    from visynth.sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, iter_sparsify
 
     total = sum(g.length for g in groups)
     length = min(total, max_frames) if max_frames else total

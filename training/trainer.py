@@ -24,18 +24,18 @@ from typing import Any
 import lightning as L
 import torch
 
-from base.config import dataclass_from_mapping
-from base.errors import InputError
-from training import sml
-from training.cache import (
+from visynth.base.config import dataclass_from_mapping
+from visynth.base.errors import InputError
+from visynth.training import sml
+from visynth.training.cache import (
     CachedFrames,
     PrecomputeSpec,
     cache_path,
     precompute,
     read_cache_report,
 )
-from training.data import DataConfig, load_sections
-from training.losses import GRADIENT_SCALES, GRADIENT_WEIGHT, sml_loss
+from visynth.training.data import DataConfig, load_sections
+from visynth.training.losses import GRADIENT_SCALES, GRADIENT_WEIGHT, sml_loss
 
 CHECKPOINT_DIR = "checkpoints"
 SCHEDULES = ("step", "onecycle")
@@ -199,7 +199,7 @@ class TrainConfig:
 
 def read_config_file(path: str | os.PathLike, what: str, from_mapping):
     """A YAML config file -> ``from_mapping(mapping, str(path))``, every error message starting with the path."""
-    from base.io import read_yaml_mapping
+    from visynth.base.io import read_yaml_mapping
 
     path = Path(path)
     mapping = read_yaml_mapping(path, what)

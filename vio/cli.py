@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from base.cli import add_command, add_overwrite_argument, add_quiet_argument, add_sequence_argument
+from visynth.base.cli import add_command, add_overwrite_argument, add_quiet_argument, add_sequence_argument
 
 
 def register(sub) -> None:
@@ -43,9 +43,9 @@ def register(sub) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from base.io import read_yaml_mapping
-    from sim.sparse.store import sparsify_sequence
-    from vio.params import VioParams
+    from visynth.base.io import read_yaml_mapping
+    from visynth.sim.sparse.store import sparsify_sequence
+    from visynth.vio.params import VioParams
 
     params = VioParams.from_file(args.params, init=args.init)
     tracker_params = read_yaml_mapping(args.tracker_params, "tracker params file") if args.tracker_params else None

@@ -34,9 +34,9 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, L, V, X
 
-from sim.frames import invert_pose
-from vio.inputs import VioInputs
-from vio.params import VioParams
+from visynth.sim.frames import invert_pose
+from visynth.vio.inputs import VioInputs
+from visynth.vio.params import VioParams
 
 
 @dataclass(frozen=True)

@@ -25,10 +25,10 @@ import numpy as np
 from gtsam.symbol_shorthand import L, X
 from scipy.spatial.transform import Rotation
 
-from sim.frames import invert_pose, make_pose
-from vio.estimator import State
-from vio.inputs import VioInputs
-from vio.params import VioParams
+from visynth.sim.frames import invert_pose, make_pose
+from visynth.vio.estimator import State
+from visynth.vio.inputs import VioInputs
+from visynth.vio.params import VioParams
 
 
 class VisualInertialInit:

@@ -14,12 +14,12 @@ import gtsam
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from base.errors import InputError
-from imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv, read_imu_yaml
-from imu_synth.params import ImuParams
-from sim.frames import invert_pose, make_pose
-from sim.sequence import read_meta
-from vio.params import VioParams
+from visynth.base.errors import InputError
+from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv, read_imu_yaml
+from visynth.imu_synth.params import ImuParams
+from visynth.sim.frames import invert_pose, make_pose
+from visynth.sim.sequence import read_meta
+from visynth.vio.params import VioParams
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from sim.frames import invert_pose, make_pose
+from visynth.sim.frames import invert_pose, make_pose
 
 
 @dataclass(frozen=True)

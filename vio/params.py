@@ -11,9 +11,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from base.config import dataclass_from_mapping
-from base.errors import InputError
-from base.io import read_yaml_mapping
+from visynth.base.config import dataclass_from_mapping
+from visynth.base.errors import InputError
+from visynth.base.io import read_yaml_mapping
 
 INITS = ("gt", "visual-inertial")
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vio.metrics import ate_rmse, path_length, rpe
+from visynth.vio.metrics import ate_rmse, path_length, rpe
 
 
 def _bins(values: np.ndarray, rel: np.ndarray, err: np.ndarray, edges) -> list[dict]:
@@ -29,7 +29,7 @@ def _bins(values: np.ndarray, rel: np.ndarray, err: np.ndarray, edges) -> list[d
 
 
 def build_report(src) -> dict:
-    from vio.source import AGE_BINS, DEPTH_BINS_M
+    from visynth.vio.source import AGE_BINS, DEPTH_BINS_M
 
     inputs, p, c = src.inputs, src.params, src.vio.counters
     done = np.all(np.isfinite(src.poses.reshape(len(src.poses), -1)), axis=1)
@@ -133,7 +133,7 @@ def plot_report(src, report: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from vio.metrics import umeyama
+    from visynth.vio.metrics import umeyama
 
     fig, ax = plt.subplots(2, 2, figsize=(11, 8))
     done = np.all(np.isfinite(src.poses.reshape(len(src.poses), -1)), axis=1)

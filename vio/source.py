@@ -17,14 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from base.errors import InputError
-from base.io import atomic_path
-from sim.formats.tum import write_tum
-from sim.frames import invert_pose
-from sim.sparse.depth import DepthContext, PointDepths
-from vio.estimator import State, Vio
-from vio.inputs import load_inputs
-from vio.params import VioParams
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path
+from visynth.sim.formats.tum import write_tum
+from visynth.sim.frames import invert_pose
+from visynth.sim.sparse.depth import DepthContext, PointDepths
+from visynth.vio.estimator import State, Vio
+from visynth.vio.inputs import load_inputs
+from visynth.vio.params import VioParams
 
 DEPTH_BINS_M = (0.0, 1.0, 2.0, 4.0, 8.0, np.inf)
 AGE_BINS = (1, 5, 10, 20, 50, np.iinfo(np.int64).max)
@@ -51,7 +51,7 @@ class VioDepth:
             )
         self.vio = Vio(self.inputs, params)
         if params.init == "visual-inertial":
-            from vio.init import VisualInertialInit
+            from visynth.vio.init import VisualInertialInit
 
             self._initialiser = VisualInertialInit(self.inputs, params)
         self.poses = np.full((len(seq.times), 4, 4), np.nan)
@@ -119,7 +119,7 @@ class VioDepth:
         return PointDepths(depth, kept, dropped)
 
     def finish(self) -> None:
-        from vio.report import build_report, plot_report
+        from visynth.vio.report import build_report, plot_report
 
         report = build_report(self)
         self.report = report

@@ -1,7 +1,7 @@
 """The ``visynth`` command: the one place that registers every package's subcommands (docs/design.md §2).
 
 Each package's ``cli.py`` adds the commands for the objects it owns and imports only packages below it; this
-module, at the top of the dependency picture, wires them together. User errors (``base.errors.InputError``
+module, at the top of the dependency picture, wires them together. User errors (``visynth.base.errors.InputError``
 and its subclasses) end in one message and exit status 2, without a traceback.
 """
 
@@ -10,13 +10,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-import eval.cli
-import imu_synth.cli
-import sim.cli
-import sim.dataset.cli
-import training.cli
-import vio.cli
-from base.errors import InputError
+import visynth.eval.cli
+import visynth.imu_synth.cli
+import visynth.sim.cli
+import visynth.sim.dataset.cli
+import visynth.training.cli
+import visynth.vio.cli
+from visynth.base.errors import InputError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -25,12 +25,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="synthetic visual-inertial depth data and the ScaleMapLearner training/evaluation harness",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    imu_commands = imu_synth.cli.register(sub)  # `imu allan` acts on IMU files ...
-    sim.cli.register(sub, imu_commands)  # ... `imu synth|check` on sequences, so sim adds those
-    sim.dataset.cli.register(sub)
-    vio.cli.register(sub)
-    training.cli.register(sub)
-    eval.cli.register(sub)
+    imu_commands = visynth.imu_synth.cli.register(sub)  # `imu allan` acts on IMU files ...
+    visynth.sim.cli.register(sub, imu_commands)  # ... `imu synth|check` on sequences, so sim adds those
+    visynth.sim.dataset.cli.register(sub)
+    visynth.vio.cli.register(sub)
+    visynth.training.cli.register(sub)
+    visynth.eval.cli.register(sub)
     return parser
 
 

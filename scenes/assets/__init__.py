@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from scenes.description import Material, Primitive
-from scenes.materials import draw_material
+from visynth.scenes.description import Material, Primitive
+from visynth.scenes.materials import draw_material
 
 
 def whole(object_name: str) -> str:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenes.assets import Asset, Builder, Palette, Surface
+from visynth.scenes.assets import Asset, Builder, Palette, Surface
 
 U = np.random.Generator
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenes.assets import Asset, Builder, Palette
+from visynth.scenes.assets import Asset, Builder, Palette
 
 U = np.random.Generator
 

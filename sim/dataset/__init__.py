@@ -1,8 +1,8 @@
 """Whole datasets: many scenes and sequences, scene-disjoint splits, a manifest, local or Ray execution.
 
-    from sim.dataset.config import load_config, preset_path
-    from sim.dataset.build import build
-    from sim.dataset.verify import verify_dataset
+    from visynth.sim.dataset.config import load_config, preset_path
+    from visynth.sim.dataset.build import build
+    from visynth.sim.dataset.verify import verify_dataset
 
     config = load_config("my-dataset.yaml")          # or load_config(preset_path("tartanair-style"))
     summary = build(config, "data/pretrain", workers=4, executor="local")

@@ -22,13 +22,13 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from base.errors import InputError
-from base.io import remove_temp_files
-from base.seeding import stream
-from sim.dataset.config import DatasetConfig, FamilySpec
-from sim.dataset.executors import make_executor
-from sim.dataset.manifest import MANIFEST, Manifest, SequenceRecord, load_manifest, manifest_path
-from sim.sequence import config_hash, read_meta
+from visynth.base.errors import InputError
+from visynth.base.io import remove_temp_files
+from visynth.base.seeding import stream
+from visynth.sim.dataset.config import DatasetConfig, FamilySpec
+from visynth.sim.dataset.executors import make_executor
+from visynth.sim.dataset.manifest import MANIFEST, Manifest, SequenceRecord, load_manifest, manifest_path
+from visynth.sim.sequence import config_hash, read_meta
 
 LOCK = ".build.lock"
 
@@ -75,9 +75,9 @@ def _generate_dict(
     scene_id: str = "",
     sequence_id: str = "",
 ) -> dict:
-    from imu_synth.errors import ImuInputError
-    from sim.dataset.camera import apply
-    from sim.generate import GenerateConfig
+    from visynth.imu_synth.errors import ImuInputError
+    from visynth.sim.dataset.camera import apply
+    from visynth.sim.generate import GenerateConfig
 
     d = {
         **dict(config.generate),
@@ -106,8 +106,8 @@ def _generate_dict(
 
 def _check_inputs(fam: FamilySpec) -> None:
     """Files the family names must exist before anything runs (a corrupt one fails at its sequences)."""
-    from imu_synth.errors import ImuInputError
-    from imu_synth.params import load_imu_params
+    from visynth.imu_synth.errors import ImuInputError
+    from visynth.imu_synth.params import load_imu_params
 
     for m in fam.meshes:
         if not Path(m).is_file():

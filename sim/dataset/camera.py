@@ -18,9 +18,9 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from base.config import dataclass_from_mapping
-from base.errors import InputError
-from base.seeding import stream
+from visynth.base.config import dataclass_from_mapping
+from visynth.base.errors import InputError
+from visynth.base.seeding import stream
 
 
 def _range(value: Any, where: str, lo: float, hi: float) -> tuple[float, float]:

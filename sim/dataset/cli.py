@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from base.cli import add_command, add_command_group, add_quiet_argument, add_workers_argument
+from visynth.base.cli import add_command, add_command_group, add_quiet_argument, add_workers_argument
 
 
 def register(subparsers) -> None:
@@ -54,8 +54,8 @@ def register(subparsers) -> None:
 
 
 def _run_build(args: argparse.Namespace) -> int:
-    from sim.dataset.build import build
-    from sim.dataset.config import load_config, preset_path
+    from visynth.sim.dataset.build import build
+    from visynth.sim.dataset.config import load_config, preset_path
 
     config = load_config(args.config if args.config is not None else preset_path(args.preset))
     s = build(
@@ -77,8 +77,8 @@ def _run_build(args: argparse.Namespace) -> int:
 
 
 def _run_info(args: argparse.Namespace) -> int:
-    from base.errors import InputError
-    from sim.dataset.info import contact_sheet, dataset_info, format_info
+    from visynth.base.errors import InputError
+    from visynth.sim.dataset.info import contact_sheet, dataset_info, format_info
 
     info = dataset_info(args.dataset)
     print(format_info(info))
@@ -92,7 +92,7 @@ def _run_info(args: argparse.Namespace) -> int:
 
 
 def _run_verify(args: argparse.Namespace) -> int:
-    from sim.dataset.verify import verify_dataset
+    from visynth.sim.dataset.verify import verify_dataset
 
     report = verify_dataset(args.dataset, pairs=args.pairs, workers=args.workers)
     if report.ok:

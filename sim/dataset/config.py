@@ -17,8 +17,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from base.config import dataclass_from_mapping
-from base.errors import InputError
+from visynth.base.config import dataclass_from_mapping
+from visynth.base.errors import InputError
 
 # GenerateConfig keys the dataset sets itself; the rest may be passed through ``generate:``.
 MANAGED_KEYS = frozenset(
@@ -44,7 +44,7 @@ _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")  # safe as a folder name
 def _preset_files():
     # Package data (pyproject's package-data), found through the import system: a source checkout and an
     # installed wheel both have it; setuptools installs packages as folders, so these are real files.
-    return resources.files("sim.dataset").joinpath("presets")
+    return resources.files("visynth.sim.dataset").joinpath("presets")
 
 
 def preset_names() -> list[str]:
@@ -58,7 +58,7 @@ def preset_path(name: str) -> Path:
 
 
 def generate_fields() -> frozenset[str]:
-    from sim.generate import GenerateConfig
+    from visynth.sim.generate import GenerateConfig
 
     return frozenset(f.name for f in dataclasses.fields(GenerateConfig))
 
@@ -113,9 +113,9 @@ class FamilySpec:
     camera: Any = None  # sim.dataset.camera.CameraDistribution (hfov, resolution, realism drawn per sequence)
 
     def __post_init__(self) -> None:
-        from scenes.families import FAMILIES
-        from sim.motion import GENERATORS
-        from sim.render.base import BACKENDS
+        from visynth.scenes.families import FAMILIES
+        from visynth.sim.motion import GENERATORS
+        from visynth.sim.render.base import BACKENDS
 
         where = f"families[{self.name or self.family}]"
         if self.family not in FAMILIES:
@@ -137,7 +137,7 @@ class FamilySpec:
         if isinstance(self.generate, dict):
             object.__setattr__(self, "generate", _generate_overrides(self.generate, f"{where}: generate"))
         if self.camera is not None:
-            from sim.dataset.camera import CameraDistribution
+            from visynth.sim.dataset.camera import CameraDistribution
 
             object.__setattr__(self, "camera", CameraDistribution.from_dict(self.camera, f"{where}: camera"))
 
@@ -161,7 +161,7 @@ class DatasetConfig:
     camera: Any = None  # every family's camera distribution, unless the family gives its own
 
     def __post_init__(self) -> None:
-        from sim.render.base import QUALITIES
+        from visynth.sim.render.base import QUALITIES
 
         fams = tuple(FamilySpec(**f) if isinstance(f, dict) else f for f in self.families)
         if not fams:
@@ -192,7 +192,7 @@ class DatasetConfig:
         if isinstance(self.generate, dict):
             object.__setattr__(self, "generate", _generate_overrides(self.generate, "generate"))
         if self.camera is not None:
-            from sim.dataset.camera import CameraDistribution
+            from visynth.sim.dataset.camera import CameraDistribution
 
             object.__setattr__(self, "camera", CameraDistribution.from_dict(self.camera, "camera"))
 
@@ -240,7 +240,7 @@ class DatasetConfig:
                 raise InputError(f"{source}: families[{i}] must be a mapping with at least `family` and `scenes`")
             fam = dict(fam)
             if base_dir is not None:  # workers (Ray: on other machines) may run in another folder
-                from imu_synth.params import preset_names as imu_presets
+                from visynth.imu_synth.params import preset_names as imu_presets
 
                 fam["meshes"] = [_relative_to(base_dir, m) for m in _strings(fam.get("meshes"), f"{source}: meshes")]
                 fam["imu"] = [
@@ -257,7 +257,7 @@ def _relative_to(base_dir: Path, path: str) -> str:
 
 
 def load_config(path: str | Path) -> DatasetConfig:
-    from base.io import read_yaml_mapping
+    from visynth.base.io import read_yaml_mapping
 
     path = Path(path)
     d = read_yaml_mapping(path, "dataset config file")

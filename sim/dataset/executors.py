@@ -22,19 +22,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from base.errors import InputError
-from sim.dataset.manifest import SequenceRecord, write_checksums
+from visynth.base.errors import InputError
+from visynth.sim.dataset.manifest import SequenceRecord, write_checksums
 
 EXECUTORS = ("local", "ray")
-
-
-def source_checkout() -> Path | None:
-    """The folder holding visynth's packages when it runs from a source checkout (Ray tasks then need it on
-    their PYTHONPATH); None for an installed visynth, which the nodes import from their own environment."""
-    import sim
-
-    root = Path(sim.__file__).resolve().parents[1]
-    return root if (root / "pyproject.toml").is_file() else None
 
 
 @dataclass(frozen=True)
@@ -50,7 +41,7 @@ class Outcome:
 def run_sequence(root: str, record: SequenceRecord) -> Outcome:
     """Make one sequence (resuming whatever is on disk) and its checksum list. Never raises."""
     try:
-        from sim.generate import GenerateConfig, generate
+        from visynth.sim.generate import GenerateConfig, generate
 
         config = GenerateConfig.from_dict(record.generate, source=record.id)
         result = generate(config, record.path(Path(root)), overwrite=False, progress=False)  # sparse sets too
@@ -160,8 +151,9 @@ def check_ray_address(address: str) -> None:
 class RayExecutor:
     """Ray tasks, one sequence each, on an existing cluster (``address``) or a local instance.
 
-    The cluster's nodes must see the output folder and the visynth code at the same paths (a shared file
-    system), or have visynth installed; from a source checkout, ``PYTHONPATH`` is set to it for the tasks.
+    The cluster's nodes must see the output folder at the same path (a shared file system) and have visynth
+    installed in the same environment path (a wheel, or ``pip install -e`` of a shared checkout): the
+    ``visynth.*`` packages import only through an installation.
     """
 
     def __init__(self, workers: int | None, address: str | None):
@@ -173,9 +165,7 @@ class RayExecutor:
                 "(pip install ray), or use --executor local"
             ) from None
         self._ray = ray
-        code = source_checkout()
-        path = os.pathsep.join(p for p in (code and str(code), os.environ.get("PYTHONPATH")) if p)
-        env = {"PYTHONPATH": path} if path else {}
+        env = {}
         for name in ("MUJOCO_GL", "PYOPENGL_PLATFORM"):
             if name in os.environ:
                 env[name] = os.environ[name]

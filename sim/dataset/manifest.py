@@ -17,8 +17,8 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from base.errors import InputError
-from base.io import TEMP_MARK, atomic_write
+from visynth.base.errors import InputError
+from visynth.base.io import TEMP_MARK, atomic_write
 
 MANIFEST = "manifest.json"
 FORMAT = "visynth-dataset"

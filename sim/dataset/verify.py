@@ -15,8 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
-from base.errors import InputError
-from sim.dataset.manifest import Manifest, SequenceRecord, file_sha256, load_manifest, read_checksums, sequence_files
+from visynth.base.errors import InputError
+from visynth.sim.dataset.manifest import (
+    Manifest,
+    SequenceRecord,
+    file_sha256,
+    load_manifest,
+    read_checksums,
+    sequence_files,
+)
 
 MAX_MEDIAN_REL_ERROR = 1e-3  # agreeing data gives ~1e-7 (float32 depth); a 5 % focal error gives > 1.5e-3
 MIN_OVERLAP = 0.3  # a pair whose frames share less than this is not informative (fast turn, sky)
@@ -108,7 +115,7 @@ def _names(items: list[str], limit: int = 5) -> str:
 
 def check_sequence(root: Path, r: SequenceRecord, pairs: int) -> list[str]:
     """Every problem of one sequence, each a line naming it."""
-    from sim import sequence as fmt
+    from visynth.sim import sequence as fmt
 
     if r.status != "complete":
         why = f": {r.error}" if r.error else ""
@@ -147,7 +154,7 @@ def check_sequence(root: Path, r: SequenceRecord, pairs: int) -> list[str]:
             )
     if len(seq) != r.frames:
         problems.append(f"{r.id}: times.txt / pose_left.txt have {len(seq)} rows, expected {r.frames}")
-    from sim.generate import missing_sparse_sets
+    from visynth.sim.generate import missing_sparse_sets
 
     lost = missing_sparse_sets(base, r.generate.get("sparse", []))
     if lost:

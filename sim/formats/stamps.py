@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from base.errors import InputError
+from visynth.base.errors import InputError
 
 EPOCH_OFFSET_NS = 1_700_000_000_000_000_000  # 2023-11-14T22:13:20Z; every exported stamp has 19 digits
 MIN_STAMP_NS = 1_000_000_000  # 1 s: below it ROS reads "unset"/garbage and names have < 10 digits

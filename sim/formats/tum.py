@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from base.errors import InputError
-from base.io import atomic_write
-from sim.frames import make_pose
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_write
+from visynth.sim.frames import make_pose
 
 
 def read_tum(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:

@@ -12,9 +12,9 @@ from typing import Protocol
 
 import numpy as np
 
-from base.errors import InputError
-from scenes.description import Scene
-from sim.camera import PinholeCamera
+from visynth.base.errors import InputError
+from visynth.scenes.description import Scene
+from visynth.sim.camera import PinholeCamera
 
 QUALITIES = ("fast", "default")
 ENGINES = ("cycles", "eevee", "workbench")  # Blender's; MuJoCo has one rasteriser
@@ -25,8 +25,8 @@ METER_KEY = (
 
 # name -> "module:Class", imported on first use so that an optional back-end (bpy) costs nothing unused.
 BACKENDS = {
-    "mujoco": "sim.render.mujoco_backend:MujocoRenderer",
-    "blender": "sim.render.blender_backend:BlenderRenderer",
+    "mujoco": "visynth.sim.render.mujoco_backend:MujocoRenderer",
+    "blender": "visynth.sim.render.blender_backend:BlenderRenderer",
 }
 
 

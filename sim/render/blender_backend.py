@@ -55,17 +55,17 @@ from pathlib import Path
 
 import numpy as np
 
-from base.errors import InputError
-from base.seeding import stream
-from scenes.description import Primitive, Scene, TriangleMesh
-from scenes.geometry import object_sdf, scene_extent
-from scenes.lighting import illuminant_rgb
-from scenes.tessellate import box_surface
-from scenes.textures import draw, draw_all, height
-from sim.camera import PinholeCamera
-from sim.frames import cv_to_gl_pose
-from sim.realism import linear_to_srgb_uint8, metered_ev, white_balance_gains
-from sim.render.base import RenderedFrame, RenderSettings
+from visynth.base.errors import InputError
+from visynth.base.seeding import stream
+from visynth.scenes.description import Primitive, Scene, TriangleMesh
+from visynth.scenes.geometry import object_sdf, scene_extent
+from visynth.scenes.lighting import illuminant_rgb
+from visynth.scenes.tessellate import box_surface
+from visynth.scenes.textures import draw, draw_all, height
+from visynth.sim.camera import PinholeCamera
+from visynth.sim.frames import cv_to_gl_pose
+from visynth.sim.realism import linear_to_srgb_uint8, metered_ev, white_balance_gains
+from visynth.sim.render.base import RenderedFrame, RenderSettings
 
 INSTALL_HINT = "pip install bpy==5.0.1 (or pip install 'visynth[blender]'); bpy 5.0.1 needs numpy < 2"
 ENGINES = {"cycles": "CYCLES", "eevee": "BLENDER_EEVEE", "workbench": "BLENDER_WORKBENCH"}

@@ -25,15 +25,15 @@ import threading
 
 import numpy as np
 
-from base.errors import InputError
-from scenes.description import Light, Scene, TriangleMesh
-from scenes.geometry import scene_extent
-from scenes.tessellate import box_surface
-from scenes.textures import draw, draw_all
-from sim.camera import PinholeCamera
-from sim.frames import cv_to_gl_pose, quat_xyzw_to_wxyz
-from sim.realism import auto_expose_srgb8, linear_to_srgb, linear_to_srgb_uint8
-from sim.render.base import RenderedFrame, RenderSettings
+from visynth.base.errors import InputError
+from visynth.scenes.description import Light, Scene, TriangleMesh
+from visynth.scenes.geometry import scene_extent
+from visynth.scenes.tessellate import box_surface
+from visynth.scenes.textures import draw, draw_all
+from visynth.sim.camera import PinholeCamera
+from visynth.sim.frames import cv_to_gl_pose, quat_xyzw_to_wxyz
+from visynth.sim.realism import auto_expose_srgb8, linear_to_srgb, linear_to_srgb_uint8
+from visynth.sim.render.base import RenderedFrame, RenderSettings
 
 
 def _load_triton_before_mesa() -> None:

@@ -4,9 +4,9 @@ Start with ``sparsify_frames`` (or ``iter_sparsify`` for long sequences): RGB fr
 + K + poses in, one ``SparseFrame`` per frame out.
 """
 
-from sim.sparse.depth import DEPTH_SOURCES, DepthContext, DepthSource, PointDepths, make_depth_source
-from sim.sparse.patterns import SAMPLERS, SampledPixels, sample_pattern
-from sim.sparse.sparsify import (
+from visynth.sim.sparse.depth import DEPTH_SOURCES, DepthContext, DepthSource, PointDepths, make_depth_source
+from visynth.sim.sparse.patterns import SAMPLERS, SampledPixels, sample_pattern
+from visynth.sim.sparse.sparsify import (
     PATTERNS,
     SAMPLED_PATTERNS,
     TRACKED_PATTERNS,
@@ -17,8 +17,16 @@ from sim.sparse.sparsify import (
     iter_sparsify,
     sparsify_frames,
 )
-from sim.sparse.stats import FrameStats, frame_stats
-from sim.sparse.trackers import TRACKERS, TrackedFrame, VinsParams, VinsTracker, XivoParams, XivoTracker, make_tracker
+from visynth.sim.sparse.stats import FrameStats, frame_stats
+from visynth.sim.sparse.trackers import (
+    TRACKERS,
+    TrackedFrame,
+    VinsParams,
+    VinsTracker,
+    XivoParams,
+    XivoTracker,
+    make_tracker,
+)
 
 __all__ = [
     "DEPTH_SOURCES",

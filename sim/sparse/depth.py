@@ -36,11 +36,11 @@ import gtsam
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from base.errors import InputError
-from base.seeding import stream
-from sim.frames import invert_pose, make_pose
-from sim.sparse.params import params_from, require_float, require_int
-from sim.sparse.trackers import TrackedFrame
+from visynth.base.errors import InputError
+from visynth.base.seeding import stream
+from visynth.sim.frames import invert_pose, make_pose
+from visynth.sim.sparse.params import params_from, require_float, require_int
+from visynth.sim.sparse.trackers import TrackedFrame
 
 
 @dataclass(frozen=True)
@@ -329,13 +329,13 @@ class DepthSourceSpec:
 # sim.sparse.store), so sim imports it only inside these two functions, when a vio source is asked for:
 # an import at module level would make ``import sim`` and ``import vio`` depend on each other.
 def _vio_params() -> type:
-    from vio.params import VioParams
+    from visynth.vio.params import VioParams
 
     return VioParams
 
 
 def _vio_source(context: DepthContext, params: Any) -> DepthSource:
-    from vio.source import VioDepth
+    from visynth.vio.source import VioDepth
 
     return VioDepth(context, params)
 

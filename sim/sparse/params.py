@@ -9,8 +9,8 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from base.config import dataclass_from_mapping
-from base.errors import InputError
+from visynth.base.config import dataclass_from_mapping
+from visynth.base.errors import InputError
 
 P = TypeVar("P")
 

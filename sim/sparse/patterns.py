@@ -23,8 +23,8 @@ from typing import Any, Callable
 import cv2
 import numpy as np
 
-from base.errors import InputError
-from sim.sparse.params import params_from, require_float, require_int
+from visynth.base.errors import InputError
+from visynth.sim.sparse.params import params_from, require_float, require_int
 
 
 @dataclass(frozen=True)

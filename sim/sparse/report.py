@@ -15,8 +15,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 
-from base.io import atomic_path
-from sim.sparse.sparsify import SparseFrame
+from visynth.base.io import atomic_path
+from visynth.sim.sparse.sparsify import SparseFrame
 
 
 def _save(fig: Figure, path: Path, dpi: int) -> Path:

@@ -22,10 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from base.config import dataclass_from_mapping
-from base.errors import InputError
-from base.seeding import stream
-from sim.sparse.depth import (
+from visynth.base.config import dataclass_from_mapping
+from visynth.base.errors import InputError
+from visynth.base.seeding import stream
+from visynth.sim.sparse.depth import (
     DEPTH_SOURCES,
     DepthContext,
     check_intrinsics,
@@ -33,10 +33,10 @@ from sim.sparse.depth import (
     make_depth_source,
     valid_depth,
 )
-from sim.sparse.params import params_dict, params_from, require_int
-from sim.sparse.patterns import SAMPLERS, sample_pattern
-from sim.sparse.stats import FrameStats, frame_stats
-from sim.sparse.trackers import TRACKER_PARAMS, make_tracker
+from visynth.sim.sparse.params import params_dict, params_from, require_int
+from visynth.sim.sparse.patterns import SAMPLERS, sample_pattern
+from visynth.sim.sparse.stats import FrameStats, frame_stats
+from visynth.sim.sparse.trackers import TRACKER_PARAMS, make_tracker
 
 log = logging.getLogger(__name__)
 

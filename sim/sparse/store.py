@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from base.errors import InputError
-from base.io import atomic_path
-from base.seeding import stream
-from sim import sequence as fmt
-from sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
-from sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, count_issues, iter_sparsify
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path
+from visynth.base.seeding import stream
+from visynth.sim import sequence as fmt
+from visynth.sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
+from visynth.sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, count_issues, iter_sparsify
 
 PROVENANCE = {
     "gt": "ground-truth rendered depth at the tracked / sampled pixel (the paper's TartanAir proxy)",
@@ -157,7 +157,7 @@ def _write_set(seq, tmp: Path, name: str, spec: SparsifySpec, report: bool, prog
     (tmp / "settings.json").write_text(json.dumps(settings, indent=1, sort_keys=True) + "\n")
     (tmp / "stats.json").write_text(json.dumps({"summary": summary, "frames": per_frame}, indent=1) + "\n")
     if report:
-        from sim.sparse.report import write_report
+        from visynth.sim.sparse.report import write_report
 
         write_report(tmp / "report", kept, lambda i: seq[i].rgb, overlay_every=max(len(seq) // 6, 1))
     return summary
@@ -165,7 +165,7 @@ def _write_set(seq, tmp: Path, name: str, spec: SparsifySpec, report: bool, prog
 
 def read_sparse(seq_dir: str | Path, name: str, index: int) -> tuple[np.ndarray, np.ndarray]:
     """(sparse depth metres, validity) of one frame of a stored sparse set."""
-    from sim.formats.void import read_depth_png, read_validity_png
+    from visynth.sim.formats.void import read_depth_png, read_validity_png
 
     folder = Path(seq_dir) / "sparse" / name
     if not folder.is_dir():

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sim.frames import make_pose
+from visynth.sim.frames import make_pose
 
 
 def random_texture(size: int, rng: np.random.Generator, blur_px: float = 1.5, blobs: bool = False) -> np.ndarray:

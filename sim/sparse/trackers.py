@@ -29,8 +29,8 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from base.errors import InputError
-from sim.sparse.params import params_from, require_float, require_int
+from visynth.base.errors import InputError
+from visynth.sim.sparse.params import params_from, require_float, require_int
 
 
 @dataclass(frozen=True)

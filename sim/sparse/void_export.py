@@ -34,12 +34,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from base.errors import InputError
-from base.io import atomic_path, atomic_write
-from sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, stamps_ns, void_name
-from sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
-from sim.sequence import Sequence, image_path, load_sequence
-from sim.sparse.store import read_sparse
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path, atomic_write
+from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, stamps_ns, void_name
+from visynth.sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
+from visynth.sim.sequence import Sequence, image_path, load_sequence
+from visynth.sim.sparse.store import read_sparse
 
 LISTS = ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics", "absolute_pose")
 ALWAYS_SPLITS = ("train", "test")  # KBNet's setup_dataset_void.py opens both
@@ -67,7 +67,7 @@ def _sparse_info(seq: Sequence, sparse_name: str) -> dict:
 
 def dataset_split(seq_root: Path) -> tuple[str, str] | None:
     """(split, folder name) when ``seq_root`` is a sequence of a dataset build (DIR/<split>/<scene>/<seq>)."""
-    from sim.dataset.manifest import load_manifest, manifest_path
+    from visynth.sim.dataset.manifest import load_manifest, manifest_path
 
     root = Path(seq_root).resolve()
     if len(root.parents) < 3 or not manifest_path(root.parents[2]).is_file():
@@ -154,7 +154,7 @@ def export_void_dataset(
     dataset_root: str | Path, sparse_name: str, out: str | Path, time_offset_ns: int = EPOCH_OFFSET_NS
 ) -> Path:
     """Every complete sequence of a dataset build, each in its build split."""
-    from sim.dataset.manifest import load_manifest
+    from visynth.sim.dataset.manifest import load_manifest
 
     dataset_root, out = Path(dataset_root), Path(out)
     records = [r for r in load_manifest(dataset_root).sequences if r.status == "complete"]

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from base.errors import InputError
-from sim.sequence import read_image_file
+from visynth.base.errors import InputError
+from visynth.sim.sequence import read_image_file
 
 
 @dataclass(frozen=True)

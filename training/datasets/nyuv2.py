@@ -20,10 +20,10 @@ import h5py
 import numpy as np
 import scipy.io
 
-from base.errors import InputError
-from base.seeding import stream
-from training.datasets import DepthSample, check_depth_finite, intrinsics_matrix
-from training.datasets.sparse_protocols import SparseProtocol
+from visynth.base.errors import InputError
+from visynth.base.seeding import stream
+from visynth.training.datasets import DepthSample, check_depth_finite, intrinsics_matrix
+from visynth.training.datasets.sparse_protocols import SparseProtocol
 
 # RGB camera intrinsics from the toolbox's camera_params.m (as KBNet's NYU setup copies them).
 NYU_K = intrinsics_matrix(518.85790117450188, 519.46961112127485, 325.58244941119034, 253.73616633400465)

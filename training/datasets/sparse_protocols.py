@@ -25,7 +25,7 @@ import numpy as np
 import scipy.cluster.vq
 from scipy.spatial import cKDTree
 
-from base.errors import InputError
+from visynth.base.errors import InputError
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from base.errors import InputError
-from training.datasets import DepthSample, check_depth_finite, intrinsics_matrix, read_rgb_image
+from visynth.base.errors import InputError
+from visynth.training.datasets import DepthSample, check_depth_finite, intrinsics_matrix, read_rgb_image
 
 TARTANAIR_K = intrinsics_matrix(320.0, 320.0, 320.0, 240.0)
 IMAGE_DIR, DEPTH_DIR, POSE_FILE = "image_left", "depth_left", "pose_left.txt"

@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from base.errors import InputError
-from sim.formats.void import read_depth_png, read_validity_png
-from training.datasets import DepthSample, check_depth_finite, read_rgb_image
+from visynth.base.errors import InputError
+from visynth.sim.formats.void import read_depth_png, read_validity_png
+from visynth.training.datasets import DepthSample, check_depth_finite, read_rgb_image
 
 DENSITIES = (150, 500, 1500)
 SPLITS = ("train", "test")
