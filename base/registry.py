@@ -1,0 +1,80 @@
+"""One shape for every plug-in table: a name maps to a target that is imported on first use.
+
+Back-ends, trackers, samplers, depth sources, estimators, exports and dataset kinds are each a ``Registry``.
+A target is given as ``"package.module:attribute"`` (imported when first asked for, so an optional
+dependency such as bpy costs nothing unused) or as the object itself. A package above the registry's owner
+adds its own entries with ``register`` (the VIO adds its depth source to sim's table), so the owner never
+imports it. An unknown name ends in the one message every table gives:
+``unknown <kind> 'y'; expected one of a, b, c``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Iterator
+from typing import Any, Generic, TypeVar
+
+from visynth.base.errors import InputError
+
+T = TypeVar("T")
+
+
+class Registry(Generic[T]):
+    """``kind``: what the names are (it starts the error message, e.g. "renderer")."""
+
+    def __init__(self, kind: str, entries: dict[str, str | T] | None = None):
+        self.kind = kind
+        self._entries: dict[str, str | T] = {}
+        self._loaded: dict[str, T] = {}
+        for name, target in (entries or {}).items():
+            self.register(name, target)
+
+    def register(self, name: str, target: str | T) -> None:
+        if name in self._entries and self._entries[name] != target:
+            raise ValueError(f"{self.kind} {name!r} is registered twice")
+        self._entries[name] = target
+
+    def check(self, name: str) -> str:
+        """``name`` itself, or InputError when it is not registered (nothing is imported)."""
+        if name not in self._entries:
+            raise InputError(f"unknown {self.kind} {name!r}; expected one of {', '.join(self._entries)}")
+        return name
+
+    def get(self, name: str) -> T:
+        """The target registered as ``name``, imported now if it was given by its path. A target whose module
+        cannot be imported (an optional dependency that is not installed) is an InputError that says so."""
+        target = self._entries[self.check(name)]
+        if not isinstance(target, str):
+            return target
+        if name in self._loaded:
+            return self._loaded[name]
+        module_name, _, attribute = target.partition(":")
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as e:
+            if (e.name or "").partition(".")[0] == "visynth":
+                raise  # one of our own modules is missing: a packaging bug, not the user's input
+            raise InputError(f"{self.kind} {name!r} is not available: {e}") from None
+        value = getattr(module, attribute) if attribute else module
+        self._loaded[name] = value
+        return value
+
+    def names(self) -> tuple[str, ...]:
+        return tuple(self._entries)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._entries
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __repr__(self) -> str:
+        return f"Registry({self.kind!r}, {list(self._entries)})"
+
+
+def describe(registry: Registry[Any]) -> str:
+    """The names, for help texts: ``a|b|c``."""
+    return "|".join(registry.names())

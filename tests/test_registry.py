@@ -1,0 +1,43 @@
+"""base.registry: lazy targets, the one unknown-name message, and plug-ins added from above."""
+
+import sys
+
+import pytest
+
+from visynth.base.errors import InputError
+from visynth.base.registry import Registry, describe
+
+
+def test_a_target_given_by_path_is_imported_on_first_use():
+    sys.modules.pop("json.decoder", None)  # re-imported below by the registry, not by this test
+    table = Registry("codec", {"json": "json.decoder:JSONDecoder", "plain": dict})
+    assert "json.decoder" not in sys.modules
+    import json.decoder
+
+    assert table.get("json") is json.decoder.JSONDecoder and table.get("plain") is dict
+    assert table.names() == ("json", "plain") and describe(table) == "json|plain"
+
+
+def test_an_unknown_name_gives_the_one_message():
+    table = Registry("tracker", {"vins": dict, "xivo": list})
+    with pytest.raises(InputError, match=r"^unknown tracker 'orb'; expected one of vins, xivo$"):
+        table.get("orb")
+    assert table.check("vins") == "vins"
+
+
+def test_a_missing_optional_dependency_is_input_error_and_our_own_module_is_a_bug():
+    table = Registry("renderer", {"povray": "povray_not_installed_here:Renderer"})
+    with pytest.raises(InputError, match="renderer 'povray' is not available"):
+        table.get("povray")
+    ours = Registry("renderer", {"gone": "visynth.sim.render.no_such_backend:Renderer"})
+    with pytest.raises(ModuleNotFoundError):
+        ours.get("gone")
+
+
+def test_register_from_above_and_twice_is_refused():
+    table = Registry("depth source", {"gt": dict})
+    table.register("vio", list)
+    table.register("vio", list)  # the same target again (a module imported twice) is fine
+    assert table.get("vio") is list and "vio" in table and len(table) == 2
+    with pytest.raises(ValueError, match="registered twice"):
+        table.register("vio", tuple)
