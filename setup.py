@@ -4,7 +4,7 @@ else about the project is in pyproject.toml."""
 
 from setuptools import find_packages, setup
 
-FOLDERS = ["base", "scenes", "sim", "imu_synth", "vio", "training", "eval"]  # each installs as visynth.<folder>
+FOLDERS = ["base", "scenes", "sim", "imu_synth", "vio", "training", "eval", "demo"]  # each installs as visynth.<folder>
 
 subpackages = find_packages(include=[pattern for f in FOLDERS for pattern in (f, f"{f}.*")])
 setup(

@@ -48,13 +48,14 @@ def main() -> int:
     if args.read is not None:
         root = args.read
     else:
-        from visynth.eval.demo import DemoConfig, run_demo
+        from visynth.demo.pipeline import run_demo
+        from visynth.demo.settings import DemoConfig
 
         root = args.out or Path(tempfile.mkdtemp(prefix="visynth-demo-bench-")) / "demo"
         result = run_demo(DemoConfig(out=root, profile="quick" if args.quick else "full"), progress=False)
         print(result.summary_line())
     identity = json.loads((root / "demo.json").read_text())["identity"]
-    from visynth.eval.demo import STAGES
+    from visynth.demo.pipeline import STAGES
 
     recorded = json.loads((root / "stages" / "times.json").read_text())  # stored in name order
     times = {stage: recorded[stage] for stage in STAGES if stage in recorded}

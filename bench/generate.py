@@ -17,7 +17,7 @@ so one scene would say little about the family.
 "raw" times only the renderer's render() calls for the sequence's own poses (RGB + depth + instance ids), with
 the render settings generate uses (its default auto-exposure included);
 "end to end" is the whole generate() call: scene, trajectory, renderer set-up (model, GL context, textures),
-rendering, PNG/npy encoding (sim.sequence.FrameWriter, off the render thread), atomic writes, meta.json.
+rendering, PNG/npy encoding (sim.sequence.writer.FrameWriter, off the render thread), atomic writes, meta.json.
 Python's one-time imports (MuJoCo, Mesa's GL, Triton's LLVM) and the GL set-up of the process (the driver, and
 the shader compile of the first MuJoCo context on the thread's shared GL context) are paid once per process
 before either clock starts, and printed on their own line: without that, whichever run came first would
@@ -45,7 +45,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from visynth.scenes.textures import clear_cache
 from visynth.sim.generate import GenerateConfig, build_scene, generate
 from visynth.sim.render.base import RenderSettings, open_renderer
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 
 
 def warm_up_gl(preset: str) -> None:

@@ -8,7 +8,7 @@ The loader must outrun the step it feeds.
 
 Runs on the CPU, and on CUDA too when torch.cuda.is_available() (fp32, and fp16 autocast for training there).
 Weights are random (timing does not depend on them). The loader reads a TartanAir-layout folder of 256x320
-random frames written to a temporary folder and cached by training.mono_train.build_mono_cache.
+random frames written to a temporary folder and cached by training.mono.cache.build_mono_cache.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import torch
 
 from bench.sml import time_ms
 from visynth.training.losses import ssi_loss
-from visynth.training.mono import MidasNetConfig, MidasSmall
+from visynth.training.mono.network import MidasNetConfig, MidasSmall
 
 HEIGHT, WIDTH = 256, 320
 BATCH = 8
@@ -85,7 +85,9 @@ def bench_loader(
 ) -> float:
     import cv2
 
-    from visynth.training.mono_train import AugmentConfig, MonoFrames, MonoSource, build_mono_cache
+    from visynth.training.mono.cache import build_mono_cache
+    from visynth.training.mono.config import AugmentConfig, MonoSource
+    from visynth.training.mono.dataset import MonoFrames
 
     height, width = size
     root = tmp / f"frames-{height}x{width}-{batch}"

@@ -44,7 +44,7 @@ def main() -> int:
     from visynth.eval.metrics import compute_metrics
     from visynth.eval.mono import align_inverse, parse_network
     from visynth.eval.protocols import protocol_for
-    from visynth.training.mono import make_estimator
+    from visynth.training.mono.spec import make_estimator
     from visynth.training.sources import DatasetArg, frame_groups
 
     kind, weights = parse_network(args.checkpoint)

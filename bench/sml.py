@@ -33,7 +33,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from visynth.training.inputs import inference_network
-from visynth.training.mono import midas_small_network
+from visynth.training.mono.network import midas_small_network
 from visynth.training.sml import ScaleMapLearner
 
 WIDTH, HEIGHT = 384, 288
@@ -232,7 +232,7 @@ def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
     from visynth.training.cache import CachedFrames, PrecomputeSpec, precompute
     from visynth.training.data import DataConfig
     from visynth.training.losses import sml_loss
-    from visynth.training.mono import MonoChoice
+    from visynth.training.mono.spec import MonoChoice
     from visynth.training.sml import InputSpec
     from visynth.training.sources import SourceConfig
 

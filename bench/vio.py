@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.depth import DepthContext
 from visynth.sim.sparse.trackers import VinsTracker
 from visynth.vio.params import VioParams

@@ -14,7 +14,7 @@ import numpy as np
 from tqdm import tqdm
 
 from visynth.sim.frames import invert_pose
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.depth import DepthContext
 from visynth.sim.sparse.trackers import TruthTracker
 from visynth.vio.params import VioParams

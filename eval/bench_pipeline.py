@@ -96,7 +96,7 @@ def synthetic_frame(height: int, width: int, points: int, seed: int):
     """A floor, a back wall and two boxes (metric planar depth), an RGB image, ``points`` sparse pixels and a
     monocular-like relative inverse depth (the simulated stand-in), all seeded."""
     from visynth.base.seeding import stream
-    from visynth.training.mono import SimulatedEstimator
+    from visynth.training.mono.simulated import SimulatedEstimator
 
     rng = stream(seed, "bench", "pipeline", "frame")
     rows, cols = np.mgrid[0:height, 0:width].astype(np.float64)
@@ -133,10 +133,10 @@ def bench_device(device: str, config: BenchConfig) -> DeviceTimings:
 
     from visynth.training.align import DepthRange, global_align, sparse_inverse_depth
     from visynth.training.inputs import NormStats, inference_network, normalized_inputs, unit_range
-    from visynth.training.mono import (
+    from visynth.training.mono.checkpoint import load_midas_small
+    from visynth.training.mono.network import (
         IMAGENET_MEAN,
         IMAGENET_STD,
-        load_midas_small,
         midas_small_input_size,
         midas_small_network,
     )
@@ -245,7 +245,7 @@ def format_report(results: list[DeviceTimings], config: BenchConfig) -> str:
     orin, orin_trt = _paper_column("MiDaS-s"), _paper_column("MiDaS-s-TRT")
     headers = ["stage"] + [f"{r.device} mean ms" for r in results] + [f"{r.device} median ms" for r in results]
     headers += ["paper Orin MiDaS-s", "paper Orin MiDaS-s-TRT"]
-    from visynth.training.mono import midas_small_input_size
+    from visynth.training.mono.network import midas_small_input_size
 
     net_h, net_w = midas_small_input_size(config.height, config.width)
     lines = [

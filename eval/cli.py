@@ -1,5 +1,5 @@
 """eval's subcommands: `visynth eval`, `visynth eval-mono`, `visynth study sparsity|transfer`, `visynth bench
-pipeline`, `visynth demo`.
+pipeline` (`visynth demo` is demo.cli's).
 
 ``register(sub)`` adds them to the `visynth` parser (visynth.cli wires it); handlers return an exit status and raise
 ``InputError`` for bad input (the `visynth` command prints it and exits 2). Heavy imports stay inside handlers.
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from visynth.base.cli import add_command, add_command_group, add_quiet_argument, add_seed_argument, add_workers_argument
+from visynth.base.cli import add_command, add_command_group, add_quiet_argument, add_seed_argument
 from visynth.training.cli import add_mono_argument, add_network_size_argument
 
 
@@ -18,7 +18,6 @@ def register(sub) -> None:
     _register_eval_mono(sub)
     _register_study(sub)
     _register_bench(sub)
-    _register_demo(sub)
 
 
 # The flags `visynth eval` and `visynth eval-mono` share: what to evaluate on, and where the results go.
@@ -43,44 +42,6 @@ def _add_max_frames_argument(p: argparse.ArgumentParser) -> None:
 
 def _add_out_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="output folder")
-
-
-# ------------------------------------------------------------------------------------------- demo
-
-
-def _register_demo(sub) -> None:
-    p = add_command(
-        sub,
-        "demo",
-        demo_command,
-        help="the main job: build data, train the SML, evaluate GA vs GA+SML on held-out scenes, report",
-        description="Builds a MuJoCo training set and held-out test sets (training condition, sparsity shift, and a "
-        "Blender/Cycles renderer shift when bpy is installed), checks the IMU, trains the SML, evaluates GA "
-        "against GA+SML on each test set and writes DIR/report.md and a self-contained DIR/report.html. "
-        "Re-running the same command resumes: finished stages are skipped.",
-    )
-    p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
-    p.add_argument("--quick", action="store_true", help="the smaller profile (under 5 minutes on 2 CPU cores)")
-    p.add_argument("--profile", default=None, help=argparse.SUPPRESS)  # full | quick | tiny (the tests')
-    add_mono_argument(p)
-    add_workers_argument(p, "sequences rendered at once (default: half the cores)")
-    add_seed_argument(p, "root seed of data, training and evaluation (default 0)", default=0)
-    add_quiet_argument(p, "no progress bars")
-
-
-def demo_command(args) -> int:
-    from visynth.base.errors import InputError
-    from visynth.eval.demo import DemoConfig, run_demo
-
-    if args.quick and args.profile not in (None, "quick"):
-        raise InputError(f"--quick and --profile {args.profile} contradict each other; give one")
-    profile = args.profile or ("quick" if args.quick else "full")
-    result = run_demo(
-        DemoConfig(out=args.out, profile=profile, seed=args.seed, mono=args.mono, workers=args.workers),
-        progress=not args.quiet,
-    )
-    print(result.summary_line())
-    return 0
 
 
 # ------------------------------------------------------------------------------------------- eval

@@ -9,7 +9,7 @@ Per image, over the protocol's valid ground-truth pixels (eval.protocols: depth 
     3. AbsRel = mean |d - g| / g and delta1 = share of pixels with max(d/g, g/d) < 1.25 (eval.metrics); MiDaS
        reports the complement, the share above 1.25, given here as well (delta>1.25, per cent).
 
-Beside the network, the trivial baseline: the training set's mean inverse-depth image (training.mono_train),
+Beside the network, the trivial baseline: the training set's mean inverse-depth image (training.mono.dataset),
 resized to the frame and aligned the same way. A network that has learned nothing about the image scores
 about the baseline; the ratio of the two AbsRels is the headline figure.
 """
@@ -122,8 +122,8 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
     from tqdm import tqdm
 
     from visynth.eval.protocols import protocol_for
-    from visynth.training.mono import make_estimator
-    from visynth.training.mono_train import read_baseline
+    from visynth.training.mono.checkpoint import read_baseline
+    from visynth.training.mono.spec import make_estimator
     from visynth.training.sources import DatasetArg, frame_groups
 
     dataset = DatasetArg.parse(config.dataset)

@@ -40,7 +40,7 @@ from visynth.eval.protocols import EvalProtocol, protocol_for
 from visynth.eval.reference_numbers import Setting, canonical_depth_model, matching_rows
 from visynth.eval.tables import Column, Table, metric_columns, write_text
 from visynth.training.inputs import NetworkSize, SmlPredictor
-from visynth.training.mono import MonoChoice
+from visynth.training.mono.spec import MonoChoice
 from visynth.training.sources import (
     VOID_DENSITIES,
     DatasetArg,

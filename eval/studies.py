@@ -212,7 +212,7 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
     )
     from visynth.training.align import DepthRange
     from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor
-    from visynth.training.mono import MonoChoice
+    from visynth.training.mono.spec import MonoChoice
     from visynth.training.sources import DatasetArg, frame_groups, with_sparse
 
     dataset = DatasetArg.parse(config.dataset)
@@ -417,7 +417,7 @@ def training_source(domain: Domain):
 
 
 def _train_config(config: TransferConfig, domain: Domain, progress: bool):
-    from visynth.training.mono import MonoChoice
+    from visynth.training.mono.spec import MonoChoice
     from visynth.training.sources import DatasetArg
     from visynth.training.trainer import TrainConfig
 

@@ -22,7 +22,7 @@ from PIL import Image
 
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.store import read_sparse
 
 

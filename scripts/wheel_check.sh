@@ -62,7 +62,7 @@ PY
 step "one tiny generate"
 "$V/visynth" generate --frames 2 --width 32 --height 24 --quality fast --imu euroc --quiet --out "$WORK/seq"
 "$V/python" -c "
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 s = load_sequence('$WORK/seq')
 assert len(s) == 2 and s[1].depth.shape == (24, 32) and 'imu' in s.meta
 print('wheel_check: generated', s.root, 'from the installed wheel')"

@@ -210,7 +210,7 @@ def _add_imu(imu) -> None:
 
 def _run_imu_synth(args: argparse.Namespace) -> int:
     from visynth.sim.imu import synthesize
-    from visynth.sim.sequence import read_meta
+    from visynth.sim.sequence.meta import read_meta
 
     # A re-synthesis keeps the recorded rig (extrinsics and time shift) unless a flag changes it.
     meta = read_meta(args.sequence) or {}

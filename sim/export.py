@@ -39,7 +39,9 @@ from tqdm import tqdm
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path, atomic_write
 from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, euroc_name, stamps_ns
-from visynth.sim.sequence import Sequence, image_path, load_sequence, write_png
+from visynth.sim.sequence.codec import write_png
+from visynth.sim.sequence.layout import image_path
+from visynth.sim.sequence.reader import Sequence, load_sequence
 
 FORMATS = ("euroc", "rosbag", "kalibr", "openvins", "tum", "void")
 IMU_FORMATS = ("euroc", "rosbag", "kalibr", "openvins")

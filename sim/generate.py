@@ -1,7 +1,7 @@
 """``visynth generate``: scene + trajectory + renderer -> one sequence on disk (``sim.sequence``).
 
 The pipeline is a pure function of the config: the same config and seed give byte-identical files.
-Rendering runs in this thread while ``sim.sequence.FrameWriter`` encodes and writes the previous frames on
+Rendering runs in this thread while ``sim.sequence.writer.FrameWriter`` encodes and writes the previous frames on
 its own, so PNG compression and disk overlap with the GPU / llvmpipe work. Finished frames are skipped on a
 re-run.
 """
@@ -20,10 +20,12 @@ from visynth.base.io import remove_temp_files
 from visynth.base.seeding import stream
 from visynth.scenes.families import FAMILIES, make_scene
 from visynth.scenes.io import save_scene
-from visynth.sim import sequence as fmt
 from visynth.sim.camera import PinholeCamera
 from visynth.sim.motion import GENERATORS, MotionSettings, generate_trajectory
 from visynth.sim.render.base import BACKENDS, QUALITIES, RenderSettings, check_camera, open_renderer
+from visynth.sim.sequence.layout import FORMAT_VERSION
+from visynth.sim.sequence.meta import config_hash, package_versions, read_meta, update_meta, write_meta
+from visynth.sim.sequence.writer import FrameWriter, clear_sequence, frame_done, write_poses
 
 
 @dataclass(frozen=True)
@@ -190,7 +192,7 @@ def missing_sparse_sets(out: Path, specs) -> list[str]:
     """The spec strings whose sparse set the sequence's meta.json does not list (yet)."""
     from visynth.sim.sparse.store import parse_spec
 
-    done = (fmt.read_meta(out) or {}).get("sparse", {})
+    done = (read_meta(out) or {}).get("sparse", {})
     return [text for text in specs if parse_spec(text)[0] not in done]
 
 
@@ -204,7 +206,7 @@ def _make_sparse_sets(out: Path, specs, progress: bool) -> None:
 
 def _prepare_dir(out: Path, config_d: dict, chash: str, overwrite: bool) -> bool:
     """Check the out dir; returns True when it already holds this sequence, complete."""
-    meta = fmt.read_meta(out) if out.exists() else None
+    meta = read_meta(out) if out.exists() else None
     if meta is None:
         if out.exists() and any(p for p in out.iterdir() if not p.name.startswith(".")):
             raise InputError(
@@ -217,11 +219,11 @@ def _prepare_dir(out: Path, config_d: dict, chash: str, overwrite: bool) -> bool
                 f"{out}: holds a different sequence (config hash {meta.get('config_hash')} != {chash}); "
                 "use another --out, or --overwrite to replace it"
             )
-        fmt.clear_sequence(out)
+        clear_sequence(out)
         return False
     if meta.get("status") == "complete":
         if overwrite:
-            fmt.clear_sequence(out)
+            clear_sequence(out)
             return False
         return True
     return False
@@ -238,7 +240,7 @@ class GenerateResult:
 def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, progress: bool = True) -> GenerateResult:
     out = Path(out)
     config_d = config.to_dict()
-    chash = fmt.config_hash(config_d)
+    chash = config_hash(config_d)
     if _prepare_dir(out, config_d, chash, overwrite):
         missing = missing_sparse_sets(out, config.sparse)
         if not missing:
@@ -262,7 +264,7 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
         from visynth.sim.imu import synthesize
 
         synthesize(out, config.imu, config.imu_rate, config.seed, config.t_cam_imu, config.imu_time_shift)
-    fmt.update_meta(out, status="complete")
+    update_meta(out, status="complete")
     # Sparse sets are derived from the finished frames (each written atomically); a re-run after a kill
     # in this step finds the sequence complete and makes only the sets meta.json does not list yet.
     _make_sparse_sets(out, config.sparse, progress)
@@ -284,7 +286,7 @@ def _write_sequence(
     out.mkdir(parents=True, exist_ok=True)
     remove_temp_files(out)
     meta = {
-        "format_version": fmt.FORMAT_VERSION,
+        "format_version": FORMAT_VERSION,
         "status": "in_progress",
         "config": config_d,
         "config_hash": chash,
@@ -311,17 +313,17 @@ def _write_sequence(
             "time": "seconds; frame k at times.txt[k]",
             "instance ids": "seg_left: 1-based index into scene.json objects, 0 = background",
         },
-        "versions": fmt.package_versions(),
+        "versions": package_versions(),
     }
-    fmt.write_meta(out, meta)  # first: from now on the folder is this sequence, in progress (resumable)
+    write_meta(out, meta)  # first: from now on the folder is this sequence, in progress (resumable)
     save_scene(scene, out / "scene.json")
     traj.save(out / "trajectory.json")
-    fmt.write_poses(out, times, poses)
+    write_poses(out, times, poses)
 
-    todo = [i for i in range(config.frames) if not fmt.frame_done(out, i)]
+    todo = [i for i in range(config.frames) if not frame_done(out, i)]
     if todo:
         if getattr(renderer, "device", None):
-            fmt.update_meta(out, lambda m: m["renderer"].update(device=renderer.device))
+            update_meta(out, lambda m: m["renderer"].update(device=renderer.device))
         _render_frames(_frame_source(renderer, config, traj, times), out, todo, progress)
     return todo
 
@@ -345,6 +347,6 @@ def _frame_source(renderer, config: GenerateConfig, traj, times: np.ndarray):
 def _render_frames(render, out: Path, todo: list[int], progress: bool) -> None:
     from tqdm import tqdm
 
-    with fmt.FrameWriter(out) as writer:
+    with FrameWriter(out) as writer:
         for i in tqdm(todo, desc=f"render {out.name}", unit="frame", disable=not progress):
             writer.put(i, render(i))

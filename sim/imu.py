@@ -19,8 +19,9 @@ from visynth.base.errors import InputError
 from visynth.base.io import remove_temp_files
 from visynth.base.seeding import seed_sequence
 from visynth.imu_synth.errors import ImuInputError
-from visynth.sim import sequence as fmt
 from visynth.sim.frames import make_pose
+from visynth.sim.sequence.meta import read_meta, update_meta
+from visynth.sim.sequence.reader import load_sequence
 
 DEFAULT_T_CAM_IMU = make_pose(Rotation.from_euler("z", 90, degrees=True).as_matrix(), np.array([-0.03, 0.0, -0.01]))
 
@@ -59,7 +60,7 @@ def synthesize(
     from visynth.imu_synth.simulate import simulate_imu
 
     seq_dir = Path(seq_dir)
-    meta = fmt.read_meta(seq_dir)
+    meta = read_meta(seq_dir)
     if meta is None:
         raise InputError(f"{seq_dir}: no meta.json, so not a visynth sequence")
     traj_path = seq_dir / "trajectory.json"
@@ -93,7 +94,7 @@ def synthesize(
             "IMU axes; ground truth: IMU origin and orientation in the z-up world; IMU clock t_imu = t_cam + shift"
         ),
     }
-    fmt.update_meta(seq_dir, imu=entry, T_cam_imu=entry["T_cam_imu"], timeshift_cam_imu=entry["timeshift_cam_imu"])
+    update_meta(seq_dir, imu=entry, T_cam_imu=entry["T_cam_imu"], timeshift_cam_imu=entry["timeshift_cam_imu"])
     return entry
 
 
@@ -103,7 +104,7 @@ def check(seq_dir: str | Path):
     from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv
     from visynth.imu_synth.params import read_imu_yaml
 
-    seq = fmt.load_sequence(seq_dir)
+    seq = load_sequence(seq_dir)
     if "imu" not in seq.meta:
         raise InputError(f"{seq_dir}: the sequence has no IMU; run `visynth imu synth {seq_dir} --preset P` first")
     imu = read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")

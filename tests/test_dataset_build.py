@@ -22,7 +22,8 @@ from visynth.sim.dataset.build import build
 from visynth.sim.dataset.config import load_config
 from visynth.sim.dataset.manifest import load_manifest
 from visynth.sim.dataset.verify import MAX_MEDIAN_REL_ERROR, check_pair, consistency_problem
-from visynth.sim.sequence import load_sequence, write_poses
+from visynth.sim.sequence.reader import load_sequence
+from visynth.sim.sequence.writer import write_poses
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = {
@@ -239,7 +240,7 @@ def test_depth_pose_check_fails_on_wrong_geometry(reference, tmp_path):
 def test_resume_computes_sparse_sets_an_interruption_left_out(reference, tmp_path):
     """generate() writes status complete before the sparse sets; a kill there must not lose them."""
     from visynth.sim.dataset.executors import run_sequence
-    from visynth.sim.sequence import read_meta, write_meta
+    from visynth.sim.sequence.meta import read_meta, write_meta
 
     ds = tmp_path / "ds"
     shutil.copytree(reference, ds)

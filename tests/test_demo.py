@@ -12,9 +12,10 @@ import shutil
 import pytest
 
 from visynth.base.errors import InputError
-from visynth.eval.demo import DemoConfig, load_profile, run_demo
+from visynth.demo.pipeline import run_demo
+from visynth.demo.report import DECIMALS, number
+from visynth.demo.settings import DemoConfig, load_profile
 from visynth.eval.metrics import METRIC_KEYS
-from visynth.eval.report import DECIMALS, number
 
 
 @pytest.fixture(scope="module")
@@ -137,8 +138,9 @@ def test_profiles_share_one_geometry_per_run():
 
 
 def test_stand_in_error_model_reaches_every_stage(tmp_path):
-    from visynth.eval.demo import Demo
-    from visynth.training.mono import MonoChoice, SimulatedErrors
+    from visynth.demo.settings import Demo
+    from visynth.training.mono.simulated import SimulatedErrors
+    from visynth.training.mono.spec import MonoChoice
 
     demo = Demo(DemoConfig(out=tmp_path / "d", profile="quick", seed=3), load_profile("quick"))
     errors = load_profile("quick")["stand_in_errors"]
@@ -157,7 +159,8 @@ def test_stand_in_error_model_reaches_every_stage(tmp_path):
 def test_a_training_cut_short_is_never_recorded_complete(tmp_path, monkeypatch):
     """Lightning ends fit() quietly on SIGTERM; the train stage must fail rather than hand a half-trained SML on."""
     import visynth.training.trainer
-    from visynth.eval.demo import Demo, stage_train
+    from visynth.demo.pipeline import stage_train
+    from visynth.demo.settings import Demo
     from visynth.training.trainer import TrainResult
 
     demo = Demo(DemoConfig(out=tmp_path / "d", profile="tiny"), load_profile("tiny"))

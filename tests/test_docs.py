@@ -140,7 +140,7 @@ def test_every_flag_of_every_subcommand_is_documented():
 def test_the_mono_help_names_every_kind_of_the_mono_registry():
     """`--mono`'s help is written out (the parser imports no torch); it must still say every kind there is."""
     from visynth.training.cli import MONO_HELP
-    from visynth.training.mono import MONO_KINDS
+    from visynth.training.mono.spec import ESTIMATORS
 
     named = set(re.findall(r"(?:^|\| )([a-z_]+)[:\[]", MONO_HELP))
-    assert named == set(MONO_KINDS), named ^ set(MONO_KINDS)
+    assert named == set(ESTIMATORS), named ^ set(ESTIMATORS)

@@ -19,7 +19,7 @@ from visynth.base.errors import InputError
 from visynth.sim.export import export
 from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, euroc_name, void_name
 from visynth.sim.formats.void import write_depth_png, write_validity_png
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.store import read_sparse
 
 BLANKED = 4  # a frame whose sparse set is emptied, as a tracker with nothing to track leaves it

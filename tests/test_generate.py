@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from visynth.base.errors import InputError
 from visynth.sim.generate import GenerateConfig, generate
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = dict(frames=6, fps=10.0, width=96, height=72, quality="fast")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from visynth.sim.generate import GenerateConfig, generate
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = dict(preset="indoor", trajectory="handheld", frames=3, fps=10.0, width=48, height=36, seed=5, quality="fast")

@@ -15,7 +15,7 @@ from visynth.sim.frames import make_pose
 from visynth.sim.generate import GenerateConfig, generate
 from visynth.sim.imu import DEFAULT_T_CAM_IMU
 from visynth.sim.motion import MotionSettings, generate_trajectory
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 
 T_CAM_IMU = make_pose(
     Rotation.from_euler("xyz", [10, -20, 95], degrees=True).as_matrix(), np.array([0.05, -0.03, 0.08])

@@ -17,9 +17,12 @@ from visynth.base.config import config_keys
 from visynth.base.errors import InputError
 from visynth.base.io import TEMP_MARK, temp_path
 from visynth.cli import build_parser, main
-from visynth.sim import sequence as fmt
 from visynth.sim.generate import GenerateConfig, generate
 from visynth.sim.render.base import RenderedFrame
+from visynth.sim.sequence.codec import encode_png, write_png
+from visynth.sim.sequence.layout import depth_path, seg_path
+from visynth.sim.sequence.meta import read_meta, update_meta, write_meta
+from visynth.sim.sequence.writer import FrameWriter, clear_sequence, frame_done
 
 SMALL = dict(frames=4, width=40, height=30, fps=10.0, quality="fast")
 
@@ -33,13 +36,13 @@ def seq_dir(tmp_path_factory):
 
 def _add_entries(seq, who: str, n: int) -> None:
     for k in range(n):
-        fmt.update_meta(seq, lambda m, k=k: m.setdefault("log", []).append(f"{who}{k}"))
+        update_meta(seq, lambda m, k=k: m.setdefault("log", []).append(f"{who}{k}"))
 
 
 def test_update_meta_is_one_locked_read_modify_write(tmp_path):
-    fmt.write_meta(tmp_path, {"status": "in_progress", "a": 1})
-    meta = fmt.update_meta(tmp_path, lambda m: m.update(b=2), status="complete")
-    assert meta == {"status": "complete", "a": 1, "b": 2} == fmt.read_meta(tmp_path)
+    write_meta(tmp_path, {"status": "in_progress", "a": 1})
+    meta = update_meta(tmp_path, lambda m: m.update(b=2), status="complete")
+    assert meta == {"status": "complete", "a": 1, "b": 2} == read_meta(tmp_path)
     # Two processes appending at once: the lock means neither loses the other's entries.
     ctx = multiprocessing.get_context("fork")
     procs = [ctx.Process(target=_add_entries, args=(tmp_path, who, 25)) for who in "xy"]
@@ -48,14 +51,14 @@ def test_update_meta_is_one_locked_read_modify_write(tmp_path):
     for p in procs:
         p.join()
         assert p.exitcode == 0
-    log = fmt.read_meta(tmp_path)["log"]
+    log = read_meta(tmp_path)["log"]
     assert sorted(log) == sorted(f"{w}{k}" for w in "xy" for k in range(25))
     assert not list(tmp_path.glob(f"*{TEMP_MARK}*"))
     with pytest.raises(InputError, match="does not exist"):
-        fmt.update_meta(tmp_path / "nothing", status="complete")
+        update_meta(tmp_path / "nothing", status="complete")
     (tmp_path / "empty").mkdir()
     with pytest.raises(InputError, match="no meta.json"):
-        fmt.update_meta(tmp_path / "empty", status="complete")
+        update_meta(tmp_path / "empty", status="complete")
 
 
 def _write_many(path, byte: bytes, times: int) -> None:
@@ -94,7 +97,7 @@ def test_clear_removes_the_layout_and_leftovers_but_not_a_users_files(seq_dir, t
     shutil.copytree(seq_dir, d)
     (d / "notes.txt").write_text("mine")
     temp_path(d / "imu" / "imu0.csv").write_text("half")  # a killed writer's leftover
-    fmt.clear_sequence(d)
+    clear_sequence(d)
     assert sorted(p.name for p in d.iterdir()) == ["notes.txt"]
 
 
@@ -108,29 +111,29 @@ def test_frame_writer_writes_each_frame_and_raises_a_failed_write(tmp_path):
         )
         for _ in range(7)
     ]
-    with fmt.FrameWriter(tmp_path, max_pending=2) as w:
+    with FrameWriter(tmp_path, max_pending=2) as w:
         for i, f in enumerate(frames):
             w.put(i, f)
     for i, f in enumerate(frames):
-        assert fmt.frame_done(tmp_path, i)
-        assert np.array_equal(np.load(fmt.depth_path(tmp_path, i)), f.depth)
-        assert np.array_equal(np.load(fmt.seg_path(tmp_path, i)), f.instance)
+        assert frame_done(tmp_path, i)
+        assert np.array_equal(np.load(depth_path(tmp_path, i)), f.depth)
+        assert np.array_equal(np.load(seg_path(tmp_path, i)), f.instance)
     bad = RenderedFrame(np.zeros((6, 8, 3), np.uint8), np.zeros((6, 8), np.float32), None)  # no instance ids
-    w = fmt.FrameWriter(tmp_path / "b")
+    w = FrameWriter(tmp_path / "b")
     w.put(0, bad)
     with pytest.raises(ValueError):
         w.close()
-    assert not fmt.frame_done(tmp_path / "b", 0) and not list((tmp_path / "b").rglob(f"*{TEMP_MARK}*"))
+    assert not frame_done(tmp_path / "b", 0) and not list((tmp_path / "b").rglob(f"*{TEMP_MARK}*"))
 
 
 @pytest.mark.skipif(not hasattr(os, "setpriority"), reason="per-thread nice values are Linux's")
 def test_frame_writer_runs_below_the_render_threads_priority(tmp_path):
     """The writer takes only the CPU the renderer leaves: its thread is 10 nice steps below the caller's."""
     frame = RenderedFrame(np.zeros((4, 4, 3), np.uint8), np.ones((4, 4), np.float32), np.ones((4, 4), np.int32))
-    with fmt.FrameWriter(tmp_path) as w:
+    with FrameWriter(tmp_path) as w:
         w.put(0, frame)
         deadline = time.monotonic() + 30
-        while not fmt.frame_done(tmp_path, 0):  # one frame written: the thread has set its priority
+        while not frame_done(tmp_path, 0):  # one frame written: the thread has set its priority
             assert time.monotonic() < deadline
             time.sleep(0.01)
         writer = os.getpriority(os.PRIO_PROCESS, w._thread.native_id)
@@ -150,7 +153,7 @@ def test_png_encoder_round_trips_through_libpng_and_pillow(tmp_path, shape, dtyp
     image = rng.integers(0, np.iinfo(dtype).max + 1, shape, dtype=dtype)
     image[: shape[0] // 2] = image[0]  # repeated rows and runs, as in rendered frames, besides noise
     path = tmp_path / "a.png"
-    fmt.write_png(path, image)
+    write_png(path, image)
     back = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     assert back.dtype == dtype and np.array_equal(back[..., ::-1] if image.ndim == 3 else back, image)
     assert np.array_equal(np.asarray(Image.open(path)), image)
@@ -167,10 +170,10 @@ def test_png_encoder_gives_the_same_bytes_for_the_same_image():
     rng = np.random.default_rng(3)
     image = rng.integers(0, 40, (120, 160, 3), dtype=np.uint8)
     image[40:80] = image[40]
-    first = fmt.encode_png(image)
+    first = encode_png(image)
     for _ in range(5):
-        fmt.encode_png(rng.integers(0, 256, (480, 640, 3), dtype=np.uint8))
-    assert fmt.encode_png(image) == first
+        encode_png(rng.integers(0, 256, (480, 640, 3), dtype=np.uint8))
+    assert encode_png(image) == first
 
 
 def test_imu_synth_keeps_the_recorded_time_shift(seq_dir, tmp_path, capsys):

@@ -22,7 +22,7 @@ from visynth.training.align import AlignStatus, DepthRange
 from visynth.training.cache import CachedFrames, PrecomputeSpec, precompute
 from visynth.training.data import DataConfig
 from visynth.training.inputs import cover_size, resize_linear, resize_sparse, unit_range
-from visynth.training.mono import MonoChoice
+from visynth.training.mono.spec import MonoChoice
 from visynth.training.scaffold import ScaffoldStatus
 from visynth.training.sml import InputSpec
 from visynth.training.sources import SourceConfig, open_source
@@ -317,7 +317,7 @@ def test_nan_depth_mismatched_sizes_and_missing_files_are_input_errors(sequences
         DataConfig(train=visynth(sequences / "a"), train_size=(48, 64))
     with pytest.raises(InputError, match="'sparse' is required"):
         SourceConfig(kind="nyuv2", root="x.mat", split="train")
-    with pytest.raises(InputError, match="unknown estimator"):
+    with pytest.raises(InputError, match="unknown monocular estimator 'dpt_huge'"):
         MonoChoice("dpt_huge")
 
 

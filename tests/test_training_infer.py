@@ -16,7 +16,7 @@ import visynth.cli
 from visynth.base.errors import InputError
 from visynth.sim.formats.void import write_depth_png, write_validity_png
 from visynth.training.align import DepthRange, fit_global_alignment, sparse_inverse_depth
-from visynth.training.mono import make_estimator
+from visynth.training.mono.spec import make_estimator
 from visynth.training.sml import ScaleMapLearner, save_checkpoint
 
 REPO = Path(__file__).resolve().parents[1]
@@ -314,7 +314,7 @@ def test_infer_runs_at_the_checkpoints_train_scale_by_default_and_says_so(frame,
 
 def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path):
     from visynth.sim.generate import GenerateConfig, generate
-    from visynth.sim.sequence import depth_path, image_path, seg_path
+    from visynth.sim.sequence.layout import depth_path, image_path, seg_path
 
     seq = tmp_path / "seq"
     generate(

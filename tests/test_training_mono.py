@@ -10,8 +10,18 @@ import pytest
 import torch
 
 from visynth.base.errors import InputError
-from visynth.training import mono
-from visynth.training.mono import make_estimator
+from visynth.training.mono.checkpoint import save_midas_small
+from visynth.training.mono.midas_small import MidasSmallEstimator
+from visynth.training.mono.network import (
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    MIDAS_SMALL_FILE,
+    midas_small_input_size,
+    midas_small_network,
+)
+from visynth.training.mono.pfm import read_pfm, write_pfm
+from visynth.training.mono.simulated import SimulatedEstimator
+from visynth.training.mono.spec import make_estimator
 
 H, W = 48, 64
 
@@ -27,20 +37,20 @@ def _rgb(seed: int = 0, shape=(H, W)) -> np.ndarray:
 @pytest.fixture(scope="module")
 def midas_file(tmp_path_factory):
     torch.manual_seed(0)
-    network = mono.midas_small_network().eval()
-    path = mono.save_midas_small(network, tmp_path_factory.mktemp("midas") / mono.MIDAS_SMALL_FILE)
+    network = midas_small_network().eval()
+    path = save_midas_small(network, tmp_path_factory.mktemp("midas") / MIDAS_SMALL_FILE)
     return network, path
 
 
 def test_midas_small_input_size_follows_midas_resize_rules():
-    assert mono.midas_small_input_size(480, 640) == (192, 256)
-    assert mono.midas_small_input_size(288, 384) == (192, 256)
-    assert mono.midas_small_input_size(500, 500) == (256, 256)
-    assert mono.midas_small_input_size(100, 300) == (96, 256)  # 85.3 rounds to 96
-    assert mono.midas_small_input_size(1080, 1920) == (128, 256)  # 144: round(4.5) = 4 (numpy rounds half to even)
-    assert mono.midas_small_input_size(256, 270) == (256, 256)  # 242.7 rounds up to 256, still within the bound
-    assert mono.midas_small_input_size(250, 251) == (256, 256)  # the upper bound caps 256.0 (no floor needed)
-    assert mono.midas_small_input_size(90, 1000) == (32, 256)  # 23 rounds to 32 at the least
+    assert midas_small_input_size(480, 640) == (192, 256)
+    assert midas_small_input_size(288, 384) == (192, 256)
+    assert midas_small_input_size(500, 500) == (256, 256)
+    assert midas_small_input_size(100, 300) == (96, 256)  # 85.3 rounds to 96
+    assert midas_small_input_size(1080, 1920) == (128, 256)  # 144: round(4.5) = 4 (numpy rounds half to even)
+    assert midas_small_input_size(256, 270) == (256, 256)  # 242.7 rounds up to 256, still within the bound
+    assert midas_small_input_size(250, 251) == (256, 256)  # the upper bound caps 256.0 (no floor needed)
+    assert midas_small_input_size(90, 1000) == (32, 256)  # 23 rounds to 32 at the least
 
 
 def test_midas_small_official_key_layout(midas_file):
@@ -83,10 +93,10 @@ def test_midas_small_rejects_foreign_keys(midas_file, tmp_path):
 
 def test_midas_small_network_matches_manual_preprocessing(midas_file):
     network, path = midas_file
-    estimator = mono.MidasSmallEstimator(path)
+    estimator = MidasSmallEstimator(path)
     rgb = _rgb(3, shape=(96, 128))  # runs at 192 x 256
     image = cv2.resize(rgb.astype(np.float32) / 255, (256, 192), interpolation=cv2.INTER_CUBIC)
-    image = (image - np.array(mono.IMAGENET_MEAN, np.float32)) / np.array(mono.IMAGENET_STD, np.float32)
+    image = (image - np.array(IMAGENET_MEAN, np.float32)) / np.array(IMAGENET_STD, np.float32)
     with torch.no_grad():
         raw = network(torch.from_numpy(image.transpose(2, 0, 1).copy())[None])
         expected = torch.nn.functional.interpolate(raw[:, None], size=(96, 128), mode="bicubic", align_corners=False)
@@ -156,8 +166,8 @@ def test_pfm_round_trip_one_and_three_channels(tmp_path):
     rng = np.random.default_rng(1)
     gray = rng.normal(size=(5, 7)).astype(np.float32)
     color = rng.normal(size=(4, 6, 3)).astype(np.float32)
-    assert np.array_equal(mono.read_pfm(mono.write_pfm(tmp_path / "g.pfm", gray)), gray)
-    assert np.array_equal(mono.read_pfm(mono.write_pfm(tmp_path / "c.pfm", color)), color)
+    assert np.array_equal(read_pfm(write_pfm(tmp_path / "g.pfm", gray)), gray)
+    assert np.array_equal(read_pfm(write_pfm(tmp_path / "c.pfm", color)), color)
     raw = (tmp_path / "g.pfm").read_bytes()
     assert raw.startswith(b"Pf\n7 5\n-1.0\n")
     # Rows are stored bottom-up: the first stored row is the image's last row.
@@ -168,20 +178,20 @@ def test_pfm_round_trip_one_and_three_channels(tmp_path):
 def test_pfm_big_endian_and_bad_files(tmp_path):
     image = np.arange(6, dtype=np.float32).reshape(2, 3)
     (tmp_path / "be.pfm").write_bytes(b"Pf\n3 2\n1.0\n" + np.flipud(image).astype(">f4").tobytes())
-    assert np.array_equal(mono.read_pfm(tmp_path / "be.pfm"), image)
+    assert np.array_equal(read_pfm(tmp_path / "be.pfm"), image)
     (tmp_path / "short.pfm").write_bytes(b"Pf\n3 2\n-1.0\n" + b"\0" * 8)
     with pytest.raises(InputError, match="shorter"):
-        mono.read_pfm(tmp_path / "short.pfm")
+        read_pfm(tmp_path / "short.pfm")
     (tmp_path / "not.pfm").write_bytes(b"P6\n3 2\n255\n")
     with pytest.raises(InputError, match="not a PFM"):
-        mono.read_pfm(tmp_path / "not.pfm")
+        read_pfm(tmp_path / "not.pfm")
 
 
 def test_precomputed_reads_npy_pfm_and_png_by_frame_name(tmp_path):
     rng = np.random.default_rng(2)
     maps = {name: rng.uniform(0.1, 3.0, (H, W)).astype(np.float32) for name in ("000000", "000001", "000002")}
     np.save(tmp_path / "000000.npy", maps["000000"])
-    mono.write_pfm(tmp_path / "000001.pfm", maps["000001"])
+    write_pfm(tmp_path / "000001.pfm", maps["000001"])
     png_values = np.round(maps["000002"] * 1000).astype(np.uint16)
     cv2.imwrite(str(tmp_path / "000002.png"), png_values)
     estimator = make_estimator("precomputed", folder=tmp_path, png_scale=1000.0)
@@ -208,7 +218,7 @@ def test_precomputed_depth_kind_resize_and_bad_maps(tmp_path):
     np.save(tmp_path / "wide.npy", np.ones((H, 2 * W), np.float32))
     with pytest.raises(InputError, match="128x48, image is 64x48"):
         make_estimator("precomputed", folder=tmp_path).predict(_rgb(), name="wide")
-    mono.write_pfm(tmp_path / "a.pfm", depth)
+    write_pfm(tmp_path / "a.pfm", depth)
     with pytest.raises(InputError, match="several maps"):
         make_estimator("precomputed", folder=tmp_path).predict(_rgb(), name="a")
     with pytest.raises(InputError, match="folder not found"):
@@ -256,7 +266,7 @@ def test_simulated_is_affine_related_up_to_structured_error():
 
 def test_simulated_object_pushes_scale_each_instance_separately():
     depth, instances = _scene()
-    estimator = mono.SimulatedEstimator(seed=1, scale_field=0.0, object_push=0.2, edge_blur_px=0.0, noise=0.0)
+    estimator = SimulatedEstimator(seed=1, scale_field=0.0, object_push=0.2, edge_blur_px=0.0, noise=0.0)
     out = estimator.predict(_rgb(), name="f", depth=depth, instances=instances).astype(np.float64)
     valid = depth > 0
     slopes, shifts = [], []
@@ -271,7 +281,7 @@ def test_simulated_object_pushes_scale_each_instance_separately():
             slopes.append((np.mean(out[region]) - shifts[0]) * depth[region][0])
     assert np.min(np.abs(np.diff(sorted(slopes)))) > 0.01 * np.mean(slopes)  # each object pushed differently
     # Without per-object pushes the three objects share one affine map exactly.
-    plain = mono.SimulatedEstimator(seed=1, scale_field=0.0, object_push=0.0, edge_blur_px=0.0, noise=0.0)
+    plain = SimulatedEstimator(seed=1, scale_field=0.0, object_push=0.0, edge_blur_px=0.0, noise=0.0)
     out = plain.predict(_rgb(), name="f", depth=depth, instances=instances).astype(np.float64)
     _, _, residual = _affine_fit(1.0 / depth[valid].astype(np.float64), out[valid])
     assert np.max(np.abs(residual)) < 1e-4 * np.max(np.abs(out))
@@ -308,7 +318,10 @@ def test_simulated_bad_input():
 
 
 def test_registry_and_rgb_checks():
-    with pytest.raises(InputError, match=r"unknown monocular estimator 'dpt'.*hf.*midas_small.*precomputed.*simulated"):
+    with pytest.raises(
+        InputError,
+        match=r"unknown monocular estimator 'dpt'; expected one of simulated, midas_small, visynth, precomputed, hf$",
+    ):
         make_estimator("dpt")
     with pytest.raises(InputError, match="uint8 RGB"):
         make_estimator("simulated").predict(np.zeros((H, W), np.uint8), depth=np.ones((H, W)))

@@ -16,8 +16,12 @@ import yaml
 from helpers import run_in_process
 
 from visynth.base.errors import InputError
-from visynth.training import mono, sml
+from visynth.training import sml
 from visynth.training.losses import fit_scale_shift_batch, ssi_loss
+from visynth.training.mono.checkpoint import load_midas_small, load_visynth_mono, save_midas_small
+from visynth.training.mono.midas_small import MidasSmallEstimator
+from visynth.training.mono.network import MidasNetConfig, MidasSmall, midas_small_network
+from visynth.training.mono.spec import make_estimator
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -70,7 +74,7 @@ def reference_layout() -> dict[str, tuple[int, ...]]:
 @pytest.fixture(scope="module")
 def official():
     torch.manual_seed(0)
-    return mono.MidasSmall().eval()
+    return MidasSmall().eval()
 
 
 def test_default_network_has_exactly_the_published_midas_small_layout(official):
@@ -92,40 +96,40 @@ def test_train_mono_checkpoint_and_exported_file_load_strictly_as_midas_small(of
     with torch.no_grad():
         expected = official(x)
         for loaded in (
-            mono.load_midas_small(ckpt),
-            mono.load_visynth_mono(ckpt)[0],
-            mono.load_midas_small(mono.save_midas_small(official, tmp_path / "m.pt")),
+            load_midas_small(ckpt),
+            load_visynth_mono(ckpt)[0],
+            load_midas_small(save_midas_small(official, tmp_path / "m.pt")),
         ):
             assert torch.equal(loaded(x), expected)
     # Provenance: the released weights stand for the paper's MiDaS-small; a network trained here does not.
-    plain = mono.MidasSmallEstimator(mono.save_midas_small(official, tmp_path / "plain.pt"))
+    plain = MidasSmallEstimator(save_midas_small(official, tmp_path / "plain.pt"))
     assert plain.paper_model == "MiDaS-small" and "trained by" not in plain.label
-    marked = mono.save_midas_small(official, tmp_path / "marked.pt", trained_by={"command": "visynth train-mono"})
+    marked = save_midas_small(official, tmp_path / "marked.pt", trained_by={"command": "visynth train-mono"})
     raw = torch.load(marked, weights_only=True)
     parameters = raw["model"] if "optimizer" in raw else raw  # what MiDaS's own loader (BaseModel.load) does
-    mono.midas_small_network().load_state_dict(parameters, strict=True)
+    midas_small_network().load_state_dict(parameters, strict=True)
     for path in (marked, ckpt):
-        estimator = mono.MidasSmallEstimator(path)
+        estimator = MidasSmallEstimator(path)
         assert estimator.paper_model is None and "trained by visynth train-mono" in estimator.label
         assert torch.equal(estimator.network(x), expected)
     foreign = dict(state, **{"model.scratch.extra.weight": torch.zeros(1)})
     torch.save({"state_dict": foreign}, tmp_path / "bad.ckpt")
     with pytest.raises(InputError, match="1 foreign key.*scratch.extra.weight"):
-        mono.load_midas_small(tmp_path / "bad.ckpt")
+        load_midas_small(tmp_path / "bad.ckpt")
     with pytest.raises(InputError, match="not a `visynth train-mono` checkpoint"):
-        mono.load_visynth_mono(tmp_path / "bad.ckpt")
+        load_visynth_mono(tmp_path / "bad.ckpt")
 
 
 def test_small_encoders_feed_the_same_decoder_at_strides_4_to_32():
-    network = mono.MidasSmall(mono.MidasNetConfig("mobilenetv3_small_100", 16)).eval()
+    network = MidasSmall(MidasNetConfig("mobilenetv3_small_100", 16)).eval()
     assert network.pretrained.channels == (16, 24, 48, 576)
     assert network.scratch.layer4_rn.weight.shape == (128, 576, 3, 3)
     with torch.no_grad():
         assert network(torch.randn(2, 3, 64, 96)).shape == (2, 64, 96)
     with pytest.raises(InputError, match="not a timm model"):
-        mono.MidasSmall(mono.MidasNetConfig("no_such_net", 16))
+        MidasSmall(MidasNetConfig("no_such_net", 16))
     with pytest.raises(InputError, match="even integer"):
-        mono.MidasNetConfig(features=7)
+        MidasNetConfig(features=7)
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -268,9 +272,9 @@ def test_train_mono_writes_a_checkpoint_that_carries_its_network_and_baseline(tr
     tmp, result = trained
     last = tmp / "run" / "checkpoints" / "last.ckpt"
     assert f"--mono visynth:{last}" in result.stdout
-    network, saved = mono.load_visynth_mono(last)
+    network, saved = load_visynth_mono(last)
     assert saved["network"] == {"encoder": "mobilenetv3_small_100", "features": 16} and saved["input_bound"] == 64
-    from visynth.training.mono_train import read_baseline
+    from visynth.training.mono.checkpoint import read_baseline
 
     baseline = read_baseline(last)
     assert baseline.shape == (32, 64) and np.all(np.isfinite(baseline))
@@ -278,13 +282,14 @@ def test_train_mono_writes_a_checkpoint_that_carries_its_network_and_baseline(tr
     rows = baseline.mean(axis=1)
     np.testing.assert_allclose(rows, rows[::-1], rtol=0.05)
     assert np.ptp(rows) > 0.1 * rows.mean()  # and not flat: it is a mean of the targets, not a constant
-    estimator = mono.make_estimator("visynth", weights=last)
+    estimator = make_estimator("visynth", weights=last)
     assert estimator.predict(np.zeros((48, 64, 3), np.uint8)).shape == (48, 64)
     assert not (tmp / "run" / "midas_small.pt").exists()  # only the official architecture is exported
 
 
 def test_in_memory_frames_equal_the_frames_read_from_the_cache_file(trained):
-    from visynth.training.mono_train import AugmentConfig, MonoFrames
+    from visynth.training.mono.config import AugmentConfig
+    from visynth.training.mono.dataset import MonoFrames
 
     tmp, _ = trained
     caches = sorted((tmp / "cache").glob("mono-cache-*.h5"))
@@ -298,7 +303,7 @@ def test_in_memory_frames_equal_the_frames_read_from_the_cache_file(trained):
             assert torch.equal(a[key], b[key]), (index, key)
     assert not torch.equal(on_disk[0]["x"], on_disk[1]["x"])  # the frames differ, so equality says something
     with pytest.raises(InputError, match="data.in_memory: expected true or false"):
-        from visynth.training.mono_train import MonoDataConfig
+        from visynth.training.mono.config import MonoDataConfig
 
         MonoDataConfig.from_mapping({"sources": [{"kind": "tartanair", "root": str(tmp)}], "in_memory": "yes"}, "x")
 
@@ -306,7 +311,9 @@ def test_in_memory_frames_equal_the_frames_read_from_the_cache_file(trained):
 def test_each_epoch_draws_new_augmentations(trained):
     from types import SimpleNamespace
 
-    from visynth.training.mono_train import AugmentConfig, MonoFrames, MonoModule, load_mono_config
+    from visynth.training.mono.config import AugmentConfig, load_mono_config
+    from visynth.training.mono.dataset import MonoFrames
+    from visynth.training.mono.module import MonoModule
 
     tmp, _ = trained
     frames = MonoFrames(sorted((tmp / "cache").glob("mono-cache-*.h5")), (32, 64), AugmentConfig(), seed=0)
@@ -382,7 +389,7 @@ def test_the_primitive_room_runs_are_the_acceptance_recipes_on_other_data():
     """docs/mono.md compares the furnished and the primitive rooms under one recipe: each X_basic.yaml is X.yaml
     but for the worlds (indoor-basic), the data folder (runs/mono_basic), the weights and the output folders."""
     from visynth.sim.dataset.config import load_config
-    from visynth.training.mono_train import load_mono_config
+    from visynth.training.mono.config import load_mono_config
 
     configs = ROOT / "training" / "configs"
     assert sorted(p.name for p in configs.glob("*_basic.yaml")) == sorted(BASIC_CONFIGS)

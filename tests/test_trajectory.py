@@ -97,7 +97,7 @@ def test_generation_is_deterministic():
 def test_tum_round_trip_and_import_into_generate(tmp_path):
     from visynth.sim.formats.tum import read_tum, write_tum
     from visynth.sim.generate import GenerateConfig, generate
-    from visynth.sim.sequence import load_sequence
+    from visynth.sim.sequence.reader import load_sequence
 
     scene_traj = generate_trajectory(make_scene("indoor-basic", 1), MotionSettings("handheld", 3.0), 1)
     t = np.arange(0.0, 3.0, 1 / 30)

@@ -11,7 +11,8 @@ from helpers import generated, run_cli
 from visynth.sim.formats.tum import read_tum
 from visynth.sim.frames import invert_pose, make_pose
 from visynth.sim.generate import GenerateConfig
-from visynth.sim.sequence import load_sequence, read_meta, write_meta
+from visynth.sim.sequence.meta import read_meta, write_meta
+from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.depth import DepthContext
 from visynth.sim.sparse.store import parse_spec
 from visynth.sim.sparse.trackers import TruthTracker

@@ -50,7 +50,7 @@ from visynth.training.inputs import (
     target_inverse_depth,
     unit_range,
 )
-from visynth.training.mono import MonoChoice
+from visynth.training.mono.spec import MonoChoice
 from visynth.training.scaffold import ScaffoldStatus
 from visynth.training.sml import InputSpec
 from visynth.training.sources import FrameSource, SourceConfig, open_source

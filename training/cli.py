@@ -7,16 +7,16 @@ from pathlib import Path
 
 from visynth.base.cli import add_command
 
-# The --mono grammar (training.mono.MONO_KINDS; written out here so that building the parser imports no torch).
+# The --mono grammar (training.mono.spec.ESTIMATORS; written out here so that building the parser imports no torch).
 MONO_HELP = (
     "simulated[:SEED][:KEY=VALUE,...] (a stand-in made from ground truth, labelled as such; KEY a "
-    "training.mono.SimulatedErrors field) | midas_small:WEIGHTS | visynth:CKPT (a `visynth train-mono` "
+    "training.mono.simulated.SimulatedErrors field) | midas_small:WEIGHTS | visynth:CKPT (a `visynth train-mono` "
     "network) | precomputed:DIR | hf:FOLDER (default: simulated)"
 )
 
 
 def add_mono_argument(p: argparse.ArgumentParser, note: str = "") -> None:
-    """``--mono`` (training.mono.MonoChoice), for every command that runs a monocular network."""
+    """``--mono`` (training.mono.spec.MonoChoice), for every command that runs a monocular network."""
     p.add_argument("--mono", default="simulated", help=MONO_HELP + (f"; {note}" if note else ""))
 
 
@@ -111,7 +111,8 @@ def _add_train_mono(sub) -> None:
 
 def _run_train_mono(args: argparse.Namespace) -> int:
     _check_config_and_resume(args)
-    from visynth.training.mono_train import load_mono_config, run_mono_training
+    from visynth.training.mono.config import load_mono_config
+    from visynth.training.mono.runner import run_mono_training
 
     _print_trained(run_mono_training(load_mono_config(args.config), resume=args.resume), "--mono visynth:")
     return 0

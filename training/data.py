@@ -1,5 +1,5 @@
 """The `data:` section of a training config (``DataConfig``): where the frames come from (training.sources), the
-monocular estimator (training.mono.MonoChoice), the cache folder (training.cache), the training crop size and the
+monocular estimator (training.mono.spec.MonoChoice), the cache folder (training.cache), the training crop size and the
 loader settings. Every key is checked (base.config)."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from typing import Any
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
 from visynth.training.align import DepthRange
-from visynth.training.mono import MonoChoice
+from visynth.training.mono.spec import MonoChoice
 from visynth.training.sml import STRIDE
 from visynth.training.sources import SourceConfig
 

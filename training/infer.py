@@ -31,7 +31,7 @@ from visynth.base.io import atomic_path, atomic_write
 from visynth.training import align
 from visynth.training.data import depth_range
 from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor, align_and_scaffold
-from visynth.training.mono import MonoChoice
+from visynth.training.mono.spec import MonoChoice
 
 MM_PER_M = 1000.0
 PNG_MAX_MM = np.iinfo(np.uint16).max
@@ -95,7 +95,7 @@ def sequence_frame(image: Path) -> tuple[Path, int] | None:
     beside the sequence's meta.json), else None."""
     import re
 
-    from visynth.sim.sequence import META
+    from visynth.sim.sequence.layout import META
 
     found = re.fullmatch(r"(\d+)_left", image.stem)
     if found and image.parent.name == "image_left" and (image.parent.parent / META).is_file():
@@ -118,7 +118,7 @@ def mono_frame_name(image: Path) -> str:
 def read_instances(path: str | os.PathLike | None, image: Path) -> tuple[np.ndarray | None, Path | None]:
     """Instance ids for the stand-in: ``path`` (a .npy of integer ids), else the seg_left/ file of a visynth
     sequence frame the image belongs to, else none."""
-    from visynth.sim.sequence import seg_path
+    from visynth.sim.sequence.layout import seg_path
 
     if path is None:
         frame = sequence_frame(image)
@@ -221,7 +221,7 @@ def infer(
     device: str = "cpu",
 ) -> InferResult:
     from visynth.sim.formats.void import read_validity_png
-    from visynth.sim.sequence import write_npy, write_png
+    from visynth.sim.sequence.codec import write_npy, write_png
     from visynth.training.datasets import read_rgb_image
 
     checkpoint, image, sparse = Path(checkpoint), Path(image), Path(sparse)

@@ -181,7 +181,7 @@ class FrameGroup:
 def find_visynth_sequences(root: str | Path, split: str | None = None, notes: list[str] | None = None) -> list[Path]:
     """Complete visynth sequences under root (or root/<split>): every folder with a complete meta.json.
     Incomplete ones are skipped, with a line in ``notes``."""
-    from visynth.sim.sequence import read_meta
+    from visynth.sim.sequence.meta import read_meta
 
     base = Path(root) / split if split else Path(root)
     if not base.is_dir():
@@ -211,7 +211,7 @@ def stored_sparse_sets(sequence: str | Path) -> list[str]:
 
 
 def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None) -> SourceFrame:
-    from visynth.sim.sequence import depth_path
+    from visynth.sim.sequence.layout import depth_path
     from visynth.sim.sparse.store import read_sparse
 
     frame = seq[i]
@@ -267,7 +267,7 @@ def sequence_key(folder: Path, root: Path) -> str:
 
 
 def _visynth_groups(root: Path, split: str | None, sparse_name: str | None, notes: list[str]) -> list[FrameGroup]:
-    from visynth.sim.sequence import load_sequence
+    from visynth.sim.sequence.reader import load_sequence
 
     groups = []
     for folder in find_visynth_sequences(root, split, notes):

@@ -18,7 +18,7 @@ from visynth.base.errors import InputError
 from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv, read_imu_yaml
 from visynth.imu_synth.params import ImuParams
 from visynth.sim.frames import invert_pose, make_pose
-from visynth.sim.sequence import read_meta
+from visynth.sim.sequence.meta import read_meta
 from visynth.vio.params import VioParams
 
 

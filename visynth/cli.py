@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+import visynth.demo.cli
 import visynth.eval.cli
 import visynth.imu_synth.cli
 import visynth.sim.cli
@@ -31,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     visynth.vio.cli.register(sub)
     visynth.training.cli.register(sub)
     visynth.eval.cli.register(sub)
+    visynth.demo.cli.register(sub)
     return parser
 
 

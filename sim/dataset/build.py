@@ -28,7 +28,7 @@ from visynth.base.seeding import stream
 from visynth.sim.dataset.config import DatasetConfig, FamilySpec
 from visynth.sim.dataset.executors import make_executor
 from visynth.sim.dataset.manifest import MANIFEST, Manifest, SequenceRecord, load_manifest, manifest_path
-from visynth.sim.sequence import config_hash, read_meta
+from visynth.sim.sequence.meta import config_hash, read_meta
 
 LOCK = ".build.lock"
 

@@ -108,7 +108,7 @@ def contact_sheet(root: str | Path, out_png: str | Path, max_sequences: int = 8)
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from visynth.sim.sequence import load_sequence
+    from visynth.sim.sequence.reader import load_sequence
 
     root, out_png = Path(root), Path(out_png)
     shown = sheet_sequences(load_manifest(root), max_sequences)

@@ -59,7 +59,7 @@ def _bilinear_inverse_depth(depth: np.ndarray, u: np.ndarray, v: np.ndarray) -> 
 
 
 def check_pair(seq, k: int, camera=None) -> PairCheck:
-    """Depth/pose/intrinsics agreement between frames k and k+1 of a ``sim.sequence.Sequence``."""
+    """Depth/pose/intrinsics agreement between frames k and k+1 of a ``sim.sequence.reader.Sequence``."""
     cam = camera or seq.camera
     a, b = seq[k], seq[k + 1]
     valid = a.depth > 0
@@ -115,7 +115,8 @@ def _names(items: list[str], limit: int = 5) -> str:
 
 def check_sequence(root: Path, r: SequenceRecord, pairs: int) -> list[str]:
     """Every problem of one sequence, each a line naming it."""
-    from visynth.sim import sequence as fmt
+    from visynth.sim.sequence.layout import depth_path, image_path
+    from visynth.sim.sequence.reader import load_sequence
 
     if r.status != "complete":
         why = f": {r.error}" if r.error else ""
@@ -139,13 +140,13 @@ def check_sequence(root: Path, r: SequenceRecord, pairs: int) -> list[str]:
         if items:
             problems.append(f"{r.id}: {label}: {_names(items)}")
     try:
-        seq = fmt.load_sequence(r.path(root))
+        seq = load_sequence(r.path(root))
     except InputError as e:
         return problems + [f"{r.id}: {e}"]
     base = r.path(root)
     for sub, pattern in (("image_left", "*_left.png"), ("depth_left", "*_left_depth.npy")):
         found = sorted(p.name for p in (base / sub).glob(pattern))
-        expected = [(fmt.image_path if sub == "image_left" else fmt.depth_path)(base, i).name for i in range(r.frames)]
+        expected = [(image_path if sub == "image_left" else depth_path)(base, i).name for i in range(r.frames)]
         if found != expected:
             problems.append(
                 f"{r.id}: {sub} holds {len(found)} frames, expected {r.frames} "

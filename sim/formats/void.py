@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from visynth.base.errors import InputError
-from visynth.sim.sequence import read_image_file, write_png
+from visynth.sim.sequence.codec import read_image_file, write_png
 
 DEPTH_SCALE = 256.0  # PNG value per metre
 VALID_VALUE = 256  # validity map value for a valid pixel

@@ -21,8 +21,9 @@ import numpy as np
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path
 from visynth.base.seeding import stream
-from visynth.sim import sequence as fmt
 from visynth.sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
+from visynth.sim.sequence.meta import update_meta
+from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, count_issues, iter_sparsify
 
 PROVENANCE = {
@@ -77,7 +78,7 @@ def sparsify_sequence(
 ) -> dict:
     """Compute and store one sparse set for a sequence; returns its summary (also put in meta.json)."""
     _check_name(name)
-    seq = fmt.load_sequence(seq_dir)
+    seq = load_sequence(seq_dir)
     final = seq.root / "sparse" / name
     spec = SparsifySpec(
         pattern, int(points), source, depth_seed(int(seq.meta["config"]["seed"]), name), pattern_params, source_params
@@ -93,10 +94,10 @@ def sparsify_sequence(
                 f"{final}: a different sparse set named {name!r} exists; use another --name or --overwrite"
             )
     if final.exists():  # made again: meta.json stops listing the old set before it goes
-        fmt.update_meta(seq.root, lambda m: m.get("sparse", {}).pop(name, None))
+        update_meta(seq.root, lambda m: m.get("sparse", {}).pop(name, None))
     with atomic_path(final) as tmp:
         summary = _write_set(seq, tmp, name, spec, report, progress)
-    fmt.update_meta(seq.root, lambda m: m.setdefault("sparse", {}).__setitem__(name, summary))
+    update_meta(seq.root, lambda m: m.setdefault("sparse", {}).__setitem__(name, summary))
     return summary
 
 

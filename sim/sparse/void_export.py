@@ -38,7 +38,8 @@ from visynth.base.errors import InputError
 from visynth.base.io import atomic_path, atomic_write
 from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, stamps_ns, void_name
 from visynth.sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
-from visynth.sim.sequence import Sequence, image_path, load_sequence
+from visynth.sim.sequence.layout import image_path
+from visynth.sim.sequence.reader import Sequence, load_sequence
 from visynth.sim.sparse.store import read_sparse
 
 LISTS = ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics", "absolute_pose")

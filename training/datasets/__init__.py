@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from visynth.base.errors import InputError
-from visynth.sim.sequence import read_image_file
+from visynth.sim.sequence.codec import read_image_file
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,5 @@
 """`visynth demo`: the sim-to-real loop in one command — data, sparse depth, IMU check, SML training,
-GA vs GA+SML on held-out scenes under three conditions, and a report (eval.report).
+GA vs GA+SML on held-out scenes under three conditions, and a report (demo.report).
 
 Stages, in order; each writes ``DIR/stages/<stage>.json`` (atomically) when its outputs are complete, and a
 re-run skips every stage that has one, so a killed run started again finishes with the same numbers:
@@ -15,7 +15,7 @@ re-run skips every stage that has one, so a killed run started again finishes wi
     eval     `visynth eval`, GA only and GA+SML on the same pixels, on each test set
     report   DIR/report.md and the self-contained DIR/report.html (always rewritten)
 
-Profiles (eval/demo_profiles/*.yaml, package data): ``full`` (default), ``quick`` (``--quick``) and ``tiny``
+Profiles (demo/profiles/*.yaml, package data; demo.settings): ``full`` (default), ``quick`` (``--quick``) and ``tiny``
 (the test suite's, hidden). The settings a run was started with are kept in DIR/demo.json; another profile, seed or
 monocular model in the same DIR is refused.
 """
@@ -27,7 +27,7 @@ import json
 import resource
 import shutil
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,177 +35,19 @@ from typing import Any
 import yaml
 
 from visynth.base.errors import InputError
-from visynth.base.io import atomic_path, atomic_write, read_yaml_mapping
-
-PROFILE_DIR = Path(__file__).resolve().parent / "demo_profiles"
-PROFILES = ("full", "quick", "tiny")
-STAGES = ("data", "sparse", "imu", "train", "eval", "report")
-DEMO_FILE = "demo.json"
-METRICS_FILE = "metrics.json"
-
-
-# ------------------------------------------------------------------------------------------- settings
-
-
-def _merge(base: Mapping, override: Mapping) -> dict:
-    """``override`` deep-merged onto ``base`` (mappings merge key by key; anything else replaces)."""
-    out = dict(base)
-    for key, value in override.items():
-        out[key] = (
-            _merge(base[key], value) if isinstance(value, Mapping) and isinstance(base.get(key), Mapping) else value
-        )
-    return out
-
-
-def load_profile(name: str) -> dict:
-    """A profile's settings, with its ``base`` profile merged underneath."""
-    if name not in PROFILES:
-        raise InputError(f"demo profile {name!r} is unknown; expected one of {', '.join(PROFILES)}")
-    mapping = read_yaml_mapping(PROFILE_DIR / f"{name}.yaml", "demo profile")
-    base = mapping.pop("base", None)
-    return _merge(load_profile(base), mapping) if base else mapping
-
-
-@dataclass(frozen=True)
-class SparseRecipe:
-    """A stored sparse set made with `visynth sparsify` settings (sim.sparse.store.sparsify_sequence)."""
-
-    pattern: str
-    points: int
-    source: str = "gt"
-    params: dict = dataclasses.field(default_factory=dict)
-
-    @property
-    def name(self) -> str:
-        return f"{self.pattern}_{self.points}_{self.source}"
-
-    def command(self, sequence: str) -> str:
-        return (
-            f"visynth sparsify {sequence} --pattern {self.pattern} --points {self.points} --source {self.source} "
-            f"--params PARAMS.yaml  # pattern_params: {json.dumps(self.params)}"
-        )
-
-
-@dataclass(frozen=True)
-class TestSet:
-    """One evaluation condition: a built dataset's test split with one sparse set."""
-
-    key: str
-    title: str
-    dataset: str  # data | blender
-    sparse: str  # a SparseRecipe key
-    condition: str
-
-
-TEST_SETS = (
-    TestSet(
-        "training_condition",
-        "held-out scenes, training condition",
-        "data",
-        "vins",
-        "training condition (MuJoCo renders, VINS-style points with ground-truth depth)",
-    ),
-    TestSet(
-        "sparsity_shift",
-        "held-out scenes, sparsity shift",
-        "data",
-        "xivo",
-        "sparsity shift (XIVO-style FAST corners on texture, depth triangulated from tracks: VIO-like error)",
-    ),
-    TestSet(
-        "vio_shift",
-        "held-out scenes, VIO sparse depth",
-        "data",
-        "vio",
-        "sparsity shift from a real estimator (VINS-style tracks; depth from the GTSAM fixed-lag VIO's landmarks in "
-        "its own estimated camera frame: scale drift, re-linearised landmarks)",
-    ),
-    TestSet(
-        "renderer_shift",
-        "held-out scenes, renderer shift",
-        "blender",
-        "vins",
-        "renderer shift (new scenes path-traced by Blender/Cycles at low samples, VINS-style points)",
-    ),
+from visynth.base.io import atomic_path, atomic_write
+from visynth.demo.settings import (
+    DEMO_FILE,
+    METRICS_FILE,
+    Demo,
+    DemoConfig,
+    blender_available,
+    load_profile,
+    read_json,
+    sequences_of,
 )
 
-
-@dataclass(frozen=True)
-class DemoConfig:
-    out: Path
-    profile: str = "full"
-    seed: int = 0
-    mono: str = "simulated"
-    workers: int | None = None
-
-    def __post_init__(self) -> None:
-        if self.profile not in PROFILES:
-            raise InputError(f"demo profile {self.profile!r} is unknown; expected one of {', '.join(PROFILES)}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise InputError(f"--seed must be a non-negative integer, got {self.seed!r}")
-        if self.workers is not None and (not isinstance(self.workers, int) or self.workers < 1):
-            raise InputError(f"--workers must be a positive integer, got {self.workers!r}")
-        object.__setattr__(self, "out", Path(self.out).expanduser().absolute())
-
-    def identity(self, settings: Mapping) -> dict:
-        """What the results depend on (workers only change the speed): a changed profile file counts too."""
-        import hashlib
-
-        digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
-        return {"profile": self.profile, "seed": self.seed, "mono": self.mono, "settings_sha256": digest}
-
-
-@dataclass
-class Demo:
-    """Paths and settings of one demo run."""
-
-    config: DemoConfig
-    settings: dict
-
-    @property
-    def out(self) -> Path:
-        return self.config.out
-
-    def path(self, *parts: str) -> Path:
-        return self.out.joinpath(*parts)
-
-    def rel(self, path: Path) -> str:
-        """A path inside DIR as the stage records keep it (relative, so a moved DIR still resumes)."""
-        return Path(path).relative_to(self.out).as_posix()
-
-    def dataset_dir(self, name: str) -> Path:
-        return self.path("data", name)
-
-    def config_file(self, name: str) -> Path:
-        return self.path("configs", f"{name}.yaml")
-
-    def recipes(self) -> dict[str, SparseRecipe]:
-        out = {}
-        for key, value in self.settings["sparse"].items():
-            try:
-                out[key] = SparseRecipe(**value)
-            except TypeError as error:
-                raise InputError(f"demo profile {self.config.profile}: sparse.{key}: {error}") from None
-        return out
-
-    def mono(self) -> str:
-        """The `--mono` spec every stage uses: a bare ``simulated`` gets the profile's stand-in error model."""
-        errors = self.settings.get("stand_in_errors") or {}
-        if self.config.mono != "simulated" or not errors:
-            return self.config.mono
-        return f"simulated:{self.config.seed}:" + ",".join(f"{k}={v}" for k, v in errors.items())
-
-    def identity(self) -> dict:
-        return self.config.identity(self.settings)
-
-    def test_sets(self) -> list[TestSet]:
-        return [t for t in TEST_SETS if t.dataset != "blender" or blender_available()]
-
-
-def blender_available() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("bpy") is not None
+STAGES = ("data", "sparse", "imu", "train", "eval", "report")
 
 
 # ------------------------------------------------------------------------------------------- stages
@@ -230,15 +72,6 @@ def _stage_file(demo: Demo, stage: str) -> Path:
 
 def _write_json(path: Path, value: Any) -> None:
     atomic_write(path, json.dumps(value, indent=2, sort_keys=True, default=str) + "\n")
-
-
-def read_json(path: Path, what: str) -> Any:
-    try:
-        return json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: {what} not found") from None
-    except (OSError, json.JSONDecodeError) as error:
-        raise InputError(f"{path}: {what} is unreadable ({error})") from None
 
 
 def stage_data(demo: Demo, progress: bool) -> dict:
@@ -268,14 +101,6 @@ def stage_data(demo: Demo, progress: bool) -> dict:
     return {"datasets": built, "blender": "blender" in names}
 
 
-def sequences_of(demo: Demo, dataset: str, split: str | None = None) -> list[Path]:
-    from visynth.sim.dataset.manifest import load_manifest
-
-    root = demo.dataset_dir(dataset)
-    manifest = load_manifest(root)
-    return [r.path(root) for r in manifest.sequences if r.status == "complete" and (split is None or r.split == split)]
-
-
 def stage_sparse(demo: Demo, progress: bool) -> dict:
     """Store the profile's sparse sets (`visynth sparsify`'s code; a set already made with the same recipe is kept)."""
     from tqdm import tqdm
@@ -301,7 +126,7 @@ def stage_imu(demo: Demo, progress: bool) -> dict:
     import numpy as np
     from tqdm import tqdm
 
-    from visynth.eval.report import imu_check_figure, save_png
+    from visynth.demo.report import imu_check_figure, save_png
     from visynth.imu_synth.allan import allan_deviation, fit_allan, plot_allan
     from visynth.imu_synth.formats import write_euroc_imu_csv
     from visynth.imu_synth.params import read_imu_yaml
@@ -374,7 +199,7 @@ class StillCamera:
 
 def train_config_mapping(demo: Demo) -> dict:
     """The `visynth train` config of the demo: the profile's ``train`` section plus its data and mono."""
-    from visynth.training.mono import MonoChoice
+    from visynth.training.mono.spec import MonoChoice
 
     mono = MonoChoice.parse(demo.mono(), demo.config.seed)
     mapping = json.loads(json.dumps(demo.settings["train"]))  # a deep copy
@@ -540,8 +365,8 @@ def _check_identity(demo: Demo) -> None:
 
 
 def run_demo(config: DemoConfig, progress: bool = True) -> DemoResult:
-    from visynth.eval.report import write_report
-    from visynth.training.mono import MonoChoice
+    from visynth.demo.report import write_report
+    from visynth.training.mono.spec import MonoChoice
 
     demo = Demo(config, load_profile(config.profile))
     MonoChoice.parse(demo.mono(), config.seed)  # a bad --mono fails before anything is written

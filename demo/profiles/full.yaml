@@ -39,7 +39,7 @@ train:                                # a `visynth train` config without data.tr
   optim: {lr: 1.0e-3, step_epochs: 2}
   trainer: {max_epochs: 3, accelerator: cpu, devices: 1, strategy: auto, log_every_n_steps: 5, num_sanity_val_steps: 0}
   checkpoint: {every_n_epochs: 1, save_top_k: 1}
-# The `simulated` stand-in's error model (training.mono.SimulatedErrors; used when --mono is plain `simulated`):
+# The `simulated` stand-in's error model (training.mono.simulated.SimulatedErrors; used when --mono is plain `simulated`):
 # a smooth log-scale field and per-object pushes of 0.15 (log std), so that GA alone errs as much as the paper's
 # GA-only rows (iAbsRel 0.10 on VOID, 0.13 on TartanAir with DPT-Hybrid); the default 0.08 gives about 0.08.
 stand_in_errors: {scale_field: 0.15, object_push: 0.15}

@@ -1,7 +1,7 @@
 """The demo's report: DIR/report.md (figures as files beside it) and DIR/report.html, the same text with every
 figure embedded as a base64 data URI, so the page opens offline and holds no external reference.
 
-Every number in report.md is formatted by ``number`` from DIR/metrics.json (which eval.demo copies from each
+Every number in report.md is formatted by ``number`` from DIR/metrics.json (which demo.pipeline copies from each
 evaluation's results.json) or from the stage records under DIR/stages/; nothing is typed in by hand.
 """
 
@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from visynth.base.io import atomic_write
+from visynth.demo.settings import read_json, sequences_of
 from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
 from visynth.eval.tables import METRIC_HEADERS
 
@@ -101,7 +102,7 @@ def training_curves_figure(metrics_csv: Path):
 
 def sparse_overlay_figure(sequence: Path, sets: list[tuple[str, str]]):
     """The middle frame of a sequence with each sparse set's points, coloured by depth."""
-    from visynth.sim.sequence import load_sequence
+    from visynth.sim.sequence.reader import load_sequence
     from visynth.sim.sparse.store import read_sparse
 
     seq = load_sequence(sequence)
@@ -167,7 +168,6 @@ def paper_rows(test_key: str) -> list[list[str]]:
 
 def _geometry(demo) -> tuple[list[str], dict]:
     """Train and test image geometry from the sequences' meta.json; says plainly whether they agree."""
-    from visynth.eval.demo import sequences_of
 
     def describe(seqs):
         found = set()
@@ -214,7 +214,6 @@ def _eval_config(demo, key: str) -> dict:
 
 def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
     """report.md's text and the figure files it links (relative to DIR)."""
-    from visynth.eval.demo import read_json
 
     stages = {
         name: read_json(demo.path("stages", f"{name}.json"), f"{name} stage record")
@@ -235,7 +234,7 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
         lines.append(
             f"**Monocular input: the `simulated` stand-in** ({mono.get('label')}) — a relative inverse depth "
             f"made from ground truth with a seeded error model (`--mono {metrics['mono']}`; "
-            "training.mono.SimulatedErrors); no monocular network ran. Give real weights with "
+            "training.mono.simulated.SimulatedErrors); no monocular network ran. Give real weights with "
             "`--mono midas_small:WEIGHTS` (see *Scale it up*)."
         )
     else:
@@ -316,7 +315,6 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
         figures_line,
         "",
     ]
-    from visynth.eval.demo import sequences_of
 
     test_seq = sequences_of(demo, "data", "test")[0]
     recipes = demo.recipes()

@@ -1,0 +1,113 @@
+"""The one reader of a sequence folder: ``load_sequence`` opens a complete one as a ``Sequence``, whose frames load
+lazily."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from visynth.base.errors import InputError
+from visynth.sim.camera import PinholeCamera
+from visynth.sim.frames import tartanair_to_cv_pose
+from visynth.sim.sequence.layout import depth_path, image_path, seg_path
+from visynth.sim.sequence.meta import read_meta
+
+
+@dataclass(frozen=True)
+class Frame:
+    index: int
+    t: float
+    T_world_cam: np.ndarray
+    rgb: np.ndarray
+    depth: np.ndarray
+    instance: np.ndarray | None
+
+
+def _load_txt(path: Path, cols: int | None) -> np.ndarray:
+    if not path.is_file():
+        raise InputError(f"{path}: missing")
+    try:
+        a = np.loadtxt(path, ndmin=2 if cols else 1)
+    except ValueError as e:
+        raise InputError(f"{path}: not a numeric table ({e})") from None
+    if cols and a.shape[1] != cols:
+        raise InputError(f"{path}: expected {cols} columns, got {a.shape[1]}")
+    return a
+
+
+class Sequence:
+    """A recorded sequence. Frames load lazily: ``seq[i]``, ``for frame in seq``, ``len(seq)``."""
+
+    def __init__(self, root: Path, meta: dict):
+        self.root = root
+        self.meta = meta
+        self.camera = PinholeCamera.from_dict(meta["intrinsics"])
+        self.times = _load_txt(root / "times.txt", None).astype(np.float64)
+        self.poses = tartanair_to_cv_pose(_load_txt(root / "pose_left.txt", 7))  # T_world_cam, OpenCV
+        if len(self.times) != len(self.poses):
+            raise InputError(f"{root}: times.txt has {len(self.times)} rows but pose_left.txt has {len(self.poses)}")
+
+    @property
+    def K(self) -> np.ndarray:
+        return self.camera.K
+
+    @property
+    def fps(self) -> float:
+        return float(self.meta["fps"])
+
+    @cached_property
+    def trajectory(self):
+        from visynth.sim.trajectory import SplineTrajectory
+
+        path = self.root / "trajectory.json"
+        if not path.is_file():
+            raise InputError(f"{self.root}: the sequence has no trajectory.json (needed to re-simulate sensors)")
+        return SplineTrajectory.load(path)
+
+    @cached_property
+    def scene(self):
+        from visynth.scenes.io import load_scene
+
+        return load_scene(self.root / "scene.json")
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    def __getitem__(self, i: int) -> Frame:
+        if not 0 <= i < len(self):
+            raise IndexError(i)
+        rgb = cv2.imread(str(image_path(self.root, i)), cv2.IMREAD_COLOR)
+        if rgb is None:
+            raise InputError(f"{image_path(self.root, i)}: missing or not a PNG")
+        try:
+            depth = np.load(depth_path(self.root, i), allow_pickle=False)
+        except (OSError, ValueError) as e:
+            raise InputError(f"{depth_path(self.root, i)}: missing or corrupt ({e})") from None
+        sp = seg_path(self.root, i)
+        instance = np.load(sp, allow_pickle=False) if sp.is_file() else None
+        return Frame(i, float(self.times[i]), self.poses[i], rgb[..., ::-1].copy(), depth, instance)
+
+    def __iter__(self) -> Iterator[Frame]:
+        return (self[i] for i in range(len(self)))
+
+
+def load_sequence(path: str | os.PathLike) -> Sequence:
+    """Open a sequence folder written by visynth (complete ones only)."""
+    root = Path(path)
+    if not root.is_dir():
+        raise InputError(f"{root}: not a sequence folder (it does not exist)")
+    meta = read_meta(root)
+    if meta is None:
+        raise InputError(f"{root}: no meta.json, so not a visynth sequence")
+    if meta.get("status") != "complete":
+        raise InputError(
+            f"{root}: the sequence is incomplete (status {meta.get('status')!r}); re-run the same "
+            "`visynth generate` command to finish it"
+        )
+    return Sequence(root, meta)
