@@ -128,11 +128,9 @@ def resolve_sparse(dataset: DatasetArg, text: str | None, split: str | None = No
 
 def _recipe(text: str, kind: str) -> SparseChoice:
     from visynth.sim.sparse.sparsify import SparsifySpec
-    from visynth.sim.sparse.store import parse_spec
 
-    _, pattern, points, source = parse_spec(text)
-    SparsifySpec(pattern, points, source)  # validates the pattern, count and source
-    return SparseChoice(text, kind, points, pattern)
+    spec = SparsifySpec.parse(text)  # validates the pattern, count and source
+    return SparseChoice(text, kind, spec.points, spec.pattern)
 
 
 def _stored_choice(sequence: Path, name: str) -> SparseChoice:

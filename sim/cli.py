@@ -280,12 +280,9 @@ def _run_sparsify(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         report=args.report,
     )
-    ppf = s.get("points_per_frame", {})
-    issues = ", ".join(f"{k}: {v}" for k, v in s.get("frame_issues", {}).items()) or "none"
-    print(
-        f"{args.sequence}/sparse/{name}: {ppf.get('mean', 0):.1f} points per frame "
-        f"(min {ppf.get('min')}, max {ppf.get('max')}); frame issues: {issues}"
-    )
+    from visynth.sim.sparse.stats import describe
+
+    print(f"{args.sequence}/sparse/{name}: {describe(s)}")
     return 0
 
 

@@ -80,7 +80,7 @@ class GenerateConfig:
             raise InputError(f"--scene-seed must be a non-negative integer, got {self.scene_seed!r}")
         object.__setattr__(self, "meshes", tuple(self.meshes))
         object.__setattr__(self, "sparse", tuple(self.sparse))
-        from visynth.sim.sparse.store import parse_spec
+        from visynth.sim.sparse.spec import parse_spec
 
         names = [parse_spec(s)[0] for s in self.sparse]
         if len(set(names)) != len(names):
@@ -188,14 +188,15 @@ def make_trajectory(config: GenerateConfig, scene):
 
 def missing_sparse_sets(out: Path, specs) -> list[str]:
     """The spec strings whose sparse set the sequence's meta.json does not list (yet)."""
-    from visynth.sim.sparse.store import parse_spec
+    from visynth.sim.sparse.spec import parse_spec
 
     done = (fmt.read_meta(out) or {}).get("sparse", {})
     return [text for text in specs if parse_spec(text)[0] not in done]
 
 
 def _make_sparse_sets(out: Path, specs, progress: bool) -> None:
-    from visynth.sim.sparse.store import parse_spec, sparsify_sequence
+    from visynth.sim.sparse.spec import parse_spec
+    from visynth.sim.sparse.store import sparsify_sequence
 
     for text in specs:
         name, pattern, points, source = parse_spec(text)

@@ -12,6 +12,7 @@ from visynth.sim.sparse.depth import (
     GtDepthParams,
     TriangulatedDepth,
     TriangulationParams,
+    Triangulator,
     make_depth_source,
     sample_depth,
     vio_like_poses,
@@ -162,6 +163,46 @@ def test_gt_nearest_and_bilinear_with_care_at_depth_edges():
     np.testing.assert_allclose(d[:2], [1.0, 5.0])
     assert not ok[2] and d[2] == 0.0  # the nearest pixel is invalid
     assert not ok[3]  # (50, 50) is the nearest pixel of (49.6, 49.6) too
+
+
+def spread_triangulator(**kw):
+    settings = dict(min_age=3, max_views=4, min_parallax_deg=0.5, max_reprojection_px=1.0, spread=True)
+    return Triangulator(K, **{**settings, **kw})
+
+
+def test_spread_views_span_the_whole_track_and_triangulate_exactly_from_exact_poses():
+    poses, tracks, truth = point_scene(7, n_points=200, n_frames=20)
+    tri = spread_triangulator()
+    T_cw = invert_pose(poses)
+    rel = []
+    for i, (tracked, z) in enumerate(zip(tracks, truth)):
+        tri.observe(i, tracked.ids, tracked.pixels, poses[i])
+        for track_id, zz in zip(tracked.ids.tolist(), z):
+            X, why = tri.point(track_id)
+            if X is not None:
+                rel.append(abs(T_cw[i, 2, :3] @ X + T_cw[i, 2, 3] - zz) / zz)
+    assert len(rel) > 1000 and max(rel) < 1e-6
+    # A track seen in all 20 frames keeps every observation; 4 views spread over them: the first and the newest.
+    oldest = int(tracks[-1].ids[np.argmax(tracks[-1].ages)])
+    history = tri._history[oldest]
+    assert len(history) == tracks[-1].ages.max() == 20
+    frames = [f for f, _, _ in tri._views(history)]
+    assert frames[0] == 0 and frames[-1] == 19 and len(frames) == 4
+
+
+def test_a_kept_fit_is_refitted_only_once_the_history_has_grown():
+    poses, tracks, _ = point_scene(8, n_points=50, n_frames=12)
+    tri = spread_triangulator(refit_growth=0.5)
+    fits = []  # the track's history length at each fit
+    original = tri.triangulate
+    track = int(tracks[0].ids[0])
+    tri.triangulate = lambda obs: (fits.append(len(tri._history[track])), original(obs))[1]
+    for i, tracked in enumerate(tracks):
+        tri.observe(i, tracked.ids, tracked.pixels, poses[i])
+        if track in tracked.ids:
+            tri.point(track)
+    # Fitted at 1 observation (young), then again only once the history is 1.5x what it was at the last fit.
+    assert fits == [1, 2, 3, 5, 8, 12], fits
 
 
 def test_source_registry_and_settings_are_validated():

@@ -12,7 +12,8 @@ from helpers import handheld_config, run_cli
 from visynth.sim.export import export
 from visynth.sim.generate import generate
 from visynth.sim.sequence import load_sequence
-from visynth.sim.sparse.store import parse_spec, read_sparse
+from visynth.sim.sparse.spec import parse_spec
+from visynth.sim.sparse.store import read_sparse
 
 INDOOR = handheld_config(frames=8, fps=10.0, width=640, height=480, seed=2, sparse=("vins:150:gt", "uniform:500"))
 

@@ -13,7 +13,7 @@ from visynth.sim.frames import invert_pose, make_pose
 from visynth.sim.generate import GenerateConfig
 from visynth.sim.sequence import load_sequence, read_meta, write_meta
 from visynth.sim.sparse.depth import DepthContext
-from visynth.sim.sparse.store import parse_spec
+from visynth.sim.sparse.spec import parse_spec
 from visynth.sim.sparse.trackers import TruthTracker
 from visynth.vio.metrics import ate_rmse, rpe, umeyama
 from visynth.vio.params import VioParams

@@ -27,8 +27,9 @@ from typing import Any
 import numpy as np
 
 from visynth.base.errors import InputError
+from visynth.sim.sparse.spec import MIN_VALID_POINTS, VALID_RANGE_M
 
-MIN_POINTS = 3
+MIN_POINTS = MIN_VALID_POINTS  # VI-Depth's minimum of valid sparse points, defined with the sparse recipes
 # Relative size of the spread of z (S_zz / sum z^2) below which the normal equations count as singular.
 _SINGULAR_RTOL = 1e-12
 
@@ -58,7 +59,7 @@ class DepthRange:
 # VOID / KBNet protocol (the paper, §IV): predictions clamped to 0.1 .. 8 m, ground truth (and VI-Depth's
 # sparse points) valid in 0.2 .. 5 m. TartanAir (paper): clamp 0.1 .. 80 m, valid 0.2 .. 50 m.
 VOID_PREDICTION_RANGE = DepthRange(0.1, 8.0)
-VOID_VALID_RANGE = DepthRange(0.2, 5.0)
+VOID_VALID_RANGE = DepthRange(*VALID_RANGE_M)
 TARTANAIR_PREDICTION_RANGE = DepthRange(0.1, 80.0)
 TARTANAIR_VALID_RANGE = DepthRange(0.2, 50.0)
 

@@ -32,17 +32,10 @@ import numpy as np
 
 from visynth.base.errors import InputError
 from visynth.base.seeding import stream
+from visynth.sim.sparse.spec import DEFAULT_POINTS, VOID_DENSITIES, is_recipe
 from visynth.training.datasets import DepthSample, check_depth_finite
 
 DATASET_KINDS = ("void", "nyuv2", "tartanair", "visynth")  # the frame sources, one per dataset layout
-VOID_DENSITIES = (150, 500, 1500)
-
-
-def is_recipe(sparse: str | None) -> bool:
-    """A sim.sparse recipe PATTERN:POINTS[:SOURCE] (a stored set's name or a protocol has no such form)."""
-    from visynth.sim.sparse.sparsify import PATTERNS
-
-    return sparse is not None and ":" in sparse and sparse.partition(":")[0] in PATTERNS
 
 
 @dataclass(frozen=True)
@@ -79,7 +72,7 @@ class SourceConfig:
     root: str
     split: str | None = None  # visynth: DIR/<split>/ of a built dataset; void / nyuv2: train | test
     sparse: str | None = None
-    density: int = 150  # void: the release's own points at this density
+    density: int = DEFAULT_POINTS  # void: the release's own points at this density
     splits_file: str | None = None  # nyuv2: default splits.mat beside the .mat
     sequences: tuple[str, ...] | None = None  # tartanair: sequence names relative to the root
     max_frames: int | None = None  # keep only the first N frames (quick runs)
@@ -298,7 +291,7 @@ def frame_groups(
     split: str | None = None,
     *,
     stored: str | None = None,
-    density: int = 150,
+    density: int = DEFAULT_POINTS,
     splits_file: str | None = None,
     sequences: tuple[str, ...] | None = None,
     notes: list[str] | None = None,
@@ -372,10 +365,8 @@ def sparse_spec(text: str, kind: str):
     if not is_recipe(text):
         return None
     from visynth.sim.sparse.sparsify import SparsifySpec
-    from visynth.sim.sparse.store import parse_spec
 
-    _, pattern, points, source = parse_spec(text)
-    return SparsifySpec(pattern, points, source)
+    return SparsifySpec.parse(text, where="sparse")
 
 
 def sequence_seed(seed: int, key: str) -> int:

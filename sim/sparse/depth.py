@@ -19,9 +19,9 @@ may also have a ``finish()`` method, called once after the last frame (to write 
   persistent outlier (a mis-associated landmark): its depth is scaled by a factor whose log is uniform in
   ±[ln outlier_min_factor, ln outlier_max_factor].
 
-* ``vio`` — the landmarks of a real visual-inertial odometry (the GTSAM fixed-lag smoother of the ``vio``
-  package) run on the tracks and the sequence's own IMU; depth is each landmark's z in the VIO's *current
-  estimated* camera frame, as XIVO hands VOID. It also writes ``vio/<name>/`` (trajectory, report).
+* ``vio`` — registered by the ``vio`` package (``visynth.vio.source``): the landmarks of a real visual-inertial
+  odometry run on the tracks and the sequence's own IMU, and every other track triangulated from the VIO's
+  own estimated poses (VOID's recipe). It also writes ``vio/<name>/`` (trajectory, report).
 
 Noise levels are in units per frame (the drift is a random walk with the given step per frame); the
 defaults are a modest VIO, not a calibrated model of any one system — set them for your study.
@@ -37,6 +37,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from visynth.base.errors import InputError
+from visynth.base.registry import Registry
 from visynth.base.seeding import stream
 from visynth.sim.frames import invert_pose, make_pose
 from visynth.sim.sparse.params import params_from, require_float, require_int
@@ -212,6 +213,101 @@ def vio_like_poses(poses: np.ndarray, params: TriangulationParams, rng: np.rando
     return make_pose(rotations, centres)
 
 
+class Triangulator:
+    """Each live track's observations and its multi-view triangulation (``gtsam.triangulatePoint3``, DLT then
+    Gauss-Newton) from the camera poses its frames were seen from: the estimator's own poses (the ``vio``
+    source, VOID's recipe) or VIO-like noisy ones (``triangulated``). Frames come in order; a lost track is
+    forgotten (ids are unique).
+
+    ``max_views`` observations are used: the last ones (``spread=False``, a sliding window as VINS-Mono keeps),
+    or ones spread evenly over the whole track, first and newest included (``spread=True``, the most parallax).
+    ``refit_growth`` > 0 keeps a track's point until its history has grown by that fraction (a landmark stays
+    put between fits, so the cost per track grows with the log of its length); 0 fits every frame.
+    """
+
+    def __init__(
+        self,
+        K: np.ndarray,
+        *,
+        min_age: int,
+        max_views: int,
+        min_parallax_deg: float,
+        max_reprojection_px: float | None,
+        refine: bool = True,
+        spread: bool = False,
+        refit_growth: float = 0.0,
+    ) -> None:
+        self.K = np.asarray(K, dtype=np.float64)
+        self._cal = gtsam.Cal3_S2(self.K[0, 0], self.K[1, 1], self.K[0, 1], self.K[0, 2], self.K[1, 2])
+        self._Kinv = np.linalg.inv(self.K)
+        self.min_age, self.max_views, self.refine = min_age, max_views, refine
+        self.max_reprojection_px, self.spread, self.refit_growth = max_reprojection_px, spread, refit_growth
+        self._cos_min_parallax = float(np.cos(np.radians(min_parallax_deg)))
+        self._pose: dict[int, tuple[gtsam.Pose3, np.ndarray]] = {}  # frame -> (world_from_cam, cam_from_world)
+        self._history: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}  # id -> [(frame, pixel, ray)]
+        self._fits: dict[int, tuple[int, np.ndarray | None, str]] = {}  # id -> (observations at fit, X, why)
+
+    def observe(self, frame: int, ids: np.ndarray, pixels: np.ndarray, T_world_cam: np.ndarray) -> None:
+        """The live tracks of ``frame`` (pixels as observed) and the pose they were seen from."""
+        self._pose[frame] = (gtsam.Pose3(T_world_cam), invert_pose(T_world_cam))
+        rays = np.column_stack([pixels, np.ones(len(pixels))]) @ (T_world_cam[:3, :3] @ self._Kinv).T
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+        live = {}
+        keep = self.max_views if not self.spread else None
+        for track_id, uv, ray in zip(np.asarray(ids).tolist(), pixels, rays):
+            obs = self._history.get(track_id, [])
+            obs.append((frame, uv, ray))
+            live[track_id] = obs[-keep:] if keep else obs
+        self._history = live
+        self._fits = {i: f for i, f in self._fits.items() if i in live}
+        used = {f for obs in live.values() for f, _, _ in obs}
+        self._pose = {f: v for f, v in self._pose.items() if f in used}
+
+    def _views(self, obs: list) -> list:
+        if not self.spread or len(obs) <= self.max_views:
+            return obs[-self.max_views :]
+        return [obs[i] for i in np.unique(np.rint(np.linspace(0, len(obs) - 1, self.max_views)).astype(np.int64))]
+
+    def point(self, track_id: int) -> tuple[np.ndarray | None, str]:
+        """The track's world point, or (None, why it has none: young, parallax, degenerate, cheirality,
+        reprojection)."""
+        obs = self._history[track_id]
+        fit = self._fits.get(track_id)
+        if fit is not None and len(obs) < fit[0] * (1.0 + self.refit_growth):
+            return fit[1], fit[2]
+        X, why = self.triangulate(self._views(obs))
+        if self.refit_growth > 0:
+            self._fits[track_id] = (len(obs), X, why)
+        return X, why
+
+    def triangulate(self, observations: list[tuple[int, np.ndarray, np.ndarray]]) -> tuple[np.ndarray | None, str]:
+        """World point from observations [(frame, pixel, its unit ray in the world)], or (None, why)."""
+        if len(observations) < self.min_age:
+            return None, "young"
+        if observations[0][2] @ observations[-1][2] > self._cos_min_parallax:
+            return None, "parallax"
+        frames = [f for f, _, _ in observations]
+        pixels = np.array([uv for _, uv, _ in observations])
+        try:
+            X = np.asarray(
+                gtsam.triangulatePoint3(
+                    [self._pose[f][0] for f in frames], self._cal, list(pixels), rank_tol=1e-9, optimize=self.refine
+                )
+            ).reshape(3)
+        except RuntimeError:  # gtsam's under-constrained / cheirality exceptions
+            return None, "degenerate"
+        T_cw = np.array([self._pose[f][1] for f in frames])
+        X_cam = T_cw[:, :3, :3] @ X + T_cw[:, :3, 3]
+        if not np.all(np.isfinite(X_cam)) or np.any(X_cam[:, 2] <= 0):
+            return None, "cheirality"
+        if self.max_reprojection_px is not None:
+            projected = X_cam @ self.K.T
+            residual = np.linalg.norm(projected[:, :2] / projected[:, 2:3] - pixels, axis=1)
+            if residual.max() > self.max_reprojection_px:
+                return None, "reprojection"
+        return X, ""
+
+
 class TriangulatedDepth:
     """Multi-view triangulation of every track from VIO-like poses; keeps the noisy observation history
     of live tracks, so frames must come in order."""
@@ -225,27 +321,17 @@ class TriangulatedDepth:
         self._pixel_rng = stream(context.seed, "sparse", "triangulated", "pixel")
         self._outlier_rng = stream(context.seed, "sparse", "triangulated", "outlier")
         self.estimated_poses = vio_like_poses(context.poses, params, rng_pose)
-        self._world_from_cam = [gtsam.Pose3(T) for T in self.estimated_poses]
         self._cam_from_world = invert_pose(self.estimated_poses)
-        self._cal = gtsam.Cal3_S2(self.K[0, 0], self.K[1, 1], self.K[0, 1], self.K[0, 2], self.K[1, 2])
-        self._Kinv = np.linalg.inv(self.K)
-        self._cos_min_parallax = float(np.cos(np.radians(params.min_parallax_deg)))
-        self._history: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
+        self._triangulator = Triangulator(
+            self.K,
+            min_age=params.min_age,
+            max_views=params.max_views,
+            min_parallax_deg=params.min_parallax_deg,
+            max_reprojection_px=params.max_reprojection_px,
+            refine=params.refine,
+        )
         self._outlier_factor: dict[int, float] = {}
         self._last_frame = -1
-
-    def _observe(self, frame_index: int, tracked: TrackedFrame) -> None:
-        pixels = tracked.pixels + self._pixel_rng.normal(0.0, self.params.pixel_noise_px, tracked.pixels.shape)
-        rays = (
-            np.column_stack([pixels, np.ones(len(pixels))]) @ (self.estimated_poses[frame_index, :3, :3] @ self._Kinv).T
-        )
-        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-        live = {}
-        for track_id, uv, ray in zip(tracked.ids.tolist(), pixels, rays):
-            obs = self._history.get(track_id, [])
-            obs.append((frame_index, uv, ray))
-            live[track_id] = obs[-self.params.max_views :]
-        self._history = live  # a lost track never comes back: ids are unique
 
     def _outlier(self, track_id: int) -> float:
         if track_id not in self._outlier_factor:  # drawn once per track: outliers persist, like a bad landmark
@@ -258,35 +344,6 @@ class TriangulatedDepth:
             self._outlier_factor[track_id] = factor
         return self._outlier_factor[track_id]
 
-    def triangulate(self, observations: list[tuple[int, np.ndarray, np.ndarray]]) -> tuple[np.ndarray | None, str]:
-        """World point from observations [(frame index, noisy pixel, its unit ray in the estimated world)],
-        or (None, why it was dropped)."""
-        p = self.params
-        if len(observations) < p.min_age:
-            return None, "young"
-        if observations[0][2] @ observations[-1][2] > self._cos_min_parallax:
-            return None, "parallax"
-        frames = [f for f, _, _ in observations]
-        pixels = np.array([uv for _, uv, _ in observations])
-        try:
-            X = np.asarray(
-                gtsam.triangulatePoint3(
-                    [self._world_from_cam[f] for f in frames], self._cal, list(pixels), rank_tol=1e-9, optimize=p.refine
-                )
-            ).reshape(3)
-        except RuntimeError:  # gtsam's under-constrained / cheirality exceptions
-            return None, "degenerate"
-        T_cw = self._cam_from_world[frames]
-        X_cam = T_cw[:, :3, :3] @ X + T_cw[:, :3, 3]
-        if not np.all(np.isfinite(X_cam)) or np.any(X_cam[:, 2] <= 0):
-            return None, "cheirality"
-        if p.max_reprojection_px is not None:
-            projected = X_cam @ self.K.T
-            residual = np.linalg.norm(projected[:, :2] / projected[:, 2:3] - pixels, axis=1)
-            if residual.max() > p.max_reprojection_px:
-                return None, "reprojection"
-        return X, ""
-
     def depths(self, frame_index: int, tracked: TrackedFrame, depth_gt: np.ndarray | None) -> PointDepths:
         if frame_index <= self._last_frame:
             raise InputError(
@@ -295,14 +352,15 @@ class TriangulatedDepth:
         if not 0 <= frame_index < len(self.estimated_poses):
             raise InputError(f"frame {frame_index} has no pose (poses cover {len(self.estimated_poses)} frames)")
         self._last_frame = frame_index
-        self._observe(frame_index, tracked)
+        pixels = tracked.pixels + self._pixel_rng.normal(0.0, self.params.pixel_noise_px, tracked.pixels.shape)
+        self._triangulator.observe(frame_index, tracked.ids, pixels, self.estimated_poses[frame_index])
         n = len(tracked)
         depth = np.zeros(n, np.float32)
         kept = np.zeros(n, bool)
         dropped: dict[str, int] = {}
         T_cw = self._cam_from_world[frame_index]
         for i, track_id in enumerate(tracked.ids.tolist()):
-            X, why = self.triangulate(self._history[track_id])
+            X, why = self._triangulator.point(track_id)
             if X is None:
                 dropped[why] = dropped.get(why, 0) + 1
                 continue
@@ -316,39 +374,22 @@ class TriangulatedDepth:
 
 @dataclass(frozen=True)
 class DepthSourceSpec:
-    load_params: Callable[[], type]  # the settings dataclass, looked up when first needed (see "vio" below)
+    params: type  # the settings dataclass
     build: Callable[[DepthContext, Any], DepthSource]
     needs_poses: bool
 
-    @property
-    def params(self) -> type:
-        return self.load_params()
 
-
-# The vio package sits above sim (it reads sequences through sim's reader and writes sparse sets through
-# sim.sparse.store), so sim imports it only inside these two functions, when a vio source is asked for:
-# an import at module level would make ``import sim`` and ``import vio`` depend on each other.
-def _vio_params() -> type:
-    from visynth.vio.params import VioParams
-
-    return VioParams
-
-
-def _vio_source(context: DepthContext, params: Any) -> DepthSource:
-    from visynth.vio.source import VioDepth
-
-    return VioDepth(context, params)
-
-
-DEPTH_SOURCES: dict[str, DepthSourceSpec] = {
-    "gt": DepthSourceSpec(lambda: GtDepthParams, GroundTruthDepth, needs_poses=False),
-    "triangulated": DepthSourceSpec(lambda: TriangulationParams, TriangulatedDepth, needs_poses=True),
-    "vio": DepthSourceSpec(_vio_params, _vio_source, needs_poses=False),
-}
+# Packages above sim add their own sources here (the VIO registers "vio" from visynth.vio), so sim never
+# imports them.
+DEPTH_SOURCES: Registry[DepthSourceSpec] = Registry(
+    "depth source",
+    {
+        "gt": DepthSourceSpec(GtDepthParams, GroundTruthDepth, needs_poses=False),
+        "triangulated": DepthSourceSpec(TriangulationParams, TriangulatedDepth, needs_poses=True),
+    },
+)
 
 
 def make_depth_source(name: str, context: DepthContext, params: Any = None) -> DepthSource:
-    if name not in DEPTH_SOURCES:
-        raise InputError(f"unknown depth source {name!r}; known: {sorted(DEPTH_SOURCES)}")
-    spec = DEPTH_SOURCES[name]
+    spec = DEPTH_SOURCES.get(name)
     return spec.build(context, params_from(spec.params, params, f"{name} depth source"))

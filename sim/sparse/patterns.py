@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from visynth.base.errors import InputError
+from visynth.base.registry import Registry
 from visynth.sim.sparse.params import params_from, require_float, require_int
 
 
@@ -189,15 +190,24 @@ def _edges(
     return _weighted_without_replacement(weights, n, rng)
 
 
-Sampler = Callable[[np.ndarray, int, np.random.Generator, "np.ndarray | None", Any], np.ndarray]
+@dataclass(frozen=True)
+class Sampler:
+    """One pattern: its settings dataclass and ``draw(valid, n, rng, rgb, params)`` -> flat pixel indices."""
 
-SAMPLERS: dict[str, tuple[type, Sampler]] = {
-    "uniform": (UniformParams, _uniform),
-    "grid": (GridParams, _grid),
-    "clustered": (ClusteredParams, _clustered),
-    "lidar": (LidarParams, _lidar),
-    "edges": (EdgesParams, _edges),
-}
+    params: type
+    draw: Callable[[np.ndarray, int, np.random.Generator, "np.ndarray | None", Any], np.ndarray]
+
+
+SAMPLERS: Registry[Sampler] = Registry(
+    "sparse pattern",
+    {
+        "uniform": Sampler(UniformParams, _uniform),
+        "grid": Sampler(GridParams, _grid),
+        "clustered": Sampler(ClusteredParams, _clustered),
+        "lidar": Sampler(LidarParams, _lidar),
+        "edges": Sampler(EdgesParams, _edges),
+    },
+)
 
 
 def sample_pattern(
@@ -207,15 +217,13 @@ def sample_pattern(
 
     ``valid``: H x W bool, where depth is known; ``rgb``: the frame (needed by ``edges``).
     """
-    if name not in SAMPLERS:
-        raise InputError(f"unknown sparse pattern {name!r}; known: {sorted(SAMPLERS)}")
+    sampler = SAMPLERS.get(name)
     require_int("sparse points", n, 1)
     valid = np.asarray(valid, dtype=bool)
     if valid.ndim != 2:
         raise InputError(f"a validity mask is H x W, got shape {valid.shape}")
     if rgb is not None and np.asarray(rgb).shape[:2] != valid.shape:
         raise InputError(f"RGB frame {np.asarray(rgb).shape[:2]} and depth {valid.shape} differ in size")
-    params_cls, sampler = SAMPLERS[name]
-    flat = np.sort(sampler(valid, int(n), rng, rgb, params_from(params_cls, params, f"{name} pattern")))
+    flat = np.sort(sampler.draw(valid, int(n), rng, rgb, params_from(sampler.params, params, f"{name} pattern")))
     rows, cols = np.divmod(flat.astype(np.int64), valid.shape[1])
     return SampledPixels(rows, cols, int(n))

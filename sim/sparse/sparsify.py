@@ -35,13 +35,14 @@ from visynth.sim.sparse.depth import (
 )
 from visynth.sim.sparse.params import params_dict, params_from, require_int
 from visynth.sim.sparse.patterns import SAMPLERS, sample_pattern
+from visynth.sim.sparse.spec import DEFAULT_POINTS, parse_spec
 from visynth.sim.sparse.stats import FrameStats, frame_stats
-from visynth.sim.sparse.trackers import TRACKER_PARAMS, make_tracker
+from visynth.sim.sparse.trackers import TRACKERS, make_tracker
 
 log = logging.getLogger(__name__)
 
-TRACKED_PATTERNS = tuple(TRACKER_PARAMS)  # vins, xivo
-SAMPLED_PATTERNS = tuple(SAMPLERS)  # uniform, grid, clustered, lidar, edges
+TRACKED_PATTERNS = TRACKERS.names()  # vins, xivo, truth
+SAMPLED_PATTERNS = SAMPLERS.names()  # uniform, grid, clustered, lidar, edges
 PATTERNS = TRACKED_PATTERNS + SAMPLED_PATTERNS
 
 # Frame issue kinds.
@@ -63,7 +64,7 @@ class SparsifySpec:
     """One sparse-depth recipe: pattern, density, depth source, seed and their settings."""
 
     pattern: str = "vins"
-    points: int = 150  # samplers: exactly this many; trackers: their max features
+    points: int = DEFAULT_POINTS  # samplers: exactly this many; trackers: their max features
     source: str = "gt"
     seed: int = 0
     pattern_params: Any = None  # a mapping of the pattern's settings (or its params dataclass)
@@ -71,9 +72,8 @@ class SparsifySpec:
 
     def __post_init__(self) -> None:
         if self.pattern not in PATTERNS:
-            raise InputError(f"unknown sparse pattern {self.pattern!r}; known: {list(PATTERNS)}")
-        if self.source not in DEPTH_SOURCES:
-            raise InputError(f"unknown sparse depth source {self.source!r}; known: {sorted(DEPTH_SOURCES)}")
+            raise InputError(f"unknown sparse pattern {self.pattern!r}; expected one of {', '.join(PATTERNS)}")
+        DEPTH_SOURCES.check(self.source)
         require_int("sparse points", self.points, 1)
         require_int("sparse seed", self.seed, 0)
         if self.pattern in SAMPLED_PATTERNS and self.source != "gt":
@@ -82,7 +82,7 @@ class SparsifySpec:
                 f"so its depth source must be 'gt', got {self.source!r}"
             )
         object.__setattr__(self, "pattern_params", self._resolve_pattern_params())
-        spec = DEPTH_SOURCES[self.source]
+        spec = DEPTH_SOURCES.get(self.source)
         object.__setattr__(
             self, "source_params", params_from(spec.params, self.source_params, f"{self.source} depth source")
         )
@@ -90,8 +90,8 @@ class SparsifySpec:
     def _resolve_pattern_params(self) -> Any:
         where = f"{self.pattern} pattern"
         if self.pattern in SAMPLED_PATTERNS:
-            return params_from(SAMPLERS[self.pattern][0], self.pattern_params, where)
-        cls = TRACKER_PARAMS[self.pattern]
+            return params_from(SAMPLERS.get(self.pattern).params, self.pattern_params, where)
+        cls = TRACKERS.get(self.pattern).Params
         given = self.pattern_params
         if isinstance(given, cls):
             given = params_dict(given)
@@ -115,6 +115,12 @@ class SparsifySpec:
         }
 
     @classmethod
+    def parse(cls, text: str, seed: int = 0, where: str = "--sparse") -> "SparsifySpec":
+        """A recipe ``PATTERN:POINTS[:SOURCE[:NAME]]`` (sim.sparse.spec), checked; the name is not kept."""
+        _, pattern, points, source = parse_spec(text, where)
+        return cls(pattern, points, source, seed)
+
+    @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "SparsifySpec":
         return dataclass_from_mapping(cls, d, "sparse settings")
 
@@ -130,6 +136,7 @@ class SparseFrame:
     ids: np.ndarray  # (m,) int64 track ids (-1 for sampled patterns)
     ages: np.ndarray  # (m,) int64 track ages in frames (0 for sampled patterns)
     point_depth: np.ndarray  # (m,) float32 metres
+    point_gt: np.ndarray | None  # (m,) float32 ground-truth depth at the written pixel (0 = none); None without
     requested: int
     stats: FrameStats
     issues: tuple[FrameIssue, ...] = field(default=())
@@ -210,6 +217,7 @@ def _assemble(
         ids=ids,
         ages=ages,
         point_depth=depth,
+        point_gt=gt_at_points,
         requested=requested,
         stats=frame_stats(pixels, depth, shape, gt_at_points),
         issues=tuple(issues),
@@ -309,7 +317,7 @@ def sparsify_frames(
     K: Any,
     poses: Any = None,
     pattern: str = "vins",
-    points: int = 150,
+    points: int = DEFAULT_POINTS,
     source: str = "gt",
     seed: int = 0,
     pattern_params: Any = None,

@@ -4,7 +4,9 @@
     sparse/<name>/validity/000000.png    16-bit PNG, {0, 256}
     sparse/<name>/settings.json          the full recipe (pattern, points, source and every parameter),
                                          the seed, and provenance: where each point's depth came from
-    sparse/<name>/stats.json             per-frame statistics and the counted frame issues
+    sparse/<name>/stats.json             the set's summary (sim.sparse.stats.summarise), per-frame statistics
+                                         and the counted frame issues
+    sparse/<name>/frames.csv             one row per frame: points, valid points, coverage, Clark-Evans, error
 
 A sparse set is written into a hidden temporary folder and renamed into place when complete, so a
 ``sparse/<name>`` folder is never half-written. It is a pure function of the sequence and the recipe.
@@ -24,6 +26,7 @@ from visynth.base.seeding import stream
 from visynth.sim import sequence as fmt
 from visynth.sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
 from visynth.sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, count_issues, iter_sparsify
+from visynth.sim.sparse.stats import summarise
 
 PROVENANCE = {
     "gt": "ground-truth rendered depth at the tracked / sampled pixel (the paper's TartanAir proxy)",
@@ -31,26 +34,6 @@ PROVENANCE = {
     "vio": "landmarks of the GTSAM fixed-lag VIO (vio/) on the tracks and the sequence's IMU, depth in the VIO's "
     "current estimated camera frame (its trajectory and report: vio/<name>/)",
 }
-
-
-def parse_spec(text: str) -> tuple[str, str, int, str]:
-    """``PATTERN:POINTS[:SOURCE[:NAME]]`` -> (name, pattern, points, source). ``vio:POINTS[:NAME]`` is short
-    for ``vins:POINTS:vio:NAME`` (default name ``vio_POINTS``): the VIO on the VINS-Mono tracker."""
-    parts = str(text).split(":")
-    if parts[0] == "vio":
-        if len(parts) < 2 or len(parts) > 3:
-            raise InputError(f"--sparse {text!r}: expected vio:POINTS[:NAME], e.g. vio:150")
-        _, pattern, points, _ = parse_spec(f"vins:{parts[1]}:vio")
-        return (parts[2] if len(parts) > 2 and parts[2] else f"vio_{points}"), pattern, points, "vio"
-    if len(parts) < 2 or len(parts) > 4 or not parts[0]:
-        raise InputError(f"--sparse {text!r}: expected PATTERN:POINTS[:SOURCE[:NAME]], e.g. vins:150:gt")
-    try:
-        points = int(parts[1])
-    except ValueError:
-        raise InputError(f"--sparse {text!r}: POINTS must be an integer, got {parts[1]!r}") from None
-    source = parts[2] if len(parts) > 2 and parts[2] else "gt"
-    name = parts[3] if len(parts) > 3 and parts[3] else f"{parts[0]}_{points}_{source}"
-    return name, parts[0], points, source
 
 
 def _check_name(name: str) -> None:
@@ -110,7 +93,7 @@ def _write_set(seq, tmp: Path, name: str, spec: SparsifySpec, report: bool, prog
     frames_iter = (f.rgb for f in for_images)
     depths_iter = (f.depth for f in for_depths)
     poses = seq.poses if spec.pattern not in SAMPLED_PATTERNS else None
-    per_frame, kept, saturated = [], [], 0
+    per_frame, kept, saturated, estimate, truth = [], [], 0, [], []
     bar = tqdm(total=len(seq), desc=f"sparsify {name}", unit="frame", disable=not progress)
     try:
         for sf in iter_sparsify(frames_iter, depths_iter, seq.K, poses, spec, sequence=seq, name=name):
@@ -131,19 +114,25 @@ def _write_set(seq, tmp: Path, name: str, spec: SparsifySpec, report: bool, prog
                 }
             )
             kept.append(sf)
+            if sf.point_gt is not None:
+                estimate.append(sf.point_depth)
+                truth.append(sf.point_gt)
             bar.update()
     finally:  # (a refused input or an interrupt: the caller's atomic_path removes the partial folder)
         bar.close()
     issues = count_issues(kept)
-    counts = [p["points"] for p in per_frame]
+    figures = summarise(
+        [sf.stats for sf in kept],
+        np.concatenate(estimate) if estimate else np.zeros(0),
+        np.concatenate(truth) if truth else np.zeros(0),
+    )
     summary = {
         "name": name,
         "pattern": spec.pattern,
         "points": int(spec.points),
         "source": spec.source,
         "provenance": PROVENANCE.get(spec.source, spec.source),
-        "frames": len(per_frame),
-        "points_per_frame": {"mean": float(np.mean(counts)), "min": int(np.min(counts)), "max": int(np.max(counts))},
+        **figures,
         "frame_issues": issues,
         "dropped_beyond_16bit_range": saturated,
     }
@@ -156,11 +145,26 @@ def _write_set(seq, tmp: Path, name: str, spec: SparsifySpec, report: bool, prog
     # Plain writes: the whole folder is renamed into place only when complete.
     (tmp / "settings.json").write_text(json.dumps(settings, indent=1, sort_keys=True) + "\n")
     (tmp / "stats.json").write_text(json.dumps({"summary": summary, "frames": per_frame}, indent=1) + "\n")
+    (tmp / "frames.csv").write_text(_frames_csv(per_frame))
     if report:
         from visynth.sim.sparse.report import write_report
 
         write_report(tmp / "report", kept, lambda i: seq[i].rgb, overlay_every=max(len(seq) // 6, 1))
     return summary
+
+
+FRAME_COLUMNS = ("frame", "points", "valid_points", "coverage", "clark_evans", "mean_nn_px", "abs_error_m", "rel_error")
+
+
+def _frames_csv(per_frame: list[dict]) -> str:
+    rows = [",".join(FRAME_COLUMNS)]
+    for p in per_frame:
+        rows.append(
+            ",".join(
+                "" if p[c] is None else (f"{p[c]:.6g}" if isinstance(p[c], float) else str(p[c])) for c in FRAME_COLUMNS
+            )
+        )
+    return "\n".join(rows) + "\n"
 
 
 def read_sparse(seq_dir: str | Path, name: str, index: int) -> tuple[np.ndarray, np.ndarray]:

@@ -30,7 +30,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from visynth.base.errors import InputError
+from visynth.base.registry import Registry
 from visynth.sim.sparse.params import params_from, require_float, require_int
+from visynth.sim.sparse.spec import DEFAULT_POINTS
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,7 @@ class FlowParams:
 
 @dataclass(frozen=True)
 class VinsParams(FlowParams):
-    max_features: int = 150
+    max_features: int = DEFAULT_POINTS
     min_distance_px: float = 30.0
     quality_level: float = 0.01  # Shi–Tomasi, relative to the strongest corner
     block_size: int = 3
@@ -111,7 +113,7 @@ class VinsParams(FlowParams):
 
 @dataclass(frozen=True)
 class XivoParams(FlowParams):
-    max_features: int = 150  # reported points per frame (the longest tracks first)
+    max_features: int = DEFAULT_POINTS  # reported points per frame (the longest tracks first)
     max_tracks: int | None = None  # tracks kept alive (None: 3 x max_features), so enough of them mature
     min_track_age: int = 5  # frames a track must survive before it is reported ("converged")
     min_distance_px: float = 5.0  # the small mask
@@ -141,7 +143,7 @@ class XivoParams(FlowParams):
 
 @dataclass(frozen=True)
 class TruthParams:
-    max_features: int = 150
+    max_features: int = DEFAULT_POINTS
     min_distance_px: float = 10.0  # new points keep this far from live ones (a grid of this spacing)
     border_px: int = 1
     occlusion_tolerance: float = 0.01  # relative depth difference above which the point is hidden
@@ -408,6 +410,7 @@ class _FlowTracker:
 class VinsTracker(_FlowTracker):
     """The VINS-Mono feature tracker front end; ``K`` (3x3) maps points to its virtual RANSAC camera."""
 
+    Params = VinsParams
     params: VinsParams
 
     def __init__(self, params: VinsParams | dict | None = None, K: np.ndarray | None = None) -> None:
@@ -432,6 +435,7 @@ class VinsTracker(_FlowTracker):
 class XivoTracker(_FlowTracker):
     """FAST corners with a small mask; reports only tracks at least ``min_track_age`` frames old."""
 
+    Params = XivoParams
     params: XivoParams
 
     def __init__(self, params: XivoParams | dict | None = None, K: np.ndarray | None = None) -> None:
@@ -472,6 +476,7 @@ class XivoTracker(_FlowTracker):
 class TruthTracker:
     """Perfect tracks from ground truth: ``track_truth(depth, T_world_cam)`` per frame, in order."""
 
+    Params = TruthParams
     needs_truth = True
 
     def __init__(self, params: TruthParams | dict | None = None, K: np.ndarray | None = None) -> None:
@@ -541,14 +546,12 @@ class TruthTracker:
         return TrackedFrame(self._ids[order].copy(), uv[order].astype(np.float64), self._ages[order].copy())
 
 
-TRACKERS: dict[str, type] = {"vins": VinsTracker, "xivo": XivoTracker, "truth": TruthTracker}
-TRACKER_PARAMS: dict[str, type] = {"vins": VinsParams, "xivo": XivoParams, "truth": TruthParams}
+# Each tracker class names its settings dataclass (``Params``), so one table holds both.
+TRACKERS: Registry[type] = Registry("tracker", {"vins": VinsTracker, "xivo": XivoTracker, "truth": TruthTracker})
 
 
 def make_tracker(name: str, params: FlowParams | TruthParams | dict | None = None, K: np.ndarray | None = None):
-    if name not in TRACKERS:
-        raise InputError(f"unknown tracker {name!r}; known: {sorted(TRACKERS)}")
-    return TRACKERS[name](params, K)
+    return TRACKERS.get(name)(params, K)
 
 
 def track_frames(
