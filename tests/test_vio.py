@@ -60,6 +60,20 @@ def test_exact_on_ideal_imu_and_perfect_tracks(ideal):
     assert r["counts"]["outliers_gate"] + r["counts"]["outliers_after_solve"] == 0
 
 
+def test_tracks_without_a_landmark_take_depth_from_the_vios_own_poses(ideal):
+    """VOID's recipe: a track the VIO holds no landmark for is triangulated from the VIO's estimated poses; the
+    VIO itself is untouched (the same landmark points), and on ideal data those depths are exact too."""
+    off, frames_off = run_truth(ideal, VioParams(triangulate_tracks=False), frames=60)
+    on, frames_on = run_truth(ideal, VioParams(), frames=60)
+    assert off.points_from["triangulated"] == 0 and on.points_from["triangulated"] > 100
+    assert on.points_from["landmark"] == off.points_from["landmark"]
+    assert (
+        sum(k.sum() for _, k, _ in frames_on) == sum(k.sum() for _, k, _ in frames_off) + on.points_from["triangulated"]
+    )
+    rel = np.concatenate([np.abs(d[k] - t[k]) / t[k] for d, k, t in frames_on])
+    assert np.percentile(rel, 99) < 1e-3, np.percentile(rel, 99)
+
+
 def test_a_wrong_time_shift_breaks_exactness(ideal, tmp_path):
     """The same data with the IMU clock 20 ms off: the factors disagree, and the error shows it."""
     d = tmp_path / "shifted"

@@ -80,6 +80,13 @@ class VioParams:
     max_accel_bias: float = 1.0  # m/s^2
     max_gyro_bias: float = 0.3  # rad/s
     min_landmarks: int = 8  # a keyframe with fewer landmark observations counts as tracking lost
+    # sparse depth (the ``vio`` source): a track without a landmark is triangulated from the VIO's own estimated
+    # camera poses at every frame it was seen in (VOID's recipe: XIVO's poses, its tracks, post-processed)
+    triangulate_tracks: bool = True
+    track_min_views: int = 5  # frames a track needs before it is triangulated
+    track_max_views: int = 10  # views used, spread over the whole track (first and newest included)
+    track_min_parallax_deg: float = 1.0  # between the first and newest ray
+    track_max_reprojection_px: float = 3.0  # worst reprojection error of the fit
     # visual-inertial initialisation
     init_window_s: float = 1.5  # frames buffered for the SfM
     init_min_parallax_deg: float = 3.0  # median ray angle between the first and last init keyframes
@@ -138,6 +145,16 @@ class VioParams:
         _count("iterations", self.iterations, 1)
         _count("min_landmarks", self.min_landmarks, 0)
         _count("init_min_points", self.init_min_points, 8)
+        if not isinstance(self.triangulate_tracks, bool):
+            raise InputError(f"vio triangulate_tracks must be true or false, got {self.triangulate_tracks!r}")
+        _count("track_min_views", self.track_min_views, 2)
+        _count("track_max_views", self.track_max_views, 2)
+        if self.track_min_views > self.track_max_views:
+            raise InputError(
+                f"vio track_min_views ({self.track_min_views}) must be <= track_max_views ({self.track_max_views})"
+            )
+        _positive("track_min_parallax_deg", self.track_min_parallax_deg, 0.0, strict=False)
+        _positive("track_max_reprojection_px", self.track_max_reprojection_px)
 
     @classmethod
     def from_mapping(

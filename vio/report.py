@@ -50,6 +50,7 @@ def build_report(src) -> dict:
             "rate_hz": float((len(inputs.imu.t) - 1) / (inputs.imu.t[-1] - inputs.imu.t[0])),
         },
         "counts": {k: v for k, v in vars(c).items() if k != "events"},
+        "sparse_points_from": dict(src.points_from),
         "events": c.events,
         "params": {k: getattr(p, k) for k in p.__dataclass_fields__},
     }

@@ -6,7 +6,9 @@ done, writes ``vio/<name>/`` beside the sparse set:
     vio/<name>/report.png         trajectory, errors, landmarks per frame, depth error by depth and by age
 
 Depth of a track is the z of its landmark in the VIO's current estimated camera frame (what XIVO hands
-VOID); tracks without a landmark yet are dropped and counted.
+VOID). A track the VIO holds no landmark for (too young for a keyframe, or one of more tracks than the filter
+keeps) is triangulated from the VIO's own estimated poses at every frame it was seen in (``triangulate_tracks``;
+VOID's denser sets came from XIVO's poses this way, ucla-vision/xivo#18); the rest are dropped and counted.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from visynth.base.errors import InputError
 from visynth.base.io import atomic_path
 from visynth.sim.formats.tum import write_tum
 from visynth.sim.frames import invert_pose
-from visynth.sim.sparse.depth import DepthContext, PointDepths
+from visynth.sim.sparse.depth import DepthContext, DepthSourceSpec, PointDepths, Triangulator
 from visynth.vio.estimator import State, Vio
 from visynth.vio.inputs import load_inputs
 from visynth.vio.params import VioParams
@@ -62,6 +64,20 @@ class VioDepth:
         self.bias_rows: list[tuple[int, np.ndarray, np.ndarray]] = []  # (frame, accel bias, gyro bias) at keyframes
         self.init_frame: int | None = None
         self.landmarks: dict[int, np.ndarray] = {}  # the VIO's landmarks after the last frame, by track id
+        self.triangulator = (
+            Triangulator(
+                context.K,
+                min_age=params.track_min_views,
+                max_views=params.track_max_views,
+                min_parallax_deg=params.track_min_parallax_deg,
+                max_reprojection_px=params.track_max_reprojection_px,
+                spread=True,
+                refit_growth=0.25,
+            )
+            if params.triangulate_tracks
+            else None
+        )
+        self.points_from = {"landmark": 0, "triangulated": 0}  # where the kept points' depths came from
 
     def _true_state(self, frame: int) -> State:
         truth = self.inputs.truth
@@ -102,14 +118,29 @@ class VioDepth:
         self.landmarks_per_frame[frame_index] = len(landmarks)
         T_cw = invert_pose(self.poses[frame_index])
         ids = tracked.ids.tolist()
+        X = np.full((n, 3), np.nan)
         has = np.array([i in landmarks for i in ids], bool)
-        depth = np.zeros(n, np.float32)
         if np.any(has):
-            X = np.array([landmarks[i] for i, h in zip(ids, has) if h])
-            depth[has] = X @ T_cw[2, :3] + T_cw[2, 3]  # z in the estimated camera frame
-        kept = has & (depth >= self.params.min_depth_m) & (depth <= self.params.max_depth_m)
+            X[has] = np.array([landmarks[i] for i, h in zip(ids, has) if h])
+        dropped: dict[str, int] = {}
+        if self.triangulator is not None:
+            self.triangulator.observe(frame_index, tracked.ids, tracked.pixels, self.poses[frame_index])
+            for i in np.flatnonzero(~has):
+                point, why = self.triangulator.point(ids[i])
+                if point is None:
+                    dropped[why] = dropped.get(why, 0) + 1
+                else:
+                    X[i] = point
+        else:
+            dropped["no_landmark"] = int(np.count_nonzero(~has))
+        found = np.all(np.isfinite(X), axis=1)
+        depth = np.zeros(n, np.float32)
+        depth[found] = X[found] @ T_cw[2, :3] + T_cw[2, 3]  # z in the estimated camera frame
+        kept = found & (depth >= self.params.min_depth_m) & (depth <= self.params.max_depth_m)
         depth[~kept] = 0.0
-        dropped = {"no_landmark": int(np.count_nonzero(~has)), "behind": int(np.count_nonzero(has & ~kept))}
+        dropped["behind"] = int(np.count_nonzero(found & ~kept))
+        self.points_from["landmark"] += int(np.count_nonzero(kept & has))
+        self.points_from["triangulated"] += int(np.count_nonzero(kept & ~has))
         if depth_gt is not None and np.any(kept):
             h, w = depth_gt.shape
             px = tracked.pixels[kept]
@@ -131,3 +162,6 @@ class VioDepth:
             write_tum(tmp / "trajectory.tum", self.inputs.times[done], self.poses[done])
             (tmp / "report.json").write_text(json.dumps(report, indent=1) + "\n")
             plot_report(self, report, tmp / "report.png")
+
+
+DEPTH_SOURCE = DepthSourceSpec(VioParams, VioDepth, needs_poses=False)
