@@ -47,7 +47,8 @@ def test_presets_are_the_real_settings():
     assert {r.family for r in m.sequences} == {"indoor"}
     assert {r.generate["trajectory"] for r in m.sequences} == {"handheld"}
     assert {r.generate["imu"] for r in m.sequences} == {"d435i"}
-    assert all(r.generate["sparse"] == ["xivo:150", "xivo:500", "xivo:1500"] for r in m.sequences)
+    assert all(r.generate["sparse"] == ["xivo:150:vio", "xivo:500:vio", "xivo:1500:vio"] for r in m.sequences)
+    assert v.keep_every == 4 and "keep_every" not in v.content_dict()  # (it decides no file)
     assert {k: len(ids) for k, ids in m.splits.items()} == {"train": 48, "test": 8}  # VOID's 48 / 8 sequences
     # every recorded GenerateConfig round-trips, so a worker rebuilds exactly what was planned
     for r in m.sequences[:3]:

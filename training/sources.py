@@ -157,7 +157,11 @@ class FrameSource:
 
 @dataclass(frozen=True)
 class FrameGroup:
-    """Frames that form one sequence (trackers run along it); ``poses`` (N, 4, 4) T_world_cam or None."""
+    """Frames that form one sequence (trackers run along it); ``poses`` (N, 4, 4) T_world_cam or None.
+
+    ``every`` > 1 (a built dataset's ``keep_every``, VOID-like): ``frames`` and ``length`` are every k-th frame
+    of the sequence, the ones trained and evaluated on, while ``poses`` and ``all_frames`` hold every frame, so
+    a tracker and the VIO still run on all of them."""
 
     key: str
     K: np.ndarray
@@ -166,6 +170,8 @@ class FrameGroup:
     poses: np.ndarray | None = None
     is_sequence: bool = True
     sequence: Any = None  # the visynth Sequence, for sparse sources that read its other streams (vio: the IMU)
+    every: int = 1
+    all_frames: Callable[[], Iterator[SourceFrame]] | None = None  # every frame (None: ``frames``)
 
 
 # ------------------------------------------------------------------------------------------- visynth sequences
@@ -247,24 +253,42 @@ def frame_name(sequence_key: str, index: int) -> str:
     return f"{sequence_key}/{index:06d}"
 
 
+def dataset_root(folder: Path) -> Path | None:
+    """The built dataset (the folder with manifest.json) that holds the sequence ``folder``, if any."""
+    from visynth.sim.dataset.manifest import MANIFEST
+
+    return next((base for base in Path(folder).parents if (base / MANIFEST).is_file()), None)
+
+
 def sequence_key(folder: Path, root: Path) -> str:
     """A sequence's name in frame names and sparse seeds: its path below the built dataset that holds it (the
     folder with manifest.json), else below ``root``. So DIR with ``split: train`` and DIR/train name, and
     seed, a sequence alike."""
-    from visynth.sim.dataset.manifest import MANIFEST
-
-    for base in Path(folder).parents:
-        if (base / MANIFEST).is_file():
-            return Path(folder).relative_to(base).as_posix()
+    base = dataset_root(folder)
+    if base is not None:
+        return Path(folder).relative_to(base).as_posix()
     return Path(folder).relative_to(root).as_posix() if Path(folder) != Path(root) else Path(folder).name
+
+
+def keep_every(folder: Path) -> int:
+    """Every how many frames the built dataset holding ``folder`` keeps for training and evaluation (its
+    config's ``keep_every``); 1 for a sequence outside a dataset."""
+    from visynth.sim.dataset.manifest import load_manifest
+
+    base = dataset_root(folder)
+    return 1 if base is None else int(load_manifest(base).config.get("keep_every", 1))
 
 
 def _visynth_groups(root: Path, split: str | None, sparse_name: str | None, notes: list[str]) -> list[FrameGroup]:
     from visynth.sim.sequence import load_sequence
 
-    groups = []
+    groups, every_by_dataset = [], {}
     for folder in find_visynth_sequences(root, split, notes):
         seq = load_sequence(folder)
+        base = dataset_root(seq.root)
+        if base not in every_by_dataset:  # (one manifest read per dataset)
+            every_by_dataset[base] = keep_every(seq.root)
+        every = every_by_dataset[base]
         if sparse_name is not None and sparse_name not in stored_sparse_sets(seq.root):
             present = stored_sparse_sets(seq.root)
             raise InputError(
@@ -273,12 +297,15 @@ def _visynth_groups(root: Path, split: str | None, sparse_name: str | None, note
             )
         rel = sequence_key(seq.root, root)
 
-        def frames(seq=seq, rel=rel):
+        def frames(seq=seq, rel=rel, every=every):
+            return (_visynth_frame(seq, rel, i, sparse_name) for i in range(0, len(seq), every))
+
+        def all_frames(seq=seq, rel=rel):
             return (_visynth_frame(seq, rel, i, sparse_name) for i in range(len(seq)))
 
-        groups.append(
-            FrameGroup(rel, np.asarray(seq.K, np.float64), len(seq), frames, np.asarray(seq.poses), sequence=seq)
-        )
+        kept = len(range(0, len(seq), every))
+        K = np.asarray(seq.K, np.float64)
+        groups.append(FrameGroup(rel, K, kept, frames, np.asarray(seq.poses), True, seq, every, all_frames))
     return groups
 
 
@@ -416,8 +443,12 @@ def with_sparse(
                     yield with_points(frame, drawn.depth_m, drawn.valid, drawn.requested)
             else:
                 group_spec = dataclasses.replace(spec, seed=sequence_seed(seed, group.key))
+                # A tracker runs along every frame of the sequence; only every group.every-th is emitted.
+                every = group.every
+                run = (count - 1) * every + 1
+                frames = itertools.islice((group.all_frames or group.frames)(), run)
                 tracked = group.poses is not None and spec.pattern not in SAMPLED_PATTERNS
-                poses = group.poses[:count] if tracked else None
+                poses = group.poses[:run] if tracked else None
                 # Three views of one lazy stream (each file is read once): images, depths, and the frames themselves.
                 for_rgb, for_depth, for_frame = itertools.tee(frames, 3)
                 sparse = iter_sparsify(
@@ -428,8 +459,9 @@ def with_sparse(
                     group_spec,
                     sequence=group.sequence,
                 )
-                for frame, drawn in zip(for_frame, sparse):
-                    yield with_points(frame, drawn.depth, drawn.valid, drawn.requested)
+                for i, (frame, drawn) in enumerate(zip(for_frame, sparse)):
+                    if i % every == 0:
+                        yield with_points(frame, drawn.depth, drawn.valid, drawn.requested)
 
     return FrameSource(length, iterate, notes if notes is not None else [])
 

@@ -157,6 +157,9 @@ class DatasetConfig:
     quality: str = "default"
     splits: tuple[tuple[str, float], ...] = (("train", 0.8), ("val", 0.1), ("test", 0.1))
     attempts: int = 3  # tries per sequence and run before it is recorded as failed
+    # Training and evaluation read every k-th frame (VOID keeps about 7-8 of the D435i's 30 a second); every
+    # frame is still rendered, tracked and run through the VIO, so it does not change the files.
+    keep_every: int = 1
     generate: tuple[tuple[str, Any], ...] = ()
     camera: Any = None  # every family's camera distribution, unless the family gives its own
 
@@ -171,7 +174,7 @@ class DatasetConfig:
             raise InputError(f"families: names {names} repeat; give entries of the same family distinct `name`s")
         object.__setattr__(self, "families", fams)
         _positive_int(self.seed, "seed", 0)
-        for key in ("frames", "width", "height", "attempts"):
+        for key in ("frames", "width", "height", "attempts", "keep_every"):
             _positive_int(getattr(self, key), key)
         if not (isinstance(self.fps, (int, float)) and not isinstance(self.fps, bool) and self.fps > 0):
             raise InputError(f"fps: expected a positive number, got {self.fps!r}")
@@ -221,9 +224,9 @@ class DatasetConfig:
         return plain(self)
 
     def content_dict(self) -> dict:
-        """What decides the files (the hash input): everything but the retry budget."""
+        """What decides the files (the hash input): everything but the retry budget and the frames kept."""
         d = self.to_dict()
-        del d["attempts"]
+        del d["attempts"], d["keep_every"]
         return d
 
     @classmethod

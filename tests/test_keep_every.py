@@ -1,0 +1,60 @@
+"""A built dataset's ``keep_every``: training and evaluation read every k-th frame, while a tracker (and the VIO)
+run along every frame of the sequence."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import generated
+
+from visynth.base.errors import InputError
+from visynth.sim.dataset.config import DatasetConfig
+from visynth.sim.dataset.manifest import Manifest
+from visynth.sim.sequence import load_sequence
+from visynth.sim.sparse.sparsify import SparsifySpec, iter_sparsify
+from visynth.training.sources import SourceConfig, frame_groups, keep_every, open_source, sequence_seed
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    """DIR/train/room/seq: one 9-frame sequence (64x48) in a dataset whose manifest keeps every 3rd frame."""
+    root = tmp_path_factory.mktemp("kept")
+    generated(root / "train" / "room" / "seq", frames=9, width=64, height=48, seed=2, sparse=("vins:20:gt",))
+    Manifest({"keep_every": 3}, "x", {"train": ["room"]}).save(root)
+    return root
+
+
+def test_a_dataset_keeps_every_kth_frame_and_a_plain_folder_every_frame(dataset, tmp_path):
+    seq = dataset / "train" / "room" / "seq"
+    assert keep_every(seq) == 3
+    (group,) = frame_groups("visynth", dataset, "train", stored="vins_20_gt")
+    assert (group.length, group.every) == (3, 3) and len(group.poses) == 9
+    assert [f.sample.name for f in group.frames()] == [f"train/room/seq/{i:06d}" for i in (0, 3, 6)]
+    assert len(list(group.all_frames())) == 9
+    outside = generated(tmp_path / "alone", frames=4, width=64, height=48, seed=2)
+    assert keep_every(outside) == 1
+
+
+def test_a_tracked_recipe_runs_on_every_frame_and_emits_the_kept_ones(dataset):
+    source = open_source(SourceConfig("visynth", str(dataset), split="train", sparse="vins:20:gt"), seed=5)
+    kept = list(source)
+    assert len(source) == len(kept) == 3
+    # The same points as the tracker run along all 9 frames gives at frames 0, 3 and 6 (a tracker run on the
+    # kept frames alone would see a 3x larger motion between them, and other tracks).
+    seq = load_sequence(dataset / "train" / "room" / "seq")
+    (group,) = frame_groups("visynth", dataset, "train")
+    spec = SparsifySpec("vins", 20, "gt", sequence_seed(5, group.key))
+    every_frame = list(iter_sparsify((f.rgb for f in seq), (f.depth for f in seq), seq.K, seq.poses, spec))
+    for frame, index in zip(kept, (0, 3, 6)):
+        np.testing.assert_array_equal(frame.sample.sparse_depth_m, every_frame[index].depth)
+    limited = list(open_source(SourceConfig("visynth", str(dataset), split="train", sparse="vins:20:gt", max_frames=2)))
+    assert [f.sample.name for f in limited] == ["train/room/seq/000000", "train/room/seq/000003"]
+
+
+def test_keep_every_is_checked_and_decides_no_file():
+    config = {"families": [{"family": "indoor", "scenes": 1}]}
+    assert DatasetConfig.from_dict({**config, "keep_every": 4}).keep_every == 4
+    a, b = DatasetConfig.from_dict(config), DatasetConfig.from_dict({**config, "keep_every": 4})
+    assert a.content_dict() == b.content_dict()  # the same files, so the same config hash
+    with pytest.raises(InputError, match="keep_every"):
+        DatasetConfig.from_dict({**config, "keep_every": 0})
