@@ -10,7 +10,7 @@ from helpers import generated
 from visynth.base.errors import InputError
 from visynth.sim.dataset.config import DatasetConfig
 from visynth.sim.dataset.manifest import Manifest
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.sparsify import SparsifySpec, iter_sparsify
 from visynth.training.sources import SourceConfig, frame_groups, keep_every, open_source, sequence_seed
 
