@@ -194,6 +194,35 @@ class FrameResult:
     scales: np.ndarray | None
     scaffold: np.ndarray
     eval_valid: np.ndarray
+    size: tuple[int, int] = (0, 0)  # (H, W) at the sensor's resolution: where the metrics are computed
+
+
+def resolution_record(frames: list[FrameResult], sml: SmlPredictor | None) -> dict:
+    """Both sizes a result rests on: the sensor's (metrics) and the network's (the SML ran there and its
+    prediction was upsampled to the sensor's size, as VI-Depth's evaluation does)."""
+    sensor: dict[tuple[int, int], int] = {}
+    for f in frames:
+        sensor[f.size] = sensor.get(f.size, 0) + 1
+    return {
+        "metrics_at": "sensor resolution",
+        "sensor_sizes": [[h, w, n] for (h, w), n in sorted(sensor.items())],
+        "network_sizes": None if sml is None else [[h, w, n] for (h, w), n in sorted(sml.sizes_used.items())],
+    }
+
+
+def _sizes_text(sizes) -> str:
+    return ", ".join(f"{w}x{h}" for h, w, _ in sizes) if sizes else "none"
+
+
+def resolution_note(record: dict) -> str:
+    """One line (width x height) saying where the metrics were computed and where the SML ran."""
+    text = f"Metrics at the sensor's resolution, {_sizes_text(record['sensor_sizes'])} (width x height)"
+    if record["network_sizes"] is None:
+        return text + "."
+    return (
+        f"{text}; the SML ran at {_sizes_text(record['network_sizes'])} and its prediction was upsampled "
+        "(bicubic) to the sensor's size before scoring, as VI-Depth's evaluation does."
+    )
 
 
 def sparse_spread(valid: np.ndarray) -> tuple[float, float]:
@@ -240,6 +269,7 @@ def run_frame(sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlPred
         scales=scales,
         scaffold=aligned.scaffold,
         eval_valid=eval_valid,
+        size=tuple(int(v) for v in np.shape(sample.depth_gt_m)[:2]),
     )
 
 
@@ -424,12 +454,14 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
         regress=("scale", "shift") if sml and sml.model.has_shift_head else ("scale",),
         with_sml=sml is not None,
     )
-    notes = _notes(config, sparse, estimator, sml, frames, stream.notes, setting)
-    table = _results_table(config, sparse, estimator, sml, summaries, setting, notes)
+    resolution = resolution_record(frames, sml)
+    notes = [resolution_note(resolution)] + _notes(config, sparse, estimator, sml, frames, stream.notes, setting)
+    table = _results_table(config, sparse, estimator, sml, summaries, setting, notes, resolution)
     paths = table.write(
         out,
         "results",
         config=_config_dict(config, sparse, mono, estimator, sml, device),
+        resolution=resolution,
         summaries={
             m: {"means": s.means, "n_images": s.n_images, "n_empty": s.n_empty, "n_scored": s.n_scored}
             for m, s in summaries.items()
@@ -523,7 +555,7 @@ def _ours_setting(config, sparse, estimator) -> str:
     return "; ".join(parts)
 
 
-def _results_table(config, sparse, estimator, sml, summaries, setting, notes) -> Table:
+def _results_table(config, sparse, estimator, sml, summaries, setting, notes, resolution) -> Table:
     columns = [
         Column("source", "source"),
         Column("method", "method"),
@@ -531,7 +563,10 @@ def _results_table(config, sparse, estimator, sml, summaries, setting, notes) ->
         Column("setting", "setting"),
         Column("images", "images"),
     ] + metric_columns()
-    title = f"Evaluation: {config.dataset} (protocol {config.protocol.name}, sparse {sparse.text})"
+    sizes = f"sensor {_sizes_text(resolution['sensor_sizes'])}"
+    if resolution["network_sizes"] is not None:
+        sizes += f", network {_sizes_text(resolution['network_sizes'])}"
+    title = f"Evaluation: {config.dataset} (protocol {config.protocol.name}, sparse {sparse.text}; {sizes})"
     if estimator.is_stand_in:
         title += f" [{STAND_IN_TAG} monocular depth]"
     table = Table(title, columns, notes=notes)

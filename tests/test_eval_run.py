@@ -168,6 +168,11 @@ def test_void_eval_table_figure_and_metrics(data, tmp_path):
     payload = json.loads((out / "results.json").read_text())
     assert payload["summaries"]["GA only"]["n_scored"] == payload["summaries"]["GA+SML"]["n_scored"] == 2
     assert any("degenerate" in note for note in payload["notes"])
+    # Both sizes: the metrics at the sensor's (the saved predictions' size), the SML at the network's.
+    sensor = np.load(sorted((out / "predictions").glob("*.npz"))[0])["gt_depth_m"].shape
+    assert payload["resolution"]["sensor_sizes"] == [[sensor[0], sensor[1], 3]]
+    assert sum(n for _, _, n in payload["resolution"]["network_sizes"]) == 2  # the SML runs on scored frames
+    assert f"sensor {sensor[1]}x{sensor[0]}, network " in payload["title"]
 
 
 def test_nyu_eval_table_and_figure(data, tmp_path):

@@ -199,6 +199,39 @@ def test_sparse_points_move_to_their_pixel_never_interpolated():
     np.testing.assert_array_equal(np.unique(out[out_valid]), [0.25, 0.5, 2.0])
 
 
+@pytest.mark.parametrize("inverse", [True, False])
+def test_a_shrunk_sparse_map_keeps_every_target_pixel_and_the_nearer_point_wins(inverse):
+    # 640x480 sensor -> 128x96 network (factor 5): many of 3000 random points share a target pixel.
+    rng = np.random.default_rng(4)
+    values = np.zeros((480, 640), np.float32)
+    valid = np.zeros((480, 640), bool)
+    rows, cols = rng.integers(0, 480, 3000), rng.integers(0, 640, 3000)
+    values[rows, cols] = rng.uniform(0.3, 5.0, 3000).astype(np.float32)
+    valid[rows, cols] = True
+    out, out_valid = resize_sparse(values, valid, (96, 128), inverse=inverse)
+    # Brute force: each source point's pixel centre falls in target pixel (r // 5, c // 5).
+    expected = {}
+    for r, c in zip(*np.nonzero(valid)):
+        key, v = (r // 5, c // 5), values[r, c]
+        expected[key] = v if key not in expected else (max if inverse else min)(expected[key], v)
+    assert out_valid.sum() == len(expected) < valid.sum()  # collisions happened; no pixel lost, none invented
+    for (r, c), v in expected.items():
+        assert out_valid[r, c] and out[r, c] == v
+    assert not out[~out_valid].any()
+
+
+def test_an_enlarged_sparse_map_shrinks_back_to_the_same_points():
+    rng = np.random.default_rng(1)
+    values = np.zeros((48, 64), np.float32)
+    valid = rng.random((48, 64)) < 0.1
+    values[valid] = rng.uniform(0.2, 4.0, valid.sum())
+    up, up_valid = resize_sparse(values, valid, (480, 640))
+    assert up_valid.sum() == valid.sum()
+    back, back_valid = resize_sparse(up, up_valid, (48, 64))
+    np.testing.assert_array_equal(back_valid, valid)
+    np.testing.assert_array_equal(back, values)
+
+
 def test_a_built_dataset_is_read_by_split_and_incomplete_sequences_are_skipped(sequences, tmp_path):
     root = tmp_path / "ds"
     shutil.copytree(sequences / "a", root / "train" / "scene0" / "seq0")

@@ -305,6 +305,8 @@ def infer(
         "scaffold_status": aligned.scaffold_status.name,
         "normalization": predictor.stats.to_dict(),
         "network": {**predictor.scale_record(), "note": predictor.scale_note()},
+        # The outputs are at the sensor's size: the SML's prediction is upsampled back to it.
+        "sensor_size": [int(v) for v in aligned.ga_inv.shape[:2]],
         "valid_range_m": [valid.min_depth, valid.max_depth],
         "prediction_range_m": [prediction.min_depth, prediction.max_depth],
         "png_saturated_pixels": saturated,

@@ -173,18 +173,30 @@ def resize_nearest(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return out.view(bool) if image.dtype == bool else out
 
 
-def resize_sparse(values: np.ndarray, valid: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """Move each sparse point to the pixel of the resized grid its centre falls in (never interpolated)."""
+def resize_sparse(
+    values: np.ndarray, valid: np.ndarray, size: tuple[int, int], *, inverse: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    """Move each sparse point to the pixel of the resized grid its centre falls in (never interpolated, so no
+    point is lost to blending and none is invented). When several points land in one pixel (shrinking), the
+    nearer one wins, as a depth sensor's z-buffer would: the larger value when ``values`` is inverse depth
+    (``inverse``, the SML's inputs), the smaller when it is depth in metres."""
     height, width = size
     if values.shape == (height, width):
         return values, valid
     rows, cols = np.nonzero(valid)
     new_rows = np.minimum(((rows + 0.5) * height / values.shape[0]).astype(np.int64), height - 1)
     new_cols = np.minimum(((cols + 0.5) * width / values.shape[1]).astype(np.int64), width - 1)
+    kept = values[rows, cols]
+    target = new_rows * width + new_cols
+    # Sort by target pixel, nearest first within a pixel; np.unique's first index per pixel is then the winner
+    # (fancy assignment with repeated indices has no defined order).
+    order = np.lexsort((-kept if inverse else kept, target))
+    pixels, first = np.unique(target[order], return_index=True)
+    winners = order[first]
     out = np.zeros((height, width), values.dtype)
     out_valid = np.zeros((height, width), bool)
-    out[new_rows, new_cols] = values[rows, cols]
-    out_valid[new_rows, new_cols] = True
+    out.flat[pixels] = kept[winners]
+    out_valid.flat[pixels] = True
     return out, out_valid
 
 
