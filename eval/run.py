@@ -518,6 +518,7 @@ def _notes(config, sparse, estimator, sml, frames, source_notes, setting) -> lis
             f"the {sml.stats_source}."
         )
         notes.append(sml.scale_note() + ".")
+        notes.append(sml.training_note() + ".")
         if sml.trained_with.get("mono_is_stand_in"):
             notes.append(f"{STAND_IN_TAG}: the SML was trained on a simulated stand-in monocular depth.")
     else:

@@ -20,6 +20,12 @@ and renamed when complete (base.io.atomic_path).
 
 ``CachedFrames`` resizes each whole frame to cover the training size (training.inputs.cover_size) and crops it
 (random crop and horizontal flip when augmenting, a centre crop otherwise), then normalises it.
+
+Training for robustness (training.data): a list of training sparse sources is cached as the splits ``train``,
+``train.1``, ... (the same frames, each with its own points; the statistics pool them), and ``CachedFrames`` draws
+one per sample by weight (``mix``). With ``data.robust`` active the cache also holds the monocular map
+(``mono_inv``), so each training sample's points can be dropped, noised and given outliers and GA and scaffolding
+fitted again on them (at the cache's size).
 """
 
 from __future__ import annotations
@@ -70,6 +76,7 @@ class PrecomputeSpec:
     cache_size: tuple[int, int] | None = None
     store_rgb: bool = False
     seed: int = 0
+    store_mono: bool = False  # the monocular map too (data.robust refits GA on perturbed points per sample)
 
     def __post_init__(self) -> None:
         names = [name for name, _ in self.splits]
@@ -86,10 +93,13 @@ class PrecomputeSpec:
             cache_size=data.cache_size,
             store_rgb=data.store_rgb,
             seed=seed,
+            store_mono=data.robust.active,
         )
 
     def to_dict(self) -> dict:
+        extra = {"store_mono": True} if self.store_mono else {}  # (absent when off: older caches keep their names)
         return {
+            **extra,
             "format": CACHE_FORMAT,
             "version": CACHE_VERSION,
             "splits": [[name, source.to_dict()] for name, source in self.splits],
@@ -189,6 +199,11 @@ class CacheReport:
         }
 
 
+def is_train_split(split: str) -> bool:
+    """``train`` and the further training sources' ``train.1``, ``train.2``, ... (training.data.train_sources)."""
+    return split == "train" or split.startswith("train.")
+
+
 def cache_path(cache_dir: str | os.PathLike, spec: PrecomputeSpec) -> Path:
     return Path(cache_dir).expanduser().resolve() / f"sml-cache-{spec.digest()}.h5"
 
@@ -197,7 +212,7 @@ def _counts(enum_cls, codes: np.ndarray) -> dict:
     return {s.name: int(np.sum(codes == s)) for s in enum_cls if s != 0}
 
 
-def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool) -> None:
+def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool, store_mono: bool = False) -> None:
     import h5py
 
     height, width = size
@@ -209,6 +224,8 @@ def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool) -> None
         "target_inv": np.float32,
         "target_valid": bool,
     }
+    if store_mono:
+        maps["mono_inv"] = np.float32
     for name, dtype in maps.items():
         group.create_dataset(name, (n, height, width), dtype=dtype, chunks=(1, height, width), compression="lzf")
     if store_rgb:
@@ -250,7 +267,7 @@ def _write_split(
         frame_size = (sample.height, sample.width)
         if not created:
             size = size or frame_size
-            _create_split(group, n, size, spec.store_rgb)
+            _create_split(group, n, size, spec.store_rgb, spec.store_mono)
             created = True
         elif spec.cache_size is None and frame_size != size:
             raise InputError(
@@ -271,6 +288,8 @@ def _write_split(
         group["target_inv"][k], group["target_valid"][k] = target, target_valid
         if spec.store_rgb:
             group["rgb"][k] = resize_linear(sample.rgb, size)
+        if spec.store_mono:
+            group["mono_inv"][k] = resize_linear(np.asarray(mono_inv, np.float32), size)
         group["ga_status"][k], group["scaffold_status"][k] = int(aligned.ga.status), int(aligned.scaffold_status)
         group["n_points"][k] = aligned.n_points
         group["ga_scale"][k], group["ga_shift"][k] = float(aligned.ga.scale), float(aligned.ga.shift)
@@ -344,7 +363,7 @@ def precompute(spec: PrecomputeSpec, cache_dir: str | os.PathLike, progress: boo
         f.attrs["mono_label"], f.attrs["stand_in"] = estimator.label, bool(estimator.is_stand_in)
         f.attrs["split_names"] = json.dumps([split for split, _ in sources])
         for split, frames in sources:
-            moments = train_moments if split == "train" else None
+            moments = train_moments if is_train_split(split) else None
             reports[split] = _write_split(f, split, frames, estimator, spec, progress, moments)
         ga, sc = train_moments
         # A constant channel (e.g. every frame degenerate) would divide by zero; std 1 leaves it centred.
@@ -362,6 +381,9 @@ class CachedFrames(torch.utils.data.Dataset):
 
     augment: random crop + horizontal flip (training); otherwise a centre crop. Every frame is first resized,
     keeping its aspect, to the smallest size that covers ``size``.
+    mix: (split, weight) pairs (``train``, ``train.1``, ...: the same frames with other sparse sources); each sample
+    draws one by weight. robust: a training.data.RobustConfig; when active, each sample's sparse points are
+    perturbed and GA and scaffolding fitted again on them (the cache must hold ``mono_inv``).
     """
 
     def __init__(
@@ -372,6 +394,8 @@ class CachedFrames(torch.utils.data.Dataset):
         size: tuple[int, int],
         augment: bool = False,
         stats: NormStats | None = None,
+        mix: tuple[tuple[str, float], ...] | None = None,
+        robust=None,
     ) -> None:
         import h5py
 
@@ -382,11 +406,24 @@ class CachedFrames(torch.utils.data.Dataset):
         self.size = tuple(size)
         self.augment = augment
         self.split = split
+        self.mix = tuple(mix) if mix else ((split, 1.0),)
+        weights = np.array([w for _, w in self.mix], np.float64)
+        self._cumulative = np.cumsum(weights / weights.sum())
+        self.robust = robust if robust is not None and robust.active else None
         with h5py.File(self.path, "r") as f:
-            if split not in f:
-                present = json.loads(f.attrs["split_names"])
-                raise InputError(f"{self.path}: the cache has no {split!r} split (has {present})")
+            present = json.loads(f.attrs["split_names"])
+            for name, _ in self.mix:
+                if name not in f:
+                    raise InputError(f"{self.path}: the cache has no {name!r} split (has {present})")
             self._length = int(f[split]["ga_inv"].shape[0])
+            lengths = {name: int(f[name]["ga_inv"].shape[0]) for name, _ in self.mix}
+            if len(set(lengths.values())) != 1:
+                raise InputError(f"{self.path}: the mixed training splits differ in length: {lengths}")
+            if self.robust is not None:
+                if not all("mono_inv" in f[name] for name, _ in self.mix):
+                    raise InputError(f"{self.path}: data.robust needs the monocular maps in the cache (mono_inv)")
+                spec = json.loads(f.attrs["spec"])
+                self._ranges = (DepthRange(*spec["valid_range"]), DepthRange(*spec["prediction_range"]))
             has_rgb = "rgb" in f[split]
         needs_rgb = {"gradients", "grayscale", "rgb"} & set(inputs.channels)
         if needs_rgb and not has_rgb:
@@ -408,7 +445,24 @@ class CachedFrames(torch.utils.data.Dataset):
         if self._file is None or self._pid != os.getpid():
             self._file = h5py.File(self.path, "r")
             self._pid = os.getpid()
-        return self._file[self.split]
+        return self._file
+
+    def _draw_source(self) -> int:
+        """Which of ``mix`` this sample reads: the only one, or one drawn by weight (torch's RNG, so Lightning's
+        seeding makes it repeatable)."""
+        if len(self.mix) == 1:
+            return 0
+        k = int(np.searchsorted(self._cumulative, float(torch.rand(())), side="right"))
+        return min(k, len(self.mix) - 1)
+
+    def _perturbed(self, group, index: int):
+        """GA, scale map and the sparse maps of one frame refitted on dropped / noised / outlier points."""
+        sparse_inv, valid = group["sparse_inv"][index], group["sparse_valid"][index]
+        depth = np.where(valid, 1.0 / np.where(valid, sparse_inv, 1.0), 0).astype(np.float32)
+        rng = np.random.default_rng(int(torch.randint(0, 2**62, ())))
+        depth, valid = self.robust.perturb(depth, valid, rng)
+        aligned = align_and_scaffold(group["mono_inv"][index], depth, valid, *self._ranges)
+        return aligned.ga_inv, aligned.scaffold, aligned.sparse_inv, aligned.sparse_valid
 
     def _window(self, full: tuple[int, int]) -> tuple[int, int, bool]:
         height, width = self.size
@@ -419,11 +473,16 @@ class CachedFrames(torch.utils.data.Dataset):
         return (full[0] - height) // 2, (full[1] - width) // 2, False
 
     def __getitem__(self, index: int) -> dict:
-        group = self._group()
-        ga = group["ga_inv"][index]
-        scaffold_unit = unit_range(group["scaffold"][index])  # rescaled over the whole frame, as the reference
+        source = self._draw_source()
+        group = self._group()[self.mix[source][0]]
+        if self.robust is not None:
+            ga, scaffold, sparse_inv, sparse_valid = self._perturbed(group, index)
+        else:
+            ga, scaffold = group["ga_inv"][index], group["scaffold"][index]
+            sparse_inv, sparse_valid = group["sparse_inv"][index], group["sparse_valid"][index]
+        points = int(sparse_valid.sum())
+        scaffold_unit = unit_range(scaffold)  # rescaled over the whole frame, as the reference
         target, target_valid = group["target_inv"][index], group["target_valid"][index]
-        sparse_inv, sparse_valid = group["sparse_inv"][index], group["sparse_valid"][index]
         rgb = group["rgb"][index] if "rgb" in group else None
 
         full = cover_size(ga.shape, self.size)
@@ -449,4 +508,6 @@ class CachedFrames(torch.utils.data.Dataset):
             "target_inv": torch.from_numpy(target.astype(np.float32))[None],
             "target_valid": torch.from_numpy(target_valid.astype(bool))[None],
             "index": index,
+            "source": source,  # the index in ``mix`` of the sparse source this sample drew
+            "points": points,  # its sparse points after any perturbation (the whole frame, at the cache's size)
         }

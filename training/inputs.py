@@ -342,6 +342,23 @@ class SmlPredictor:
             text += f" (trained with {mono}{' — STAND-IN' if self.trained_with.get('mono_is_stand_in') else ''})"
         return text
 
+    def training_note(self) -> str:
+        """The training sparse sources (with their weights) and robustness options the checkpoint records."""
+        from visynth.training.data import RobustConfig
+
+        sources = self.trained_with.get("train_sparse")
+        if not sources:
+            return "SML training sparse sources: not recorded in the checkpoint"
+        text = "SML trained on sparse " + ", ".join(f"{s['source']} ({s['weight']:.0%})" for s in sources)
+        robust = self.trained_with.get("robust")
+        if robust is None:
+            return text + "; robustness options not recorded"
+        try:
+            described = RobustConfig(**robust).describe()
+        except (InputError, TypeError):
+            described = f"unreadable record {robust!r}"
+        return f"{text}; robustness: {described}"
+
     def size_for(self, frame: tuple[int, int]) -> tuple[int, int]:
         return self.network_size.resolve(tuple(frame), self.train_size)
 

@@ -243,7 +243,10 @@ class SMLDataModule(L.LightningDataModule):
         self.report = read_cache_report(self.path)
         data = self.config.data
         spec = self.config.model.spec
-        self.train_set = CachedFrames(self.path, "train", spec, data.train_size, augment=data.augment)
+        mix = tuple((name, weight) for name, _, weight in data.train_sources())
+        self.train_set = CachedFrames(
+            self.path, "train", spec, data.train_size, augment=data.augment, mix=mix, robust=data.robust
+        )
         if data.val is not None:
             self.val_set = CachedFrames(self.path, "val", spec, data.train_size, augment=False)
 
@@ -380,6 +383,9 @@ class SMLModule(LossModule):
             "train_size": list(datamodule.config.data.train_size),
             "cache_size": list(spec.cache_size) if spec.cache_size else None,
             "degenerate_frames": {name: split.too_few_points for name, split in report.splits.items()},
+            # What the SML was trained on, for robustness to a change of source (`visynth eval` prints it).
+            "train_sparse": datamodule.config.data.sparse_record(),
+            "robust": datamodule.config.data.robust.to_dict(),
         }
 
 

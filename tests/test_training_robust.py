@@ -1,0 +1,212 @@
+"""Training for robustness (issue 28 §3): a weighted list of training sparse sources, point dropout, depth noise and
+outliers; the checkpoint records them and `visynth eval` says them (CPU, tiny inputs)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from visynth.base.errors import InputError
+from visynth.sim.generate import GenerateConfig, generate
+from visynth.training.cache import CachedFrames, PrecomputeSpec, precompute
+from visynth.training.data import DataConfig, RobustConfig
+from visynth.training.inputs import SmlPredictor
+from visynth.training.sml import InputSpec, read_checkpoint
+from visynth.training.trainer import load_config, run_training
+
+SPEC = InputSpec(("ga_depth", "scaffolding"))
+
+
+@pytest.fixture(scope="module")
+def sequence(tmp_path_factory):
+    out = tmp_path_factory.mktemp("seq") / "seq"
+    generate(
+        GenerateConfig(preset="indoor", frames=4, width=64, height=48, quality="fast", sparse=("uniform:50:gt",)),
+        out,
+        progress=False,
+    )
+    return out
+
+
+def data_mapping(sequence: Path, work: Path, **extra) -> dict:
+    return {
+        "train": {
+            "kind": "visynth",
+            "root": str(sequence),
+            "sparse": [{"source": "uniform_50_gt", "weight": 3}, {"source": "uniform:12:gt", "weight": 1}],
+        },
+        "mono": {"name": "simulated"},
+        "cache_dir": str(work / "cache"),
+        "train_size": [32, 64],
+        "batch_size": 2,
+        "num_workers": 0,
+        **extra,
+    }
+
+
+# ------------------------------------------------------------------------------------------- the settings
+
+
+def test_a_list_of_sparse_sources_becomes_one_training_split_each(sequence, tmp_path):
+    data = DataConfig.from_mapping(data_mapping(sequence, tmp_path), "cfg.yaml")
+    sources = data.train_sources()
+    assert [(name, source.sparse, weight) for name, source, weight in sources] == [
+        ("train", "uniform_50_gt", 3.0),
+        ("train.1", "uniform:12:gt", 1.0),
+    ]
+    assert [name for name, _ in data.splits()] == ["train", "train.1"]
+    assert data.sparse_record() == [
+        {"source": "uniform_50_gt", "weight": 0.75},
+        {"source": "uniform:12:gt", "weight": 0.25},
+    ]
+    # A plain string is one source, weight 1; the config without a list is unchanged.
+    single = data_mapping(sequence, tmp_path)
+    single["train"]["sparse"] = "uniform_50_gt"
+    assert DataConfig.from_mapping(single, "cfg.yaml").train_sources()[0][1].sparse == "uniform_50_gt"
+
+
+@pytest.mark.parametrize(
+    "sparse, message",
+    [
+        ([], "non-empty list"),
+        (["uniform_50_gt", "uniform_50_gt"], "listed twice"),
+        ([{"source": "uniform_50_gt", "weight": 0}], "weight must be a number > 0"),
+        ([{"source": "uniform_50_gt", "wieght": 1}], "unknown key"),
+    ],
+)
+def test_bad_source_lists_are_one_message(sequence, tmp_path, sparse, message):
+    mapping = data_mapping(sequence, tmp_path)
+    mapping["train"]["sparse"] = sparse
+    with pytest.raises(InputError, match=message):
+        DataConfig.from_mapping(mapping, "cfg.yaml")
+
+
+@pytest.mark.parametrize(
+    "robust, message",
+    [
+        ({"keep": [0.0, 1.0]}, r"keep\[0\]"),
+        ({"keep": [0.9, 0.3]}, "min <= max"),
+        ({"noise": -0.1}, "relative sd"),
+        ({"outliers": 1.5}, "outliers"),
+        ({"outlier_range": [1.2, 2.0]}, "low < 1 < high"),
+    ],
+)
+def test_bad_robustness_options_are_one_message(sequence, tmp_path, robust, message):
+    with pytest.raises(InputError, match=message):
+        DataConfig.from_mapping(data_mapping(sequence, tmp_path, robust=robust), "cfg.yaml")
+
+
+# ------------------------------------------------------------------------------------------- the perturbation
+
+
+def _points(n: int, shape=(120, 160), seed=0):
+    rng = np.random.default_rng(seed)
+    depth = np.zeros(shape, np.float32)
+    valid = np.zeros(shape, bool)
+    flat = rng.choice(shape[0] * shape[1], n, replace=False)
+    depth.flat[flat] = rng.uniform(0.5, 5.0, n)
+    valid.flat[flat] = True
+    return depth, valid
+
+
+def test_the_default_changes_nothing():
+    depth, valid = _points(200)
+    robust = RobustConfig()
+    assert not robust.active and robust.describe() == "none"
+    out, out_valid = robust.perturb(depth, valid, np.random.default_rng(0))
+    np.testing.assert_array_equal(out_valid, valid)
+    np.testing.assert_array_equal(out, depth)
+
+
+def test_dropout_keeps_a_fraction_in_range_and_moves_no_point():
+    depth, valid = _points(1000)
+    robust = RobustConfig(keep=(0.3, 1.0))
+    rng = np.random.default_rng(1)
+    kept = []
+    for _ in range(200):
+        out, out_valid = robust.perturb(depth, valid, rng)
+        assert not (out_valid & ~valid).any()  # no point invented or moved
+        np.testing.assert_array_equal(out[out_valid], depth[out_valid])  # kept points keep their depth
+        assert not out[~out_valid].any()
+        kept.append(out_valid.sum() / 1000)
+    assert 0.3 <= min(kept) < 0.35 and 0.95 < max(kept) <= 1.0  # uniform over 30-100 %
+    assert np.mean(kept) == pytest.approx(0.65, abs=0.03)
+
+
+def test_noise_is_multiplicative_with_the_given_sd():
+    depth, valid = _points(4000)
+    out, out_valid = RobustConfig(noise=0.05).perturb(depth, valid, np.random.default_rng(2))
+    np.testing.assert_array_equal(out_valid, valid)
+    log_ratio = np.log(out[valid] / depth[valid])
+    assert np.std(log_ratio) == pytest.approx(0.05, rel=0.05) and abs(np.mean(log_ratio)) < 0.005
+
+
+def test_outliers_hit_the_given_fraction_within_the_factor_range():
+    depth, valid = _points(4000)
+    out, _ = RobustConfig(outliers=0.1, outlier_range=(0.5, 2.0)).perturb(depth, valid, np.random.default_rng(0))
+    ratio = out[valid] / depth[valid]
+    moved = ~np.isclose(ratio, 1.0)
+    assert moved.mean() == pytest.approx(0.1, abs=0.02)  # 4 sd of a binomial share over 4000
+    assert ratio.min() >= 0.5 - 1e-6 and ratio.max() <= 2.0 + 1e-6
+    assert (ratio[moved] < 1).mean() == pytest.approx(0.5, abs=0.1)  # below and above 1 alike
+
+
+# ------------------------------------------------------------------------------------------- cache and training
+
+
+def test_each_sample_draws_a_source_by_weight_and_robust_refits_ga(sequence, tmp_path):
+    data = DataConfig.from_mapping(data_mapping(sequence, tmp_path, robust={"keep": [0.3, 0.3]}), "cfg.yaml")
+    report = precompute(PrecomputeSpec.from_config(data, (0.1, 80.0), seed=0), tmp_path / "cache", progress=False)
+    assert set(report.splits) == {"train", "train.1"}
+    mix = tuple((name, weight) for name, _, weight in data.train_sources())
+    torch.manual_seed(0)
+    plain = CachedFrames(report.path, "train", SPEC, (32, 64), mix=mix)
+    drawn = [plain[k % 4] for k in range(400)]
+    share = np.mean([d["source"] == 0 for d in drawn])
+    assert share == pytest.approx(0.75, abs=0.07)
+    # Without perturbation each source gives its own cached point count (50 and 12 requested).
+    counts = {s: {d["points"] for d in drawn if d["source"] == s} for s in (0, 1)}
+    assert max(counts[1]) <= 12 < min(counts[0])
+    robust = CachedFrames(report.path, "train", SPEC, (32, 64), robust=data.robust)
+    for k in range(4):
+        full = plain._group()["train"]["sparse_valid"][k].sum()
+        sample = robust[k]
+        assert sample["points"] == max(1, round(0.3 * full))  # keep exactly 30 %: GA refitted on those
+        assert not torch.equal(sample["ga_inv"], plain[k]["ga_inv"]) or full < 4
+
+
+def test_the_checkpoint_records_the_sources_and_options_and_eval_says_them(sequence, tmp_path):
+    robust = {"keep": [0.3, 1.0], "noise": 0.02, "outliers": 0.05}
+    config = {
+        "seed": 0,
+        "data": {**data_mapping(sequence, tmp_path, robust=robust), "augment": False},
+        "model": {"depth_range": [0.1, 80.0]},
+        "checkpoint": {"every_n_epochs": None, "every_n_train_steps": 4},
+        "trainer": {
+            "out_dir": str(tmp_path / "run"),
+            "max_steps": 4,
+            "max_epochs": -1,
+            "accelerator": "cpu",
+            "devices": 1,
+            "progress_bar": False,
+            "num_sanity_val_steps": 0,
+        },
+    }
+    path = tmp_path / "cfg.yaml"
+    path.write_text(yaml.safe_dump(config))
+    result = run_training(load_config(path))
+    data = read_checkpoint(result.checkpoints[0])["hyper_parameters"]["data"]
+    assert data["train_sparse"] == [
+        {"source": "uniform_50_gt", "weight": 0.75},
+        {"source": "uniform:12:gt", "weight": 0.25},
+    ]
+    assert data["robust"] == {"keep": [0.3, 1.0], "noise": 0.02, "outliers": 0.05, "outlier_range": [0.5, 2.0]}
+    note = SmlPredictor(result.checkpoints[0]).training_note()
+    assert note == (
+        "SML trained on sparse uniform_50_gt (75%), uniform:12:gt (25%); robustness: keep 30%-100% of the "
+        "points, depth noise 2.0%, 5.0% outliers x0.5..x2"
+    )
