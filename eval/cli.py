@@ -186,23 +186,25 @@ def _register_study(sub) -> None:
         (
             "transfer",
             "TransferConfig",
-            "train on one domain, evaluate zero-shot on the others: one table",
-            "Train the SML on each training domain (with `visynth train`'s trainer) and "
-            "evaluate it on every domain; writes transfer.md / .csv / .json.",
+            "one SML per training source (several seeds), each on every test source: a matrix",
+            "Train one SML per training source (a domain, or a mix of domains) with each seed, through "
+            "`visynth train`'s trainer, and evaluate each on every domain; writes transfer.md / .csv / .json, "
+            "transfer_matrix.md / .csv / .json (printed) and plots/transfer_heatmap.png.",
         ),
     ):
         s = add_command(studies, name, study_command, help, description)
-        s.add_argument("--config", required=True, help=f"YAML study config (see eval.studies.{config_class})")
+        module = "transfer" if name == "transfer" else "studies"
+        s.add_argument("--config", required=True, help=f"YAML study config (see eval.{module}.{config_class})")
         s.add_argument("--out", default=None, help="output folder (overrides the config's out)")
         add_quiet_argument(s, help=None)
 
 
 def study_command(args) -> int:
-    from visynth.eval import studies
+    from visynth.eval import studies, transfer
 
     load, run = {
         "sparsity": (studies.load_sparsity_config, studies.run_sparsity_study),
-        "transfer": (studies.load_transfer_config, studies.run_transfer_study),
+        "transfer": (transfer.load_transfer_config, transfer.run_transfer_study),
     }[args.study]
     return _print_result(run(load(args.config, out=args.out), progress=not args.quiet))
 

@@ -290,3 +290,47 @@ def _palette(n: int):
 
     cmap = colormaps["tab10"]
     return [cmap(i % 10) for i in range(max(n, 1))]
+
+
+def transfer_heatmap_figure(
+    rows: Sequence[str],
+    columns: Sequence[str],
+    means: np.ndarray,
+    sds: np.ndarray,
+    failed: Sequence[bool] = (),
+    title: str = "",
+):
+    """The transfer matrix: ``means[i, j]`` (iRMSE change against GA, %) of the SML trained on ``rows[i]`` and
+    tested on ``columns[j]``, annotated mean +- sd; gains green, losses red, a test set where GA itself fails
+    (``failed[j]``) grey and marked, since a change there says nothing."""
+    from matplotlib.colors import TwoSlopeNorm
+    from matplotlib.figure import Figure
+
+    means = np.asarray(means, np.float64)
+    sds = np.asarray(sds, np.float64)
+    failed = list(failed) or [False] * len(columns)
+    shown = np.where(np.array(failed)[None, :], np.nan, means)
+    limit = float(np.nanmax(np.abs(shown))) if np.isfinite(shown).any() else 1.0
+    limit = max(limit, 1.0)
+    fig = Figure(figsize=(1.9 * len(columns) + 2.2, 0.75 * len(rows) + 2.2), layout="constrained")
+    ax = fig.subplots()
+    image = ax.imshow(
+        np.ma.masked_invalid(shown), cmap=_cmap("RdYlGn_r", bad="0.85"), norm=TwoSlopeNorm(0.0, -limit, limit)
+    )
+    for i in range(len(rows)):
+        for j in range(len(columns)):
+            if failed[j]:
+                text = "GA fails"
+            elif not np.isfinite(means[i, j]):
+                text = "—"
+            else:
+                text = f"{means[i, j]:+.1f} %" + (f"\n± {sds[i, j]:.1f}" if np.isfinite(sds[i, j]) else "")
+            ax.text(j, i, text, ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(len(columns)), list(columns), fontsize=7)
+    ax.set_yticks(range(len(rows)), list(rows), fontsize=8)
+    ax.set_xlabel("tested on")
+    ax.set_ylabel("trained on")
+    fig.colorbar(image, ax=ax, shrink=0.8, label="iRMSE change against GA [%]")
+    if title:
+        ax.set_title(title, fontsize=9)
+    return fig

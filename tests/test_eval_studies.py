@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch  # noqa: F401  (torch and timm are imported before MuJoCo renders: importing them after EGL crashes)
 import yaml
@@ -144,11 +146,15 @@ def test_transfer_study_end_to_end(sequences, tmp_path):
         "out": str(tmp_path / "transfer"),
         "domains": [
             {"name": "indoor", "dataset": f"visynth:{sequences['indoor']}", "sparse": "uniform:30"},
+            {"name": "indoor-few", "dataset": f"visynth:{sequences['indoor']}", "sparse": "uniform:8"},
             {"name": "outdoor", "dataset": f"visynth:{sequences['outdoor']}", "sparse": "uniform:30"},
             {"name": "void", "dataset": f"void:{sequences['void']}", "sparse": "150"},
+            {"name": "two-points", "dataset": f"visynth:{sequences['indoor']}", "sparse": "uniform:2"},
         ],
-        "train_on": ["indoor"],
-        "max_frames": 2,
+        "mixes": [{"name": "mix", "of": ["indoor", "indoor-few"], "weights": [3, 1]}],
+        "train_on": ["indoor", "mix"],
+        "seeds": [0, 1],
+        "max_frames": 3,
         "training": {
             "data": {"train_size": [32, 32], "batch_size": 2, "num_workers": 0},
             "trainer": {"max_epochs": 1, "max_steps": 2, "num_sanity_val_steps": 0, "log_every_n_steps": 1},
@@ -163,18 +169,56 @@ def test_transfer_study_end_to_end(sequences, tmp_path):
     assert labels == {
         ("—", "indoor", "GA only", "no training"),
         ("indoor", "indoor", "GA+SML", "in-domain"),
+        ("mix", "indoor", "GA+SML", "in the mix"),
+        ("—", "indoor-few", "GA only", "no training"),
+        ("indoor", "indoor-few", "GA+SML", "zero-shot"),
+        ("mix", "indoor-few", "GA+SML", "in the mix"),
         ("—", "outdoor", "GA only", "no training"),
         ("indoor", "outdoor", "GA+SML", "zero-shot"),
+        ("mix", "outdoor", "GA+SML", "zero-shot"),
         ("—", "void", "GA only", "no training"),
         ("indoor", "void", "GA+SML", "zero-shot"),
+        ("mix", "void", "GA+SML", "zero-shot"),
+        ("—", "two-points", "GA only", "no training"),
+        ("indoor", "two-points", "GA+SML", "zero-shot"),
+        ("mix", "two-points", "GA+SML", "zero-shot"),
     }
     assert {r["protocol"] for r in rows if r["evaluated_on"] == "void"} == {"void"}
     assert {r["protocol"] for r in rows if r["evaluated_on"] != "void"} == {"synthetic"}
-    assert {int(r["images"]) for r in rows} == {2}
+    # Two points a frame: GA cannot be fitted on any frame, so the set is degenerate, never a gain or a loss.
+    status = {r["evaluated_on"]: r["status"] for r in rows if r["method"] == "GA only"}
+    assert status["two-points"].startswith("degenerate") and "0 of 3 frames scored" in status["two-points"]
+    assert status["indoor"] == "ok" and {r["frames"] for r in rows if r["evaluated_on"] == "indoor"} == {"3 of 3"}
+    # Every cell: mean and sd over the 2 seeds of 100 (SML - GA) / GA iRMSE, from each seed's own metrics.
+    payload = json.loads((out / "transfer_matrix.json").read_text())
+    cells = payload["cells"]
+    assert len(cells) == 2 * 2 * 5 and {c["seed"] for c in cells} == {0, 1}
+    for row in (r for r in rows if r["method"] == "GA+SML" and r["evaluated_on"] != "two-points"):
+        mine = [c for c in cells if c["trained_on"] == row["trained_on"] and c["tested_on"] == row["evaluated_on"]]
+        changes = [100 * (c["sml"]["irmse"] - c["ga"]["irmse"]) / c["ga"]["irmse"] for c in mine]
+        assert int(row["seeds"]) == 2
+        assert float(row["irmse_change"]) == pytest.approx(np.mean(changes), rel=1e-9)
+        assert float(row["irmse_change_sd"]) == pytest.approx(np.std(changes, ddof=1), rel=1e-9)
+    # The seeds change the network, not the data: one cache per training source, and different weights.
+    assert len(list((out / "cache").glob("sml-cache-*.h5"))) == 2
+    weights = [
+        torch.load(next((out / "train" / "indoor" / f"seed{k}" / "checkpoints").glob("*.ckpt")), weights_only=True)
+        for k in (0, 1)
+    ]
+    assert weights[0]["hyper_parameters"]["data"]["train_size"] == [32, 32]
+    assert not all(torch.equal(a, weights[1]["state_dict"][k]) for k, a in weights[0]["state_dict"].items())
+    mix = torch.load(next((out / "train" / "mix" / "seed0" / "checkpoints").glob("*.ckpt")), weights_only=True)
+    assert [s["weight"] for s in mix["hyper_parameters"]["data"]["train_sparse"]] == [0.75, 0.25]
     # Training ran the recipe in memory, as eval does (same points, same seeds): nothing was written into the dataset.
     assert not (sequences["indoor"] / "seq" / "sparse").exists()
-    checkpoint = next((out / "train" / "indoor" / "checkpoints").glob("*.ckpt"))
-    assert torch.load(checkpoint, weights_only=True)["hyper_parameters"]["data"]["train_size"] == [32, 32]
-    assert list((out / "train" / "indoor" / "checkpoints").glob("*.ckpt"))
+    matrix = read_csv(out / "transfer_matrix.csv")
+    assert [r["row"] for r in matrix[:2]] == ["indoor", "mix"]
+    assert all("±" in matrix[k][d] for k in (0, 1) for d in ("indoor", "indoor-few", "outdoor", "void"))
+    assert matrix[0]["two-points"].startswith("degenerate")
+    assert any(r["row"] == "*hull coverage (median)*" for r in matrix)
+    notes = " ".join(payload["notes"])
+    assert "The paper's ordering" in notes and "The mix (mix) against the in-domain SML" in notes
+    assert "sensor's resolution" in notes and "two-points is degenerate: GA itself fails" in notes
+    assert (out / "plots" / "transfer_heatmap.png").stat().st_size > 0
     markdown = (out / "transfer.md").read_text()
     assert "STAND-IN" in markdown and "zero-shot" in markdown

@@ -167,10 +167,15 @@ class TrainConfig:
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     seed: int = 0
+    # The seed of the data (sparse points, the stand-in's errors: the cache); None: ``seed``. A study keeps it
+    # fixed while ``seed`` varies the network's initialisation and the sampling, so its seeds share one cache.
+    data_seed: int | None = None
     source: str = "config"  # where the settings came from, for messages
 
     def __post_init__(self) -> None:
         _positive_int(self.seed, "seed", 0)
+        if self.data_seed is not None:
+            _positive_int(self.data_seed, "data_seed", 0)
         if self.checkpoint.monitor and self.checkpoint.monitor.startswith("val") and self.data.val is None:
             raise InputError(f"{self.source}: checkpoint.monitor {self.checkpoint.monitor!r} needs a data.val source")
 
@@ -194,7 +199,8 @@ class TrainConfig:
         return dataclass_from_mapping(cls, values, source)
 
     def precompute_spec(self) -> PrecomputeSpec:
-        return PrecomputeSpec.from_config(self.data, self.model.depth_range, self.seed)
+        seed = self.seed if self.data_seed is None else self.data_seed
+        return PrecomputeSpec.from_config(self.data, self.model.depth_range, seed)
 
 
 def read_config_file(path: str | os.PathLike, what: str, from_mapping):
