@@ -206,6 +206,10 @@ def study_command(args) -> int:
         "sparsity": (studies.load_sparsity_config, studies.run_sparsity_study),
         "transfer": (transfer.load_transfer_config, transfer.run_transfer_study),
     }[args.study]
+    if args.quiet:
+        from visynth.training.cli import quiet_lightning
+
+        quiet_lightning()
     return _print_result(run(load(args.config, out=args.out), progress=not args.quiet))
 
 

@@ -408,8 +408,9 @@ def method_summaries(frames: list[FrameResult], with_sml: bool) -> dict[str, Met
     return {m: average_metrics([f.metrics[m] for f in scored]) for m in methods}
 
 
-def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
-    """Evaluate and write <out>/results.{md,csv,json}, <out>/frames.csv, <out>/figures/frames.png."""
+def run_eval(config: EvalConfig, progress: bool = True, desc: str | None = None) -> EvalResult:
+    """Evaluate and write <out>/results.{md,csv,json}, <out>/frames.csv, <out>/figures/frames.png. ``desc`` names
+    the progress bar (default: eval and the dataset's folder name, so a run of several sets says which is which)."""
     from visynth.eval.figures import pipeline_figure, save_figure
     from visynth.training.align import DepthRange
 
@@ -438,6 +439,7 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
         protocol,
         sml,
         progress=progress,
+        desc=desc or f"eval {config.dataset.path.name}",
         figure_indices=_figure_indices(stream.length, config.figures),
         predictions_dir=out / "predictions" if config.save_predictions else None,
     )

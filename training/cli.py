@@ -181,3 +181,14 @@ def _run_infer(args: argparse.Namespace) -> int:
         if path is not None:
             print(f"wrote {path}")
     return 0
+
+
+def quiet_lightning() -> None:
+    """--quiet: Lightning's start-up lines (GPU/TPU availability, tips) are INFO logs; only warnings remain. The
+    model summary is off whenever the progress bar is (training.trainer.build_trainer)."""
+    import logging
+
+    import lightning.pytorch  # noqa: F401  (its import sets its logger to INFO: set the level after it)
+
+    for name in ("lightning.pytorch", "lightning.fabric", "lightning"):
+        logging.getLogger(name).setLevel(logging.WARNING)
