@@ -9,13 +9,8 @@ GA depth and SML depth against the ground truth on the protocol's pixels (eval.p
 Frames whose GA cannot be fitted (fewer than 3 valid sparse points, or a singular fit) are degenerate: both
 methods leave them out, so GA and GA+SML are always averaged over the same images; they are counted and listed.
 
-``--sparse`` per dataset kind:
-
-    void       150 | 500 | 1500: the release's own points (XIVO) at that density (default 150)
-    nyuv2      uniform:N | harris_kmeans:N, drawn from the ground truth per frame (required)
-    tartanair  a sim.sparse recipe PATTERN:POINTS[:SOURCE], run along each sequence, e.g. vins:150 (required)
-    visynth    NAME of a stored sparse set (sequence/sparse/NAME/; the default when every sequence has the
-               same single set), or a recipe PATTERN:POINTS[:SOURCE] computed in memory (sim.sparse.iter_sparsify)
+``--sparse`` per dataset kind, and the split read when ``--split`` is not given, are training.sources'
+(``resolve_sparse``, ``default_split``), which the studies and train-mono's sources share.
 
 Frames come from training.sources and the SML runs through training.inputs.SmlPredictor, the reader, seeds and
 prediction path training and `visynth infer` use: the same recipe and seed give the same points as in training,
@@ -25,7 +20,6 @@ and the SML runs at the checkpoint's training scale unless ``--network-size`` sa
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,104 +35,13 @@ from visynth.eval.reference_numbers import Setting, canonical_depth_model, match
 from visynth.eval.tables import Column, Table, metric_columns, write_text
 from visynth.training.inputs import NetworkSize, SmlPredictor
 from visynth.training.mono.spec import MonoChoice
-from visynth.training.sources import (
-    VOID_DENSITIES,
-    DatasetArg,
-    FrameSource,
-    SourceConfig,
-    find_visynth_sequences,
-    open_source,
-    stored_sparse_sets,
-)
+from visynth.training.sources import DatasetArg, FrameSource, SparseChoice, default_split, open_frames, resolve_sparse
 
 METHODS = ("GA only", "GA+SML")
 STAND_IN_TAG = "STAND-IN"
 
 
 # ------------------------------------------------------------------------------------------- arguments
-
-
-@dataclass(frozen=True)
-class SparseChoice:
-    """How a dataset's sparse depth is obtained, and what that means for matching the paper's settings."""
-
-    text: str
-    kind: str  # release | protocol | recipe | stored
-    points: int | None
-    sparsifier: str  # void | vins | <pattern> | unstated (NYUv2: the paper does not say)
-    density: int = 150
-
-    @property
-    def in_memory_recipe(self) -> bool:
-        return self.kind == "recipe"
-
-
-def resolve_sparse(dataset: DatasetArg, text: str | None, split: str | None = None) -> SparseChoice:
-    """Interpret ``--sparse`` for a dataset kind (see the module docstring)."""
-    kind = dataset.kind
-    if kind == "void":
-        value = "150" if text is None else str(text)
-        if not value.isdigit() or int(value) not in VOID_DENSITIES:
-            raise InputError(
-                f"--sparse {value!r}: VOID ships its own sparse depth; choose its density, one of "
-                f"{', '.join(map(str, VOID_DENSITIES))}"
-            )
-        return SparseChoice(value, "release", int(value), "void", int(value))
-    if kind == "nyuv2":
-        from visynth.training.datasets.sparse_protocols import parse_sparse_protocol
-
-        if text is None:
-            raise InputError(
-                "--sparse is required for nyuv2 (it has no sparse depth): uniform:N or harris_kmeans:N, "
-                "e.g. uniform:500 (NLSPN) or harris_kmeans:1500 (KBNet)"
-            )
-        protocol = parse_sparse_protocol(text)
-        return SparseChoice(str(text), "protocol", int(protocol.n_points), "unstated")
-    if text is not None and ":" in str(text):
-        return _recipe(str(text), "recipe")
-    if kind == "tartanair":
-        raise InputError(
-            f"--sparse {text!r}: TartanAir has no sparse depth; give a recipe PATTERN:POINTS[:SOURCE], e.g. vins:150"
-            if text is not None
-            else (
-                "--sparse is required for tartanair: a recipe PATTERN:POINTS[:SOURCE], "
-                "e.g. vins:150 (the paper's proxy)"
-            )
-        )
-    # visynth: a stored set
-    sequences = find_visynth_sequences(dataset.path, split)
-    sets = [set(stored_sparse_sets(seq)) for seq in sequences]
-    if text is None:
-        common = set.intersection(*sets) if sets else set()
-        if len(common) != 1 or any(len(s) != 1 for s in sets):
-            listed = sorted(set.union(*sets)) if sets else []
-            raise InputError(
-                f"{dataset.path}: choose the sparse depth with --sparse NAME (stored sets: "
-                f"{', '.join(listed) or 'none'}) or a recipe PATTERN:POINTS[:SOURCE], e.g. vins:150"
-            )
-        text = common.pop()
-    for seq, names in zip(sequences, sets):
-        if text not in names:
-            raise InputError(
-                f"{seq}: no stored sparse set {text!r} (has {', '.join(sorted(names)) or 'none'}); make it "
-                "with `visynth sparsify` or use a recipe PATTERN:POINTS[:SOURCE]"
-            )
-    return _stored_choice(sequences[0], str(text))
-
-
-def _recipe(text: str, kind: str) -> SparseChoice:
-    from visynth.sim.sparse.sparsify import SparsifySpec
-    from visynth.sim.sparse.store import parse_spec
-
-    _, pattern, points, source = parse_spec(text)
-    SparsifySpec(pattern, points, source)  # validates the pattern, count and source
-    return SparseChoice(text, kind, points, pattern)
-
-
-def _stored_choice(sequence: Path, name: str) -> SparseChoice:
-    settings = sequence / "sparse" / name / "settings.json"
-    spec = json.loads(settings.read_text()).get("spec", {}) if settings.is_file() else {}
-    return SparseChoice(name, "stored", spec.get("points"), spec.get("pattern", name))
 
 
 def declared_depth_model(mono: MonoChoice, declared: str | None) -> str | None:
@@ -158,22 +61,6 @@ def paper_depth_model(estimator, declared: str | None) -> str | None:
 
 
 # ------------------------------------------------------------------------------------------- frames
-
-
-def open_frames(
-    dataset: DatasetArg, sparse: SparseChoice, split: str | None, max_frames: int | None, seed: int
-) -> FrameSource:
-    """Every frame with its sparse depth, through training.sources (the reader and seeds training uses)."""
-    split = split or ("test" if dataset.kind in ("void", "nyuv2") else None)
-    config = SourceConfig(
-        kind=dataset.kind,
-        root=str(dataset.path),
-        split=split,
-        sparse=None if sparse.kind == "release" else sparse.text,
-        density=sparse.density,
-        max_frames=max_frames,
-    )
-    return open_source(config, seed)
 
 
 # ------------------------------------------------------------------------------------------- one frame
@@ -517,7 +404,7 @@ def _why_no_reference(config, sparse, setting) -> str:
 
 def _ours_setting(config, sparse, estimator) -> str:
     parts = [
-        f"{config.dataset.kind} {config.split or ('test' if config.dataset.kind in ('void', 'nyuv2') else 'all')}",
+        f"{config.dataset.kind} {config.split or default_split(config.dataset.kind, 'test') or 'all'}",
         f"protocol {config.protocol.name}",
         f"sparse {sparse.text}",
     ]

@@ -213,15 +213,14 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
     from visynth.training.align import DepthRange
     from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor
     from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg, frame_groups, with_sparse
+    from visynth.training.sources import DatasetArg, default_split, frame_groups, with_sparse
 
     dataset = DatasetArg.parse(config.dataset)
     protocol = protocol_for(dataset.kind, config.protocol)
     mono = MonoChoice.parse(config.mono, config.seed)
     declared_depth_model(mono, config.depth_model)  # validates the declared model
     combos, skipped = combinations(config)
-    split = config.split or ("test" if dataset.kind in ("void", "nyuv2") else None)
-    groups = frame_groups(dataset.kind, dataset.path, split)
+    groups = frame_groups(dataset.kind, dataset.path, config.split or default_split(dataset.kind, "test"))
     for combo in combos:  # fail before any work: every pattern must be possible on these frames
         with_sparse(groups, _sparse_spec(config, combo), config.seed, config.max_frames)
     checkpoint = _checkpoint(config.checkpoint, config.source)
@@ -401,19 +400,11 @@ def load_transfer_config(path: str | os.PathLike, out: str | None = None) -> Tra
 def training_source(domain: Domain):
     """A training.sources.SourceConfig for a domain: the frames and sparse points `visynth eval` scores it on (a
     recipe runs in memory with the same seeds, so nothing is written into the dataset)."""
-    from visynth.eval.run import resolve_sparse
-    from visynth.training.sources import DatasetArg, SourceConfig
+    from visynth.training.sources import DatasetArg, dataset_source, default_split, resolve_sparse
 
     dataset = DatasetArg.parse(domain.dataset)
-    split = domain.train_split or ("train" if dataset.kind in ("void", "nyuv2") else None)
-    choice = resolve_sparse(dataset, domain.sparse, split)
-    return SourceConfig(
-        kind=dataset.kind,
-        root=str(dataset.path),
-        split=split,
-        sparse=None if choice.kind == "release" else choice.text,
-        density=choice.density,
-    )
+    split = domain.train_split or default_split(dataset.kind, "train")
+    return dataset_source(dataset, resolve_sparse(dataset, domain.sparse, split), split)
 
 
 def _train_config(config: TransferConfig, domain: Domain, progress: bool):

@@ -322,8 +322,7 @@ def test_nan_depth_mismatched_sizes_and_missing_files_are_input_errors(sequences
 
 
 def test_the_same_recipe_and_seed_give_the_same_points_in_training_and_in_eval(sequences, tmp_path):
-    from visynth.eval.run import open_frames, resolve_sparse
-    from visynth.training.sources import DatasetArg
+    from visynth.training.sources import DatasetArg, open_frames, resolve_sparse
 
     recipe = "uniform:20:gt"
     report = precompute(spec_for(visynth(sequences, recipe)), tmp_path, progress=False)

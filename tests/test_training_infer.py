@@ -339,8 +339,7 @@ def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path)
     assert visynth.cli.main([*base, *one_object, "--out", str(tmp_path / "one")]) == 0
     rgb = cv2.cvtColor(cv2.imread(str(image)), cv2.COLOR_BGR2RGB)
     # The stand-in seeds its errors by the frame's name: infer names a sequence's frame as eval does.
-    from visynth.eval.run import open_frames, resolve_sparse
-    from visynth.training.sources import DatasetArg
+    from visynth.training.sources import DatasetArg, open_frames, resolve_sparse
 
     dataset = DatasetArg.parse(f"visynth:{tmp_path}")
     evaluated = next(iter(open_frames(dataset, resolve_sparse(dataset, "uniform:60:gt"), None, 1, seed=0)))

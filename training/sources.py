@@ -23,10 +23,11 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -36,6 +37,7 @@ from visynth.training.datasets import DepthSample, check_depth_finite
 
 DATASET_KINDS = ("void", "nyuv2", "tartanair", "visynth")  # the frame sources, one per dataset layout
 VOID_DENSITIES = (150, 500, 1500)
+SPLIT_KINDS = ("void", "nyuv2")  # the kinds that ship train / test splits (a split must be named)
 
 
 def is_recipe(sparse: str | None) -> bool:
@@ -73,7 +75,10 @@ class DatasetArg:
 
 @dataclass(frozen=True)
 class SourceConfig:
-    """Where one split's frames come from (see the module docstring for each kind)."""
+    """Where one split's frames come from (see the module docstring for each kind). A subclass that reads ground
+    truth only (train-mono's ``MonoSource``) sets ``reads_sparse`` False: it takes no ``sparse``."""
+
+    reads_sparse: ClassVar[bool] = True
 
     kind: str
     root: str
@@ -93,6 +98,18 @@ class SourceConfig:
             object.__setattr__(self, "sequences", tuple(str(s) for s in self.sequences))
         if self.max_frames is not None and (not isinstance(self.max_frames, int) or self.max_frames < 1):
             raise InputError(f"data source {self.kind}: max_frames must be a positive integer, got {self.max_frames!r}")
+        if self.kind == "void" and self.density not in VOID_DENSITIES:
+            raise InputError(
+                f"data source void ({self.root}): density must be one of {list(VOID_DENSITIES)}, got {self.density!r}"
+            )
+        if self.kind in SPLIT_KINDS and self.split is None:
+            raise InputError(f"data source {self.kind} ({self.root}): 'split' is required (train or test)")
+        if not self.reads_sparse:
+            if self.sparse is not None:
+                raise InputError(
+                    f"data source {self.kind} ({self.root}): 'sparse' is not read here (only RGB and ground truth)"
+                )
+            return
         needs_sparse = {
             "visynth": "a stored sparse set name (e.g. uniform_50_gt) or a recipe PATTERN:POINTS[:SOURCE]",
             "tartanair": "a sim.sparse recipe PATTERN:POINTS[:SOURCE], e.g. vins:150:gt",
@@ -105,20 +122,12 @@ class SourceConfig:
                 f"data source tartanair ({self.root}): sparse {self.sparse!r} is not a recipe; "
                 f"expected {needs_sparse['tartanair']}"
             )
-        if self.kind == "void":
-            if self.sparse and not is_recipe(self.sparse):
-                raise InputError(
-                    f"data source void ({self.root}): sparse {self.sparse!r}: VOID ships its own sparse "
-                    "depth (choose it with 'density'); 'sparse' may only be a recipe "
-                    "PATTERN:POINTS[:SOURCE]"
-                )
-            if self.density not in VOID_DENSITIES:
-                raise InputError(
-                    f"data source void ({self.root}): density must be one of {list(VOID_DENSITIES)}, "
-                    f"got {self.density!r}"
-                )
-        if self.kind in ("void", "nyuv2") and self.split is None:
-            raise InputError(f"data source {self.kind} ({self.root}): 'split' is required (train or test)")
+        if self.kind == "void" and self.sparse and not is_recipe(self.sparse):
+            raise InputError(
+                f"data source void ({self.root}): sparse {self.sparse!r}: VOID ships its own sparse "
+                "depth (choose it with 'density'); 'sparse' may only be a recipe "
+                "PATTERN:POINTS[:SOURCE]"
+            )
 
     def resolved(self) -> "SourceConfig":
         """The same source with absolute paths (relative ones are taken from the working directory)."""
@@ -129,6 +138,21 @@ class SourceConfig:
         d = dataclasses.asdict(self)
         d["sequences"] = list(self.sequences) if self.sequences is not None else None
         return d
+
+    def groups(self, notes: list[str] | None = None) -> list["FrameGroup"]:
+        """The source's frames with ground truth, grouped by sequence (``frame_groups``); visynth frames carry
+        the stored sparse set ``sparse`` names, VOID frames the release's points at ``density``."""
+        stored = self.sparse if self.kind == "visynth" and not is_recipe(self.sparse) else None
+        return frame_groups(
+            self.kind,
+            self.root,
+            self.split,
+            stored=stored,
+            density=self.density,
+            splits_file=self.splits_file,
+            sequences=self.sequences,
+            notes=notes,
+        )
 
 
 @dataclass(frozen=True)
@@ -447,20 +471,133 @@ def open_source(config: SourceConfig, seed: int = 0) -> FrameSource:
     """Every frame of ``config`` with its sparse depth (see the module docstring)."""
     notes: list[str] = []
     config = config.resolved()
-    stored = config.sparse if config.kind == "visynth" and not is_recipe(config.sparse) else None
-    groups = frame_groups(
-        config.kind,
-        config.root,
-        config.split,
-        stored=stored,
-        density=config.density,
-        splits_file=config.splits_file,
-        sequences=config.sequences,
-        notes=notes,
-    )
+    groups = config.groups(notes)
     source = with_sparse(
         groups, sparse_spec(config.sparse, config.kind) if config.sparse else None, seed, config.max_frames, notes
     )
     if len(source) == 0:
         raise InputError(f"{config.root}: the {config.kind} source has no frames")
     return source
+
+
+# ------------------------------------------------------------------------------------------- --dataset and --sparse
+
+
+def default_split(kind: str, purpose: str) -> str | None:
+    """The split a dataset kind is read with when none is given: VOID and NYUv2 ship a train and a test split
+    (training reads ``train``, evaluation ``test``); visynth and TartanAir are read whole."""
+    if purpose not in ("train", "test"):
+        raise ValueError(f"purpose must be train or test, got {purpose!r}")
+    return purpose if kind in SPLIT_KINDS else None
+
+
+@dataclass(frozen=True)
+class SparseChoice:
+    """How a dataset's sparse depth is obtained, and what that means for matching the paper's settings."""
+
+    text: str
+    kind: str  # release | protocol | recipe | stored
+    points: int | None
+    sparsifier: str  # void | vins | <pattern> | unstated (NYUv2: the paper does not say)
+    density: int = 150
+
+    @property
+    def in_memory_recipe(self) -> bool:
+        return self.kind == "recipe"
+
+
+def resolve_sparse(dataset: DatasetArg, text: str | None, split: str | None = None) -> SparseChoice:
+    """Interpret ``--sparse`` for a dataset kind, as `visynth eval`, the studies and a transfer study's training read
+    it:
+
+        void       150 | 500 | 1500: the release's own points (XIVO) at that density (default 150)
+        nyuv2      uniform:N | harris_kmeans:N, drawn from the ground truth per frame (required)
+        tartanair  a sim.sparse recipe PATTERN:POINTS[:SOURCE], run along each sequence, e.g. vins:150 (required)
+        visynth    NAME of a stored sparse set (sequence/sparse/NAME/; the default when every sequence has the
+                   same single set), or a recipe PATTERN:POINTS[:SOURCE] computed in memory
+    """
+    kind = dataset.kind
+    if kind == "void":
+        value = "150" if text is None else str(text)
+        if not value.isdigit() or int(value) not in VOID_DENSITIES:
+            raise InputError(
+                f"--sparse {value!r}: VOID ships its own sparse depth; choose its density, one of "
+                f"{', '.join(map(str, VOID_DENSITIES))}"
+            )
+        return SparseChoice(value, "release", int(value), "void", int(value))
+    if kind == "nyuv2":
+        from visynth.training.datasets.sparse_protocols import parse_sparse_protocol
+
+        if text is None:
+            raise InputError(
+                "--sparse is required for nyuv2 (it has no sparse depth): uniform:N or harris_kmeans:N, "
+                "e.g. uniform:500 (NLSPN) or harris_kmeans:1500 (KBNet)"
+            )
+        protocol = parse_sparse_protocol(text)
+        return SparseChoice(str(text), "protocol", int(protocol.n_points), "unstated")
+    if text is not None and ":" in str(text):
+        return _recipe(str(text), "recipe")
+    if kind == "tartanair":
+        raise InputError(
+            f"--sparse {text!r}: TartanAir has no sparse depth; give a recipe PATTERN:POINTS[:SOURCE], e.g. vins:150"
+            if text is not None
+            else (
+                "--sparse is required for tartanair: a recipe PATTERN:POINTS[:SOURCE], "
+                "e.g. vins:150 (the paper's proxy)"
+            )
+        )
+    # visynth: a stored set
+    sequences = find_visynth_sequences(dataset.path, split)
+    sets = [set(stored_sparse_sets(seq)) for seq in sequences]
+    if text is None:
+        common = set.intersection(*sets) if sets else set()
+        if len(common) != 1 or any(len(s) != 1 for s in sets):
+            listed = sorted(set.union(*sets)) if sets else []
+            raise InputError(
+                f"{dataset.path}: choose the sparse depth with --sparse NAME (stored sets: "
+                f"{', '.join(listed) or 'none'}) or a recipe PATTERN:POINTS[:SOURCE], e.g. vins:150"
+            )
+        text = common.pop()
+    for seq, names in zip(sequences, sets):
+        if text not in names:
+            raise InputError(
+                f"{seq}: no stored sparse set {text!r} (has {', '.join(sorted(names)) or 'none'}); make it "
+                "with `visynth sparsify` or use a recipe PATTERN:POINTS[:SOURCE]"
+            )
+    return _stored_choice(sequences[0], str(text))
+
+
+def _recipe(text: str, kind: str) -> SparseChoice:
+    from visynth.sim.sparse.sparsify import SparsifySpec
+    from visynth.sim.sparse.store import parse_spec
+
+    _, pattern, points, source = parse_spec(text)
+    SparsifySpec(pattern, points, source)  # validates the pattern, count and source
+    return SparseChoice(text, kind, points, pattern)
+
+
+def _stored_choice(sequence: Path, name: str) -> SparseChoice:
+    settings = sequence / "sparse" / name / "settings.json"
+    spec = json.loads(settings.read_text()).get("spec", {}) if settings.is_file() else {}
+    return SparseChoice(name, "stored", spec.get("points"), spec.get("pattern", name))
+
+
+def dataset_source(
+    dataset: DatasetArg, sparse: SparseChoice, split: str | None, max_frames: int | None = None
+) -> SourceConfig:
+    """The SourceConfig that reads ``dataset``'s ``split`` with the sparse depth ``resolve_sparse`` chose."""
+    return SourceConfig(
+        kind=dataset.kind,
+        root=str(dataset.path),
+        split=split,
+        sparse=None if sparse.kind == "release" else sparse.text,
+        density=sparse.density,
+        max_frames=max_frames,
+    )
+
+
+def open_frames(
+    dataset: DatasetArg, sparse: SparseChoice, split: str | None, max_frames: int | None, seed: int
+) -> FrameSource:
+    """Every frame of a ``--dataset`` with the sparse depth ``resolve_sparse`` chose (the test split by default)."""
+    return open_source(dataset_source(dataset, sparse, split or default_split(dataset.kind, "test"), max_frames), seed)

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from visynth.base.config import dataclass_from_mapping as _from_mapping
 from visynth.base.errors import InputError
@@ -16,6 +15,7 @@ from visynth.training.data import _pair, depth_range, load_sections
 from visynth.training.data import image_size as _size
 from visynth.training.losses import ALIGNMENTS, GRADIENT_WEIGHT, MONO_GRADIENT_SCALES, TRIM_FRACTION
 from visynth.training.mono.network import MidasNetConfig
+from visynth.training.sources import SourceConfig
 from visynth.training.trainer import CheckpointConfig, OptimConfig, TrainerConfig, _positive_float, read_config_file
 
 
@@ -28,20 +28,17 @@ NO_SURFACE = ("exclude", "zero")
 
 
 @dataclass(frozen=True)
-class MonoSource:
-    """One source of training frames: a training.data source kind read depth-only, with a mixing weight."""
+class MonoSource(SourceConfig):
+    """One source of training frames: a training.sources ``SourceConfig`` read for RGB and ground truth only (no
+    ``sparse``), with a mixing weight."""
 
-    kind: str
-    root: str
-    split: str | None = None
+    reads_sparse: ClassVar[bool] = False
+
     weight: float = 1.0  # share of the samples drawn from this source (weights are normalised)
     no_surface: str = "exclude"  # exclude | zero (visynth only: depth 0 = no surface = inverse depth 0)
-    density: int = 150  # void
-    splits_file: str | None = None  # nyuv2
-    sequences: tuple[str, ...] | None = None  # tartanair
-    max_frames: int | None = None
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         _positive_float(self.weight, f"data source {self.kind} ({self.root}): weight")
         if self.no_surface not in NO_SURFACE:
             raise InputError(
@@ -53,30 +50,11 @@ class MonoSource:
                 f"data source {self.kind} ({self.root}): no_surface: zero is for rendered visynth data "
                 "only (a 0 in real depth is a sensor hole, not the sky)"
             )
-        from visynth.training.sources import DATASET_KINDS
-
-        if self.kind not in DATASET_KINDS:
-            raise InputError(f"data source kind {self.kind!r} is unknown; expected one of {list(DATASET_KINDS)}")
-        if not isinstance(self.root, str) or not self.root:
-            raise InputError(f"data source {self.kind}: 'root' must name a folder or file, got {self.root!r}")
-        if self.kind in ("void", "nyuv2") and self.split is None:
-            raise InputError(f"data source {self.kind} ({self.root}): 'split' is required (train or test)")
-        if self.sequences is not None:
-            object.__setattr__(self, "sequences", tuple(str(s) for s in self.sequences))
-        if self.max_frames is not None and (not isinstance(self.max_frames, int) or self.max_frames < 1):
-            raise InputError(f"data source {self.kind}: max_frames must be a positive integer, got {self.max_frames!r}")
-
-    def resolved(self) -> "MonoSource":
-        splits_file = str(Path(self.splits_file).expanduser().resolve()) if self.splits_file else None
-        return dataclasses.replace(self, root=str(Path(self.root).expanduser().resolve()), splits_file=splits_file)
 
     def frames(self) -> tuple[int, Any]:
-        """(count, iterator) of the source's frames with ground truth (training.sources.frame_groups: no sparse
-        depth is read or made)."""
-        from visynth.training.sources import frame_groups
-
-        options = {"density": self.density, "splits_file": self.splits_file, "sequences": self.sequences}
-        groups = frame_groups(self.kind, self.root, self.split, **options)
+        """(count, iterator) of the source's frames with ground truth (``SourceConfig.groups``: no sparse depth is
+        read or made)."""
+        groups = self.groups()
         count = sum(g.length for g in groups)
         if self.max_frames is not None:
             count = min(count, self.max_frames)
