@@ -41,8 +41,7 @@ def main() -> int:
     from tqdm import tqdm
 
     from visynth.base.errors import InputError
-    from visynth.eval.metrics import compute_metrics
-    from visynth.eval.mono import align_inverse, parse_network
+    from visynth.eval.mono import parse_network, score_frame
     from visynth.eval.protocols import protocol_for
     from visynth.training.mono.spec import make_estimator
     from visynth.training.sources import DatasetArg, frame_groups
@@ -57,8 +56,8 @@ def main() -> int:
     frames = itertools.islice((f for g in groups for f in g.frames()), args.max_frames)
 
     def absrel(pred_inv, gt, valid):
-        aligned = align_inverse(pred_inv, gt, valid, protocol.min_pred_m, protocol.max_pred_m)
-        return None if aligned is None else (compute_metrics(aligned, gt, valid)["absrel"], aligned)
+        scored = score_frame(pred_inv, gt, valid, protocol)
+        return None if scored is None else (scored[0]["absrel"], scored[1])
 
     scores = {name: [] for name in ["network", *(f"ground truth at 1/{k}" for k in FACTORS)]}
     band_pixels, band_error = np.zeros(len(BANDS_M) - 1), np.zeros(len(BANDS_M) - 1)

@@ -134,12 +134,7 @@ def bench_device(device: str, config: BenchConfig) -> DeviceTimings:
     from visynth.training.align import DepthRange, global_align, sparse_inverse_depth
     from visynth.training.inputs import NormStats, inference_network, normalized_inputs, unit_range
     from visynth.training.mono.checkpoint import load_midas_small
-    from visynth.training.mono.network import (
-        IMAGENET_MEAN,
-        IMAGENET_STD,
-        midas_small_input_size,
-        midas_small_network,
-    )
+    from visynth.training.mono.network import midas_small_input_size, midas_small_network, network_input
     from visynth.training.scaffold import scaffold, scaffold_reference
     from visynth.training.sml import InputSpec, ScaleMapLearner, load_checkpoint
 
@@ -165,8 +160,7 @@ def bench_device(device: str, config: BenchConfig) -> DeviceTimings:
     import cv2
 
     image = cv2.resize(rgb.astype(np.float32) / 255.0, (net_w, net_h), interpolation=cv2.INTER_CUBIC)
-    image = (image - np.float32(IMAGENET_MEAN)) / np.float32(IMAGENET_STD)
-    x_rgb = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1)))[None].to(device)
+    x_rgb = network_input(image)[None].to(device)
 
     def sync():
         if device == "cuda":

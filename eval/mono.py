@@ -3,11 +3,13 @@
 Per image, over the protocol's valid ground-truth pixels (eval.protocols: depth range, crop):
 
     1. the prediction p (relative inverse depth) is aligned to the ground-truth inverse depth 1/g by least
-       squares, s p + t (training.align.fit_scale_shift);
+       squares, s p + t;
     2. the aligned inverse depth is floored at 1 / max_pred (so it is positive), inverted to depth and clamped to
        the protocol's prediction range;
-    3. AbsRel = mean |d - g| / g and delta1 = share of pixels with max(d/g, g/d) < 1.25 (eval.metrics); MiDaS
-       reports the complement, the share above 1.25, given here as well (delta>1.25, per cent).
+    3. AbsRel = mean |d - g| / g (steps 1-3: training.mono.metrics, the very function train-mono's validation
+       scores with, so the two agree on the same frames) and delta1 = share of pixels with max(d/g, g/d) < 1.25
+       (eval.metrics); MiDaS reports the complement, the share above 1.25, given here as well (delta>1.25, per
+       cent).
 
 Beside the network, the trivial baseline: the training set's mean inverse-depth image (training.mono.dataset),
 resized to the frame and aligned the same way. A network that has learned nothing about the image scores
@@ -22,10 +24,15 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import torch
 
 from visynth.base.errors import InputError
 from visynth.eval.metrics import average_metrics, compute_metrics
+from visynth.eval.protocols import EvalProtocol
 from visynth.eval.tables import Column, Table, write_text
+from visynth.training.align import DepthRange
+from visynth.training.inputs import inverse_of_valid
+from visynth.training.mono.metrics import aligned_absrel
 
 NETWORK_KINDS = ("visynth", "midas_small")
 
@@ -54,19 +61,24 @@ def parse_network(text: str) -> tuple[str, Path]:
     return kind, path.resolve()
 
 
-def align_inverse(
-    pred_inv: np.ndarray, gt_depth: np.ndarray, valid: np.ndarray, min_pred: float, max_pred: float
-) -> np.ndarray | None:
-    """Least-squares scale and shift of pred to 1/gt over valid, then depth in [min_pred, max_pred] metres.
-    None when the fit is impossible (fewer than two distinct values)."""
-    from visynth.training.align import fit_global_alignment
-
-    target = np.where(valid, 1.0 / np.where(valid, gt_depth, 1.0), 0.0)
-    fit = fit_global_alignment(np.asarray(pred_inv, np.float64), target, valid)
-    if int(fit.status) != 0:
+def score_frame(
+    pred_inv: np.ndarray, gt_depth: np.ndarray, valid: np.ndarray, protocol: EvalProtocol
+) -> tuple[dict[str, float], np.ndarray] | None:
+    """(metrics, aligned depth in metres) of one frame, aligned by training.mono.metrics.aligned_absrel (the score
+    train-mono's validation logs) with the protocol's prediction range: its AbsRel is that function's, the other
+    metrics are eval.metrics' of the same depth. None when the prediction (or the ground truth) is too flat or
+    too sparse to fit a scale and shift."""
+    target = inverse_of_valid(gt_depth, valid)
+    absrel, fitted, depth = aligned_absrel(
+        torch.from_numpy(np.asarray(pred_inv, np.float32))[None],
+        torch.from_numpy(target)[None],
+        torch.from_numpy(np.asarray(valid, bool))[None],
+        DepthRange(protocol.min_pred_m, protocol.max_pred_m),
+    )
+    if not bool(fitted[0]):
         return None
-    aligned = np.maximum(fit.scale * np.asarray(pred_inv, np.float64) + fit.shift, 1.0 / max_pred)
-    return np.clip(1.0 / aligned, min_pred, max_pred)
+    depth = depth[0].numpy()
+    return {**compute_metrics(depth, gt_depth, valid), "absrel": float(absrel[0])}, depth
 
 
 @dataclass
@@ -76,6 +88,7 @@ class MonoEvalResult:
     frames: int = 0
     skipped: int = 0
     flat: int = 0
+    per_frame: list[dict] = field(default_factory=list)  # {"name", metric: value} of each scored frame
 
 
 def _figure(rows: list[dict], path: Path, title: str) -> Path:
@@ -124,7 +137,7 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
     from visynth.eval.protocols import protocol_for
     from visynth.training.mono.checkpoint import read_baseline
     from visynth.training.mono.spec import make_estimator
-    from visynth.training.sources import DatasetArg, frame_groups
+    from visynth.training.sources import DatasetArg, default_split, frame_groups
 
     dataset = DatasetArg.parse(config.dataset)
     protocol = protocol_for(dataset.kind, config.protocol)
@@ -138,8 +151,7 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
     if baseline is None:
         raise InputError(f"{baseline_file}: the checkpoint carries no mean inverse-depth image (not from train-mono)")
     estimator = make_estimator(kind, weights=weights, device=config.device)
-    split = config.split or ("test" if dataset.kind in ("void", "nyuv2") else None)
-    groups = frame_groups(dataset.kind, dataset.path, split)
+    groups = frame_groups(dataset.kind, dataset.path, config.split or default_split(dataset.kind, "test"))
     total = sum(g.length for g in groups)
     if config.max_frames is not None:
         total = min(total, config.max_frames)
@@ -157,15 +169,14 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
             valid = protocol.valid_mask(sample.depth_gt_m)
             pred_inv = estimator.predict(sample.rgb, name=sample.name.replace("/", "_"))
             base_inv = cv2.resize(baseline, (sample.width, sample.height), interpolation=cv2.INTER_LINEAR)
-            pred = align_inverse(pred_inv, sample.depth_gt_m, valid, protocol.min_pred_m, protocol.max_pred_m)
-            base = align_inverse(base_inv, sample.depth_gt_m, valid, protocol.min_pred_m, protocol.max_pred_m)
+            ours = score_frame(pred_inv, sample.depth_gt_m, valid, protocol)
+            theirs = score_frame(base_inv, sample.depth_gt_m, valid, protocol)
             if np.count_nonzero(valid) < 2:
                 skipped += 1  # no ground truth in range: nothing to align to
-            elif pred is None or base is None:
+            elif ours is None or theirs is None:
                 flat += 1  # a constant prediction (or ground truth) has no least-squares scale
             else:
-                metrics = compute_metrics(pred, sample.depth_gt_m, valid)
-                base_metrics = compute_metrics(base, sample.depth_gt_m, valid)
+                (metrics, pred), (base_metrics, base) = ours, theirs
                 per_frame.append({"name": sample.name, **metrics})
                 base_frame.append(base_metrics)
                 if index in shown:
@@ -254,4 +265,4 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
         )
         + "\n",
     )
-    return MonoEvalResult(table, paths, len(per_frame), skipped, flat)
+    return MonoEvalResult(table, paths, len(per_frame), skipped, flat, per_frame)

@@ -206,7 +206,7 @@ def test_gradient_term_sums_four_scales_of_the_aligned_residual():
 # train-mono and eval-mono end to end (a TartanAir-layout folder: depth-only frames, no sparse depth)
 
 
-def write_tartanair(root: Path, n: int, seed: int, depth_scale: float = 1.0) -> Path:
+def write_tartanair(root: Path, n: int, seed: int, depth_scale: float = 1.0, height: int = 48) -> Path:
     """Frames whose image encodes depth (brightness falls with depth), so a network can learn it."""
     import cv2
 
@@ -215,8 +215,8 @@ def write_tartanair(root: Path, n: int, seed: int, depth_scale: float = 1.0) -> 
     (seq / "image_left").mkdir(parents=True)
     (seq / "depth_left").mkdir(parents=True)
     for i in range(n):
-        rows = np.linspace(0, 1, 48)[:, None] * np.ones((1, 64))
-        depth = (1.0 + 3.0 * (rows if i % 2 else 1 - rows) + 0.2 * rng.random((48, 64))).astype(np.float32)
+        rows = np.linspace(0, 1, height)[:, None] * np.ones((1, 64))
+        depth = (1.0 + 3.0 * (rows if i % 2 else 1 - rows) + 0.2 * rng.random((height, 64))).astype(np.float32)
         gray = np.clip(255 / depth, 0, 255).astype(np.uint8)
         cv2.imwrite(str(seq / "image_left" / f"{i:06d}_left.png"), np.dstack([gray] * 3))
         np.save(seq / "depth_left" / f"{i:06d}_left_depth.npy", depth * depth_scale)
@@ -367,14 +367,61 @@ def test_eval_mono_reports_network_and_baseline_rows_and_a_figure(trained, capsy
     assert (tmp / "eval" / "figures" / "mono.png").stat().st_size > 1000
 
 
-def test_aligned_metrics_of_an_affine_prediction_are_exact():
-    from visynth.eval.mono import align_inverse
+def test_aligned_absrel_recovers_an_affine_prediction_exactly_and_refuses_a_flat_one():
+    from visynth.training.align import DepthRange
+    from visynth.training.mono.metrics import aligned_absrel
 
-    depth = np.linspace(1.0, 4.0, 48 * 64).reshape(48, 64)
-    valid = np.ones(depth.shape, bool)
-    aligned = align_inverse(3.0 / depth + 0.7, depth, valid, 0.1, 80.0)
-    np.testing.assert_allclose(aligned, depth, rtol=1e-9)
-    assert align_inverse(np.ones_like(depth), depth, valid, 0.1, 80.0) is None  # a flat prediction has no fit
+    depth = torch.linspace(1.0, 4.0, 48 * 64, dtype=torch.float64).reshape(1, 48, 64)
+    valid = torch.ones(depth.shape, dtype=torch.bool)
+    affine = 3.0 / depth + 0.7  # relative inverse depth: any positive scale and shift of the truth
+    absrel, fitted, aligned = aligned_absrel(affine, 1.0 / depth, valid, DepthRange(0.1, 80.0))
+    assert bool(fitted[0]) and float(absrel[0]) < 1e-12
+    torch.testing.assert_close(aligned, depth, rtol=1e-9, atol=0)
+    clamped, _, _ = aligned_absrel(affine, 1.0 / depth, valid, DepthRange(2.0, 80.0))  # predictions >= 2 m
+    near = depth[depth < 2.0]
+    assert float(clamped[0]) == pytest.approx(float(((2.0 - near) / near).sum()) / depth.numel(), rel=1e-9)
+    _, fitted, _ = aligned_absrel(torch.ones_like(depth), 1.0 / depth, valid, DepthRange(0.1, 80.0))
+    assert not bool(fitted[0])  # a flat prediction has no least-squares scale
+
+
+def test_train_mono_validation_and_eval_mono_give_the_same_absrel_on_the_same_frames(trained, tmp_path):
+    """The validation step's per-image AbsRel and eval-mono's, for the same network on the same frames (the crop
+    is the whole 64 x 64 frame, the network runs at that size in both, and the frames' depths lie inside both
+    valid ranges), are one number: both score through training.mono.metrics."""
+    from visynth.eval.mono import MonoEvalConfig, run_mono_eval
+    from visynth.training.mono.config import load_mono_config
+    from visynth.training.mono.datamodule import MonoDataModule
+    from visynth.training.mono.module import MonoModule
+
+    tmp, _ = trained
+    last = tmp / "run" / "checkpoints" / "last.ckpt"  # trained at input bound 64: eval-mono runs it at 64 x 64
+    frames = write_tartanair(tmp_path / "square", 3, 2, height=64)
+    config = yaml.safe_load((tmp / "mono.yaml").read_text())
+    config["data"].update(train_size=[64, 64], cache_dir=str(tmp_path / "cache"))
+    config["data"]["val"] = {"kind": "tartanair", "root": str(frames)}
+    config["model"]["init_weights"] = str(last)
+    (tmp_path / "val.yaml").write_text(yaml.safe_dump(config))
+    mono_config = load_mono_config(tmp_path / "val.yaml")
+    data = MonoDataModule(mono_config, progress=False)
+    data.prepare_data()
+    data.setup()
+    module = MonoModule(mono_config).eval()
+    validation = []
+    with torch.no_grad():
+        for batch in data.val_dataloader():
+            absrel, fitted = module.validation_absrel(module(batch["x"]), batch)
+            assert bool(fitted.all())
+            validation += absrel.tolist()
+
+    evaluation = run_mono_eval(
+        MonoEvalConfig(checkpoint=str(last), dataset=f"tartanair:{frames}", out=tmp_path / "eval", figures=0),
+        progress=False,
+    )
+    assert len(validation) == len(evaluation.per_frame) == 3
+    # One function on the same inputs; eval-mono's network input passes through MiDaS's resize (here to the same
+    # size), which leaves float32 rounding, ~1e-7. A different fit or clamp would differ by orders more.
+    assert [f["absrel"] for f in evaluation.per_frame] == pytest.approx(validation, rel=1e-6, abs=0)
+    assert len(set(validation)) == 3 and all(0 < v < 1 for v in validation)  # three frames, three real numbers
 
 
 BASIC_CONFIGS = (

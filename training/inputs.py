@@ -84,12 +84,19 @@ def align_and_scaffold(
 
 
 def target_inverse_depth(depth_m: np.ndarray, valid_range: DepthRange) -> tuple[np.ndarray, np.ndarray]:
-    """Ground truth metres -> (inverse depth, 0 outside the valid range; validity)."""
+    """Ground truth metres -> (inverse depth, 0 outside the valid range; validity). The one target of `train`,
+    `train-mono` and `eval-mono`."""
     depth = np.asarray(depth_m)
     valid = (depth > valid_range.min_depth) & (depth < valid_range.max_depth)
+    return inverse_of_valid(depth, valid), valid
+
+
+def inverse_of_valid(depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """1 / depth (float32) where ``valid``, 0 elsewhere."""
+    depth = np.asarray(depth_m)
     inverse = np.zeros(depth.shape, np.float32)
     inverse[valid] = 1.0 / depth[valid]
-    return inverse, valid
+    return inverse
 
 
 def unit_range(scale_map: np.ndarray) -> np.ndarray:

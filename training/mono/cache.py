@@ -13,7 +13,8 @@ import numpy as np
 
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path
-from visynth.training.inputs import resize_linear, resize_nearest
+from visynth.training.align import DepthRange
+from visynth.training.inputs import resize_linear, resize_nearest, target_inverse_depth
 from visynth.training.mono.config import MonoSource
 
 CACHE_FORMAT = "visynth-mono-cache"
@@ -23,12 +24,10 @@ CACHE_VERSION = 1
 def target_inverse(
     depth_m: np.ndarray, valid_range: tuple[float, float], no_surface: str
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Ground truth metres -> (inverse depth, validity): valid inside the range; depth 0 with no_surface 'zero'
-    is valid with inverse depth 0."""
+    """Ground truth metres -> (inverse depth, validity): training.inputs.target_inverse_depth (valid inside the
+    range); depth 0 with no_surface 'zero' is valid with inverse depth 0."""
     depth = np.asarray(depth_m, np.float32)
-    valid = (depth > valid_range[0]) & (depth < valid_range[1])
-    inverse = np.zeros(depth.shape, np.float32)
-    inverse[valid] = 1.0 / depth[valid]
+    inverse, valid = target_inverse_depth(depth, DepthRange(*valid_range))
     if no_surface == "zero":
         valid |= depth == 0
     return inverse, valid

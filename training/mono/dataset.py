@@ -15,13 +15,7 @@ from visynth.training.inputs import cover_size, resize_linear, resize_nearest
 from visynth.training.mono.augment import augment_rgb
 from visynth.training.mono.cache import CACHE_FORMAT
 from visynth.training.mono.config import AugmentConfig
-from visynth.training.mono.network import IMAGENET_MEAN, IMAGENET_STD
-
-
-def to_network_input(rgb: np.ndarray) -> torch.Tensor:
-    """H x W x 3 uint8 -> 3 x H x W ImageNet-normalised float32 (MiDaS's input)."""
-    x = (rgb.astype(np.float32) / 255.0 - np.float32(IMAGENET_MEAN)) / np.float32(IMAGENET_STD)
-    return torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1)))
+from visynth.training.mono.network import network_input
 
 
 class MonoFrames(torch.utils.data.Dataset):
@@ -114,7 +108,7 @@ class MonoFrames(torch.utils.data.Dataset):
         if rng is not None:
             rgb = augment_rgb(rgb, self.augment, rng)
         return {
-            "x": to_network_input(rgb),
+            "x": network_input(rgb),
             "target_inv": torch.from_numpy(inv.astype(np.float32))[None],
             "target_valid": torch.from_numpy(valid.astype(bool))[None],
             "index": index,

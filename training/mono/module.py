@@ -10,20 +10,13 @@ import numpy as np
 import torch
 from torch import nn
 
-from visynth.training.losses import fit_scale_shift_batch, ssi_loss
+from visynth.training.align import DepthRange
+from visynth.training.losses import ssi_loss
 from visynth.training.mono.checkpoint import BASELINE_KEY, init_from
 from visynth.training.mono.config import MonoTrainConfig
+from visynth.training.mono.metrics import aligned_absrel
 from visynth.training.mono.network import MidasSmall
 from visynth.training.trainer import LossModule
-
-
-def aligned_absrel(pred: torch.Tensor, target_inv: torch.Tensor, valid: torch.Tensor, max_depth: float) -> torch.Tensor:
-    """Per image: LS scale / shift in inverse depth, then mean |d - g| / g over pixels with a surface (batch mean)."""
-    pred, target_inv, valid = pred.float(), target_inv.float(), valid & (target_inv > 0)
-    scale, shift = fit_scale_shift_batch(pred, target_inv, valid)
-    aligned = (scale[:, None, None] * pred + shift[:, None, None]).clamp_min(1.0 / max_depth)
-    rel = torch.where(valid, (target_inv / aligned - 1).abs(), 0)  # |d - g| / g with d = 1/aligned, g = 1/target
-    return (rel.sum((1, 2)) / valid.sum((1, 2)).clamp_min(1)).mean()
 
 
 class MonoModule(LossModule):
@@ -43,7 +36,7 @@ class MonoModule(LossModule):
             nn.init.constant_(self.model.scratch.output_conv[4].bias, 1.0)
         self.loss = config.loss
         self.optim = config.optim
-        self.max_depth = config.data.valid_range[1]
+        self.depth_range = DepthRange(*config.data.valid_range)  # eval-mono's prediction range is its protocol's
         self.save_hyperparameters(
             {
                 "mono": {
@@ -75,8 +68,20 @@ class MonoModule(LossModule):
 
     def validation_step(self, batch, batch_idx):
         pred, terms = self._losses(batch)
-        absrel = aligned_absrel(pred, batch["target_inv"][:, 0], batch["target_valid"][:, 0], self.max_depth)
-        self.log_validation(terms, batch["x"].shape[0], {"val/absrel": absrel}, prog_bar=("val/absrel",))
+        self.log_validation(terms, batch["x"].shape[0], {})
+        absrel, fitted = self.validation_absrel(pred, batch)
+        scored = int(fitted.sum())
+        # The mean over the images that could be aligned, weighted by their count: over an epoch, the mean per image
+        # that eval-mono reports for the same frames.
+        value = absrel[fitted].sum() / max(scored, 1)
+        self.log("val/absrel", value.float(), prog_bar=True, on_epoch=True, sync_dist=True, batch_size=max(scored, 1))
+
+    def validation_absrel(self, pred: torch.Tensor, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per image: (aligned AbsRel, could be aligned), training.mono.metrics' score as eval-mono computes it."""
+        absrel, fitted, _ = aligned_absrel(
+            pred, batch["target_inv"][:, 0], batch["target_valid"][:, 0], self.depth_range
+        )
+        return absrel, fitted
 
     def on_train_epoch_start(self) -> None:
         # The augmentation draws from stream(seed, epoch, index): a new epoch must reach the dataset before this

@@ -111,6 +111,15 @@ def midas_small_input_size(height: int, width: int, bound: int = MIDAS_SMALL_SIZ
     return _multiple_of_32(scale * height, bound), _multiple_of_32(scale * width, bound)
 
 
+def network_input(rgb: np.ndarray) -> torch.Tensor:
+    """H x W x 3 RGB, uint8 or float in [0, 1] -> 3 x H x W float32, ImageNet-normalised: MiDaS's input, for
+    inference and for train-mono's crops alike."""
+    rgb = np.asarray(rgb)
+    image = rgb.astype(np.float32) / np.float32(255.0) if rgb.dtype == np.uint8 else rgb.astype(np.float32)
+    image = (image - np.float32(IMAGENET_MEAN)) / np.float32(IMAGENET_STD)
+    return torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1), dtype=np.float32))
+
+
 def predict_inverse_depth(network: nn.Module, rgb: np.ndarray, bound: int, device: str = "cpu") -> np.ndarray:
     """MiDaS's inference transform: resize to <= bound keeping aspect (multiples of 32, bicubic), ImageNet
     normalisation, the network, and its output resized back to the image (bicubic)."""
@@ -118,8 +127,7 @@ def predict_inverse_depth(network: nn.Module, rgb: np.ndarray, bound: int, devic
     height, width = rgb.shape[:2]
     net_h, net_w = midas_small_input_size(height, width, bound)
     image = cv2.resize(rgb.astype(np.float32) / 255.0, (net_w, net_h), interpolation=cv2.INTER_CUBIC)
-    image = (image - np.float32(IMAGENET_MEAN)) / np.float32(IMAGENET_STD)
-    x = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1), dtype=np.float32))[None].to(device)
+    x = network_input(image)[None].to(device)
     with torch.inference_mode():
         out = network(x)[:, None]
         out = F.interpolate(out, size=(height, width), mode="bicubic", align_corners=False)
