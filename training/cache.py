@@ -18,6 +18,9 @@ scaffolding) are computed over the training split only and stored in the file's 
 scaffold all ones), are flagged and counted, and never stop the run. The file is written under a temporary name
 and renamed when complete (base.io.atomic_path).
 
+The cache file itself (its hashed name, the atomic write, the per-frame datasets, per-process read handles) is
+the section "cache files" below, which train-mono's cache (training.mono.cache) uses too.
+
 ``CachedFrames`` resizes each whole frame to cover the training size (training.inputs.cover_size) and crops it
 (random crop and horizontal flip when augmenting, a centre crop otherwise), then normalises it.
 """
@@ -28,8 +31,11 @@ import dataclasses
 import hashlib
 import json
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -54,6 +60,87 @@ from visynth.training.mono.spec import MonoChoice
 from visynth.training.scaffold import ScaffoldStatus
 from visynth.training.sml import InputSpec
 from visynth.training.sources import FrameSource, SourceConfig, open_source
+
+# ------------------------------------------------------------------------------------------- cache files
+# The one implementation of a cache file, for the SML cache below and train-mono's (training.mono.cache): a name
+# that hashes every setting, a write under a temporary name that marks the file complete last, per-frame chunked
+# datasets of one frame size, and read handles that each DataLoader worker process opens for itself.
+
+
+def spec_digest(spec: dict) -> str:
+    return hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def cache_file(cache_dir: str | os.PathLike, prefix: str, spec: dict) -> Path:
+    """``cache_dir/<prefix>-<digest of spec>.h5``: a changed setting never reuses a stale cache."""
+    return Path(cache_dir).expanduser().resolve() / f"{prefix}-{spec_digest(spec)}.h5"
+
+
+@contextmanager
+def write_cache(path: Path, format_name: str, version: int) -> Iterator[Any]:
+    """An HDF5 file (h5py) written under a temporary name with its format and version; marked complete and renamed
+    into place only when the block ends without an error (base.io.atomic_path)."""
+    import h5py
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"], f.attrs["version"] = format_name, version
+        yield f
+        f.attrs["complete"] = True
+
+
+def is_complete(f, format_name: str) -> bool:
+    """An open cache file of this format that its writer finished."""
+    return f.attrs.get("format") == format_name and bool(f.attrs.get("complete", False))
+
+
+def create_frame_datasets(group, n: int, size: tuple[int, int], maps: dict[str, Any], rgb: bool) -> None:
+    """``n`` frames of ``size`` [H, W]: one chunk per frame for each H x W map (name -> dtype), H x W x 3 uint8
+    ``rgb`` when asked, and the frame ``names``."""
+    import h5py
+
+    height, width = size
+    for name, dtype in maps.items():
+        group.create_dataset(name, (n, height, width), dtype=dtype, chunks=(1, height, width), compression="lzf")
+    if rgb:
+        group.create_dataset(
+            "rgb", (n, height, width, 3), dtype=np.uint8, chunks=(1, height, width, 3), compression="lzf"
+        )
+    group.create_dataset("names", (n,), dtype=h5py.string_dtype())
+
+
+def check_frame_size(name: str, frame_size: tuple[int, int], size: tuple[int, int], earlier: str) -> None:
+    """A cache holds frames of one size: refuse a frame of another (``earlier``: which frames came first)."""
+    if frame_size != tuple(size):
+        raise InputError(
+            f"{name}: frame is {frame_size[1]}x{frame_size[0]} but earlier {earlier} are {size[1]}x{size[0]}; "
+            "set data.cache_size: [H, W] to cache frames of mixed sizes"
+        )
+
+
+class CacheReader:
+    """Read handles on cache files, one set per process: an h5py handle does not survive a DataLoader worker's
+    fork or spawn, so pickling drops them and each process opens its own on first use."""
+
+    _handles: dict
+    _pid: int | None = None
+
+    def handle(self, path: Path):
+        import h5py
+
+        if self._pid != os.getpid():
+            self._handles, self._pid = {}, os.getpid()
+        if path not in self._handles:
+            self._handles[path] = h5py.File(path, "r")
+        return self._handles[path]
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_handles"], state["_pid"] = {}, None
+        return state
+
+
+# ------------------------------------------------------------------------------------------- the SML cache
 
 CACHE_FORMAT = "visynth-sml-cache"
 CACHE_VERSION = 2  # 2: sparse points drawn by training.sources (the seeds eval uses)
@@ -102,7 +189,7 @@ class PrecomputeSpec:
         }
 
     def digest(self) -> str:
-        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True, default=str).encode()).hexdigest()[:16]
+        return spec_digest(self.to_dict())
 
 
 class _RunningMoments:
@@ -190,7 +277,7 @@ class CacheReport:
 
 
 def cache_path(cache_dir: str | os.PathLike, spec: PrecomputeSpec) -> Path:
-    return Path(cache_dir).expanduser().resolve() / f"sml-cache-{spec.digest()}.h5"
+    return cache_file(cache_dir, "sml-cache", spec.to_dict())
 
 
 def _counts(enum_cls, codes: np.ndarray) -> dict:
@@ -198,9 +285,6 @@ def _counts(enum_cls, codes: np.ndarray) -> dict:
 
 
 def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool) -> None:
-    import h5py
-
-    height, width = size
     maps = {
         "ga_inv": np.float32,
         "scaffold": np.float32,
@@ -209,12 +293,7 @@ def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool) -> None
         "target_inv": np.float32,
         "target_valid": bool,
     }
-    for name, dtype in maps.items():
-        group.create_dataset(name, (n, height, width), dtype=dtype, chunks=(1, height, width), compression="lzf")
-    if store_rgb:
-        group.create_dataset(
-            "rgb", (n, height, width, 3), dtype=np.uint8, chunks=(1, height, width, 3), compression="lzf"
-        )
+    create_frame_datasets(group, n, size, maps, rgb=store_rgb)
     for name, dtype in (
         ("ga_status", np.int8),
         ("scaffold_status", np.int8),
@@ -224,7 +303,6 @@ def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool) -> None
         ("sparse_requested", np.int32),
     ):
         group.create_dataset(name, (n,), dtype=dtype)
-    group.create_dataset("names", (n,), dtype=h5py.string_dtype())
     group.create_dataset("K", (n, 3, 3), dtype=np.float64)
 
 
@@ -252,11 +330,8 @@ def _write_split(
             size = size or frame_size
             _create_split(group, n, size, spec.store_rgb)
             created = True
-        elif spec.cache_size is None and frame_size != size:
-            raise InputError(
-                f"{sample.name}: frame is {frame_size[1]}x{frame_size[0]} but earlier {split} frames are "
-                f"{size[1]}x{size[0]}; set data.cache_size: [H, W] to cache frames of mixed sizes"
-            )
+        elif spec.cache_size is None:
+            check_frame_size(sample.name, frame_size, size, f"{split} frames")
         mono_inv = source_frame.mono_inverse_depth(estimator)
         aligned = align_and_scaffold(
             mono_inv, sample.sparse_depth_m, sample.sparse_valid, spec.valid_range, spec.prediction_range
@@ -312,7 +387,7 @@ def read_cache_report(path: str | os.PathLike, reused: bool = True) -> CacheRepo
         )
     try:
         with h5py.File(path, "r") as f:
-            if f.attrs.get("format") != CACHE_FORMAT or not f.attrs.get("complete", False):
+            if not is_complete(f, CACHE_FORMAT):
                 raise InputError(f"{path}: not a complete visynth SML cache")
             stats = NormStats.from_dict(json.loads(f.attrs["stats"]), str(path))
             splits = {}
@@ -328,8 +403,6 @@ def read_cache_report(path: str | os.PathLike, reused: bool = True) -> CacheRepo
 
 def precompute(spec: PrecomputeSpec, cache_dir: str | os.PathLike, progress: bool = True) -> CacheReport:
     """Build (or reuse) the HDF5 cache for ``spec``; returns its report (counts of degenerate frames, stats)."""
-    import h5py
-
     path = cache_path(cache_dir, spec)
     if path.is_file():
         return read_cache_report(path)
@@ -338,8 +411,7 @@ def precompute(spec: PrecomputeSpec, cache_dir: str | os.PathLike, progress: boo
     estimator = spec.mono.build()
     train_moments = (_RunningMoments(), _RunningMoments())
     reports = {}
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["format"], f.attrs["version"] = CACHE_FORMAT, CACHE_VERSION
+    with write_cache(path, CACHE_FORMAT, CACHE_VERSION) as f:
         f.attrs["spec"] = json.dumps(spec.to_dict(), sort_keys=True, default=str)
         f.attrs["mono_label"], f.attrs["stand_in"] = estimator.label, bool(estimator.is_stand_in)
         f.attrs["split_names"] = json.dumps([split for split, _ in sources])
@@ -350,14 +422,13 @@ def precompute(spec: PrecomputeSpec, cache_dir: str | os.PathLike, progress: boo
         # A constant channel (e.g. every frame degenerate) would divide by zero; std 1 leaves it centred.
         stats = NormStats(ga.mean, ga.std if ga.std > 0 else 1.0, sc.mean, sc.std if sc.std > 0 else 1.0)
         f.attrs["stats"] = json.dumps(stats.to_dict())
-        f.attrs["complete"] = True
     return CacheReport(path, stats, estimator.label, bool(estimator.is_stand_in), reports, reused=False)
 
 
 # ------------------------------------------------------------------------------------------- torch Dataset
 
 
-class CachedFrames(torch.utils.data.Dataset):
+class CachedFrames(CacheReader, torch.utils.data.Dataset):
     """torch Dataset over one split of a cache: dicts of x (C x h x w), ga_inv, target_inv, target_valid.
 
     augment: random crop + horizontal flip (training); otherwise a centre crop. Every frame is first resized,
@@ -391,24 +462,12 @@ class CachedFrames(torch.utils.data.Dataset):
         needs_rgb = {"gradients", "grayscale", "rgb"} & set(inputs.channels)
         if needs_rgb and not has_rgb:
             raise InputError(f"{self.path}: inputs {sorted(needs_rgb)} need the RGB images; set data.store_rgb: true")
-        self._file = None
-        self._pid = None
 
     def __len__(self) -> int:
         return self._length
 
-    def __getstate__(self):  # an h5py handle does not survive a DataLoader worker fork / spawn
-        state = self.__dict__.copy()
-        state["_file"], state["_pid"] = None, None
-        return state
-
     def _group(self):
-        import h5py
-
-        if self._file is None or self._pid != os.getpid():
-            self._file = h5py.File(self.path, "r")
-            self._pid = os.getpid()
-        return self._file[self.split]
+        return self.handle(self.path)[self.split]
 
     def _window(self, full: tuple[int, int]) -> tuple[int, int, bool]:
         height, width = self.size

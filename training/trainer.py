@@ -247,22 +247,38 @@ class SMLDataModule(L.LightningDataModule):
         if data.val is not None:
             self.val_set = CachedFrames(self.path, "val", spec, data.train_size, augment=False)
 
-    def _loader(self, dataset, shuffle: bool):
-        workers = self.config.data.num_workers
-        return torch.utils.data.DataLoader(
-            dataset,
-            batch_size=self.config.data.batch_size,
-            shuffle=shuffle,
-            num_workers=workers,
-            persistent_workers=workers > 0,
-            pin_memory=torch.cuda.is_available(),
-        )
-
     def train_dataloader(self):
-        return self._loader(self.train_set, shuffle=True)
+        return data_loader(self.train_set, self.config.data.batch_size, self.config.data.num_workers, shuffle=True)
 
     def val_dataloader(self):
-        return self._loader(self.val_set, shuffle=False) if self.val_set is not None else []
+        if self.val_set is None:
+            return []
+        return data_loader(self.val_set, self.config.data.batch_size, self.config.data.num_workers)
+
+
+def data_loader(
+    dataset,
+    batch_size: int,
+    num_workers: int,
+    *,
+    shuffle: bool = False,
+    sampler=None,
+    new_workers_each_epoch: bool = False,
+) -> torch.utils.data.DataLoader:
+    """The one DataLoader of `train` and `train-mono`. A ``sampler`` draws a fixed count per epoch, so the last
+    short batch is dropped. Workers persist across epochs unless ``new_workers_each_epoch``: a worker copies the
+    dataset when the epoch's iteration starts, so a dataset whose draws depend on the epoch (train-mono's
+    augmentation) needs fresh ones to see it."""
+    return torch.utils.data.DataLoader(
+        dataset,
+        batch_size=batch_size,
+        shuffle=shuffle,
+        sampler=sampler,
+        num_workers=num_workers,
+        persistent_workers=num_workers > 0 and not new_workers_each_epoch,
+        drop_last=sampler is not None,
+        pin_memory=torch.cuda.is_available(),
+    )
 
 
 def build_network(config: ModelConfig) -> sml.ScaleMapLearner:

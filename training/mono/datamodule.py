@@ -12,6 +12,7 @@ import torch
 from visynth.training.mono.cache import build_mono_cache, mono_cache_path
 from visynth.training.mono.config import MonoTrainConfig
 from visynth.training.mono.dataset import MonoFrames, mean_inverse_depth_image
+from visynth.training.trainer import data_loader
 
 
 class MonoDataModule(L.LightningDataModule):
@@ -53,23 +54,13 @@ class MonoDataModule(L.LightningDataModule):
         generator = torch.Generator().manual_seed(self.config.seed)
         return torch.utils.data.WeightedRandomSampler(weights, count, replacement=True, generator=generator)
 
-    def _loader(self, dataset, sampler=None):
-        workers = self.config.data.num_workers
-        return torch.utils.data.DataLoader(
-            dataset,
-            batch_size=self.config.data.batch_size,
-            sampler=sampler,
-            num_workers=workers,
-            # Workers copy the dataset when an epoch's iteration starts; persistent ones would keep the first
-            # epoch's copy, so the epoch on_train_epoch_start sets (new crops and noise) would never reach them.
-            persistent_workers=False,
-            drop_last=sampler is not None,
-            pin_memory=torch.cuda.is_available(),
-        )
-
     def train_dataloader(self):
         self.train_set.epoch = self.trainer.current_epoch if self.trainer is not None else 0
-        return self._loader(self.train_set, self.sampler())
+        d = self.config.data
+        return data_loader(
+            self.train_set, d.batch_size, d.num_workers, sampler=self.sampler(), new_workers_each_epoch=True
+        )
 
     def val_dataloader(self):
-        return self._loader(self.val_set) if self.val_set is not None else []
+        d = self.config.data
+        return data_loader(self.val_set, d.batch_size, d.num_workers) if self.val_set is not None else []

@@ -3,7 +3,6 @@ flips and the photometric augmentation, or a centre crop), and the trivial basel
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +10,7 @@ import torch
 
 from visynth.base.errors import InputError
 from visynth.base.seeding import stream
+from visynth.training.cache import CacheReader, is_complete
 from visynth.training.inputs import cover_size, resize_linear, resize_nearest
 from visynth.training.mono.augment import augment_rgb
 from visynth.training.mono.cache import CACHE_FORMAT
@@ -18,7 +18,7 @@ from visynth.training.mono.config import AugmentConfig
 from visynth.training.mono.network import network_input
 
 
-class MonoFrames(torch.utils.data.Dataset):
+class MonoFrames(CacheReader, torch.utils.data.Dataset):
     """Frames of one or more mono caches -> dicts of x (3 x h x w), target_inv, target_valid (1 x h x w).
 
     augment: a random scale-crop, flip and the photometric augmentation, drawn from stream(seed, epoch, index);
@@ -45,29 +45,21 @@ class MonoFrames(torch.utils.data.Dataset):
         self.lengths = []
         for path in self.paths:
             with h5py.File(path, "r") as f:
-                if f.attrs.get("format") != CACHE_FORMAT or not f.attrs.get("complete", False):
+                if not is_complete(f, CACHE_FORMAT):
                     raise InputError(f"{path}: not a complete visynth mono cache")
                 self.lengths.append(int(f["inv"].shape[0]))
         self.offsets = np.cumsum([0] + self.lengths)
-        self._files: dict = {}
-        self._pid = None
 
     def __len__(self) -> int:
         return int(self.offsets[-1])
 
     def __getstate__(self):
-        state = self.__dict__.copy()
-        state["_files"], state["_pid"], state["_arrays"] = {}, None, {}
+        state = super().__getstate__()
+        state["_arrays"] = {}
         return state
 
     def _file(self, k: int):
-        import h5py
-
-        if self._pid != os.getpid():
-            self._files, self._pid = {}, os.getpid()
-        if k not in self._files:
-            self._files[k] = h5py.File(self.paths[k], "r")
-        return self._files[k]
+        return self.handle(self.paths[k])
 
     def source_of(self, index: int) -> tuple[int, int]:
         k = int(np.searchsorted(self.offsets, index, side="right") - 1)
