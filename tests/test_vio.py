@@ -74,6 +74,22 @@ def test_tracks_without_a_landmark_take_depth_from_the_vios_own_poses(ideal):
     assert np.percentile(rel, 99) < 1e-3, np.percentile(rel, 99)
 
 
+def test_the_vio_keeps_landmarks_of_the_longest_tracks_only_and_triangulates_the_rest(ideal):
+    seq = load_sequence(ideal)
+    src = VioDepth(DepthContext(seq.K, seq.poses, 0, seq, ""), VioParams(max_landmarks=20))
+    tracker = TruthTracker({"max_features": 60}, seq.K)
+    first, kept, created = set(), 0, set()
+    for i in range(60):
+        f = seq[i]
+        tracked = tracker.track_truth(f.depth, f.T_world_cam)
+        first |= set(tracked.ids[:20].tolist())
+        kept += int(src.depths(i, tracked, f.depth).kept.sum())
+        created |= set(src.landmarks)
+    assert created and created <= first  # the VIO saw only each frame's first 20 tracks
+    assert src.points_from["triangulated"] > src.points_from["landmark"] / 2
+    assert kept == src.points_from["triangulated"] + src.points_from["landmark"]
+
+
 def test_a_wrong_time_shift_breaks_exactness(ideal, tmp_path):
     """The same data with the IMU clock 20 ms off: the factors disagree, and the error shows it."""
     d = tmp_path / "shifted"

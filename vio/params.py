@@ -83,6 +83,9 @@ class VioParams:
     # sparse depth (the ``vio`` source): a track without a landmark is triangulated from the VIO's own estimated
     # camera poses at every frame it was seen in (VOID's recipe: XIVO's poses, its tracks, post-processed)
     triangulate_tracks: bool = True
+    # the VIO itself takes its landmarks from the first (longest) tracks only, as XIVO's filter holds a few
+    # (VOID's tracker config asks for 150-200 features); the rest are triangulated from its poses (above)
+    max_landmarks: int = 200
     track_min_views: int = 5  # frames a track needs before it is triangulated
     track_max_views: int = 10  # views used, spread over the whole track (first and newest included)
     track_min_parallax_deg: float = 1.0  # between the first and newest ray
@@ -147,6 +150,7 @@ class VioParams:
         _count("init_min_points", self.init_min_points, 8)
         if not isinstance(self.triangulate_tracks, bool):
             raise InputError(f"vio triangulate_tracks must be true or false, got {self.triangulate_tracks!r}")
+        _count("max_landmarks", self.max_landmarks, 1)
         _count("track_min_views", self.track_min_views, 2)
         _count("track_max_views", self.track_max_views, 2)
         if self.track_min_views > self.track_max_views:

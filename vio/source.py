@@ -24,6 +24,7 @@ from visynth.base.io import atomic_path
 from visynth.sim.formats.tum import write_tum
 from visynth.sim.frames import invert_pose
 from visynth.sim.sparse.depth import DepthContext, DepthSourceSpec, PointDepths, Triangulator
+from visynth.sim.sparse.trackers import TrackedFrame
 from visynth.vio.estimator import State, Vio
 from visynth.vio.inputs import load_inputs
 from visynth.vio.params import VioParams
@@ -79,6 +80,13 @@ class VioDepth:
         )
         self.points_from = {"landmark": 0, "triangulated": 0}  # where the kept points' depths came from
 
+    def _for_vio(self, tracked: TrackedFrame) -> TrackedFrame:
+        """The tracks the VIO itself sees: the first ``max_landmarks`` (trackers list their longest first)."""
+        m = self.params.max_landmarks
+        if len(tracked) <= m:
+            return tracked
+        return TrackedFrame(tracked.ids[:m], tracked.pixels[:m], tracked.ages[:m])
+
     def _true_state(self, frame: int) -> State:
         truth = self.inputs.truth
         T_world_imu = truth.poses[frame] @ self.inputs.T_cam_imu  # consistent with the camera poses exactly
@@ -96,14 +104,15 @@ class VioDepth:
 
     def depths(self, frame_index: int, tracked, depth_gt: np.ndarray | None) -> PointDepths:
         n = len(tracked)
+        seen = self._for_vio(tracked)  # the VIO sees these; every track gets a depth below
         if not self.vio.started:
             t0 = time.perf_counter()
             if self.params.init == "gt":
-                est = self.vio.start(frame_index, tracked, self._true_state(frame_index))
+                est = self.vio.start(frame_index, seen, self._true_state(frame_index))
                 self.init_frame = frame_index
                 self._record(est)
             else:
-                replay = self._initialiser.add(frame_index, tracked)
+                replay = self._initialiser.add(frame_index, seen)
                 self.seconds[frame_index] += time.perf_counter() - t0
                 if replay is None:
                     return PointDepths(np.zeros(n, np.float32), np.zeros(n, bool), {"initialising": n})
@@ -113,7 +122,7 @@ class VioDepth:
                 for f, tr in rest:  # the buffered frames again, now with a state (the last is this frame)
                     self._record(self.vio.process(f, tr))
         else:
-            self._record(self.vio.process(frame_index, tracked))
+            self._record(self.vio.process(frame_index, seen))
         landmarks = self.landmarks
         self.landmarks_per_frame[frame_index] = len(landmarks)
         T_cw = invert_pose(self.poses[frame_index])
