@@ -168,6 +168,43 @@ def test_xivo_reports_only_mature_tracks_clustered_on_texture():
         assert clark_evans(out.pixels, (240, 320)) < clark_evans(vins[k].pixels, (240, 320))
 
 
+def test_xivo_lists_the_tracks_it_holds_back_so_a_depth_source_can_follow_them_from_birth():
+    frames, _, K, _, _ = plane_sequence(8, step_m=(0.02, 0.01, 0.0), blobs=True, seed=2)
+    tracker = XivoTracker(XivoParams(max_features=40, min_track_age=4), K)
+    for k, frame in enumerate(frames):
+        out = tracker.track(frame)
+        held, live = out.unreported, out.live()
+        assert len(out) + len(held) == tracker.live_tracks == len(live)
+        assert not set(out.ids.tolist()) & set(held.ids.tolist())
+        assert np.all(held.ages < 4) or len(out) == 40  # young, or mature beyond the reported cap
+        assert live.ids[: len(out)].tolist() == out.ids.tolist()  # the reported ones first
+        if k < 3:
+            assert len(out) == 0 and len(held) > 0  # the warm-up: every track is still young
+
+
+def test_xivo_fast_floor_fills_plain_texture_only_where_strong_corners_run_out():
+    # Blobs on a faint texture: FAST-20 finds corners on the blobs only, a floor of 5 on the faint ground too.
+    rng = np.random.default_rng(4)
+    faint = (128 + 6 * rng.standard_normal((240, 320))).clip(0, 255).astype(np.uint8)
+    faint = cv2.GaussianBlur(faint, (0, 0), 1.0)
+    frame = faint.copy()
+    frame[60:120, 60:140] = np.where(random_texture(80, rng)[:60, :80] > 128, 255, 0)
+    image = np.dstack([frame] * 3)
+    strong = XivoTracker(XivoParams(max_features=50, min_track_age=1), None)
+    floored = XivoTracker(XivoParams(max_features=50, min_track_age=1, fast_min_threshold=5), None)
+    a, b = strong.track(image).live(), floored.track(image).live()
+
+    def on_blob(t):
+        return (t.pixels[:, 0] >= 55) & (t.pixels[:, 0] < 145) & (t.pixels[:, 1] >= 55) & (t.pixels[:, 1] < 125)
+
+    assert np.all(on_blob(a)) and len(b) > len(a)
+    assert set(map(tuple, a.pixels.tolist())) <= set(map(tuple, b.pixels.tolist()))  # the strong pass comes first
+    assert np.count_nonzero(~on_blob(b)) > 0
+    assert pairwise_min_distance(b.pixels) >= floored.params.min_distance_px
+    with pytest.raises(InputError, match="fast_min_threshold"):
+        XivoParams(fast_min_threshold=30)
+
+
 def test_flat_grey_frames_give_no_tracks_without_crashing():
     grey = [np.full((120, 160, 3), 128, np.uint8)] * 4
     for name in ("vins", "xivo"):

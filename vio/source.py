@@ -133,7 +133,8 @@ class VioDepth:
             X[has] = np.array([landmarks[i] for i, h in zip(ids, has) if h])
         dropped: dict[str, int] = {}
         if self.triangulator is not None:
-            self.triangulator.observe(frame_index, tracked.ids, tracked.pixels, self.poses[frame_index])
+            live = tracked.live()  # held-back young tracks too: their depth is ready when they are reported
+            self.triangulator.observe(frame_index, live.ids, live.pixels, self.poses[frame_index])
             for i in np.flatnonzero(~has):
                 point, why = self.triangulator.point(ids[i])
                 if point is None:

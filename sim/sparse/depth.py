@@ -352,8 +352,9 @@ class TriangulatedDepth:
         if not 0 <= frame_index < len(self.estimated_poses):
             raise InputError(f"frame {frame_index} has no pose (poses cover {len(self.estimated_poses)} frames)")
         self._last_frame = frame_index
-        pixels = tracked.pixels + self._pixel_rng.normal(0.0, self.params.pixel_noise_px, tracked.pixels.shape)
-        self._triangulator.observe(frame_index, tracked.ids, pixels, self.estimated_poses[frame_index])
+        live = tracked.live()  # held-back young tracks too (xivo), as the estimator follows them before it reports
+        pixels = live.pixels + self._pixel_rng.normal(0.0, self.params.pixel_noise_px, live.pixels.shape)
+        self._triangulator.observe(frame_index, live.ids, pixels, self.estimated_poses[frame_index])
         n = len(tracked)
         depth = np.zeros(n, np.float32)
         kept = np.zeros(n, bool)

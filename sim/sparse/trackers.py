@@ -42,6 +42,9 @@ class TrackedFrame:
     ids: np.ndarray  # (n,) int64, unique per tracker
     pixels: np.ndarray  # (n, 2) float64 (u, v)
     ages: np.ndarray  # (n,) int64, frames this track has been observed, including this one
+    # Live tracks the tracker holds back (xivo: younger than min_track_age). A depth source may follow them
+    # from their first frame, as XIVO's filter does before it reports a feature; they get no depth here.
+    unreported: "TrackedFrame | None" = None
 
     def __post_init__(self) -> None:
         n = len(self.ids)
@@ -53,6 +56,17 @@ class TrackedFrame:
 
     def __len__(self) -> int:
         return len(self.ids)
+
+    def live(self) -> "TrackedFrame":
+        """Every live track, the reported ones first and then the held-back ones."""
+        if self.unreported is None or len(self.unreported) == 0:
+            return self
+        u = self.unreported
+        return TrackedFrame(
+            np.concatenate([self.ids, u.ids]),
+            np.concatenate([self.pixels, u.pixels]),
+            np.concatenate([self.ages, u.ages]),
+        )
 
     @classmethod
     def empty(cls) -> "TrackedFrame":
@@ -118,6 +132,9 @@ class XivoParams(FlowParams):
     min_track_age: int = 5  # frames a track must survive before it is reported ("converged")
     min_distance_px: float = 5.0  # the small mask
     fast_threshold: int = 20
+    # When FAST at fast_threshold leaves fewer free corners than the tracks want, detect again at half the
+    # threshold, down to this floor (None: never), each pass filling only the space still free.
+    fast_min_threshold: int | None = None
     fast_nonmax: bool = True
     clahe: bool = False
     clahe_clip_limit: float = 3.0
@@ -133,6 +150,13 @@ class XivoParams(FlowParams):
         require_int("xivo min_track_age", self.min_track_age, 1)
         require_float("xivo min_distance_px", self.min_distance_px, 0.0)
         require_int("xivo fast_threshold", self.fast_threshold, 1)
+        if self.fast_min_threshold is not None:
+            require_int("xivo fast_min_threshold", self.fast_min_threshold, 1)
+            if self.fast_min_threshold > self.fast_threshold:
+                raise InputError(
+                    f"xivo fast_min_threshold ({self.fast_min_threshold}) must be <= fast_threshold "
+                    f"({self.fast_threshold})"
+                )
         require_float("xivo clahe_clip_limit", self.clahe_clip_limit, 0.0, strict=True)
         require_int("xivo clahe_tile_grid", self.clahe_tile_grid, 1)
 
@@ -448,9 +472,23 @@ class XivoTracker(_FlowTracker):
         return self.params.tracks_alive - len(self._pts)
 
     def _detect(self, gray: np.ndarray, mask: np.ndarray, wanted: int) -> None:
+        threshold, floor = self.params.fast_threshold, self.params.fast_min_threshold
+        while True:
+            added = self._detect_at(gray, mask, wanted, threshold)
+            if added >= wanted or floor is None or threshold <= floor:
+                return
+            # The new corners mask their neighbourhood too, so a weaker pass only fills the space still free.
+            mask = exclusion_mask(gray.shape, self._pts, self.params.min_distance_px)
+            wanted -= added
+            threshold = max(threshold // 2, floor)
+
+    def _detect_at(self, gray: np.ndarray, mask: np.ndarray, wanted: int, threshold: int) -> int:
+        """FAST corners at ``threshold`` in ``mask``, strongest first and min_distance_px apart, as new tracks;
+        returns how many (at most ``wanted``)."""
+        self._fast.setThreshold(threshold)
         keypoints = self._fast.detect(gray, mask)  # FAST corners sit on integer pixels: the mask test is exact
         if not keypoints:
-            return
+            return 0
         corners = np.array([k.pt for k in keypoints], dtype=np.float64)
         strongest_first = np.argsort(-np.array([k.response for k in keypoints]), kind="stable")
         # Greedy on a prefix of the order decides that prefix exactly as greedy on all of it would, so try
@@ -466,11 +504,16 @@ class XivoTracker(_FlowTracker):
                 break
             prefix *= 2
         self._add(corners[accepted])
+        return len(accepted)
 
     def _report(self) -> TrackedFrame:
         mature = np.flatnonzero(self._ages >= self.params.min_track_age)
         mature = mature[np.argsort(-self._ages[mature], kind="stable")][: self.params.max_features]
-        return TrackedFrame(self._ids[mature].copy(), self._pts[mature].astype(np.float64), self._ages[mature].copy())
+        rest = np.setdiff1d(np.arange(len(self._ids)), mature)
+        held = TrackedFrame(self._ids[rest].copy(), self._pts[rest].astype(np.float64), self._ages[rest].copy())
+        return TrackedFrame(
+            self._ids[mature].copy(), self._pts[mature].astype(np.float64), self._ages[mature].copy(), held
+        )
 
 
 class TruthTracker:
