@@ -201,8 +201,17 @@ def test_a_kept_fit_is_refitted_only_once_the_history_has_grown():
         tri.observe(i, tracked.ids, tracked.pixels, poses[i])
         if track in tracked.ids:
             tri.point(track)
-    # Fitted at 1 observation (young), then again only once the history is 1.5x what it was at the last fit.
+    # Young (1, 2 views: no point) is tried again at +12.5 %, i.e. every frame; a point is kept until the
+    # history is 1.5x what it was at its fit.
     assert fits == [1, 2, 3, 5, 8, 12], fits
+    never = spread_triangulator(refit_growth=0.5, min_parallax_deg=90.0)  # no track has this much parallax
+    tries = []
+    never.triangulate = lambda obs: (tries.append(len(never._history[track])), Triangulator.triangulate(never, obs))[1]
+    for i, tracked in enumerate(tracks):
+        never.observe(i, tracked.ids, tracked.pixels, poses[i])
+        if track in tracked.ids:
+            never.point(track)
+    assert tries == [1, 2, 3, 4, 5, 6, 7, 8, 9, 11], tries  # a failed fit is tried again at +12.5 %
 
 
 def test_source_registry_and_settings_are_validated():

@@ -73,7 +73,7 @@ class VioDepth:
                 min_parallax_deg=params.track_min_parallax_deg,
                 max_reprojection_px=params.track_max_reprojection_px,
                 spread=True,
-                refit_growth=0.25,
+                refit_growth=1.0,  # a point is fitted again when its track has doubled (a failed fit: +25 %)
             )
             if params.triangulate_tracks
             else None

@@ -222,7 +222,9 @@ class Triangulator:
     ``max_views`` observations are used: the last ones (``spread=False``, a sliding window as VINS-Mono keeps),
     or ones spread evenly over the whole track, first and newest included (``spread=True``, the most parallax).
     ``refit_growth`` > 0 keeps a track's point until its history has grown by that fraction (a landmark stays
-    put between fits, so the cost per track grows with the log of its length); 0 fits every frame.
+    put between fits, so the cost per track grows with the log of its length); a track that could not be fitted
+    (too little parallax yet) is tried again sooner, once its history has grown by a quarter of that. 0 fits
+    every frame.
     """
 
     def __init__(
@@ -273,8 +275,10 @@ class Triangulator:
         reprojection)."""
         obs = self._history[track_id]
         fit = self._fits.get(track_id)
-        if fit is not None and len(obs) < fit[0] * (1.0 + self.refit_growth):
-            return fit[1], fit[2]
+        if fit is not None:
+            growth = self.refit_growth if fit[1] is not None else 0.25 * self.refit_growth
+            if len(obs) < fit[0] * (1.0 + growth):
+                return fit[1], fit[2]
         X, why = self.triangulate(self._views(obs))
         if self.refit_growth > 0:
             self._fits[track_id] = (len(obs), X, why)
