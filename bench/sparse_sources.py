@@ -25,7 +25,7 @@ import visynth.vio  # noqa: F401  (registers the "vio" depth source)
 from visynth.base.errors import InputError
 from visynth.sim.formats.void import read_depth_png
 from visynth.sim.generate import GenerateConfig, generate
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.spec import parse_spec
 from visynth.sim.sparse.stats import FrameStats, summarise
 from visynth.sim.sparse.store import sparsify_sequence

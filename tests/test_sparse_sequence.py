@@ -11,7 +11,7 @@ from helpers import handheld_config, run_cli
 
 from visynth.sim.export import export
 from visynth.sim.generate import generate
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.spec import parse_spec
 from visynth.sim.sparse.store import read_sparse
 
