@@ -296,12 +296,36 @@ def _add_export(sub) -> None:
         sub,
         "export",
         _run_export,
-        help="write a sequence as EuRoC/ASL, a ROS1 bag, Kalibr or OpenVINS yaml, TUM or VOID",
+        help="write a sequence as EuRoC/ASL, a ROS 1 or ROS 2 bag, Kalibr or OpenVINS yaml, TUM, VOID or TartanAir",
         description="Write SEQ in a layout a third-party tool reads (docs/formats.md).",
     )
+    from visynth.base.registry import describe
+    from visynth.sim.export import FORMATS, ROS2_STORAGES
+    from visynth.sim.sparse.void_export import ListRule
+
     add_sequence_argument(p, "a sequence folder (for void also a dataset build)")
-    p.add_argument("--format", required=True, help="euroc | rosbag | kalibr | openvins | tum | void")
+    p.add_argument("--format", required=True, help=describe(FORMATS))
     p.add_argument("--sparse", help="the sparse set to export (void)")
+    p.add_argument(
+        "--storage", default="mcap", help=f"ros2: the bag's storage, {' | '.join(ROS2_STORAGES)} (default mcap)"
+    )
+    rule = ListRule()
+    p.add_argument(
+        "--void-min-points",
+        type=int,
+        default=rule.min_points,
+        help=f"void: list only frames with at least this many sparse points in the depth range "
+        f"(default {rule.min_points}, VI-Depth's assertion)",
+    )
+    p.add_argument(
+        "--void-depth-range",
+        type=float,
+        nargs=2,
+        metavar=("MIN", "MAX"),
+        default=(rule.min_depth_m, rule.max_depth_m),
+        help=f"void: the open range of depths (m) that count (default {rule.min_depth_m:g} {rule.max_depth_m:g}, "
+        "VI-Depth's VOID evaluation)",
+    )
     p.add_argument(
         "--split", help="void: the list a single sequence goes to (default: its dataset build's split, else test)"
     )
@@ -317,19 +341,23 @@ def _add_export(sub) -> None:
 
 def _run_export(args: argparse.Namespace) -> int:
     from visynth.sim.export import export
+    from visynth.sim.sparse.void_export import ListRule
 
-    path = export(args.sequence, args.format, args.out, args.sparse, args.time_offset_ns, args.split)
+    rule = ListRule(args.void_min_points, *args.void_depth_range)
+    path = export(
+        args.sequence, args.format, args.out, args.sparse, args.time_offset_ns, args.split, rule, args.storage
+    )
     print(f"wrote {path}")
-    if args.format in ("euroc", "rosbag", "tum", "void"):
+    if args.format in ("euroc", "rosbag", "ros2", "tum", "void"):
         print(f"  stamps: the sequence clock + {args.time_offset_ns} ns (--time-offset-ns)")
     if args.format == "void":
         from visynth.sim.sparse.void_export import read_note
 
         for name, s in sorted(read_note(path)["sequences"].items()):
-            left = len(s["no_sparse_points"])
+            left = len(s["too_few_points"])
             print(
                 f"  {name}: {s['split']}, {s['listed']} of {s['frames']} frames listed"
-                + (f" ({left} without sparse points left out; see {path / 'visynth_export.json'})" if left else "")
+                + (f" ({left} with {rule.describe()} left out; see {path / 'visynth_export.json'})" if left else "")
             )
     return 0
 

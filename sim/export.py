@@ -29,6 +29,8 @@ width of 19 digits (``sim.formats.stamps`` owns the names).
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -38,11 +40,11 @@ from tqdm import tqdm
 
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path, atomic_write
+from visynth.base.registry import Registry
 from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, euroc_name, stamps_ns
 from visynth.sim.sequence import Sequence, image_path, load_sequence, write_png
+from visynth.sim.sparse.void_export import ListRule
 
-FORMATS = ("euroc", "rosbag", "kalibr", "openvins", "tum", "void")
-IMU_FORMATS = ("euroc", "rosbag", "kalibr", "openvins")
 IMU_NOISE_KEYS = (
     "accelerometer_noise_density",
     "accelerometer_random_walk",
@@ -97,9 +99,11 @@ def export_euroc(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS
     stamps = stamps_ns(seq.times, time_offset_ns)
     rows = ["#timestamp [ns],filename"]
     for i, ns in enumerate(tqdm(stamps, desc="euroc export", unit="frame", disable=None)):  # None: a terminal only
-        name = f"{euroc_name(ns)}.png"
-        write_png(cam / "data" / name, _grey(seq, i))
-        rows.append(f"{ns},{name}")
+        # The stamp column is the file's stem, padded alike: a loader that builds data/<stamp>.png finds it
+        # whatever --time-offset-ns is (int() reads the leading zeros back).
+        name = euroc_name(ns)
+        write_png(cam / "data" / f"{name}.png", _grey(seq, i))
+        rows.append(f"{name},{name}.png")
     atomic_write(cam / "data.csv", "\n".join(rows) + "\n")
     c = seq.camera
     T_imu_cam = np.linalg.inv(np.asarray(imu["T_cam_imu"]))
@@ -119,6 +123,9 @@ def export_euroc(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS
         "%YAML:1.0\n",
     )
     _shift_csv(seq.root / "imu" / "imu0.csv", mav / "imu0" / "data.csv", time_offset_ns)
+    # kalibr_bagcreater --folder DIR/mav0 takes IMU rows only from files named imu*.csv (its os.walk matches
+    # the name, so imu0/data.csv is never read); the same rows under that name give it /imu0.
+    _shift_csv(seq.root / "imu" / "imu0.csv", mav / "imu0.csv", time_offset_ns)
     p = _imu_params(seq)
     _dump_yaml(
         mav / "imu0" / "sensor.yaml",
@@ -143,10 +150,11 @@ def export_euroc(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS
 
 
 def _shift_csv(src: Path, dst: Path, offset_ns: int) -> None:
-    """Copy a EuRoC csv, adding offset_ns to its integer first column (exactly, as text -> int)."""
+    """Copy a EuRoC csv, adding offset_ns to its integer first column (exactly, as text -> int), written in the
+    image names' fixed width so every stamp column of the export sorts as a string too."""
     lines = src.read_text().splitlines()
     rows = [line.split(",", 1) for line in lines[1:] if line]
-    out = [lines[0]] + [f"{int(stamp) + offset_ns},{rest}" for stamp, rest in rows]
+    out = [lines[0]] + [f"{euroc_name(int(stamp) + offset_ns)},{rest}" for stamp, rest in rows]
     atomic_write(dst, "\n".join(out) + "\n")
 
 
@@ -272,11 +280,80 @@ def export_tum(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS) 
     return path
 
 
-def _check_stamps(seq: Sequence, fmt: str, time_offset_ns: int) -> None:
+def _check_stamps(seq: Sequence, fmt: ExportFormat, time_offset_ns: int) -> None:
     first = int(stamps_ns(seq.times[:1], time_offset_ns)[0])
-    if fmt in ("euroc", "rosbag"):  # these carry the IMU clock too, which may start before the camera's
+    if fmt.imu_clock:  # these carry the IMU clock too, which may start before the camera's
         first = min(first, int(_imu_table(seq).timestamps_ns[0]) + time_offset_ns)
     check_offset(first, time_offset_ns)
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """What the command line gives every writer (each reads the fields its format uses)."""
+
+    sparse: str | None = None
+    time_offset_ns: int = EPOCH_OFFSET_NS
+    split: str | None = None
+    void_rule: ListRule = ListRule()
+    storage: str = "mcap"  # ros2
+
+
+@dataclass(frozen=True)
+class ExportFormat:
+    """One ``--format``: ``write(seq, out, options)`` returns the main file or folder written."""
+
+    write: Callable[[Sequence, Path, ExportOptions], Path]
+    needs_imu: bool = False
+    stamped: bool = True  # its files carry exported stamps (checked against the 1 s floor first)
+    imu_clock: bool = False  # ... including the IMU's, which may start before the camera's
+    needs_sparse: bool = False
+
+
+def _write_euroc(seq: Sequence, out: Path, o: ExportOptions) -> Path:
+    export_euroc(seq, out, o.time_offset_ns)
+    return out
+
+
+def _write_kalibr(seq: Sequence, out: Path, o: ExportOptions) -> Path:
+    export_kalibr(seq, out)
+    return out
+
+
+def _write_openvins(seq: Sequence, out: Path, o: ExportOptions) -> Path:
+    export_openvins(seq, out)
+    return out
+
+
+def _write_void(seq: Sequence, out: Path, o: ExportOptions) -> Path:
+    from visynth.sim.sparse.void_export import export_void
+
+    return export_void(seq, o.sparse, out, o.split, o.time_offset_ns, o.void_rule)
+
+
+def _write_ros2(seq: Sequence, out: Path, o: ExportOptions) -> Path:
+    from visynth.sim.formats.ros2 import export_ros2
+
+    return export_ros2(seq, out, o.time_offset_ns, o.storage)
+
+
+def _write_tartanair(seq: Sequence, out: Path, o: ExportOptions) -> Path:
+    from visynth.sim.formats.tartanair import export_tartanair
+
+    return export_tartanair(seq, out)
+
+
+FORMATS: Registry[ExportFormat] = Registry(
+    "export format",
+    {
+        "euroc": ExportFormat(_write_euroc, needs_imu=True, imu_clock=True),
+        "rosbag": ExportFormat(lambda s, out, o: export_rosbag(s, out, o.time_offset_ns), True, imu_clock=True),
+        "kalibr": ExportFormat(_write_kalibr, needs_imu=True, stamped=False),
+        "openvins": ExportFormat(_write_openvins, needs_imu=True, stamped=False),
+        "tum": ExportFormat(lambda s, out, o: export_tum(s, out, o.time_offset_ns)),
+        "void": ExportFormat(_write_void, needs_sparse=True),
+    },
+)
+ROS2_STORAGES = ("mcap", "sqlite3")
 
 
 def export(
@@ -286,17 +363,20 @@ def export(
     sparse: str | None = None,
     time_offset_ns: int = EPOCH_OFFSET_NS,
     split: str | None = None,
+    void_rule: ListRule = ListRule(),
+    storage: str = "mcap",
 ) -> Path:
     """Write SEQ (for ``void`` also a dataset build's folder) in format ``fmt`` under ``out``; returns the
     main file or folder written."""
-    if fmt not in FORMATS:
-        raise InputError(f"--format {fmt!r} is unknown; expected one of {', '.join(FORMATS)}")
+    spec = FORMATS.get(fmt)
     if split is not None and fmt != "void":
         raise InputError(f"--split is for --format void only (got --format {fmt})")
     if split is not None and not re.fullmatch(r"[A-Za-z0-9_]+", split):
         raise InputError(f"--split {split!r}: expected a name of letters, digits and '_' (it prefixes list files)")
-    if fmt == "void" and not sparse:
-        raise InputError("--format void needs --sparse NAME (a sparse set made by `visynth sparsify`)")
+    if spec.needs_sparse and not sparse:
+        raise InputError(f"--format {fmt} needs --sparse NAME (a sparse set made by `visynth sparsify`)")
+    if storage not in ROS2_STORAGES:
+        raise InputError(f"--storage {storage!r} is unknown; expected one of {', '.join(ROS2_STORAGES)}")
     from visynth.sim.dataset.manifest import manifest_path
 
     if manifest_path(Path(seq_dir)).is_file():
@@ -309,29 +389,15 @@ def export(
             raise InputError("--split does not apply to a dataset build: each sequence keeps its build split")
         from visynth.sim.sparse.void_export import export_void_dataset
 
-        return export_void_dataset(seq_dir, sparse, out, time_offset_ns)
+        return export_void_dataset(seq_dir, sparse, out, time_offset_ns, void_rule)
     seq = load_sequence(seq_dir)
     # Check what the format needs before anything is written, so bad input leaves no folder behind.
-    if fmt in IMU_FORMATS:
+    if spec.needs_imu:
         _needs_imu(seq, fmt)
-    if fmt == "void" and sparse not in seq.meta.get("sparse", {}):
+    if spec.needs_sparse and sparse not in seq.meta.get("sparse", {}):
         raise InputError(f"{seq.root}: no sparse set {sparse!r}; known: {sorted(seq.meta.get('sparse', {}))}")
-    if fmt not in ("kalibr", "openvins"):
-        _check_stamps(seq, fmt, time_offset_ns)
+    if spec.stamped:
+        _check_stamps(seq, spec, time_offset_ns)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    if fmt == "euroc":
-        export_euroc(seq, out, time_offset_ns)
-    elif fmt == "rosbag":
-        return export_rosbag(seq, out, time_offset_ns)
-    elif fmt == "kalibr":
-        export_kalibr(seq, out)
-    elif fmt == "openvins":
-        export_openvins(seq, out)
-    elif fmt == "tum":
-        return export_tum(seq, out, time_offset_ns)
-    else:
-        from visynth.sim.sparse.void_export import export_void
-
-        return export_void(seq, sparse, out, split, time_offset_ns)
-    return out
+    return spec.write(seq, out, ExportOptions(sparse, time_offset_ns, split, void_rule, storage))

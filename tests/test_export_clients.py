@@ -23,6 +23,8 @@ from visynth.sim.sequence import load_sequence
 from visynth.sim.sparse.store import read_sparse
 
 BLANKED = 4  # a frame whose sparse set is emptied, as a tracker with nothing to track leaves it
+TWO_POINTS = 6  # a frame left with 2 points in VI-Depth's range: listed before, and VI-Depth asserted on it
+THREE_POINTS = 8  # 3 points in range (and one at 6 m): exactly VI-Depth's minimum, so listed
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +34,12 @@ def seq_dir(tmp_path_factory):
     sparse_dir = d / "sparse" / "uniform_20_gt"
     write_depth_png(sparse_dir / "depth" / f"{BLANKED:06d}.png", np.zeros((36, 48)))
     write_validity_png(sparse_dir / "validity" / f"{BLANKED:06d}.png", np.zeros((36, 48), bool))
+    for frame, depths in ((TWO_POINTS, (1.0, 2.0)), (THREE_POINTS, (0.5, 1.5, 4.9, 6.0))):
+        depth, valid = np.zeros((36, 48)), np.zeros((36, 48), bool)
+        for k, z in enumerate(depths):
+            depth[5 + 3 * k, 7 + 5 * k], valid[5 + 3 * k, 7 + 5 * k] = z, True
+        write_depth_png(sparse_dir / "depth" / f"{frame:06d}.png", depth)
+        write_validity_png(sparse_dir / "validity" / f"{frame:06d}.png", valid)
     return d
 
 
@@ -69,6 +77,68 @@ def test_euroc_names_parse_in_kalibr_bagcreater(seq_dir, tmp_path):
     # OpenCV (ORB-SLAM3, OpenVINS) can open the EuRoC sensor yaml
     fs = cv2.FileStorage(str(cam / "sensor.yaml"), cv2.FILE_STORAGE_READ)
     assert fs.getNode("rate_hz").real() == 1.0 and fs.getNode("T_BS").getNode("data").size() == 16
+
+
+def test_euroc_stamp_column_names_the_files_at_any_offset(seq_dir, tmp_path):
+    """A loader that builds data/<stamp>.png from cam0/data.csv's first column (as ORB-SLAM3's EuRoC example
+    and most Python loaders do) finds every image, with the default epoch and with --time-offset-ns 1e9."""
+    seq = load_sequence(seq_dir)
+    for offset in (EPOCH_OFFSET_NS, 1_000_000_000):
+        out = tmp_path / f"e{offset}"
+        export(seq_dir, "euroc", out, time_offset_ns=offset)
+        cam = out / "mav0" / "cam0"
+        rows = [line.split(",") for line in (cam / "data.csv").read_text().splitlines()[1:]]
+        assert all((cam / "data" / f"{stamp}.png").is_file() for stamp, _ in rows) and len(rows) == len(seq)
+        assert [f"{stamp}.png" for stamp, _ in rows] == [name for _, name in rows]
+        assert [int(stamp) for stamp, _ in rows] == (np.rint(seq.times * 1e9).astype(np.int64) + offset).tolist()
+        for csv in ("imu0/data.csv", "imu0.csv", "state_groundtruth_estimate0/data.csv"):
+            stamps = [r.split(",")[0] for r in (out / "mav0" / csv).read_text().splitlines()[1:]]
+            assert {len(x) for x in stamps} == {19} and sorted(stamps) == stamps  # one width: string order = time
+    assert rows[0][0] == "0000000001000000000"
+
+
+def bagcreater_discovery(folder: str) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
+    """What kalibr_bagcreater --folder FOLDER puts in its bag, by its file discovery (ethz-asl/kalibr,
+    aslam_offline_calibration/kalibr/python/kalibr_bagcreater): camera folders are any folder named cam* met
+    walking FOLDER, but their images are read from FOLDER/<name> (walked for .bmp/.png/.jpg, sorted by stem as
+    strings); IMU files are any file met walking FOLDER whose name starts with "imu" and ends in .csv, topic
+    "/" + its stem, one header row skipped. Returns {topic: image stems} and {topic: IMU stamp strings}."""
+    images, imu = {}, {}
+    cams = [d for _, dirs, _ in os.walk(folder) for d in dirs if d[:3] == "cam"]
+    for cam in cams:
+        camdir = os.path.join(folder, cam)
+        found = [
+            os.path.splitext(f)[0]
+            for _, _, files in (os.walk(camdir) if os.path.exists(camdir) else [])
+            for f in files
+            if os.path.splitext(f)[1] in (".bmp", ".png", ".jpg")
+        ]
+        images.setdefault(f"/{cam}/image_raw", []).extend(sorted(found))
+    for path, _, files in os.walk(folder):
+        for f in files:
+            if f[:3] == "imu" and os.path.splitext(f)[1] == ".csv":
+                rows = Path(path, f).read_text().splitlines()[1:]
+                imu.setdefault(f"/{os.path.splitext(f)[0]}", []).extend(r.split(",")[0] for r in rows)
+    return images, imu
+
+
+def test_kalibr_bagcreater_finds_images_and_imu_in_the_euroc_export(seq_dir, tmp_path):
+    from visynth.imu_synth.formats import read_euroc_imu_csv
+
+    export(seq_dir, "euroc", tmp_path / "e")
+    images, imu = bagcreater_discovery(str(tmp_path / "e" / "mav0"))
+    seq = load_sequence(seq_dir)
+    truth = read_euroc_imu_csv(seq_dir / "imu" / "imu0.csv")
+    assert list(images) == ["/cam0/image_raw"] and len(images["/cam0/image_raw"]) == len(seq)
+    assert list(imu) == ["/imu0"] and len(imu["/imu0"]) == len(truth.timestamps_ns) > 0  # the topics kalibr.yaml names
+    assert [kalibr_stamp(x) for x in imu["/imu0"]] == (truth.timestamps_ns + EPOCH_OFFSET_NS).tolist()
+    rows = (tmp_path / "e" / "mav0" / "imu0.csv").read_text().splitlines()[1:]
+    gyro = np.array([[float(v) for v in r.split(",")[1:4]] for r in rows])  # row[1:4] omega, row[4:7] alpha
+    accel = np.array([[float(v) for v in r.split(",")[4:7]] for r in rows])
+    assert np.allclose(gyro, truth.gyro) and np.allclose(accel, truth.accel)
+    # one level up it finds cam0 but reads DIR/cam0, which does not exist: docs/formats.md says --folder DIR/mav0
+    images, _ = bagcreater_discovery(str(tmp_path / "e"))
+    assert images == {"/cam0/image_raw": []}
 
 
 def test_rosbag_first_stamp_is_not_ros_zero(seq_dir, tmp_path):
@@ -136,6 +206,19 @@ def kbnet_setup(release_dir: str):
     return train, test, placed
 
 
+def videpth_points(sparse_m: np.ndarray, valid: np.ndarray, min_depth=0.2, max_depth=5.0) -> int:
+    """VI-Depth pipeline.py: points with min_depth < d < max_depth that the validity map marks."""
+    return int(np.sum((sparse_m < max_depth) * (sparse_m > min_depth) * valid.astype(bool)))
+
+
+def videpth_check(sparse_path: str, listed_path: str) -> None:
+    """VI-Depth's VOID evaluation on one listed frame: the depth PNG / 256 and the validity map, then its
+    ``assert np.sum(valid) >= 3`` (without it, its scale-map interpolator raises QhullError QH6214)."""
+    sparse = np.array(Image.open(sparse_path), dtype=np.float32) / 256.0
+    validity = np.array(Image.open(sparse_path.replace("sparse_depth", "validity_map")), dtype=np.float32) / 256.0
+    assert videpth_points(sparse, validity) >= 3, listed_path
+
+
 def test_void_export_as_kbnet_sets_it_up(seq_dir, tmp_path, monkeypatch):
     from visynth.sim.sparse.void_export import read_note
 
@@ -144,17 +227,22 @@ def test_void_export_as_kbnet_sets_it_up(seq_dir, tmp_path, monkeypatch):
         "export", seq_dir, "--format", "void", "--sparse", "uniform_20_gt", "--out", tmp_path / "data" / "void_release"
     )
     assert r.returncode == 0, r.stderr
-    assert "room: test, 11 of 12 frames listed (1 without sparse points left out" in r.stdout
     train, test, placed = kbnet_setup(os.path.join("data", "void_release", "void_20"))
     seq = load_sequence(seq_dir)
-    empty = [i for i in range(len(seq)) if not read_sparse(seq_dir, "uniform_20_gt", i)[1].any()]
-    assert BLANKED in empty
+    empty = [i for i in range(len(seq)) if videpth_points(*read_sparse(seq_dir, "uniform_20_gt", i)) < 3]
+    assert BLANKED in empty and TWO_POINTS in empty and THREE_POINTS not in empty
+    assert (
+        f"room: test, {len(seq) - len(empty)} of 12 frames listed ({len(empty)} with fewer than 3 sparse " in r.stdout
+    )
+    for path in test["sparse_depth"]:  # VI-Depth's evaluation reaches every listed frame
+        videpth_check(os.path.join("data", "void_release", path), os.path.join("data", "void_release", path))
     assert train["image"] == [] and len(test["image"]) == len(seq) - len(empty)
     assert len(placed["test"]) == len(test["image"]) and len(placed["unused"]) == len(empty)
     note = read_note(tmp_path / "data" / "void_release" / "void_20")
     entry = note["sequences"]["room"]
     assert entry["split"] == "test" and entry["listed"] == len(test["image"])
-    assert len(entry["no_sparse_points"]) == note["no_sparse_points_total"] == len(empty)
+    assert len(entry["too_few_points"]) == note["too_few_points_total"] == len(empty)
+    assert note["list_rule"] == {"min_points": 3, "min_depth_m": 0.2, "max_depth_m": 5.0}
     # string-sorted files are in time order: their poses are the sequence's poses in order
     poses = sorted(glob.glob(os.path.join("data", "void_release", "void_20", "data", "room", "absolute_pose", "*")))
     assert np.allclose([np.loadtxt(p) for p in poses], seq.poses, atol=1e-8)

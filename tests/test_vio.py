@@ -206,3 +206,38 @@ def test_vio_is_a_source_of_the_sparsity_study(ideal):
     assert len(frames) == 40
     assert sum(int(f.sample.sparse_valid.sum()) for f in frames) > 300
     assert sorted(p.name for p in (ideal / "vio").iterdir()) == ["vio_60"]  # a study writes nothing into the dataset
+
+
+def test_rpe_1m_is_evo_rpe_all_pairs():
+    """The report's rpe_1m against evo's own metrics.RPE (delta 1 m, all pairs, evo_rpe's defaults): the same
+    pairs and the same RMSE, on a noisy estimate of a curving path whose frames are ~4 cm apart."""
+    from evo.core import metrics
+    from evo.core.trajectory import PosePath3D
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(4)
+    n = 200
+    s = np.linspace(0, 8, n)
+    gt = make_pose(
+        Rotation.from_rotvec(np.outer(s, [0.0, 0.0, 0.3])).as_matrix(),
+        np.stack([np.sin(s), np.cos(0.5 * s), 0.1 * s], axis=1),
+    )
+    est = gt.copy()
+    est[:, :3, 3] += np.cumsum(rng.normal(0, 0.004, (n, 3)), axis=0)
+    est[:, :3, :3] = Rotation.from_rotvec(rng.normal(0, 0.003, (n, 3))).as_matrix() @ est[:, :3, :3]
+    ours = rpe(est, gt, np.arange(n) * 0.1, 1.0, "m")
+    for relation, key, scale in (
+        (metrics.PoseRelation.translation_part, "translation_rmse_m", 1.0),
+        (metrics.PoseRelation.rotation_angle_deg, "rotation_rmse_deg", 1.0),
+    ):
+        m = metrics.RPE(relation, delta=1.0, delta_unit=metrics.Unit.meters, all_pairs=True)
+        m.process_data((PosePath3D(poses_se3=list(gt)), PosePath3D(poses_se3=list(est))))
+        assert ours["pairs"] == len(m.error) > 100
+        assert ours[key] == pytest.approx(m.get_statistic(metrics.StatisticsType.rmse) * scale, rel=1e-9)
+    # pairs follow the estimate's path, so a stretched estimate pairs nearer frames than the truth would
+    from visynth.vio.metrics import evo_path_pairs
+
+    i, j = evo_path_pairs(est, 1.0)
+    m = metrics.RPE(metrics.PoseRelation.translation_part, 1.0, metrics.Unit.meters, all_pairs=True)
+    m.process_data((PosePath3D(poses_se3=list(gt)), PosePath3D(poses_se3=list(est))))
+    assert m.delta_ids == j.tolist()

@@ -48,18 +48,43 @@ def path_length(poses: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)))
 
 
+REL_DELTA_TOL = 0.1  # evo_rpe's default --delta_tol: a pair is kept when its path is within 10 % of delta
+
+
+def evo_path_pairs(poses: np.ndarray, delta: float, rel_tol: float = REL_DELTA_TOL) -> tuple[np.ndarray, np.ndarray]:
+    """The (i, j) pairs ``evo_rpe --delta D --delta_unit m --all_pairs`` compares, by the rule its
+    ``filters.filter_pairs_by_path`` states: for every i, the later j whose travelled path from i (summed
+    frame-to-frame distances of ``poses``) is closest to ``delta`` (the first such j on a tie), kept only if
+    it is within ``rel_tol * delta`` of it. A frame with no later frame inside the tolerance has no pair."""
+    step = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)
+    along = np.concatenate([[0.0], np.cumsum(step)])
+    first, second = [], []
+    for i in range(len(along) - 1):
+        miss = np.abs(along[i + 1 :] - along[i] - delta)
+        k = int(np.argmin(miss))
+        if miss[k] <= rel_tol * delta:
+            first.append(i)
+            second.append(i + 1 + k)
+    return np.array(first, dtype=int), np.array(second, dtype=int)
+
+
 def rpe(est: np.ndarray, gt: np.ndarray, times: np.ndarray, delta: float, unit: str) -> dict:
-    """Relative pose error between each frame and the first frame ``delta`` later (``unit`` "m": along the
-    true path, "s": in time): RMSE of the translation (m) and rotation (deg) of E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j)."""
+    """Relative pose error: RMSE of the translation (m) and rotation (deg) of E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j)
+    (Q the truth, P the estimate), evo's definition.
+
+    ``unit`` "m": the pairs evo_rpe takes with ``--delta_unit m --all_pairs`` and its defaults
+    (:func:`evo_path_pairs` on the *estimate's* path, as evo without ``--pairs_from_reference``), so the figure
+    is the one ``evo_rpe tum trajectory.tum vio_<name>.tum --delta 1 --delta_unit m --all_pairs`` prints.
+    ``unit`` "s" (evo has no time unit): each frame with the first frame at least ``delta`` later."""
     if unit == "m":
-        along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1))])
+        i, j = evo_path_pairs(est, delta)
     else:
         along = np.asarray(times, dtype=np.float64)
-    j = np.searchsorted(along, along + delta)
-    i = np.flatnonzero(j < len(along))
+        j = np.searchsorted(along, along + delta)
+        i = np.flatnonzero(j < len(along))
+        j = j[i]
     if len(i) == 0:
         return {"pairs": 0, "translation_rmse_m": None, "rotation_rmse_deg": None}
-    j = j[i]
     rel_gt = invert_pose(gt[i]) @ gt[j]
     rel_est = invert_pose(est[i]) @ est[j]
     E = invert_pose(rel_gt) @ rel_est

@@ -15,9 +15,13 @@ are always written (KBNet's set-up reads both), ``<split>_*`` too for any other 
 ``<ts>`` is the frame's exported stamp in VOID's fixed-width form (:func:`sim.formats.stamps.void_name`), so
 a string sort is time order. N is the sparse set's point budget.
 
-Frames without a single sparse point keep their files (KBNet's set-up asserts equal file counts per folder)
-but stay out of the lists: KBNet's ``load_validity_map`` asserts the values are exactly {0, 256}, and
-VI-Depth's loader fails on them too. They are counted in ``visynth_export.json``.
+Frames with too few usable sparse points keep their files (KBNet's set-up asserts equal file counts per folder)
+but stay out of the lists. The rule (:class:`ListRule`) defaults to VI-Depth's: its ``pipeline.py`` keeps the
+points with ``min_depth < d < max_depth`` (0.2 and 5 m in its VOID evaluation) that the validity map marks, and
+asserts at least 3 of them (fewer, and its scale-map interpolator raises Qhull's QH6214). A frame with no point
+at all would also break KBNet's ``load_validity_map`` ({0, 256} exactly). The rule is applied to the depth as
+written (metres x 256, rounded), which is what those readers see; the frames left out are named in
+``visynth_export.json`` with the rule.
 
 Split: a dataset build's sequences keep their build split (``export DATASET_DIR`` exports every complete
 sequence; the folder name is ``<scene>_<sequence>``). A single sequence outside a build goes to ``test``
@@ -37,13 +41,40 @@ from tqdm import tqdm
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path, atomic_write
 from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, stamps_ns, void_name
-from visynth.sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
+from visynth.sim.formats.void import MAX_DEPTH_M, decode_depth, encode_depth, write_depth_png, write_validity_png
 from visynth.sim.sequence import Sequence, image_path, load_sequence
 from visynth.sim.sparse.store import read_sparse
 
 LISTS = ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics", "absolute_pose")
 ALWAYS_SPLITS = ("train", "test")  # KBNet's setup_dataset_void.py opens both
 NOTE = "visynth_export.json"
+
+
+@dataclass(frozen=True)
+class ListRule:
+    """Which frames the lists hold: at least ``min_points`` valid points with ``min_depth_m < d < max_depth_m``
+    (VI-Depth's test, strict on both sides). ``min_points=1`` with the range 0..inf keeps every frame with a
+    point."""
+
+    min_points: int = 3
+    min_depth_m: float = 0.2
+    max_depth_m: float = 5.0
+
+    def __post_init__(self):
+        if self.min_points < 1:
+            raise InputError(f"--void-min-points {self.min_points}: expected >= 1 (a frame with no point breaks KBNet)")
+        if not 0 <= self.min_depth_m < self.max_depth_m:
+            raise InputError(
+                f"--void-depth-range {self.min_depth_m} {self.max_depth_m}: expected 0 <= min < max (metres)"
+            )
+
+    def usable(self, sparse_m: np.ndarray, valid: np.ndarray) -> int:
+        """How many of a frame's points the rule counts, on the depth as VOID's PNG stores it."""
+        d = decode_depth(encode_depth(np.where(valid, sparse_m, 0.0)))
+        return int(np.count_nonzero(valid & (d > self.min_depth_m) & (d < self.max_depth_m)))
+
+    def describe(self) -> str:
+        return f"fewer than {self.min_points} sparse points in ({self.min_depth_m:g}, {self.max_depth_m:g}) m"
 
 
 @dataclass
@@ -55,7 +86,7 @@ class SequenceExport:
     split: str
     frames: int
     listed: int
-    no_sparse_points: list[str] = field(default_factory=list)  # stems left out of the lists
+    too_few_points: list[str] = field(default_factory=list)  # stems left out of the lists (ListRule)
 
 
 def _sparse_info(seq: Sequence, sparse_name: str) -> dict:
@@ -80,7 +111,7 @@ def dataset_split(seq_root: Path) -> tuple[str, str] | None:
 
 
 def _write_sequence(
-    seq: Sequence, sparse_name: str, out: Path, release: str, name: str, split: str, offset_ns: int
+    seq: Sequence, sparse_name: str, out: Path, release: str, name: str, split: str, offset_ns: int, rule: ListRule
 ) -> tuple[SequenceExport, dict[str, list[str]]]:
     stamps = stamps_ns(seq.times, offset_ns)
     check_offset(int(stamps.min()), offset_ns)
@@ -104,8 +135,8 @@ def _write_sequence(
             gt = seq[i].depth
             write_depth_png(root / "ground_truth" / f"{ts}.png", np.where(gt <= MAX_DEPTH_M, gt, 0.0))
             np.savetxt(root / "absolute_pose" / f"{ts}.txt", seq.poses[i], fmt="%.10g")
-            if not valid.any():
-                done.no_sparse_points.append(ts)
+            if rule.usable(sparse, valid) < rule.min_points:
+                done.too_few_points.append(ts)
                 continue
             for k in ("image", "sparse_depth", "validity_map", "ground_truth"):
                 rows[k].append(str(rel_seq / k / f"{ts}.png"))
@@ -115,7 +146,9 @@ def _write_sequence(
     return done, rows
 
 
-def _update_lists(out: Path, release: str, exported: list[tuple[SequenceExport, dict[str, list[str]]]]) -> None:
+def _update_lists(
+    out: Path, release: str, exported: list[tuple[SequenceExport, dict[str, list[str]]]], rule: ListRule
+) -> None:
     """Replace these sequences' rows in every split's lists (a re-export may move a sequence between splits),
     keep every other sequence's, and update the note."""
     rel = out / release
@@ -132,12 +165,21 @@ def _update_lists(out: Path, release: str, exported: list[tuple[SequenceExport, 
             keep = [r for r in existing if r and not r.startswith(prefixes)]
             new = [r for done, rows in exported if done.split == split for r in rows[k]]
             atomic_write(path, "".join(f"{r}\n" for r in keep + new))
-    note["no_sparse_points_total"] = sum(len(s["no_sparse_points"]) for s in note["sequences"].values())
+    for s in note["sequences"].values():  # a note written before the rule existed
+        s.setdefault("too_few_points", s.pop("no_sparse_points", []))
+    note.pop("no_sparse_points_total", None)
+    note["too_few_points_total"] = sum(len(s["too_few_points"]) for s in note["sequences"].values())
+    note["list_rule"] = asdict(rule)
     atomic_write(note_path, json.dumps(note, indent=1, sort_keys=True) + "\n")
 
 
 def export_void(
-    seq: Sequence, sparse_name: str, out: str | Path, split: str | None = None, time_offset_ns: int = EPOCH_OFFSET_NS
+    seq: Sequence,
+    sparse_name: str,
+    out: str | Path,
+    split: str | None = None,
+    time_offset_ns: int = EPOCH_OFFSET_NS,
+    rule: ListRule = ListRule(),
 ) -> Path:
     """One sequence; its split is its dataset build's, else ``split`` (default ``test``)."""
     out = Path(out)
@@ -146,12 +188,17 @@ def export_void(
     name = in_build[1] if in_build else seq.root.name
     split = split or (in_build[0] if in_build else "test")
     release = f"void_{info['points']}"
-    _update_lists(out, release, [_write_sequence(seq, sparse_name, out, release, name, split, time_offset_ns)])
+    done = _write_sequence(seq, sparse_name, out, release, name, split, time_offset_ns, rule)
+    _update_lists(out, release, [done], rule)
     return out / release
 
 
 def export_void_dataset(
-    dataset_root: str | Path, sparse_name: str, out: str | Path, time_offset_ns: int = EPOCH_OFFSET_NS
+    dataset_root: str | Path,
+    sparse_name: str,
+    out: str | Path,
+    time_offset_ns: int = EPOCH_OFFSET_NS,
+    rule: ListRule = ListRule(),
 ) -> Path:
     """Every complete sequence of a dataset build, each in its build split."""
     from visynth.sim.dataset.manifest import load_manifest
@@ -169,10 +216,10 @@ def export_void_dataset(
         )
     release = f"void_{points.pop()}"
     exported = [
-        _write_sequence(s, sparse_name, out, release, f"{r.scene}_{r.sequence}", r.split, time_offset_ns)
+        _write_sequence(s, sparse_name, out, release, f"{r.scene}_{r.sequence}", r.split, time_offset_ns, rule)
         for r, s in tqdm(seqs, desc="void export", unit="seq", disable=None)
     ]
-    _update_lists(out, release, exported)
+    _update_lists(out, release, exported, rule)
     return out / release
 
 
