@@ -347,6 +347,7 @@ FORMATS: Registry[ExportFormat] = Registry(
     {
         "euroc": ExportFormat(_write_euroc, needs_imu=True, imu_clock=True),
         "rosbag": ExportFormat(lambda s, out, o: export_rosbag(s, out, o.time_offset_ns), True, imu_clock=True),
+        "ros2": ExportFormat(_write_ros2, needs_imu=True, imu_clock=True),
         "kalibr": ExportFormat(_write_kalibr, needs_imu=True, stamped=False),
         "openvins": ExportFormat(_write_openvins, needs_imu=True, stamped=False),
         "tum": ExportFormat(lambda s, out, o: export_tum(s, out, o.time_offset_ns)),
