@@ -352,6 +352,7 @@ FORMATS: Registry[ExportFormat] = Registry(
         "openvins": ExportFormat(_write_openvins, needs_imu=True, stamped=False),
         "tum": ExportFormat(lambda s, out, o: export_tum(s, out, o.time_offset_ns)),
         "void": ExportFormat(_write_void, needs_sparse=True),
+        "tartanair": ExportFormat(_write_tartanair, stamped=False),
     },
 )
 ROS2_STORAGES = ("mcap", "sqlite3")
