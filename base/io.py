@@ -115,3 +115,93 @@ def read_yaml_mapping(path: str | os.PathLike, what: str) -> dict:
     if not isinstance(d, dict):
         raise InputError(f"{path}: a {what} holds a mapping of settings, got {type(d).__name__}")
     return d
+
+
+# ------------------------------------------------------------------------------------------- output paths
+#
+# Every command claims its output paths (``claim_output``) before any work: a file in the way, a parent that
+# cannot be made or written, or a file name without its extension ends in one InputError at once, never in
+# an OSError after the work. Inside ``undo_claims_on_refusal`` (the `visynth` command runs every command in
+# it) the folders a claim made are removed again when the command then refuses its input, so a refused
+# command leaves no new empty folder behind; an interrupt or a bug keeps them (a resumable job's folder).
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".pdf", ".svg")  # what a figure's file name may end in (matplotlib)
+_CLAIMS: list[list[Path]] = []  # a stack: the folders made by claims inside each open undo_claims_on_refusal
+
+
+@contextmanager
+def undo_claims_on_refusal() -> Iterator[None]:
+    """Within this block, an ``InputError`` removes every folder ``claim_output`` created (with what was put in
+    them), and re-raises."""
+    made: list[Path] = []
+    _CLAIMS.append(made)
+    try:
+        yield
+    except InputError:
+        for p in reversed(made):
+            _remove(p)
+        raise
+    finally:
+        _CLAIMS.pop()
+
+
+def claim_output(
+    path: str | os.PathLike,
+    what: str = "--out",
+    kind: str = "folder",
+    suffixes: tuple[str, ...] | None = None,
+    is_ours=None,
+) -> Path:
+    """Make sure ``path`` can take a command's output, before the command does any work; returns it.
+
+    ``kind="folder"``: the folder is created (with its parents) unless it exists; ``is_ours(path) -> bool``,
+    when given, must accept an existing non-empty folder (e.g. "holds a visynth sequence"). ``kind="file"``:
+    the name must end in one of ``suffixes`` (any extension when None) and must not be a folder; its parent
+    folder is created. ``what`` names the setting in the messages ("--out", "--sheet")."""
+    path = Path(path)
+    if kind == "file":
+        if path.is_dir():
+            raise InputError(f"{what} {path}: is a folder; expected a file name" + _ending(suffixes))
+        if not path.suffix or (suffixes is not None and path.suffix.lower() not in suffixes):
+            raise InputError(f"{what} {path}: expected a file name" + (_ending(suffixes) or " with an extension"))
+        _claim_folder(path.parent if str(path.parent) else Path("."), what, path)
+        if path.exists() and not os.access(path, os.W_OK):
+            raise InputError(f"{what} {path}: the file exists and cannot be written")
+        return path
+    if kind != "folder":
+        raise ValueError(f"claim_output: kind is 'folder' or 'file', got {kind!r}")
+    if path.exists() or path.is_symlink():
+        if not path.is_dir():
+            raise InputError(f"{what} {path}: a file is in the way; expected a folder (or a new name)")
+        if is_ours is not None and any(path.iterdir()) and not is_ours(path):
+            raise InputError(f"{what} {path}: the folder is not empty and not visynth's; choose an empty or new folder")
+    _claim_folder(path, what, path)
+    return path
+
+
+def _ending(suffixes: tuple[str, ...] | None) -> str:
+    return f" ending in {' or '.join(suffixes)}" if suffixes else ""
+
+
+def _claim_folder(folder: Path, what: str, named: Path) -> None:
+    """``folder`` exists and is writable afterwards (made, with its parents, when missing), else one InputError
+    about ``named`` (the path the user gave)."""
+    missing = []
+    existing = folder
+    while not existing.exists() and not existing.is_symlink():
+        missing.append(existing)
+        if existing.parent == existing:
+            break
+        existing = existing.parent
+    if existing.exists() and not existing.is_dir():
+        raise InputError(f"{what} {named}: {existing} is a file, not a folder")
+    if existing.exists() and not os.access(existing, os.W_OK | os.X_OK):
+        raise InputError(f"{what} {named}: {existing} is not writable")
+    if not missing:
+        return
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"{what} {named}: cannot create {folder} ({e.strerror or e})") from None
+    if _CLAIMS:
+        _CLAIMS[-1].append(missing[-1])  # the top-most folder made: removing it removes the rest

@@ -43,27 +43,23 @@ def register(subparsers) -> argparse._SubParsersAction:
 
 
 def allan_command(args: argparse.Namespace) -> int:
+    from visynth.base.io import claim_output
     from visynth.imu_synth.allan import allan_deviation, fit_allan, plot_allan
     from visynth.imu_synth.formats import read_euroc_imu_csv
 
+    out = args.out if args.out is not None else args.file.with_suffix(".allan.png")
+    claim_output(out, "--out", kind="file", suffixes=(".png", ".pdf", ".svg"))
     data = read_euroc_imu_csv(args.file)
     n = len(data.timestamps_ns)
     if n < MIN_SAMPLES:
         raise ImuInputError(f"{args.file}: {n} samples; an Allan deviation needs at least {MIN_SAMPLES}")
-    steps = np.diff(data.timestamps_ns)
-    forward = steps[steps > 0]
-    if len(forward) == 0:
-        raise ImuInputError(f"{args.file}: all timestamps are equal; cannot tell the sample rate")
-    period_ns = float(np.median(forward))
+    steps = np.diff(data.timestamps_ns)  # all > 0: the reader refuses a stream whose clock goes back
+    period_ns = float(np.median(steps))
     rate = 1e9 / period_ns
-    out_of_order = int(np.sum(steps <= 0))
     gaps = int(np.sum(steps > 1.5 * period_ns))
     duration = n / rate
-    print(
-        f"{args.file}: {n} samples at {rate:.6g} Hz ({duration:.1f} s); "
-        f"{gaps} gap(s) longer than 1.5 periods, {out_of_order} repeated or out-of-order stamp(s)"
-    )
-    if gaps or out_of_order:
+    print(f"{args.file}: {n} samples at {rate:.6g} Hz ({duration:.1f} s); {gaps} gap(s) longer than 1.5 periods")
+    if gaps:
         print("  note: the Allan deviation treats the samples as evenly spaced at the median period")
 
     results = {}
@@ -97,9 +93,7 @@ def allan_command(args: argparse.Namespace) -> int:
     print(f"  gyroscope_random_walk: {gyro_fit.random_walk.mean():.4e}")
     print(f"  update_rate: {rate:.6g}")
 
-    out = args.out if args.out is not None else args.file.with_suffix(".allan.png")
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
         plot_allan(results, out, title=f"{args.file.name}: {n} samples at {rate:.6g} Hz")
     except OSError as err:
         raise ImuInputError(f"{out}: cannot write the plot ({err.strerror})") from None

@@ -170,6 +170,14 @@ def _read_table(path: str | os.PathLike, n_columns: int, what: str) -> tuple[np.
         ) from None
     if not np.all(np.isfinite(values)):
         raise ImuInputError(f"{path}: the {what} holds non-finite values (nan/inf)")
+    # A stream's clock only moves forward: every reader (check, allan, export, vio) relies on it.
+    steps = np.diff(stamps)
+    if np.any(steps <= 0):
+        row = int(np.argmax(steps <= 0)) + 2
+        raise ImuInputError(
+            f"{path}: the {what}'s timestamps must be strictly increasing; data row {row} "
+            f"({stamps[row - 1]} ns) does not follow row {row - 1} ({stamps[row - 2]} ns)"
+        )
     return stamps, values
 
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
-from visynth.base.io import remove_temp_files
+from visynth.base.io import claim_output, remove_temp_files
 from visynth.base.seeding import stream
 from visynth.scenes.families import FAMILIES, make_scene
 from visynth.scenes.io import save_scene
@@ -93,6 +93,17 @@ class GenerateConfig:
             raise InputError("--imu-rate / t_cam_imu need --imu PRESET")
         if self.imu_rate is not None and not self.imu_rate >= self.fps:
             raise InputError(f"--imu-rate {self.imu_rate} Hz is below the frame rate {self.fps} Hz")
+        if self.imu is not None:  # the preset or imu.yaml and the rig, read and checked now, not after the frames
+            from visynth.imu_synth.params import load_imu_params
+            from visynth.sim.imu import parse_t_cam_imu
+
+            params = load_imu_params(self.imu)
+            if self.imu_rate is None and not params.update_rate >= self.fps:
+                raise InputError(
+                    f"--imu {self.imu}: its update_rate {params.update_rate:g} Hz is below the frame rate "
+                    f"{self.fps:g} Hz; give --imu-rate"
+                )
+            parse_t_cam_imu(self.t_cam_imu)
         if not (isinstance(self.clutter, (int, float)) and 0.0 <= self.clutter <= 5.0):
             raise InputError(f"--clutter must be a number 0-5 (1 = lived-in), got {self.clutter!r}")
         self.camera()  # validates the intrinsics
@@ -236,7 +247,7 @@ class GenerateResult:
 
 
 def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, progress: bool = True) -> GenerateResult:
-    out = Path(out)
+    out = claim_output(out, "--out")
     config_d = config.to_dict()
     chash = fmt.config_hash(config_d)
     if _prepare_dir(out, config_d, chash, overwrite):

@@ -2,13 +2,16 @@
 
 Each package's ``cli.py`` adds the commands for the objects it owns and imports only packages below it; this
 module, at the top of the dependency picture, wires them together. User errors (``visynth.base.errors.InputError``
-and its subclasses) end in one message and exit status 2, without a traceback.
+and its subclasses) end in one message and exit status 2, without a traceback, and the output folders the command
+had claimed (``base.io.claim_output``) are removed again. Any other exception is a bug in visynth: its traceback
+is kept, followed by one line that says so and where to report it (exit status 1).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 
 import visynth.eval.cli
 import visynth.imu_synth.cli
@@ -17,6 +20,10 @@ import visynth.sim.dataset.cli
 import visynth.training.cli
 import visynth.vio.cli
 from visynth.base.errors import InputError
+from visynth.base.io import undo_claims_on_refusal
+
+# Where a traceback from `visynth` goes (README.md, "Reporting a bug").
+BUG_REPORT = "visynth's issue tracker, with the command line and this traceback"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -38,13 +45,27 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with undo_claims_on_refusal():
+            return int(args.func(args) or 0)
     except InputError as e:
-        print(f"visynth {args.command}: error: {e}", file=sys.stderr)
+        print(f"visynth {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted; re-run the same command to resume", file=sys.stderr)
         return 130
+    except Exception as e:  # not the user's input: a bug. Show it whole, then say so in one line.
+        traceback.print_exc()
+        print(
+            f"visynth {args.command}: internal error ({type(e).__name__}): this is a bug in visynth, not in your "
+            f"input; please report it to {BUG_REPORT}",
+            file=sys.stderr,
+        )
+        return 1
+
+
+def _one_line(e: InputError) -> str:
+    """The message on one line: a message quoting a library's multi-line text stays one line of the output."""
+    return " ".join(str(e).split())
 
 
 if __name__ == "__main__":

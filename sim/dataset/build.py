@@ -23,10 +23,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from visynth.base.errors import InputError
-from visynth.base.io import remove_temp_files
+from visynth.base.io import claim_output, remove_temp_files
 from visynth.base.seeding import stream
 from visynth.sim.dataset.config import DatasetConfig, FamilySpec
-from visynth.sim.dataset.executors import make_executor
+from visynth.sim.dataset.executors import check_executor, make_executor
 from visynth.sim.dataset.manifest import MANIFEST, Manifest, SequenceRecord, load_manifest, manifest_path
 from visynth.sim.sequence import config_hash, read_meta
 
@@ -142,12 +142,18 @@ def plan(config: DatasetConfig) -> Manifest:
 @contextmanager
 def build_lock(out: Path):
     out.mkdir(parents=True, exist_ok=True)
+    made = not (out / LOCK).exists()
     with open(out / LOCK, "w") as f:
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             raise InputError(f"{out}: another `visynth dataset build` is writing this folder") from None
-        yield
+        try:
+            yield
+        except InputError:  # a refused build leaves no lock file it made (it holds the lock: nobody else uses it)
+            if made:
+                (out / LOCK).unlink(missing_ok=True)
+            raise
 
 
 def _still_complete(out: Path, r: SequenceRecord) -> bool:
@@ -222,6 +228,8 @@ def build(
 
     out = Path(out).absolute()  # workers may run in another folder
     planned = plan(config)  # validates everything before any file is written
+    check_executor(executor, workers, ray_address)
+    claim_output(out, "--out")
     with build_lock(out):
         remove_temp_files(out)  # an interrupted run's (this lock's holder owns the whole folder)
         manifest = _resume_manifest(out, planned)

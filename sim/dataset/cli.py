@@ -78,14 +78,17 @@ def _run_build(args: argparse.Namespace) -> int:
 
 def _run_info(args: argparse.Namespace) -> int:
     from visynth.base.errors import InputError
+    from visynth.base.io import IMAGE_SUFFIXES, claim_output
     from visynth.sim.dataset.info import contact_sheet, dataset_info, format_info
 
     info = dataset_info(args.dataset)
-    print(format_info(info))
-    if not args.no_sheet:
+    sheet = None
+    if not args.no_sheet:  # the sheet's settings and path, checked before anything is printed
         if args.max_sequences < 1:
             raise InputError(f"--max-sequences must be at least 1, got {args.max_sequences}")
-        sheet = args.sheet or args.dataset / "contact_sheet.png"
+        sheet = claim_output(args.sheet or args.dataset / "contact_sheet.png", "--sheet", "file", IMAGE_SUFFIXES)
+    print(format_info(info))
+    if sheet is not None:
         shown = contact_sheet(args.dataset, sheet, args.max_sequences)
         print(f"wrote {sheet} ({len(shown)} sequences)")
     return 0

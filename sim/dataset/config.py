@@ -134,6 +134,20 @@ class FamilySpec:
             object.__setattr__(self, key, values)
         for key in ("imu", "sparse", "meshes"):
             object.__setattr__(self, key, _strings(getattr(self, key), f"{where}: {key}"))
+        # The specs and IMU parameters check themselves here, so a bad one stops the build before any render.
+        from visynth.imu_synth.params import load_imu_params
+        from visynth.sim.sparse.store import parse_spec
+
+        for spec in self.sparse:
+            try:
+                parse_spec(spec)
+            except InputError as e:
+                raise InputError(f"{where}: sparse: {e}") from None
+        for imu in self.imu:
+            try:
+                load_imu_params(imu)
+            except InputError as e:
+                raise InputError(f"{where}: imu: {e}") from None
         if isinstance(self.generate, dict):
             object.__setattr__(self, "generate", _generate_overrides(self.generate, f"{where}: generate"))
         if self.camera is not None:

@@ -205,13 +205,18 @@ class RayExecutor:
             self._ray.shutdown()
 
 
-def make_executor(name: str, workers: int | None, ray_address: str | None) -> Executor:
+def check_executor(name: str, workers: int | None, ray_address: str | None) -> None:
+    """Refuse bad executor settings (before a build writes anything)."""
     if name not in EXECUTORS:
         raise InputError(f"--executor {name!r} is unknown; expected one of {', '.join(EXECUTORS)}")
-    if workers is not None and (not isinstance(workers, int) or workers < 1):
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
         raise InputError(f"--workers must be a positive integer, got {workers!r}")
+    if name == "local" and ray_address:
+        raise InputError("--ray-address needs --executor ray")
+
+
+def make_executor(name: str, workers: int | None, ray_address: str | None) -> Executor:
+    check_executor(name, workers, ray_address)
     if name == "local":
-        if ray_address:
-            raise InputError("--ray-address needs --executor ray")
         return LocalExecutor(workers or default_workers())
     return RayExecutor(workers, ray_address)

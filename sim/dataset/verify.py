@@ -147,11 +147,9 @@ def check_sequence(root: Path, r: SequenceRecord, pairs: int) -> list[str]:
         found = sorted(p.name for p in (base / sub).glob(pattern))
         expected = [(fmt.image_path if sub == "image_left" else fmt.depth_path)(base, i).name for i in range(r.frames)]
         if found != expected:
-            problems.append(
-                f"{r.id}: {sub} holds {len(found)} frames, expected {r.frames} "
-                f"(missing {_names(sorted(set(expected) - set(found)))}; "
-                f"extra {_names(sorted(set(found) - set(expected)))})"
-            )
+            lost, extra = sorted(set(expected) - set(found)), sorted(set(found) - set(expected))
+            which = [f"{label} {_names(items)}" for label, items in (("missing", lost), ("extra", extra)) if items]
+            problems.append(f"{r.id}: {sub} holds {len(found)} frames, expected {r.frames} ({'; '.join(which)})")
     if len(seq) != r.frames:
         problems.append(f"{r.id}: times.txt / pose_left.txt have {len(seq)} rows, expected {r.frames}")
     from visynth.sim.generate import missing_sparse_sets
@@ -210,9 +208,12 @@ class VerifyReport:
 def verify_dataset(root: str | Path, pairs: int = 3, workers: int = 4) -> VerifyReport:
     """Check every sequence (hashing in ``workers`` threads); ``pairs`` frame pairs per sequence for geometry."""
     root = Path(root)
+    for flag, value in (("--pairs", pairs), ("--workers", workers)):
+        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            raise InputError(f"{flag} must be a positive integer, got {value!r}")
     manifest = load_manifest(root)
     problems = check_layout(root, manifest)
-    with ThreadPoolExecutor(max(1, workers)) as pool:
+    with ThreadPoolExecutor(workers) as pool:
         for lines in pool.map(lambda r: check_sequence(root, r, pairs), manifest.sequences):
             problems += lines
     frames = sum(r.frames for r in manifest.sequences)

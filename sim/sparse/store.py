@@ -34,13 +34,26 @@ PROVENANCE = {
 
 
 def parse_spec(text: str) -> tuple[str, str, int, str]:
-    """``PATTERN:POINTS[:SOURCE[:NAME]]`` -> (name, pattern, points, source). ``vio:POINTS[:NAME]`` is short
-    for ``vins:POINTS:vio:NAME`` (default name ``vio_POINTS``): the VIO on the VINS-Mono tracker."""
+    """``PATTERN:POINTS[:SOURCE[:NAME]]`` -> (name, pattern, points, source), checked whole: the grammar, and
+    the pattern, count, source and name as ``SparsifySpec`` and a sparse set's folder accept them, so a bad
+    spec is refused where it is parsed (a config, a flag) and never after the frames are rendered.
+    ``vio:POINTS[:NAME]`` is short for ``vins:POINTS:vio:NAME`` (default name ``vio_POINTS``): the VIO on the
+    VINS-Mono tracker."""
+    name, pattern, points, source = _split_spec(text)
+    try:
+        _check_name(name)
+        SparsifySpec(pattern, points, source)
+    except InputError as e:
+        raise InputError(f"--sparse {text!r}: {e}") from None
+    return name, pattern, points, source
+
+
+def _split_spec(text: str) -> tuple[str, str, int, str]:
     parts = str(text).split(":")
     if parts[0] == "vio":
         if len(parts) < 2 or len(parts) > 3:
             raise InputError(f"--sparse {text!r}: expected vio:POINTS[:NAME], e.g. vio:150")
-        _, pattern, points, _ = parse_spec(f"vins:{parts[1]}:vio")
+        _, pattern, points, _ = _split_spec(f"vins:{parts[1]}:vio")
         return (parts[2] if len(parts) > 2 and parts[2] else f"vio_{points}"), pattern, points, "vio"
     if len(parts) < 2 or len(parts) > 4 or not parts[0]:
         raise InputError(f"--sparse {text!r}: expected PATTERN:POINTS[:SOURCE[:NAME]], e.g. vins:150:gt")
