@@ -76,6 +76,29 @@ def _alive(pid: int) -> bool:
     return True
 
 
+@contextmanager
+def atomic_entries(folder: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary folder to write what goes into ``folder``; on success move each of its entries into
+    ``folder`` (replacing an entry of the same name), on an exception remove it: a failed writer of many files
+    (an export) leaves none of them under its final names, and what else ``folder`` holds is kept."""
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temp_path(folder)
+    _remove(tmp)
+    _remove_dead_writers_files(folder.parent)
+    tmp.mkdir()
+    try:
+        yield tmp
+        folder.mkdir(exist_ok=True)
+        for entry in sorted(tmp.iterdir()):
+            target = folder / entry.name
+            if target.is_dir() and not target.is_symlink():
+                shutil.rmtree(target)
+            os.replace(entry, target)
+    finally:
+        _remove(tmp)
+
+
 def atomic_write(path: str | os.PathLike, data: bytes | str) -> None:
     """Write ``data`` (text is UTF-8 encoded) to ``path`` atomically."""
     with atomic_path(path) as tmp:

@@ -23,7 +23,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from visynth.base.devices import torch_device
 from visynth.base.errors import InputError
+from visynth.base.io import claim_output
 from visynth.eval.metrics import average_metrics, compute_metrics
 from visynth.eval.tables import Column, Table, write_text
 
@@ -119,6 +121,8 @@ def _figure(rows: list[dict], path: Path, title: str) -> Path:
 
 def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResult:
     kind, weights = parse_network(config.checkpoint)  # before the heavy imports: a mistyped path fails at once
+    device = torch_device(config.device)
+    out = claim_output(config.out, "--out")
     from tqdm import tqdm
 
     from visynth.eval.protocols import protocol_for
@@ -137,7 +141,7 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
     baseline = read_baseline(baseline_file)
     if baseline is None:
         raise InputError(f"{baseline_file}: the checkpoint carries no mean inverse-depth image (not from train-mono)")
-    estimator = make_estimator(kind, weights=weights, device=config.device)
+    estimator = make_estimator(kind, weights=weights, device=device)
     split = config.split or ("test" if dataset.kind in ("void", "nyuv2") else None)
     groups = frame_groups(dataset.kind, dataset.path, split)
     total = sum(g.length for g in groups)
@@ -227,7 +231,6 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
         )
     if skipped:
         table.notes.append(f"{skipped} frame(s) without ground truth in range were skipped")
-    out = Path(config.out)
     paths = table.write(out, "results", ratio=ratio, checkpoint=str(weights), baseline=str(baseline_file))
     per_frame_columns = [Column("name", "frame"), Column("absrel", "AbsRel", 4), Column("delta1", "δ<1.25", 4)]
     frames_table = Table(

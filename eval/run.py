@@ -34,7 +34,7 @@ import numpy as np
 
 from visynth.base.config import flag_values
 from visynth.base.errors import InputError
-from visynth.base.io import atomic_path
+from visynth.base.io import atomic_path, claim_output
 from visynth.eval.metrics import METRIC_KEYS, MetricsSummary, average_metrics
 from visynth.eval.protocols import EvalProtocol, protocol_for
 from visynth.eval.reference_numbers import Setting, canonical_depth_model, matching_rows
@@ -278,13 +278,9 @@ class EvalConfig:
 
 
 def resolve_device(device: str) -> str:
-    import torch
+    from visynth.base.devices import torch_device
 
-    if device == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    if device == "cuda" and not torch.cuda.is_available():
-        raise InputError("--device cuda: torch sees no CUDA device")
-    return device
+    return torch_device(device)
 
 
 @dataclass
@@ -385,12 +381,13 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
     from visynth.eval.figures import pipeline_figure, save_figure
     from visynth.training.align import DepthRange
 
+    out = claim_output(config.out, "--out")  # before any work: a file in the way fails at once
+    device = resolve_device(config.device)
     protocol = config.protocol
     sparse = resolve_sparse(config.dataset, config.sparse, config.split)
     mono = MonoChoice.parse(config.mono, config.seed)
     depth_model = declared_depth_model(mono, config.depth_model)
     stream = open_frames(config.dataset, sparse, config.split, config.max_frames, config.seed)
-    device = resolve_device(config.device)
     sml = None
     if config.checkpoint is not None:
         sml = SmlPredictor(
@@ -402,8 +399,6 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
         )
     estimator = mono.build(device)
     depth_model = paper_depth_model(estimator, depth_model)
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
     frames, figure_frames = evaluate_frames(
         stream,
         estimator,

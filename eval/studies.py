@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from visynth.base.errors import InputError
+from visynth.base.io import claim_output
 from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
 from visynth.eval.protocols import protocol_for
 from visynth.eval.tables import METRIC_HEADERS, Column, Table, metric_columns
@@ -215,6 +216,7 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
     from visynth.training.mono import MonoChoice
     from visynth.training.sources import DatasetArg, frame_groups, with_sparse
 
+    out = claim_output(config.out, "out")
     dataset = DatasetArg.parse(config.dataset)
     protocol = protocol_for(dataset.kind, config.protocol)
     mono = MonoChoice.parse(config.mono, config.seed)
@@ -244,8 +246,6 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
             network_size=NetworkSize.parse(config.network_size),
         )
     estimator = mono.build(device)
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
 
     mono_cache: dict = {}
     metric = config.metric
@@ -449,8 +449,7 @@ def run_transfer_study(config: TransferConfig, progress: bool = True) -> StudyRe
     from visynth.training.sources import DatasetArg
     from visynth.training.trainer import CHECKPOINT_DIR, run_training
 
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = claim_output(config.out, "out")
     targets = []
     for domain in config.domains:  # every domain's data and settings are checked before any training
         dataset = DatasetArg.parse(domain.dataset)

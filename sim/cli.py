@@ -131,8 +131,7 @@ def _run_scene(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from visynth.base.errors import InputError
-    from visynth.base.io import atomic_path
+    from visynth.base.io import atomic_path, claim_output
     from visynth.scenes.families import make_scene
     from visynth.scenes.io import save_scene
     from visynth.scenes.plot import draw_top_down
@@ -140,8 +139,9 @@ def _run_scene(args: argparse.Namespace) -> int:
     from visynth.sim.motion import MotionSettings, generate_trajectory
     from visynth.sim.render.base import RenderSettings, open_renderer
 
-    if args.out.suffix.lower() != ".png":
-        raise InputError(f"--out {args.out}: expected a .png file name")
+    claim_output(args.out, "--out", "file", (".png",))
+    if args.save_scene is not None:
+        claim_output(args.save_scene, "--save-scene", "file", (".yaml", ".yml", ".json"))
     scene = make_scene(args.preset, args.seed)
     traj = generate_trajectory(scene, MotionSettings(args.trajectory, args.seconds), args.seed)
     ts = np.linspace(traj.t_start, traj.t_end, 400)

@@ -37,9 +37,9 @@ import yaml
 from tqdm import tqdm
 
 from visynth.base.errors import InputError
-from visynth.base.io import atomic_path, atomic_write
+from visynth.base.io import atomic_entries, atomic_path, atomic_write, claim_output
 from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, euroc_name, stamps_ns
-from visynth.sim.sequence import Sequence, image_path, load_sequence, write_png
+from visynth.sim.sequence import Sequence, image_path, load_sequence, read_image_file, write_png
 
 FORMATS = ("euroc", "rosbag", "kalibr", "openvins", "tum", "void")
 IMU_FORMATS = ("euroc", "rosbag", "kalibr", "openvins")
@@ -60,7 +60,10 @@ def _needs_imu(seq: Sequence, fmt: str) -> dict:
 
 
 def _grey(seq: Sequence, i: int) -> np.ndarray:
-    return cv2.cvtColor(cv2.imread(str(image_path(seq.root, i)), cv2.IMREAD_COLOR), cv2.COLOR_BGR2GRAY)
+    image = read_image_file(image_path(seq.root, i), "an 8-bit RGB PNG frame")
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        raise InputError(f"{image_path(seq.root, i)}: expected an 8-bit RGB PNG frame, got {image.dtype} {image.shape}")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
 
 
 class _BlockDumper(yaml.SafeDumper):
@@ -86,7 +89,9 @@ def _imu_table(seq: Sequence):
 
 
 def _imu_params(seq: Sequence) -> dict:
-    return yaml.safe_load((seq.root / "imu" / "imu0.yaml").read_text())
+    from visynth.imu_synth.params import read_imu_yaml
+
+    return read_imu_yaml(seq.root / "imu" / "imu0.yaml").to_mapping()  # checked: every noise key is there
 
 
 def export_euroc(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS) -> None:
@@ -309,7 +314,7 @@ def export(
             raise InputError("--split does not apply to a dataset build: each sequence keeps its build split")
         from visynth.sim.sparse.void_export import export_void_dataset
 
-        return export_void_dataset(seq_dir, sparse, out, time_offset_ns)
+        return export_void_dataset(seq_dir, sparse, claim_output(out, "--out"), time_offset_ns)
     seq = load_sequence(seq_dir)
     # Check what the format needs before anything is written, so bad input leaves no folder behind.
     if fmt in IMU_FORMATS:
@@ -318,20 +323,20 @@ def export(
         raise InputError(f"{seq.root}: no sparse set {sparse!r}; known: {sorted(seq.meta.get('sparse', {}))}")
     if fmt not in ("kalibr", "openvins"):
         _check_stamps(seq, fmt, time_offset_ns)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    if fmt == "euroc":
-        export_euroc(seq, out, time_offset_ns)
-    elif fmt == "rosbag":
-        return export_rosbag(seq, out, time_offset_ns)
-    elif fmt == "kalibr":
-        export_kalibr(seq, out)
-    elif fmt == "openvins":
-        export_openvins(seq, out)
-    elif fmt == "tum":
-        return export_tum(seq, out, time_offset_ns)
-    else:
+    out = claim_output(out, "--out")
+    if fmt == "void":  # (each sequence folder and list file is written atomically; the lists merge with out's)
         from visynth.sim.sparse.void_export import export_void
 
         return export_void(seq, sparse, out, split, time_offset_ns)
-    return out
+    writers = {
+        "euroc": lambda tmp: export_euroc(seq, tmp, time_offset_ns),
+        "rosbag": lambda tmp: export_rosbag(seq, tmp, time_offset_ns),
+        "kalibr": lambda tmp: export_kalibr(seq, tmp),
+        "openvins": lambda tmp: export_openvins(seq, tmp),
+        "tum": lambda tmp: export_tum(seq, tmp, time_offset_ns),
+    }
+    # Everything is written beside out and moved in when complete: a failed export leaves no file under
+    # its final name (a truncated frame is found after the frames before it were written).
+    with atomic_entries(out) as tmp:
+        written = writers[fmt](tmp)
+    return out / written.relative_to(tmp) if written is not None else out

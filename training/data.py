@@ -88,8 +88,10 @@ class DataConfig:
             raise InputError(
                 f"data.train_size: height and width must be multiples of {STRIDE}, got {list(self.train_size)}"
             )
+        if not isinstance(self.batch_size, int) or isinstance(self.batch_size, bool) or self.batch_size < 1:
+            raise InputError(f"data.batch_size: expected a positive integer, got {self.batch_size!r}")
         cells = (self.train_size[0] // STRIDE) * (self.train_size[1] // STRIDE)
-        if isinstance(self.batch_size, int) and self.batch_size * cells < 2:
+        if self.batch_size * cells < 2:
             raise InputError(
                 f"data: batch_size {self.batch_size} of {list(self.train_size)} crops leaves BatchNorm "
                 f"one value per channel at the encoder's 1/{STRIDE} level; use batch_size >= 2 or a "
@@ -97,10 +99,6 @@ class DataConfig:
             )
         if self.cache_size is not None:
             object.__setattr__(self, "cache_size", image_size(self.cache_size, "data.cache_size"))
-        for name in ("batch_size",):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise InputError(f"data.{name}: expected a positive integer, got {value!r}")
         if not isinstance(self.num_workers, int) or self.num_workers < 0:
             raise InputError(f"data.num_workers: expected an integer >= 0, got {self.num_workers!r}")
 

@@ -26,8 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from visynth.base.devices import torch_device
 from visynth.base.errors import InputError
-from visynth.base.io import atomic_path, atomic_write
+from visynth.base.io import atomic_path, atomic_write, claim_output
 from visynth.training import align
 from visynth.training.data import depth_range
 from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor, align_and_scaffold
@@ -225,6 +226,8 @@ def infer(
     from visynth.training.datasets import read_rgb_image
 
     checkpoint, image, sparse = Path(checkpoint), Path(image), Path(sparse)
+    device = torch_device(device)
+    out = claim_output(out_dir, "--out")
     choice = MonoChoice.parse(mono)
     if choice.name == "simulated" and gt_depth is None:
         raise InputError(
@@ -268,8 +271,6 @@ def infer(
     sml_depth = (1.0 / sml_inv).astype(np.float32)
     ga_depth = (1.0 / aligned.ga_inv).astype(np.float32)
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     stem = image.stem
     paths = {
         k: out / f"{stem}_{k}" for k in ("depth.npy", "depth_mm.png", "ga_depth.npy", "picture.png", "result.json")

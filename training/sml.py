@@ -462,6 +462,8 @@ def _lightning_allowlist() -> list:
 def read_checkpoint(path: str | Path, *, trusted: bool = False) -> dict:
     """The raw checkpoint dict. Weights-only unpickling unless `trusted` (only for files you trust)."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; expected a checkpoint file")
     if not path.is_file():
         raise InputError(f"{path}: checkpoint not found")
     try:
@@ -473,13 +475,13 @@ def read_checkpoint(path: str | Path, *, trusted: bool = False) -> dict:
     except pickle.UnpicklingError as error:
         found = re.search(r"Unsupported global: GLOBAL (\S+)", str(error))
         if found is None:
-            raise InputError(f"{path}: not a readable PyTorch checkpoint (corrupt or another format)") from None
+            raise InputError(f"{path}: not a checkpoint that visynth can read (corrupt or another format)") from None
         raise InputError(
             f"{path}: the checkpoint holds a Python object of type {found.group(1)} besides tensors, which "
             "weights-only loading refuses; if you trust the file, load it with trusted=True"
         ) from None
-    except (RuntimeError, EOFError, OSError, ValueError) as error:
-        raise InputError(f"{path}: not a readable PyTorch checkpoint: {error}") from None
+    except Exception as error:  # torch.load on arbitrary bytes fails in many ways (KeyError, IndexError, ...)
+        raise InputError(f"{path}: not a checkpoint that visynth can read ({type(error).__name__}: {error})") from None
     if not isinstance(checkpoint, dict):
         raise InputError(f"{path}: expected a checkpoint dict, got {type(checkpoint).__name__}")
     return checkpoint

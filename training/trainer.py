@@ -26,6 +26,7 @@ import torch
 
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
+from visynth.base.io import claim_output
 from visynth.training import sml
 from visynth.training.cache import (
     CachedFrames,
@@ -496,6 +497,9 @@ def run_training(
     L.seed_everything(config.seed, workers=True, verbose=False)
     if resume is not None:
         check_resume_checkpoint(resume, config.model)
+    # The output folders, checked before the precompute (which can take hours), not after it.
+    claim_output(config.data.cache_dir, f"{config.source}: data.cache_dir")
+    claim_output(config.trainer.out_dir, f"{config.source}: trainer.out_dir")
     datamodule = SMLDataModule(config, progress=progress)
     if not _spawned_by_launcher():
         # Here, before any process group exists, errors end cleanly and a long precompute cannot time out a
