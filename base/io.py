@@ -125,16 +125,20 @@ def _remove(p: Path) -> None:
 def read_yaml_mapping(path: str | os.PathLike, what: str) -> dict:
     """A YAML file that must hold a mapping (every visynth config file), with one clear error otherwise.
 
-    ``what`` names the file's role in the messages, e.g. "dataset config"."""
+    ``what`` names the file's role in the messages, e.g. "dataset config". One rule for every command: a file
+    with no settings at all (empty, or only comments) is refused, as a mistake, not read as "all defaults"
+    (leave the flag out for that)."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; expected a {what} (a YAML file)")
     if not path.is_file():
         raise InputError(f"{path}: {what} not found")
     try:
         d = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
+    except (yaml.YAMLError, UnicodeDecodeError) as e:
         raise InputError(f"{path}: not valid YAML ({e})") from None
     if d is None:
-        return {}
+        raise InputError(f"{path}: the {what} is empty; expected a mapping of settings")
     if not isinstance(d, dict):
         raise InputError(f"{path}: a {what} holds a mapping of settings, got {type(d).__name__}")
     return d
@@ -196,7 +200,8 @@ def claim_output(
     if path.exists() or path.is_symlink():
         if not path.is_dir():
             raise InputError(f"{what} {path}: a file is in the way; expected a folder (or a new name)")
-        if is_ours is not None and any(path.iterdir()) and not is_ours(path):
+        # (hidden names are a killed run's lock or temporary files: such a folder is still empty)
+        if is_ours is not None and any(not p.name.startswith(".") for p in path.iterdir()) and not is_ours(path):
             raise InputError(f"{what} {path}: the folder is not empty and not visynth's; choose an empty or new folder")
     _claim_folder(path, what, path)
     return path

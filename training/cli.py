@@ -62,6 +62,8 @@ def _check_files(*named_paths: tuple[str, Path | None]) -> None:
     from visynth.base.errors import InputError
 
     for what, path in named_paths:
+        if path is not None and path.is_dir():
+            raise InputError(f"{path}: is a folder; expected the {what} (a file)")
         if path is not None and not path.is_file():
             raise InputError(f"{path}: {what} not found")
 

@@ -229,7 +229,7 @@ def build(
     out = Path(out).absolute()  # workers may run in another folder
     planned = plan(config)  # validates everything before any file is written
     check_executor(executor, workers, ray_address)
-    claim_output(out, "--out")
+    claim_output(out, "--out", is_ours=lambda folder: manifest_path(folder).is_file())
     with build_lock(out):
         remove_temp_files(out)  # an interrupted run's (this lock's holder owns the whole folder)
         manifest = _resume_manifest(out, planned)

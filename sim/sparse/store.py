@@ -124,9 +124,13 @@ def _write_set(seq, tmp: Path, name: str, spec: SparsifySpec, report: bool, prog
     depths_iter = (f.depth for f in for_depths)
     poses = seq.poses if spec.pattern not in SAMPLED_PATTERNS else None
     per_frame, kept, saturated = [], [], 0
+    frames = iter_sparsify(frames_iter, depths_iter, seq.K, poses, spec, sequence=seq, name=name)
+    # The depth source is set up (and may refuse its inputs, e.g. the vio source an IMU stream) on the first
+    # frame: the progress bar starts after it, so a refusal is one line.
+    first = next(frames, None)
     bar = tqdm(total=len(seq), desc=f"sparsify {name}", unit="frame", disable=not progress)
     try:
-        for sf in iter_sparsify(frames_iter, depths_iter, seq.K, poses, spec, sequence=seq, name=name):
+        for sf in itertools.chain([first] if first is not None else [], frames):
             depth = sf.depth
             too_far = depth > MAX_DEPTH_M
             if np.any(too_far):  # beyond VOID's 16-bit range: dropped and counted, never clipped to a wrong value
