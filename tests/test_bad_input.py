@@ -178,6 +178,8 @@ CASES = [
         ["generate", *BASE, "--trajectory-file", "{ws}/t.tum", "--out", "{ws}/s"],
         "t.tum",
     ),
+    ("generate-trajectory-file-folder", ["generate", *BASE, "--trajectory-file", "{dir}", "--out", "{ws}/s"], "folder"),
+    ("generate-mesh-folder", ["generate", *BASE, "--mesh", "{dir}", "--out", "{ws}/s"], "folder"),
     ("generate-mesh-missing", ["generate", *BASE, "--mesh", "{ws}/chair.obj", "--out", "{ws}/s"], "chair.obj"),
     ("generate-other-sequence", ["generate", *BASE, "--out", "{seq}"], "different sequence"),
     # scene
@@ -249,6 +251,7 @@ CASES = [
         "slurm",
     ),
     ("info-missing", ["dataset", "info", "{ws}/none"], "none"),
+    ("info-a-file", ["dataset", "info", "{file}"], "file.txt"),
     ("info-not-a-dataset", ["dataset", "info", "{dir}"], "folder"),
     ("verify-missing", ["dataset", "verify", "{ws}/none"], "none"),
     ("verify-pairs-negative", ["dataset", "verify", "{dir}", "--pairs", "-1"], "--pairs"),
@@ -264,6 +267,11 @@ CASES = [
     ("train-mono-config-empty", ["train-mono", "--config", "{empty}"], "empty.yaml"),
     # eval / eval-mono / infer
     ("eval-not-a-checkpoint", ["eval", "--checkpoint", "{hello}", *ON_SEQ, "--out", "{ws}/e"], "hello.ckpt"),
+    (
+        "eval-dataset-a-file",
+        ["eval", "--checkpoint", "none", "--dataset", "visynth:{file}", "--out", "{ws}/e"],
+        "file.txt",
+    ),
     ("eval-dataset-kind", ["eval", "--checkpoint", "none", "--dataset", "kitti:{seq}", "--out", "{ws}/e"], "kitti"),
     ("eval-device-unknown", ["eval", "--checkpoint", "none", *ON_SEQ, "--device", "tpu9", "--out", "{ws}/e"], "tpu9"),
     ("eval-out-is-a-file", ["eval", "--checkpoint", "none", *ON_SEQ, "--out", "{file}"], "file.txt"),
@@ -304,8 +312,8 @@ def _fill(args, inputs: dict[str, Path], ws: Path) -> list[str]:
     return [a.format(**values) for a in args]
 
 
-@pytest.mark.parametrize("args, named", [pytest.param(a, n, id=i) for i, a, n in CASES])
-def test_bad_input_is_one_line_exit_2_and_nothing_written(args, named, inputs, tmp_path, capsys, monkeypatch):
+def _refused(args, named, inputs, tmp_path, capsys, monkeypatch):
+    """Run the case; assert exit 2, one line naming ``named``, no traceback, no file made or changed."""
     ws = tmp_path / "ws"
     ws.mkdir()
     monkeypatch.chdir(ws)  # a default output name lands here, where it is seen
@@ -318,6 +326,12 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(args, named, inputs, t
     assert err.startswith(f"visynth {args[0]}"), err
     assert _fill([named], inputs, ws)[0] in err, err
     assert (_tree(inputs["seq"].parent), _tree(ws)) == before, "a refused command changed files"
+    return done
+
+
+@pytest.mark.parametrize("args, named", [pytest.param(a, n, id=i) for i, a, n in CASES])
+def test_bad_input_is_one_line_exit_2_and_nothing_written(args, named, inputs, tmp_path, capsys, monkeypatch):
+    _refused(args, named, inputs, tmp_path, capsys, monkeypatch)
 
 
 def test_the_real_command_exits_2_in_one_line(inputs, tmp_path):
@@ -326,3 +340,38 @@ def test_the_real_command_exits_2_in_one_line(inputs, tmp_path):
     assert done.returncode == 2
     assert done.stderr.strip().count("\n") == 0 and "zigzag" in done.stderr
     assert not (tmp_path / "s").exists()
+
+
+@pytest.fixture(scope="module")
+def dataset(inputs) -> Path:
+    """A built dataset (one sequence of 3 frames, 32x24)."""
+    from visynth.sim.dataset.build import build
+    from visynth.sim.dataset.config import load_config
+
+    out = inputs["seq"].parent / "dataset"
+    summary = build(load_config(inputs["ds_ok"]), out, workers=1, progress=False)
+    assert summary.complete == summary.total == 1
+    return out
+
+
+DATASET_CASES = [
+    ("info-sheet-folder", ["dataset", "info", "{dataset}", "--sheet", "{dir}"], "folder"),
+    ("info-sheet-no-extension", ["dataset", "info", "{dataset}", "--sheet", "{ws}/sheet"], "{ws}/sheet"),
+    ("info-sheet-under-a-file", ["dataset", "info", "{dataset}", "--sheet", "{file}/sheet.png"], "file.txt"),
+    ("info-max-sequences-negative", ["dataset", "info", "{dataset}", "--max-sequences", "-1"], "--max-sequences"),
+    ("verify-pairs-zero", ["dataset", "verify", "{dataset}", "--pairs", "0"], "--pairs"),
+    ("build-another-config", ["dataset", "build", "--config", "{ds_zigzag}", "--out", "{dataset}"], "zigzag"),
+    (
+        "export-void-dataset-no-set",
+        ["export", "{dataset}", "--format", "void", "--sparse", "x9", "--out", "{ws}/v"],
+        "x9",
+    ),
+    ("export-dataset-not-void", ["export", "{dataset}", "--format", "tum", "--out", "{ws}/v"], "dataset build"),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("args, named", [pytest.param(a, n, id=i) for i, a, n in DATASET_CASES])
+def test_bad_input_on_a_dataset(args, named, inputs, dataset, tmp_path, capsys, monkeypatch):
+    done = _refused(args, named, {**inputs, "dataset": dataset}, tmp_path, capsys, monkeypatch)
+    assert done.stdout == ""  # nothing printed before the refusal (info's table once came first)
