@@ -233,21 +233,11 @@ def infer(
         raise InputError(
             "--mono simulated is a stand-in made from ground truth: give the frame's depth with --gt-depth"
         )
-    predictor = SmlPredictor(
-        checkpoint,
-        device=device,
-        norm=NormStats.parse(norm) if norm is not None else None,
-        network_size=NetworkSize.parse(network_size),
-    )
-    prediction = predictor.prediction_range
-    if valid_range is not None:
-        valid = depth_range(valid_range.split(","), "--valid-range")
-    elif predictor.trained_with.get("valid_range"):
-        valid = depth_range(predictor.trained_with["valid_range"], f"{checkpoint}: hyper_parameters.data.valid_range")
-    else:
-        valid = _default_valid_range((prediction.min_depth, prediction.max_depth))
+    norm_stats = NormStats.parse(norm) if norm is not None else None
+    size = NetworkSize.parse(network_size)
     K = parse_intrinsics(intrinsics)
-
+    if valid_range is not None:
+        depth_range(valid_range.split(","), "--valid-range")
     rgb = read_rgb_image(image)
     sparse_depth = read_depth_file(sparse, "sparse depth")
     sparse_valid = read_validity_png(validity) if validity is not None else sparse_depth > 0
@@ -264,6 +254,15 @@ def infer(
                 f"{path}: the {name} is {array.shape[1]}x{array.shape[0]}, the image {image} is "
                 f"{rgb.shape[1]}x{rgb.shape[0]}; they must have the same size"
             )
+    # The network last: every file and setting above is checked before the checkpoint is loaded.
+    predictor = SmlPredictor(checkpoint, device=device, norm=norm_stats, network_size=size)
+    prediction = predictor.prediction_range
+    if valid_range is not None:
+        valid = depth_range(valid_range.split(","), "--valid-range")
+    elif predictor.trained_with.get("valid_range"):
+        valid = depth_range(predictor.trained_with["valid_range"], f"{checkpoint}: hyper_parameters.data.valid_range")
+    else:
+        valid = _default_valid_range((prediction.min_depth, prediction.max_depth))
     estimator = choice.build(device)
     mono_inv = estimator.predict(rgb, name=mono_frame_name(image), depth=gt, instances=ids)
     aligned = align_and_scaffold(mono_inv, sparse_depth, sparse_valid, valid, prediction)
