@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from visynth.base.errors import InputError
+from visynth.sim.formats.depth import check_depth_finite  # noqa: F401 (the datasets' readers import it from here)
 from visynth.sim.sequence import read_image_file
 
 
@@ -79,18 +80,6 @@ class DepthSample:
 def intrinsics_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
     """Pinhole K (pixel centres at integer coordinates, docs/design.md §3)."""
     return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]], dtype=np.float64)
-
-
-def check_depth_finite(depth_m: np.ndarray, source: str) -> np.ndarray:
-    """Ground truth must be finite and non-negative (0 = no value); anything else means a corrupt file."""
-    if not np.all(np.isfinite(depth_m)):
-        raise InputError(
-            f"{source}: depth holds {int(np.count_nonzero(~np.isfinite(depth_m)))} NaN/inf values "
-            "(expected finite metres, 0 = no value)"
-        )
-    if np.any(depth_m < 0):
-        raise InputError(f"{source}: depth holds negative values (expected metres >= 0, 0 = no value)")
-    return depth_m
 
 
 def read_rgb_image(path) -> np.ndarray:
