@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -139,6 +140,11 @@ def _tree(root: Path) -> dict[str, tuple[int, int] | None]:
 # (case id, the command line with {placeholders} from the inputs and {ws} the case's empty work folder, a text
 # the message must hold: the input's name).
 CASES = [
+    # the parser's own refusals: one line too
+    ("command-unknown", ["nope"], "nope"),
+    ("group-without-subcommand", ["dataset"], "SUBCOMMAND"),
+    ("flag-not-an-integer", ["generate", "--frames", "abc", "--out", "{ws}/s"], "--frames"),
+    ("flag-choice-unknown", ["vio", "{seq}", "--init", "bogus"], "bogus"),
     # generate: output paths
     ("generate-out-is-a-file", ["generate", *BASE, "--out", "{file}"], "file.txt"),
     ("generate-out-under-a-file", ["generate", *BASE, "--out", "{file}/seq"], "file.txt"),
@@ -358,12 +364,16 @@ def _refused(args, named, inputs, tmp_path, capsys, monkeypatch):
     ws.mkdir()
     monkeypatch.chdir(ws)  # a default output name lands here, where it is seen
     before = _tree(inputs["seq"].parent), _tree(ws)
-    done = run_in_process(capsys, *_fill(args, inputs, ws))
+    try:
+        done = run_in_process(capsys, *_fill(args, inputs, ws))
+    except SystemExit as e:  # argparse's refusals exit from inside the parser
+        captured = capsys.readouterr()
+        done = subprocess.CompletedProcess(args, e.code, captured.out, captured.err)
     err = done.stderr.strip()
     assert done.returncode == 2, (done.returncode, err[-2000:])
     assert "Traceback" not in done.stderr + done.stdout
     assert len(err.splitlines()) == 1, err
-    assert err.startswith(f"visynth {args[0]}"), err
+    assert err.startswith("visynth"), err
     assert _fill([named], inputs, ws)[0] in err, err
     assert (_tree(inputs["seq"].parent), _tree(ws)) == before, "a refused command changed files"
     return done

@@ -26,8 +26,16 @@ from visynth.base.io import undo_claims_on_refusal
 BUG_REPORT = "visynth's issue tracker, with the command line and this traceback"
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser whose usage errors (a mistyped flag, ``--frames abc``) end like every other refusal: one
+    line naming the setting, exit status 2 (argparse's default prints the whole usage first)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="visynth",
         description="synthetic visual-inertial depth data and the ScaleMapLearner training/evaluation harness",
     )
