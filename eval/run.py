@@ -277,10 +277,10 @@ class EvalConfig:
             raise InputError(f"--device must be auto, cpu or cuda, got {self.device!r}")
 
 
-def resolve_device(device: str) -> str:
+def resolve_device(device: str, flag: str = "--device") -> str:
     from visynth.base.devices import torch_device
 
-    return torch_device(device)
+    return torch_device(device, flag)
 
 
 @dataclass

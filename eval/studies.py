@@ -227,7 +227,7 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
     for combo in combos:  # fail before any work: every pattern must be possible on these frames
         with_sparse(groups, _sparse_spec(config, combo), config.seed, config.max_frames)
     checkpoint = _checkpoint(config.checkpoint, config.source)
-    device = resolve_device(config.device)
+    device = resolve_device(config.device, f"{config.source}: device")
     sml = None
     if checkpoint is not None:
         norm = None

@@ -59,6 +59,8 @@ def synthesize(
     from visynth.imu_synth.simulate import simulate_imu
 
     seq_dir = Path(seq_dir)
+    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or seed < 0):
+        raise ImuInputError(f"--seed must be a non-negative integer, got {seed!r}")
     meta = fmt.read_meta(seq_dir)
     if meta is None:
         raise InputError(f"{seq_dir}: no meta.json, so not a visynth sequence")

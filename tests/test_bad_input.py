@@ -209,6 +209,7 @@ CASES = [
     # imu
     ("imu-synth-preset-unknown", ["imu", "synth", "{seq}", "--preset", "bmx999"], "bmx999"),
     ("imu-synth-rate-below-fps", ["imu", "synth", "{seq}", "--preset", "d435i", "--rate", "1"], "1 Hz"),
+    ("imu-synth-seed-negative", ["imu", "synth", "{seq}", "--preset", "d435i", "--seed", "-1"], "--seed"),
     ("imu-synth-missing-sequence", ["imu", "synth", "{ws}/none", "--preset", "d435i"], "none"),
     ("imu-check-no-imu", ["imu", "check", "{noimu}"], "no_imu"),
     ("imu-check-stamps-back", ["imu", "check", "{back}"], "imu0.csv"),
