@@ -276,9 +276,13 @@ def test_unreadable_and_untrusted_files(tmp_path, model):
     with pytest.raises(InputError, match="not found"):
         load_checkpoint(tmp_path / "absent.ckpt")
     garbage = tmp_path / "garbage.ckpt"
-    garbage.write_bytes(b"not a checkpoint at all")
-    with pytest.raises(InputError, match="not a readable"):
-        load_checkpoint(garbage)
+    # Each fails differently inside torch's unpickler (UnpicklingError, KeyError: 101, IndexError): one message.
+    for content in (b"not a checkpoint at all", b"hello world\n", b"\x80\x02]q\x00."):
+        garbage.write_bytes(content)
+        with pytest.raises(InputError, match="garbage.ckpt: not a checkpoint that visynth can read"):
+            load_checkpoint(garbage)
+    with pytest.raises(InputError, match="is a folder; expected a checkpoint file"):
+        load_checkpoint(tmp_path)
     # A pickled object of an arbitrary class is refused unless the caller trusts the file.
     path = tmp_path / "objects.ckpt"
     torch.save(
