@@ -32,7 +32,7 @@ from visynth.base.io import atomic_path, atomic_write, claim_output
 from visynth.training import align
 from visynth.training.data import depth_range
 from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor, align_and_scaffold
-from visynth.training.mono import MonoChoice
+from visynth.training.mono.spec import MonoChoice
 
 MM_PER_M = 1000.0
 PNG_MAX_MM = np.iinfo(np.uint16).max
@@ -71,8 +71,8 @@ def parse_intrinsics(text: str | None) -> np.ndarray | None:
 
 def read_depth_file(path: str | os.PathLike, what: str) -> np.ndarray:
     """Metric depth from a .npy (metres) or a VOID 16-bit PNG (metres x 256)."""
+    from visynth.sim.formats.depth import check_depth_finite
     from visynth.sim.formats.void import read_depth_png
-    from visynth.training.datasets import check_depth_finite
 
     path = Path(path)
     if not path.is_file():
@@ -96,7 +96,7 @@ def sequence_frame(image: Path) -> tuple[Path, int] | None:
     beside the sequence's meta.json), else None."""
     import re
 
-    from visynth.sim.sequence import META
+    from visynth.sim.sequence.layout import META
 
     found = re.fullmatch(r"(\d+)_left", image.stem)
     if found and image.parent.name == "image_left" and (image.parent.parent / META).is_file():
@@ -119,7 +119,7 @@ def mono_frame_name(image: Path) -> str:
 def read_instances(path: str | os.PathLike | None, image: Path) -> tuple[np.ndarray | None, Path | None]:
     """Instance ids for the stand-in: ``path`` (a .npy of integer ids), else the seg_left/ file of a visynth
     sequence frame the image belongs to, else none."""
-    from visynth.sim.sequence import seg_path
+    from visynth.sim.sequence.layout import seg_path
 
     if path is None:
         frame = sequence_frame(image)
@@ -222,7 +222,7 @@ def infer(
     device: str = "cpu",
 ) -> InferResult:
     from visynth.sim.formats.void import read_validity_png
-    from visynth.sim.sequence import write_npy, write_png
+    from visynth.sim.sequence.codec import write_npy, write_png
     from visynth.training.datasets import read_rgb_image
 
     checkpoint, image, sparse = Path(checkpoint), Path(image), Path(sparse)

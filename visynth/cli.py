@@ -13,6 +13,7 @@ import argparse
 import sys
 import traceback
 
+import visynth.demo.cli
 import visynth.eval.cli
 import visynth.imu_synth.cli
 import visynth.sim.cli
@@ -46,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     visynth.vio.cli.register(sub)
     visynth.training.cli.register(sub)
     visynth.eval.cli.register(sub)
+    visynth.demo.cli.register(sub)
     return parser
 
 
