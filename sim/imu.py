@@ -20,7 +20,7 @@ from visynth.base.io import remove_temp_files
 from visynth.base.seeding import seed_sequence
 from visynth.imu_synth.errors import ImuInputError
 from visynth.sim.frames import make_pose
-from visynth.sim.sequence.meta import read_meta, update_meta
+from visynth.sim.sequence.meta import check_meta, read_meta, update_meta
 from visynth.sim.sequence.reader import load_sequence
 
 DEFAULT_T_CAM_IMU = make_pose(Rotation.from_euler("z", 90, degrees=True).as_matrix(), np.array([-0.03, 0.0, -0.01]))
@@ -65,6 +65,7 @@ def synthesize(
     meta = read_meta(seq_dir)
     if meta is None:
         raise InputError(f"{seq_dir}: no meta.json, so not a visynth sequence")
+    check_meta({k: v for k, v in meta.items() if k != "imu"}, seq_dir)  # (the IMU entry is what is made now)
     traj_path = seq_dir / "trajectory.json"
     if not traj_path.is_file():
         raise InputError(f"{seq_dir}: the sequence has no trajectory.json, so its IMU cannot be simulated")

@@ -29,13 +29,60 @@ def write_meta(seq: Path, meta: dict) -> None:
 
 
 def read_meta(seq: Path) -> dict | None:
+    """meta.json as a mapping (None when the folder has none). ``check_meta`` checks what a reader needs."""
     path = Path(seq) / META
     if not path.is_file():
         return None
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as e:
+        meta = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise InputError(f"{path}: corrupt meta.json ({e})") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"{path}: corrupt meta.json (expected a mapping of entries, got {type(meta).__name__})")
+    return meta
+
+
+# The entries every meta.json holds from generate's first write, each with what its value must be; the IMU entry
+# (imu synth) when the sequence has one. One table, so a reader never meets a missing key as a KeyError.
+_NUMBER = (int, float)
+SCHEMA: dict[str, tuple] = {
+    "status": (str,),
+    "config": (dict,),
+    "config_hash": (str,),
+    "intrinsics": (dict,),
+    "fps": _NUMBER,
+    "num_frames": (int,),
+}
+SUB_SCHEMA: dict[str, dict[str, tuple]] = {
+    "config": {"seed": (int,)},
+    "intrinsics": {k: _NUMBER for k in ("fx", "fy", "cx", "cy", "width", "height")},
+    "imu": {"preset": (str,), "rate_hz": _NUMBER, "T_cam_imu": (list,), "timeshift_cam_imu": _NUMBER},
+}
+
+
+def check_meta(meta: dict, seq: str | os.PathLike) -> dict:
+    """``meta`` (a sequence's meta.json) holds every entry ``SCHEMA`` lists with a value of its type, else one
+    InputError naming the missing or wrong key; returns ``meta``."""
+    path = Path(seq) / META
+
+    def check(table: dict[str, tuple], d: dict, prefix: str) -> None:
+        for key, types in table.items():
+            if key not in d:
+                raise InputError(f"{path}: no {prefix}{key!r} entry; not a sequence meta.json visynth can read")
+            value = d[key]
+            if isinstance(value, bool) or not isinstance(value, types):
+                wanted = " or ".join(t.__name__ for t in types)
+                raise InputError(f"{path}: {prefix}{key!r} must be a {wanted}, got {value!r}")
+
+    check(SCHEMA, meta, "")
+    for key, table in SUB_SCHEMA.items():
+        if key in meta:
+            if not isinstance(meta[key], dict):
+                raise InputError(f"{path}: {key!r} must be a mapping, got {meta[key]!r}")
+            check(table, meta[key], f"{key}.")
+    if not meta["fps"] > 0:
+        raise InputError(f"{path}: 'fps' must be positive, got {meta['fps']!r}")
+    return meta
 
 
 @contextmanager

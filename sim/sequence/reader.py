@@ -14,9 +14,10 @@ import numpy as np
 
 from visynth.base.errors import InputError
 from visynth.sim.camera import PinholeCamera
+from visynth.sim.formats.depth import check_depth_finite
 from visynth.sim.frames import tartanair_to_cv_pose
 from visynth.sim.sequence.layout import depth_path, image_path, seg_path
-from visynth.sim.sequence.meta import read_meta
+from visynth.sim.sequence.meta import check_meta, read_meta
 
 
 @dataclass(frozen=True)
@@ -85,13 +86,29 @@ class Sequence:
         rgb = cv2.imread(str(image_path(self.root, i)), cv2.IMREAD_COLOR)
         if rgb is None:
             raise InputError(f"{image_path(self.root, i)}: missing or not a PNG")
-        try:
-            depth = np.load(depth_path(self.root, i), allow_pickle=False)
-        except (OSError, ValueError) as e:
-            raise InputError(f"{depth_path(self.root, i)}: missing or corrupt ({e})") from None
+        depth = self.depth(i)
         sp = seg_path(self.root, i)
         instance = np.load(sp, allow_pickle=False) if sp.is_file() else None
         return Frame(i, float(self.times[i]), self.poses[i], rgb[..., ::-1].copy(), depth, instance)
+
+    def depth(self, i: int) -> np.ndarray:
+        """Frame ``i``'s depth map, checked (float metres of the camera's size; no NaN, inf or negative depth):
+        every command that reads a sequence's depth refuses a corrupt map in the same words."""
+        path = depth_path(self.root, i)
+        try:
+            depth = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as e:
+            raise InputError(f"{path}: missing or corrupt ({e})") from None
+        shape = (self.camera.height, self.camera.width)
+        if depth.shape != shape or depth.dtype.kind != "f":
+            raise InputError(f"{path}: expected float metres of shape {shape}, got {depth.dtype} {depth.shape}")
+        return check_depth_finite(depth, str(path))
+
+    def check_depths(self) -> None:
+        """Read and check every depth map now: a job that runs over the frames refuses a corrupt one before
+        its first frame, not half-way."""
+        for i in range(len(self)):
+            self.depth(i)
 
     def __iter__(self) -> Iterator[Frame]:
         return (self[i] for i in range(len(self)))
@@ -100,6 +117,8 @@ class Sequence:
 def load_sequence(path: str | os.PathLike) -> Sequence:
     """Open a sequence folder written by visynth (complete ones only)."""
     root = Path(path)
+    if root.exists() and not root.is_dir():
+        raise InputError(f"{root}: is a file; expected a sequence folder")
     if not root.is_dir():
         raise InputError(f"{root}: not a sequence folder (it does not exist)")
     meta = read_meta(root)
@@ -110,4 +129,4 @@ def load_sequence(path: str | os.PathLike) -> Sequence:
             f"{root}: the sequence is incomplete (status {meta.get('status')!r}); re-run the same "
             "`visynth generate` command to finish it"
         )
-    return Sequence(root, meta)
+    return Sequence(root, check_meta(meta, root))

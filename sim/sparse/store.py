@@ -92,6 +92,7 @@ def sparsify_sequence(
     """Compute and store one sparse set for a sequence; returns its summary (also put in meta.json)."""
     _check_name(name)
     seq = load_sequence(seq_dir)
+    seq.check_depths()
     final = seq.root / "sparse" / name
     spec = SparsifySpec(
         pattern, int(points), source, depth_seed(int(seq.meta["config"]["seed"]), name), pattern_params, source_params
