@@ -35,7 +35,7 @@ from typing import Any
 import yaml
 
 from visynth.base.errors import InputError
-from visynth.base.io import atomic_path, atomic_write
+from visynth.base.io import atomic_path, atomic_write, claim_output
 from visynth.demo.settings import (
     DEMO_FILE,
     METRICS_FILE,
@@ -371,7 +371,7 @@ def run_demo(config: DemoConfig, progress: bool = True) -> DemoResult:
     demo = Demo(config, load_profile(config.profile))
     MonoChoice.parse(demo.mono(), config.seed)  # a bad --mono fails before anything is written
     demo.recipes()
-    config.out.mkdir(parents=True, exist_ok=True)
+    claim_output(config.out, "--out")
     _check_identity(demo)
     times_path = demo.path("stages", "times.json")
     recorded = read_json(times_path, "stage times") if times_path.is_file() else {}

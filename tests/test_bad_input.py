@@ -79,6 +79,7 @@ def inputs(tmp_path_factory) -> dict[str, Path]:
         "imu_negative": root / "imu_negative.yaml",
         "nan_npy": root / "nan_sparse.npy",
     }
+    paths["mono_cfg"] = Path(__file__).parents[1] / "training" / "configs" / "mono_cpu.yaml"
     paths["file"].write_text("x\n")
     paths["dir"].mkdir()
     paths["empty"].write_text("# nothing set\n")
@@ -270,6 +271,11 @@ CASES = [
     ("train-batch-negative", ["train", "--config", "{train_batch}"], "batch_size"),
     ("train-resume-not-a-checkpoint", ["train", "--config", "{train_ok}", "--resume", "{hello}"], "hello.ckpt"),
     ("train-out-dir-is-a-file", ["train", "--config", "{train_out_file}"], "file.txt"),
+    (
+        "train-mono-resume-not-a-checkpoint",
+        ["train-mono", "--config", "{mono_cfg}", "--resume", "{hello}"],
+        "hello.ckpt",
+    ),
     ("train-mono-config-missing", ["train-mono", "--config", "{ws}/m.yaml"], "m.yaml"),
     ("train-mono-config-empty", ["train-mono", "--config", "{empty}"], "empty.yaml"),
     # eval / eval-mono / infer
@@ -332,6 +338,11 @@ CASES = [
         "infer-intrinsics-bad",
         ["infer", "--checkpoint", "{hello}", *INFER_IN, "--intrinsics", "1,2", "--out", "{ws}/i"],
         "--intrinsics",
+    ),
+    (
+        "eval-mono-weights-not-a-checkpoint",
+        ["eval", "--checkpoint", "none", *ON_SEQ, "--mono", "midas_small:{hello}", "--out", "{ws}/e"],
+        "hello.ckpt",
     ),
     ("eval-mono-unknown", ["eval", "--checkpoint", "none", *ON_SEQ, "--mono", "dpt9", "--out", "{ws}/e"], "dpt9"),
     (

@@ -137,18 +137,34 @@ def stack_inputs(
 # MiDaS-small building blocks
 
 
+def _why(error: Exception) -> str:
+    """A load failure in a few words: torch's unpickler explains itself at paragraph length."""
+    if isinstance(error, pickle.UnpicklingError):
+        return "corrupt or another format"
+    text = " ".join(str(error).split())
+    return f"{type(error).__name__}: {text[:160]}{'...' if len(text) > 160 else ''}"
+
+
 def read_weights_file(path: Path, what: str) -> dict:
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; expected a file ({what})")
     if not path.is_file():
         raise InputError(f"{path}: file not found (expected {what})")
     try:
         if path.suffix == ".safetensors":
             from safetensors.torch import load_file
 
-            return load_file(str(path))
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError) as error:
-        raise InputError(f"{path}: not a readable PyTorch weights file ({what}): {error}") from None
+            weights = load_file(str(path))
+        else:
+            weights = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # torch.load on arbitrary bytes fails in many ways (KeyError, IndexError, ...)
+        raise InputError(f"{path}: not a checkpoint that visynth can read (expected {what}; {_why(error)})") from None
+    if not isinstance(weights, dict):
+        raise InputError(
+            f"{path}: not a checkpoint that visynth can read (expected {what}, got a {type(weights).__name__})"
+        )
+    return weights
 
 
 def _describe_keys(keys: Sequence[str], limit: int = 5) -> str:
@@ -481,9 +497,9 @@ def read_checkpoint(path: str | Path, *, trusted: bool = False) -> dict:
             "weights-only loading refuses; if you trust the file, load it with trusted=True"
         ) from None
     except Exception as error:  # torch.load on arbitrary bytes fails in many ways (KeyError, IndexError, ...)
-        raise InputError(f"{path}: not a checkpoint that visynth can read ({type(error).__name__}: {error})") from None
+        raise InputError(f"{path}: not a checkpoint that visynth can read ({_why(error)})") from None
     if not isinstance(checkpoint, dict):
-        raise InputError(f"{path}: expected a checkpoint dict, got {type(checkpoint).__name__}")
+        raise InputError(f"{path}: not a checkpoint that visynth can read (a {type(checkpoint).__name__}, not a dict)")
     return checkpoint
 
 

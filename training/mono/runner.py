@@ -10,6 +10,7 @@ from pathlib import Path
 import lightning as L
 
 from visynth.base.errors import InputError
+from visynth.base.io import claim_output
 from visynth.training.mono.checkpoint import load_visynth_mono, save_midas_small
 from visynth.training.mono.config import MonoModelConfig, MonoTrainConfig
 from visynth.training.mono.datamodule import MonoDataModule
@@ -47,6 +48,9 @@ def run_mono_training(
     L.seed_everything(config.seed, workers=True, verbose=False)
     if resume is not None:
         check_mono_resume(resume, config.model)
+    # The output folders, checked before the cache is built, not after it.
+    claim_output(config.data.cache_dir, f"{config.source}: data.cache_dir")
+    claim_output(config.trainer.out_dir, f"{config.source}: trainer.out_dir")
     datamodule = MonoDataModule(config, progress=progress)
     if not any(key in os.environ for key in ("LOCAL_RANK", "RANK", "SLURM_PROCID")):
         datamodule.prepare_data()  # before any process group: errors end cleanly, no DDP barrier times out
