@@ -150,7 +150,8 @@ def read_yaml_mapping(path: str | os.PathLike, what: str) -> dict:
 # cannot be made or written, or a file name without its extension ends in one InputError at once, never in
 # an OSError after the work. Inside ``undo_claims_on_refusal`` (the `visynth` command runs every command in
 # it) the folders a claim made are removed again when the command then refuses its input, so a refused
-# command leaves no new empty folder behind; an interrupt or a bug keeps them (a resumable job's folder).
+# command leaves no new empty folder behind. A folder that already holds output (a visible file: frames, a
+# checkpoint) is kept, as after an interrupt or a bug: it is a resumable job's, not a refusal's.
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".pdf", ".svg")  # what a figure's file name may end in (matplotlib)
 _CLAIMS: list[list[Path]] = []  # a stack: the folders made by claims inside each open undo_claims_on_refusal
@@ -158,18 +159,26 @@ _CLAIMS: list[list[Path]] = []  # a stack: the folders made by claims inside eac
 
 @contextmanager
 def undo_claims_on_refusal() -> Iterator[None]:
-    """Within this block, an ``InputError`` removes every folder ``claim_output`` created (with what was put in
-    them), and re-raises."""
+    """Within this block, an ``InputError`` removes every folder ``claim_output`` created that holds no output
+    yet (only folders, hidden lock or temporary files), and re-raises."""
     made: list[Path] = []
     _CLAIMS.append(made)
     try:
         yield
     except InputError:
         for p in reversed(made):
-            _remove(p)
+            if not _holds_output(p):
+                _remove(p)
         raise
     finally:
         _CLAIMS.pop()
+
+
+def _holds_output(folder: Path) -> bool:
+    """True when ``folder`` holds a file outside hidden names (a lock or a temporary file is not output)."""
+    return any(
+        f.is_file() and not any(part.startswith(".") for part in f.relative_to(folder).parts) for f in folder.rglob("*")
+    )
 
 
 def claim_output(

@@ -52,9 +52,14 @@ def test_a_refusal_removes_only_what_the_claims_made(tmp_path):
     with pytest.raises(InputError), undo_claims_on_refusal():
         claim_output(tmp_path / "kept", "--out")
         claim_output(tmp_path / "made" / "deep", "--out")
-        (tmp_path / "made" / "deep" / "partial.txt").write_text("x")
+        (tmp_path / "made" / "deep" / ".build.lock").write_text("")  # a lock or a temporary file: not output
+        (tmp_path / "made" / "deep" / ".x.partial-1").mkdir()
+        (tmp_path / "made" / "deep" / ".x.partial-1" / "frame.png").write_text("x")
+        claim_output(tmp_path / "resumed", "--out")
+        (tmp_path / "resumed" / "000000_left.png").write_text("x")  # output made before the refusal: kept
         raise InputError("refused")
     assert (tmp_path / "kept").is_dir() and not (tmp_path / "made").exists()
+    assert (tmp_path / "resumed" / "000000_left.png").is_file()
     with pytest.raises(KeyboardInterrupt), undo_claims_on_refusal():  # an interrupt keeps a resumable folder
         claim_output(tmp_path / "resumable", "--out")
         raise KeyboardInterrupt
