@@ -122,17 +122,33 @@ def _remove(p: Path) -> None:
         p.unlink(missing_ok=True)
 
 
+def require_file(path: str | os.PathLike, what: str) -> Path:
+    """``path`` is an existing file, else one InputError naming it: "is a folder" or "not found"."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; expected a {what} (a file)")
+    if not path.is_file():
+        raise InputError(f"{path}: {what} not found")
+    return path
+
+
+def require_folder(path: str | os.PathLike, what: str) -> Path:
+    """``path`` is an existing folder, else one InputError naming it: "is a file" or "not found"."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{path}: is a file; expected a {what} (a folder)")
+    if not path.is_dir():
+        raise InputError(f"{path}: {what} not found")
+    return path
+
+
 def read_yaml_mapping(path: str | os.PathLike, what: str) -> dict:
     """A YAML file that must hold a mapping (every visynth config file), with one clear error otherwise.
 
     ``what`` names the file's role in the messages, e.g. "dataset config". One rule for every command: a file
     with no settings at all (empty, or only comments) is refused, as a mistake, not read as "all defaults"
     (leave the flag out for that)."""
-    path = Path(path)
-    if path.is_dir():
-        raise InputError(f"{path}: is a folder; expected a {what} (a YAML file)")
-    if not path.is_file():
-        raise InputError(f"{path}: {what} not found")
+    path = require_file(path, what)
     try:
         d = yaml.safe_load(path.read_text())
     except (yaml.YAMLError, UnicodeDecodeError) as e:

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from visynth.base.errors import InputError
+from visynth.base.io import require_file
 from visynth.scenes.description import TriangleMesh
 
 FORMATS = (".obj", ".glb", ".gltf", ".ply", ".stl", ".off")
@@ -25,10 +26,10 @@ def load_mesh(
     import trimesh
 
     path = Path(path)
+    if path.is_dir() or path.suffix.lower() in FORMATS:
+        require_file(path, "mesh file")
     if path.suffix.lower() not in FORMATS:
         raise InputError(f"{path}: mesh format {path.suffix!r} not supported; expected one of {', '.join(FORMATS)}")
-    if not path.is_file():
-        raise InputError(f"{path}: mesh file not found")
     try:
         loaded = trimesh.load(str(path), force="mesh", process=False)
     except Exception as e:  # trimesh raises many types for a corrupt file

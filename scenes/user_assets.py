@@ -28,7 +28,7 @@ import numpy as np
 
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
-from visynth.base.io import read_yaml_mapping
+from visynth.base.io import read_yaml_mapping, require_folder
 from visynth.base.seeding import stream
 from visynth.scenes.assets import yaw_quat
 from visynth.scenes.description import Primitive, Scene, TriangleMesh
@@ -65,9 +65,7 @@ class AssetSpec:
 
 
 def read_asset_dir(folder: str | Path) -> list[tuple[Path, AssetSpec]]:
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise InputError(f"{folder}: --assets folder not found")
+    folder = require_folder(folder, "--assets folder")
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in FORMATS)
     if not files:
         raise InputError(f"{folder}: holds no mesh files (expected {', '.join(FORMATS)})")

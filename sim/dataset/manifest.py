@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from visynth.base.errors import InputError
-from visynth.base.io import TEMP_MARK, atomic_write
+from visynth.base.io import TEMP_MARK, atomic_write, require_folder
 
 MANIFEST = "manifest.json"
 FORMAT = "visynth-dataset"
@@ -80,6 +80,7 @@ def manifest_path(root: Path) -> Path:
 
 
 def load_manifest(root: str | Path) -> Manifest:
+    require_folder(root, "dataset folder")
     path = manifest_path(Path(root))
     if not path.is_file():
         raise InputError(f"{root}: no {MANIFEST}, so not a visynth dataset (build one with `visynth dataset build`)")

@@ -4,21 +4,18 @@ Hamilton quaternion x y z w), camera-to-world; ``#`` starts a comment. Read and 
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from visynth.base.errors import InputError
-from visynth.base.io import atomic_write
+from visynth.base.io import atomic_write, require_file
 from visynth.sim.frames import make_pose
 
 
 def read_tum(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     """-> (times (N,), T_world_cam (N,4,4))."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: TUM trajectory file not found")
+    path = require_file(path, "TUM trajectory file")
     rows = []
     for n, line in enumerate(path.read_text().splitlines(), 1):
         line = line.strip()
