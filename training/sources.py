@@ -33,8 +33,9 @@ import numpy as np
 
 from visynth.base.errors import InputError
 from visynth.base.seeding import stream
+from visynth.sim.formats.depth import check_depth_finite
 from visynth.sim.sparse.spec import DEFAULT_POINTS, VOID_DENSITIES, is_recipe
-from visynth.training.datasets import DepthSample, check_depth_finite
+from visynth.training.datasets import DepthSample
 
 DATASET_KINDS = ("void", "nyuv2", "tartanair", "visynth")  # the frame sources, one per dataset layout
 SPLIT_KINDS = ("void", "nyuv2")  # the kinds that ship train / test splits (a split must be named)
