@@ -122,8 +122,6 @@ class DemoConfig:
         if self.workers is not None and (not isinstance(self.workers, int) or self.workers < 1):
             raise InputError(f"--workers must be a positive integer, got {self.workers!r}")
         object.__setattr__(self, "out", Path(self.out).expanduser().absolute())
-        if self.out.exists() and not self.out.is_dir():
-            raise InputError(f"--out {self.out}: is a file; the demo writes a folder there (choose a new or empty one)")
 
     def identity(self, settings: Mapping) -> dict:
         """What the results depend on (workers only change the speed): a changed profile file counts too."""
