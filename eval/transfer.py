@@ -193,19 +193,11 @@ def load_transfer_config(path: str | os.PathLike, out: str | None = None) -> Tra
 def training_source(domain: Domain):
     """A training.sources.SourceConfig for a domain: the frames and sparse points `visynth eval` scores it on (a
     recipe runs in memory with the same seeds, so nothing is written into the dataset)."""
-    from visynth.eval.run import resolve_sparse
-    from visynth.training.sources import DatasetArg, SourceConfig
+    from visynth.training.sources import DatasetArg, dataset_source, default_split, resolve_sparse
 
     dataset = DatasetArg.parse(domain.dataset)
-    split = domain.train_split or ("train" if dataset.kind in ("void", "nyuv2") else None)
-    choice = resolve_sparse(dataset, domain.sparse, split)
-    return SourceConfig(
-        kind=dataset.kind,
-        root=str(dataset.path),
-        split=split,
-        sparse=None if choice.kind == "release" else choice.text,
-        density=choice.density,
-    )
+    split = domain.train_split or default_split(dataset.kind, "train")
+    return dataset_source(dataset, resolve_sparse(dataset, domain.sparse, split), split)
 
 
 def train_config(config: TransferConfig, name: str, seed: int, progress: bool):
@@ -306,8 +298,8 @@ class HeldOutSet:
 
 
 def prepare_test_set(config: TransferConfig, domain: Domain, estimator, progress: bool) -> HeldOutSet:
-    from visynth.eval.run import evaluate_frames, method_summaries, open_frames, resolve_sparse
-    from visynth.training.sources import DatasetArg
+    from visynth.eval.run import evaluate_frames, method_summaries
+    from visynth.training.sources import DatasetArg, open_frames, resolve_sparse
 
     dataset = DatasetArg.parse(domain.dataset)
     protocol = protocol_for(dataset.kind, domain.protocol)
@@ -405,6 +397,7 @@ def ordering_finding(config: TransferConfig, tests: list[HeldOutSet], change: di
 def run_transfer_study(config: TransferConfig, progress: bool = True):
     """Train every ``train_on`` source with every seed, evaluate each on every domain; write the tables and the
     heat map (module docstring). Returns an eval.studies.StudyResult whose table is the matrix."""
+    from visynth.base.io import claim_output
     from visynth.eval.figures import save_figure, transfer_heatmap_figure
     from visynth.eval.run import (
         STAND_IN_TAG,
@@ -420,13 +413,12 @@ def run_transfer_study(config: TransferConfig, progress: bool = True):
     from visynth.training.mono.spec import MonoChoice
     from visynth.training.sources import DatasetArg
 
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = claim_output(config.out, "out")
     for domain in config.domains:  # every domain's data and settings are checked before any work
         protocol_for(DatasetArg.parse(domain.dataset).kind, domain.protocol)
     for name in config.train_on:
         train_config(config, name, config.seeds[0], progress)
-    device = resolve_device(config.device)
+    device = resolve_device(config.device, f"{config.source}: device")
     estimator = MonoChoice.parse(config.mono, config.seed).build(device)
     tests = [prepare_test_set(config, domain, estimator, progress) for domain in config.domains]
 

@@ -152,8 +152,8 @@ def test_bad_settings_fail_before_writing(tmp_path):
     (tmp_path / "z" / "other.txt").write_text("not a demo")
     with pytest.raises(InputError, match="not empty"):
         run_demo(DemoConfig(out=tmp_path / "z", profile="tiny"), progress=False)
-    with pytest.raises(InputError, match="is a file"):
-        DemoConfig(out=tmp_path / "z" / "other.txt")
+    with pytest.raises(InputError, match="a file is in the way"):  # one message, no traceback
+        run_demo(DemoConfig(out=tmp_path / "z" / "other.txt", profile="tiny"), progress=False)
 
 
 def test_profiles_share_one_geometry_per_run():

@@ -222,7 +222,9 @@ class Triangulator:
     ``max_views`` observations are used: the last ones (``spread=False``, a sliding window as VINS-Mono keeps),
     or ones spread evenly over the whole track, first and newest included (``spread=True``, the most parallax).
     ``refit_growth`` > 0 keeps a track's point until its history has grown by that fraction (a landmark stays
-    put between fits, so the cost per track grows with the log of its length); 0 fits every frame.
+    put between fits, so the cost per track grows with the log of its length); a track that could not be fitted
+    (too little parallax yet) is tried again sooner, once its history has grown by a quarter of that. 0 fits
+    every frame.
     """
 
     def __init__(
@@ -273,8 +275,10 @@ class Triangulator:
         reprojection)."""
         obs = self._history[track_id]
         fit = self._fits.get(track_id)
-        if fit is not None and len(obs) < fit[0] * (1.0 + self.refit_growth):
-            return fit[1], fit[2]
+        if fit is not None:
+            growth = self.refit_growth if fit[1] is not None else 0.25 * self.refit_growth
+            if len(obs) < fit[0] * (1.0 + growth):
+                return fit[1], fit[2]
         X, why = self.triangulate(self._views(obs))
         if self.refit_growth > 0:
             self._fits[track_id] = (len(obs), X, why)
@@ -352,8 +356,9 @@ class TriangulatedDepth:
         if not 0 <= frame_index < len(self.estimated_poses):
             raise InputError(f"frame {frame_index} has no pose (poses cover {len(self.estimated_poses)} frames)")
         self._last_frame = frame_index
-        pixels = tracked.pixels + self._pixel_rng.normal(0.0, self.params.pixel_noise_px, tracked.pixels.shape)
-        self._triangulator.observe(frame_index, tracked.ids, pixels, self.estimated_poses[frame_index])
+        live = tracked.live()  # held-back young tracks too (xivo), as the estimator follows them before it reports
+        pixels = live.pixels + self._pixel_rng.normal(0.0, self.params.pixel_noise_px, live.pixels.shape)
+        self._triangulator.observe(frame_index, live.ids, pixels, self.estimated_poses[frame_index])
         n = len(tracked)
         depth = np.zeros(n, np.float32)
         kept = np.zeros(n, bool)

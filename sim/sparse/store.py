@@ -27,6 +27,7 @@ from visynth.sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validit
 from visynth.sim.sequence.meta import update_meta
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, count_issues, iter_sparsify
+from visynth.sim.sparse.spec import Recipe, parse_spec
 from visynth.sim.sparse.stats import summarise
 
 PROVENANCE = {
@@ -35,6 +36,19 @@ PROVENANCE = {
     "vio": "landmarks of the GTSAM fixed-lag VIO (vio/) on the tracks and the sequence's IMU, depth in the VIO's "
     "current estimated camera frame (its trajectory and report: vio/<name>/)",
 }
+
+
+def check_recipe(text: str, where: str = "--sparse") -> Recipe:
+    """``sim.sparse.spec.parse_spec``, checked whole: the pattern, count, source and name as ``SparsifySpec`` and a
+    sparse set's folder accept them, so a bad recipe is refused where it is given (a config, a flag), never after
+    the frames are rendered."""
+    recipe = parse_spec(text, where)
+    try:
+        _check_name(recipe.name)
+        SparsifySpec(recipe.pattern, recipe.points, recipe.source)
+    except InputError as e:
+        raise InputError(f"{where} {text!r}: {e}") from None
+    return recipe
 
 
 def _check_name(name: str) -> None:
@@ -62,6 +76,7 @@ def sparsify_sequence(
     """Compute and store one sparse set for a sequence; returns its summary (also put in meta.json)."""
     _check_name(name)
     seq = load_sequence(seq_dir)
+    seq.check_depths()
     final = seq.root / "sparse" / name
     spec = SparsifySpec(
         pattern, int(points), source, depth_seed(int(seq.meta["config"]["seed"]), name), pattern_params, source_params
@@ -95,9 +110,13 @@ def _write_set(seq, tmp: Path, name: str, spec: SparsifySpec, report: bool, prog
     depths_iter = (f.depth for f in for_depths)
     poses = seq.poses if spec.pattern not in SAMPLED_PATTERNS else None
     per_frame, kept, saturated, estimate, truth = [], [], 0, [], []
+    frames = iter_sparsify(frames_iter, depths_iter, seq.K, poses, spec, sequence=seq, name=name)
+    # The depth source is set up (and may refuse its inputs, e.g. the vio source an IMU stream) on the first
+    # frame: the progress bar starts after it, so a refusal is one line.
+    first = next(frames, None)
     bar = tqdm(total=len(seq), desc=f"sparsify {name}", unit="frame", disable=not progress)
     try:
-        for sf in iter_sparsify(frames_iter, depths_iter, seq.K, poses, spec, sequence=seq, name=name):
+        for sf in itertools.chain([first] if first is not None else [], frames):
             depth = sf.depth
             too_far = depth > MAX_DEPTH_M
             if np.any(too_far):  # beyond VOID's 16-bit range: dropped and counted, never clipped to a wrong value
