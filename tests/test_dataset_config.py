@@ -194,6 +194,10 @@ def test_cli_arguments(tmp_path):
     with pytest.raises(InputError, match="tartanair-style"):
         args.func(args)
     args = parser.parse_args(["dataset", "info", str(tmp_path / "nothing")])
+    with pytest.raises(InputError, match="dataset folder not found"):
+        args.func(args)
+    (tmp_path / "empty").mkdir()
+    args = parser.parse_args(["dataset", "info", str(tmp_path / "empty")])
     with pytest.raises(InputError, match="manifest.json"):
         args.func(args)
 
