@@ -97,8 +97,27 @@ def _register_eval(sub) -> None:
         action="store_true",
         help="also write predictions/NNNNNN.npz (GA, SML and ground-truth depth of each scored frame)",
     )
+    add_temporal_arguments(p)
     add_quiet_argument(p)
     _add_out_argument(p)
+
+
+def add_temporal_arguments(p: argparse.ArgumentParser, metrics: bool = True) -> None:
+    """--temporal (the metrics over consecutive frames) and --temporal-ga (causal temporal GA)."""
+    if metrics:
+        p.add_argument(
+            "--temporal",
+            action="store_true",
+            help="also score temporal consistency: TAE, iTAE and GA jitter over consecutive frames (ground-truth "
+            "poses; docs/evaluation.md)",
+        )
+    p.add_argument(
+        "--temporal-ga",
+        default=None,
+        metavar="none|filter[:TAU_S]",
+        help="GA per frame (none, the default) or filtered online over each sequence with time constant TAU_S "
+        "seconds (default 0.5)",
+    )
 
 
 def _print_result(result) -> int:
@@ -117,7 +136,10 @@ def eval_command(args) -> int:
 
     config = eval_config_from_args(args, dataset)
     result = run_eval(config, progress=not args.quiet)
-    return _print_result(result)
+    status = _print_result(result)
+    if result.temporal is not None:
+        print(result.temporal.to_markdown())
+    return status
 
 
 # ------------------------------------------------------------------------------------------- eval-mono

@@ -50,6 +50,7 @@ from visynth.training.sources import (
     open_source,
     stored_sparse_sets,
 )
+from visynth.training.temporal import TemporalGA
 
 METHODS = ("GA only", "GA+SML")
 STAND_IN_TAG = "STAND-IN"
@@ -196,6 +197,8 @@ class FrameResult:
     scales: np.ndarray | None
     scaffold: np.ndarray
     eval_valid: np.ndarray
+    ga_scale: float = float("nan")  # the GA applied (temporal GA: the filtered one); nan when degenerate
+    ga_shift: float = float("nan")
 
 
 def sparse_spread(valid: np.ndarray) -> tuple[float, float]:
@@ -207,14 +210,19 @@ def sparse_spread(valid: np.ndarray) -> tuple[float, float]:
     return hull_coverage(pixels, valid.shape), clark_evans(pixels, valid.shape)
 
 
-def run_frame(sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlPredictor | None) -> FrameResult:
-    """GA (+ SML) of one frame and its metrics on the protocol's pixels."""
+def run_frame(
+    sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlPredictor | None, fit_filter=None
+) -> FrameResult:
+    """GA (+ SML) of one frame and its metrics on the protocol's pixels; ``fit_filter`` replaces the frame's own
+    GA fit (temporal GA, training.temporal)."""
     from visynth.training.align import AlignStatus, DepthRange
     from visynth.training.inputs import align_and_scaffold
 
     valid_range = DepthRange(protocol.min_depth_m, protocol.max_depth_m)
     prediction_range = DepthRange(protocol.min_pred_m, protocol.max_pred_m)
-    aligned = align_and_scaffold(mono_inv, sample.sparse_depth_m, sample.sparse_valid, valid_range, prediction_range)
+    aligned = align_and_scaffold(
+        mono_inv, sample.sparse_depth_m, sample.sparse_valid, valid_range, prediction_range, fit_filter
+    )
     ga_status = AlignStatus(int(aligned.ga.status))
     degenerate = ga_status != AlignStatus.OK
     ga_depth = (1.0 / aligned.ga_inv.astype(np.float64)).astype(np.float32)
@@ -242,7 +250,16 @@ def run_frame(sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlPred
         scales=scales,
         scaffold=aligned.scaffold,
         eval_valid=eval_valid,
+        ga_scale=float("nan") if degenerate else float(aligned.ga.scale),
+        ga_shift=float("nan") if degenerate else float(aligned.ga.shift),
     )
+
+
+def frame_position(name: str) -> tuple[str, int]:
+    """(sequence, index) of a frame named SEQUENCE/NNNNNN (training.sources.frame_name); other names are frames
+    of their own (index -1: never a pair)."""
+    head, sep, tail = name.rpartition("/")
+    return (head, int(tail)) if sep and tail.isdigit() else (name, -1)
 
 
 # ------------------------------------------------------------------------------------------- the run
@@ -265,6 +282,8 @@ class EvalConfig:
     norm: Any = None  # training.inputs.NormStats overriding the checkpoint's
     save_predictions: bool = False
     network_size: NetworkSize = NetworkSize()  # the SML's scale (default: the checkpoint's training scale)
+    temporal: bool = False  # temporal metrics over consecutive frames (eval.temporal)
+    temporal_ga: TemporalGA = TemporalGA()  # causal temporal GA (training.temporal); default per-frame GA
 
     def __post_init__(self) -> None:
         if self.checkpoint is not None and not Path(self.checkpoint).is_file():
@@ -296,6 +315,7 @@ class EvalResult:
     paths: dict[str, Path]
     stand_in: bool
     sparse: SparseChoice
+    temporal: Table | None = None  # eval.temporal's table (--temporal)
 
 
 def _figure_indices(length: int, count: int) -> set[int]:
@@ -315,10 +335,14 @@ def evaluate_frames(
     figure_indices: set[int] = frozenset(),
     predictions_dir: Path | None = None,
     mono_cache: dict | None = None,
+    temporal_ga: TemporalGA | None = None,
+    temporal=None,
 ):
     """Every frame of ``stream`` through the pipeline -> (FrameResults without their arrays, FigureFrames of the
     frames in ``figure_indices``). ``mono_cache`` (frame name -> monocular map) lets sweeps run the monocular
     estimator once per frame; ``predictions_dir`` receives NNNNNN.npz (GA, SML, ground-truth depth) per scored frame.
+    ``temporal_ga`` aligns each frame with the causal filter of training.temporal; ``temporal`` (an
+    eval.temporal.TemporalAccumulator) receives every scored frame in order.
     """
     from tqdm import tqdm
 
@@ -328,6 +352,7 @@ def evaluate_frames(
         Path(predictions_dir).mkdir(parents=True, exist_ok=True)
     figure_frames: list[FigureFrame] = []
     frames: list[FrameResult] = []
+    ga_filter = temporal_ga.make() if temporal_ga is not None else None
     bar = tqdm(total=stream.length, desc=desc, unit="frame", disable=not progress)
     for index, source_frame in enumerate(stream):
         sample = source_frame.sample
@@ -336,7 +361,32 @@ def evaluate_frames(
             mono_inv = source_frame.mono_inverse_depth(estimator)
             if mono_cache is not None:
                 mono_cache[sample.name] = mono_inv
-        result = run_frame(sample, mono_inv, protocol, sml)
+        sequence, position = frame_position(sample.name)
+        time_s = source_frame.time_s if source_frame.time_s is not None else float(position)
+        fit_filter = None
+        if ga_filter is not None:
+            fit_filter = lambda fit, sequence=sequence, time_s=time_s: ga_filter.update(sequence, time_s, fit)  # noqa: E731
+        result = run_frame(sample, mono_inv, protocol, sml, fit_filter)
+        if temporal is not None and not result.degenerate and sample.pose is not None:
+            from visynth.eval.temporal import TemporalFrame
+
+            predictions = {"GA only": protocol.clamp(result.ga_depth_m)}
+            if result.sml_depth_m is not None:
+                predictions["GA+SML"] = protocol.clamp(result.sml_depth_m)
+            temporal.add(
+                TemporalFrame(
+                    sequence,
+                    position,
+                    time_s,
+                    sample.pose,
+                    sample.K,
+                    sample.depth_gt_m,
+                    result.eval_valid,
+                    predictions,
+                    result.ga_scale,
+                    result.ga_shift,
+                )
+            )
         if predictions_dir is not None and not result.degenerate:
             arrays = {"ga_depth_m": result.ga_depth_m, "gt_depth_m": sample.depth_gt_m}
             if result.sml_depth_m is not None:
@@ -404,6 +454,11 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
     depth_model = paper_depth_model(estimator, depth_model)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
+    temporal = None
+    if config.temporal:
+        from visynth.eval.temporal import TemporalAccumulator
+
+        temporal = TemporalAccumulator(["GA only"] + (["GA+SML"] if sml is not None else []))
     frames, figure_frames = evaluate_frames(
         stream,
         estimator,
@@ -412,6 +467,8 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
         progress=progress,
         figure_indices=_figure_indices(stream.length, config.figures),
         predictions_dir=out / "predictions" if config.save_predictions else None,
+        temporal_ga=config.temporal_ga,
+        temporal=temporal,
     )
 
     summaries = method_summaries(frames, sml is not None)
@@ -428,6 +485,22 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
     )
     notes = _notes(config, sparse, estimator, sml, frames, stream.notes, setting)
     table = _results_table(config, sparse, estimator, sml, summaries, setting, notes)
+    if config.temporal_ga.enabled:
+        notes.append(
+            f"Temporal GA ({config.temporal_ga.text}): scale and shift filtered online per sequence "
+            "(training.temporal); degenerate frames stay degenerate."
+        )
+    extra = {}
+    temporal_table = None
+    if temporal is not None:
+        from visynth.eval.temporal import temporal_table as make_temporal_table
+
+        temporal_table = make_temporal_table(temporal, config.temporal_ga.text, stand_in=estimator.is_stand_in)
+        extra["temporal"] = {
+            "overall": temporal.overall(),
+            "sequences": temporal.summaries(),
+            "temporal_ga": config.temporal_ga.to_dict(),
+        }
     paths = table.write(
         out,
         "results",
@@ -437,7 +510,13 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
             for m, s in summaries.items()
         },
         frames=[_frame_row(f) for f in frames],
+        **extra,
     )
+    if temporal_table is not None:
+        # beside the accuracy table: one results.md, and temporal.csv
+        write_text(paths["markdown"], table.to_markdown() + "\n" + temporal_table.to_markdown())
+        paths["temporal"] = out / "temporal.csv"
+        write_text(paths["temporal"], temporal_table.to_csv())
     paths["frames"] = out / "frames.csv"
     write_text(paths["frames"], _frames_table(frames, methods).to_csv())
     if figure_frames:
@@ -445,7 +524,7 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
         if stand_in:
             title += f" [{STAND_IN_TAG}]"
         paths["figure"] = save_figure(pipeline_figure(figure_frames, title), out / "figures" / "frames.png")
-    return EvalResult(table, summaries, frames, notes, paths, stand_in, sparse)
+    return EvalResult(table, summaries, frames, notes, paths, stand_in, sparse, temporal_table)
 
 
 def _notes(config, sparse, estimator, sml, frames, source_notes, setting) -> list[str]:
@@ -568,6 +647,8 @@ def _frames_table(frames: list[FrameResult], methods: list[str]) -> Table:
         Column("ga_status", "GA status"),
         Column("scaffold_status", "scaffold status"),
         Column("scored", "scored"),
+        Column("ga_scale", "GA scale"),
+        Column("ga_shift", "GA shift"),
     ]
     for method in methods:
         prefix = "ga" if method == "GA only" else "sml"
@@ -587,6 +668,8 @@ def _frame_row(f: FrameResult) -> dict:
         "ga_status": f.ga_status,
         "scaffold_status": f.scaffold_status,
         "scored": not f.degenerate,
+        "ga_scale": f.ga_scale,
+        "ga_shift": f.ga_shift,
     }
     for method, values in f.metrics.items():
         prefix = "ga" if method == "GA only" else "sml"
@@ -616,6 +699,8 @@ def _config_dict(config, sparse, mono, estimator, sml, device) -> dict:
         "max_frames": config.max_frames,
         "seed": config.seed,
         "device": device,
+        "temporal": config.temporal,
+        "temporal_ga": config.temporal_ga.to_dict(),
     }
 
 
@@ -635,5 +720,6 @@ def eval_config_from_args(args, dataset: DatasetArg) -> EvalConfig:
             "checkpoint": None if str(args.checkpoint).lower() == "none" else Path(args.checkpoint).expanduser(),
             "norm": NormStats.parse(args.norm) if args.norm else None,
             "network_size": NetworkSize.parse(args.network_size),
+            "temporal_ga": TemporalGA.parse(getattr(args, "temporal_ga", None)),
         }
     )

@@ -31,6 +31,8 @@ from visynth.training.align import (
     MIN_POINTS,
     DepthRange,
     GlobalAlignment,
+    apply_scale_shift,
+    fit_global_alignment,
     global_align,
     sparse_inverse_depth,
 )
@@ -70,15 +72,23 @@ def align_and_scaffold(
     sparse_valid: np.ndarray | None,
     valid_range: DepthRange,
     prediction_range: DepthRange,
+    fit_filter=None,
 ) -> AlignedInputs:
-    """Relative inverse depth + sparse metric depth -> GA inverse depth and scale-map scaffolding."""
+    """Relative inverse depth + sparse metric depth -> GA inverse depth and scale-map scaffolding.
+
+    ``fit_filter`` (GlobalAlignment -> GlobalAlignment), when given, replaces the frame's own fit before it is
+    applied: temporal GA (training.temporal) passes its online filter here."""
     mono_inv = np.asarray(mono_inv, np.float32)
     if mono_inv.shape != np.shape(sparse_depth_m):
         raise InputError(
             f"monocular depth is {mono_inv.shape}, sparse depth is {np.shape(sparse_depth_m)}; they must match"
         )
     sparse_inv, valid = sparse_inverse_depth(sparse_depth_m, sparse_valid, valid_range)
-    ga_inv, fit = global_align(mono_inv, sparse_inv, valid, prediction_range)
+    if fit_filter is None:
+        ga_inv, fit = global_align(mono_inv, sparse_inv, valid, prediction_range)
+    else:
+        fit = fit_filter(fit_global_alignment(mono_inv, sparse_inv, valid))
+        ga_inv = apply_scale_shift(mono_inv, fit.scale, fit.shift, prediction_range)
     scaffolded = scaffold_result(ga_inv, sparse_inv, valid)
     return AlignedInputs(ga_inv.astype(np.float32), scaffolded.scale_map, sparse_inv, valid, fit, scaffolded.status)
 

@@ -135,6 +135,7 @@ class SourceConfig:
 class SourceFrame:
     sample: DepthSample
     instances: np.ndarray | None = None  # instance ids (visynth only; the simulated estimator uses them)
+    time_s: float | None = None  # the frame's time on the sequence clock (visynth only; temporal metrics use it)
 
     @property
     def mono_name(self) -> str:
@@ -241,7 +242,7 @@ def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None) -> SourceFram
         sparse_valid=valid,
         pose=np.asarray(frame.T_world_cam, np.float64),
     )
-    return SourceFrame(sample, instances)
+    return SourceFrame(sample, instances, float(frame.t))
 
 
 def mono_name(frame_name: str) -> str:

@@ -1,0 +1,315 @@
+"""Temporal consistency of depth over a sequence (docs/evaluation.md, "Temporal metrics").
+
+Per pair of consecutive evaluated frames (a, b) of one sequence, with ground-truth poses ``T_world_cam`` and K:
+
+- Correspondences come from the ground truth: every pixel p of a with ground-truth depth is carried into b
+  (``X_b = T_b^-1 T_a K^-1 [p, 1] g_a(p)``) and lands at q = pi(X_b). It is *co-visible* when q falls inside b
+  with four valid ground-truth neighbours, and *not occluded* when b's ground truth at q (bilinear) agrees with
+  the carried depth ``z_b`` within ``OCCLUSION_RTOL`` (an object in front, a disocclusion or a moving object
+  all fail this test).
+- The prediction of a is carried along the same transform: ``z'(p) = [T_b^-1 T_a K^-1 [p, 1] d_a(p)]_z``, and
+  compared with b's prediction at q, ``d_b(q)`` (bilinear).
+
+TAE is Video Depth Anything's temporal alignment error (DepthAnything/Video-Depth-Anything,
+``benchmark/eval/eval_tae.py``): per direction, the AbsRel of the carried depth against the next frame's
+prediction, ``mean |d_b(q) - z'(p)| / d_b(q)``, averaged over both directions (a -> b and b -> a) and all pairs,
+times 100. Two things differ, both written down in the docs: VDA splats with the prediction's own depth to the
+nearest pixel and masks nothing but the frame border, where we take the correspondences and the occlusion
+mask from the ground truth and sample bilinearly (so the ground truth scores ~0 and a prediction's error is
+not also counted as motion); and VDA first fits one scale and shift over the whole clip, where metric depth
+(GA, GA+SML) is scored as it is.
+
+The inverse-depth variant iTAE is ``mean |1/d_b(q) - 1/z'(p)|`` in 1/km (VOID's iMAE units), both directions.
+
+GA jitter: the sd over a sequence's consecutive frame pairs of ``(log s_b - log s_a) / (t_b - t_a)`` (1/s), for
+the GA scale s, and the same of the shift (1/m per second); a constant drift does not count, flicker does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from visynth.base.errors import InputError
+from visynth.eval.metrics import M_TO_KM
+
+OCCLUSION_RTOL = 0.03  # relative depth agreement for "the same surface" (bilinear at edges blends and fails)
+TEMPORAL_KEYS = ("tae", "itae")
+TEMPORAL_UNITS = {"tae": "%", "itae": "1/km", "ga_log_scale_jitter": "1/s", "ga_shift_jitter": "1/m/s"}
+
+
+def _check_pose(pose, what: str) -> np.ndarray:
+    pose = np.asarray(pose, np.float64)
+    if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+        raise InputError(f"{what}: expected a finite 4x4 T_world_cam, got shape {pose.shape}")
+    return pose
+
+
+def _bilinear(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``image`` at float pixel coordinates (pixel centres at integers) and whether all four neighbours are > 0
+    (outside the image: False)."""
+    height, width = image.shape
+    inside = (u >= 0) & (v >= 0) & (u <= width - 1) & (v <= height - 1)
+    x0 = np.clip(np.floor(u), 0, width - 2).astype(np.int64)
+    y0 = np.clip(np.floor(v), 0, height - 2).astype(np.int64)
+    fx = np.clip(u - x0, 0.0, 1.0)
+    fy = np.clip(v - y0, 0.0, 1.0)
+    x0 = np.where(inside, x0, 0)
+    y0 = np.where(inside, y0, 0)
+    corners = [image[y0, x0], image[y0, x0 + 1], image[y0 + 1, x0], image[y0 + 1, x0 + 1]]
+    value = (
+        corners[0] * (1 - fx) * (1 - fy)
+        + corners[1] * fx * (1 - fy)
+        + corners[2] * (1 - fx) * fy
+        + corners[3] * fx * fy
+    )
+    valid = inside & np.all([c > 0 for c in corners], axis=0)
+    return np.where(valid, value, 0.0), valid
+
+
+@dataclass(frozen=True)
+class Correspondence:
+    """Ground-truth correspondences from frame a into frame b: the source pixels (flat indices into a), where they
+    land in b (u, v), and the relative pose T_b<-a."""
+
+    source: np.ndarray  # flat pixel indices of a
+    u: np.ndarray
+    v: np.ndarray
+    T_ba: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return int(self.source.size)
+
+
+def _carry(depth_flat: np.ndarray, source: np.ndarray, K: np.ndarray, T_ba: np.ndarray, width: int) -> np.ndarray:
+    """Points of a (flat indices, their depths) in b's camera frame, N x 3."""
+    rows, cols = np.divmod(source, width)
+    z = depth_flat[source].astype(np.float64)
+    x = (cols - K[0, 2]) / K[0, 0] * z
+    y = (rows - K[1, 2]) / K[1, 1] * z
+    points = np.stack([x, y, z], axis=1)
+    return points @ T_ba[:3, :3].T + T_ba[:3, 3]
+
+
+def correspondences(
+    gt_a: np.ndarray,
+    gt_b: np.ndarray,
+    pose_a: np.ndarray,
+    pose_b: np.ndarray,
+    K: np.ndarray,
+    valid_a: np.ndarray | None = None,
+    occlusion_rtol: float = OCCLUSION_RTOL,
+) -> Correspondence:
+    """The co-visible, non-occluded pixels of a in b, from the ground truth (see the module docstring)."""
+    gt_a, gt_b = np.asarray(gt_a, np.float64), np.asarray(gt_b, np.float64)
+    if gt_a.ndim != 2 or gt_a.shape != gt_b.shape:
+        raise InputError(f"temporal metrics: ground truths must be two H x W maps, got {gt_a.shape} and {gt_b.shape}")
+    K = np.asarray(K, np.float64)
+    if K.shape != (3, 3):
+        raise InputError(f"temporal metrics: K must be 3x3, got {K.shape}")
+    T_ba = np.linalg.inv(_check_pose(pose_b, "pose of frame b")) @ _check_pose(pose_a, "pose of frame a")
+    mask = np.isfinite(gt_a) & (gt_a > 0)
+    if valid_a is not None:
+        mask &= np.asarray(valid_a, bool)
+    source = np.flatnonzero(mask)
+    carried = _carry(gt_a.reshape(-1), source, K, T_ba, gt_a.shape[1])
+    ahead = carried[:, 2] > 1e-6
+    source, carried = source[ahead], carried[ahead]
+    u = K[0, 0] * carried[:, 0] / carried[:, 2] + K[0, 2]
+    v = K[1, 1] * carried[:, 1] / carried[:, 2] + K[1, 2]
+    seen, covisible = _bilinear(np.where(np.isfinite(gt_b), gt_b, 0.0), u, v)
+    same = covisible & (np.abs(seen - carried[:, 2]) <= occlusion_rtol * carried[:, 2])
+    return Correspondence(source[same], u[same], v[same], T_ba)
+
+
+def pair_errors(pred_a: np.ndarray, pred_b: np.ndarray, K: np.ndarray, corr: Correspondence) -> dict[str, float]:
+    """One direction a -> b: {'tae': AbsRel x 100 of a's carried prediction against b's, 'itae': 1/km, 'pixels'}.
+    NaN when no correspondence has a positive prediction on both ends."""
+    pred_a = np.asarray(pred_a, np.float64)
+    pred_b = np.asarray(pred_b, np.float64)
+    if pred_a.shape != pred_b.shape:
+        raise InputError(f"temporal metrics: predictions {pred_a.shape} and {pred_b.shape} must have one shape")
+    carried = _carry(pred_a.reshape(-1), corr.source, np.asarray(K, np.float64), corr.T_ba, pred_a.shape[1])[:, 2]
+    target, ok = _bilinear(np.where(np.isfinite(pred_b), pred_b, 0.0), corr.u, corr.v)
+    ok &= carried > 0
+    if not np.any(ok):
+        return {"tae": float("nan"), "itae": float("nan"), "pixels": 0}
+    z, d = carried[ok], target[ok]
+    return {
+        "tae": float(100.0 * np.mean(np.abs(d - z) / d)),
+        "itae": float(np.mean(np.abs(1.0 / (M_TO_KM * d) - 1.0 / (M_TO_KM * z)))),
+        "pixels": int(ok.sum()),
+    }
+
+
+def pair_tae(pred_a, pred_b, gt_a, gt_b, pose_a, pose_b, K, valid_a=None, valid_b=None) -> dict[str, float]:
+    """TAE and iTAE of one pair, both directions averaged (NaN where a direction has no pixel)."""
+    forward = pair_errors(pred_a, pred_b, K, correspondences(gt_a, gt_b, pose_a, pose_b, K, valid_a))
+    backward = pair_errors(pred_b, pred_a, K, correspondences(gt_b, gt_a, pose_b, pose_a, K, valid_b))
+    out = {}
+    for key in TEMPORAL_KEYS:
+        values = [d[key] for d in (forward, backward) if np.isfinite(d[key])]
+        out[key] = float(np.mean(values)) if values else float("nan")
+    out["pixels"] = forward["pixels"] + backward["pixels"]
+    return out
+
+
+def rate_jitter(values: Iterable[float], times: Iterable[float]) -> float:
+    """sd (population) of the per-second change of ``values`` between consecutive samples; NaN with fewer than
+    two pairs."""
+    values = np.asarray(list(values), np.float64)
+    times = np.asarray(list(times), np.float64)
+    if values.shape != times.shape:
+        raise InputError(f"jitter: {values.size} values but {times.size} times")
+    if values.size < 3:
+        return float("nan")
+    dt = np.diff(times)
+    if np.any(~(dt > 0)):
+        raise InputError("jitter: frame times must increase strictly")
+    return float(np.std(np.diff(values) / dt))
+
+
+# ------------------------------------------------------------------------------------------- a run's frames
+
+
+@dataclass(frozen=True)
+class TemporalFrame:
+    """What the temporal metrics keep of one scored frame (until the next frame of its sequence arrives)."""
+
+    sequence: str
+    index: int
+    time_s: float
+    pose: np.ndarray
+    K: np.ndarray
+    gt_depth_m: np.ndarray
+    valid: np.ndarray  # the protocol's pixels
+    predictions: dict[str, np.ndarray]  # method -> metric depth (already clamped as scored)
+    ga_scale: float
+    ga_shift: float
+
+
+@dataclass
+class SequenceTemporal:
+    """One sequence's temporal figures per method."""
+
+    sequence: str
+    frames: int = 0
+    pairs: dict[str, list[dict]] = field(default_factory=dict)  # method -> per-pair {'tae', 'itae', 'pixels'}
+    scales: list[float] = field(default_factory=list)
+    shifts: list[float] = field(default_factory=list)
+    times: list[float] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        out: dict = {"sequence": self.sequence, "frames": self.frames}
+        for method, pairs in self.pairs.items():
+            out[method] = _mean_pairs(pairs)
+        out["ga_log_scale_jitter"] = rate_jitter(np.log(np.maximum(self.scales, 1e-12)), self.times)
+        out["ga_shift_jitter"] = rate_jitter(self.shifts, self.times)
+        return out
+
+
+def _mean_pairs(pairs: list[dict]) -> dict:
+    out = {"pairs": sum(1 for p in pairs if np.isfinite(p["tae"]))}
+    for key in TEMPORAL_KEYS:
+        values = [p[key] for p in pairs if np.isfinite(p[key])]
+        out[key] = float(np.mean(values)) if values else float("nan")
+    return out
+
+
+class TemporalAccumulator:
+    """Feeds on the scored frames in order and scores each consecutive pair of one sequence (frame indices i and
+    i+1: a degenerate frame in between breaks the pair). Holds one frame at a time."""
+
+    def __init__(self, methods: Iterable[str]) -> None:
+        self.methods = list(methods)
+        self.sequences: dict[str, SequenceTemporal] = {}
+        self._previous: TemporalFrame | None = None
+
+    def add(self, frame: TemporalFrame) -> None:
+        seq = self.sequences.setdefault(frame.sequence, SequenceTemporal(frame.sequence))
+        seq.frames += 1
+        prev = self._previous
+        if prev is not None and prev.sequence == frame.sequence and frame.index == prev.index + 1:
+            for method in self.methods:
+                if method in prev.predictions and method in frame.predictions:
+                    seq.pairs.setdefault(method, []).append(
+                        pair_tae(
+                            np.where(prev.valid, prev.predictions[method], 0.0),
+                            np.where(frame.valid, frame.predictions[method], 0.0),
+                            prev.gt_depth_m,
+                            frame.gt_depth_m,
+                            prev.pose,
+                            frame.pose,
+                            frame.K,
+                            prev.valid,
+                            frame.valid,
+                        )
+                    )
+        # GA jitter runs over consecutive scored frames (a degenerate frame leaves a longer step)
+        seq.scales.append(frame.ga_scale)
+        seq.shifts.append(frame.ga_shift)
+        seq.times.append(frame.time_s)
+        self._previous = frame
+
+    def summaries(self) -> list[dict]:
+        return [s.summary() for s in self.sequences.values()]
+
+    def overall(self) -> dict:
+        """Per method: TAE and iTAE over every pair of every sequence; GA jitter: the mean of the sequences'."""
+        out: dict = {}
+        for method in self.methods:
+            pairs = [p for s in self.sequences.values() for p in s.pairs.get(method, [])]
+            out[method] = _mean_pairs(pairs)
+        for key in ("ga_log_scale_jitter", "ga_shift_jitter"):
+            values = [s.summary()[key] for s in self.sequences.values()]
+            values = [v for v in values if np.isfinite(v)]
+            out[key] = float(np.mean(values)) if values else float("nan")
+        out["sequences"] = len(self.sequences)
+        return out
+
+
+def temporal_table(acc: TemporalAccumulator, temporal_ga: str = "none", stand_in: bool = False):
+    """The temporal figures beside the accuracy table: one row per method over all sequences, then one per
+    sequence and method."""
+    from visynth.eval.tables import Column, Table
+
+    columns = [
+        Column("scope", "sequence"),
+        Column("method", "method"),
+        Column("temporal_ga", "temporal GA"),
+        Column("pairs", "pairs"),
+        Column("tae", "TAE [%]", 3),
+        Column("itae", "iTAE [1/km]", 2),
+        Column("ga_log_scale_jitter", "GA log-scale jitter [1/s]", 3),
+        Column("ga_shift_jitter", "GA shift jitter [1/m/s]", 4),
+    ]
+    title = "Temporal consistency (consecutive frames, ground-truth poses)"
+    if stand_in:
+        title += " [STAND-IN monocular depth]"
+    notes = [
+        "TAE: Video Depth Anything's temporal alignment error (benchmark/eval/eval_tae.py): AbsRel x 100 of a "
+        "frame's depth carried into the next frame with ground-truth poses and K, against that frame's depth, "
+        "both directions; on pixels co-visible and not occluded in the ground truth (docs/evaluation.md).",
+        "iTAE: the same pixels, mean |1/d| difference in 1/km. GA jitter: sd over consecutive frames of d(log "
+        "scale)/dt and d(shift)/dt of the GA that was applied.",
+    ]
+    table = Table(title, columns, notes=notes)
+    overall = acc.overall()
+    rows = [("all", overall)] + [(s["sequence"], s) for s in acc.summaries()]
+    for scope, figures in rows:
+        for method in acc.methods:
+            values = figures.get(method, {"pairs": 0, "tae": float("nan"), "itae": float("nan")})
+            table.add(
+                scope=scope,
+                method=method,
+                temporal_ga=temporal_ga,
+                pairs=values.get("pairs", 0),
+                tae=values["tae"],
+                itae=values["itae"],
+                ga_log_scale_jitter=figures["ga_log_scale_jitter"],
+                ga_shift_jitter=figures["ga_shift_jitter"],
+            )
+    return table

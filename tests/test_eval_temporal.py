@@ -1,0 +1,163 @@
+"""Temporal metrics (eval.temporal) on scenes whose depth is known in closed form: fronto-parallel rectangles
+ray-cast from posed pinhole cameras."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from visynth.base.errors import InputError
+from visynth.eval import temporal as T
+
+H, W = 48, 64
+K = np.array([[40.0, 0, 31.5], [0, 40.0, 23.5], [0, 0, 1]])
+
+
+def pose(rotation_deg=(0.0, 0.0, 0.0), translation=(0.0, 0.0, 0.0)) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_euler("xyz", rotation_deg, degrees=True).as_matrix()
+    out[:3, 3] = translation
+    return out
+
+
+def render(T_world_cam: np.ndarray, rects) -> np.ndarray:
+    """Planar depth of world rectangles z = c, x in [x0, x1], y in [y0, y1] (None: unbounded), nearest wins."""
+    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    d = rays @ T_world_cam[:3, :3].T
+    origin = T_world_cam[:3, 3]
+    depth = np.full((H, W), np.inf)
+    for c, bounds in rects:
+        lam = (c - origin[2]) / d[..., 2]
+        p = origin + lam[..., None] * d
+        hit = lam > 0
+        if bounds is not None:
+            x0, x1, y0, y1 = bounds
+            hit &= (p[..., 0] >= x0) & (p[..., 0] <= x1) & (p[..., 1] >= y0) & (p[..., 1] <= y1)
+        depth = np.where(hit & (lam < depth), lam, depth)  # planar depth: the ray has z = 1 in the camera
+    return np.where(np.isfinite(depth), depth, 0.0)
+
+
+def test_ground_truth_as_prediction_scores_about_zero():
+    scene = [(6.0, None), (2.0, (-0.5, 0.3, -0.4, 0.4))]
+    pa, pb = pose(), pose((1.0, 2.0, 0.5), (0.1, -0.03, 0.05))
+    ga, gb = render(pa, scene), render(pb, scene)
+    out = T.pair_tae(ga, gb, ga, gb, pa, pb, K)
+    assert out["pixels"] > H * W  # most of both images, both directions
+    assert out["tae"] < 0.3  # bilinear interpolation of the (smooth) planes only
+    assert out["itae"] < 1.0  # 1/km, against inverse depths of 167..500 1/km
+
+
+@pytest.mark.parametrize("s_a, s_b", [(1.0, 1.1), (1.3, 0.8)])
+def test_a_known_scale_jitter_gives_its_value(s_a, s_b):
+    # A wall at D and a sideways step: the carried depth keeps its z, so TAE and iTAE follow from the scales alone.
+    D = 3.0
+    pa, pb = pose(), pose(translation=(0.2, 0.0, 0.0))
+    ga, gb = render(pa, [(D, None)]), render(pb, [(D, None)])
+    out = T.pair_tae(s_a * ga, s_b * gb, ga, gb, pa, pb, K)
+    expected = 50.0 * (abs(s_b - s_a) / s_b + abs(s_a - s_b) / s_a)
+    assert out["tae"] == pytest.approx(expected, rel=1e-6)
+    assert out["itae"] == pytest.approx(1000.0 * abs(1 / (s_b * D) - 1 / (s_a * D)), rel=1e-6)
+
+
+def test_occluded_pixels_are_left_out():
+    # A static camera; a near box crosses the view between the frames. Where it was and where it is, the ground
+    # truth disagrees with itself, so those pixels drop out, and the ground truth still scores zero.
+    p = pose()
+    ga = render(p, [(5.0, None), (2.0, (-1.0, -0.6, -0.3, 0.3))])
+    gb = render(p, [(5.0, None), (2.0, (0.4, 0.8, -0.3, 0.3))])
+    moved = (ga != gb).sum()
+    assert moved > 150
+    corr = T.correspondences(ga, gb, p, p, K)
+    assert corr.count == H * W - moved
+    assert not np.any((ga != gb).reshape(-1)[corr.source])
+    assert T.pair_tae(ga, gb, ga, gb, p, p, K)["tae"] == pytest.approx(0.0, abs=1e-9)
+    # without the occlusion test the same frames would score the crossing box
+    loose = T.correspondences(ga, gb, p, p, K, occlusion_rtol=np.inf)
+    assert T.pair_errors(ga, gb, K, loose)["tae"] > 5.0
+
+
+def test_parallax_occlusion_behind_a_box():
+    # The camera steps sideways past a near box: the wall it uncovers has no source in the first frame.
+    scene = [(6.0, None), (1.5, (-0.2, 0.2, -0.2, 0.2))]
+    pa, pb = pose(), pose(translation=(0.25, 0.0, 0.0))
+    ga, gb = render(pa, scene), render(pb, scene)
+    corr = T.correspondences(ga, gb, pa, pb, K)
+    landed = np.zeros((H, W), bool)
+    landed[np.round(corr.v).astype(int), np.round(corr.u).astype(int)] = True
+    box_b = gb < 3.0
+    wall_rows = np.flatnonzero(box_b.any(axis=1))
+    # right of the box in b, a strip of wall f * t * (1/1.5 - 1/6) = 5 px wide was hidden in a: no
+    # correspondence lands there (a pixel of slack at each side)
+    cols = np.flatnonzero(box_b[wall_rows[len(wall_rows) // 2]])
+    hidden = slice(cols[-1] + 2, cols[-1] + 5)
+    assert not landed[wall_rows[2:-2], hidden].any()
+    assert T.pair_tae(ga, gb, ga, gb, pa, pb, K)["tae"] < 0.3
+
+
+def test_ga_jitter_is_the_sd_of_the_log_scale_rate():
+    a, dt = 0.05, 0.1
+    scales = np.exp(a * np.array([1, -1, 1, -1, 1]))
+    assert T.rate_jitter(np.log(scales), dt * np.arange(5)) == pytest.approx(2 * a / dt)
+    # a constant drift is not jitter
+    assert T.rate_jitter(0.3 * np.arange(6), np.arange(6) * 0.5) == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(InputError, match="increase"):
+        T.rate_jitter([1, 2, 3], [0, 0, 1])
+
+
+def test_accumulator_pairs_only_consecutive_frames_of_one_sequence():
+    D = 3.0
+    frames = []
+    for seq, index, scale in (("s1", 0, 1.0), ("s1", 1, 1.1), ("s1", 3, 0.9), ("s2", 4, 1.0), ("s2", 5, 1.2)):
+        p = pose(translation=(0.05 * index, 0, 0))
+        g = render(p, [(D, None)]).astype(np.float32)
+        frames.append(T.TemporalFrame(seq, index, 0.1 * index, p, K, g, g > 0, {"GA only": scale * g}, scale, 0.0))
+    acc = T.TemporalAccumulator(["GA only"])
+    for f in frames:
+        acc.add(f)
+    overall = acc.overall()
+    assert overall["GA only"]["pairs"] == 2  # (s1 0,1) and (s2 4,5); 1 -> 3 skips a frame
+    tae = lambda a, b: 50.0 * (abs(b - a) / b + abs(a - b) / a)  # noqa: E731
+    assert overall["GA only"]["tae"] == pytest.approx((tae(1.0, 1.1) + tae(1.0, 1.2)) / 2, rel=1e-5)
+    assert overall["sequences"] == 2
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    from tests.helpers import generated
+
+    return generated(tmp_path_factory.mktemp("temporal") / "data" / "seq", frames=5, width=64, height=48)
+
+
+def test_rendered_ground_truth_scores_about_zero(rendered):
+    # the renderer's depth, poses and K agree with the metric's geometry (pixel centres, camera axes, T_world_cam)
+    from visynth.training.sources import frame_groups
+
+    samples = [f.sample for f in frame_groups("visynth", rendered.parent)[0].frames()]
+    for a, b in zip(samples, samples[1:]):
+        out = T.pair_tae(a.depth_gt_m, b.depth_gt_m, a.depth_gt_m, b.depth_gt_m, a.pose, b.pose, a.K)
+        assert out["pixels"] > 0.5 * 2 * H * W
+        assert out["tae"] < 0.5
+
+
+def test_eval_temporal_writes_its_table_and_json(rendered, tmp_path, capsys):
+    import json
+
+    from tests.helpers import run_in_process
+
+    for ga in ("none", "filter:0.5"):
+        out = tmp_path / ga.replace(":", "_")
+        args = ["eval", "--checkpoint", "none", "--dataset", f"visynth:{rendered.parent}", "--sparse", "uniform:40"]
+        flags = ["--temporal", "--temporal-ga", ga, "--figures", "0", "--quiet", "--out", out]
+        done = run_in_process(capsys, *args, *flags)
+        assert done.returncode == 0, done.stderr
+        result = json.loads((out / "results.json").read_text())
+        overall = result["temporal"]["overall"]
+        assert overall["GA only"]["pairs"] == 4
+        assert overall["GA only"]["tae"] > 0
+        assert result["config"]["temporal_ga"]["mode"] == ga.split(":")[0]
+        assert "Temporal consistency" in (out / "results.md").read_text()
+        assert all(row["ga_scale"] > 0 for row in result["frames"])
+    bad = run_in_process(capsys, *args, "--temporal-ga", "kalman", "--out", tmp_path / "bad")
+    assert bad.returncode == 2 and "--temporal-ga" in bad.stderr
