@@ -56,7 +56,7 @@ from visynth.training.sml import InputSpec
 from visynth.training.sources import FrameSource, SourceConfig, open_source
 
 CACHE_FORMAT = "visynth-sml-cache"
-CACHE_VERSION = 2  # 2: sparse points drawn by training.sources (the seeds eval uses)
+CACHE_VERSION = 3  # 2: sparse points drawn by training.sources (the seeds eval uses); 3: the coherent stand-in
 
 
 @dataclass(frozen=True)

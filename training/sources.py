@@ -142,9 +142,18 @@ class SourceFrame:
         return mono_name(self.sample.name)
 
     def mono_inverse_depth(self, estimator) -> np.ndarray:
-        """This frame through a training.mono estimator (the stand-in also gets the ground truth and the ids)."""
+        """This frame through a training.mono estimator (the stand-in also gets the ground truth and the ids, and,
+        on a sequence with poses, the frame's view: its errors are then anchored to the world)."""
+        extra = {}
+        if getattr(estimator, "wants_view", False) and self.sample.pose is not None:
+            from visynth.training.mono.coherent import FrameView
+
+            sequence, _, index = self.sample.name.rpartition("/")
+            if sequence and index.isdigit():
+                time_s = self.time_s if self.time_s is not None else float(index)
+                extra["view"] = FrameView(sequence, time_s, self.sample.pose, self.sample.K)
         return estimator.predict(
-            self.sample.rgb, name=self.mono_name, depth=self.sample.depth_gt_m, instances=self.instances
+            self.sample.rgb, name=self.mono_name, depth=self.sample.depth_gt_m, instances=self.instances, **extra
         )
 
 

@@ -23,6 +23,12 @@ class SimulatedErrors:
     noise: std of per-pixel multiplicative noise.
     affine_scale: range of the random global scale applied after normalising by the median.
     affine_shift: range of the random global shift.
+
+    On a sequence (the frame's view known: training.mono.coherent) the errors are anchored to the world:
+    world_length_m: length scale (m) of the scale field in world coordinates.
+    drift: std of the log of the slow global drift of scale and shift; drift_period_s: its typical period (s).
+    per_frame: 1 draws every error from the frame's own stream even on a sequence (the stand-in before
+    issue 25: flicker no network has); 0 (default) anchors them to the world whenever the view is known.
     """
 
     scale_field: float = 0.08
@@ -32,9 +38,19 @@ class SimulatedErrors:
     noise: float = 0.01
     affine_scale: tuple[float, float] = (0.5, 2.0)
     affine_shift: tuple[float, float] = (0.0, 0.5)
+    world_length_m: float = 1.5
+    drift: float = 0.1
+    drift_period_s: float = 10.0
+    per_frame: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("scale_field", "object_push", "edge_blur_px", "noise"):
+        for name in ("world_length_m", "drift_period_s"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise InputError(f"simulated estimator: {name} must be a finite number > 0, got {value!r}")
+        if self.per_frame not in (0, 1) or isinstance(self.per_frame, bool):
+            raise InputError(f"simulated estimator: per_frame must be 0 or 1, got {self.per_frame!r}")
+        for name in ("scale_field", "object_push", "edge_blur_px", "noise", "drift"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise InputError(f"simulated estimator: {name} must be a finite number >= 0, got {value!r}")
@@ -54,10 +70,13 @@ class SimulatedEstimator(MonoEstimator):
     Output = s * E(1/d) / median + t, where E applies, in order: a low-frequency scale field, per-object
     pushes and pulls (instance ids), edge blur and noise; s and t are a random global affine map, so like a
     real monocular network the output is only affine-related to the true inverse depth. Pixels without
-    depth (0) are treated as infinitely far (inverse depth 0). Seeded by (seed, frame name).
+    depth (0) are treated as infinitely far (inverse depth 0). Seeded by (seed, frame name); given the
+    frame's ``view`` (a training.mono.coherent.FrameView) the errors are anchored to the world instead,
+    seeded by (seed, sequence), unless ``per_frame=1``.
     """
 
     is_stand_in = True
+    wants_view = True  # training.sources passes the frame's sequence, time, pose and K
 
     def __init__(self, seed: int = 0, errors: SimulatedErrors | None = None, **error_options) -> None:
         if errors is not None and error_options:
@@ -71,7 +90,7 @@ class SimulatedEstimator(MonoEstimator):
         self.seed = int(seed)
         self.label = "simulated stand-in (from ground truth depth; not a monocular network)"
 
-    def predict(self, rgb, *, name=None, depth=None, instances=None) -> np.ndarray:
+    def predict(self, rgb, *, name=None, depth=None, instances=None, view=None) -> np.ndarray:
         rgb = check_rgb(rgb)
         if depth is None:
             raise InputError("the simulated stand-in needs the ground truth depth of the frame")
@@ -85,6 +104,10 @@ class SimulatedEstimator(MonoEstimator):
         if not np.any(depth > 0):
             raise InputError("simulated stand-in: the frame has no valid ground truth depth")
         rng = stream(self.seed, "mono", "simulated", name or "")
+        if view is not None and not self.errors.per_frame:
+            from visynth.training.mono.coherent import world_inverse_depth
+
+            return world_inverse_depth(depth, instances, self.errors, self.seed, view, rng)
         return simulate_inverse_depth(depth, instances, self.errors, rng)
 
 
