@@ -25,6 +25,7 @@ and the SML runs at the checkpoint's training scale unless ``--network-size`` sa
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -365,7 +366,7 @@ def evaluate_frames(
         time_s = source_frame.time_s if source_frame.time_s is not None else float(position)
         fit_filter = None
         if ga_filter is not None:
-            fit_filter = lambda fit, sequence=sequence, time_s=time_s: ga_filter.update(sequence, time_s, fit)  # noqa: E731
+            fit_filter = functools.partial(ga_filter.update, sequence, time_s)
         result = run_frame(sample, mono_inv, protocol, sml, fit_filter)
         if temporal is not None and not result.degenerate and sample.pose is not None:
             from visynth.eval.temporal import TemporalFrame

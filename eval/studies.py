@@ -52,6 +52,7 @@ from visynth.base.errors import InputError
 from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
 from visynth.eval.protocols import protocol_for
 from visynth.eval.tables import METRIC_HEADERS, Column, Table, metric_columns
+from visynth.training.temporal import TemporalGA
 
 PROTOCOL_PATTERNS = ("harris_kmeans",)  # training.datasets.sparse_protocols, drawn per frame
 
@@ -91,6 +92,13 @@ def _checkpoint(value: Any, where: str) -> Path | None:
 # ------------------------------------------------------------------------------------------- sparsity
 
 
+def _check_temporal_ga(text: str, where: str) -> None:
+    try:
+        TemporalGA.parse(text)
+    except InputError as error:
+        raise InputError(f"{where}: temporal_ga: {error}") from None
+
+
 @dataclass(frozen=True)
 class SparsityConfig:
     dataset: str
@@ -110,6 +118,7 @@ class SparsityConfig:
     device: str = "auto"
     norm: Any = None  # [GA_MEAN, GA_STD, SCAFFOLD_MEAN, SCAFFOLD_STD] or "a,b,c,d", for checkpoints without them
     network_size: str = "train"  # the SML's scale, as `visynth eval --network-size`
+    temporal_ga: str = "none"  # causal temporal GA, as `visynth eval --temporal-ga` (training.temporal)
     source: str = "config"
 
     def __post_init__(self) -> None:
@@ -118,6 +127,7 @@ class SparsityConfig:
         from visynth.training.inputs import NetworkSize
 
         where = self.source
+        _check_temporal_ga(self.temporal_ga, where)
         object.__setattr__(self, "patterns", _list(self.patterns, f"{where}: patterns"))
         object.__setattr__(self, "densities", _list(self.densities, f"{where}: densities", int))
         object.__setattr__(self, "sources", _list(self.sources, f"{where}: sources"))
@@ -270,7 +280,14 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
     for combo in combos:
         stream = with_sparse(groups, _sparse_spec(config, combo), config.seed, config.max_frames)
         frames, _ = evaluate_frames(
-            stream, estimator, protocol, sml, progress=progress, desc=combo.label, mono_cache=mono_cache
+            stream,
+            estimator,
+            protocol,
+            sml,
+            progress=progress,
+            desc=combo.label,
+            mono_cache=mono_cache,
+            temporal_ga=TemporalGA.parse(config.temporal_ga),
         )
         summaries = method_summaries(frames, sml is not None)
         points = [f.n_points for f in frames]
@@ -359,10 +376,12 @@ class TransferConfig:
     max_frames: int | None = None
     seed: int = 0
     device: str = "auto"
+    temporal_ga: str = "none"  # causal temporal GA in every evaluation, as `visynth eval --temporal-ga`
     source: str = "config"
 
     def __post_init__(self) -> None:
         where = self.source
+        _check_temporal_ga(self.temporal_ga, where)
         names = [d.name for d in self.domains]
         if len(set(names)) != len(names):
             raise InputError(f"{where}: domain names must be distinct, got {names}")
@@ -495,6 +514,7 @@ def run_transfer_study(config: TransferConfig, progress: bool = True) -> StudyRe
                     figures=1,
                     device=config.device,
                     seed=config.seed,
+                    temporal_ga=TemporalGA.parse(config.temporal_ga),
                 ),
                 progress=progress,
             )

@@ -146,7 +146,7 @@ def test_eval_temporal_writes_its_table_and_json(rendered, tmp_path, capsys):
 
     from tests.helpers import run_in_process
 
-    for ga in ("none", "filter:0.5"):
+    for ga in ("none", "filter:0.5", "kalman:0.05"):
         out = tmp_path / ga.replace(":", "_")
         args = ["eval", "--checkpoint", "none", "--dataset", f"visynth:{rendered.parent}", "--sparse", "uniform:40"]
         flags = ["--temporal", "--temporal-ga", ga, "--figures", "0", "--quiet", "--out", out]
@@ -159,5 +159,66 @@ def test_eval_temporal_writes_its_table_and_json(rendered, tmp_path, capsys):
         assert result["config"]["temporal_ga"]["mode"] == ga.split(":")[0]
         assert "Temporal consistency" in (out / "results.md").read_text()
         assert all(row["ga_scale"] > 0 for row in result["frames"])
-    bad = run_in_process(capsys, *args, "--temporal-ga", "kalman", "--out", tmp_path / "bad")
+    bad = run_in_process(capsys, *args, "--temporal-ga", "ema", "--out", tmp_path / "bad")
     assert bad.returncode == 2 and "--temporal-ga" in bad.stderr
+
+
+# ------------------------------------------------------------------------------------------- temporal GA
+
+
+def _fit(scale, shift, n=20, status=0):
+    from visynth.training.align import GlobalAlignment
+
+    return GlobalAlignment(*(np.asarray(x) for x in (float(scale), float(shift), n, np.int8(status))))
+
+
+def test_exponential_filter_steps_by_its_gain():
+    from visynth.training.temporal import ExponentialFilter
+
+    f = ExponentialFilter(0.5)
+    assert float(f.update("s", 0.0, _fit(2.0, 0.1)).scale) == pytest.approx(2.0)
+    out = f.update("s", 0.1, _fit(4.0, 0.3))
+    gain = 1 - np.exp(-0.1 / 0.5)
+    assert float(out.scale) == pytest.approx(np.exp(np.log(2.0) + gain * np.log(2.0)))
+    assert float(out.shift) == pytest.approx(0.1 + gain * 0.2)
+    # a degenerate fit passes as it is and leaves the state; a new sequence starts from its own fit
+    assert float(f.update("s", 0.2, _fit(1.0, 0.0, n=1, status=1)).scale) == 1.0
+    assert float(f.update("r", 0.0, _fit(5.0, 0.0)).scale) == pytest.approx(5.0)
+
+
+def test_kalman_filter_is_causal_and_steadier_than_per_frame_fits():
+    from visynth.training.align import fit_global_alignment
+    from visynth.training.temporal import KalmanFilter
+
+    rng = np.random.default_rng(0)
+    truth = (2.0, 0.05)
+    per_frame, filtered = [], []
+    f = KalmanFilter(0.05)
+    frames = []
+    for i in range(40):
+        z = rng.uniform(0.1, 1.0, 12)
+        v = truth[0] * z + truth[1] + rng.normal(0, 0.05, z.size)
+        frames.append((z, v))
+        fit = fit_global_alignment(z[None], v[None], np.ones((1, z.size), bool))
+        per_frame.append(float(fit.scale))
+        out = f.update("s", 0.1 * i, fit, z, v)
+        filtered.append(float(out.scale))
+    assert np.std(np.diff(filtered)) < 0.5 * np.std(np.diff(per_frame))
+    assert abs(np.mean(filtered[10:]) - truth[0]) < 0.1
+    # causal: the first 20 outputs do not depend on what comes after
+    g = KalmanFilter(0.05)
+    prefix = []
+    for i, (z, v) in enumerate(frames[:20]):
+        fit = fit_global_alignment(z[None], v[None], np.ones((1, z.size), bool))
+        prefix.append(float(g.update("s", 0.1 * i, fit, z, v).scale))
+    np.testing.assert_array_equal(prefix, filtered[:20])
+
+
+@pytest.mark.parametrize("text, message", [("kalman:x", "number"), ("filter:-1", "> 0"), ("ema", "expected")])
+def test_temporal_ga_grammar(text, message):
+    from visynth.training.temporal import TemporalGA
+
+    assert TemporalGA.parse("kalman").text == "kalman:0.05"
+    assert TemporalGA.parse(None).enabled is False
+    with pytest.raises(InputError, match=message):
+        TemporalGA.parse(text)

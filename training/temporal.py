@@ -1,13 +1,20 @@
 """Temporal global alignment: causal (online) scale and shift over a sequence, as a robot would run it.
 
 GA fits each frame alone (training.align): ``1/d = s * z + t`` from the frame's own sparse points, so s and t
-flicker with the points a tracker happens to hold. ``ScaleShiftFilter`` keeps one state per sequence,
-``(log s, t)``, and moves it toward each frame's own fit by a first-order (exponential) filter with time
-constant ``tau_s``: ``x <- x + (1 - exp(-dt / tau_s)) (fit - x)``. It reads only the past, so it runs online.
-A frame whose own fit is degenerate leaves the state as it is (and stays degenerate, so per-frame and temporal
-GA are scored on the same frames). The first frame of a sequence takes its own fit.
+flicker with the points a tracker happens to hold. Both filters here keep one state per sequence, read only
+the past (so they run online), and leave a frame whose own fit is degenerate degenerate (so per-frame and
+temporal GA are scored on the same frames); the first frame of a sequence takes its own fit.
 
-The ``--temporal-ga`` grammar: ``none`` (per-frame GA) or ``filter[:TAU_S]`` (default 0.5 s).
+- ``filter[:TAU_S]`` (``ExponentialFilter``): a first-order filter on ``(log s, t)`` toward each frame's own fit,
+  ``x <- x + (1 - exp(-dt / TAU_S)) (fit - x)``.
+- ``kalman[:Q]`` (``KalmanFilter``): a Kalman filter on ``(s, t)`` whose measurement is the frame's points
+  themselves: the least-squares information ``A^T A / sigma^2`` (``A = [z 1]``, sigma^2 the frame's own residual
+  variance) against the prediction, whose covariance grows by ``Q^2 dt`` per second in relative scale and
+  ``(Q s mean(z))^2 dt`` in shift. A frame with many well-spread points moves the state; a direction its points
+  leave loose (the shift, when they sit at one depth) is held by the past.
+
+The ``--temporal-ga`` grammar: ``none`` (per-frame GA), ``filter[:TAU_S]`` (default 0.5 s) or ``kalman[:Q]``
+(default 0.05 per sqrt(s)).
 """
 
 from __future__ import annotations
@@ -20,36 +27,43 @@ import numpy as np
 from visynth.base.errors import InputError
 from visynth.training.align import AlignStatus, GlobalAlignment
 
-DEFAULT_TAU_S = 0.5
+DEFAULTS = {"filter": 0.5, "kalman": 0.05}
+GRAMMAR = "none | filter[:TAU_S] | kalman[:Q]"
 
 
 @dataclass(frozen=True)
 class TemporalGA:
-    """Settings of temporal GA (recorded in results): ``mode`` 'none' or 'filter', and its time constant."""
+    """Settings of temporal GA (recorded in results): ``mode`` none | filter | kalman and its one parameter
+    (filter: the time constant in seconds; kalman: the process noise per sqrt(second))."""
 
     mode: str = "none"
-    tau_s: float = DEFAULT_TAU_S
+    value: float | None = None
 
     def __post_init__(self) -> None:
-        if self.mode not in ("none", "filter"):
-            raise InputError(f"--temporal-ga: mode must be none or filter, got {self.mode!r}")
-        if not (isinstance(self.tau_s, (int, float)) and math.isfinite(self.tau_s) and self.tau_s > 0):
-            raise InputError(f"--temporal-ga: the time constant must be a number of seconds > 0, got {self.tau_s!r}")
+        if self.mode not in ("none", *DEFAULTS):
+            raise InputError(f"--temporal-ga: mode must be one of {GRAMMAR}, got {self.mode!r}")
+        if self.mode == "none":
+            return
+        if self.value is None:
+            object.__setattr__(self, "value", DEFAULTS[self.mode])
+        value = self.value
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise InputError(f"--temporal-ga {self.mode}: the parameter must be a number > 0, got {value!r}")
 
     @classmethod
     def parse(cls, text: str | None) -> "TemporalGA":
         if text is None or str(text) == "none":
             return cls()
         mode, _, value = str(text).partition(":")
-        if mode != "filter":
-            raise InputError(f"--temporal-ga {text!r}: expected none or filter[:TAU_S], e.g. filter:0.5")
+        if mode not in DEFAULTS:
+            raise InputError(f"--temporal-ga {text!r}: expected {GRAMMAR}, e.g. kalman:0.2")
         if not value:
-            return cls("filter")
+            return cls(mode)
         try:
-            tau = float(value)
+            number = float(value)
         except ValueError:
-            raise InputError(f"--temporal-ga {text!r}: TAU_S must be a number of seconds, e.g. filter:0.5") from None
-        return cls("filter", tau)
+            raise InputError(f"--temporal-ga {text!r}: the parameter must be a number, e.g. {mode}:0.5") from None
+        return cls(mode, number)
 
     @property
     def enabled(self) -> bool:
@@ -57,48 +71,104 @@ class TemporalGA:
 
     @property
     def text(self) -> str:
-        return "none" if not self.enabled else f"{self.mode}:{self.tau_s:g}"
+        return "none" if not self.enabled else f"{self.mode}:{self.value:g}"
 
     def to_dict(self) -> dict:
-        return {"mode": self.mode, "tau_s": self.tau_s if self.enabled else None, "causal": True}
+        meaning = {"filter": "tau_s", "kalman": "process_noise_per_sqrt_s"}.get(self.mode)
+        return {"mode": self.mode, "text": self.text, meaning or "value": self.value, "causal": True}
 
-    def make(self) -> "ScaleShiftFilter | None":
-        return ScaleShiftFilter(self.tau_s) if self.enabled else None
+    def make(self) -> "ExponentialFilter | KalmanFilter | None":
+        if self.mode == "filter":
+            return ExponentialFilter(self.value)
+        if self.mode == "kalman":
+            return KalmanFilter(self.value)
+        return None
 
 
-class ScaleShiftFilter:
-    """One online filter state per sequence (see the module docstring)."""
+class _OnlineFilter:
+    """One state per sequence; ``update(sequence, time_s, fit, z, v)`` is the ``fit_filter`` of
+    training.inputs.align_and_scaffold (with the sequence and time bound first)."""
 
-    def __init__(self, tau_s: float = DEFAULT_TAU_S) -> None:
-        TemporalGA("filter", tau_s)  # validates
-        self.tau_s = float(tau_s)
-        self._sequence: str | None = None
-        self._time: float | None = None
-        self._state: np.ndarray | None = None  # (log s, t)
+    def __init__(self) -> None:
+        self.reset()
 
     def reset(self) -> None:
-        self._sequence = self._time = self._state = None
+        self._sequence: str | None = None
+        self._time: float | None = None
+        self._state: np.ndarray | None = None
 
-    def update(self, sequence: str, time_s: float, fit: GlobalAlignment) -> GlobalAlignment:
-        """This frame's fit -> the filtered one (same n_points and status)."""
+    def _dt(self, sequence: str, time_s: float) -> float:
+        dt = float(time_s) - float(self._time)
+        if not dt > 0:
+            raise InputError(f"temporal GA: times of {sequence} must increase, got {self._time} then {time_s}")
+        return dt
+
+    def update(self, sequence: str, time_s: float, fit: GlobalAlignment, z=None, v=None) -> GlobalAlignment:
         if sequence != self._sequence:
             self.reset()
             self._sequence = sequence
-        ok = int(fit.status) == AlignStatus.OK and float(fit.scale) > 0
-        if not ok:
+        if int(fit.status) != AlignStatus.OK or not float(fit.scale) > 0:
             return fit
+        scale, shift = self._step(sequence, float(time_s), fit, z, v)
+        self._time = float(time_s)
+        return GlobalAlignment(
+            scale=np.asarray(scale), shift=np.asarray(shift), n_points=np.asarray(fit.n_points), status=fit.status
+        )
+
+
+class ExponentialFilter(_OnlineFilter):
+    """``filter:TAU_S`` (module docstring)."""
+
+    def __init__(self, tau_s: float = DEFAULTS["filter"]) -> None:
+        TemporalGA("filter", tau_s)  # validates
+        self.tau_s = float(tau_s)
+        super().__init__()
+
+    def _step(self, sequence, time_s, fit, z, v):
         measured = np.array([math.log(float(fit.scale)), float(fit.shift)])
         if self._state is None:
             self._state = measured
         else:
-            dt = float(time_s) - float(self._time)
-            if not dt > 0:
-                raise InputError(f"temporal GA: times of {sequence} must increase, got {self._time} then {time_s}")
-            self._state = self._state + (1.0 - math.exp(-dt / self.tau_s)) * (measured - self._state)
-        self._time = float(time_s)
-        return GlobalAlignment(
-            scale=np.asarray(math.exp(self._state[0])),
-            shift=np.asarray(self._state[1]),
-            n_points=np.asarray(fit.n_points),
-            status=np.asarray(fit.status),
-        )
+            gain = 1.0 - math.exp(-self._dt(sequence, time_s) / self.tau_s)
+            self._state = self._state + gain * (measured - self._state)
+        return math.exp(self._state[0]), self._state[1]
+
+
+class KalmanFilter(_OnlineFilter):
+    """``kalman:Q`` (module docstring): state (s, t) with covariance P."""
+
+    def __init__(self, process_noise: float = DEFAULTS["kalman"]) -> None:
+        TemporalGA("kalman", process_noise)  # validates
+        self.q = float(process_noise)
+        super().__init__()
+
+    def reset(self) -> None:
+        super().reset()
+        self._cov: np.ndarray | None = None
+
+    def _step(self, sequence, time_s, fit, z, v):
+        if z is None or v is None:
+            raise InputError("temporal GA kalman: needs the frame's points (training.inputs.align_and_scaffold)")
+        z = np.asarray(z, np.float64).ravel()
+        v = np.asarray(v, np.float64).ravel()
+        A = np.column_stack([z, np.ones_like(z)])
+        residual = v - A @ np.array([float(fit.scale), float(fit.shift)])
+        # the frame's own residual variance (n - 2 degrees of freedom), floored so a perfect fit is not absolute
+        sigma2 = max(float(residual @ residual) / max(len(z) - 2, 1), (1e-3 * float(np.mean(np.abs(v)))) ** 2)
+        information = A.T @ A / sigma2
+        if self._state is None:
+            self._state = np.array([float(fit.scale), float(fit.shift)])
+            self._cov = np.linalg.inv(information)
+        else:
+            dt = self._dt(sequence, time_s)
+            s = self._state[0]
+            growth = np.diag([(self.q * s) ** 2, (self.q * s * float(np.mean(z))) ** 2]) * dt
+            prior_info = np.linalg.inv(self._cov + growth)
+            self._cov = np.linalg.inv(prior_info + information)
+            self._state = self._cov @ (prior_info @ self._state + A.T @ v / sigma2)
+        scale = float(self._state[0])
+        if not scale > 0:  # a state the points cannot hold: start again from this frame
+            self._state = np.array([float(fit.scale), float(fit.shift)])
+            self._cov = np.linalg.inv(information)
+            scale = float(fit.scale)
+        return scale, float(self._state[1])
