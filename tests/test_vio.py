@@ -14,7 +14,7 @@ from visynth.sim.generate import GenerateConfig
 from visynth.sim.sequence.meta import read_meta, write_meta
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.depth import DepthContext
-from visynth.sim.sparse.store import parse_spec
+from visynth.sim.sparse.spec import parse_spec
 from visynth.sim.sparse.trackers import TruthTracker
 from visynth.vio.metrics import ate_rmse, rpe, umeyama
 from visynth.vio.params import VioParams
@@ -59,6 +59,36 @@ def test_exact_on_ideal_imu_and_perfect_tracks(ideal):
     assert len(rel) > 1000
     assert np.median(rel) < 1e-4 and np.percentile(rel, 99) < 1e-3, (np.median(rel), np.percentile(rel, 99))
     assert r["counts"]["outliers_gate"] + r["counts"]["outliers_after_solve"] == 0
+
+
+def test_tracks_without_a_landmark_take_depth_from_the_vios_own_poses(ideal):
+    """VOID's recipe: a track the VIO holds no landmark for is triangulated from the VIO's estimated poses; the
+    VIO itself is untouched (the same landmark points), and on ideal data those depths are exact too."""
+    off, frames_off = run_truth(ideal, VioParams(triangulate_tracks=False), frames=60)
+    on, frames_on = run_truth(ideal, VioParams(), frames=60)
+    assert off.points_from["triangulated"] == 0 and on.points_from["triangulated"] > 100
+    assert on.points_from["landmark"] == off.points_from["landmark"]
+    assert (
+        sum(k.sum() for _, k, _ in frames_on) == sum(k.sum() for _, k, _ in frames_off) + on.points_from["triangulated"]
+    )
+    rel = np.concatenate([np.abs(d[k] - t[k]) / t[k] for d, k, t in frames_on])
+    assert np.percentile(rel, 99) < 1e-3, np.percentile(rel, 99)
+
+
+def test_the_vio_keeps_landmarks_of_the_longest_tracks_only_and_triangulates_the_rest(ideal):
+    seq = load_sequence(ideal)
+    src = VioDepth(DepthContext(seq.K, seq.poses, 0, seq, ""), VioParams(max_landmarks=20))
+    tracker = TruthTracker({"max_features": 60}, seq.K)
+    first, kept, created = set(), 0, set()
+    for i in range(60):
+        f = seq[i]
+        tracked = tracker.track_truth(f.depth, f.T_world_cam)
+        first |= set(tracked.ids[:20].tolist())
+        kept += int(src.depths(i, tracked, f.depth).kept.sum())
+        created |= set(src.landmarks)
+    assert created and created <= first  # the VIO saw only each frame's first 20 tracks
+    assert src.points_from["triangulated"] > src.points_from["landmark"] / 2
+    assert kept == src.points_from["triangulated"] + src.points_from["landmark"]
 
 
 def test_a_wrong_time_shift_breaks_exactness(ideal, tmp_path):
