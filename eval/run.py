@@ -366,7 +366,9 @@ def evaluate_frames(
         if ga_filter is not None:
             fit_filter = functools.partial(ga_filter.update, sequence, time_s)
         result = run_frame(sample, mono_inv, protocol, sml, fit_filter)
-        if temporal is not None and not result.degenerate and sample.pose is not None:
+        if temporal is not None and (result.degenerate or sample.pose is None):
+            temporal.skip()
+        elif temporal is not None:
             from visynth.eval.temporal import TemporalFrame
 
             predictions = {"GA only": protocol.clamp(result.ga_depth_m)}

@@ -220,8 +220,9 @@ def _mean_pairs(pairs: list[dict]) -> dict:
 
 
 class TemporalAccumulator:
-    """Feeds on the scored frames in order and scores each consecutive pair of one sequence (frame indices i and
-    i+1: a degenerate frame in between breaks the pair). Holds one frame at a time."""
+    """Feeds on the evaluated frames in order (``add`` a scored one, ``skip`` a degenerate one) and scores each
+    pair of consecutive evaluated frames of one sequence (with keep_every k they are k frames apart; a
+    degenerate frame between two breaks their pair). Holds one frame at a time."""
 
     def __init__(self, methods: Iterable[str]) -> None:
         self.methods = list(methods)
@@ -232,7 +233,7 @@ class TemporalAccumulator:
         seq = self.sequences.setdefault(frame.sequence, SequenceTemporal(frame.sequence))
         seq.frames += 1
         prev = self._previous
-        if prev is not None and prev.sequence == frame.sequence and frame.index == prev.index + 1:
+        if prev is not None and prev.sequence == frame.sequence and frame.index > prev.index:
             for method in self.methods:
                 if method in prev.predictions and method in frame.predictions:
                     seq.pairs.setdefault(method, []).append(
@@ -253,6 +254,10 @@ class TemporalAccumulator:
         seq.shifts.append(frame.ga_shift)
         seq.times.append(frame.time_s)
         self._previous = frame
+
+    def skip(self) -> None:
+        """A degenerate frame: the next scored frame pairs with nothing before it."""
+        self._previous = None
 
     def summaries(self) -> list[dict]:
         return [s.summary() for s in self.sequences.values()]

@@ -109,15 +109,25 @@ def test_ga_jitter_is_the_sd_of_the_log_scale_rate():
 def test_accumulator_pairs_only_consecutive_frames_of_one_sequence():
     D = 3.0
     frames = []
-    for seq, index, scale in (("s1", 0, 1.0), ("s1", 1, 1.1), ("s1", 3, 0.9), ("s2", 4, 1.0), ("s2", 5, 1.2)):
+    for seq, index, scale in (
+        ("s1", 0, 1.0),
+        ("s1", 1, 1.1),
+        (None, 2, 0),
+        ("s1", 3, 0.9),
+        ("s2", 4, 1.0),
+        ("s2", 6, 1.2),
+    ):
+        if seq is None:  # a degenerate frame
+            frames.append(None)
+            continue
         p = pose(translation=(0.05 * index, 0, 0))
         g = render(p, [(D, None)]).astype(np.float32)
         frames.append(T.TemporalFrame(seq, index, 0.1 * index, p, K, g, g > 0, {"GA only": scale * g}, scale, 0.0))
     acc = T.TemporalAccumulator(["GA only"])
     for f in frames:
-        acc.add(f)
+        acc.skip() if f is None else acc.add(f)
     overall = acc.overall()
-    assert overall["GA only"]["pairs"] == 2  # (s1 0,1) and (s2 4,5); 1 -> 3 skips a frame
+    assert overall["GA only"]["pairs"] == 2  # (s1 0,1) and (s2 4,6: every other frame kept); 1 -> 3 is broken
     tae = lambda a, b: 50.0 * (abs(b - a) / b + abs(a - b) / a)  # noqa: E731
     assert overall["GA only"]["tae"] == pytest.approx((tae(1.0, 1.1) + tae(1.0, 1.2)) / 2, rel=1e-5)
     assert overall["sequences"] == 2

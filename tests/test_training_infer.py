@@ -345,9 +345,14 @@ def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path)
     dataset = DatasetArg.parse(f"visynth:{tmp_path}")
     evaluated = next(iter(open_frames(dataset, resolve_sparse(dataset, "uniform:60:gt"), None, 1, seed=0)))
     assert evaluated.mono_name == "seq_000000"
+    # ... and gives it the frame's view as eval does, so the errors anchored to the world are the same too
+    from visynth.training.mono.coherent import FrameView
+
+    s = evaluated.sample
+    view = FrameView("seq", evaluated.time_s, s.pose, s.K)
     for out, instances in (("found", ids), ("one", np.zeros_like(ids))):
         mono = make_estimator("simulated", seed=0).predict(
-            rgb, name=evaluated.mono_name, depth=depth, instances=instances
+            rgb, name=evaluated.mono_name, depth=depth, instances=instances, view=view
         )
         ga = np.load(tmp_path / out / f"{image.stem}_ga_depth.npy")
         valid = (ga > 0.1 * 1.01) & (ga < 8.0 * 0.99)  # not clamped

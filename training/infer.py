@@ -115,6 +115,24 @@ def mono_frame_name(image: Path) -> str:
     return mono_name(frame_name(sequence_key(seq, seq.parent), index))
 
 
+def frame_view(image: Path):
+    """The stand-in's view of a visynth sequence's frame (training.mono.coherent.FrameView: the sequence's key as
+    eval and training name it, the frame's time, pose and K), so its errors are the world-anchored ones eval
+    and training see; None for any other image."""
+    from visynth.sim.sequence.reader import load_sequence
+    from visynth.training.mono.coherent import FrameView
+    from visynth.training.sources import sequence_key
+
+    frame = sequence_frame(image)
+    if frame is None:
+        return None
+    folder, index = frame
+    seq = load_sequence(folder)
+    if not 0 <= index < len(seq):
+        raise InputError(f"{image}: frame {index} is not in {folder} ({len(seq)} frames)")
+    return FrameView(sequence_key(folder, folder.parent), float(seq.times[index]), np.asarray(seq.poses[index]), seq.K)
+
+
 def read_instances(path: str | os.PathLike | None, image: Path) -> tuple[np.ndarray | None, Path | None]:
     """Instance ids for the stand-in: ``path`` (a .npy of integer ids), else the seg_left/ file of a visynth
     sequence frame the image belongs to, else none."""
@@ -262,7 +280,12 @@ def infer(
                 f"{rgb.shape[1]}x{rgb.shape[0]}; they must have the same size"
             )
     estimator = choice.build(device)
-    mono_inv = estimator.predict(rgb, name=mono_frame_name(image), depth=gt, instances=ids)
+    extra = {}
+    if getattr(estimator, "wants_view", False):
+        view = frame_view(image)
+        if view is not None:
+            extra["view"] = view
+    mono_inv = estimator.predict(rgb, name=mono_frame_name(image), depth=gt, instances=ids, **extra)
     aligned = align_and_scaffold(mono_inv, sparse_depth, sparse_valid, valid, prediction)
     sml_inv, _ = predictor.predict(aligned, rgb)
     sml_depth = (1.0 / sml_inv).astype(np.float32)
