@@ -105,6 +105,7 @@ def stage_sparse(demo: Demo, progress: bool) -> dict:
     """Store the profile's sparse sets (`visynth sparsify`'s code; a set already made with the same recipe is kept)."""
     from tqdm import tqdm
 
+    import visynth.vio  # noqa: F401  (registers the "vio" depth source the vio recipe uses)
     from visynth.sim.sparse.store import sparsify_sequence
 
     recipes = demo.recipes()
@@ -251,8 +252,12 @@ def stage_train(demo: Demo, progress: bool) -> dict:
     }
 
 
+TEMPORAL_TEST_SET = "training_condition"  # the test set also run with temporal GA and animated (demo.temporal)
+
+
 def stage_eval(demo: Demo, progress: bool) -> dict:
     """`visynth eval` on every test set; each one's results land in DIR/eval/<set>/ (results.json etc.)."""
+    from visynth.demo.temporal import temporal_eval
     from visynth.eval.protocols import get_protocol
     from visynth.eval.run import EvalConfig, run_eval
     from visynth.training.sources import DatasetArg
@@ -268,7 +273,7 @@ def stage_eval(demo: Demo, progress: bool) -> dict:
         command = (
             f"visynth eval --checkpoint {checkpoint} --dataset visynth:{dataset} --split test --sparse {sparse} "
             f"--mono {demo.mono()} --seed {demo.config.seed} --figures {demo.settings['figures']} "
-            f"--device cpu --out {folder}"
+            f"--device cpu --temporal{' --save-predictions' if test.key == TEMPORAL_TEST_SET else ''} --out {folder}"
         )
         if not marker.is_file():
             shutil.rmtree(folder, ignore_errors=True)
@@ -284,11 +289,15 @@ def stage_eval(demo: Demo, progress: bool) -> dict:
                     figures=int(demo.settings["figures"]),
                     device="cpu",
                     seed=demo.config.seed,
+                    temporal=True,
+                    save_predictions=test.key == TEMPORAL_TEST_SET,
                 ),
                 progress=progress,
             )
             _write_json(marker, {"command": command})
         done[test.key] = {"results": demo.rel(folder / "results.json"), "command": command}
+        if test.key == TEMPORAL_TEST_SET:  # the same test set with causal temporal GA (demo.temporal)
+            done[f"{test.key}_temporal_ga"] = temporal_eval(demo, test, checkpoint, sparse, dataset, progress)
     return done
 
 

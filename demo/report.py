@@ -303,6 +303,10 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
             lines += ["", figure(errors, f"error maps, {entry['title']}")]
         lines.append("")
 
+    from visynth.demo.temporal import report_lines as temporal_lines
+
+    lines += temporal_lines(demo, "training_condition", figure)
+
     lines += ["## Data", ""]
     from visynth.sim.dataset.info import contact_sheet
 
@@ -440,7 +444,8 @@ def markdown_to_html(text: str, root: Path, title: str) -> str:
 
     def inline(match: re.Match) -> str:
         data = base64.b64encode((root / match.group(2)).read_bytes()).decode()
-        return f"![{match.group(1)}](data:image/png;base64,{data})"
+        kind = "gif" if match.group(2).endswith(".gif") else "png"  # the temporal section's animation is a GIF
+        return f"![{match.group(1)}](data:image/{kind};base64,{data})"
 
     body = markdown.markdown(_IMAGE.sub(inline, text), extensions=["tables", "fenced_code"])
     style = (

@@ -71,6 +71,16 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
     ):
         assert heading in text
     assert "visynth demo: iRMSE of GA+SML against GA" in result.summary_line()
+    # the temporal table: per-frame and temporal GA, each figure from its own results.json
+    assert "## Temporal consistency" in text
+    for folder in ("training_condition", "training_condition_temporal_ga"):
+        run = json.loads((out / "eval" / folder / "results.json").read_text())
+        overall = run["temporal"]["overall"]
+        label = "per frame" if folder == "training_condition" else run["temporal"]["temporal_ga"]["text"]
+        for method in ("GA only", "GA+SML"):
+            cells = f"| {label} | {method} | {run['summaries'][method]['means']['irmse']:.2f} |"
+            tae = overall[method]["tae"]
+            assert cells + (f" {tae:.3f} |" if tae is not None else " — |") in text
 
 
 def test_report_html_is_self_contained(tiny_run):
@@ -79,8 +89,10 @@ def test_report_html_is_self_contained(tiny_run):
     assert not re.search(r"""(src|href)\s*=\s*["'](?!data:)""", html)
     assert "url(" not in html and "@import" not in html
     md_images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", (out / "report.md").read_text())
-    embedded = re.findall(r'src="data:image/png;base64,([^"]+)"', html)
-    assert len(embedded) == len(md_images) >= 6  # contact sheet, sparse, IMU check, Allan, training, error maps
+    embedded = re.findall(r'src="data:image/(?:png|gif);base64,([^"]+)"', html)
+    assert len(embedded) == len(md_images) >= 8  # contact sheet, sparse, IMU check, Allan, training, error maps,
+    # the held-out sequence's animation and the GA scale plot
+    assert 'src="data:image/gif;base64,' in html
     for path, data in zip(md_images, embedded):
         assert base64.b64decode(data) == (out / path).read_bytes()
 
