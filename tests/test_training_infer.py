@@ -361,3 +361,46 @@ def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path)
         np.load(tmp_path / "found" / f"{image.stem}_ga_depth.npy"),
         np.load(tmp_path / "one" / f"{image.stem}_ga_depth.npy"),
     )
+
+
+def test_infer_runs_temporal_ga_online_as_eval_does(tmp_path):
+    # One call per frame, the filter carried in --ga-state: the GA scales equal eval's with the same temporal GA.
+    from visynth.sim.generate import GenerateConfig, generate
+    from visynth.sim.sequence.layout import depth_path, image_path
+
+    seq = tmp_path / "data" / "seq"
+    generate(
+        GenerateConfig(
+            preset="indoor", frames=4, width=64, height=64, quality="fast", seed=3, sparse=("uniform:60:gt",)
+        ),
+        seq,
+        progress=False,
+    )
+    ckpt = checkpoint(tmp_path / "sml.ckpt")
+    state = tmp_path / "ga_state.json"
+    scales = []
+    for i in range(4):
+        gt = tmp_path / f"gt{i}.npy"
+        np.save(gt, np.load(depth_path(seq, i)))
+        sparse = seq / "sparse" / "uniform_60_gt" / "depth" / f"{i:06d}.png"
+        out = tmp_path / f"infer{i}"
+        args = ["--image", image_path(seq, i), "--sparse", sparse, "--gt-depth", gt, "--out", out]
+        flags = ["--temporal-ga", "kalman:0.05", "--ga-state", state]
+        assert visynth.cli.main(["infer", "--checkpoint", str(ckpt), *map(str, args), *map(str, flags)]) == 0
+        summary = json.loads((out / f"{image_path(seq, i).stem}_result.json").read_text())
+        assert summary["temporal_ga"]["mode"] == "kalman"
+        scales.append(summary["ga"]["scale"])
+    evaluated = tmp_path / "eval"
+    argv = ["eval", "--checkpoint", str(ckpt), "--dataset", f"visynth:{tmp_path / 'data'}", "--sparse", "uniform_60_gt"]
+    argv += ["--protocol", "void", "--temporal-ga", "kalman:0.05", "--figures", "0"]  # infer's ranges
+    assert visynth.cli.main([*argv, "--quiet", "--out", str(evaluated)]) == 0
+    rows = json.loads((evaluated / "results.json").read_text())["frames"]
+    np.testing.assert_allclose(scales, [r["ga_scale"] for r in rows], rtol=1e-5)
+    assert np.ptp(scales) > 0
+    # temporal GA without a state file, or a state of another setting, is refused before any work
+    base = ["infer", "--checkpoint", str(ckpt), "--image", str(image_path(seq, 0)), "--sparse", str(sparse)]
+    base += ["--gt-depth", str(gt)]
+    assert visynth.cli.main([*base, "--temporal-ga", "kalman", "--out", str(tmp_path / "x")]) == 2
+    flags = ["--temporal-ga", "filter", "--ga-state", str(state)]
+    assert visynth.cli.main([*base, *flags, "--out", str(tmp_path / "y")]) == 2
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()

@@ -146,6 +146,16 @@ def _add_infer(sub) -> None:
     p.add_argument("--valid-range", help="MIN,MAX metres for sparse points (default: the checkpoint's)")
     add_network_size_argument(p)
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    p.add_argument(
+        "--temporal-ga",
+        default=None,
+        metavar="none|filter[:TAU_S]|kalman[:Q]",
+        help="causal temporal GA (training.temporal), carried from call to call in --ga-state",
+    )
+    p.add_argument("--ga-state", type=Path, help="JSON file of the temporal GA's state: read if present, then written")
+    p.add_argument(
+        "--time", type=float, help="the image's time in seconds for --temporal-ga (a sequence's frame: its own)"
+    )
     p.add_argument("--out", type=Path, required=True, help="output folder")
 
 

@@ -19,6 +19,7 @@ built as in training, at the checkpoint's training scale by default (``--network
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ from visynth.training import align
 from visynth.training.data import depth_range
 from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor, align_and_scaffold
 from visynth.training.mono.spec import MonoChoice
+from visynth.training.temporal import TemporalGA
 
 MM_PER_M = 1000.0
 PNG_MAX_MM = np.iinfo(np.uint16).max
@@ -132,6 +134,41 @@ def frame_view(image: Path):
     if not 0 <= index < len(seq):
         raise InputError(f"{image}: frame {index} is not in {folder} ({len(seq)} frames)")
     return FrameView(sequence_key(folder, folder.parent), float(seq.times[index]), np.asarray(seq.poses[index]), seq.K)
+
+
+def _online_ga(temporal_ga, ga_state, time_s, image: Path):
+    """(filter, sequence, time, state file) for ``--temporal-ga`` with ``--ga-state``, the filter loaded from the
+    file when it exists; None for per-frame GA. A sequence's frame brings its sequence and time; any other
+    image needs ``--time`` (and belongs to the state file's sequence)."""
+    ga = TemporalGA.parse(temporal_ga)
+    if not ga.enabled:
+        if ga_state is not None:
+            raise InputError("--ga-state carries temporal GA from call to call: give --temporal-ga too")
+        return None
+    if ga_state is None:
+        raise InputError(
+            "--temporal-ga in infer needs --ga-state FILE.json: the filter's state, read before and written after "
+            "each image, so a sequence's frames run online one call at a time"
+        )
+    state_path = Path(ga_state)
+    ga_filter = ga.make()
+    state = None
+    if state_path.is_file():
+        try:
+            state = json.loads(state_path.read_text())
+        except (OSError, json.JSONDecodeError) as error:
+            raise InputError(f"{state_path}: unreadable temporal GA state ({error})") from None
+        if not isinstance(state, dict) or state.get("temporal_ga", {}).get("text") != ga.text:
+            raise InputError(f"{state_path}: a state of another temporal GA setting (this call: {ga.text})")
+        ga_filter.load_state(state, str(state_path))
+    view = frame_view(image)
+    if view is not None:
+        sequence, frame_time = view.sequence, view.time_s if time_s is None else float(time_s)
+    else:
+        if time_s is None:
+            raise InputError(f"{image}: not a visynth sequence's frame; with --temporal-ga give its --time in seconds")
+        sequence, frame_time = (state or {}).get("sequence") or "images", float(time_s)
+    return ga_filter, sequence, frame_time, state_path
 
 
 def read_instances(path: str | os.PathLike | None, image: Path) -> tuple[np.ndarray | None, Path | None]:
@@ -238,6 +275,9 @@ def infer(
     valid_range: str | None = None,
     network_size: str | None = None,
     device: str = "cpu",
+    temporal_ga: str | None = None,
+    ga_state: str | os.PathLike | None = None,
+    time: float | None = None,
 ) -> InferResult:
     from visynth.sim.formats.void import read_validity_png
     from visynth.sim.sequence.codec import write_npy, write_png
@@ -247,6 +287,7 @@ def infer(
     device = torch_device(device)
     out = claim_output(out_dir, "--out")
     choice = MonoChoice.parse(mono)
+    online = _online_ga(temporal_ga, ga_state, time, image)
     if choice.name == "simulated" and gt_depth is None:
         raise InputError(
             "--mono simulated is a stand-in made from ground truth: give the frame's depth with --gt-depth"
@@ -288,7 +329,14 @@ def infer(
         if view is not None:
             extra["view"] = view
     mono_inv = estimator.predict(rgb, name=mono_frame_name(image), depth=gt, instances=ids, **extra)
-    aligned = align_and_scaffold(mono_inv, sparse_depth, sparse_valid, valid, prediction)
+    fit_filter = None
+    if online is not None:
+        ga_filter, sequence, time_s, state_path = online
+        fit_filter = functools.partial(ga_filter.update, sequence, time_s)
+    aligned = align_and_scaffold(mono_inv, sparse_depth, sparse_valid, valid, prediction, fit_filter)
+    if online is not None:
+        state = {"temporal_ga": TemporalGA.parse(temporal_ga).to_dict(), **ga_filter.state_dict()}
+        atomic_write(state_path, json.dumps(state) + "\n")
     sml_inv, _ = predictor.predict(aligned, rgb)
     sml_depth = (1.0 / sml_inv).astype(np.float32)
     ga_depth = (1.0 / aligned.ga_inv).astype(np.float32)
@@ -326,6 +374,8 @@ def infer(
             "status": align.AlignStatus(int(aligned.ga.status)).name,
         },
         "scaffold_status": aligned.scaffold_status.name,
+        "temporal_ga": TemporalGA.parse(temporal_ga).to_dict()
+        | ({"state_file": str(online[3]), "sequence": online[1], "time_s": online[2]} if online else {}),
         "normalization": predictor.stats.to_dict(),
         "network": {**predictor.scale_record(), "note": predictor.scale_note()},
         "valid_range_m": [valid.min_depth, valid.max_depth],

@@ -97,6 +97,30 @@ class _OnlineFilter:
         self._time: float | None = None
         self._state: np.ndarray | None = None
 
+    def state_dict(self) -> dict:
+        """What carries the filter from one call to the next (`visynth infer --ga-state`), JSON-ready."""
+        cov = getattr(self, "_cov", None)
+        return {
+            "sequence": self._sequence,
+            "time_s": self._time,
+            "state": None if self._state is None else [float(x) for x in self._state],
+            "cov": None if cov is None else np.asarray(cov).tolist(),
+        }
+
+    def load_state(self, state: dict, where: str) -> None:
+        try:
+            self._sequence = state["sequence"]
+            self._time = None if state["time_s"] is None else float(state["time_s"])
+            self._state = None if state["state"] is None else np.asarray(state["state"], np.float64).reshape(2)
+            if hasattr(self, "_cov"):
+                self._cov = None if state["cov"] is None else np.asarray(state["cov"], np.float64).reshape(2, 2)
+        except (KeyError, TypeError, ValueError) as error:
+            raise InputError(f"{where}: not a temporal GA state ({error})") from None
+        if (self._state is None) != (self._time is None) or (
+            hasattr(self, "_cov") and (self._cov is None) != (self._state is None)
+        ):
+            raise InputError(f"{where}: not a temporal GA state (state, time and covariance go together)")
+
     def _dt(self, sequence: str, time_s: float) -> float:
         dt = float(time_s) - float(self._time)
         if not dt > 0:
