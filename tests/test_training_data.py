@@ -137,11 +137,16 @@ def test_frames_with_fewer_than_three_points_fall_back_to_identity_and_are_count
         )
         assert (g["ga_scale"][1], g["ga_shift"][1]) == (1.0, 0.0)
         np.testing.assert_array_equal(g["scaffold"][1], 1.0)
+        from visynth.training.mono.coherent import FrameView
+
+        name = str(g["names"][1].decode())
         mono = estimator.predict(
             sample.sample.rgb,
-            name=str(g["names"][1].decode()).replace("/", "_"),
+            name=name.replace("/", "_"),
             depth=sample.sample.depth_gt_m,
             instances=sample.instances,
+            # a sequence's frame: the stand-in's errors anchored to the world, as training.sources gives them
+            view=FrameView(name.rpartition("/")[0], sample.time_s, sample.sample.pose, sample.sample.K),
         )
         np.testing.assert_allclose(g["ga_inv"][1], np.clip(mono, 1 / 80.0, 1 / 0.1), rtol=1e-6)
         assert all(g["ga_status"][i] == AlignStatus.OK for i in (0, 2, 3))
