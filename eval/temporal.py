@@ -22,7 +22,8 @@ not also counted as motion); and VDA first fits one scale and shift over the who
 The inverse-depth variant iTAE is ``mean |1/d_b(q) - 1/z'(p)|`` in 1/km (VOID's iMAE units), both directions.
 
 GA jitter: the sd over a sequence's consecutive frame pairs of ``(log s_b - log s_a) / (t_b - t_a)`` (1/s), for
-the GA scale s, and the same of the shift (1/m per second); a constant drift does not count, flicker does.
+the GA scale s, and the same of the shift (1/m per second); a constant drift does not count, flicker does. A
+frame whose GA scale is <= 0 (an inverted fit) has no log scale: it is counted and left out of the scale jitter.
 """
 
 from __future__ import annotations
@@ -206,8 +207,12 @@ class SequenceTemporal:
         out: dict = {"sequence": self.sequence, "frames": self.frames}
         for method, pairs in self.pairs.items():
             out[method] = _mean_pairs(pairs)
-        out["ga_log_scale_jitter"] = rate_jitter(np.log(np.maximum(self.scales, 1e-12)), self.times)
+        # an inverted fit (s <= 0) has no log scale: it is counted, and the jitter runs over the others
+        scales, times = np.asarray(self.scales), np.asarray(self.times)
+        positive = scales > 0
+        out["ga_log_scale_jitter"] = rate_jitter(np.log(scales[positive]), times[positive])
         out["ga_shift_jitter"] = rate_jitter(self.shifts, self.times)
+        out["ga_inverted_frames"] = int((~positive).sum())
         return out
 
 
@@ -268,10 +273,11 @@ class TemporalAccumulator:
         for method in self.methods:
             pairs = [p for s in self.sequences.values() for p in s.pairs.get(method, [])]
             out[method] = _mean_pairs(pairs)
+        summaries = [s.summary() for s in self.sequences.values()]
         for key in ("ga_log_scale_jitter", "ga_shift_jitter"):
-            values = [s.summary()[key] for s in self.sequences.values()]
-            values = [v for v in values if np.isfinite(v)]
+            values = [v for v in (s[key] for s in summaries) if np.isfinite(v)]
             out[key] = float(np.mean(values)) if values else float("nan")
+        out["ga_inverted_frames"] = sum(s["ga_inverted_frames"] for s in summaries)
         out["sequences"] = len(self.sequences)
         return out
 
@@ -290,6 +296,7 @@ def temporal_table(acc: TemporalAccumulator, temporal_ga: str = "none", stand_in
         Column("itae", "iTAE [1/km]", 2),
         Column("ga_log_scale_jitter", "GA log-scale jitter [1/s]", 3),
         Column("ga_shift_jitter", "GA shift jitter [1/m/s]", 4),
+        Column("ga_inverted_frames", "inverted GA (s <= 0)"),
     ]
     title = "Temporal consistency (consecutive frames, ground-truth poses)"
     if stand_in:
@@ -316,5 +323,6 @@ def temporal_table(acc: TemporalAccumulator, temporal_ga: str = "none", stand_in
                 itae=values["itae"],
                 ga_log_scale_jitter=figures["ga_log_scale_jitter"],
                 ga_shift_jitter=figures["ga_shift_jitter"],
+                ga_inverted_frames=figures["ga_inverted_frames"],
             )
     return table

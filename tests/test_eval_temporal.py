@@ -232,3 +232,22 @@ def test_temporal_ga_grammar(text, message):
     assert TemporalGA.parse(None).enabled is False
     with pytest.raises(InputError, match=message):
         TemporalGA.parse(text)
+
+
+def test_an_inverted_fit_is_counted_and_held():
+    from visynth.training.temporal import ExponentialFilter, KalmanFilter
+
+    seq = T.SequenceTemporal("s", scales=[1.0, 1.1, -0.2, 1.0, 1.1], shifts=[0.0] * 5, times=[0, 0.1, 0.2, 0.3, 0.4])
+    summary = seq.summary()
+    assert summary["ga_inverted_frames"] == 1
+    assert summary["ga_log_scale_jitter"] == pytest.approx(
+        np.std(np.diff(np.log([1.0, 1.1, 1.0, 1.1])) / [0.1, 0.2, 0.1])
+    )
+    f = ExponentialFilter(0.5)
+    f.update("s", 0.0, _fit(2.0, 0.1))
+    assert float(f.update("s", 0.1, _fit(-1.0, 0.1)).scale) == pytest.approx(2.0)
+    k = KalmanFilter(0.05)
+    z = np.linspace(0.2, 1.0, 10)
+    k.update("s", 0.0, _fit(2.0, 0.0), z, 2.0 * z)
+    assert float(k.update("s", 0.1, _fit(-1.0, 0.0), z, -1.0 * z).scale) > 0
+    assert float(KalmanFilter(0.05).update("r", 0.0, _fit(-1.0, 0.0), z, -z).scale) == -1.0  # nothing to hold

@@ -3,13 +3,15 @@
 GA fits each frame alone (training.align): ``1/d = s * z + t`` from the frame's own sparse points, so s and t
 flicker with the points a tracker happens to hold. Both filters here keep one state per sequence, read only
 the past (so they run online), and leave a frame whose own fit is degenerate degenerate (so per-frame and
-temporal GA are scored on the same frames); the first frame of a sequence takes its own fit.
+temporal GA are scored on the same frames); the first frame of a sequence takes its own fit. A fit with a
+scale <= 0 (inverted: the points disagree with the monocular map) is held against the past state.
 
 - ``filter[:TAU_S]`` (``ExponentialFilter``): a first-order filter on ``(log s, t)`` toward each frame's own fit,
   ``x <- x + (1 - exp(-dt / TAU_S)) (fit - x)``.
 - ``kalman[:Q]`` (``KalmanFilter``): a Kalman filter on ``(s, t)`` whose measurement is the frame's points
   themselves: the least-squares information ``A^T A / sigma^2`` (``A = [z 1]``, sigma^2 the frame's own residual
-  variance) against the prediction, whose covariance grows by ``Q^2 dt`` per second in relative scale and
+  variance; one frame counts as at most ``MAX_EFFECTIVE_POINTS`` independent points, since its points share
+  their errors) against the prediction, whose covariance grows by ``Q^2 dt`` per second in relative scale and
   ``(Q s mean(z))^2 dt`` in shift. A frame with many well-spread points moves the state; a direction its points
   leave loose (the shift, when they sit at one depth) is held by the past.
 
@@ -28,6 +30,9 @@ from visynth.base.errors import InputError
 from visynth.training.align import AlignStatus, GlobalAlignment
 
 DEFAULTS = {"filter": 0.5, "kalman": 0.05}
+# One frame's points share their errors (the tracker's, the VIO's scale), so their least-squares information is
+# worth at most this many independent points: without the cap, a frame of 150 points would all but overrule the past.
+MAX_EFFECTIVE_POINTS = 10
 GRAMMAR = "none | filter[:TAU_S] | kalman[:Q]"
 
 
@@ -131,8 +136,10 @@ class _OnlineFilter:
         if sequence != self._sequence:
             self.reset()
             self._sequence = sequence
-        if int(fit.status) != AlignStatus.OK or not float(fit.scale) > 0:
+        if int(fit.status) != AlignStatus.OK:
             return fit
+        if not float(fit.scale) > 0 and self._state is None:
+            return fit  # an inverted fit with nothing to hold: as per-frame GA
         scale, shift = self._step(sequence, float(time_s), fit, z, v)
         self._time = float(time_s)
         return GlobalAlignment(
@@ -149,6 +156,8 @@ class ExponentialFilter(_OnlineFilter):
         super().__init__()
 
     def _step(self, sequence, time_s, fit, z, v):
+        if not float(fit.scale) > 0:  # an inverted fit: hold the state
+            return math.exp(self._state[0]), self._state[1]
         measured = np.array([math.log(float(fit.scale)), float(fit.shift)])
         if self._state is None:
             self._state = measured
@@ -179,20 +188,22 @@ class KalmanFilter(_OnlineFilter):
         residual = v - A @ np.array([float(fit.scale), float(fit.shift)])
         # the frame's own residual variance (n - 2 degrees of freedom), floored so a perfect fit is not absolute
         sigma2 = max(float(residual @ residual) / max(len(z) - 2, 1), (1e-3 * float(np.mean(np.abs(v)))) ** 2)
-        information = A.T @ A / sigma2
+        information = A.T @ A / sigma2 * min(1.0, MAX_EFFECTIVE_POINTS / len(z))
         if self._state is None:
             self._state = np.array([float(fit.scale), float(fit.shift)])
             self._cov = np.linalg.inv(information)
         else:
+            prior_state, prior_cov = self._state.copy(), self._cov.copy()
             dt = self._dt(sequence, time_s)
             s = self._state[0]
             growth = np.diag([(self.q * s) ** 2, (self.q * s * float(np.mean(z))) ** 2]) * dt
             prior_info = np.linalg.inv(self._cov + growth)
             self._cov = np.linalg.inv(prior_info + information)
             self._state = self._cov @ (prior_info @ self._state + A.T @ v / sigma2)
-        scale = float(self._state[0])
-        if not scale > 0:  # a state the points cannot hold: start again from this frame
-            self._state = np.array([float(fit.scale), float(fit.shift)])
-            self._cov = np.linalg.inv(information)
-            scale = float(fit.scale)
-        return scale, float(self._state[1])
+        if not float(self._state[0]) > 0:
+            if float(fit.scale) > 0:  # a state the points cannot hold: start again from this frame
+                self._state = np.array([float(fit.scale), float(fit.shift)])
+                self._cov = np.linalg.inv(information)
+            else:  # an inverted fit the past cannot right: hold the prediction
+                self._state, self._cov = prior_state, prior_cov
+        return float(self._state[0]), float(self._state[1])
