@@ -188,7 +188,8 @@ class KalmanFilter(_OnlineFilter):
         residual = v - A @ np.array([float(fit.scale), float(fit.shift)])
         # the frame's own residual variance (n - 2 degrees of freedom), floored so a perfect fit is not absolute
         sigma2 = max(float(residual @ residual) / max(len(z) - 2, 1), (1e-3 * float(np.mean(np.abs(v)))) ** 2)
-        information = A.T @ A / sigma2 * min(1.0, MAX_EFFECTIVE_POINTS / len(z))
+        weight = min(1.0, MAX_EFFECTIVE_POINTS / len(z)) / sigma2
+        information = A.T @ A * weight
         if self._state is None:
             self._state = np.array([float(fit.scale), float(fit.shift)])
             self._cov = np.linalg.inv(information)
@@ -199,7 +200,7 @@ class KalmanFilter(_OnlineFilter):
             growth = np.diag([(self.q * s) ** 2, (self.q * s * float(np.mean(z))) ** 2]) * dt
             prior_info = np.linalg.inv(self._cov + growth)
             self._cov = np.linalg.inv(prior_info + information)
-            self._state = self._cov @ (prior_info @ self._state + A.T @ v / sigma2)
+            self._state = self._cov @ (prior_info @ self._state + A.T @ v * weight)
         if not float(self._state[0]) > 0:
             if float(fit.scale) > 0:  # a state the points cannot hold: start again from this frame
                 self._state = np.array([float(fit.scale), float(fit.shift)])
