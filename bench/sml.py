@@ -1,9 +1,13 @@
 """SML inference time at 384x288 (batch 1, after warm-up): VI-Depth's released forward (the baseline), our network
-as built, and our prediction path's network (training.inputs.inference_network: BatchNorm folded, channels-last);
-beside MiDaS small (the mono network) at the same size; then the training data path: cached-frame DataLoader
-throughput beside the training step it feeds.
+as built, our prediction path's network (training.inputs.inference_network: BatchNorm folded, channels-last) and
+the same network on ONNX Runtime (training.onnx.OnnxSml, what `--runtime onnx` runs; CPU only); beside MiDaS
+small (the mono network) at the same size; then the training data path: cached-frame DataLoader throughput beside
+the training step it feeds.
 
-    .venv/bin/python bench/sml.py [--repeats 20] [--warmup 5] [--threads 2] [--skip-training]
+    .venv/bin/python bench/sml.py [--repeats 20] [--warmup 5] [--threads N] [--skip-training]
+
+Threads: ``--threads`` or base.threads' default (the CPUs this process may use), for torch and ONNX Runtime
+alike. The last column is each SML's time over the released code's (the issue's goal for ONNX Runtime: <= 0.5x).
 
 The baseline re-implements VI-Depth's ``MidasNet_small_videpth`` forward as released (modules/midas): the encoder
 from gen-efficientnet (``geffnet``, ``exportable=True``, which is what its torch.hub call builds), the MiDaS
@@ -24,6 +28,7 @@ random (timing does not depend on them); MiDaS small gets 3 ImageNet-normalised 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from pathlib import Path
@@ -32,6 +37,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from visynth.base.threads import configure_threads
 from visynth.training.inputs import inference_network
 from visynth.training.mono import midas_small_network
 from visynth.training.sml import ScaleMapLearner
@@ -206,13 +212,20 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
         return run
 
     runs = {"SML, ours as built": call(sml, x, ga_inv), "SML, prediction path": call(fast, x_fast, ga_inv)}
+    if device == "cpu":
+        from visynth.training.onnx import OnnxSml
+
+        runs["SML, ONNX Runtime"] = call(OnnxSml(sml), x, ga_inv)
     if baseline is not None:
         baseline = baseline.to(device)
         runs = {"SML, VI-Depth released": call(baseline, x, ga_inv), **runs}
         if not amp:
             ref, fast_out = runs["SML, VI-Depth released"](), runs["SML, prediction path"]()
             ours_out = runs["SML, ours as built"]()
-            for name, out in (("ours as built", ours_out), ("prediction path", fast_out)):
+            compared = [("ours as built", ours_out), ("prediction path", fast_out)]
+            if "SML, ONNX Runtime" in runs:
+                compared.append(("ONNX Runtime", runs["SML, ONNX Runtime"]()))
+            for name, out in compared:
                 depth_err = float((out[0] - ref[0]).abs().max() / ref[0].abs().max())
                 scale_err = float((out[1] - ref[1]).abs().max() / ref[1].abs().max())
                 print(
@@ -308,11 +321,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--warmup", type=int, default=5)
-    parser.add_argument("--threads", type=int, default=None, help="CPU threads (default: torch's choice)")
+    parser.add_argument(
+        "--threads", type=int, default=None, help="CPU threads (default: the CPUs this process may use)"
+    )
     parser.add_argument("--skip-training", action="store_true", help="only the inference timings")
     args = parser.parse_args(argv)
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    configure_threads(args.threads)
 
     settings = [("cpu", False)]
     if torch.cuda.is_available():
@@ -322,14 +336,20 @@ def main(argv: list[str] | None = None) -> int:
         f"torch {torch.__version__}; CPU threads {torch.get_num_threads()}"
         + (f"; GPU {torch.cuda.get_device_name(0)}" if torch.cuda.is_available() else "; no GPU")
     )
-    print(f"{'device':<12} {'network':<26} {'ms/frame':>10} {'min ms':>8} {'fps':>7} {'vs VI-Depth':>12}")
+    print(f"load average at the start: {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} CPUs")
+    header = (
+        f"{'device':<12} {'network':<26} {'ms/frame':>10} {'min ms':>8} {'fps':>7} {'speed-up':>9} {'time ratio':>11}"
+    )
+    print(header)
     for device, amp in settings:
         rows = bench_device(device, amp, args.warmup, args.repeats)
         name = f"{device}{' fp16' if amp else ' fp32'}"
         reference = next((median for network, median, _ in rows if network == "SML, VI-Depth released"), None)
         for network, median, fastest in rows:
-            versus = f"{reference / median:>11.2f}x" if reference and network.startswith("SML") else ""
-            print(f"{name:<12} {network:<26} {median:>10.2f} {fastest:>8.2f} {1000.0 / median:>7.1f} {versus:>12}")
+            sml_row = reference and network.startswith("SML")
+            versus = f"{reference / median:>8.2f}x {median / reference:>10.2f}x" if sml_row else ""
+            print(f"{name:<12} {network:<26} {median:>10.2f} {fastest:>8.2f} {1000.0 / median:>7.1f} {versus:>20}")
+    print(f"load average at the end: {', '.join(f'{v:.1f}' for v in os.getloadavg())}")
     if not args.skip_training:
         print()
         bench_training("cuda" if torch.cuda.is_available() else "cpu")

@@ -10,7 +10,8 @@ from __future__ import annotations
 import argparse
 
 from visynth.base.cli import add_command, add_command_group, add_quiet_argument, add_seed_argument, add_workers_argument
-from visynth.training.cli import add_mono_argument, add_network_size_argument
+from visynth.base.threads import add_threads_argument
+from visynth.training.cli import add_mono_argument, add_network_size_argument, add_runtime_argument
 
 
 def register(sub) -> None:
@@ -65,6 +66,7 @@ def _register_demo(sub) -> None:
     add_mono_argument(p)
     add_workers_argument(p, "sequences rendered at once (default: half the cores)")
     add_seed_argument(p, "root seed of data, training and evaluation (default 0)", default=0)
+    add_threads_argument(p)
     add_quiet_argument(p, "no progress bars")
 
 
@@ -130,6 +132,8 @@ def _register_eval(sub) -> None:
     )
     add_network_size_argument(p)
     p.add_argument("--device", default="auto", help="auto | cpu | cuda")
+    add_runtime_argument(p)
+    add_threads_argument(p)
     add_seed_argument(p, "root seed for drawn sparse points and the stand-in", default=0)
     p.add_argument(
         "--save-predictions",
@@ -192,6 +196,7 @@ def _register_eval_mono(sub) -> None:
     _add_max_frames_argument(p)
     p.add_argument("--figures", type=int, default=4, help="frames drawn in figures/mono.png (0: none)")
     p.add_argument("--device", default="cpu", help="cpu | cuda")
+    add_threads_argument(p)
     add_quiet_argument(p)
     _add_out_argument(p)
 
@@ -233,6 +238,7 @@ def _register_study(sub) -> None:
         s = add_command(studies, name, study_command, help, description)
         s.add_argument("--config", required=True, help=f"YAML study config (see eval.studies.{config_class})")
         s.add_argument("--out", default=None, help="output folder (overrides the config's out)")
+        add_threads_argument(s)
         add_quiet_argument(s, help=None)
 
 
@@ -267,7 +273,7 @@ def _register_bench(sub) -> None:
     b.add_argument("--points", type=int, default=150, help="sparse points (default 150, as the paper)")
     b.add_argument("--midas-weights", default=None, help="midas_v21_small_256.pt (default: random weights)")
     b.add_argument("--sml-checkpoint", default=None, help="an SML checkpoint (default: random weights)")
-    b.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    add_threads_argument(b)
 
 
 def bench_pipeline_command(args) -> int:
@@ -282,12 +288,6 @@ def bench_pipeline_command(args) -> int:
 
     if args.device not in ("auto", "cpu", "cuda"):
         raise InputError(f"--device must be auto, cpu or cuda, got {args.device!r}")
-    if args.threads is not None:
-        import torch
-
-        if args.threads < 1:
-            raise InputError(f"--threads must be a positive integer, got {args.threads}")
-        torch.set_num_threads(args.threads)
     config = BenchConfig(**flag_values(BenchConfig, args))  # no --seed: the config's default
     devices = default_devices() if args.device == "auto" else [args.device]
     print(format_report(run_bench(config, devices), config))

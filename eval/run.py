@@ -265,6 +265,7 @@ class EvalConfig:
     norm: Any = None  # training.inputs.NormStats overriding the checkpoint's
     save_predictions: bool = False
     network_size: NetworkSize = NetworkSize()  # the SML's scale (default: the checkpoint's training scale)
+    runtime: str = "torch"  # what runs the SML: torch | onnx (training.onnx)
 
     def __post_init__(self) -> None:
         if self.checkpoint is not None and not Path(self.checkpoint).is_file():
@@ -275,6 +276,9 @@ class EvalConfig:
             raise InputError(f"--figures must be an integer >= 0, got {self.figures!r}")
         if self.device not in ("auto", "cpu", "cuda"):
             raise InputError(f"--device must be auto, cpu or cuda, got {self.device!r}")
+        from visynth.training.onnx import check_runtime
+
+        check_runtime(self.runtime, self.device if self.runtime == "torch" else "cpu")
 
 
 def resolve_device(device: str) -> str:
@@ -396,9 +400,10 @@ def run_eval(config: EvalConfig, progress: bool = True) -> EvalResult:
         sml = SmlPredictor(
             config.checkpoint,
             prediction_range=DepthRange(protocol.min_pred_m, protocol.max_pred_m),
-            device=device,
+            device="cpu" if config.runtime == "onnx" else device,  # ONNX Runtime runs the SML on the CPU
             norm=config.norm,
             network_size=config.network_size,
+            runtime=config.runtime,
         )
     estimator = mono.build(device)
     depth_model = paper_depth_model(estimator, depth_model)

@@ -362,6 +362,34 @@ def _run_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_view(sub) -> None:
+    p = add_command(
+        sub,
+        "view",
+        _run_view,
+        help="a sequence as a rerun recording (.rrd), or in a spawned rerun viewer",
+        description="RGB, depth and instance ids per frame, every sparse set as points coloured by depth, the "
+        "camera trajectory and frustum, the IMU plots and any VIO trajectory beside the ground truth "
+        "(docs/formats.md#rerun-recording-visynth-view).",
+    )
+    add_sequence_argument(p, "a sequence folder")
+    p.add_argument("--out", type=Path, help="the recording to write (FILE.rrd); open it with `rerun FILE.rrd`")
+    p.add_argument("--spawn", action="store_true", help="also open rerun's viewer (needs a display)")
+    p.add_argument("--every", type=int, default=1, help="log the images of every N-th frame (default 1: all)")
+
+
+def _run_view(args: argparse.Namespace) -> int:
+    from visynth.sim.view import write_view
+
+    s = write_view(args.sequence, args.out, spawn=args.spawn, every=args.every)
+    where = f"wrote {s.path}" if s.path else "sent to the viewer"
+    print(
+        f"{where}: {s.frames_logged} frames, sparse sets {', '.join(s.sparse_sets) or 'none'}, "
+        f"VIO runs {', '.join(s.vio_runs) or 'none'}, {s.imu_samples} IMU samples"
+    )
+    return 0
+
+
 def register(sub, imu_commands) -> None:
     """sim's commands; ``imu_commands`` is the ``imu`` command's subparsers (from imu_synth.cli), to which the
     sequence-level ``imu synth`` and ``imu check`` are added."""
@@ -370,3 +398,4 @@ def register(sub, imu_commands) -> None:
     _add_imu(imu_commands)
     _add_sparsify(sub)
     _add_export(sub)
+    _add_view(sub)

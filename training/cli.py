@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from visynth.base.cli import add_command
+from visynth.base.threads import add_threads_argument
 
 # The --mono grammar (training.mono.MONO_KINDS; written out here so that building the parser imports no torch).
 MONO_HELP = (
@@ -29,10 +30,21 @@ def add_network_size_argument(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_runtime_argument(p: argparse.ArgumentParser) -> None:
+    """``--runtime`` (training.onnx.RUNTIMES), for every command that runs a trained SML."""
+    p.add_argument(
+        "--runtime",
+        default="torch",
+        help="what runs the SML: torch (default) | onnx (ONNX Runtime on the CPU, the network exported as "
+        "`visynth export-model` does)",
+    )
+
+
 def register(sub) -> None:
     _add_train(sub)
     _add_train_mono(sub)
     _add_infer(sub)
+    _add_export_model(sub)
 
 
 def _add_train(sub) -> None:
@@ -49,6 +61,7 @@ def _add_train(sub) -> None:
     p.add_argument(
         "--precompute-only", action="store_true", help="build the cache and stop (do this before a long multi-node run)"
     )
+    add_threads_argument(p)
 
 
 def _add_config_and_resume_arguments(p: argparse.ArgumentParser, config_help: str) -> None:
@@ -107,6 +120,7 @@ def _add_train_mono(sub) -> None:
         "training/configs/mono*.yaml and docs/mono.md.",
     )
     _add_config_and_resume_arguments(p, "train-mono config YAML (training/configs/mono.yaml ...)")
+    add_threads_argument(p)
 
 
 def _run_train_mono(args: argparse.Namespace) -> int:
@@ -143,6 +157,8 @@ def _add_infer(sub) -> None:
     p.add_argument("--valid-range", help="MIN,MAX metres for sparse points (default: the checkpoint's)")
     add_network_size_argument(p)
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    add_runtime_argument(p)
+    add_threads_argument(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
 
 
@@ -179,4 +195,35 @@ def _run_infer(args: argparse.Namespace) -> int:
     ):
         if path is not None:
             print(f"wrote {path}")
+    return 0
+
+
+def _add_export_model(sub) -> None:
+    from visynth.training.onnx import OPSET
+
+    p = add_command(
+        sub,
+        "export-model",
+        _run_export_model,
+        help="write an SML checkpoint or train-mono network as ONNX (dynamic height and width)",
+        description=f"Export the network of CKPT to ONNX (opset {OPSET}, batch, height and width dynamic; height "
+        "and width multiples of 32) with the checkpoint's settings in its metadata, and check that ONNX Runtime "
+        "gives torch's outputs to 1e-4 relative. See docs/training.md#onnx.",
+    )
+    p.add_argument("checkpoint", type=Path, metavar="CKPT", help="an SML checkpoint, or a `visynth train-mono` one")
+    p.add_argument("--out", type=Path, required=True, help="the .onnx file to write")
+    p.add_argument("--opset", type=int, default=OPSET, help=f"ONNX opset (default {OPSET})")
+    add_threads_argument(p)
+
+
+def _run_export_model(args: argparse.Namespace) -> int:
+    _check_files(("checkpoint", args.checkpoint))
+    from visynth.training.onnx import export_model
+
+    result = export_model(args.checkpoint, args.out, opset=args.opset)
+    print(f"wrote {result.path} ({result.kind}, opset {result.opset}, inputs {', '.join(result.inputs)})")
+    print(
+        f"  ONNX Runtime vs torch at {result.check_size[0]}x{result.check_size[1]}: "
+        f"max relative error {result.max_rel_error:.2e}"
+    )
     return 0

@@ -219,6 +219,7 @@ def infer(
     valid_range: str | None = None,
     network_size: str | None = None,
     device: str = "cpu",
+    runtime: str = "torch",
 ) -> InferResult:
     from visynth.sim.formats.void import read_validity_png
     from visynth.sim.sequence import write_npy, write_png
@@ -235,6 +236,7 @@ def infer(
         device=device,
         norm=NormStats.parse(norm) if norm is not None else None,
         network_size=NetworkSize.parse(network_size),
+        runtime=runtime,
     )
     prediction = predictor.prediction_range
     if valid_range is not None:

@@ -276,6 +276,7 @@ class SmlPredictor:
     ``normalized_inputs`` as in training, run, and brought back to the frame's size: depth bicubic (as VI-Depth
     does) then clamped to the prediction range again, since bicubic interpolation can overshoot; scales bilinear.
     ``prediction_range`` None: the checkpoint's own depth range. ``norm`` overrides the stored statistics.
+    ``runtime`` "onnx": the network runs on ONNX Runtime (training.onnx.OnnxSml, exported from ``model``).
     """
 
     def __init__(
@@ -286,15 +287,23 @@ class SmlPredictor:
         device: str = "cpu",
         norm: NormStats | None = None,
         network_size: NetworkSize | None = None,
+        runtime: str = "torch",
     ) -> None:
+        from visynth.training.onnx import check_runtime
         from visynth.training.sml import load_checkpoint, read_checkpoint
 
+        self.runtime = check_runtime(runtime, device)
         path = Path(checkpoint)
         hyper = read_checkpoint(path).get("hyper_parameters") or {}
         hyper = hyper if isinstance(hyper, dict) else {}
         depth_range = None if prediction_range is None else (prediction_range.min_depth, prediction_range.max_depth)
         self.model = load_checkpoint(path, depth_range=depth_range).to(device).eval()
-        self.network = inference_network(self.model)
+        if self.runtime == "onnx":
+            from visynth.training.onnx import OnnxSml
+
+            self.network = OnnxSml(self.model)
+        else:
+            self.network = inference_network(self.model)
         if self.model.inputs is None:
             raise InputError(
                 f"{path}: the checkpoint's {self.model.in_channels} input channels are not named; "
@@ -345,13 +354,15 @@ class SmlPredictor:
             "native": "native size (--network-size native)",
             "fixed": f"a fixed size (--network-size {self.network_size})",
         }[mode]
-        return f"SML network size {used or 'none yet'}: {why}; train size {trained}"
+        runtime = "; run by ONNX Runtime" if self.runtime == "onnx" else ""
+        return f"SML network size {used or 'none yet'}: {why}; train size {trained}{runtime}"
 
     def scale_record(self) -> dict:
         return {
             "network_size": str(self.network_size),
             "train_size": list(self.train_size) if self.train_size else None,
             "sizes_used": [[h, w, n] for (h, w), n in sorted(self.sizes_used.items())],
+            "runtime": self.runtime,
         }
 
     def predict(self, aligned: AlignedInputs, rgb: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:

@@ -38,6 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if getattr(args, "configure_torch_threads", False):  # a torch-running command (base.threads)
+            from visynth.base.threads import configure_threads
+
+            configure_threads(args.threads)
         return int(args.func(args) or 0)
     except InputError as e:
         print(f"visynth {args.command}: error: {e}", file=sys.stderr)

@@ -1,0 +1,116 @@
+"""The SML and the train-mono network on ONNX Runtime: `visynth export-model` writes a model whose height and
+width are dynamic and whose outputs match torch to 1e-4 relative, and `--runtime onnx` gives `visynth infer`
+torch's depth."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from helpers import run_cli, run_in_process
+from test_training_infer import checkpoint, frame  # noqa: F401  (the fixture)
+
+from visynth.training.onnx import PARITY_RTOL, max_relative_error, read_metadata, session
+
+
+def test_export_model_writes_a_dynamic_sml_that_matches_torch(tmp_path, capsys):
+    from visynth.training.sml import load_checkpoint
+
+    ckpt = checkpoint(tmp_path / "sml.ckpt")
+    r = run_in_process(capsys, "export-model", ckpt, "--out", tmp_path / "sml.onnx", "--threads", "1")
+    assert r.returncode == 0, r.stderr
+    assert "opset 17" in r.stdout and "max relative error" in r.stdout
+    meta = read_metadata(tmp_path / "sml.onnx")
+    assert meta["kind"] == "sml" and meta["opset"] == 17 and meta["normalization"]["ga_mean"] == 0.4
+    assert meta["sml"]["inputs"] == ["ga_depth", "scaffolding"]
+    s = session(tmp_path / "sml.onnx", threads=1)
+    dims = {i.name: i.shape for i in s.get_inputs()}
+    assert dims["inputs"][1] == 2 and all(isinstance(d, str) for k in dims for d in np.array(dims[k])[[0, 2, 3]])
+    model = load_checkpoint(ckpt)
+    rng = torch.Generator().manual_seed(1)
+    for h, w in ((96, 128), (288, 384)):  # neither is the 64x64 the model was traced at
+        x = torch.randn(1, 2, h, w, generator=rng)
+        ga = 0.15 + 0.5 * torch.rand(1, 1, h, w, generator=rng)
+        with torch.inference_mode():
+            want = model(x, ga)
+        got = s.run(["inverse_depth", "scales"], {"inputs": x.numpy(), "ga_inverse_depth": ga.numpy()})
+        assert got[0].shape == (1, 1, h, w)
+        for g, t in zip(got, want):
+            assert max_relative_error(g, t.numpy()) < PARITY_RTOL
+        assert not np.allclose(got[1], 1.0)  # random weights: a real scale map, not the identity
+
+
+def test_export_model_takes_a_train_mono_checkpoint(tmp_path, capsys):
+    from visynth.training.mono import MidasNetConfig, MidasSmall
+
+    torch.manual_seed(0)
+    config = MidasNetConfig()
+    network = MidasSmall(config).eval()
+    path = tmp_path / "mono.ckpt"
+    torch.save(
+        {
+            "state_dict": {f"model.{k}": v for k, v in network.state_dict().items()},
+            "hyper_parameters": {"mono": {"network": config.to_dict()}},
+        },
+        path,
+    )
+    r = run_in_process(capsys, "export-model", path, "--out", tmp_path / "mono.onnx")
+    assert r.returncode == 0, r.stderr
+    assert read_metadata(tmp_path / "mono.onnx")["kind"] == "mono"
+    x = torch.randn(1, 3, 128, 160)
+    with torch.inference_mode():
+        want = network(x).numpy()
+    (got,) = session(tmp_path / "mono.onnx").run(["inverse_depth"], {"image": x.numpy()})
+    assert got.shape == (1, 128, 160) and max_relative_error(got, want, peak=True) < PARITY_RTOL
+    assert np.max(want) > 0.01  # not an all-zero map
+
+
+def test_infer_with_onnx_runtime_gives_torchs_depth(frame, tmp_path, capsys):  # noqa: F811
+    import json
+
+    ckpt = checkpoint(tmp_path / "sml.ckpt")
+    root = frame["root"]
+    depths = {}
+    for runtime in ("torch", "onnx"):
+        out = tmp_path / runtime
+        args = ["infer", "--checkpoint", ckpt, "--image", root / "frame.png", "--sparse", root / "sparse.png"]
+        args += ["--gt-depth", root / "gt.npy", "--runtime", runtime, "--threads", "1", "--out", out]
+        r = run_in_process(capsys, *args)
+        assert r.returncode == 0, r.stderr
+        depths[runtime] = np.load(out / "frame_depth.npy")
+        result = json.loads((out / "frame_result.json").read_text())
+        assert result["network"]["runtime"] == runtime
+    assert max_relative_error(depths["onnx"], depths["torch"]) < PARITY_RTOL
+    assert "ONNX Runtime" in r.stdout
+
+
+def test_bad_input_ends_in_one_message_and_status_2(frame, tmp_path, capsys):  # noqa: F811
+    ckpt = checkpoint(tmp_path / "sml.ckpt")
+    root = frame["root"]
+    r = run_cli("export-model", tmp_path / "missing.ckpt", "--out", tmp_path / "m.onnx")
+    assert r.returncode == 2 and "missing.ckpt: checkpoint not found" in r.stderr and "Traceback" not in r.stderr
+    for args, words in (
+        (["export-model", ckpt, "--out", tmp_path / "m.txt"], "ending in .onnx"),
+        (["export-model", ckpt, "--out", tmp_path / "m.onnx", "--opset", "5"], "--opset 5"),
+        (["export-model", root / "gt.npy", "--out", tmp_path / "m.onnx"], "gt.npy"),
+        (["export-model", ckpt, "--out", tmp_path / "m.onnx", "--threads", "0"], "--threads must be a positive"),
+        (
+            ["infer", "--checkpoint", ckpt, "--image", root / "frame.png", "--sparse", root / "sparse.png"]
+            + ["--gt-depth", root / "gt.npy", "--runtime", "tensorrt", "--out", tmp_path / "o"],
+            "--runtime 'tensorrt' is unknown",
+        ),
+    ):
+        r = run_in_process(capsys, *args)
+        assert r.returncode == 2 and words in r.stderr and r.stderr.count("\n") == 1, (args, r.stderr)
+    assert not Path(tmp_path / "m.onnx").exists() and not (tmp_path / "o").exists()
+
+
+def test_eval_refuses_onnx_on_cuda():
+    from visynth.base.errors import InputError
+    from visynth.training.onnx import check_runtime
+
+    with pytest.raises(InputError, match="--runtime onnx runs on the CPU"):
+        check_runtime("onnx", "cuda")
+    assert check_runtime("onnx", "cpu") == "onnx" and check_runtime("torch", "cuda") == "torch"

@@ -1,0 +1,206 @@
+"""The SML (and a `visynth train-mono` network) as ONNX, and ONNX Runtime as the SML's second runtime.
+
+``visynth export-model CKPT --out model.onnx`` writes the network with opset :data:`OPSET`, the batch, height
+and width dynamic (height and width multiples of 32, the encoder's stride), the checkpoint's settings in the
+model's metadata (``visynth.*`` keys), and checks ONNX Runtime against torch at a size other than the one it
+was traced at. The exporter is torch's TorchScript-based one (``torch.onnx.export(dynamo=False)``): the
+network is a plain feed-forward graph, its upsampling is by a fixed factor, and that exporter writes it in
+seconds, where the torch.export-based one took minutes on the 2-core CPUs here.
+
+* SML: inputs ``inputs`` (B x C x H x W, the normalised stacked channels) and ``ga_inverse_depth``
+  (B x 1 x H x W); outputs ``inverse_depth`` and ``scales`` (B x 1 x H x W), the clamp included.
+* train-mono network: input ``image`` (B x 3 x H x W, ImageNet-normalised RGB); output ``inverse_depth``
+  (B x H x W, relative).
+
+``--runtime onnx`` in ``visynth infer`` and ``visynth eval`` (training.inputs.SmlPredictor) exports the
+checkpoint's network the same way in memory and runs it with ONNX Runtime's CPU provider, with as many
+intra-op threads as torch has (base.threads).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_path
+
+OPSET = 17
+RUNTIMES = ("torch", "onnx")
+PARITY_RTOL = 1e-4  # ONNX Runtime against torch: elementwise relative (SML), relative to the peak (mono)
+_CHECK_FLOOR = 1e-6  # denominators below this (a scale clamped to 0) are compared absolutely
+SML_NAMES = (("inputs", "ga_inverse_depth"), ("inverse_depth", "scales"))
+MONO_NAMES = (("image",), ("inverse_depth",))
+
+
+def check_runtime(runtime: str, device: str = "cpu") -> str:
+    if runtime not in RUNTIMES:
+        raise InputError(f"--runtime {runtime!r} is unknown; expected one of {', '.join(RUNTIMES)}")
+    if runtime == "onnx" and device not in ("cpu", "auto"):
+        raise InputError(f"--runtime onnx runs on the CPU (ONNX Runtime's CPU provider); got --device {device}")
+    return runtime
+
+
+def _dynamic_axes(names: tuple[tuple[str, ...], tuple[str, ...]], mono: bool) -> dict:
+    axes = {n: {0: "batch", 2: "height", 3: "width"} for n in names[0]}
+    for n in names[1]:
+        axes[n] = {0: "batch", 1: "height", 2: "width"} if mono else {0: "batch", 2: "height", 3: "width"}
+    return axes
+
+
+def onnx_bytes(network, example: tuple, names: tuple[tuple[str, ...], tuple[str, ...]], opset: int = OPSET) -> bytes:
+    """``network`` (eval mode) traced on ``example`` and written as an ONNX model, batch/height/width dynamic."""
+    import warnings
+
+    import torch
+
+    if not isinstance(opset, int) or not 11 <= opset <= 20:
+        raise InputError(f"--opset {opset!r}: expected an ONNX opset between 11 and 20 (default {OPSET})")
+    buffer = io.BytesIO()
+    with warnings.catch_warnings(), torch.inference_mode(False), torch.no_grad():
+        # The tracer warns about the shape checks it evaluates once; the sizes they guard stay multiples of 32.
+        warnings.simplefilter("ignore")
+        torch.onnx.export(
+            network,
+            example,
+            buffer,
+            dynamo=False,
+            opset_version=opset,
+            input_names=list(names[0]),
+            output_names=list(names[1]),
+            dynamic_axes=_dynamic_axes(names, mono=len(names[0]) == 1),
+        )
+    return buffer.getvalue()
+
+
+def session(model: bytes | str | Path, threads: int | None = None):
+    """An ONNX Runtime CPU session with ``threads`` intra-op threads (default: torch's count) and one inter-op."""
+    import onnxruntime as ort
+    import torch
+
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = int(threads or torch.get_num_threads())
+    options.inter_op_num_threads = 1
+    options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    source = model if isinstance(model, bytes) else str(model)
+    return ort.InferenceSession(source, options, providers=["CPUExecutionProvider"])
+
+
+class OnnxSml:
+    """An SML network run by ONNX Runtime, called like the torch one: ``(x, ga_inv) -> (inverse, scales)``,
+    torch tensors in and out (so training.inputs.SmlPredictor runs either)."""
+
+    def __init__(self, model, opset: int = OPSET, threads: int | None = None):
+        import torch
+
+        example = (torch.zeros(1, model.in_channels, 64, 64), torch.ones(1, 1, 64, 64))
+        self.model_bytes = onnx_bytes(model.eval(), example, SML_NAMES, opset)
+        self.session = session(self.model_bytes, threads)
+
+    def __call__(self, x, ga_inv):
+        import torch
+
+        feeds = {
+            "inputs": np.ascontiguousarray(x.detach().cpu().float().contiguous().numpy()),
+            "ga_inverse_depth": np.ascontiguousarray(ga_inv.detach().cpu().float().numpy()),
+        }
+        inverse, scales = self.session.run(list(SML_NAMES[1]), feeds)
+        return torch.from_numpy(inverse), torch.from_numpy(scales)
+
+
+def max_relative_error(got: np.ndarray, want: np.ndarray, peak: bool = False) -> float:
+    """max |got - want| / max(|want|, 1e-6), elementwise; with ``peak``, max |got - want| / max |want| (for the
+    mono network, whose ReLU output is exactly 0 over most of a random network's map, where an elementwise
+    ratio measures nothing but float noise over zero)."""
+    got, want = np.asarray(got, np.float64), np.asarray(want, np.float64)
+    if peak:
+        return float(np.max(np.abs(got - want)) / max(float(np.max(np.abs(want))), _CHECK_FLOOR))
+    return float(np.max(np.abs(got - want) / np.maximum(np.abs(want), _CHECK_FLOOR)))
+
+
+@dataclass(frozen=True)
+class ExportedModel:
+    path: Path
+    kind: str  # "sml" | "mono"
+    opset: int
+    inputs: tuple[str, ...]
+    check_size: tuple[int, int]
+    max_rel_error: float
+
+
+def _load_network(checkpoint: Path):
+    """(kind, network in eval mode, metadata) of an SML or `visynth train-mono` checkpoint."""
+    from visynth.training.sml import load_checkpoint, read_checkpoint
+
+    raw = read_checkpoint(checkpoint)
+    hyper = raw.get("hyper_parameters") if isinstance(raw, dict) else None
+    hyper = hyper if isinstance(hyper, dict) else {}
+    if isinstance(hyper.get("mono"), dict):
+        from visynth.training.mono import load_visynth_mono
+
+        network, saved = load_visynth_mono(checkpoint)
+        return "mono", network, {"mono": saved}
+    model = load_checkpoint(checkpoint)  # an InputError names what is wrong with a file that is neither
+    meta = {"sml": model.config()}
+    if hyper.get("normalization") is not None:
+        meta["normalization"] = hyper["normalization"]
+    if isinstance(hyper.get("data"), dict):
+        meta["data"] = hyper["data"]
+    return "sml", model, meta
+
+
+def export_model(checkpoint: str | Path, out: str | Path, opset: int = OPSET, check_size=(160, 224)) -> ExportedModel:
+    """Write ``checkpoint``'s network to ``out`` as ONNX and check ONNX Runtime against torch (raises
+    InputError past :data:`PARITY_RTOL`)."""
+    import onnx
+    import torch
+
+    checkpoint, out = Path(checkpoint), Path(out)
+    if out.suffix != ".onnx":
+        raise InputError(f"--out {out}: expected a file name ending in .onnx")
+    kind, network, meta = _load_network(checkpoint)
+    names = SML_NAMES if kind == "sml" else MONO_NAMES
+    channels = network.in_channels if kind == "sml" else 3
+    example = (torch.zeros(1, channels, 64, 64),) + ((torch.ones(1, 1, 64, 64),) if kind == "sml" else ())
+    model_bytes = onnx_bytes(network, example, names, opset)
+    proto = onnx.load_from_string(model_bytes)
+    for key, value in {"kind": kind, "checkpoint": checkpoint.name, "opset": opset, **meta}.items():
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = f"visynth.{key}", value if isinstance(value, str) else json.dumps(value)
+    onnx.checker.check_model(proto)
+    # Parity at a size the trace never saw: the height and width really are dynamic.
+    h, w = check_size
+    generator = torch.Generator().manual_seed(0)
+    feeds = [torch.randn(2, channels, h, w, generator=generator)]
+    if kind == "sml":
+        feeds.append(0.2 + torch.rand(2, 1, h, w, generator=generator))
+    with torch.inference_mode():
+        want = network(*feeds)
+    want = [t.numpy() for t in (want if isinstance(want, tuple) else (want,))]
+    got = session(proto.SerializeToString()).run(list(names[1]), {n: t.numpy() for n, t in zip(names[0], feeds)})
+    error = max(max_relative_error(g, wv, peak=kind == "mono") for g, wv in zip(got, want))
+    if not error <= PARITY_RTOL:
+        raise InputError(f"{checkpoint}: ONNX Runtime differs from torch by {error:.2e} relative (> {PARITY_RTOL})")
+    with atomic_path(out) as tmp:
+        onnx.save(proto, str(tmp))
+    return ExportedModel(out, kind, opset, names[0], (h, w), error)
+
+
+def read_metadata(path: str | Path) -> dict:
+    """The ``visynth.*`` metadata of an exported model (JSON values decoded)."""
+    import onnx
+
+    proto = onnx.load(str(path), load_external_data=False)
+    out = {}
+    for entry in proto.metadata_props:
+        if entry.key.startswith("visynth."):
+            try:
+                out[entry.key[len("visynth.") :]] = json.loads(entry.value)
+            except json.JSONDecodeError:
+                out[entry.key[len("visynth.") :]] = entry.value
+    return out
