@@ -210,7 +210,7 @@ def _add_imu(imu) -> None:
 
 def _run_imu_synth(args: argparse.Namespace) -> int:
     from visynth.sim.imu import synthesize
-    from visynth.sim.sequence import read_meta
+    from visynth.sim.sequence.meta import read_meta
 
     # A re-synthesis keeps the recorded rig (extrinsics and time shift) unless a flag changes it.
     meta = read_meta(args.sequence) or {}
@@ -280,12 +280,9 @@ def _run_sparsify(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         report=args.report,
     )
-    ppf = s.get("points_per_frame", {})
-    issues = ", ".join(f"{k}: {v}" for k, v in s.get("frame_issues", {}).items()) or "none"
-    print(
-        f"{args.sequence}/sparse/{name}: {ppf.get('mean', 0):.1f} points per frame "
-        f"(min {ppf.get('min')}, max {ppf.get('max')}); frame issues: {issues}"
-    )
+    from visynth.sim.sparse.stats import describe
+
+    print(f"{args.sequence}/sparse/{name}: {describe(s)}")
     return 0
 
 

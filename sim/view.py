@@ -79,7 +79,7 @@ def write_view(seq_dir: str | Path, out: str | Path | None, spawn: bool = False,
     import rerun as rr
 
     from visynth.sim.formats.tum import read_tum
-    from visynth.sim.sequence import load_sequence
+    from visynth.sim.sequence.reader import load_sequence
     from visynth.sim.sparse.store import read_sparse
 
     if out is None and not spawn:

@@ -13,7 +13,7 @@ from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu
 from visynth.sim.export import export
 from visynth.sim.formats.ros2 import CLOUD_FIELDS, SPARSE_TOPIC, TOPICS, typestore
 from visynth.sim.formats.stamps import EPOCH_OFFSET_NS
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.store import read_sparse
 
 FRAMES, FPS, IMU_RATE = 6, 5.0, 50.0

@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from visynth.sim.export import export
 from visynth.sim.formats.tartanair import SKY_DEPTH_M
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 
 # TartanAir's ned2cam: camera (x right, y down, z forward) from NED body (x forward, y right, z down)
 NED2CAM = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])

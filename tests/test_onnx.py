@@ -43,7 +43,7 @@ def test_export_model_writes_a_dynamic_sml_that_matches_torch(tmp_path, capsys):
 
 
 def test_export_model_takes_a_train_mono_checkpoint(tmp_path, capsys):
-    from visynth.training.mono import MidasNetConfig, MidasSmall
+    from visynth.training.mono.network import MidasNetConfig, MidasSmall
 
     torch.manual_seed(0)
     config = MidasNetConfig()

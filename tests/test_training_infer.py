@@ -16,7 +16,7 @@ import visynth.cli
 from visynth.base.errors import InputError
 from visynth.sim.formats.void import write_depth_png, write_validity_png
 from visynth.training.align import DepthRange, fit_global_alignment, sparse_inverse_depth
-from visynth.training.mono import make_estimator
+from visynth.training.mono.spec import make_estimator
 from visynth.training.sml import ScaleMapLearner, save_checkpoint
 
 REPO = Path(__file__).resolve().parents[1]
@@ -314,7 +314,7 @@ def test_infer_runs_at_the_checkpoints_train_scale_by_default_and_says_so(frame,
 
 def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path):
     from visynth.sim.generate import GenerateConfig, generate
-    from visynth.sim.sequence import depth_path, image_path, seg_path
+    from visynth.sim.sequence.layout import depth_path, image_path, seg_path
 
     seq = tmp_path / "seq"
     generate(
@@ -339,8 +339,7 @@ def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path)
     assert visynth.cli.main([*base, *one_object, "--out", str(tmp_path / "one")]) == 0
     rgb = cv2.cvtColor(cv2.imread(str(image)), cv2.COLOR_BGR2RGB)
     # The stand-in seeds its errors by the frame's name: infer names a sequence's frame as eval does.
-    from visynth.eval.run import open_frames, resolve_sparse
-    from visynth.training.sources import DatasetArg
+    from visynth.training.sources import DatasetArg, open_frames, resolve_sparse
 
     dataset = DatasetArg.parse(f"visynth:{tmp_path}")
     evaluated = next(iter(open_frames(dataset, resolve_sparse(dataset, "uniform:60:gt"), None, 1, seed=0)))

@@ -7,7 +7,7 @@ import pytest
 from helpers import generated, run_cli, run_in_process
 
 from visynth.sim.formats.tum import write_tum
-from visynth.sim.sequence import load_sequence
+from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.store import read_sparse
 
 FRAMES = 4

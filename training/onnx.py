@@ -141,7 +141,7 @@ def _load_network(checkpoint: Path):
     hyper = raw.get("hyper_parameters") if isinstance(raw, dict) else None
     hyper = hyper if isinstance(hyper, dict) else {}
     if isinstance(hyper.get("mono"), dict):
-        from visynth.training.mono import load_visynth_mono
+        from visynth.training.mono.checkpoint import load_visynth_mono
 
         network, saved = load_visynth_mono(checkpoint)
         return "mono", network, {"mono": saved}

@@ -43,7 +43,7 @@ from tqdm import tqdm
 
 from visynth.base.errors import InputError
 from visynth.sim.formats.stamps import stamps_ns
-from visynth.sim.sequence import Sequence
+from visynth.sim.sequence.reader import Sequence
 
 STORAGES = ("mcap", "sqlite3")
 BAG_VERSION = 8

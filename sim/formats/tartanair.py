@@ -31,7 +31,8 @@ from tqdm import tqdm
 
 from visynth.base.io import atomic_path
 from visynth.sim.frames import cv_pose_to_tartanair
-from visynth.sim.sequence import Sequence, depth_path, image_path, seg_path
+from visynth.sim.sequence.layout import depth_path, image_path, seg_path
+from visynth.sim.sequence.reader import Sequence
 
 SKY_DEPTH_M = 10000.0
 TRAJECTORY = Path("Easy") / "P000"
