@@ -21,7 +21,9 @@ entity                              content
                                     (t_cam = t_imu - timeshift_cam_imu), with SeriesLines names x, y, z
 ==================================  ===========================================================================
 
-``--every N`` logs the images of every N-th frame only (poses, trajectories and IMU stay complete).
+The recording opens with a layout of its own (:func:`blueprint`): the 3-D world, RGB with the sparse points,
+depth, instance ids and the IMU plots. ``--every N`` logs the images of every N-th frame only (poses,
+trajectories and IMU stay complete).
 """
 
 from __future__ import annotations
@@ -74,6 +76,30 @@ def _sparse_range(seq_root: Path, name: str, frames: int) -> tuple[float, float]
     return float(np.percentile(values, 2)), float(np.percentile(values, 98))
 
 
+def blueprint(sparse_sets: tuple[str, ...]):
+    """The layout the recording opens with: the 3-D world (trajectories, frustum, depth as points), RGB with the
+    sparse points over it, depth and instance ids beside it, and the IMU plots."""
+    import rerun.blueprint as rrb
+
+    sparse = [f"+ $origin/sparse/{name}" for name in sparse_sets]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="world", name="world: trajectory, camera, depth"),
+            rrb.Vertical(
+                rrb.Spatial2DView(origin=IMAGE, contents=["+ $origin", *sparse], name="RGB + sparse depth"),
+                rrb.Spatial2DView(origin=IMAGE, contents=["+ $origin/depth", *sparse], name="depth"),
+                rrb.Spatial2DView(origin=IMAGE, contents=["+ $origin/instances"], name="instance ids"),
+            ),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="imu/gyro", name="gyro (rad/s)"),
+                rrb.TimeSeriesView(origin="imu/accel", name="accelerometer (m/s²)"),
+            ),
+            column_shares=[2, 2, 1.3],
+        ),
+        collapse_panels=True,
+    )
+
+
 def write_view(seq_dir: str | Path, out: str | Path | None, spawn: bool = False, every: int = 1) -> ViewSummary:
     """Log the sequence to ``out`` (.rrd) and/or a spawned viewer."""
     import rerun as rr
@@ -92,11 +118,12 @@ def write_view(seq_dir: str | Path, out: str | Path | None, spawn: bool = False,
     sparse_sets = tuple(sorted(seq.meta.get("sparse", {})))
     vio_runs = tuple(sorted(p.parent.name for p in (seq.root / "vio").glob("*/trajectory.tum")))
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{APPLICATION_ID}:{seq.root.name}")
+    layout = blueprint(sparse_sets)
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
-        rec.save(str(out))
+        rec.save(str(out), default_blueprint=layout)
     elif spawn:
-        rec.spawn()  # a viewer process of its own, fed as the frames are logged
+        rec.spawn(default_blueprint=layout)  # a viewer process of its own, fed as the frames are logged
     c, K = seq.camera, seq.K
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(
