@@ -142,6 +142,22 @@ def write_view(seq_dir: str | Path, out: str | Path | None, spawn: bool = False,
         props = {k: info[k] for k in ("pattern", "points", "source", "provenance") if k in info}
         rec.log(f"{SPARSE}/{name}", rr.AnyValues(**props), static=True)
         ranges[name] = _sparse_range(seq.root, name, len(seq))
+    # The IMU goes first: it is small, and a viewer streaming the file shows its plots before the images.
+    imu_samples = 0
+    if (seq.root / "imu" / "imu0.csv").is_file():
+        from visynth.imu_synth.formats import read_euroc_imu_csv
+
+        imu = read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")
+        shift = float(seq.meta.get("imu", {}).get("timeshift_cam_imu", 0.0))
+        t_cam = imu.timestamps_s - shift
+        for name, values in (("gyro", imu.gyro), ("accel", imu.accel)):
+            rec.log(f"imu/{name}", rr.SeriesLines(names=["x", "y", "z"]), static=True)
+            rec.send_columns(
+                f"imu/{name}",
+                indexes=[rr.TimeColumn("time", duration=t_cam)],
+                columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)),
+            )
+        imu_samples = len(t_cam)
     logged = 0
     for i in range(len(seq)):
         rec.set_time("frame", sequence=i)
@@ -164,21 +180,6 @@ def write_view(seq_dir: str | Path, out: str | Path | None, spawn: bool = False,
                 rr.Points2D(np.stack([u, v], axis=1) + 0.5, colors=depth_colors(depth[v, u], *ranges[name]), radii=1.5),
             )
         logged += 1
-    imu_samples = 0
-    if (seq.root / "imu" / "imu0.csv").is_file():
-        from visynth.imu_synth.formats import read_euroc_imu_csv
-
-        imu = read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")
-        shift = float(seq.meta.get("imu", {}).get("timeshift_cam_imu", 0.0))
-        t_cam = imu.timestamps_s - shift
-        for name, values in (("gyro", imu.gyro), ("accel", imu.accel)):
-            rec.log(f"imu/{name}", rr.SeriesLines(names=["x", "y", "z"]), static=True)
-            rec.send_columns(
-                f"imu/{name}",
-                indexes=[rr.TimeColumn("time", duration=t_cam)],
-                columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)),
-            )
-        imu_samples = len(t_cam)
     rec.flush()
     rec.disconnect()
     if spawn and out is not None:  # the recording is complete on disk: open it in rerun's viewer
