@@ -110,17 +110,18 @@ def write_view(seq_dir: str | Path, out: str | Path | None, spawn: bool = False,
 
     if out is None and not spawn:
         raise InputError("visynth view needs --out FILE.rrd or --spawn")
-    if out is not None and Path(out).suffix != ".rrd":
-        raise InputError(f"--out {out}: expected a file name ending in .rrd (a rerun recording)")
     if not isinstance(every, int) or every < 1:
         raise InputError(f"--every must be a positive integer, got {every!r}")
     seq = load_sequence(seq_dir)
+    if out is not None:
+        from visynth.base.io import claim_output
+
+        out = claim_output(out, "--out", "file", (".rrd",))
     sparse_sets = tuple(sorted(seq.meta.get("sparse", {})))
     vio_runs = tuple(sorted(p.parent.name for p in (seq.root / "vio").glob("*/trajectory.tum")))
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{APPLICATION_ID}:{seq.root.name}")
     layout = blueprint(sparse_sets)
     if out is not None:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
         rec.save(str(out), default_blueprint=layout)
     elif spawn:
         rec.spawn(default_blueprint=layout)  # a viewer process of its own, fed as the frames are logged

@@ -58,7 +58,7 @@ def onnx_bytes(network, example: tuple, names: tuple[tuple[str, ...], tuple[str,
 
     import torch
 
-    if not isinstance(opset, int) or not 11 <= opset <= 20:
+    if isinstance(opset, bool) or not isinstance(opset, int) or not 11 <= opset <= 20:
         raise InputError(f"--opset {opset!r}: expected an ONNX opset between 11 and 20 (default {OPSET})")
     buffer = io.BytesIO()
     with warnings.catch_warnings(), torch.inference_mode(False), torch.no_grad():
@@ -160,10 +160,11 @@ def export_model(checkpoint: str | Path, out: str | Path, opset: int = OPSET, ch
     import onnx
     import torch
 
+    from visynth.base.io import claim_output
+
     checkpoint, out = Path(checkpoint), Path(out)
-    if out.suffix != ".onnx":
-        raise InputError(f"--out {out}: expected a file name ending in .onnx")
     kind, network, meta = _load_network(checkpoint)
+    out = claim_output(out, "--out", "file", (".onnx",))
     names = SML_NAMES if kind == "sml" else MONO_NAMES
     channels = network.in_channels if kind == "sml" else 3
     example = (torch.zeros(1, channels, 64, 64),) + ((torch.ones(1, 1, 64, 64),) if kind == "sml" else ())

@@ -81,18 +81,6 @@ def intrinsics_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
     return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]], dtype=np.float64)
 
 
-def check_depth_finite(depth_m: np.ndarray, source: str) -> np.ndarray:
-    """Ground truth must be finite and non-negative (0 = no value); anything else means a corrupt file."""
-    if not np.all(np.isfinite(depth_m)):
-        raise InputError(
-            f"{source}: depth holds {int(np.count_nonzero(~np.isfinite(depth_m)))} NaN/inf values "
-            "(expected finite metres, 0 = no value)"
-        )
-    if np.any(depth_m < 0):
-        raise InputError(f"{source}: depth holds negative values (expected metres >= 0, 0 = no value)")
-    return depth_m
-
-
 def read_rgb_image(path) -> np.ndarray:
     """An 8-bit colour image file -> H x W x 3 uint8 RGB (OpenCV reads BGR; flipped here, once)."""
     image = read_image_file(path, "an 8-bit RGB image")

@@ -22,7 +22,8 @@ import scipy.io
 
 from visynth.base.errors import InputError
 from visynth.base.seeding import stream
-from visynth.training.datasets import DepthSample, check_depth_finite, intrinsics_matrix
+from visynth.sim.formats.depth import check_depth_finite
+from visynth.training.datasets import DepthSample, intrinsics_matrix
 from visynth.training.datasets.sparse_protocols import SparseProtocol
 
 # RGB camera intrinsics from the toolbox's camera_params.m (as KBNet's NYU setup copies them).
