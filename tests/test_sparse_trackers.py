@@ -190,7 +190,7 @@ def test_xivo_fast_floor_fills_plain_texture_only_where_strong_corners_run_out()
     frame = faint.copy()
     frame[60:120, 60:140] = np.where(random_texture(80, rng)[:60, :80] > 128, 255, 0)
     image = np.dstack([frame] * 3)
-    strong = XivoTracker(XivoParams(max_features=50, min_track_age=1), None)
+    strong = XivoTracker(XivoParams(max_features=50, min_track_age=1, fast_min_threshold=None), None)
     floored = XivoTracker(XivoParams(max_features=50, min_track_age=1, fast_min_threshold=5), None)
     a, b = strong.track(image).live(), floored.track(image).live()
 

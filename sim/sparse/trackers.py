@@ -6,8 +6,9 @@ points mapped to VINS-Mono's virtual 460 px camera), a min-distance mask (30 px)
 tracks in order of track length, and new Shi–Tomasi corners (quality 0.01) up to 150 features; the
 VINS-Fusion forward-backward check (<= 0.5 px) is optional. Its points spread over the whole image.
 
-``xivo`` mimics the points VOID shipped (XIVO): FAST corners, a small mask, and only tracks that have
-survived several frames are reported, so points cluster on texture and blank walls stay empty.
+``xivo`` mimics the points VOID shipped (XIVO): FAST corners (XIVO's threshold 20, then 10 where those run
+out), a small mask, and only tracks that have survived several frames are reported (the younger ones are listed
+apart, ``TrackedFrame.unreported``), so points cluster on texture and blank walls stay mostly empty.
 
 ``truth`` gives perfect associations: each track is a true 3-D surface point (a pixel of the ground-truth
 depth map back-projected with the true pose) and its pixel in later frames is its exact projection, kept
@@ -131,10 +132,12 @@ class XivoParams(FlowParams):
     max_tracks: int | None = None  # tracks kept alive (None: 3 x max_features), so enough of them mature
     min_track_age: int = 5  # frames a track must survive before it is reported ("converged")
     min_distance_px: float = 5.0  # the small mask
-    fast_threshold: int = 20
+    fast_threshold: int = 20  # XIVO's released VOID config (cfg/void_params.json: FAST 20, non-max suppression)
     # When FAST at fast_threshold leaves fewer free corners than the tracks want, detect again at half the
-    # threshold, down to this floor (None: never), each pass filling only the space still free.
-    fast_min_threshold: int | None = None
+    # threshold, down to this floor (None: never), each pass filling only the space still free. VOID's 500 and
+    # 1500 sets tracked more features than XIVO's config asks for (150-200); FAST-20 finds ~500 a frame in our
+    # rooms (4 s indoors, seeds 0-2: xivo:1500:vio 580 points a frame without the floor).
+    fast_min_threshold: int | None = 10
     fast_nonmax: bool = True
     clahe: bool = False
     clahe_clip_limit: float = 3.0
