@@ -26,8 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from visynth.base.devices import torch_device
 from visynth.base.errors import InputError
-from visynth.base.io import atomic_path, atomic_write
+from visynth.base.io import atomic_path, atomic_write, claim_output
 from visynth.training import align
 from visynth.training.data import depth_range
 from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor, align_and_scaffold
@@ -70,8 +71,8 @@ def parse_intrinsics(text: str | None) -> np.ndarray | None:
 
 def read_depth_file(path: str | os.PathLike, what: str) -> np.ndarray:
     """Metric depth from a .npy (metres) or a VOID 16-bit PNG (metres x 256)."""
+    from visynth.sim.formats.depth import check_depth_finite
     from visynth.sim.formats.void import read_depth_png
-    from visynth.training.datasets import check_depth_finite
 
     path = Path(path)
     if not path.is_file():
@@ -225,26 +226,18 @@ def infer(
     from visynth.training.datasets import read_rgb_image
 
     checkpoint, image, sparse = Path(checkpoint), Path(image), Path(sparse)
+    device = torch_device(device)
+    out = claim_output(out_dir, "--out")
     choice = MonoChoice.parse(mono)
     if choice.name == "simulated" and gt_depth is None:
         raise InputError(
             "--mono simulated is a stand-in made from ground truth: give the frame's depth with --gt-depth"
         )
-    predictor = SmlPredictor(
-        checkpoint,
-        device=device,
-        norm=NormStats.parse(norm) if norm is not None else None,
-        network_size=NetworkSize.parse(network_size),
-    )
-    prediction = predictor.prediction_range
-    if valid_range is not None:
-        valid = depth_range(valid_range.split(","), "--valid-range")
-    elif predictor.trained_with.get("valid_range"):
-        valid = depth_range(predictor.trained_with["valid_range"], f"{checkpoint}: hyper_parameters.data.valid_range")
-    else:
-        valid = _default_valid_range((prediction.min_depth, prediction.max_depth))
+    norm_stats = NormStats.parse(norm) if norm is not None else None
+    size = NetworkSize.parse(network_size)
     K = parse_intrinsics(intrinsics)
-
+    if valid_range is not None:
+        depth_range(valid_range.split(","), "--valid-range")
     rgb = read_rgb_image(image)
     sparse_depth = read_depth_file(sparse, "sparse depth")
     sparse_valid = read_validity_png(validity) if validity is not None else sparse_depth > 0
@@ -261,6 +254,15 @@ def infer(
                 f"{path}: the {name} is {array.shape[1]}x{array.shape[0]}, the image {image} is "
                 f"{rgb.shape[1]}x{rgb.shape[0]}; they must have the same size"
             )
+    # The network last: every file and setting above is checked before the checkpoint is loaded.
+    predictor = SmlPredictor(checkpoint, device=device, norm=norm_stats, network_size=size)
+    prediction = predictor.prediction_range
+    if valid_range is not None:
+        valid = depth_range(valid_range.split(","), "--valid-range")
+    elif predictor.trained_with.get("valid_range"):
+        valid = depth_range(predictor.trained_with["valid_range"], f"{checkpoint}: hyper_parameters.data.valid_range")
+    else:
+        valid = _default_valid_range((prediction.min_depth, prediction.max_depth))
     estimator = choice.build(device)
     mono_inv = estimator.predict(rgb, name=mono_frame_name(image), depth=gt, instances=ids)
     aligned = align_and_scaffold(mono_inv, sparse_depth, sparse_valid, valid, prediction)
@@ -268,8 +270,6 @@ def infer(
     sml_depth = (1.0 / sml_inv).astype(np.float32)
     ga_depth = (1.0 / aligned.ga_inv).astype(np.float32)
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     stem = image.stem
     paths = {
         k: out / f"{stem}_{k}" for k in ("depth.npy", "depth_mm.png", "ga_depth.npy", "picture.png", "result.json")
