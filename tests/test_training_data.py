@@ -15,6 +15,7 @@ import scipy.io
 import torch
 
 from visynth.base.errors import InputError
+from visynth.sim.dataset.manifest import Manifest
 from visynth.sim.formats.void import write_depth_png, write_validity_png
 from visynth.sim.generate import GenerateConfig, generate
 from visynth.sim.sparse.store import read_sparse
@@ -341,7 +342,7 @@ def test_the_same_recipe_and_seed_give_the_same_points_in_training_and_in_eval(s
     # split train and evaluating DIR/train draw the same points.
     built = tmp_path / "built"
     (built / "train").mkdir(parents=True)
-    (built / "manifest.json").write_text("{}")
+    Manifest({}, "x", {"train": []}).save(built)  # (keep_every unset: every frame)
     for seq in sorted(p for p in sequences.iterdir() if p.is_dir()):
         shutil.copytree(seq, built / "train" / seq.name)
     sparse = resolve_sparse(dataset, recipe)
