@@ -24,12 +24,13 @@ from visynth.base.io import atomic_path
 from visynth.sim.formats.tum import write_tum
 from visynth.sim.frames import invert_pose
 from visynth.sim.sparse.depth import DepthContext, DepthSourceSpec, PointDepths, Triangulator
+from visynth.sim.sparse.stats import ERROR_BINS_M
 from visynth.sim.sparse.trackers import TrackedFrame
 from visynth.vio.estimator import State, Vio
 from visynth.vio.inputs import load_inputs
 from visynth.vio.params import VioParams
 
-DEPTH_BINS_M = (0.0, 1.0, 2.0, 4.0, 8.0, np.inf)
+DEPTH_BINS_M = ERROR_BINS_M  # the sparse statistics' depth bins, so the report and stats.json bin alike
 AGE_BINS = (1, 5, 10, 20, 50, np.iinfo(np.int64).max)
 
 
