@@ -20,14 +20,27 @@ T = TypeVar("T")
 
 
 class Registry(Generic[T]):
-    """``kind``: what the names are (it starts the error message, e.g. "renderer")."""
+    """``kind``: what the names are (it starts the error message, e.g. "renderer"). ``plugins``: an entry-point
+    group (``[project.entry-points."<group>"]`` in pyproject.toml) whose entries join the table, by their path,
+    the first time it is read: so a package above the owner is found in any process, whether or not it has been
+    imported there (a spawned worker, a script that imports only the owner)."""
 
-    def __init__(self, kind: str, entries: dict[str, str | T] | None = None):
+    def __init__(self, kind: str, entries: dict[str, str | T] | None = None, plugins: str | None = None):
         self.kind = kind
         self._entries: dict[str, str | T] = {}
         self._loaded: dict[str, T] = {}
+        self._plugins = plugins
         for name, target in (entries or {}).items():
             self.register(name, target)
+
+    def _load_plugins(self) -> None:
+        if self._plugins is None:
+            return
+        group, self._plugins = self._plugins, None  # once
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=group):
+            self.register(ep.name, ep.value)
 
     def register(self, name: str, target: str | T) -> None:
         if name in self._entries and self._entries[name] != target:
@@ -36,6 +49,7 @@ class Registry(Generic[T]):
 
     def check(self, name: str) -> str:
         """``name`` itself, or InputError when it is not registered (nothing is imported)."""
+        self._load_plugins()
         if name not in self._entries:
             raise InputError(f"unknown {self.kind} {name!r}; expected one of {', '.join(self._entries)}")
         return name
@@ -60,16 +74,18 @@ class Registry(Generic[T]):
         return value
 
     def names(self) -> tuple[str, ...]:
+        self._load_plugins()
         return tuple(self._entries)
 
     def __contains__(self, name: object) -> bool:
+        self._load_plugins()
         return name in self._entries
 
     def __iter__(self) -> Iterator[str]:
-        return iter(self._entries)
+        return iter(self.names())
 
     def __len__(self) -> int:
-        return len(self._entries)
+        return len(self.names())
 
     def __repr__(self) -> str:
         return f"Registry({self.kind!r}, {list(self._entries)})"

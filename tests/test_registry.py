@@ -41,3 +41,27 @@ def test_register_from_above_and_twice_is_refused():
     assert table.get("vio") is list and "vio" in table and len(table) == 2
     with pytest.raises(ValueError, match="registered twice"):
         table.register("vio", tuple)
+
+
+def test_an_entry_point_group_joins_the_table_on_first_read(monkeypatch):
+    """A package above the table's owner is found through its entry point, in a process that never imported it."""
+    import importlib.metadata
+    from types import SimpleNamespace
+
+    asked = []
+
+    def entry_points(group):
+        asked.append(group)
+        return [SimpleNamespace(name="json", value="json.decoder:JSONDecoder")]
+
+    monkeypatch.setattr(importlib.metadata, "entry_points", entry_points)
+    table = Registry("codec", {"plain": dict}, plugins="visynth.codecs")
+    assert asked == []  # nothing is read before the table is
+    assert table.names() == ("plain", "json") and asked == ["visynth.codecs"]
+    import json.decoder
+
+    assert table.get("json") is json.decoder.JSONDecoder
+    assert "json" in table and len(table) == 2 and asked == ["visynth.codecs"]  # read once
+    table.register("json", "json.decoder:JSONDecoder")  # the package registering itself too: the same target
+    with pytest.raises(InputError, match=r"^unknown codec 'yaml'; expected one of plain, json$"):
+        table.get("yaml")

@@ -65,9 +65,13 @@ def test_sim_does_not_import_the_vio_which_registers_its_own_source():
         "import sys\n"
         "from visynth.sim.sparse.depth import DEPTH_SOURCES\n"
         "import visynth.sim.sparse, visynth.sim.sparse.store\n"
-        "assert not any(m.startswith('visynth.vio') for m in sys.modules), 'sim imported the vio'\n"
-        "assert 'vio' not in DEPTH_SOURCES\n"
-        "import visynth.vio\n"
+        "from visynth.sim.generate import GenerateConfig\n"
+        "def vio_imported(): return any(m.startswith('visynth.vio') for m in sys.modules)\n"
+        "assert not vio_imported(), 'sim imported the vio'\n"
+        # the VIO's entry point (pyproject.toml) names it in any process, without importing it ...
+        "assert 'vio' in DEPTH_SOURCES and not vio_imported()\n"
+        "GenerateConfig(imu='d435i', sparse=('xivo:150:vio',))\n"
+        # ... until it is used
         "from visynth.vio.params import VioParams\n"
         "assert DEPTH_SOURCES.get('vio').params is VioParams\n"
     )

@@ -3,8 +3,9 @@ its inputs (``vio.inputs``), initialisation (``vio.init``), the ``vio`` sparse-d
 its report (``vio.report``, ``vio.metrics``). It reads sequences through ``sim``'s reader and knows nothing of
 training or evaluation.
 
-Importing the package adds the ``vio`` source to sim's depth-source table (by its path: nothing heavy is
-imported until a ``vio`` set is made), so sim never imports the VIO. The ``visynth`` command imports it.
+The ``vio`` source joins sim's depth-source table by its path (nothing heavy is imported until a ``vio`` set is
+made): through the ``visynth.depth_sources`` entry point (pyproject.toml) in any process, and here when the
+package is imported. So sim never imports the VIO.
 """
 
 from visynth.sim.sparse.depth import DEPTH_SOURCES

@@ -384,14 +384,16 @@ class DepthSourceSpec:
     needs_poses: bool
 
 
-# Packages above sim add their own sources here (the VIO registers "vio" from visynth.vio), so sim never
-# imports them.
+# Packages above sim add their own sources here, so sim never imports them: the VIO declares "vio" in the
+# "visynth.depth_sources" entry-point group (pyproject.toml), found in every process, and registers it when
+# visynth.vio is imported.
 DEPTH_SOURCES: Registry[DepthSourceSpec] = Registry(
     "depth source",
     {
         "gt": DepthSourceSpec(GtDepthParams, GroundTruthDepth, needs_poses=False),
         "triangulated": DepthSourceSpec(TriangulationParams, TriangulatedDepth, needs_poses=True),
     },
+    plugins="visynth.depth_sources",
 )
 
 
