@@ -234,6 +234,18 @@ CASES = [
     ("export-format-unknown", ["export", "{seq}", "--format", "ros9", "--out", "{ws}/e"], "ros9"),
     ("export-out-is-a-file", ["export", "{seq}", "--format", "tum", "--out", "{file}"], "file.txt"),
     ("export-truncated-png", ["export", "{trunc}", "--format", "euroc", "--out", "{ws}/e"], "000004_left.png"),
+    (
+        "export-tartanair-truncated-png",
+        ["export", "{trunc}", "--format", "tartanair", "--out", "{ws}/e"],
+        "000004_left.png",
+    ),
+    ("export-ros2-stamps-back", ["export", "{back}", "--format", "ros2", "--out", "{ws}/e"], "imu0.csv"),
+    ("export-ros2-no-imu", ["export", "{noimu}", "--format", "ros2", "--out", "{ws}/e"], "IMU"),
+    (
+        "export-ros2-storage-unknown",
+        ["export", "{seq}", "--format", "ros2", "--storage", "tape", "--out", "{ws}/e"],
+        "tape",
+    ),
     ("export-no-imu", ["export", "{noimu}", "--format", "euroc", "--out", "{ws}/e"], "IMU"),
     ("export-rosbag-stamps-back", ["export", "{back}", "--format", "rosbag", "--out", "{ws}/e"], "imu0.csv"),
     ("export-void-no-sparse", ["export", "{seq}", "--format", "void", "--out", "{ws}/e"], "--sparse"),

@@ -31,7 +31,8 @@ from tqdm import tqdm
 
 from visynth.base.io import atomic_path
 from visynth.sim.frames import cv_pose_to_tartanair
-from visynth.sim.sequence.layout import depth_path, image_path, seg_path
+from visynth.sim.sequence.codec import check_png_file
+from visynth.sim.sequence.layout import image_path, seg_path
 from visynth.sim.sequence.reader import Sequence
 
 SKY_DEPTH_M = 10000.0
@@ -56,8 +57,9 @@ def export_tartanair(seq: Sequence, out: Path) -> Path:
         seg_written = has_seg
         for i in tqdm(range(len(seq)), desc="tartanair export", unit="frame", disable=None):
             stem = f"{i:06d}"
-            shutil.copyfile(image_path(seq.root, i), root / "image_left" / f"{stem}_left.png")
-            depth = np.load(depth_path(seq.root, i), allow_pickle=False)
+            frame = check_png_file(image_path(seq.root, i), "an 8-bit RGB PNG frame")  # copied as it is: checked
+            shutil.copyfile(frame, root / "image_left" / f"{stem}_left.png")
+            depth = seq.depth(i)  # the sequence's checked depth reader
             np.save(root / "depth_left" / f"{stem}_left_depth.npy", tartanair_depth(depth))
             if seg_written:
                 ids = np.load(seg_path(seq.root, i), allow_pickle=False)

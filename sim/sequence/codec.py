@@ -59,6 +59,25 @@ def read_image_file(path: str | os.PathLike, expected: str) -> np.ndarray:
     return image
 
 
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PNG_END = struct.pack(">I", 0) + b"IEND" + struct.pack(">I", zlib.crc32(b"IEND"))  # the last chunk of every PNG
+
+
+def check_png_file(path: str | os.PathLike, expected: str) -> Path:
+    """A PNG file that is whole (its signature first, its IEND chunk last), checked without decoding it: for a
+    writer that copies frames as they are (an export), so a truncated frame is refused, not copied."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: file not found (expected {expected})")
+    with open(path, "rb") as f:
+        head = f.read(len(PNG_SIGNATURE))
+        f.seek(max(0, path.stat().st_size - len(PNG_END)))
+        tail = f.read()
+    if head != PNG_SIGNATURE or tail != PNG_END:
+        raise InputError(f"{path}: not a complete PNG (truncated or corrupt; expected {expected})")
+    return path
+
+
 def write_npy(path: Path, array: np.ndarray) -> None:
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.save(f, array, allow_pickle=False)
