@@ -117,6 +117,15 @@ def inputs(tmp_path_factory) -> dict[str, Path]:
         },
         "trainer": {"out_dir": str(root / "never" / "run"), "max_steps": 1, "accelerator": "cpu", "devices": 1},
     }
+    study = {"dataset": f"visynth:{seq}", "out": str(root / "never" / "study"), "patterns": ["uniform"]}
+    for name, settings in {
+        "study_out_file": {"densities": [20], "out": str(paths["file"])},
+        "study_density_zero": {"densities": [0]},
+        "study_device": {"densities": [20], "device": "tpu9"},
+        "study_checkpoint": {"densities": [20], "checkpoint": str(paths["hello"])},
+    }.items():
+        paths[name] = root / f"{name}.yaml"
+        paths[name].write_text(yaml.safe_dump({**study, **settings}))
     paths["train_ok"].write_text(yaml.safe_dump(train))
     paths["train_batch"].write_text(yaml.safe_dump({**train, "data": {**train["data"], "batch_size": -4}}))
     paths["train_out_file"].write_text(
@@ -377,6 +386,11 @@ CASES = [
     ("bench-device-unknown", ["bench", "pipeline", "--device", "tpu9"], "tpu9"),
     # study / demo
     ("study-config-missing", ["study", "sparsity", "--config", "{ws}/s.yaml"], "s.yaml"),
+    ("study-out-is-a-file", ["study", "sparsity", "--config", "{study_out_file}"], "file.txt"),
+    ("study-density-zero", ["study", "sparsity", "--config", "{study_density_zero}"], "densities"),
+    ("study-device-unknown", ["study", "sparsity", "--config", "{study_device}"], "tpu9"),
+    ("study-not-a-checkpoint", ["study", "sparsity", "--config", "{study_checkpoint}"], "hello.ckpt"),
+    ("study-out-flag-is-a-file", ["study", "sparsity", "--config", "{study_device}", "--out", "{file}"], "file.txt"),
     ("study-config-empty", ["study", "transfer", "--config", "{empty}"], "empty.yaml"),
     ("demo-out-is-a-file", ["demo", "--out", "{file}", "--profile", "tiny"], "file.txt"),
     ("demo-quick-and-profile", ["demo", "--quick", "--profile", "full", "--out", "{ws}/demo"], "--profile"),
