@@ -213,7 +213,8 @@ def test_verify_finds_broken_files(reference, tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"{r0.id}: checksum mismatch: {r0.id}/depth_left/000001_left_depth.npy" in err
     assert f"{r1.id}: missing files: {r1.id}/image_left/000002_left.png" in err
-    assert "image_left holds 2 frames, expected 3" in err
+    # Only the lists that hold something: no empty "extra )" after the missing frame.
+    assert "image_left holds 2 frames, expected 3 (missing 000002_left.png)\n" in err
 
 
 def test_depth_pose_check_fails_on_wrong_geometry(reference, tmp_path):
