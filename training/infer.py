@@ -275,6 +275,7 @@ def infer(
     valid_range: str | None = None,
     network_size: str | None = None,
     device: str = "cpu",
+    runtime: str = "torch",
     temporal_ga: str | None = None,
     ga_state: str | os.PathLike | None = None,
     time: float | None = None,
@@ -282,6 +283,7 @@ def infer(
     from visynth.sim.formats.void import read_validity_png
     from visynth.sim.sequence.codec import write_npy, write_png
     from visynth.training.datasets import read_rgb_image
+    from visynth.training.onnx import check_runtime
 
     checkpoint, image, sparse = Path(checkpoint), Path(image), Path(sparse)
     device = torch_device(device)
@@ -294,6 +296,7 @@ def infer(
         )
     norm_stats = NormStats.parse(norm) if norm is not None else None
     size = NetworkSize.parse(network_size)
+    check_runtime(runtime, device)
     K = parse_intrinsics(intrinsics)
     if valid_range is not None:
         depth_range(valid_range.split(","), "--valid-range")
@@ -314,7 +317,7 @@ def infer(
                 f"{rgb.shape[1]}x{rgb.shape[0]}; they must have the same size"
             )
     # The network last: every file and setting above is checked before the checkpoint is loaded.
-    predictor = SmlPredictor(checkpoint, device=device, norm=norm_stats, network_size=size)
+    predictor = SmlPredictor(checkpoint, device=device, norm=norm_stats, network_size=size, runtime=runtime)
     prediction = predictor.prediction_range
     if valid_range is not None:
         valid = depth_range(valid_range.split(","), "--valid-range")

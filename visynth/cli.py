@@ -55,6 +55,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if getattr(args, "configure_torch_threads", False):  # a torch-running command (base.threads)
+            from visynth.base.threads import configure_threads
+
+            configure_threads(args.threads)
         with undo_claims_on_refusal():
             return int(args.func(args) or 0)
     except InputError as e:
