@@ -32,10 +32,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
+from tqdm import tqdm
 
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path, atomic_write
+from visynth.demo.report import imu_check_figure, save_png, write_report
 from visynth.demo.settings import (
     DEMO_FILE,
     METRICS_FILE,
@@ -46,6 +49,21 @@ from visynth.demo.settings import (
     read_json,
     sequences_of,
 )
+from visynth.eval.protocols import get_protocol
+from visynth.eval.run import EvalConfig, run_eval
+from visynth.imu_synth.allan import allan_deviation, fit_allan, plot_allan
+from visynth.imu_synth.formats import write_euroc_imu_csv
+from visynth.imu_synth.kinematics import MotionSample
+from visynth.imu_synth.params import read_imu_yaml
+from visynth.imu_synth.simulate import simulate_imu
+from visynth.sim.dataset.build import build
+from visynth.sim.dataset.config import load_config
+from visynth.sim.imu import check
+from visynth.sim.sparse.store import sparsify_sequence
+from visynth.training.mono.spec import MonoChoice
+from visynth.training.sources import DatasetArg
+from visynth.training.trainer import load_config as load_train_config
+from visynth.training.trainer import run_training
 
 STAGES = ("data", "sparse", "imu", "train", "eval", "report")
 
@@ -76,9 +94,6 @@ def _write_json(path: Path, value: Any) -> None:
 
 def stage_data(demo: Demo, progress: bool) -> dict:
     """Build the datasets through `visynth dataset build`'s code (it resumes an interrupted build)."""
-    from visynth.sim.dataset.build import build
-    from visynth.sim.dataset.config import load_config
-
     built = {}
     names = ["data"] + (["blender"] if blender_available() else [])
     for name in names:
@@ -103,10 +118,6 @@ def stage_data(demo: Demo, progress: bool) -> dict:
 
 def stage_sparse(demo: Demo, progress: bool) -> dict:
     """Store the profile's sparse sets (`visynth sparsify`'s code; a set already made with the same recipe is kept)."""
-    from tqdm import tqdm
-
-    from visynth.sim.sparse.store import sparsify_sequence
-
     recipes = demo.recipes()
     jobs = [(seq, recipes["vins"]) for seq in sequences_of(demo, "data")]
     jobs += [(seq, recipes[key]) for key in ("xivo", "vio") for seq in sequences_of(demo, "data", "test")]
@@ -123,16 +134,6 @@ def stage_sparse(demo: Demo, progress: bool) -> dict:
 
 def stage_imu(demo: Demo, progress: bool) -> dict:
     """GTSAM preintegration check on one test sequence, and the Allan fit of a still recording of its IMU."""
-    import numpy as np
-    from tqdm import tqdm
-
-    from visynth.demo.report import imu_check_figure, save_png
-    from visynth.imu_synth.allan import allan_deviation, fit_allan, plot_allan
-    from visynth.imu_synth.formats import write_euroc_imu_csv
-    from visynth.imu_synth.params import read_imu_yaml
-    from visynth.imu_synth.simulate import simulate_imu
-    from visynth.sim.imu import check
-
     bar = tqdm(total=4, desc="imu", unit="step", disable=not progress)
     sequence = sequences_of(demo, "data", "test")[0]
     errors = check(sequence)
@@ -187,10 +188,6 @@ class StillCamera:
         self.t_start, self.t_end = 0.0, float(duration)
 
     def evaluate(self, t):
-        import numpy as np
-
-        from visynth.imu_synth.kinematics import MotionSample
-
         n, zeros = len(t), np.zeros((len(t), 3))
         return MotionSample(
             np.asarray(t, float), np.broadcast_to(np.eye(3), (n, 3, 3)), zeros, zeros, zeros, zeros, zeros
@@ -199,8 +196,6 @@ class StillCamera:
 
 def train_config_mapping(demo: Demo) -> dict:
     """The `visynth train` config of the demo: the profile's ``train`` section plus its data and mono."""
-    from visynth.training.mono.spec import MonoChoice
-
     mono = MonoChoice.parse(demo.mono(), demo.config.seed)
     mapping = json.loads(json.dumps(demo.settings["train"]))  # a deep copy
     data = mapping.setdefault("data", {})
@@ -218,11 +213,9 @@ def train_config_mapping(demo: Demo) -> dict:
 
 
 def stage_train(demo: Demo, progress: bool) -> dict:
-    from visynth.training.trainer import load_config, run_training
-
     path = demo.config_file("train")
     atomic_write(path, yaml.safe_dump(train_config_mapping(demo), sort_keys=False))
-    config = load_config(path)
+    config = load_train_config(path)
     # A training killed part-way starts again from scratch: resuming mid-run would draw other batches than an
     # uninterrupted run, and the demo promises the same numbers either way. The cache (atomic) is kept.
     shutil.rmtree(demo.path("train"), ignore_errors=True)
@@ -253,10 +246,6 @@ def stage_train(demo: Demo, progress: bool) -> dict:
 
 def stage_eval(demo: Demo, progress: bool) -> dict:
     """`visynth eval` on every test set; each one's results land in DIR/eval/<set>/ (results.json etc.)."""
-    from visynth.eval.protocols import get_protocol
-    from visynth.eval.run import EvalConfig, run_eval
-    from visynth.training.sources import DatasetArg
-
     checkpoint = demo.path(read_json(_stage_file(demo, "train"), "train stage record")["checkpoint"])
     recipes = demo.recipes()
     done = {}
@@ -365,9 +354,6 @@ def _check_identity(demo: Demo) -> None:
 
 
 def run_demo(config: DemoConfig, progress: bool = True) -> DemoResult:
-    from visynth.demo.report import write_report
-    from visynth.training.mono.spec import MonoChoice
-
     demo = Demo(config, load_profile(config.profile))
     MonoChoice.parse(demo.mono(), config.seed)  # a bad --mono fails before anything is written
     demo.recipes()

@@ -14,12 +14,20 @@ import math
 import re
 from pathlib import Path
 
+import markdown
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 
 from visynth.base.io import atomic_write
 from visynth.demo.settings import read_json, sequences_of
+from visynth.eval.figures import save_figure
 from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
+from visynth.eval.reference_numbers import REFERENCE_ROWS
 from visynth.eval.tables import METRIC_HEADERS
+from visynth.sim.dataset.info import contact_sheet
+from visynth.sim.sequence.reader import load_sequence
+from visynth.sim.sparse.store import read_sparse
 
 DECIMALS = {"mae": 2, "rmse": 2, "imae": 2, "irmse": 2, "iabsrel": 3, "absrel": 3, "delta1": 3}
 # The paper's rows shown beside each test set, by (table, dataset, method, training set); never comparable with a
@@ -43,21 +51,13 @@ def number(value, decimals: int = 2) -> str:
 
 
 def save_png(fig, path: Path, dpi: int = 110) -> Path:
-    from visynth.eval.figures import save_figure
-
     save_figure(fig, path, dpi=dpi)
-    import matplotlib.pyplot as plt
-
     plt.close(fig)
     return path
 
 
 def _figure(*size):
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     return plt.subplots(*size[:2], figsize=size[2], squeeze=False)
 
 
@@ -102,9 +102,6 @@ def training_curves_figure(metrics_csv: Path):
 
 def sparse_overlay_figure(sequence: Path, sets: list[tuple[str, str]]):
     """The middle frame of a sequence with each sparse set's points, coloured by depth."""
-    from visynth.sim.sequence.reader import load_sequence
-    from visynth.sim.sparse.store import read_sparse
-
     seq = load_sequence(sequence)
     k = len(seq) // 2
     rgb = seq[k].rgb
@@ -145,8 +142,6 @@ def ours_row(method: str, summary: dict) -> list[str]:
 
 
 def paper_rows(test_key: str) -> list[list[str]]:
-    from visynth.eval.reference_numbers import REFERENCE_ROWS
-
     table, dataset, points, sparsifier, model, trained = PAPER_ROWS[test_key]
     out = []
     for row in REFERENCE_ROWS:
@@ -304,8 +299,6 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
         lines.append("")
 
     lines += ["## Data", ""]
-    from visynth.sim.dataset.info import contact_sheet
-
     sheet = contact_sheet(demo.dataset_dir("data"), fig_dir / "contact_sheet.png", max_sequences=4)
     figures_line = figure(fig_dir / "contact_sheet.png", "contact sheet")
     lines += [
@@ -436,7 +429,6 @@ _IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
 
 def markdown_to_html(text: str, root: Path, title: str) -> str:
     """report.md as one HTML page, each image inlined as a data URI (no external reference)."""
-    import markdown
 
     def inline(match: re.Match) -> str:
         data = base64.b64encode((root / match.group(2)).read_bytes()).decode()

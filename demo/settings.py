@@ -5,6 +5,8 @@ report both read a run through this module, so the report imports nothing from t
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import importlib.util
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -13,6 +15,7 @@ from typing import Any
 
 from visynth.base.errors import InputError
 from visynth.base.io import read_yaml_mapping
+from visynth.sim.dataset.manifest import load_manifest
 
 PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
 PROFILES = ("full", "quick", "tiny")
@@ -125,8 +128,6 @@ class DemoConfig:
 
     def identity(self, settings: Mapping) -> dict:
         """What the results depend on (workers only change the speed): a changed profile file counts too."""
-        import hashlib
-
         digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
         return {"profile": self.profile, "seed": self.seed, "mono": self.mono, "settings_sha256": digest}
 
@@ -179,8 +180,6 @@ class Demo:
 
 
 def blender_available() -> bool:
-    import importlib.util
-
     return importlib.util.find_spec("bpy") is not None
 
 
@@ -197,8 +196,6 @@ def read_json(path: Path, what: str) -> Any:
 
 
 def sequences_of(demo: Demo, dataset: str, split: str | None = None) -> list[Path]:
-    from visynth.sim.dataset.manifest import load_manifest
-
     root = demo.dataset_dir(dataset)
     manifest = load_manifest(root)
     return [r.path(root) for r in manifest.sequences if r.status == "complete" and (split is None or r.split == split)]

@@ -16,14 +16,26 @@ beside every stage the paper's Jetson AGX Orin numbers (MiDaS-small, 150 points;
 
 from __future__ import annotations
 
+import platform
 import statistics
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
+import torch
+from torch.nn import functional as F
 
 from visynth.base.errors import InputError
+from visynth.base.seeding import stream
 from visynth.eval.reference_numbers import RUNTIME_REFERENCE, RUNTIME_TABLE
+from visynth.training.align import DepthRange, global_align, sparse_inverse_depth
+from visynth.training.inputs import NormStats, inference_network, normalized_inputs, unit_range
+from visynth.training.mono.checkpoint import load_midas_small
+from visynth.training.mono.network import IMAGENET_MEAN, IMAGENET_STD, midas_small_input_size, midas_small_network
+from visynth.training.mono.simulated import SimulatedEstimator
+from visynth.training.scaffold import scaffold, scaffold_reference
+from visynth.training.sml import InputSpec, ScaleMapLearner, load_checkpoint
 
 STAGES = (
     ("depth_inference", "Depth inference (MiDaS-small)"),
@@ -95,9 +107,6 @@ class DeviceTimings:
 def synthetic_frame(height: int, width: int, points: int, seed: int):
     """A floor, a back wall and two boxes (metric planar depth), an RGB image, ``points`` sparse pixels and a
     monocular-like relative inverse depth (the simulated stand-in), all seeded."""
-    from visynth.base.seeding import stream
-    from visynth.training.mono.simulated import SimulatedEstimator
-
     rng = stream(seed, "bench", "pipeline", "frame")
     rows, cols = np.mgrid[0:height, 0:width].astype(np.float64)
     depth = np.full((height, width), 4.0)
@@ -117,10 +126,6 @@ def synthetic_frame(height: int, width: int, points: int, seed: int):
 
 
 def _device_description(device: str) -> str:
-    import platform
-
-    import torch
-
     if device == "cuda":
         return f"{torch.cuda.get_device_name(0)} (torch {torch.__version__}, CUDA {torch.version.cuda})"
     return f"CPU {platform.processor() or platform.machine()}, {torch.get_num_threads()} torch threads"
@@ -128,21 +133,6 @@ def _device_description(device: str) -> str:
 
 def bench_device(device: str, config: BenchConfig) -> DeviceTimings:
     """Time every stage on ``device`` ('cpu' or 'cuda')."""
-    import torch
-    from torch.nn import functional as F
-
-    from visynth.training.align import DepthRange, global_align, sparse_inverse_depth
-    from visynth.training.inputs import NormStats, inference_network, normalized_inputs, unit_range
-    from visynth.training.mono.checkpoint import load_midas_small
-    from visynth.training.mono.network import (
-        IMAGENET_MEAN,
-        IMAGENET_STD,
-        midas_small_input_size,
-        midas_small_network,
-    )
-    from visynth.training.scaffold import scaffold, scaffold_reference
-    from visynth.training.sml import InputSpec, ScaleMapLearner, load_checkpoint
-
     if device == "cuda" and not torch.cuda.is_available():
         raise InputError("bench pipeline: --device cuda, but torch sees no CUDA device")
     torch.manual_seed(config.seed)
@@ -162,8 +152,6 @@ def bench_device(device: str, config: BenchConfig) -> DeviceTimings:
     valid_range, prediction_range = DepthRange(0.2, 5.0), DepthRange(0.1, 8.0)  # VOID's
     stats = NormStats(0.5, 0.3, 0.5, 0.2)  # any finite values cost the same
     net_h, net_w = midas_small_input_size(config.height, config.width)
-    import cv2
-
     image = cv2.resize(rgb.astype(np.float32) / 255.0, (net_w, net_h), interpolation=cv2.INTER_CUBIC)
     image = (image - np.float32(IMAGENET_MEAN)) / np.float32(IMAGENET_STD)
     x_rgb = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1)))[None].to(device)
@@ -231,8 +219,6 @@ def bench_device(device: str, config: BenchConfig) -> DeviceTimings:
 
 
 def default_devices() -> list[str]:
-    import torch
-
     return ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
 
@@ -245,8 +231,6 @@ def format_report(results: list[DeviceTimings], config: BenchConfig) -> str:
     orin, orin_trt = _paper_column("MiDaS-s"), _paper_column("MiDaS-s-TRT")
     headers = ["stage"] + [f"{r.device} mean ms" for r in results] + [f"{r.device} median ms" for r in results]
     headers += ["paper Orin MiDaS-s", "paper Orin MiDaS-s-TRT"]
-    from visynth.training.mono.network import midas_small_input_size
-
     net_h, net_w = midas_small_input_size(config.height, config.width)
     lines = [
         f"visynth bench pipeline: {config.width}x{config.height} frame, {config.points} sparse points, "

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from matplotlib import colormaps, colors, ticker
+from matplotlib.figure import Figure
 
 from visynth.eval.metrics import M_TO_KM
 
@@ -101,9 +103,6 @@ def _robust_max(values: Sequence[np.ndarray], percentile: float, floor: float) -
 
 def pipeline_figure(frames: Sequence[FigureFrame], title: str = ""):
     """A matplotlib Figure with one row per frame in the paper's layout, with colour bars per row."""
-    from matplotlib import colors
-    from matplotlib.figure import Figure
-
     if not frames:
         raise ValueError("pipeline_figure needs at least one frame")
     has_sml = frames[0].has_sml
@@ -194,8 +193,6 @@ def pipeline_figure(frames: Sequence[FigureFrame], title: str = ""):
 
 
 def _cmap(name: str, bad=None):
-    from matplotlib import colormaps
-
     cmap = colormaps[name]
     return cmap.with_extremes(bad=bad) if bad is not None else cmap
 
@@ -217,8 +214,6 @@ def error_vs_density_figure(
 ):
     """``series[pattern][method] = [(points per frame, error), ...]``: one line per pattern and method
     (GA dashed, GA+SML solid), error against density on a log x axis."""
-    from matplotlib.figure import Figure
-
     fig = Figure(figsize=(6.0, 4.0), layout="constrained")
     ax = fig.subplots()
     palette = _palette(len(series))
@@ -236,8 +231,6 @@ def error_vs_density_figure(
                 linestyle="--" if method == "GA only" else "-",
                 label=f"{pattern} · {method}",
             )
-    from matplotlib import ticker
-
     ax.set_xscale("log")
     ax.xaxis.set_major_formatter(ticker.ScalarFormatter())
     ax.xaxis.set_minor_formatter(ticker.NullFormatter())
@@ -254,8 +247,6 @@ def coverage_vs_error_figure(
     points: dict[str, dict[str, list[tuple[float, float]]]], metric_label: str, title: str = ""
 ):
     """``points[pattern][method] = [(hull coverage, error), ...]`` per frame: a scatter, GA hollow, GA+SML filled."""
-    from matplotlib.figure import Figure
-
     fig = Figure(figsize=(6.0, 4.0), layout="constrained")
     ax = fig.subplots()
     palette = _palette(len(points))
@@ -286,7 +277,5 @@ def coverage_vs_error_figure(
 
 
 def _palette(n: int):
-    from matplotlib import colormaps
-
     cmap = colormaps["tab10"]
     return [cmap(i % 10) for i in range(max(n, 1))]

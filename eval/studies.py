@@ -48,23 +48,40 @@ from typing import Any
 
 import numpy as np
 
+from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
+from visynth.base.io import read_yaml_mapping
+from visynth.eval.figures import coverage_vs_error_figure, error_vs_density_figure, save_figure
 from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
 from visynth.eval.protocols import protocol_for
+from visynth.eval.run import (
+    STAND_IN_TAG,
+    EvalConfig,
+    declared_depth_model,
+    evaluate_frames,
+    method_summaries,
+    resolve_device,
+    resolve_sparse,
+    run_eval,
+)
 from visynth.eval.tables import METRIC_HEADERS, Column, Table, metric_columns
+from visynth.sim.sparse.depth import DEPTH_SOURCES
+from visynth.sim.sparse.sparsify import PATTERNS, SAMPLED_PATTERNS, SparsifySpec
+from visynth.training.align import DepthRange
+from visynth.training.datasets.sparse_protocols import PROTOCOLS
+from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor
+from visynth.training.mono.spec import MonoChoice
+from visynth.training.sources import DatasetArg, SourceConfig, frame_groups, with_sparse
+from visynth.training.trainer import CHECKPOINT_DIR, TrainConfig, run_training
 
 PROTOCOL_PATTERNS = ("harris_kmeans",)  # training.datasets.sparse_protocols, drawn per frame
 
 
 def _read_yaml(path: str | os.PathLike) -> dict:
-    from visynth.base.io import read_yaml_mapping
-
     return read_yaml_mapping(path, "study config")
 
 
 def _from_mapping(cls, mapping: Mapping, where: str):
-    from visynth.base.config import dataclass_from_mapping
-
     return dataclass_from_mapping(cls, mapping, where)
 
 
@@ -113,10 +130,6 @@ class SparsityConfig:
     source: str = "config"
 
     def __post_init__(self) -> None:
-        from visynth.sim.sparse.depth import DEPTH_SOURCES
-        from visynth.sim.sparse.sparsify import PATTERNS
-        from visynth.training.inputs import NetworkSize
-
         where = self.source
         object.__setattr__(self, "patterns", _list(self.patterns, f"{where}: patterns"))
         object.__setattr__(self, "densities", _list(self.densities, f"{where}: densities", int))
@@ -172,11 +185,7 @@ class StudyResult:
 
 def _sparse_spec(config: SparsityConfig, combo: Combination):
     if combo.pattern in PROTOCOL_PATTERNS:
-        from visynth.training.datasets.sparse_protocols import PROTOCOLS
-
         return PROTOCOLS[combo.pattern](n_points=combo.points)
-    from visynth.sim.sparse.sparsify import SparsifySpec
-
     return SparsifySpec(
         combo.pattern, combo.points, combo.source, pattern_params=config.pattern_params.get(combo.pattern)
     )
@@ -184,8 +193,6 @@ def _sparse_spec(config: SparsityConfig, combo: Combination):
 
 def combinations(config: SparsityConfig) -> tuple[list[Combination], list[str]]:
     """Every (pattern, density, source) that can exist, and a note for each one skipped."""
-    from visynth.sim.sparse.sparsify import SAMPLED_PATTERNS
-
     kept, skipped = [], []
     for pattern in config.patterns:
         for source in config.sources:
@@ -202,19 +209,6 @@ def combinations(config: SparsityConfig) -> tuple[list[Combination], list[str]]:
 
 def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyResult:
     """Sweep; writes <out>/sparsity.{md,csv,json} and <out>/plots/{error_vs_density,coverage_vs_error}.png."""
-    from visynth.eval.figures import coverage_vs_error_figure, error_vs_density_figure, save_figure
-    from visynth.eval.run import (
-        STAND_IN_TAG,
-        declared_depth_model,
-        evaluate_frames,
-        method_summaries,
-        resolve_device,
-    )
-    from visynth.training.align import DepthRange
-    from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor
-    from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg, frame_groups, with_sparse
-
     dataset = DatasetArg.parse(config.dataset)
     protocol = protocol_for(dataset.kind, config.protocol)
     mono = MonoChoice.parse(config.mono, config.seed)
@@ -401,9 +395,6 @@ def load_transfer_config(path: str | os.PathLike, out: str | None = None) -> Tra
 def training_source(domain: Domain):
     """A training.sources.SourceConfig for a domain: the frames and sparse points `visynth eval` scores it on (a
     recipe runs in memory with the same seeds, so nothing is written into the dataset)."""
-    from visynth.eval.run import resolve_sparse
-    from visynth.training.sources import DatasetArg, SourceConfig
-
     dataset = DatasetArg.parse(domain.dataset)
     split = domain.train_split or ("train" if dataset.kind in ("void", "nyuv2") else None)
     choice = resolve_sparse(dataset, domain.sparse, split)
@@ -417,10 +408,6 @@ def training_source(domain: Domain):
 
 
 def _train_config(config: TransferConfig, domain: Domain, progress: bool):
-    from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg
-    from visynth.training.trainer import TrainConfig
-
     dataset = DatasetArg.parse(domain.dataset)
     protocol = protocol_for(dataset.kind, domain.protocol)
     mono = MonoChoice.parse(config.mono, config.seed)
@@ -445,10 +432,6 @@ def _train_config(config: TransferConfig, domain: Domain, progress: bool):
 def run_transfer_study(config: TransferConfig, progress: bool = True) -> StudyResult:
     """Train on each ``train_on`` domain, evaluate on every domain; writes <out>/transfer.{md,csv,json} and each
     evaluation's own results under <out>/eval/<train>_on_<target>/."""
-    from visynth.eval.run import STAND_IN_TAG, EvalConfig, run_eval
-    from visynth.training.sources import DatasetArg
-    from visynth.training.trainer import CHECKPOINT_DIR, run_training
-
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     targets = []

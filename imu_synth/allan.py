@@ -21,6 +21,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import allantools
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 from scipy.optimize import nnls
 
@@ -62,8 +65,6 @@ def default_taus(n_samples: int, rate_hz: float, per_decade: int = 20) -> np.nda
 
 def allan_deviation(samples: np.ndarray, rate_hz: float, taus: np.ndarray | None = None) -> AllanCurve:
     """Overlapping Allan deviation of each column of ``samples`` (N,) or (N, axes) taken at ``rate_hz``."""
-    import allantools
-
     data = np.asarray(samples, dtype=float)
     if data.ndim == 1:
         data = data[:, None]
@@ -125,11 +126,7 @@ def _fit_relative(design: np.ndarray, variance: np.ndarray, weights: np.ndarray,
 
 def plot_allan(curves: dict[str, tuple[AllanCurve, AllanFit]], path, title: str = "") -> None:
     """One log-log panel per sensor: measured deviation per axis, fitted −1/2 and +1/2 lines, N and K marks."""
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     units = {"gyro": ("rad/s", "rad/s/√Hz", "rad/s²/√Hz"), "accel": ("m/s²", "m/s²/√Hz", "m/s³/√Hz")}
     fig, axes = plt.subplots(1, len(curves), figsize=(6.5 * len(curves), 5), squeeze=False)
     for ax, (name, (curve, fit)) in zip(axes[0], curves.items()):

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from visynth.imu_synth.errors import ImuInputError
 from visynth.imu_synth.params import STANDARD_GRAVITY
@@ -38,8 +39,6 @@ class ImuStates:
     @classmethod
     def from_quaternions(cls, q_world_imu_xyzw, p_world_imu, v_world_imu, gyro_bias, accel_bias) -> "ImuStates":
         """From scipy-order quaternions, e.g. ``imu_synth.formats.read_euroc_groundtruth_csv``'s fields."""
-        from scipy.spatial.transform import Rotation
-
         R = Rotation.from_quat(np.asarray(q_world_imu_xyzw, dtype=float)).as_matrix()
         arrays = (np.asarray(a, dtype=float) for a in (p_world_imu, v_world_imu, gyro_bias, accel_bias))
         return cls(R, *arrays)

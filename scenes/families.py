@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation
 
 from visynth.base.errors import InputError
 from visynth.base.seeding import stream
+from visynth.scenes import rooms, streets
 from visynth.scenes.description import Light, Material, Primitive, Scene, Texture
 
 FAMILIES = ("indoor", "outdoor", "indoor-basic", "outdoor-basic")
@@ -199,8 +200,6 @@ def outdoor_basic(seed: int) -> Scene:
 
 def make_scene(family: str, seed: int, clutter: float = 1.0) -> Scene:
     """``clutter`` scales the small objects of the ``indoor`` and ``outdoor`` worlds (1 = lived-in)."""
-    from visynth.scenes import rooms, streets
-
     if family not in FAMILIES:
         raise InputError(f"scene preset {family!r} is unknown; expected one of {', '.join(FAMILIES)}")
     if not isinstance(seed, (int, np.integer)) or seed < 0:

@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from visynth.base.errors import InputError
 from visynth.scenes.description import TriangleMesh
@@ -22,8 +23,6 @@ def load_mesh(
     scale: float = 1.0,
 ) -> TriangleMesh:
     """Read a mesh file into one TriangleMesh (a multi-part scene file is merged into one mesh)."""
-    import trimesh
-
     path = Path(path)
     if path.suffix.lower() not in FORMATS:
         raise InputError(f"{path}: mesh format {path.suffix!r} not supported; expected one of {', '.join(FORMATS)}")

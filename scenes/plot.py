@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from matplotlib.patches import Polygon, Rectangle
+from scipy.spatial import ConvexHull
 
 from visynth.scenes.description import Scene
 from visynth.scenes.geometry import object_corners
@@ -15,8 +17,6 @@ def material_colour(scene: Scene, name: str) -> np.ndarray:
 
 def draw_top_down(ax, scene: Scene) -> None:
     """Footprints (convex hull of each object's box corners in x-y), lowest first so tall things show."""
-    from matplotlib.patches import Polygon, Rectangle
-    from scipy.spatial import ConvexHull
 
     def top(o) -> float:
         return float(object_corners(o)[:, 2].max())

@@ -25,7 +25,7 @@ import numpy as np
 from visynth.base.errors import InputError
 from visynth.base.seeding import stream
 from visynth.scenes.assets import Asset, Palette, fixtures, furniture, place, small, surfaces_world
-from visynth.scenes.description import Light, Primitive, Scene
+from visynth.scenes.description import Light, Material, Primitive, Scene, Texture
 from visynth.scenes.lighting import blackbody_rgb
 
 WALL_T = 0.12
@@ -607,8 +607,6 @@ def indoor(seed: int, clutter: float = 1.0, room_type: str | None = None) -> Sce
 
 def _artwork(rng, name: str):
     """A picture's content: a photo-like or painted texture in muted colours."""
-    from visynth.scenes.description import Material, Texture
-
     base = np.clip(rng.uniform(0.1, 0.6) * rng.uniform(0.7, 1.3, 3), 0.02, 0.9)
     other = np.clip(base * rng.uniform(0.05, 0.25) * rng.uniform(0.8, 1.2, 3), 0.0, 0.9)  # prints span their range
     kind = str(rng.choice(["collage", "collage", "collage", "print", "marble"]))

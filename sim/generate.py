@@ -9,23 +9,32 @@ re-run.
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
-from visynth.base.io import remove_temp_files
+from visynth.base.io import read_yaml_mapping, remove_temp_files
 from visynth.base.seeding import stream
+from visynth.scenes.description import Material, Texture
 from visynth.scenes.families import FAMILIES, make_scene
 from visynth.scenes.io import save_scene
+from visynth.scenes.mesh import load_mesh
+from visynth.scenes.user_assets import scatter
 from visynth.sim.camera import PinholeCamera
+from visynth.sim.formats.tum import read_tum
+from visynth.sim.imu import synthesize
 from visynth.sim.motion import GENERATORS, MotionSettings, generate_trajectory
+from visynth.sim.realism import RealismSettings, capture
 from visynth.sim.render.base import BACKENDS, QUALITIES, RenderSettings, check_camera, open_renderer
 from visynth.sim.sequence.layout import FORMAT_VERSION
 from visynth.sim.sequence.meta import config_hash, package_versions, read_meta, update_meta, write_meta
 from visynth.sim.sequence.writer import FrameWriter, clear_sequence, frame_done, write_poses
+from visynth.sim.sparse.store import parse_spec, sparsify_sequence
+from visynth.sim.trajectory import fit_spline
 
 
 @dataclass(frozen=True)
@@ -82,8 +91,6 @@ class GenerateConfig:
             raise InputError(f"--scene-seed must be a non-negative integer, got {self.scene_seed!r}")
         object.__setattr__(self, "meshes", tuple(self.meshes))
         object.__setattr__(self, "sparse", tuple(self.sparse))
-        from visynth.sim.sparse.store import parse_spec
-
         names = [parse_spec(s)[0] for s in self.sparse]
         if len(set(names)) != len(names):
             raise InputError(f"--sparse: two specs share a name ({names}); give one a NAME")
@@ -121,8 +128,6 @@ class GenerateConfig:
         )
 
     def realism_settings(self):
-        from visynth.sim.realism import RealismSettings
-
         if not isinstance(self.realism, dict):
             raise InputError("realism must be a mapping of sim.realism.RealismSettings keys")
         return RealismSettings.from_dict({"seed": self.seed, **self.realism}, source="realism")
@@ -140,8 +145,6 @@ class GenerateConfig:
 
     @classmethod
     def from_file(cls, path: str | Path, **overrides) -> "GenerateConfig":
-        from visynth.base.io import read_yaml_mapping
-
         return dataclass_from_mapping(cls, read_yaml_mapping(path, "generate config file"), str(path), **overrides)
 
     @classmethod
@@ -153,16 +156,9 @@ def build_scene(config: GenerateConfig):
     scene_seed = config.seed if config.scene_seed is None else config.scene_seed
     scene = make_scene(config.preset, scene_seed, config.clutter)
     if config.assets:
-        from visynth.scenes.user_assets import scatter
-
         scene, _placed, _skipped = scatter(scene, config.assets, scene_seed)
     if not config.meshes:
         return scene
-    from dataclasses import replace
-
-    from visynth.scenes.description import Material, Texture
-    from visynth.scenes.mesh import load_mesh
-
     lo, hi = np.asarray(scene.free_space[0]), np.asarray(scene.free_space[1])
     rng = stream(scene_seed, "meshes")
     meshes = []
@@ -178,9 +174,6 @@ def build_scene(config: GenerateConfig):
 
 def make_trajectory(config: GenerateConfig, scene):
     if config.trajectory_file:
-        from visynth.sim.formats.tum import read_tum
-        from visynth.sim.trajectory import fit_spline
-
         times, poses = read_tum(config.trajectory_file)
         return fit_spline(times - times[0], poses)  # the sequence clock starts at the file's first pose
     return generate_trajectory(
@@ -190,15 +183,11 @@ def make_trajectory(config: GenerateConfig, scene):
 
 def missing_sparse_sets(out: Path, specs) -> list[str]:
     """The spec strings whose sparse set the sequence's meta.json does not list (yet)."""
-    from visynth.sim.sparse.store import parse_spec
-
     done = (read_meta(out) or {}).get("sparse", {})
     return [text for text in specs if parse_spec(text)[0] not in done]
 
 
 def _make_sparse_sets(out: Path, specs, progress: bool) -> None:
-    from visynth.sim.sparse.store import parse_spec, sparsify_sequence
-
     for text in specs:
         name, pattern, points, source = parse_spec(text)
         sparsify_sequence(out, name, pattern, points, source, progress=progress)
@@ -261,8 +250,6 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
     finally:
         renderer.close()
     if config.imu is not None:
-        from visynth.sim.imu import synthesize
-
         synthesize(out, config.imu, config.imu_rate, config.seed, config.t_cam_imu, config.imu_time_shift)
     update_meta(out, status="complete")
     # Sparse sets are derived from the finished frames (each written atomically); a re-run after a kill
@@ -334,8 +321,6 @@ def _frame_source(renderer, config: GenerateConfig, traj, times: np.ndarray):
     if config.realism is None:
         poses = traj.poses(times)
         return lambda i: renderer.render(poses[i])
-    from visynth.sim.realism import capture
-
     settings = config.realism_settings()
 
     def pose_at(t: float) -> np.ndarray:  # blur / shutter times beyond the path's ends see its end pose
@@ -345,8 +330,6 @@ def _frame_source(renderer, config: GenerateConfig, traj, times: np.ndarray):
 
 
 def _render_frames(render, out: Path, todo: list[int], progress: bool) -> None:
-    from tqdm import tqdm
-
     with FrameWriter(out) as writer:
         for i in tqdm(todo, desc=f"render {out.name}", unit="frame", disable=not progress):
             writer.put(i, render(i))

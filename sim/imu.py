@@ -18,10 +18,15 @@ from scipy.spatial.transform import Rotation
 from visynth.base.errors import InputError
 from visynth.base.io import remove_temp_files
 from visynth.base.seeding import seed_sequence
+from visynth.imu_synth.check import ImuStates, preintegration_errors
 from visynth.imu_synth.errors import ImuInputError
+from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv, write_recording
+from visynth.imu_synth.params import load_imu_params, read_imu_yaml
+from visynth.imu_synth.simulate import simulate_imu
 from visynth.sim.frames import make_pose
 from visynth.sim.sequence.meta import read_meta, update_meta
 from visynth.sim.sequence.reader import load_sequence
+from visynth.sim.trajectory import SplineTrajectory
 
 DEFAULT_T_CAM_IMU = make_pose(Rotation.from_euler("z", 90, degrees=True).as_matrix(), np.array([-0.03, 0.0, -0.01]))
 
@@ -55,10 +60,6 @@ def synthesize(
     time_shift_s: float = 0.0,
 ) -> dict:
     """(Re)write the IMU files of a sequence from its trajectory; returns the meta entry it recorded."""
-    from visynth.imu_synth.formats import write_recording
-    from visynth.imu_synth.params import load_imu_params
-    from visynth.imu_synth.simulate import simulate_imu
-
     seq_dir = Path(seq_dir)
     meta = read_meta(seq_dir)
     if meta is None:
@@ -66,8 +67,6 @@ def synthesize(
     traj_path = seq_dir / "trajectory.json"
     if not traj_path.is_file():
         raise InputError(f"{seq_dir}: the sequence has no trajectory.json, so its IMU cannot be simulated")
-    from visynth.sim.trajectory import SplineTrajectory
-
     traj = SplineTrajectory.load(traj_path)
     params = load_imu_params(preset)
     rate = float(rate_hz) if rate_hz is not None else float(params.update_rate)
@@ -100,10 +99,6 @@ def synthesize(
 
 def check(seq_dir: str | Path):
     """Preintegrate the recorded IMU between consecutive frames with GTSAM; errors against ground truth."""
-    from visynth.imu_synth.check import ImuStates, preintegration_errors
-    from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv
-    from visynth.imu_synth.params import read_imu_yaml
-
     seq = load_sequence(seq_dir)
     if "imu" not in seq.meta:
         raise InputError(f"{seq_dir}: the sequence has no IMU; run `visynth imu synth {seq_dir} --preset P` first")

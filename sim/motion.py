@@ -25,6 +25,7 @@ from scipy.spatial.transform import Rotation
 
 from visynth.base.errors import InputError
 from visynth.base.seeding import stream
+from visynth.scenes.assets import whole
 from visynth.scenes.description import Scene
 from visynth.scenes.geometry import object_corners, signed_distance
 from visynth.sim.frames import look_at
@@ -158,8 +159,6 @@ def _gaze_targets(scene: Scene, corners: list[np.ndarray]) -> tuple[np.ndarray, 
     are: not the floor or ground, not plain surfaces, not self-lit things, not things lying on the floor. An
     object made of parts ("bookcase_3.shelf_0", scenes.assets.whole) counts once, at its whole's centre.
     Empty when the scene has none. ``corners``: each object's (``scenes.geometry.object_corners``)."""
-    from visynth.scenes.assets import whole
-
     lo, hi = np.asarray(scene.free_space[0]), np.asarray(scene.free_space[1])
     limit = 0.25 * float(np.max(hi[:2] - lo[:2]))
     wholes: dict[str, list[np.ndarray]] = {}
@@ -187,8 +186,6 @@ def _line_of_sight(
     """``clear(position, k)``: whether the segment from ``position`` to target ``k`` passes through no other
     thing than target k's own whole. Tested against every object's axis-aligned bounding box (the slab
     method), so it errs towards blocked: a rotated box's bounds are larger than the box."""
-    from visynth.scenes.assets import whole
-
     lo = np.array([c.min(axis=0) for c in corners]).reshape(-1, 3)
     hi = np.array([c.max(axis=0) for c in corners]).reshape(-1, 3)
     owner = np.array([whole(o.name) for o in scene.objects])

@@ -26,7 +26,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+from scipy.optimize import least_squares
+from scipy.sparse import lil_matrix
+from scipy.spatial.transform import Rotation, Slerp
 
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_write
@@ -180,10 +182,6 @@ def fit_spline(
 ) -> SplineTrajectory:
     """Fit a spline to timestamped poses (N,4,4): linear least squares for position, then Gauss-Newton
     (scipy least_squares, sparse Jacobian) on the rotation control points, started from slerp."""
-    from scipy.optimize import least_squares
-    from scipy.sparse import lil_matrix
-    from scipy.spatial.transform import Slerp
-
     times = np.asarray(times, dtype=np.float64)
     T = np.asarray(T_world_cam, dtype=np.float64)
     if len(times) < 4 or T.shape != (len(times), 4, 4):

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import torch
 
 from visynth.base.errors import InputError
 
@@ -279,8 +280,6 @@ def fit_scale_shift_huber(
 
 
 def _check_maps_torch(pred, target, mask, what: str):
-    import torch
-
     for name, t in (("pred", pred), ("target", target), ("mask", mask)):
         if not isinstance(t, torch.Tensor):
             raise InputError(f"{what}: {name} must be a torch tensor, got {type(t).__name__}")
@@ -307,15 +306,11 @@ def _check_maps_torch(pred, target, mask, what: str):
 
 
 def _accumulation_dtype(device):
-    import torch
-
     return torch.float32 if device.type == "mps" else torch.float64  # MPS has no float64
 
 
 def fit_global_alignment_torch(pred, target, mask) -> GlobalAlignment:
     """Torch twin of ``fit_global_alignment``: (..., H, W) tensors on any device; fields are tensors there."""
-    import torch
-
     m = _check_maps_torch(pred, target, mask, "global alignment")
     device = pred.device
     acc = _accumulation_dtype(device)
@@ -350,8 +345,6 @@ def fit_global_alignment_torch(pred, target, mask) -> GlobalAlignment:
 
 def apply_scale_shift_torch(pred, scale, shift, depth_range: DepthRange = VOID_PREDICTION_RANGE):
     """Torch twin of ``apply_scale_shift``; keeps ``pred``'s dtype."""
-    import torch
-
     scale = torch.as_tensor(scale, device=pred.device).to(pred.dtype)[..., None, None]
     shift = torch.as_tensor(shift, device=pred.device).to(pred.dtype)[..., None, None]
     return torch.addcmul(shift, pred, scale).clamp_(depth_range.min_inverse, depth_range.max_inverse)

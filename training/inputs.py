@@ -25,6 +25,8 @@ from typing import Any
 
 import cv2
 import numpy as np
+import torch
+from torch.nn import functional as F
 
 from visynth.base.errors import InputError
 from visynth.training.align import (
@@ -34,8 +36,9 @@ from visynth.training.align import (
     global_align,
     sparse_inverse_depth,
 )
+from visynth.training.data import image_size
 from visynth.training.scaffold import ScaffoldStatus, scaffold_result
-from visynth.training.sml import STRIDE, InputSpec, stack_inputs
+from visynth.training.sml import STRIDE, InputSpec, fold_batch_norm, load_checkpoint, read_checkpoint, stack_inputs
 
 RGB_CHANNELS = frozenset({"gradients", "grayscale", "rgb"})  # input channels made from the image
 
@@ -253,16 +256,10 @@ def inference_network(model):
     """The network as the prediction path runs it: BatchNorm folded into the convolutions and channels-last
     memory (oneDNN's fast convolution path on the CPU; cuDNN's on NVIDIA GPUs). Same outputs up to float rounding;
     bench/sml.py times it beside VI-Depth's released forward."""
-    import torch
-
-    from visynth.training.sml import fold_batch_norm
-
     return fold_batch_norm(model).to(memory_format=torch.channels_last)
 
 
 def _train_size(data: dict, where: str) -> tuple[int, int] | None:
-    from visynth.training.data import image_size
-
     value = data.get("train_size")
     return None if value is None else image_size(value, f"{where}: hyper_parameters.data.train_size")
 
@@ -287,8 +284,6 @@ class SmlPredictor:
         norm: NormStats | None = None,
         network_size: NetworkSize | None = None,
     ) -> None:
-        from visynth.training.sml import load_checkpoint, read_checkpoint
-
         path = Path(checkpoint)
         hyper = read_checkpoint(path).get("hyper_parameters") or {}
         hyper = hyper if isinstance(hyper, dict) else {}
@@ -356,9 +351,6 @@ class SmlPredictor:
 
     def predict(self, aligned: AlignedInputs, rgb: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """(metric inverse depth, scales), both H x W float32 at the frame's size."""
-        import torch
-        from torch.nn import functional as F
-
         height, width = aligned.ga_inv.shape
         size = self.size_for((height, width))
         self.sizes_used[size] = self.sizes_used.get(size, 0) + 1

@@ -39,6 +39,8 @@ from typing import Any
 
 import numba
 import numpy as np
+import torch
+from scipy.interpolate import griddata
 from scipy.spatial import Delaunay, QhullError
 
 from visynth.base.errors import InputError
@@ -358,8 +360,6 @@ def scaffold_reference(ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.nda
 
     Frames griddata cannot triangulate (fewer than 3 knots, all collinear) give all ones, as in the fast path.
     """
-    from scipy.interpolate import griddata
-
     knots = knots_from_maps(ga_inv, sparse_inv, valid)
     height, width = np.shape(ga_inv)
     grid_rows, grid_cols = np.mgrid[0:height, 0:width]
@@ -376,8 +376,6 @@ def scaffold_reference(ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.nda
 def _fill_spans(out, span_ints: np.ndarray, span_lines: np.ndarray) -> None:
     """Write row spans into the flat float32 tensor ``out`` on its own device: span s covers pixels
     ``span_ints[s, 0] + j`` for j < ``span_ints[s, 1]``, with value ``span_lines[s, 0] + span_lines[s, 1] * j``."""
-    import torch
-
     device = out.device
     n_pixels = int(span_ints[:, 1].sum())
     # Indices fit int32 below 2**31 (pixels per batch, and span pixels, shared edges counted twice); values go
@@ -406,8 +404,6 @@ def scaffold_torch(ga_inv, sparse_inv, valid, *, match_griddata_ties: bool = Fal
     fill, the bulk of the work, runs on the tensors' device (CPU tensors are filled by the numpy path's kernel).
     The frames' CPU work runs in parallel, one thread per core.
     """
-    import torch
-
     for name, t in (("ga_inv", ga_inv), ("sparse_inv", sparse_inv), ("valid", valid)):
         if not isinstance(t, torch.Tensor):
             raise InputError(f"scaffold: {name} must be a torch tensor, got {type(t).__name__}")

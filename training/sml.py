@@ -19,6 +19,7 @@ from them) and the official checkpoint layout (PyTorch Lightning files with `mod
 from __future__ import annotations
 
 import argparse
+import copy
 import pickle
 import re
 from dataclasses import dataclass
@@ -26,11 +27,15 @@ from pathlib import Path
 from typing import Sequence
 
 import cv2
+import lightning
 import numpy as np
 import timm
 import torch
+from safetensors.torch import load_file
+from timm.layers import BatchNormAct2d
 from torch import nn
 from torch.nn import functional as F
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path
@@ -143,8 +148,6 @@ def read_weights_file(path: Path, what: str) -> dict:
         raise InputError(f"{path}: file not found (expected {what})")
     try:
         if path.suffix == ".safetensors":
-            from safetensors.torch import load_file
-
             return load_file(str(path))
         return torch.load(path, map_location="cpu", weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError) as error:
@@ -414,11 +417,6 @@ def fold_batch_norm(model: nn.Module) -> nn.Module:
     """An inference copy of ``model`` with every BatchNorm folded into the convolution before it (eval-mode
     statistics; torch.nn.utils.fusion.fuse_conv_bn_eval), so a forward skips one pass over each feature map.
     timm's BatchNormAct2d keeps its activation. Outputs equal the original's up to float rounding."""
-    import copy
-
-    from timm.layers import BatchNormAct2d
-    from torch.nn.utils.fusion import fuse_conv_bn_eval
-
     folded = copy.deepcopy(model).eval()
     for module in folded.modules():
         # In the encoder's blocks, the Sequentials and `first`, a BatchNorm follows its convolution in registration
@@ -536,8 +534,6 @@ def load_checkpoint(
 
 def save_checkpoint(model: ScaleMapLearner, path: str | Path, *, epoch: int = 0, global_step: int = 0) -> Path:
     """Write `model` as a Lightning-style checkpoint in the official layout (`model.`-prefixed state_dict)."""
-    import lightning
-
     path = Path(path)
     checkpoint = {
         "epoch": int(epoch),

@@ -23,9 +23,14 @@ from typing import Any
 
 import lightning as L
 import torch
+from lightning.fabric.utilities.exceptions import MisconfigurationException
+from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, TQDMProgressBar
+from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+from lightning.pytorch.strategies import DDPStrategy
 
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
+from visynth.base.io import read_yaml_mapping
 from visynth.training import sml
 from visynth.training.cache import (
     CachedFrames,
@@ -199,8 +204,6 @@ class TrainConfig:
 
 def read_config_file(path: str | os.PathLike, what: str, from_mapping):
     """A YAML config file -> ``from_mapping(mapping, str(path))``, every error message starting with the path."""
-    from visynth.base.io import read_yaml_mapping
-
     path = Path(path)
     mapping = read_yaml_mapping(path, what)
     try:
@@ -394,8 +397,6 @@ def resolve_precision(trainer: TrainerConfig, where: str) -> str:
 
 def resolve_strategy(trainer: TrainerConfig):
     if trainer.strategy == "ddp":
-        from lightning.pytorch.strategies import DDPStrategy
-
         # refinenet4.resConfUnit1 is in the official layout but never used (no skip input at the deepest level).
         return DDPStrategy(find_unused_parameters=True, process_group_backend=trainer.ddp_backend)
     return trainer.strategy
@@ -404,14 +405,6 @@ def resolve_strategy(trainer: TrainerConfig):
 def build_trainer(config, filename: str = "sml-{epoch:03d}-{step:07d}") -> L.Trainer:
     """A Lightning Trainer from a config's ``trainer`` / ``checkpoint`` sections (`visynth train` and
     `visynth train-mono` both; ``config.data.val`` says whether validation runs)."""
-    from lightning.fabric.utilities.exceptions import MisconfigurationException
-    from lightning.pytorch.callbacks import (
-        LearningRateMonitor,
-        ModelCheckpoint,
-        TQDMProgressBar,
-    )
-    from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
-
     t, c = config.trainer, config.checkpoint
     out = Path(t.out_dir)
     # CheckpointConfig's keys are ModelCheckpoint's own arguments.

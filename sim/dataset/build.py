@@ -16,18 +16,25 @@ from __future__ import annotations
 
 import fcntl
 import math
+import sys
 import time
 from collections import deque
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from tqdm import tqdm
+
 from visynth.base.errors import InputError
 from visynth.base.io import remove_temp_files
 from visynth.base.seeding import stream
+from visynth.imu_synth.errors import ImuInputError
+from visynth.imu_synth.params import load_imu_params
+from visynth.sim.dataset.camera import apply
 from visynth.sim.dataset.config import DatasetConfig, FamilySpec
 from visynth.sim.dataset.executors import make_executor
 from visynth.sim.dataset.manifest import MANIFEST, Manifest, SequenceRecord, load_manifest, manifest_path
+from visynth.sim.generate import GenerateConfig
 from visynth.sim.sequence.meta import config_hash, read_meta
 
 LOCK = ".build.lock"
@@ -75,10 +82,6 @@ def _generate_dict(
     scene_id: str = "",
     sequence_id: str = "",
 ) -> dict:
-    from visynth.imu_synth.errors import ImuInputError
-    from visynth.sim.dataset.camera import apply
-    from visynth.sim.generate import GenerateConfig
-
     d = {
         **dict(config.generate),
         **dict(fam.generate),
@@ -106,9 +109,6 @@ def _generate_dict(
 
 def _check_inputs(fam: FamilySpec) -> None:
     """Files the family names must exist before anything runs (a corrupt one fails at its sequences)."""
-    from visynth.imu_synth.errors import ImuInputError
-    from visynth.imu_synth.params import load_imu_params
-
     for m in fam.meshes:
         if not Path(m).is_file():
             raise InputError(f"families[{fam.name}]: mesh {m} not found")
@@ -216,10 +216,6 @@ def build(
     ray_address: str | None = None,
     progress: bool = True,
 ) -> BuildSummary:
-    import sys
-
-    from tqdm import tqdm
-
     out = Path(out).absolute()  # workers may run in another folder
     planned = plan(config)  # validates everything before any file is written
     with build_lock(out):

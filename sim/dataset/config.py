@@ -19,6 +19,13 @@ from typing import Any
 
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
+from visynth.base.io import read_yaml_mapping
+from visynth.imu_synth.params import preset_names as imu_presets
+from visynth.scenes.families import FAMILIES
+from visynth.sim.dataset.camera import CameraDistribution
+from visynth.sim.generate import GenerateConfig
+from visynth.sim.motion import GENERATORS
+from visynth.sim.render.base import BACKENDS, QUALITIES
 
 # GenerateConfig keys the dataset sets itself; the rest may be passed through ``generate:``.
 MANAGED_KEYS = frozenset(
@@ -58,8 +65,6 @@ def preset_path(name: str) -> Path:
 
 
 def generate_fields() -> frozenset[str]:
-    from visynth.sim.generate import GenerateConfig
-
     return frozenset(f.name for f in dataclasses.fields(GenerateConfig))
 
 
@@ -113,10 +118,6 @@ class FamilySpec:
     camera: Any = None  # sim.dataset.camera.CameraDistribution (hfov, resolution, realism drawn per sequence)
 
     def __post_init__(self) -> None:
-        from visynth.scenes.families import FAMILIES
-        from visynth.sim.motion import GENERATORS
-        from visynth.sim.render.base import BACKENDS
-
         where = f"families[{self.name or self.family}]"
         if self.family not in FAMILIES:
             raise InputError(f"{where}: family {self.family!r} is unknown; expected one of {', '.join(FAMILIES)}")
@@ -137,8 +138,6 @@ class FamilySpec:
         if isinstance(self.generate, dict):
             object.__setattr__(self, "generate", _generate_overrides(self.generate, f"{where}: generate"))
         if self.camera is not None:
-            from visynth.sim.dataset.camera import CameraDistribution
-
             object.__setattr__(self, "camera", CameraDistribution.from_dict(self.camera, f"{where}: camera"))
 
     def sequence_names(self) -> list[tuple[str, str, str]]:
@@ -161,8 +160,6 @@ class DatasetConfig:
     camera: Any = None  # every family's camera distribution, unless the family gives its own
 
     def __post_init__(self) -> None:
-        from visynth.sim.render.base import QUALITIES
-
         fams = tuple(FamilySpec(**f) if isinstance(f, dict) else f for f in self.families)
         if not fams:
             raise InputError("families: list at least one scene family")
@@ -192,8 +189,6 @@ class DatasetConfig:
         if isinstance(self.generate, dict):
             object.__setattr__(self, "generate", _generate_overrides(self.generate, "generate"))
         if self.camera is not None:
-            from visynth.sim.dataset.camera import CameraDistribution
-
             object.__setattr__(self, "camera", CameraDistribution.from_dict(self.camera, "camera"))
 
     @property
@@ -240,8 +235,6 @@ class DatasetConfig:
                 raise InputError(f"{source}: families[{i}] must be a mapping with at least `family` and `scenes`")
             fam = dict(fam)
             if base_dir is not None:  # workers (Ray: on other machines) may run in another folder
-                from visynth.imu_synth.params import preset_names as imu_presets
-
                 fam["meshes"] = [_relative_to(base_dir, m) for m in _strings(fam.get("meshes"), f"{source}: meshes")]
                 fam["imu"] = [
                     m if m in imu_presets() else _relative_to(base_dir, m)
@@ -257,8 +250,6 @@ def _relative_to(base_dir: Path, path: str) -> str:
 
 
 def load_config(path: str | Path) -> DatasetConfig:
-    from visynth.base.io import read_yaml_mapping
-
     path = Path(path)
     d = read_yaml_mapping(path, "dataset config file")
     return DatasetConfig.from_dict(d, source=str(path), base_dir=path.resolve().parent)

@@ -13,9 +13,12 @@ about retries. Executors only submit and wait:
 from __future__ import annotations
 
 import concurrent.futures as cf
+import ctypes
 import logging
 import multiprocessing
 import os
+import signal
+import socket
 import sys
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -24,6 +27,7 @@ from typing import Any, Protocol
 
 from visynth.base.errors import InputError
 from visynth.sim.dataset.manifest import SequenceRecord, write_checksums
+from visynth.sim.generate import GenerateConfig, generate
 
 EXECUTORS = ("local", "ray")
 
@@ -41,8 +45,6 @@ class Outcome:
 def run_sequence(root: str, record: SequenceRecord) -> Outcome:
     """Make one sequence (resuming whatever is on disk) and its checksum list. Never raises."""
     try:
-        from visynth.sim.generate import GenerateConfig, generate
-
         config = GenerateConfig.from_dict(record.generate, source=record.id)
         result = generate(config, record.path(Path(root)), overwrite=False, progress=False)  # sparse sets too
         files, size, digest = write_checksums(Path(root), record)
@@ -70,9 +72,6 @@ def _die_with_parent(parent_pid: int) -> None:
     """Pool initializer: a worker dies with the build (even on SIGKILL), so no orphan keeps writing into
     a sequence that a re-run resumes."""
     if sys.platform.startswith("linux"):
-        import ctypes
-        import signal
-
         PR_SET_PDEATHSIG = 1
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
     if os.getppid() != parent_pid:  # the parent died before prctl took effect
@@ -135,8 +134,6 @@ class LocalExecutor:
 
 def check_ray_address(address: str) -> None:
     """Fail fast on an address where nothing listens (Ray itself retries for minutes)."""
-    import socket
-
     if address == "auto":
         return
     host, _, port = address.split("://", 1)[-1].rpartition(":")

@@ -6,10 +6,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 
 from visynth.base.io import atomic_path
 from visynth.sim.dataset.manifest import Manifest, SequenceRecord, load_manifest
+from visynth.sim.sequence.reader import load_sequence
 
 
 @dataclass(frozen=True)
@@ -103,13 +106,7 @@ def sheet_sequences(manifest: Manifest, max_sequences: int) -> list[SequenceReco
 
 def contact_sheet(root: str | Path, out_png: str | Path, max_sequences: int = 8) -> list[SequenceRecord]:
     """One row per sampled sequence: its middle frame's RGB and depth. Returns the sequences shown."""
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from visynth.sim.sequence.reader import load_sequence
-
     root, out_png = Path(root), Path(out_png)
     shown = sheet_sequences(load_manifest(root), max_sequences)
     rows = max(1, len(shown))

@@ -24,6 +24,9 @@ from visynth.sim.dataset.manifest import (
     read_checksums,
     sequence_files,
 )
+from visynth.sim.generate import missing_sparse_sets
+from visynth.sim.sequence.layout import depth_path, image_path
+from visynth.sim.sequence.reader import load_sequence
 
 MAX_MEDIAN_REL_ERROR = 1e-3  # agreeing data gives ~1e-7 (float32 depth); a 5 % focal error gives > 1.5e-3
 MIN_OVERLAP = 0.3  # a pair whose frames share less than this is not informative (fast turn, sky)
@@ -115,9 +118,6 @@ def _names(items: list[str], limit: int = 5) -> str:
 
 def check_sequence(root: Path, r: SequenceRecord, pairs: int) -> list[str]:
     """Every problem of one sequence, each a line naming it."""
-    from visynth.sim.sequence.layout import depth_path, image_path
-    from visynth.sim.sequence.reader import load_sequence
-
     if r.status != "complete":
         why = f": {r.error}" if r.error else ""
         return [f"{r.id}: {r.status} after {r.attempts} attempt(s){why}"]
@@ -155,8 +155,6 @@ def check_sequence(root: Path, r: SequenceRecord, pairs: int) -> list[str]:
             )
     if len(seq) != r.frames:
         problems.append(f"{r.id}: times.txt / pose_left.txt have {len(seq)} rows, expected {r.frames}")
-    from visynth.sim.generate import missing_sparse_sets
-
     lost = missing_sparse_sets(base, r.generate.get("sparse", []))
     if lost:
         problems.append(f"{r.id}: sparse sets {lost} of its config are missing from meta.json")

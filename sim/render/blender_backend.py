@@ -45,6 +45,7 @@ sensor fit, ``lens = fx * sensor_width / W``, ``shift_x = ((W-1)/2 - cx) / W``,
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import os
 import shutil
 import sys
@@ -54,6 +55,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import OpenEXR
+from PIL import Image
 
 from visynth.base.errors import InputError
 from visynth.base.seeding import stream
@@ -258,8 +261,6 @@ def _log_tail(log: Path, n: int = 2000) -> str:
 
 def _read_exr(path: Path) -> dict[str, np.ndarray]:
     """Every channel of a (multi-part) EXR, keyed by its full name, e.g. 'visynth.Depth.Z'."""
-    import OpenEXR
-
     out = {}
     with OpenEXR.File(str(path), separate_channels=True) as f:
         for part in f.parts:
@@ -300,8 +301,6 @@ class BlenderRenderer:
     @staticmethod
     def check_camera(camera: PinholeCamera, settings=None) -> None:
         """Refuse, before any work, what this back-end cannot do: the intrinsics, or no bpy at all."""
-        import importlib.util
-
         camera_params(camera)
         try:
             found = importlib.util.find_spec("bpy") is not None
@@ -608,8 +607,6 @@ class BlenderRenderer:
         """Auto white balance, auto-exposure and the AgX view transform, as Blender applies them (its own
         OpenColorIO config): part of the light's colour cast is divided out (``sim.realism.white_balance_gains``),
         its log-average luminance is metered to middle grey, ``last_exposure_ev`` records it."""
-        from PIL import Image
-
         linear = linear * self._white_balance
         ev = metered_ev(linear)
         self.last_exposure_ev = ev

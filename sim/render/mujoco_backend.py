@@ -18,9 +18,13 @@ Its frames are not white-balanced: lit mostly by the white ambient, they carry l
 
 from __future__ import annotations
 
+import ctypes
 import functools
+import importlib
+import importlib.util
 import logging
 import os
+import sys
 import threading
 
 import numpy as np
@@ -41,8 +45,6 @@ def _load_triton_before_mesa() -> None:
     kills the process (SIGSEGV in ``triton._C.libtriton``). torch imports Triton lazily (torchvision and timm
     do, through torch._dynamo), so a process that renders and then loads a depth network would die. The other
     order is safe, so Triton's LLVM goes first wherever Triton is installed (CUDA builds of torch)."""
-    import importlib.util
-
     if importlib.util.find_spec("triton") is None:
         return
     try:
@@ -69,8 +71,6 @@ def import_mujoco(gl: str):
         os.environ["MUJOCO_GL"] = gl
         os.environ.setdefault("PYOPENGL_PLATFORM", gl)
     elif current != gl:
-        import sys
-
         if "mujoco" in sys.modules:
             raise InputError(
                 f"MuJoCo was already started with MUJOCO_GL={current}; cannot switch to {gl} in one process"
@@ -112,8 +112,6 @@ def _open_gl_context(mujoco, width: int, height: int):
 def max_image_side(gl: str) -> int:
     """The largest image side this GL implementation renders offscreen: the smaller of its renderbuffer and
     viewport limits, queried from the thread's shared context (llvmpipe says 16384; GPUs differ)."""
-    import ctypes
-
     mujoco = import_mujoco(gl)
     _open_gl_context(mujoco, 1, 1)  # made current (and kept for the renderers)
     # The GL library PyOpenGL picked for this platform, called directly: importing OpenGL.GL costs ~1 s.

@@ -10,6 +10,7 @@ import json
 import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -74,8 +75,6 @@ def package_versions() -> dict[str, Any]:
 
 @functools.cache  # reading package metadata costs ~0.08 s; installed versions do not change within a process
 def _package_versions() -> dict[str, Any]:
-    from importlib import metadata
-
     out = {}
     for name in ("visynth", "numpy", "scipy", "mujoco", "opencv-python-headless", "trimesh"):
         try:

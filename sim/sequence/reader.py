@@ -13,10 +13,12 @@ import cv2
 import numpy as np
 
 from visynth.base.errors import InputError
+from visynth.scenes.io import load_scene
 from visynth.sim.camera import PinholeCamera
 from visynth.sim.frames import tartanair_to_cv_pose
 from visynth.sim.sequence.layout import depth_path, image_path, seg_path
 from visynth.sim.sequence.meta import read_meta
+from visynth.sim.trajectory import SplineTrajectory
 
 
 @dataclass(frozen=True)
@@ -63,8 +65,6 @@ class Sequence:
 
     @cached_property
     def trajectory(self):
-        from visynth.sim.trajectory import SplineTrajectory
-
         path = self.root / "trajectory.json"
         if not path.is_file():
             raise InputError(f"{self.root}: the sequence has no trajectory.json (needed to re-simulate sensors)")
@@ -72,8 +72,6 @@ class Sequence:
 
     @cached_property
     def scene(self):
-        from visynth.scenes.io import load_scene
-
         return load_scene(self.root / "scene.json")
 
     def __len__(self) -> int:
