@@ -437,6 +437,18 @@ def build_trainer(config, filename: str = "sml-{epoch:03d}-{step:07d}") -> L.Tra
         raise InputError(f"{config.source}: trainer settings: {error}") from None
 
 
+def end_process_group() -> None:
+    """After a successful fit: every rank waits for the others, then tears its DDP process group down. Lightning
+    destroys the group at exit only for NCCL; a gloo group (CPU DDP) was left to the interpreter's exit, where
+    its C++ worker threads die in static destruction, and the process aborts (SIGABRT, "terminate called without
+    an active exception") now and then: more often under load, the flake of
+    test_two_process_cpu_ddp_trains_and_saves_one_checkpoint. Not on failure: a rank still in a collective
+    would hang the others' barrier."""
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        torch.distributed.barrier()
+        torch.distributed.destroy_process_group()
+
+
 def read_training_checkpoint(path: Path, weights_setting: str) -> dict:
     """A checkpoint to resume from: a Lightning training checkpoint (optimiser and loop state included), else one
     message naming the setting that starts from its weights instead."""
@@ -500,10 +512,12 @@ def run_training(
     trainer = build_trainer(config)
     trainer.fit(module, datamodule=datamodule, ckpt_path=str(resume) if resume is not None else None, weights_only=True)
     kept = sorted(Path(config.trainer.out_dir, CHECKPOINT_DIR).glob("*.ckpt"))
-    return TrainResult(
+    result = TrainResult(
         tuple(kept),
         trainer.current_epoch,
         trainer.global_step,
-        Path(trainer.log_dir) if trainer.log_dir else None,
+        Path(trainer.log_dir) if trainer.log_dir else None,  # a collective under DDP: before the group ends
         trainer.is_global_zero,
     )
+    end_process_group()
+    return result

@@ -14,7 +14,7 @@ from visynth.training.mono.checkpoint import load_visynth_mono, save_midas_small
 from visynth.training.mono.config import MonoModelConfig, MonoTrainConfig
 from visynth.training.mono.datamodule import MonoDataModule
 from visynth.training.mono.module import MonoModule
-from visynth.training.trainer import build_trainer, read_training_checkpoint
+from visynth.training.trainer import build_trainer, end_process_group, read_training_checkpoint
 
 CHECKPOINT_NAME = "mono-{epoch:03d}-{step:07d}"
 
@@ -59,7 +59,7 @@ def run_mono_training(
     if trainer.is_global_zero and config.model.network().is_official:
         trained_by = {"command": "visynth train-mono", "seed": config.seed, "global_step": trainer.global_step}
         exported = save_midas_small(module.model, out / "midas_small.pt", trained_by=trained_by)
-    return MonoTrainResult(
+    result = MonoTrainResult(
         kept,
         exported,
         trainer.current_epoch,
@@ -67,3 +67,5 @@ def run_mono_training(
         Path(trainer.log_dir) if trainer.log_dir else None,
         trainer.is_global_zero,
     )
+    end_process_group()  # CPU DDP's gloo group: see training.trainer.end_process_group
+    return result
