@@ -34,10 +34,12 @@ class Registry(Generic[T]):
             raise ValueError(f"{self.kind} {name!r} is registered twice")
         self._entries[name] = target
 
-    def check(self, name: str) -> str:
-        """``name`` itself, or InputError when it is not registered (nothing is imported)."""
+    def check(self, name: str, where: str | None = None) -> str:
+        """``name`` itself, or InputError when it is not registered (nothing is imported). ``where`` (the flag,
+        setting or file the name came from) starts the message: ``--renderer: unknown renderer 'y'; ...``."""
         if name not in self._entries:
-            raise InputError(f"unknown {self.kind} {name!r}; expected one of {', '.join(self._entries)}")
+            message = f"unknown {self.kind} {name!r}; expected one of {', '.join(self._entries)}"
+            raise InputError(f"{where}: {message}" if where else message)
         return name
 
     def get(self, name: str) -> T:

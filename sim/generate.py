@@ -75,8 +75,7 @@ class GenerateConfig:
             raise InputError(f"--preset {self.preset!r} is unknown; expected one of {', '.join(FAMILIES)}")
         if self.trajectory not in GENERATORS:
             raise InputError(f"--trajectory {self.trajectory!r} is unknown; expected one of {', '.join(GENERATORS)}")
-        if self.renderer not in BACKENDS:
-            raise InputError(f"--renderer {self.renderer!r} is unknown; expected one of {', '.join(BACKENDS)}")
+        BACKENDS.check(self.renderer, "--renderer")
         if self.quality not in QUALITIES:
             raise InputError(f"--quality {self.quality!r} is unknown; expected one of {', '.join(QUALITIES)}")
         for name in ("frames", "width", "height"):

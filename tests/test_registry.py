@@ -6,6 +6,8 @@ import pytest
 
 from visynth.base.errors import InputError
 from visynth.base.registry import Registry, describe
+from visynth.sim.generate import GenerateConfig
+from visynth.sim.render.base import BACKENDS
 
 
 def test_a_target_given_by_path_is_imported_on_first_use():
@@ -23,6 +25,14 @@ def test_an_unknown_name_gives_the_one_message():
     with pytest.raises(InputError, match=r"^unknown tracker 'orb'; expected one of vins, xivo$"):
         table.get("orb")
     assert table.check("vins") == "vins"
+    with pytest.raises(InputError, match=r"^--tracker: unknown tracker 'orb'; expected one of vins, xivo$"):
+        table.check("orb", "--tracker")
+
+
+def test_the_renderer_back_ends_are_a_registry():
+    assert isinstance(BACKENDS, Registry) and BACKENDS.names() == ("mujoco", "blender")
+    with pytest.raises(InputError, match=r"^--renderer: unknown renderer 'povray'; expected one of mujoco, blender$"):
+        GenerateConfig(renderer="povray")
 
 
 def test_a_missing_optional_dependency_is_input_error_and_our_own_module_is_a_bug():

@@ -157,7 +157,7 @@ def test_fx_ne_fy_refused_with_reason():
 
 
 def test_unknown_renderer():
-    with pytest.raises(InputError, match="renderer"):
+    with pytest.raises(InputError, match="^unknown renderer 'povray'; expected one of mujoco, blender$"):
         open_renderer("povray", plane_scene(), PinholeCamera(100.0, 100.0, 32, 24, 64, 48))
 
 

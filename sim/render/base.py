@@ -6,13 +6,13 @@ A back-end is one module with one class, registered by name in ``BACKENDS``; cal
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
 from visynth.base.errors import InputError
+from visynth.base.registry import Registry
 from visynth.scenes.description import Scene
 from visynth.sim.camera import PinholeCamera
 
@@ -24,10 +24,13 @@ METER_KEY = (
 )
 
 # name -> "module:Class", imported on first use so that an optional back-end (bpy) costs nothing unused.
-BACKENDS = {
-    "mujoco": "visynth.sim.render.mujoco_backend:MujocoRenderer",
-    "blender": "visynth.sim.render.blender_backend:BlenderRenderer",
-}
+BACKENDS: Registry[type] = Registry(
+    "renderer",
+    {
+        "mujoco": "visynth.sim.render.mujoco_backend:MujocoRenderer",
+        "blender": "visynth.sim.render.blender_backend:BlenderRenderer",
+    },
+)
 
 
 @dataclass(frozen=True)
@@ -81,14 +84,7 @@ class Renderer(Protocol):
 
 
 def _backend(name: str):
-    if name not in BACKENDS:
-        raise InputError(f"renderer {name!r} is unknown; expected one of {', '.join(BACKENDS)}")
-    module_name, cls_name = BACKENDS[name].split(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as e:
-        raise InputError(f"renderer {name!r} is not available: {e}") from None
-    return getattr(module, cls_name)
+    return BACKENDS.get(name)
 
 
 def check_camera(name: str, camera: PinholeCamera, settings: RenderSettings | None = None) -> None:
