@@ -1,5 +1,34 @@
 import os
 
+import pytest
+
 # Offscreen MuJoCo on Mesa's EGL (no GPU needed); must be set before mujoco is imported anywhere.
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+# The `slow` tests: the render- and training-heavy ones, which `bash scripts/test.sh --fast` (pytest -m "not slow")
+# leaves out and the whole suite (.ci/run) runs. Kept in this one list, by file or by test (every parametrisation),
+# so that a test file's own edits never collide with it; tests/test_contract.py checks that each entry exists.
+SLOW_FILES = {
+    "test_dataset_build.py",  # whole builds, Ray, a kill and resume
+    "test_demo.py",  # the demo's every stage on its tiny profile
+    "test_eval_studies.py",  # studies train and evaluate end to end
+    "test_generate_renderers.py",  # Blender against MuJoCo
+    "test_kill_resume.py",
+    "test_render_blender.py",
+    "test_training_mono_train.py",  # MiDaS-small training runs
+    "test_training_trainer.py",  # SML training runs, two-process DDP
+}
+SLOW_TESTS = {
+    "test_generate.py::test_deterministic_and_resumes_after_sigkill",
+    "test_generate.py::test_osmesa_gives_the_same_depth_as_egl",
+    "test_generate.py::test_cameras_keep_looking_at_geometry",
+    "test_render_mujoco.py::test_a_process_that_renders_can_then_load_torchvision",
+    "test_training_scaffold.py::test_fast_paths_equal_griddata_on_random_inputs",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name in SLOW_FILES or f"{item.path.name}::{item.originalname}" in SLOW_TESTS:
+            item.add_marker(pytest.mark.slow)
