@@ -50,7 +50,7 @@ import numpy as np
 
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
-from visynth.base.io import read_yaml_mapping
+from visynth.base.io import claim_output, read_yaml_mapping
 from visynth.eval.figures import coverage_vs_error_figure, error_vs_density_figure, save_figure
 from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
 from visynth.eval.protocols import protocol_for
@@ -61,7 +61,6 @@ from visynth.eval.run import (
     evaluate_frames,
     method_summaries,
     resolve_device,
-    resolve_sparse,
     run_eval,
 )
 from visynth.eval.tables import METRIC_HEADERS, Column, Table, metric_columns
@@ -71,7 +70,14 @@ from visynth.training.align import DepthRange
 from visynth.training.datasets.sparse_protocols import PROTOCOLS
 from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor
 from visynth.training.mono.spec import MonoChoice
-from visynth.training.sources import DatasetArg, SourceConfig, frame_groups, with_sparse
+from visynth.training.sources import (
+    DatasetArg,
+    dataset_source,
+    default_split,
+    frame_groups,
+    resolve_sparse,
+    with_sparse,
+)
 from visynth.training.trainer import CHECKPOINT_DIR, TrainConfig, run_training
 
 PROTOCOL_PATTERNS = ("harris_kmeans",)  # training.datasets.sparse_protocols, drawn per frame
@@ -209,17 +215,17 @@ def combinations(config: SparsityConfig) -> tuple[list[Combination], list[str]]:
 
 def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyResult:
     """Sweep; writes <out>/sparsity.{md,csv,json} and <out>/plots/{error_vs_density,coverage_vs_error}.png."""
+    out = claim_output(config.out, "out")
     dataset = DatasetArg.parse(config.dataset)
     protocol = protocol_for(dataset.kind, config.protocol)
     mono = MonoChoice.parse(config.mono, config.seed)
     declared_depth_model(mono, config.depth_model)  # validates the declared model
     combos, skipped = combinations(config)
-    split = config.split or ("test" if dataset.kind in ("void", "nyuv2") else None)
-    groups = frame_groups(dataset.kind, dataset.path, split)
+    groups = frame_groups(dataset.kind, dataset.path, config.split or default_split(dataset.kind, "test"))
     for combo in combos:  # fail before any work: every pattern must be possible on these frames
         with_sparse(groups, _sparse_spec(config, combo), config.seed, config.max_frames)
     checkpoint = _checkpoint(config.checkpoint, config.source)
-    device = resolve_device(config.device)
+    device = resolve_device(config.device, f"{config.source}: device")
     sml = None
     if checkpoint is not None:
         norm = None
@@ -238,8 +244,6 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
             network_size=NetworkSize.parse(config.network_size),
         )
     estimator = mono.build(device)
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
 
     mono_cache: dict = {}
     metric = config.metric
@@ -396,15 +400,8 @@ def training_source(domain: Domain):
     """A training.sources.SourceConfig for a domain: the frames and sparse points `visynth eval` scores it on (a
     recipe runs in memory with the same seeds, so nothing is written into the dataset)."""
     dataset = DatasetArg.parse(domain.dataset)
-    split = domain.train_split or ("train" if dataset.kind in ("void", "nyuv2") else None)
-    choice = resolve_sparse(dataset, domain.sparse, split)
-    return SourceConfig(
-        kind=dataset.kind,
-        root=str(dataset.path),
-        split=split,
-        sparse=None if choice.kind == "release" else choice.text,
-        density=choice.density,
-    )
+    split = domain.train_split or default_split(dataset.kind, "train")
+    return dataset_source(dataset, resolve_sparse(dataset, domain.sparse, split), split)
 
 
 def _train_config(config: TransferConfig, domain: Domain, progress: bool):
@@ -432,8 +429,7 @@ def _train_config(config: TransferConfig, domain: Domain, progress: bool):
 def run_transfer_study(config: TransferConfig, progress: bool = True) -> StudyResult:
     """Train on each ``train_on`` domain, evaluate on every domain; writes <out>/transfer.{md,csv,json} and each
     evaluation's own results under <out>/eval/<train>_on_<target>/."""
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = claim_output(config.out, "out")
     targets = []
     for domain in config.domains:  # every domain's data and settings are checked before any training
         dataset = DatasetArg.parse(domain.dataset)

@@ -9,6 +9,7 @@ import numpy as np
 import trimesh
 
 from visynth.base.errors import InputError
+from visynth.base.io import require_file
 from visynth.scenes.description import TriangleMesh
 
 FORMATS = (".obj", ".glb", ".gltf", ".ply", ".stl", ".off")
@@ -24,10 +25,10 @@ def load_mesh(
 ) -> TriangleMesh:
     """Read a mesh file into one TriangleMesh (a multi-part scene file is merged into one mesh)."""
     path = Path(path)
+    if path.is_dir() or path.suffix.lower() in FORMATS:
+        require_file(path, "mesh file")
     if path.suffix.lower() not in FORMATS:
         raise InputError(f"{path}: mesh format {path.suffix!r} not supported; expected one of {', '.join(FORMATS)}")
-    if not path.is_file():
-        raise InputError(f"{path}: mesh file not found")
     try:
         loaded = trimesh.load(str(path), force="mesh", process=False)
     except Exception as e:  # trimesh raises many types for a corrupt file

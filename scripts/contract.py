@@ -26,9 +26,13 @@ from pathlib import Path
 import grimp
 from importlinter.cli import lint_imports
 
-# The one cycle left for helper E (issue 24 §2: the VIO registers its depth source with sim's registry, so that
-# sim.sparse.depth no longer imports vio.source). pyproject.toml ignores the same imports in the layers contract.
-KNOWN_CYCLES = [{"visynth.sim.sparse.depth", "visynth.vio.report", "visynth.vio.source"}]
+# Cycles left to helper E (sim/sparse and vio are E's in issue 24's round), each closed by one import inside a
+# function: the check leaves these imports out of the graph. Take an entry out once its import is gone (the
+# check says so); a new cycle, or one closed by another import, still fails.
+KNOWN_CYCLE_IMPORTS = [
+    ("visynth.sim.sparse.spec", "visynth.sim.sparse.sparsify"),  # spec -> sparsify -> depth -> trackers -> spec
+    ("visynth.vio.report", "visynth.vio.source"),  # report -> source -> report
+]
 
 
 def package_folders(root: Path) -> list[str]:
@@ -116,10 +120,12 @@ def check(root: Path, config: Path) -> int:
         with contextlib.chdir(tmp):
             linted = lint_imports(config_filename=str(config), no_cache=True, no_logo=True)
             graph = grimp.build_graph("visynth", cache_dir=None)
-    components = strongly_connected(graph)
-    cycles = [c for c in components if c not in KNOWN_CYCLES]
-    for gone in (c for c in KNOWN_CYCLES if c not in components):
-        print(f"contract: the known cycle {' <-> '.join(sorted(gone))} is gone; take it out of KNOWN_CYCLES")
+    for importer, imported in KNOWN_CYCLE_IMPORTS:
+        if graph.direct_import_exists(importer=importer, imported=imported):
+            graph.remove_import(importer=importer, imported=imported)
+        else:
+            print(f"contract: {importer} no longer imports {imported}; take it out of KNOWN_CYCLE_IMPORTS")
+    cycles = strongly_connected(graph)
     for component in cycles:
         print(f"contract: import cycle between files: {' -> '.join(cycle_path(graph, component))}")
     if not cycles:

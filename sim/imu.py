@@ -24,7 +24,7 @@ from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu
 from visynth.imu_synth.params import load_imu_params, read_imu_yaml
 from visynth.imu_synth.simulate import simulate_imu
 from visynth.sim.frames import make_pose
-from visynth.sim.sequence.meta import read_meta, update_meta
+from visynth.sim.sequence.meta import check_meta, read_meta, update_meta
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.trajectory import SplineTrajectory
 
@@ -61,9 +61,12 @@ def synthesize(
 ) -> dict:
     """(Re)write the IMU files of a sequence from its trajectory; returns the meta entry it recorded."""
     seq_dir = Path(seq_dir)
+    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool) or seed < 0):
+        raise ImuInputError(f"--seed must be a non-negative integer, got {seed!r}")
     meta = read_meta(seq_dir)
     if meta is None:
         raise InputError(f"{seq_dir}: no meta.json, so not a visynth sequence")
+    check_meta({k: v for k, v in meta.items() if k != "imu"}, seq_dir)  # (the IMU entry is what is made now)
     traj_path = seq_dir / "trajectory.json"
     if not traj_path.is_file():
         raise InputError(f"{seq_dir}: the sequence has no trajectory.json, so its IMU cannot be simulated")

@@ -142,16 +142,32 @@ def stack_inputs(
 # MiDaS-small building blocks
 
 
+def _why(error: Exception) -> str:
+    """A load failure in a few words: torch's unpickler explains itself at paragraph length."""
+    if isinstance(error, pickle.UnpicklingError):
+        return "corrupt or another format"
+    text = " ".join(str(error).split())
+    return f"{type(error).__name__}: {text[:160]}{'...' if len(text) > 160 else ''}"
+
+
 def read_weights_file(path: Path, what: str) -> dict:
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; expected a file ({what})")
     if not path.is_file():
         raise InputError(f"{path}: file not found (expected {what})")
     try:
         if path.suffix == ".safetensors":
-            return load_file(str(path))
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError) as error:
-        raise InputError(f"{path}: not a readable PyTorch weights file ({what}): {error}") from None
+            weights = load_file(str(path))
+        else:
+            weights = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # torch.load on arbitrary bytes fails in many ways (KeyError, IndexError, ...)
+        raise InputError(f"{path}: not a checkpoint that visynth can read (expected {what}; {_why(error)})") from None
+    if not isinstance(weights, dict):
+        raise InputError(
+            f"{path}: not a checkpoint that visynth can read (expected {what}, got a {type(weights).__name__})"
+        )
+    return weights
 
 
 def _describe_keys(keys: Sequence[str], limit: int = 5) -> str:
@@ -460,6 +476,8 @@ def _lightning_allowlist() -> list:
 def read_checkpoint(path: str | Path, *, trusted: bool = False) -> dict:
     """The raw checkpoint dict. Weights-only unpickling unless `trusted` (only for files you trust)."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; expected a checkpoint file")
     if not path.is_file():
         raise InputError(f"{path}: checkpoint not found")
     try:
@@ -471,15 +489,15 @@ def read_checkpoint(path: str | Path, *, trusted: bool = False) -> dict:
     except pickle.UnpicklingError as error:
         found = re.search(r"Unsupported global: GLOBAL (\S+)", str(error))
         if found is None:
-            raise InputError(f"{path}: not a readable PyTorch checkpoint (corrupt or another format)") from None
+            raise InputError(f"{path}: not a checkpoint that visynth can read (corrupt or another format)") from None
         raise InputError(
             f"{path}: the checkpoint holds a Python object of type {found.group(1)} besides tensors, which "
             "weights-only loading refuses; if you trust the file, load it with trusted=True"
         ) from None
-    except (RuntimeError, EOFError, OSError, ValueError) as error:
-        raise InputError(f"{path}: not a readable PyTorch checkpoint: {error}") from None
+    except Exception as error:  # torch.load on arbitrary bytes fails in many ways (KeyError, IndexError, ...)
+        raise InputError(f"{path}: not a checkpoint that visynth can read ({_why(error)})") from None
     if not isinstance(checkpoint, dict):
-        raise InputError(f"{path}: expected a checkpoint dict, got {type(checkpoint).__name__}")
+        raise InputError(f"{path}: not a checkpoint that visynth can read (a {type(checkpoint).__name__}, not a dict)")
     return checkpoint
 
 

@@ -20,12 +20,14 @@ from typing import Any
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
 from visynth.base.io import read_yaml_mapping
+from visynth.imu_synth.params import load_imu_params
 from visynth.imu_synth.params import preset_names as imu_presets
 from visynth.scenes.families import FAMILIES
 from visynth.sim.dataset.camera import CameraDistribution
 from visynth.sim.generate import GenerateConfig
 from visynth.sim.motion import GENERATORS
 from visynth.sim.render.base import BACKENDS, QUALITIES
+from visynth.sim.sparse.store import check_recipe
 
 # GenerateConfig keys the dataset sets itself; the rest may be passed through ``generate:``.
 MANAGED_KEYS = frozenset(
@@ -135,6 +137,17 @@ class FamilySpec:
             object.__setattr__(self, key, values)
         for key in ("imu", "sparse", "meshes"):
             object.__setattr__(self, key, _strings(getattr(self, key), f"{where}: {key}"))
+        # The specs and IMU parameters check themselves here, so a bad one stops the build before any render.
+        for spec in self.sparse:
+            try:
+                check_recipe(spec)
+            except InputError as e:
+                raise InputError(f"{where}: sparse: {e}") from None
+        for imu in self.imu:
+            try:
+                load_imu_params(imu)
+            except InputError as e:
+                raise InputError(f"{where}: imu: {e}") from None
         if isinstance(self.generate, dict):
             object.__setattr__(self, "generate", _generate_overrides(self.generate, f"{where}: generate"))
         if self.camera is not None:
@@ -156,6 +169,9 @@ class DatasetConfig:
     quality: str = "default"
     splits: tuple[tuple[str, float], ...] = (("train", 0.8), ("val", 0.1), ("test", 0.1))
     attempts: int = 3  # tries per sequence and run before it is recorded as failed
+    # Training and evaluation read every k-th frame (VOID keeps about 7-8 of the D435i's 30 a second); every
+    # frame is still rendered, tracked and run through the VIO, so it does not change the files.
+    keep_every: int = 1
     generate: tuple[tuple[str, Any], ...] = ()
     camera: Any = None  # every family's camera distribution, unless the family gives its own
 
@@ -168,7 +184,7 @@ class DatasetConfig:
             raise InputError(f"families: names {names} repeat; give entries of the same family distinct `name`s")
         object.__setattr__(self, "families", fams)
         _positive_int(self.seed, "seed", 0)
-        for key in ("frames", "width", "height", "attempts"):
+        for key in ("frames", "width", "height", "attempts", "keep_every"):
             _positive_int(getattr(self, key), key)
         if not (isinstance(self.fps, (int, float)) and not isinstance(self.fps, bool) and self.fps > 0):
             raise InputError(f"fps: expected a positive number, got {self.fps!r}")
@@ -216,9 +232,9 @@ class DatasetConfig:
         return plain(self)
 
     def content_dict(self) -> dict:
-        """What decides the files (the hash input): everything but the retry budget."""
+        """What decides the files (the hash input): everything but the retry budget and the frames kept."""
         d = self.to_dict()
-        del d["attempts"]
+        del d["attempts"], d["keep_every"]
         return d
 
     @classmethod
