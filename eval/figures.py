@@ -25,6 +25,7 @@ import numpy as np
 from matplotlib import colormaps, colors, ticker
 from matplotlib.figure import Figure
 
+from visynth.base.io import atomic_path
 from visynth.eval.metrics import M_TO_KM
 
 DEPTH_CMAP = "magma"
@@ -199,10 +200,8 @@ def _cmap(name: str, bad=None):
 
 def save_figure(fig, path: str | os.PathLike, dpi: int = 150) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=dpi)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:  # the temporary name keeps the suffix: savefig picks the format from it
+        fig.savefig(tmp, dpi=dpi)
     return path
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from visynth.base.io import atomic_write
 from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
 
 # How the paper prints each metric: two decimals in mm and 1/km, three for the relative errors.
@@ -133,9 +134,7 @@ def _plain(value: Any) -> Any:
 
 
 def write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    atomic_write(path, text)
 
 
 def read_csv_rows(path: str | os.PathLike) -> list[dict[str, str]]:

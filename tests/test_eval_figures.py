@@ -126,3 +126,21 @@ def test_tables_round_as_the_paper_and_keep_full_precision(tmp_path):
     assert float(rows[0]["imae"]) == 75.744999 and rows[1]["imae"] == ""
     payload = json.loads(paths["json"].read_text())
     assert payload["rows"][1]["imae"] is None and math.isclose(payload["rows"][0]["iabsrel"], 0.10349)
+
+
+class _BrokenFigure:
+    """A figure whose save writes half a file, then fails (a full disk, a killed backend)."""
+
+    def savefig(self, path, dpi):
+        with open(path, "wb") as f:
+            f.write(b"\x89PNG half")
+        raise OSError("disk full")
+
+
+def test_figures_and_tables_are_written_through_base_io(tmp_path):
+    with pytest.raises(OSError, match="disk full"):
+        save_figure(_BrokenFigure(), tmp_path / "figure.png")
+    assert list(tmp_path.iterdir()) == []  # base.io.atomic_path removed the half-written temporary file
+    fig = error_vs_density_figure({"vins": {"ours": [(50, 0.2), (150, 0.1)]}}, "AbsRel")
+    path = save_figure(fig, tmp_path / "density.png")
+    assert path.read_bytes()[:4] == b"\x89PNG" and [p.name for p in tmp_path.iterdir()] == ["density.png"]

@@ -108,7 +108,7 @@ def _add_train_mono(sub) -> None:
         "logs under trainer.out_dir, and midas_small.pt in the official layout. See "
         "training/configs/mono*.yaml and docs/mono.md.",
     )
-    _add_config_and_resume_arguments(p, "train-mono config YAML (training/configs/mono.yaml ...)")
+    _add_config_and_resume_arguments(p, "train-mono config YAML (training/configs/mono_*.yaml)")
 
 
 def _run_train_mono(args: argparse.Namespace) -> int:

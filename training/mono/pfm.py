@@ -3,12 +3,12 @@ order (negative = little-endian); float32 rows follow from the bottom row up."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from visynth.base.errors import InputError
+from visynth.base.io import atomic_write
 
 
 def write_pfm(path: str | Path, image: np.ndarray) -> Path:
@@ -20,12 +20,8 @@ def write_pfm(path: str | Path, image: np.ndarray) -> Path:
     else:
         raise InputError(f"{path}: PFM holds H x W or H x W x 3 arrays, got {image.shape}")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(f"{header}\n{image.shape[1]} {image.shape[0]}\n-1.0\n".encode("ascii"))
-        f.write(np.ascontiguousarray(np.flipud(image), dtype="<f4").tobytes())
-    os.replace(tmp, path)
+    header_bytes = f"{header}\n{image.shape[1]} {image.shape[0]}\n-1.0\n".encode("ascii")
+    atomic_write(path, header_bytes + np.ascontiguousarray(np.flipud(image), dtype="<f4").tobytes())
     return path
 
 
