@@ -16,12 +16,14 @@ and the largest difference; plus the largest difference of the exact path anywhe
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import numpy as np
 import torch
 from scipy.spatial import Delaunay
 
+from visynth.base.cli import run_command
 from visynth.base.seeding import stream
 from visynth.training import align, scaffold
 from visynth.training.delaunay import delaunay
@@ -179,4 +181,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(run_command("bench/align.py", main))

@@ -1,7 +1,7 @@
 """The worlds contact sheet: 16 indoor and 16 outdoor frames, each seen by MuJoCo and by Cycles from the
 same pose, so a reader can judge the realism with their own eyes.
 
-    python bench/contact_sheet.py [--out docs/img/worlds.png] [--size 160x120] [--samples 8]
+    python bench/contact_sheet.py [--out docs/img/worlds.png] [--size 120x160] [--samples 8]
 
 Rows: indoor seeds 0-7 and 8-15 (MuJoCo above, Cycles below), then outdoor the same way. Each frame is
 the hand-held trajectory's pose at t = 2 s of ``visynth generate --preset P --seed S``. Cycles: 8 spp,
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -21,6 +22,8 @@ import numpy as np
 from tqdm import tqdm
 
 from bench.realism import render, sequence_poses
+from visynth.base.checks import parse_size
+from visynth.base.cli import run_command
 from visynth.base.io import atomic_write
 from visynth.sim.camera import PinholeCamera
 from visynth.sim.render.base import RenderSettings
@@ -40,11 +43,11 @@ def encode(sheet: np.ndarray) -> bytes:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=Path("docs/img/worlds.png"))
-    ap.add_argument("--size", default="160x120")
+    ap.add_argument("--size", default="120x160", help="HxW of each tile")
     ap.add_argument("--samples", type=int, default=8)
     ap.add_argument("--per-family", type=int, default=16)
     args = ap.parse_args()
-    w, h = (int(v) for v in args.size.split("x"))
+    h, w = parse_size(args.size, "--size")
     cam = PinholeCamera(w / 2, w / 2, w / 2, h / 2, w, h)
     per_row = 8
     rows = []
@@ -81,4 +84,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_command("bench/contact_sheet.py", main))

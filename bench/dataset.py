@@ -1,7 +1,7 @@
 """Dataset build throughput: sequences/hour and frames/s with 1 worker (the baseline) and more.
 
     .venv/bin/python bench/dataset.py                       # 1 and 2 workers, 6 sequences of 30 frames
-    .venv/bin/python bench/dataset.py --workers 1 2 4 8 --scenes 8 --frames 60 --size 640x480
+    .venv/bin/python bench/dataset.py --workers 1 2 4 8 --scenes 8 --frames 60 --size 480x640
 
 Every run builds the same config from scratch (a fresh folder), in fresh worker processes, through
 ``sim.dataset.build`` exactly as ``visynth dataset build`` does, and checks that every run gave the same bytes.
@@ -16,6 +16,9 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from visynth.base.checks import parse_size
+from visynth.base.cli import run_command
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -36,11 +39,11 @@ def main() -> int:
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--scenes", type=int, default=3, help="scenes per family (indoor and outdoor)")
     ap.add_argument("--frames", type=int, default=30)
-    ap.add_argument("--size", default="320x240")
+    ap.add_argument("--size", default="240x320", help="HxW of the frames")
     ap.add_argument("--quality", default="default")
     ap.add_argument("--executor", default="local")
     args = ap.parse_args()
-    width, height = (int(x) for x in args.size.lower().split("x"))
+    height, width = parse_size(args.size, "--size")
     family = {"scenes": args.scenes, "trajectories": ["handheld"], "imu": ["d455"], "sparse": ["vins:150:gt"]}
     config = DatasetConfig.from_dict(
         {
@@ -81,4 +84,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command("bench/dataset.py", main))

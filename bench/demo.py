@@ -17,6 +17,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from visynth.base.cli import run_command
+
 BUDGET_S = {"full": 20 * 60, "quick": 5 * 60, "tiny": 5 * 60}
 
 
@@ -64,4 +66,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command("bench/demo.py", main))

@@ -34,6 +34,7 @@ import argparse
 import json
 import os
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -42,6 +43,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from visynth.base.cli import run_command
 from visynth.scenes.textures import clear_cache
 from visynth.sim.generate import GenerateConfig, build_scene, generate
 from visynth.sim.render.base import RenderSettings, open_renderer
@@ -164,4 +166,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_command("bench/generate.py", main))

@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from visynth.base.cli import run_command
 from visynth.imu_synth import ImuExtras, ImuParams, load_imu_params, simulate_imu
 from visynth.imu_synth.allan import allan_deviation, fit_allan
 from visynth.imu_synth.kinematics import MotionSample as Sample
@@ -194,4 +196,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_command("bench/imu.py", main))

@@ -14,6 +14,7 @@ random frames written to a temporary folder and cached by training.mono.cache.bu
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -22,6 +23,8 @@ import numpy as np
 import torch
 
 from bench.sml import time_ms
+from visynth.base.checks import parse_size
+from visynth.base.cli import run_command
 from visynth.training.losses import ssi_loss
 from visynth.training.mono.network import MidasNetConfig, MidasSmall
 
@@ -127,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--channels-last", action="store_true", help="channels_last memory format for the network")
     parser.add_argument("--no-loader", action="store_true", help="skip the loader rows")
     args = parser.parse_args(argv)
-    height, width = (int(v) for v in args.size.lower().split("x"))
+    height, width = parse_size(args.size, "--size", multiple=32)
     if args.threads:
         torch.set_num_threads(args.threads)
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
@@ -161,4 +164,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(run_command("bench/mono.py", main))

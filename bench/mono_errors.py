@@ -17,6 +17,8 @@ import sys
 import cv2
 import numpy as np
 
+from visynth.base.cli import run_command
+
 FACTORS = (4, 8, 16, 32)
 BANDS_M = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0, np.inf)
 
@@ -97,10 +99,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    from visynth.base.errors import InputError
-
-    try:
-        raise SystemExit(main())
-    except InputError as error:  # a missing checkpoint or dataset: one message, status 2, as visynth gives it
-        print(f"bench/mono_errors.py: error: {error}", file=sys.stderr)
-        raise SystemExit(2) from None
+    sys.exit(run_command("bench/mono_errors.py", main))

@@ -1,7 +1,7 @@
 """How real the worlds look, against NYUv2's rooms: the realism bands of issue 14, measured over 5 seeds,
 indoor and outdoor, for both renderers, in one run; plus the time to build a scene.
 
-    python bench/realism.py [--seeds 5] [--cycles-size 160x120] [--samples 8] [--tracker-frames 60]
+    python bench/realism.py [--seeds 5] [--cycles-size 120x160] [--samples 8] [--tracker-frames 60]
 
 Per seed: the sample job's hand-held trajectory (3 frames, 1 s apart, as the lead's check renders them).
 MuJoCo renders at 640x480; Cycles (8 spp, denoised, auto-exposure + AgX) at a small size so the run takes
@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -32,6 +33,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import cv2
 import numpy as np
 
+from visynth.base.checks import parse_size
+from visynth.base.cli import run_command
 from visynth.sim.generate import GenerateConfig, build_scene, make_trajectory
 from visynth.sim.render.base import RenderSettings, open_renderer
 from visynth.sim.sparse.trackers import XivoParams, make_tracker
@@ -167,7 +170,7 @@ def render(renderer: str, scene, camera, poses, settings: RenderSettings):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--cycles-size", default="160x120")
+    ap.add_argument("--cycles-size", default="120x160", help="HxW of the Cycles renders")
     ap.add_argument("--samples", type=int, default=8)
     ap.add_argument("--families", default="indoor,outdoor,indoor-basic")
     ap.add_argument("--no-cycles", action="store_true")
@@ -182,7 +185,7 @@ def main() -> None:
             print_corner_materials(args.seeds, args.tracker_frames)
     if args.no_bands:
         return
-    cw, ch = (int(v) for v in args.cycles_size.split("x"))
+    ch, cw = parse_size(args.cycles_size, "--cycles-size")
     rows = []
     for fam in args.families.split(","):
         figures: dict[str, list[float]] = {}
@@ -259,4 +262,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_command("bench/realism.py", main))

@@ -13,12 +13,14 @@ import argparse
 import os
 import platform
 import resource
+import sys
 import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 
+from visynth.base.cli import run_command
 from visynth.scenes.families import make_scene
 from visynth.sim.camera import PinholeCamera
 from visynth.sim.motion import MotionSettings, generate_trajectory
@@ -100,4 +102,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_command("bench/render_blender.py", main))

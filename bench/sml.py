@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -32,6 +33,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from visynth.base.cli import run_command
 from visynth.training.inputs import inference_network
 from visynth.training.mono.network import midas_small_network
 from visynth.training.sml import ScaleMapLearner
@@ -337,4 +339,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(run_command("bench/sml.py", main))

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import visynth.vio  # noqa: F401  (registers the "vio" depth source)
+from visynth.base.cli import run_command
 from visynth.base.errors import InputError
 from visynth.sim.formats.void import read_depth_png
 from visynth.sim.generate import GenerateConfig, generate
@@ -132,8 +133,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    try:
-        main()
-    except InputError as error:  # one message, status 2, as visynth gives it
-        print(f"bench/sparse_sources.py: error: {error}", file=sys.stderr)
-        raise SystemExit(2) from None
+    sys.exit(run_command("bench/sparse_sources.py", main))

@@ -8,11 +8,13 @@ Run: ``.venv/bin/python bench/sparsify.py [--frames N] [--repeats R]`` from the 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import cv2
 import numpy as np
 
+from visynth.base.cli import run_command
 from visynth.sim.sparse.synthetic import random_texture
 from visynth.sim.sparse.trackers import VinsParams, VinsTracker, XivoParams, XivoTracker
 
@@ -102,4 +104,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_command("bench/sparsify.py", main))

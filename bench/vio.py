@@ -12,12 +12,14 @@ decoded into memory before timing, so disk and PNG decoding are not counted; bot
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from visynth.base.cli import run_command
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.depth import DepthContext
 from visynth.sim.sparse.trackers import VinsTracker
@@ -112,4 +114,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_command("bench/vio.py", main))

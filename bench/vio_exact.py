@@ -8,11 +8,13 @@ Run: ``.venv/bin/python bench/vio_exact.py SEQ [--points N]`` (SEQ made with ``-
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from visynth.base.cli import run_command
 from visynth.sim.frames import invert_pose
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.depth import DepthContext
@@ -57,4 +59,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_command("bench/vio_exact.py", main))

@@ -18,7 +18,6 @@ cover the recorded train size, rounded to multiples of 32), rather than at the f
 from __future__ import annotations
 
 import dataclasses
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from visynth.base.checks import parse_size
 from visynth.base.errors import InputError
 from visynth.training.align import (
     MIN_POINTS,
@@ -240,13 +240,10 @@ class NetworkSize:
         text = "train" if text is None else str(text).strip().lower()
         if text in ("train", "native"):
             return cls(text)
-        found = re.fullmatch(r"(\d+)x(\d+)", text)
-        if not found or any(int(v) % STRIDE or int(v) == 0 for v in found.groups()):
-            raise InputError(
-                f"--network-size {text!r}: expected train, native or HxW with H and W positive "
-                f"multiples of {STRIDE}, e.g. 288x384"
-            )
-        return cls("fixed", (int(found.group(1)), int(found.group(2))))
+        try:
+            return cls("fixed", parse_size(text, "--network-size", multiple=STRIDE))
+        except InputError as e:
+            raise InputError(f"{e}; or train, or native") from None
 
     def __str__(self) -> str:
         return f"{self.size[0]}x{self.size[1]}" if self.mode == "fixed" else self.mode

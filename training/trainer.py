@@ -28,6 +28,7 @@ from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, TQ
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 from lightning.pytorch.strategies import DDPStrategy
 
+from visynth.base.checks import positive_int, positive_number
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
 from visynth.base.io import claim_output, read_yaml_mapping
@@ -47,18 +48,6 @@ SCHEDULES = ("step", "onecycle")
 
 
 # ------------------------------------------------------------------------------------------- config
-
-
-def _positive_int(value: Any, what: str, minimum: int = 1) -> int:
-    if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
-        raise InputError(f"{what}: expected an integer >= {minimum}, got {value!r}")
-    return value
-
-
-def _positive_float(value: Any, what: str, allow_zero: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (value >= 0 if allow_zero else value > 0):
-        raise InputError(f"{what}: expected a number {'>=' if allow_zero else '>'} 0, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -97,16 +86,16 @@ class OptimConfig:
     gradient_scales: int = GRADIENT_SCALES
 
     def __post_init__(self) -> None:
-        _positive_float(self.lr, "optim.lr")
+        positive_number(self.lr, "optim.lr")
         if self.schedule not in SCHEDULES:
             raise InputError(f"optim.schedule: expected one of {list(SCHEDULES)}, got {self.schedule!r}")
         if isinstance(self.warmup, bool) or not isinstance(self.warmup, (int, float)) or not 0 < self.warmup < 1:
             raise InputError(f"optim.warmup: expected a fraction 0 < warmup < 1, got {self.warmup!r}")
-        _positive_float(self.weight_decay, "optim.weight_decay", allow_zero=True)
-        _positive_float(self.gradient_weight, "optim.gradient_weight", allow_zero=True)
-        _positive_int(self.step_epochs, "optim.step_epochs")
-        _positive_int(self.gradient_scales, "optim.gradient_scales")
-        if not 0 < _positive_float(self.gamma, "optim.gamma") <= 1:
+        positive_number(self.weight_decay, "optim.weight_decay", allow_zero=True)
+        positive_number(self.gradient_weight, "optim.gradient_weight", allow_zero=True)
+        positive_int(self.step_epochs, "optim.step_epochs")
+        positive_int(self.gradient_scales, "optim.gradient_scales")
+        if not 0 < positive_number(self.gamma, "optim.gamma") <= 1:
             raise InputError(f"optim.gamma: expected 0 < gamma <= 1, got {self.gamma!r}")
         try:
             b1, b2 = (float(b) for b in self.betas)
@@ -128,10 +117,10 @@ class CheckpointConfig:
 
     def __post_init__(self) -> None:
         if self.every_n_epochs is not None:
-            _positive_int(self.every_n_epochs, "checkpoint.every_n_epochs", 0)
+            positive_int(self.every_n_epochs, "checkpoint.every_n_epochs", 0)
         if self.every_n_train_steps is not None:
-            _positive_int(self.every_n_train_steps, "checkpoint.every_n_train_steps", 0)
-        _positive_int(self.save_top_k, "checkpoint.save_top_k", -1)
+            positive_int(self.every_n_train_steps, "checkpoint.every_n_train_steps", 0)
+        positive_int(self.save_top_k, "checkpoint.save_top_k", -1)
         if self.mode not in ("min", "max"):
             raise InputError(f"checkpoint.mode: expected min or max, got {self.mode!r}")
 
@@ -154,11 +143,11 @@ class TrainerConfig:
     max_time: str | None = None  # stop after this wall time of fitting, "DD:HH:MM:SS" (Lightning's max_time)
 
     def __post_init__(self) -> None:
-        _positive_int(self.max_epochs, "trainer.max_epochs", -1)
-        _positive_int(self.max_steps, "trainer.max_steps", -1)
-        _positive_int(self.num_nodes, "trainer.num_nodes")
-        _positive_int(self.log_every_n_steps, "trainer.log_every_n_steps")
-        _positive_int(self.num_sanity_val_steps, "trainer.num_sanity_val_steps", -1)
+        positive_int(self.max_epochs, "trainer.max_epochs", -1)
+        positive_int(self.max_steps, "trainer.max_steps", -1)
+        positive_int(self.num_nodes, "trainer.num_nodes")
+        positive_int(self.log_every_n_steps, "trainer.log_every_n_steps")
+        positive_int(self.num_sanity_val_steps, "trainer.num_sanity_val_steps", -1)
         if self.ddp_backend not in (None, "gloo", "nccl", "mpi"):
             raise InputError(f"trainer.ddp_backend: expected gloo, nccl or mpi, got {self.ddp_backend!r}")
         object.__setattr__(self, "out_dir", str(Path(self.out_dir).expanduser().resolve()))
@@ -175,7 +164,7 @@ class TrainConfig:
     source: str = "config"  # where the settings came from, for messages
 
     def __post_init__(self) -> None:
-        _positive_int(self.seed, "seed", 0)
+        positive_int(self.seed, "seed", 0)
         if self.checkpoint.monitor and self.checkpoint.monitor.startswith("val") and self.data.val is None:
             raise InputError(f"{self.source}: checkpoint.monitor {self.checkpoint.monitor!r} needs a data.val source")
 

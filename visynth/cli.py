@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import traceback
 
 import visynth.demo.cli
 import visynth.eval.cli
@@ -20,11 +19,7 @@ import visynth.sim.cli
 import visynth.sim.dataset.cli
 import visynth.training.cli
 import visynth.vio.cli
-from visynth.base.errors import InputError
-from visynth.base.io import undo_claims_on_refusal
-
-# Where a traceback from `visynth` goes (README.md, "Reporting a bug").
-BUG_REPORT = "visynth's issue tracker, with the command line and this traceback"
+from visynth.base.cli import run_command
 
 
 class _Parser(argparse.ArgumentParser):
@@ -54,28 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        with undo_claims_on_refusal():
-            return int(args.func(args) or 0)
-    except InputError as e:
-        print(f"visynth {args.command}: error: {_one_line(e)}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted; re-run the same command to resume", file=sys.stderr)
-        return 130
-    except Exception as e:  # not the user's input: a bug. Show it whole, then say so in one line.
-        traceback.print_exc()
-        print(
-            f"visynth {args.command}: internal error ({type(e).__name__}): this is a bug in visynth, not in your "
-            f"input; please report it to {BUG_REPORT}",
-            file=sys.stderr,
-        )
-        return 1
-
-
-def _one_line(e: InputError) -> str:
-    """The message on one line: a message quoting a library's multi-line text stays one line of the output."""
-    return " ".join(str(e).split())
+    return run_command(f"visynth {args.command}", args.func, args)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from visynth.base.checks import positive_int
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
 from visynth.base.io import read_yaml_mapping
@@ -81,12 +82,6 @@ def _strings(value: Any, where: str) -> tuple[str, ...]:
     return tuple(value)
 
 
-def _positive_int(value: Any, where: str, minimum: int = 1) -> int:
-    if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
-        raise InputError(f"{where}: expected an integer >= {minimum}, got {value!r}")
-    return value
-
-
 def _generate_overrides(value: Any, where: str) -> tuple[tuple[str, Any], ...]:
     if value is None:
         return ()
@@ -126,7 +121,7 @@ class FamilySpec:
         object.__setattr__(self, "name", self.name or self.family)
         if not _NAME.match(self.name):
             raise InputError(f"{where}: name {self.name!r} must be letters, digits, '_' or '-' (it names folders)")
-        _positive_int(self.scenes, f"{where}: scenes")
+        positive_int(self.scenes, f"{where}: scenes")
         for key, known in (("trajectories", GENERATORS), ("renderers", tuple(BACKENDS))):
             values = _strings(getattr(self, key), f"{where}: {key}")
             if not values:
@@ -183,9 +178,9 @@ class DatasetConfig:
         if len(set(names)) != len(names):
             raise InputError(f"families: names {names} repeat; give entries of the same family distinct `name`s")
         object.__setattr__(self, "families", fams)
-        _positive_int(self.seed, "seed", 0)
+        positive_int(self.seed, "seed", 0)
         for key in ("frames", "width", "height", "attempts", "keep_every"):
-            _positive_int(getattr(self, key), key)
+            positive_int(getattr(self, key), key)
         if not (isinstance(self.fps, (int, float)) and not isinstance(self.fps, bool) and self.fps > 0):
             raise InputError(f"fps: expected a positive number, got {self.fps!r}")
         object.__setattr__(self, "fps", float(self.fps))

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
+from visynth.base.checks import positive_number
 from visynth.base.config import dataclass_from_mapping as _from_mapping
 from visynth.base.errors import InputError
 from visynth.training import sml
@@ -16,7 +17,7 @@ from visynth.training.data import image_size as _size
 from visynth.training.losses import ALIGNMENTS, GRADIENT_WEIGHT, MONO_GRADIENT_SCALES, TRIM_FRACTION
 from visynth.training.mono.network import MidasNetConfig
 from visynth.training.sources import SourceConfig
-from visynth.training.trainer import CheckpointConfig, OptimConfig, TrainerConfig, _positive_float, read_config_file
+from visynth.training.trainer import CheckpointConfig, OptimConfig, TrainerConfig, read_config_file
 
 
 def dataclass_from_mapping(cls, mapping: Any, where: str, **loaders):
@@ -39,7 +40,7 @@ class MonoSource(SourceConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _positive_float(self.weight, f"data source {self.kind} ({self.root}): weight")
+        positive_number(self.weight, f"data source {self.kind} ({self.root}): weight")
         if self.no_surface not in NO_SURFACE:
             raise InputError(
                 f"data source {self.kind} ({self.root}): no_surface must be one of {list(NO_SURFACE)}, "
@@ -80,7 +81,7 @@ class AugmentConfig:
             raise InputError(f"augment.scale: expected 0 < low <= high, got {self.scale!r}")
         object.__setattr__(self, "scale", (low, high))
         for name in ("exposure_ev", "saturation", "read_noise", "blur_sigma"):
-            _positive_float(getattr(self, name), f"augment.{name}", allow_zero=True)
+            positive_number(getattr(self, name), f"augment.{name}", allow_zero=True)
         if self.photons_at_white is not None:
             low, high = _pair(self.photons_at_white, "augment.photons_at_white")
             if not 0 < low <= high:
@@ -177,7 +178,7 @@ class LossConfig:
     def __post_init__(self) -> None:
         if self.alignment not in ALIGNMENTS:
             raise InputError(f"loss.alignment: expected one of {list(ALIGNMENTS)}, got {self.alignment!r}")
-        _positive_float(self.gradient_weight, "loss.gradient_weight", allow_zero=True)
+        positive_number(self.gradient_weight, "loss.gradient_weight", allow_zero=True)
         if not isinstance(self.gradient_scales, int) or self.gradient_scales < 1:
             raise InputError(f"loss.gradient_scales: expected a positive integer, got {self.gradient_scales!r}")
         if not 0 <= self.trim < 1:
