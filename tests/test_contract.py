@@ -65,3 +65,13 @@ def test_a_cycle_between_files_breaks_the_contract(tmp_path):
     assert "1 kept, 0 broken" in r.stdout  # within one layer: only the cycle check sees it
     cycle = "visynth.base.cycle_a -> visynth.base.cycle_b -> visynth.base.cycle_a"
     assert f"import cycle between files: {cycle}" in r.stdout
+
+
+def test_the_command_starts_without_the_heavy_imports():
+    # Imports sit at the top of their modules, so only cli.py's registration keeps `visynth --help` light: each
+    # subcommand's module is imported when it runs.
+    # gtsam belongs here too, but sim.sparse.depth (helper E's, this round) imports it at the top for now.
+    heavy = ("torch", "lightning", "matplotlib", "mujoco", "bpy", "ray", "transformers")
+    code = f"import sys, visynth.cli; visynth.cli.build_parser(); print([m for m in {heavy!r} if m in sys.modules])"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "[]", r.stdout + r.stderr
