@@ -214,8 +214,9 @@ def _run_imu_synth(args: argparse.Namespace) -> int:
 
     # A re-synthesis keeps the recorded rig (extrinsics and time shift) unless a flag changes it.
     meta = read_meta(args.sequence) or {}
-    shift = args.time_shift if args.time_shift is not None else meta.get("timeshift_cam_imu", 0.0)
-    entry = synthesize(args.sequence, args.preset, args.rate, args.seed, meta.get("T_cam_imu"), shift)
+    rig = meta.get("imu") or {}
+    shift = args.time_shift if args.time_shift is not None else rig.get("timeshift_cam_imu", 0.0)
+    entry = synthesize(args.sequence, args.preset, args.rate, args.seed, rig.get("T_cam_imu"), shift)
     print(f"{args.sequence}/imu: {entry['samples']} samples at {entry['rate_hz']:g} Hz ({entry['preset']})")
     return 0
 

@@ -44,7 +44,7 @@ from visynth.base.registry import Registry
 from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, euroc_name, stamps_ns
 from visynth.sim.sequence.codec import read_image_file, write_png
 from visynth.sim.sequence.layout import image_path
-from visynth.sim.sequence.reader import Sequence, load_sequence
+from visynth.sim.sequence.reader import Sequence, SequenceImu, load_sequence
 from visynth.sim.sparse.void_export import ListRule
 
 IMU_NOISE_KEYS = (
@@ -55,12 +55,8 @@ IMU_NOISE_KEYS = (
 )
 
 
-def _needs_imu(seq: Sequence, fmt: str) -> dict:
-    if "imu" not in seq.meta:
-        raise InputError(
-            f"{seq.root}: --format {fmt} needs an IMU stream; run `visynth imu synth {seq.root} --preset P`"
-        )
-    return seq.meta["imu"]
+def _needs_imu(seq: Sequence, fmt: str) -> SequenceImu:
+    return seq.require_imu(f"--format {fmt}")
 
 
 def _grey(seq: Sequence, i: int) -> np.ndarray:
@@ -113,7 +109,7 @@ def export_euroc(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS
         rows.append(f"{name},{name}.png")
     atomic_write(cam / "data.csv", "\n".join(rows) + "\n")
     c = seq.camera
-    T_imu_cam = np.linalg.inv(np.asarray(imu["T_cam_imu"]))
+    T_imu_cam = np.linalg.inv(imu.T_cam_imu)
     _dump_yaml(
         cam / "sensor.yaml",
         {
@@ -138,9 +134,9 @@ def export_euroc(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS
         mav / "imu0" / "sensor.yaml",
         {
             "sensor_type": "imu",
-            "comment": f"visynth synthetic IMU, preset {imu['preset']}",
+            "comment": f"visynth synthetic IMU, preset {imu.preset}",
             "T_BS": {"cols": 4, "rows": 4, "data": np.eye(4).ravel().tolist()},
-            "rate_hz": float(imu["rate_hz"]),
+            "rate_hz": imu.rate_hz,
             **{
                 k: p[k]
                 for k in (
@@ -217,7 +213,7 @@ def export_rosbag(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_N
     return bag
 
 
-def _cam0(seq: Sequence, imu: dict, transform: dict) -> dict:
+def _cam0(seq: Sequence, imu: SequenceImu, transform: dict) -> dict:
     """Kalibr's ``cam0`` entry of a camera-IMU chain; ``transform`` names the extrinsic the reader wants."""
     c = seq.camera
     return {
@@ -229,7 +225,7 @@ def _cam0(seq: Sequence, imu: dict, transform: dict) -> dict:
         "intrinsics": [c.fx, c.fy, c.cx, c.cy],
         "resolution": [c.width, c.height],
         "rostopic": "/cam0/image_raw",
-        "timeshift_cam_imu": float(imu["timeshift_cam_imu"]),
+        "timeshift_cam_imu": imu.timeshift_cam_imu,
     }
 
 
@@ -237,12 +233,12 @@ def export_kalibr(seq: Sequence, out: Path) -> None:
     imu = _needs_imu(seq, "kalibr")
     _dump_yaml(
         out / "camchain-imucam.yaml",
-        {"cam0": _cam0(seq, imu, {"T_cam_imu": np.asarray(imu["T_cam_imu"]).tolist()})},
+        {"cam0": _cam0(seq, imu, {"T_cam_imu": imu.T_cam_imu.tolist()})},
     )
     p = _imu_params(seq)
     _dump_yaml(
         out / "imu.yaml",
-        {**{k: p[k] for k in IMU_NOISE_KEYS}, "rostopic": "/imu0", "update_rate": float(imu["rate_hz"])},
+        {**{k: p[k] for k in IMU_NOISE_KEYS}, "rostopic": "/imu0", "update_rate": imu.rate_hz},
     )
 
 
@@ -251,7 +247,7 @@ def export_openvins(seq: Sequence, out: Path) -> None:
     ``cam0/timeshift_cam_imu``, ``imu0/<noise>``, ``imu0/{Tw,Ta,R_IMUtoACC,R_IMUtoGYRO,Tg}``)."""
     imu = _needs_imu(seq, "openvins")
     eye3 = np.eye(3).tolist()
-    T_imu_cam = np.linalg.inv(np.asarray(imu["T_cam_imu"])).tolist()  # camera -> IMU, what OpenVINS reads
+    T_imu_cam = np.linalg.inv(imu.T_cam_imu).tolist()  # camera -> IMU, what OpenVINS reads
     _dump_yaml(out / "kalibr_imucam_chain.yaml", {"cam0": _cam0(seq, imu, {"T_imu_cam": T_imu_cam})}, "%YAML:1.0\n")
     p = _imu_params(seq)
     _dump_yaml(
@@ -262,7 +258,7 @@ def export_openvins(seq: Sequence, out: Path) -> None:
                 **{k: float(p[k]) for k in IMU_NOISE_KEYS},
                 "rostopic": "/imu0",
                 "time_offset": 0.0,
-                "update_rate": float(imu["rate_hz"]),
+                "update_rate": imu.rate_hz,
                 "model": "kalibr",
                 "Tw": eye3,
                 "R_IMUtoGYRO": eye3,

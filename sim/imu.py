@@ -21,7 +21,7 @@ from visynth.base.seeding import seed_sequence
 from visynth.imu_synth.check import ImuStates, preintegration_errors
 from visynth.imu_synth.errors import ImuInputError
 from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv, write_recording
-from visynth.imu_synth.params import load_imu_params, read_imu_yaml
+from visynth.imu_synth.params import load_imu_params
 from visynth.imu_synth.simulate import simulate_imu
 from visynth.sim.frames import make_pose
 from visynth.sim.sequence.meta import check_meta, read_meta, update_meta
@@ -96,22 +96,28 @@ def synthesize(
             "IMU axes; ground truth: IMU origin and orientation in the z-up world; IMU clock t_imu = t_cam + shift"
         ),
     }
-    update_meta(seq_dir, imu=entry, T_cam_imu=entry["T_cam_imu"], timeshift_cam_imu=entry["timeshift_cam_imu"])
+    # T_cam_imu and the time shift live in the imu entry only (Sequence.imu reads them); earlier sequences also
+    # kept copies at the top level, which a re-synthesis drops so that no stale copy survives.
+    update_meta(seq_dir, _drop_top_level_rig, imu=entry)
     return entry
+
+
+def _drop_top_level_rig(meta: dict) -> None:
+    for key in ("T_cam_imu", "timeshift_cam_imu"):
+        meta.pop(key, None)
 
 
 def check(seq_dir: str | Path):
     """Preintegrate the recorded IMU between consecutive frames with GTSAM; errors against ground truth."""
     seq = load_sequence(seq_dir)
-    if "imu" not in seq.meta:
-        raise InputError(f"{seq_dir}: the sequence has no IMU; run `visynth imu synth {seq_dir} --preset P` first")
-    imu = read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")
-    gt = read_euroc_groundtruth_csv(seq.root / "imu" / "imu0_gt.csv")
-    params = read_imu_yaml(seq.root / "imu" / "imu0.yaml")
+    recorded = seq.require_imu("`visynth imu check`")
+    imu = read_euroc_imu_csv(recorded.measurements)
+    gt = read_euroc_groundtruth_csv(recorded.ground_truth)
+    params = recorded.params()
     states = ImuStates.from_quaternions(
         gt.q_world_imu_xyzw, gt.p_world_imu, gt.v_world_imu, gt.gyro_bias, gt.accel_bias
     )
-    shift = float(seq.meta["imu"]["timeshift_cam_imu"])
+    shift = recorded.timeshift_cam_imu
     t = seq.times + shift
     t = t[(t >= gt.timestamps_s[0]) & (t <= gt.timestamps_s[-1])]
     return preintegration_errors(

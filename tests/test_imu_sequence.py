@@ -33,8 +33,9 @@ def test_ground_truth_composed_with_extrinsics_gives_camera_poses(seq_dir):
 
     seq = load_sequence(seq_dir)
     gt = read_euroc_groundtruth_csv(seq_dir / "imu" / "imu0_gt.csv")
-    T_cam_imu = np.asarray(seq.meta["T_cam_imu"])
-    assert np.allclose(T_cam_imu, DEFAULT_T_CAM_IMU)
+    T_cam_imu = seq.imu.T_cam_imu
+    assert np.allclose(T_cam_imu, DEFAULT_T_CAM_IMU) and seq.imu.preset and seq.imu.rate_hz > seq.fps
+    assert "T_cam_imu" not in seq.meta and "timeshift_cam_imu" not in seq.meta  # stored once, in meta["imu"]
     k = np.searchsorted(gt.timestamps_ns, np.rint(seq.times * 1e9).astype(np.int64))
     assert np.array_equal(gt.timestamps_ns[k], np.rint(seq.times * 1e9).astype(np.int64))
     T_world_imu = make_pose(Rotation.from_quat(gt.q_world_imu_xyzw[k]).as_matrix(), gt.p_world_imu[k])

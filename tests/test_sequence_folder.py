@@ -181,10 +181,10 @@ def test_imu_synth_keeps_the_recorded_time_shift(seq_dir, tmp_path, capsys):
     shutil.copytree(seq_dir, d)
     assert main(["imu", "synth", str(d), "--preset", "d455", "--rate", "100"]) == 0
     meta = json.loads((d / "meta.json").read_text())
-    assert meta["timeshift_cam_imu"] == 0.0035 and meta["imu"]["preset"] == "d455"
-    assert meta["T_cam_imu"] == json.loads((seq_dir / "meta.json").read_text())["T_cam_imu"]
+    assert meta["imu"]["timeshift_cam_imu"] == 0.0035 and meta["imu"]["preset"] == "d455"
+    assert meta["imu"]["T_cam_imu"] == json.loads((seq_dir / "meta.json").read_text())["imu"]["T_cam_imu"]
     assert main(["imu", "synth", str(d), "--preset", "d455", "--rate", "100", "--time-shift", "0"]) == 0
-    assert json.loads((d / "meta.json").read_text())["timeshift_cam_imu"] == 0.0
+    assert json.loads((d / "meta.json").read_text())["imu"]["timeshift_cam_imu"] == 0.0
 
 
 def test_generate_flags_are_config_keys():

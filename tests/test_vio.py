@@ -96,7 +96,7 @@ def test_a_wrong_time_shift_breaks_exactness(ideal, tmp_path):
     d = tmp_path / "shifted"
     shutil.copytree(ideal, d)
     meta = read_meta(d)
-    meta["timeshift_cam_imu"] = 0.02
+    meta["imu"]["timeshift_cam_imu"] = 0.02
     write_meta(d, meta)
     src, _ = run_truth(d, VioParams(), frames=60)
     src.finish()

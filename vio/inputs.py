@@ -19,6 +19,7 @@ from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu
 from visynth.imu_synth.params import ImuParams
 from visynth.sim.frames import invert_pose, make_pose
 from visynth.sim.sequence.meta import read_meta
+from visynth.sim.sequence.reader import SequenceImu
 from visynth.vio.params import VioParams
 
 
@@ -142,10 +143,8 @@ def load_inputs(
             f"{root / 'imu' / 'imu0.csv'}: the IMU runs at {imu_rate:.4g} Hz, slower than the {fps:.4g} Hz "
             "frames; a VIO needs IMU samples between frames"
         )
-    T_cam_imu = np.asarray(meta.get("T_cam_imu", meta["imu"].get("T_cam_imu")), dtype=np.float64)
-    if T_cam_imu.shape != (4, 4):
-        raise InputError(f"{root / 'meta.json'}: T_cam_imu must be a 4x4 matrix")
-    shift = float(meta.get("timeshift_cam_imu", meta["imu"].get("timeshift_cam_imu", 0.0)))
+    recorded = SequenceImu.from_meta(root, meta["imu"])  # the one place the rig is stored
+    T_cam_imu, shift = recorded.T_cam_imu, recorded.timeshift_cam_imu
     t_imu = np.asarray(times, dtype=np.float64) + shift
     if t_imu[0] < t[0] - 1e-9 or t_imu[-1] > t[-1] + 1e-9:
         raise InputError(

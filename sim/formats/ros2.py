@@ -176,13 +176,13 @@ def export_ros2(seq: Sequence, out: Path, time_offset_ns: int, storage: str = "m
     """Write the bag folder ``out/<sequence name>`` (replacing an earlier one whole); returns it."""
     if storage not in STORAGES:
         raise InputError(f"--storage {storage!r} is unknown; expected one of {', '.join(STORAGES)}")
-    meta_imu = seq.meta["imu"]
-    imu = read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")
-    gt = read_euroc_groundtruth_csv(seq.root / "imu" / "imu0_gt.csv")
+    recorded = seq.require_imu("--format ros2")
+    imu = read_euroc_imu_csv(recorded.measurements)
+    gt = read_euroc_groundtruth_csv(recorded.ground_truth)
     sparse_names = sorted(seq.meta.get("sparse", {}))
     m = _Messages(typestore())
     ts = m.ts
-    T_cam_imu = np.asarray(meta_imu["T_cam_imu"], dtype=np.float64)
+    T_cam_imu = recorded.T_cam_imu
     T_imu_cam = np.linalg.inv(T_cam_imu)
     cam_ns = stamps_ns(seq.times, time_offset_ns)
     imu_ns = imu.timestamps_ns + np.int64(time_offset_ns)

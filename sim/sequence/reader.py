@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from visynth.base.errors import InputError
+from visynth.imu_synth.params import ImuParams, read_imu_yaml
 from visynth.scenes.io import load_scene
 from visynth.sim.camera import PinholeCamera
 from visynth.sim.formats.depth import check_depth_finite
@@ -44,6 +45,49 @@ def _load_txt(path: Path, cols: int | None) -> np.ndarray:
     return a
 
 
+@dataclass(frozen=True)
+class SequenceImu:
+    """The IMU a sequence recorded: meta.json's ``imu`` entry (written by ``sim.imu.synthesize``), the one place
+    ``T_cam_imu`` and the clock offset are stored, and the files in ``imu/``.
+
+    ``T_cam_imu`` (4x4, Kalibr): maps IMU-frame points into the camera frame. ``timeshift_cam_imu`` (s, Kalibr):
+    the IMU clock reads t_imu = t_cam + shift."""
+
+    preset: str
+    rate_hz: float
+    T_cam_imu: np.ndarray
+    timeshift_cam_imu: float
+    folder: Path
+
+    @classmethod
+    def from_meta(cls, root: Path, entry: dict) -> "SequenceImu":
+        missing = [key for key in ("preset", "rate_hz", "T_cam_imu") if key not in entry]
+        if missing:
+            raise InputError(f"{root / 'meta.json'}: the imu entry lacks {', '.join(missing)}")
+        T = np.asarray(entry["T_cam_imu"], dtype=np.float64)
+        if T.shape != (4, 4):
+            raise InputError(f"{root / 'meta.json'}: imu.T_cam_imu must be a 4x4 matrix")
+        return cls(
+            str(entry["preset"]), float(entry["rate_hz"]), T, float(entry.get("timeshift_cam_imu", 0.0)), root / "imu"
+        )
+
+    @property
+    def measurements(self) -> Path:
+        return self.folder / "imu0.csv"
+
+    @property
+    def ground_truth(self) -> Path:
+        return self.folder / "imu0_gt.csv"
+
+    @property
+    def parameters(self) -> Path:
+        return self.folder / "imu0.yaml"
+
+    def params(self) -> ImuParams:
+        """imu0.yaml, read by the module that owns it (``imu_synth.params``)."""
+        return read_imu_yaml(self.parameters)
+
+
 class Sequence:
     """A recorded sequence. Frames load lazily: ``seq[i]``, ``for frame in seq``, ``len(seq)``."""
 
@@ -70,6 +114,18 @@ class Sequence:
         if not path.is_file():
             raise InputError(f"{self.root}: the sequence has no trajectory.json (needed to re-simulate sensors)")
         return SplineTrajectory.load(path)
+
+    @cached_property
+    def imu(self) -> SequenceImu | None:
+        """The recorded IMU, or None for a sequence without one (`visynth imu synth` adds it)."""
+        entry = self.meta.get("imu")
+        return None if entry is None else SequenceImu.from_meta(self.root, entry)
+
+    def require_imu(self, why: str) -> SequenceImu:
+        """The recorded IMU, or one message saying what needs it and how to add it."""
+        if self.imu is None:
+            raise InputError(f"{self.root}: {why} needs an IMU stream; run `visynth imu synth {self.root} --preset P`")
+        return self.imu
 
     @cached_property
     def scene(self):
