@@ -18,8 +18,23 @@ SLOW_FILES = {
     "test_render_blender.py",
     "test_training_mono_train.py",  # MiDaS-small training runs
     "test_training_trainer.py",  # SML training runs, two-process DDP
+    "test_vio.py",  # its fixture renders 120 frames and runs the VIO
 }
+# The rest: the longest of the fast loop's first measurement (each > 30 s wall on the loaded machine, ~9x its CPU).
 SLOW_TESTS = {
+    "test_eval_run.py::test_bench_pipeline_reports_every_stage",
+    "test_eval_run.py::test_ga_only_and_paper_rows_beside_ours",
+    "test_eval_run.py::test_nyu_eval_table_and_figure",
+    "test_eval_run.py::test_void_eval_table_figure_and_metrics",
+    "test_export_clients.py::test_export_refuses_bad_stamps_and_splits",
+    "test_export_clients.py::test_void_export_as_kbnet_sets_it_up",
+    "test_generate.py::test_scene_command_draws_a_map",
+    "test_imu_sequence.py::test_bad_imu_input",
+    "test_imu_sequence.py::test_export_refusals_leave_nothing_behind",
+    "test_sparse_sequence.py::test_bad_sparse_input",
+    "test_sparse_sequence.py::test_report_on_an_existing_set_and_a_clash",
+    "test_sparse_sequence.py::test_sparsify_command_report_and_no_texture_frame",
+    "test_worlds.py::test_trackers_on_a_furnished_room_reach_void_and_vins_counts",
     "test_generate.py::test_deterministic_and_resumes_after_sigkill",
     "test_generate.py::test_osmesa_gives_the_same_depth_as_egl",
     "test_generate.py::test_cameras_keep_looking_at_geometry",
