@@ -27,6 +27,7 @@ SLOW_TESTS = {
     "test_eval_run.py::test_nyu_eval_table_and_figure",
     "test_eval_run.py::test_void_eval_table_figure_and_metrics",
     "test_export_clients.py::test_export_refuses_bad_stamps_and_splits",
+    "test_export_clients.py::test_void_export_of_a_dataset_build_follows_its_splits",  # builds a dataset
     "test_export_clients.py::test_void_export_as_kbnet_sets_it_up",
     "test_generate.py::test_scene_command_draws_a_map",
     "test_imu_sequence.py::test_bad_imu_input",
