@@ -11,8 +11,8 @@ imports it. An unknown name ends in the one message every table gives:
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 from collections.abc import Iterator
-from importlib.metadata import entry_points
 from typing import Any, Generic, TypeVar
 
 from visynth.base.errors import InputError
@@ -38,7 +38,7 @@ class Registry(Generic[T]):
         if self._plugins is None:
             return
         group, self._plugins = self._plugins, None  # once
-        for ep in entry_points(group=group):
+        for ep in importlib.metadata.entry_points(group=group):
             self.register(ep.name, ep.value)
 
     def register(self, name: str, target: str | T) -> None:
