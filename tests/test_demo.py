@@ -158,7 +158,7 @@ def test_stand_in_error_model_reaches_every_stage(tmp_path):
 
 def test_a_training_cut_short_is_never_recorded_complete(tmp_path, monkeypatch):
     """Lightning ends fit() quietly on SIGTERM; the train stage must fail rather than hand a half-trained SML on."""
-    import visynth.training.trainer
+    import visynth.demo.pipeline
     from visynth.demo.pipeline import stage_train
     from visynth.demo.settings import Demo
     from visynth.training.trainer import TrainResult
@@ -172,6 +172,6 @@ def test_a_training_cut_short_is_never_recorded_complete(tmp_path, monkeypatch):
         (tmp_path / "d" / "train" / "checkpoints" / "sml.ckpt").write_bytes(b"x")
         return TrainResult((), epoch=0, global_step=1, log_dir=None)
 
-    monkeypatch.setattr(visynth.training.trainer, "run_training", cut_short)
+    monkeypatch.setattr(visynth.demo.pipeline, "run_training", cut_short)  # the name the stage calls
     with pytest.raises(InputError, match="stopped early"):
         stage_train(demo, progress=False)
