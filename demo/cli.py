@@ -11,6 +11,7 @@ import argparse
 
 from visynth.base.cli import add_command, add_quiet_argument, add_seed_argument, add_workers_argument
 from visynth.base.errors import InputError
+from visynth.base.threads import add_threads_argument
 from visynth.training.cli import add_mono_argument
 
 
@@ -31,6 +32,7 @@ def register(sub) -> None:
     add_mono_argument(p)
     add_workers_argument(p, "sequences rendered at once (default: half the cores)")
     add_seed_argument(p, "root seed of data, training and evaluation (default 0)", default=0)
+    add_threads_argument(p)
     add_quiet_argument(p, "no progress bars")
 
 

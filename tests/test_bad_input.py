@@ -266,6 +266,27 @@ CASES = [
     ),
     ("export-meta-without-intrinsics", ["export", "{nok}", "--format", "tum", "--out", "{ws}/e"], "intrinsics"),
     ("export-missing-sequence", ["export", "{ws}/none", "--format", "tum", "--out", "{ws}/e"], "none"),
+    (
+        "export-ros2-storage-unknown",
+        ["export", "{seq}", "--format", "ros2", "--storage", "zip", "--out", "{ws}/e"],
+        "zip",
+    ),
+    ("export-ros2-no-imu", ["export", "{noimu}", "--format", "ros2", "--out", "{ws}/e"], "IMU"),
+    ("export-tartanair-not-a-sequence", ["export", "{dir}", "--format", "tartanair", "--out", "{ws}/e"], "a_dir"),
+    (
+        "export-void-min-points-zero",
+        ["export", "{seq}", "--format", "void", "--sparse", "uniform_40_gt"]
+        + ["--void-min-points", "0", "--out", "{ws}/e"],
+        "--void-min-points",
+    ),
+    # view
+    ("view-not-a-sequence", ["view", "{dir}", "--out", "{ws}/v.rrd"], "a_dir"),
+    ("view-out-not-rrd", ["view", "{seq}", "--out", "{ws}/v.txt"], ".rrd"),
+    ("view-out-folder", ["view", "{seq}", "--out", "{dir}"], "is a folder"),
+    ("view-no-out", ["view", "{seq}"], "--out FILE.rrd"),
+    # export-model
+    ("export-model-missing", ["export-model", "{ws}/none.ckpt", "--out", "{ws}/m.onnx"], "none.ckpt"),
+    ("export-model-not-a-checkpoint", ["export-model", "{hello}", "--out", "{ws}/m.onnx"], "hello.ckpt"),
     # dataset build / info / verify
     ("build-sparse-unknown", ["dataset", "build", "--config", "{ds_zigzag}", "--out", "{ws}/d"], "zigzag"),
     ("build-imu-unknown", ["dataset", "build", "--config", "{ds_imu}", "--out", "{ws}/d"], "bmx999"),

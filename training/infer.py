@@ -220,10 +220,12 @@ def infer(
     valid_range: str | None = None,
     network_size: str | None = None,
     device: str = "cpu",
+    runtime: str = "torch",
 ) -> InferResult:
     from visynth.sim.formats.void import read_validity_png
     from visynth.sim.sequence.codec import write_npy, write_png
     from visynth.training.datasets import read_rgb_image
+    from visynth.training.onnx import check_runtime
 
     checkpoint, image, sparse = Path(checkpoint), Path(image), Path(sparse)
     device = torch_device(device)
@@ -235,6 +237,7 @@ def infer(
         )
     norm_stats = NormStats.parse(norm) if norm is not None else None
     size = NetworkSize.parse(network_size)
+    check_runtime(runtime, device)
     K = parse_intrinsics(intrinsics)
     if valid_range is not None:
         depth_range(valid_range.split(","), "--valid-range")
@@ -255,7 +258,7 @@ def infer(
                 f"{rgb.shape[1]}x{rgb.shape[0]}; they must have the same size"
             )
     # The network last: every file and setting above is checked before the checkpoint is loaded.
-    predictor = SmlPredictor(checkpoint, device=device, norm=norm_stats, network_size=size)
+    predictor = SmlPredictor(checkpoint, device=device, norm=norm_stats, network_size=size, runtime=runtime)
     prediction = predictor.prediction_range
     if valid_range is not None:
         valid = depth_range(valid_range.split(","), "--valid-range")

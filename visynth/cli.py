@@ -49,7 +49,15 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    return run_command(f"visynth {args.command}", args.func, args)
+
+    def run(args: argparse.Namespace) -> int | None:
+        if getattr(args, "configure_torch_threads", False):  # a torch-running command (base.threads)
+            from visynth.base.threads import configure_threads
+
+            configure_threads(args.threads)
+        return args.func(args)
+
+    return run_command(f"visynth {args.command}", run, args)
 
 
 if __name__ == "__main__":
