@@ -11,6 +11,7 @@ imports it. An unknown name ends in the one message every table gives:
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 from collections.abc import Iterator
 from typing import Any, Generic, TypeVar
 
@@ -37,9 +38,7 @@ class Registry(Generic[T]):
         if self._plugins is None:
             return
         group, self._plugins = self._plugins, None  # once
-        from importlib.metadata import entry_points
-
-        for ep in entry_points(group=group):
+        for ep in importlib.metadata.entry_points(group=group):
             self.register(ep.name, ep.value)
 
     def register(self, name: str, target: str | T) -> None:
@@ -47,11 +46,13 @@ class Registry(Generic[T]):
             raise ValueError(f"{self.kind} {name!r} is registered twice")
         self._entries[name] = target
 
-    def check(self, name: str) -> str:
-        """``name`` itself, or InputError when it is not registered (nothing is imported)."""
+    def check(self, name: str, where: str | None = None) -> str:
+        """``name`` itself, or InputError when it is not registered (nothing is imported). ``where`` (the flag,
+        setting or file the name came from) starts the message: ``--renderer: unknown renderer 'y'; ...``."""
         self._load_plugins()
         if name not in self._entries:
-            raise InputError(f"unknown {self.kind} {name!r}; expected one of {', '.join(self._entries)}")
+            message = f"unknown {self.kind} {name!r}; expected one of {', '.join(self._entries)}"
+            raise InputError(f"{where}: {message}" if where else message)
         return name
 
     def get(self, name: str) -> T:

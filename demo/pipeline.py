@@ -32,10 +32,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
+from tqdm import tqdm
 
+import visynth.vio  # noqa: F401  (registers the "vio" depth source the vio recipe uses)
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path, atomic_write, claim_output
+from visynth.demo.report import imu_check_figure, save_png, write_report
 from visynth.demo.settings import (
     DEMO_FILE,
     METRICS_FILE,
@@ -46,6 +50,22 @@ from visynth.demo.settings import (
     read_json,
     sequences_of,
 )
+from visynth.demo.temporal import temporal_eval
+from visynth.eval.protocols import get_protocol
+from visynth.eval.run import EvalConfig, run_eval
+from visynth.imu_synth.allan import allan_deviation, fit_allan, plot_allan
+from visynth.imu_synth.formats import write_euroc_imu_csv
+from visynth.imu_synth.kinematics import MotionSample
+from visynth.imu_synth.params import read_imu_yaml
+from visynth.imu_synth.simulate import simulate_imu
+from visynth.sim.dataset.build import build
+from visynth.sim.dataset.config import load_config
+from visynth.sim.imu import check
+from visynth.sim.sparse.store import sparsify_sequence
+from visynth.training.mono.spec import MonoChoice
+from visynth.training.sources import DatasetArg
+from visynth.training.trainer import load_config as load_train_config
+from visynth.training.trainer import run_training
 
 STAGES = ("data", "sparse", "imu", "train", "eval", "report")
 
@@ -76,9 +96,6 @@ def _write_json(path: Path, value: Any) -> None:
 
 def stage_data(demo: Demo, progress: bool) -> dict:
     """Build the datasets through `visynth dataset build`'s code (it resumes an interrupted build)."""
-    from visynth.sim.dataset.build import build
-    from visynth.sim.dataset.config import load_config
-
     built = {}
     names = ["data"] + (["blender"] if blender_available() else [])
     for name in names:
@@ -103,11 +120,6 @@ def stage_data(demo: Demo, progress: bool) -> dict:
 
 def stage_sparse(demo: Demo, progress: bool) -> dict:
     """Store the profile's sparse sets (`visynth sparsify`'s code; a set already made with the same recipe is kept)."""
-    from tqdm import tqdm
-
-    import visynth.vio  # noqa: F401  (registers the "vio" depth source the vio recipe uses)
-    from visynth.sim.sparse.store import sparsify_sequence
-
     recipes = demo.recipes()
     jobs = [(seq, recipes["vins"]) for seq in sequences_of(demo, "data")]
     jobs += [(seq, recipes[key]) for key in ("xivo", "vio") for seq in sequences_of(demo, "data", "test")]
@@ -124,16 +136,6 @@ def stage_sparse(demo: Demo, progress: bool) -> dict:
 
 def stage_imu(demo: Demo, progress: bool) -> dict:
     """GTSAM preintegration check on one test sequence, and the Allan fit of a still recording of its IMU."""
-    import numpy as np
-    from tqdm import tqdm
-
-    from visynth.demo.report import imu_check_figure, save_png
-    from visynth.imu_synth.allan import allan_deviation, fit_allan, plot_allan
-    from visynth.imu_synth.formats import write_euroc_imu_csv
-    from visynth.imu_synth.params import read_imu_yaml
-    from visynth.imu_synth.simulate import simulate_imu
-    from visynth.sim.imu import check
-
     bar = tqdm(total=4, desc="imu", unit="step", disable=not progress)
     sequence = sequences_of(demo, "data", "test")[0]
     errors = check(sequence)
@@ -188,10 +190,6 @@ class StillCamera:
         self.t_start, self.t_end = 0.0, float(duration)
 
     def evaluate(self, t):
-        import numpy as np
-
-        from visynth.imu_synth.kinematics import MotionSample
-
         n, zeros = len(t), np.zeros((len(t), 3))
         return MotionSample(
             np.asarray(t, float), np.broadcast_to(np.eye(3), (n, 3, 3)), zeros, zeros, zeros, zeros, zeros
@@ -200,8 +198,6 @@ class StillCamera:
 
 def train_config_mapping(demo: Demo) -> dict:
     """The `visynth train` config of the demo: the profile's ``train`` section plus its data and mono."""
-    from visynth.training.mono.spec import MonoChoice
-
     mono = MonoChoice.parse(demo.mono(), demo.config.seed)
     mapping = json.loads(json.dumps(demo.settings["train"]))  # a deep copy
     data = mapping.setdefault("data", {})
@@ -219,11 +215,9 @@ def train_config_mapping(demo: Demo) -> dict:
 
 
 def stage_train(demo: Demo, progress: bool) -> dict:
-    from visynth.training.trainer import load_config, run_training
-
     path = demo.config_file("train")
     atomic_write(path, yaml.safe_dump(train_config_mapping(demo), sort_keys=False))
-    config = load_config(path)
+    config = load_train_config(path)
     # A training killed part-way starts again from scratch: resuming mid-run would draw other batches than an
     # uninterrupted run, and the demo promises the same numbers either way. The cache (atomic) is kept.
     shutil.rmtree(demo.path("train"), ignore_errors=True)
@@ -257,11 +251,6 @@ TEMPORAL_TEST_SET = "training_condition"  # the test set also run with temporal 
 
 def stage_eval(demo: Demo, progress: bool) -> dict:
     """`visynth eval` on every test set; each one's results land in DIR/eval/<set>/ (results.json etc.)."""
-    from visynth.demo.temporal import temporal_eval
-    from visynth.eval.protocols import get_protocol
-    from visynth.eval.run import EvalConfig, run_eval
-    from visynth.training.sources import DatasetArg
-
     checkpoint = demo.path(read_json(_stage_file(demo, "train"), "train stage record")["checkpoint"])
     recipes = demo.recipes()
     done = {}
@@ -374,9 +363,6 @@ def _check_identity(demo: Demo) -> None:
 
 
 def run_demo(config: DemoConfig, progress: bool = True) -> DemoResult:
-    from visynth.demo.report import write_report
-    from visynth.training.mono.spec import MonoChoice
-
     demo = Demo(config, load_profile(config.profile))
     MonoChoice.parse(demo.mono(), config.seed)  # a bad --mono fails before anything is written
     demo.recipes()

@@ -48,25 +48,47 @@ from typing import Any
 
 import numpy as np
 
+from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
-from visynth.base.io import claim_output
+from visynth.base.io import claim_output, read_yaml_mapping
+from visynth.eval.figures import coverage_vs_error_figure, error_vs_density_figure, save_figure
 from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
 from visynth.eval.protocols import protocol_for
+from visynth.eval.run import (
+    STAND_IN_TAG,
+    EvalConfig,
+    declared_depth_model,
+    evaluate_frames,
+    method_summaries,
+    resolve_device,
+    run_eval,
+)
 from visynth.eval.tables import METRIC_HEADERS, Column, Table, metric_columns
+from visynth.sim.sparse.depth import DEPTH_SOURCES
+from visynth.sim.sparse.sparsify import PATTERNS, SAMPLED_PATTERNS, SparsifySpec
+from visynth.training.align import DepthRange
+from visynth.training.datasets.sparse_protocols import PROTOCOLS
+from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor
+from visynth.training.mono.spec import MonoChoice
+from visynth.training.sources import (
+    DatasetArg,
+    dataset_source,
+    default_split,
+    frame_groups,
+    resolve_sparse,
+    with_sparse,
+)
 from visynth.training.temporal import TemporalGA
+from visynth.training.trainer import CHECKPOINT_DIR, TrainConfig, run_training
 
 PROTOCOL_PATTERNS = ("harris_kmeans",)  # training.datasets.sparse_protocols, drawn per frame
 
 
 def _read_yaml(path: str | os.PathLike) -> dict:
-    from visynth.base.io import read_yaml_mapping
-
     return read_yaml_mapping(path, "study config")
 
 
 def _from_mapping(cls, mapping: Mapping, where: str):
-    from visynth.base.config import dataclass_from_mapping
-
     return dataclass_from_mapping(cls, mapping, where)
 
 
@@ -123,10 +145,6 @@ class SparsityConfig:
     source: str = "config"
 
     def __post_init__(self) -> None:
-        from visynth.sim.sparse.depth import DEPTH_SOURCES
-        from visynth.sim.sparse.sparsify import PATTERNS
-        from visynth.training.inputs import NetworkSize
-
         where = self.source
         _check_temporal_ga(self.temporal_ga, where)
         object.__setattr__(self, "patterns", _list(self.patterns, f"{where}: patterns"))
@@ -183,11 +201,7 @@ class StudyResult:
 
 def _sparse_spec(config: SparsityConfig, combo: Combination):
     if combo.pattern in PROTOCOL_PATTERNS:
-        from visynth.training.datasets.sparse_protocols import PROTOCOLS
-
         return PROTOCOLS[combo.pattern](n_points=combo.points)
-    from visynth.sim.sparse.sparsify import SparsifySpec
-
     return SparsifySpec(
         combo.pattern, combo.points, combo.source, pattern_params=config.pattern_params.get(combo.pattern)
     )
@@ -195,8 +209,6 @@ def _sparse_spec(config: SparsityConfig, combo: Combination):
 
 def combinations(config: SparsityConfig) -> tuple[list[Combination], list[str]]:
     """Every (pattern, density, source) that can exist, and a note for each one skipped."""
-    from visynth.sim.sparse.sparsify import SAMPLED_PATTERNS
-
     kept, skipped = [], []
     for pattern in config.patterns:
         for source in config.sources:
@@ -213,19 +225,6 @@ def combinations(config: SparsityConfig) -> tuple[list[Combination], list[str]]:
 
 def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyResult:
     """Sweep; writes <out>/sparsity.{md,csv,json} and <out>/plots/{error_vs_density,coverage_vs_error}.png."""
-    from visynth.eval.figures import coverage_vs_error_figure, error_vs_density_figure, save_figure
-    from visynth.eval.run import (
-        STAND_IN_TAG,
-        declared_depth_model,
-        evaluate_frames,
-        method_summaries,
-        resolve_device,
-    )
-    from visynth.training.align import DepthRange
-    from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor
-    from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg, default_split, frame_groups, with_sparse
-
     out = claim_output(config.out, "out")
     dataset = DatasetArg.parse(config.dataset)
     protocol = protocol_for(dataset.kind, config.protocol)
@@ -419,18 +418,12 @@ def load_transfer_config(path: str | os.PathLike, out: str | None = None) -> Tra
 def training_source(domain: Domain):
     """A training.sources.SourceConfig for a domain: the frames and sparse points `visynth eval` scores it on (a
     recipe runs in memory with the same seeds, so nothing is written into the dataset)."""
-    from visynth.training.sources import DatasetArg, dataset_source, default_split, resolve_sparse
-
     dataset = DatasetArg.parse(domain.dataset)
     split = domain.train_split or default_split(dataset.kind, "train")
     return dataset_source(dataset, resolve_sparse(dataset, domain.sparse, split), split)
 
 
 def _train_config(config: TransferConfig, domain: Domain, progress: bool):
-    from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg
-    from visynth.training.trainer import TrainConfig
-
     dataset = DatasetArg.parse(domain.dataset)
     protocol = protocol_for(dataset.kind, domain.protocol)
     mono = MonoChoice.parse(config.mono, config.seed)
@@ -455,10 +448,6 @@ def _train_config(config: TransferConfig, domain: Domain, progress: bool):
 def run_transfer_study(config: TransferConfig, progress: bool = True) -> StudyResult:
     """Train on each ``train_on`` domain, evaluate on every domain; writes <out>/transfer.{md,csv,json} and each
     evaluation's own results under <out>/eval/<train>_on_<target>/."""
-    from visynth.eval.run import STAND_IN_TAG, EvalConfig, run_eval
-    from visynth.training.sources import DatasetArg
-    from visynth.training.trainer import CHECKPOINT_DIR, run_training
-
     out = claim_output(config.out, "out")
     targets = []
     for domain in config.domains:  # every domain's data and settings are checked before any training

@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from visynth.base.errors import InputError
 from visynth.base.io import require_file
@@ -23,8 +24,6 @@ def load_mesh(
     scale: float = 1.0,
 ) -> TriangleMesh:
     """Read a mesh file into one TriangleMesh (a multi-part scene file is merged into one mesh)."""
-    import trimesh
-
     path = Path(path)
     if path.is_dir() or path.suffix.lower() in FORMATS:
         require_file(path, "mesh file")

@@ -18,14 +18,16 @@ cover the recorded train size, rounded to multiples of 32), rather than at the f
 from __future__ import annotations
 
 import dataclasses
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
+import torch
+from torch.nn import functional as F
 
+from visynth.base.checks import parse_size
 from visynth.base.errors import InputError
 from visynth.training.align import (
     MIN_POINTS,
@@ -36,8 +38,9 @@ from visynth.training.align import (
     global_align,
     sparse_inverse_depth,
 )
+from visynth.training.data import image_size
 from visynth.training.scaffold import ScaffoldStatus, scaffold_result
-from visynth.training.sml import STRIDE, InputSpec, stack_inputs
+from visynth.training.sml import STRIDE, InputSpec, fold_batch_norm, load_checkpoint, read_checkpoint, stack_inputs
 
 RGB_CHANNELS = frozenset({"gradients", "grayscale", "rgb"})  # input channels made from the image
 
@@ -248,13 +251,10 @@ class NetworkSize:
         text = "train" if text is None else str(text).strip().lower()
         if text in ("train", "native"):
             return cls(text)
-        found = re.fullmatch(r"(\d+)x(\d+)", text)
-        if not found or any(int(v) % STRIDE or int(v) == 0 for v in found.groups()):
-            raise InputError(
-                f"--network-size {text!r}: expected train, native or HxW with H and W positive "
-                f"multiples of {STRIDE}, e.g. 288x384"
-            )
-        return cls("fixed", (int(found.group(1)), int(found.group(2))))
+        try:
+            return cls("fixed", parse_size(text, "--network-size", multiple=STRIDE))
+        except InputError as e:
+            raise InputError(f"{e}; or train, or native") from None
 
     def __str__(self) -> str:
         return f"{self.size[0]}x{self.size[1]}" if self.mode == "fixed" else self.mode
@@ -271,16 +271,10 @@ def inference_network(model):
     """The network as the prediction path runs it: BatchNorm folded into the convolutions and channels-last
     memory (oneDNN's fast convolution path on the CPU; cuDNN's on NVIDIA GPUs). Same outputs up to float rounding;
     bench/sml.py times it beside VI-Depth's released forward."""
-    import torch
-
-    from visynth.training.sml import fold_batch_norm
-
     return fold_batch_norm(model).to(memory_format=torch.channels_last)
 
 
 def _train_size(data: dict, where: str) -> tuple[int, int] | None:
-    from visynth.training.data import image_size
-
     value = data.get("train_size")
     return None if value is None else image_size(value, f"{where}: hyper_parameters.data.train_size")
 
@@ -308,7 +302,6 @@ class SmlPredictor:
         runtime: str = "torch",
     ) -> None:
         from visynth.training.onnx import check_runtime
-        from visynth.training.sml import load_checkpoint, read_checkpoint
 
         self.runtime = check_runtime(runtime, device)
         path = Path(checkpoint)
@@ -385,9 +378,6 @@ class SmlPredictor:
 
     def predict(self, aligned: AlignedInputs, rgb: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """(metric inverse depth, scales), both H x W float32 at the frame's size."""
-        import torch
-        from torch.nn import functional as F
-
         height, width = aligned.ga_inv.shape
         size = self.size_for((height, width))
         self.sizes_used[size] = self.sizes_used.get(size, 0) + 1

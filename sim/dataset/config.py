@@ -17,8 +17,18 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from visynth.base.checks import positive_int
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
+from visynth.base.io import read_yaml_mapping
+from visynth.imu_synth.params import load_imu_params
+from visynth.imu_synth.params import preset_names as imu_presets
+from visynth.scenes.families import FAMILIES
+from visynth.sim.dataset.camera import CameraDistribution
+from visynth.sim.generate import GenerateConfig
+from visynth.sim.motion import GENERATORS
+from visynth.sim.render.base import BACKENDS, QUALITIES
+from visynth.sim.sparse.store import check_recipe
 
 # GenerateConfig keys the dataset sets itself; the rest may be passed through ``generate:``.
 MANAGED_KEYS = frozenset(
@@ -58,8 +68,6 @@ def preset_path(name: str) -> Path:
 
 
 def generate_fields() -> frozenset[str]:
-    from visynth.sim.generate import GenerateConfig
-
     return frozenset(f.name for f in dataclasses.fields(GenerateConfig))
 
 
@@ -72,12 +80,6 @@ def _strings(value: Any, where: str) -> tuple[str, ...]:
     if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v for v in value):
         raise InputError(f"{where}: expected a list of names, got {value!r}")
     return tuple(value)
-
-
-def _positive_int(value: Any, where: str, minimum: int = 1) -> int:
-    if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
-        raise InputError(f"{where}: expected an integer >= {minimum}, got {value!r}")
-    return value
 
 
 def _generate_overrides(value: Any, where: str) -> tuple[tuple[str, Any], ...]:
@@ -113,17 +115,13 @@ class FamilySpec:
     camera: Any = None  # sim.dataset.camera.CameraDistribution (hfov, resolution, realism drawn per sequence)
 
     def __post_init__(self) -> None:
-        from visynth.scenes.families import FAMILIES
-        from visynth.sim.motion import GENERATORS
-        from visynth.sim.render.base import BACKENDS
-
         where = f"families[{self.name or self.family}]"
         if self.family not in FAMILIES:
             raise InputError(f"{where}: family {self.family!r} is unknown; expected one of {', '.join(FAMILIES)}")
         object.__setattr__(self, "name", self.name or self.family)
         if not _NAME.match(self.name):
             raise InputError(f"{where}: name {self.name!r} must be letters, digits, '_' or '-' (it names folders)")
-        _positive_int(self.scenes, f"{where}: scenes")
+        positive_int(self.scenes, f"{where}: scenes")
         for key, known in (("trajectories", GENERATORS), ("renderers", tuple(BACKENDS))):
             values = _strings(getattr(self, key), f"{where}: {key}")
             if not values:
@@ -135,9 +133,6 @@ class FamilySpec:
         for key in ("imu", "sparse", "meshes"):
             object.__setattr__(self, key, _strings(getattr(self, key), f"{where}: {key}"))
         # The specs and IMU parameters check themselves here, so a bad one stops the build before any render.
-        from visynth.imu_synth.params import load_imu_params
-        from visynth.sim.sparse.store import check_recipe
-
         for spec in self.sparse:
             try:
                 check_recipe(spec)
@@ -151,8 +146,6 @@ class FamilySpec:
         if isinstance(self.generate, dict):
             object.__setattr__(self, "generate", _generate_overrides(self.generate, f"{where}: generate"))
         if self.camera is not None:
-            from visynth.sim.dataset.camera import CameraDistribution
-
             object.__setattr__(self, "camera", CameraDistribution.from_dict(self.camera, f"{where}: camera"))
 
     def sequence_names(self) -> list[tuple[str, str, str]]:
@@ -178,8 +171,6 @@ class DatasetConfig:
     camera: Any = None  # every family's camera distribution, unless the family gives its own
 
     def __post_init__(self) -> None:
-        from visynth.sim.render.base import QUALITIES
-
         fams = tuple(FamilySpec(**f) if isinstance(f, dict) else f for f in self.families)
         if not fams:
             raise InputError("families: list at least one scene family")
@@ -187,9 +178,9 @@ class DatasetConfig:
         if len(set(names)) != len(names):
             raise InputError(f"families: names {names} repeat; give entries of the same family distinct `name`s")
         object.__setattr__(self, "families", fams)
-        _positive_int(self.seed, "seed", 0)
+        positive_int(self.seed, "seed", 0)
         for key in ("frames", "width", "height", "attempts", "keep_every"):
-            _positive_int(getattr(self, key), key)
+            positive_int(getattr(self, key), key)
         if not (isinstance(self.fps, (int, float)) and not isinstance(self.fps, bool) and self.fps > 0):
             raise InputError(f"fps: expected a positive number, got {self.fps!r}")
         object.__setattr__(self, "fps", float(self.fps))
@@ -209,8 +200,6 @@ class DatasetConfig:
         if isinstance(self.generate, dict):
             object.__setattr__(self, "generate", _generate_overrides(self.generate, "generate"))
         if self.camera is not None:
-            from visynth.sim.dataset.camera import CameraDistribution
-
             object.__setattr__(self, "camera", CameraDistribution.from_dict(self.camera, "camera"))
 
     @property
@@ -257,8 +246,6 @@ class DatasetConfig:
                 raise InputError(f"{source}: families[{i}] must be a mapping with at least `family` and `scenes`")
             fam = dict(fam)
             if base_dir is not None:  # workers (Ray: on other machines) may run in another folder
-                from visynth.imu_synth.params import preset_names as imu_presets
-
                 fam["meshes"] = [_relative_to(base_dir, m) for m in _strings(fam.get("meshes"), f"{source}: meshes")]
                 fam["imu"] = [
                     m if m in imu_presets() else _relative_to(base_dir, m)
@@ -274,8 +261,6 @@ def _relative_to(base_dir: Path, path: str) -> str:
 
 
 def load_config(path: str | Path) -> DatasetConfig:
-    from visynth.base.io import read_yaml_mapping
-
     path = Path(path)
     d = read_yaml_mapping(path, "dataset config file")
     return DatasetConfig.from_dict(d, source=str(path), base_dir=path.resolve().parent)

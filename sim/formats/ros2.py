@@ -38,12 +38,17 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
 from visynth.base.errors import InputError
+from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv
 from visynth.sim.formats.stamps import stamps_ns
 from visynth.sim.sequence.reader import Sequence
+from visynth.sim.sparse.store import read_sparse
 
 STORAGES = ("mcap", "sqlite3")
 BAG_VERSION = 8
@@ -62,8 +67,6 @@ CLOUD_FIELDS = ("x", "y", "z", "u", "v")  # float32 each, in this order
 
 
 def typestore():
-    from rosbags.typesys import Stores, get_typestore
-
     return get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -171,21 +174,15 @@ class _Messages:
 
 def export_ros2(seq: Sequence, out: Path, time_offset_ns: int, storage: str = "mcap") -> Path:
     """Write the bag folder ``out/<sequence name>`` (replacing an earlier one whole); returns it."""
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv
-    from visynth.sim.sparse.store import read_sparse
-
     if storage not in STORAGES:
         raise InputError(f"--storage {storage!r} is unknown; expected one of {', '.join(STORAGES)}")
-    meta_imu = seq.meta["imu"]
-    imu = read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")
-    gt = read_euroc_groundtruth_csv(seq.root / "imu" / "imu0_gt.csv")
+    recorded = seq.require_imu("--format ros2")
+    imu = read_euroc_imu_csv(recorded.measurements)
+    gt = read_euroc_groundtruth_csv(recorded.ground_truth)
     sparse_names = sorted(seq.meta.get("sparse", {}))
     m = _Messages(typestore())
     ts = m.ts
-    T_cam_imu = np.asarray(meta_imu["T_cam_imu"], dtype=np.float64)
+    T_cam_imu = recorded.T_cam_imu
     T_imu_cam = np.linalg.inv(T_cam_imu)
     cam_ns = stamps_ns(seq.times, time_offset_ns)
     imu_ns = imu.timestamps_ns + np.int64(time_offset_ns)
