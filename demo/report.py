@@ -21,6 +21,7 @@ import numpy as np
 
 from visynth.base.io import atomic_write
 from visynth.demo.settings import read_json, sequences_of
+from visynth.demo.temporal import report_lines as temporal_lines
 from visynth.eval.figures import save_figure
 from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
 from visynth.eval.reference_numbers import REFERENCE_ROWS
@@ -297,8 +298,6 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
         if errors.is_file():
             lines += ["", figure(errors, f"error maps, {entry['title']}")]
         lines.append("")
-
-    from visynth.demo.temporal import report_lines as temporal_lines
 
     lines += temporal_lines(demo, "training_condition", figure)
 

@@ -9,9 +9,20 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+from PIL import Image
+
+from visynth.eval.figures import save_figure
+from visynth.eval.protocols import get_protocol
+from visynth.eval.run import EvalConfig, run_eval
+from visynth.sim.sequence.reader import load_sequence
+from visynth.training.sources import DatasetArg
+from visynth.training.temporal import TemporalGA
 
 DEFAULT_TEMPORAL_GA = "kalman:0.05"
 ANIMATION_FRAMES = 40  # at most, of the first held-out sequence
@@ -28,13 +39,6 @@ def temporal_folder(demo, key: str) -> Path:
 
 def temporal_eval(demo, test, checkpoint: Path, sparse: str, dataset: Path, progress: bool) -> dict:
     """The test set evaluated with temporal GA (and the temporal metrics), in DIR/eval/<key>_temporal_ga/."""
-    import shutil
-
-    from visynth.eval.protocols import get_protocol
-    from visynth.eval.run import EvalConfig, run_eval
-    from visynth.training.sources import DatasetArg
-    from visynth.training.temporal import TemporalGA
-
     folder = temporal_folder(demo, test.key)
     ga = TemporalGA.parse(temporal_ga_text(demo))
     command = (
@@ -76,11 +80,7 @@ def _frames_csv(path: Path) -> list[dict]:
 
 def scale_figure(per_frame: Path, temporal: Path, ga_text: str):
     """The applied GA scale over the frames of each held-out sequence, per-frame against temporal GA."""
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     fig, ax = plt.subplots(figsize=(8, 3))
     for path, label, style in ((per_frame, "per-frame GA", "-"), (temporal, f"temporal GA ({ga_text})", "-")):
         rows = [r for r in _frames_csv(path) if r.get("scored") == "True" and r.get("ga_scale")]
@@ -108,10 +108,6 @@ def scale_figure(per_frame: Path, temporal: Path, ga_text: str):
 def animation(demo, key: str, out: Path) -> Path | None:
     """An animated GIF of the first held-out sequence from DIR/eval/<key>/predictions/: RGB | GA depth | GA+SML
     depth | GA+SML error (inverse depth, 1/km); None when the run kept no predictions."""
-    from PIL import Image
-
-    from visynth.sim.sequence.reader import load_sequence
-
     predictions = sorted(demo.path("eval", key, "predictions").glob("*.npz"))
     if not predictions:
         return None
@@ -157,8 +153,6 @@ def animation(demo, key: str, out: Path) -> Path | None:
 
 def colorize(values: np.ndarray, low: float, high: float, cmap: str) -> np.ndarray:
     """H x W values -> H x W x 3 uint8 through a matplotlib colour map; NaN is grey."""
-    import matplotlib
-
     scaled = np.clip((np.asarray(values, np.float64) - low) / max(high - low, 1e-12), 0.0, 1.0)
     rgb = (255 * matplotlib.colormaps[cmap](np.nan_to_num(scaled, nan=0.0))[..., :3]).astype(np.uint8)
     rgb[~np.isfinite(values)] = 128
@@ -208,12 +202,9 @@ def report_lines(demo, key: str, figure) -> list[str]:
             figure(gif, "held-out sequence"),
             "",
         ]
-    from visynth.demo.report import save_png
-
-    png = save_png(
-        scale_figure(per_frame.parent / "frames.csv", temporal.parent / "frames.csv", ga_text),
-        demo.path("figures", "ga_scale.png"),
-    )
+    fig = scale_figure(per_frame.parent / "frames.csv", temporal.parent / "frames.csv", ga_text)
+    png = save_figure(fig, demo.path("figures", "ga_scale.png"), dpi=110)  # (the report's figures' resolution)
+    plt.close(fig)
     lines += ["The GA scale over time, per-frame against temporal GA:", "", figure(png, "GA scale over time"), ""]
     return lines
 
