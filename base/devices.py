@@ -7,13 +7,13 @@ the function: base stays importable without it.
 
 from __future__ import annotations
 
+import torch
+
 from visynth.base.errors import InputError
 
 
 def torch_device(text: str, flag: str = "--device", allow_auto: bool = True) -> str:
     """A checked device string (``auto`` resolved): cpu, cuda, cuda:N or mps."""
-    import torch
-
     text = str(text).strip()
     if text == "auto" and allow_auto:
         return "cuda" if torch.cuda.is_available() else "cpu"

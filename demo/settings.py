@@ -5,6 +5,8 @@ report both read a run through this module, so the report imports nothing from t
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import importlib.util
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -13,6 +15,7 @@ from typing import Any
 
 from visynth.base.errors import InputError
 from visynth.base.io import read_yaml_mapping
+from visynth.sim.dataset.manifest import load_manifest
 
 PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
 PROFILES = ("full", "quick", "tiny")
@@ -86,15 +89,15 @@ TEST_SETS = (
         "held-out scenes, sparsity shift",
         "data",
         "xivo",
-        "sparsity shift (XIVO-style FAST corners on texture, depth from the VIO's poses and landmarks: VOID's recipe)",
+        "sparsity shift (XIVO-style FAST corners on texture, depth triangulated from tracks: VIO-like error)",
     ),
     TestSet(
         "vio_shift",
         "held-out scenes, VIO sparse depth",
         "data",
         "vio",
-        "sparsity shift from a real estimator (VINS-style tracks; depth from the GTSAM fixed-lag VIO: its landmarks "
-        "and the other tracks triangulated from its own poses)",
+        "sparsity shift from a real estimator (VINS-style tracks; depth from the GTSAM fixed-lag VIO's landmarks in "
+        "its own estimated camera frame: scale drift, re-linearised landmarks)",
     ),
     TestSet(
         "renderer_shift",
@@ -125,8 +128,6 @@ class DemoConfig:
 
     def identity(self, settings: Mapping) -> dict:
         """What the results depend on (workers only change the speed): a changed profile file counts too."""
-        import hashlib
-
         digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
         return {"profile": self.profile, "seed": self.seed, "mono": self.mono, "settings_sha256": digest}
 
@@ -148,25 +149,6 @@ class Demo:
     def rel(self, path: Path) -> str:
         """A path inside DIR as the stage records keep it (relative, so a moved DIR still resumes)."""
         return Path(path).relative_to(self.out).as_posix()
-
-    def train_seeds(self) -> list[int]:
-        """The training seeds: the demo's seed and the next ones, ``train_seeds`` of them (the headline is their
-        mean +- sd)."""
-        count = self.settings.get("train_seeds", 1)
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise InputError(f"demo profile {self.config.profile}: train_seeds must be a positive integer")
-        return [self.config.seed + k for k in range(count)]
-
-    def train_mix(self) -> list[str]:
-        """The sparse recipes (keys of ``sparse``) the SML trains on, one drawn per sample."""
-        mix = list(self.settings.get("train_on") or ["vins"])
-        unknown = [k for k in mix if k not in self.settings["sparse"]]
-        if unknown:
-            raise InputError(f"demo profile {self.config.profile}: train_on names unknown sparse recipes {unknown}")
-        return mix
-
-    def eval_dir(self, key: str, seed: int) -> Path:
-        return self.path("eval", key, f"seed{seed}")
 
     def dataset_dir(self, name: str) -> Path:
         return self.path("data", name)
@@ -198,8 +180,6 @@ class Demo:
 
 
 def blender_available() -> bool:
-    import importlib.util
-
     return importlib.util.find_spec("bpy") is not None
 
 
@@ -216,8 +196,6 @@ def read_json(path: Path, what: str) -> Any:
 
 
 def sequences_of(demo: Demo, dataset: str, split: str | None = None) -> list[Path]:
-    from visynth.sim.dataset.manifest import load_manifest
-
     root = demo.dataset_dir(dataset)
     manifest = load_manifest(root)
     return [r.path(root) for r in manifest.sequences if r.status == "complete" and (split is None or r.split == split)]

@@ -20,6 +20,7 @@ and the SML runs at the checkpoint's training scale unless ``--network-size`` sa
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,7 @@ from visynth.eval.tables import Column, Table, metric_columns, write_text
 from visynth.training.inputs import NetworkSize, SmlPredictor
 from visynth.training.mono.spec import MonoChoice
 from visynth.training.sources import DatasetArg, FrameSource, SparseChoice, default_split, open_frames, resolve_sparse
+from visynth.training.temporal import TemporalGA
 
 METHODS = ("GA only", "GA+SML")
 STAND_IN_TAG = "STAND-IN"
@@ -83,6 +85,8 @@ class FrameResult:
     scales: np.ndarray | None
     scaffold: np.ndarray
     eval_valid: np.ndarray
+    ga_scale: float = float("nan")  # the GA applied (temporal GA: the filtered one); nan when degenerate
+    ga_shift: float = float("nan")
     size: tuple[int, int] = (0, 0)  # (H, W) at the sensor's resolution: where the metrics are computed
 
 
@@ -123,14 +127,19 @@ def sparse_spread(valid: np.ndarray) -> tuple[float, float]:
     return hull_coverage(pixels, valid.shape), clark_evans(pixels, valid.shape)
 
 
-def run_frame(sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlPredictor | None) -> FrameResult:
-    """GA (+ SML) of one frame and its metrics on the protocol's pixels."""
+def run_frame(
+    sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlPredictor | None, fit_filter=None
+) -> FrameResult:
+    """GA (+ SML) of one frame and its metrics on the protocol's pixels; ``fit_filter`` replaces the frame's own
+    GA fit (temporal GA, training.temporal)."""
     from visynth.training.align import AlignStatus, DepthRange
     from visynth.training.inputs import align_and_scaffold
 
     valid_range = DepthRange(protocol.min_depth_m, protocol.max_depth_m)
     prediction_range = DepthRange(protocol.min_pred_m, protocol.max_pred_m)
-    aligned = align_and_scaffold(mono_inv, sample.sparse_depth_m, sample.sparse_valid, valid_range, prediction_range)
+    aligned = align_and_scaffold(
+        mono_inv, sample.sparse_depth_m, sample.sparse_valid, valid_range, prediction_range, fit_filter
+    )
     ga_status = AlignStatus(int(aligned.ga.status))
     degenerate = ga_status != AlignStatus.OK
     ga_depth = (1.0 / aligned.ga_inv.astype(np.float64)).astype(np.float32)
@@ -158,8 +167,17 @@ def run_frame(sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlPred
         scales=scales,
         scaffold=aligned.scaffold,
         eval_valid=eval_valid,
+        ga_scale=float("nan") if degenerate else float(aligned.ga.scale),
+        ga_shift=float("nan") if degenerate else float(aligned.ga.shift),
         size=tuple(int(v) for v in np.shape(sample.depth_gt_m)[:2]),
     )
+
+
+def frame_position(name: str) -> tuple[str, int]:
+    """(sequence, index) of a frame named SEQUENCE/NNNNNN (training.sources.frame_name); other names are frames
+    of their own (index -1: never a pair)."""
+    head, sep, tail = name.rpartition("/")
+    return (head, int(tail)) if sep and tail.isdigit() else (name, -1)
 
 
 # ------------------------------------------------------------------------------------------- the run
@@ -182,6 +200,9 @@ class EvalConfig:
     norm: Any = None  # training.inputs.NormStats overriding the checkpoint's
     save_predictions: bool = False
     network_size: NetworkSize = NetworkSize()  # the SML's scale (default: the checkpoint's training scale)
+    temporal: bool = False  # temporal metrics over consecutive frames (eval.temporal)
+    temporal_ga: TemporalGA = TemporalGA()  # causal temporal GA (training.temporal); default per-frame GA
+    runtime: str = "torch"  # what runs the SML: torch | onnx (training.onnx)
 
     def __post_init__(self) -> None:
         if self.checkpoint is not None and not Path(self.checkpoint).is_file():
@@ -192,6 +213,9 @@ class EvalConfig:
             raise InputError(f"--figures must be an integer >= 0, got {self.figures!r}")
         if self.device not in ("auto", "cpu", "cuda"):
             raise InputError(f"--device must be auto, cpu or cuda, got {self.device!r}")
+        from visynth.training.onnx import check_runtime
+
+        check_runtime(self.runtime, self.device if self.runtime == "torch" else "cpu")
 
 
 def resolve_device(device: str, flag: str = "--device") -> str:
@@ -209,6 +233,7 @@ class EvalResult:
     paths: dict[str, Path]
     stand_in: bool
     sparse: SparseChoice
+    temporal: Table | None = None  # eval.temporal's table (--temporal)
 
 
 def _figure_indices(length: int, count: int) -> set[int]:
@@ -228,10 +253,14 @@ def evaluate_frames(
     figure_indices: set[int] = frozenset(),
     predictions_dir: Path | None = None,
     mono_cache: dict | None = None,
+    temporal_ga: TemporalGA | None = None,
+    temporal=None,
 ):
     """Every frame of ``stream`` through the pipeline -> (FrameResults without their arrays, FigureFrames of the
     frames in ``figure_indices``). ``mono_cache`` (frame name -> monocular map) lets sweeps run the monocular
     estimator once per frame; ``predictions_dir`` receives NNNNNN.npz (GA, SML, ground-truth depth) per scored frame.
+    ``temporal_ga`` aligns each frame with the causal filter of training.temporal; ``temporal`` (an
+    eval.temporal.TemporalAccumulator) receives every scored frame in order.
     """
     from tqdm import tqdm
 
@@ -241,6 +270,7 @@ def evaluate_frames(
         Path(predictions_dir).mkdir(parents=True, exist_ok=True)
     figure_frames: list[FigureFrame] = []
     frames: list[FrameResult] = []
+    ga_filter = temporal_ga.make() if temporal_ga is not None else None
     bar = tqdm(total=stream.length, desc=desc, unit="frame", disable=not progress)
     for index, source_frame in enumerate(stream):
         sample = source_frame.sample
@@ -249,7 +279,34 @@ def evaluate_frames(
             mono_inv = source_frame.mono_inverse_depth(estimator)
             if mono_cache is not None:
                 mono_cache[sample.name] = mono_inv
-        result = run_frame(sample, mono_inv, protocol, sml)
+        sequence, position = frame_position(sample.name)
+        time_s = source_frame.time_s if source_frame.time_s is not None else float(position)
+        fit_filter = None
+        if ga_filter is not None:
+            fit_filter = functools.partial(ga_filter.update, sequence, time_s)
+        result = run_frame(sample, mono_inv, protocol, sml, fit_filter)
+        if temporal is not None and (result.degenerate or sample.pose is None):
+            temporal.skip()
+        elif temporal is not None:
+            from visynth.eval.temporal import TemporalFrame
+
+            predictions = {"GA only": protocol.clamp(result.ga_depth_m)}
+            if result.sml_depth_m is not None:
+                predictions["GA+SML"] = protocol.clamp(result.sml_depth_m)
+            temporal.add(
+                TemporalFrame(
+                    sequence,
+                    position,
+                    time_s,
+                    sample.pose,
+                    sample.K,
+                    sample.depth_gt_m,
+                    result.eval_valid,
+                    predictions,
+                    result.ga_scale,
+                    result.ga_shift,
+                )
+            )
         if predictions_dir is not None and not result.degenerate:
             arrays = {"ga_depth_m": result.ga_depth_m, "gt_depth_m": sample.depth_gt_m}
             if result.sml_depth_m is not None:
@@ -311,12 +368,18 @@ def run_eval(config: EvalConfig, progress: bool = True, desc: str | None = None)
         sml = SmlPredictor(
             config.checkpoint,
             prediction_range=DepthRange(protocol.min_pred_m, protocol.max_pred_m),
-            device=device,
+            device="cpu" if config.runtime == "onnx" else device,  # ONNX Runtime runs the SML on the CPU
             norm=config.norm,
             network_size=config.network_size,
+            runtime=config.runtime,
         )
     estimator = mono.build(device)
     depth_model = paper_depth_model(estimator, depth_model)
+    temporal = None
+    if config.temporal:
+        from visynth.eval.temporal import TemporalAccumulator
+
+        temporal = TemporalAccumulator(["GA only"] + (["GA+SML"] if sml is not None else []))
     frames, figure_frames = evaluate_frames(
         stream,
         estimator,
@@ -326,6 +389,8 @@ def run_eval(config: EvalConfig, progress: bool = True, desc: str | None = None)
         desc=desc or f"eval {config.dataset.path.name}",
         figure_indices=_figure_indices(stream.length, config.figures),
         predictions_dir=out / "predictions" if config.save_predictions else None,
+        temporal_ga=config.temporal_ga,
+        temporal=temporal,
     )
 
     summaries = method_summaries(frames, sml is not None)
@@ -343,6 +408,22 @@ def run_eval(config: EvalConfig, progress: bool = True, desc: str | None = None)
     resolution = resolution_record(frames, sml)
     notes = [resolution_note(resolution)] + _notes(config, sparse, estimator, sml, frames, stream.notes, setting)
     table = _results_table(config, sparse, estimator, sml, summaries, setting, notes, resolution)
+    if config.temporal_ga.enabled:
+        notes.append(
+            f"Temporal GA ({config.temporal_ga.text}): scale and shift filtered online per sequence "
+            "(training.temporal); degenerate frames stay degenerate."
+        )
+    extra = {}
+    temporal_table = None
+    if temporal is not None:
+        from visynth.eval.temporal import temporal_table as make_temporal_table
+
+        temporal_table = make_temporal_table(temporal, config.temporal_ga.text, stand_in=estimator.is_stand_in)
+        extra["temporal"] = {
+            "overall": temporal.overall(),
+            "sequences": temporal.summaries(),
+            "temporal_ga": config.temporal_ga.to_dict(),
+        }
     paths = table.write(
         out,
         "results",
@@ -353,7 +434,13 @@ def run_eval(config: EvalConfig, progress: bool = True, desc: str | None = None)
             for m, s in summaries.items()
         },
         frames=[_frame_row(f) for f in frames],
+        **extra,
     )
+    if temporal_table is not None:
+        # beside the accuracy table: one results.md, and temporal.csv
+        write_text(paths["markdown"], table.to_markdown() + "\n" + temporal_table.to_markdown())
+        paths["temporal"] = out / "temporal.csv"
+        write_text(paths["temporal"], temporal_table.to_csv())
     paths["frames"] = out / "frames.csv"
     write_text(paths["frames"], _frames_table(frames, methods).to_csv())
     if figure_frames:
@@ -361,7 +448,7 @@ def run_eval(config: EvalConfig, progress: bool = True, desc: str | None = None)
         if stand_in:
             title += f" [{STAND_IN_TAG}]"
         paths["figure"] = save_figure(pipeline_figure(figure_frames, title), out / "figures" / "frames.png")
-    return EvalResult(table, summaries, frames, notes, paths, stand_in, sparse)
+    return EvalResult(table, summaries, frames, notes, paths, stand_in, sparse, temporal_table)
 
 
 def _notes(config, sparse, estimator, sml, frames, source_notes, setting) -> list[str]:
@@ -488,6 +575,8 @@ def _frames_table(frames: list[FrameResult], methods: list[str]) -> Table:
         Column("ga_status", "GA status"),
         Column("scaffold_status", "scaffold status"),
         Column("scored", "scored"),
+        Column("ga_scale", "GA scale"),
+        Column("ga_shift", "GA shift"),
     ]
     for method in methods:
         prefix = "ga" if method == "GA only" else "sml"
@@ -507,6 +596,8 @@ def _frame_row(f: FrameResult) -> dict:
         "ga_status": f.ga_status,
         "scaffold_status": f.scaffold_status,
         "scored": not f.degenerate,
+        "ga_scale": f.ga_scale,
+        "ga_shift": f.ga_shift,
     }
     for method, values in f.metrics.items():
         prefix = "ga" if method == "GA only" else "sml"
@@ -536,6 +627,8 @@ def _config_dict(config, sparse, mono, estimator, sml, device) -> dict:
         "max_frames": config.max_frames,
         "seed": config.seed,
         "device": device,
+        "temporal": config.temporal,
+        "temporal_ga": config.temporal_ga.to_dict(),
     }
 
 
@@ -555,5 +648,6 @@ def eval_config_from_args(args, dataset: DatasetArg) -> EvalConfig:
             "checkpoint": None if str(args.checkpoint).lower() == "none" else Path(args.checkpoint).expanduser(),
             "norm": NormStats.parse(args.norm) if args.norm else None,
             "network_size": NetworkSize.parse(args.network_size),
+            "temporal_ga": TemporalGA.parse(getattr(args, "temporal_ga", None)),
         }
     )

@@ -34,23 +34,41 @@ from typing import Any
 
 import numpy as np
 
+from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
+from visynth.base.io import claim_output, read_yaml_mapping
+from visynth.eval.figures import coverage_vs_error_figure, error_vs_density_figure, save_figure
 from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
 from visynth.eval.protocols import protocol_for
+from visynth.eval.run import (
+    STAND_IN_TAG,
+    declared_depth_model,
+    evaluate_frames,
+    method_summaries,
+    resolve_device,
+)
 from visynth.eval.tables import METRIC_HEADERS, Column, Table, metric_columns
+from visynth.sim.sparse.depth import DEPTH_SOURCES
+from visynth.sim.sparse.sparsify import PATTERNS, SAMPLED_PATTERNS, SparsifySpec
+from visynth.training.align import DepthRange
+from visynth.training.datasets.sparse_protocols import PROTOCOLS
+from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor
+from visynth.training.mono.spec import MonoChoice
+from visynth.training.sources import (
+    DatasetArg,
+    frame_groups,
+    with_sparse,
+)
+from visynth.training.temporal import TemporalGA
 
 PROTOCOL_PATTERNS = ("harris_kmeans",)  # training.datasets.sparse_protocols, drawn per frame
 
 
 def _read_yaml(path: str | os.PathLike) -> dict:
-    from visynth.base.io import read_yaml_mapping
-
     return read_yaml_mapping(path, "study config")
 
 
 def _from_mapping(cls, mapping: Mapping, where: str):
-    from visynth.base.config import dataclass_from_mapping
-
     return dataclass_from_mapping(cls, mapping, where)
 
 
@@ -77,6 +95,13 @@ def _checkpoint(value: Any, where: str) -> Path | None:
 # ------------------------------------------------------------------------------------------- sparsity
 
 
+def _check_temporal_ga(text: str, where: str) -> None:
+    try:
+        TemporalGA.parse(text)
+    except InputError as error:
+        raise InputError(f"{where}: temporal_ga: {error}") from None
+
+
 @dataclass(frozen=True)
 class SparsityConfig:
     dataset: str
@@ -96,14 +121,12 @@ class SparsityConfig:
     device: str = "auto"
     norm: Any = None  # [GA_MEAN, GA_STD, SCAFFOLD_MEAN, SCAFFOLD_STD] or "a,b,c,d", for checkpoints without them
     network_size: str = "train"  # the SML's scale, as `visynth eval --network-size`
+    temporal_ga: str = "none"  # causal temporal GA, as `visynth eval --temporal-ga` (training.temporal)
     source: str = "config"
 
     def __post_init__(self) -> None:
-        from visynth.sim.sparse.depth import DEPTH_SOURCES
-        from visynth.sim.sparse.sparsify import PATTERNS
-        from visynth.training.inputs import NetworkSize
-
         where = self.source
+        _check_temporal_ga(self.temporal_ga, where)
         object.__setattr__(self, "patterns", _list(self.patterns, f"{where}: patterns"))
         object.__setattr__(self, "densities", _list(self.densities, f"{where}: densities", int))
         object.__setattr__(self, "sources", _list(self.sources, f"{where}: sources"))
@@ -158,11 +181,7 @@ class StudyResult:
 
 def _sparse_spec(config: SparsityConfig, combo: Combination):
     if combo.pattern in PROTOCOL_PATTERNS:
-        from visynth.training.datasets.sparse_protocols import PROTOCOLS
-
         return PROTOCOLS[combo.pattern](n_points=combo.points)
-    from visynth.sim.sparse.sparsify import SparsifySpec
-
     return SparsifySpec(
         combo.pattern, combo.points, combo.source, pattern_params=config.pattern_params.get(combo.pattern)
     )
@@ -170,8 +189,6 @@ def _sparse_spec(config: SparsityConfig, combo: Combination):
 
 def combinations(config: SparsityConfig) -> tuple[list[Combination], list[str]]:
     """Every (pattern, density, source) that can exist, and a note for each one skipped."""
-    from visynth.sim.sparse.sparsify import SAMPLED_PATTERNS
-
     kept, skipped = [], []
     for pattern in config.patterns:
         for source in config.sources:
@@ -188,19 +205,7 @@ def combinations(config: SparsityConfig) -> tuple[list[Combination], list[str]]:
 
 def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyResult:
     """Sweep; writes <out>/sparsity.{md,csv,json} and <out>/plots/{error_vs_density,coverage_vs_error}.png."""
-    from visynth.eval.figures import coverage_vs_error_figure, error_vs_density_figure, save_figure
-    from visynth.eval.run import (
-        STAND_IN_TAG,
-        declared_depth_model,
-        evaluate_frames,
-        method_summaries,
-        resolve_device,
-    )
-    from visynth.training.align import DepthRange
-    from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor
-    from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg, frame_groups, with_sparse
-
+    out = claim_output(config.out, "out")
     dataset = DatasetArg.parse(config.dataset)
     protocol = protocol_for(dataset.kind, config.protocol)
     mono = MonoChoice.parse(config.mono, config.seed)
@@ -256,7 +261,14 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
     for combo in combos:
         stream = with_sparse(groups, _sparse_spec(config, combo), config.seed, config.max_frames)
         frames, _ = evaluate_frames(
-            stream, estimator, protocol, sml, progress=progress, desc=combo.label, mono_cache=mono_cache
+            stream,
+            estimator,
+            protocol,
+            sml,
+            progress=progress,
+            desc=combo.label,
+            mono_cache=mono_cache,
+            temporal_ga=TemporalGA.parse(config.temporal_ga),
         )
         summaries = method_summaries(frames, sml is not None)
         points = [f.n_points for f in frames]

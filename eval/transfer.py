@@ -42,9 +42,26 @@ from typing import Any
 
 import numpy as np
 
+from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
+from visynth.base.io import claim_output, read_yaml_mapping
+from visynth.eval.figures import save_figure, transfer_heatmap_figure
 from visynth.eval.protocols import protocol_for
+from visynth.eval.run import (
+    STAND_IN_TAG,
+    evaluate_frames,
+    method_summaries,
+    resolution_note,
+    resolution_record,
+    resolve_device,
+)
+from visynth.eval.studies import StudyResult
 from visynth.eval.tables import Column, Table, metric_columns
+from visynth.training.align import DepthRange
+from visynth.training.inputs import SmlPredictor
+from visynth.training.mono.spec import MonoChoice
+from visynth.training.sources import DatasetArg, FrameSource, dataset_source, default_split, open_frames, resolve_sparse
+from visynth.training.trainer import CHECKPOINT_DIR, TrainConfig, run_training
 
 GA_FAILS_IABSREL = 0.5  # GA's own iAbsRel above this: the sparse source is unusable, not a test of the SML
 GA_FAILS_SCORED = 0.9  # under this share of frames scored: the same
@@ -165,8 +182,6 @@ def _list(value: Any, what: str, kind=str) -> tuple:
 
 
 def load_transfer_config(path: str | os.PathLike, out: str | None = None) -> TransferConfig:
-    from visynth.base.config import dataclass_from_mapping
-    from visynth.base.io import read_yaml_mapping
 
     mapping = read_yaml_mapping(path, "study config")
     if out is not None:
@@ -193,7 +208,6 @@ def load_transfer_config(path: str | os.PathLike, out: str | None = None) -> Tra
 def training_source(domain: Domain):
     """A training.sources.SourceConfig for a domain: the frames and sparse points `visynth eval` scores it on (a
     recipe runs in memory with the same seeds, so nothing is written into the dataset)."""
-    from visynth.training.sources import DatasetArg, dataset_source, default_split, resolve_sparse
 
     dataset = DatasetArg.parse(domain.dataset)
     split = domain.train_split or default_split(dataset.kind, "train")
@@ -202,9 +216,6 @@ def training_source(domain: Domain):
 
 def train_config(config: TransferConfig, name: str, seed: int, progress: bool):
     """The `visynth train` config of one training source (a domain or a mix) and one training seed."""
-    from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg
-    from visynth.training.trainer import TrainConfig
 
     mix = config.mix(name)
     members = [config.domain(n) for n in mix.of] if mix else [config.domain(name)]
@@ -235,7 +246,6 @@ def train_config(config: TransferConfig, name: str, seed: int, progress: bool):
 
 
 def _train(config: TransferConfig, name: str, seed: int, progress: bool) -> tuple[Path, str]:
-    from visynth.training.trainer import CHECKPOINT_DIR, run_training
 
     train = train_config(config, name, seed, progress)
     result = run_training(train, progress=progress)
@@ -291,15 +301,12 @@ class HeldOutSet:
         return "; ".join(why) or None
 
     def stream(self):
-        from visynth.training.sources import FrameSource
 
         frames = self.frames
         return FrameSource(len(frames), lambda: iter(frames), self.notes)
 
 
 def prepare_test_set(config: TransferConfig, domain: Domain, estimator, progress: bool) -> HeldOutSet:
-    from visynth.eval.run import evaluate_frames, method_summaries
-    from visynth.training.sources import DatasetArg, open_frames, resolve_sparse
 
     dataset = DatasetArg.parse(domain.dataset)
     protocol = protocol_for(dataset.kind, domain.protocol)
@@ -397,21 +404,6 @@ def ordering_finding(config: TransferConfig, tests: list[HeldOutSet], change: di
 def run_transfer_study(config: TransferConfig, progress: bool = True):
     """Train every ``train_on`` source with every seed, evaluate each on every domain; write the tables and the
     heat map (module docstring). Returns an eval.studies.StudyResult whose table is the matrix."""
-    from visynth.base.io import claim_output
-    from visynth.eval.figures import save_figure, transfer_heatmap_figure
-    from visynth.eval.run import (
-        STAND_IN_TAG,
-        evaluate_frames,
-        method_summaries,
-        resolution_note,
-        resolution_record,
-        resolve_device,
-    )
-    from visynth.eval.studies import StudyResult
-    from visynth.training.align import DepthRange
-    from visynth.training.inputs import SmlPredictor
-    from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg
 
     out = claim_output(config.out, "out")
     for domain in config.domains:  # every domain's data and settings are checked before any work

@@ -9,23 +9,34 @@ re-run.
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
-from visynth.base.io import claim_output, remove_temp_files
+from visynth.base.io import claim_output, read_yaml_mapping, remove_temp_files
 from visynth.base.seeding import stream
+from visynth.imu_synth.params import load_imu_params
+from visynth.scenes.description import Material, Texture
 from visynth.scenes.families import FAMILIES, make_scene
 from visynth.scenes.io import save_scene
+from visynth.scenes.mesh import load_mesh
+from visynth.scenes.user_assets import scatter
 from visynth.sim.camera import PinholeCamera
+from visynth.sim.formats.tum import read_tum
+from visynth.sim.imu import parse_t_cam_imu, synthesize
 from visynth.sim.motion import GENERATORS, MotionSettings, generate_trajectory
+from visynth.sim.realism import RealismSettings, capture
 from visynth.sim.render.base import BACKENDS, QUALITIES, RenderSettings, check_camera, open_renderer
 from visynth.sim.sequence.layout import FORMAT_VERSION
 from visynth.sim.sequence.meta import config_hash, package_versions, read_meta, update_meta, write_meta
 from visynth.sim.sequence.writer import FrameWriter, clear_sequence, frame_done, write_poses
+from visynth.sim.sparse.spec import parse_spec
+from visynth.sim.sparse.store import check_recipe, sparsify_sequence
+from visynth.sim.trajectory import fit_spline
 
 
 @dataclass(frozen=True)
@@ -66,8 +77,7 @@ class GenerateConfig:
             raise InputError(f"--preset {self.preset!r} is unknown; expected one of {', '.join(FAMILIES)}")
         if self.trajectory not in GENERATORS:
             raise InputError(f"--trajectory {self.trajectory!r} is unknown; expected one of {', '.join(GENERATORS)}")
-        if self.renderer not in BACKENDS:
-            raise InputError(f"--renderer {self.renderer!r} is unknown; expected one of {', '.join(BACKENDS)}")
+        BACKENDS.check(self.renderer, "--renderer")
         if self.quality not in QUALITIES:
             raise InputError(f"--quality {self.quality!r} is unknown; expected one of {', '.join(QUALITIES)}")
         for name in ("frames", "width", "height"):
@@ -82,8 +92,6 @@ class GenerateConfig:
             raise InputError(f"--scene-seed must be a non-negative integer, got {self.scene_seed!r}")
         object.__setattr__(self, "meshes", tuple(self.meshes))
         object.__setattr__(self, "sparse", tuple(self.sparse))
-        from visynth.sim.sparse.store import check_recipe
-
         recipes = [check_recipe(s) for s in self.sparse]  # before any frame is rendered
         names = [r.name for r in recipes]
         if len(set(names)) != len(names):
@@ -97,9 +105,6 @@ class GenerateConfig:
         if self.imu_rate is not None and not self.imu_rate >= self.fps:
             raise InputError(f"--imu-rate {self.imu_rate} Hz is below the frame rate {self.fps} Hz")
         if self.imu is not None:  # the preset or imu.yaml and the rig, read and checked now, not after the frames
-            from visynth.imu_synth.params import load_imu_params
-            from visynth.sim.imu import parse_t_cam_imu
-
             params = load_imu_params(self.imu)
             if self.imu_rate is None and not params.update_rate >= self.fps:
                 raise InputError(
@@ -133,8 +138,6 @@ class GenerateConfig:
         )
 
     def realism_settings(self):
-        from visynth.sim.realism import RealismSettings
-
         if not isinstance(self.realism, dict):
             raise InputError("realism must be a mapping of sim.realism.RealismSettings keys")
         return RealismSettings.from_dict({"seed": self.seed, **self.realism}, source="realism")
@@ -152,8 +155,6 @@ class GenerateConfig:
 
     @classmethod
     def from_file(cls, path: str | Path, **overrides) -> "GenerateConfig":
-        from visynth.base.io import read_yaml_mapping
-
         return dataclass_from_mapping(cls, read_yaml_mapping(path, "generate config file"), str(path), **overrides)
 
     @classmethod
@@ -165,16 +166,9 @@ def build_scene(config: GenerateConfig):
     scene_seed = config.seed if config.scene_seed is None else config.scene_seed
     scene = make_scene(config.preset, scene_seed, config.clutter)
     if config.assets:
-        from visynth.scenes.user_assets import scatter
-
         scene, _placed, _skipped = scatter(scene, config.assets, scene_seed)
     if not config.meshes:
         return scene
-    from dataclasses import replace
-
-    from visynth.scenes.description import Material, Texture
-    from visynth.scenes.mesh import load_mesh
-
     lo, hi = np.asarray(scene.free_space[0]), np.asarray(scene.free_space[1])
     rng = stream(scene_seed, "meshes")
     meshes = []
@@ -190,9 +184,6 @@ def build_scene(config: GenerateConfig):
 
 def make_trajectory(config: GenerateConfig, scene):
     if config.trajectory_file:
-        from visynth.sim.formats.tum import read_tum
-        from visynth.sim.trajectory import fit_spline
-
         times, poses = read_tum(config.trajectory_file)
         return fit_spline(times - times[0], poses)  # the sequence clock starts at the file's first pose
     return generate_trajectory(
@@ -202,16 +193,11 @@ def make_trajectory(config: GenerateConfig, scene):
 
 def missing_sparse_sets(out: Path, specs) -> list[str]:
     """The spec strings whose sparse set the sequence's meta.json does not list (yet)."""
-    from visynth.sim.sparse.spec import parse_spec
-
     done = (read_meta(out) or {}).get("sparse", {})
     return [text for text in specs if parse_spec(text)[0] not in done]
 
 
 def _make_sparse_sets(out: Path, specs, progress: bool) -> None:
-    from visynth.sim.sparse.spec import parse_spec
-    from visynth.sim.sparse.store import sparsify_sequence
-
     for text in specs:
         name, pattern, points, source = parse_spec(text)
         sparsify_sequence(out, name, pattern, points, source, progress=progress)
@@ -274,8 +260,6 @@ def generate(config: GenerateConfig, out: str | Path, overwrite: bool = False, p
     finally:
         renderer.close()
     if config.imu is not None:
-        from visynth.sim.imu import synthesize
-
         synthesize(out, config.imu, config.imu_rate, config.seed, config.t_cam_imu, config.imu_time_shift)
     update_meta(out, status="complete")
     # Sparse sets are derived from the finished frames (each written atomically); a re-run after a kill
@@ -347,8 +331,6 @@ def _frame_source(renderer, config: GenerateConfig, traj, times: np.ndarray):
     if config.realism is None:
         poses = traj.poses(times)
         return lambda i: renderer.render(poses[i])
-    from visynth.sim.realism import capture
-
     settings = config.realism_settings()
 
     def pose_at(t: float) -> np.ndarray:  # blur / shutter times beyond the path's ends see its end pose
@@ -358,8 +340,6 @@ def _frame_source(renderer, config: GenerateConfig, traj, times: np.ndarray):
 
 
 def _render_frames(render, out: Path, todo: list[int], progress: bool) -> None:
-    from tqdm import tqdm
-
     with FrameWriter(out) as writer:
         for i in tqdm(todo, desc=f"render {out.name}", unit="frame", disable=not progress):
             writer.put(i, render(i))

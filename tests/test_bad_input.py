@@ -117,6 +117,15 @@ def inputs(tmp_path_factory) -> dict[str, Path]:
         },
         "trainer": {"out_dir": str(root / "never" / "run"), "max_steps": 1, "accelerator": "cpu", "devices": 1},
     }
+    study = {"dataset": f"visynth:{seq}", "out": str(root / "never" / "study"), "patterns": ["uniform"]}
+    for name, settings in {
+        "study_out_file": {"densities": [20], "out": str(paths["file"])},
+        "study_density_zero": {"densities": [0]},
+        "study_device": {"densities": [20], "device": "tpu9"},
+        "study_checkpoint": {"densities": [20], "checkpoint": str(paths["hello"])},
+    }.items():
+        paths[name] = root / f"{name}.yaml"
+        paths[name].write_text(yaml.safe_dump({**study, **settings}))
     paths["train_ok"].write_text(yaml.safe_dump(train))
     paths["train_batch"].write_text(yaml.safe_dump({**train, "data": {**train["data"], "batch_size": -4}}))
     paths["train_out_file"].write_text(
@@ -234,6 +243,18 @@ CASES = [
     ("export-format-unknown", ["export", "{seq}", "--format", "ros9", "--out", "{ws}/e"], "ros9"),
     ("export-out-is-a-file", ["export", "{seq}", "--format", "tum", "--out", "{file}"], "file.txt"),
     ("export-truncated-png", ["export", "{trunc}", "--format", "euroc", "--out", "{ws}/e"], "000004_left.png"),
+    (
+        "export-tartanair-truncated-png",
+        ["export", "{trunc}", "--format", "tartanair", "--out", "{ws}/e"],
+        "000004_left.png",
+    ),
+    ("export-ros2-stamps-back", ["export", "{back}", "--format", "ros2", "--out", "{ws}/e"], "imu0.csv"),
+    ("export-ros2-no-imu", ["export", "{noimu}", "--format", "ros2", "--out", "{ws}/e"], "IMU"),
+    (
+        "export-ros2-storage-unknown",
+        ["export", "{seq}", "--format", "ros2", "--storage", "tape", "--out", "{ws}/e"],
+        "tape",
+    ),
     ("export-no-imu", ["export", "{noimu}", "--format", "euroc", "--out", "{ws}/e"], "IMU"),
     ("export-rosbag-stamps-back", ["export", "{back}", "--format", "rosbag", "--out", "{ws}/e"], "imu0.csv"),
     ("export-void-no-sparse", ["export", "{seq}", "--format", "void", "--out", "{ws}/e"], "--sparse"),
@@ -245,6 +266,27 @@ CASES = [
     ),
     ("export-meta-without-intrinsics", ["export", "{nok}", "--format", "tum", "--out", "{ws}/e"], "intrinsics"),
     ("export-missing-sequence", ["export", "{ws}/none", "--format", "tum", "--out", "{ws}/e"], "none"),
+    (
+        "export-ros2-storage-unknown",
+        ["export", "{seq}", "--format", "ros2", "--storage", "zip", "--out", "{ws}/e"],
+        "zip",
+    ),
+    ("export-ros2-no-imu", ["export", "{noimu}", "--format", "ros2", "--out", "{ws}/e"], "IMU"),
+    ("export-tartanair-not-a-sequence", ["export", "{dir}", "--format", "tartanair", "--out", "{ws}/e"], "a_dir"),
+    (
+        "export-void-min-points-zero",
+        ["export", "{seq}", "--format", "void", "--sparse", "uniform_40_gt"]
+        + ["--void-min-points", "0", "--out", "{ws}/e"],
+        "--void-min-points",
+    ),
+    # view
+    ("view-not-a-sequence", ["view", "{dir}", "--out", "{ws}/v.rrd"], "a_dir"),
+    ("view-out-not-rrd", ["view", "{seq}", "--out", "{ws}/v.txt"], ".rrd"),
+    ("view-out-folder", ["view", "{seq}", "--out", "{dir}"], "is a folder"),
+    ("view-no-out", ["view", "{seq}"], "--out FILE.rrd"),
+    # export-model
+    ("export-model-missing", ["export-model", "{ws}/none.ckpt", "--out", "{ws}/m.onnx"], "none.ckpt"),
+    ("export-model-not-a-checkpoint", ["export-model", "{hello}", "--out", "{ws}/m.onnx"], "hello.ckpt"),
     # dataset build / info / verify
     ("build-sparse-unknown", ["dataset", "build", "--config", "{ds_zigzag}", "--out", "{ws}/d"], "zigzag"),
     ("build-imu-unknown", ["dataset", "build", "--config", "{ds_imu}", "--out", "{ws}/d"], "bmx999"),
@@ -365,6 +407,11 @@ CASES = [
     ("bench-device-unknown", ["bench", "pipeline", "--device", "tpu9"], "tpu9"),
     # study / demo
     ("study-config-missing", ["study", "sparsity", "--config", "{ws}/s.yaml"], "s.yaml"),
+    ("study-out-is-a-file", ["study", "sparsity", "--config", "{study_out_file}"], "file.txt"),
+    ("study-density-zero", ["study", "sparsity", "--config", "{study_density_zero}"], "densities"),
+    ("study-device-unknown", ["study", "sparsity", "--config", "{study_device}"], "tpu9"),
+    ("study-not-a-checkpoint", ["study", "sparsity", "--config", "{study_checkpoint}"], "hello.ckpt"),
+    ("study-out-flag-is-a-file", ["study", "sparsity", "--config", "{study_device}", "--out", "{file}"], "file.txt"),
     ("study-config-empty", ["study", "transfer", "--config", "{empty}"], "empty.yaml"),
     ("demo-out-is-a-file", ["demo", "--out", "{file}", "--profile", "tiny"], "file.txt"),
     ("demo-quick-and-profile", ["demo", "--quick", "--profile", "full", "--out", "{ws}/demo"], "--profile"),

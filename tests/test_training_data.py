@@ -15,6 +15,7 @@ import scipy.io
 import torch
 
 from visynth.base.errors import InputError
+from visynth.sim.dataset.manifest import Manifest
 from visynth.sim.formats.void import write_depth_png, write_validity_png
 from visynth.sim.generate import GenerateConfig, generate
 from visynth.sim.sparse.store import read_sparse
@@ -137,11 +138,16 @@ def test_frames_with_fewer_than_three_points_fall_back_to_identity_and_are_count
         )
         assert (g["ga_scale"][1], g["ga_shift"][1]) == (1.0, 0.0)
         np.testing.assert_array_equal(g["scaffold"][1], 1.0)
+        from visynth.training.mono.coherent import FrameView
+
+        name = str(g["names"][1].decode())
         mono = estimator.predict(
             sample.sample.rgb,
-            name=str(g["names"][1].decode()).replace("/", "_"),
+            name=name.replace("/", "_"),
             depth=sample.sample.depth_gt_m,
             instances=sample.instances,
+            # a sequence's frame: the stand-in's errors anchored to the world, as training.sources gives them
+            view=FrameView(name.rpartition("/")[0], sample.time_s, sample.sample.pose, sample.sample.K),
         )
         np.testing.assert_allclose(g["ga_inv"][1], np.clip(mono, 1 / 80.0, 1 / 0.1), rtol=1e-6)
         assert all(g["ga_status"][i] == AlignStatus.OK for i in (0, 2, 3))
@@ -374,7 +380,7 @@ def test_the_same_recipe_and_seed_give_the_same_points_in_training_and_in_eval(s
     # split train and evaluating DIR/train draw the same points.
     built = tmp_path / "built"
     (built / "train").mkdir(parents=True)
-    (built / "manifest.json").write_text("{}")
+    Manifest({}, "x", {"train": []}).save(built)  # (keep_every unset: every frame)
     for seq in sorted(p for p in sequences.iterdir() if p.is_dir()):
         shutil.copytree(seq, built / "train" / seq.name)
     sparse = resolve_sparse(dataset, recipe)

@@ -149,7 +149,7 @@ class CacheReader:
 # ------------------------------------------------------------------------------------------- the SML cache
 
 CACHE_FORMAT = "visynth-sml-cache"
-CACHE_VERSION = 2  # 2: sparse points drawn by training.sources (the seeds eval uses)
+CACHE_VERSION = 3  # 2: sparse points drawn by training.sources (the seeds eval uses); 3: the coherent stand-in
 
 
 @dataclass(frozen=True)

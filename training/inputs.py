@@ -18,24 +18,29 @@ cover the recorded train size, rounded to multiples of 32), rather than at the f
 from __future__ import annotations
 
 import dataclasses
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
+import torch
+from torch.nn import functional as F
 
+from visynth.base.checks import parse_size
 from visynth.base.errors import InputError
 from visynth.training.align import (
     MIN_POINTS,
     DepthRange,
     GlobalAlignment,
+    apply_scale_shift,
+    fit_global_alignment,
     global_align,
     sparse_inverse_depth,
 )
+from visynth.training.data import image_size
 from visynth.training.scaffold import ScaffoldStatus, scaffold_result
-from visynth.training.sml import STRIDE, InputSpec, stack_inputs
+from visynth.training.sml import STRIDE, InputSpec, fold_batch_norm, load_checkpoint, read_checkpoint, stack_inputs
 
 RGB_CHANNELS = frozenset({"gradients", "grayscale", "rgb"})  # input channels made from the image
 
@@ -70,15 +75,24 @@ def align_and_scaffold(
     sparse_valid: np.ndarray | None,
     valid_range: DepthRange,
     prediction_range: DepthRange,
+    fit_filter=None,
 ) -> AlignedInputs:
-    """Relative inverse depth + sparse metric depth -> GA inverse depth and scale-map scaffolding."""
+    """Relative inverse depth + sparse metric depth -> GA inverse depth and scale-map scaffolding.
+
+    ``fit_filter(fit, z, v)`` (the frame's own GlobalAlignment and its valid points' relative and sparse inverse
+    depths -> a GlobalAlignment), when given, replaces the frame's own fit before it is applied: temporal GA
+    (training.temporal) passes its online filter here."""
     mono_inv = np.asarray(mono_inv, np.float32)
     if mono_inv.shape != np.shape(sparse_depth_m):
         raise InputError(
             f"monocular depth is {mono_inv.shape}, sparse depth is {np.shape(sparse_depth_m)}; they must match"
         )
     sparse_inv, valid = sparse_inverse_depth(sparse_depth_m, sparse_valid, valid_range)
-    ga_inv, fit = global_align(mono_inv, sparse_inv, valid, prediction_range)
+    if fit_filter is None:
+        ga_inv, fit = global_align(mono_inv, sparse_inv, valid, prediction_range)
+    else:
+        fit = fit_filter(fit_global_alignment(mono_inv, sparse_inv, valid), mono_inv[valid], sparse_inv[valid])
+        ga_inv = apply_scale_shift(mono_inv, fit.scale, fit.shift, prediction_range)
     scaffolded = scaffold_result(ga_inv, sparse_inv, valid)
     return AlignedInputs(ga_inv.astype(np.float32), scaffolded.scale_map, sparse_inv, valid, fit, scaffolded.status)
 
@@ -249,13 +263,10 @@ class NetworkSize:
         text = "train" if text is None else str(text).strip().lower()
         if text in ("train", "native"):
             return cls(text)
-        found = re.fullmatch(r"(\d+)x(\d+)", text)
-        if not found or any(int(v) % STRIDE or int(v) == 0 for v in found.groups()):
-            raise InputError(
-                f"--network-size {text!r}: expected train, native or HxW with H and W positive "
-                f"multiples of {STRIDE}, e.g. 288x384"
-            )
-        return cls("fixed", (int(found.group(1)), int(found.group(2))))
+        try:
+            return cls("fixed", parse_size(text, "--network-size", multiple=STRIDE))
+        except InputError as e:
+            raise InputError(f"{e}; or train, or native") from None
 
     def __str__(self) -> str:
         return f"{self.size[0]}x{self.size[1]}" if self.mode == "fixed" else self.mode
@@ -272,16 +283,10 @@ def inference_network(model):
     """The network as the prediction path runs it: BatchNorm folded into the convolutions and channels-last
     memory (oneDNN's fast convolution path on the CPU; cuDNN's on NVIDIA GPUs). Same outputs up to float rounding;
     bench/sml.py times it beside VI-Depth's released forward."""
-    import torch
-
-    from visynth.training.sml import fold_batch_norm
-
     return fold_batch_norm(model).to(memory_format=torch.channels_last)
 
 
 def _train_size(data: dict, where: str) -> tuple[int, int] | None:
-    from visynth.training.data import image_size
-
     value = data.get("train_size")
     return None if value is None else image_size(value, f"{where}: hyper_parameters.data.train_size")
 
@@ -295,6 +300,7 @@ class SmlPredictor:
     ``normalized_inputs`` as in training, run, and brought back to the frame's size: depth bicubic (as VI-Depth
     does) then clamped to the prediction range again, since bicubic interpolation can overshoot; scales bilinear.
     ``prediction_range`` None: the checkpoint's own depth range. ``norm`` overrides the stored statistics.
+    ``runtime`` "onnx": the network runs on ONNX Runtime (training.onnx.OnnxSml, exported from ``model``).
     """
 
     def __init__(
@@ -305,15 +311,22 @@ class SmlPredictor:
         device: str = "cpu",
         norm: NormStats | None = None,
         network_size: NetworkSize | None = None,
+        runtime: str = "torch",
     ) -> None:
-        from visynth.training.sml import load_checkpoint, read_checkpoint
+        from visynth.training.onnx import check_runtime
 
+        self.runtime = check_runtime(runtime, device)
         path = Path(checkpoint)
         hyper = read_checkpoint(path).get("hyper_parameters") or {}
         hyper = hyper if isinstance(hyper, dict) else {}
         depth_range = None if prediction_range is None else (prediction_range.min_depth, prediction_range.max_depth)
         self.model = load_checkpoint(path, depth_range=depth_range).to(device).eval()
-        self.network = inference_network(self.model)
+        if self.runtime == "onnx":
+            from visynth.training.onnx import OnnxSml
+
+            self.network = OnnxSml(self.model)
+        else:
+            self.network = inference_network(self.model)
         if self.model.inputs is None:
             raise InputError(
                 f"{path}: the checkpoint's {self.model.in_channels} input channels are not named; "
@@ -381,20 +394,19 @@ class SmlPredictor:
             "native": "native size (--network-size native)",
             "fixed": f"a fixed size (--network-size {self.network_size})",
         }[mode]
-        return f"SML network size {used or 'none yet'}: {why}; train size {trained}"
+        runtime = "; run by ONNX Runtime" if self.runtime == "onnx" else ""
+        return f"SML network size {used or 'none yet'}: {why}; train size {trained}{runtime}"
 
     def scale_record(self) -> dict:
         return {
             "network_size": str(self.network_size),
             "train_size": list(self.train_size) if self.train_size else None,
             "sizes_used": [[h, w, n] for (h, w), n in sorted(self.sizes_used.items())],
+            "runtime": self.runtime,
         }
 
     def predict(self, aligned: AlignedInputs, rgb: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """(metric inverse depth, scales), both H x W float32 at the frame's size."""
-        import torch
-        from torch.nn import functional as F
-
         height, width = aligned.ga_inv.shape
         size = self.size_for((height, width))
         self.sizes_used[size] = self.sizes_used.get(size, 0) + 1

@@ -153,15 +153,25 @@ class SourceConfig:
 class SourceFrame:
     sample: DepthSample
     instances: np.ndarray | None = None  # instance ids (visynth only; the simulated estimator uses them)
+    time_s: float | None = None  # the frame's time on the sequence clock (visynth only; temporal metrics use it)
 
     @property
     def mono_name(self) -> str:
         return mono_name(self.sample.name)
 
     def mono_inverse_depth(self, estimator) -> np.ndarray:
-        """This frame through a training.mono estimator (the stand-in also gets the ground truth and the ids)."""
+        """This frame through a training.mono estimator (the stand-in also gets the ground truth and the ids, and,
+        on a sequence with poses, the frame's view: its errors are then anchored to the world)."""
+        extra = {}
+        if getattr(estimator, "wants_view", False) and self.sample.pose is not None:
+            from visynth.training.mono.coherent import FrameView
+
+            sequence, _, index = self.sample.name.rpartition("/")
+            if sequence and index.isdigit():
+                time_s = self.time_s if self.time_s is not None else float(index)
+                extra["view"] = FrameView(sequence, time_s, self.sample.pose, self.sample.K)
         return estimator.predict(
-            self.sample.rgb, name=self.mono_name, depth=self.sample.depth_gt_m, instances=self.instances
+            self.sample.rgb, name=self.mono_name, depth=self.sample.depth_gt_m, instances=self.instances, **extra
         )
 
 
@@ -265,7 +275,7 @@ def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None) -> SourceFram
         sparse_valid=valid,
         pose=np.asarray(frame.T_world_cam, np.float64),
     )
-    return SourceFrame(sample, instances)
+    return SourceFrame(sample, instances, float(frame.t))
 
 
 def mono_name(frame_name: str) -> str:

@@ -23,10 +23,15 @@ from typing import Any
 
 import lightning as L
 import torch
+from lightning.fabric.utilities.exceptions import MisconfigurationException
+from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, TQDMProgressBar
+from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+from lightning.pytorch.strategies import DDPStrategy
 
+from visynth.base.checks import positive_int, positive_number
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
-from visynth.base.io import claim_output
+from visynth.base.io import claim_output, read_yaml_mapping
 from visynth.training import sml
 from visynth.training.cache import (
     CachedFrames,
@@ -43,18 +48,6 @@ SCHEDULES = ("step", "onecycle")
 
 
 # ------------------------------------------------------------------------------------------- config
-
-
-def _positive_int(value: Any, what: str, minimum: int = 1) -> int:
-    if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
-        raise InputError(f"{what}: expected an integer >= {minimum}, got {value!r}")
-    return value
-
-
-def _positive_float(value: Any, what: str, allow_zero: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (value >= 0 if allow_zero else value > 0):
-        raise InputError(f"{what}: expected a number {'>=' if allow_zero else '>'} 0, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -93,16 +86,16 @@ class OptimConfig:
     gradient_scales: int = GRADIENT_SCALES
 
     def __post_init__(self) -> None:
-        _positive_float(self.lr, "optim.lr")
+        positive_number(self.lr, "optim.lr")
         if self.schedule not in SCHEDULES:
             raise InputError(f"optim.schedule: expected one of {list(SCHEDULES)}, got {self.schedule!r}")
         if isinstance(self.warmup, bool) or not isinstance(self.warmup, (int, float)) or not 0 < self.warmup < 1:
             raise InputError(f"optim.warmup: expected a fraction 0 < warmup < 1, got {self.warmup!r}")
-        _positive_float(self.weight_decay, "optim.weight_decay", allow_zero=True)
-        _positive_float(self.gradient_weight, "optim.gradient_weight", allow_zero=True)
-        _positive_int(self.step_epochs, "optim.step_epochs")
-        _positive_int(self.gradient_scales, "optim.gradient_scales")
-        if not 0 < _positive_float(self.gamma, "optim.gamma") <= 1:
+        positive_number(self.weight_decay, "optim.weight_decay", allow_zero=True)
+        positive_number(self.gradient_weight, "optim.gradient_weight", allow_zero=True)
+        positive_int(self.step_epochs, "optim.step_epochs")
+        positive_int(self.gradient_scales, "optim.gradient_scales")
+        if not 0 < positive_number(self.gamma, "optim.gamma") <= 1:
             raise InputError(f"optim.gamma: expected 0 < gamma <= 1, got {self.gamma!r}")
         try:
             b1, b2 = (float(b) for b in self.betas)
@@ -124,10 +117,10 @@ class CheckpointConfig:
 
     def __post_init__(self) -> None:
         if self.every_n_epochs is not None:
-            _positive_int(self.every_n_epochs, "checkpoint.every_n_epochs", 0)
+            positive_int(self.every_n_epochs, "checkpoint.every_n_epochs", 0)
         if self.every_n_train_steps is not None:
-            _positive_int(self.every_n_train_steps, "checkpoint.every_n_train_steps", 0)
-        _positive_int(self.save_top_k, "checkpoint.save_top_k", -1)
+            positive_int(self.every_n_train_steps, "checkpoint.every_n_train_steps", 0)
+        positive_int(self.save_top_k, "checkpoint.save_top_k", -1)
         if self.mode not in ("min", "max"):
             raise InputError(f"checkpoint.mode: expected min or max, got {self.mode!r}")
 
@@ -150,11 +143,11 @@ class TrainerConfig:
     max_time: str | None = None  # stop after this wall time of fitting, "DD:HH:MM:SS" (Lightning's max_time)
 
     def __post_init__(self) -> None:
-        _positive_int(self.max_epochs, "trainer.max_epochs", -1)
-        _positive_int(self.max_steps, "trainer.max_steps", -1)
-        _positive_int(self.num_nodes, "trainer.num_nodes")
-        _positive_int(self.log_every_n_steps, "trainer.log_every_n_steps")
-        _positive_int(self.num_sanity_val_steps, "trainer.num_sanity_val_steps", -1)
+        positive_int(self.max_epochs, "trainer.max_epochs", -1)
+        positive_int(self.max_steps, "trainer.max_steps", -1)
+        positive_int(self.num_nodes, "trainer.num_nodes")
+        positive_int(self.log_every_n_steps, "trainer.log_every_n_steps")
+        positive_int(self.num_sanity_val_steps, "trainer.num_sanity_val_steps", -1)
         if self.ddp_backend not in (None, "gloo", "nccl", "mpi"):
             raise InputError(f"trainer.ddp_backend: expected gloo, nccl or mpi, got {self.ddp_backend!r}")
         object.__setattr__(self, "out_dir", str(Path(self.out_dir).expanduser().resolve()))
@@ -174,9 +167,9 @@ class TrainConfig:
     source: str = "config"  # where the settings came from, for messages
 
     def __post_init__(self) -> None:
-        _positive_int(self.seed, "seed", 0)
+        positive_int(self.seed, "seed", 0)
         if self.data_seed is not None:
-            _positive_int(self.data_seed, "data_seed", 0)
+            positive_int(self.data_seed, "data_seed", 0)
         if self.checkpoint.monitor and self.checkpoint.monitor.startswith("val") and self.data.val is None:
             raise InputError(f"{self.source}: checkpoint.monitor {self.checkpoint.monitor!r} needs a data.val source")
 
@@ -206,8 +199,6 @@ class TrainConfig:
 
 def read_config_file(path: str | os.PathLike, what: str, from_mapping):
     """A YAML config file -> ``from_mapping(mapping, str(path))``, every error message starting with the path."""
-    from visynth.base.io import read_yaml_mapping
-
     path = Path(path)
     mapping = read_yaml_mapping(path, what)
     try:
@@ -423,8 +414,6 @@ def resolve_precision(trainer: TrainerConfig, where: str) -> str:
 
 def resolve_strategy(trainer: TrainerConfig):
     if trainer.strategy == "ddp":
-        from lightning.pytorch.strategies import DDPStrategy
-
         # refinenet4.resConfUnit1 is in the official layout but never used (no skip input at the deepest level).
         return DDPStrategy(find_unused_parameters=True, process_group_backend=trainer.ddp_backend)
     return trainer.strategy
@@ -433,14 +422,6 @@ def resolve_strategy(trainer: TrainerConfig):
 def build_trainer(config, filename: str = "sml-{epoch:03d}-{step:07d}") -> L.Trainer:
     """A Lightning Trainer from a config's ``trainer`` / ``checkpoint`` sections (`visynth train` and
     `visynth train-mono` both; ``config.data.val`` says whether validation runs)."""
-    from lightning.fabric.utilities.exceptions import MisconfigurationException
-    from lightning.pytorch.callbacks import (
-        LearningRateMonitor,
-        ModelCheckpoint,
-        TQDMProgressBar,
-    )
-    from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
-
     t, c = config.trainer, config.checkpoint
     out = Path(t.out_dir)
     # CheckpointConfig's keys are ModelCheckpoint's own arguments.
@@ -471,6 +452,18 @@ def build_trainer(config, filename: str = "sml-{epoch:03d}-{step:07d}") -> L.Tra
         )
     except (MisconfigurationException, ValueError) as error:
         raise InputError(f"{config.source}: trainer settings: {error}") from None
+
+
+def end_process_group() -> None:
+    """After a successful fit: every rank waits for the others, then tears its DDP process group down. Lightning
+    destroys the group at exit only for NCCL; a gloo group (CPU DDP) was left to the interpreter's exit, where
+    its C++ worker threads die in static destruction, and the process aborts (SIGABRT, "terminate called without
+    an active exception") now and then: more often under load, the flake of
+    test_two_process_cpu_ddp_trains_and_saves_one_checkpoint. Not on failure: a rank still in a collective
+    would hang the others' barrier."""
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        torch.distributed.barrier()
+        torch.distributed.destroy_process_group()
 
 
 def read_training_checkpoint(path: Path, weights_setting: str) -> dict:
@@ -539,10 +532,12 @@ def run_training(
     trainer = build_trainer(config)
     trainer.fit(module, datamodule=datamodule, ckpt_path=str(resume) if resume is not None else None, weights_only=True)
     kept = sorted(Path(config.trainer.out_dir, CHECKPOINT_DIR).glob("*.ckpt"))
-    return TrainResult(
+    result = TrainResult(
         tuple(kept),
         trainer.current_epoch,
         trainer.global_step,
-        Path(trainer.log_dir) if trainer.log_dir else None,
+        Path(trainer.log_dir) if trainer.log_dir else None,  # a collective under DDP: before the group ends
         trainer.is_global_zero,
     )
+    end_process_group()
+    return result
