@@ -72,7 +72,8 @@ def _from_mapping(cls, mapping: Mapping, where: str):
     return dataclass_from_mapping(cls, mapping, where)
 
 
-def _list(value: Any, what: str, kind=str) -> tuple:
+def config_list(value: Any, what: str, kind=str) -> tuple:
+    """A study config's list setting (a single value is a list of one), each item converted by ``kind``."""
     if isinstance(value, (str, int)):
         value = [value]
     if not isinstance(value, (list, tuple)) or not value:
@@ -127,9 +128,9 @@ class SparsityConfig:
     def __post_init__(self) -> None:
         where = self.source
         _check_temporal_ga(self.temporal_ga, where)
-        object.__setattr__(self, "patterns", _list(self.patterns, f"{where}: patterns"))
-        object.__setattr__(self, "densities", _list(self.densities, f"{where}: densities", int))
-        object.__setattr__(self, "sources", _list(self.sources, f"{where}: sources"))
+        object.__setattr__(self, "patterns", config_list(self.patterns, f"{where}: patterns"))
+        object.__setattr__(self, "densities", config_list(self.densities, f"{where}: densities", int))
+        object.__setattr__(self, "sources", config_list(self.sources, f"{where}: sources"))
         unknown = [p for p in self.patterns if p not in PATTERNS + PROTOCOL_PATTERNS]
         if unknown:
             raise InputError(f"{where}: unknown pattern(s) {unknown}; choose from {list(PATTERNS + PROTOCOL_PATTERNS)}")
@@ -223,7 +224,7 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
         if isinstance(config.norm, str):
             norm = NormStats.parse(config.norm)
         elif config.norm is not None:
-            values = _list(config.norm, f"{config.source}: norm", float)
+            values = config_list(config.norm, f"{config.source}: norm", float)
             if len(values) != 4:
                 raise InputError(f"{config.source}: norm must be [GA_MEAN, GA_STD, SCAFFOLD_MEAN, SCAFFOLD_STD]")
             norm = NormStats(*values)

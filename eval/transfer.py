@@ -55,7 +55,7 @@ from visynth.eval.run import (
     resolution_record,
     resolve_device,
 )
-from visynth.eval.studies import StudyResult
+from visynth.eval.studies import StudyResult, config_list
 from visynth.eval.tables import Column, Table, metric_columns
 from visynth.training.align import DepthRange
 from visynth.training.inputs import SmlPredictor
@@ -99,11 +99,11 @@ class Mix:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or "/" in self.name:
             raise InputError(f"transfer mix name {self.name!r}: use a plain non-empty name")
-        object.__setattr__(self, "of", _list(self.of, f"mix {self.name}: of"))
+        object.__setattr__(self, "of", config_list(self.of, f"mix {self.name}: of"))
         if len(self.of) < 2 or len(set(self.of)) != len(self.of):
             raise InputError(f"mix {self.name}: 'of' must name at least two distinct domains, got {list(self.of)}")
         if self.weights is not None:
-            weights = _list(self.weights, f"mix {self.name}: weights", float)
+            weights = config_list(self.weights, f"mix {self.name}: weights", float)
             if len(weights) != len(self.of) or not all(w > 0 for w in weights):
                 raise InputError(
                     f"mix {self.name}: weights must be {len(self.of)} numbers > 0 (one per domain), got "
@@ -131,7 +131,7 @@ class TransferConfig:
         names = [d.name for d in self.domains] + [m.name for m in self.mixes]
         if len(set(names)) != len(names):
             raise InputError(f"{where}: domain and mix names must be distinct, got {names}")
-        train_on = _list(self.train_on, f"{where}: train_on") if self.train_on else names[:1]
+        train_on = config_list(self.train_on, f"{where}: train_on") if self.train_on else names[:1]
         unknown = [n for n in train_on if n not in names]
         if unknown:
             raise InputError(f"{where}: train_on names unknown domain(s) or mix(es) {unknown}; known: {names}")
@@ -146,7 +146,7 @@ class TransferConfig:
                     f"{where}: mix {mix.name}: its domains must share dataset and train_split (the same frames "
                     f"with other points), got {[(d.name, d.dataset, d.train_split) for d in members]}"
                 )
-        seeds = _list(self.seeds, f"{where}: seeds", int) if self.seeds else (self.seed,)
+        seeds = config_list(self.seeds, f"{where}: seeds", int) if self.seeds else (self.seed,)
         if len(set(seeds)) != len(seeds) or any(s < 0 for s in seeds):
             raise InputError(f"{where}: seeds must be distinct integers >= 0, got {list(seeds)}")
         object.__setattr__(self, "seeds", seeds)
@@ -168,17 +168,6 @@ class TransferConfig:
 
     def mix(self, name: str) -> Mix | None:
         return next((m for m in self.mixes if m.name == name), None)
-
-
-def _list(value: Any, what: str, kind=str) -> tuple:
-    if isinstance(value, (str, int)):
-        value = [value]
-    if not isinstance(value, (list, tuple)) or not value:
-        raise InputError(f"{what}: expected a non-empty list, got {value!r}")
-    try:
-        return tuple(kind(v) for v in value)
-    except (TypeError, ValueError):
-        raise InputError(f"{what}: expected a list of {kind.__name__}, got {value!r}") from None
 
 
 def load_transfer_config(path: str | os.PathLike, out: str | None = None) -> TransferConfig:
