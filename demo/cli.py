@@ -12,7 +12,7 @@ import argparse
 from visynth.base.cli import add_command, add_quiet_argument, add_seed_argument, add_workers_argument
 from visynth.base.errors import InputError
 from visynth.base.threads import add_threads_argument
-from visynth.training.cli import add_mono_argument
+from visynth.training.cli import add_mono_argument, quiet_lightning
 
 
 def register(sub) -> None:
@@ -43,6 +43,8 @@ def demo_command(args) -> int:
     if args.quick and args.profile not in (None, "quick"):
         raise InputError(f"--quick and --profile {args.profile} contradict each other; give one")
     profile = args.profile or ("quick" if args.quick else "full")
+    if args.quiet:
+        quiet_lightning()
     result = run_demo(
         DemoConfig(out=args.out, profile=profile, seed=args.seed, mono=args.mono, workers=args.workers),
         progress=not args.quiet,

@@ -39,6 +39,7 @@ from tqdm import tqdm
 import visynth.vio  # noqa: F401  (registers the "vio" depth source the vio recipe uses)
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path, atomic_write, claim_output
+from visynth.demo.evaluate import demo_eval
 from visynth.demo.report import imu_check_figure, save_png, write_report
 from visynth.demo.settings import (
     DEMO_FILE,
@@ -51,8 +52,7 @@ from visynth.demo.settings import (
     sequences_of,
 )
 from visynth.demo.temporal import temporal_eval
-from visynth.eval.protocols import get_protocol
-from visynth.eval.run import EvalConfig, run_eval
+from visynth.eval.transfer import GA_FAILS_IABSREL, GA_FAILS_SCORED
 from visynth.imu_synth.allan import allan_deviation, fit_allan, plot_allan
 from visynth.imu_synth.formats import write_euroc_imu_csv
 from visynth.imu_synth.kinematics import MotionSample
@@ -63,7 +63,6 @@ from visynth.sim.dataset.config import load_config
 from visynth.sim.imu import check
 from visynth.sim.sparse.store import sparsify_sequence
 from visynth.training.mono.spec import MonoChoice
-from visynth.training.sources import DatasetArg
 from visynth.training.trainer import load_config as load_train_config
 from visynth.training.trainer import run_training
 
@@ -121,8 +120,12 @@ def stage_data(demo: Demo, progress: bool) -> dict:
 def stage_sparse(demo: Demo, progress: bool) -> dict:
     """Store the profile's sparse sets (`visynth sparsify`'s code; a set already made with the same recipe is kept)."""
     recipes = demo.recipes()
-    jobs = [(seq, recipes["vins"]) for seq in sequences_of(demo, "data")]
-    jobs += [(seq, recipes[key]) for key in ("xivo", "vio") for seq in sequences_of(demo, "data", "test")]
+    # The training mix's sources on every sequence (the SML trains on them); the rest on the test split only.
+    mixed = set(demo.train_mix())
+    jobs = [(seq, recipes[key]) for key in recipes if key in mixed for seq in sequences_of(demo, "data")]
+    jobs += [
+        (seq, recipes[key]) for key in ("xivo", "vio") if key not in mixed for seq in sequences_of(demo, "data", "test")
+    ]
     if blender_available():
         jobs += [(seq, recipes["vins"]) for seq in sequences_of(demo, "blender")]
     points: dict[str, list[float]] = {}
@@ -201,11 +204,14 @@ def train_config_mapping(demo: Demo) -> dict:
     mono = MonoChoice.parse(demo.mono(), demo.config.seed)
     mapping = json.loads(json.dumps(demo.settings["train"]))  # a deep copy
     data = mapping.setdefault("data", {})
+    recipes = demo.recipes()
+    mix = demo.train_mix()
     data["train"] = {
         "kind": "visynth",
         "root": str(demo.dataset_dir("data")),
         "split": "train",
-        "sparse": demo.recipes()["vins"].name,
+        # The mix (issue 28 §3): each training sample draws one of the sources, equal weights.
+        "sparse": [recipes[key].name for key in mix] if len(mix) > 1 else recipes[mix[0]].name,
     }
     data["mono"] = {"name": mono.name, "options": mono.options}
     data["cache_dir"] = str(demo.path("train_cache"))
@@ -215,34 +221,45 @@ def train_config_mapping(demo: Demo) -> dict:
 
 
 def stage_train(demo: Demo, progress: bool) -> dict:
+    """One `visynth train` per training seed (demo seed + k), on the mix; every seed shares one cache."""
     path = demo.config_file("train")
     atomic_write(path, yaml.safe_dump(train_config_mapping(demo), sort_keys=False))
     config = load_train_config(path)
     # A training killed part-way starts again from scratch: resuming mid-run would draw other batches than an
     # uninterrupted run, and the demo promises the same numbers either way. The cache (atomic) is kept.
     shutil.rmtree(demo.path("train"), ignore_errors=True)
-    result = run_training(
-        dataclasses.replace(config, trainer=dataclasses.replace(config.trainer, progress_bar=progress)),
-        progress=progress,
-    )
-    # Lightning ends fit() quietly on SIGTERM; a stage record must never call a cut-short training complete.
-    t = config.trainer
-    finished = (t.max_steps > 0 and result.global_step >= t.max_steps) or result.epoch >= t.max_epochs
-    if not finished:
-        raise InputError(
-            f"{demo.path('train')}: training stopped early (epoch {result.epoch}, step "
-            f"{result.global_step}; interrupted?); run the demo again to train from the start"
+    runs = []
+    for seed in demo.train_seeds():
+        out = demo.path("train", f"seed{seed}")
+        trainer = dataclasses.replace(config.trainer, progress_bar=progress, out_dir=str(out))
+        result = run_training(
+            dataclasses.replace(config, trainer=trainer, seed=seed, data_seed=demo.config.seed), progress=progress
         )
-    kept = sorted(demo.path("train", "checkpoints").glob("*.ckpt"))
-    if not kept:
-        raise InputError(f"{demo.path('train')}: training produced no checkpoint")
+        # Lightning ends fit() quietly on SIGTERM; a stage record must never call a cut-short training complete.
+        t = config.trainer
+        finished = (t.max_steps > 0 and result.global_step >= t.max_steps) or result.epoch >= t.max_epochs
+        if not finished:
+            raise InputError(
+                f"{out}: training stopped early (epoch {result.epoch}, step {result.global_step}; interrupted?); "
+                "run the demo again to train from the start"
+            )
+        kept = sorted((out / "checkpoints").glob("*.ckpt"))
+        if not kept:
+            raise InputError(f"{out}: training produced no checkpoint")
+        runs.append(
+            {
+                "seed": seed,
+                "checkpoint": demo.rel(kept[-1]),
+                "epoch": result.epoch,
+                "global_step": result.global_step,
+                "log_dir": demo.rel(result.log_dir) if result.log_dir else None,
+            }
+        )
     return {
-        "checkpoint": demo.rel(kept[-1]),
-        "epoch": result.epoch,
-        "global_step": result.global_step,
-        "log_dir": demo.rel(result.log_dir) if result.log_dir else None,
+        "runs": runs,
+        "sparse": [demo.recipes()[key].name for key in demo.train_mix()],
         "config": demo.rel(path),
-        "command": f"visynth train --config {path}",
+        "command": f"visynth train --config {path}  # with seed: K for each K in {demo.train_seeds()}",
     }
 
 
@@ -250,43 +267,32 @@ TEMPORAL_TEST_SET = "training_condition"  # the test set also run with temporal 
 
 
 def stage_eval(demo: Demo, progress: bool) -> dict:
-    """`visynth eval` on every test set; each one's results land in DIR/eval/<set>/ (results.json etc.)."""
-    checkpoint = demo.path(read_json(_stage_file(demo, "train"), "train stage record")["checkpoint"])
+    """`visynth eval` on every test set and training seed; results land in DIR/eval/<set>/seed<k>/. The first
+    seed's run of the training condition keeps its predictions and is run again with temporal GA (demo.temporal)."""
+    runs = read_json(_stage_file(demo, "train"), "train stage record")["runs"]
     recipes = demo.recipes()
     done = {}
     for test in demo.test_sets():
-        folder = demo.path("eval", test.key)
-        marker = folder / "done.json"
         sparse = recipes[test.sparse].name
         dataset = demo.dataset_dir(test.dataset)
-        command = (
-            f"visynth eval --checkpoint {checkpoint} --dataset visynth:{dataset} --split test --sparse {sparse} "
-            f"--mono {demo.mono()} --seed {demo.config.seed} --figures {demo.settings['figures']} "
-            f"--device cpu --temporal{' --save-predictions' if test.key == TEMPORAL_TEST_SET else ''} --out {folder}"
-        )
-        if not marker.is_file():
-            shutil.rmtree(folder, ignore_errors=True)
-            run_eval(
-                EvalConfig(
-                    dataset=DatasetArg.parse(f"visynth:{dataset}"),
-                    protocol=get_protocol("synthetic"),
-                    out=folder,
-                    checkpoint=checkpoint,
-                    sparse=sparse,
-                    mono=demo.mono(),
-                    split="test",
-                    figures=int(demo.settings["figures"]),
-                    device="cpu",
-                    seed=demo.config.seed,
-                    temporal=True,
-                    save_predictions=test.key == TEMPORAL_TEST_SET,
-                ),
+        for k, run in enumerate(runs):
+            checkpoint = demo.path(run["checkpoint"])
+            temporal_first = test.key == TEMPORAL_TEST_SET and k == 0
+            done.setdefault(test.key, {})[str(run["seed"])] = demo_eval(
+                demo,
+                dataset=dataset,
+                sparse=sparse,
+                checkpoint=checkpoint,
+                folder=demo.eval_dir(test.key, run["seed"]),
+                figures=int(demo.settings["figures"]),
+                save_predictions=temporal_first,
                 progress=progress,
+                desc=f"eval {test.key} (seed {run['seed']})",
             )
-            _write_json(marker, {"command": command})
-        done[test.key] = {"results": demo.rel(folder / "results.json"), "command": command}
-        if test.key == TEMPORAL_TEST_SET:  # the same test set with causal temporal GA (demo.temporal)
-            done[f"{test.key}_temporal_ga"] = temporal_eval(demo, test, checkpoint, sparse, dataset, progress)
+            if temporal_first:  # the same test set with causal temporal GA (demo.temporal)
+                done[f"{test.key}_temporal_ga"] = {
+                    str(run["seed"]): temporal_eval(demo, test, checkpoint, sparse, dataset, progress)
+                }
     return done
 
 
@@ -303,23 +309,52 @@ STAGE_FUNCTIONS: dict[str, Callable[[Demo, bool], dict]] = {
 
 
 def collect_metrics(demo: Demo) -> dict:
-    """DIR/metrics.json: per test set, each method's means and image counts, straight from its results.json,
-    and the iRMSE change of GA+SML against GA."""
+    """DIR/metrics.json: per test set and training seed, each method's means and image counts, straight from its
+    results.json, and the iRMSE change of GA+SML against GA; over the seeds, the change's mean and sd; per set,
+    "N of M frames scored", GA's own iAbsRel, the sparse points per frame, and whether GA itself fails there
+    (eval.transfer's rule: such a set is degenerate, never better or worse)."""
+    seeds = demo.train_seeds()
     sets = {}
     for test in demo.test_sets():
-        results = read_json(demo.path("eval", test.key, "results.json"), "evaluation results")
-        summaries = results.get("summaries", {})
+        per_seed = []
+        for seed in seeds:
+            path = demo.eval_dir(test.key, seed) / "results.json"
+            results = read_json(path, "evaluation results")
+            summaries = results.get("summaries", {})
+            ga, sml = summaries.get("GA only", {}).get("means", {}), summaries.get("GA+SML", {}).get("means", {})
+            run = {"seed": seed, "methods": summaries, "results": demo.rel(path)}
+            if ga.get("irmse") and sml.get("irmse") is not None:
+                run["irmse_reduction"] = 1.0 - sml["irmse"] / ga["irmse"]
+            per_seed.append(run)
+        first = read_json(demo.path(per_seed[0]["results"]), "evaluation results")
+        frames = first.get("frames", [])
+        ga = per_seed[0]["methods"].get("GA only", {})
+        scored, total = int(ga.get("n_scored", 0)), len(frames)
+        iabsrel = ga.get("means", {}).get("iabsrel")
+        why = []
+        if iabsrel is None or not iabsrel <= GA_FAILS_IABSREL:
+            why.append(f"GA iAbsRel {'—' if iabsrel is None else f'{iabsrel:.3f}'} > {GA_FAILS_IABSREL}")
+        if scored < GA_FAILS_SCORED * total or total == 0:
+            why.append(f"{scored} of {total} frames scored (< {GA_FAILS_SCORED:.0%})")
+        reductions = [r["irmse_reduction"] for r in per_seed if "irmse_reduction" in r]
         entry = {
             "title": test.title,
             "condition": test.condition,
-            "methods": summaries,
-            "results": demo.rel(demo.path("eval", test.key, "results.json")),
+            "sparse": demo.recipes()[test.sparse].name,
+            "methods": per_seed[0]["methods"],  # the first seed's (GA is the same for every seed)
+            "results": per_seed[0]["results"],
+            "seeds": per_seed,
+            "frames_scored": scored,
+            "frames_total": total,
+            "ga_iabsrel": iabsrel,
+            "points_per_frame": float(np.mean([f["points"] for f in frames])) if frames else None,
+            "degenerate": "; ".join(why) or None,
         }
-        ga, sml = summaries.get("GA only", {}).get("means", {}), summaries.get("GA+SML", {}).get("means", {})
-        if ga.get("irmse") and sml.get("irmse") is not None:
-            entry["irmse_reduction"] = 1.0 - sml["irmse"] / ga["irmse"]
+        if reductions:
+            entry["irmse_reduction"] = float(np.mean(reductions))
+            entry["irmse_reduction_sd"] = float(np.std(reductions, ddof=1)) if len(reductions) > 1 else None
         sets[test.key] = entry
-    return {"test_sets": sets, "identity": demo.identity(), "mono": demo.mono()}
+    return {"test_sets": sets, "seeds": seeds, "identity": demo.identity(), "mono": demo.mono()}
 
 
 # ------------------------------------------------------------------------------------------- the run
@@ -336,13 +371,17 @@ class DemoResult:
     def summary_line(self) -> str:
         total = sum(t.wall_s for t in self.times)
         sets = self.metrics["test_sets"]
-        changes = ", ".join(
-            f"{key.replace('_', ' ')} {-100 * s['irmse_reduction']:+.1f} %"
-            for key, s in sets.items()
-            if "irmse_reduction" in s
-        )
+
+        def change(s):
+            if s.get("degenerate"):
+                return "degenerate (GA itself fails)"
+            sd = s.get("irmse_reduction_sd")
+            return f"{-100 * s['irmse_reduction']:+.1f}" + (f" ± {100 * sd:.1f}" if sd is not None else "") + " %"
+
+        changes = ", ".join(f"{key.replace('_', ' ')} {change(s)}" for key, s in sets.items() if "irmse_reduction" in s)
         return (
-            f"visynth demo: iRMSE of GA+SML against GA on held-out scenes: {changes or 'not measured'}; "
+            f"visynth demo: iRMSE of GA+SML against GA on held-out scenes (mean ± sd over "
+            f"{len(self.metrics.get('seeds', []))} training seeds): {changes or 'not measured'}; "
             f"{total:.0f} s in all; report {self.report_md}"
         )
 

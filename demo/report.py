@@ -78,21 +78,24 @@ def imu_check_figure(errors, name: str):
     return fig
 
 
-def training_curves_figure(metrics_csv: Path):
-    """train/loss per step (and per epoch) from Lightning's CSV log."""
-    steps, losses, epoch_steps, epoch_losses = [], [], [], []
-    with open(metrics_csv, newline="") as f:
-        for row in csv.DictReader(f):
-            if row.get("train/loss_step"):
-                steps.append(int(row["step"]))
-                losses.append(float(row["train/loss_step"]))
-            if row.get("train/loss_epoch"):
-                epoch_steps.append(int(row["step"]))
-                epoch_losses.append(float(row["train/loss_epoch"]))
+def training_curves_figure(logs: dict):
+    """train/loss per step (and per epoch) from Lightning's CSV logs, one colour per training seed
+    (``logs``: seed -> metrics.csv)."""
     fig, axes = _figure(1, 1, (6, 3.4))
     ax = axes[0][0]
-    ax.plot(steps, losses, ".-", lw=1, label="train loss (logged steps)")
-    ax.plot(epoch_steps, epoch_losses, "o-", lw=2, label="train loss (epoch mean)")
+    for k, (seed, metrics_csv) in enumerate(logs.items()):
+        steps, losses, epoch_steps, epoch_losses = [], [], [], []
+        with open(metrics_csv, newline="") as f:
+            for row in csv.DictReader(f):
+                if row.get("train/loss_step"):
+                    steps.append(int(row["step"]))
+                    losses.append(float(row["train/loss_step"]))
+                if row.get("train/loss_epoch"):
+                    epoch_steps.append(int(row["step"]))
+                    epoch_losses.append(float(row["train/loss_epoch"]))
+        colour = f"C{k % 10}"
+        ax.plot(steps, losses, ".-", lw=1, color=colour, alpha=0.5, label=f"seed {seed}: logged steps")
+        ax.plot(epoch_steps, epoch_losses, "o-", lw=2, color=colour, label=f"seed {seed}: epoch mean")
     ax.set_xlabel("step")
     ax.set_ylabel("L1 + 0.5 gradient loss, inverse depth")
     ax.set_yscale("log")
@@ -205,7 +208,33 @@ def _geometry(demo) -> tuple[list[str], dict]:
 
 
 def _eval_config(demo, key: str) -> dict:
-    return json.loads(demo.path("eval", key, "results.json").read_text()).get("config", {})
+    return json.loads(demo.path(demo_results(demo, key)).read_text()).get("config", {})
+
+
+def demo_results(demo, key: str) -> str:
+    return demo.rel(demo.eval_dir(key, demo.train_seeds()[0]) / "results.json")
+
+
+def reduction_text(entry: dict) -> str:
+    """'12.3 ± 1.1 %' (the iRMSE reduction's mean and sd over the training seeds, in percent)."""
+    sd = entry.get("irmse_reduction_sd")
+    return f"{number(abs(100 * entry['irmse_reduction']), 1)}" + (
+        f" ± {number(100 * sd, 1)} %" if sd is not None else " %"
+    )
+
+
+def verdict_text(entry: dict) -> str:
+    """What a test set says: degenerate when GA itself fails (never better or worse), else the change."""
+    frames = f"{entry['frames_scored']} of {entry['frames_total']} frames scored"
+    if entry.get("degenerate"):
+        return f"**degenerate**: GA itself fails ({entry['degenerate']}), so the SML's change is not a result"
+    if "irmse_reduction" not in entry:
+        return f"not measured ({frames})"
+    r = entry["irmse_reduction"]
+    return (
+        f"GA+SML {'lowers' if r > 0 else 'raises'} iRMSE against GA by {reduction_text(entry)} "
+        f"({'better' if r > 0 else 'worse'} than GA alone; {frames}, GA iAbsRel {number(entry['ga_iabsrel'], 3)})"
+    )
 
 
 def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
@@ -239,30 +268,29 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
     lines += ["", f"Profile `{identity['profile']}`, seed {identity['seed']}, output folder `{demo.out}`.", ""]
 
     head = sets.get("training_condition", {})
+    seeds = metrics.get("seeds", [])
+    trained_on = ", ".join(f"`{name}`" for name in stages["train"].get("sparse", []))
     if "irmse_reduction" in head:
         ga = head["methods"]["GA only"]
-        sml = head["methods"]["GA+SML"]
         verb = "lowers" if head["irmse_reduction"] > 0 else "raises"
         lines += [
             "## Result",
             "",
+            f"The SML is trained on the mix of {trained_on} (one source drawn per sample) with {len(seeds)} "
+            f"training seed(s) {seeds}; each change below is the mean ± sd over the seeds.",
+            "",
             f"On held-out scenes under the training condition, GA+SML **{verb} iRMSE against GA by "
-            f"{number(abs(100 * head['irmse_reduction']), 1)} %** ({number(ga['means']['irmse'])} → "
-            f"{number(sml['means']['irmse'])} 1/km) over {sml['n_scored']} frames of "
-            f"{ga['n_images']} ({ga['n_images'] - sml['n_scored']} degenerate frames left out of both methods). "
-            "Obtained by `visynth eval` on the test split of the dataset below: the scenes of the test split are "
-            "never in the training split; per-image metrics on the same pixels, averaged over images.",
+            f"{reduction_text(head)}** (GA {number(ga['means']['irmse'])} 1/km) over "
+            f"{head['frames_scored']} of {head['frames_total']} frames scored, GA's own iAbsRel "
+            f"{number(head['ga_iabsrel'], 3)}. Obtained by `visynth eval` on the test split of the dataset below: "
+            "the scenes of the test split are never in the training split; per-image metrics on the same pixels, "
+            "averaged over images.",
             "",
         ]
         for key, entry in sets.items():
-            if key == "training_condition" or "irmse_reduction" not in entry:
+            if key == "training_condition":
                 continue
-            r = entry["irmse_reduction"]
-            lines.append(
-                f"- Under the {entry['condition']}: GA+SML "
-                f"{'lowers' if r > 0 else 'raises'} iRMSE against GA by {number(abs(100 * r), 1)} % "
-                f"({'better' if r > 0 else 'worse'} than GA alone)."
-            )
+            lines.append(f"- Under the {entry['condition']}: " + verdict_text(entry) + ".")
         if not stages["data"].get("blender"):
             lines.append(
                 "- Renderer shift: **skipped** — bpy (Blender as a Python module) is not installed "
@@ -287,12 +315,29 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
     ]
     header = ["source", "method", "images"] + metric_header()
     for key, entry in sets.items():
-        lines += [f"### {entry['title']}", "", f"The {entry['condition']}.", ""]
-        rows = [ours_row(method, summary) for method, summary in entry["methods"].items()]
+        points = entry.get("points_per_frame")
+        lines += [
+            f"### {entry['title']}",
+            "",
+            f"The {entry['condition']}. Sparse set `{entry['sparse']}` on the test split's kept frames: "
+            f"{number(points, 1)} valid points per frame (mean); {entry['frames_scored']} of "
+            f"{entry['frames_total']} frames scored; GA's own iAbsRel {number(entry['ga_iabsrel'], 3)}. "
+            + verdict_text(entry)[0].upper()
+            + verdict_text(entry)[1:]
+            + ".",
+            "",
+        ]
+        rows = [ours_row("GA only", entry["methods"]["GA only"])]
+        rows += [
+            ours_row(f"GA+SML seed {run['seed']}", run["methods"]["GA+SML"])
+            for run in entry["seeds"]
+            if "GA+SML" in run["methods"]
+        ]
         lines += _table(header, rows + paper_rows(key)) + [""]
         results = demo.path(entry["results"])
         lines.append(
-            f"Numbers from `{entry['results']}`; per-frame values in `{demo.rel(results.parent / 'frames.csv')}`."
+            f"Numbers from `{demo.rel(results.parent.parent)}/seed*/results.json`; per-frame values in "
+            f"`{demo.rel(results.parent / 'frames.csv')}`."
         )
         errors = results.parent / "figures" / "frames.png"
         if errors.is_file():
@@ -320,10 +365,9 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
         ),
         fig_dir / "sparse.png",
     )
-    mean_points = stages["sparse"]["mean_points_per_frame"]
     lines += [
-        "Sparse depth on a test frame (VINS-style from ground truth; XIVO-style triangulated). Mean points per "
-        "frame: " + ", ".join(f"{name} {number(v, 1)}" for name, v in mean_points.items()) + ".",
+        "Sparse depth on a test frame (VINS-style from ground truth; XIVO-style, depth from the VIO). The point "
+        "count of each test set is given once, with its set, under *GA vs GA+SML per test set*.",
         "",
         figure(fig_dir / "sparse.png", "sparse overlays"),
         "",
@@ -364,18 +408,21 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
     lines += ["", figure(demo.path("imu", "allan.png"), "Allan deviation"), ""]
 
     train = stages["train"]
-    lines += [
-        "## Training",
-        "",
-        f"`visynth train`: {train['global_step']} optimiser steps (Lightning's epoch counter at the end: "
-        f"{train['epoch']}); checkpoint `{train['checkpoint']}`.",
-        "",
-    ]
-    if train.get("log_dir") and (demo.path(train["log_dir"]).parent / "csv").is_dir():
-        logs = sorted((demo.path(train["log_dir"]).parent / "csv").glob("*/metrics.csv"))
-        if logs:
-            save_png(training_curves_figure(logs[-1]), fig_dir / "training.png")
-            lines += [figure(fig_dir / "training.png", "training curves"), ""]
+    lines += ["## Training", "", f"`visynth train` on the mix of {trained_on}, once per training seed:", ""]
+    logs = {}
+    for run in train["runs"]:
+        lines.append(
+            f"- seed {run['seed']}: {run['global_step']} optimiser steps (Lightning's epoch counter at the end: "
+            f"{run['epoch']}); checkpoint `{run['checkpoint']}`"
+        )
+        # Lightning's log_dir is the CSV logger's own version folder (train/seed<k>/csv/version_N).
+        found = sorted(demo.path(run["log_dir"]).glob("metrics.csv")) if run.get("log_dir") else []
+        if found:
+            logs[run["seed"]] = found[-1]
+    lines.append("")
+    if logs:
+        save_png(training_curves_figure(logs), fig_dir / "training.png")
+        lines += [figure(fig_dir / "training.png", "training curves"), ""]
 
     total = sum(t.wall_s for t in times) or float("nan")
     lines += [
@@ -404,7 +451,8 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
         if name in stages["data"]["datasets"]:
             lines.append(stages["data"]["datasets"][name]["command"])
     lines += [recipe.command("SEQ") for recipe in recipes.values()]
-    lines += imu["commands"] + [train["command"]] + [v["command"] for v in stages["eval"].values()] + ["```", ""]
+    evals = [run["command"] for runs in stages["eval"].values() for run in runs.values()]
+    lines += imu["commands"] + [train["command"]] + evals + ["```", ""]
     for name in ("data", "blender", "train"):
         path = demo.config_file(name)
         if path.is_file():

@@ -125,6 +125,8 @@ class DemoConfig:
         if self.workers is not None and (not isinstance(self.workers, int) or self.workers < 1):
             raise InputError(f"--workers must be a positive integer, got {self.workers!r}")
         object.__setattr__(self, "out", Path(self.out).expanduser().absolute())
+        if self.out.exists() and not self.out.is_dir():
+            raise InputError(f"--out {self.out}: is a file; the demo writes a folder there (choose a new or empty one)")
 
     def identity(self, settings: Mapping) -> dict:
         """What the results depend on (workers only change the speed): a changed profile file counts too."""
@@ -149,6 +151,25 @@ class Demo:
     def rel(self, path: Path) -> str:
         """A path inside DIR as the stage records keep it (relative, so a moved DIR still resumes)."""
         return Path(path).relative_to(self.out).as_posix()
+
+    def train_seeds(self) -> list[int]:
+        """The training seeds: the demo's seed and the next ones, ``train_seeds`` of them (the headline is their
+        mean +- sd)."""
+        count = self.settings.get("train_seeds", 1)
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise InputError(f"demo profile {self.config.profile}: train_seeds must be a positive integer")
+        return [self.config.seed + k for k in range(count)]
+
+    def train_mix(self) -> list[str]:
+        """The sparse recipes (keys of ``sparse``) the SML trains on, one drawn per sample."""
+        mix = list(self.settings.get("train_on") or ["vins"])
+        unknown = [k for k in mix if k not in self.settings["sparse"]]
+        if unknown:
+            raise InputError(f"demo profile {self.config.profile}: train_on names unknown sparse recipes {unknown}")
+        return mix
+
+    def eval_dir(self, key: str, seed: int) -> Path:
+        return self.path("eval", key, f"seed{seed}")
 
     def dataset_dir(self, name: str) -> Path:
         return self.path("data", name)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import csv
 import json
-import shutil
 from pathlib import Path
 
 import matplotlib
@@ -17,11 +16,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from PIL import Image
 
+from visynth.demo.evaluate import demo_eval
 from visynth.eval.figures import save_figure
-from visynth.eval.protocols import get_protocol
-from visynth.eval.run import EvalConfig, run_eval
 from visynth.sim.sequence.reader import load_sequence
-from visynth.training.sources import DatasetArg
 from visynth.training.temporal import TemporalGA
 
 DEFAULT_TEMPORAL_GA = "kalman:0.05"
@@ -37,37 +34,25 @@ def temporal_folder(demo, key: str) -> Path:
     return demo.path("eval", f"{key}_temporal_ga")
 
 
+def per_frame_folder(demo, key: str) -> Path:
+    """The per-frame run temporal GA is compared with: the first training seed's (its checkpoint is the one
+    ``temporal_eval`` is given)."""
+    return demo.eval_dir(key, demo.train_seeds()[0])
+
+
 def temporal_eval(demo, test, checkpoint: Path, sparse: str, dataset: Path, progress: bool) -> dict:
     """The test set evaluated with temporal GA (and the temporal metrics), in DIR/eval/<key>_temporal_ga/."""
-    folder = temporal_folder(demo, test.key)
-    ga = TemporalGA.parse(temporal_ga_text(demo))
-    command = (
-        f"visynth eval --checkpoint {checkpoint} --dataset visynth:{dataset} --split test --sparse {sparse} "
-        f"--mono {demo.mono()} --seed {demo.config.seed} --temporal --temporal-ga {ga.text} --figures 0 "
-        f"--device cpu --out {folder}"
+    return demo_eval(
+        demo,
+        dataset=dataset,
+        sparse=sparse,
+        checkpoint=checkpoint,
+        folder=temporal_folder(demo, test.key),
+        figures=0,
+        temporal_ga=TemporalGA.parse(temporal_ga_text(demo)),
+        progress=progress,
+        desc=f"eval {test.key} (temporal GA)",
     )
-    marker = folder / "done.json"
-    if not marker.is_file():
-        shutil.rmtree(folder, ignore_errors=True)
-        run_eval(
-            EvalConfig(
-                dataset=DatasetArg.parse(f"visynth:{dataset}"),
-                protocol=get_protocol("synthetic"),
-                out=folder,
-                checkpoint=checkpoint,
-                sparse=sparse,
-                mono=demo.mono(),
-                split="test",
-                figures=0,
-                device="cpu",
-                seed=demo.config.seed,
-                temporal=True,
-                temporal_ga=ga,
-            ),
-            progress=progress,
-        )
-        marker.write_text(json.dumps({"command": command}) + "\n")
-    return {"results": demo.rel(folder / "results.json"), "command": command}
 
 
 # ------------------------------------------------------------------------------------------- the report
@@ -106,9 +91,9 @@ def scale_figure(per_frame: Path, temporal: Path, ga_text: str):
 
 
 def animation(demo, key: str, out: Path) -> Path | None:
-    """An animated GIF of the first held-out sequence from DIR/eval/<key>/predictions/: RGB | GA depth | GA+SML
-    depth | GA+SML error (inverse depth, 1/km); None when the run kept no predictions."""
-    predictions = sorted(demo.path("eval", key, "predictions").glob("*.npz"))
+    """An animated GIF of the first held-out sequence from the first seed's DIR/eval/<key>/seed<k>/predictions/:
+    RGB | GA depth | GA+SML depth | GA+SML error (inverse depth, 1/km); None when the run kept no predictions."""
+    predictions = sorted((per_frame_folder(demo, key) / "predictions").glob("*.npz"))
     if not predictions:
         return None
     first = None
@@ -162,7 +147,7 @@ def colorize(values: np.ndarray, low: float, high: float, cmap: str) -> np.ndarr
 def report_lines(demo, key: str, figure) -> list[str]:
     """The report's temporal section for the test set ``key``: table, animation, scale plot (empty when the run
     has no temporal results)."""
-    per_frame = demo.path("eval", key, "results.json")
+    per_frame = per_frame_folder(demo, key) / "results.json"
     temporal = temporal_folder(demo, key) / "results.json"
     if not (per_frame.is_file() and temporal.is_file()):
         return []

@@ -9,6 +9,7 @@ import json
 import re
 import shutil
 
+import numpy as np
 import pytest
 
 from visynth.base.errors import InputError
@@ -36,30 +37,52 @@ def _sections(text: str) -> dict[str, list[list[str]]]:
     return sections
 
 
+def _paragraph(text: str, title: str) -> str:
+    """The line under a test set's ### heading (its description and verdict)."""
+    lines = text.splitlines()
+    return lines[lines.index(f"### {title}") + 2]
+
+
 def test_report_numbers_come_from_the_results_files(tiny_run):
     out, result = tiny_run
     text = (out / "report.md").read_text()
     metrics = json.loads((out / "metrics.json").read_text())
     sections = _sections(text)
     assert set(metrics["test_sets"]) >= {"training_condition", "sparsity_shift"}
+    assert metrics["seeds"] == [0, 1]  # the tiny profile's two training seeds
     for key, entry in metrics["test_sets"].items():
-        results = json.loads((out / "eval" / key / "results.json").read_text())["summaries"]
-        assert entry["methods"] == results  # metrics.json is a copy of the evaluation's own file
+        per_seed = {
+            seed: json.loads((out / "eval" / key / f"seed{seed}" / "results.json").read_text())
+            for seed in metrics["seeds"]
+        }
+        assert [run["methods"] for run in entry["seeds"]] == [r["summaries"] for r in per_seed.values()]
+        results = per_seed[0]["summaries"]
+        assert entry["methods"] == results  # metrics.json is a copy of the evaluations' own files
+        assert entry["frames_total"] == len(per_seed[0]["frames"])
+        assert entry["frames_scored"] == results["GA only"]["n_scored"]
         rows = [r for r in sections[entry["title"]] if r[0] == "ours"]
-        assert [r[1] for r in rows] == ["GA only", "GA+SML"]
-        for row in rows:
-            summary = results[row[1]]
+        assert [r[1] for r in rows] == ["GA only"] + [f"GA+SML seed {seed}" for seed in metrics["seeds"]]
+        for row, summary in zip(rows, [results["GA only"]] + [r["summaries"]["GA+SML"] for r in per_seed.values()]):
             assert row[2] == str(summary["n_scored"])
             assert row[3:] == [number(summary["means"].get(k), DECIMALS[k]) for k in METRIC_KEYS]
         assert any(r[0].startswith("PAPER") for r in sections[entry["title"]])  # the paper's rows, labelled
-        ga, sml = results["GA only"]["means"]["irmse"], results["GA+SML"]["means"]["irmse"]
-        if ga is None or sml is None:  # a test set whose every frame was degenerate (too few sparse points)
+        reductions = []
+        for r in per_seed.values():
+            ga, sml = r["summaries"]["GA only"]["means"]["irmse"], r["summaries"]["GA+SML"]["means"]["irmse"]
+            if ga is not None and sml is not None:
+                reductions.append(1 - sml / ga)
+        if not reductions:  # a test set whose every frame was degenerate (too few sparse points)
             assert results["GA only"]["n_scored"] == 0 and "irmse_reduction" not in entry
+            assert entry["degenerate"]  # GA itself fails: reported as degenerate, never better or worse
         else:
-            assert entry["irmse_reduction"] == pytest.approx(1 - sml / ga)
+            assert entry["irmse_reduction"] == pytest.approx(np.mean(reductions))
+            assert entry["irmse_reduction_sd"] == pytest.approx(np.std(reductions, ddof=1))
+        if entry["degenerate"]:
+            assert "better" not in _paragraph(text, entry["title"]) and "worse" not in _paragraph(text, entry["title"])
     head = metrics["test_sets"]["training_condition"]
-    percent = number(abs(100 * head["irmse_reduction"]), 1)
-    assert re.search(rf"iRMSE against GA by {re.escape(percent)} %", text)
+    percent = f"{number(abs(100 * head['irmse_reduction']), 1)} ± {number(100 * head['irmse_reduction_sd'], 1)} %"
+    assert re.search(rf"iRMSE against GA by {re.escape(percent)}", text)
+    assert f"{head['frames_scored']} of {head['frames_total']} frames scored" in text
     assert text.splitlines()[2].startswith("**Monocular input: the `simulated` stand-in**")
     for heading in (
         "## Train and test geometry",
@@ -93,6 +116,7 @@ def test_report_html_is_self_contained(tiny_run):
     assert len(embedded) == len(md_images) >= 8  # contact sheet, sparse, IMU check, Allan, training, error maps,
     # the held-out sequence's animation and the GA scale plot
     assert 'src="data:image/gif;base64,' in html
+    assert any("training" in path for path in md_images)  # the training curves (train/seed<k>/csv/version_N)
     for path, data in zip(md_images, embedded):
         assert base64.b64decode(data) == (out / path).read_bytes()
 
@@ -112,15 +136,16 @@ def test_killed_during_training_resumes_to_the_same_metrics(tiny_run, tmp_path):
     for stage in ("train", "eval"):
         (copy / "stages" / f"{stage}.json").unlink()
     shutil.rmtree(copy / "eval")
-    for ckpt in (copy / "train" / "checkpoints").glob("*.ckpt"):
+    for ckpt in (copy / "train").glob("seed*/checkpoints/*.ckpt"):
         ckpt.write_bytes(b"truncated")
     resumed = run_demo(DemoConfig(out=copy, profile="tiny", seed=0), progress=False)
     assert [t.skipped for t in resumed.times[:3]] == [True] * 3 and not resumed.times[3].skipped
     for key, entry in first.metrics["test_sets"].items():
-        for method, summary in entry["methods"].items():
-            for metric, value in summary["means"].items():
-                again = resumed.metrics["test_sets"][key]["methods"][method]["means"][metric]
-                assert again == (None if value is None else pytest.approx(value, rel=5e-5)), (key, method, metric)
+        for k, run in enumerate(entry["seeds"]):
+            for method, summary in run["methods"].items():
+                for metric, value in summary["means"].items():
+                    again = resumed.metrics["test_sets"][key]["seeds"][k]["methods"][method]["means"][metric]
+                    assert again == (None if value is None else pytest.approx(value, rel=5e-5)), (key, method, k)
 
 
 def test_other_settings_in_the_same_folder_are_refused(tiny_run):
@@ -139,6 +164,8 @@ def test_bad_settings_fail_before_writing(tmp_path):
     (tmp_path / "z" / "other.txt").write_text("not a demo")
     with pytest.raises(InputError, match="not empty"):
         run_demo(DemoConfig(out=tmp_path / "z", profile="tiny"), progress=False)
+    with pytest.raises(InputError, match="is a file"):
+        DemoConfig(out=tmp_path / "z" / "other.txt")
 
 
 def test_profiles_share_one_geometry_per_run():
@@ -187,3 +214,19 @@ def test_a_training_cut_short_is_never_recorded_complete(tmp_path, monkeypatch):
     monkeypatch.setattr(visynth.demo.pipeline, "run_training", cut_short)  # the name the stage calls
     with pytest.raises(InputError, match="stopped early"):
         stage_train(demo, progress=False)
+
+
+def test_quiet_hides_lightnings_info_lines():
+    import logging
+
+    from visynth.training.cli import quiet_lightning
+
+    logger = logging.getLogger("lightning.pytorch")
+    level = logger.level
+    try:
+        quiet_lightning()
+        # The tips and GPU/TPU lines come from this logger's rank_zero child at INFO.
+        assert not logging.getLogger("lightning.pytorch.utilities.rank_zero").isEnabledFor(logging.INFO)
+        assert logging.getLogger("lightning.pytorch.utilities.rank_zero").isEnabledFor(logging.WARNING)
+    finally:
+        logger.setLevel(level)

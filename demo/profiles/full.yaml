@@ -1,40 +1,44 @@
 # `visynth demo` full profile: the whole loop in under 20 minutes on 2 CPU cores (quiet machine).
 # `data` and `blender` are `visynth dataset build` configs (the demo writes them, with its --seed, to
-# DIR/configs/ and builds them; re-running resumes). Image geometry is shared by every stage: 128 x 96,
-# fx = fy = 64 (TartanAir's 90 degree horizontal field of view), so the SML is evaluated as it was trained.
+# DIR/configs/ and builds them; re-running resumes). Sequences are rendered, tracked and run through the VIO at
+# the sensor's resolution and rate, the D435i's (640 x 480 at 30 fps, 63.8 deg horizontal field of view), and
+# every 4th frame is kept for training and evaluation (VOID keeps 7-8 a second). The SML runs at the network
+# size `train.data.train_size` names; metrics are computed at 640 x 480 with its prediction upsampled.
 data:
   seed: 0
-  frames: 20
-  fps: 10.0
-  width: 128
-  height: 96
+  frames: 90                          # 3 s at 30 fps: the VIO's first second is its warm-up
+  fps: 30.0
+  width: 640
+  height: 480
   quality: fast
   attempts: 2
-  splits: {train: 0.8, test: 0.2}     # by scene: test scenes are never seen in training
+  keep_every: 4
+  splits: {train: 0.75, test: 0.25}   # by scene: test scenes are never seen in training
   generate: {}
+  camera: {hfov_deg: [63.8, 63.8]}
   families:
-    - {family: indoor, scenes: 10, trajectories: [handheld], renderers: [mujoco], imu: [d435i]}
-    - {family: outdoor, scenes: 10, trajectories: [handheld], renderers: [mujoco], imu: [d435i]}
+    - {family: indoor, scenes: 12, trajectories: [handheld], renderers: [mujoco], imu: [d435i]}
 blender:                              # renderer shift: new scenes (another root seed), Cycles at low samples
   seed_offset: 1000
   frames: 4
-  fps: 10.0
-  width: 128
-  height: 96
+  fps: 30.0
+  width: 640
+  height: 480
   quality: fast
   attempts: 2
   splits: {test: 1.0}
   generate: {samples: 8}
+  camera: {hfov_deg: [63.8, 63.8]}
   families:
     - {family: indoor, scenes: 1, trajectories: [handheld], renderers: [blender], imu: [d435i]}
-    - {family: outdoor, scenes: 1, trajectories: [handheld], renderers: [blender], imu: [d435i]}
-sparse:
-  # The trackers' pixel settings scaled from 640 px to 128 px wide (x 0.2), so 150 features fit as at 640 x 480.
-  vins: {pattern: vins, points: 150, source: gt, params: {min_distance_px: 6.0, window_px: 9}}
-  xivo: {pattern: xivo, points: 150, source: triangulated, params: {min_distance_px: 1.0, window_px: 9}}
-  vio: {pattern: vins, points: 150, source: vio, params: {min_distance_px: 6.0, window_px: 9}}   # vio/ (issue 13)
+sparse:                               # the trackers' own settings at 640 x 480
+  vins: {pattern: vins, points: 150, source: gt}
+  xivo: {pattern: xivo, points: 150, source: vio}    # XIVO-style corners, depth from the VIO (VOID's recipe)
+  vio: {pattern: vins, points: 150, source: vio}     # VINS tracks, depth from the VIO
+train_on: [vins, xivo, vio]           # the training mix: one source drawn per sample (data.train.sparse)
+train_seeds: 3                        # the demo's seed and the next two; the headline is their mean +- sd
 train:                                # a `visynth train` config without data.train / data.mono (the demo adds them)
-  data: {train_size: [96, 128], augment: true, batch_size: 4, num_workers: 0, valid_range: [0.2, 50.0]}
+  data: {train_size: [96, 128], cache_size: [96, 128], augment: true, batch_size: 4, num_workers: 0, valid_range: [0.2, 50.0], robust: {keep: [0.3, 1.0], noise: 0.01, outliers: 0.01}}
   model: {inputs: [ga_depth, scaffolding], depth_range: [0.1, 80.0], encoder_weights: null}
   optim: {lr: 1.0e-3, step_epochs: 2}
   trainer: {max_epochs: 3, accelerator: cpu, devices: 1, strategy: auto, log_every_n_steps: 5, num_sanity_val_steps: 0}

@@ -2,11 +2,10 @@
 # Keys not given here come from `base` (deep-merged; a list replaces the base's list).
 base: full
 data:
-  frames: 16
+  frames: 60                          # 2 s at 30 fps, every 4th kept
   splits: {train: 0.75, test: 0.25}
   families:
     - {family: indoor, scenes: 4, trajectories: [handheld], renderers: [mujoco], imu: [d435i]}
-    - {family: outdoor, scenes: 4, trajectories: [handheld], renderers: [mujoco], imu: [d435i]}
 blender:
   frames: 2
   generate: {samples: 4}
