@@ -89,15 +89,15 @@ TEST_SETS = (
         "held-out scenes, sparsity shift",
         "data",
         "xivo",
-        "sparsity shift (XIVO-style FAST corners on texture, depth triangulated from tracks: VIO-like error)",
+        "sparsity shift (XIVO-style FAST corners on texture, depth from the VIO's poses and landmarks: VOID's recipe)",
     ),
     TestSet(
         "vio_shift",
         "held-out scenes, VIO sparse depth",
         "data",
         "vio",
-        "sparsity shift from a real estimator (VINS-style tracks; depth from the GTSAM fixed-lag VIO's landmarks in "
-        "its own estimated camera frame: scale drift, re-linearised landmarks)",
+        "sparsity shift from a real estimator (VINS-style tracks; depth from the GTSAM fixed-lag VIO: its landmarks "
+        "and the other tracks triangulated from its own poses)",
     ),
     TestSet(
         "renderer_shift",
