@@ -58,3 +58,32 @@ def test_keep_every_is_checked_and_decides_no_file():
     assert a.content_dict() == b.content_dict()  # the same files, so the same config hash
     with pytest.raises(InputError, match="keep_every"):
         DatasetConfig.from_dict({**config, "keep_every": 0})
+
+
+def test_skip_frames_drops_the_warm_up_and_the_tracker_still_sees_it(dataset, tmp_path):
+    """``skip_frames: 2`` with ``keep_every: 3`` keeps frames 2, 5, 8; the tracked points there are the ones the
+    tracker gives when it runs from frame 0 (the skipped frames are its warm-up, not cut from its input)."""
+    import shutil
+
+    root = tmp_path / "skipped"
+    shutil.copytree(dataset, root)
+    Manifest({"keep_every": 3, "skip_frames": 2}, "x", {"train": ["room"]}).save(root)
+    (group,) = frame_groups("visynth", root, "train")
+    assert (group.length, group.first) == (3, 2)
+    assert [f.sample.name for f in group.frames()] == [f"train/room/seq/{i:06d}" for i in (2, 5, 8)]
+    kept = list(open_source(SourceConfig("visynth", str(root), split="train", sparse="vins:20:gt"), seed=5))
+    seq = load_sequence(root / "train" / "room" / "seq")
+    spec = SparsifySpec("vins", 20, "gt", sequence_seed(5, group.key))
+    every_frame = list(iter_sparsify((f.rgb for f in seq), (f.depth for f in seq), seq.K, seq.poses, spec))
+    assert [f.sample.name for f in kept] == [f"train/room/seq/{i:06d}" for i in (2, 5, 8)]
+    for frame, index in zip(kept, (2, 5, 8)):
+        np.testing.assert_array_equal(frame.sample.sparse_depth_m, every_frame[index].depth)
+
+
+def test_skip_frames_is_checked_and_decides_no_file():
+    config = {"families": [{"family": "indoor", "scenes": 1}], "frames": 10}
+    a, b = DatasetConfig.from_dict(config), DatasetConfig.from_dict({**config, "skip_frames": 4})
+    assert b.skip_frames == 4 and a.content_dict() == b.content_dict()
+    for bad in (-1, 10, 1.5):
+        with pytest.raises(InputError, match="skip_frames"):
+            DatasetConfig.from_dict({**config, "skip_frames": bad})

@@ -194,8 +194,9 @@ class FrameSource:
 class FrameGroup:
     """Frames that form one sequence (trackers run along it); ``poses`` (N, 4, 4) T_world_cam or None.
 
-    ``every`` > 1 (a built dataset's ``keep_every``, VOID-like): ``frames`` and ``length`` are every k-th frame
-    of the sequence, the ones trained and evaluated on, while ``poses`` and ``all_frames`` hold every frame, so
+    ``every`` > 1 or ``first`` > 0 (a built dataset's ``keep_every``, VOID-like, and ``skip_frames``, the VIO's
+    warm-up): ``frames`` and ``length`` are every k-th frame of the sequence from frame ``first`` on, the ones
+    trained and evaluated on, while ``poses`` and ``all_frames`` hold every frame, so
     a tracker and the VIO still run on all of them."""
 
     key: str
@@ -207,6 +208,7 @@ class FrameGroup:
     sequence: Any = None  # the visynth Sequence, for sparse sources that read its other streams (vio: the IMU)
     every: int = 1
     all_frames: Callable[[], Iterator[SourceFrame]] | None = None  # every frame (None: ``frames``)
+    first: int = 0  # the first kept frame (a built dataset's ``skip_frames``)
 
 
 # ------------------------------------------------------------------------------------------- visynth sequences
@@ -305,25 +307,44 @@ def sequence_key(folder: Path, root: Path) -> str:
     return Path(folder).relative_to(root).as_posix() if Path(folder) != Path(root) else Path(folder).name
 
 
-def keep_every(folder: Path) -> int:
-    """Every how many frames the built dataset holding ``folder`` keeps for training and evaluation (its
-    config's ``keep_every``); 1 for a sequence outside a dataset."""
+@dataclass(frozen=True)
+class KeptFrames:
+    """The frames of a built dataset's sequences that training and evaluation read: every ``every``-th from
+    frame ``first`` on (its config's ``keep_every`` and ``skip_frames``). Trackers and the VIO see them all."""
+
+    every: int = 1
+    first: int = 0
+
+    def indices(self, length: int) -> range:
+        return range(self.first, length, self.every)
+
+
+def kept_frames(folder: Path) -> KeptFrames:
+    """The kept frames of the built dataset holding ``folder``; every frame for a sequence outside a dataset."""
     from visynth.sim.dataset.manifest import load_manifest
 
     base = dataset_root(folder)
-    return 1 if base is None else int(load_manifest(base).config.get("keep_every", 1))
+    if base is None:
+        return KeptFrames()
+    config = load_manifest(base).config
+    return KeptFrames(int(config.get("keep_every", 1)), int(config.get("skip_frames", 0)))
+
+
+def keep_every(folder: Path) -> int:
+    """Every how many frames the built dataset holding ``folder`` keeps (its config's ``keep_every``)."""
+    return kept_frames(folder).every
 
 
 def _visynth_groups(root: Path, split: str | None, sparse_name: str | None, notes: list[str]) -> list[FrameGroup]:
     from visynth.sim.sequence.reader import load_sequence
 
-    groups, every_by_dataset = [], {}
+    groups, kept_by_dataset = [], {}
     for folder in find_visynth_sequences(root, split, notes):
         seq = load_sequence(folder)
         base = dataset_root(seq.root)
-        if base not in every_by_dataset:  # (one manifest read per dataset)
-            every_by_dataset[base] = keep_every(seq.root)
-        every = every_by_dataset[base]
+        if base not in kept_by_dataset:  # (one manifest read per dataset)
+            kept_by_dataset[base] = kept_frames(seq.root)
+        keep = kept_by_dataset[base]
         if sparse_name is not None and sparse_name not in stored_sparse_sets(seq.root):
             present = stored_sparse_sets(seq.root)
             raise InputError(
@@ -332,15 +353,27 @@ def _visynth_groups(root: Path, split: str | None, sparse_name: str | None, note
             )
         rel = sequence_key(seq.root, root)
 
-        def frames(seq=seq, rel=rel, every=every):
-            return (_visynth_frame(seq, rel, i, sparse_name) for i in range(0, len(seq), every))
+        def frames(seq=seq, rel=rel, keep=keep):
+            return (_visynth_frame(seq, rel, i, sparse_name) for i in keep.indices(len(seq)))
 
         def all_frames(seq=seq, rel=rel):
             return (_visynth_frame(seq, rel, i, sparse_name) for i in range(len(seq)))
 
-        kept = len(range(0, len(seq), every))
         K = np.asarray(seq.K, np.float64)
-        groups.append(FrameGroup(rel, K, kept, frames, np.asarray(seq.poses), True, seq, every, all_frames))
+        groups.append(
+            FrameGroup(
+                rel,
+                K,
+                len(keep.indices(len(seq))),
+                frames,
+                np.asarray(seq.poses),
+                True,
+                seq,
+                keep.every,
+                all_frames,
+                keep.first,
+            )
+        )
     return groups
 
 
@@ -478,9 +511,10 @@ def with_sparse(
                     yield with_points(frame, drawn.depth_m, drawn.valid, drawn.requested)
             else:
                 group_spec = dataclasses.replace(spec, seed=sequence_seed(seed, group.key))
-                # A tracker runs along every frame of the sequence; only every group.every-th is emitted.
-                every = group.every
-                run = (count - 1) * every + 1
+                # A tracker runs along every frame of the sequence; only the kept ones (every group.every-th from
+                # group.first on) are emitted.
+                every, first = group.every, group.first
+                run = first + (count - 1) * every + 1
                 frames = itertools.islice((group.all_frames or group.frames)(), run)
                 tracked = group.poses is not None and spec.pattern not in SAMPLED_PATTERNS
                 poses = group.poses[:run] if tracked else None
@@ -495,7 +529,7 @@ def with_sparse(
                     sequence=group.sequence,
                 )
                 for i, (frame, drawn) in enumerate(zip(for_frame, sparse)):
-                    if i % every == 0:
+                    if i >= first and (i - first) % every == 0:
                         yield with_points(frame, drawn.depth, drawn.valid, drawn.requested)
 
     return FrameSource(length, iterate, notes if notes is not None else [])

@@ -167,6 +167,10 @@ class DatasetConfig:
     # Training and evaluation read every k-th frame (VOID keeps about 7-8 of the D435i's 30 a second); every
     # frame is still rendered, tracked and run through the VIO, so it does not change the files.
     keep_every: int = 1
+    # ... from this frame on: a VIO's first frames are its warm-up (VOID's sequences start once XIVO tracks), so
+    # a sparse source that needs tracks some frames old has fewer than 3 points there. Like keep_every, it
+    # decides no file.
+    skip_frames: int = 0
     generate: tuple[tuple[str, Any], ...] = ()
     camera: Any = None  # every family's camera distribution, unless the family gives its own
 
@@ -181,6 +185,9 @@ class DatasetConfig:
         positive_int(self.seed, "seed", 0)
         for key in ("frames", "width", "height", "attempts", "keep_every"):
             positive_int(getattr(self, key), key)
+        positive_int(self.skip_frames, "skip_frames", 0)
+        if self.skip_frames >= self.frames:
+            raise InputError(f"skip_frames: {self.skip_frames} leaves none of the {self.frames} frames; give fewer")
         if not (isinstance(self.fps, (int, float)) and not isinstance(self.fps, bool) and self.fps > 0):
             raise InputError(f"fps: expected a positive number, got {self.fps!r}")
         object.__setattr__(self, "fps", float(self.fps))
@@ -229,7 +236,7 @@ class DatasetConfig:
     def content_dict(self) -> dict:
         """What decides the files (the hash input): everything but the retry budget and the frames kept."""
         d = self.to_dict()
-        del d["attempts"], d["keep_every"]
+        del d["attempts"], d["keep_every"], d["skip_frames"]
         return d
 
     @classmethod
