@@ -13,6 +13,7 @@ data:
   quality: fast
   attempts: 2
   keep_every: 4
+  skip_frames: 15                     # the VIO's first 0.5 s (xivo reports a track at 5 frames) is tracked, not scored
   splits: {train: 0.75, test: 0.25}   # by scene: test scenes are never seen in training
   generate: {}
   camera: {hfov_deg: [63.8, 63.8]}
@@ -40,8 +41,8 @@ train_seeds: 3                        # the demo's seed and the next two; the he
 train:                                # a `visynth train` config without data.train / data.mono (the demo adds them)
   data: {train_size: [96, 128], cache_size: [96, 128], augment: true, batch_size: 4, num_workers: 0, valid_range: [0.2, 50.0], robust: {keep: [0.3, 1.0], noise: 0.01, outliers: 0.01}}
   model: {inputs: [ga_depth, scaffolding], depth_range: [0.1, 80.0], encoder_weights: null}
-  optim: {lr: 1.0e-3, step_epochs: 2}
-  trainer: {max_epochs: 3, accelerator: cpu, devices: 1, strategy: auto, log_every_n_steps: 5, num_sanity_val_steps: 0}
+  optim: {lr: 1.0e-3, schedule: onecycle}
+  trainer: {max_steps: 300, max_epochs: 1000, accelerator: cpu, devices: 1, strategy: auto, log_every_n_steps: 5, num_sanity_val_steps: 0}
   checkpoint: {every_n_epochs: 1, save_top_k: 1}
 # The `simulated` stand-in's error model (training.mono.simulated.SimulatedErrors; used when --mono is plain `simulated`):
 # a smooth log-scale field and per-object pushes of 0.15 (log std), so that GA alone errs as much as the paper's

@@ -5,6 +5,7 @@ data:
   frames: 10
   fps: 10.0
   keep_every: 1
+  skip_frames: 2                      # (the warm-up skip, as in full, scaled to 10 frames)
   width: 64
   height: 48
   splits: {train: 0.5, test: 0.5}
