@@ -29,12 +29,16 @@ import torch
 from visynth.base.devices import torch_device
 from visynth.base.errors import InputError
 from visynth.base.io import claim_output
+from visynth.eval.figures import save_figure
 from visynth.eval.metrics import average_metrics, compute_metrics
-from visynth.eval.protocols import EvalProtocol
+from visynth.eval.protocols import EvalProtocol, protocol_for
 from visynth.eval.tables import Column, Table, write_text
 from visynth.training.align import DepthRange
 from visynth.training.inputs import inverse_of_valid
+from visynth.training.mono.checkpoint import read_baseline
 from visynth.training.mono.metrics import aligned_absrel
+from visynth.training.mono.spec import make_estimator
+from visynth.training.sources import DatasetArg, default_split, frame_groups
 
 NETWORK_KINDS = ("visynth", "midas_small")
 
@@ -99,8 +103,6 @@ def _figure(rows: list[dict], path: Path, title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from visynth.eval.figures import save_figure
-
     columns = ["image", "ground truth 1/d", "network (aligned) 1/d", "baseline (aligned) 1/d", "network |d-g|/g"]
     fig, axes = plt.subplots(len(rows), len(columns), figsize=(3.0 * len(columns), 2.4 * len(rows)), squeeze=False)
     for r, row in enumerate(rows):
@@ -137,11 +139,6 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
     device = torch_device(config.device)
     out = claim_output(config.out, "--out")
     from tqdm import tqdm
-
-    from visynth.eval.protocols import protocol_for
-    from visynth.training.mono.checkpoint import read_baseline
-    from visynth.training.mono.spec import make_estimator
-    from visynth.training.sources import DatasetArg, default_split, frame_groups
 
     dataset = DatasetArg.parse(config.dataset)
     protocol = protocol_for(dataset.kind, config.protocol)

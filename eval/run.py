@@ -28,14 +28,21 @@ from typing import Any
 import numpy as np
 
 from visynth.base.config import flag_values
+from visynth.base.devices import torch_device
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path, claim_output
+from visynth.eval.figures import FigureFrame, pipeline_figure, save_figure
 from visynth.eval.metrics import METRIC_KEYS, MetricsSummary, average_metrics
 from visynth.eval.protocols import EvalProtocol, protocol_for
 from visynth.eval.reference_numbers import Setting, canonical_depth_model, matching_rows
 from visynth.eval.tables import Column, Table, metric_columns, write_text
-from visynth.training.inputs import NetworkSize, SmlPredictor
+from visynth.eval.temporal import TemporalAccumulator, TemporalFrame
+from visynth.eval.temporal import temporal_table as make_temporal_table
+from visynth.sim.sparse.stats import clark_evans, hull_coverage
+from visynth.training.align import AlignStatus, DepthRange
+from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor, align_and_scaffold
 from visynth.training.mono.spec import MonoChoice
+from visynth.training.onnx import check_runtime
 from visynth.training.sources import DatasetArg, FrameSource, SparseChoice, default_split, open_frames, resolve_sparse
 from visynth.training.temporal import TemporalGA
 
@@ -120,8 +127,6 @@ def resolution_note(record: dict) -> str:
 
 def sparse_spread(valid: np.ndarray) -> tuple[float, float]:
     """(convex-hull coverage of the image, Clark-Evans ratio) of the valid sparse points (sim.sparse.stats)."""
-    from visynth.sim.sparse.stats import clark_evans, hull_coverage
-
     rows, cols = np.nonzero(valid)
     pixels = np.column_stack([cols, rows]).astype(np.float64)
     return hull_coverage(pixels, valid.shape), clark_evans(pixels, valid.shape)
@@ -132,9 +137,6 @@ def run_frame(
 ) -> FrameResult:
     """GA (+ SML) of one frame and its metrics on the protocol's pixels; ``fit_filter`` replaces the frame's own
     GA fit (temporal GA, training.temporal)."""
-    from visynth.training.align import AlignStatus, DepthRange
-    from visynth.training.inputs import align_and_scaffold
-
     valid_range = DepthRange(protocol.min_depth_m, protocol.max_depth_m)
     prediction_range = DepthRange(protocol.min_pred_m, protocol.max_pred_m)
     aligned = align_and_scaffold(
@@ -213,14 +215,11 @@ class EvalConfig:
             raise InputError(f"--figures must be an integer >= 0, got {self.figures!r}")
         if self.device not in ("auto", "cpu", "cuda"):
             raise InputError(f"--device must be auto, cpu or cuda, got {self.device!r}")
-        from visynth.training.onnx import check_runtime
 
         check_runtime(self.runtime, self.device if self.runtime == "torch" else "cpu")
 
 
 def resolve_device(device: str, flag: str = "--device") -> str:
-    from visynth.base.devices import torch_device
-
     return torch_device(device, flag)
 
 
@@ -264,8 +263,6 @@ def evaluate_frames(
     """
     from tqdm import tqdm
 
-    from visynth.eval.figures import FigureFrame
-
     if predictions_dir is not None:
         Path(predictions_dir).mkdir(parents=True, exist_ok=True)
     figure_frames: list[FigureFrame] = []
@@ -288,8 +285,6 @@ def evaluate_frames(
         if temporal is not None and (result.degenerate or sample.pose is None):
             temporal.skip()
         elif temporal is not None:
-            from visynth.eval.temporal import TemporalFrame
-
             predictions = {"GA only": protocol.clamp(result.ga_depth_m)}
             if result.sml_depth_m is not None:
                 predictions["GA+SML"] = protocol.clamp(result.sml_depth_m)
@@ -353,9 +348,6 @@ def method_summaries(frames: list[FrameResult], with_sml: bool) -> dict[str, Met
 def run_eval(config: EvalConfig, progress: bool = True, desc: str | None = None) -> EvalResult:
     """Evaluate and write <out>/results.{md,csv,json}, <out>/frames.csv, <out>/figures/frames.png. ``desc`` names
     the progress bar (default: eval and the dataset's folder name, so a run of several sets says which is which)."""
-    from visynth.eval.figures import pipeline_figure, save_figure
-    from visynth.training.align import DepthRange
-
     out = claim_output(config.out, "--out")  # before any work: a file in the way fails at once
     device = resolve_device(config.device)
     protocol = config.protocol
@@ -377,8 +369,6 @@ def run_eval(config: EvalConfig, progress: bool = True, desc: str | None = None)
     depth_model = paper_depth_model(estimator, depth_model)
     temporal = None
     if config.temporal:
-        from visynth.eval.temporal import TemporalAccumulator
-
         temporal = TemporalAccumulator(["GA only"] + (["GA+SML"] if sml is not None else []))
     frames, figure_frames = evaluate_frames(
         stream,
@@ -416,8 +406,6 @@ def run_eval(config: EvalConfig, progress: bool = True, desc: str | None = None)
     extra = {}
     temporal_table = None
     if temporal is not None:
-        from visynth.eval.temporal import temporal_table as make_temporal_table
-
         temporal_table = make_temporal_table(temporal, config.temporal_ga.text, stand_in=estimator.is_stand_in)
         extra["temporal"] = {
             "overall": temporal.overall(),
@@ -636,8 +624,6 @@ def eval_config_from_args(args, dataset: DatasetArg) -> EvalConfig:
     """argparse Namespace of `visynth eval` (its ``--dataset`` already parsed) -> EvalConfig (every argument
     checked, errors as InputError): the arguments named like EvalConfig's fields pass as they are, the rest
     are parsed first; without ``--protocol``, the dataset's own."""
-    from visynth.training.inputs import NormStats
-
     passed = flag_values(EvalConfig, args)
     return EvalConfig(
         **{

@@ -54,11 +54,7 @@ from visynth.training.align import DepthRange
 from visynth.training.datasets.sparse_protocols import PROTOCOLS
 from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor
 from visynth.training.mono.spec import MonoChoice
-from visynth.training.sources import (
-    DatasetArg,
-    frame_groups,
-    with_sparse,
-)
+from visynth.training.sources import DatasetArg, default_split, frame_groups, with_sparse
 from visynth.training.temporal import TemporalGA
 
 PROTOCOL_PATTERNS = ("harris_kmeans",)  # training.datasets.sparse_protocols, drawn per frame
@@ -212,7 +208,7 @@ def run_sparsity_study(config: SparsityConfig, progress: bool = True) -> StudyRe
     mono = MonoChoice.parse(config.mono, config.seed)
     declared_depth_model(mono, config.depth_model)  # validates the declared model
     combos, skipped = combinations(config)
-    split = config.split or ("test" if dataset.kind in ("void", "nyuv2") else None)
+    split = config.split or default_split(dataset.kind, "test")
     groups = frame_groups(dataset.kind, dataset.path, split)
     for combo in combos:  # fail before any work: every pattern must be possible on these frames
         with_sparse(groups, _sparse_spec(config, combo), config.seed, config.max_frames)

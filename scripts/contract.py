@@ -26,13 +26,9 @@ from pathlib import Path
 import grimp
 from importlinter.cli import lint_imports
 
-# Cycles left to helper E (sim/sparse and vio are E's in issue 24's round), each closed by one import inside a
-# function: the check leaves these imports out of the graph. Take an entry out once its import is gone (the
-# check says so); a new cycle, or one closed by another import, still fails.
-KNOWN_CYCLE_IMPORTS = [
-    ("visynth.sim.sparse.spec", "visynth.sim.sparse.sparsify"),  # spec -> sparsify -> depth -> trackers -> spec
-    ("visynth.vio.report", "visynth.vio.source"),  # report -> source -> report
-]
+# Cycles closed by one import inside a function, each left out of the graph: a new cycle, or one closed by another
+# import, still fails. Empty: turn a cycle around by moving the code that closes it, not by hiding an import.
+KNOWN_CYCLE_IMPORTS: list[tuple[str, str]] = []
 
 
 def package_folders(root: Path) -> list[str]:

@@ -41,11 +41,17 @@ from tqdm import tqdm
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_entries, atomic_path, atomic_write, claim_output
 from visynth.base.registry import Registry
+from visynth.imu_synth.formats import read_euroc_imu_csv
+from visynth.imu_synth.params import read_imu_yaml
+from visynth.sim.dataset.manifest import manifest_path
+from visynth.sim.formats.ros2 import export_ros2
 from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, euroc_name, stamps_ns
+from visynth.sim.formats.tartanair import export_tartanair
+from visynth.sim.formats.tum import read_tum, write_tum
 from visynth.sim.sequence.codec import read_image_file, write_png
 from visynth.sim.sequence.layout import image_path
 from visynth.sim.sequence.reader import Sequence, SequenceImu, load_sequence
-from visynth.sim.sparse.void_export import ListRule
+from visynth.sim.sparse.void_export import ListRule, export_void, export_void_dataset
 
 IMU_NOISE_KEYS = (
     "accelerometer_noise_density",
@@ -83,14 +89,10 @@ def _dump_yaml(path: Path, data: dict, header: str = "") -> None:
 
 
 def _imu_table(seq: Sequence):
-    from visynth.imu_synth.formats import read_euroc_imu_csv
-
     return read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")
 
 
 def _imu_params(seq: Sequence) -> dict:
-    from visynth.imu_synth.params import read_imu_yaml
-
     return read_imu_yaml(seq.root / "imu" / "imu0.yaml").to_mapping()  # checked: every noise key is there
 
 
@@ -272,8 +274,6 @@ def export_openvins(seq: Sequence, out: Path) -> None:
 
 
 def export_tum(seq: Sequence, out: Path, time_offset_ns: int = EPOCH_OFFSET_NS) -> Path:
-    from visynth.sim.formats.tum import read_tum, write_tum
-
     out.mkdir(parents=True, exist_ok=True)
     path = out / "trajectory.tum"
     write_tum(path, seq.times, seq.poses, stamps_ns=stamps_ns(seq.times, time_offset_ns))
@@ -328,20 +328,14 @@ def _write_openvins(seq: Sequence, out: Path, o: ExportOptions) -> Path:
 
 
 def _write_void(seq: Sequence, out: Path, o: ExportOptions) -> Path:
-    from visynth.sim.sparse.void_export import export_void
-
     return export_void(seq, o.sparse, out, o.split, o.time_offset_ns, o.void_rule)
 
 
 def _write_ros2(seq: Sequence, out: Path, o: ExportOptions) -> Path:
-    from visynth.sim.formats.ros2 import export_ros2
-
     return export_ros2(seq, out, o.time_offset_ns, o.storage)
 
 
 def _write_tartanair(seq: Sequence, out: Path, o: ExportOptions) -> Path:
-    from visynth.sim.formats.tartanair import export_tartanair
-
     return export_tartanair(seq, out)
 
 
@@ -382,7 +376,6 @@ def export(
         raise InputError(f"--format {fmt} needs --sparse NAME (a sparse set made by `visynth sparsify`)")
     if storage not in ROS2_STORAGES:
         raise InputError(f"--storage {storage!r} is unknown; expected one of {', '.join(ROS2_STORAGES)}")
-    from visynth.sim.dataset.manifest import manifest_path
 
     if manifest_path(Path(seq_dir)).is_file():
         if fmt != "void":
@@ -392,7 +385,6 @@ def export(
             )
         if split is not None:
             raise InputError("--split does not apply to a dataset build: each sequence keeps its build split")
-        from visynth.sim.sparse.void_export import export_void_dataset
 
         return export_void_dataset(seq_dir, sparse, claim_output(out, "--out"), time_offset_ns, void_rule)
     seq = load_sequence(seq_dir)

@@ -34,6 +34,11 @@ from pathlib import Path
 import numpy as np
 
 from visynth.base.errors import InputError
+from visynth.base.io import claim_output
+from visynth.imu_synth.formats import read_euroc_imu_csv
+from visynth.sim.formats.tum import read_tum
+from visynth.sim.sequence.reader import load_sequence
+from visynth.sim.sparse.store import read_sparse
 
 APPLICATION_ID = "visynth"
 CAMERA = "world/camera"
@@ -66,8 +71,6 @@ def depth_colors(depth: np.ndarray, lo: float | None = None, hi: float | None = 
 
 def _sparse_range(seq_root: Path, name: str, frames: int) -> tuple[float, float]:
     """One colour scale per sparse set: its depths' 2nd-98th percentile over (up to 50) frames."""
-    from visynth.sim.sparse.store import read_sparse
-
     picks = np.unique(np.linspace(0, frames - 1, min(frames, 50)).round().astype(int))
     values = [d[v] for d, v in (read_sparse(seq_root, name, int(i)) for i in picks)]
     values = np.concatenate(values) if values else np.zeros(0)
@@ -104,18 +107,12 @@ def write_view(seq_dir: str | Path, out: str | Path | None, spawn: bool = False,
     """Log the sequence to ``out`` (.rrd) and/or a spawned viewer."""
     import rerun as rr
 
-    from visynth.sim.formats.tum import read_tum
-    from visynth.sim.sequence.reader import load_sequence
-    from visynth.sim.sparse.store import read_sparse
-
     if out is None and not spawn:
         raise InputError("visynth view needs --out FILE.rrd or --spawn")
     if not isinstance(every, int) or every < 1:
         raise InputError(f"--every must be a positive integer, got {every!r}")
     seq = load_sequence(seq_dir)
     if out is not None:
-        from visynth.base.io import claim_output
-
         out = claim_output(out, "--out", "file", (".rrd",))
     sparse_sets = tuple(sorted(seq.meta.get("sparse", {})))
     vio_runs = tuple(sorted(p.parent.name for p in (seq.root / "vio").glob("*/trajectory.tum")))
@@ -146,8 +143,6 @@ def write_view(seq_dir: str | Path, out: str | Path | None, spawn: bool = False,
     # The IMU goes first: it is small, and a viewer streaming the file shows its plots before the images.
     imu_samples = 0
     if (seq.root / "imu" / "imu0.csv").is_file():
-        from visynth.imu_synth.formats import read_euroc_imu_csv
-
         imu = read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")
         shift = float(seq.meta.get("imu", {}).get("timeshift_cam_imu", 0.0))
         t_cam = imu.timestamps_s - shift

@@ -67,11 +67,26 @@ def test_a_cycle_between_files_breaks_the_contract(tmp_path):
     assert f"import cycle between files: {cycle}" in r.stdout
 
 
+def test_sparse_depth_imports_gtsam_only_to_triangulate():
+    # gtsam (~0.6 s) is the triangulated source's alone: reading recipes and sampling patterns never load it
+    code = (
+        "import sys, numpy as np\n"
+        "from visynth.sim.sparse.sparsify import SparsifySpec, is_recipe\n"
+        "from visynth.sim.sparse.depth import Triangulator\n"
+        "import visynth.training.sources\n"
+        "SparsifySpec('uniform', 10); assert is_recipe('vins:150:triangulated')\n"
+        "assert 'gtsam' not in sys.modules\n"
+        "Triangulator(np.eye(3), min_age=2, max_views=3, min_parallax_deg=1.0, max_reprojection_px=None)\n"
+        "assert 'gtsam' in sys.modules\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
 def test_the_command_starts_without_the_heavy_imports():
     # Imports sit at the top of their modules, so only cli.py's registration keeps `visynth --help` light: each
     # subcommand's module is imported when it runs.
-    # gtsam belongs here too, but sim.sparse.depth (helper E's, this round) imports it at the top for now.
-    heavy = ("torch", "lightning", "matplotlib", "mujoco", "bpy", "ray", "transformers")
+    heavy = ("torch", "lightning", "matplotlib", "mujoco", "bpy", "ray", "transformers", "gtsam")
     code = f"import sys, visynth.cli; visynth.cli.build_parser(); print([m for m in {heavy!r} if m in sys.modules])"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.strip() == "[]", r.stdout + r.stderr

@@ -396,8 +396,7 @@ def test_python_m_eval_cli_exits_2_without_traceback(tmp_path):
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().splitlines() == [
         "visynth eval: error: --dataset 'kitti:/tmp': unknown dataset kind 'kitti'; "
-        "expected KIND:PATH with KIND one of "
-        "void, nyuv2, tartanair, visynth"
+        "expected one of void, nyuv2, tartanair, visynth"  # the registry's one message (base.registry)
     ]
 
 

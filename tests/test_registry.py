@@ -75,3 +75,21 @@ def test_an_entry_point_group_joins_the_table_on_first_read(monkeypatch):
     table.register("json", "json.decoder:JSONDecoder")  # the package registering itself too: the same target
     with pytest.raises(InputError, match=r"^unknown codec 'yaml'; expected one of plain, json$"):
         table.get("yaml")
+
+
+def test_dataset_kinds_are_a_registry_and_an_unknown_kind_exits_2(tmp_path, capsys):
+    import visynth.cli
+    from visynth.eval.protocols import DATASET_PROTOCOL
+    from visynth.training.sources import DATASET_KINDS, SourceConfig, default_split, frame_groups
+
+    assert isinstance(DATASET_KINDS, Registry) and DATASET_KINDS.names() == ("void", "nyuv2", "tartanair", "visynth")
+    assert set(DATASET_PROTOCOL) == set(DATASET_KINDS)  # every kind is evaluated under a protocol of its own
+    assert [default_split(k, "test") for k in DATASET_KINDS] == ["test", "test", None, None]
+    expected = "unknown dataset kind 'kitti'; expected one of void, nyuv2, tartanair, visynth"
+    with pytest.raises(InputError, match=f"^data source: {expected}$"):
+        SourceConfig("kitti", str(tmp_path))
+    with pytest.raises(InputError, match=f"^{expected}$"):
+        frame_groups("kitti", tmp_path)
+    code = visynth.cli.main(["eval", "--checkpoint", "none", "--dataset", f"kitti:{tmp_path}", "--out", "x"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.strip() == f"visynth eval: error: --dataset 'kitti:{tmp_path}': {expected}"

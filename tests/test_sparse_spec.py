@@ -10,8 +10,8 @@ from visynth.base.errors import InputError
 from visynth.base.registry import Registry
 from visynth.sim.sparse.depth import DEPTH_SOURCES
 from visynth.sim.sparse.patterns import SAMPLERS
-from visynth.sim.sparse.sparsify import SparsifySpec
-from visynth.sim.sparse.spec import DEFAULT_POINTS, MIN_VALID_POINTS, VALID_RANGE_M, is_recipe, parse_spec
+from visynth.sim.sparse.sparsify import SparsifySpec, is_recipe
+from visynth.sim.sparse.spec import DEFAULT_POINTS, MIN_VALID_POINTS, VALID_RANGE_M, parse_spec
 from visynth.sim.sparse.stats import FrameStats, error_by_depth, frame_stats, summarise
 from visynth.sim.sparse.trackers import TRACKERS, make_tracker
 

@@ -170,6 +170,30 @@ def test_two_process_cpu_ddp_trains_and_saves_one_checkpoint(sequence, tmp_path)
     assert "trained to epoch" in done.stdout and done.stdout.count("checkpoint:") == 1  # printed by rank 0 only
 
 
+def native_threads() -> list[str]:
+    """The names of this process's OS threads (C++ ones included, which threading.enumerate does not see)."""
+    return [Path(f"/proc/self/task/{t}/comm").read_text().strip() for t in os.listdir("/proc/self/task")]
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads the threads from Linux's /proc")
+def test_a_ddp_fit_leaves_no_process_group_or_gloo_thread_behind(sequence, tmp_path):
+    # The cause of the DDP flake: a gloo group left to the interpreter's exit keeps its C++ threads
+    # (pt_gloo_runloop, gloo_tcp_loop; rank 0's TCPStore server pt_tcpstore_uv), which static destruction meets:
+    # "terminate called without an active exception". One rank in this process (Lightning launches none).
+    config = tiny_config(
+        sequence,
+        tmp_path,
+        data={"train": {"kind": "visynth", "root": str(sequence), "sparse": "uniform_50_gt", "max_frames": 2}},
+        trainer={"strategy": "ddp", "ddp_backend": "gloo", "devices": 1, "max_steps": 2},
+        checkpoint={"every_n_train_steps": 2},
+    )
+    result = run_training(load_config(write_config(tmp_path / "ddp1.yaml", config)))
+    assert result.global_step == 2 and len(result.checkpoints) == 1
+    assert not torch.distributed.is_initialized()
+    left = [n for n in native_threads() if n.startswith(("pt_gloo", "gloo", "pt_tcpstore"))]
+    assert left == [], left
+
+
 def test_paper_configs_hold_the_paper_settings():
     tartanair, void, tiny = (load_config(CONFIGS / f"{n}.yaml") for n in ("tartanair", "void", "tiny"))
     for config in (tartanair, void):

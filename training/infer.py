@@ -30,10 +30,20 @@ import numpy as np
 from visynth.base.devices import torch_device
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path, atomic_write, claim_output
+from visynth.sim.formats.depth import check_depth_finite
+from visynth.sim.formats.void import read_depth_png, read_validity_png
+from visynth.sim.sequence.codec import write_npy, write_png
+from visynth.sim.sequence.layout import META, seg_path
+from visynth.sim.sequence.reader import load_sequence
 from visynth.training import align
 from visynth.training.data import depth_range
+from visynth.training.datasets import intrinsics_matrix, read_rgb_image
+from visynth.training.datasets.void import read_intrinsics
 from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor, align_and_scaffold
+from visynth.training.mono.coherent import FrameView
 from visynth.training.mono.spec import MonoChoice
+from visynth.training.onnx import check_runtime
+from visynth.training.sources import frame_name, mono_name, sequence_key
 from visynth.training.temporal import TemporalGA
 
 MM_PER_M = 1000.0
@@ -55,12 +65,9 @@ def parse_intrinsics(text: str | None) -> np.ndarray | None:
     """'fx,fy,cx,cy' or a 3x3 numpy text file (VOID's K.txt) -> K."""
     if text is None:
         return None
-    from visynth.training.datasets import intrinsics_matrix
 
     path = Path(text)
     if path.is_file():
-        from visynth.training.datasets.void import read_intrinsics
-
         return read_intrinsics(path)
     try:
         values = [float(v) for v in text.split(",")]
@@ -73,9 +80,6 @@ def parse_intrinsics(text: str | None) -> np.ndarray | None:
 
 def read_depth_file(path: str | os.PathLike, what: str) -> np.ndarray:
     """Metric depth from a .npy (metres) or a VOID 16-bit PNG (metres x 256)."""
-    from visynth.sim.formats.depth import check_depth_finite
-    from visynth.sim.formats.void import read_depth_png
-
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: {what} file not found")
@@ -98,8 +102,6 @@ def sequence_frame(image: Path) -> tuple[Path, int] | None:
     beside the sequence's meta.json), else None."""
     import re
 
-    from visynth.sim.sequence.layout import META
-
     found = re.fullmatch(r"(\d+)_left", image.stem)
     if found and image.parent.name == "image_left" and (image.parent.parent / META).is_file():
         return image.parent.parent, int(found.group(1))
@@ -109,8 +111,6 @@ def sequence_frame(image: Path) -> tuple[Path, int] | None:
 def mono_frame_name(image: Path) -> str:
     """The name the monocular estimator gets (the stand-in seeds its errors by it): for a sequence's frame the
     name eval and training give that frame (training.sources), so the stand-in errs alike in all three."""
-    from visynth.training.sources import frame_name, mono_name, sequence_key
-
     frame = sequence_frame(image)
     if frame is None:
         return image.stem
@@ -122,10 +122,6 @@ def frame_view(image: Path):
     """The stand-in's view of a visynth sequence's frame (training.mono.coherent.FrameView: the sequence's key as
     eval and training name it, the frame's time, pose and K), so its errors are the world-anchored ones eval
     and training see; None for any other image."""
-    from visynth.sim.sequence.reader import load_sequence
-    from visynth.training.mono.coherent import FrameView
-    from visynth.training.sources import sequence_key
-
     frame = sequence_frame(image)
     if frame is None:
         return None
@@ -174,8 +170,6 @@ def _online_ga(temporal_ga, ga_state, time_s, image: Path):
 def read_instances(path: str | os.PathLike | None, image: Path) -> tuple[np.ndarray | None, Path | None]:
     """Instance ids for the stand-in: ``path`` (a .npy of integer ids), else the seg_left/ file of a visynth
     sequence frame the image belongs to, else none."""
-    from visynth.sim.sequence.layout import seg_path
-
     if path is None:
         frame = sequence_frame(image)
         if frame is None:
@@ -280,11 +274,6 @@ def infer(
     ga_state: str | os.PathLike | None = None,
     time: float | None = None,
 ) -> InferResult:
-    from visynth.sim.formats.void import read_validity_png
-    from visynth.sim.sequence.codec import write_npy, write_png
-    from visynth.training.datasets import read_rgb_image
-    from visynth.training.onnx import check_runtime
-
     checkpoint, image, sparse = Path(checkpoint), Path(image), Path(sparse)
     device = torch_device(device)
     out = claim_output(out_dir, "--out")

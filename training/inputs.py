@@ -38,7 +38,8 @@ from visynth.training.align import (
     global_align,
     sparse_inverse_depth,
 )
-from visynth.training.data import image_size
+from visynth.training.data import RobustConfig, image_size
+from visynth.training.onnx import OnnxSml, check_runtime
 from visynth.training.scaffold import ScaffoldStatus, scaffold_result
 from visynth.training.sml import STRIDE, InputSpec, fold_batch_norm, load_checkpoint, read_checkpoint, stack_inputs
 
@@ -313,8 +314,6 @@ class SmlPredictor:
         network_size: NetworkSize | None = None,
         runtime: str = "torch",
     ) -> None:
-        from visynth.training.onnx import check_runtime
-
         self.runtime = check_runtime(runtime, device)
         path = Path(checkpoint)
         hyper = read_checkpoint(path).get("hyper_parameters") or {}
@@ -322,8 +321,6 @@ class SmlPredictor:
         depth_range = None if prediction_range is None else (prediction_range.min_depth, prediction_range.max_depth)
         self.model = load_checkpoint(path, depth_range=depth_range).to(device).eval()
         if self.runtime == "onnx":
-            from visynth.training.onnx import OnnxSml
-
             self.network = OnnxSml(self.model)
         else:
             self.network = inference_network(self.model)
@@ -364,8 +361,6 @@ class SmlPredictor:
 
     def training_note(self) -> str:
         """The training sparse sources (with their weights) and robustness options the checkpoint records."""
-        from visynth.training.data import RobustConfig
-
         sources = self.trained_with.get("train_sparse")
         if not sources:
             return "SML training sparse sources: not recorded in the checkpoint"

@@ -32,13 +32,38 @@ from typing import Any, ClassVar
 import numpy as np
 
 from visynth.base.errors import InputError
+from visynth.base.registry import Registry
 from visynth.base.seeding import stream
+from visynth.sim.dataset.manifest import MANIFEST, load_manifest
 from visynth.sim.formats.depth import check_depth_finite
-from visynth.sim.sparse.spec import DEFAULT_POINTS, VOID_DENSITIES, is_recipe
+from visynth.sim.frames import tartanair_to_cv_pose
+from visynth.sim.sequence.layout import depth_path
+from visynth.sim.sequence.meta import read_meta
+from visynth.sim.sequence.reader import load_sequence
+from visynth.sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, is_recipe, iter_sparsify
+from visynth.sim.sparse.spec import DEFAULT_POINTS, VOID_DENSITIES
+from visynth.sim.sparse.store import read_sparse
 from visynth.training.datasets import DepthSample
+from visynth.training.datasets.nyuv2 import NyuV2Dataset
+from visynth.training.datasets.sparse_protocols import parse_sparse_protocol
+from visynth.training.datasets.tartanair import TartanAirDataset
+from visynth.training.datasets.void import VoidDataset, read_intrinsics, read_pose
+from visynth.training.mono.coherent import FrameView
 
-DATASET_KINDS = ("void", "nyuv2", "tartanair", "visynth")  # the frame sources, one per dataset layout
-SPLIT_KINDS = ("void", "nyuv2")  # the kinds that ship train / test splits (a split must be named)
+
+@dataclass(frozen=True)
+class DatasetKind:
+    """One dataset layout: how its frames are read (``groups``: ``frame_groups``' arguments -> FrameGroups) and
+    whether it ships train / test splits (then a split must be named, and ``default_split`` picks one)."""
+
+    groups: Callable[..., list["FrameGroup"]]
+    splits: bool = False
+
+
+# The frame sources, one per dataset layout: ``--dataset KIND:PATH``, a source config's ``kind`` and
+# ``frame_groups`` all resolve a kind here, with the registry's one unknown-name message. Filled below, after
+# the readers (``_visynth_groups`` ...).
+DATASET_KINDS: Registry[DatasetKind] = Registry("dataset kind")
 
 
 @dataclass(frozen=True)
@@ -51,11 +76,7 @@ class DatasetArg:
     @classmethod
     def parse(cls, text: str) -> "DatasetArg":
         kind, sep, path = str(text).partition(":")
-        if kind not in DATASET_KINDS:
-            raise InputError(
-                f"--dataset {text!r}: unknown dataset kind {kind!r}; expected KIND:PATH with KIND one of "
-                f"{', '.join(DATASET_KINDS)}"
-            )
+        DATASET_KINDS.check(kind, f"--dataset {text!r}")
         if not sep or not path:
             raise InputError(f"--dataset {text!r}: expected KIND:PATH, e.g. void:/data/void_release")
         resolved = Path(path).expanduser()
@@ -84,8 +105,7 @@ class SourceConfig:
     max_frames: int | None = None  # keep only the first N frames (quick runs)
 
     def __post_init__(self) -> None:
-        if self.kind not in DATASET_KINDS:
-            raise InputError(f"data source kind {self.kind!r} is unknown; expected one of {list(DATASET_KINDS)}")
+        DATASET_KINDS.check(self.kind, "data source")
         if not isinstance(self.root, str) or not self.root:
             raise InputError(f"data source {self.kind}: 'root' must name a folder or file, got {self.root!r}")
         if self.sequences is not None:
@@ -96,7 +116,7 @@ class SourceConfig:
             raise InputError(
                 f"data source void ({self.root}): density must be one of {list(VOID_DENSITIES)}, got {self.density!r}"
             )
-        if self.kind in SPLIT_KINDS and self.split is None:
+        if DATASET_KINDS.get(self.kind).splits and self.split is None:
             raise InputError(f"data source {self.kind} ({self.root}): 'split' is required (train or test)")
         if not self.reads_sparse:
             if self.sparse is not None:
@@ -164,8 +184,6 @@ class SourceFrame:
         on a sequence with poses, the frame's view: its errors are then anchored to the world)."""
         extra = {}
         if getattr(estimator, "wants_view", False) and self.sample.pose is not None:
-            from visynth.training.mono.coherent import FrameView
-
             sequence, _, index = self.sample.name.rpartition("/")
             if sequence and index.isdigit():
                 time_s = self.time_s if self.time_s is not None else float(index)
@@ -215,8 +233,6 @@ class FrameGroup:
 def find_visynth_sequences(root: str | Path, split: str | None = None, notes: list[str] | None = None) -> list[Path]:
     """Complete visynth sequences under root (or root/<split>): every folder with a complete meta.json.
     Incomplete ones are skipped, with a line in ``notes``."""
-    from visynth.sim.sequence.meta import read_meta
-
     base = Path(root) / split if split else Path(root)
     if not base.is_dir():
         what = f"split folder {split!r} of a built dataset" if split else "folder of visynth sequences"
@@ -245,9 +261,6 @@ def stored_sparse_sets(sequence: str | Path) -> list[str]:
 
 
 def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None) -> SourceFrame:
-    from visynth.sim.sequence.layout import depth_path
-    from visynth.sim.sparse.store import read_sparse
-
     frame = seq[i]
     depth_file = depth_path(seq.root, i)
     depth = np.asarray(frame.depth)
@@ -290,8 +303,6 @@ def frame_name(sequence_key: str, index: int) -> str:
 
 def dataset_root(folder: Path) -> Path | None:
     """The built dataset (the folder with manifest.json) that holds the sequence ``folder``, if any."""
-    from visynth.sim.dataset.manifest import MANIFEST
-
     return next((base for base in Path(folder).parents if (base / MANIFEST).is_file()), None)
 
 
@@ -308,15 +319,12 @@ def sequence_key(folder: Path, root: Path) -> str:
 def keep_every(folder: Path) -> int:
     """Every how many frames the built dataset holding ``folder`` keeps for training and evaluation (its
     config's ``keep_every``); 1 for a sequence outside a dataset."""
-    from visynth.sim.dataset.manifest import load_manifest
-
     base = dataset_root(folder)
     return 1 if base is None else int(load_manifest(base).config.get("keep_every", 1))
 
 
-def _visynth_groups(root: Path, split: str | None, sparse_name: str | None, notes: list[str]) -> list[FrameGroup]:
-    from visynth.sim.sequence.reader import load_sequence
-
+def _visynth_groups(root: Path, split: str | None, *, stored: str | None, notes: list[str], **_) -> list[FrameGroup]:
+    sparse_name = stored
     groups, every_by_dataset = [], {}
     for folder in find_visynth_sequences(root, split, notes):
         seq = load_sequence(folder)
@@ -347,60 +355,41 @@ def _visynth_groups(root: Path, split: str | None, sparse_name: str | None, note
 # ------------------------------------------------------------------------------------------- groups per dataset
 
 
-def frame_groups(
-    kind: str,
-    root: str | Path,
-    split: str | None = None,
-    *,
-    stored: str | None = None,
-    density: int = DEFAULT_POINTS,
-    splits_file: str | None = None,
-    sequences: tuple[str, ...] | None = None,
-    notes: list[str] | None = None,
-) -> list[FrameGroup]:
-    """A dataset's frames with ground truth, grouped by sequence. visynth frames carry the points of the stored
-    set ``stored`` (if given); VOID frames carry the release's own points at ``density``."""
-    notes = [] if notes is None else notes
-    root = Path(root).expanduser().resolve()
-    if kind == "visynth":
-        return _visynth_groups(root, split, stored, notes)
-    if kind == "tartanair":
-        from visynth.sim.frames import tartanair_to_cv_pose
-        from visynth.training.datasets.tartanair import TartanAirDataset
+def _tartanair_groups(root: Path, split: str | None, *, sequences: tuple[str, ...] | None, **_) -> list[FrameGroup]:
+    data = TartanAirDataset(root, sequences)
+    groups, start = [], 0
+    for sequence in data.sequences:
 
-        data = TartanAirDataset(root, sequences)
-        groups, start = [], 0
-        for sequence in data.sequences:
+        def frames(start=start, n=len(sequence)):
+            return (SourceFrame(data[start + i]) for i in range(n))
 
-            def frames(start=start, n=len(sequence)):
-                return (SourceFrame(data[start + i]) for i in range(n))
+        poses = tartanair_to_cv_pose(sequence.poses_ned)
+        groups.append(FrameGroup(sequence.name, data.K, len(sequence), frames, poses))
+        start += len(sequence)
+    return groups
 
-            poses = tartanair_to_cv_pose(sequence.poses_ned)
-            groups.append(FrameGroup(sequence.name, data.K, len(sequence), frames, poses))
-            start += len(sequence)
-        return groups
-    if kind == "void":
-        from visynth.training.datasets.void import VoidDataset, read_intrinsics, read_pose
 
-        data = VoidDataset(root, density, split)
-        keys = [f.name.rsplit("/", 1)[0] for f in data.frames]
-        groups = []
-        for key, members in itertools.groupby(range(len(keys)), key=lambda i: keys[i]):
-            members = list(members)
-            files = [data.frames[i] for i in members]
-            poses = (
-                np.stack([read_pose(f.absolute_pose) for f in files])
-                if all(f.absolute_pose is not None for f in files)
-                else None
-            )
+def _void_groups(root: Path, split: str | None, *, density: int, **_) -> list[FrameGroup]:
+    data = VoidDataset(root, density, split)
+    keys = [f.name.rsplit("/", 1)[0] for f in data.frames]
+    groups = []
+    for key, members in itertools.groupby(range(len(keys)), key=lambda i: keys[i]):
+        members = list(members)
+        files = [data.frames[i] for i in members]
+        poses = (
+            np.stack([read_pose(f.absolute_pose) for f in files])
+            if all(f.absolute_pose is not None for f in files)
+            else None
+        )
 
-            def frames(members=members):
-                return (SourceFrame(data[i]) for i in members)
+        def frames(members=members):
+            return (SourceFrame(data[i]) for i in members)
 
-            groups.append(FrameGroup(key, read_intrinsics(files[0].intrinsics), len(members), frames, poses))
-        return groups
-    from visynth.training.datasets.nyuv2 import NyuV2Dataset
+        groups.append(FrameGroup(key, read_intrinsics(files[0].intrinsics), len(members), frames, poses))
+    return groups
 
+
+def _nyuv2_groups(root: Path, split: str | None, *, splits_file: str | None, **_) -> list[FrameGroup]:
     data = NyuV2Dataset(root, split, splits_file)
     return [
         FrameGroup(
@@ -414,6 +403,37 @@ def frame_groups(
     ]
 
 
+for _name, _kind in {
+    "void": DatasetKind(_void_groups, splits=True),
+    "nyuv2": DatasetKind(_nyuv2_groups, splits=True),
+    "tartanair": DatasetKind(_tartanair_groups),
+    "visynth": DatasetKind(_visynth_groups),
+}.items():
+    DATASET_KINDS.register(_name, _kind)
+
+
+def frame_groups(
+    kind: str,
+    root: str | Path,
+    split: str | None = None,
+    *,
+    stored: str | None = None,
+    density: int = DEFAULT_POINTS,
+    splits_file: str | None = None,
+    sequences: tuple[str, ...] | None = None,
+    notes: list[str] | None = None,
+) -> list[FrameGroup]:
+    """A dataset's frames with ground truth, grouped by sequence (the reader ``DATASET_KINDS`` holds for
+    ``kind``). visynth frames carry the points of the stored set ``stored`` (if given); VOID frames carry the
+    release's own points at ``density``."""
+    reader = DATASET_KINDS.get(kind).groups
+    notes = [] if notes is None else notes
+    root = Path(root).expanduser().resolve()
+    return reader(
+        root, split, stored=stored, density=density, splits_file=splits_file, sequences=sequences, notes=notes
+    )
+
+
 # ------------------------------------------------------------------------------------------- sparse depth
 
 
@@ -421,12 +441,9 @@ def sparse_spec(text: str, kind: str):
     """A source's ``sparse`` text -> what ``with_sparse`` draws: a SparsifySpec (a recipe) or a SparseProtocol
     (nyuv2); None when the frames carry their own points (a stored set, VOID's release)."""
     if kind == "nyuv2":
-        from visynth.training.datasets.sparse_protocols import parse_sparse_protocol
-
         return parse_sparse_protocol(text)
     if not is_recipe(text):
         return None
-    from visynth.sim.sparse.sparsify import SparsifySpec
 
     return SparsifySpec.parse(text, where="sparse")
 
@@ -441,7 +458,6 @@ def with_sparse(
 ) -> FrameSource:
     """The groups' frames with sparse depth drawn by ``spec``: a sim.sparse recipe (SparsifySpec) run along each
     group, or a per-frame protocol (a SparseProtocol); ``spec`` None keeps the frames' own points."""
-    from visynth.sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, iter_sparsify
 
     total = sum(g.length for g in groups)
     length = min(total, max_frames) if max_frames else total
@@ -522,7 +538,7 @@ def default_split(kind: str, purpose: str) -> str | None:
     (training reads ``train``, evaluation ``test``); visynth and TartanAir are read whole."""
     if purpose not in ("train", "test"):
         raise ValueError(f"purpose must be train or test, got {purpose!r}")
-    return purpose if kind in SPLIT_KINDS else None
+    return purpose if DATASET_KINDS.get(kind).splits else None
 
 
 @dataclass(frozen=True)
@@ -560,8 +576,6 @@ def resolve_sparse(dataset: DatasetArg, text: str | None, split: str | None = No
             )
         return SparseChoice(value, "release", int(value), "void", int(value))
     if kind == "nyuv2":
-        from visynth.training.datasets.sparse_protocols import parse_sparse_protocol
-
         if text is None:
             raise InputError(
                 "--sparse is required for nyuv2 (it has no sparse depth): uniform:N or harris_kmeans:N, "
@@ -602,7 +616,6 @@ def resolve_sparse(dataset: DatasetArg, text: str | None, split: str | None = No
 
 
 def _recipe(text: str, kind: str) -> SparseChoice:
-    from visynth.sim.sparse.sparsify import SparsifySpec
 
     spec = SparsifySpec.parse(text)  # validates the pattern, count and source
     return SparseChoice(text, kind, spec.points, spec.pattern)

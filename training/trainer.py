@@ -456,11 +456,14 @@ def build_trainer(config, filename: str = "sml-{epoch:03d}-{step:07d}") -> L.Tra
 
 def end_process_group() -> None:
     """After a successful fit: every rank waits for the others, then tears its DDP process group down. Lightning
-    destroys the group at exit only for NCCL; a gloo group (CPU DDP) was left to the interpreter's exit, where
-    its C++ worker threads die in static destruction, and the process aborts (SIGABRT, "terminate called without
-    an active exception") now and then: more often under load, the flake of
-    test_two_process_cpu_ddp_trains_and_saves_one_checkpoint. Not on failure: a rank still in a collective
-    would hang the others' barrier."""
+    destroys the group at exit only for NCCL; a gloo group (CPU DDP) was left to the interpreter's exit with its
+    C++ threads running (seen in /proc after a 2-rank fit: pt_gloo_runloop x2 and gloo_tcp_loop in each rank,
+    rank 0's TCPStore server pt_tcpstore_uv). Static destruction then meets a std::thread still joinable and
+    calls std::terminate: SIGABRT (-6), "terminate called without an active exception", now and then, more often
+    under load: the flake of test_two_process_cpu_ddp_trains_and_saves_one_checkpoint. With the group destroyed
+    here, none of these threads is left (test_a_ddp_fit_leaves_no_process_group_or_gloo_thread_behind), and the
+    DataLoader's workers are already shut down by Lightning's fit teardown. Not on failure: a rank still in a
+    collective would hang the others' barrier."""
     if torch.distributed.is_available() and torch.distributed.is_initialized():
         torch.distributed.barrier()
         torch.distributed.destroy_process_group()

@@ -6,7 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from visynth.vio.metrics import ate_rmse, path_length, rpe
+from visynth.sim.sparse.stats import ERROR_BINS_M
+from visynth.vio.metrics import ate_rmse, path_length, rpe, umeyama
+
+# The report's bins live here, beside the code that bins (vio.source only hands the rows over).
+DEPTH_BINS_M = ERROR_BINS_M  # the sparse statistics' depth bins, so the report and stats.json bin alike
+AGE_BINS = (1, 5, 10, 20, 50, np.iinfo(np.int64).max)
 
 
 def _bins(values: np.ndarray, rel: np.ndarray, err: np.ndarray, edges) -> list[dict]:
@@ -29,8 +34,6 @@ def _bins(values: np.ndarray, rel: np.ndarray, err: np.ndarray, edges) -> list[d
 
 
 def build_report(src) -> dict:
-    from visynth.vio.source import AGE_BINS, DEPTH_BINS_M
-
     inputs, p, c = src.inputs, src.params, src.vio.counters
     done = np.all(np.isfinite(src.poses.reshape(len(src.poses), -1)), axis=1)
     report: dict = {
@@ -133,8 +136,6 @@ def plot_report(src, report: dict, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from visynth.vio.metrics import umeyama
 
     fig, ax = plt.subplots(2, 2, figsize=(11, 8))
     done = np.all(np.isfinite(src.poses.reshape(len(src.poses), -1)), axis=1)

@@ -24,14 +24,12 @@ from visynth.base.io import atomic_path
 from visynth.sim.formats.tum import write_tum
 from visynth.sim.frames import invert_pose
 from visynth.sim.sparse.depth import DepthContext, DepthSourceSpec, PointDepths, Triangulator
-from visynth.sim.sparse.stats import ERROR_BINS_M
 from visynth.sim.sparse.trackers import TrackedFrame
 from visynth.vio.estimator import State, Vio
+from visynth.vio.init import VisualInertialInit
 from visynth.vio.inputs import load_inputs
 from visynth.vio.params import VioParams
-
-DEPTH_BINS_M = ERROR_BINS_M  # the sparse statistics' depth bins, so the report and stats.json bin alike
-AGE_BINS = (1, 5, 10, 20, 50, np.iinfo(np.int64).max)
+from visynth.vio.report import build_report, plot_report
 
 
 class VioDepth:
@@ -55,8 +53,6 @@ class VioDepth:
             )
         self.vio = Vio(self.inputs, params)
         if params.init == "visual-inertial":
-            from visynth.vio.init import VisualInertialInit
-
             self._initialiser = VisualInertialInit(self.inputs, params)
         self.poses = np.full((len(seq.times), 4, 4), np.nan)
         self.keyframe = np.zeros(len(seq.times), bool)
@@ -161,8 +157,6 @@ class VioDepth:
         return PointDepths(depth, kept, dropped)
 
     def finish(self) -> None:
-        from visynth.vio.report import build_report, plot_report
-
         report = build_report(self)
         self.report = report
         if self.out is None:

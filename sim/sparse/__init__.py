@@ -22,6 +22,7 @@ _HOMES = {
         "count_issues",
         "iter_sparsify",
         "sparsify_frames",
+        "is_recipe",
     ),
     "visynth.sim.sparse.stats": ("FrameStats", "frame_stats"),
     "visynth.sim.sparse.trackers": (

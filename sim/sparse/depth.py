@@ -30,9 +30,8 @@ defaults are a modest VIO, not a calibrated model of any one system — set them
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol
+from typing import TYPE_CHECKING, Any, Callable, Protocol
 
-import gtsam
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -42,6 +41,9 @@ from visynth.base.seeding import stream
 from visynth.sim.frames import invert_pose, make_pose
 from visynth.sim.sparse.params import params_from, require_float, require_int
 from visynth.sim.sparse.trackers import TrackedFrame
+
+if TYPE_CHECKING:
+    import gtsam
 
 
 @dataclass(frozen=True)
@@ -239,6 +241,11 @@ class Triangulator:
         spread: bool = False,
         refit_growth: float = 0.0,
     ) -> None:
+        # gtsam is imported here, on the first triangulation, not with the module: it costs every command that
+        # imports sim.sparse about 0.6 s at start-up, and only the triangulated and vio sources need it.
+        import gtsam
+
+        self._gtsam = gtsam
         self.K = np.asarray(K, dtype=np.float64)
         self._cal = gtsam.Cal3_S2(self.K[0, 0], self.K[1, 1], self.K[0, 1], self.K[0, 2], self.K[1, 2])
         self._Kinv = np.linalg.inv(self.K)
@@ -251,7 +258,7 @@ class Triangulator:
 
     def observe(self, frame: int, ids: np.ndarray, pixels: np.ndarray, T_world_cam: np.ndarray) -> None:
         """The live tracks of ``frame`` (pixels as observed) and the pose they were seen from."""
-        self._pose[frame] = (gtsam.Pose3(T_world_cam), invert_pose(T_world_cam))
+        self._pose[frame] = (self._gtsam.Pose3(T_world_cam), invert_pose(T_world_cam))
         rays = np.column_stack([pixels, np.ones(len(pixels))]) @ (T_world_cam[:3, :3] @ self._Kinv).T
         rays /= np.linalg.norm(rays, axis=1, keepdims=True)
         live = {}
@@ -294,7 +301,7 @@ class Triangulator:
         pixels = np.array([uv for _, uv, _ in observations])
         try:
             X = np.asarray(
-                gtsam.triangulatePoint3(
+                self._gtsam.triangulatePoint3(
                     [self._pose[f][0] for f in frames], self._cal, list(pixels), rank_tol=1e-9, optimize=self.refine
                 )
             ).reshape(3)

@@ -1,7 +1,9 @@
 """Pictures of sparse depth: points over the RGB frames (coloured by depth) and the statistics plots.
 
 Figures are built with matplotlib's object API on an Agg canvas (no pyplot state, no display needed) and
-written atomically.
+written atomically. matplotlib (about 0.6 s) is imported when a figure is made, not with the module: every
+command that reads or writes a sparse set imports this module through ``sim.sparse.store``, and only a report
+draws.
 """
 
 from __future__ import annotations
@@ -9,17 +11,26 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.colors import LogNorm, Normalize
-from matplotlib.figure import Figure
 
 from visynth.base.io import atomic_path
 from visynth.sim.sparse.sparsify import SparseFrame
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+
+def _figure(**kwargs) -> Figure:
+    from matplotlib.figure import Figure
+
+    return Figure(**kwargs)
+
 
 def _save(fig: Figure, path: Path, dpi: int) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     path = Path(path)
     FigureCanvasAgg(fig)
     with atomic_path(path) as tmp:
@@ -46,9 +57,11 @@ def overlay_figure(
     if vmin is None or vmax is None:
         vmin, vmax = depth_range([frame])
     fig_w, fig_h = w + 90, h + 24  # pixels at dpi 100: room for the colour bar and the title
-    fig = Figure(figsize=(fig_w / 100, fig_h / 100))
+    fig = _figure(figsize=(fig_w / 100, fig_h / 100))
     ax = fig.add_axes((0, 0, w / fig_w, h / fig_h))
     ax.imshow(rgb, interpolation="nearest")
+    from matplotlib.colors import LogNorm, Normalize
+
     norm = LogNorm(vmin, vmax) if vmax >= 10 * vmin else Normalize(vmin, vmax)
     marker = max(4.0, w / 60.0)
     points = ax.scatter(
@@ -80,7 +93,7 @@ def statistics_figure(frames: Sequence[SparseFrame]) -> Figure:
         "mean nearest neighbour [px]": [f.stats.mean_nn_px for f in frames],
         "Clark–Evans ratio (1 = random)": [f.stats.clark_evans for f in frames],
     }
-    fig = Figure(figsize=(12, 6.5), layout="constrained")
+    fig = _figure(figsize=(12, 6.5), layout="constrained")
     axes = fig.subplots(2, 3)
     for ax, (title, values) in zip(axes.flat, series.items()):
         ax.plot(index, np.asarray(values, dtype=float), lw=1)

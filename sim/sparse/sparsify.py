@@ -45,6 +45,12 @@ TRACKED_PATTERNS = TRACKERS.names()  # vins, xivo, truth
 SAMPLED_PATTERNS = SAMPLERS.names()  # uniform, grid, clustered, lidar, edges
 PATTERNS = TRACKED_PATTERNS + SAMPLED_PATTERNS
 
+
+def is_recipe(text: str | None) -> bool:
+    """Whether ``text`` is a recipe (a known pattern, then ``:``), not a stored set's name or a protocol."""
+    return text is not None and ":" in text and (text.partition(":")[0] in PATTERNS or text.startswith("vio:"))
+
+
 # Frame issue kinds.
 NO_FEATURES = "no_features"  # the pattern found no point (flat texture, no valid depth)
 NO_DEPTH = "no_depth"  # points were found but the depth source kept none (e.g. tracks still too young)

@@ -4,7 +4,8 @@ A recipe is ``PATTERN:POINTS[:SOURCE[:NAME]]``: a tracker (``vins``, ``xivo``, `
 (``uniform``, ``grid``, ...), its point count (a sampler's exact count, a tracker's cap), the depth source
 (default ``gt``) and the stored set's name (default ``PATTERN_POINTS_SOURCE``). ``vio:POINTS[:NAME]`` is short
 for ``vins:POINTS:vio`` (default name ``vio_POINTS``). Commands (``--sparse``), dataset configs, training
-sources and evaluation all parse it with ``parse_spec``.
+sources and evaluation all parse it with ``parse_spec``; ``sparsify.is_recipe`` tells a recipe from a stored
+set's name (it needs the pattern tables, which import this module).
 
 ``VALID_RANGE_M`` and ``MIN_VALID_POINTS`` are VI-Depth's: its pipeline asserts at least 3 sparse points
 between 0.2 and 5 m in every VOID frame. The sparse statistics count frames below it; training's alignment
@@ -48,10 +49,3 @@ def parse_spec(text: str, where: str = "--sparse") -> Recipe:
     source = parts[2] if len(parts) > 2 and parts[2] else "gt"
     name = parts[3] if len(parts) > 3 and parts[3] else f"{parts[0]}_{points}_{source}"
     return Recipe(name, parts[0], points, source)
-
-
-def is_recipe(text: str | None) -> bool:
-    """Whether ``text`` is a recipe (a known pattern, then ``:``), not a stored set's name or a protocol."""
-    from visynth.sim.sparse.sparsify import PATTERNS
-
-    return text is not None and ":" in text and (text.partition(":")[0] in PATTERNS or text.startswith("vio:"))

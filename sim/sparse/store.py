@@ -23,9 +23,10 @@ import numpy as np
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path
 from visynth.base.seeding import stream
-from visynth.sim.formats.void import MAX_DEPTH_M, write_depth_png, write_validity_png
+from visynth.sim.formats.void import MAX_DEPTH_M, read_depth_png, read_validity_png, write_depth_png, write_validity_png
 from visynth.sim.sequence.meta import update_meta
 from visynth.sim.sequence.reader import load_sequence
+from visynth.sim.sparse.report import write_report
 from visynth.sim.sparse.sparsify import SAMPLED_PATTERNS, SparsifySpec, count_issues, iter_sparsify
 from visynth.sim.sparse.spec import Recipe, parse_spec
 from visynth.sim.sparse.stats import summarise
@@ -167,8 +168,6 @@ def _write_set(seq, tmp: Path, name: str, spec: SparsifySpec, report: bool, prog
     (tmp / "stats.json").write_text(json.dumps({"summary": summary, "frames": per_frame}, indent=1) + "\n")
     (tmp / "frames.csv").write_text(_frames_csv(per_frame))
     if report:
-        from visynth.sim.sparse.report import write_report
-
         write_report(tmp / "report", kept, lambda i: seq[i].rgb, overlay_every=max(len(seq) // 6, 1))
     return summary
 
@@ -189,8 +188,6 @@ def _frames_csv(per_frame: list[dict]) -> str:
 
 def read_sparse(seq_dir: str | Path, name: str, index: int) -> tuple[np.ndarray, np.ndarray]:
     """(sparse depth metres, validity) of one frame of a stored sparse set."""
-    from visynth.sim.formats.void import read_depth_png, read_validity_png
-
     folder = Path(seq_dir) / "sparse" / name
     if not folder.is_dir():
         raise InputError(f"{folder}: no sparse set named {name!r} (make it with `visynth sparsify`)")

@@ -40,6 +40,7 @@ from tqdm import tqdm
 
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path, atomic_write
+from visynth.sim.dataset.manifest import load_manifest, manifest_path
 from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, check_offset, stamps_ns, void_name
 from visynth.sim.formats.void import MAX_DEPTH_M, decode_depth, encode_depth, write_depth_png, write_validity_png
 from visynth.sim.sequence.layout import image_path
@@ -99,8 +100,6 @@ def _sparse_info(seq: Sequence, sparse_name: str) -> dict:
 
 def dataset_split(seq_root: Path) -> tuple[str, str] | None:
     """(split, folder name) when ``seq_root`` is a sequence of a dataset build (DIR/<split>/<scene>/<seq>)."""
-    from visynth.sim.dataset.manifest import load_manifest, manifest_path
-
     root = Path(seq_root).resolve()
     if len(root.parents) < 3 or not manifest_path(root.parents[2]).is_file():
         return None
@@ -202,8 +201,6 @@ def export_void_dataset(
     rule: ListRule = ListRule(),
 ) -> Path:
     """Every complete sequence of a dataset build, each in its build split."""
-    from visynth.sim.dataset.manifest import load_manifest
-
     dataset_root, out = Path(dataset_root), Path(out)
     records = [r for r in load_manifest(dataset_root).sequences if r.status == "complete"]
     if not records:

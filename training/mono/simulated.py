@@ -10,6 +10,7 @@ import numpy as np
 
 from visynth.base.errors import InputError
 from visynth.base.seeding import stream
+from visynth.training.mono.coherent import world_inverse_depth
 from visynth.training.mono.estimator import MonoEstimator, check_rgb
 
 
@@ -105,8 +106,6 @@ class SimulatedEstimator(MonoEstimator):
             raise InputError("simulated stand-in: the frame has no valid ground truth depth")
         rng = stream(self.seed, "mono", "simulated", name or "")
         if view is not None and not self.errors.per_frame:
-            from visynth.training.mono.coherent import world_inverse_depth
-
             return world_inverse_depth(depth, instances, self.errors, self.seed, view, rng)
         return simulate_inverse_depth(depth, instances, self.errors, rng)
 
