@@ -19,6 +19,8 @@ from pathlib import Path
 
 from visynth.base.checks import parse_size
 from visynth.base.cli import run_command
+from visynth.sim.dataset.build import build
+from visynth.sim.dataset.config import DatasetConfig
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -32,9 +34,6 @@ def tree_digest(root: Path) -> str:
 
 
 def main() -> int:
-    from visynth.sim.dataset.build import build
-    from visynth.sim.dataset.config import DatasetConfig
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--scenes", type=int, default=3, help="scenes per family (indoor and outdoor)")

@@ -26,6 +26,9 @@ from bench.sml import time_ms
 from visynth.base.checks import parse_size
 from visynth.base.cli import run_command
 from visynth.training.losses import ssi_loss
+from visynth.training.mono.cache import build_mono_cache
+from visynth.training.mono.config import AugmentConfig, MonoSource
+from visynth.training.mono.dataset import MonoFrames
 from visynth.training.mono.network import MidasNetConfig, MidasSmall
 
 HEIGHT, WIDTH = 256, 320
@@ -87,10 +90,6 @@ def bench_loader(
     tmp: Path, workers: int, size: tuple[int, int] = (HEIGHT, WIDTH), batch: int = BATCH, batches: int = 6
 ) -> float:
     import cv2
-
-    from visynth.training.mono.cache import build_mono_cache
-    from visynth.training.mono.config import AugmentConfig, MonoSource
-    from visynth.training.mono.dataset import MonoFrames
 
     height, width = size
     root = tmp / f"frames-{height}x{width}-{batch}"

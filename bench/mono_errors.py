@@ -18,6 +18,11 @@ import cv2
 import numpy as np
 
 from visynth.base.cli import run_command
+from visynth.base.errors import InputError
+from visynth.eval.mono import parse_network, score_frame
+from visynth.eval.protocols import protocol_for
+from visynth.training.mono.spec import make_estimator
+from visynth.training.sources import DatasetArg, frame_groups
 
 FACTORS = (4, 8, 16, 32)
 BANDS_M = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0, np.inf)
@@ -41,12 +46,6 @@ def main() -> int:
     args = parser.parse_args()
 
     from tqdm import tqdm
-
-    from visynth.base.errors import InputError
-    from visynth.eval.mono import parse_network, score_frame
-    from visynth.eval.protocols import protocol_for
-    from visynth.training.mono.spec import make_estimator
-    from visynth.training.sources import DatasetArg, frame_groups
 
     kind, weights = parse_network(args.checkpoint)
     dataset = DatasetArg.parse(args.dataset)

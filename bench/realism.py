@@ -35,6 +35,7 @@ import numpy as np
 
 from visynth.base.checks import parse_size
 from visynth.base.cli import run_command
+from visynth.sim.camera import PinholeCamera
 from visynth.sim.generate import GenerateConfig, build_scene, make_trajectory
 from visynth.sim.render.base import RenderSettings, open_renderer
 from visynth.sim.sparse.trackers import XivoParams, make_tracker
@@ -206,8 +207,6 @@ def main() -> None:
             seq = {k: float(np.mean([g[k] for g in shape])) for k in shape[0]}
             missed = [k for k, within in GEOMETRIC_BANDS.items() if not within(seq[k])]
             if not args.no_cycles:
-                from visynth.sim.camera import PinholeCamera
-
                 cam = PinholeCamera(cw / 2, cw / 2, cw / 2, ch / 2, cw, ch)  # the same 90 degree hfov
                 t0 = time.perf_counter()
                 for f in render(

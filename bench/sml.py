@@ -40,9 +40,16 @@ from torch.nn import functional as F
 
 from visynth.base.cli import run_command
 from visynth.base.threads import configure_threads
+from visynth.sim.generate import GenerateConfig, generate
+from visynth.training.cache import CachedFrames, PrecomputeSpec, precompute
+from visynth.training.data import DataConfig
 from visynth.training.inputs import inference_network
+from visynth.training.losses import sml_loss
 from visynth.training.mono.network import midas_small_network
-from visynth.training.sml import ScaleMapLearner
+from visynth.training.mono.spec import MonoChoice
+from visynth.training.onnx import OnnxSml
+from visynth.training.sml import InputSpec, ScaleMapLearner
+from visynth.training.sources import SourceConfig
 
 WIDTH, HEIGHT = 384, 288
 
@@ -215,8 +222,6 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
 
     runs = {"SML, ours as built": call(sml, x, ga_inv), "SML, prediction path": call(fast, x_fast, ga_inv)}
     if device == "cpu":
-        from visynth.training.onnx import OnnxSml
-
         runs["SML, ONNX Runtime"] = call(OnnxSml(sml), x, ga_inv)
     if baseline is not None:
         baseline = baseline.to(device)
@@ -242,14 +247,6 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
 
 def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
     import tempfile
-
-    from visynth.sim.generate import GenerateConfig, generate
-    from visynth.training.cache import CachedFrames, PrecomputeSpec, precompute
-    from visynth.training.data import DataConfig
-    from visynth.training.losses import sml_loss
-    from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sml import InputSpec
-    from visynth.training.sources import SourceConfig
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "seqs"

@@ -21,18 +21,17 @@ import subprocess
 import sys
 import time
 
+from visynth.base.threads import available_cpus, configure_threads
+from visynth.training.losses import sml_loss
+from visynth.training.sml import ScaleMapLearner
+
 MODES = ("torch default", "visynth default", "1 thread")
 
 
 def child(mode: str, steps: int, height: int, width: int, batch: int) -> None:
     if mode == "visynth default":
-        from visynth.base.threads import configure_threads
-
         configure_threads(None)
     import torch
-
-    from visynth.training.losses import sml_loss
-    from visynth.training.sml import ScaleMapLearner
 
     torch.manual_seed(0)
     model = ScaleMapLearner().train()
@@ -91,7 +90,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.child:
         child(args.child, args.steps, height, width, args.batch)
         return 0
-    from visynth.base.threads import available_cpus
 
     load = available_cpus() if args.load is None else args.load
     print(

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from visynth.base.cli import run_command
+from visynth.sim.generate import GenerateConfig, generate
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.depth import DepthContext
 from visynth.sim.sparse.trackers import VinsTracker
@@ -36,8 +37,6 @@ def main() -> None:
     tmp = None
     seq_dir = args.sequence
     if seq_dir is None:
-        from visynth.sim.generate import GenerateConfig, generate
-
         tmp = tempfile.TemporaryDirectory()
         seq_dir = Path(tmp.name) / "seq"
         print("rendering a 5 s 640x480 sequence (not timed) ...")

@@ -22,6 +22,7 @@ from PIL import Image
 
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path
+from visynth.imu_synth.formats import read_euroc_imu_csv
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.store import read_sparse
 
@@ -61,8 +62,6 @@ def sheet(seq_dir: Path, out_png: Path, frames: list[int] | None = None) -> None
             ax.axis("off")
     half = cols // 2
     if "imu" in seq.meta:
-        from visynth.imu_synth.formats import read_euroc_imu_csv
-
         imu = read_euroc_imu_csv(seq.root / "imu" / "imu0.csv")
         t = (imu.timestamps_ns - imu.timestamps_ns[0]) / 1e9
         for j, (data, label) in enumerate(((imu.gyro, "gyro [rad/s]"), (imu.accel, "specific force [m/s²]"))):

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from visynth.cli import main
 from visynth.sim.generate import GenerateConfig, generate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,8 +31,6 @@ def run_in_process(capsys, *args) -> subprocess.CompletedProcess:
     """The command in this process (visynth.cli.main: an InputError becomes one message and status 2), with
     its output captured by pytest's ``capsys``: the same code as ``run_cli`` without a new interpreter's imports
     (seconds each). Keep one ``run_cli`` case per command for the real process's exit status."""
-    from visynth.cli import main
-
     capsys.readouterr()
     status = main(list(map(str, args)))
     captured = capsys.readouterr()

@@ -20,6 +20,8 @@ import pytest
 import yaml
 
 from tests.helpers import generated, run_cli, run_in_process
+from visynth.sim.dataset.build import build
+from visynth.sim.dataset.config import load_config
 
 ON_SEQ = ("--dataset", "visynth:{seq}")
 INFER_IN = ("--image", "{image}", "--sparse", "{sparse_png}", "--gt-depth", "{gt}")
@@ -460,9 +462,6 @@ def test_the_real_command_exits_2_in_one_line(inputs, tmp_path):
 @pytest.fixture(scope="module")
 def dataset(inputs) -> Path:
     """A built dataset (one sequence of 3 frames, 32x24)."""
-    from visynth.sim.dataset.build import build
-    from visynth.sim.dataset.config import load_config
-
     out = inputs["seq"].parent / "dataset"
     summary = build(load_config(inputs["ds_ok"]), out, workers=1, progress=False)
     assert summary.complete == summary.total == 1

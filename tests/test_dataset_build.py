@@ -17,11 +17,14 @@ import numpy as np
 import pytest
 import yaml
 
+from visynth.sim.camera import PinholeCamera
 from visynth.sim.dataset import cli as dataset_cli
 from visynth.sim.dataset.build import build
 from visynth.sim.dataset.config import load_config
+from visynth.sim.dataset.executors import run_sequence
 from visynth.sim.dataset.manifest import load_manifest
 from visynth.sim.dataset.verify import MAX_MEDIAN_REL_ERROR, check_pair, consistency_problem
+from visynth.sim.sequence.meta import read_meta, write_meta
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sequence.writer import write_poses
 
@@ -218,8 +221,6 @@ def test_verify_finds_broken_files(reference, tmp_path, capsys):
 
 
 def test_depth_pose_check_fails_on_wrong_geometry(reference, tmp_path):
-    from visynth.sim.camera import PinholeCamera
-
     r = load_manifest(reference).sequences[0]
     seq = load_sequence(r.path(reference))
     good = [check_pair(seq, k) for k in range(2)]
@@ -240,9 +241,6 @@ def test_depth_pose_check_fails_on_wrong_geometry(reference, tmp_path):
 
 def test_resume_computes_sparse_sets_an_interruption_left_out(reference, tmp_path):
     """generate() writes status complete before the sparse sets; a kill there must not lose them."""
-    from visynth.sim.dataset.executors import run_sequence
-    from visynth.sim.sequence.meta import read_meta, write_meta
-
     ds = tmp_path / "ds"
     shutil.copytree(reference, ds)
     r = load_manifest(ds).sequences[0]

@@ -8,7 +8,7 @@ import yaml
 
 from visynth.base.errors import InputError
 from visynth.sim.dataset import cli as dataset_cli
-from visynth.sim.dataset.build import assign_splits, plan, scene_seed, split_counts
+from visynth.sim.dataset.build import assign_splits, build, plan, scene_seed, split_counts
 from visynth.sim.dataset.config import DatasetConfig, load_config, preset_names, preset_path
 from visynth.sim.generate import GenerateConfig
 
@@ -205,7 +205,6 @@ def test_cli_arguments(tmp_path):
 def test_foreign_out_dir_is_refused(tmp_path):
     (tmp_path / "o").mkdir()
     (tmp_path / "o" / "holiday.jpg").write_bytes(b"x")
-    from visynth.sim.dataset.build import build
 
     with pytest.raises(InputError, match="not empty"):
         build(load_config(write(tmp_path, BASE)), tmp_path / "o", progress=False)

@@ -7,6 +7,10 @@ import re
 import subprocess
 from pathlib import Path
 
+from visynth.cli import build_parser
+from visynth.training.cli import MONO_HELP
+from visynth.training.mono.spec import ESTIMATORS
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
@@ -45,8 +49,6 @@ def resolve(root: argparse.ArgumentParser, words: list[str]) -> tuple[argparse.A
 
 
 def test_every_documented_subcommand_and_flag_exists():
-    from visynth.cli import build_parser
-
     root = build_parser()
     seen, problems = 0, []
     for doc in DOCS:
@@ -105,8 +107,6 @@ def test_links_and_design_references_resolve():
 
 
 def test_the_command_index_lists_every_subcommand():
-    from visynth.cli import build_parser
-
     index = (ROOT / "docs" / "commands.md").read_text().split("\n## ", 1)[0]
     listed = set(re.findall(r"`([a-z][a-z-]*(?: [a-z]+)?)`", index))
     missing = []
@@ -117,8 +117,6 @@ def test_the_command_index_lists_every_subcommand():
 
 
 def test_every_flag_of_every_subcommand_is_documented():
-    from visynth.cli import build_parser
-
     text = "\n".join(doc.read_text() for doc in DOCS)
 
     def leaves(parser, path):
@@ -139,8 +137,5 @@ def test_every_flag_of_every_subcommand_is_documented():
 
 def test_the_mono_help_names_every_kind_of_the_mono_registry():
     """`--mono`'s help is written out (the parser imports no torch); it must still say every kind there is."""
-    from visynth.training.cli import MONO_HELP
-    from visynth.training.mono.spec import ESTIMATORS
-
     named = set(re.findall(r"(?:^|\| )([a-z_]+)[:\[]", MONO_HELP))
     assert named == set(ESTIMATORS), named ^ set(ESTIMATORS)

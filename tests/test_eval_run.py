@@ -16,11 +16,15 @@ import pytest
 import scipy.io
 import torch
 
+import visynth.cli
 from visynth.base.errors import InputError
 from visynth.cli import build_parser
+from visynth.eval.bench_pipeline import STAGES, BenchConfig, bench_device, format_report
 from visynth.eval.metrics import METRIC_KEYS, compute_metrics
 from visynth.eval.protocols import get_protocol
+from visynth.eval.reference_numbers import REFERENCE_ROWS, Setting, canonical_depth_model, matching_rows
 from visynth.sim.formats.void import write_depth_png, write_validity_png
+from visynth.training.infer import infer
 from visynth.training.sml import ScaleMapLearner, save_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -239,7 +243,6 @@ def test_ga_only_and_paper_rows_beside_ours(data, tmp_path):
         ]
     )
     # The SML depth of a frame is what `visynth infer` gives for it (one way to run the network).
-    from visynth.training.infer import infer
 
     (maps / "1000.npy").write_bytes((maps / "room_1000.npy").read_bytes())  # infer names maps by the image stem
     single = infer(
@@ -356,8 +359,6 @@ BAD_EVAL_INPUT = [
 
 @pytest.mark.parametrize("dataset, protocol, message", BAD_EVAL_INPUT)
 def test_visynth_main_exits_2_with_one_message(data, tmp_path, capsys, dataset, protocol, message):
-    import visynth.cli
-
     code = visynth.cli.main(
         [
             "eval",
@@ -401,8 +402,6 @@ def test_python_m_eval_cli_exits_2_without_traceback(tmp_path):
 
 
 def test_bench_pipeline_reports_every_stage(capsys):
-    from visynth.eval.bench_pipeline import STAGES, BenchConfig, bench_device, format_report
-
     config = BenchConfig(height=64, width=64, points=20, runs=1, warmup=0)
     timings = bench_device("cpu", config)
     assert list(timings.stages) == [key for key, _ in STAGES]
@@ -417,8 +416,6 @@ def test_bench_pipeline_reports_every_stage(capsys):
 
 
 def test_reference_rows_match_only_their_exact_setting():
-    from visynth.eval.reference_numbers import REFERENCE_ROWS, Setting, canonical_depth_model, matching_rows
-
     rows = matching_rows(Setting("void", 150, "void", "DPT-Hybrid"))
     values = {(r.method, r.training_set, r.samples): (r.metrics["imae"], r.metrics["irmse"]) for r in rows}
     assert values[("GA only", "", 800)] == (75.74, 106.37)

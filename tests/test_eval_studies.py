@@ -14,13 +14,12 @@ from test_eval_run import NORM, write_void_release
 
 from visynth.base.errors import InputError
 from visynth.cli import build_parser
+from visynth.sim.generate import GenerateConfig, generate
 from visynth.training.sml import ScaleMapLearner, save_checkpoint
 
 
 @pytest.fixture(scope="module")
 def sequences(tmp_path_factory):
-    from visynth.sim.generate import GenerateConfig, generate
-
     base = tmp_path_factory.mktemp("study_data")
     for name, preset, seed in (("indoor", "indoor", 0), ("outdoor", "outdoor", 1)):
         generate(

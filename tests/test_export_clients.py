@@ -16,11 +16,17 @@ from helpers import generated, run_cli
 from PIL import Image
 
 from visynth.base.errors import InputError
+from visynth.imu_synth.formats import read_euroc_imu_csv
+from visynth.imu_synth.params import read_imu_yaml
+from visynth.sim.dataset.build import build
+from visynth.sim.dataset.config import load_config
+from visynth.sim.dataset.manifest import load_manifest
 from visynth.sim.export import export
 from visynth.sim.formats.stamps import EPOCH_OFFSET_NS, euroc_name, void_name
 from visynth.sim.formats.void import write_depth_png, write_validity_png
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.store import read_sparse
+from visynth.sim.sparse.void_export import read_note
 
 BLANKED = 4  # a frame whose sparse set is emptied, as a tracker with nothing to track leaves it
 TWO_POINTS = 6  # a frame left with 2 points in VI-Depth's range: listed before, and VI-Depth asserted on it
@@ -123,8 +129,6 @@ def bagcreater_discovery(folder: str) -> tuple[dict[str, list[str]], dict[str, l
 
 
 def test_kalibr_bagcreater_finds_images_and_imu_in_the_euroc_export(seq_dir, tmp_path):
-    from visynth.imu_synth.formats import read_euroc_imu_csv
-
     export(seq_dir, "euroc", tmp_path / "e")
     images, imu = bagcreater_discovery(str(tmp_path / "e" / "mav0"))
     seq = load_sequence(seq_dir)
@@ -220,8 +224,6 @@ def videpth_check(sparse_path: str, listed_path: str) -> None:
 
 
 def test_void_export_as_kbnet_sets_it_up(seq_dir, tmp_path, monkeypatch):
-    from visynth.sim.sparse.void_export import read_note
-
     monkeypatch.chdir(tmp_path)
     r = run_cli(
         "export", seq_dir, "--format", "void", "--sparse", "uniform_20_gt", "--out", tmp_path / "data" / "void_release"
@@ -262,10 +264,6 @@ def test_void_export_as_kbnet_sets_it_up(seq_dir, tmp_path, monkeypatch):
 
 
 def test_void_export_of_a_dataset_build_follows_its_splits(tmp_path, monkeypatch):
-    from visynth.sim.dataset.build import build
-    from visynth.sim.dataset.config import load_config
-    from visynth.sim.dataset.manifest import load_manifest
-
     cfg = tmp_path / "tiny.yaml"
     cfg.write_text(
         yaml.safe_dump(
@@ -306,8 +304,6 @@ def test_void_export_of_a_dataset_build_follows_its_splits(tmp_path, monkeypatch
 
 
 def test_openvins_reads_the_chain_files_with_filestorage(seq_dir, tmp_path):
-    from visynth.imu_synth.params import read_imu_yaml
-
     export(seq_dir, "openvins", tmp_path / "o")
     seq = load_sequence(seq_dir)
     imu = seq.meta["imu"]

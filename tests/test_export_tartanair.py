@@ -13,6 +13,7 @@ from scipy.spatial.transform import Rotation
 from visynth.sim.export import export
 from visynth.sim.formats.tartanair import SKY_DEPTH_M
 from visynth.sim.sequence.reader import load_sequence
+from visynth.training.datasets.tartanair import TartanAirDataset
 
 # TartanAir's ned2cam: camera (x right, y down, z forward) from NED body (x forward, y right, z down)
 NED2CAM = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
@@ -90,7 +91,6 @@ def test_tartanair_export_reprojects_frame_to_frame(seq_dir, tmp_path):
     assert len(rel) > 1000 and np.median(rel) < 1e-5
     assert min(wrong) > 100 * np.median(rel)
     # visynth's TartanAir reader takes the export as it takes the real dataset (K from the note)
-    from visynth.training.datasets.tartanair import TartanAirDataset
 
     data = TartanAirDataset(tmp_path / "ta", K=K)
     assert len(data) == len(seq) and data.sequences[0].name == "street/Easy/P000"

@@ -14,6 +14,7 @@ from helpers import run_cli, run_in_process
 from scipy.spatial.transform import Rotation
 
 from visynth.base.errors import InputError
+from visynth.sim.camera import PinholeCamera
 from visynth.sim.generate import GenerateConfig, generate
 from visynth.sim.sequence.reader import load_sequence
 
@@ -69,8 +70,6 @@ def test_depth_poses_and_intrinsics_agree(sequences, preset):
 
 
 def _median_with_focal(seq, factor):
-    from visynth.sim.camera import PinholeCamera
-
     c = seq.camera
     cam = PinholeCamera(c.fx * factor, c.fy * factor, c.cx, c.cy, c.width, c.height)
     a, b = seq[0], seq[len(seq) - 1]  # the widest baseline: a wrong focal length shows most

@@ -14,6 +14,11 @@ import pytest
 import torch
 import yaml
 
+from visynth.training import scaffold as sc
+from visynth.training.align import global_align, global_align_torch
+from visynth.training.sml import ScaleMapLearner, load_checkpoint
+from visynth.training.trainer import build_trainer, load_config, run_training
+
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
 
 
@@ -28,8 +33,6 @@ def _frames(rng, batch, shape, n_points):
 
 @pytest.mark.parametrize("match_griddata_ties", [True, False])
 def test_scaffold_torch_on_cuda_equals_the_numpy_path(match_griddata_ties):
-    from visynth.training import scaffold as sc
-
     rng = np.random.default_rng(1)
     for n_points in (150, 1500):
         ga, sparse, valid = _frames(rng, 3, (480, 640), n_points)
@@ -43,8 +46,6 @@ def test_scaffold_torch_on_cuda_equals_the_numpy_path(match_griddata_ties):
 
 
 def test_global_alignment_on_cuda_equals_numpy():
-    from visynth.training.align import global_align, global_align_torch
-
     rng = np.random.default_rng(2)
     pred = rng.uniform(0.5, 3.0, (4, 96, 128)).astype(np.float32)
     mask = rng.random(pred.shape) < 0.02
@@ -56,8 +57,6 @@ def test_global_alignment_on_cuda_equals_numpy():
 
 
 def test_sml_on_cuda_matches_the_cpu_and_autocast_stays_close():
-    from visynth.training.sml import ScaleMapLearner
-
     torch.manual_seed(0)
     model = ScaleMapLearner().eval()
     x, ga = torch.rand(2, 2, 288, 384), torch.rand(2, 1, 288, 384) + 0.2
@@ -76,9 +75,6 @@ def test_sml_on_cuda_matches_the_cpu_and_autocast_stays_close():
 
 def test_training_on_a_gpu_uses_16_bit_mixed_precision_and_saves_a_checkpoint(tmp_path):
     from test_training_datasets import write_void_release
-
-    from visynth.training.sml import load_checkpoint
-    from visynth.training.trainer import build_trainer, load_config, run_training
 
     write_void_release(tmp_path / "void")
     config = {

@@ -18,6 +18,7 @@ from visynth.imu_synth.formats import (
     write_euroc_imu_csv,
     write_recording,
 )
+from visynth.imu_synth.kinematics import MotionSample as Sample
 
 # The headers of EuRoC's own files (mav0/imu0/data.csv, mav0/state_groundtruth_estimate0/data.csv).
 IMU_HEADER = (
@@ -87,8 +88,6 @@ def test_groundtruth_csv_round_trip_and_w_first(tmp_path):
 
 
 def test_write_recording_files_match_the_recording(tmp_path):
-    from visynth.imu_synth.kinematics import MotionSample as Sample
-
     class Spin:
         t_start, t_end = 0.0, 0.5
 

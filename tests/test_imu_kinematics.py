@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from visynth.imu_synth import ImuInputError, MotionSource, simulate_imu
-from visynth.imu_synth.check import check_recording
+from visynth.imu_synth.check import ImuStates, check_recording, preintegration_errors
 from visynth.imu_synth.kinematics import MotionSample as Sample
 
 G = 9.80665
@@ -258,7 +258,6 @@ def test_lever_arm_matters_to_preintegration():
     no_lever[:3, 3] = 0.0
     right = simulate_imu(motion, T, rate_hz=800.0)
     wrong = simulate_imu(motion, no_lever, rate_hz=800.0)
-    from visynth.imu_synth.check import ImuStates, preintegration_errors
 
     t = right.truth
     states = ImuStates(t.R_world_imu, t.p_world_imu, t.v_world_imu, t.gyro_bias, t.accel_bias)

@@ -10,6 +10,7 @@ import pytest
 from visynth.imu_synth import ImuExtras, ImuInputError, ImuParams, NoiseStreams, load_imu_params, simulate_imu
 from visynth.imu_synth.allan import allan_deviation, fit_allan
 from visynth.imu_synth.kinematics import MotionSample as Sample
+from visynth.imu_synth.noise import NoiseProcess, apply_noise
 
 G = 9.80665
 
@@ -216,8 +217,6 @@ def test_allan_of_a_noise_free_signal_is_zero():
 
 
 def test_noise_does_not_depend_on_the_block_size():
-    from visynth.imu_synth.noise import NoiseProcess, apply_noise
-
     p = params(**FULL, gyroscope_scale_error=(0.01, 0.0, 0.0), gyroscope_quantisation=1e-4)
     rng = np.random.default_rng(0)
     omega, force = rng.normal(size=(1000, 3)), rng.normal(size=(1000, 3))

@@ -8,6 +8,7 @@ from helpers import generated, run_cli
 from scipy.spatial.transform import Rotation
 
 from visynth.imu_synth.check import check_recording
+from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv
 from visynth.imu_synth.simulate import simulate_imu
 from visynth.scenes.families import make_scene
 from visynth.sim.export import export
@@ -29,8 +30,6 @@ def seq_dir(tmp_path_factory):
 
 
 def test_ground_truth_composed_with_extrinsics_gives_camera_poses(seq_dir):
-    from visynth.imu_synth.formats import read_euroc_groundtruth_csv
-
     seq = load_sequence(seq_dir)
     gt = read_euroc_groundtruth_csv(seq_dir / "imu" / "imu0_gt.csv")
     T_cam_imu = seq.imu.T_cam_imu
@@ -126,7 +125,6 @@ def test_rosbag_reads_back(seq_dir, tmp_path):
     t, m = imgs[2]
     assert t == 10**9 + 200_000_000 and m.header.stamp.sec == 1 and m.header.stamp.nanosec == 200_000_000
     assert m.encoding == "mono8" and (m.height, m.width) == (36, 48)
-    from visynth.imu_synth.formats import read_euroc_imu_csv
 
     csv = read_euroc_imu_csv(seq_dir / "imu" / "imu0.csv")
     assert imus[5][1].angular_velocity.x == csv.gyro[5, 0] and imus[5][1].linear_acceleration.z == csv.accel[5, 2]

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import pytest
 
+import visynth.cli
+import visynth.sim.dataset.verify
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_entries, claim_output, undo_claims_on_refusal
 
@@ -89,9 +91,6 @@ def test_atomic_entries_move_in_whole_or_not_at_all(tmp_path):
 
 
 def test_the_command_ends_a_bug_with_its_traceback_and_one_line(monkeypatch, capsys):
-    import visynth.cli
-    import visynth.sim.dataset.verify
-
     def broken(*args, **kwargs):
         raise ZeroDivisionError("division by zero")
 
@@ -103,9 +102,6 @@ def test_the_command_ends_a_bug_with_its_traceback_and_one_line(monkeypatch, cap
 
 
 def test_a_refusal_is_one_line_even_when_the_message_quotes_several(monkeypatch, capsys):
-    import visynth.cli
-    import visynth.sim.dataset.verify
-
     def refuses(*args, **kwargs):
         raise InputError("somewhere: first line\n  second line")
 

@@ -2,7 +2,10 @@ import numpy as np
 import pytest
 
 from visynth.base.errors import InputError
+from visynth.scenes.description import Light
+from visynth.scenes.lighting import blackbody_rgb, illuminant_rgb
 from visynth.sim.realism import (
+    AWB_STRENGTH,
     LUMA_REC709,
     DepthArtefactReport,
     RealismSettings,
@@ -18,6 +21,7 @@ from visynth.sim.realism import (
     sensor_signal,
     srgb_to_linear,
     stereo_depth_artefacts,
+    white_balance_gains,
 )
 from visynth.sim.render.base import RenderedFrame
 
@@ -68,10 +72,6 @@ def test_white_balance_takes_out_its_share_of_the_lights_colour():
     """White (D65) light needs no gains; under a 2700 K lamp a grey surface keeps 1 - AWB_STRENGTH of its
     cast (in log chromaticity, from D65) and its luminance; the scene's light mixes its lamps by intensity
     with the white ambient."""
-    from visynth.scenes.description import Light
-    from visynth.scenes.lighting import blackbody_rgb, illuminant_rgb
-    from visynth.sim.realism import AWB_STRENGTH, white_balance_gains
-
     d65 = np.array(blackbody_rgb(6500.0))
 
     def log_chroma(rgb):

@@ -4,10 +4,13 @@ import sys
 
 import pytest
 
+import visynth.cli
 from visynth.base.errors import InputError
 from visynth.base.registry import Registry, describe
+from visynth.eval.protocols import DATASET_PROTOCOL
 from visynth.sim.generate import GenerateConfig
 from visynth.sim.render.base import BACKENDS
+from visynth.training.sources import DATASET_KINDS, SourceConfig, default_split, frame_groups
 
 
 def test_a_target_given_by_path_is_imported_on_first_use():
@@ -78,10 +81,6 @@ def test_an_entry_point_group_joins_the_table_on_first_read(monkeypatch):
 
 
 def test_dataset_kinds_are_a_registry_and_an_unknown_kind_exits_2(tmp_path, capsys):
-    import visynth.cli
-    from visynth.eval.protocols import DATASET_PROTOCOL
-    from visynth.training.sources import DATASET_KINDS, SourceConfig, default_split, frame_groups
-
     assert isinstance(DATASET_KINDS, Registry) and DATASET_KINDS.names() == ("void", "nyuv2", "tartanair", "visynth")
     assert set(DATASET_PROTOCOL) == set(DATASET_KINDS)  # every kind is evaluated under a protocol of its own
     assert [default_split(k, "test") for k in DATASET_KINDS] == ["test", "test", None, None]

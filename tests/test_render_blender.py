@@ -12,8 +12,10 @@ from scipy import ndimage
 from scipy.spatial.transform import Rotation
 
 from visynth.base.errors import InputError
+from visynth.cli import main
 from visynth.scenes.description import Light, Material, Primitive, Scene, Texture, TriangleMesh
 from visynth.scenes.families import make_scene
+from visynth.scenes.lighting import blackbody_rgb
 from visynth.sim.camera import PinholeCamera
 from visynth.sim.frames import look_at, make_pose
 from visynth.sim.motion import MotionSettings, generate_trajectory
@@ -127,8 +129,6 @@ def test_bpy_missing_says_how_to_install(monkeypatch):
 
 
 def test_cli_without_bpy_exits_2_with_the_install_command(monkeypatch, tmp_path, capsys):
-    from visynth.cli import main
-
     monkeypatch.setitem(sys.modules, "bpy", None)
     argv = [
         "generate",
@@ -390,8 +390,6 @@ def test_eevee_renders_the_same_ground_truth():
 def test_auto_white_balance_takes_out_part_of_a_warm_lamps_cast():
     """A grey wall under a 2700 K light: 'fixed' shows the lamp's orange; 'auto' white-balances half of the
     cast away (sim.realism.AWB_STRENGTH), so the frame is less orange, and still warm."""
-    from visynth.scenes.lighting import blackbody_rgb
-
     lamp = Light("directional", direction=(1.0, 0.0, 0.0), color=blackbody_rgb(2700.0))
     scene = plane_scene(texture=Texture("flat", color_a=(0.5, 0.5, 0.5)), light=lamp, ambient=0.0)
     camera = PinholeCamera(16.0, 16.0, 16.0, 12.0, 32, 24)

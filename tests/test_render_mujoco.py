@@ -8,6 +8,7 @@ from visynth.base.errors import InputError
 from visynth.scenes.description import Light, Material, Primitive, Scene, Texture
 from visynth.sim.camera import PinholeCamera
 from visynth.sim.frames import look_at, make_pose
+from visynth.sim.realism import HIGHLIGHT_HEADROOM, auto_expose_srgb8, linear_to_srgb, metered_ev, srgb_to_linear
 from visynth.sim.render.base import RenderSettings, open_renderer
 
 WALL_X = 3.0
@@ -198,8 +199,6 @@ def test_auto_exposure_meters_each_frame_to_middle_grey():
     """A camera's auto-exposure: the same view in a light 2.7x dimmer comes out about as bright, each frame
     re-metered lands at middle grey, the map from the fixed frame's codes is one non-decreasing table (one
     gain on linear light, the same for each channel), and depth and instances do not change."""
-    from visynth.sim.realism import metered_ev, srgb_to_linear
-
     camera = PinholeCamera(40.0, 40.0, 32.0, 24.0, 64, 48)
     T = make_pose(look_at(np.zeros(3), [1.0, 0.1, 0]), np.zeros(3))
     means = {}
@@ -223,8 +222,6 @@ def test_auto_exposure_meters_each_frame_to_middle_grey():
 
 
 def test_metered_ev_takes_the_log_average_to_middle_grey():
-    from visynth.sim.realism import HIGHLIGHT_HEADROOM, auto_expose_srgb8, linear_to_srgb, metered_ev, srgb_to_linear
-
     assert metered_ev(np.full((4, 4, 3), 0.18)) == pytest.approx(0.0, abs=1e-9)
     assert metered_ev(np.full((4, 4, 3), 0.045)) == pytest.approx(2.0)
     # log-average, not mean: half the frame at 0.72 and half at 0.045 meter as 0.18 (geometric mean)

@@ -15,10 +15,12 @@ import pytest
 
 from visynth.base.config import config_keys
 from visynth.base.errors import InputError
-from visynth.base.io import TEMP_MARK, temp_path
+from visynth.base.io import TEMP_MARK, atomic_write, temp_path
 from visynth.cli import build_parser, main
 from visynth.sim.generate import GenerateConfig, generate
+from visynth.sim.render import mujoco_backend
 from visynth.sim.render.base import RenderedFrame
+from visynth.sim.render.mujoco_backend import max_image_side
 from visynth.sim.sequence.codec import encode_png, write_png
 from visynth.sim.sequence.layout import depth_path, seg_path
 from visynth.sim.sequence.meta import read_meta, update_meta, write_meta
@@ -62,8 +64,6 @@ def test_update_meta_is_one_locked_read_modify_write(tmp_path):
 
 
 def _write_many(path, byte: bytes, times: int) -> None:
-    from visynth.base.io import atomic_write
-
     for _ in range(times):
         atomic_write(path, byte * 1_000_000)
 
@@ -196,8 +196,6 @@ def test_generate_flags_are_config_keys():
 
 
 def test_image_beyond_the_gl_framebuffer_is_refused_before_any_write(tmp_path, capsys):
-    from visynth.sim.render.mujoco_backend import max_image_side
-
     limit = max_image_side("egl")
     assert limit >= 4096  # any GL 3 implementation; llvmpipe says 16384
     out = tmp_path / "o"
@@ -213,8 +211,6 @@ def test_image_beyond_the_gl_framebuffer_is_refused_before_any_write(tmp_path, c
 def test_triton_preload_failure_is_logged(monkeypatch, caplog):
     import importlib
     import importlib.util
-
-    from visynth.sim.render import mujoco_backend
 
     def broken(name):
         raise ImportError("libtriton.so: cannot open shared object file")

@@ -14,6 +14,7 @@ from visynth.sim.generate import generate
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.spec import parse_spec
 from visynth.sim.sparse.store import read_sparse
+from visynth.training.datasets.void import VoidDataset
 
 INDOOR = handheld_config(frames=8, fps=10.0, width=640, height=480, seed=2, sparse=("vins:150:gt", "uniform:500"))
 
@@ -122,7 +123,6 @@ def test_void_export_reads_back(indoor, tmp_path):
         assert np.allclose(f["gt"], seq[i].depth, atol=0.5 / 256 + 1e-6)
         assert np.allclose(f["K"], seq.K) and np.allclose(f["pose"], seq.poses[i], atol=1e-8)
     # and the training loader written from the same description agrees
-    from visynth.training.datasets.void import VoidDataset
 
     ds = VoidDataset(tmp_path / "void", density=150, split="test")
     s = ds[2]

@@ -8,12 +8,15 @@ import pytest
 
 from visynth.base.errors import InputError
 from visynth.base.registry import Registry
+from visynth.eval.run import resolve_sparse
 from visynth.sim.sparse.depth import DEPTH_SOURCES
 from visynth.sim.sparse.patterns import SAMPLERS
 from visynth.sim.sparse.sparsify import SparsifySpec, is_recipe
 from visynth.sim.sparse.spec import DEFAULT_POINTS, MIN_VALID_POINTS, VALID_RANGE_M, parse_spec
 from visynth.sim.sparse.stats import FrameStats, error_by_depth, frame_stats, summarise
 from visynth.sim.sparse.trackers import TRACKERS, make_tracker
+from visynth.training import align
+from visynth.training.sources import DatasetArg, sparse_spec
 
 
 def test_the_grammar_and_its_defaults():
@@ -31,10 +34,6 @@ def test_the_grammar_and_its_defaults():
 
 
 def test_training_and_evaluation_read_recipes_through_the_one_parser():
-    from visynth.eval.run import resolve_sparse
-    from visynth.training import align
-    from visynth.training.sources import DatasetArg, sparse_spec
-
     spec = sparse_spec("xivo:500:triangulated", "tartanair")
     assert (spec.pattern, spec.points, spec.source) == ("xivo", 500, "triangulated")
     with pytest.raises(InputError, match="unknown sparse pattern 'orb'"):

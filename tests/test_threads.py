@@ -7,6 +7,7 @@ import pytest
 
 from visynth.base.errors import InputError
 from visynth.base.threads import available_cpus, cgroup_cpu_quota, check_threads, configure_threads, default_threads
+from visynth.cli import build_parser
 
 
 def test_cgroup_v2_quota_is_read_from_the_process_cgroup(tmp_path):
@@ -62,8 +63,6 @@ def test_configure_threads_sets_torch_and_refuses_nonsense(monkeypatch):
 
 def test_every_torch_running_command_takes_threads():
     from test_docs import flags, resolve
-
-    from visynth.cli import build_parser
 
     root = build_parser()
     for words in (

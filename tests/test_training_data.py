@@ -23,10 +23,11 @@ from visynth.training.align import AlignStatus, DepthRange
 from visynth.training.cache import CachedFrames, PrecomputeSpec, precompute
 from visynth.training.data import DataConfig
 from visynth.training.inputs import cover_size, resize_linear, resize_sparse, unit_range
+from visynth.training.mono.coherent import FrameView
 from visynth.training.mono.spec import MonoChoice
 from visynth.training.scaffold import ScaffoldStatus
 from visynth.training.sml import InputSpec
-from visynth.training.sources import SourceConfig, open_source
+from visynth.training.sources import DatasetArg, SourceConfig, open_frames, open_source, resolve_sparse
 
 SPARSE = "uniform_50_gt"
 
@@ -138,7 +139,6 @@ def test_frames_with_fewer_than_three_points_fall_back_to_identity_and_are_count
         )
         assert (g["ga_scale"][1], g["ga_shift"][1]) == (1.0, 0.0)
         np.testing.assert_array_equal(g["scaffold"][1], 1.0)
-        from visynth.training.mono.coherent import FrameView
 
         name = str(g["names"][1].decode())
         mono = estimator.predict(
@@ -361,8 +361,6 @@ def test_nan_depth_mismatched_sizes_and_missing_files_are_input_errors(sequences
 
 
 def test_the_same_recipe_and_seed_give_the_same_points_in_training_and_in_eval(sequences, tmp_path):
-    from visynth.training.sources import DatasetArg, open_frames, resolve_sparse
-
     recipe = "uniform:20:gt"
     report = precompute(spec_for(visynth(sequences, recipe)), tmp_path, progress=False)
     dataset = DatasetArg.parse(f"visynth:{sequences}")

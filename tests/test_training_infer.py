@@ -15,9 +15,14 @@ import torch
 import visynth.cli
 from visynth.base.errors import InputError
 from visynth.sim.formats.void import write_depth_png, write_validity_png
+from visynth.sim.generate import GenerateConfig, generate
+from visynth.sim.sequence.layout import depth_path, image_path, seg_path
 from visynth.training.align import DepthRange, fit_global_alignment, sparse_inverse_depth
+from visynth.training.inputs import NetworkSize
+from visynth.training.mono.coherent import FrameView
 from visynth.training.mono.spec import make_estimator
 from visynth.training.sml import ScaleMapLearner, save_checkpoint
+from visynth.training.sources import DatasetArg, open_frames, resolve_sparse
 
 REPO = Path(__file__).resolve().parents[1]
 H = W = 64  # multiples of 32: the network runs at the image's own size
@@ -282,8 +287,6 @@ def _with_train_size(path: Path, train_size) -> Path:
 
 
 def test_network_size_covers_the_train_size_as_the_training_crops_did():
-    from visynth.training.inputs import NetworkSize
-
     train = NetworkSize.parse("train")
     assert train.resolve((192, 256), (96, 128)) == (96, 128)  # the 2x case: scored at the scale it learned
     assert train.resolve((480, 640), (384, 384)) == (384, 512)  # covered, aspect kept, multiples of 32
@@ -313,9 +316,6 @@ def test_infer_runs_at_the_checkpoints_train_scale_by_default_and_says_so(frame,
 
 
 def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path):
-    from visynth.sim.generate import GenerateConfig, generate
-    from visynth.sim.sequence.layout import depth_path, image_path, seg_path
-
     seq = tmp_path / "seq"
     generate(
         GenerateConfig(
@@ -339,13 +339,11 @@ def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path)
     assert visynth.cli.main([*base, *one_object, "--out", str(tmp_path / "one")]) == 0
     rgb = cv2.cvtColor(cv2.imread(str(image)), cv2.COLOR_BGR2RGB)
     # The stand-in seeds its errors by the frame's name: infer names a sequence's frame as eval does.
-    from visynth.training.sources import DatasetArg, open_frames, resolve_sparse
 
     dataset = DatasetArg.parse(f"visynth:{tmp_path}")
     evaluated = next(iter(open_frames(dataset, resolve_sparse(dataset, "uniform:60:gt"), None, 1, seed=0)))
     assert evaluated.mono_name == "seq_000000"
     # ... and gives it the frame's view as eval does, so the errors anchored to the world are the same too
-    from visynth.training.mono.coherent import FrameView
 
     s = evaluated.sample
     view = FrameView("seq", evaluated.time_s, s.pose, s.K)
@@ -365,8 +363,6 @@ def test_infer_gives_the_stand_in_the_instance_ids_of_a_sequence_frame(tmp_path)
 
 def test_infer_runs_temporal_ga_online_as_eval_does(tmp_path):
     # One call per frame, the filter carried in --ga-state: the GA scales equal eval's with the same temporal GA.
-    from visynth.sim.generate import GenerateConfig, generate
-    from visynth.sim.sequence.layout import depth_path, image_path
 
     seq = tmp_path / "data" / "seq"
     generate(

@@ -16,10 +16,18 @@ import yaml
 from helpers import run_in_process
 
 from visynth.base.errors import InputError
+from visynth.eval.mono import MonoEvalConfig, run_mono_eval
+from visynth.sim.dataset.config import load_config
 from visynth.training import sml
-from visynth.training.losses import fit_scale_shift_batch, ssi_loss
-from visynth.training.mono.checkpoint import load_midas_small, load_visynth_mono, save_midas_small
+from visynth.training.align import DepthRange
+from visynth.training.losses import fit_scale_shift_batch, gradient_matching, ssi_loss
+from visynth.training.mono.checkpoint import load_midas_small, load_visynth_mono, read_baseline, save_midas_small
+from visynth.training.mono.config import AugmentConfig, MonoDataConfig, load_mono_config
+from visynth.training.mono.datamodule import MonoDataModule
+from visynth.training.mono.dataset import MonoFrames
+from visynth.training.mono.metrics import aligned_absrel
 from visynth.training.mono.midas_small import MidasSmallEstimator
+from visynth.training.mono.module import MonoModule
 from visynth.training.mono.network import MidasNetConfig, MidasSmall, midas_small_network
 from visynth.training.mono.spec import make_estimator
 
@@ -191,8 +199,6 @@ def test_trimmed_loss_is_the_mean_of_the_smallest_80_percent_of_normalised_resid
 
 
 def test_gradient_term_sums_four_scales_of_the_aligned_residual():
-    from visynth.training.losses import gradient_matching
-
     target, mask = _maps(shape=(2, 32, 32))
     pred = target + 0.05 * torch.randn(target.shape, generator=torch.Generator().manual_seed(3))
     terms = ssi_loss(pred, target, mask, "ls")
@@ -274,7 +280,6 @@ def test_train_mono_writes_a_checkpoint_that_carries_its_network_and_baseline(tr
     assert f"--mono visynth:{last}" in result.stdout
     network, saved = load_visynth_mono(last)
     assert saved["network"] == {"encoder": "mobilenetv3_small_100", "features": 16} and saved["input_bound"] == 64
-    from visynth.training.mono.checkpoint import read_baseline
 
     baseline = read_baseline(last)
     assert baseline.shape == (32, 64) and np.all(np.isfinite(baseline))
@@ -288,9 +293,6 @@ def test_train_mono_writes_a_checkpoint_that_carries_its_network_and_baseline(tr
 
 
 def test_in_memory_frames_equal_the_frames_read_from_the_cache_file(trained):
-    from visynth.training.mono.config import AugmentConfig
-    from visynth.training.mono.dataset import MonoFrames
-
     tmp, _ = trained
     caches = sorted((tmp / "cache").glob("mono-cache-*.h5"))
     assert caches
@@ -303,17 +305,11 @@ def test_in_memory_frames_equal_the_frames_read_from_the_cache_file(trained):
             assert torch.equal(a[key], b[key]), (index, key)
     assert not torch.equal(on_disk[0]["x"], on_disk[1]["x"])  # the frames differ, so equality says something
     with pytest.raises(InputError, match="data.in_memory: expected true or false"):
-        from visynth.training.mono.config import MonoDataConfig
-
         MonoDataConfig.from_mapping({"sources": [{"kind": "tartanair", "root": str(tmp)}], "in_memory": "yes"}, "x")
 
 
 def test_each_epoch_draws_new_augmentations(trained):
     from types import SimpleNamespace
-
-    from visynth.training.mono.config import AugmentConfig, load_mono_config
-    from visynth.training.mono.dataset import MonoFrames
-    from visynth.training.mono.module import MonoModule
 
     tmp, _ = trained
     frames = MonoFrames(sorted((tmp / "cache").glob("mono-cache-*.h5")), (32, 64), AugmentConfig(), seed=0)
@@ -368,9 +364,6 @@ def test_eval_mono_reports_network_and_baseline_rows_and_a_figure(trained, capsy
 
 
 def test_aligned_absrel_recovers_an_affine_prediction_exactly_and_refuses_a_flat_one():
-    from visynth.training.align import DepthRange
-    from visynth.training.mono.metrics import aligned_absrel
-
     depth = torch.linspace(1.0, 4.0, 48 * 64, dtype=torch.float64).reshape(1, 48, 64)
     valid = torch.ones(depth.shape, dtype=torch.bool)
     affine = 3.0 / depth + 0.7  # relative inverse depth: any positive scale and shift of the truth
@@ -388,11 +381,6 @@ def test_train_mono_validation_and_eval_mono_give_the_same_absrel_on_the_same_fr
     """The validation step's per-image AbsRel and eval-mono's, for the same network on the same frames (the crop
     is the whole 64 x 64 frame, the network runs at that size in both, and the frames' depths lie inside both
     valid ranges), are one number: both score through training.mono.metrics."""
-    from visynth.eval.mono import MonoEvalConfig, run_mono_eval
-    from visynth.training.mono.config import load_mono_config
-    from visynth.training.mono.datamodule import MonoDataModule
-    from visynth.training.mono.module import MonoModule
-
     tmp, _ = trained
     last = tmp / "run" / "checkpoints" / "last.ckpt"  # trained at input bound 64: eval-mono runs it at 64 x 64
     frames = write_tartanair(tmp_path / "square", 3, 2, height=64)
@@ -433,11 +421,9 @@ BASIC_CONFIGS = (
 
 
 def test_the_primitive_room_runs_are_the_acceptance_recipes_on_other_data():
-    """docs/mono.md compares the furnished and the primitive rooms under one recipe: each X_basic.yaml is X.yaml
-    but for the worlds (indoor-basic), the data folder (runs/mono_basic), the weights and the output folders."""
-    from visynth.sim.dataset.config import load_config
-    from visynth.training.mono.config import load_mono_config
-
+    """docs/results/2026-12-23-mono-cpu-learning.md compares the furnished and the primitive rooms under one recipe:
+    each X_basic.yaml is X.yaml but for the worlds (indoor-basic), the data folder (runs/mono_basic), the weights
+    and the output folders."""
     configs = ROOT / "training" / "configs"
     assert sorted(p.name for p in configs.glob("*_basic.yaml")) == sorted(BASIC_CONFIGS)
     for name in BASIC_CONFIGS:

@@ -8,6 +8,7 @@ from scipy.spatial import Delaunay
 
 from visynth.base.errors import InputError
 from visynth.training import scaffold as sc
+from visynth.training.delaunay import MAX_SIDE, delaunay
 from visynth.training.scaffold import Knots, ScaffoldStatus
 
 
@@ -256,8 +257,6 @@ def test_bad_input_raises_input_error():
 def test_own_ties_equal_griddata_outside_cocircular_groups_and_interpolate_our_delaunay_inside():
     import matplotlib.tri as mtri
 
-    from visynth.training.delaunay import delaunay
-
     rng = np.random.default_rng(21)
     shape = (240, 320)
     ga, sparse, valid = _maps(rng, shape, 1200)
@@ -316,8 +315,6 @@ def test_device_span_fill_equals_the_cpu_kernel():
 
 
 def test_images_wider_than_the_exact_predicates_allow_go_to_qhull(monkeypatch):
-    from visynth.training.delaunay import MAX_SIDE
-
     calls = []
     real = sc.Delaunay
     monkeypatch.setattr(sc, "Delaunay", lambda points: calls.append(len(points)) or real(points))

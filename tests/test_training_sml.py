@@ -11,7 +11,8 @@ import torch
 
 from visynth.base.errors import InputError
 from visynth.training import sml
-from visynth.training.sml import InputSpec, ScaleMapLearner, load_checkpoint, save_checkpoint
+from visynth.training.inputs import inference_network
+from visynth.training.sml import InputSpec, ScaleMapLearner, fold_batch_norm, load_checkpoint, save_checkpoint
 
 H, W = 64, 64
 
@@ -387,9 +388,6 @@ def test_seeded_construction_is_reproducible():
 
 
 def test_folding_batch_norm_keeps_the_outputs_and_leaves_no_batch_norm():
-    from visynth.training.inputs import inference_network
-    from visynth.training.sml import fold_batch_norm
-
     torch.manual_seed(0)
     model = ScaleMapLearner().eval()
     with torch.no_grad():  # statistics far from the identity, so a missed or wrong fold shows

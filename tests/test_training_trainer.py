@@ -13,10 +13,18 @@ import pytest
 import torch
 import yaml
 
+import visynth.cli
 from visynth.base.errors import InputError
 from visynth.sim.generate import GenerateConfig, generate
 from visynth.training.sml import ScaleMapLearner, load_checkpoint, read_checkpoint, save_checkpoint
-from visynth.training.trainer import TrainerConfig, load_config, resolve_precision, run_training
+from visynth.training.trainer import (
+    LossModule,
+    OptimConfig,
+    TrainerConfig,
+    load_config,
+    resolve_precision,
+    run_training,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "training" / "configs"
@@ -219,8 +227,6 @@ def test_mixed_precision_only_with_cuda():
 
 
 def test_bad_configs_and_checkpoints_are_clear_errors(sequence, tmp_path, capsys):
-    import visynth.cli
-
     bad = tiny_config(sequence, tmp_path)
     bad["optim"]["learning_rate"] = 1.0
     path = write_config(tmp_path / "bad.yaml", bad)
@@ -261,8 +267,6 @@ def test_the_command_exits_2_without_a_traceback(tmp_path):
 
 def test_onecycle_schedule_warms_up_to_the_learning_rate_then_anneals():
     from types import SimpleNamespace
-
-    from visynth.training.trainer import LossModule, OptimConfig
 
     class Tiny(LossModule):
         def __init__(self, optim):

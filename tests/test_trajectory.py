@@ -2,9 +2,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from visynth.base.errors import InputError
+from visynth.scenes.description import Material, Primitive, Scene
 from visynth.scenes.families import make_scene
-from visynth.scenes.geometry import signed_distance
-from visynth.sim.motion import MotionSettings, generate_trajectory
+from visynth.scenes.geometry import object_corners, signed_distance
+from visynth.sim.formats.tum import read_tum, write_tum
+from visynth.sim.generate import GenerateConfig, generate
+from visynth.sim.motion import MotionSettings, _line_of_sight, _look_at_targets, generate_trajectory
+from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.trajectory import SplineTrajectory, fit_spline
 
 
@@ -95,10 +100,6 @@ def test_generation_is_deterministic():
 
 
 def test_tum_round_trip_and_import_into_generate(tmp_path):
-    from visynth.sim.formats.tum import read_tum, write_tum
-    from visynth.sim.generate import GenerateConfig, generate
-    from visynth.sim.sequence.reader import load_sequence
-
     scene_traj = generate_trajectory(make_scene("indoor-basic", 1), MotionSettings("handheld", 3.0), 1)
     t = np.arange(0.0, 3.0, 1 / 30)
     T = scene_traj.poses(t)
@@ -124,9 +125,6 @@ def test_tum_round_trip_and_import_into_generate(tmp_path):
 
 
 def test_tum_errors(tmp_path):
-    from visynth.base.errors import InputError
-    from visynth.sim.formats.tum import read_tum
-
     bad = tmp_path / "bad.txt"
     bad.write_text("0 1 2 3\n")
     with pytest.raises(InputError, match="bad.txt:1"):
@@ -138,8 +136,6 @@ def test_tum_errors(tmp_path):
 def _gaze_forward(seed: int, camera: np.ndarray, frames: int, targets: np.ndarray, clear=None) -> np.ndarray:
     """The hand-held gaze from a camera standing at ``camera`` (10 Hz, 4 degrees of jitter, 3 of roll):
     the optical axis (OpenCV +z) of every frame, in the world."""
-    from visynth.sim.motion import _look_at_targets
-
     quats = _look_at_targets(
         np.random.default_rng(seed),
         np.zeros((frames, 3)) + camera,
@@ -171,10 +167,6 @@ def test_handheld_gaze_fixates_only_what_is_in_plain_view():
     """A picture behind a lamp shade is not filmed through it: the line-of-sight test sees the shade between
     the camera and the picture (but not the picture's own frame), and a gaze given that test never fixates
     the hidden target, however many things surround it."""
-    from visynth.scenes.description import Material, Primitive, Scene
-    from visynth.scenes.geometry import object_corners
-    from visynth.sim.motion import _line_of_sight
-
     camera = np.array([0.0, 0.0, 1.4])
     hidden, seen = np.array([3.0, 0.0, 1.4]), np.array([0.0, 3.0, 1.4])
     scene = Scene(

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from helpers import generated, run_cli, run_in_process
 
+from visynth.imu_synth.formats import read_euroc_imu_csv
 from visynth.sim.formats.tum import write_tum
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.store import read_sparse
@@ -86,7 +87,6 @@ def test_view_writes_a_recording_rerun_reads_back(seq_dir, tmp_path, capsys):
     (vio,) = rec["/world/trajectory/vio/run"]["LineStrips3D:strips"]
     assert np.allclose(gt[0], seq.poses[:, :3, 3]) and np.allclose(np.array(vio[0]) - gt[0], 0.05)
     # the IMU: every sample, 3 series
-    from visynth.imu_synth.formats import read_euroc_imu_csv
 
     imu = read_euroc_imu_csv(seq_dir / "imu" / "imu0.csv")
     gyro = np.array(rec["/imu/gyro"]["Scalars:scalars"])

@@ -8,15 +8,19 @@ import numpy as np
 import pytest
 from helpers import generated, run_cli
 
+from visynth.base.errors import InputError
+from visynth.sim.export import export
 from visynth.sim.formats.tum import read_tum
 from visynth.sim.frames import invert_pose, make_pose
 from visynth.sim.generate import GenerateConfig
 from visynth.sim.sequence.meta import read_meta, write_meta
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.sparse.depth import DepthContext
+from visynth.sim.sparse.sparsify import SparsifySpec
 from visynth.sim.sparse.spec import parse_spec
 from visynth.sim.sparse.trackers import TruthTracker
-from visynth.vio.metrics import ate_rmse, rpe, umeyama
+from visynth.training.sources import frame_groups, with_sparse
+from visynth.vio.metrics import ate_rmse, evo_path_pairs, rpe, umeyama
 from visynth.vio.params import VioParams
 from visynth.vio.source import VioDepth
 
@@ -191,8 +195,6 @@ def test_frames_without_tracks_and_divergence_are_counted(ideal, tmp_path):
 
 
 def test_vio_spec_shorthand():
-    from visynth.base.errors import InputError
-
     assert parse_spec("vio:150") == ("vio_150", "vins", 150, "vio")
     with pytest.raises(InputError, match="--imu"):
         GenerateConfig(frames=10, sparse=("vio:150",))  # refused before anything renders
@@ -221,8 +223,6 @@ def test_alignment_and_rpe_on_known_motions():
 
 
 def test_export_tum_writes_the_vio_beside_the_truth(ideal, tmp_path):
-    from visynth.sim.export import export
-
     path = export(ideal, "tum", tmp_path / "tum")
     t_gt, _ = read_tum(path)
     t_vio, poses = read_tum(tmp_path / "tum" / "vio_vio_60.tum")
@@ -230,9 +230,6 @@ def test_export_tum_writes_the_vio_beside_the_truth(ideal, tmp_path):
 
 
 def test_vio_is_a_source_of_the_sparsity_study(ideal):
-    from visynth.sim.sparse.sparsify import SparsifySpec
-    from visynth.training.sources import frame_groups, with_sparse
-
     frames = list(with_sparse(frame_groups("visynth", ideal), SparsifySpec("truth", 40, "vio"), 0, 40))
     assert len(frames) == 40
     assert sum(int(f.sample.sparse_valid.sum()) for f in frames) > 300
@@ -266,7 +263,6 @@ def test_rpe_1m_is_evo_rpe_all_pairs():
         assert ours["pairs"] == len(m.error) > 100
         assert ours[key] == pytest.approx(m.get_statistic(metrics.StatisticsType.rmse) * scale, rel=1e-9)
     # pairs follow the estimate's path, so a stretched estimate pairs nearer frames than the truth would
-    from visynth.vio.metrics import evo_path_pairs
 
     i, j = evo_path_pairs(est, 1.0)
     m = metrics.RPE(metrics.PoseRelation.translation_part, 1.0, metrics.Unit.meters, all_pairs=True)

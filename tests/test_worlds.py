@@ -7,10 +7,16 @@ import pytest
 from visynth.base.errors import InputError
 from visynth.base.seeding import stream
 from visynth.scenes.assets import Palette, furniture, place, whole
+from visynth.scenes.description import TEXTURES, Texture
 from visynth.scenes.families import make_scene
 from visynth.scenes.geometry import object_corners, object_sdf, signed_distance
 from visynth.scenes.materials import LIBRARY, draw_material
-from visynth.scenes.rooms import ROOM_TYPES
+from visynth.scenes.rooms import ROOM_TYPES, indoor
+from visynth.scenes.textures import clear_cache, draw, height
+from visynth.sim.generate import GenerateConfig, build_scene, make_trajectory
+from visynth.sim.render.base import open_renderer
+from visynth.sim.render.mujoco_backend import linear_to_srgb_uint8
+from visynth.sim.sparse.trackers import XivoParams, make_tracker
 
 
 def _top(objs):
@@ -42,8 +48,6 @@ def test_furniture_has_real_dimensions():
 def test_kitchen_stools_stand_at_a_breakfast_bar():
     """A kitchen's bar stools stand at a breakfast bar on the wall (0.6 m of edge each), seats below its top,
     not in a row against a bare wall."""
-    from visynth.scenes.rooms import indoor
-
     bars = 0
     for seed in range(16):
         s = indoor(seed, room_type="kitchen")
@@ -158,9 +162,6 @@ def _fast_corners_per_10k(cls: str, seed: int, distance_m: float = 2.0, fx: floa
     as a 640x480 D435i (fx 514 px) sees it from ``distance_m``, sRGB as MuJoCo shows it, lit to 80 %."""
     import cv2
 
-    from visynth.scenes.textures import draw
-    from visynth.sim.render.mujoco_backend import linear_to_srgb_uint8
-
     m = draw_material(stream(seed, "fast", cls), "m", cls, 256)
     grey = cv2.cvtColor(linear_to_srgb_uint8(draw(m.texture) / 255.0), cv2.COLOR_RGB2GRAY).astype(np.float32) * 0.8
     scale = (m.texture.period_m / 256) / (distance_m / fx)  # image pixels per texel
@@ -186,8 +187,6 @@ def test_textures_have_detail_at_the_scale_a_corner_detector_sees():
 def test_a_brick_face_reflects_the_measured_brick_albedo():
     """The brick class's base is its pits' colour; the face, which covers most of a tile, is the measured
     brick albedo (physicallybased.info: 0.24, 0.13, 0.08; the library's range 0.16-0.32 in red)."""
-    from visynth.scenes.textures import draw
-
     for k in range(8):
         m = draw_material(stream(k, "brick face"), "m", "brick", 256)
         face = np.median(draw(m.texture).reshape(-1, 3) / 255.0, axis=0)
@@ -197,8 +196,6 @@ def test_a_brick_face_reflects_the_measured_brick_albedo():
 def test_furniture_order_is_drawn_and_pictures_hang_above_low_furniture():
     """The room's program after its main piece comes in a drawn order (different rooms of one type start their
     walls differently), and pictures hang over chests and sofas (never lower than 8 cm above what stands there)."""
-    from visynth.scenes.rooms import indoor
-
     seconds, over = set(), 0
     for seed in range(12):
         s = indoor(seed, room_type="living_room")
@@ -231,9 +228,6 @@ def test_furniture_order_is_drawn_and_pictures_hang_above_low_furniture():
 def test_every_texture_kind_draws_finite_mixes_of_its_two_colours(resolution):
     """Any tile size, even one below a kind's first noise octave: the image lies between the two colours
     (a mix w in [0, 1] of color_a and color_b, to the rounding of 8 bits) and the height field in [0, 1]."""
-    from visynth.scenes.description import TEXTURES, Texture
-    from visynth.scenes.textures import clear_cache, draw, height
-
     clear_cache()
     a, b = (0.1, 0.5, 0.2), (0.7, 0.3, 0.9)
     for kind in TEXTURES:
@@ -249,10 +243,6 @@ def test_trackers_on_a_furnished_room_reach_void_and_vins_counts():
     --tracker-frames 45: a 1.5 s hand-held clip at 30 Hz, 640x480, the D435i's 63.8 degrees): `xivo`
     reaches VOID's cap of 1500 points once its tracks are old enough to report, and `vins` holds its 150 on
     more than half the frames. A room of plain walls would give neither (the bench measures every seed)."""
-    from visynth.sim.generate import GenerateConfig, build_scene, make_trajectory
-    from visynth.sim.render.base import open_renderer
-    from visynth.sim.sparse.trackers import XivoParams, make_tracker
-
     fx = 320.0 / np.tan(np.radians(63.8) / 2)
     cfg = GenerateConfig(
         preset="indoor", trajectory="handheld", frames=45, fps=30.0, width=640, height=480, seed=3, fx=fx
