@@ -412,13 +412,16 @@ def run_transfer_study(config: TransferConfig, progress: bool = True):
         for seed in config.seeds:
             checkpoint, line = _train(config, name, seed, progress)
             trained.append(line)
+            predictors: dict[DepthRange, SmlPredictor] = {}  # one load of the checkpoint per prediction range
             for test in tests:
-                sml = SmlPredictor(
-                    checkpoint,
-                    prediction_range=DepthRange(test.protocol.min_pred_m, test.protocol.max_pred_m),
-                    device=device,
-                )
+                prediction_range = DepthRange(test.protocol.min_pred_m, test.protocol.max_pred_m)
+                if prediction_range not in predictors:
+                    predictors[prediction_range] = SmlPredictor(
+                        checkpoint, prediction_range=prediction_range, device=device
+                    )
+                sml = predictors[prediction_range]
                 training_notes[name] = sml.training_note()
+                used_before = dict(sml.sizes_used)
                 frames, _ = evaluate_frames(
                     test.stream(),
                     estimator,
@@ -428,8 +431,8 @@ def run_transfer_study(config: TransferConfig, progress: bool = True):
                     desc=f"eval {name} seed {seed} on {test.domain.name}",
                     mono_cache=test.mono_cache,
                 )
-                for size, n in sml.sizes_used.items():
-                    network_sizes[size] = network_sizes.get(size, 0) + n
+                for size, n in sml.sizes_used.items():  # this evaluation's frames only (the predictor is shared)
+                    network_sizes[size] = network_sizes.get(size, 0) + n - used_before.get(size, 0)
                 summaries = method_summaries(frames, True)
                 scored = summaries["GA only"].n_scored
                 cells.append(

@@ -192,6 +192,9 @@ def test_transfer_study_end_to_end(sequences, tmp_path):
     payload = json.loads((out / "transfer_matrix.json").read_text())
     cells = payload["cells"]
     assert len(cells) == 2 * 2 * 5 and {c["seed"] for c in cells} == {0, 1}
+    # The network sizes count each frame the SML ran on once (one predictor serves the test sets of a range).
+    sizes = json.loads((out / "transfer.json").read_text())["resolution"]["network_sizes"]
+    assert sum(n for _, _, n in sizes) == sum(c["scored"] for c in cells) > 0
     for row in (r for r in rows if r["method"] == "GA+SML" and r["evaluated_on"] != "two-points"):
         mine = [c for c in cells if c["trained_on"] == row["trained_on"] and c["tested_on"] == row["evaluated_on"]]
         changes = [100 * (c["sml"]["irmse"] - c["ga"]["irmse"]) / c["ga"]["irmse"] for c in mine]

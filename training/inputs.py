@@ -41,7 +41,14 @@ from visynth.training.align import (
 from visynth.training.data import RobustConfig, image_size
 from visynth.training.onnx import OnnxSml, check_runtime
 from visynth.training.scaffold import ScaffoldStatus, scaffold_result
-from visynth.training.sml import STRIDE, InputSpec, fold_batch_norm, load_checkpoint, read_checkpoint, stack_inputs
+from visynth.training.sml import (
+    STRIDE,
+    InputSpec,
+    fold_batch_norm,
+    model_from_checkpoint,
+    read_checkpoint,
+    stack_inputs,
+)
 
 RGB_CHANNELS = frozenset({"gradients", "grayscale", "rgb"})  # input channels made from the image
 
@@ -316,10 +323,12 @@ class SmlPredictor:
     ) -> None:
         self.runtime = check_runtime(runtime, device)
         path = Path(checkpoint)
-        hyper = read_checkpoint(path).get("hyper_parameters") or {}
+        checkpoint = read_checkpoint(path)  # once: a training checkpoint holds the optimiser state too
+        hyper = checkpoint.get("hyper_parameters") or {}
         hyper = hyper if isinstance(hyper, dict) else {}
         depth_range = None if prediction_range is None else (prediction_range.min_depth, prediction_range.max_depth)
-        self.model = load_checkpoint(path, depth_range=depth_range).to(device).eval()
+        self.model = model_from_checkpoint(checkpoint, path, depth_range=depth_range).to(device).eval()
+        del checkpoint
         if self.runtime == "onnx":
             self.network = OnnxSml(self.model)
         else:

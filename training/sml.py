@@ -527,7 +527,15 @@ def load_checkpoint(
     depth_range: the clamp in metres; default: the file's own setting, else VOID's (0.1, 8.0).
     """
     path = Path(path)
-    checkpoint = read_checkpoint(path, trusted=trusted)
+    return model_from_checkpoint(read_checkpoint(path, trusted=trusted), path, depth_range=depth_range)
+
+
+def model_from_checkpoint(
+    checkpoint: dict, path: str | Path, *, depth_range: tuple[float, float] | None = None
+) -> ScaleMapLearner:
+    """``load_checkpoint`` on a checkpoint dict already read (``read_checkpoint``), so a caller that also wants
+    its hyper-parameters reads a large Lightning file once; ``path`` names it in messages."""
+    path = Path(path)
     state = _network_state(checkpoint, path)
     first = state.get("first.0.weight")
     if first is None or first.ndim != 4 or first.shape[0] != 3:
