@@ -5,6 +5,11 @@ import pytest
 # Offscreen MuJoCo on Mesa's EGL (no GPU needed); must be set before mujoco is imported anywhere.
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+# One OpenMP thread per test process, its idle threads asleep, before torch is imported anywhere: the suite runs
+# two xdist workers on two cores, and torch's default (a thread per core in each worker, spinning while idle)
+# oversubscribes them (base.threads says why). Subprocesses (the commands under test) inherit it.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 # The `slow` tests: the render- and training-heavy ones, which `bash scripts/test.sh --fast` (pytest -m "not slow")
 # leaves out and the whole suite (.ci/run) runs. Kept in this one list, by file or by test (every parametrisation),
