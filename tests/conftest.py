@@ -21,7 +21,10 @@ SLOW_FILES = {
     "test_generate_renderers.py",  # Blender against MuJoCo
     "test_kill_resume.py",
     "test_render_blender.py",
+    "test_onnx.py",  # exports the SML and MiDaS-small networks and runs them on ONNX Runtime
+    "test_training_infer.py",  # the SML network on sequences and images, and the command's processes
     "test_training_mono_train.py",  # MiDaS-small training runs
+    "test_training_sml.py",  # builds (and trains, loads, folds) the 21 M-parameter SML network test by test
     "test_training_trainer.py",  # SML training runs, two-process DDP
     "test_vio.py",  # its fixture renders 120 frames and runs the VIO
 }
@@ -46,6 +49,11 @@ SLOW_TESTS = {
     "test_generate.py::test_cameras_keep_looking_at_geometry",
     "test_render_mujoco.py::test_a_process_that_renders_can_then_load_torchvision",
     "test_training_scaffold.py::test_fast_paths_equal_griddata_on_random_inputs",
+    # the second measurement (issue 24, -n 2 at load average 7): the network-running tests left in the fast loop
+    "test_training_mono.py::test_midas_small_loads_strictly_and_predicts",
+    "test_training_mono.py::test_midas_small_network_matches_manual_preprocessing",
+    "test_training_robust.py::test_the_checkpoint_records_the_sources_and_options_and_eval_says_them",  # trains
+    "test_training_robust.py::test_each_sample_draws_a_source_by_weight_and_robust_refits_ga",
 }
 
 
