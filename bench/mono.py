@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench.sml import time_ms
 from visynth.base.checks import parse_size
 from visynth.base.cli import run_command
+from visynth.eval.bench_pipeline import time_ms
 from visynth.training.losses import ssi_loss
 from visynth.training.mono.cache import build_mono_cache
 from visynth.training.mono.config import AugmentConfig, MonoSource

@@ -54,25 +54,6 @@ from visynth.training.sources import SourceConfig
 WIDTH, HEIGHT = 384, 288
 
 
-def time_ms(run, device: str, warmup: int, repeats: int) -> tuple[float, float]:
-    """Median and minimum milliseconds per call."""
-
-    def sync():
-        if device == "cuda":
-            torch.cuda.synchronize()
-
-    for _ in range(warmup):
-        run()
-    sync()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        run()
-        sync()
-        times.append(1000.0 * (time.perf_counter() - start))
-    return statistics.median(times), min(times)
-
-
 class _ResidualConvUnit(nn.Module):
     """MiDaS ResidualConvUnit_custom (bn=False): activation, conv, activation, conv, FloatFunctional add."""
 

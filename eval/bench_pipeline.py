@@ -41,6 +41,26 @@ from visynth.training.mono.simulated import SimulatedEstimator
 from visynth.training.scaffold import scaffold, scaffold_reference
 from visynth.training.sml import InputSpec, ScaleMapLearner, load_checkpoint
 
+
+def time_ms(run, device: str, warmup: int, repeats: int) -> tuple[float, float]:
+    """Median and minimum milliseconds per call of ``run`` (the bench scripts' one timer; CUDA synchronised)."""
+
+    def sync():
+        if device == "cuda":
+            torch.cuda.synchronize()
+
+    for _ in range(warmup):
+        run()
+    sync()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        run()
+        sync()
+        times.append(1000.0 * (time.perf_counter() - start))
+    return statistics.median(times), min(times)
+
+
 STAGES = (
     ("depth_inference", "Depth inference (MiDaS-small)"),
     ("d2h_copy", "D2H copy depth map"),
