@@ -155,6 +155,37 @@ class ViDepthSml(nn.Module):
         return pred, scales
 
 
+class OpenVinoSml:
+    """The ONNX model OnnxSml runs, compiled by OpenVINO's CPU plugin (fp32, latency hint, one stream, the same
+    threads), called like the torch network; for timing beside ONNX Runtime."""
+
+    def __init__(self, model_bytes: bytes, threads: int) -> None:
+        import openvino
+
+        core = openvino.Core()
+        config = {
+            "INFERENCE_NUM_THREADS": threads,
+            "NUM_STREAMS": 1,
+            "PERFORMANCE_HINT": "LATENCY",
+            "INFERENCE_PRECISION_HINT": "f32",  # no bf16/f16 down-casting: the same numbers as ONNX Runtime
+        }
+        self.compiled = core.compile_model(core.read_model(model_bytes, b""), "CPU", config)
+        self.request = self.compiled.create_infer_request()
+
+    def __call__(self, x, ga_inv):
+        out = self.request.infer({"inputs": x.numpy(), "ga_inverse_depth": ga_inv.numpy()})
+        return tuple(torch.from_numpy(out[self.compiled.output(name)].copy()) for name in ("inverse_depth", "scales"))
+
+
+def openvino_sml(model_bytes: bytes):
+    """OpenVINO on the exported SML, or None (and a line saying so) when openvino is not installed."""
+    try:
+        return OpenVinoSml(model_bytes, torch.get_num_threads())
+    except ImportError:
+        print("OpenVINO row skipped: pip install openvino")
+        return None
+
+
 def vi_depth_baseline(ours: ScaleMapLearner):
     """VI-Depth's forward with our weights, or None (and why) when geffnet is not installed."""
     try:
@@ -166,8 +197,10 @@ def vi_depth_baseline(ours: ScaleMapLearner):
     return baseline.eval()
 
 
-def time_interleaved(runs: dict, device: str, warmup: int, repeats: int) -> dict[str, tuple[float, float]]:
-    """Median and minimum ms per call of each callable, timed in turn (so a busy machine slows them alike)."""
+def time_interleaved(runs: dict, device: str, warmup: int, repeats: int) -> dict[str, tuple[float, float, float]]:
+    """Median and minimum wall-clock ms per call of each callable, timed in turn (so a busy machine slows them
+    alike), and the median CPU ms per call (this process's, all its threads: time spent waiting for a core that
+    another job holds is not in it, so on a shared machine it is the steadier figure)."""
 
     def sync():
         if device == "cuda":
@@ -178,13 +211,15 @@ def time_interleaved(runs: dict, device: str, warmup: int, repeats: int) -> dict
             run()
     sync()
     times = {name: [] for name in runs}
+    cpu = {name: [] for name in runs}
     for _ in range(repeats):
         for name, run in runs.items():
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             run()
             sync()
             times[name].append(1000.0 * (time.perf_counter() - start))
-    return {name: (statistics.median(t), min(t)) for name, t in times.items()}
+            cpu[name].append(1000.0 * (time.process_time() - start_cpu))
+    return {name: (statistics.median(t), min(t), statistics.median(cpu[name])) for name, t in times.items()}
 
 
 def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tuple[str, float, float]]:
@@ -217,7 +252,11 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
     if device == "cpu":
         from visynth.training.onnx import OnnxSml
 
-        runs["SML, ONNX Runtime"] = call(OnnxSml(sml), x, ga_inv)
+        onnx_sml = OnnxSml(sml)
+        runs["SML, ONNX Runtime"] = call(onnx_sml, x, ga_inv)
+        openvino = openvino_sml(onnx_sml.model_bytes)
+        if openvino is not None:
+            runs["SML, OpenVINO"] = call(openvino, x, ga_inv)
     if baseline is not None:
         baseline = baseline.to(device)
         runs = {"SML, VI-Depth released": call(baseline, x, ga_inv), **runs}
@@ -225,8 +264,9 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
             ref, fast_out = runs["SML, VI-Depth released"](), runs["SML, prediction path"]()
             ours_out = runs["SML, ours as built"]()
             compared = [("ours as built", ours_out), ("prediction path", fast_out)]
-            if "SML, ONNX Runtime" in runs:
-                compared.append(("ONNX Runtime", runs["SML, ONNX Runtime"]()))
+            for runtime in ("ONNX Runtime", "OpenVINO"):
+                if f"SML, {runtime}" in runs:
+                    compared.append((runtime, runs[f"SML, {runtime}"]()))
             for name, out in compared:
                 depth_err = float((out[0] - ref[0]).abs().max() / ref[0].abs().max())
                 scale_err = float((out[1] - ref[1]).abs().max() / ref[1].abs().max())
@@ -340,17 +380,22 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"load average at the start: {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} CPUs")
     header = (
-        f"{'device':<12} {'network':<26} {'ms/frame':>10} {'min ms':>8} {'fps':>7} {'speed-up':>9} {'time ratio':>11}"
+        f"{'device':<12} {'network':<26} {'ms/frame':>10} {'min ms':>8} {'CPU ms':>8} {'fps':>7} {'speed-up':>9} "
+        f"{'time ratio':>11} {'CPU ratio':>10}"
     )
     print(header)
     for device, amp in settings:
         rows = bench_device(device, amp, args.warmup, args.repeats)
         name = f"{device}{' fp16' if amp else ' fp32'}"
-        reference = next((median for network, median, _ in rows if network == "SML, VI-Depth released"), None)
-        for network, median, fastest in rows:
-            sml_row = reference and network.startswith("SML")
-            versus = f"{reference / median:>8.2f}x {median / reference:>10.2f}x" if sml_row else ""
-            print(f"{name:<12} {network:<26} {median:>10.2f} {fastest:>8.2f} {1000.0 / median:>7.1f} {versus:>20}")
+        released = next((row for row in rows if row[0] == "SML, VI-Depth released"), None)
+        for network, median, fastest, cpu in rows:
+            versus = ""
+            if released and network.startswith("SML"):
+                versus = f"{released[1] / median:>8.2f}x {median / released[1]:>10.2f}x {cpu / released[3]:>9.2f}x"
+            print(
+                f"{name:<12} {network:<26} {median:>10.2f} {fastest:>8.2f} {cpu:>8.2f} {1000.0 / median:>7.1f} "
+                f"{versus:>31}"
+            )
     print(f"load average at the end: {', '.join(f'{v:.1f}' for v in os.getloadavg())}")
     if not args.skip_training:
         print()

@@ -114,3 +114,47 @@ def test_eval_refuses_onnx_on_cuda():
     with pytest.raises(InputError, match="--runtime onnx runs on the CPU"):
         check_runtime("onnx", "cuda")
     assert check_runtime("onnx", "cpu") == "onnx" and check_runtime("torch", "cuda") == "torch"
+
+
+def test_export_graph_is_the_same_function_with_fewer_operations():
+    """training.onnx.export_graph: static "same" pads and the 1x1 projection before the upsampling give the
+    network's own outputs, and the exported graph holds no Pad and no 1x1 Conv after a Resize."""
+    import onnx
+    from timm.layers.conv2d_same import Conv2dSame
+    from torch import nn
+
+    from visynth.base.errors import InputError
+    from visynth.training.onnx import SML_NAMES, export_graph, onnx_bytes
+    from visynth.training.sml import FeatureFusionBlock, ScaleMapLearner
+
+    torch.manual_seed(0)
+    for kernel in (3, 5):  # TF "same" on an even input: 1 extra row/column at the end (k=3), 1 + 2 (k=5)
+        conv = Conv2dSame(4, 6, kernel, stride=2).eval()
+        static = export_graph(nn.Sequential(conv))[0]
+        x = torch.randn(1, 4, 16, 20)
+        with torch.no_grad():
+            assert torch.allclose(static(x), conv(x), atol=1e-6, rtol=0)
+        with pytest.raises(InputError, match="not divisible by its convolution's stride"):
+            static(torch.randn(1, 4, 15, 20))
+    block = FeatureFusionBlock(8, 4).eval()
+    nn.init.uniform_(block.out_conv.bias, 0.5, 1.0)  # a bias that matters: it must pass through the resize
+    moved = export_graph(nn.Sequential(block))[0]
+    x, skip = torch.randn(1, 8, 6, 10), torch.randn(1, 8, 6, 10)
+    with torch.no_grad():
+        assert torch.allclose(moved(x, skip), block(x, skip), atol=1e-5, rtol=0)
+
+    sml = ScaleMapLearner().eval()
+    graph = onnx.load_from_string(onnx_bytes(sml, (torch.zeros(1, 2, 64, 64), torch.ones(1, 1, 64, 64)), SML_NAMES))
+    ops = [node.op_type for node in graph.graph.node]
+    assert "Pad" not in ops and "BatchNormalization" not in ops and ops.count("Resize") == 5
+    weights = {w.name: tuple(w.dims) for w in graph.graph.initializer}
+    after_resize = [
+        n
+        for n in graph.graph.node
+        if n.op_type == "Conv" and n.input[0] in {r.output[0] for r in graph.graph.node if r.op_type == "Resize"}
+    ]
+    assert after_resize and all(weights[n.input[1]][2:] == (3, 3) for n in after_resize)
+    strided = [n for n in graph.graph.node if n.op_type == "Conv" and [2, 2] in [list(a.ints) for a in n.attribute]]
+    assert len(strided) == 5 and all(
+        list(a.ints) in ([0, 0, 1, 1], [1, 1, 2, 2]) for n in strided for a in n.attribute if a.name == "pads"
+    )

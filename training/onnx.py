@@ -3,9 +3,12 @@
 ``visynth export-model CKPT --out model.onnx`` writes the network with opset :data:`OPSET`, the batch, height
 and width dynamic (height and width multiples of 32, the encoder's stride), the checkpoint's settings in the
 model's metadata (``visynth.*`` keys), and checks ONNX Runtime against torch at a size other than the one it
-was traced at. The exporter is torch's TorchScript-based one (``torch.onnx.export(dynamo=False)``): the
-network is a plain feed-forward graph, its upsampling is by a fixed factor, and that exporter writes it in
-seconds, where the torch.export-based one took minutes on the 2-core CPUs here.
+was traced at. What is exported is the network rewritten for inference (:func:`export_graph`: BatchNorm
+folded, timm's dynamic "same" padding as static Conv pads, each decoder 1x1 projection before its upsampling),
+the same function with fewer operations; height and width must be multiples of 32. The exporter is torch's
+TorchScript-based one (``torch.onnx.export(dynamo=False)``): the network is a plain feed-forward graph, its
+upsampling is by a fixed factor, and that exporter writes it in seconds, where the torch.export-based one took
+minutes on the 2-core CPUs here.
 
 * SML: inputs ``inputs`` (B x C x H x W, the normalised stacked channels) and ``ga_inverse_depth``
   (B x 1 x H x W); outputs ``inverse_depth`` and ``scales`` (B x 1 x H x W), the clamp included.
@@ -52,8 +55,94 @@ def _dynamic_axes(names: tuple[tuple[str, ...], tuple[str, ...]], mono: bool) ->
     return axes
 
 
+def _same_pads(conv) -> list[int]:
+    """ONNX Conv ``pads`` (begins, then ends) of TensorFlow's "same" padding for an input divisible by the stride:
+    then the total, max((k - 1) * d + 1 - s, 0), no longer depends on the input's size (the smaller half first,
+    as timm's pad_same does)."""
+    totals = [max((k - 1) * d + 1 - s, 0) for k, s, d in zip(conv.kernel_size, conv.stride, conv.dilation)]
+    return [t // 2 for t in totals] + [t - t // 2 for t in totals]
+
+
+def _static_same_conv_class():
+    import torch
+    from timm.layers.conv2d_same import Conv2dSame
+    from torch.nn import functional as F
+
+    class SamePadConv(torch.autograd.Function):
+        """timm's dynamic "same" padding as ONNX Conv's own asymmetric ``pads``: the exported graph holds one Conv
+        where timm's pad_same writes a shape computation and a Pad (a copy of the feature map that ONNX Runtime
+        cannot fuse, and that takes its blocked-layout convolutions out of that layout and back)."""
+
+        @staticmethod
+        def forward(ctx, x, weight, bias, stride, pads, dilation, groups):
+            half = len(pads) // 2
+            torch_pads = [p for i in reversed(range(half)) for p in (pads[i], pads[half + i])]  # last dim first
+            return F.conv2d(F.pad(x, torch_pads), weight, bias, stride, 0, dilation, groups)
+
+        @staticmethod
+        def symbolic(g, x, weight, bias, stride, pads, dilation, groups):
+            args = (x, weight) if bias is None else (x, weight, bias)
+            return g.op(
+                "Conv", *args, strides_i=list(stride), pads_i=list(pads), dilations_i=list(dilation), group_i=groups
+            )
+
+    class StaticSameConv2d(Conv2dSame):
+        def forward(self, x):
+            if any(size % s for size, s in zip(x.shape[-2:], self.stride)):
+                raise InputError(
+                    f"exported network: a feature map of {tuple(x.shape[-2:])} is not divisible by its "
+                    f"convolution's stride {self.stride}; the input must be a multiple of 32"
+                )
+            return SamePadConv.apply(
+                x, self.weight, self.bias, self.stride, _same_pads(self), self.dilation, self.groups
+            )
+
+    return Conv2dSame, StaticSameConv2d
+
+
+def _project_first_fusion_class():
+    from torch.nn import functional as F
+
+    from visynth.training.sml import FeatureFusionBlock
+
+    class ProjectFirstFusionBlock(FeatureFusionBlock):
+        """The fusion block with its 1x1 out-conv before the x2 bilinear upsampling: the two commute exactly (both
+        linear; the interpolation weights sum to 1, so the bias passes through), and projecting first runs the
+        1x1 conv on a quarter of the pixels and resizes half the channels (out_features = features / 2)."""
+
+        def forward(self, x, skip=None):
+            if skip is not None:
+                x = x + self.resConfUnit1(skip)
+            x = self.out_conv(self.resConfUnit2(x))
+            return F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=True)
+
+    return FeatureFusionBlock, ProjectFirstFusionBlock
+
+
+def export_graph(network):
+    """The copy of ``network`` that is exported: the same function rewritten for inference, so that ONNX Runtime
+    runs fewer operations (export_model and OnnxSml check it against ``network`` itself):
+
+    * BatchNorm folded into the convolutions (training.inputs.fold_batch_norm);
+    * timm's dynamic "same" padding (its stride-2 convolutions) written as each Conv's static ``pads``, which holds
+      for inputs whose height and width are multiples of 32 (the network's stride; the sizes it runs at);
+    * each decoder fusion block's 1x1 projection moved before its x2 upsampling (they commute)."""
+    from visynth.training.inputs import fold_batch_norm
+
+    same, static_same = _static_same_conv_class()
+    fusion, project_first = _project_first_fusion_class()
+    graph = fold_batch_norm(network)
+    for module in graph.modules():
+        if type(module) is same:
+            module.__class__ = static_same
+        elif type(module) is fusion:
+            module.__class__ = project_first
+    return graph
+
+
 def onnx_bytes(network, example: tuple, names: tuple[tuple[str, ...], tuple[str, ...]], opset: int = OPSET) -> bytes:
-    """``network`` (eval mode) traced on ``example`` and written as an ONNX model, batch/height/width dynamic."""
+    """``network`` (eval mode) rewritten by :func:`export_graph`, traced on ``example`` and written as an ONNX
+    model, batch/height/width dynamic."""
     import warnings
 
     import torch
@@ -65,7 +154,7 @@ def onnx_bytes(network, example: tuple, names: tuple[tuple[str, ...], tuple[str,
         # The tracer warns about the shape checks it evaluates once; the sizes they guard stay multiples of 32.
         warnings.simplefilter("ignore")
         torch.onnx.export(
-            network,
+            export_graph(network.eval()),
             example,
             buffer,
             dynamo=False,
@@ -98,6 +187,7 @@ class OnnxSml:
     def __init__(self, model, opset: int = OPSET, threads: int | None = None):
         import torch
 
+        self.in_channels = model.in_channels
         example = (torch.zeros(1, model.in_channels, 64, 64), torch.ones(1, 1, 64, 64))
         self.model_bytes = onnx_bytes(model.eval(), example, SML_NAMES, opset)
         self.session = session(self.model_bytes, threads)
@@ -105,6 +195,9 @@ class OnnxSml:
     def __call__(self, x, ga_inv):
         import torch
 
+        from visynth.training.sml import check_input_size
+
+        check_input_size(x, self.in_channels, "SML input")  # multiples of 32: the exported graph's pads assume it
         feeds = {
             "inputs": np.ascontiguousarray(x.detach().cpu().float().contiguous().numpy()),
             "ga_inverse_depth": np.ascontiguousarray(ga_inv.detach().cpu().float().numpy()),
