@@ -163,7 +163,8 @@ def _register_eval_mono(sub) -> None:
         "--checkpoint",
         required=True,
         metavar="CKPT|visynth:CKPT|midas_small:WEIGHTS",
-        help="a `visynth train-mono` checkpoint, or MiDaS-small weights (midas_v21_small_256.pt)",
+        help="a `visynth train-mono` checkpoint (or the .onnx `visynth export-model` made of one: give --baseline "
+        "too), or MiDaS-small weights (midas_v21_small_256.pt)",
     )
     _add_dataset_argument(p)
     _add_split_argument(p)
@@ -178,6 +179,7 @@ def _register_eval_mono(sub) -> None:
     _add_max_frames_argument(p)
     p.add_argument("--figures", type=int, default=4, help="frames drawn in figures/mono.png (0: none)")
     p.add_argument("--device", default="cpu", help="cpu | cuda")
+    add_runtime_argument(p, "the network (a .onnx from `visynth export-model` always runs on onnx)")
     add_threads_argument(p)
     add_quiet_argument(p)
     _add_out_argument(p)

@@ -50,6 +50,12 @@ class MonoEvalConfig:
     max_frames: int | None = None
     figures: int = 4
     device: str = "cpu"
+    runtime: str = "torch"  # what runs the network: torch | onnx (training.onnx)
+
+    def __post_init__(self) -> None:
+        from visynth.training.onnx import check_runtime
+
+        check_runtime(self.runtime, self.device)
 
 
 def parse_network(text: str) -> tuple[str, Path]:
@@ -60,6 +66,12 @@ def parse_network(text: str) -> tuple[str, Path]:
     path = Path(value).expanduser()
     if not path.is_file():
         raise InputError(f"--checkpoint {text!r}: {path}: weights file not found")
+    if path.suffix == ".onnx":
+        if kind != "visynth":
+            raise InputError(f"--checkpoint {text!r}: an exported .onnx network is given as visynth:FILE.onnx")
+        from visynth.training.onnx import read_exported
+
+        read_exported(path, "mono")  # a foreign or an SML model fails here, before any work
     return kind, path.resolve()
 
 
@@ -134,6 +146,11 @@ def _figure(rows: list[dict], path: Path, title: str) -> Path:
 
 def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResult:
     kind, weights = parse_network(config.checkpoint)  # before the heavy imports: a mistyped path fails at once
+    if weights.suffix == ".onnx" and not config.baseline:
+        raise InputError(
+            f"--checkpoint {weights}: an exported network carries no trivial baseline; give --baseline CKPT (the "
+            "train-mono checkpoint it was exported from)"
+        )
     device = torch_device(config.device)
     out = claim_output(config.out, "--out")
     from tqdm import tqdm
@@ -154,7 +171,7 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
     baseline = read_baseline(baseline_file)
     if baseline is None:
         raise InputError(f"{baseline_file}: the checkpoint carries no mean inverse-depth image (not from train-mono)")
-    estimator = make_estimator(kind, weights=weights, device=device)
+    estimator = make_estimator(kind, weights=weights, device=device, runtime=config.runtime)
     groups = frame_groups(dataset.kind, dataset.path, config.split or default_split(dataset.kind, "test"))
     total = sum(g.length for g in groups)
     if config.max_frames is not None:

@@ -202,7 +202,7 @@ class EvalConfig:
     network_size: NetworkSize = NetworkSize()  # the SML's scale (default: the checkpoint's training scale)
     temporal: bool = False  # temporal metrics over consecutive frames (eval.temporal)
     temporal_ga: TemporalGA = TemporalGA()  # causal temporal GA (training.temporal); default per-frame GA
-    runtime: str = "torch"  # what runs the SML: torch | onnx (training.onnx)
+    runtime: str = "torch"  # what runs the SML and a learned --mono network: torch | onnx (training.onnx)
 
     def __post_init__(self) -> None:
         if self.checkpoint is not None and not Path(self.checkpoint).is_file():
@@ -373,7 +373,7 @@ def run_eval(config: EvalConfig, progress: bool = True, desc: str | None = None)
             network_size=config.network_size,
             runtime=config.runtime,
         )
-    estimator = mono.build(device)
+    estimator = mono.build(device, config.runtime)
     depth_model = paper_depth_model(estimator, depth_model)
     temporal = None
     if config.temporal:

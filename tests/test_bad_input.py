@@ -78,6 +78,8 @@ def inputs(tmp_path_factory) -> dict[str, Path]:
         "imu_missing": root / "imu_missing.yaml",
         "imu_negative": root / "imu_negative.yaml",
         "nan_npy": root / "nan_sparse.npy",
+        "foreign_onnx": root / "foreign.onnx",
+        "garbage_onnx": root / "garbage.onnx",
     }
     paths["mono_cfg"] = Path(__file__).parents[1] / "training" / "configs" / "mono_cpu.yaml"
     paths["file"].write_text("x\n")
@@ -85,6 +87,8 @@ def inputs(tmp_path_factory) -> dict[str, Path]:
     paths["empty"].write_text("# nothing set\n")
     paths["notyaml"].write_text("a: [1, 2\n")
     paths["hello"].write_text("hello world\n")
+    paths["garbage_onnx"].write_text("hello world\n")
+    _write_foreign_onnx(paths["foreign_onnx"])
     kalibr = yaml.safe_load((Path(__file__).parents[1] / "imu_synth" / "presets" / "d435i.yaml").read_text())
     paths["imu_missing"].write_text(yaml.safe_dump({k: v for k, v in kalibr.items() if k != "gyroscope_random_walk"}))
     paths["imu_negative"].write_text(yaml.safe_dump({**kalibr, "accelerometer_noise_density": -1.0e-3}))
@@ -284,6 +288,27 @@ CASES = [
     ("view-out-not-rrd", ["view", "{seq}", "--out", "{ws}/v.txt"], ".rrd"),
     ("view-out-folder", ["view", "{seq}", "--out", "{dir}"], "is a folder"),
     ("view-no-out", ["view", "{seq}"], "--out FILE.rrd"),
+    # ONNX: a .onnx that is not visynth's, where a network or a checkpoint is expected
+    ("eval-mono-onnx-foreign", ["eval-mono", "--checkpoint", "{foreign_onnx}", *ON_SEQ, "--out", "{ws}/e"], "foreign"),
+    ("eval-mono-onnx-garbage", ["eval-mono", "--checkpoint", "{garbage_onnx}", *ON_SEQ, "--out", "{ws}/e"], "garbage"),
+    ("eval-mono-onnx-missing", ["eval-mono", "--checkpoint", "{ws}/m.onnx", *ON_SEQ, "--out", "{ws}/e"], "m.onnx"),
+    (
+        "eval-mono-runtime-unknown",
+        ["eval-mono", "--checkpoint", "{hello}", *ON_SEQ, "--runtime", "tensorrt", "--out", "{ws}/e"],
+        "tensorrt",
+    ),
+    (
+        "eval-mono-visynth-onnx-foreign",
+        ["eval", "--checkpoint", "none", *ON_SEQ, "--mono", "visynth:{foreign_onnx}", "--runtime", "onnx"]
+        + ["--out", "{ws}/e"],
+        "foreign.onnx",
+    ),
+    (
+        "infer-checkpoint-onnx",
+        ["infer", "--checkpoint", "{foreign_onnx}", *INFER_IN, "--runtime", "onnx", "--out", "{ws}/i"],
+        "foreign.onnx",
+    ),
+    ("export-model-onnx", ["export-model", "{foreign_onnx}", "--out", "{ws}/m.onnx"], "foreign.onnx"),
     # export-model
     ("export-model-missing", ["export-model", "{ws}/none.ckpt", "--out", "{ws}/m.onnx"], "none.ckpt"),
     ("export-model-not-a-checkpoint", ["export-model", "{hello}", "--out", "{ws}/m.onnx"], "hello.ckpt"),
@@ -416,6 +441,18 @@ CASES = [
     ("demo-out-is-a-file", ["demo", "--out", "{file}", "--profile", "tiny"], "file.txt"),
     ("demo-quick-and-profile", ["demo", "--quick", "--profile", "full", "--out", "{ws}/demo"], "--profile"),
 ]
+
+
+def _write_foreign_onnx(path: Path) -> None:
+    """A valid ONNX model (one Identity) that is not visynth's: no visynth.* metadata."""
+    import onnx
+    from onnx import TensorProto, helper
+
+    tensor = [helper.make_tensor_value_info(n, TensorProto.FLOAT, [1, 3, 32, 32]) for n in ("image", "inverse_depth")]
+    graph = helper.make_graph(
+        [helper.make_node("Identity", ["image"], ["inverse_depth"])], "foreign", [tensor[0]], [tensor[1]]
+    )
+    onnx.save(helper.make_model(graph), str(path))
 
 
 def _fill(args, inputs: dict[str, Path], ws: Path) -> list[str]:

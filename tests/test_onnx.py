@@ -42,20 +42,25 @@ def test_export_model_writes_a_dynamic_sml_that_matches_torch(tmp_path, capsys):
         assert not np.allclose(got[1], 1.0)  # random weights: a real scale map, not the identity
 
 
-def test_export_model_takes_a_train_mono_checkpoint(tmp_path, capsys):
+def mono_checkpoint(path: Path, **mono) -> tuple[Path, torch.nn.Module]:
+    """A `visynth train-mono` checkpoint of a random MidasNet_small (the layout train-mono writes)."""
     from visynth.training.mono.network import MidasNetConfig, MidasSmall
 
     torch.manual_seed(0)
     config = MidasNetConfig()
     network = MidasSmall(config).eval()
-    path = tmp_path / "mono.ckpt"
     torch.save(
         {
             "state_dict": {f"model.{k}": v for k, v in network.state_dict().items()},
-            "hyper_parameters": {"mono": {"network": config.to_dict()}},
+            "hyper_parameters": {"mono": {"network": config.to_dict(), **mono}},
         },
         path,
     )
+    return path, network
+
+
+def test_export_model_takes_a_train_mono_checkpoint(tmp_path, capsys):
+    path, network = mono_checkpoint(tmp_path / "mono.ckpt")
     r = run_in_process(capsys, "export-model", path, "--out", tmp_path / "mono.onnx")
     assert r.returncode == 0, r.stderr
     assert read_metadata(tmp_path / "mono.onnx")["kind"] == "mono"
@@ -84,6 +89,30 @@ def test_infer_with_onnx_runtime_gives_torchs_depth(frame, tmp_path, capsys):  #
         assert result["network"]["runtime"] == runtime
     assert max_relative_error(depths["onnx"], depths["torch"]) < PARITY_RTOL
     assert "ONNX Runtime" in r.stdout
+
+
+def test_infer_runs_a_learned_mono_network_on_onnx_runtime_too(frame, tmp_path, capsys):  # noqa: F811
+    """--runtime onnx in `visynth infer` runs the SML and a visynth:CKPT mono network on ONNX Runtime, and the
+    metric depth is torch's."""
+    import json
+
+    ckpt = checkpoint(tmp_path / "sml.ckpt")
+    mono, _ = mono_checkpoint(tmp_path / "mono.ckpt", input_bound=64)
+    root = frame["root"]
+    depths, labels = {}, {}
+    for runtime in ("torch", "onnx"):
+        out = tmp_path / runtime
+        args = ["infer", "--checkpoint", ckpt, "--image", root / "frame.png", "--sparse", root / "sparse.png"]
+        args += ["--mono", f"visynth:{mono}", "--runtime", runtime, "--threads", "1", "--out", out]
+        r = run_in_process(capsys, *args)
+        assert r.returncode == 0, r.stderr
+        depths[runtime] = np.load(out / "frame_depth.npy")
+        labels[runtime] = json.loads((out / "frame_result.json").read_text())["mono"]
+    assert "ONNX Runtime" in labels["onnx"] and "ONNX Runtime" not in labels["torch"]
+    # The mono map passes through GA (a least-squares fit) and the SML: 1e-4 of the mono network's peak stays
+    # well under 1e-3 of the metric depth.
+    assert max_relative_error(depths["onnx"], depths["torch"]) < 1e-3
+    assert np.ptp(depths["torch"]) > 0
 
 
 def test_bad_input_ends_in_one_message_and_status_2(frame, tmp_path, capsys):  # noqa: F811

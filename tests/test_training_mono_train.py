@@ -505,3 +505,65 @@ def test_bad_input_ends_in_one_message_and_exit_status_2(trained, tmp_path, caps
         (tmp_path / "bad.yaml").write_text(yaml.safe_dump(config))
         result = run_here("train-mono", "--config", str(tmp_path / "bad.yaml"))
         assert result.returncode == 2 and message in result.stderr, result.stderr[-500:]
+
+
+def test_a_trained_mono_network_on_onnx_runtime_gives_torchs_depth(trained, tmp_path, capsys):
+    """`visynth export-model` takes the train-mono checkpoint; `--runtime onnx` (exported in memory) and the
+    exported .onnx (visynth:FILE.onnx) give the torch network's inverse depth to 1e-4 relative, and eval-mono's
+    scores on all three runtimes agree."""
+    from visynth.eval.mono import MonoEvalConfig, run_mono_eval
+    from visynth.training.mono.spec import MonoChoice
+    from visynth.training.onnx import PARITY_RTOL, max_relative_error, read_metadata
+
+    tmp, _ = trained
+    last = tmp / "run" / "checkpoints" / "last.ckpt"
+    r = run_in_process(capsys, "export-model", last, "--out", tmp_path / "mono.onnx", "--threads", "1")
+    assert r.returncode == 0, r.stderr
+    meta = read_metadata(tmp_path / "mono.onnx")
+    assert meta["kind"] == "mono" and meta["mono"]["network"]["encoder"] == "mobilenetv3_small_100"
+    rgb = np.random.default_rng(3).integers(0, 256, (48, 80, 3), dtype=np.uint8)
+    estimators = {
+        runtime: MonoChoice.parse(f"visynth:{path}").build("cpu", runtime)
+        for runtime, path in (("torch", last), ("onnx", last), ("file", tmp_path / "mono.onnx"))
+    }
+    assert "ONNX Runtime" in estimators["onnx"].label and "ONNX Runtime" not in estimators["torch"].label
+    predictions = {k: e.predict(rgb) for k, e in estimators.items()}
+    assert predictions["torch"].shape == (48, 80) and np.ptp(predictions["torch"]) > 0
+    for runtime in ("onnx", "file"):
+        assert max_relative_error(predictions[runtime], predictions["torch"], peak=True) < PARITY_RTOL
+
+    frames = write_tartanair(tmp_path / "frames", 2, 4)
+    scores = {}
+    for runtime, checkpoint, baseline in (("torch", last, None), ("onnx", last, None), ("onnx", "mono.onnx", last)):
+        checkpoint = tmp_path / checkpoint if checkpoint == "mono.onnx" else checkpoint
+        config = MonoEvalConfig(
+            checkpoint=str(checkpoint),
+            dataset=f"tartanair:{frames}",
+            out=tmp_path / f"eval_{runtime}_{Path(checkpoint).suffix[1:]}",
+            baseline=None if baseline is None else str(baseline),
+            figures=0,
+            runtime=runtime,
+        )
+        scores[(runtime, Path(checkpoint).suffix)] = [f["absrel"] for f in run_mono_eval(config, False).per_frame]
+    want = scores[("torch", ".ckpt")]
+    assert len(want) == 2 and all(v > 0 for v in want)
+    for got in scores.values():
+        assert got == pytest.approx(want, rel=PARITY_RTOL)
+
+
+def test_eval_mono_takes_runtime_and_refuses_what_it_cannot_run(trained, tmp_path, capsys):
+    tmp, _ = trained
+    last = tmp / "run" / "checkpoints" / "last.ckpt"
+    frames = write_tartanair(tmp_path / "frames", 1, 5)
+    base = ["eval-mono", "--dataset", f"tartanair:{frames}", "--figures", "0", "--quiet", "--threads", "1"]
+    r = run_in_process(capsys, *base, "--checkpoint", last, "--runtime", "onnx", "--out", tmp_path / "e")
+    assert r.returncode == 0, r.stderr
+    assert "ONNX Runtime" in (tmp_path / "e" / "results.md").read_text()
+    for args, words in (
+        (["--checkpoint", last, "--runtime", "tensorrt"], "--runtime 'tensorrt' is unknown"),
+        (["--checkpoint", last, "--runtime", "onnx", "--device", "cuda"], "--runtime onnx runs on the CPU"),
+        (["--checkpoint", tmp_path / "missing.onnx"], "missing.onnx: weights file not found"),
+    ):
+        r = run_in_process(capsys, *base, *args, "--out", tmp_path / "refused")
+        assert r.returncode == 2 and words in r.stderr and r.stderr.count("\n") == 1, (args, r.stderr)
+    assert not (tmp_path / "refused").exists()

@@ -30,12 +30,12 @@ def add_network_size_argument(p: argparse.ArgumentParser) -> None:
     )
 
 
-def add_runtime_argument(p: argparse.ArgumentParser) -> None:
-    """``--runtime`` (training.onnx.RUNTIMES), for every command that runs a trained SML."""
+def add_runtime_argument(p: argparse.ArgumentParser, what: str = "the SML and a learned --mono network") -> None:
+    """``--runtime`` (training.onnx.RUNTIMES), for every command that runs a trained SML or monocular network."""
     p.add_argument(
         "--runtime",
         default="torch",
-        help="what runs the SML: torch (default) | onnx (ONNX Runtime on the CPU, the network exported as "
+        help=f"what runs {what}: torch (default) | onnx (ONNX Runtime on the CPU, the network exported as "
         "`visynth export-model` does)",
     )
 

@@ -325,7 +325,7 @@ def infer(
         valid = depth_range(predictor.trained_with["valid_range"], f"{checkpoint}: hyper_parameters.data.valid_range")
     else:
         valid = _default_valid_range((prediction.min_depth, prediction.max_depth))
-    estimator = choice.build(device)
+    estimator = choice.build(device, runtime)
     extra = {}
     if getattr(estimator, "wants_view", False):
         view = frame_view(image)

@@ -206,6 +206,65 @@ class OnnxSml:
         return torch.from_numpy(inverse), torch.from_numpy(scales)
 
 
+class OnnxMono:
+    """A monocular network (`visynth train-mono`'s, or MiDaS small) run by ONNX Runtime, called like the torch
+    one: ``image`` (B x 3 x H x W, torch) -> relative inverse depth (B x H x W, torch); so that
+    training.mono.network.predict_inverse_depth runs either. Built from the torch ``network`` (exported in
+    memory, as `visynth export-model` does) or, with :meth:`from_file`, from an exported ``.onnx``."""
+
+    def __init__(self, network=None, opset: int = OPSET, threads: int | None = None, *, model_bytes=None):
+        import torch
+
+        if model_bytes is None:
+            model_bytes = onnx_bytes(network.eval(), (torch.zeros(1, 3, 64, 64),), MONO_NAMES, opset)
+        self.model_bytes = model_bytes
+        self.session = session(model_bytes, threads)
+
+    @classmethod
+    def from_file(cls, path: str | Path, threads: int | None = None) -> tuple["OnnxMono", dict]:
+        """(the network, its ``visynth.*`` metadata) of a mono model `visynth export-model` wrote."""
+        path = Path(path)
+        read_exported(path, "mono")
+        return cls(model_bytes=path.read_bytes(), threads=threads), read_metadata(path)
+
+    def __call__(self, x):
+        import torch
+
+        from visynth.training.sml import check_input_size
+
+        check_input_size(x, 3, "mono network input")
+        (inverse,) = self.session.run(
+            list(MONO_NAMES[1]), {"image": np.ascontiguousarray(x.detach().cpu().float().numpy())}
+        )
+        return torch.from_numpy(inverse)
+
+
+def read_exported(path: str | Path, kind: str) -> dict:
+    """The metadata of ``path``, checked to be a ``kind`` ("sml" | "mono") model `visynth export-model` wrote, with
+    that kind's input and output names; else InputError naming the file and what is wrong."""
+    import onnx
+
+    path = Path(path)
+    what = f"an ONNX {'SML' if kind == 'sml' else 'mono network'} that `visynth export-model` wrote"
+    if path.is_dir() or not path.is_file():
+        raise InputError(f"{path}: {'is a folder' if path.is_dir() else 'file not found'} (expected {what})")
+    try:
+        proto = onnx.load(str(path), load_external_data=False)
+    except Exception as error:  # protobuf raises its own DecodeError, and others, on foreign bytes
+        raise InputError(f"{path}: not an ONNX model ({type(error).__name__}); expected {what}") from None
+    meta = read_metadata(proto)
+    names = SML_NAMES if kind == "sml" else MONO_NAMES
+    got = (tuple(i.name for i in proto.graph.input), tuple(o.name for o in proto.graph.output))
+    if "kind" not in meta:
+        raise InputError(f"{path}: an ONNX model without visynth's metadata (visynth.kind); expected {what}")
+    if meta["kind"] != kind or got != names:
+        raise InputError(
+            f"{path}: a visynth {meta['kind']!r} model with inputs {list(got[0])} and outputs {list(got[1])}; "
+            f"expected {what} (inputs {list(names[0])}, outputs {list(names[1])})"
+        )
+    return meta
+
+
 def max_relative_error(got: np.ndarray, want: np.ndarray, peak: bool = False) -> float:
     """max |got - want| / max(|want|, 1e-6), elementwise; with ``peak``, max |got - want| / max |want| (for the
     mono network, whose ReLU output is exactly 0 over most of a random network's map, where an elementwise
@@ -285,11 +344,11 @@ def export_model(checkpoint: str | Path, out: str | Path, opset: int = OPSET, ch
     return ExportedModel(out, kind, opset, names[0], (h, w), error)
 
 
-def read_metadata(path: str | Path) -> dict:
-    """The ``visynth.*`` metadata of an exported model (JSON values decoded)."""
+def read_metadata(path) -> dict:
+    """The ``visynth.*`` metadata of an exported model, a path or a loaded ModelProto (JSON values decoded)."""
     import onnx
 
-    proto = onnx.load(str(path), load_external_data=False)
+    proto = path if isinstance(path, onnx.ModelProto) else onnx.load(str(path), load_external_data=False)
     out = {}
     for entry in proto.metadata_props:
         if entry.key.startswith("visynth."):

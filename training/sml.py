@@ -480,6 +480,11 @@ def read_checkpoint(path: str | Path, *, trusted: bool = False) -> dict:
         raise InputError(f"{path}: is a folder; expected a checkpoint file")
     if not path.is_file():
         raise InputError(f"{path}: checkpoint not found")
+    if path.suffix == ".onnx":  # `visynth export-model`'s output, or another ONNX file: torch.load reads neither
+        raise InputError(
+            f"{path}: an ONNX model, not a checkpoint; give the .ckpt (--runtime onnx runs it on ONNX Runtime; "
+            "an exported mono network is --mono visynth:FILE.onnx)"
+        )
     try:
         if trusted:
             checkpoint = torch.load(path, map_location="cpu", weights_only=False)

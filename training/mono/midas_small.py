@@ -15,13 +15,15 @@ from visynth.training.mono.network import MIDAS_SMALL_SIZE, predict_inverse_dept
 class MidasSmallEstimator(MonoEstimator):
     """MiDaS v2.1 small (the official file, or a train-mono checkpoint of the official architecture)."""
 
-    def __init__(self, weights: str | Path, device: str = "cpu") -> None:
+    def __init__(self, weights: str | Path, device: str = "cpu", runtime: str = "torch") -> None:
+        from visynth.training.onnx import OnnxMono, check_runtime
+
+        self.runtime = check_runtime(runtime, device)
         network, trained_here = load_midas_small_and_origin(weights)
-        self.network = network.to(device)
-        self.device = device
-        self.label = f"midas_small ({Path(weights).name}" + (
-            ", trained by visynth train-mono)" if trained_here else ")"
-        )
+        self.network = OnnxMono(network) if runtime == "onnx" else network.to(device)
+        self.device = "cpu" if runtime == "onnx" else device
+        self.label = f"midas_small ({Path(weights).name}" + (", trained by visynth train-mono" if trained_here else "")
+        self.label += "; ONNX Runtime)" if runtime == "onnx" else ")"
         # The paper's MiDaS-small rows are the released weights' baseline, not that of a network trained here.
         self.paper_model = None if trained_here else "MiDaS-small"
 

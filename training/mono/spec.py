@@ -31,6 +31,7 @@ class MonoKind:
     path: bool = True  # VALUE names a file or folder: it must exist, and is stored absolute
     required: bool = True  # simulated's seed may be left out
     on_device: bool = False  # a network: it runs on the device the SML runs on
+    runtimes: bool = False  # a network visynth builds: --runtime onnx runs it on ONNX Runtime (training.onnx)
 
     def estimator_class(self) -> type[MonoEstimator]:
         module, _, name = self.estimator.partition(":")
@@ -45,10 +46,18 @@ ESTIMATORS: Registry[MonoKind] = Registry(
             f"{_PACKAGE}.simulated:SimulatedEstimator", "seed", "an integer seed", path=False, required=False
         ),
         "midas_small": MonoKind(
-            f"{_PACKAGE}.midas_small:MidasSmallEstimator", "weights", "a midas_v21_small_256.pt file", on_device=True
+            f"{_PACKAGE}.midas_small:MidasSmallEstimator",
+            "weights",
+            "a midas_v21_small_256.pt file",
+            on_device=True,
+            runtimes=True,
         ),
         "visynth": MonoKind(
-            f"{_PACKAGE}.trained:VisynthMonoEstimator", "weights", "a `visynth train-mono` checkpoint", on_device=True
+            f"{_PACKAGE}.trained:VisynthMonoEstimator",
+            "weights",
+            "a `visynth train-mono` checkpoint (or the .onnx `visynth export-model` made of one)",
+            on_device=True,
+            runtimes=True,
         ),
         "precomputed": MonoKind(f"{_PACKAGE}.precomputed:PrecomputedEstimator", "folder", "a folder of depth maps"),
         "hf": MonoKind(f"{_PACKAGE}.hf:HFEstimator", "folder", "a Hugging Face model folder", on_device=True),
@@ -150,9 +159,16 @@ class MonoChoice:
             options.setdefault("seed", seed)
         return MonoChoice(self.name, options)
 
-    def build(self, device: str | None = None) -> MonoEstimator:
+    def build(self, device: str | None = None, runtime: str | None = None) -> MonoEstimator:
+        """The estimator; ``runtime`` (training.onnx.RUNTIMES) is what runs a network visynth builds (midas_small,
+        visynth): ONNX Runtime on the CPU for "onnx"; the others (the stand-in, precomputed maps, a Hugging Face
+        model) are not affected."""
         options = dict(self.options)
         kind = ESTIMATORS.get(self.name)
+        if runtime is not None and kind.runtimes:
+            options.setdefault("runtime", runtime)
+            if runtime == "onnx":
+                device = "cpu"  # ONNX Runtime's CPU provider
         if device is not None and kind.on_device:
             options.setdefault("device", device)
         return make_estimator(self.name, **options)
