@@ -452,7 +452,7 @@ def _write_foreign_onnx(path: Path) -> None:
     graph = helper.make_graph(
         [helper.make_node("Identity", ["image"], ["inverse_depth"])], "foreign", [tensor[0]], [tensor[1]]
     )
-    onnx.save(helper.make_model(graph), str(path))
+    onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)]), str(path))
 
 
 def _fill(args, inputs: dict[str, Path], ws: Path) -> list[str]:

@@ -12,7 +12,7 @@ import torch
 from helpers import run_cli, run_in_process
 from test_training_infer import checkpoint, frame  # noqa: F401  (the fixture)
 
-from visynth.training.onnx import PARITY_RTOL, max_relative_error, read_metadata, session
+from visynth.training.onnx import OPSET, PARITY_RTOL, max_relative_error, read_metadata, session
 
 
 def test_export_model_writes_a_dynamic_sml_that_matches_torch(tmp_path, capsys):
@@ -187,3 +187,21 @@ def test_export_graph_is_the_same_function_with_fewer_operations():
     assert len(strided) == 5 and all(
         list(a.ints) in ([0, 0, 1, 1], [1, 1, 2, 2]) for n in strided for a in n.attribute if a.name == "pads"
     )
+
+
+def test_onnx_runtime_waits_passively_when_torch_does(monkeypatch, tmp_path):
+    import onnx
+    from onnx import TensorProto, helper
+
+    value = [helper.make_tensor_value_info(n, TensorProto.FLOAT, [1]) for n in ("a", "b")]
+    graph = helper.make_graph([helper.make_node("Identity", ["a"], ["b"])], "g", [value[0]], [value[1]])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)])
+    onnx.save(model, str(tmp_path / "m.onnx"))
+    monkeypatch.setenv("OMP_WAIT_POLICY", "PASSIVE")
+    options = session(tmp_path / "m.onnx", threads=2).get_session_options()
+    assert options.get_session_config_entry("session.intra_op.allow_spinning") == "0"
+    assert options.intra_op_num_threads == 2 and options.inter_op_num_threads == 1
+    monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")
+    options = session(tmp_path / "m.onnx", threads=1).get_session_options()
+    with pytest.raises(Exception):  # not set: ONNX Runtime's own default (spinning)
+        options.get_session_config_entry("session.intra_op.allow_spinning")

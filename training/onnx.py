@@ -167,7 +167,12 @@ def onnx_bytes(network, example: tuple, names: tuple[tuple[str, ...], tuple[str,
 
 
 def session(model: bytes | str | Path, threads: int | None = None):
-    """An ONNX Runtime CPU session with ``threads`` intra-op threads (default: torch's count) and one inter-op."""
+    """An ONNX Runtime CPU session with ``threads`` intra-op threads (default: torch's count, base.threads), one
+    inter-op, sequential execution, every graph optimisation (ORT_ENABLE_ALL: its blocked NCHWc layout for the
+    convolutions), and torch's wait policy: with ``OMP_WAIT_POLICY=PASSIVE`` (base.threads' default) idle pool
+    threads sleep instead of spinning, which on a loaded machine takes the cores the working thread needs."""
+    import os
+
     import onnxruntime as ort
     import torch
 
@@ -176,6 +181,8 @@ def session(model: bytes | str | Path, threads: int | None = None):
     options.inter_op_num_threads = 1
     options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    if os.environ.get("OMP_WAIT_POLICY", "").upper() == "PASSIVE":
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     source = model if isinstance(model, bytes) else str(model)
     return ort.InferenceSession(source, options, providers=["CPUExecutionProvider"])
 
