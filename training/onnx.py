@@ -123,11 +123,11 @@ def export_graph(network):
     """The copy of ``network`` that is exported: the same function rewritten for inference, so that ONNX Runtime
     runs fewer operations (export_model and OnnxSml check it against ``network`` itself):
 
-    * BatchNorm folded into the convolutions (training.inputs.fold_batch_norm);
+    * BatchNorm folded into the convolutions (training.sml.fold_batch_norm);
     * timm's dynamic "same" padding (its stride-2 convolutions) written as each Conv's static ``pads``, which holds
       for inputs whose height and width are multiples of 32 (the network's stride; the sizes it runs at);
     * each decoder fusion block's 1x1 projection moved before its x2 upsampling (they commute)."""
-    from visynth.training.inputs import fold_batch_norm
+    from visynth.training.sml import fold_batch_norm
 
     same, static_same = _static_same_conv_class()
     fusion, project_first = _project_first_fusion_class()
