@@ -1,13 +1,15 @@
 """SML inference time at 384x288 (batch 1, after warm-up): VI-Depth's released forward (the baseline), our network
-as built, our prediction path's network (training.inputs.inference_network: BatchNorm folded, channels-last) and
-the same network on ONNX Runtime (training.onnx.OnnxSml, what `--runtime onnx` runs; CPU only); beside MiDaS
-small (the mono network) at the same size; then the training data path: cached-frame DataLoader throughput beside
-the training step it feeds.
+as built, our prediction path's network (training.inputs.inference_network: BatchNorm folded, channels-last), the
+same network on ONNX Runtime (training.onnx.OnnxSml, what `--runtime onnx` runs; CPU only), beside it the plain
+export without training.onnx.export_graph's rewrite, and OpenVINO on the same ONNX model (when openvino is
+installed); beside MiDaS small (the mono network) at the same size; then the training data path: cached-frame
+DataLoader throughput beside the training step it feeds.
 
     .venv/bin/python bench/sml.py [--repeats 20] [--warmup 5] [--threads N] [--skip-training]
 
-Threads: ``--threads`` or base.threads' default (the CPUs this process may use), for torch and ONNX Runtime
-alike. The last column is each SML's time over the released code's (the issue's goal for ONNX Runtime: <= 0.5x).
+Threads: ``--threads`` or base.threads' default (the CPUs this process may use), for torch, ONNX Runtime and
+OpenVINO alike. The ratio columns are each SML's median wall-clock time, and median CPU time, over the released
+code's (the issue's goal for ONNX Runtime: <= 0.5x); on a shared machine the CPU time is the steadier figure.
 
 The baseline re-implements VI-Depth's ``MidasNet_small_videpth`` forward as released (modules/midas): the encoder
 from gen-efficientnet (``geffnet``, ``exportable=True``, which is what its torch.hub call builds), the MiDaS
@@ -254,6 +256,8 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
 
         onnx_sml = OnnxSml(sml)
         runs["SML, ONNX Runtime"] = call(onnx_sml, x, ga_inv)
+        # The same network exported as it is (no training.onnx.export_graph rewrite): what the rewrite saves.
+        runs["SML, ONNX, plain export"] = call(OnnxSml(sml, rewrite=False), x, ga_inv)
         openvino = openvino_sml(onnx_sml.model_bytes)
         if openvino is not None:
             runs["SML, OpenVINO"] = call(openvino, x, ga_inv)
@@ -264,7 +268,7 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
             ref, fast_out = runs["SML, VI-Depth released"](), runs["SML, prediction path"]()
             ours_out = runs["SML, ours as built"]()
             compared = [("ours as built", ours_out), ("prediction path", fast_out)]
-            for runtime in ("ONNX Runtime", "OpenVINO"):
+            for runtime in ("ONNX Runtime", "ONNX, plain export", "OpenVINO"):
                 if f"SML, {runtime}" in runs:
                     compared.append((runtime, runs[f"SML, {runtime}"]()))
             for name, out in compared:

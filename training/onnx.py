@@ -140,9 +140,11 @@ def export_graph(network):
     return graph
 
 
-def onnx_bytes(network, example: tuple, names: tuple[tuple[str, ...], tuple[str, ...]], opset: int = OPSET) -> bytes:
-    """``network`` (eval mode) rewritten by :func:`export_graph`, traced on ``example`` and written as an ONNX
-    model, batch/height/width dynamic."""
+def onnx_bytes(
+    network, example: tuple, names: tuple[tuple[str, ...], tuple[str, ...]], opset: int = OPSET, rewrite: bool = True
+) -> bytes:
+    """``network`` (eval mode) rewritten by :func:`export_graph` (``rewrite``; False: as it is, which bench/sml.py
+    times beside it), traced on ``example`` and written as an ONNX model, batch/height/width dynamic."""
     import warnings
 
     import torch
@@ -154,7 +156,7 @@ def onnx_bytes(network, example: tuple, names: tuple[tuple[str, ...], tuple[str,
         # The tracer warns about the shape checks it evaluates once; the sizes they guard stay multiples of 32.
         warnings.simplefilter("ignore")
         torch.onnx.export(
-            export_graph(network.eval()),
+            export_graph(network.eval()) if rewrite else network.eval(),
             example,
             buffer,
             dynamo=False,
@@ -191,12 +193,12 @@ class OnnxSml:
     """An SML network run by ONNX Runtime, called like the torch one: ``(x, ga_inv) -> (inverse, scales)``,
     torch tensors in and out (so training.inputs.SmlPredictor runs either)."""
 
-    def __init__(self, model, opset: int = OPSET, threads: int | None = None):
+    def __init__(self, model, opset: int = OPSET, threads: int | None = None, rewrite: bool = True):
         import torch
 
         self.in_channels = model.in_channels
         example = (torch.zeros(1, model.in_channels, 64, 64), torch.ones(1, 1, 64, 64))
-        self.model_bytes = onnx_bytes(model.eval(), example, SML_NAMES, opset)
+        self.model_bytes = onnx_bytes(model.eval(), example, SML_NAMES, opset, rewrite)
         self.session = session(self.model_bytes, threads)
 
     def __call__(self, x, ga_inv):
