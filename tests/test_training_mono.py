@@ -78,6 +78,12 @@ def test_midas_small_loads_strictly_and_predicts(midas_file, tmp_path):
     # A MiDaS training checkpoint wraps the weights as {"model": ..., "optimizer": ...}.
     torch.save({"model": network.state_dict(), "optimizer": {}}, tmp_path / "train.pt")
     assert np.array_equal(make_estimator("midas_small", weights=tmp_path / "train.pt").predict(rgb), out)
+    # --runtime onnx: the same network on ONNX Runtime (training.onnx.OnnxMono), torch's map to 1e-4 of its peak.
+    from visynth.training.onnx import PARITY_RTOL, max_relative_error
+
+    on_onnx = make_estimator("midas_small", weights=path, runtime="onnx")
+    assert "ONNX Runtime" in on_onnx.label
+    assert max_relative_error(on_onnx.predict(rgb), out, peak=True) < PARITY_RTOL
 
 
 def test_midas_small_rejects_foreign_keys(midas_file, tmp_path):
