@@ -146,8 +146,9 @@ def test_eval_refuses_onnx_on_cuda():
 
 
 def test_export_graph_is_the_same_function_with_fewer_operations():
-    """training.onnx.export_graph: static "same" pads and the 1x1 projection before the upsampling give the
-    network's own outputs, and the exported graph holds no Pad and no 1x1 Conv after a Resize."""
+    """training.onnx.export_graph: static "same" pads, the 1x1 projection before the upsampling and folded into
+    the 3x3 before it give the network's own outputs; the exported graph holds no Pad, no 1x1 Conv after a
+    Resize, and the folded 3x3 convolutions."""
     import onnx
     from timm.layers.conv2d_same import Conv2dSame
     from torch import nn
@@ -171,6 +172,7 @@ def test_export_graph_is_the_same_function_with_fewer_operations():
     x, skip = torch.randn(1, 8, 6, 10), torch.randn(1, 8, 6, 10)
     with torch.no_grad():
         assert torch.allclose(moved(x, skip), block(x, skip), atol=1e-5, rtol=0)
+    assert moved.merged_conv2.weight.shape == (4, 8, 3, 3)  # the 1x1 folded into the 3x3 before it
 
     sml = ScaleMapLearner().eval()
     graph = onnx.load_from_string(onnx_bytes(sml, (torch.zeros(1, 2, 64, 64), torch.ones(1, 1, 64, 64)), SML_NAMES))
@@ -183,6 +185,9 @@ def test_export_graph_is_the_same_function_with_fewer_operations():
         if n.op_type == "Conv" and n.input[0] in {r.output[0] for r in graph.graph.node if r.op_type == "Resize"}
     ]
     assert after_resize and all(weights[n.input[1]][2:] == (3, 3) for n in after_resize)
+    shapes = [weights[n.input[1]] for n in graph.graph.node if n.op_type == "Conv"]
+    for narrowing in ((256, 512, 3, 3), (128, 256, 3, 3), (64, 128, 3, 3)):  # refinenet4/3/2's folded 3x3
+        assert shapes.count(narrowing) == 1
     strided = [n for n in graph.graph.node if n.op_type == "Conv" and [2, 2] in [list(a.ints) for a in n.attribute]]
     assert len(strided) == 5 and all(
         list(a.ints) in ([0, 0, 1, 1], [1, 1, 2, 2]) for n in strided for a in n.attribute if a.name == "pads"

@@ -101,6 +101,8 @@ def _static_same_conv_class():
 
 
 def _project_first_fusion_class():
+    import torch
+    from torch import nn
     from torch.nn import functional as F
 
     from visynth.training.sml import FeatureFusionBlock
@@ -108,12 +110,34 @@ def _project_first_fusion_class():
     class ProjectFirstFusionBlock(FeatureFusionBlock):
         """The fusion block with its 1x1 out-conv before the x2 bilinear upsampling: the two commute exactly (both
         linear; the interpolation weights sum to 1, so the bias passes through), and projecting first runs the
-        1x1 conv on a quarter of the pixels and resizes half the channels (out_features = features / 2)."""
+        1x1 conv on a quarter of the pixels and resizes half the channels (out_features = features / 2).
+
+        Where the out-conv narrows (out_features < features), it is also folded into the refining unit's last
+        3x3 conv: out_conv(conv2(r) + x) = merged(r) + W_o x, with merged the 3x3 conv of weights W_o W_2 (per
+        tap) and bias W_o b_2 + b_o (exact: the 1x1 acts per pixel on conv2's output, after its padding), and
+        W_o x the out-conv without its bias on the unit's skip; the 3x3 then writes half the channels."""
+
+        def fold_out_conv(self) -> None:
+            out, conv2 = self.out_conv, self.resConfUnit2.conv2
+            if out.out_channels >= out.in_channels:
+                return
+            w_out = out.weight.detach().double()[:, :, 0, 0]
+            merged = nn.Conv2d(conv2.in_channels, out.out_channels, conv2.kernel_size, padding=conv2.padding)
+            skip = nn.Conv2d(out.in_channels, out.out_channels, 1, bias=False)
+            with torch.no_grad():
+                merged.weight.copy_(torch.einsum("oc,cikl->oikl", w_out, conv2.weight.double()).float())
+                merged.bias.copy_((w_out @ conv2.bias.double() + out.bias.double()).float())
+                skip.weight.copy_(out.weight)
+            self.merged_conv2, self.skip_out_conv = merged.eval(), skip.eval()
 
         def forward(self, x, skip=None):
             if skip is not None:
                 x = x + self.resConfUnit1(skip)
-            x = self.out_conv(self.resConfUnit2(x))
+            if hasattr(self, "merged_conv2"):
+                unit = self.resConfUnit2
+                x = self.merged_conv2(F.relu(unit.conv1(F.relu(x)))) + self.skip_out_conv(x)
+            else:
+                x = self.out_conv(self.resConfUnit2(x))
             return F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=True)
 
     return FeatureFusionBlock, ProjectFirstFusionBlock
@@ -126,17 +150,19 @@ def export_graph(network):
     * BatchNorm folded into the convolutions (training.sml.fold_batch_norm);
     * timm's dynamic "same" padding (its stride-2 convolutions) written as each Conv's static ``pads``, which holds
       for inputs whose height and width are multiples of 32 (the network's stride; the sizes it runs at);
-    * each decoder fusion block's 1x1 projection moved before its x2 upsampling (they commute)."""
+    * each decoder fusion block's 1x1 projection moved before its x2 upsampling (they commute), and where it
+      halves the channels, folded into the 3x3 conv before it (ProjectFirstFusionBlock)."""
     from visynth.training.sml import fold_batch_norm
 
     same, static_same = _static_same_conv_class()
     fusion, project_first = _project_first_fusion_class()
     graph = fold_batch_norm(network)
-    for module in graph.modules():
+    for module in list(graph.modules()):
         if type(module) is same:
             module.__class__ = static_same
         elif type(module) is fusion:
             module.__class__ = project_first
+            module.fold_out_conv()
     return graph
 
 
