@@ -1,23 +1,26 @@
-"""The SML (and a `visynth train-mono` network) as ONNX, and ONNX Runtime as the SML's second runtime.
+"""The SML (and a `visynth train-mono` network) as ONNX, and ONNX Runtime as their second runtime.
 
 ``visynth export-model CKPT --out model.onnx`` writes the network with opset :data:`OPSET`, the batch, height
 and width dynamic (height and width multiples of 32, the encoder's stride), the checkpoint's settings in the
 model's metadata (``visynth.*`` keys), and checks ONNX Runtime against torch at a size other than the one it
 was traced at. What is exported is the network rewritten for inference (:func:`export_graph`: BatchNorm
-folded, timm's dynamic "same" padding as static Conv pads, each decoder 1x1 projection before its upsampling),
-the same function with fewer operations; height and width must be multiples of 32. The exporter is torch's
-TorchScript-based one (``torch.onnx.export(dynamo=False)``): the network is a plain feed-forward graph, its
-upsampling is by a fixed factor, and that exporter writes it in seconds, where the torch.export-based one took
-minutes on the 2-core CPUs here.
+folded, timm's dynamic "same" padding as static Conv pads, each decoder 1x1 projection before its upsampling
+and, where it narrows, folded into the 3x3 before it), the same function with fewer operations; height and
+width must be multiples of 32. The exporter is torch's TorchScript-based one
+(``torch.onnx.export(dynamo=False)``): the network is a plain feed-forward graph, its upsampling is by a fixed
+factor, and that exporter writes it in seconds, where the torch.export-based one took minutes on the 2-core
+CPUs here.
 
 * SML: inputs ``inputs`` (B x C x H x W, the normalised stacked channels) and ``ga_inverse_depth``
   (B x 1 x H x W); outputs ``inverse_depth`` and ``scales`` (B x 1 x H x W), the clamp included.
 * train-mono network: input ``image`` (B x 3 x H x W, ImageNet-normalised RGB); output ``inverse_depth``
   (B x H x W, relative).
 
-``--runtime onnx`` in ``visynth infer`` and ``visynth eval`` (training.inputs.SmlPredictor) exports the
-checkpoint's network the same way in memory and runs it with ONNX Runtime's CPU provider, with as many
-intra-op threads as torch has (base.threads).
+``--runtime onnx`` in ``visynth infer`` and ``visynth eval`` (training.inputs.SmlPredictor for the SML;
+training.mono's visynth and midas_small estimators for a learned --mono network) and ``visynth eval-mono``
+exports the checkpoint's network the same way in memory and runs it with ONNX Runtime's CPU provider
+(:class:`OnnxSml`, :class:`OnnxMono`), with as many intra-op threads as torch has (base.threads); an exported
+mono ``.onnx`` runs directly (``--mono visynth:FILE.onnx``; :func:`read_exported` checks it is one).
 """
 
 from __future__ import annotations
