@@ -5,7 +5,7 @@ export without training.onnx.export_graph's rewrite, and OpenVINO on the same ON
 installed); beside MiDaS small (the mono network) at the same size; then the training data path: cached-frame
 DataLoader throughput beside the training step it feeds.
 
-    .venv/bin/python bench/sml.py [--repeats 20] [--warmup 5] [--threads N] [--skip-training]
+    .venv/bin/python bench/sml.py [--repeats 20] [--warmup 5] [--threads N] [--skip-training] [--profile-onnx]
 
 Threads: ``--threads`` or base.threads' default (the CPUs this process may use), for torch, ONNX Runtime and
 OpenVINO alike. The ratio columns are each SML's median wall-clock time, and median CPU time, over the released
@@ -284,6 +284,46 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
     return [(name, *timing) for name, timing in time_interleaved(runs, device, warmup, repeats).items()]
 
 
+def profile_onnx(runs: int = 3, top: int = 5) -> None:
+    """ONNX Runtime's own profiler (SessionOptions.enable_profiling) on the SML as `--runtime onnx` runs it, at
+    384x288 with the configured threads: the share of each operator type in the last run, and the slowest nodes."""
+    import collections
+    import json
+    import tempfile
+
+    import onnxruntime as ort
+
+    from visynth.training.onnx import OnnxSml
+
+    torch.manual_seed(0)
+    model_bytes = OnnxSml(ScaleMapLearner().eval()).model_bytes
+    feeds = {
+        "inputs": torch.rand(1, 2, HEIGHT, WIDTH).numpy(),
+        "ga_inverse_depth": torch.rand(1, 1, HEIGHT, WIDTH).numpy(),
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        options = ort.SessionOptions()
+        options.intra_op_num_threads, options.inter_op_num_threads = torch.get_num_threads(), 1
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        options.enable_profiling, options.profile_file_prefix = True, str(Path(tmp) / "ort")
+        session = ort.InferenceSession(model_bytes, options, providers=["CPUExecutionProvider"])
+        for _ in range(runs):
+            session.run(None, feeds)
+        events = json.loads(Path(session.end_profiling()).read_text())
+    nodes = [e for e in events if e.get("cat") == "Node" and e["name"].endswith("_kernel_time")]
+    nodes = nodes[-(len(nodes) // runs) :]  # the last run: the first ones warm up
+    total = sum(e["dur"] for e in nodes)
+    by_type = collections.Counter()
+    for e in nodes:
+        by_type[e["args"]["op_name"]] += e["dur"]
+    print(f"ONNX Runtime profile, last of {runs} runs: {total / 1000:.1f} ms in {len(nodes)} nodes")
+    for op, us in by_type.most_common():
+        print(f"  {op:<16} {us / 1000:8.2f} ms {100 * us / total:5.1f} %")
+    for e in sorted(nodes, key=lambda e: -e["dur"])[:top]:
+        shape = e["args"].get("output_type_shape")
+        print(f"  slowest: {e['dur'] / 1000:7.2f} ms {e['args']['op_name']:<8} {e['name'][:70]} {shape}")
+
+
 def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
     import tempfile
 
@@ -371,8 +411,15 @@ def main(argv: list[str] | None = None) -> int:
         "--threads", type=int, default=None, help="CPU threads (default: the CPUs this process may use)"
     )
     parser.add_argument("--skip-training", action="store_true", help="only the inference timings")
+    parser.add_argument(
+        "--profile-onnx", action="store_true", help="only ONNX Runtime's per-operator profile of the SML, then stop"
+    )
     args = parser.parse_args(argv)
     configure_threads(args.threads)
+    if args.profile_onnx:
+        print(f"load average at the start: {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} CPUs")
+        profile_onnx()
+        return 0
 
     settings = [("cpu", False)]
     if torch.cuda.is_available():
