@@ -1,13 +1,15 @@
 """SML inference time at 384x288 (batch 1, after warm-up): VI-Depth's released forward (the baseline), our network
-as built, our prediction path's network (training.inputs.inference_network: BatchNorm folded, channels-last) and
-the same network on ONNX Runtime (training.onnx.OnnxSml, what `--runtime onnx` runs; CPU only); beside MiDaS
-small (the mono network) at the same size; then the training data path: cached-frame DataLoader throughput beside
-the training step it feeds.
+as built, our prediction path's network (training.inputs.inference_network: BatchNorm folded, channels-last), the
+same network on ONNX Runtime (training.onnx.OnnxSml, what `--runtime onnx` runs; CPU only), beside it the plain
+export without training.onnx.export_graph's rewrite, and OpenVINO on the same ONNX model (when openvino is
+installed); beside MiDaS small (the mono network) at the same size; then the training data path: cached-frame
+DataLoader throughput beside the training step it feeds.
 
-    .venv/bin/python bench/sml.py [--repeats 20] [--warmup 5] [--threads N] [--skip-training]
+    .venv/bin/python bench/sml.py [--repeats 20] [--warmup 5] [--threads N] [--skip-training] [--profile-onnx]
 
-Threads: ``--threads`` or base.threads' default (the CPUs this process may use), for torch and ONNX Runtime
-alike. The last column is each SML's time over the released code's (the issue's goal for ONNX Runtime: <= 0.5x).
+Threads: ``--threads`` or base.threads' default (the CPUs this process may use), for torch, ONNX Runtime and
+OpenVINO alike. The ratio columns are each SML's median wall-clock time, and median CPU time, over the released
+code's (the issue's goal for ONNX Runtime: <= 0.5x); on a shared machine the CPU time is the steadier figure.
 
 The baseline re-implements VI-Depth's ``MidasNet_small_videpth`` forward as released (modules/midas): the encoder
 from gen-efficientnet (``geffnet``, ``exportable=True``, which is what its torch.hub call builds), the MiDaS
@@ -143,6 +145,37 @@ class ViDepthSml(nn.Module):
         return pred, scales
 
 
+class OpenVinoSml:
+    """The ONNX model OnnxSml runs, compiled by OpenVINO's CPU plugin (fp32, latency hint, one stream, the same
+    threads), called like the torch network; for timing beside ONNX Runtime."""
+
+    def __init__(self, model_bytes: bytes, threads: int) -> None:
+        import openvino
+
+        core = openvino.Core()
+        config = {
+            "INFERENCE_NUM_THREADS": threads,
+            "NUM_STREAMS": 1,
+            "PERFORMANCE_HINT": "LATENCY",
+            "INFERENCE_PRECISION_HINT": "f32",  # no bf16/f16 down-casting: the same numbers as ONNX Runtime
+        }
+        self.compiled = core.compile_model(core.read_model(model_bytes, b""), "CPU", config)
+        self.request = self.compiled.create_infer_request()
+
+    def __call__(self, x, ga_inv):
+        out = self.request.infer({"inputs": x.numpy(), "ga_inverse_depth": ga_inv.numpy()})
+        return tuple(torch.from_numpy(out[self.compiled.output(name)].copy()) for name in ("inverse_depth", "scales"))
+
+
+def openvino_sml(model_bytes: bytes):
+    """OpenVINO on the exported SML, or None (and a line saying so) when openvino is not installed."""
+    try:
+        return OpenVinoSml(model_bytes, torch.get_num_threads())
+    except ImportError:
+        print("OpenVINO row skipped: pip install openvino")
+        return None
+
+
 def vi_depth_baseline(ours: ScaleMapLearner):
     """VI-Depth's forward with our weights, or None (and why) when geffnet is not installed."""
     try:
@@ -154,8 +187,10 @@ def vi_depth_baseline(ours: ScaleMapLearner):
     return baseline.eval()
 
 
-def time_interleaved(runs: dict, device: str, warmup: int, repeats: int) -> dict[str, tuple[float, float]]:
-    """Median and minimum ms per call of each callable, timed in turn (so a busy machine slows them alike)."""
+def time_interleaved(runs: dict, device: str, warmup: int, repeats: int) -> dict[str, tuple[float, float, float]]:
+    """Median and minimum wall-clock ms per call of each callable, timed in turn (so a busy machine slows them
+    alike), and the median CPU ms per call (this process's, all its threads: time spent waiting for a core that
+    another job holds is not in it, so on a shared machine it is the steadier figure)."""
 
     def sync():
         if device == "cuda":
@@ -166,13 +201,15 @@ def time_interleaved(runs: dict, device: str, warmup: int, repeats: int) -> dict
             run()
     sync()
     times = {name: [] for name in runs}
+    cpu = {name: [] for name in runs}
     for _ in range(repeats):
         for name, run in runs.items():
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             run()
             sync()
             times[name].append(1000.0 * (time.perf_counter() - start))
-    return {name: (statistics.median(t), min(t)) for name, t in times.items()}
+            cpu[name].append(1000.0 * (time.process_time() - start_cpu))
+    return {name: (statistics.median(t), min(t), statistics.median(cpu[name])) for name, t in times.items()}
 
 
 def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tuple[str, float, float]]:
@@ -203,7 +240,13 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
 
     runs = {"SML, ours as built": call(sml, x, ga_inv), "SML, prediction path": call(fast, x_fast, ga_inv)}
     if device == "cpu":
-        runs["SML, ONNX Runtime"] = call(OnnxSml(sml), x, ga_inv)
+        onnx_sml = OnnxSml(sml)
+        runs["SML, ONNX Runtime"] = call(onnx_sml, x, ga_inv)
+        # The same network exported as it is (no training.onnx.export_graph rewrite): what the rewrite saves.
+        runs["SML, ONNX, plain export"] = call(OnnxSml(sml, rewrite=False), x, ga_inv)
+        openvino = openvino_sml(onnx_sml.model_bytes)
+        if openvino is not None:
+            runs["SML, OpenVINO"] = call(openvino, x, ga_inv)
     if baseline is not None:
         baseline = baseline.to(device)
         runs = {"SML, VI-Depth released": call(baseline, x, ga_inv), **runs}
@@ -211,8 +254,9 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
             ref, fast_out = runs["SML, VI-Depth released"](), runs["SML, prediction path"]()
             ours_out = runs["SML, ours as built"]()
             compared = [("ours as built", ours_out), ("prediction path", fast_out)]
-            if "SML, ONNX Runtime" in runs:
-                compared.append(("ONNX Runtime", runs["SML, ONNX Runtime"]()))
+            for runtime in ("ONNX Runtime", "ONNX, plain export", "OpenVINO"):
+                if f"SML, {runtime}" in runs:
+                    compared.append((runtime, runs[f"SML, {runtime}"]()))
             for name, out in compared:
                 depth_err = float((out[0] - ref[0]).abs().max() / ref[0].abs().max())
                 scale_err = float((out[1] - ref[1]).abs().max() / ref[1].abs().max())
@@ -224,6 +268,44 @@ def bench_device(device: str, amp: bool, warmup: int, repeats: int) -> list[tupl
         print("VI-Depth baseline skipped: its encoder needs geffnet (pip install geffnet, the `bench` extra)")
     runs["MiDaS small (mono)"] = call(midas, rgb)
     return [(name, *timing) for name, timing in time_interleaved(runs, device, warmup, repeats).items()]
+
+
+def profile_onnx(runs: int = 3, top: int = 5) -> None:
+    """ONNX Runtime's own profiler (SessionOptions.enable_profiling) on the SML as `--runtime onnx` runs it, at
+    384x288 with the configured threads: the share of each operator type in the last run, and the slowest nodes."""
+    import collections
+    import json
+    import tempfile
+
+    import onnxruntime as ort
+
+    torch.manual_seed(0)
+    model_bytes = OnnxSml(ScaleMapLearner().eval()).model_bytes
+    feeds = {
+        "inputs": torch.rand(1, 2, HEIGHT, WIDTH).numpy(),
+        "ga_inverse_depth": torch.rand(1, 1, HEIGHT, WIDTH).numpy(),
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        options = ort.SessionOptions()
+        options.intra_op_num_threads, options.inter_op_num_threads = torch.get_num_threads(), 1
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        options.enable_profiling, options.profile_file_prefix = True, str(Path(tmp) / "ort")
+        session = ort.InferenceSession(model_bytes, options, providers=["CPUExecutionProvider"])
+        for _ in range(runs):
+            session.run(None, feeds)
+        events = json.loads(Path(session.end_profiling()).read_text())
+    nodes = [e for e in events if e.get("cat") == "Node" and e["name"].endswith("_kernel_time")]
+    nodes = nodes[-(len(nodes) // runs) :]  # the last run: the first ones warm up
+    total = sum(e["dur"] for e in nodes)
+    by_type = collections.Counter()
+    for e in nodes:
+        by_type[e["args"]["op_name"]] += e["dur"]
+    print(f"ONNX Runtime profile, last of {runs} runs: {total / 1000:.1f} ms in {len(nodes)} nodes")
+    for op, us in by_type.most_common():
+        print(f"  {op:<16} {us / 1000:8.2f} ms {100 * us / total:5.1f} %")
+    for e in sorted(nodes, key=lambda e: -e["dur"])[:top]:
+        shape = e["args"].get("output_type_shape")
+        print(f"  slowest: {e['dur'] / 1000:7.2f} ms {e['args']['op_name']:<8} {e['name'][:70]} {shape}")
 
 
 def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
@@ -305,8 +387,15 @@ def main(argv: list[str] | None = None) -> int:
         "--threads", type=int, default=None, help="CPU threads (default: the CPUs this process may use)"
     )
     parser.add_argument("--skip-training", action="store_true", help="only the inference timings")
+    parser.add_argument(
+        "--profile-onnx", action="store_true", help="only ONNX Runtime's per-operator profile of the SML, then stop"
+    )
     args = parser.parse_args(argv)
     configure_threads(args.threads)
+    if args.profile_onnx:
+        print(f"load average at the start: {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} CPUs")
+        profile_onnx()
+        return 0
 
     settings = [("cpu", False)]
     if torch.cuda.is_available():
@@ -318,17 +407,22 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"load average at the start: {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} CPUs")
     header = (
-        f"{'device':<12} {'network':<26} {'ms/frame':>10} {'min ms':>8} {'fps':>7} {'speed-up':>9} {'time ratio':>11}"
+        f"{'device':<12} {'network':<26} {'ms/frame':>10} {'min ms':>8} {'CPU ms':>8} {'fps':>7} {'speed-up':>9} "
+        f"{'time ratio':>11} {'CPU ratio':>10}"
     )
     print(header)
     for device, amp in settings:
         rows = bench_device(device, amp, args.warmup, args.repeats)
         name = f"{device}{' fp16' if amp else ' fp32'}"
-        reference = next((median for network, median, _ in rows if network == "SML, VI-Depth released"), None)
-        for network, median, fastest in rows:
-            sml_row = reference and network.startswith("SML")
-            versus = f"{reference / median:>8.2f}x {median / reference:>10.2f}x" if sml_row else ""
-            print(f"{name:<12} {network:<26} {median:>10.2f} {fastest:>8.2f} {1000.0 / median:>7.1f} {versus:>20}")
+        released = next((row for row in rows if row[0] == "SML, VI-Depth released"), None)
+        for network, median, fastest, cpu in rows:
+            versus = ""
+            if released and network.startswith("SML"):
+                versus = f"{released[1] / median:>8.2f}x {median / released[1]:>10.2f}x {cpu / released[3]:>9.2f}x"
+            print(
+                f"{name:<12} {network:<26} {median:>10.2f} {fastest:>8.2f} {cpu:>8.2f} {1000.0 / median:>7.1f} "
+                f"{versus:>31}"
+            )
     print(f"load average at the end: {', '.join(f'{v:.1f}' for v in os.getloadavg())}")
     if not args.skip_training:
         print()

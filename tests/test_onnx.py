@@ -12,7 +12,7 @@ import torch
 from helpers import run_cli, run_in_process
 from test_training_infer import checkpoint, frame  # noqa: F401  (the fixture)
 
-from visynth.training.onnx import PARITY_RTOL, max_relative_error, read_metadata, session
+from visynth.training.onnx import OPSET, PARITY_RTOL, max_relative_error, read_metadata, session
 
 
 def test_export_model_writes_a_dynamic_sml_that_matches_torch(tmp_path, capsys):
@@ -42,20 +42,25 @@ def test_export_model_writes_a_dynamic_sml_that_matches_torch(tmp_path, capsys):
         assert not np.allclose(got[1], 1.0)  # random weights: a real scale map, not the identity
 
 
-def test_export_model_takes_a_train_mono_checkpoint(tmp_path, capsys):
+def mono_checkpoint(path: Path, **mono) -> tuple[Path, torch.nn.Module]:
+    """A `visynth train-mono` checkpoint of a random MidasNet_small (the layout train-mono writes)."""
     from visynth.training.mono.network import MidasNetConfig, MidasSmall
 
     torch.manual_seed(0)
     config = MidasNetConfig()
     network = MidasSmall(config).eval()
-    path = tmp_path / "mono.ckpt"
     torch.save(
         {
             "state_dict": {f"model.{k}": v for k, v in network.state_dict().items()},
-            "hyper_parameters": {"mono": {"network": config.to_dict()}},
+            "hyper_parameters": {"mono": {"network": config.to_dict(), **mono}},
         },
         path,
     )
+    return path, network
+
+
+def test_export_model_takes_a_train_mono_checkpoint(tmp_path, capsys):
+    path, network = mono_checkpoint(tmp_path / "mono.ckpt")
     r = run_in_process(capsys, "export-model", path, "--out", tmp_path / "mono.onnx")
     assert r.returncode == 0, r.stderr
     assert read_metadata(tmp_path / "mono.onnx")["kind"] == "mono"
@@ -86,6 +91,30 @@ def test_infer_with_onnx_runtime_gives_torchs_depth(frame, tmp_path, capsys):  #
     assert "ONNX Runtime" in r.stdout
 
 
+def test_infer_runs_a_learned_mono_network_on_onnx_runtime_too(frame, tmp_path, capsys):  # noqa: F811
+    """--runtime onnx in `visynth infer` runs the SML and a visynth:CKPT mono network on ONNX Runtime, and the
+    metric depth is torch's."""
+    import json
+
+    ckpt = checkpoint(tmp_path / "sml.ckpt")
+    mono, _ = mono_checkpoint(tmp_path / "mono.ckpt", input_bound=64)
+    root = frame["root"]
+    depths, labels = {}, {}
+    for runtime in ("torch", "onnx"):
+        out = tmp_path / runtime
+        args = ["infer", "--checkpoint", ckpt, "--image", root / "frame.png", "--sparse", root / "sparse.png"]
+        args += ["--mono", f"visynth:{mono}", "--runtime", runtime, "--threads", "1", "--out", out]
+        r = run_in_process(capsys, *args)
+        assert r.returncode == 0, r.stderr
+        depths[runtime] = np.load(out / "frame_depth.npy")
+        labels[runtime] = json.loads((out / "frame_result.json").read_text())["mono"]
+    assert "ONNX Runtime" in labels["onnx"] and "ONNX Runtime" not in labels["torch"]
+    # The mono map passes through GA (a least-squares fit) and the SML: 1e-4 of the mono network's peak stays
+    # well under 1e-3 of the metric depth.
+    assert max_relative_error(depths["onnx"], depths["torch"]) < 1e-3
+    assert np.ptp(depths["torch"]) > 0
+
+
 def test_bad_input_ends_in_one_message_and_status_2(frame, tmp_path, capsys):  # noqa: F811
     ckpt = checkpoint(tmp_path / "sml.ckpt")
     root = frame["root"]
@@ -114,3 +143,70 @@ def test_eval_refuses_onnx_on_cuda():
     with pytest.raises(InputError, match="--runtime onnx runs on the CPU"):
         check_runtime("onnx", "cuda")
     assert check_runtime("onnx", "cpu") == "onnx" and check_runtime("torch", "cuda") == "torch"
+
+
+def test_export_graph_is_the_same_function_with_fewer_operations():
+    """training.onnx.export_graph: static "same" pads, the 1x1 projection before the upsampling and folded into
+    the 3x3 before it give the network's own outputs; the exported graph holds no Pad, no 1x1 Conv after a
+    Resize, and the folded 3x3 convolutions."""
+    import onnx
+    from timm.layers.conv2d_same import Conv2dSame
+    from torch import nn
+
+    from visynth.base.errors import InputError
+    from visynth.training.onnx import SML_NAMES, export_graph, onnx_bytes
+    from visynth.training.sml import FeatureFusionBlock, ScaleMapLearner
+
+    torch.manual_seed(0)
+    for kernel in (3, 5):  # TF "same" on an even input: 1 extra row/column at the end (k=3), 1 + 2 (k=5)
+        conv = Conv2dSame(4, 6, kernel, stride=2).eval()
+        static = export_graph(nn.Sequential(conv))[0]
+        x = torch.randn(1, 4, 16, 20)
+        with torch.no_grad():
+            assert torch.allclose(static(x), conv(x), atol=1e-6, rtol=0)
+        with pytest.raises(InputError, match="not divisible by its convolution's stride"):
+            static(torch.randn(1, 4, 15, 20))
+    block = FeatureFusionBlock(8, 4).eval()
+    nn.init.uniform_(block.out_conv.bias, 0.5, 1.0)  # a bias that matters: it must pass through the resize
+    moved = export_graph(nn.Sequential(block))[0]
+    x, skip = torch.randn(1, 8, 6, 10), torch.randn(1, 8, 6, 10)
+    with torch.no_grad():
+        assert torch.allclose(moved(x, skip), block(x, skip), atol=1e-5, rtol=0)
+    assert moved.merged_conv2.weight.shape == (4, 8, 3, 3)  # the 1x1 folded into the 3x3 before it
+
+    sml = ScaleMapLearner().eval()
+    graph = onnx.load_from_string(onnx_bytes(sml, (torch.zeros(1, 2, 64, 64), torch.ones(1, 1, 64, 64)), SML_NAMES))
+    ops = [node.op_type for node in graph.graph.node]
+    assert "Pad" not in ops and "BatchNormalization" not in ops and ops.count("Resize") == 5
+    weights = {w.name: tuple(w.dims) for w in graph.graph.initializer}
+    after_resize = [
+        n
+        for n in graph.graph.node
+        if n.op_type == "Conv" and n.input[0] in {r.output[0] for r in graph.graph.node if r.op_type == "Resize"}
+    ]
+    assert after_resize and all(weights[n.input[1]][2:] == (3, 3) for n in after_resize)
+    shapes = [weights[n.input[1]] for n in graph.graph.node if n.op_type == "Conv"]
+    for narrowing in ((256, 512, 3, 3), (128, 256, 3, 3), (64, 128, 3, 3)):  # refinenet4/3/2's folded 3x3
+        assert shapes.count(narrowing) == 1
+    strided = [n for n in graph.graph.node if n.op_type == "Conv" and [2, 2] in [list(a.ints) for a in n.attribute]]
+    assert len(strided) == 5 and all(
+        list(a.ints) in ([0, 0, 1, 1], [1, 1, 2, 2]) for n in strided for a in n.attribute if a.name == "pads"
+    )
+
+
+def test_onnx_runtime_waits_passively_when_torch_does(monkeypatch, tmp_path):
+    import onnx
+    from onnx import TensorProto, helper
+
+    value = [helper.make_tensor_value_info(n, TensorProto.FLOAT, [1]) for n in ("a", "b")]
+    graph = helper.make_graph([helper.make_node("Identity", ["a"], ["b"])], "g", [value[0]], [value[1]])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)])
+    onnx.save(model, str(tmp_path / "m.onnx"))
+    monkeypatch.setenv("OMP_WAIT_POLICY", "PASSIVE")
+    options = session(tmp_path / "m.onnx", threads=2).get_session_options()
+    assert options.get_session_config_entry("session.intra_op.allow_spinning") == "0"
+    assert options.intra_op_num_threads == 2 and options.inter_op_num_threads == 1
+    monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")
+    options = session(tmp_path / "m.onnx", threads=1).get_session_options()
+    with pytest.raises(Exception):  # not set: ONNX Runtime's own default (spinning)
+        options.get_session_config_entry("session.intra_op.allow_spinning")
