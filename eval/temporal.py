@@ -2,11 +2,11 @@
 
 Per pair of consecutive evaluated frames (a, b) of one sequence, with ground-truth poses ``T_world_cam`` and K:
 
-- Correspondences come from the ground truth: every pixel p of a with ground-truth depth is carried into b
-  (``X_b = T_b^-1 T_a K^-1 [p, 1] g_a(p)``) and lands at q = pi(X_b). It is *co-visible* when q falls inside b
-  with four valid ground-truth neighbours, and *not occluded* when b's ground truth at q (bilinear) agrees with
-  the carried depth ``z_b`` within ``OCCLUSION_RTOL`` (an object in front, a disocclusion or a moving object
-  all fail this test).
+- Correspondences come from the ground truth (training.warp, shared with the SML's temporal loss): every pixel
+  p of a with ground-truth depth is carried into b (``X_b = T_b^-1 T_a K^-1 [p, 1] g_a(p)``) and lands at
+  q = pi(X_b). It is *co-visible* when q falls inside b with four valid ground-truth neighbours, and *not
+  occluded* when b's ground truth at q (bilinear) agrees with the carried depth ``z_b`` within
+  ``training.warp.OCCLUSION_RTOL`` (an object in front, a disocclusion or a moving object all fail this test).
 - The prediction of a is carried along the same transform: ``z'(p) = [T_b^-1 T_a K^-1 [p, 1] d_a(p)]_z``, and
   compared with b's prediction at q, ``d_b(q)`` (bilinear).
 
@@ -35,95 +35,10 @@ import numpy as np
 
 from visynth.base.errors import InputError
 from visynth.eval.metrics import M_TO_KM
+from visynth.training.warp import Correspondence, bilinear, carry, correspondences
 
-OCCLUSION_RTOL = 0.03  # relative depth agreement for "the same surface" (bilinear at edges blends and fails)
 TEMPORAL_KEYS = ("tae", "itae")
 TEMPORAL_UNITS = {"tae": "%", "itae": "1/km", "ga_log_scale_jitter": "1/s", "ga_shift_jitter": "1/m/s"}
-
-
-def _check_pose(pose, what: str) -> np.ndarray:
-    pose = np.asarray(pose, np.float64)
-    if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
-        raise InputError(f"{what}: expected a finite 4x4 T_world_cam, got shape {pose.shape}")
-    return pose
-
-
-def _bilinear(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``image`` at float pixel coordinates (pixel centres at integers) and whether all four neighbours are > 0
-    (outside the image: False)."""
-    height, width = image.shape
-    inside = (u >= 0) & (v >= 0) & (u <= width - 1) & (v <= height - 1)
-    x0 = np.clip(np.floor(u), 0, width - 2).astype(np.int64)
-    y0 = np.clip(np.floor(v), 0, height - 2).astype(np.int64)
-    fx = np.clip(u - x0, 0.0, 1.0)
-    fy = np.clip(v - y0, 0.0, 1.0)
-    x0 = np.where(inside, x0, 0)
-    y0 = np.where(inside, y0, 0)
-    corners = [image[y0, x0], image[y0, x0 + 1], image[y0 + 1, x0], image[y0 + 1, x0 + 1]]
-    value = (
-        corners[0] * (1 - fx) * (1 - fy)
-        + corners[1] * fx * (1 - fy)
-        + corners[2] * (1 - fx) * fy
-        + corners[3] * fx * fy
-    )
-    valid = inside & np.all([c > 0 for c in corners], axis=0)
-    return np.where(valid, value, 0.0), valid
-
-
-@dataclass(frozen=True)
-class Correspondence:
-    """Ground-truth correspondences from frame a into frame b: the source pixels (flat indices into a), where they
-    land in b (u, v), and the relative pose T_b<-a."""
-
-    source: np.ndarray  # flat pixel indices of a
-    u: np.ndarray
-    v: np.ndarray
-    T_ba: np.ndarray
-
-    @property
-    def count(self) -> int:
-        return int(self.source.size)
-
-
-def _carry(depth_flat: np.ndarray, source: np.ndarray, K: np.ndarray, T_ba: np.ndarray, width: int) -> np.ndarray:
-    """Points of a (flat indices, their depths) in b's camera frame, N x 3."""
-    rows, cols = np.divmod(source, width)
-    z = depth_flat[source].astype(np.float64)
-    x = (cols - K[0, 2]) / K[0, 0] * z
-    y = (rows - K[1, 2]) / K[1, 1] * z
-    points = np.stack([x, y, z], axis=1)
-    return points @ T_ba[:3, :3].T + T_ba[:3, 3]
-
-
-def correspondences(
-    gt_a: np.ndarray,
-    gt_b: np.ndarray,
-    pose_a: np.ndarray,
-    pose_b: np.ndarray,
-    K: np.ndarray,
-    valid_a: np.ndarray | None = None,
-    occlusion_rtol: float = OCCLUSION_RTOL,
-) -> Correspondence:
-    """The co-visible, non-occluded pixels of a in b, from the ground truth (see the module docstring)."""
-    gt_a, gt_b = np.asarray(gt_a, np.float64), np.asarray(gt_b, np.float64)
-    if gt_a.ndim != 2 or gt_a.shape != gt_b.shape:
-        raise InputError(f"temporal metrics: ground truths must be two H x W maps, got {gt_a.shape} and {gt_b.shape}")
-    K = np.asarray(K, np.float64)
-    if K.shape != (3, 3):
-        raise InputError(f"temporal metrics: K must be 3x3, got {K.shape}")
-    T_ba = np.linalg.inv(_check_pose(pose_b, "pose of frame b")) @ _check_pose(pose_a, "pose of frame a")
-    mask = np.isfinite(gt_a) & (gt_a > 0)
-    if valid_a is not None:
-        mask &= np.asarray(valid_a, bool)
-    source = np.flatnonzero(mask)
-    carried = _carry(gt_a.reshape(-1), source, K, T_ba, gt_a.shape[1])
-    ahead = carried[:, 2] > 1e-6
-    source, carried = source[ahead], carried[ahead]
-    u = K[0, 0] * carried[:, 0] / carried[:, 2] + K[0, 2]
-    v = K[1, 1] * carried[:, 1] / carried[:, 2] + K[1, 2]
-    seen, covisible = _bilinear(np.where(np.isfinite(gt_b), gt_b, 0.0), u, v)
-    same = covisible & (np.abs(seen - carried[:, 2]) <= occlusion_rtol * carried[:, 2])
-    return Correspondence(source[same], u[same], v[same], T_ba)
 
 
 def pair_errors(pred_a: np.ndarray, pred_b: np.ndarray, K: np.ndarray, corr: Correspondence) -> dict[str, float]:
@@ -133,8 +48,8 @@ def pair_errors(pred_a: np.ndarray, pred_b: np.ndarray, K: np.ndarray, corr: Cor
     pred_b = np.asarray(pred_b, np.float64)
     if pred_a.shape != pred_b.shape:
         raise InputError(f"temporal metrics: predictions {pred_a.shape} and {pred_b.shape} must have one shape")
-    carried = _carry(pred_a.reshape(-1), corr.source, np.asarray(K, np.float64), corr.T_ba, pred_a.shape[1])[:, 2]
-    target, ok = _bilinear(np.where(np.isfinite(pred_b), pred_b, 0.0), corr.u, corr.v)
+    carried = carry(pred_a.reshape(-1), corr.source, np.asarray(K, np.float64), corr.T_ba, pred_a.shape[1])[:, 2]
+    target, ok = bilinear(np.where(np.isfinite(pred_b), pred_b, 0.0), corr.u, corr.v)
     ok &= carried > 0
     if not np.any(ok):
         return {"tae": float("nan"), "itae": float("nan"), "pixels": 0}

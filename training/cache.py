@@ -10,7 +10,7 @@ setting (``PrecomputeSpec.digest``), so a changed setting never reuses a stale c
     target_inv, target_valid      ground-truth inverse depth inside the valid range and its validity
     rgb                           H x W x 3 uint8 (only with store_rgb)
     ga_status, ga_scale, ga_shift, n_points, scaffold_status    per frame (non-OK status = identity fallback)
-    names, K
+    names, K, pose                K at the cache's size; pose T_world_cam (NaN where the source has none)
 
 The normalisation statistics the reference uses (mean / std of GA depth and of the per-frame [0, 1]-rescaled
 scaffolding) are computed over the training split only and stored in the file's attributes. Degenerate frames
@@ -26,7 +26,9 @@ the section "cache files" below, which train-mono's cache (training.mono.cache) 
 
 Training for robustness (training.data): a list of training sparse sources is cached as the splits ``train``,
 ``train.1``, ... (the same frames, each with its own points; the statistics pool them), and ``CachedFrames`` draws
-one per sample by weight (``mix``). With ``data.robust`` active the cache also holds the monocular map
+one per sample by weight (``mix``). ``CachedPairs`` reads consecutive frames of one sequence (the temporal loss,
+``optim.temporal_weight``): both frames cut by one window, with their ground-truth warp (training.warp). With
+``data.robust`` active the cache also holds the monocular map
 (``mono_inv``), so each training sample's points can be dropped, noised and given outliers and GA and scaffolding
 fitted again on them (at the cache's size).
 """
@@ -149,7 +151,8 @@ class CacheReader:
 # ------------------------------------------------------------------------------------------- the SML cache
 
 CACHE_FORMAT = "visynth-sml-cache"
-CACHE_VERSION = 3  # 2: sparse points drawn by training.sources (the seeds eval uses); 3: the coherent stand-in
+# 2: sparse points drawn by training.sources (the seeds eval uses); 3: the coherent stand-in; 4: poses (frame pairs)
+CACHE_VERSION = 4
 
 
 @dataclass(frozen=True)
@@ -321,6 +324,7 @@ def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool, store_m
     ):
         group.create_dataset(name, (n,), dtype=dtype)
     group.create_dataset("K", (n, 3, 3), dtype=np.float64)
+    group.create_dataset("pose", (n, 4, 4), dtype=np.float64)
 
 
 def _write_split(
@@ -371,6 +375,7 @@ def _write_split(
         group["sparse_requested"][k] = sample.sparse_requested if sample.sparse_requested is not None else -1
         group["names"][k] = sample.name
         group["K"][k] = scale_intrinsics(sample.K, frame_size, size)
+        group["pose"][k] = np.full((4, 4), np.nan) if sample.pose is None else np.asarray(sample.pose, np.float64)
         if moments is not None:
             moments[0].add(ga_inv)
             moments[1].add(unit_range(scaffold))
@@ -531,9 +536,8 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
             return top, left, bool(torch.rand(()) < 0.5)
         return (full[0] - height) // 2, (full[1] - width) // 2, False
 
-    def __getitem__(self, index: int) -> dict:
-        source = self._draw_source()
-        group = self._group()[self.mix[source][0]]
+    def _read(self, group, index: int) -> dict:
+        """One frame's maps resized to cover the training size, and K at that size."""
         if self.robust is not None:
             ga, scaffold, sparse_inv, sparse_valid = self._perturbed(group, index)
         else:
@@ -544,29 +548,112 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
         target, target_valid = group["target_inv"][index], group["target_valid"][index]
         rgb = group["rgb"][index] if "rgb" in group else None
 
-        full = cover_size(ga.shape, self.size)
+        cached = ga.shape
+        full = cover_size(cached, self.size)
         ga, scaffold_unit = resize_linear(ga, full), resize_linear(scaffold_unit, full)
         target_valid = resize_nearest(target_valid, full)
         target = np.where(target_valid, resize_nearest(target, full), 0)
         _, sparse_valid = resize_sparse(sparse_inv, sparse_valid, full)  # the points only feed a confidence map
         rgb = resize_linear(rgb, full) if rgb is not None else None
+        maps = {"ga": ga, "scaffold": scaffold_unit, "target": target, "target_valid": target_valid}
+        maps |= {"sparse_valid": sparse_valid, "rgb": rgb}
+        return {"maps": maps, "full": full, "points": points, "K": scale_intrinsics(group["K"][index], cached, full)}
 
-        top, left, flip = self._window(full)
+    def _cut(self, frame: dict, window: tuple[int, int, bool], index: int, source: int) -> dict:
+        top, left, flip = window
 
         def cut(a):
+            if a is None:
+                return None
             a = a[top : top + self.size[0], left : left + self.size[1]]
             return np.ascontiguousarray(a[:, ::-1] if flip else a)
 
-        ga, scaffold_unit, target, target_valid = cut(ga), cut(scaffold_unit), cut(target), cut(target_valid)
-        sparse_valid = cut(sparse_valid)
-        rgb = cut(rgb) if rgb is not None else None
-        x = normalized_inputs(self.inputs, self.stats, ga, scaffold_unit, rgb=rgb, sparse_valid=sparse_valid)
+        m = {name: cut(a) for name, a in frame["maps"].items()}
+        x = normalized_inputs(
+            self.inputs, self.stats, m["ga"], m["scaffold"], rgb=m["rgb"], sparse_valid=m["sparse_valid"]
+        )
         return {
             "x": torch.from_numpy(x),
-            "ga_inv": torch.from_numpy(ga.astype(np.float32))[None],
-            "target_inv": torch.from_numpy(target.astype(np.float32))[None],
-            "target_valid": torch.from_numpy(target_valid.astype(bool))[None],
+            "ga_inv": torch.from_numpy(m["ga"].astype(np.float32))[None],
+            "target_inv": torch.from_numpy(m["target"].astype(np.float32))[None],
+            "target_valid": torch.from_numpy(m["target_valid"].astype(bool))[None],
             "index": index,
             "source": source,  # the index in ``mix`` of the sparse source this sample drew
-            "points": points,  # its sparse points after any perturbation (the whole frame, at the cache's size)
+            "points": frame["points"],  # its sparse points after any perturbation (whole frame, cache size)
         }
+
+    def __getitem__(self, index: int) -> dict:
+        source = self._draw_source()
+        group = self._group()[self.mix[source][0]]
+        frame = self._read(group, index)
+        return self._cut(frame, self._window(frame["full"]), index, source)
+
+
+def sequence_pairs(names, poses) -> list[int]:
+    """The indices k whose frames k and k + 1 are consecutive frames of one sequence (names ``SEQUENCE/INDEX``,
+    the index increasing) and both have a pose."""
+    pairs = []
+    for k in range(len(names) - 1):
+        seq_a, _, index_a = str(names[k]).rpartition("/")
+        seq_b, _, index_b = str(names[k + 1]).rpartition("/")
+        if not (seq_a and seq_a == seq_b and index_a.isdigit() and index_b.isdigit()):
+            continue
+        if int(index_b) > int(index_a) and np.all(np.isfinite(poses[k])) and np.all(np.isfinite(poses[k + 1])):
+            pairs.append(k)
+    return pairs
+
+
+class CachedPairs(CachedFrames):
+    """Pairs of consecutive frames of one sequence (``sequence_pairs``) for the temporal loss: each item is frame
+    a's sample (CachedFrames) with ``next``, frame b's, both cut by one window (one crop, one flip, one sparse
+    source), and the ground-truth warp of a into b on that window (training.warp.dense_warp, the correspondences
+    `visynth eval --temporal` scores TAE on): ``warp_u``, ``warp_v``, ``warp_ray_z``, ``warp_valid`` (1 x h x w)
+    and ``warp_t_z``."""
+
+    def __init__(self, path, split, inputs, size, augment=False, stats=None, mix=None, robust=None) -> None:
+        import h5py
+
+        super().__init__(path, split, inputs, size, augment=augment, stats=stats, mix=mix, robust=robust)
+        with h5py.File(self.path, "r") as f:
+            group = f[split]
+            if "pose" not in group:
+                raise InputError(f"{self.path}: the cache has no poses (made before version 4); precompute again")
+            names = [n.decode() if isinstance(n, bytes) else str(n) for n in group["names"][:]]
+            self.pairs = sequence_pairs(names, group["pose"][:])
+        if not self.pairs:
+            raise InputError(
+                f"{self.path}: split {split!r} has no consecutive frames of one sequence with poses; "
+                "optim.temporal_weight > 0 needs sequences (visynth, TartanAir, VOID with poses)"
+            )
+
+    def __len__(self) -> int:
+        return len(self.pairs)
+
+    def __getitem__(self, index: int) -> dict:
+        from visynth.training.warp import dense_warp
+
+        k = self.pairs[index]
+        source = self._draw_source()
+        group = self._group()[self.mix[source][0]]
+        frame_a, frame_b = self._read(group, k), self._read(group, k + 1)
+        top, left, flip = window = self._window(frame_a["full"])
+        h, w = self.size
+
+        def depth(frame):
+            m = frame["maps"]
+            inv = m["target"][top : top + h, left : left + w]
+            valid = m["target_valid"][top : top + h, left : left + w]
+            return np.where(valid, 1.0 / np.where(valid, inv, 1.0), 0.0)
+
+        K = frame_a["K"].copy()
+        K[0, 2] -= left
+        K[1, 2] -= top
+        warp = dense_warp(depth(frame_a), depth(frame_b), group["pose"][k], group["pose"][k + 1], K)
+        warp = warp.flipped() if flip else warp
+        out = self._cut(frame_a, window, k, source)
+        out["next"] = self._cut(frame_b, window, k + 1, source)
+        for name in ("u", "v", "ray_z"):
+            out[f"warp_{name}"] = torch.from_numpy(getattr(warp, name).astype(np.float32))[None]
+        out["warp_valid"] = torch.from_numpy(warp.valid)[None]
+        out["warp_t_z"] = torch.tensor(warp.t_z, dtype=torch.float32)
+        return out

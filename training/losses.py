@@ -33,6 +33,7 @@ class LossTerms:
     total: torch.Tensor
     depth: torch.Tensor
     gradient: torch.Tensor
+    temporal: torch.Tensor | None = None  # the temporal-consistency term, when training on frame pairs
 
 
 def _prepare(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor):
@@ -96,6 +97,49 @@ def sml_loss(
     depth = l1_inverse_depth(pred, target, mask)
     gradient = gradient_matching(pred, target, mask, scales)
     return LossTerms(total=depth + gradient_weight * gradient, depth=depth, gradient=gradient)
+
+
+def temporal_consistency(
+    pred_a: torch.Tensor,
+    pred_b: torch.Tensor,
+    warp_u: torch.Tensor,
+    warp_v: torch.Tensor,
+    ray_z: torch.Tensor,
+    t_z: torch.Tensor,
+    valid: torch.Tensor,
+) -> torch.Tensor:
+    """The temporal-consistency term on a pair of consecutive frames (a, b) of one sequence, warped with the
+    ground-truth poses and K (training.warp.dense_warp: for each pixel p of a, where it lands in b and
+    ``z'(p) = d_a(p) ray_z(p) + t_z``):
+
+        L_temporal = (1/N) sum_valid |log z'(p) - log d_b(q)|,     d = 1 / pred,  d_b(q) bilinear in inverse depth
+
+    the log of the depth a's prediction carries into b against b's own prediction there (TAE's AbsRel for small
+    errors, eval.temporal). Scale-free, so its weight does not depend on the scene's depth; 0 for a prediction
+    consistent across the pair (a plane's inverse depth is affine in the pixel, so bilinear sampling is exact);
+    ``|log s_a - log s_b|`` for per-frame depth scales s_a, s_b under a pure rotation. Both predictions get
+    gradients. ``pred_*``: B x 1 x H x W inverse depth (1/m); the warp maps B x H x W (or B x 1 x H x W), t_z B.
+    A batch with no valid correspondence gives a zero that still back-propagates.
+    """
+    if pred_a.shape != pred_b.shape or pred_a.dim() != 4 or pred_a.shape[1] != 1:
+        raise InputError(
+            f"temporal loss: expected two B x 1 x H x W predictions, got {tuple(pred_a.shape)}, {tuple(pred_b.shape)}"
+        )
+    batch, _, height, width = pred_a.shape
+    maps = [m.reshape(batch, height, width) for m in (warp_u, warp_v, ray_z, valid)]
+    dtype = torch.promote_types(pred_a.dtype, torch.float32)
+    u, v, ray = (m.to(dtype) for m in maps[:3])
+    valid = maps[3].to(torch.bool)
+    pred_a, pred_b = pred_a.to(dtype)[:, 0], pred_b.to(dtype)
+    # grid_sample's align_corners=True puts -1 and 1 on the centres of the first and last pixels
+    grid = torch.stack([2 * u / max(width - 1, 1) - 1, 2 * v / max(height - 1, 1) - 1], dim=-1)
+    sampled = torch.nn.functional.grid_sample(pred_b, grid, mode="bilinear", align_corners=True)[:, 0]
+    tiny = torch.finfo(dtype).tiny
+    carried = ray / pred_a.clamp_min(tiny) + t_z.to(dtype).reshape(batch, 1, 1)
+    ok = valid & (carried > 0) & (sampled > 0)
+    one = torch.ones((), dtype=dtype, device=pred_a.device)
+    residual = torch.log(torch.where(ok, carried, one)) + torch.log(torch.where(ok, sampled, one))
+    return torch.where(ok, residual.abs(), torch.zeros_like(residual)).sum() / ok.sum().clamp_min(1)
 
 
 # --------------------------------------------------------------------------------------------------------

@@ -1,6 +1,8 @@
 """SML training with PyTorch Lightning (the paper, §IV "Setup"; docs/design.md §5).
 
-    loss        L1 + 0.5 x multiscale gradient matching (K = 3) on inverse depth over valid pixels (training.losses)
+    loss        L1 + 0.5 x multiscale gradient matching (K = 3) on inverse depth over valid pixels (training.losses);
+                with optim.temporal_weight > 0, + that weight x the temporal-consistency term on pairs of
+                consecutive frames warped with ground-truth poses (training.losses.temporal_consistency)
     optimiser   AdamW (beta 0.9 / 0.999, weight decay 1e-3), lr 5e-4 (TartanAir) / 3e-4 (VOID)
     schedule    StepLR: x0.5 every 5 (TartanAir) / 8 (VOID) epochs, 20 epochs
     precision   "16-mixed" on a GPU (``precision: auto``), 32-bit on the CPU
@@ -35,13 +37,14 @@ from visynth.base.io import claim_output, read_yaml_mapping
 from visynth.training import sml
 from visynth.training.cache import (
     CachedFrames,
+    CachedPairs,
     PrecomputeSpec,
     cache_path,
     precompute,
     read_cache_report,
 )
 from visynth.training.data import DataConfig, load_sections
-from visynth.training.losses import GRADIENT_SCALES, GRADIENT_WEIGHT, sml_loss
+from visynth.training.losses import GRADIENT_SCALES, GRADIENT_WEIGHT, LossTerms, sml_loss, temporal_consistency
 
 CHECKPOINT_DIR = "checkpoints"
 SCHEDULES = ("step", "onecycle")
@@ -84,9 +87,13 @@ class OptimConfig:
     warmup: float = 0.1  # onecycle: the share of the steps spent warming up
     gradient_weight: float = GRADIENT_WEIGHT
     gradient_scales: int = GRADIENT_SCALES
+    # The temporal-consistency term on consecutive frames of one sequence (training.losses.temporal_consistency);
+    # > 0 trains on pairs (training.cache.CachedPairs), ``data.batch_size`` of them per step.
+    temporal_weight: float = 0.0
 
     def __post_init__(self) -> None:
         positive_number(self.lr, "optim.lr")
+        positive_number(self.temporal_weight, "optim.temporal_weight", allow_zero=True)
         if self.schedule not in SCHEDULES:
             raise InputError(f"optim.schedule: expected one of {list(SCHEDULES)}, got {self.schedule!r}")
         if isinstance(self.warmup, bool) or not isinstance(self.warmup, (int, float)) or not 0 < self.warmup < 1:
@@ -242,7 +249,8 @@ class SMLDataModule(L.LightningDataModule):
         data = self.config.data
         spec = self.config.model.spec
         mix = tuple((name, weight) for name, _, weight in data.train_sources())
-        self.train_set = CachedFrames(
+        kind = CachedPairs if self.config.optim.temporal_weight > 0 else CachedFrames
+        self.train_set = kind(
             self.path, "train", spec, data.train_size, augment=data.augment, mix=mix, robust=data.robust
         )
         if data.val is not None:
@@ -321,6 +329,8 @@ class LossModule(L.LightningModule):
         self.log("train/loss", terms.total, prog_bar=True, on_step=True, on_epoch=True, batch_size=n)
         self.log(f"train/{self.depth_term}", terms.depth, on_step=True, on_epoch=True, batch_size=n)
         self.log("train/gradient", terms.gradient, on_step=True, on_epoch=True, batch_size=n)
+        if terms.temporal is not None:
+            self.log("train/temporal", terms.temporal, on_step=True, on_epoch=True, batch_size=n)
         return terms.total
 
     def log_validation(self, terms, n: int, metrics: dict, prog_bar: tuple[str, ...] = ()) -> None:
@@ -365,11 +375,32 @@ class SMLModule(LossModule):
         return self.model(x, ga_inv)
 
     def _losses(self, batch):
-        pred, _ = self.model(batch["x"], batch["ga_inv"])
+        pair = batch.get("next")
+        if pair is None:
+            pred, _ = self.model(batch["x"], batch["ga_inv"])
+            terms = sml_loss(
+                pred, batch["target_inv"], batch["target_valid"], self.optim.gradient_weight, self.optim.gradient_scales
+            )
+            return pred, terms
+        # a pair (training.cache.CachedPairs): both frames in one forward pass, the data terms over both, and the
+        # temporal term between them
+        both = {key: torch.cat([batch[key], pair[key]]) for key in ("x", "ga_inv", "target_inv", "target_valid")}
+        pred, _ = self.model(both["x"], both["ga_inv"])
         terms = sml_loss(
-            pred, batch["target_inv"], batch["target_valid"], self.optim.gradient_weight, self.optim.gradient_scales
+            pred, both["target_inv"], both["target_valid"], self.optim.gradient_weight, self.optim.gradient_scales
         )
-        return pred, terms
+        pred_a, pred_b = pred.chunk(2)
+        temporal = temporal_consistency(
+            pred_a,
+            pred_b,
+            batch["warp_u"],
+            batch["warp_v"],
+            batch["warp_ray_z"],
+            batch["warp_t_z"],
+            batch["warp_valid"],
+        )
+        total = terms.total + self.optim.temporal_weight * temporal
+        return pred_a, LossTerms(total=total, depth=terms.depth, gradient=terms.gradient, temporal=temporal)
 
     def validation_step(self, batch, batch_idx):
         pred, terms = self._losses(batch)
@@ -400,6 +431,11 @@ class SMLModule(LossModule):
             # What the SML was trained on, for robustness to a change of source (`visynth eval` prints it).
             "train_sparse": datamodule.config.data.sparse_record(),
             "robust": datamodule.config.data.robust.to_dict(),
+        }
+        # the temporal loss it trained with (0: per-frame training); also in hyper_parameters["optim"]
+        hyper["temporal"] = {
+            "weight": float(self.optim.temporal_weight),
+            "pairs": len(datamodule.train_set) if isinstance(datamodule.train_set, CachedPairs) else 0,
         }
 
 

@@ -196,6 +196,10 @@ class MonoTrainConfig:
     seed: int = 0
     source: str = "config"
 
+    def __post_init__(self) -> None:
+        if self.optim.temporal_weight:
+            raise InputError(f"{self.source}: optim.temporal_weight is the SML's (visynth train); train-mono has none")
+
     @classmethod
     def from_mapping(cls, mapping: Any, source: str) -> "MonoTrainConfig":
         if not isinstance(mapping, dict) or "data" not in mapping:
