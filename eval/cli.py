@@ -117,9 +117,10 @@ def add_temporal_arguments(p: argparse.ArgumentParser, metrics: bool = True) -> 
     p.add_argument(
         "--temporal-ga",
         default=None,
-        metavar="none|filter[:TAU_S]",
-        help="GA per frame (none, the default) or filtered online over each sequence with time constant TAU_S "
-        "seconds (default 0.5)",
+        metavar="none|filter[:TAU_S]|kalman[:Q]|window[:N]",
+        help="GA per frame (none, the default) or causal over each sequence: filter (time constant TAU_S s, "
+        "default 0.5), kalman (process noise Q per sqrt(s), default 0.05) or window (least squares over the last N "
+        "frames' points carried by the VIO's poses, default 10; needs a stored VIO sparse set); training.temporal",
     )
 
 

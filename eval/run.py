@@ -283,7 +283,12 @@ def evaluate_frames(
         time_s = source_frame.time_s if source_frame.time_s is not None else float(position)
         fit_filter = None
         if ga_filter is not None:
-            fit_filter = functools.partial(ga_filter.update, sequence, time_s)
+            extra = {}
+            if temporal_ga.needs_frame:  # window: the frame's map, K and the VIO's pose
+                from visynth.training.temporal import WindowFrame
+
+                extra["frame"] = WindowFrame(mono_inv, sample.K, source_frame.vio_pose)
+            fit_filter = functools.partial(ga_filter.update, sequence, time_s, **extra)
         result = run_frame(sample, mono_inv, protocol, sml, fit_filter)
         if temporal is not None and (result.degenerate or sample.pose is None):
             temporal.skip()

@@ -156,6 +156,18 @@ def _solve_points(frame: np.ndarray, z: np.ndarray, v: np.ndarray, n_frames: int
     return GlobalAlignment(scale=scale, shift=shift, n_points=n.astype(np.int64), status=status)
 
 
+def fit_points(z: np.ndarray, v: np.ndarray) -> GlobalAlignment:
+    """GA of one set of points: relative inverse depths ``z`` against sparse inverse depths ``v`` (the points of
+    several frames pooled: training.temporal's window), scalar fields."""
+    z = np.asarray(z, np.float64).ravel()
+    v = np.asarray(v, np.float64).ravel()
+    if z.shape != v.shape:
+        raise InputError(f"global alignment: {z.size} relative depths but {v.size} sparse depths")
+    _check_target_at_points(int(np.count_nonzero(~np.isfinite(v))), "global alignment")
+    fit = _solve_points(np.zeros(z.size, np.int64), z, v, 1)
+    return GlobalAlignment(*(f.reshape(()) for f in (fit.scale, fit.shift, fit.n_points, fit.status)))
+
+
 def fit_global_alignment(pred: np.ndarray, target: np.ndarray, mask: np.ndarray) -> GlobalAlignment:
     """GA of every trailing H x W frame of ``pred`` (relative inverse depth) to ``target`` (sparse inverse depth).
 

@@ -141,6 +141,11 @@ def _online_ga(temporal_ga, ga_state, time_s, image: Path):
     file when it exists; None for per-frame GA. A sequence's frame brings its sequence and time; any other
     image needs ``--time`` (and belongs to the state file's sequence)."""
     ga = TemporalGA.parse(temporal_ga)
+    if ga.needs_frame:
+        raise InputError(
+            f"--temporal-ga {ga.text}: the window carries a sequence's points by its VIO poses; run it with "
+            "`visynth eval --temporal-ga` (infer takes filter or kalman)"
+        )
     if not ga.enabled:
         if ga_state is not None:
             raise InputError("--ga-state carries temporal GA from call to call: give --temporal-ga too")

@@ -79,9 +79,9 @@ def align_and_scaffold(
 ) -> AlignedInputs:
     """Relative inverse depth + sparse metric depth -> GA inverse depth and scale-map scaffolding.
 
-    ``fit_filter(fit, z, v)`` (the frame's own GlobalAlignment and its valid points' relative and sparse inverse
-    depths -> a GlobalAlignment), when given, replaces the frame's own fit before it is applied: temporal GA
-    (training.temporal) passes its online filter here."""
+    ``fit_filter(fit, z, v, pixels=...)`` (the frame's own GlobalAlignment, its valid points' relative and sparse
+    inverse depths and their flat pixel indices -> a GlobalAlignment), when given, replaces the frame's own fit
+    before it is applied: temporal GA (training.temporal) passes its online filter here."""
     mono_inv = np.asarray(mono_inv, np.float32)
     if mono_inv.shape != np.shape(sparse_depth_m):
         raise InputError(
@@ -91,7 +91,12 @@ def align_and_scaffold(
     if fit_filter is None:
         ga_inv, fit = global_align(mono_inv, sparse_inv, valid, prediction_range)
     else:
-        fit = fit_filter(fit_global_alignment(mono_inv, sparse_inv, valid), mono_inv[valid], sparse_inv[valid])
+        fit = fit_filter(
+            fit_global_alignment(mono_inv, sparse_inv, valid),
+            mono_inv[valid],
+            sparse_inv[valid],
+            pixels=np.flatnonzero(valid),
+        )
         ga_inv = apply_scale_shift(mono_inv, fit.scale, fit.shift, prediction_range)
     scaffolded = scaffold_result(ga_inv, sparse_inv, valid)
     return AlignedInputs(ga_inv.astype(np.float32), scaffolded.scale_map, sparse_inv, valid, fit, scaffolded.status)

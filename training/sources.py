@@ -154,6 +154,9 @@ class SourceFrame:
     sample: DepthSample
     instances: np.ndarray | None = None  # instance ids (visynth only; the simulated estimator uses them)
     time_s: float | None = None  # the frame's time on the sequence clock (visynth only; temporal metrics use it)
+    # The VIO's estimate of T_world_cam at this frame (visynth, a stored sparse set made by a VIO: its
+    # vio/<name>/trajectory.tum); NaN where the VIO gave none for this frame; None: no VIO trajectory.
+    vio_pose: np.ndarray | None = None
 
     @property
     def mono_name(self) -> str:
@@ -244,7 +247,29 @@ def stored_sparse_sets(sequence: str | Path) -> list[str]:
     return sorted(p.name for p in folder.glob("*") if p.is_dir() and not p.name.startswith("."))
 
 
-def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None) -> SourceFrame:
+def vio_trajectory(seq, sparse_name: str | None) -> np.ndarray | None:
+    """The VIO's T_world_cam per frame of ``seq`` (N, 4, 4; NaN where it has no pose at the frame's time) when the
+    stored sparse set ``sparse_name`` came from a VIO run (``vio/<sparse_name>/trajectory.tum``, which the
+    ``vio`` depth source writes beside its points); None otherwise."""
+    from visynth.sim.formats.tum import read_tum
+
+    if sparse_name is None:
+        return None
+    path = Path(seq.root) / "vio" / sparse_name / "trajectory.tum"
+    if not path.is_file():
+        return None
+    times, poses = read_tum(path)
+    out = np.full((len(seq.times), 4, 4), np.nan)
+    # the VIO writes a pose at every frame time it tracked (the camera clock): match each frame's time exactly
+    at = np.clip(np.searchsorted(times, seq.times), 0, len(times) - 1)
+    for i, (k, t) in enumerate(zip(at, seq.times)):
+        near = min((j for j in (k - 1, k) if 0 <= j < len(times)), key=lambda j: abs(times[j] - t))
+        if abs(times[near] - t) <= 1e-6 * max(1.0, abs(t)):
+            out[i] = poses[near]
+    return out
+
+
+def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None, vio=None) -> SourceFrame:
     from visynth.sim.sequence.layout import depth_path
     from visynth.sim.sparse.store import read_sparse
 
@@ -275,7 +300,7 @@ def _visynth_frame(seq, rel: str, i: int, sparse_name: str | None) -> SourceFram
         sparse_valid=valid,
         pose=np.asarray(frame.T_world_cam, np.float64),
     )
-    return SourceFrame(sample, instances, float(frame.t))
+    return SourceFrame(sample, instances, float(frame.t), None if vio is None else vio[i])
 
 
 def mono_name(frame_name: str) -> str:
@@ -331,12 +356,13 @@ def _visynth_groups(root: Path, split: str | None, sparse_name: str | None, note
                 "with `visynth sparsify` or `visynth generate --sparse`, or give a recipe PATTERN:POINTS)"
             )
         rel = sequence_key(seq.root, root)
+        vio = vio_trajectory(seq, sparse_name)
 
-        def frames(seq=seq, rel=rel, every=every):
-            return (_visynth_frame(seq, rel, i, sparse_name) for i in range(0, len(seq), every))
+        def frames(seq=seq, rel=rel, every=every, vio=vio):
+            return (_visynth_frame(seq, rel, i, sparse_name, vio) for i in range(0, len(seq), every))
 
-        def all_frames(seq=seq, rel=rel):
-            return (_visynth_frame(seq, rel, i, sparse_name) for i in range(len(seq)))
+        def all_frames(seq=seq, rel=rel, vio=vio):
+            return (_visynth_frame(seq, rel, i, sparse_name, vio) for i in range(len(seq)))
 
         kept = len(range(0, len(seq), every))
         K = np.asarray(seq.K, np.float64)

@@ -15,8 +15,16 @@ scale <= 0 (inverted: the points disagree with the monocular map) is held agains
   ``(Q s mean(z))^2 dt`` in shift. A frame with many well-spread points moves the state; a direction its points
   leave loose (the shift, when they sit at one depth) is held by the past.
 
-The ``--temporal-ga`` grammar: ``none`` (per-frame GA), ``filter[:TAU_S]`` (default 0.5 s) or ``kalman[:Q]``
-(default 0.05 per sqrt(s)).
+- ``window[:N]`` (``WindowGA``): scale and shift fitted by least squares over a causal window of the last N
+  frames' sparse points: each earlier frame's points (back-projected with their own sparse depth) are carried
+  into the current frame by the VIO's relative pose ``T_vio,t^-1 T_vio,k`` (the VIO's own estimate, never the
+  ground truth: the trajectory beside the stored sparse set, training.sources.vio_trajectory), and paired with
+  the current monocular map at the pixel they land on (bilinear) and their carried inverse depth. A point that
+  lands outside the image or behind the camera is dropped; a frame without a VIO pose neither carries nor is
+  carried. A pooled fit with a scale <= 0 gives the frame's own fit.
+
+The ``--temporal-ga`` grammar: ``none`` (per-frame GA), ``filter[:TAU_S]`` (default 0.5 s), ``kalman[:Q]``
+(default 0.05 per sqrt(s)) or ``window[:N]`` (default 10 frames, N >= 2).
 """
 
 from __future__ import annotations
@@ -27,19 +35,20 @@ from dataclasses import dataclass
 import numpy as np
 
 from visynth.base.errors import InputError
-from visynth.training.align import AlignStatus, GlobalAlignment
+from visynth.training.align import AlignStatus, GlobalAlignment, fit_points
 
-DEFAULTS = {"filter": 0.5, "kalman": 0.05}
+DEFAULTS = {"filter": 0.5, "kalman": 0.05, "window": 10}
 # One frame's points share their errors (the tracker's, the VIO's scale), so their least-squares information is
 # worth at most this many independent points: without the cap, a frame of 150 points would all but overrule the past.
 MAX_EFFECTIVE_POINTS = 10
-GRAMMAR = "none | filter[:TAU_S] | kalman[:Q]"
+GRAMMAR = "none | filter[:TAU_S] | kalman[:Q] | window[:N]"
 
 
 @dataclass(frozen=True)
 class TemporalGA:
-    """Settings of temporal GA (recorded in results): ``mode`` none | filter | kalman and its one parameter
-    (filter: the time constant in seconds; kalman: the process noise per sqrt(second))."""
+    """Settings of temporal GA (recorded in results): ``mode`` none | filter | kalman | window and its one
+    parameter (filter: the time constant in seconds; kalman: the process noise per sqrt(second); window: the
+    frames pooled, the current one included)."""
 
     mode: str = "none"
     value: float | None = None
@@ -52,6 +61,12 @@ class TemporalGA:
         if self.value is None:
             object.__setattr__(self, "value", DEFAULTS[self.mode])
         value = self.value
+        if self.mode == "window":
+            whole = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+            if not (whole and value == int(value) and value >= 2):
+                raise InputError(f"--temporal-ga window: expected a whole number of frames >= 2, got {value!r}")
+            object.__setattr__(self, "value", int(value))
+            return
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise InputError(f"--temporal-ga {self.mode}: the parameter must be a number > 0, got {value!r}")
 
@@ -78,15 +93,25 @@ class TemporalGA:
     def text(self) -> str:
         return "none" if not self.enabled else f"{self.mode}:{self.value:g}"
 
-    def to_dict(self) -> dict:
-        meaning = {"filter": "tau_s", "kalman": "process_noise_per_sqrt_s"}.get(self.mode)
-        return {"mode": self.mode, "text": self.text, meaning or "value": self.value, "causal": True}
+    @property
+    def needs_frame(self) -> bool:
+        """Whether the filter reads the frame itself (``WindowFrame``: its monocular map, K and VIO pose)."""
+        return self.mode == "window"
 
-    def make(self) -> "ExponentialFilter | KalmanFilter | None":
+    def to_dict(self) -> dict:
+        meaning = {"filter": "tau_s", "kalman": "process_noise_per_sqrt_s", "window": "frames"}.get(self.mode)
+        out = {"mode": self.mode, "text": self.text, meaning or "value": self.value, "causal": True}
+        if self.mode == "window":
+            out["poses"] = "vio"  # earlier frames' points are carried by the VIO's relative poses
+        return out
+
+    def make(self) -> "ExponentialFilter | KalmanFilter | WindowGA | None":
         if self.mode == "filter":
             return ExponentialFilter(self.value)
         if self.mode == "kalman":
             return KalmanFilter(self.value)
+        if self.mode == "window":
+            return WindowGA(self.value)
         return None
 
 
@@ -132,7 +157,9 @@ class _OnlineFilter:
             raise InputError(f"temporal GA: times of {sequence} must increase, got {self._time} then {time_s}")
         return dt
 
-    def update(self, sequence: str, time_s: float, fit: GlobalAlignment, z=None, v=None) -> GlobalAlignment:
+    def update(
+        self, sequence: str, time_s: float, fit: GlobalAlignment, z=None, v=None, pixels=None, frame=None
+    ) -> GlobalAlignment:
         if sequence != self._sequence:
             self.reset()
             self._sequence = sequence
@@ -208,3 +235,95 @@ class KalmanFilter(_OnlineFilter):
             else:  # an inverted fit the past cannot right: hold the prediction
                 self._state, self._cov = prior_state, prior_cov
         return float(self._state[0]), float(self._state[1])
+
+
+@dataclass(frozen=True)
+class WindowFrame:
+    """What ``WindowGA`` reads of the current frame beside its points: the monocular (relative inverse depth)
+    map, K, and the VIO's T_world_cam (training.sources.SourceFrame.vio_pose: NaN where the VIO had none)."""
+
+    mono_inv: np.ndarray
+    K: np.ndarray
+    vio_pose: np.ndarray | None
+
+
+class WindowGA:
+    """``window:N`` (module docstring): keeps the last N - 1 frames' points, in their own camera frames, with
+    the VIO's pose of each."""
+
+    def __init__(self, frames: int = DEFAULTS["window"]) -> None:
+        self.frames = TemporalGA("window", frames).value  # validates
+        self.reset()
+
+    def reset(self) -> None:
+        self._sequence: str | None = None
+        self._time: float | None = None
+        self._past: list[tuple[np.ndarray, np.ndarray]] = []  # (VIO T_world_cam, points N x 3 in that camera)
+
+    def state_dict(self) -> dict:
+        raise InputError("--temporal-ga window runs along a sequence (eval, studies); infer takes filter or kalman")
+
+    def load_state(self, state: dict, where: str) -> None:
+        self.state_dict()
+
+    def carried(self, frame: WindowFrame) -> tuple[np.ndarray, np.ndarray]:
+        """The window's earlier points in the current frame: (monocular inverse depth where they land, their
+        carried inverse depth)."""
+        from visynth.training.warp import bilinear
+
+        pose = frame.vio_pose
+        if not self._past or not np.all(np.isfinite(pose)):
+            return np.empty(0), np.empty(0)
+        K = np.asarray(frame.K, np.float64)
+        world_to_cam = np.linalg.inv(pose)
+        zs, vs = [], []
+        for past_pose, points in self._past:
+            T = world_to_cam @ past_pose
+            X = points @ T[:3, :3].T + T[:3, 3]
+            X = X[X[:, 2] > 1e-6]
+            u = K[0, 0] * X[:, 0] / X[:, 2] + K[0, 2]
+            v = K[1, 1] * X[:, 1] / X[:, 2] + K[1, 2]
+            mono, ok = bilinear(np.asarray(frame.mono_inv, np.float64), u, v)
+            zs.append(mono[ok])
+            vs.append(1.0 / X[ok, 2])
+        return np.concatenate(zs), np.concatenate(vs)
+
+    def update(
+        self, sequence: str, time_s: float, fit: GlobalAlignment, z=None, v=None, pixels=None, frame=None
+    ) -> GlobalAlignment:
+        if z is None or v is None or pixels is None or frame is None:
+            raise InputError("temporal GA window: needs the frame's points, pixels and WindowFrame")
+        if frame.vio_pose is None:
+            raise InputError(
+                f"temporal GA window: {sequence} has no VIO trajectory; window carries points by the VIO's poses, so "
+                "it needs a stored sparse set made by a VIO (vio/<name>/trajectory.tum beside sparse/<name>/, e.g. "
+                "xivo_150_vio)"
+            )
+        if sequence != self._sequence:
+            self.reset()
+            self._sequence = sequence
+        elif not float(time_s) > float(self._time):
+            raise InputError(f"temporal GA: times of {sequence} must increase, got {self._time} then {time_s}")
+        self._time = float(time_s)
+        z = np.asarray(z, np.float64).ravel()
+        v = np.asarray(v, np.float64).ravel()
+        carried_z, carried_v = self.carried(frame)
+        pose = np.asarray(frame.vio_pose, np.float64)
+        if np.all(np.isfinite(pose)) and len(z) and self.frames > 1:
+            # the current points, back-projected with their sparse depth, join the window for the next frames
+            K = np.asarray(frame.K, np.float64)
+            rows, cols = np.divmod(np.asarray(pixels), np.shape(frame.mono_inv)[1])
+            depth = 1.0 / v
+            points = np.stack([(cols - K[0, 2]) / K[0, 0] * depth, (rows - K[1, 2]) / K[1, 1] * depth, depth], 1)
+            self._past = (self._past + [(pose, points)])[-(self.frames - 1) :]
+        if int(fit.status) != AlignStatus.OK or not len(carried_z):
+            return fit  # a degenerate frame stays degenerate (per-frame and temporal GA score the same frames)
+        pooled = fit_points(np.concatenate([z, carried_z]), np.concatenate([v, carried_v]))
+        if int(pooled.status) != AlignStatus.OK or not float(pooled.scale) > 0:
+            return fit
+        return GlobalAlignment(
+            scale=np.asarray(float(pooled.scale)),
+            shift=np.asarray(float(pooled.shift)),
+            n_points=np.asarray(fit.n_points),
+            status=fit.status,
+        )
