@@ -96,7 +96,7 @@ def _checkpoint(value: Any, where: str) -> Path | None:
 # ------------------------------------------------------------------------------------------- sparsity
 
 
-def _check_temporal_ga(text: str, where: str) -> None:
+def check_temporal_ga(text: str, where: str) -> None:
     try:
         TemporalGA.parse(text)
     except InputError as error:
@@ -127,7 +127,7 @@ class SparsityConfig:
 
     def __post_init__(self) -> None:
         where = self.source
-        _check_temporal_ga(self.temporal_ga, where)
+        check_temporal_ga(self.temporal_ga, where)
         object.__setattr__(self, "patterns", config_list(self.patterns, f"{where}: patterns"))
         object.__setattr__(self, "densities", config_list(self.densities, f"{where}: densities", int))
         object.__setattr__(self, "sources", config_list(self.sources, f"{where}: sources"))

@@ -17,6 +17,7 @@ Config::
     training:                           # a `visynth train` config without data.train / data.mono (they come from
       trainer: {max_epochs: 20}         # the domain), e.g. model, optim, trainer, checkpoint, data.robust
     max_frames: 200                     # per evaluated domain; also seed, device
+    temporal_ga: none                   # causal temporal GA for GA and GA+SML, as `visynth eval --temporal-ga`
 
 Training runs through training.trainer.run_training on the frames of training.sources, the reader `visynth eval`
 uses, so a recipe gives the same points, from the same seeds, in training and in evaluation. Every seed of a
@@ -55,12 +56,13 @@ from visynth.eval.run import (
     resolution_record,
     resolve_device,
 )
-from visynth.eval.studies import StudyResult, config_list
+from visynth.eval.studies import StudyResult, check_temporal_ga, config_list
 from visynth.eval.tables import Column, Table, metric_columns
 from visynth.training.align import DepthRange
 from visynth.training.inputs import SmlPredictor
 from visynth.training.mono.spec import MonoChoice
 from visynth.training.sources import DatasetArg, FrameSource, dataset_source, default_split, open_frames, resolve_sparse
+from visynth.training.temporal import TemporalGA
 from visynth.training.trainer import CHECKPOINT_DIR, TrainConfig, run_training
 
 GA_FAILS_IABSREL = 0.5  # GA's own iAbsRel above this: the sparse source is unusable, not a test of the SML
@@ -124,10 +126,12 @@ class TransferConfig:
     max_frames: int | None = None
     seed: int = 0
     device: str = "auto"
+    temporal_ga: str = "none"  # causal temporal GA (training.temporal), as `visynth eval --temporal-ga`
     source: str = "config"
 
     def __post_init__(self) -> None:
         where = self.source
+        check_temporal_ga(self.temporal_ga, where)
         names = [d.name for d in self.domains] + [m.name for m in self.mixes]
         if len(set(names)) != len(names):
             raise InputError(f"{where}: domain and mix names must be distinct, got {names}")
@@ -311,6 +315,7 @@ def prepare_test_set(config: TransferConfig, domain: Domain, estimator, progress
         progress=progress,
         desc=f"GA on {domain.name}",
         mono_cache=test.mono_cache,
+        temporal_ga=TemporalGA.parse(config.temporal_ga),
     )
     test.summary = method_summaries(test.ga, False)["GA only"]
     return test
@@ -427,6 +432,7 @@ def run_transfer_study(config: TransferConfig, progress: bool = True):
                     progress=progress,
                     desc=f"eval {name} seed {seed} on {test.domain.name}",
                     mono_cache=test.mono_cache,
+                    temporal_ga=TemporalGA.parse(config.temporal_ga),
                 )
                 for size, n in sml.sizes_used.items():
                     network_sizes[size] = network_sizes.get(size, 0) + n
@@ -566,11 +572,15 @@ def run_transfer_study(config: TransferConfig, progress: bool = True):
     table.notes = notes
     matrix.notes = notes
     plain = _plain_config(config)
-    paths = table.write(out, "transfer", config=plain, resolution=record)
+    temporal_ga = TemporalGA.parse(config.temporal_ga)
+    if temporal_ga.enabled:
+        notes.append(f"Temporal GA ({temporal_ga.text}, training.temporal) for GA and GA+SML alike.")
+    paths = table.write(out, "transfer", config=plain, resolution=record, temporal_ga=temporal_ga.to_dict())
     matrix_paths = matrix.write(
         out,
         "transfer_matrix",
         config=plain,
+        temporal_ga=temporal_ga.to_dict(),
         cells=[{**dataclasses.asdict(c), "irmse_change": c.change} for c in cells],
     )
     paths.update({f"matrix_{k}": v for k, v in matrix_paths.items()})

@@ -155,6 +155,7 @@ def test_transfer_study_end_to_end(sequences, tmp_path):
         "train_on": ["indoor", "mix"],
         "seeds": [0, 1],
         "max_frames": 3,
+        "temporal_ga": "kalman",  # GA and GA+SML both through the filter; degenerate frames stay degenerate
         "training": {
             "data": {"train_size": [32, 32], "batch_size": 2, "num_workers": 0},
             "trainer": {"max_epochs": 1, "max_steps": 2, "num_sanity_val_steps": 0, "log_every_n_steps": 1},
@@ -191,6 +192,8 @@ def test_transfer_study_end_to_end(sequences, tmp_path):
     assert status["indoor"] == "ok" and {r["frames"] for r in rows if r["evaluated_on"] == "indoor"} == {"3 of 3"}
     # Every cell: mean and sd over the 2 seeds of 100 (SML - GA) / GA iRMSE, from each seed's own metrics.
     payload = json.loads((out / "transfer_matrix.json").read_text())
+    assert payload["temporal_ga"]["text"] == "kalman:0.05" and payload["config"]["temporal_ga"] == "kalman"
+    assert json.loads((out / "transfer.json").read_text())["temporal_ga"]["mode"] == "kalman"
     cells = payload["cells"]
     assert len(cells) == 2 * 2 * 5 and {c["seed"] for c in cells} == {0, 1}
     for row in (r for r in rows if r["method"] == "GA+SML" and r["evaluated_on"] != "two-points"):

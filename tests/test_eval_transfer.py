@@ -76,3 +76,6 @@ def test_config_checks():
     with pytest.raises(InputError, match="unknown domain"):
         _config(train_on=("nope",))
     assert _config(seed=4).seeds == (4,)  # default: one training seed, the data's
+    with pytest.raises(InputError, match="temporal_ga"):
+        _config(temporal_ga="kalman:-1")
+    assert _config(temporal_ga="window:5").temporal_ga == "window:5"
