@@ -1,0 +1,123 @@
+"""Temporal GA and the temporally trained SML against per-frame GA / the per-frame SML (issue 25's acceptance):
+iRMSE, TAE, iTAE and the GA log-scale jitter of each setting on one test set, with each row's change against
+the first. The frames and their monocular maps are made once and held in memory; every setting scores the same
+frames (eval.run.evaluate_frames, eval.temporal, as `visynth eval --temporal` does).
+
+    # temporal GA settings, GA only
+    python bench/temporal.py --dataset visynth:DIR --split test --sparse xivo_150_vio \\
+        --ga none,kalman:0.05,window:10
+    # SML checkpoints (per-frame GA), GA+SML rows
+    python bench/temporal.py --dataset visynth:DIR --split test --sparse xivo_150_vio \\
+        --checkpoint plain=runs/a.ckpt --checkpoint temporal=runs/b.ckpt
+
+Prints a markdown table (and writes it as JSON with --json FILE).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _row(label, ga_text, results, acc, method, summaries):
+    overall = acc.overall()
+    figures = overall.get(method, {})
+    return {
+        "setting": label,
+        "temporal_ga": ga_text,
+        "method": method,
+        "frames": summaries[method].n_scored,
+        "irmse": summaries[method].means["irmse"],
+        "tae": figures.get("tae", float("nan")),
+        "itae": figures.get("itae", float("nan")),
+        "pairs": figures.get("pairs", 0),
+        "ga_log_scale_jitter": overall["ga_log_scale_jitter"],
+        "per_sequence_jitter": [s["ga_log_scale_jitter"] for s in acc.summaries()],
+        "inverted": overall["ga_inverted_frames"],
+    }
+
+
+def main(argv=None) -> int:
+    from visynth.eval.protocols import protocol_for
+    from visynth.eval.run import evaluate_frames, method_summaries
+    from visynth.eval.temporal import TemporalAccumulator
+    from visynth.training.align import DepthRange
+    from visynth.training.inputs import SmlPredictor
+    from visynth.training.mono.spec import MonoChoice
+    from visynth.training.sources import DatasetArg, FrameSource, open_frames, resolve_sparse
+    from visynth.training.temporal import TemporalGA
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--dataset", required=True)
+    parser.add_argument("--split", default=None)
+    parser.add_argument("--sparse", default=None)
+    parser.add_argument("--mono", default="simulated")
+    parser.add_argument("--ga", default="none", help="comma-separated --temporal-ga settings (GA only rows)")
+    parser.add_argument("--checkpoint", action="append", default=[], help="LABEL=CKPT (GA+SML rows, per-frame GA)")
+    parser.add_argument("--max-frames", type=int, default=None)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args(argv)
+
+    dataset = DatasetArg.parse(args.dataset)
+    protocol = protocol_for(dataset.kind, None)
+    sparse = resolve_sparse(dataset, args.sparse, args.split)
+    start = time.perf_counter()
+    stream = open_frames(dataset, sparse, args.split, args.max_frames, args.seed)
+    frames = list(stream)
+    source = FrameSource(len(frames), lambda: iter(frames), list(stream.notes))
+    estimator = MonoChoice.parse(args.mono, args.seed).build("cpu")
+    mono_cache: dict = {}
+    rows = []
+    for text in args.ga.split(","):
+        ga = TemporalGA.parse(text.strip())
+        acc = TemporalAccumulator(["GA only"])
+        results, _ = evaluate_frames(
+            source, estimator, protocol, None, progress=False, mono_cache=mono_cache, temporal_ga=ga, temporal=acc
+        )
+        rows.append(_row(f"GA {ga.text}", ga.text, results, acc, "GA only", method_summaries(results, False)))
+    for entry in args.checkpoint:
+        label, _, path = entry.partition("=")
+        sml = SmlPredictor(path, prediction_range=DepthRange(protocol.min_pred_m, protocol.max_pred_m), device="cpu")
+        acc = TemporalAccumulator(["GA only", "GA+SML"])
+        results, _ = evaluate_frames(
+            source, estimator, protocol, sml, progress=False, mono_cache=mono_cache, temporal=acc
+        )
+        rows.append(_row(label, "none", results, acc, "GA+SML", method_summaries(results, True)))
+
+    def change(key, row, first):
+        if not (np.isfinite(row[key]) and np.isfinite(first[key])) or first[key] == 0:
+            return ""
+        return f" ({100 * (row[key] - first[key]) / first[key]:+.1f} %)"
+
+    points = np.mean([int(f.sample.sparse_valid.sum()) for f in frames])
+    print(
+        f"{args.dataset} split {args.split} sparse {sparse.text}: {len(frames)} frames, {points:.0f} points per "
+        f"frame, {estimator.label}; {time.perf_counter() - start:.0f} s"
+    )
+    print("| setting | frames | iRMSE [1/km] | TAE [%] | iTAE [1/km] | GA log-scale jitter [1/s] (per sequence) |")
+    print("|---|---|---|---|---|---|")
+    groups = {
+        "GA only": [r for r in rows if r["method"] == "GA only"],
+        "GA+SML": [r for r in rows if r["method"] != "GA only"],
+    }
+    for group in groups.values():
+        for row in group:
+            first = group[0]
+            per_seq = ", ".join(f"{j:.2f}" for j in row["per_sequence_jitter"])
+            print(
+                f"| {row['setting']} | {row['frames']} | {row['irmse']:.2f}{change('irmse', row, first)} | "
+                f"{row['tae']:.3f}{change('tae', row, first)} | {row['itae']:.2f}{change('itae', row, first)} | "
+                f"{row['ga_log_scale_jitter']:.3f}{change('ga_log_scale_jitter', row, first)} ({per_seq}) |"
+            )
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
