@@ -56,9 +56,10 @@ def test_a_static_camera_pools_the_windows_points_on_the_current_map():
     # inside the border: a point carried back onto the last column may round just outside the image
     interior = np.flatnonzero(np.pad(np.ones((H - 2, W - 2), bool), 1))
     for k in range(6):
-        mono = (1.0 / depth) * 0.7 + 0.02 + rng.normal(0, 0.01, (H, W))  # each frame's own monocular noise
-        pixels = np.sort(rng.choice(interior, 30, replace=False))
-        sparse = (1.0 / depth.reshape(-1)[pixels]) * np.exp(rng.normal(0, 0.05, 30))  # each frame's own points
+        # each frame's own monocular noise and its own points' noise, bounded so that none falls outside the gate
+        mono = (1.0 / depth) * 0.7 + 0.02 + rng.uniform(-0.005, 0.005, (H, W))
+        pixels = np.sort(rng.choice(interior, 200, replace=False))
+        sparse = 1.0 / depth.reshape(-1)[pixels] + rng.uniform(-0.007, 0.007, 200)
         own, out = step(f, k, mono, sparse, pixels, pose())
         history.append((pixels, sparse))
         window = history[-3:]
@@ -90,6 +91,19 @@ def test_points_carried_by_exact_poses_land_on_the_same_surface():
     # the same points under a wrong pose (a VIO 50 cm off) no longer agree with the map
     z, v = f.carried(WindowFrame(mono, K, poses[-1] @ pose(translation=(0.0, 0.0, 0.5))))
     assert np.max(np.abs(v - (s0 * z + t0)) / v) > 0.01
+
+
+def test_points_a_wrong_vio_pose_carried_are_gated_out():
+    # frame 0's VIO pose is 1 m off: its points land where the current map disagrees, so frame 1 keeps its own fit
+    rng = np.random.default_rng(3)
+    f = WindowGA(3)
+    for k, (truth, vio) in enumerate([(pose(), pose(translation=(0.0, 0.0, 1.0))), (pose(), pose())]):
+        depth = plane_depth(truth)
+        mono = (1.0 / depth) * 0.7 + 0.02 + rng.uniform(-0.005, 0.005, (H, W))
+        pixels = np.sort(rng.choice(H * W, 30, replace=False))
+        own, out = step(f, k, mono, 1.0 / depth.reshape(-1)[pixels], pixels, vio)
+    assert len(f.carried(WindowFrame(mono, K, pose()))[0]) > 20  # carried, then left out by the gate
+    assert float(out.scale) == pytest.approx(float(own.scale), rel=1e-12)
 
 
 def test_the_window_is_causal_and_forgets_what_left_it():

@@ -20,8 +20,10 @@ scale <= 0 (inverted: the points disagree with the monocular map) is held agains
   into the current frame by the VIO's relative pose ``T_vio,t^-1 T_vio,k`` (the VIO's own estimate, never the
   ground truth: the trajectory beside the stored sparse set, training.sources.vio_trajectory), and paired with
   the current monocular map at the pixel they land on (bilinear) and their carried inverse depth. A point that
-  lands outside the image or behind the camera is dropped; a frame without a VIO pose neither carries nor is
-  carried. A pooled fit with a scale <= 0 gives the frame's own fit.
+  lands outside the image or behind the camera is dropped, and so is one further than ``GATE_SIGMAS`` robust sd
+  (1.4826 MAD) of the frame's own residuals from the frame's own fit (a VIO pose gone wrong in its warm-up, an
+  occluder now in front of the point); a frame without a VIO pose neither carries nor is carried. A pooled fit
+  with a scale <= 0 gives the frame's own fit.
 
 The ``--temporal-ga`` grammar: ``none`` (per-frame GA), ``filter[:TAU_S]`` (default 0.5 s), ``kalman[:Q]``
 (default 0.05 per sqrt(s)) or ``window[:N]`` (default 10 frames, N >= 2).
@@ -42,6 +44,7 @@ DEFAULTS = {"filter": 0.5, "kalman": 0.05, "window": 10}
 # worth at most this many independent points: without the cap, a frame of 150 points would all but overrule the past.
 MAX_EFFECTIVE_POINTS = 10
 GRAMMAR = "none | filter[:TAU_S] | kalman[:Q] | window[:N]"
+GATE_SIGMAS = 3.0  # window: a carried point further than this from the frame's own fit (robust sd) is left out
 
 
 @dataclass(frozen=True)
@@ -318,7 +321,12 @@ class WindowGA:
             self._past = (self._past + [(pose, points)])[-(self.frames - 1) :]
         if int(fit.status) != AlignStatus.OK or not len(carried_z):
             return fit  # a degenerate frame stays degenerate (per-frame and temporal GA score the same frames)
-        pooled = fit_points(np.concatenate([z, carried_z]), np.concatenate([v, carried_v]))
+        # a carried point the current frame's own fit disagrees with (a VIO pose off, an occluder in front of it
+        # now) is left out: the gate is GATE_SIGMAS robust sd (MAD) of the frame's own residuals
+        residual = v - (float(fit.scale) * z + float(fit.shift))
+        sigma = max(1.4826 * float(np.median(np.abs(residual))), 1e-3 * float(np.mean(np.abs(v))))
+        kept = np.abs(carried_v - (float(fit.scale) * carried_z + float(fit.shift))) <= GATE_SIGMAS * sigma
+        pooled = fit_points(np.concatenate([z, carried_z[kept]]), np.concatenate([v, carried_v[kept]]))
         if int(pooled.status) != AlignStatus.OK or not float(pooled.scale) > 0:
             return fit
         return GlobalAlignment(
