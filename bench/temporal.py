@@ -114,6 +114,28 @@ def main(argv=None) -> int:
                 f"{row['tae']:.3f}{change('tae', row, first)} | {row['itae']:.2f}{change('itae', row, first)} | "
                 f"{row['ga_log_scale_jitter']:.3f}{change('ga_log_scale_jitter', row, first)} ({per_seq}) |"
             )
+    # checkpoints labelled "NAME seed K": mean +- sd (over the seeds) per NAME, and each NAME's change against
+    # the first NAME's mean
+    seeded: dict[str, list[dict]] = {}
+    for row in rows:
+        name, sep, seed = row["setting"].rpartition(" seed ")
+        if sep and seed.isdigit():
+            seeded.setdefault(name, []).append(row)
+    if seeded:
+        print("\n| SML | seeds | iRMSE [1/km] | TAE [%] | iTAE [1/km] |")
+        print("|---|---|---|---|---|")
+        base = None
+        for name, group in seeded.items():
+            stats = {
+                k: (np.mean([r[k] for r in group]), np.std([r[k] for r in group])) for k in ("irmse", "tae", "itae")
+            }
+            base = base or stats
+            cells = [
+                f"{m:.2f} ± {sd:.2f}"
+                + (f" ({100 * (m - base[k][0]) / base[k][0]:+.1f} %)" if stats is not base else "")
+                for k, (m, sd) in stats.items()
+            ]
+            print(f"| {name} | {len(group)} | " + " | ".join(cells) + " |")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
     return 0
