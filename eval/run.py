@@ -415,8 +415,13 @@ def run_eval(config: EvalConfig, progress: bool = True, desc: str | None = None)
     table = _results_table(config, sparse, estimator, sml, summaries, setting, notes, resolution)
     if config.temporal_ga.enabled:
         notes.append(
-            f"Temporal GA ({config.temporal_ga.text}): scale and shift filtered online per sequence "
-            "(training.temporal); degenerate frames stay degenerate."
+            f"Temporal GA ({config.temporal_ga.text}): scale and shift "
+            + (
+                "fitted over a causal window of frames, earlier points carried by the VIO's poses"
+                if config.temporal_ga.needs_frame
+                else "filtered online per sequence"
+            )
+            + " (training.temporal); degenerate frames stay degenerate."
         )
     extra = {}
     temporal_table = None

@@ -198,6 +198,7 @@ def test_eval_with_a_window_records_it(tmp_path, capsys):
     assert done.returncode == 0, done.stderr
     results = json.loads((out / "results.json").read_text())
     assert results["config"]["temporal_ga"] == TemporalGA.parse("window:3").to_dict()
+    assert any("carried by the VIO's poses" in note for note in results["notes"])
     from visynth.training.infer import _online_ga
 
     with pytest.raises(InputError, match="visynth eval"):  # infer runs one image a call: no window
