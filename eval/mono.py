@@ -29,12 +29,16 @@ import torch
 from visynth.base.devices import torch_device
 from visynth.base.errors import InputError
 from visynth.base.io import claim_output
+from visynth.eval.figures import save_figure
 from visynth.eval.metrics import average_metrics, compute_metrics
-from visynth.eval.protocols import EvalProtocol
+from visynth.eval.protocols import EvalProtocol, protocol_for
 from visynth.eval.tables import Column, Table, write_text
 from visynth.training.align import DepthRange
 from visynth.training.inputs import inverse_of_valid
+from visynth.training.mono.checkpoint import read_baseline
 from visynth.training.mono.metrics import aligned_absrel
+from visynth.training.mono.spec import make_estimator
+from visynth.training.sources import DatasetArg, default_split, frame_groups
 
 NETWORK_KINDS = ("visynth", "midas_small")
 
@@ -50,6 +54,12 @@ class MonoEvalConfig:
     max_frames: int | None = None
     figures: int = 4
     device: str = "cpu"
+    runtime: str = "torch"  # what runs the network: torch | onnx (training.onnx)
+
+    def __post_init__(self) -> None:
+        from visynth.training.onnx import check_runtime
+
+        check_runtime(self.runtime, self.device)
 
 
 def parse_network(text: str) -> tuple[str, Path]:
@@ -60,6 +70,12 @@ def parse_network(text: str) -> tuple[str, Path]:
     path = Path(value).expanduser()
     if not path.is_file():
         raise InputError(f"--checkpoint {text!r}: {path}: weights file not found")
+    if path.suffix == ".onnx":
+        if kind != "visynth":
+            raise InputError(f"--checkpoint {text!r}: an exported .onnx network is given as visynth:FILE.onnx")
+        from visynth.training.onnx import read_exported
+
+        read_exported(path, "mono")  # a foreign or an SML model fails here, before any work
     return kind, path.resolve()
 
 
@@ -99,8 +115,6 @@ def _figure(rows: list[dict], path: Path, title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from visynth.eval.figures import save_figure
-
     columns = ["image", "ground truth 1/d", "network (aligned) 1/d", "baseline (aligned) 1/d", "network |d-g|/g"]
     fig, axes = plt.subplots(len(rows), len(columns), figsize=(3.0 * len(columns), 2.4 * len(rows)), squeeze=False)
     for r, row in enumerate(rows):
@@ -134,14 +148,14 @@ def _figure(rows: list[dict], path: Path, title: str) -> Path:
 
 def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResult:
     kind, weights = parse_network(config.checkpoint)  # before the heavy imports: a mistyped path fails at once
+    if weights.suffix == ".onnx" and not config.baseline:
+        raise InputError(
+            f"--checkpoint {weights}: an exported network carries no trivial baseline; give --baseline CKPT (the "
+            "train-mono checkpoint it was exported from)"
+        )
     device = torch_device(config.device)
     out = claim_output(config.out, "--out")
     from tqdm import tqdm
-
-    from visynth.eval.protocols import protocol_for
-    from visynth.training.mono.checkpoint import read_baseline
-    from visynth.training.mono.spec import make_estimator
-    from visynth.training.sources import DatasetArg, default_split, frame_groups
 
     dataset = DatasetArg.parse(config.dataset)
     protocol = protocol_for(dataset.kind, config.protocol)
@@ -154,7 +168,7 @@ def run_mono_eval(config: MonoEvalConfig, progress: bool = True) -> MonoEvalResu
     baseline = read_baseline(baseline_file)
     if baseline is None:
         raise InputError(f"{baseline_file}: the checkpoint carries no mean inverse-depth image (not from train-mono)")
-    estimator = make_estimator(kind, weights=weights, device=device)
+    estimator = make_estimator(kind, weights=weights, device=device, runtime=config.runtime)
     groups = frame_groups(dataset.kind, dataset.path, config.split or default_split(dataset.kind, "test"))
     total = sum(g.length for g in groups)
     if config.max_frames is not None:

@@ -14,13 +14,12 @@ from test_eval_run import NORM, write_void_release
 
 from visynth.base.errors import InputError
 from visynth.cli import build_parser
+from visynth.sim.generate import GenerateConfig, generate
 from visynth.training.sml import ScaleMapLearner, save_checkpoint
 
 
 @pytest.fixture(scope="module")
 def sequences(tmp_path_factory):
-    from visynth.sim.generate import GenerateConfig, generate
-
     base = tmp_path_factory.mktemp("study_data")
     for name, preset, seed in (("indoor", "indoor", 0), ("outdoor", "outdoor", 1)):
         generate(
@@ -196,6 +195,9 @@ def test_transfer_study_end_to_end(sequences, tmp_path):
     assert json.loads((out / "transfer.json").read_text())["temporal_ga"]["mode"] == "kalman"
     cells = payload["cells"]
     assert len(cells) == 2 * 2 * 5 and {c["seed"] for c in cells} == {0, 1}
+    # The network sizes count each frame the SML ran on once (one predictor serves the test sets of a range).
+    sizes = json.loads((out / "transfer.json").read_text())["resolution"]["network_sizes"]
+    assert sum(n for _, _, n in sizes) == sum(c["scored"] for c in cells) > 0
     for row in (r for r in rows if r["method"] == "GA+SML" and r["evaluated_on"] != "two-points"):
         mine = [c for c in cells if c["trained_on"] == row["trained_on"] and c["tested_on"] == row["evaluated_on"]]
         changes = [100 * (c["sml"]["irmse"] - c["ga"]["irmse"]) / c["ga"]["irmse"] for c in mine]

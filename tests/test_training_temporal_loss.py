@@ -195,6 +195,7 @@ def test_cached_pairs_carry_a_warp_the_ground_truth_satisfies(sequence, tmp_path
         assert float(jitter) == pytest.approx(math.log(1.1), abs=0.01)
 
 
+@pytest.mark.slow  # trains the SML
 def test_a_tiny_run_with_the_temporal_loss_trains_and_records_its_weight(sequence, tmp_path, one_thread):
     import csv
 

@@ -181,6 +181,7 @@ def test_vio_trajectory_matches_frame_times(tmp_path):
     assert vio_trajectory(seq, "vins_150_gt") is None and vio_trajectory(seq, None) is None
 
 
+@pytest.mark.slow  # renders a sequence and runs eval
 def test_eval_with_a_window_records_it(tmp_path, capsys):
     from tests.helpers import generated, run_in_process
     from visynth.sim.formats.tum import write_tum

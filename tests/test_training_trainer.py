@@ -13,10 +13,18 @@ import pytest
 import torch
 import yaml
 
+import visynth.cli
 from visynth.base.errors import InputError
 from visynth.sim.generate import GenerateConfig, generate
 from visynth.training.sml import ScaleMapLearner, load_checkpoint, read_checkpoint, save_checkpoint
-from visynth.training.trainer import TrainerConfig, load_config, resolve_precision, run_training
+from visynth.training.trainer import (
+    LossModule,
+    OptimConfig,
+    TrainerConfig,
+    load_config,
+    resolve_precision,
+    run_training,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "training" / "configs"
@@ -170,6 +178,30 @@ def test_two_process_cpu_ddp_trains_and_saves_one_checkpoint(sequence, tmp_path)
     assert "trained to epoch" in done.stdout and done.stdout.count("checkpoint:") == 1  # printed by rank 0 only
 
 
+def native_threads() -> list[str]:
+    """The names of this process's OS threads (C++ ones included, which threading.enumerate does not see)."""
+    return [Path(f"/proc/self/task/{t}/comm").read_text().strip() for t in os.listdir("/proc/self/task")]
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads the threads from Linux's /proc")
+def test_a_ddp_fit_leaves_no_process_group_or_gloo_thread_behind(sequence, tmp_path):
+    # The cause of the DDP flake: a gloo group left to the interpreter's exit keeps its C++ threads
+    # (pt_gloo_runloop, gloo_tcp_loop; rank 0's TCPStore server pt_tcpstore_uv), which static destruction meets:
+    # "terminate called without an active exception". One rank in this process (Lightning launches none).
+    config = tiny_config(
+        sequence,
+        tmp_path,
+        data={"train": {"kind": "visynth", "root": str(sequence), "sparse": "uniform_50_gt", "max_frames": 2}},
+        trainer={"strategy": "ddp", "ddp_backend": "gloo", "devices": 1, "max_steps": 2},
+        checkpoint={"every_n_train_steps": 2},
+    )
+    result = run_training(load_config(write_config(tmp_path / "ddp1.yaml", config)))
+    assert result.global_step == 2 and len(result.checkpoints) == 1
+    assert not torch.distributed.is_initialized()
+    left = [n for n in native_threads() if n.startswith(("pt_gloo", "gloo", "pt_tcpstore"))]
+    assert left == [], left
+
+
 def test_paper_configs_hold_the_paper_settings():
     tartanair, void, tiny = (load_config(CONFIGS / f"{n}.yaml") for n in ("tartanair", "void", "tiny"))
     for config in (tartanair, void):
@@ -195,8 +227,6 @@ def test_mixed_precision_only_with_cuda():
 
 
 def test_bad_configs_and_checkpoints_are_clear_errors(sequence, tmp_path, capsys):
-    import visynth.cli
-
     bad = tiny_config(sequence, tmp_path)
     bad["optim"]["learning_rate"] = 1.0
     path = write_config(tmp_path / "bad.yaml", bad)
@@ -237,8 +267,6 @@ def test_the_command_exits_2_without_a_traceback(tmp_path):
 
 def test_onecycle_schedule_warms_up_to_the_learning_rate_then_anneals():
     from types import SimpleNamespace
-
-    from visynth.training.trainer import LossModule, OptimConfig
 
     class Tiny(LossModule):
         def __init__(self, optim):

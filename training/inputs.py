@@ -38,9 +38,17 @@ from visynth.training.align import (
     global_align,
     sparse_inverse_depth,
 )
-from visynth.training.data import image_size
+from visynth.training.data import RobustConfig, image_size
+from visynth.training.onnx import OnnxSml, check_runtime
 from visynth.training.scaffold import ScaffoldStatus, scaffold_result
-from visynth.training.sml import STRIDE, InputSpec, fold_batch_norm, load_checkpoint, read_checkpoint, stack_inputs
+from visynth.training.sml import (
+    STRIDE,
+    InputSpec,
+    fold_batch_norm,
+    model_from_checkpoint,
+    read_checkpoint,
+    stack_inputs,
+)
 
 RGB_CHANNELS = frozenset({"gradients", "grayscale", "rgb"})  # input channels made from the image
 
@@ -318,17 +326,15 @@ class SmlPredictor:
         network_size: NetworkSize | None = None,
         runtime: str = "torch",
     ) -> None:
-        from visynth.training.onnx import check_runtime
-
         self.runtime = check_runtime(runtime, device)
         path = Path(checkpoint)
-        hyper = read_checkpoint(path).get("hyper_parameters") or {}
+        checkpoint = read_checkpoint(path)  # once: a training checkpoint holds the optimiser state too
+        hyper = checkpoint.get("hyper_parameters") or {}
         hyper = hyper if isinstance(hyper, dict) else {}
         depth_range = None if prediction_range is None else (prediction_range.min_depth, prediction_range.max_depth)
-        self.model = load_checkpoint(path, depth_range=depth_range).to(device).eval()
+        self.model = model_from_checkpoint(checkpoint, path, depth_range=depth_range).to(device).eval()
+        del checkpoint
         if self.runtime == "onnx":
-            from visynth.training.onnx import OnnxSml
-
             self.network = OnnxSml(self.model)
         else:
             self.network = inference_network(self.model)
@@ -369,8 +375,6 @@ class SmlPredictor:
 
     def training_note(self) -> str:
         """The training sparse sources (with their weights) and robustness options the checkpoint records."""
-        from visynth.training.data import RobustConfig
-
         sources = self.trained_with.get("train_sparse")
         if not sources:
             return "SML training sparse sources: not recorded in the checkpoint"
