@@ -87,3 +87,29 @@ def test_skip_frames_is_checked_and_decides_no_file():
     for bad in (-1, 10, 1.5):
         with pytest.raises(InputError, match="skip_frames"):
             DatasetConfig.from_dict({**config, "skip_frames": bad})
+
+
+def test_the_cache_key_follows_the_kept_frames(dataset, tmp_path):
+    """keep_every / skip_frames decide no dataset file but do decide the cached frames: a changed manifest gives
+    another cache file (not the stale one)."""
+    import shutil
+
+    from visynth.training.align import DepthRange
+    from visynth.training.cache import PrecomputeSpec
+    from visynth.training.mono.spec import MonoChoice
+
+    root = tmp_path / "copy"
+    shutil.copytree(dataset, root)
+
+    def digest():
+        source = SourceConfig("visynth", str(root), split="train", sparse="vins_20_gt")
+        spec = PrecomputeSpec(
+            (("train", source),), MonoChoice.parse("simulated"), DepthRange(0.2, 50), DepthRange(0.1, 80)
+        )
+        return spec.digest()
+
+    every3 = digest()
+    Manifest({"keep_every": 3, "skip_frames": 2}, "x", {"train": ["room"]}).save(root)
+    skipped = digest()
+    Manifest({}, "x", {"train": ["room"]}).save(root)
+    assert len({every3, skipped, digest()}) == 3

@@ -67,7 +67,7 @@ from visynth.training.inputs import (
 from visynth.training.mono.spec import MonoChoice
 from visynth.training.scaffold import ScaffoldStatus
 from visynth.training.sml import InputSpec
-from visynth.training.sources import FrameSource, SourceConfig, open_source
+from visynth.training.sources import FrameSource, KeptFrames, SourceConfig, kept_frames, open_source
 
 # ------------------------------------------------------------------------------------------- cache files
 # The one implementation of a cache file, for the SML cache below and train-mono's (training.mono.cache): a name
@@ -188,6 +188,15 @@ class PrecomputeSpec:
 
     def to_dict(self) -> dict:
         extra = {"store_mono": True} if self.store_mono else {}  # (absent when off: older caches keep their names)
+        # A built dataset's keep_every / skip_frames decide which frames are cached but no file of the dataset,
+        # so they are hashed here (absent at their defaults, as above).
+        kept = {
+            name: dataclasses.asdict(kept_frames(Path(source.root)))
+            for name, source in self.splits
+            if source.kind == "visynth" and kept_frames(Path(source.root)) != KeptFrames()
+        }
+        if kept:
+            extra["kept_frames"] = kept
         return {
             **extra,
             "format": CACHE_FORMAT,

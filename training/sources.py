@@ -329,8 +329,9 @@ def frame_name(sequence_key: str, index: int) -> str:
 
 
 def dataset_root(folder: Path) -> Path | None:
-    """The built dataset (the folder with manifest.json) that holds the sequence ``folder``, if any."""
-    return next((base for base in Path(folder).parents if (base / MANIFEST).is_file()), None)
+    """The built dataset (the folder with manifest.json) that holds the sequence ``folder`` (or is ``folder``), if
+    any."""
+    return next((base for base in (Path(folder), *Path(folder).parents) if (base / MANIFEST).is_file()), None)
 
 
 def sequence_key(folder: Path, root: Path) -> str:
@@ -356,7 +357,7 @@ class KeptFrames:
 
 
 def kept_frames(folder: Path) -> KeptFrames:
-    """The kept frames of the built dataset holding ``folder``; every frame for a sequence outside a dataset."""
+    """The kept frames of the built dataset holding (or at) ``folder``; every frame outside a dataset."""
     base = dataset_root(folder)
     if base is None:
         return KeptFrames()
