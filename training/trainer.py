@@ -541,7 +541,7 @@ class TrainResult:
     is_global_zero: bool = True
 
 
-def _spawned_by_launcher() -> bool:
+def spawned_by_launcher() -> bool:
     """True in processes Lightning's launchers (or torchrun / SLURM) started; they must not precompute eagerly."""
     return any(key in os.environ for key in ("LOCAL_RANK", "RANK", "SLURM_PROCID"))
 
@@ -561,7 +561,7 @@ def run_training(
     claim_output(config.data.cache_dir, f"{config.source}: data.cache_dir")
     claim_output(config.trainer.out_dir, f"{config.source}: trainer.out_dir")
     datamodule = SMLDataModule(config, progress=progress)
-    if not _spawned_by_launcher():
+    if not spawned_by_launcher():
         # Here, before any process group exists, errors end cleanly and a long precompute cannot time out a
         # DDP barrier; Lightning's own prepare_data call then finds the finished cache.
         datamodule.prepare_data()

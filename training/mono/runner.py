@@ -15,7 +15,7 @@ from visynth.training.mono.checkpoint import load_visynth_mono, save_midas_small
 from visynth.training.mono.config import MonoModelConfig, MonoTrainConfig
 from visynth.training.mono.datamodule import MonoDataModule
 from visynth.training.mono.module import MonoModule
-from visynth.training.trainer import build_trainer, end_process_group, read_training_checkpoint
+from visynth.training.trainer import build_trainer, end_process_group, read_training_checkpoint, spawned_by_launcher
 
 CHECKPOINT_NAME = "mono-{epoch:03d}-{step:07d}"
 
@@ -52,7 +52,7 @@ def run_mono_training(
     claim_output(config.data.cache_dir, f"{config.source}: data.cache_dir")
     claim_output(config.trainer.out_dir, f"{config.source}: trainer.out_dir")
     datamodule = MonoDataModule(config, progress=progress)
-    if not any(key in os.environ for key in ("LOCAL_RANK", "RANK", "SLURM_PROCID")):
+    if not spawned_by_launcher():
         datamodule.prepare_data()  # before any process group: errors end cleanly, no DDP barrier times out
     module = MonoModule(config)
     trainer = build_trainer(config, filename=CHECKPOINT_NAME)
