@@ -54,6 +54,15 @@ SLOW_TESTS = {
     "test_training_mono.py::test_midas_small_network_matches_manual_preprocessing",
     "test_training_robust.py::test_the_checkpoint_records_the_sources_and_options_and_eval_says_them",  # trains
     "test_training_robust.py::test_each_sample_draws_a_source_by_weight_and_robust_refits_ga",
+    # the third (quiet machine, 70.6 s for the fast loop): its longest, 1.8-4 s each; the geometry tests stay
+    "test_scenes.py::test_families_round_trip_and_are_seeded",
+    "test_imu_cli.py::test_allan_prints_fitted_densities_and_writes_plot",
+    "test_export_ros2.py::test_ros2_export_refuses_bad_input",
+    "test_eval_run.py::test_python_m_eval_cli_exits_2_without_traceback",
+    "test_worlds.py::test_furniture_order_is_drawn_and_pictures_hang_above_low_furniture",
+    "test_worlds.py::test_textures_have_detail_at_the_scale_a_corner_detector_sees",
+    "test_imu_sequence.py::test_imu_files_and_resynthesis",
+    "test_view.py::test_view_every_nth_frame_and_bad_input",
 }
 
 
