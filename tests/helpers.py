@@ -1,5 +1,5 @@
-"""What several test files share: the `visynth` command in a subprocess or in this process, and small generated
-sequences."""
+"""What several test files share: the `visynth` command in a subprocess or in this process, small generated
+sequences, and a small camera with rigid poses."""
 
 from __future__ import annotations
 
@@ -8,10 +8,25 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+from scipy.spatial.transform import Rotation
+
 from visynth.cli import main
 from visynth.sim.generate import GenerateConfig, generate
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+# A small pinhole camera and rigid poses for the analytic temporal tests (warps, TAE, window GA).
+H, W = 48, 64
+K = np.array([[40.0, 0, 31.5], [0, 40.0, 23.5], [0, 0, 1]])
+
+
+def pose(rotation_deg=(0.0, 0.0, 0.0), translation=(0.0, 0.0, 0.0)) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_euler("xyz", rotation_deg, degrees=True).as_matrix()
+    out[:3, 3] = translation
+    return out
 
 
 def run_cli(*args, timeout: float = 300) -> subprocess.CompletedProcess:

@@ -8,21 +8,11 @@ import json
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from helpers import H, K, W, pose
 
 from visynth.base.errors import InputError
 from visynth.training.align import fit_global_alignment, fit_points
 from visynth.training.temporal import TemporalGA, WindowFrame, WindowGA
-
-H, W = 48, 64
-K = np.array([[40.0, 0, 31.5], [0, 40.0, 23.5], [0, 0, 1]])
-
-
-def pose(rotation_deg=(0.0, 0.0, 0.0), translation=(0.0, 0.0, 0.0)) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = Rotation.from_euler("xyz", rotation_deg, degrees=True).as_matrix()
-    out[:3, 3] = translation
-    return out
 
 
 def plane_depth(T_world_cam, normal=(0.2, -0.1, 1.0), offset=4.0) -> np.ndarray:
