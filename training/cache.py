@@ -190,11 +190,8 @@ class PrecomputeSpec:
         extra = {"store_mono": True} if self.store_mono else {}  # (absent when off: older caches keep their names)
         # A built dataset's keep_every / skip_frames decide which frames are cached but no file of the dataset,
         # so they are hashed here (absent at their defaults, as above).
-        kept = {
-            name: dataclasses.asdict(kept_frames(Path(source.root)))
-            for name, source in self.splits
-            if source.kind == "visynth" and kept_frames(Path(source.root)) != KeptFrames()
-        }
+        listed = {name: kept_frames(Path(source.root)) for name, source in self.splits if source.kind == "visynth"}
+        kept = {name: dataclasses.asdict(k) for name, k in listed.items() if k != KeptFrames()}
         if kept:
             extra["kept_frames"] = kept
         return {
