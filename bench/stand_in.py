@@ -1,0 +1,127 @@
+"""The coherent stand-in calibrated against a learned network (issue 25, What to build 2): TAE, iTAE, iRMSE and
+the GA log-scale jitter of per-frame GA with each monocular estimator, on the same frames and sparse points,
+side by side, with each row's ratio to the first (the reference network). The frames are read once; every
+estimator scores the same ones (eval.run.evaluate_frames, eval.temporal, as `visynth eval --temporal` does).
+
+    python bench/stand_in.py --dataset visynth:DIR --sparse xivo_150_vio \\
+        --mono "network=visynth:runs/mono_cpu/checkpoints/last.ckpt" \\
+        --mono "stand-in before=simulated:0:scale_field=0.15,object_push=0.15,drift=0.1" \\
+        --mono "stand-in=simulated:0:scale_field=0.15,object_push=0.15"
+
+Beside the figures of the acceptance it prints, per estimator, how much the GA scale moves over a sequence
+(the range of log s, mean over sequences) and the mean |d log s / dt|: the drift, which the jitter (an sd of
+the rate) does not count. A frame GA cannot fit (fewer than 3 points) is left out of every row alike.
+Prints a markdown table (and writes it as JSON with --json FILE).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _scale_motion(acc) -> tuple[float, float]:
+    """Mean over sequences of the range of log s and of the mean |d log s / dt| (1/s)."""
+    ranges, rates = [], []
+    for seq in acc.sequences.values():
+        scales, times = np.asarray(seq.scales), np.asarray(seq.times)
+        keep = scales > 0
+        log_s, t = np.log(scales[keep]), times[keep]
+        if log_s.size >= 2:
+            ranges.append(float(log_s.max() - log_s.min()))
+            rates.append(float(np.mean(np.abs(np.diff(log_s) / np.diff(t)))))
+    return (float(np.mean(ranges)), float(np.mean(rates))) if ranges else (float("nan"), float("nan"))
+
+
+def main(argv=None) -> int:
+    from visynth.base.errors import InputError
+    from visynth.eval.protocols import protocol_for
+    from visynth.eval.run import evaluate_frames, method_summaries
+    from visynth.eval.temporal import TemporalAccumulator
+    from visynth.training.mono.spec import MonoChoice
+    from visynth.training.sources import DatasetArg, FrameSource, open_frames, resolve_sparse
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--dataset", required=True)
+    parser.add_argument("--split", default=None, help="a split (a visynth dataset is read whole without one)")
+    parser.add_argument("--sparse", default=None)
+    parser.add_argument("--mono", action="append", required=True, help="LABEL=SPEC (a --mono spec); first = reference")
+    parser.add_argument("--max-frames", type=int, default=None)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args(argv)
+
+    choices = []
+    for entry in args.mono:
+        label, sep, spec = entry.partition("=")
+        if not sep or not label or not spec:
+            raise InputError(f"--mono {entry!r}: expected LABEL=SPEC, e.g. network=visynth:CKPT")
+        choices.append((label, MonoChoice.parse(spec, args.seed)))
+
+    dataset = DatasetArg.parse(args.dataset)
+    protocol = protocol_for(dataset.kind, None)
+    sparse = resolve_sparse(dataset, args.sparse, args.split)
+    start = time.perf_counter()
+    stream = open_frames(dataset, sparse, args.split, args.max_frames, args.seed)
+    frames = list(stream)
+    source = FrameSource(len(frames), lambda: iter(frames), list(stream.notes))
+    rows = []
+    for label, choice in choices:
+        estimator = choice.build("cpu")
+        acc = TemporalAccumulator(["GA only"])
+        results, _ = evaluate_frames(source, estimator, protocol, None, progress=False, temporal=acc)
+        summary = method_summaries(results, False)["GA only"]
+        overall = acc.overall()
+        log_range, log_rate = _scale_motion(acc)
+        rows.append(
+            {
+                "label": label,
+                "mono": choice.text,
+                "frames": summary.n_scored,
+                "irmse": summary.means["irmse"],
+                "tae": overall["GA only"]["tae"],
+                "itae": overall["GA only"]["itae"],
+                "ga_log_scale_jitter": overall["ga_log_scale_jitter"],
+                "sequences": [s["sequence"] for s in acc.summaries()],
+                "per_sequence_jitter": [s["ga_log_scale_jitter"] for s in acc.summaries()],
+                "per_sequence_tae": [s.get("GA only", {}).get("tae", float("nan")) for s in acc.summaries()],
+                "ga_log_scale_range": log_range,
+                "ga_log_scale_mean_rate": log_rate,
+            }
+        )
+
+    points = np.mean([int(f.sample.sparse_valid.sum()) for f in frames])
+    print(
+        f"{args.dataset} split {args.split} sparse {sparse.text}: {len(frames)} frames, {points:.0f} points per "
+        f"frame; per-frame GA; {time.perf_counter() - start:.0f} s"
+    )
+    keys = ("irmse", "tae", "itae", "ga_log_scale_jitter")
+    print(
+        "| monocular | frames | iRMSE [1/km] | TAE [%] | iTAE [1/km] | GA log-scale jitter [1/s] | "
+        "log-scale range | mean abs d log s/dt [1/s] | TAE per sequence | jitter per sequence |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    first = rows[0]
+    for row in rows:
+        cells = []
+        for key in keys:
+            ratio = f" ({row[key] / first[key]:.2f}x)" if row is not first and first[key] else ""
+            cells.append(f"{row[key]:.3f}{ratio}" if key != "irmse" else f"{row[key]:.2f}{ratio}")
+        per_seq = ", ".join(f"{j:.2f}" for j in row["per_sequence_jitter"])
+        per_tae = ", ".join(f"{j:.2f}" for j in row["per_sequence_tae"])
+        print(
+            f"| {row['label']} (`{row['mono']}`) | {row['frames']} | " + " | ".join(cells) + f" | "
+            f"{row['ga_log_scale_range']:.3f} | {row['ga_log_scale_mean_rate']:.3f} | {per_tae} | {per_seq} |"
+        )
+    print("sequences: " + ", ".join(rows[0]["sequences"]))
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
