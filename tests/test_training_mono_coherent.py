@@ -26,8 +26,9 @@ def at(x=0.0) -> np.ndarray:
 
 
 def no_affine(**errors) -> SimulatedEstimator:
-    # no shift, so the output is a per-frame constant times inverse depth times the error factors
-    return SimulatedEstimator(seed=3, affine_shift=(0.0, 0.0), noise=0.0, edge_blur_px=0.0, **errors)
+    # no shift and no noise, so the output is a per-frame constant times inverse depth times the error factors
+    errors = {"noise": 0.0, "frame_noise": 0.0, **errors}
+    return SimulatedEstimator(seed=3, affine_shift=(0.0, 0.0), edge_blur_px=0.0, **errors)
 
 
 def test_the_scale_field_moves_with_the_world():
@@ -71,6 +72,25 @@ def test_the_global_drift_is_slow():
     assert np.ptp(np.log(scale)) > 0.01  # it does drift
 
 
+def test_frame_noise_is_drawn_per_frame_on_a_sequence_only():
+    # A wall, no field, pushes or drift: the output is c * (1 + hypot(noise, frame_noise) * n), n ~ N(0, 1) per pixel.
+    est = no_affine(scale_field=0.0, object_push=0.0, drift=0.0, noise=0.03, frame_noise=0.04)
+    a = est.predict(RGB, name="s_000000", depth=wall(), view=FrameView("s", 0.0, at(), K))
+    b = est.predict(RGB, name="s_000001", depth=wall(), view=FrameView("s", 0.1, at(), K))
+    for out in (a, b):
+        relative = out / np.mean(out) - 1.0
+        # sd 0.05 = hypot(0.03, 0.04); the sd of 2400 samples' sd is 0.05 / sqrt(2 * 2400) = 0.0007
+        assert np.std(relative) == pytest.approx(0.05, abs=0.004)
+    assert np.corrcoef(a.ravel(), b.ravel())[0, 1] < 0.1  # drawn anew each frame
+    # the per-frame stand-in (and a single image) ignores frame_noise: it is the stand-in before issue 25
+    kw = dict(seed=3, affine_shift=(0.0, 0.0), edge_blur_px=0.0, per_frame=1)
+    view = FrameView("s", 0.0, at(), K)
+    np.testing.assert_array_equal(
+        SimulatedEstimator(frame_noise=0.5, **kw).predict(RGB, name="x", depth=wall(), view=view),
+        SimulatedEstimator(frame_noise=0.0, **kw).predict(RGB, name="x", depth=wall(), view=view),
+    )
+
+
 def test_without_a_view_it_is_the_per_frame_stand_in():
     est = SimulatedEstimator(seed=1)
     plain = SimulatedEstimator(seed=1, per_frame=1)
@@ -84,3 +104,5 @@ def test_settings_are_checked_and_parsed():
         MonoChoice.parse("simulated:0:per_frame=2")
     with pytest.raises(InputError, match="world_length_m"):
         SimulatedEstimator(world_length_m=0)
+    with pytest.raises(InputError, match="frame_noise"):
+        SimulatedEstimator(frame_noise=-0.1)

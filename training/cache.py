@@ -151,8 +151,9 @@ class CacheReader:
 # ------------------------------------------------------------------------------------------- the SML cache
 
 CACHE_FORMAT = "visynth-sml-cache"
-# 2: sparse points drawn by training.sources (the seeds eval uses); 3: the coherent stand-in; 4: poses (frame pairs)
-CACHE_VERSION = 4
+# 2: sparse points drawn by training.sources (the seeds eval uses); 3: the coherent stand-in; 4: poses (frame pairs);
+# 5: the coherent stand-in's calibrated defaults (drift, frame_noise)
+CACHE_VERSION = 5
 
 
 @dataclass(frozen=True)

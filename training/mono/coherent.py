@@ -9,11 +9,13 @@ sequence, time, ``T_world_cam`` and K), ``world_inverse_depth`` draws them from 
   ``f`` a unit-variance random Fourier field of length scale ``world_length_m`` (8 cosines, wave vectors drawn
   from N(0, 1/l^2)), the same for every frame of the sequence;
 - each instance id gets one push for the whole sequence (drawn from the sequence's stream and the id);
-- the global affine map drifts slowly: ``log s(t) = log s0 + drift * g(t)`` and ``t(t) = t0 * exp(drift * h(t))``
+- the global affine map drifts smoothly: ``log s(t) = log s0 + drift * g(t)`` and ``t(t) = t0 * exp(drift * h(t))``
   with s0, t0 drawn once per sequence from the affine ranges and g, h unit-variance sums of 4 sinusoids whose
-  periods lie within 0.5..2x ``drift_period_s``;
-- edge blur is deterministic; the per-pixel noise stays per frame (seeded by the frame's name), as a network's
-  own pixel noise would be.
+  periods lie within 0.5..2x ``drift_period_s`` (GA undoes it exactly, so it moves the GA scale, not the aligned
+  depth: a network's per-image scale, which follows what the frame shows);
+- edge blur is deterministic; the per-pixel noise stays per frame (seeded by the frame's name), with sd
+  ``hypot(noise, frame_noise)``: a network's own pixel noise and the part of its error its next frame does not
+  repeat.
 
 As in the per-frame stand-in, the map is divided by its own median before the affine map, as a network's
 output is normalised per image.
@@ -110,7 +112,7 @@ def world_inverse_depth(
         inverse = inverse * np.exp(errors.object_push * pushes)[np.searchsorted(ids, instances)]
     if errors.edge_blur_px > 0:
         inverse = cv2.GaussianBlur(inverse, (0, 0), errors.edge_blur_px)
-    inverse = np.maximum(inverse * (1.0 + errors.noise * noise), 0.0)
+    inverse = np.maximum(inverse * (1.0 + np.hypot(errors.noise, errors.frame_noise) * noise), 0.0)
     scale = base_scale * np.exp(errors.drift * _drift_value(view.time_s, *scale_drift))
     shift = base_shift * np.exp(errors.drift * _drift_value(view.time_s, *shift_drift))
     return (scale * inverse / np.median(inverse[valid]) + shift).astype(np.float32)

@@ -27,7 +27,12 @@ class SimulatedErrors:
 
     On a sequence (the frame's view known: training.mono.coherent) the errors are anchored to the world:
     world_length_m: length scale (m) of the scale field in world coordinates.
-    drift: std of the log of the slow global drift of scale and shift; drift_period_s: its typical period (s).
+    drift: std of the log of the global drift of scale and shift; drift_period_s: its typical period (s).
+    frame_noise: std of the multiplicative pixel noise that a sequence's frames add on top of ``noise`` (what of a
+    network's error its next frame does not repeat); the per-pixel noise of a sequence's frame has sd
+    hypot(noise, frame_noise).
+    The sequence defaults (drift 0.6 over ~1 s, frame_noise 0.08) are calibrated against a learned network's
+    TAE and GA-scale jitter (docs/results/2026-12-24-stand-in-calibration.md).
     per_frame: 1 draws every error from the frame's own stream even on a sequence (the stand-in before
     issue 25: flicker no network has); 0 (default) anchors them to the world whenever the view is known.
     """
@@ -40,8 +45,9 @@ class SimulatedErrors:
     affine_scale: tuple[float, float] = (0.5, 2.0)
     affine_shift: tuple[float, float] = (0.0, 0.5)
     world_length_m: float = 1.5
-    drift: float = 0.1
-    drift_period_s: float = 10.0
+    drift: float = 0.6
+    drift_period_s: float = 1.0
+    frame_noise: float = 0.08
     per_frame: int = 0
 
     def __post_init__(self) -> None:
@@ -51,7 +57,7 @@ class SimulatedErrors:
                 raise InputError(f"simulated estimator: {name} must be a finite number > 0, got {value!r}")
         if self.per_frame not in (0, 1) or isinstance(self.per_frame, bool):
             raise InputError(f"simulated estimator: per_frame must be 0 or 1, got {self.per_frame!r}")
-        for name in ("scale_field", "object_push", "edge_blur_px", "noise", "drift"):
+        for name in ("scale_field", "object_push", "edge_blur_px", "noise", "drift", "frame_noise"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise InputError(f"simulated estimator: {name} must be a finite number >= 0, got {value!r}")
