@@ -10,7 +10,8 @@ estimator scores the same ones (eval.run.evaluate_frames, eval.temporal, as `vis
 
 Beside the figures of the acceptance it prints, per estimator, how much the GA scale moves over a sequence
 (the range of log s, mean over sequences) and the mean |d log s / dt|: the drift, which the jitter (an sd of
-the rate) does not count. A frame GA cannot fit (fewer than 3 points) is left out of every row alike.
+the rate) does not count; and the median over sequences of TAE and jitter, which one sequence's VIO warm-up
+does not dominate. A frame GA cannot fit (fewer than 3 points) is left out of every row alike.
 Prints a markdown table (and writes it as JSON with --json FILE).
 """
 
@@ -102,9 +103,10 @@ def main(argv=None) -> int:
     keys = ("irmse", "tae", "itae", "ga_log_scale_jitter")
     print(
         "| monocular | frames | iRMSE [1/km] | TAE [%] | iTAE [1/km] | GA log-scale jitter [1/s] | "
-        "log-scale range | mean abs d log s/dt [1/s] | TAE per sequence | jitter per sequence |"
+        "log-scale range | mean abs d log s/dt [1/s] | median over sequences: TAE, jitter | TAE per sequence | "
+        "jitter per sequence |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     first = rows[0]
     for row in rows:
         cells = []
@@ -113,9 +115,15 @@ def main(argv=None) -> int:
             cells.append(f"{row[key]:.3f}{ratio}" if key != "irmse" else f"{row[key]:.2f}{ratio}")
         per_seq = ", ".join(f"{j:.2f}" for j in row["per_sequence_jitter"])
         per_tae = ", ".join(f"{j:.2f}" for j in row["per_sequence_tae"])
+        medians = [np.nanmedian(row[k]) for k in ("per_sequence_tae", "per_sequence_jitter")]
+        median_cells = ", ".join(
+            f"{m:.2f}" + (f" ({m / f:.2f}x)" if row is not first else "")
+            for m, f in zip(medians, [np.nanmedian(first[k]) for k in ("per_sequence_tae", "per_sequence_jitter")])
+        )
         print(
             f"| {row['label']} (`{row['mono']}`) | {row['frames']} | " + " | ".join(cells) + f" | "
-            f"{row['ga_log_scale_range']:.3f} | {row['ga_log_scale_mean_rate']:.3f} | {per_tae} | {per_seq} |"
+            f"{row['ga_log_scale_range']:.3f} | {row['ga_log_scale_mean_rate']:.3f} | {median_cells} | {per_tae} | "
+            f"{per_seq} |"
         )
     print("sequences: " + ", ".join(rows[0]["sequences"]))
     if args.json:
