@@ -39,6 +39,7 @@ from tqdm import tqdm
 import visynth.vio  # noqa: F401  (registers the "vio" depth source the vio recipe uses)
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path, atomic_write, claim_output
+from visynth.base.parallel import run_jobs
 from visynth.demo.evaluate import demo_eval
 from visynth.demo.report import imu_check_figure, save_png, write_report
 from visynth.demo.settings import (
@@ -62,6 +63,7 @@ from visynth.sim.dataset.build import build
 from visynth.sim.dataset.config import load_config
 from visynth.sim.imu import check
 from visynth.sim.sparse.store import sparsify_sequence
+from visynth.training.cli import quiet_lightning
 from visynth.training.mono.spec import MonoChoice
 from visynth.training.trainer import load_config as load_train_config
 from visynth.training.trainer import run_training
@@ -117,6 +119,14 @@ def stage_data(demo: Demo, progress: bool) -> dict:
     return {"datasets": built, "blender": "blender" in names}
 
 
+def _sparsify_job(seq: Path, recipe) -> tuple[str, float]:
+    """One sparse set of one sequence (a worker's job); returns the set's name and its mean points per frame."""
+    summary = sparsify_sequence(
+        seq, recipe.name, recipe.pattern, recipe.points, recipe.source, pattern_params=recipe.params, progress=False
+    )
+    return recipe.name, float(summary.get("points_per_frame", {}).get("mean", 0.0))
+
+
 def stage_sparse(demo: Demo, progress: bool) -> dict:
     """Store the profile's sparse sets (`visynth sparsify`'s code; a set already made with the same recipe is kept)."""
     recipes = demo.recipes()
@@ -129,11 +139,8 @@ def stage_sparse(demo: Demo, progress: bool) -> dict:
     if blender_available():
         jobs += [(seq, recipes["vins"]) for seq in sequences_of(demo, "blender")]
     points: dict[str, list[float]] = {}
-    for seq, recipe in tqdm(jobs, desc="sparse", unit="set", disable=not progress):
-        summary = sparsify_sequence(
-            seq, recipe.name, recipe.pattern, recipe.points, recipe.source, pattern_params=recipe.params, progress=False
-        )
-        points.setdefault(recipe.name, []).append(float(summary.get("points_per_frame", {}).get("mean", 0.0)))
+    for name, mean in run_jobs(_sparsify_job, jobs, demo.processes(), desc="sparse", progress=progress):
+        points.setdefault(name, []).append(mean)
     return {"sets": len(jobs), "mean_points_per_frame": {k: sum(v) / len(v) for k, v in points.items()}}
 
 
@@ -220,41 +227,50 @@ def train_config_mapping(demo: Demo) -> dict:
     return mapping
 
 
+def _train_job(config, seed: int, data_seed: int, out: Path, progress: bool) -> dict:
+    """One training seed (a worker's job): `visynth train` with ``seed``; returns its checkpoint and progress."""
+    trainer = dataclasses.replace(config.trainer, progress_bar=progress, out_dir=str(out))
+    seeded = dataclasses.replace(config, trainer=trainer, seed=seed, data_seed=data_seed)
+    result = run_training(seeded, progress=progress)
+    # Lightning ends fit() quietly on SIGTERM; a stage record must never call a cut-short training complete.
+    t = config.trainer
+    finished = (t.max_steps > 0 and result.global_step >= t.max_steps) or result.epoch >= t.max_epochs
+    if not finished:
+        raise InputError(
+            f"{out}: training stopped early (epoch {result.epoch}, step {result.global_step}; interrupted?); "
+            "run the demo again to train from the start"
+        )
+    kept = sorted((out / "checkpoints").glob("*.ckpt"))
+    if not kept:
+        raise InputError(f"{out}: training produced no checkpoint")
+    return {
+        "seed": seed,
+        "checkpoint": kept[-1],
+        "epoch": result.epoch,
+        "global_step": result.global_step,
+        "log_dir": result.log_dir,
+    }
+
+
 def stage_train(demo: Demo, progress: bool) -> dict:
-    """One `visynth train` per training seed (demo seed + k), on the mix; every seed shares one cache."""
+    """One `visynth train` per training seed (demo seed + k), on the mix, side by side; every seed shares one cache,
+    made first, here."""
     path = demo.config_file("train")
     atomic_write(path, yaml.safe_dump(train_config_mapping(demo), sort_keys=False))
     config = load_train_config(path)
     # A training killed part-way starts again from scratch: resuming mid-run would draw other batches than an
     # uninterrupted run, and the demo promises the same numbers either way. The cache (atomic) is kept.
     shutil.rmtree(demo.path("train"), ignore_errors=True)
-    runs = []
-    for seed in demo.train_seeds():
-        out = demo.path("train", f"seed{seed}")
-        trainer = dataclasses.replace(config.trainer, progress_bar=progress, out_dir=str(out))
-        result = run_training(
-            dataclasses.replace(config, trainer=trainer, seed=seed, data_seed=demo.config.seed), progress=progress
-        )
-        # Lightning ends fit() quietly on SIGTERM; a stage record must never call a cut-short training complete.
-        t = config.trainer
-        finished = (t.max_steps > 0 and result.global_step >= t.max_steps) or result.epoch >= t.max_epochs
-        if not finished:
-            raise InputError(
-                f"{out}: training stopped early (epoch {result.epoch}, step {result.global_step}; interrupted?); "
-                "run the demo again to train from the start"
-            )
-        kept = sorted((out / "checkpoints").glob("*.ckpt"))
-        if not kept:
-            raise InputError(f"{out}: training produced no checkpoint")
-        runs.append(
-            {
-                "seed": seed,
-                "checkpoint": demo.rel(kept[-1]),
-                "epoch": result.epoch,
-                "global_step": result.global_step,
-                "log_dir": demo.rel(result.log_dir) if result.log_dir else None,
-            }
-        )
+    run_training(dataclasses.replace(config, data_seed=demo.config.seed), precompute_only=True, progress=progress)
+    processes = demo.processes()
+    # Side by side, each bar would overwrite the others': the stage's own bar counts finished seeds instead.
+    alone = progress and (processes == 1 or len(demo.train_seeds()) == 1)
+    jobs = [(config, seed, demo.config.seed, demo.path("train", f"seed{seed}"), alone) for seed in demo.train_seeds()]
+    quiet = None if progress else quiet_lightning
+    runs = run_jobs(_train_job, jobs, processes, desc="train seeds", progress=progress and not alone, setup=quiet)
+    for run in runs:
+        run["checkpoint"] = demo.rel(run["checkpoint"])
+        run["log_dir"] = demo.rel(run["log_dir"]) if run["log_dir"] else None
     return {
         "runs": runs,
         "sparse": [demo.recipes()[key].name for key in demo.train_mix()],
@@ -267,33 +283,53 @@ TEMPORAL_TEST_SET = "training_condition"  # the test set also run with temporal 
 
 
 def stage_eval(demo: Demo, progress: bool) -> dict:
-    """`visynth eval` on every test set and training seed; results land in DIR/eval/<set>/seed<k>/. The first
-    seed's run of the training condition keeps its predictions and is run again with temporal GA (demo.temporal)."""
+    """`visynth eval` on every test set and training seed, side by side; results land in DIR/eval/<set>/seed<k>/.
+    The first seed's run of the training condition keeps its predictions and is run again with temporal GA
+    (demo.temporal)."""
     runs = read_json(_stage_file(demo, "train"), "train stage record")["runs"]
     recipes = demo.recipes()
-    done = {}
+    jobs, keys = [], []
     for test in demo.test_sets():
         sparse = recipes[test.sparse].name
         dataset = demo.dataset_dir(test.dataset)
         for k, run in enumerate(runs):
             checkpoint = demo.path(run["checkpoint"])
             temporal_first = test.key == TEMPORAL_TEST_SET and k == 0
-            done.setdefault(test.key, {})[str(run["seed"])] = demo_eval(
-                demo,
-                dataset=dataset,
-                sparse=sparse,
-                checkpoint=checkpoint,
-                folder=demo.eval_dir(test.key, run["seed"]),
-                figures=int(demo.settings["figures"]),
-                save_predictions=temporal_first,
-                progress=progress,
-                desc=f"eval {test.key} (seed {run['seed']})",
-            )
+            options = {
+                "dataset": dataset,
+                "sparse": sparse,
+                "checkpoint": checkpoint,
+                "folder": demo.eval_dir(test.key, run["seed"]),
+                "figures": int(demo.settings["figures"]),
+                "save_predictions": temporal_first,
+                "progress": False,
+            }
+            jobs.append((demo, options))
+            keys.append((test.key, str(run["seed"])))
             if temporal_first:  # the same test set with causal temporal GA (demo.temporal)
-                done[f"{test.key}_temporal_ga"] = {
-                    str(run["seed"]): temporal_eval(demo, test, checkpoint, sparse, dataset, progress)
-                }
+                jobs.append((demo, {"test": test, "checkpoint": checkpoint, "sparse": sparse, "dataset": dataset}))
+                keys.append((f"{test.key}_temporal_ga", str(run["seed"])))
+    done: dict = {}
+    for (key, seed), record in zip(
+        keys,
+        run_jobs(
+            _eval_job,
+            jobs,
+            demo.processes(),
+            desc="eval",
+            progress=progress,
+            setup=None if progress else quiet_lightning,
+        ),
+    ):
+        done.setdefault(key, {})[seed] = record
     return done
+
+
+def _eval_job(demo: Demo, options: dict) -> dict:
+    """One evaluation (a worker's job): a test set and seed, or the temporal-GA run (its options name the test)."""
+    if "test" in options:
+        return temporal_eval(demo, progress=False, **options)
+    return demo_eval(demo, **options)
 
 
 STAGE_FUNCTIONS: dict[str, Callable[[Demo, bool], dict]] = {

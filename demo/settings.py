@@ -15,6 +15,7 @@ from typing import Any
 
 from visynth.base.errors import InputError
 from visynth.base.io import read_yaml_mapping
+from visynth.base.threads import available_cpus
 from visynth.sim.dataset.manifest import load_manifest
 
 PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
@@ -185,6 +186,11 @@ class Demo:
             except TypeError as error:
                 raise InputError(f"demo profile {self.config.profile}: sparse.{key}: {error}") from None
         return out
+
+    def processes(self) -> int:
+        """Jobs run at once in the sparse, train and eval stages, one torch thread each: ``--workers`` if given,
+        else every CPU this process may use (base.threads)."""
+        return self.config.workers or available_cpus()
 
     def mono(self) -> str:
         """The `--mono` spec every stage uses: a bare ``simulated`` gets the profile's stand-in error model."""

@@ -203,7 +203,8 @@ def test_a_training_cut_short_is_never_recorded_complete(tmp_path, monkeypatch):
     from visynth.demo.settings import Demo
     from visynth.training.trainer import TrainResult
 
-    demo = Demo(DemoConfig(out=tmp_path / "d", profile="tiny"), load_profile("tiny"))
+    # One process, so the stage runs its jobs here, where the patched run_training is.
+    demo = Demo(DemoConfig(out=tmp_path / "d", profile="tiny", workers=1), load_profile("tiny"))
     (tmp_path / "d" / "train" / "checkpoints").mkdir(parents=True)
     (tmp_path / "d" / "train" / "checkpoints" / "sml.ckpt").write_bytes(b"x")
 

@@ -13,19 +13,17 @@ about retries. Executors only submit and wait:
 from __future__ import annotations
 
 import concurrent.futures as cf
-import ctypes
 import logging
 import multiprocessing
 import os
-import signal
 import socket
-import sys
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 from visynth.base.errors import InputError
+from visynth.base.parallel import die_with_parent
 from visynth.sim.dataset.manifest import SequenceRecord, write_checksums
 from visynth.sim.generate import GenerateConfig, generate
 
@@ -68,16 +66,6 @@ def default_workers() -> int:
     return max(1, (os.cpu_count() or 2) // 2)
 
 
-def _die_with_parent(parent_pid: int) -> None:
-    """Pool initializer: a worker dies with the build (even on SIGKILL), so no orphan keeps writing into
-    a sequence that a re-run resumes."""
-    if sys.platform.startswith("linux"):
-        PR_SET_PDEATHSIG = 1
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    if os.getppid() != parent_pid:  # the parent died before prctl took effect
-        os._exit(1)
-
-
 class LocalExecutor:
     """``concurrent.futures.ProcessPoolExecutor`` with the 'spawn' start method (no forked GL state)."""
 
@@ -91,7 +79,7 @@ class LocalExecutor:
                 self.capacity,
                 mp_context=multiprocessing.get_context("spawn"),
                 max_tasks_per_child=1,
-                initializer=_die_with_parent,
+                initializer=die_with_parent,
                 initargs=(os.getpid(),),
             )
         return self._pool

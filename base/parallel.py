@@ -1,0 +1,108 @@
+"""Independent jobs on every core: worker processes with one torch thread each, results in job order.
+
+A demo stage (sparse sets, training seeds, evaluations) is a list of jobs that share nothing but files each writes
+alone. On a small CPU, one process per core with one thread each beats one process with every thread: the
+small convolutions of a 96 x 128 SML scale poorly across threads. torch's results also depend on its thread
+count, so every job runs with one thread, in a worker or here, and a result never depends on how many
+processes ran it.
+
+Workers are spawned (no forked torch, GL or OpenMP state) and die with this process (even on SIGKILL), so no
+orphan keeps writing into a folder that a re-run resumes. The first job to raise ends the run with its error
+(an ``InputError`` keeps its message); the jobs not yet started are cancelled.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import ctypes
+import multiprocessing
+import os
+import signal
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+from tqdm import tqdm
+
+from visynth.base.errors import InputError
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """A worker process dies with its parent (Linux: PR_SET_PDEATHSIG), even when the parent is SIGKILLed."""
+    if sys.platform.startswith("linux"):
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _worker_start(parent_pid: int, setup: Callable[[], None] | None) -> None:
+    die_with_parent(parent_pid)
+    # Before the first torch import in this fresh process: OpenMP reads these once.
+    os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    if setup is not None:
+        setup()
+
+
+@contextlib.contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """torch at one intra-op thread for the block (a job run in this process), then as it was."""
+    if "torch" not in sys.modules:  # a job that never imports torch needs nothing
+        yield
+        return
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def run_jobs(
+    function: Callable[..., Any],
+    jobs: Sequence[tuple],
+    processes: int,
+    *,
+    desc: str,
+    progress: bool = True,
+    setup: Callable[[], None] | None = None,
+) -> list[Any]:
+    """``function(*job)`` for every job, in up to ``processes`` worker processes; the results in job order.
+
+    ``function`` and ``setup`` (run once in each worker, e.g. to quiet a library's logging) must be importable
+    module-level functions, and jobs and results picklable. With one process, or one job, everything runs here.
+    """
+    if isinstance(processes, bool) or not isinstance(processes, int) or processes < 1:
+        raise InputError(f"processes must be a positive integer, got {processes!r}")
+    jobs = list(jobs)
+    bar = tqdm(total=len(jobs), desc=desc, unit="job", disable=not progress)
+    try:
+        if processes == 1 or len(jobs) <= 1:
+            results = []
+            for job in jobs:
+                with one_torch_thread():
+                    results.append(function(*job))
+                bar.update()
+            return results
+        results: list[Any] = [None] * len(jobs)
+        with cf.ProcessPoolExecutor(
+            min(processes, len(jobs)),
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_worker_start,
+            initargs=(os.getpid(), setup),
+        ) as pool:
+            futures = {pool.submit(function, *job): k for k, job in enumerate(jobs)}
+            try:
+                for future in cf.as_completed(futures):
+                    results[futures[future]] = future.result()
+                    bar.update()
+            except BaseException:
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+        return results
+    finally:
+        bar.close()

@@ -1,0 +1,49 @@
+"""base.parallel.run_jobs: job order, one torch thread per job, errors that keep their message."""
+
+import os
+
+import pytest
+
+from visynth.base.errors import InputError
+from visynth.base.parallel import run_jobs
+
+
+def _threads_and_pid(k: int) -> tuple[int, int, int]:
+    import torch
+
+    return k, torch.get_num_threads(), os.getpid()
+
+
+def _fail_on(k: int, bad: int) -> int:
+    if k == bad:
+        raise InputError(f"job {k}: no such file")
+    return k
+
+
+def test_results_come_back_in_job_order_at_one_thread_in_workers():
+    jobs = [(k,) for k in range(5)]
+    out = run_jobs(_threads_and_pid, jobs, 2, desc="t", progress=False)
+    assert [k for k, _, _ in out] == list(range(5))
+    assert all(threads == 1 for _, threads, _ in out)
+    pids = {pid for _, _, pid in out}
+    assert os.getpid() not in pids and 1 <= len(pids) <= 2  # ran in (at most two) other processes
+
+
+def test_one_process_runs_here_at_one_thread_and_restores_the_count():
+    import torch
+
+    before = torch.get_num_threads()
+    out = run_jobs(_threads_and_pid, [(0,), (1,)], 1, desc="t", progress=False)
+    assert [(k, threads, pid) for k, threads, pid in out] == [(0, 1, os.getpid()), (1, 1, os.getpid())]
+    assert torch.get_num_threads() == before
+
+
+@pytest.mark.parametrize("processes", [1, 2])
+def test_a_failing_job_raises_its_own_message(processes):
+    with pytest.raises(InputError, match="job 2: no such file"):
+        run_jobs(_fail_on, [(k, 2) for k in range(4)], processes, desc="t", progress=False)
+
+
+def test_processes_must_be_a_positive_integer():
+    with pytest.raises(InputError, match="processes must be a positive integer"):
+        run_jobs(_fail_on, [(0, 1)], 0, desc="t", progress=False)
