@@ -46,6 +46,8 @@ import numpy as np
 from visynth.base.config import dataclass_from_mapping
 from visynth.base.errors import InputError
 from visynth.base.io import claim_output, read_yaml_mapping
+from visynth.base.parallel import run_jobs
+from visynth.base.threads import available_cpus
 from visynth.eval.figures import save_figure, transfer_heatmap_figure
 from visynth.eval.protocols import protocol_for
 from visynth.eval.run import (
@@ -59,6 +61,7 @@ from visynth.eval.run import (
 from visynth.eval.studies import StudyResult, check_temporal_ga, config_list
 from visynth.eval.tables import Column, Table, metric_columns
 from visynth.training.align import DepthRange
+from visynth.training.cli import quiet_lightning
 from visynth.training.inputs import SmlPredictor
 from visynth.training.mono.spec import MonoChoice
 from visynth.training.sources import DatasetArg, FrameSource, dataset_source, default_split, open_frames, resolve_sparse
@@ -127,6 +130,7 @@ class TransferConfig:
     seed: int = 0
     device: str = "auto"
     temporal_ga: str = "none"  # causal temporal GA (training.temporal), as `visynth eval --temporal-ga`
+    processes: int | None = None  # trainings side by side, one thread each (None: every CPU; base.parallel)
     source: str = "config"
 
     def __post_init__(self) -> None:
@@ -164,6 +168,10 @@ class TransferConfig:
             )
         if "seed" in self.training or "data_seed" in self.training:
             raise InputError(f"{where}: training must not set seed or data_seed (the study's seeds and seed do)")
+        if self.processes is not None and (
+            isinstance(self.processes, bool) or not isinstance(self.processes, int) or self.processes < 1
+        ):
+            raise InputError(f"{where}: processes must be a positive integer, got {self.processes!r}")
         if self.max_frames is not None and (not isinstance(self.max_frames, int) or self.max_frames < 1):
             raise InputError(f"{where}: max_frames must be a positive integer, got {self.max_frames!r}")
 
@@ -413,44 +421,49 @@ def run_transfer_study(config: TransferConfig, progress: bool = True):
     trained: list[str] = []
     network_sizes: dict = {}
     training_notes: dict[str, str] = {}
+    # Each source's seeds share one cache: made first, here, then every (source, seed) trains side by side.
     for name in config.train_on:
-        for seed in config.seeds:
-            checkpoint, line = _train(config, name, seed, progress)
-            trained.append(line)
-            predictors: dict[DepthRange, SmlPredictor] = {}  # one load of the checkpoint per prediction range
-            for test in tests:
-                prediction_range = DepthRange(test.protocol.min_pred_m, test.protocol.max_pred_m)
-                if prediction_range not in predictors:
-                    predictors[prediction_range] = SmlPredictor(
-                        checkpoint, prediction_range=prediction_range, device=device
-                    )
-                sml = predictors[prediction_range]
-                training_notes[name] = sml.training_note()
-                used_before = dict(sml.sizes_used)
-                frames, _ = evaluate_frames(
-                    test.stream(),
-                    estimator,
-                    test.protocol,
-                    sml,
-                    progress=progress,
-                    desc=f"eval {name} seed {seed} on {test.domain.name}",
-                    mono_cache=test.mono_cache,
-                    temporal_ga=TemporalGA.parse(config.temporal_ga),
+        run_training(train_config(config, name, config.seeds[0], progress), precompute_only=True, progress=progress)
+    jobs = [(config, name, seed, False) for name in config.train_on for seed in config.seeds]
+    processes = config.processes or available_cpus()
+    quiet = None if progress else quiet_lightning
+    runs = run_jobs(_train, jobs, processes, desc="train", progress=progress, setup=quiet)
+    for (_, name, seed, _), (checkpoint, line) in zip(jobs, runs):
+        trained.append(line)
+        predictors: dict[DepthRange, SmlPredictor] = {}  # one load of the checkpoint per prediction range
+        for test in tests:
+            prediction_range = DepthRange(test.protocol.min_pred_m, test.protocol.max_pred_m)
+            if prediction_range not in predictors:
+                predictors[prediction_range] = SmlPredictor(
+                    checkpoint, prediction_range=prediction_range, device=device
                 )
-                for size, n in sml.sizes_used.items():  # this evaluation's frames only (the predictor is shared)
-                    network_sizes[size] = network_sizes.get(size, 0) + n - used_before.get(size, 0)
-                summaries = method_summaries(frames, True)
-                scored = summaries["GA only"].n_scored
-                cells.append(
-                    Cell(
-                        name,
-                        seed,
-                        test.domain.name,
-                        summaries["GA only"].means if scored else {},
-                        summaries["GA+SML"].means if scored else {},
-                        scored,
-                    )
+            sml = predictors[prediction_range]
+            training_notes[name] = sml.training_note()
+            used_before = dict(sml.sizes_used)
+            frames, _ = evaluate_frames(
+                test.stream(),
+                estimator,
+                test.protocol,
+                sml,
+                progress=progress,
+                desc=f"eval {name} seed {seed} on {test.domain.name}",
+                mono_cache=test.mono_cache,
+                temporal_ga=TemporalGA.parse(config.temporal_ga),
+            )
+            for size, n in sml.sizes_used.items():  # this evaluation's frames only (the predictor is shared)
+                network_sizes[size] = network_sizes.get(size, 0) + n - used_before.get(size, 0)
+            summaries = method_summaries(frames, True)
+            scored = summaries["GA only"].n_scored
+            cells.append(
+                Cell(
+                    name,
+                    seed,
+                    test.domain.name,
+                    summaries["GA only"].means if scored else {},
+                    summaries["GA+SML"].means if scored else {},
+                    scored,
                 )
+            )
 
     change = {}
     for name in config.train_on:
