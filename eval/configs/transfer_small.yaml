@@ -1,4 +1,4 @@
-# `visynth study transfer` at its small size (a CPU, under 30 minutes once the data is built):
+# `visynth study transfer` at its small size (2 CPU cores, its 12 trainings two at a time, once the data is built):
 #   visynth dataset build --config eval/configs/transfer_small_data.yaml --out runs/transfer-small-data
 #   visynth study transfer --config eval/configs/transfer_small.yaml
 # One SML per training source (three sparse sources and their mix), 3 training seeds each, every one evaluated
@@ -19,11 +19,11 @@ training:
     cache_size: [96, 128]             # the network's size: GA and scaffolding at 640 x 480, then resized
     train_size: [96, 128]
     augment: true
-    batch_size: 8
+    batch_size: 4
     num_workers: 0
     valid_range: [0.2, 50.0]
     robust: {keep: [0.3, 1.0], noise: 0.01, outliers: 0.01}
   model: {inputs: [ga_depth, scaffolding], depth_range: [0.1, 80.0], encoder_weights: null}
-  optim: {lr: 1.0e-3, step_epochs: 4}
-  trainer: {max_epochs: 6, accelerator: cpu, devices: 1, strategy: auto, log_every_n_steps: 5, num_sanity_val_steps: 0}
+  optim: {lr: 1.0e-3, schedule: onecycle}   # the demo's training: 300 one-cycle steps of 4 samples
+  trainer: {max_steps: 300, max_epochs: 1000, accelerator: cpu, devices: 1, strategy: auto, log_every_n_steps: 5, num_sanity_val_steps: 0}
   checkpoint: {every_n_epochs: 1, save_top_k: 1}
