@@ -415,9 +415,10 @@ class DemoResult:
             return f"{-100 * s['irmse_reduction']:+.1f}" + (f" ± {100 * sd:.1f}" if sd is not None else "") + " %"
 
         changes = ", ".join(f"{key.replace('_', ' ')} {change(s)}" for key, s in sets.items() if "irmse_reduction" in s)
+        n = len(self.metrics.get("seeds", []))
+        over = f"mean ± sd over {n} training seeds" if n != 1 else "one training seed"
         return (
-            f"visynth demo: iRMSE of GA+SML against GA on held-out scenes (mean ± sd over "
-            f"{len(self.metrics.get('seeds', []))} training seeds): {changes or 'not measured'}; "
+            f"visynth demo: iRMSE of GA+SML against GA on held-out scenes ({over}): {changes or 'not measured'}; "
             f"{total:.0f} s in all; report {self.report_md}"
         )
 

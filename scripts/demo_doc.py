@@ -41,7 +41,8 @@ def figures_block(out: Path, command: str, load: tuple[str, str] | None) -> tupl
         + (f" (load average {load[0]} before, {load[1]} after; 1, 5 and 15 minutes)" if load else "")
         + f": {wall:.0f} s wall over the stages, {cpu:.0f} CPU s; "
         + ", ".join(f"`{k}` {v['wall_s']:.0f} s" for k, v in times.items())
-        + f". GA+SML against GA on held-out scenes, {len(seeds)} training seeds {seeds} (mean ± sd):",
+        + ". GA+SML against GA on held-out scenes, "
+        + (f"{len(seeds)} training seeds {seeds} (mean ± sd):" if len(seeds) != 1 else f"one training seed {seeds}:"),
         "",
         "| test set | sparse set | frames scored | GA iRMSE [1/km] | GA+SML iRMSE (mean) | change | GA iAbsRel |",
         "|---|---|---|---|---|---|---|",
