@@ -63,6 +63,9 @@ SLOW_TESTS = {
     "test_worlds.py::test_textures_have_detail_at_the_scale_a_corner_detector_sees",
     "test_imu_sequence.py::test_imu_files_and_resynthesis",
     "test_view.py::test_view_every_nth_frame_and_bad_input",
+    # spawn worker processes that import torch (about 5 s each)
+    "test_parallel.py::test_results_come_back_in_job_order_at_one_thread_in_workers",
+    "test_parallel.py::test_a_failing_job_raises_its_own_message",
 }
 
 
