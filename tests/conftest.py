@@ -66,6 +66,14 @@ SLOW_TESTS = {
 }
 
 
+def pytest_ignore_collect(collection_path, config):
+    # The fast loop would import a slow file's module (and build its parametrisations) only to deselect every test
+    # of it: each xdist worker collects on its own, so leaving them uncollected saves that twice.
+    if collection_path.name in SLOW_FILES and config.getoption("markexpr", "") == "not slow":
+        return True
+    return None
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.path.name in SLOW_FILES or f"{item.path.name}::{item.originalname}" in SLOW_TESTS:
