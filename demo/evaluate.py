@@ -1,6 +1,6 @@
-"""The demo's one way to run `visynth eval`: the EvalConfig and the command line that reproduces it come from one
-set of values, and a done marker lets a re-run resume. The pipeline's eval stage and its temporal part
-(demo.temporal) both call ``demo_eval``."""
+"""The demo's one way to run `visynth eval`: the EvalConfig is parsed from the command line the stage records
+(eval.cli.eval_config_from_argv), so the record reproduces the run, and a done marker lets a re-run resume. The
+pipeline's eval stage and its temporal part (demo.temporal) both call ``demo_eval``."""
 
 from __future__ import annotations
 
@@ -9,9 +9,8 @@ import shutil
 from pathlib import Path
 
 from visynth.base.io import atomic_write
-from visynth.eval.protocols import get_protocol
-from visynth.eval.run import EvalConfig, run_eval
-from visynth.training.sources import DatasetArg
+from visynth.eval.cli import eval_config_from_argv
+from visynth.eval.run import run_eval
 from visynth.training.temporal import TemporalGA
 
 
@@ -30,34 +29,18 @@ def demo_eval(
 ) -> dict:
     """`visynth eval` of the demo's held-out split into ``folder`` (temporal metrics always on); returns the stage
     record's entry: the results file and the command."""
-    command = (
-        f"visynth eval --checkpoint {checkpoint} --dataset visynth:{dataset} --split test --sparse {sparse} "
-        f"--mono {demo.mono()} --seed {demo.config.seed} --figures {figures} --device cpu --temporal"
-        + (f" --temporal-ga {temporal_ga.text}" if temporal_ga.mode != "none" else "")
-        + (" --save-predictions" if save_predictions else "")
-        + f" --out {folder}"
-    )
+    argv = [
+        *("--checkpoint", str(checkpoint), "--dataset", f"visynth:{dataset}", "--split", "test"),
+        *("--sparse", sparse, "--mono", demo.mono(), "--seed", str(demo.config.seed), "--figures", str(figures)),
+        *("--device", "cpu", "--temporal"),
+        *(("--temporal-ga", temporal_ga.text) if temporal_ga.mode != "none" else ()),
+        *(("--save-predictions",) if save_predictions else ()),
+        *("--out", str(folder)),
+    ]
+    command = " ".join(["visynth", "eval", *argv])
     marker = folder / "done.json"
     if not marker.is_file():
         shutil.rmtree(folder, ignore_errors=True)
-        run_eval(
-            EvalConfig(
-                dataset=DatasetArg.parse(f"visynth:{dataset}"),
-                protocol=get_protocol("synthetic"),
-                out=folder,
-                checkpoint=checkpoint,
-                sparse=sparse,
-                mono=demo.mono(),
-                split="test",
-                figures=figures,
-                device="cpu",
-                seed=demo.config.seed,
-                temporal=True,
-                temporal_ga=temporal_ga,
-                save_predictions=save_predictions,
-            ),
-            progress=progress,
-            desc=desc,
-        )
+        run_eval(eval_config_from_argv(argv), progress=progress, desc=desc)
         atomic_write(marker, json.dumps({"command": command}) + "\n")
     return {"results": demo.rel(folder / "results.json"), "command": command}

@@ -146,6 +146,18 @@ def eval_command(args) -> int:
     return status
 
 
+def eval_config_from_argv(argv: list[str]):
+    """The EvalConfig that `visynth eval ARGV` runs (ARGV without the command's name), parsed as the command parses
+    it: for a caller that records the command line beside its run (demo.evaluate), so the two cannot differ."""
+    from visynth.eval.run import eval_config_from_args
+    from visynth.training.sources import DatasetArg
+
+    parser = argparse.ArgumentParser(prog="visynth")
+    _register_eval(parser.add_subparsers())
+    args = parser.parse_args(["eval", *argv])
+    return eval_config_from_args(args, DatasetArg.parse(args.dataset))
+
+
 # ------------------------------------------------------------------------------------------- eval-mono
 
 

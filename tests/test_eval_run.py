@@ -20,12 +20,16 @@ import visynth.cli
 from visynth.base.errors import InputError
 from visynth.cli import build_parser
 from visynth.eval.bench_pipeline import STAGES, BenchConfig, bench_device, format_report
+from visynth.eval.cli import eval_config_from_argv
 from visynth.eval.metrics import METRIC_KEYS, compute_metrics
 from visynth.eval.protocols import get_protocol
 from visynth.eval.reference_numbers import REFERENCE_ROWS, Setting, canonical_depth_model, matching_rows
+from visynth.eval.run import eval_config_from_args
 from visynth.sim.formats.void import write_depth_png, write_validity_png
 from visynth.training.infer import infer
 from visynth.training.sml import ScaleMapLearner, save_checkpoint
+from visynth.training.sources import DatasetArg
+from visynth.training.temporal import TemporalGA
 
 ROOT = Path(__file__).resolve().parents[1]
 H, W = 48, 64
@@ -309,6 +313,20 @@ def test_stand_in_never_gets_paper_rows(data, tmp_path):
     rows = read_csv(out / "results.csv")
     assert {r["source"] for r in rows} == {"ours"}
     assert "none shown — the monocular depth is a simulated stand-in" in (out / "results.md").read_text()
+
+
+def test_eval_config_from_argv_is_the_config_the_command_runs(data, tmp_path):
+    """demo.evaluate records a command line and runs the config parsed from it: the parse must be the command's."""
+    argv = [
+        *("--checkpoint", str(data["checkpoint"]), "--dataset", f"void:{data['void']}", "--sparse", "150"),
+        *("--seed", "3", "--figures", "0", "--device", "cpu", "--temporal", "--temporal-ga", "kalman:0.2"),
+        *("--out", str(tmp_path / "x")),
+    ]
+    args = build_parser().parse_args(["eval", *argv])
+    config = eval_config_from_argv(argv)
+    assert config == eval_config_from_args(args, DatasetArg.parse(args.dataset))
+    assert (config.checkpoint, config.seed, config.figures, config.temporal) == (data["checkpoint"], 3, 0, True)
+    assert config.temporal_ga == TemporalGA("kalman", 0.2) and config.protocol == get_protocol("void")
 
 
 @pytest.mark.parametrize(
