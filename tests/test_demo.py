@@ -231,3 +231,33 @@ def test_quiet_hides_lightnings_info_lines():
         assert logging.getLogger("lightning.pytorch.utilities.rank_zero").isEnabledFor(logging.WARNING)
     finally:
         logger.setLevel(level)
+
+
+def test_quiet_silences_lightnings_leafspec_warning_and_no_other():
+    import logging
+    import warnings
+
+    from lightning.pytorch.utilities._pytree import _tree_flatten
+
+    from visynth.training.cli import quiet_lightning
+
+    logger = logging.getLogger("lightning.pytorch")
+    level = logger.level
+    try:
+        with warnings.catch_warnings(record=True) as seen:  # restores the filters afterwards
+            warnings.simplefilter("always")
+            _tree_flatten([1, 2])  # what Lightning's CombinedLoader does with the loaders
+            if not any("LeafSpec" in str(w.message) for w in seen):
+                pytest.skip("this torch and Lightning no longer warn about LeafSpec")
+            quiet_lightning()
+            seen.clear()
+            _tree_flatten([1, 2])
+            where = {"filename": "x.py", "lineno": 1, "module": "lightning.pytorch.utilities._pytree"}
+            warnings.warn_explicit("another deprecation", FutureWarning, **where)
+            warnings.warn_explicit("`isinstance(treespec, LeafSpec)` is deprecated", FutureWarning, "y.py", 1)
+        assert [str(w.message) for w in seen] == [
+            "another deprecation",
+            "`isinstance(treespec, LeafSpec)` is deprecated",
+        ]
+    finally:
+        logger.setLevel(level)

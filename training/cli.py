@@ -213,13 +213,22 @@ def _run_infer(args: argparse.Namespace) -> int:
 
 def quiet_lightning() -> None:
     """--quiet: Lightning's start-up lines (GPU/TPU availability, tips) are INFO logs; only warnings remain. The
-    model summary is off whenever the progress bar is (training.trainer.build_trainer)."""
+    model summary is off whenever the progress bar is (training.trainer.build_trainer). One warning goes too:
+    torch deprecates ``LeafSpec()``, which Lightning's own ``_pytree`` still calls when it flattens the loaders
+    (nothing a user can change); every other warning stays."""
     import logging
+    import warnings
 
     import lightning.pytorch  # noqa: F401  (its import sets its logger to INFO: set the level after it)
 
     for name in ("lightning.pytorch", "lightning.fabric", "lightning"):
         logging.getLogger(name).setLevel(logging.WARNING)
+    warnings.filterwarnings(
+        "ignore",
+        message=r"`isinstance\(treespec, LeafSpec\)` is deprecated",
+        category=FutureWarning,
+        module=r"lightning\.pytorch\.utilities\._pytree$",
+    )
 
 
 def _add_export_model(sub) -> None:
