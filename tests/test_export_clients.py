@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 import yaml
-from helpers import generated, run_cli
+from helpers import generated, run_cli, run_in_process
 from PIL import Image
 
 from visynth.base.errors import InputError
@@ -346,14 +346,16 @@ def test_openvins_reads_the_chain_files_with_filestorage(seq_dir, tmp_path):
     )
 
 
-def test_export_refuses_bad_stamps_and_splits(seq_dir, tmp_path):
-    for args, words in (
+def test_export_refuses_bad_stamps_and_splits(seq_dir, tmp_path, capsys):
+    cases = (
         (["--format", "euroc", "--time-offset-ns", "0"], "--time-offset-ns 0"),
         (["--format", "rosbag", "--time-offset-ns", "999999999"], ">= 1000000000 ns"),
         (["--format", "euroc", "--split", "train"], "--split is for --format void"),
         (["--format", "void", "--sparse", "uniform_20_gt", "--split", "../x"], "--split '../x'"),
-    ):
+    )
+    for i, (args, words) in enumerate(cases):
         out = tmp_path / f"out{len(words)}"
-        r = run_cli("export", seq_dir, *args, "--out", out)
+        argv = ("export", seq_dir, *args, "--out", out)
+        r = run_cli(*argv) if i == 0 else run_in_process(capsys, *argv)  # one real process, the rest in this one
         assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
         assert not out.exists()

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import generated, run_cli
+from helpers import generated, run_cli, run_in_process
 from scipy.spatial.transform import Rotation
 
 from visynth.imu_synth.formats import read_euroc_groundtruth_csv, read_euroc_imu_csv
@@ -172,11 +172,12 @@ def test_ros2_mcap_reads_in_the_mcap_library(seq_dir, tmp_path):
     assert np.array_equal(last.data.reshape(24, 32, 3), seq[FRAMES - 1].rgb)
 
 
-def test_ros2_export_refuses_bad_input(seq_dir, tmp_path):
+def test_ros2_export_refuses_bad_input(seq_dir, tmp_path, capsys):
     r = run_cli("export", seq_dir, "--format", "ros2", "--storage", "zip", "--out", tmp_path / "x")
     assert r.returncode == 2 and "--storage 'zip'" in r.stderr and "Traceback" not in r.stderr
-    r = run_cli("export", seq_dir, "--format", "ros3", "--out", tmp_path / "x")
+    # the first case ran in a real process; the rest in this one (the same main, without a new interpreter)
+    r = run_in_process(capsys, "export", seq_dir, "--format", "ros3", "--out", tmp_path / "x")
     assert r.returncode == 2 and "unknown export format 'ros3'" in r.stderr and "ros2" in r.stderr
-    r = run_cli("export", tmp_path, "--format", "ros2", "--out", tmp_path / "x")
+    r = run_in_process(capsys, "export", tmp_path, "--format", "ros2", "--out", tmp_path / "x")
     assert r.returncode == 2 and "Traceback" not in r.stderr and r.stderr.count("\n") == 1
     assert not (tmp_path / "x").exists()

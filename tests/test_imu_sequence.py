@@ -4,7 +4,7 @@ trajectories, exports (EuRoC, ROS bag, Kalibr, TUM) and bad input."""
 import numpy as np
 import pytest
 import yaml
-from helpers import generated, run_cli
+from helpers import generated, run_cli, run_in_process
 from scipy.spatial.transform import Rotation
 
 from visynth.imu_synth.check import check_recording
@@ -156,7 +156,7 @@ def test_kalibr_and_tum_exports(seq_dir, tmp_path):
     assert np.allclose(Rotation.from_quat(rows[:, 4:]).as_matrix(), seq.poses[:, :3, :3])
 
 
-def test_bad_imu_input(seq_dir, tmp_path):
+def test_bad_imu_input(seq_dir, tmp_path, capsys):
     r = run_cli(
         "generate",
         "--frames",
@@ -185,17 +185,20 @@ def test_bad_imu_input(seq_dir, tmp_path):
     d = tmp_path / "notraj"
     shutil.copytree(seq_dir, d)
     (d / "trajectory.json").unlink()
-    r = run_cli("imu", "synth", d, "--preset", "euroc")
+    # the other cases in this process (run_in_process: the same main, without a new interpreter's imports)
+    r = run_in_process(capsys, "imu", "synth", d, "--preset", "euroc")
     assert r.returncode == 2 and "trajectory" in r.stderr
-    r = run_cli("export", seq_dir, "--format", "vhs", "--out", tmp_path / "v")
+    r = run_in_process(capsys, "export", seq_dir, "--format", "vhs", "--out", tmp_path / "v")
     assert r.returncode == 2 and "format" in r.stderr
 
 
-def test_export_refusals_leave_nothing_behind(tmp_path):
+def test_export_refusals_leave_nothing_behind(tmp_path, capsys):
     d = tmp_path / "noimu"
     generate(GenerateConfig(preset="indoor", frames=2, width=32, height=24, quality="fast"), d, progress=False)
-    for fmt, extra in (("euroc", []), ("rosbag", []), ("kalibr", []), ("void", []), ("void", ["--sparse", "nope"])):
+    cases = (("euroc", []), ("rosbag", []), ("kalibr", []), ("void", []), ("void", ["--sparse", "nope"]))
+    for i, (fmt, extra) in enumerate(cases):
         out = tmp_path / f"out_{fmt}_{len(extra)}"
-        r = run_cli("export", d, "--format", fmt, *extra, "--out", out)
+        args = ("export", d, "--format", fmt, *extra, "--out", out)
+        r = run_cli(*args) if i == 0 else run_in_process(capsys, *args)  # one real process, the rest in this one
         assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
         assert not out.exists()

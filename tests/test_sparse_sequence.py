@@ -7,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from helpers import handheld_config, run_cli
+from helpers import handheld_config, run_cli, run_in_process
 
 from visynth.sim.export import export
 from visynth.sim.generate import generate
@@ -52,7 +52,7 @@ def test_sparse_files_are_void_encoded_and_exact(indoor):
     assert seq.meta["sparse"]["vins_150_gt"]["source"] == "gt"
 
 
-def test_sparsify_command_report_and_no_texture_frame(indoor, tmp_path):
+def test_sparsify_command_report_and_no_texture_frame(indoor, tmp_path, capsys):
     d = tmp_path / "copy"
     shutil.copytree(indoor, d)
     grey = np.full((480, 640, 3), 128, np.uint8)
@@ -65,26 +65,25 @@ def test_sparsify_command_report_and_no_texture_frame(indoor, tmp_path):
     assert (d / "sparse" / "v" / "report" / "statistics.png").is_file()
     assert list((d / "sparse" / "v" / "report" / "overlay").glob("*.png"))
     # a sampler asked for more points than valid pixels: shortfall reported, never padded
-    r = run_cli("sparsify", d, "--pattern", "uniform", "--points", "400000", "--quiet")
+    r = run_in_process(capsys, "sparsify", d, "--pattern", "uniform", "--points", "400000", "--quiet")
     assert r.returncode == 0, r.stderr
     st = json.loads((d / "sparse" / "uniform_400000_gt" / "stats.json").read_text())
     f0 = st["frames"][0]
     assert f0["shortfall"] == 400000 - f0["points"] > 0 and "shortfall" in f0["issues"]
 
 
-def test_bad_sparse_input(indoor, tmp_path):
+def test_bad_sparse_input(indoor, tmp_path, capsys):
     r = run_cli("sparsify", indoor, "--pattern", "sift", "--points", "10")
     assert r.returncode == 2 and "sift" in r.stderr and "Traceback" not in r.stderr
-    r = run_cli("sparsify", indoor, "--pattern", "uniform", "--points", "0")
+    r = run_in_process(capsys, "sparsify", indoor, "--pattern", "uniform", "--points", "0")
     assert r.returncode == 2 and "points" in r.stderr
-    r = run_cli("sparsify", indoor, "--pattern", "grid", "--points", "50", "--source", "triangulated")
+    r = run_in_process(capsys, "sparsify", indoor, "--pattern", "grid", "--points", "50", "--source", "triangulated")
     assert r.returncode == 2 and "triangulated" in r.stderr
-    r = run_cli("sparsify", tmp_path / "nothing", "--pattern", "uniform", "--points", "5")
+    r = run_in_process(capsys, "sparsify", tmp_path / "nothing", "--pattern", "uniform", "--points", "5")
     assert r.returncode == 2 and "nothing" in r.stderr
     assert parse_spec("vins:150") == ("vins_150_gt", "vins", 150, "gt")
-    r = run_cli(
-        "generate", "--frames", "2", "--width", "32", "--height", "24", "--sparse", "vins", "--out", tmp_path / "x"
-    )
+    generate_args = ("generate", "--frames", "2", "--width", "32", "--height", "24", "--sparse", "vins")
+    r = run_in_process(capsys, *generate_args, "--out", tmp_path / "x")
     assert r.returncode == 2 and "PATTERN:POINTS" in r.stderr
 
 
@@ -146,12 +145,15 @@ def test_generate_remakes_sparse_sets_lost_to_a_kill(indoor, tmp_path):
     assert generate(cfg, d, progress=False).already_complete
 
 
-def test_report_on_an_existing_set_and_a_clash(indoor, tmp_path):
+def test_report_on_an_existing_set_and_a_clash(indoor, tmp_path, capsys):
     d = tmp_path / "copy"
     shutil.copytree(indoor, d)
-    r = run_cli("sparsify", d, "--pattern", "vins", "--points", "150", "--quiet")  # same recipe: kept as is
+    # the same recipe again: kept as is
+    r = run_in_process(capsys, "sparsify", d, "--pattern", "vins", "--points", "150", "--quiet")
     assert r.returncode == 0, r.stderr
-    r = run_cli("sparsify", d, "--pattern", "vins", "--points", "150", "--report", "--quiet")
+    r = run_in_process(capsys, "sparsify", d, "--pattern", "vins", "--points", "150", "--report", "--quiet")
     assert r.returncode == 0 and (d / "sparse" / "vins_150_gt" / "report" / "statistics.png").is_file()
-    r = run_cli("sparsify", d, "--pattern", "vins", "--points", "100", "--name", "vins_150_gt", "--quiet")
+    r = run_in_process(
+        capsys, "sparsify", d, "--pattern", "vins", "--points", "100", "--name", "vins_150_gt", "--quiet"
+    )
     assert r.returncode == 2 and "different sparse set" in r.stderr

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import generated, run_cli
+from helpers import generated, run_cli, run_in_process
 
 from visynth.base.errors import InputError
 from visynth.sim.export import export
@@ -154,7 +154,7 @@ def test_cli_truth_run_is_deterministic(ideal, tmp_path):
             assert p.read_bytes() == (d / "sparse" / "b" / folder / p.name).read_bytes()
 
 
-def test_bad_input_ends_in_one_message(ideal, tmp_path):
+def test_bad_input_ends_in_one_message(ideal, tmp_path, capsys):
     d = tmp_path / "noimu"
     shutil.copytree(ideal, d, ignore=shutil.ignore_patterns("sparse", "vio"))
     bad = tmp_path / "bad.yaml"
@@ -164,26 +164,26 @@ def test_bad_input_ends_in_one_message(ideal, tmp_path):
     # an IMU slower than the frames
     lines = (d / "imu" / "imu0.csv").read_text().splitlines()
     (d / "imu" / "imu0.csv").write_text("\n".join([lines[0]] + lines[1::40]) + "\n")  # 10 Hz < 20 fps
-    r = run_cli("vio", d, "--quiet", timeout=600)
+    r = run_in_process(capsys, "vio", d, "--quiet")  # the first case ran in a real process; the rest in this one
     assert r.returncode == 2 and "slower than" in r.stderr and "Traceback" not in r.stderr
     # no IMU at all
     shutil.rmtree(d / "imu")
     meta = read_meta(d)
     del meta["imu"]
     write_meta(d, meta)
-    r = run_cli("vio", d, "--quiet", timeout=600)
+    r = run_in_process(capsys, "vio", d, "--quiet")
     assert r.returncode == 2 and "no IMU" in r.stderr and "Traceback" not in r.stderr
     assert not (d / "vio").exists() and not list(d.glob("sparse/*vio*"))  # nothing half-written
 
 
-def test_frames_without_tracks_and_divergence_are_counted(ideal, tmp_path):
+def test_frames_without_tracks_and_divergence_are_counted(ideal, tmp_path, capsys):
     import cv2
 
     d = tmp_path / "grey"
     shutil.copytree(ideal, d, ignore=shutil.ignore_patterns("sparse", "vio"))
     for i in (40, 41, 42):
         cv2.imwrite(str(d / "image_left" / f"{i:06d}_left.png"), np.full((120, 160, 3), 128, np.uint8))
-    r = run_cli("vio", d, "--tracker", "vins", "--points", "60", "--quiet", timeout=600)
+    r = run_in_process(capsys, "vio", d, "--tracker", "vins", "--points", "60", "--quiet")  # (real: the CLI test)
     assert r.returncode == 0, r.stderr
     report = json.loads((d / "vio" / "vio_60" / "report.json").read_text())
     assert report["counts"]["frames_without_tracks"] == 3 and report["frames_estimated"] == 120
