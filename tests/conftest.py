@@ -63,6 +63,18 @@ SLOW_TESTS = {
     "test_worlds.py::test_textures_have_detail_at_the_scale_a_corner_detector_sees",
     "test_imu_sequence.py::test_imu_files_and_resynthesis",
     "test_view.py::test_view_every_nth_frame_and_bad_input",
+    # the fourth (issue 24, 166 s at load 4.5 with the set-up stamp): the longest left, 2.5-6 s each, none geometry
+    "test_eval_figures.py::test_pipeline_figure_has_the_paper_layout_and_centred_error_colours",
+    "test_sparse_sparsify.py::test_report_pictures",
+    "test_sparse_spec.py::test_sim_does_not_import_the_vio_which_registers_its_own_source",  # a new interpreter
+    "test_bad_input.py::test_the_real_command_exits_2_in_one_line",  # a new interpreter; in-process cases stay
+    "test_contract.py::test_sparse_depth_imports_gtsam_only_to_triangulate",  # a new interpreter
+    "test_base_checks.py::test_bench_scripts_end_bad_input_in_one_message_and_status_2",  # one per bench script
+    "test_dataset_config.py::test_presets_shrink_for_tests",
+    "test_view.py::test_view_writes_a_recording_rerun_reads_back",
+    "test_user_assets.py::test_assets_are_placed_where_asked_and_clear",
+    "test_imu_cli.py::test_allan_reports_gaps",
+    "test_export_tartanair.py::test_tartanair_export_refuses_what_is_not_a_sequence",
 }
 
 
