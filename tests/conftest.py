@@ -75,6 +75,7 @@ SLOW_TESTS = {
     "test_user_assets.py::test_assets_are_placed_where_asked_and_clear",
     "test_imu_cli.py::test_allan_reports_gaps",
     "test_export_tartanair.py::test_tartanair_export_refuses_what_is_not_a_sequence",
+    "test_contract.py::test_evaluation_reads_checkpoints_without_importing_lightning",  # a new interpreter, the SML
 }
 
 

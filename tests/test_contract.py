@@ -90,3 +90,18 @@ def test_the_command_starts_without_the_heavy_imports():
     code = f"import sys, visynth.cli; visynth.cli.build_parser(); print([m for m in {heavy!r} if m in sys.modules])"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.strip() == "[]", r.stdout + r.stderr
+
+
+def test_evaluation_reads_checkpoints_without_importing_lightning(tmp_path):
+    # Only training needs Lightning (about 3 s of imports: torchmetrics, torchvision's models); a checkpoint names
+    # its version from the installed distribution's metadata instead.
+    code = (
+        "import importlib.metadata, sys, torch, visynth.eval.run, visynth.training.infer\n"
+        "from visynth.training.sml import ScaleMapLearner, read_checkpoint, save_checkpoint\n"
+        "model = ScaleMapLearner(encoder_weights=None)\n"
+        "path = save_checkpoint(model, sys.argv[1])\n"
+        "assert read_checkpoint(path)['pytorch-lightning_version'] == importlib.metadata.version('lightning')\n"
+        "print('lightning' in sys.modules)"
+    )
+    r = subprocess.run([sys.executable, "-c", code, str(tmp_path / "m.ckpt")], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "False", r.stdout + r.stderr

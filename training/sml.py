@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import importlib.metadata
 import pickle
 import re
 from dataclasses import dataclass
@@ -27,7 +28,6 @@ from pathlib import Path
 from typing import Sequence
 
 import cv2
-import lightning
 import numpy as np
 import timm
 import torch
@@ -569,7 +569,9 @@ def save_checkpoint(model: ScaleMapLearner, path: str | Path, *, epoch: int = 0,
     checkpoint = {
         "epoch": int(epoch),
         "global_step": int(global_step),
-        "pytorch-lightning_version": lightning.__version__,
+        # From the installed distribution's metadata: importing Lightning (about 3 s: torchmetrics, torchvision)
+        # only to name its version would make every reader of checkpoints (eval, infer) pay for it.
+        "pytorch-lightning_version": importlib.metadata.version("lightning"),
         "state_dict": {CHECKPOINT_PREFIX + k: v.detach().cpu() for k, v in model.state_dict().items()},
         "hyper_parameters": {"sml": model.config()},
     }
