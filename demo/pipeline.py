@@ -52,7 +52,7 @@ from visynth.demo.settings import (
     read_json,
     sequences_of,
 )
-from visynth.demo.temporal import temporal_eval
+from visynth.demo.temporal import TEMPORAL_TEST_SET, temporal_eval
 from visynth.eval.transfer import GA_FAILS_IABSREL, GA_FAILS_SCORED
 from visynth.imu_synth.allan import allan_deviation, fit_allan, plot_allan
 from visynth.imu_synth.formats import write_euroc_imu_csv
@@ -277,9 +277,6 @@ def stage_train(demo: Demo, progress: bool) -> dict:
         "config": demo.rel(path),
         "command": f"visynth train --config {path}  # with seed: K for each K in {demo.train_seeds()}",
     }
-
-
-TEMPORAL_TEST_SET = "training_condition"  # the test set also run with temporal GA and animated (demo.temporal)
 
 
 def stage_eval(demo: Demo, progress: bool) -> dict:

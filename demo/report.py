@@ -21,6 +21,7 @@ import numpy as np
 
 from visynth.base.io import atomic_write
 from visynth.demo.settings import read_json, sequences_of
+from visynth.demo.temporal import TEMPORAL_TEST_SET
 from visynth.demo.temporal import report_lines as temporal_lines
 from visynth.eval.figures import save_figure
 from visynth.eval.metrics import METRIC_KEYS, METRIC_UNITS
@@ -344,7 +345,7 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
             lines += ["", figure(errors, f"error maps, {entry['title']}")]
         lines.append("")
 
-    lines += temporal_lines(demo, "training_condition", figure)
+    lines += temporal_lines(demo, TEMPORAL_TEST_SET, figure)
 
     lines += ["## Data", ""]
     sheet = contact_sheet(demo.dataset_dir("data"), fig_dir / "contact_sheet.png", max_sequences=4)

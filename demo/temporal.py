@@ -21,9 +21,14 @@ from visynth.eval.figures import save_figure
 from visynth.sim.sequence.reader import load_sequence
 from visynth.training.temporal import TemporalGA
 
-DEFAULT_TEMPORAL_GA = "kalman:0.05"
+DEFAULT_TEMPORAL_GA = "window:10"
 ANIMATION_FRAMES = 40  # at most, of the first held-out sequence
 ANIMATION_WIDTH = 160  # pixels per panel
+
+
+# The test set also run with temporal GA and animated: the VIO shift, whose points come with the VIO's own poses
+# (vio/<set>/trajectory.tum), which the `window` mode carries earlier frames' points by.
+TEMPORAL_TEST_SET = "vio_shift"
 
 
 def temporal_ga_text(demo) -> str:

@@ -97,10 +97,10 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
     # the temporal table: per-frame and temporal GA, each figure from its own results.json
     assert "## Temporal consistency" in text
     first_seed = metrics["seeds"][0]  # temporal GA runs with the first seed's checkpoint
-    for folder in (f"training_condition/seed{first_seed}", "training_condition_temporal_ga"):
+    for folder in (f"vio_shift/seed{first_seed}", "vio_shift_temporal_ga"):
         run = json.loads((out / "eval" / folder / "results.json").read_text())
         overall = run["temporal"]["overall"]
-        label = "per frame" if folder.startswith("training_condition/") else run["temporal"]["temporal_ga"]["text"]
+        label = "per frame" if folder.startswith("vio_shift/") else run["temporal"]["temporal_ga"]["text"]
         for method in ("GA only", "GA+SML"):
             cells = f"| {label} | {method} | {run['summaries'][method]['means']['irmse']:.2f} |"
             tae = overall[method]["tae"]

@@ -50,4 +50,4 @@ train:                                # a `visynth train` config without data.tr
 stand_in_errors: {scale_field: 0.15, object_push: 0.15}
 allan_minutes: 30                     # a still recording of the test sequence's IMU preset, for the Allan fit
 figures: 3                            # frames drawn per test set
-temporal_ga: kalman:0.05              # the training condition evaluated again with causal temporal GA (demo.temporal)
+temporal_ga: window:10                # the VIO shift evaluated again with causal temporal GA over 10 frames (demo.temporal)
