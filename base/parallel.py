@@ -2,9 +2,9 @@
 
 A demo stage (sparse sets, training seeds, evaluations) is a list of jobs that share nothing but files each writes
 alone. On a small CPU, one process per core with one thread each beats one process with every thread: the
-small convolutions of a 96 x 128 SML scale poorly across threads. torch's results also depend on its thread
-count, so every job runs with one thread, in a worker or here, and a result never depends on how many
-processes ran it.
+small convolutions of a 96 x 128 SML scale poorly across threads. When there are fewer jobs than processes, each
+job gets the processes' share of threads (``processes // jobs``), in a worker or here. torch's results depend on
+its thread count, so a job's result depends on ``processes`` and the number of jobs, never on anything else.
 
 Workers are spawned (no forked torch, GL or OpenMP state) and die with this process (even on SIGKILL), so no
 orphan keeps writing into a folder that a re-run resumes. The first job to raise ends the run with its error
@@ -37,25 +37,22 @@ def die_with_parent(parent_pid: int) -> None:
         os._exit(1)
 
 
-def _worker_start(parent_pid: int, setup: Callable[[], None] | None) -> None:
+def _worker_start(parent_pid: int, threads: int, setup: Callable[[], None] | None) -> None:
     die_with_parent(parent_pid)
     # Before the first torch import in this fresh process: OpenMP reads these once.
-    os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ["OMP_NUM_THREADS"] = str(threads)
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     if setup is not None:
         setup()
 
 
 @contextlib.contextmanager
-def one_torch_thread() -> Iterator[None]:
-    """torch at one intra-op thread for the block (a job run in this process), then as it was."""
-    if "torch" not in sys.modules:  # a job that never imports torch needs nothing
-        yield
-        return
+def torch_threads(threads: int) -> Iterator[None]:
+    """torch at ``threads`` intra-op threads for the block (a job run in this process), then as it was."""
     import torch
 
     before = torch.get_num_threads()
-    torch.set_num_threads(1)
+    torch.set_num_threads(threads)
     try:
         yield
     finally:
@@ -74,26 +71,29 @@ def run_jobs(
     """``function(*job)`` for every job, in up to ``processes`` worker processes; the results in job order.
 
     ``function`` and ``setup`` (run once in each worker, e.g. to quiet a library's logging) must be importable
-    module-level functions, and jobs and results picklable. With one process, or one job, everything runs here.
+    module-level functions, and jobs and results picklable. With one process, or one job, everything runs here,
+    with torch at ``processes`` threads.
     """
     if isinstance(processes, bool) or not isinstance(processes, int) or processes < 1:
         raise InputError(f"processes must be a positive integer, got {processes!r}")
     jobs = list(jobs)
+    workers = max(1, min(processes, len(jobs)))
+    threads = processes // workers
     bar = tqdm(total=len(jobs), desc=desc, unit="job", disable=not progress)
     try:
-        if processes == 1 or len(jobs) <= 1:
+        if workers == 1:
             results = []
             for job in jobs:
-                with one_torch_thread():
+                with torch_threads(threads):
                     results.append(function(*job))
                 bar.update()
             return results
         results: list[Any] = [None] * len(jobs)
         with cf.ProcessPoolExecutor(
-            min(processes, len(jobs)),
+            workers,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_worker_start,
-            initargs=(os.getpid(), setup),
+            initargs=(os.getpid(), threads, setup),
         ) as pool:
             futures = {pool.submit(function, *job): k for k, job in enumerate(jobs)}
             try:

@@ -1,4 +1,4 @@
-"""base.parallel.run_jobs: job order, one torch thread per job, errors that keep their message."""
+"""base.parallel.run_jobs: job order, the processes' threads shared among the jobs, errors that keep their message."""
 
 import os
 
@@ -35,6 +35,14 @@ def test_one_process_runs_here_at_one_thread_and_restores_the_count():
     before = torch.get_num_threads()
     out = run_jobs(_threads_and_pid, [(0,), (1,)], 1, desc="t", progress=False)
     assert [(k, threads, pid) for k, threads, pid in out] == [(0, 1, os.getpid()), (1, 1, os.getpid())]
+    assert torch.get_num_threads() == before
+
+
+def test_a_lone_job_runs_here_with_every_process_thread():
+    import torch
+
+    before = torch.get_num_threads()
+    assert run_jobs(_threads_and_pid, [(7,)], 2, desc="t", progress=False) == [(7, 2, os.getpid())]
     assert torch.get_num_threads() == before
 
 
