@@ -56,7 +56,10 @@ def tiny_config(sequence: Path, work: Path, **sections) -> dict:
         "data": {
             "train": {"kind": "visynth", "root": str(sequence), "sparse": "uniform_50_gt"},
             # A stand-in whose errors are a smooth scale field only: the part a short run can learn exactly.
-            "mono": {"name": "simulated", "options": {"noise": 0.0, "edge_blur_px": 0.0, "object_push": 0.0}},
+            "mono": {
+                "name": "simulated",
+                "options": {"noise": 0.0, "frame_noise": 0.0, "edge_blur_px": 0.0, "object_push": 0.0},
+            },
             "cache_dir": str(work / "cache"),
             "train_size": [32, 64],
             "augment": False,
