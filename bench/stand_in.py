@@ -68,8 +68,7 @@ def main(argv=None) -> int:
     sparse = resolve_sparse(dataset, args.sparse, args.split)
     start = time.perf_counter()
     stream = open_frames(dataset, sparse, args.split, args.max_frames, args.seed)
-    frames = list(stream)
-    source = FrameSource(len(frames), lambda: iter(frames), list(stream.notes))
+    source = FrameSource.held(stream, stream.notes)
     rows = []
     for label, choice in choices:
         estimator = choice.build("cpu")
@@ -95,9 +94,9 @@ def main(argv=None) -> int:
             }
         )
 
-    points = np.mean([int(f.sample.sparse_valid.sum()) for f in frames])
+    points = np.mean([int(f.sample.sparse_valid.sum()) for f in source])
     print(
-        f"{args.dataset} split {args.split} sparse {sparse.text}: {len(frames)} frames, {points:.0f} points per "
+        f"{args.dataset} split {args.split} sparse {sparse.text}: {len(source)} frames, {points:.0f} points per "
         f"frame; per-frame GA; {time.perf_counter() - start:.0f} s"
     )
     keys = ("irmse", "tae", "itae", "ga_log_scale_jitter")

@@ -68,8 +68,7 @@ def main(argv=None) -> int:
     sparse = resolve_sparse(dataset, args.sparse, args.split)
     start = time.perf_counter()
     stream = open_frames(dataset, sparse, args.split, args.max_frames, args.seed)
-    frames = list(stream)
-    source = FrameSource(len(frames), lambda: iter(frames), list(stream.notes))
+    source = FrameSource.held(stream, stream.notes)
     estimator = MonoChoice.parse(args.mono, args.seed).build("cpu")
     mono_cache: dict = {}
     rows = []
@@ -94,9 +93,9 @@ def main(argv=None) -> int:
             return ""
         return f" ({100 * (row[key] - first[key]) / first[key]:+.1f} %)"
 
-    points = np.mean([int(f.sample.sparse_valid.sum()) for f in frames])
+    points = np.mean([int(f.sample.sparse_valid.sum()) for f in source])
     print(
-        f"{args.dataset} split {args.split} sparse {sparse.text}: {len(frames)} frames, {points:.0f} points per "
+        f"{args.dataset} split {args.split} sparse {sparse.text}: {len(source)} frames, {points:.0f} points per "
         f"frame, {estimator.label}; {time.perf_counter() - start:.0f} s"
     )
     print("| setting | frames | iRMSE [1/km] | TAE [%] | iTAE [1/km] | GA log-scale jitter [1/s] (per sequence) |")

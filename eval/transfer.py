@@ -247,7 +247,7 @@ def train_config(config: TransferConfig, name: str, seed: int, progress: bool):
 
 
 def _train(config: TransferConfig, name: str, seed: int, progress: bool) -> tuple[Path, str]:
-
+    """One (source, seed) training (a worker's job): its newest checkpoint and a line for the notes."""
     train = train_config(config, name, seed, progress)
     result = run_training(train, progress=progress)
     # The newest checkpoint the run kept (ModelCheckpoint without a monitor may report none of its files).
@@ -302,9 +302,7 @@ class HeldOutSet:
         return "; ".join(why) or None
 
     def stream(self):
-
-        frames = self.frames
-        return FrameSource(len(frames), lambda: iter(frames), self.notes)
+        return FrameSource.held(self.frames, self.notes)
 
 
 def prepare_test_set(config: TransferConfig, domain: Domain, estimator, progress: bool) -> HeldOutSet:

@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -209,6 +209,12 @@ class FrameSource:
 
     def __iter__(self) -> Iterator[SourceFrame]:
         return itertools.islice(self.iterate(), self.length)
+
+    @classmethod
+    def held(cls, frames: Iterable[SourceFrame], notes: list[str]) -> "FrameSource":
+        """The frames read once and held in memory, for several passes over the same set."""
+        frames = list(frames)
+        return cls(len(frames), lambda: iter(frames), list(notes))
 
 
 @dataclass(frozen=True)
