@@ -8,25 +8,32 @@ from types import SimpleNamespace
 import pytest
 
 from visynth.base.errors import InputError
-from visynth.eval.transfer import Domain, HeldOutSet, Mix, TransferConfig, ordering_finding
 
 
-def _domain(name: str, dataset: str = "visynth:/data/a") -> Domain:
-    return Domain(name=name, dataset=dataset, sparse=f"{name}_150", train_split="train", eval_split="test")
+def _transfer():
+    """visynth.eval.transfer, imported by the tests rather than at the top: it imports the trainer and with it
+    Lightning (about 3 s of CPU), which every xdist worker would otherwise pay at collection for plain logic."""
+    from visynth.eval import transfer
+
+    return transfer
 
 
-def _test_set(name: str, clark_evans: float, iabsrel: float = 0.15, scored: int = 10, total: int = 10) -> HeldOutSet:
+def _domain(name: str, dataset: str = "visynth:/data/a"):
+    return _transfer().Domain(name=name, dataset=dataset, sparse=f"{name}_150", train_split="train", eval_split="test")
+
+
+def _test_set(name: str, clark_evans: float, iabsrel: float = 0.15, scored: int = 10, total: int = 10):
     frames = [
         SimpleNamespace(degenerate=k >= scored, clark_evans=clark_evans, coverage=0.5, n_points=150)
         for k in range(total)
     ]
     summary = SimpleNamespace(means={"iabsrel": iabsrel, "irmse": 50.0})
-    return HeldOutSet(_domain(name), None, f"{name}_150", [], [], {}, frames, summary)
+    return _transfer().HeldOutSet(_domain(name), None, f"{name}_150", [], [], {}, frames, summary)
 
 
-def _config(**kw) -> TransferConfig:
+def _config(**kw):
     domains = (_domain("xivo"), _domain("vins"))
-    return TransferConfig(out="/tmp/x", domains=domains, **{"train_on": ("xivo", "vins"), **kw})
+    return _transfer().TransferConfig(out="/tmp/x", domains=domains, **{"train_on": ("xivo", "vins"), **kw})
 
 
 def test_ga_fails_above_half_iabsrel_or_under_nine_tenths_scored():
@@ -47,7 +54,7 @@ def test_ga_fails_above_half_iabsrel_or_under_nine_tenths_scored():
 def test_the_ordering_compares_the_clustered_set_with_the_spread_one(xivo, vins, verdict):
     tests = [_test_set("xivo", 0.5), _test_set("vins", 1.55)]  # XIVO clustered, VINS spread
     change = {("xivo", "xivo"): xivo, ("vins", "vins"): vins, ("xivo", "vins"): (0.0, 0.0), ("vins", "xivo"): (0, 0)}
-    text = ordering_finding(_config(), tests, change)
+    text = _transfer().ordering_finding(_config(), tests, change)
     assert verdict in text
     assert "xivo (Clark-Evans 0.50" in text and "against vins (Clark-Evans 1.55" in text
 
@@ -55,10 +62,11 @@ def test_the_ordering_compares_the_clustered_set_with_the_spread_one(xivo, vins,
 def test_a_set_where_ga_fails_is_never_part_of_the_ordering():
     tests = [_test_set("xivo", 0.5, iabsrel=1.2), _test_set("vins", 1.55)]
     change = {("xivo", "xivo"): (-40.0, 1.0), ("vins", "vins"): (-10.0, 1.0)}
-    assert "cannot be judged" in ordering_finding(_config(), tests, change)
+    assert "cannot be judged" in _transfer().ordering_finding(_config(), tests, change)
 
 
 def test_config_checks():
+    TransferConfig, Mix = _transfer().TransferConfig, _transfer().Mix
     with pytest.raises(InputError, match="share dataset and train_split"):
         TransferConfig(
             out="/tmp/x",

@@ -17,7 +17,6 @@ import yaml
 from visynth.training import scaffold as sc
 from visynth.training.align import global_align, global_align_torch
 from visynth.training.sml import ScaleMapLearner, load_checkpoint
-from visynth.training.trainer import build_trainer, load_config, run_training
 
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
 
@@ -75,6 +74,10 @@ def test_sml_on_cuda_matches_the_cpu_and_autocast_stays_close():
 
 def test_training_on_a_gpu_uses_16_bit_mixed_precision_and_saves_a_checkpoint(tmp_path):
     from test_training_datasets import write_void_release
+
+    # Imported here: the trainer brings Lightning (about 3 s of CPU), which every xdist worker would otherwise pay at
+    # collection for a file that is skipped without a GPU.
+    from visynth.training.trainer import build_trainer, load_config, run_training
 
     write_void_release(tmp_path / "void")
     config = {

@@ -16,7 +16,6 @@ from visynth.training.cache import CachedFrames, PrecomputeSpec, precompute
 from visynth.training.data import DataConfig, RobustConfig
 from visynth.training.inputs import SmlPredictor
 from visynth.training.sml import InputSpec, read_checkpoint
-from visynth.training.trainer import load_config, run_training
 
 SPEC = InputSpec(("ga_depth", "scaffolding"))
 
@@ -180,6 +179,10 @@ def test_each_sample_draws_a_source_by_weight_and_robust_refits_ga(sequence, tmp
 
 
 def test_the_checkpoint_records_the_sources_and_options_and_eval_says_them(sequence, tmp_path):
+    # Imported here: the trainer brings Lightning (about 3 s of CPU), which only this (slow) test needs and every
+    # xdist worker would otherwise pay at collection.
+    from visynth.training.trainer import load_config, run_training
+
     robust = {"keep": [0.3, 1.0], "noise": 0.02, "outliers": 0.05}
     config = {
         "seed": 0,

@@ -29,10 +29,8 @@ from typing import Sequence
 
 import cv2
 import numpy as np
-import timm
 import torch
 from safetensors.torch import load_file
-from timm.layers import BatchNormAct2d
 from torch import nn
 from torch.nn import functional as F
 from torch.nn.utils.fusion import fuse_conv_bn_eval
@@ -220,6 +218,8 @@ def build_encoder(weights: str | Path | None = None) -> EfficientNetLite3Encoder
     `weights`: an optional local ImageNet state dict of timm's tf_efficientnet_lite3 (.pth / .bin / .safetensors);
     nothing is ever downloaded.
     """
+    import timm  # here, not at the top: its model registry costs ~3 s of imports that reading a checkpoint never needs
+
     effnet = timm.create_model(ENCODER_NAME, pretrained=False)
     if weights is not None:
         state = read_weights_file(Path(weights), f"a timm {ENCODER_NAME} state dict")
@@ -433,6 +433,8 @@ def fold_batch_norm(model: nn.Module) -> nn.Module:
     """An inference copy of ``model`` with every BatchNorm folded into the convolution before it (eval-mode
     statistics; torch.nn.utils.fusion.fuse_conv_bn_eval), so a forward skips one pass over each feature map.
     timm's BatchNormAct2d keeps its activation. Outputs equal the original's up to float rounding."""
+    from timm.layers import BatchNormAct2d  # as build_encoder: timm only where a network is built or changed
+
     folded = copy.deepcopy(model).eval()
     for module in folded.modules():
         # In the encoder's blocks, the Sequentials and `first`, a BatchNorm follows its convolution in registration

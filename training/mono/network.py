@@ -8,7 +8,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import timm
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -28,6 +27,8 @@ class TimmFeatureEncoder(nn.Module):
 
     def __init__(self, name: str, weights: str | Path | None = None) -> None:
         super().__init__()
+        import timm  # as sml.build_encoder: timm's ~3 s of imports only where a network is built
+
         try:
             probe = timm.create_model(name, pretrained=False, features_only=True)
         except (RuntimeError, ValueError, TypeError) as error:  # an unknown name, or no features_only support
