@@ -8,6 +8,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export MUJOCO_GL=${MUJOCO_GL:-egl} PYOPENGL_PLATFORM=${PYOPENGL_PLATFORM:-egl}
+# pytest keeps its assertion-rewritten test modules in tests/__pycache__ (git ignores it) only where bytecode may be
+# written; without that cache every worker rewrites every test module again, about 3 s of CPU each run.
+unset PYTHONDONTWRITEBYTECODE
 fast=0
 if [ "${1:-}" = "--fast" ]; then
   fast=1
