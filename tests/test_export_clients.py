@@ -223,10 +223,18 @@ def videpth_check(sparse_path: str, listed_path: str) -> None:
     assert videpth_points(sparse, validity) >= 3, listed_path
 
 
-def test_void_export_as_kbnet_sets_it_up(seq_dir, tmp_path, monkeypatch):
+def test_void_export_as_kbnet_sets_it_up(seq_dir, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    r = run_cli(
-        "export", seq_dir, "--format", "void", "--sparse", "uniform_20_gt", "--out", tmp_path / "data" / "void_release"
+    r = run_in_process(  # test_export_refuses_bad_stamps_and_splits runs the command in a real process
+        capsys,
+        "export",
+        seq_dir,
+        "--format",
+        "void",
+        "--sparse",
+        "uniform_20_gt",
+        "--out",
+        tmp_path / "data" / "void_release",
     )
     assert r.returncode == 0, r.stderr
     train, test, placed = kbnet_setup(os.path.join("data", "void_release", "void_20"))

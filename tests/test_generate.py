@@ -133,7 +133,7 @@ def test_reader_contents(sequences):
     assert len(seq.scene.objects) == seq.meta["scene"]["objects"]
 
 
-def test_deterministic_and_resumes_after_sigkill(tmp_path):
+def test_deterministic_and_resumes_after_sigkill(tmp_path, capsys):
     args = [
         "generate",
         "--preset",
@@ -155,7 +155,9 @@ def test_deterministic_and_resumes_after_sigkill(tmp_path):
         "--quiet",
     ]
     full = tmp_path / "full"
-    r = run_cli(*args, "--out", full)
+    # Only the killed run needs a process of its own; the others run in this one (the same main, without a new
+    # interpreter's imports), so the resumed files also match those of another process.
+    r = run_in_process(capsys, *args, "--out", full)
     assert r.returncode == 0, r.stderr
     # kill a second run mid-sequence, watching that no file under a final name is ever partial
     part = tmp_path / "part"
@@ -180,11 +182,11 @@ def test_deterministic_and_resumes_after_sigkill(tmp_path):
         assert cv2.imread(str(p)) is not None
     with pytest.raises(InputError, match="incomplete"):
         load_sequence(part)
-    r = run_cli(*args, "--out", part)
+    r = run_in_process(capsys, *args, "--out", part)
     assert r.returncode == 0, r.stderr
     assert tree_digest(part) == tree_digest(full)
     # a finished sequence is left alone without --overwrite
-    r = run_cli(*args, "--out", part)
+    r = run_in_process(capsys, *args, "--out", part)
     assert r.returncode == 0 and "already complete" in r.stdout
 
 

@@ -57,7 +57,10 @@ def test_sparsify_command_report_and_no_texture_frame(indoor, tmp_path, capsys):
     shutil.copytree(indoor, d)
     grey = np.full((480, 640, 3), 128, np.uint8)
     cv2.imwrite(str(d / "image_left" / "000003_left.png"), grey)  # a frame with nothing to track
-    r = run_cli("sparsify", d, "--pattern", "vins", "--points", "150", "--name", "v", "--report", "--quiet")
+    # in this process (test_bad_sparse_input runs the command in a real one)
+    r = run_in_process(
+        capsys, "sparsify", d, "--pattern", "vins", "--points", "150", "--name", "v", "--report", "--quiet"
+    )
     assert r.returncode == 0, r.stderr
     assert "no_features: 1" in r.stdout
     stats = json.loads((d / "sparse" / "v" / "stats.json").read_text())

@@ -1,5 +1,6 @@
 """The GTSAM fixed-lag VIO (vio/): exactness on ideal data, its outputs, bad input, failures, determinism."""
 
+import functools
 import json
 import shutil
 from pathlib import Path
@@ -139,11 +140,12 @@ def test_generate_vio_set_and_outputs(ideal):
     assert (ideal / "vio" / "vio_60" / "report.png").stat().st_size > 10_000
 
 
-def test_cli_truth_run_is_deterministic(ideal, tmp_path):
+def test_cli_truth_run_is_deterministic(ideal, tmp_path, capsys):
     d = tmp_path / "copy"
     shutil.copytree(ideal, d)
-    for name in ("a", "b"):
-        r = run_cli("vio", d, "--tracker", "truth", "--points", "40", "--name", name, "--quiet", timeout=600)
+    real, here = functools.partial(run_cli, timeout=600), functools.partial(run_in_process, capsys)
+    for name, run in (("a", real), ("b", here)):  # one run in a real process, the other in this one
+        r = run("vio", d, "--tracker", "truth", "--points", "40", "--name", name, "--quiet")
         assert r.returncode == 0, r.stderr
         assert "ATE" in r.stdout
     assert (d / "vio" / "a" / "trajectory.tum").read_bytes() == (d / "vio" / "b" / "trajectory.tum").read_bytes()
