@@ -43,6 +43,7 @@ from visynth.training.align import AlignStatus, DepthRange
 from visynth.training.inputs import NetworkSize, NormStats, SmlPredictor, align_and_scaffold
 from visynth.training.mono.spec import MonoChoice
 from visynth.training.onnx import check_runtime
+from visynth.training.previous_scale import PreviousScale
 from visynth.training.sources import DatasetArg, FrameSource, SparseChoice, default_split, open_frames, resolve_sparse
 from visynth.training.temporal import TemporalGA
 
@@ -133,10 +134,11 @@ def sparse_spread(valid: np.ndarray) -> tuple[float, float]:
 
 
 def run_frame(
-    sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlPredictor | None, fit_filter=None
+    sample, mono_inv: np.ndarray, protocol: EvalProtocol, sml: SmlPredictor | None, fit_filter=None, previous=None
 ) -> FrameResult:
     """GA (+ SML) of one frame and its metrics on the protocol's pixels; ``fit_filter`` replaces the frame's own
-    GA fit (temporal GA, training.temporal)."""
+    GA fit (temporal GA, training.temporal). ``previous`` (a previous-scale SML): ``(state, sequence, VIO pose)``,
+    the training.previous_scale.PreviousScale that gives this frame's channel and records its output."""
     valid_range = DepthRange(protocol.min_depth_m, protocol.max_depth_m)
     prediction_range = DepthRange(protocol.min_pred_m, protocol.max_pred_m)
     aligned = align_and_scaffold(
@@ -151,9 +153,15 @@ def run_frame(
     if not degenerate:
         metrics["GA only"] = protocol.evaluate(ga_depth, sample.depth_gt_m)
         if sml is not None:
-            sml_inv, scales = sml.predict(aligned, sample.rgb)
+            channel = None
+            if previous is not None:  # causal: the predecessor's map, carried with this frame's GA depth
+                state, sequence, vio_pose = previous
+                channel = state.channel(sequence, ga_depth, vio_pose, sample.K)
+            sml_inv, scales = sml.predict(aligned, sample.rgb, channel)
             sml_depth = (1.0 / sml_inv.astype(np.float64)).astype(np.float32)
             metrics["GA+SML"] = protocol.evaluate(sml_depth, sample.depth_gt_m)
+            if previous is not None:
+                state.update(sequence, scales, sml_depth, vio_pose)
     coverage, spread = sparse_spread(aligned.sparse_valid)
     return FrameResult(
         name=sample.name,
@@ -268,6 +276,7 @@ def evaluate_frames(
     figure_frames: list[FigureFrame] = []
     frames: list[FrameResult] = []
     ga_filter = temporal_ga.make() if temporal_ga is not None else None
+    previous_state = PreviousScale() if sml is not None and sml.needs_previous else None
     bar = tqdm(total=stream.length, desc=desc, unit="frame", disable=not progress)
     for index, source_frame in enumerate(stream):
         sample = source_frame.sample
@@ -286,7 +295,13 @@ def evaluate_frames(
 
                 extra["frame"] = WindowFrame(mono_inv, sample.K, source_frame.vio_pose)
             fit_filter = functools.partial(ga_filter.update, sequence, time_s, **extra)
-        result = run_frame(sample, mono_inv, protocol, sml, fit_filter)
+        previous = None
+        if previous_state is not None:
+            if source_frame.vio_pose is None or position < 0:
+                bar.close()
+                raise InputError(sml.previous_scale_message(f"; {sample.name} has no VIO trajectory or sequence"))
+            previous = (previous_state, sequence, source_frame.vio_pose)
+        result = run_frame(sample, mono_inv, protocol, sml, fit_filter, previous)
         if temporal is not None and (result.degenerate or sample.pose is None):
             temporal.skip()
         elif temporal is not None:
@@ -488,6 +503,12 @@ def _notes(config, sparse, estimator, sml, frames, source_notes, setting) -> lis
             f"SML: {sml.label}; input channels {', '.join(sml.inputs.channels)}; normalisation statistics from "
             f"the {sml.stats_source}."
         )
+        if sml.needs_previous:
+            notes.append(
+                "previous_scale: each frame's third input is the previous evaluated frame's SML scale map, warped in "
+                "causally with the frame's own GA depth and the VIO's relative pose (training.previous_scale); 1 "
+                "where nothing warps in (a sequence's first frame, disocclusions, outside the previous view)."
+            )
         notes.append(sml.scale_note() + ".")
         notes.append(sml.training_note() + ".")
         if sml.trained_with.get("mono_is_stand_in"):

@@ -615,7 +615,8 @@ class CachedPairs(CachedFrames):
     a's sample (CachedFrames) with ``next``, frame b's, both cut by one window (one crop, one flip, one sparse
     source), and the ground-truth warp of a into b on that window (training.warp.dense_warp, the correspondences
     `visynth eval --temporal` scores TAE on): ``warp_u``, ``warp_v``, ``warp_ray_z``, ``warp_valid`` (1 x h x w)
-    and ``warp_t_z``."""
+    and ``warp_t_z``. With the ``previous_scale`` input, also the ground-truth warp of b into a (where each pixel
+    of b lands in a, training.previous_scale): ``back_u``, ``back_v``, ``back_valid``."""
 
     def __init__(self, path, split, inputs, size, augment=False, stats=None, mix=None, robust=None) -> None:
         import h5py
@@ -630,7 +631,8 @@ class CachedPairs(CachedFrames):
         if not self.pairs:
             raise InputError(
                 f"{self.path}: split {split!r} has no consecutive frames of one sequence with poses; "
-                "optim.temporal_weight > 0 needs sequences (visynth, TartanAir, VOID with poses)"
+                "optim.temporal_weight > 0 and the previous_scale input need sequences (visynth, TartanAir, VOID "
+                "with poses)"
             )
 
     def __len__(self) -> int:
@@ -663,4 +665,10 @@ class CachedPairs(CachedFrames):
             out[f"warp_{name}"] = torch.from_numpy(getattr(warp, name).astype(np.float32))[None]
         out["warp_valid"] = torch.from_numpy(warp.valid)[None]
         out["warp_t_z"] = torch.tensor(warp.t_z, dtype=torch.float32)
+        if self.inputs.previous_scale:  # b's pixels in a: where a's scale map is read for b's previous_scale
+            back = dense_warp(depth(frame_b), depth(frame_a), group["pose"][k + 1], group["pose"][k], K)
+            back = back.flipped() if flip else back
+            out["back_u"] = torch.from_numpy(back.u)[None]
+            out["back_v"] = torch.from_numpy(back.v)[None]
+            out["back_valid"] = torch.from_numpy(back.valid)[None]
         return out

@@ -312,6 +312,8 @@ def infer(
             )
     # The network last: every file and setting above is checked before the checkpoint is loaded.
     predictor = SmlPredictor(checkpoint, device=device, norm=norm_stats, network_size=size, runtime=runtime)
+    if predictor.needs_previous:
+        raise InputError(predictor.previous_scale_message("; `visynth infer` runs one image"))
     prediction = predictor.prediction_range
     if valid_range is not None:
         valid = depth_range(valid_range.split(","), "--valid-range")

@@ -414,16 +414,42 @@ class SmlPredictor:
             "runtime": self.runtime,
         }
 
-    def predict(self, aligned: AlignedInputs, rgb: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """(metric inverse depth, scales), both H x W float32 at the frame's size."""
+    def previous_scale_message(self, why: str = "") -> str:
+        """The one refusal for a previous-scale SML run where no sequence with VIO poses feeds it."""
+        return (
+            f"{self.path}: the SML eats the previous frame's warped scale map (input previous_scale), so it runs "
+            "along sequences with the VIO's poses: `visynth eval` on a visynth dataset with a stored sparse set made "
+            f"by a VIO (vio/<name>/trajectory.tum beside sparse/<name>/, e.g. --sparse xivo_150_vio){why}"
+        )
+
+    @property
+    def needs_previous(self) -> bool:
+        """Whether the network eats the previous frame's warped scale map (training.previous_scale)."""
+        return self.inputs.previous_scale
+
+    def predict(
+        self, aligned: AlignedInputs, rgb: np.ndarray | None, previous_scale: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(metric inverse depth, scales), both H x W float32 at the frame's size. ``previous_scale``: the
+        previous frame's scale map warped into this one, at the frame's size (training.previous_scale), for a
+        network that eats it (all ones for a sequence's first frame), None for any other."""
         height, width = aligned.ga_inv.shape
+        if (previous_scale is not None) != self.needs_previous:
+            raise InputError(
+                self.previous_scale_message()
+                if self.needs_previous
+                else f"{self.path}: the SML has no previous_scale input (inputs {list(self.inputs.channels)})"
+            )
         size = self.size_for((height, width))
         self.sizes_used[size] = self.sizes_used.get(size, 0) + 1
         ga = resize_linear(aligned.ga_inv, size)
         scaffold_unit = resize_linear(unit_range(aligned.scaffold), size)  # rescaled over the whole frame first
         _, sparse_valid = resize_sparse(aligned.sparse_inv, aligned.sparse_valid, size)
         rgb_in = resize_linear(rgb, size) if rgb is not None and RGB_CHANNELS & set(self.inputs.channels) else None
-        x = normalized_inputs(self.inputs, self.stats, ga, scaffold_unit, rgb=rgb_in, sparse_valid=sparse_valid)
+        previous = resize_linear(np.asarray(previous_scale, np.float32), size) if previous_scale is not None else None
+        x = normalized_inputs(
+            self.inputs, self.stats, ga, scaffold_unit, rgb=rgb_in, sparse_valid=sparse_valid, previous_scale=previous
+        )
         with torch.inference_mode():
             x_t = torch.from_numpy(x)[None].to(self.device).contiguous(memory_format=torch.channels_last)
             ga_t = torch.from_numpy(np.ascontiguousarray(ga, np.float32))[None, None].to(self.device)

@@ -61,7 +61,11 @@ CHANNEL_WIDTHS = {
     "gradients": 1,  # Scharr gradient magnitude of the grayscale image, scaled to [0, 1]
     "grayscale": 1,  # grayscale image in [0, 1]
     "rgb": 3,  # RGB image in [0, 1]
+    # the previous evaluated frame's SML scale map warped into this frame, fed as scale - 1 (so 0 where nothing
+    # warps in: the identity scale 1); along a sequence only (training.previous_scale)
+    "previous_scale": 1,
 }
+PREVIOUS_SCALE = "previous_scale"
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,17 @@ class InputSpec:
     def count(self) -> int:
         return sum(CHANNEL_WIDTHS[c] for c in self.channels)
 
+    @property
+    def previous_scale(self) -> bool:
+        """Whether the SML also eats the previous frame's warped scale map (runs along sequences only)."""
+        return PREVIOUS_SCALE in self.channels
+
+    def offset(self, name: str) -> int:
+        """The index of channel ``name``'s first plane in the stacked input."""
+        if name not in self.channels:
+            raise InputError(f"SML inputs: no channel {name!r} in {list(self.channels)}")
+        return sum(CHANNEL_WIDTHS[c] for c in self.channels[: self.channels.index(name)])
+
 
 def confidence_map(valid: np.ndarray) -> np.ndarray:
     """Binary sparse locations -> dilated with a 7x7 disc, blurred with a 5x5 Gaussian (the paper's recipe)."""
@@ -117,8 +132,10 @@ def stack_inputs(
     *,
     rgb: np.ndarray | None = None,
     sparse_valid: np.ndarray | None = None,
+    previous_scale: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The named channels of `spec` for one frame as a C x H x W float32 array (before any normalisation)."""
+    """The named channels of `spec` for one frame as a C x H x W float32 array (before any normalisation).
+    ``previous_scale``: the previous frame's warped scale map (None: the identity, a sequence's first frame)."""
     shape = np.shape(ga_inv)
     if np.shape(scaffolding) != shape:
         raise InputError(f"SML inputs: scaffolding is {np.shape(scaffolding)}, GA depth is {shape}")
@@ -127,6 +144,8 @@ def stack_inputs(
         raise InputError(f"SML inputs {sorted(needs_rgb)} need an H x W x 3 uint8 RGB image of size {shape}")
     if "confidence" in spec.channels and (sparse_valid is None or np.shape(sparse_valid) != shape):
         raise InputError(f"SML input 'confidence' needs the sparse validity mask of size {shape}")
+    if previous_scale is not None and np.shape(previous_scale) != shape:
+        raise InputError(f"SML input 'previous_scale' is {np.shape(previous_scale)}, GA depth is {shape}")
     makers = {
         "ga_depth": lambda: np.asarray(ga_inv, np.float32)[None],
         "scaffolding": lambda: np.asarray(scaffolding, np.float32)[None],
@@ -134,6 +153,9 @@ def stack_inputs(
         "gradients": lambda: gradient_map(rgb)[None],
         "grayscale": lambda: _grayscale(rgb)[None],
         "rgb": lambda: (np.asarray(rgb, np.float32) / 255.0).transpose(2, 0, 1),
+        "previous_scale": lambda: (
+            np.zeros((1, *shape), np.float32) if previous_scale is None else (previous_scale - 1.0)[None]
+        ),
     }
     return np.concatenate([makers[name]() for name in spec.channels], axis=0).astype(np.float32)
 

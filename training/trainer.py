@@ -45,6 +45,7 @@ from visynth.training.cache import (
 )
 from visynth.training.data import DataConfig, load_sections
 from visynth.training.losses import GRADIENT_SCALES, GRADIENT_WEIGHT, LossTerms, sml_loss, temporal_consistency
+from visynth.training.previous_scale import sample as sample_previous
 
 CHECKPOINT_DIR = "checkpoints"
 SCHEDULES = ("step", "onecycle")
@@ -249,7 +250,8 @@ class SMLDataModule(L.LightningDataModule):
         data = self.config.data
         spec = self.config.model.spec
         mix = tuple((name, weight) for name, _, weight in data.train_sources())
-        kind = CachedPairs if self.config.optim.temporal_weight > 0 else CachedFrames
+        # pairs for the temporal loss and for the previous_scale input (frame a's scale map feeds b)
+        kind = CachedPairs if self.config.optim.temporal_weight > 0 or spec.previous_scale else CachedFrames
         self.train_set = kind(
             self.path, "train", spec, data.train_size, augment=data.augment, mix=mix, robust=data.robust
         )
@@ -382,10 +384,20 @@ class SMLModule(LossModule):
                 pred, batch["target_inv"], batch["target_valid"], self.optim.gradient_weight, self.optim.gradient_scales
             )
             return pred, terms
-        # a pair (training.cache.CachedPairs): both frames in one forward pass, the data terms over both, and the
-        # temporal term between them
+        # a pair (training.cache.CachedPairs): the data terms over both frames, and the temporal term between them
         both = {key: torch.cat([batch[key], pair[key]]) for key in ("x", "ga_inv", "target_inv", "target_valid")}
-        pred, _ = self.model(both["x"], both["ga_inv"])
+        if self.model.inputs is not None and self.model.inputs.previous_scale:
+            # a first (its previous_scale the identity), then b with a's scale map warped in by the ground truth
+            # (training.previous_scale; detached: at inference the previous map is a given input)
+            pred_a, scales_a = self.model(batch["x"], batch["ga_inv"])
+            warped = sample_previous(scales_a.detach(), batch["back_u"], batch["back_v"], batch["back_valid"])
+            x_b = pair["x"].clone()
+            channel = self.model.inputs.offset(sml.PREVIOUS_SCALE)
+            x_b[:, channel : channel + 1] = warped - 1.0  # the channel's encoding (training.sml.stack_inputs)
+            pred_b, _ = self.model(x_b, pair["ga_inv"])
+            pred = torch.cat([pred_a, pred_b])
+        else:  # both frames in one forward pass
+            pred, _ = self.model(both["x"], both["ga_inv"])
         terms = sml_loss(
             pred, both["target_inv"], both["target_valid"], self.optim.gradient_weight, self.optim.gradient_scales
         )
@@ -436,6 +448,10 @@ class SMLModule(LossModule):
         hyper["temporal"] = {
             "weight": float(self.optim.temporal_weight),
             "pairs": len(datamodule.train_set) if isinstance(datamodule.train_set, CachedPairs) else 0,
+            # the previous_scale input (also in hyper_parameters["sml"]["inputs"]): how it was warped in training
+            "previous_scale": {"warp": "ground truth depth and poses", "detached": True}
+            if datamodule.config.model.spec.previous_scale
+            else None,
         }
 
 
