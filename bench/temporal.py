@@ -10,7 +10,12 @@ frames (eval.run.evaluate_frames, eval.temporal, as `visynth eval --temporal` do
     python bench/temporal.py --dataset visynth:DIR --split test --sparse xivo_150_vio \\
         --checkpoint plain=runs/a.ckpt --checkpoint temporal=runs/b.ckpt
 
-Prints a markdown table (and writes it as JSON with --json FILE).
+Prints a markdown table (and writes it as JSON with --json FILE). For the GA rows, a second table: the GA
+log-scale jitter *relative to the oracle* (``oracle_jitter``): the same jitter (eval.temporal.rate_jitter, the mean
+over sequences of the sd per second of the change between consecutive scored frames) of ``log s_GA - log
+s_oracle``, where the oracle is GA fitted on every valid ground-truth pixel of the same frame (the protocol's
+pixels); beside it the oracle's own jitter, which is the monocular map's (the stand-in's drift) and which a right
+GA must follow.
 """
 
 from __future__ import annotations
@@ -38,6 +43,52 @@ def _row(label, ga_text, results, acc, method, summaries):
         "ga_log_scale_jitter": overall["ga_log_scale_jitter"],
         "per_sequence_jitter": [s["ga_log_scale_jitter"] for s in acc.summaries()],
         "inverted": overall["ga_inverted_frames"],
+    }
+
+
+def oracle_scales(source, mono_cache, protocol) -> dict[str, float]:
+    """Per frame name, the GA scale fitted on every valid ground-truth pixel (the protocol's) of the frame."""
+    from visynth.training.align import fit_global_alignment
+    from visynth.training.inputs import inverse_of_valid
+
+    out = {}
+    for frame in source:
+        gt = frame.sample.depth_gt_m
+        valid = protocol.valid_mask(gt)
+        fit = fit_global_alignment(mono_cache[frame.sample.name], inverse_of_valid(gt, valid), valid)
+        out[frame.sample.name] = float(fit.scale)
+    return out
+
+
+def oracle_jitter(results, source, oracle: dict[str, float]) -> dict:
+    """GA's log-scale jitter relative to the oracle, and the oracle's own, over the scored frames whose GA and
+    oracle scales are both > 0: per sequence and their mean (as eval.temporal's GA jitter)."""
+    from visynth.eval.run import frame_position
+    from visynth.eval.temporal import rate_jitter
+
+    times = {f.sample.name: f.time_s for f in source}
+    sequences: dict[str, list[tuple[float, float, float]]] = {}
+    for r in results:
+        if r.degenerate or not (r.ga_scale > 0 and oracle[r.name] > 0):
+            continue
+        sequence, position = frame_position(r.name)
+        time_s = times[r.name] if times[r.name] is not None else float(position)
+        sequences.setdefault(sequence, []).append((time_s, np.log(r.ga_scale), np.log(oracle[r.name])))
+    relative, own = [], []
+    for rows in sequences.values():
+        t, ga, best = (np.array(c) for c in zip(*rows))
+        relative.append(rate_jitter(ga - best, t))
+        own.append(rate_jitter(best, t))
+
+    def mean(values):
+        values = [v for v in values if np.isfinite(v)]
+        return float(np.mean(values)) if values else float("nan")
+
+    return {
+        "relative": mean(relative),
+        "oracle": mean(own),
+        "relative_per_sequence": relative,
+        "oracle_per_sequence": own,
     }
 
 
@@ -72,6 +123,7 @@ def main(argv=None) -> int:
     estimator = MonoChoice.parse(args.mono, args.seed).build("cpu")
     mono_cache: dict = {}
     rows = []
+    oracle = None
     for text in args.ga.split(","):
         ga = TemporalGA.parse(text.strip())
         acc = TemporalAccumulator(["GA only"])
@@ -79,6 +131,9 @@ def main(argv=None) -> int:
             source, estimator, protocol, None, progress=False, mono_cache=mono_cache, temporal_ga=ga, temporal=acc
         )
         rows.append(_row(f"GA {ga.text}", ga.text, results, acc, "GA only", method_summaries(results, False)))
+        if oracle is None:  # after the first pass, which fills mono_cache
+            oracle = oracle_scales(source, mono_cache, protocol)
+        rows[-1]["oracle_jitter"] = oracle_jitter(results, source, oracle)
     for entry in args.checkpoint:
         label, _, path = entry.partition("=")
         sml = SmlPredictor(path, prediction_range=DepthRange(protocol.min_pred_m, protocol.max_pred_m), device="cpu")
@@ -112,6 +167,25 @@ def main(argv=None) -> int:
                 f"| {row['setting']} | {row['frames']} | {row['irmse']:.2f}{change('irmse', row, first)} | "
                 f"{row['tae']:.3f}{change('tae', row, first)} | {row['itae']:.2f}{change('itae', row, first)} | "
                 f"{row['ga_log_scale_jitter']:.3f}{change('ga_log_scale_jitter', row, first)} ({per_seq}) |"
+            )
+    ga_rows = [r for r in rows if "oracle_jitter" in r]
+    if ga_rows:
+        print(
+            "\n| setting | GA log-scale jitter [1/s] | oracle's own [1/s] "
+            "| GA relative to the oracle [1/s] (per sequence) |"
+        )
+        print("|---|---|---|---|")
+        for row in ga_rows:
+            o, first = row["oracle_jitter"], ga_rows[0]["oracle_jitter"]
+            per_seq = ", ".join(f"{j:.2f}" for j in o["relative_per_sequence"])
+            rel = (
+                f"{100 * (o['relative'] - first['relative']) / first['relative']:+.1f} %"
+                if row is not ga_rows[0]
+                else ""
+            )
+            print(
+                f"| {row['setting']} | {row['ga_log_scale_jitter']:.3f} | {o['oracle']:.3f} | "
+                f"{o['relative']:.3f}{f' ({rel})' if rel else ''} ({per_seq}) |"
             )
     # checkpoints labelled "NAME seed K": mean +- sd (over the seeds) per NAME, and each NAME's change against
     # the first NAME's mean

@@ -161,7 +161,7 @@ def run_frame(
             sml_depth = (1.0 / sml_inv.astype(np.float64)).astype(np.float32)
             metrics["GA+SML"] = protocol.evaluate(sml_depth, sample.depth_gt_m)
             if previous is not None:
-                state.update(sequence, scales, sml_depth, vio_pose)
+                state.update(sequence, scales, ga_depth, vio_pose)
     coverage, spread = sparse_spread(aligned.sparse_valid)
     return FrameResult(
         name=sample.name,
