@@ -225,3 +225,49 @@ def test_eval_feeds_the_channel_along_a_sequence_and_refuses_one_without_vio_pos
         "--gt-depth", tmp_path / "gt.npy", "--out", tmp_path / "infer",
     )  # fmt: skip
     assert infer.returncode == 2 and "previous_scale" in infer.stderr and "visynth infer" in infer.stderr
+
+
+@pytest.mark.slow  # renders a sequence and trains the SML
+def test_a_tiny_run_with_the_option_trains_on_pairs_and_records_it(tmp_path):
+    import yaml
+
+    from tests.helpers import generated
+    from visynth.training.sml import read_checkpoint
+    from visynth.training.trainer import load_config, run_training
+
+    seq = generated(tmp_path / "seq", frames=4, width=64, height=48, sparse=("uniform:50:gt",))
+    config = {
+        "seed": 0,
+        "data": {
+            "train": {"kind": "visynth", "root": str(seq), "sparse": "uniform_50_gt"},
+            "mono": {"name": "simulated", "options": {}},
+            "cache_dir": str(tmp_path / "cache"),
+            "train_size": [32, 64],
+            "augment": True,
+            "batch_size": 2,
+            "num_workers": 0,
+        },
+        "model": {"inputs": list(SPEC.channels)},
+        "optim": {"lr": 1.0e-3},
+        "checkpoint": {"every_n_epochs": None, "every_n_train_steps": 4},
+        "trainer": {"out_dir": str(tmp_path / "run"), "max_steps": 4, "max_epochs": -1, "accelerator": "cpu",
+                    "devices": 1, "progress_bar": False, "num_sanity_val_steps": 0},
+    }  # fmt: skip
+    path = tmp_path / "prev.yaml"
+    path.write_text(yaml.safe_dump(config))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        result = run_training(load_config(path))
+    finally:
+        torch.set_num_threads(threads)
+    assert result.global_step == 4
+    hyper = read_checkpoint(result.checkpoints[0])["hyper_parameters"]
+    assert hyper["sml"]["inputs"] == list(SPEC.channels) and hyper["sml"]["in_channels"] == 3
+    # pairs although the temporal loss is off: frame a's scale map feeds b
+    assert hyper["temporal"] == {
+        "weight": 0.0,
+        "pairs": 3,
+        "previous_scale": {"warp": "ground truth depth and poses", "detached": True},
+    }
+    assert load_checkpoint(result.checkpoints[0]).inputs == SPEC

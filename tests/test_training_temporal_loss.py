@@ -198,7 +198,7 @@ def test_a_tiny_run_with_the_temporal_loss_trains_and_records_its_weight(sequenc
     assert result.global_step == 6 and len(result.checkpoints) == 1
     hyper = read_checkpoint(result.checkpoints[0])["hyper_parameters"]
     assert hyper["optim"]["temporal_weight"] == 0.5
-    assert hyper["temporal"] == {"weight": 0.5, "pairs": 3}
+    assert hyper["temporal"] == {"weight": 0.5, "pairs": 3, "previous_scale": None}
     with open(result.log_dir / "metrics.csv") as f:
         temporal = [float(r["train/temporal_step"]) for r in csv.DictReader(f) if r.get("train/temporal_step")]
     assert len(temporal) == 6 and all(math.isfinite(t) and t > 0 for t in temporal)
