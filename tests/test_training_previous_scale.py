@@ -180,8 +180,9 @@ def test_the_training_step_feeds_b_the_detached_warped_scale_map_of_a():
         "warp_valid": torch.ones(2, 1, h, w, dtype=torch.bool),
     }
     module._losses(batch)
-    x_a, scales_a, x_b = seen[0], seen[1], seen[2]
-    assert torch.equal(x_a, batch["x"])  # a runs with the identity channel
+    assert len(seen) == 4  # a alone (no gradient), then a and b in one pass
+    x_a, scales_a, x_b = seen[0], seen[1], seen[2][2:]
+    assert torch.equal(x_a, batch["x"]) and torch.equal(seen[2][:2], batch["x"])  # a: the identity channel
     torch.testing.assert_close(x_b[:, :2], batch["next"]["x"][:, :2])
     expected = torch.where(valid, torch.nn.functional.pad(scales_a[..., 2:], (0, 2)), torch.ones(()))
     torch.testing.assert_close(x_b[:, 2:3, :, : w - 2], expected[..., : w - 2] - 1.0, atol=1e-5, rtol=0)

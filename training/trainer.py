@@ -387,17 +387,18 @@ class SMLModule(LossModule):
         # a pair (training.cache.CachedPairs): the data terms over both frames, and the temporal term between them
         both = {key: torch.cat([batch[key], pair[key]]) for key in ("x", "ga_inv", "target_inv", "target_valid")}
         if self.model.inputs is not None and self.model.inputs.previous_scale:
-            # a first (its previous_scale the identity), then b with a's scale map warped in by the ground truth
-            # (training.previous_scale; detached: at inference the previous map is a given input)
-            pred_a, scales_a = self.model(batch["x"], batch["ga_inv"])
-            warped = sample_previous(scales_a.detach(), batch["back_u"], batch["back_v"], batch["back_valid"])
+            # a's scale map (its previous_scale the identity) without gradient (detached: at inference the previous
+            # map is a given input), warped into b by the ground truth (training.previous_scale); then both frames
+            # in one forward pass as below, so BatchNorm sees the same batch as the other pair runs (two passes
+            # of half the batch each trained a much worse network: docs/results/2026-12-24-previous-scale.md)
+            with torch.no_grad():
+                _, scales_a = self.model(batch["x"], batch["ga_inv"])
+            warped = sample_previous(scales_a, batch["back_u"], batch["back_v"], batch["back_valid"])
             x_b = pair["x"].clone()
             channel = self.model.inputs.offset(sml.PREVIOUS_SCALE)
             x_b[:, channel : channel + 1] = warped - 1.0  # the channel's encoding (training.sml.stack_inputs)
-            pred_b, _ = self.model(x_b, pair["ga_inv"])
-            pred = torch.cat([pred_a, pred_b])
-        else:  # both frames in one forward pass
-            pred, _ = self.model(both["x"], both["ga_inv"])
+            both["x"] = torch.cat([batch["x"], x_b])
+        pred, _ = self.model(both["x"], both["ga_inv"])
         terms = sml_loss(
             pred, both["target_inv"], both["target_valid"], self.optim.gradient_weight, self.optim.gradient_scales
         )
