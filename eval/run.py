@@ -617,6 +617,7 @@ def _config_dict(config, sparse, mono, estimator, sml, device) -> dict:
         if sml is None
         else {
             "inputs": list(sml.inputs.channels),
+            "scale_base": sml.model.scale_base,
             "stats": sml.stats.to_dict(),
             "stats_source": sml.stats_source,
             "trained_with": sml.trained_with,

@@ -210,3 +210,31 @@ def test_onnx_runtime_waits_passively_when_torch_does(monkeypatch, tmp_path):
     options = session(tmp_path / "m.onnx", threads=1).get_session_options()
     with pytest.raises(Exception):  # not set: ONNX Runtime's own default (spinning)
         options.get_session_config_entry("session.intra_op.allow_spinning")
+
+
+def test_a_scaffolding_base_sml_takes_the_scaffolding_as_a_third_input(tmp_path, capsys):
+    """scale_base "scaffolding" (training.sml): the exported graph has a `scaffolding` input, ONNX Runtime gives
+    torch's outputs with it, and `visynth export-model` checks the same."""
+    from test_training_sml import _randomise
+
+    from visynth.training.onnx import OnnxSml
+    from visynth.training.sml import ScaleMapLearner, save_checkpoint
+
+    torch.manual_seed(0)
+    model = _randomise(ScaleMapLearner(scale_base="scaffolding"), seed=2)
+    runtime = OnnxSml(model, threads=1)
+    assert runtime.names[0] == ("inputs", "ga_inverse_depth", "scaffolding")
+    rng = torch.Generator().manual_seed(1)
+    x, ga = torch.randn(1, 2, 96, 128, generator=rng), 0.2 + torch.rand(1, 1, 96, 128, generator=rng)
+    scaffold = 0.5 + torch.rand(1, 1, 96, 128, generator=rng)
+    with torch.inference_mode():
+        want = model(x, ga, scaffold)
+        other = model(x, ga, 2 * scaffold)
+    got = runtime(x, ga, scaffold)
+    for g, t in zip(got, want):
+        assert max_relative_error(g.numpy(), t.numpy()) < PARITY_RTOL
+    assert max_relative_error(other[1].numpy(), want[1].numpy()) > 0.5  # the scaffolding really is an input
+    ckpt = save_checkpoint(model, tmp_path / "sml.ckpt")
+    r = run_in_process(capsys, "export-model", ckpt, "--out", tmp_path / "sml.onnx", "--threads", "1")
+    assert r.returncode == 0, r.stderr
+    assert [i.name for i in session(tmp_path / "sml.onnx", threads=1).get_inputs()][-1] == "scaffolding"

@@ -208,5 +208,5 @@ def test_the_checkpoint_records_the_sources_and_options_and_eval_says_them(seque
     note = SmlPredictor(result.checkpoints[0]).training_note()
     assert note == (
         "SML trained on sparse uniform_50_gt (75%), uniform:12:gt (25%); robustness: keep 30%-100% of the "
-        "points, depth noise 2.0%, 5.0% outliers x0.5..x2"
+        "points, depth noise 2.0%, 5.0% outliers x0.5..x2; scales multiply GA (VI-Depth's head)"
     )

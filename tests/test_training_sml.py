@@ -408,3 +408,30 @@ def test_folding_batch_norm_keeps_the_outputs_and_leaves_no_batch_norm():
     for a, b in ((scales, scales_f), (depth, depth_f), (scales, scales_cl), (depth, depth_cl)):
         assert float((a - b).abs().max()) <= 1e-5 * float(a.abs().max())
     assert float((scales - 1).abs().max()) > 1e-3  # the network does something, so equality means something
+
+
+def test_scaffolding_base_starts_at_the_scaffolding_and_round_trips(tmp_path):
+    """scale_base "scaffolding": ReLU(1 + r) multiplies the scaffolding; the zeroed last convolution makes an
+    untrained network return GA x scaffolding exactly, and the checkpoint records the base."""
+    torch.manual_seed(0)
+    net = ScaleMapLearner(scale_base="scaffolding", depth_range=None).eval()
+    x, ga_inv = _inputs()
+    scaffold = 0.5 + torch.rand(ga_inv.shape, generator=torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        inverse_depth, scales = net(x, ga_inv, scaffold)
+    torch.testing.assert_close(scales, scaffold)
+    torch.testing.assert_close(inverse_depth, ga_inv * scaffold)
+    _zero_head(net.scratch.output_conv, 0.5)  # r = 0.5: 1.5 times the scaffolding
+    with torch.no_grad():
+        inverse_depth, scales = net(x, ga_inv, scaffold)
+    torch.testing.assert_close(scales, 1.5 * scaffold)
+    with pytest.raises(InputError, match="scaffolding must be B x 1 x H x W"):
+        net(x, ga_inv)
+    loaded = load_checkpoint(save_checkpoint(net, tmp_path / "scaffold.ckpt"))
+    assert loaded.scale_base == "scaffolding"
+    with torch.no_grad():
+        torch.testing.assert_close(loaded(x, ga_inv, scaffold)[0], inverse_depth)
+    # VI-Depth's base ignores the scaffolding, and an official checkpoint (no record) loads with it
+    assert load_checkpoint(save_checkpoint(ScaleMapLearner(), tmp_path / "ga.ckpt")).scale_base == "ga"
+    with pytest.raises(InputError, match="scale_base: unknown 'depth'"):
+        ScaleMapLearner(scale_base="depth")

@@ -299,3 +299,16 @@ def test_onecycle_schedule_warms_up_to_the_learning_rate_then_anneals():
         OptimConfig(schedule="cosine-ish")
     with pytest.raises(InputError, match="optim.warmup"):
         OptimConfig(warmup=1.5)
+
+
+def test_scale_base_is_validated_and_must_match_an_init_checkpoint(tmp_path):
+    """model.scale_base names what the scales multiply (training.sml); a fine-tune keeps its checkpoint's base."""
+    from visynth.training.trainer import ModelConfig, build_network
+
+    with pytest.raises(InputError, match="model.scale_base: unknown 'gt'; expected one of ga, scaffolding"):
+        ModelConfig(scale_base="gt")
+    assert build_network(ModelConfig(scale_base="scaffolding")).scale_base == "scaffolding"
+    official = save_checkpoint(ScaleMapLearner(depth_range=(0.1, 80.0)), tmp_path / "ga.ckpt")
+    assert build_network(ModelConfig(init_checkpoint=str(official))).scale_base == "ga"
+    with pytest.raises(InputError, match="scale base ga; the config asks for .* scale base scaffolding"):
+        build_network(ModelConfig(init_checkpoint=str(official), scale_base="scaffolding"))

@@ -557,12 +557,13 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
 
         cached = ga.shape
         full = cover_size(cached, self.size)
-        ga, scaffold_unit = resize_linear(ga, full), resize_linear(scaffold_unit, full)
+        ga, scaffold_unit, scaffold = (resize_linear(a, full) for a in (ga, scaffold_unit, scaffold))
         target_valid = resize_nearest(target_valid, full)
         target = np.where(target_valid, resize_nearest(target, full), 0)
         _, sparse_valid = resize_sparse(sparse_inv, sparse_valid, full)  # the points only feed a confidence map
         rgb = resize_linear(rgb, full) if rgb is not None else None
-        maps = {"ga": ga, "scaffold": scaffold_unit, "target": target, "target_valid": target_valid}
+        maps = {"ga": ga, "scaffold_unit": scaffold_unit, "scaffold": scaffold}
+        maps |= {"target": target, "target_valid": target_valid}
         maps |= {"sparse_valid": sparse_valid, "rgb": rgb}
         return {"maps": maps, "full": full, "points": points, "K": scale_intrinsics(group["K"][index], cached, full)}
 
@@ -577,11 +578,12 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
 
         m = {name: cut(a) for name, a in frame["maps"].items()}
         x = normalized_inputs(
-            self.inputs, self.stats, m["ga"], m["scaffold"], rgb=m["rgb"], sparse_valid=m["sparse_valid"]
+            self.inputs, self.stats, m["ga"], m["scaffold_unit"], rgb=m["rgb"], sparse_valid=m["sparse_valid"]
         )
         return {
             "x": torch.from_numpy(x),
             "ga_inv": torch.from_numpy(m["ga"].astype(np.float32))[None],
+            "scaffold": torch.from_numpy(m["scaffold"].astype(np.float32))[None],  # raw: the scale base (training.sml)
             "target_inv": torch.from_numpy(m["target"].astype(np.float32))[None],
             "target_valid": torch.from_numpy(m["target_valid"].astype(bool))[None],
             "index": index,

@@ -374,19 +374,21 @@ class SmlPredictor:
         return text
 
     def training_note(self) -> str:
-        """The training sparse sources (with their weights) and robustness options the checkpoint records."""
+        """The training sparse sources (with their weights), robustness options and scale base the checkpoint
+        records."""
+        base = {"ga": "scales multiply GA (VI-Depth's head)", "scaffolding": "scales multiply the scaffolding"}
         sources = self.trained_with.get("train_sparse")
         if not sources:
-            return "SML training sparse sources: not recorded in the checkpoint"
+            return f"SML training sparse sources: not recorded in the checkpoint; {base[self.model.scale_base]}"
         text = "SML trained on sparse " + ", ".join(f"{s['source']} ({s['weight']:.0%})" for s in sources)
         robust = self.trained_with.get("robust")
         if robust is None:
-            return text + "; robustness options not recorded"
+            return f"{text}; robustness options not recorded; {base[self.model.scale_base]}"
         try:
             described = RobustConfig(**robust).describe()
         except (InputError, TypeError):
             described = f"unreadable record {robust!r}"
-        return f"{text}; robustness: {described}"
+        return f"{text}; robustness: {described}; {base[self.model.scale_base]}"
 
     def size_for(self, frame: tuple[int, int]) -> tuple[int, int]:
         return self.network_size.resolve(tuple(frame), self.train_size)
@@ -421,13 +423,15 @@ class SmlPredictor:
         self.sizes_used[size] = self.sizes_used.get(size, 0) + 1
         ga = resize_linear(aligned.ga_inv, size)
         scaffold_unit = resize_linear(unit_range(aligned.scaffold), size)  # rescaled over the whole frame first
+        scaffold = resize_linear(aligned.scaffold, size)
         _, sparse_valid = resize_sparse(aligned.sparse_inv, aligned.sparse_valid, size)
         rgb_in = resize_linear(rgb, size) if rgb is not None and RGB_CHANNELS & set(self.inputs.channels) else None
         x = normalized_inputs(self.inputs, self.stats, ga, scaffold_unit, rgb=rgb_in, sparse_valid=sparse_valid)
         with torch.inference_mode():
             x_t = torch.from_numpy(x)[None].to(self.device).contiguous(memory_format=torch.channels_last)
             ga_t = torch.from_numpy(np.ascontiguousarray(ga, np.float32))[None, None].to(self.device)
-            inverse, scales = self.network(x_t, ga_t)
+            sc_t = torch.from_numpy(np.ascontiguousarray(scaffold, np.float32))[None, None].to(self.device)
+            inverse, scales = self.network(x_t, ga_t, sc_t)
             if size != (height, width):
                 inverse = F.interpolate(inverse.float(), size=(height, width), mode="bicubic", align_corners=False)
                 scales = F.interpolate(scales.float(), size=(height, width), mode="bilinear", align_corners=False)

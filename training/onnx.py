@@ -11,8 +11,9 @@ width must be multiples of 32. The exporter is torch's TorchScript-based one
 factor, and that exporter writes it in seconds, where the torch.export-based one took minutes on the 2-core
 CPUs here.
 
-* SML: inputs ``inputs`` (B x C x H x W, the normalised stacked channels) and ``ga_inverse_depth``
-  (B x 1 x H x W); outputs ``inverse_depth`` and ``scales`` (B x 1 x H x W), the clamp included.
+* SML: inputs ``inputs`` (B x C x H x W, the normalised stacked channels), ``ga_inverse_depth``
+  (B x 1 x H x W) and, for a network with scale base ``scaffolding`` (training.sml), ``scaffolding`` (B x 1 x H x
+  W, the raw scale-map scaffolding); outputs ``inverse_depth`` and ``scales`` (B x 1 x H x W), the clamp included.
 * train-mono network: input ``image`` (B x 3 x H x W, ImageNet-normalised RGB); output ``inverse_depth``
   (B x H x W, relative).
 
@@ -41,6 +42,12 @@ PARITY_RTOL = 1e-4  # ONNX Runtime against torch: elementwise relative (SML), re
 _CHECK_FLOOR = 1e-6  # denominators below this (a scale clamped to 0) are compared absolutely
 SML_NAMES = (("inputs", "ga_inverse_depth"), ("inverse_depth", "scales"))
 MONO_NAMES = (("image",), ("inverse_depth",))
+
+
+def sml_names(scale_base: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The exported SML's input and output names: the scaffolding is an input when the scales multiply it."""
+    extra = ("scaffolding",) if scale_base == "scaffolding" else ()
+    return (SML_NAMES[0] + extra, SML_NAMES[1])
 
 
 def check_runtime(runtime: str, device: str = "cpu") -> str:
@@ -219,28 +226,30 @@ def session(model: bytes | str | Path, threads: int | None = None):
 
 
 class OnnxSml:
-    """An SML network run by ONNX Runtime, called like the torch one: ``(x, ga_inv) -> (inverse, scales)``,
-    torch tensors in and out (so training.inputs.SmlPredictor runs either)."""
+    """An SML network run by ONNX Runtime, called like the torch one: ``(x, ga_inv[, scaffold]) -> (inverse,
+    scales)``, torch tensors in and out (so training.inputs.SmlPredictor runs either)."""
 
     def __init__(self, model, opset: int = OPSET, threads: int | None = None, rewrite: bool = True):
         import torch
 
         self.in_channels = model.in_channels
-        example = (torch.zeros(1, model.in_channels, 64, 64), torch.ones(1, 1, 64, 64))
-        self.model_bytes = onnx_bytes(model.eval(), example, SML_NAMES, opset, rewrite)
+        self.names = sml_names(model.scale_base)
+        example = (torch.zeros(1, model.in_channels, 64, 64),) + (torch.ones(1, 1, 64, 64),) * (len(self.names[0]) - 1)
+        self.model_bytes = onnx_bytes(model.eval(), example, self.names, opset, rewrite)
         self.session = session(self.model_bytes, threads)
 
-    def __call__(self, x, ga_inv):
+    def __call__(self, x, ga_inv, scaffold=None):
         import torch
 
         from visynth.training.sml import check_input_size
 
         check_input_size(x, self.in_channels, "SML input")  # multiples of 32: the exported graph's pads assume it
-        feeds = {
-            "inputs": np.ascontiguousarray(x.detach().cpu().float().contiguous().numpy()),
-            "ga_inverse_depth": np.ascontiguousarray(ga_inv.detach().cpu().float().numpy()),
+        maps = (ga_inv, scaffold)[: len(self.names[0]) - 1]
+        feeds = {"inputs": np.ascontiguousarray(x.detach().cpu().float().contiguous().numpy())}
+        feeds |= {
+            name: np.ascontiguousarray(m.detach().cpu().float().numpy()) for name, m in zip(self.names[0][1:], maps)
         }
-        inverse, scales = self.session.run(list(SML_NAMES[1]), feeds)
+        inverse, scales = self.session.run(list(self.names[1]), feeds)
         return torch.from_numpy(inverse), torch.from_numpy(scales)
 
 
@@ -291,7 +300,8 @@ def read_exported(path: str | Path, kind: str) -> dict:
     except Exception as error:  # protobuf raises its own DecodeError, and others, on foreign bytes
         raise InputError(f"{path}: not an ONNX model ({type(error).__name__}); expected {what}") from None
     meta = read_metadata(proto)
-    names = SML_NAMES if kind == "sml" else MONO_NAMES
+    sml = meta.get("sml") if isinstance(meta.get("sml"), dict) else {}
+    names = sml_names(sml.get("scale_base", "ga")) if kind == "sml" else MONO_NAMES
     got = (tuple(i.name for i in proto.graph.input), tuple(o.name for o in proto.graph.output))
     if "kind" not in meta:
         raise InputError(f"{path}: an ONNX model without visynth's metadata (visynth.kind); expected {what}")
@@ -355,9 +365,9 @@ def export_model(checkpoint: str | Path, out: str | Path, opset: int = OPSET, ch
     checkpoint, out = Path(checkpoint), Path(out)
     kind, network, meta = _load_network(checkpoint)
     out = claim_output(out, "--out", "file", (".onnx",))
-    names = SML_NAMES if kind == "sml" else MONO_NAMES
+    names = sml_names(network.scale_base) if kind == "sml" else MONO_NAMES
     channels = network.in_channels if kind == "sml" else 3
-    example = (torch.zeros(1, channels, 64, 64),) + ((torch.ones(1, 1, 64, 64),) if kind == "sml" else ())
+    example = (torch.zeros(1, channels, 64, 64),) + (torch.ones(1, 1, 64, 64),) * (len(names[0]) - 1)
     model_bytes = onnx_bytes(network, example, names, opset)
     proto = onnx.load_from_string(model_bytes)
     for key, value in {"kind": kind, "checkpoint": checkpoint.name, "opset": opset, **meta}.items():
@@ -368,7 +378,7 @@ def export_model(checkpoint: str | Path, out: str | Path, opset: int = OPSET, ch
     h, w = check_size
     generator = torch.Generator().manual_seed(0)
     feeds = [torch.randn(2, channels, h, w, generator=generator)]
-    if kind == "sml":
+    for _ in names[0][1:]:  # GA inverse depth (1/m) and, for scale base scaffolding, the scaffolding
         feeds.append(0.2 + torch.rand(2, 1, h, w, generator=generator))
     with torch.inference_mode():
         want = network(*feeds)

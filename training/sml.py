@@ -10,7 +10,10 @@ Layout, with the state-dict key prefixes of the official checkpoints:
     scratch.output_conv      OutputConv head; its Sequential is `output_conv.output_conv`
     scratch.output_conv_shift  (visynth only, optional) a second, identical head regressing a dense shift
 
-Output: scales = ReLU(1 + r); inverse depth = scales * GA inverse depth (+ shift), clamped to the depth range.
+Output: scales = ReLU(1 + r) * base; inverse depth = scales * GA inverse depth (+ shift), clamped to the depth
+range. ``scale_base`` names the base: ``ga`` (1, VI-Depth's own head and its checkpoints) or ``scaffolding`` (the
+scaffolding itself, the head's last convolution starting at zero): the network regresses a correction of the
+paper's "initial guess at the dense scale map" instead of learning to reproduce it (docs/training.md).
 
 This module also owns the MiDaS-small building blocks (`training.mono` builds the monocular MiDaS-small network
 from them) and the official checkpoint layout (PyTorch Lightning files with `model.`-prefixed keys).
@@ -45,6 +48,7 @@ ENCODER_CHANNELS = (32, 48, 136, 384)  # layer1..4 outputs, strides 4 / 8 / 16 /
 ENCODER_STRIDES = (4, 8, 16, 32)
 FEATURES = 64  # MiDaS-small decoder width; reassembled to 64 / 128 / 256 / 512 ("expand")
 STRIDE = 32  # input height and width must be multiples of the encoder's total stride
+SCALE_BASES = ("ga", "scaffolding")  # what ReLU(1 + r) multiplies (module doc)
 VOID_DEPTH_RANGE = (0.1, 8.0)  # metres; the prediction clamp of VOID / KBNet and the paper
 CHECKPOINT_PREFIX = "model."  # the LightningModule attribute holding the network in official checkpoints
 # Classifier parts of a timm ImageNet state dict that the MiDaS encoder does not use.
@@ -351,6 +355,8 @@ class ScaleMapLearner(nn.Module):
     shift_head: add a second OutputConv regressing a dense shift t: z = ReLU(1 + r) * z_ga + t (paper ablation).
     depth_range: (min, max) metres; the output inverse depth is clamped to [1/max, 1/min]. None: no clamp.
     encoder_weights: optional local timm tf_efficientnet_lite3 ImageNet state dict.
+    scale_base: "ga" (VI-Depth: scales = ReLU(1 + r)) or "scaffolding" (scales = ReLU(1 + r) * scaffolding, the
+    head's last convolution zeroed so that an untrained network returns GA x scaffolding); module doc.
     """
 
     def __init__(
@@ -361,8 +367,12 @@ class ScaleMapLearner(nn.Module):
         shift_head: bool = False,
         depth_range: tuple[float, float] | None = VOID_DEPTH_RANGE,
         encoder_weights: str | Path | None = None,
+        scale_base: str = "ga",
     ) -> None:
         super().__init__()
+        if scale_base not in SCALE_BASES:
+            raise InputError(f"SML scale_base: unknown {scale_base!r}; expected one of {', '.join(SCALE_BASES)}")
+        self.scale_base = scale_base
         if not isinstance(in_channels, int) or in_channels < 1:
             raise InputError(f"SML in_channels must be a positive integer, got {in_channels!r}")
         if inputs is not None and not isinstance(inputs, InputSpec):
@@ -381,6 +391,10 @@ class ScaleMapLearner(nn.Module):
         self.scratch.output_conv = OutputConv()
         if shift_head:
             self.scratch.output_conv_shift = OutputConv()
+        if scale_base == "scaffolding":
+            last = self.scratch.output_conv.output_conv[4]  # the 1x1 conv to one channel (output_head)
+            nn.init.zeros_(last.weight)
+            nn.init.zeros_(last.bias)
 
     @classmethod
     def for_inputs(cls, inputs: InputSpec | Sequence[str], **options) -> "ScaleMapLearner":
@@ -398,6 +412,7 @@ class ScaleMapLearner(nn.Module):
             "inputs": list(self.inputs.channels) if self.inputs else None,
             "shift_head": self.has_shift_head,
             "depth_range": list(self.depth_range) if self.depth_range else None,
+            "scale_base": self.scale_base,
         }
 
     def heads(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -408,18 +423,25 @@ class ScaleMapLearner(nn.Module):
         shift = self.scratch.output_conv_shift(features) if self.has_shift_head else None
         return scales, shift
 
-    def forward(self, x: torch.Tensor, ga_inv: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        if (
-            ga_inv.ndim != 4
-            or ga_inv.shape[1] != 1
-            or ga_inv.shape[0] != x.shape[0]
-            or ga_inv.shape[-2:] != x.shape[-2:]
-        ):
-            raise InputError(
-                f"SML: GA inverse depth must be B x 1 x H x W matching the input {tuple(x.shape)}, "
-                f"got {tuple(ga_inv.shape)}"
-            )
+    def forward(
+        self, x: torch.Tensor, ga_inv: torch.Tensor, scaffold: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``scaffold``: the raw scale-map scaffolding (1 outside the hull), B x 1 x H x W; needed (and used) only
+        with scale_base "scaffolding"."""
+        maps = {"GA inverse depth": ga_inv} | ({"scaffolding": scaffold} if self.scale_base == "scaffolding" else {})
+        for what, value in maps.items():
+            if (
+                value is None
+                or value.ndim != 4
+                or value.shape[1] != 1
+                or value.shape[0] != x.shape[0]
+                or (value.shape[-2:] != x.shape[-2:])
+            ):
+                got = None if value is None else tuple(value.shape)
+                raise InputError(f"SML: {what} must be B x 1 x H x W matching the input {tuple(x.shape)}, got {got}")
         scales, shift = self.heads(x)
+        if self.scale_base == "scaffolding":
+            scales = scales * scaffold
         inverse_depth = scales * ga_inv
         if shift is not None:
             inverse_depth = inverse_depth + shift
@@ -557,6 +579,7 @@ def model_from_checkpoint(
         inputs=inputs,
         shift_head=any(k.startswith("scratch.output_conv_shift.") for k in state),
         depth_range=depth_range,
+        scale_base=saved.get("scale_base", "ga"),  # official checkpoints record none: VI-Depth's head
     )
     _check_keys(path, set(state), set(model.state_dict()), "VI-Depth SML checkpoint", CHECKPOINT_PREFIX)
     load_state_strict(model, state, path, "VI-Depth SML network")

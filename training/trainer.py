@@ -60,9 +60,15 @@ class ModelConfig:
     depth_range: tuple[float, float] = (0.1, 80.0)  # prediction clamp, metres (TartanAir; VOID 0.1 .. 8)
     encoder_weights: str | None = None  # a local timm tf_efficientnet_lite3 ImageNet state dict
     init_checkpoint: str | None = None  # start from an SML checkpoint's weights (e.g. TartanAir -> VOID fine-tune)
+    # what the network's scales ReLU(1 + r) multiply (training.sml): "ga" (VI-Depth) or "scaffolding"
+    scale_base: str = "ga"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "inputs", tuple(self.inputs))
+        if self.scale_base not in sml.SCALE_BASES:
+            raise InputError(
+                f"model.scale_base: unknown {self.scale_base!r}; expected one of {', '.join(sml.SCALE_BASES)}"
+            )
         sml.InputSpec(self.inputs)
         near, far = sml._check_depth_range(self.depth_range)
         object.__setattr__(self, "depth_range", (near, far))
@@ -296,11 +302,16 @@ def build_network(config: ModelConfig) -> sml.ScaleMapLearner:
         wanted = sml.ScaleMapLearner.for_inputs(
             config.spec, shift_head=config.shift_head, depth_range=config.depth_range
         ).config()
-        if network.in_channels != wanted["in_channels"] or network.has_shift_head != config.shift_head:
+        if (
+            network.in_channels != wanted["in_channels"]
+            or network.has_shift_head != config.shift_head
+            or network.scale_base != config.scale_base
+        ):
             raise InputError(
-                f"{config.init_checkpoint}: the checkpoint has {network.in_channels} input channel(s) and "
-                f"shift head {network.has_shift_head}; the config asks for {list(config.inputs)} "
-                f"({wanted['in_channels']}) and shift head {config.shift_head}"
+                f"{config.init_checkpoint}: the checkpoint has {network.in_channels} input channel(s), "
+                f"shift head {network.has_shift_head} and scale base {network.scale_base}; the config asks for "
+                f"{list(config.inputs)} ({wanted['in_channels']}), shift head {config.shift_head} and scale base "
+                f"{config.scale_base}"
             )
         network.inputs = config.spec
         return network.train()
@@ -309,6 +320,7 @@ def build_network(config: ModelConfig) -> sml.ScaleMapLearner:
         shift_head=config.shift_head,
         depth_range=config.depth_range,
         encoder_weights=config.encoder_weights,
+        scale_base=config.scale_base,
     )
 
 
@@ -371,21 +383,22 @@ class SMLModule(LossModule):
         self.optim = optim
         self.save_hyperparameters({"sml": self.model.config(), "optim": dataclasses.asdict(optim)})
 
-    def forward(self, x: torch.Tensor, ga_inv: torch.Tensor):
-        return self.model(x, ga_inv)
+    def forward(self, x: torch.Tensor, ga_inv: torch.Tensor, scaffold: torch.Tensor | None = None):
+        return self.model(x, ga_inv, scaffold)
 
     def _losses(self, batch):
         pair = batch.get("next")
         if pair is None:
-            pred, _ = self.model(batch["x"], batch["ga_inv"])
+            pred, _ = self.model(batch["x"], batch["ga_inv"], batch["scaffold"])
             terms = sml_loss(
                 pred, batch["target_inv"], batch["target_valid"], self.optim.gradient_weight, self.optim.gradient_scales
             )
             return pred, terms
         # a pair (training.cache.CachedPairs): both frames in one forward pass, the data terms over both, and the
         # temporal term between them
-        both = {key: torch.cat([batch[key], pair[key]]) for key in ("x", "ga_inv", "target_inv", "target_valid")}
-        pred, _ = self.model(both["x"], both["ga_inv"])
+        keys = ("x", "ga_inv", "scaffold", "target_inv", "target_valid")
+        both = {key: torch.cat([batch[key], pair[key]]) for key in keys}
+        pred, _ = self.model(both["x"], both["ga_inv"], both["scaffold"])
         terms = sml_loss(
             pred, both["target_inv"], both["target_valid"], self.optim.gradient_weight, self.optim.gradient_scales
         )
