@@ -19,10 +19,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from visynth.base.cli import run_command
 
 
 def _scale_motion(acc) -> tuple[float, float]:
@@ -131,4 +134,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(run_command("bench/stand_in.py", main))

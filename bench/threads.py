@@ -21,6 +21,7 @@ import subprocess
 import sys
 import time
 
+from visynth.base.cli import run_command
 from visynth.base.threads import available_cpus, configure_threads
 from visynth.training.losses import sml_loss
 from visynth.training.sml import ScaleMapLearner
@@ -115,4 +116,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(run_command("bench/threads.py", main))
