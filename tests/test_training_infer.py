@@ -400,3 +400,35 @@ def test_infer_runs_temporal_ga_online_as_eval_does(tmp_path):
     flags = ["--temporal-ga", "filter", "--ga-state", str(state)]
     assert visynth.cli.main([*base, *flags, "--out", str(tmp_path / "y")]) == 2
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_the_predictor_builds_the_reaching_scaffold_a_checkpoint_asks_for(tmp_path):
+    """An untrained scale-base-scaffolding SML returns GA x the scaffolding its checkpoint's scaffold_reach
+    names (training.inputs.sml_scaffold): the paper's map with reach 0, the map reaching past the hull else."""
+    from visynth.training.inputs import SmlPredictor, align_and_scaffold, sml_scaffold
+
+    rng = np.random.default_rng(4)
+    height, width = 96, 128
+    mono = (0.3 + rng.uniform(0, 1, (height, width))).astype(np.float32)
+    depth = np.zeros((height, width), np.float32)
+    rows, cols = rng.integers(20, 50, 30), rng.integers(30, 70, 30)  # a cluster: most pixels lie outside its hull
+    depth[rows, cols] = rng.uniform(1.0, 4.0, 30)
+    ranges = DepthRange(0.2, 50.0), DepthRange(0.1, 80.0)
+    aligned = align_and_scaffold(mono, depth, depth > 0, *ranges)
+    outside = aligned.scaffold == 1
+    assert outside.mean() > 0.7
+    got = {}
+    for reach in (0.0, 0.5):
+        model = ScaleMapLearner(scale_base="scaffolding", scaffold_reach=reach, depth_range=(0.1, 80.0))
+        path = save_checkpoint(model, tmp_path / f"r{reach}.ckpt")
+        content = torch.load(path, weights_only=True)
+        content["hyper_parameters"]["normalization"] = NORM
+        torch.save(content, path)
+        inverse, scales = SmlPredictor(path).predict(aligned, None)
+        want = sml_scaffold(aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, reach)
+        np.testing.assert_allclose(scales, want, rtol=1e-5)
+        np.testing.assert_allclose(inverse, np.clip(aligned.ga_inv * want, 1 / 80.0, 10.0), rtol=1e-5)
+        got[reach] = scales
+    assert np.array_equal(got[0.0], aligned.scaffold)
+    # past the hull the map now holds its nearest anchors' scales (the hull's own boundary pixels stay as they were)
+    assert np.mean(got[0.5][outside] != 1) > 0.98 and np.array_equal(got[0.5][~outside], got[0.0][~outside])

@@ -328,3 +328,33 @@ def test_images_wider_than_the_exact_predicates_allow_go_to_qhull(monkeypatch):
     rows, cols = np.mgrid[0:6, 0:width]
     reference = griddata(xy, values, (cols, rows), method="linear", fill_value=1.0)
     _assert_matches_griddata(scale_map, reference, xy, values)
+
+
+def test_reach_beyond_hull_relaxes_the_nearest_knot_to_one_and_keeps_the_inside():
+    """Outside the hull: 1 + (v_nearest - 1) exp(-d / (reach W)), d the exact Euclidean distance to that knot;
+    inside: the paper's map; reach 0 and degenerate knots: the map itself."""
+    xy = np.array([[10, 10], [30, 10], [10, 30], [30, 30]], np.int64)
+    knots = Knots(xy, np.array([2.0, 3.0, 0.5, 1.5]))
+    height, width = 48, 64
+    plain = sc.interpolate_knots(knots, (height, width)).scale_map
+    reached = sc.reach_beyond_hull(plain, knots, 0.25)
+    assert np.array_equal(reached[10:31, 10:31], plain[10:31, 10:31])
+    for (row, col), knot in (((20, 31), 1), ((0, 0), 0), ((47, 0), 2), ((40, 45), 3)):
+        distance = np.hypot(*(xy - [col, row]).T)
+        assert int(np.argmin(distance)) == knot
+        expected = 1 + (knots.values[knot] - 1) * math.exp(-distance[knot] / (0.25 * width))
+        assert reached[row, col] == pytest.approx(expected, rel=1e-6)
+    assert sc.reach_beyond_hull(plain, knots, 0.0) is plain
+    line = Knots(np.array([[5, 5], [10, 10], [20, 20]], np.int64), np.array([2.0, 2.0, 2.0]))
+    flat = sc.interpolate_knots(line, (height, width))
+    assert flat.status == ScaffoldStatus.COLLINEAR
+    assert np.array_equal(sc.reach_beyond_hull(flat.scale_map, line, 0.5), np.ones((height, width), np.float32))
+    rng = np.random.default_rng(0)
+    for _ in range(40):  # every pixel the fast path filled is inside the hull reach_beyond_hull keeps
+        points = np.unique(rng.integers(0, [width, height], (int(rng.integers(3, 40)), 2)), axis=0).astype(np.int64)
+        random_knots = Knots(points, rng.uniform(0.5, 2.0, len(points)))
+        result = sc.interpolate_knots(random_knots, (height, width))
+        filled = result.scale_map != 1
+        assert np.array_equal(
+            sc.reach_beyond_hull(result.scale_map, random_knots, 0.5)[filled], result.scale_map[filled]
+        )

@@ -301,7 +301,7 @@ def test_onecycle_schedule_warms_up_to_the_learning_rate_then_anneals():
         OptimConfig(warmup=1.5)
 
 
-def test_scale_base_is_validated_and_must_match_an_init_checkpoint(tmp_path):
+def test_scale_base_and_scaffold_reach_are_validated_and_recorded(tmp_path):
     """model.scale_base names what the scales multiply (training.sml); a fine-tune keeps its checkpoint's base."""
     from visynth.training.trainer import ModelConfig, build_network
 
@@ -312,3 +312,14 @@ def test_scale_base_is_validated_and_must_match_an_init_checkpoint(tmp_path):
     assert build_network(ModelConfig(init_checkpoint=str(official))).scale_base == "ga"
     with pytest.raises(InputError, match="scale base ga; the config asks for .* scale base scaffolding"):
         build_network(ModelConfig(init_checkpoint=str(official), scale_base="scaffolding"))
+    # scaffold_reach is an input setting, recorded on the network; a fine-tune may set its own
+    for bad in (-0.1, float("nan"), True, "far"):
+        with pytest.raises(InputError, match="model.scaffold_reach: expected a finite number >= 0"):
+            ModelConfig(scaffold_reach=bad)
+    assert build_network(ModelConfig(init_checkpoint=str(official), scaffold_reach=0.5)).scaffold_reach == 0.5
+    assert (
+        load_checkpoint(
+            save_checkpoint(build_network(ModelConfig(scaffold_reach=0.25)), tmp_path / "r.ckpt")
+        ).scaffold_reach
+        == 0.25
+    )

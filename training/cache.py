@@ -61,6 +61,7 @@ from visynth.training.inputs import (
     resize_nearest,
     resize_sparse,
     scale_intrinsics,
+    sml_scaffold,
     target_inverse_depth,
     unit_range,
 )
@@ -466,7 +467,8 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
     keeping its aspect, to the smallest size that covers ``size``.
     mix: (split, weight) pairs (``train``, ``train.1``, ...: the same frames with other sparse sources); each sample
     draws one by weight. robust: a training.data.RobustConfig; when active, each sample's sparse points are
-    perturbed and GA and scaffolding fitted again on them (the cache must hold ``mono_inv``).
+    perturbed and GA and scaffolding fitted again on them (the cache must hold ``mono_inv``). reach: the SML's
+    ``scaffold_reach`` (training.inputs.sml_scaffold), applied at the cache's size.
     """
 
     def __init__(
@@ -479,9 +481,11 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
         stats: NormStats | None = None,
         mix: tuple[tuple[str, float], ...] | None = None,
         robust=None,
+        reach: float = 0.0,
     ) -> None:
         import h5py
 
+        self.reach = reach
         self.path = Path(path)
         report = read_cache_report(self.path)
         self.stats = stats or report.stats
@@ -551,6 +555,7 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
             ga, scaffold = group["ga_inv"][index], group["scaffold"][index]
             sparse_inv, sparse_valid = group["sparse_inv"][index], group["sparse_valid"][index]
         points = int(sparse_valid.sum())
+        scaffold = sml_scaffold(scaffold, ga, sparse_inv, sparse_valid, self.reach)
         scaffold_unit = unit_range(scaffold)  # rescaled over the whole frame, as the reference
         target, target_valid = group["target_inv"][index], group["target_valid"][index]
         rgb = group["rgb"][index] if "rgb" in group else None

@@ -40,7 +40,7 @@ from visynth.training.align import (
 )
 from visynth.training.data import RobustConfig, image_size
 from visynth.training.onnx import OnnxSml, check_runtime
-from visynth.training.scaffold import ScaffoldStatus, scaffold_result
+from visynth.training.scaffold import ScaffoldStatus, knots_from_maps, reach_beyond_hull, scaffold_result
 from visynth.training.sml import (
     STRIDE,
     InputSpec,
@@ -124,6 +124,17 @@ def inverse_of_valid(depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
     inverse = np.zeros(depth.shape, np.float32)
     inverse[valid] = 1.0 / depth[valid]
     return inverse
+
+
+def sml_scaffold(
+    scaffold: np.ndarray, ga_inv: np.ndarray, sparse_inv: np.ndarray, sparse_valid: np.ndarray, reach: float
+) -> np.ndarray:
+    """The scaffolding as the SML sees it: the paper's map, with each anchor's scale reaching ``reach`` image
+    widths beyond the hull (training.scaffold.reach_beyond_hull; 0: the map itself). The one place training
+    (training.cache) and prediction (SmlPredictor) build it."""
+    if reach == 0:
+        return scaffold
+    return reach_beyond_hull(scaffold, knots_from_maps(ga_inv, sparse_inv, sparse_valid), reach)
 
 
 def unit_range(scale_map: np.ndarray) -> np.ndarray:
@@ -422,8 +433,11 @@ class SmlPredictor:
         size = self.size_for((height, width))
         self.sizes_used[size] = self.sizes_used.get(size, 0) + 1
         ga = resize_linear(aligned.ga_inv, size)
-        scaffold_unit = resize_linear(unit_range(aligned.scaffold), size)  # rescaled over the whole frame first
-        scaffold = resize_linear(aligned.scaffold, size)
+        reached = sml_scaffold(
+            aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, self.model.scaffold_reach
+        )
+        scaffold_unit = resize_linear(unit_range(reached), size)  # rescaled over the whole frame first
+        scaffold = resize_linear(reached, size)
         _, sparse_valid = resize_sparse(aligned.sparse_inv, aligned.sparse_valid, size)
         rgb_in = resize_linear(rgb, size) if rgb is not None and RGB_CHANNELS & set(self.inputs.channels) else None
         x = normalized_inputs(self.inputs, self.stats, ga, scaffold_unit, rgb=rgb_in, sparse_valid=sparse_valid)

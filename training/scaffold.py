@@ -27,6 +27,11 @@ Paths: ``scaffold`` / ``scaffold_result`` (numpy in, numpy out; the scan convers
 ``scaffold_torch`` (a batch of tensors on any device: triangulation and row spans on the CPU, the per-pixel
 fill on the tensors' device). Degenerate frames (fewer than 3 knots, or all knots on one line) give an
 all-ones map and a flag, never an error.
+
+Beyond the hull (``reach_beyond_hull``, visynth's option; the SML's ``scaffold_reach``): the paper's map is 1
+outside the hull, so clustered points (XIVO's) leave most of the image without an anchor. With a reach r > 0
+each outside pixel takes its nearest knot's value relaxed towards 1 over r image widths:
+``1 + (v_nearest - 1) exp(-d / (r W))``. Inside the hull the map is unchanged.
 """
 
 from __future__ import annotations
@@ -37,10 +42,12 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numba
 import numpy as np
 import torch
 from scipy.interpolate import griddata
+from scipy.ndimage import distance_transform_edt
 from scipy.spatial import Delaunay, QhullError
 
 from visynth.base.errors import InputError
@@ -353,6 +360,28 @@ def scaffold(
     """Public API: H x W float32 scale map (1.0 outside the knots' convex hull; all ones when degenerate).
     ``match_griddata_ties=True`` reproduces griddata's split of cocircular knots with Qhull (module notes)."""
     return scaffold_result(ga_inv, sparse_inv, valid, match_griddata_ties=match_griddata_ties).scale_map
+
+
+def reach_beyond_hull(scale_map: np.ndarray, knots: Knots, reach: float) -> np.ndarray:
+    """``scale_map`` (1 outside the knots' hull) with each outside pixel given its nearest knot's value relaxed
+    towards 1 over ``reach`` image widths (module notes). reach 0, or a degenerate set of knots: the map itself."""
+    height, width = scale_map.shape
+    if reach == 0 or len(knots) < MIN_KNOTS:
+        return scale_map
+    hull = cv2.convexHull(knots.xy.astype(np.int32))
+    if cv2.contourArea(hull) == 0:  # collinear knots: the fast path's map is all ones (no hull), leave it so
+        return scale_map
+    inside = np.zeros((height, width), np.uint8)
+    cv2.fillConvexPoly(inside, hull, 1)  # the closed hull: its boundary pixels are inside, as the fast path's
+    # Exact Euclidean distance to the nearest knot pixel and that pixel (the zeros of `free`).
+    free = np.ones((height, width), bool)
+    free[knots.xy[:, 1], knots.xy[:, 0]] = False
+    at = np.zeros((height, width), np.float64)
+    at[knots.xy[:, 1], knots.xy[:, 0]] = knots.values
+    distance, (rows, cols) = distance_transform_edt(free, return_indices=True)
+    nearest = at[rows, cols]
+    relaxed = 1.0 + (nearest - 1.0) * np.exp(-distance / (reach * width))
+    return np.where(inside.astype(bool), scale_map, relaxed).astype(np.float32)
 
 
 def scaffold_reference(ga_inv: np.ndarray, sparse_inv: np.ndarray, valid: np.ndarray) -> np.ndarray:

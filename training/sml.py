@@ -357,6 +357,9 @@ class ScaleMapLearner(nn.Module):
     encoder_weights: optional local timm tf_efficientnet_lite3 ImageNet state dict.
     scale_base: "ga" (VI-Depth: scales = ReLU(1 + r)) or "scaffolding" (scales = ReLU(1 + r) * scaffolding, the
     head's last convolution zeroed so that an untrained network returns GA x scaffolding); module doc.
+    scaffold_reach: how far (image widths) an anchor's scale reaches beyond the scaffolding's hull in this
+    network's input (training.scaffold.reach_beyond_hull; 0, the paper's: 1 outside the hull). The network does
+    not use it; the code that builds its inputs does (training.inputs.sml_scaffold), from this record.
     """
 
     def __init__(
@@ -368,11 +371,13 @@ class ScaleMapLearner(nn.Module):
         depth_range: tuple[float, float] | None = VOID_DEPTH_RANGE,
         encoder_weights: str | Path | None = None,
         scale_base: str = "ga",
+        scaffold_reach: float = 0.0,
     ) -> None:
         super().__init__()
         if scale_base not in SCALE_BASES:
             raise InputError(f"SML scale_base: unknown {scale_base!r}; expected one of {', '.join(SCALE_BASES)}")
         self.scale_base = scale_base
+        self.scaffold_reach = check_reach(scaffold_reach)
         if not isinstance(in_channels, int) or in_channels < 1:
             raise InputError(f"SML in_channels must be a positive integer, got {in_channels!r}")
         if inputs is not None and not isinstance(inputs, InputSpec):
@@ -413,6 +418,7 @@ class ScaleMapLearner(nn.Module):
             "shift_head": self.has_shift_head,
             "depth_range": list(self.depth_range) if self.depth_range else None,
             "scale_base": self.scale_base,
+            "scaffold_reach": self.scaffold_reach,
         }
 
     def heads(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -467,6 +473,14 @@ def fold_batch_norm(model: nn.Module) -> nn.Module:
                 keep = nn.Sequential(bn.drop, bn.act) if isinstance(bn, BatchNormAct2d) else nn.Identity()
                 module._modules[bn_name] = keep
     return folded
+
+
+def check_reach(reach, what: str = "SML scaffold_reach") -> float:
+    if isinstance(reach, bool) or not isinstance(reach, (int, float)) or not (np.isfinite(reach) and reach >= 0):
+        raise InputError(
+            f"{what}: expected a finite number >= 0 (image widths; 0 = the paper's scaffolding), got {reach!r}"
+        )
+    return float(reach)
 
 
 def _check_depth_range(depth_range) -> tuple[float, float] | None:
@@ -580,6 +594,7 @@ def model_from_checkpoint(
         shift_head=any(k.startswith("scratch.output_conv_shift.") for k in state),
         depth_range=depth_range,
         scale_base=saved.get("scale_base", "ga"),  # official checkpoints record none: VI-Depth's head
+        scaffold_reach=saved.get("scaffold_reach", 0.0),  # and the paper's scaffolding
     )
     _check_keys(path, set(state), set(model.state_dict()), "VI-Depth SML checkpoint", CHECKPOINT_PREFIX)
     load_state_strict(model, state, path, "VI-Depth SML network")

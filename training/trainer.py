@@ -62,8 +62,11 @@ class ModelConfig:
     init_checkpoint: str | None = None  # start from an SML checkpoint's weights (e.g. TartanAir -> VOID fine-tune)
     # what the network's scales ReLU(1 + r) multiply (training.sml): "ga" (VI-Depth) or "scaffolding"
     scale_base: str = "ga"
+    # how far (image widths) an anchor's scale reaches beyond the scaffolding's hull (training.scaffold); 0: paper
+    scaffold_reach: float = 0.0
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "scaffold_reach", sml.check_reach(self.scaffold_reach, "model.scaffold_reach"))
         object.__setattr__(self, "inputs", tuple(self.inputs))
         if self.scale_base not in sml.SCALE_BASES:
             raise InputError(
@@ -256,11 +259,12 @@ class SMLDataModule(L.LightningDataModule):
         spec = self.config.model.spec
         mix = tuple((name, weight) for name, _, weight in data.train_sources())
         kind = CachedPairs if self.config.optim.temporal_weight > 0 else CachedFrames
+        reach = self.config.model.scaffold_reach
         self.train_set = kind(
-            self.path, "train", spec, data.train_size, augment=data.augment, mix=mix, robust=data.robust
+            self.path, "train", spec, data.train_size, augment=data.augment, mix=mix, robust=data.robust, reach=reach
         )
         if data.val is not None:
-            self.val_set = CachedFrames(self.path, "val", spec, data.train_size, augment=False)
+            self.val_set = CachedFrames(self.path, "val", spec, data.train_size, augment=False, reach=reach)
 
     def train_dataloader(self):
         return data_loader(self.train_set, self.config.data.batch_size, self.config.data.num_workers, shuffle=True)
@@ -314,6 +318,7 @@ def build_network(config: ModelConfig) -> sml.ScaleMapLearner:
                 f"{config.scale_base}"
             )
         network.inputs = config.spec
+        network.scaffold_reach = config.scaffold_reach  # an input setting, not a weight: a fine-tune may change it
         return network.train()
     return sml.ScaleMapLearner.for_inputs(
         config.spec,
@@ -321,6 +326,7 @@ def build_network(config: ModelConfig) -> sml.ScaleMapLearner:
         depth_range=config.depth_range,
         encoder_weights=config.encoder_weights,
         scale_base=config.scale_base,
+        scaffold_reach=config.scaffold_reach,
     )
 
 
