@@ -5,7 +5,8 @@ SML's prediction stands). It is what an SML with ``model.scale_base: scaffolding
 added to its own input.
 
     python scripts/scaffold_only.py --dataset visynth:DIR --split test \\
-        --sparse vins_150_gt --sparse xivo_150_vio --mono "simulated:0:scale_field=0.15,object_push=0.15"
+        --sparse vins_150_gt --sparse xivo_150_vio --mono "simulated:0:scale_field=0.15,object_push=0.15" \\
+        --reach 0 --reach 0.5
 
 Prints a markdown table: frames scored, GA's iRMSE, GA x scaffolding's, the change, and the median hull coverage.
 """
@@ -21,17 +22,25 @@ from visynth.base.cli import run_command
 
 
 class ScaffoldOnly:
-    """Stands where eval's SmlPredictor stands: the prediction is GA inverse depth x the scaffolding."""
+    """Stands where eval's SmlPredictor stands: the prediction is GA inverse depth x the scaffolding as an SML
+    with ``scaffold_reach`` = ``reach`` sees it (training.inputs.sml_scaffold)."""
+
+    def __init__(self, reach: float) -> None:
+        self.reach = reach
 
     def predict(self, aligned, rgb):
-        return aligned.ga_inv * aligned.scaffold, aligned.scaffold
+        from visynth.training.inputs import sml_scaffold
+
+        scales = sml_scaffold(aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, self.reach)
+        return aligned.ga_inv * scales, scales
 
 
 def main(argv=None) -> int:
     from visynth.eval.protocols import protocol_for
     from visynth.eval.run import evaluate_frames, method_summaries
     from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg, open_frames, resolve_sparse
+    from visynth.training.sml import check_reach
+    from visynth.training.sources import DatasetArg, FrameSource, open_frames, resolve_sparse
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", required=True)
@@ -39,24 +48,28 @@ def main(argv=None) -> int:
     parser.add_argument("--sparse", action="append", required=True, help="a stored sparse set or spec (repeatable)")
     parser.add_argument("--mono", default="simulated", help="a --mono spec (default: the stand-in)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--reach", type=float, action="append", help="scaffold reach(es) in image widths (default 0)")
     args = parser.parse_args(argv)
+    reaches = [check_reach(r, "--reach") for r in args.reach or [0.0]]
 
     dataset = DatasetArg.parse(args.dataset)
     protocol = protocol_for(dataset.kind, None)
     estimator = MonoChoice.parse(args.mono, args.seed).build("cpu")
-    print("| sparse | frames scored | GA iRMSE [1/km] | GA x scaffolding | change | hull coverage (median) |")
-    print("|---|---|---|---|---|---|")
+    print("| sparse | reach | frames scored | GA iRMSE [1/km] | GA x scaffolding | change | hull coverage (median) |")
+    print("|---|---|---|---|---|---|---|")
     for text in args.sparse:
         sparse = resolve_sparse(dataset, text, args.split)
-        stream = open_frames(dataset, sparse, args.split, None, args.seed)
-        frames, _ = evaluate_frames(stream, estimator, protocol, ScaffoldOnly(), progress=False)
-        summaries = method_summaries(frames, True)
-        ga, scaffolded = summaries["GA only"].means["irmse"], summaries["GA+SML"].means["irmse"]
-        coverage = np.median([f.coverage for f in frames if not f.degenerate])
-        print(
-            f"| {text} | {summaries['GA only'].n_scored} of {len(frames)} | {ga:.2f} | {scaffolded:.2f} | "
-            f"{100 * (scaffolded / ga - 1):+.1f} % | {coverage:.2f} |"
-        )
+        frames_read = open_frames(dataset, sparse, args.split, None, args.seed)
+        stream = FrameSource.held(frames_read, frames_read.notes)
+        for reach in reaches:
+            frames, _ = evaluate_frames(stream, estimator, protocol, ScaffoldOnly(reach), progress=False)
+            summaries = method_summaries(frames, True)
+            ga, scaffolded = summaries["GA only"].means["irmse"], summaries["GA+SML"].means["irmse"]
+            coverage = np.median([f.coverage for f in frames if not f.degenerate])
+            print(
+                f"| {text} | {reach:g} | {summaries['GA only'].n_scored} of {len(frames)} | {ga:.2f} | "
+                f"{scaffolded:.2f} | {100 * (scaffolded / ga - 1):+.1f} % | {coverage:.2f} |"
+            )
     return 0
 
 
