@@ -61,6 +61,7 @@ from visynth.training.inputs import (
     resize_nearest,
     resize_sparse,
     scale_intrinsics,
+    sml_scaffold,
     target_inverse_depth,
     unit_range,
 )
@@ -466,7 +467,8 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
     keeping its aspect, to the smallest size that covers ``size``.
     mix: (split, weight) pairs (``train``, ``train.1``, ...: the same frames with other sparse sources); each sample
     draws one by weight. robust: a training.data.RobustConfig; when active, each sample's sparse points are
-    perturbed and GA and scaffolding fitted again on them (the cache must hold ``mono_inv``).
+    perturbed and GA and scaffolding fitted again on them (the cache must hold ``mono_inv``). reach: the SML's
+    ``scaffold_reach`` (training.inputs.sml_scaffold), applied at the cache's size.
     """
 
     def __init__(
@@ -479,9 +481,11 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
         stats: NormStats | None = None,
         mix: tuple[tuple[str, float], ...] | None = None,
         robust=None,
+        reach: float = 0.0,
     ) -> None:
         import h5py
 
+        self.reach = reach
         self.path = Path(path)
         report = read_cache_report(self.path)
         self.stats = stats or report.stats
@@ -551,18 +555,20 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
             ga, scaffold = group["ga_inv"][index], group["scaffold"][index]
             sparse_inv, sparse_valid = group["sparse_inv"][index], group["sparse_valid"][index]
         points = int(sparse_valid.sum())
+        scaffold = sml_scaffold(scaffold, ga, sparse_inv, sparse_valid, self.reach)
         scaffold_unit = unit_range(scaffold)  # rescaled over the whole frame, as the reference
         target, target_valid = group["target_inv"][index], group["target_valid"][index]
         rgb = group["rgb"][index] if "rgb" in group else None
 
         cached = ga.shape
         full = cover_size(cached, self.size)
-        ga, scaffold_unit = resize_linear(ga, full), resize_linear(scaffold_unit, full)
+        ga, scaffold_unit, scaffold = (resize_linear(a, full) for a in (ga, scaffold_unit, scaffold))
         target_valid = resize_nearest(target_valid, full)
         target = np.where(target_valid, resize_nearest(target, full), 0)
         _, sparse_valid = resize_sparse(sparse_inv, sparse_valid, full)  # the points only feed a confidence map
         rgb = resize_linear(rgb, full) if rgb is not None else None
-        maps = {"ga": ga, "scaffold": scaffold_unit, "target": target, "target_valid": target_valid}
+        maps = {"ga": ga, "scaffold_unit": scaffold_unit, "scaffold": scaffold}
+        maps |= {"target": target, "target_valid": target_valid}
         maps |= {"sparse_valid": sparse_valid, "rgb": rgb}
         return {"maps": maps, "full": full, "points": points, "K": scale_intrinsics(group["K"][index], cached, full)}
 
@@ -577,11 +583,12 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
 
         m = {name: cut(a) for name, a in frame["maps"].items()}
         x = normalized_inputs(
-            self.inputs, self.stats, m["ga"], m["scaffold"], rgb=m["rgb"], sparse_valid=m["sparse_valid"]
+            self.inputs, self.stats, m["ga"], m["scaffold_unit"], rgb=m["rgb"], sparse_valid=m["sparse_valid"]
         )
         return {
             "x": torch.from_numpy(x),
             "ga_inv": torch.from_numpy(m["ga"].astype(np.float32))[None],
+            "scaffold": torch.from_numpy(m["scaffold"].astype(np.float32))[None],  # raw: the scale base (training.sml)
             "target_inv": torch.from_numpy(m["target"].astype(np.float32))[None],
             "target_valid": torch.from_numpy(m["target_valid"].astype(bool))[None],
             "index": index,

@@ -40,7 +40,7 @@ from visynth.training.align import (
 )
 from visynth.training.data import RobustConfig, image_size
 from visynth.training.onnx import OnnxSml, check_runtime
-from visynth.training.scaffold import ScaffoldStatus, scaffold_result
+from visynth.training.scaffold import ScaffoldStatus, knots_from_maps, reach_beyond_hull, scaffold_result
 from visynth.training.sml import (
     STRIDE,
     InputSpec,
@@ -124,6 +124,17 @@ def inverse_of_valid(depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
     inverse = np.zeros(depth.shape, np.float32)
     inverse[valid] = 1.0 / depth[valid]
     return inverse
+
+
+def sml_scaffold(
+    scaffold: np.ndarray, ga_inv: np.ndarray, sparse_inv: np.ndarray, sparse_valid: np.ndarray, reach: float
+) -> np.ndarray:
+    """The scaffolding as the SML sees it: the paper's map, with each anchor's scale reaching ``reach`` image
+    widths beyond the hull (training.scaffold.reach_beyond_hull; 0: the map itself). The one place training
+    (training.cache) and prediction (SmlPredictor) build it."""
+    if reach == 0:
+        return scaffold
+    return reach_beyond_hull(scaffold, knots_from_maps(ga_inv, sparse_inv, sparse_valid), reach)
 
 
 def unit_range(scale_map: np.ndarray) -> np.ndarray:
@@ -374,19 +385,21 @@ class SmlPredictor:
         return text
 
     def training_note(self) -> str:
-        """The training sparse sources (with their weights) and robustness options the checkpoint records."""
+        """The training sparse sources (with their weights), robustness options and scale base the checkpoint
+        records."""
+        base = {"ga": "scales multiply GA (VI-Depth's head)", "scaffolding": "scales multiply the scaffolding"}
         sources = self.trained_with.get("train_sparse")
         if not sources:
-            return "SML training sparse sources: not recorded in the checkpoint"
+            return f"SML training sparse sources: not recorded in the checkpoint; {base[self.model.scale_base]}"
         text = "SML trained on sparse " + ", ".join(f"{s['source']} ({s['weight']:.0%})" for s in sources)
         robust = self.trained_with.get("robust")
         if robust is None:
-            return text + "; robustness options not recorded"
+            return f"{text}; robustness options not recorded; {base[self.model.scale_base]}"
         try:
             described = RobustConfig(**robust).describe()
         except (InputError, TypeError):
             described = f"unreadable record {robust!r}"
-        return f"{text}; robustness: {described}"
+        return f"{text}; robustness: {described}; {base[self.model.scale_base]}"
 
     def size_for(self, frame: tuple[int, int]) -> tuple[int, int]:
         return self.network_size.resolve(tuple(frame), self.train_size)
@@ -443,7 +456,11 @@ class SmlPredictor:
         size = self.size_for((height, width))
         self.sizes_used[size] = self.sizes_used.get(size, 0) + 1
         ga = resize_linear(aligned.ga_inv, size)
-        scaffold_unit = resize_linear(unit_range(aligned.scaffold), size)  # rescaled over the whole frame first
+        reached = sml_scaffold(
+            aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, self.model.scaffold_reach
+        )
+        scaffold_unit = resize_linear(unit_range(reached), size)  # rescaled over the whole frame first
+        scaffold = resize_linear(reached, size)
         _, sparse_valid = resize_sparse(aligned.sparse_inv, aligned.sparse_valid, size)
         rgb_in = resize_linear(rgb, size) if rgb is not None and RGB_CHANNELS & set(self.inputs.channels) else None
         previous = resize_linear(np.asarray(previous_scale, np.float32), size) if previous_scale is not None else None
@@ -453,7 +470,8 @@ class SmlPredictor:
         with torch.inference_mode():
             x_t = torch.from_numpy(x)[None].to(self.device).contiguous(memory_format=torch.channels_last)
             ga_t = torch.from_numpy(np.ascontiguousarray(ga, np.float32))[None, None].to(self.device)
-            inverse, scales = self.network(x_t, ga_t)
+            sc_t = torch.from_numpy(np.ascontiguousarray(scaffold, np.float32))[None, None].to(self.device)
+            inverse, scales = self.network(x_t, ga_t, sc_t)
             if size != (height, width):
                 inverse = F.interpolate(inverse.float(), size=(height, width), mode="bicubic", align_corners=False)
                 scales = F.interpolate(scales.float(), size=(height, width), mode="bilinear", align_corners=False)

@@ -61,9 +61,18 @@ class ModelConfig:
     depth_range: tuple[float, float] = (0.1, 80.0)  # prediction clamp, metres (TartanAir; VOID 0.1 .. 8)
     encoder_weights: str | None = None  # a local timm tf_efficientnet_lite3 ImageNet state dict
     init_checkpoint: str | None = None  # start from an SML checkpoint's weights (e.g. TartanAir -> VOID fine-tune)
+    # what the network's scales ReLU(1 + r) multiply (training.sml): "ga" (VI-Depth) or "scaffolding"
+    scale_base: str = "ga"
+    # how far (image widths) an anchor's scale reaches beyond the scaffolding's hull (training.scaffold); 0: paper
+    scaffold_reach: float = 0.0
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "scaffold_reach", sml.check_reach(self.scaffold_reach, "model.scaffold_reach"))
         object.__setattr__(self, "inputs", tuple(self.inputs))
+        if self.scale_base not in sml.SCALE_BASES:
+            raise InputError(
+                f"model.scale_base: unknown {self.scale_base!r}; expected one of {', '.join(sml.SCALE_BASES)}"
+            )
         sml.InputSpec(self.inputs)
         near, far = sml._check_depth_range(self.depth_range)
         object.__setattr__(self, "depth_range", (near, far))
@@ -252,11 +261,12 @@ class SMLDataModule(L.LightningDataModule):
         mix = tuple((name, weight) for name, _, weight in data.train_sources())
         # pairs for the temporal loss and for the previous_scale input (frame a's scale map feeds b)
         kind = CachedPairs if self.config.optim.temporal_weight > 0 or spec.previous_scale else CachedFrames
+        reach = self.config.model.scaffold_reach
         self.train_set = kind(
-            self.path, "train", spec, data.train_size, augment=data.augment, mix=mix, robust=data.robust
+            self.path, "train", spec, data.train_size, augment=data.augment, mix=mix, robust=data.robust, reach=reach
         )
         if data.val is not None:
-            self.val_set = CachedFrames(self.path, "val", spec, data.train_size, augment=False)
+            self.val_set = CachedFrames(self.path, "val", spec, data.train_size, augment=False, reach=reach)
 
     def train_dataloader(self):
         return data_loader(self.train_set, self.config.data.batch_size, self.config.data.num_workers, shuffle=True)
@@ -298,19 +308,27 @@ def build_network(config: ModelConfig) -> sml.ScaleMapLearner:
         wanted = sml.ScaleMapLearner.for_inputs(
             config.spec, shift_head=config.shift_head, depth_range=config.depth_range
         ).config()
-        if network.in_channels != wanted["in_channels"] or network.has_shift_head != config.shift_head:
+        if (
+            network.in_channels != wanted["in_channels"]
+            or network.has_shift_head != config.shift_head
+            or network.scale_base != config.scale_base
+        ):
             raise InputError(
-                f"{config.init_checkpoint}: the checkpoint has {network.in_channels} input channel(s) and "
-                f"shift head {network.has_shift_head}; the config asks for {list(config.inputs)} "
-                f"({wanted['in_channels']}) and shift head {config.shift_head}"
+                f"{config.init_checkpoint}: the checkpoint has {network.in_channels} input channel(s), "
+                f"shift head {network.has_shift_head} and scale base {network.scale_base}; the config asks for "
+                f"{list(config.inputs)} ({wanted['in_channels']}), shift head {config.shift_head} and scale base "
+                f"{config.scale_base}"
             )
         network.inputs = config.spec
+        network.scaffold_reach = config.scaffold_reach  # an input setting, not a weight: a fine-tune may change it
         return network.train()
     return sml.ScaleMapLearner.for_inputs(
         config.spec,
         shift_head=config.shift_head,
         depth_range=config.depth_range,
         encoder_weights=config.encoder_weights,
+        scale_base=config.scale_base,
+        scaffold_reach=config.scaffold_reach,
     )
 
 
@@ -373,32 +391,33 @@ class SMLModule(LossModule):
         self.optim = optim
         self.save_hyperparameters({"sml": self.model.config(), "optim": dataclasses.asdict(optim)})
 
-    def forward(self, x: torch.Tensor, ga_inv: torch.Tensor):
-        return self.model(x, ga_inv)
+    def forward(self, x: torch.Tensor, ga_inv: torch.Tensor, scaffold: torch.Tensor | None = None):
+        return self.model(x, ga_inv, scaffold)
 
     def _losses(self, batch):
         pair = batch.get("next")
         if pair is None:
-            pred, _ = self.model(batch["x"], batch["ga_inv"])
+            pred, _ = self.model(batch["x"], batch["ga_inv"], batch["scaffold"])
             terms = sml_loss(
                 pred, batch["target_inv"], batch["target_valid"], self.optim.gradient_weight, self.optim.gradient_scales
             )
             return pred, terms
         # a pair (training.cache.CachedPairs): the data terms over both frames, and the temporal term between them
-        both = {key: torch.cat([batch[key], pair[key]]) for key in ("x", "ga_inv", "target_inv", "target_valid")}
+        keys = ("x", "ga_inv", "scaffold", "target_inv", "target_valid")
+        both = {key: torch.cat([batch[key], pair[key]]) for key in keys}
         if self.model.inputs is not None and self.model.inputs.previous_scale:
             # a's scale map (its previous_scale the identity) without gradient (detached: at inference the previous
             # map is a given input), warped into b by the ground truth (training.previous_scale); then both frames
             # in one forward pass as below, so BatchNorm sees the same batch as the other pair runs (two passes
             # of half the batch each trained a much worse network: docs/results/2026-12-24-previous-scale.md)
             with torch.no_grad():
-                _, scales_a = self.model(batch["x"], batch["ga_inv"])
+                _, scales_a = self.model(batch["x"], batch["ga_inv"], batch["scaffold"])
             warped = sample_previous(scales_a, batch["back_u"], batch["back_v"], batch["back_valid"])
             x_b = pair["x"].clone()
             channel = self.model.inputs.offset(sml.PREVIOUS_SCALE)
             x_b[:, channel : channel + 1] = warped - 1.0  # the channel's encoding (training.sml.stack_inputs)
             both["x"] = torch.cat([batch["x"], x_b])
-        pred, _ = self.model(both["x"], both["ga_inv"])
+        pred, _ = self.model(both["x"], both["ga_inv"], both["scaffold"])
         terms = sml_loss(
             pred, both["target_inv"], both["target_valid"], self.optim.gradient_weight, self.optim.gradient_scales
         )
