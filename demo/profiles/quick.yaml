@@ -13,6 +13,6 @@ blender:
     - {family: indoor, scenes: 1, trajectories: [handheld], renderers: [blender], imu: [d435i]}
 train_seeds: 1                        # one training seed: the quick run is a check of the loop, not a figure
 train:
-  trainer: {max_steps: 200}
+  trainer: {max_steps: 150}
 allan_minutes: 10
 figures: 2
