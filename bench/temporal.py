@@ -15,7 +15,8 @@ log-scale jitter *relative to the oracle* (``oracle_jitter``): the same jitter (
 over sequences of the sd per second of the change between consecutive scored frames) of ``log s_GA - log
 s_oracle``, where the oracle is GA fitted on every valid ground-truth pixel of the same frame (the protocol's
 pixels); beside it the oracle's own jitter, which is the monocular map's (the stand-in's drift) and which a right
-GA must follow.
+GA must follow. ``--oracle`` adds a GA row aligned with that oracle fit itself (not causal: the floor of TAE for any
+alignment of scale and shift).
 """
 
 from __future__ import annotations
@@ -49,8 +50,8 @@ def _row(label, ga_text, results, acc, method, summaries):
     }
 
 
-def oracle_scales(source, mono_cache, protocol) -> dict[str, float]:
-    """Per frame name, the GA scale fitted on every valid ground-truth pixel (the protocol's) of the frame."""
+def oracle_fits(source, mono_cache, protocol) -> dict:
+    """Per frame name, the GA fitted on every valid ground-truth pixel (the protocol's) of the frame."""
     from visynth.training.align import fit_global_alignment
     from visynth.training.inputs import inverse_of_valid
 
@@ -58,9 +59,36 @@ def oracle_scales(source, mono_cache, protocol) -> dict[str, float]:
     for frame in source:
         gt = frame.sample.depth_gt_m
         valid = protocol.valid_mask(gt)
-        fit = fit_global_alignment(mono_cache[frame.sample.name], inverse_of_valid(gt, valid), valid)
-        out[frame.sample.name] = float(fit.scale)
+        out[frame.sample.name] = fit_global_alignment(mono_cache[frame.sample.name], inverse_of_valid(gt, valid), valid)
     return out
+
+
+def oracle_scales(source, mono_cache, protocol) -> dict[str, float]:
+    """Per frame name, the oracle fit's GA scale."""
+    return {name: float(fit.scale) for name, fit in oracle_fits(source, mono_cache, protocol).items()}
+
+
+class OracleGA:
+    """Stands where a TemporalGA stands in eval.run.evaluate_frames: each frame aligned with its oracle fit (every
+    ground-truth pixel; not causal, no sensor gives it), the floor of what any alignment of scale and shift can do
+    for TAE. A frame whose own fit is degenerate stays so, as in every other row."""
+
+    text = "oracle"
+    needs_frame = False
+
+    def __init__(self, fits_in_order: list) -> None:
+        self.fits = fits_in_order
+
+    def make(self):
+        fits = iter(self.fits)
+        ok = 0  # training.align.AlignStatus.OK
+
+        class Filter:
+            def update(self, sequence, time_s, fit, z, v, pixels=None):
+                oracle = next(fits)
+                return oracle if int(fit.status) == ok else fit
+
+        return Filter()
 
 
 def oracle_jitter(results, source, oracle: dict[str, float]) -> dict:
@@ -112,6 +140,9 @@ def main(argv=None) -> int:
     parser.add_argument("--mono", default="simulated")
     parser.add_argument("--ga", default="none", help="comma-separated --temporal-ga settings (GA only rows)")
     parser.add_argument("--checkpoint", action="append", default=[], help="LABEL=CKPT (GA+SML rows, per-frame GA)")
+    parser.add_argument(
+        "--oracle", action="store_true", help="add a GA row aligned on every ground-truth pixel (TAE's floor)"
+    )
     parser.add_argument("--max-frames", type=int, default=None)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", type=Path, default=None)
@@ -137,6 +168,29 @@ def main(argv=None) -> int:
         if oracle is None:  # after the first pass, which fills mono_cache
             oracle = oracle_scales(source, mono_cache, protocol)
         rows[-1]["oracle_jitter"] = oracle_jitter(results, source, oracle)
+    if args.oracle:
+        fits = oracle_fits(source, mono_cache, protocol)
+        acc = TemporalAccumulator(["GA only"])
+        results, _ = evaluate_frames(
+            source,
+            estimator,
+            protocol,
+            None,
+            progress=False,
+            mono_cache=mono_cache,
+            temporal_ga=OracleGA([fits[f.sample.name] for f in source]),
+            temporal=acc,
+        )
+        rows.append(
+            _row(
+                "GA oracle (every ground-truth pixel)",
+                "oracle",
+                results,
+                acc,
+                "GA only",
+                method_summaries(results, False),
+            )
+        )
     for entry in args.checkpoint:
         label, _, path = entry.partition("=")
         sml = SmlPredictor(path, prediction_range=DepthRange(protocol.min_pred_m, protocol.max_pred_m), device="cpu")
