@@ -13,9 +13,12 @@ Prints iRMSE, TAE and iTAE of GA+SML per way (eval.run.evaluate_frames, eval.tem
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import numpy as np
+
+from visynth.base.cli import run_command
 
 
 def main(argv=None) -> int:
@@ -88,4 +91,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(run_command("bench/previous_scale.py", main))

@@ -147,9 +147,9 @@ def test_the_training_step_feeds_b_the_detached_warped_scale_map_of_a():
     seen = []
     forward = module.model.forward
 
-    def recording(x, ga_inv):
+    def recording(x, ga_inv, scaffold=None):
         seen.append(x.detach().clone())
-        out = forward(x, ga_inv)
+        out = forward(x, ga_inv, scaffold)
         seen.append(out[1].detach().clone())
         return out
 
@@ -159,6 +159,7 @@ def test_the_training_step_feeds_b_the_detached_warped_scale_map_of_a():
         return {
             "x": torch.randn(2, 3, h, w).index_fill_(1, torch.tensor([2]), 0.0),
             "ga_inv": torch.full((2, 1, h, w), 0.5),
+            "scaffold": torch.ones(2, 1, h, w),  # the raw scaffolding every cached sample carries
             "target_inv": torch.full((2, 1, h, w), 0.4),
             "target_valid": torch.ones(2, 1, h, w, dtype=torch.bool),
         }

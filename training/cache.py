@@ -625,10 +625,10 @@ class CachedPairs(CachedFrames):
     and ``warp_t_z``. With the ``previous_scale`` input, also the ground-truth warp of b into a (where each pixel
     of b lands in a, training.previous_scale): ``back_u``, ``back_v``, ``back_valid``."""
 
-    def __init__(self, path, split, inputs, size, augment=False, stats=None, mix=None, robust=None) -> None:
+    def __init__(self, path, split, inputs, size, augment=False, stats=None, mix=None, robust=None, reach=0.0) -> None:
         import h5py
 
-        super().__init__(path, split, inputs, size, augment=augment, stats=stats, mix=mix, robust=robust)
+        super().__init__(path, split, inputs, size, augment=augment, stats=stats, mix=mix, robust=robust, reach=reach)
         with h5py.File(self.path, "r") as f:
             group = f[split]
             if "pose" not in group:
