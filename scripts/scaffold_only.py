@@ -25,10 +25,12 @@ class ScaffoldOnly:
     """Stands where eval's SmlPredictor stands: the prediction is GA inverse depth x the scaffolding as an SML
     with ``scaffold_reach`` = ``reach`` sees it (training.inputs.sml_scaffold)."""
 
+    needs_previous = False  # eats no previous frame's scale map (training.previous_scale)
+
     def __init__(self, reach: float) -> None:
         self.reach = reach
 
-    def predict(self, aligned, rgb):
+    def predict(self, aligned, rgb, previous_scale=None):
         from visynth.training.inputs import sml_scaffold
 
         scales = sml_scaffold(aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, self.reach)
@@ -36,11 +38,11 @@ class ScaffoldOnly:
 
 
 def main(argv=None) -> int:
+    from visynth.base.checks import positive_number
     from visynth.eval.protocols import protocol_for
     from visynth.eval.run import evaluate_frames, method_summaries
     from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sml import check_reach
-    from visynth.training.sources import DatasetArg, FrameSource, open_frames, resolve_sparse
+    from visynth.training.sources import DatasetArg, held_frames, resolve_sparse
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", required=True)
@@ -50,7 +52,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--reach", type=float, action="append", help="scaffold reach(es) in image widths (default 0)")
     args = parser.parse_args(argv)
-    reaches = [check_reach(r, "--reach") for r in args.reach or [0.0]]
+    reaches = [positive_number(r, "--reach", allow_zero=True) for r in args.reach or [0.0]]
 
     dataset = DatasetArg.parse(args.dataset)
     protocol = protocol_for(dataset.kind, None)
@@ -59,8 +61,7 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|---|---|")
     for text in args.sparse:
         sparse = resolve_sparse(dataset, text, args.split)
-        frames_read = open_frames(dataset, sparse, args.split, None, args.seed)
-        stream = FrameSource.held(frames_read, frames_read.notes)
+        stream = held_frames(dataset, sparse, args.split, None, args.seed)
         for reach in reaches:
             frames, _ = evaluate_frames(stream, estimator, protocol, ScaffoldOnly(reach), progress=False)
             summaries = method_summaries(frames, True)
