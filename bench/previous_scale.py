@@ -29,7 +29,7 @@ def main(argv=None) -> int:
     from visynth.training.align import DepthRange
     from visynth.training.inputs import SmlPredictor
     from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg, FrameSource, open_frames, resolve_sparse
+    from visynth.training.sources import DatasetArg, held_frames, resolve_sparse
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", required=True)
@@ -45,7 +45,7 @@ def main(argv=None) -> int:
     dataset = DatasetArg.parse(args.dataset)
     protocol = protocol_for(dataset.kind, None)
     sparse = resolve_sparse(dataset, args.sparse, args.split)
-    source = FrameSource.held(open_frames(dataset, sparse, args.split, None, args.seed), [])
+    source = held_frames(dataset, sparse, args.split, None, args.seed)
     estimator = MonoChoice.parse(args.mono, args.seed).build("cpu")
     mono_cache: dict = {}
     prediction_range = DepthRange(protocol.min_pred_m, protocol.max_pred_m)

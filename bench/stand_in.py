@@ -47,7 +47,7 @@ def main(argv=None) -> int:
     from visynth.eval.run import evaluate_frames, method_summaries
     from visynth.eval.temporal import TemporalAccumulator
     from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg, FrameSource, open_frames, resolve_sparse
+    from visynth.training.sources import DatasetArg, held_frames, resolve_sparse
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", required=True)
@@ -70,8 +70,7 @@ def main(argv=None) -> int:
     protocol = protocol_for(dataset.kind, None)
     sparse = resolve_sparse(dataset, args.sparse, args.split)
     start = time.perf_counter()
-    stream = open_frames(dataset, sparse, args.split, args.max_frames, args.seed)
-    source = FrameSource.held(stream, stream.notes)
+    source = held_frames(dataset, sparse, args.split, args.max_frames, args.seed)
     rows = []
     for label, choice in choices:
         estimator = choice.build("cpu")

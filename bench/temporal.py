@@ -63,11 +63,6 @@ def oracle_fits(source, mono_cache, protocol) -> dict:
     return out
 
 
-def oracle_scales(source, mono_cache, protocol) -> dict[str, float]:
-    """Per frame name, the oracle fit's GA scale."""
-    return {name: float(fit.scale) for name, fit in oracle_fits(source, mono_cache, protocol).items()}
-
-
 class OracleGA:
     """Stands where a TemporalGA stands in eval.run.evaluate_frames: each frame aligned with its oracle fit (every
     ground-truth pixel; not causal, no sensor gives it), the floor of what any alignment of scale and shift can do
@@ -79,16 +74,19 @@ class OracleGA:
     def __init__(self, fits_in_order: list) -> None:
         self.fits = fits_in_order
 
-    def make(self):
-        fits = iter(self.fits)
-        ok = 0  # training.align.AlignStatus.OK
+    def make(self) -> "_NextOracleFit":
+        return _NextOracleFit(iter(self.fits))
 
-        class Filter:
-            def update(self, sequence, time_s, fit, z, v, pixels=None):
-                oracle = next(fits)
-                return oracle if int(fit.status) == ok else fit
 
-        return Filter()
+class _NextOracleFit:
+    """The filter OracleGA makes: the frames come in source order, so each update takes the next oracle fit."""
+
+    def __init__(self, fits) -> None:
+        self.fits = fits
+
+    def update(self, sequence, time_s, fit, z, v, pixels=None):
+        oracle = next(self.fits)
+        return oracle if int(fit.status) == 0 else fit  # 0: training.align.AlignStatus.OK
 
 
 def oracle_jitter(results, source, oracle: dict[str, float]) -> dict:
@@ -130,7 +128,7 @@ def main(argv=None) -> int:
     from visynth.training.align import DepthRange
     from visynth.training.inputs import SmlPredictor
     from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg, FrameSource, open_frames, resolve_sparse
+    from visynth.training.sources import DatasetArg, held_frames, resolve_sparse
     from visynth.training.temporal import TemporalGA
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -152,12 +150,11 @@ def main(argv=None) -> int:
     protocol = protocol_for(dataset.kind, None)
     sparse = resolve_sparse(dataset, args.sparse, args.split)
     start = time.perf_counter()
-    stream = open_frames(dataset, sparse, args.split, args.max_frames, args.seed)
-    source = FrameSource.held(stream, stream.notes)
+    source = held_frames(dataset, sparse, args.split, args.max_frames, args.seed)
     estimator = MonoChoice.parse(args.mono, args.seed).build("cpu")
     mono_cache: dict = {}
     rows = []
-    oracle = None
+    fits = oracle = None
     for text in args.ga.split(","):
         ga = TemporalGA.parse(text.strip())
         acc = TemporalAccumulator(["GA only"])
@@ -166,10 +163,10 @@ def main(argv=None) -> int:
         )
         rows.append(_row(f"GA {ga.text}", ga.text, results, acc, "GA only", method_summaries(results, False)))
         if oracle is None:  # after the first pass, which fills mono_cache
-            oracle = oracle_scales(source, mono_cache, protocol)
+            fits = oracle_fits(source, mono_cache, protocol)
+            oracle = {name: float(fit.scale) for name, fit in fits.items()}
         rows[-1]["oracle_jitter"] = oracle_jitter(results, source, oracle)
     if args.oracle:
-        fits = oracle_fits(source, mono_cache, protocol)
         acc = TemporalAccumulator(["GA only"])
         results, _ = evaluate_frames(
             source,

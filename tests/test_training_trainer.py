@@ -314,7 +314,7 @@ def test_scale_base_and_scaffold_reach_are_validated_and_recorded(tmp_path):
         build_network(ModelConfig(init_checkpoint=str(official), scale_base="scaffolding"))
     # scaffold_reach is an input setting, recorded on the network; a fine-tune may set its own
     for bad in (-0.1, float("nan"), True, "far"):
-        with pytest.raises(InputError, match="model.scaffold_reach: expected a finite number >= 0"):
+        with pytest.raises(InputError, match="model.scaffold_reach: expected a number >= 0"):
             ModelConfig(scaffold_reach=bad)
     assert build_network(ModelConfig(init_checkpoint=str(official), scaffold_reach=0.5)).scaffold_reach == 0.5
     assert (

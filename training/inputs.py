@@ -388,18 +388,19 @@ class SmlPredictor:
         """The training sparse sources (with their weights), robustness options and scale base the checkpoint
         records."""
         base = {"ga": "scales multiply GA (VI-Depth's head)", "scaffolding": "scales multiply the scaffolding"}
+        base = base[self.model.scale_base]
         sources = self.trained_with.get("train_sparse")
         if not sources:
-            return f"SML training sparse sources: not recorded in the checkpoint; {base[self.model.scale_base]}"
+            return f"SML training sparse sources: not recorded in the checkpoint; {base}"
         text = "SML trained on sparse " + ", ".join(f"{s['source']} ({s['weight']:.0%})" for s in sources)
         robust = self.trained_with.get("robust")
         if robust is None:
-            return f"{text}; robustness options not recorded; {base[self.model.scale_base]}"
+            return f"{text}; robustness options not recorded; {base}"
         try:
             described = RobustConfig(**robust).describe()
         except (InputError, TypeError):
             described = f"unreadable record {robust!r}"
-        return f"{text}; robustness: {described}; {base[self.model.scale_base]}"
+        return f"{text}; robustness: {described}; {base}"
 
     def size_for(self, frame: tuple[int, int]) -> tuple[int, int]:
         return self.network_size.resolve(tuple(frame), self.train_size)

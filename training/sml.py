@@ -38,6 +38,7 @@ from torch import nn
 from torch.nn import functional as F
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
+from visynth.base.checks import positive_number
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path
 
@@ -399,7 +400,7 @@ class ScaleMapLearner(nn.Module):
         if scale_base not in SCALE_BASES:
             raise InputError(f"SML scale_base: unknown {scale_base!r}; expected one of {', '.join(SCALE_BASES)}")
         self.scale_base = scale_base
-        self.scaffold_reach = check_reach(scaffold_reach)
+        self.scaffold_reach = positive_number(scaffold_reach, "SML scaffold_reach", allow_zero=True)
         if not isinstance(in_channels, int) or in_channels < 1:
             raise InputError(f"SML in_channels must be a positive integer, got {in_channels!r}")
         if inputs is not None and not isinstance(inputs, InputSpec):
@@ -497,14 +498,6 @@ def fold_batch_norm(model: nn.Module) -> nn.Module:
                 keep = nn.Sequential(bn.drop, bn.act) if isinstance(bn, BatchNormAct2d) else nn.Identity()
                 module._modules[bn_name] = keep
     return folded
-
-
-def check_reach(reach, what: str = "SML scaffold_reach") -> float:
-    if isinstance(reach, bool) or not isinstance(reach, (int, float)) or not (np.isfinite(reach) and reach >= 0):
-        raise InputError(
-            f"{what}: expected a finite number >= 0 (image widths; 0 = the paper's scaffolding), got {reach!r}"
-        )
-    return float(reach)
 
 
 def _check_depth_range(depth_range) -> tuple[float, float] | None:

@@ -708,6 +708,14 @@ def dataset_source(
     )
 
 
+def held_frames(
+    dataset: DatasetArg, sparse: SparseChoice, split: str | None, max_frames: int | None, seed: int
+) -> FrameSource:
+    """``open_frames``' frames read once and held in memory, with its notes: for several passes over one set."""
+    stream = open_frames(dataset, sparse, split, max_frames, seed)
+    return FrameSource.held(stream, stream.notes)
+
+
 def open_frames(
     dataset: DatasetArg, sparse: SparseChoice, split: str | None, max_frames: int | None, seed: int
 ) -> FrameSource:

@@ -67,7 +67,9 @@ class ModelConfig:
     scaffold_reach: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "scaffold_reach", sml.check_reach(self.scaffold_reach, "model.scaffold_reach"))
+        object.__setattr__(
+            self, "scaffold_reach", positive_number(self.scaffold_reach, "model.scaffold_reach", allow_zero=True)
+        )
         object.__setattr__(self, "inputs", tuple(self.inputs))
         if self.scale_base not in sml.SCALE_BASES:
             raise InputError(
