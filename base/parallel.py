@@ -6,8 +6,9 @@ small convolutions of a 96 x 128 SML scale poorly across threads. When there are
 job gets the processes' share of threads (``processes // jobs``), in a worker or here. torch's results depend on
 its thread count, so a job's result depends on ``processes`` and the number of jobs, never on anything else.
 
-Workers are spawned (no forked torch, GL or OpenMP state) and die with this process (even on SIGKILL), so no
-orphan keeps writing into a folder that a re-run resumes. The first job to raise ends the run with its error
+Workers are spawned (no forked torch, GL or OpenMP state), start from this process's import path less Blender's
+entries (``spawn_sys_path``), and die with this process (even on SIGKILL), so no orphan keeps writing into a
+folder that a re-run resumes. The first job to raise ends the run with its error
 (an ``InputError`` keeps its message); the jobs not yet started are cancelled.
 """
 
@@ -37,8 +38,30 @@ def die_with_parent(parent_pid: int) -> None:
         os._exit(1)
 
 
-def _worker_start(parent_pid: int, threads: int, setup: Callable[[], None] | None) -> None:
+def spawn_sys_path() -> list[str]:
+    """This process's ``sys.path`` for a spawned worker, without the folders Blender prepends on ``import bpy``.
+
+    Spawn copies the parent's ``sys.path`` into the child. Once bpy is imported here, Blender's script folders come
+    first, and the pure-Python ``bpy`` package in them shadows the compiled module in the child: ``import bpy``
+    there fails with "No module named '_bpy'".
+    """
+    bpy = sys.modules.get("bpy")
+    if bpy is None or not hasattr(bpy, "utils"):
+        return list(sys.path)
+    roots = [*bpy.utils.script_paths(), bpy.utils.script_path_user()]
+    roots = [os.path.join(os.path.abspath(r), "") for r in roots if r]
+    return [p for p in sys.path if not any(os.path.join(os.path.abspath(p or "."), "").startswith(r) for r in roots)]
+
+
+def start_spawned(parent_pid: int, sys_path: list[str]) -> None:
+    """A spawned worker's first step (its pool's initializer): the import path ``spawn_sys_path`` gave, and death
+    with the parent."""
+    sys.path[:] = sys_path
     die_with_parent(parent_pid)
+
+
+def _worker_start(parent_pid: int, sys_path: list[str], threads: int, setup: Callable[[], None] | None) -> None:
+    start_spawned(parent_pid, sys_path)
     # Before the first torch import in this fresh process: OpenMP reads these once.
     os.environ["OMP_NUM_THREADS"] = str(threads)
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
@@ -93,7 +116,7 @@ def run_jobs(
             workers,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_worker_start,
-            initargs=(os.getpid(), threads, setup),
+            initargs=(os.getpid(), spawn_sys_path(), threads, setup),
         ) as pool:
             futures = {pool.submit(function, *job): k for k, job in enumerate(jobs)}
             try:

@@ -1,6 +1,10 @@
 """base.parallel.run_jobs: job order, the processes' threads shared among the jobs, errors that keep their message."""
 
+import importlib.util
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -55,3 +59,29 @@ def test_a_failing_job_raises_its_own_message(processes):
 def test_processes_must_be_a_positive_integer():
     with pytest.raises(InputError, match="processes must be a positive integer"):
         run_jobs(_fail_on, [(0, 1)], 0, desc="t", progress=False)
+
+
+def _bpy_version() -> str:
+    import bpy
+
+    return bpy.app.version_string
+
+
+# Spawn copies the parent's sys.path; after `import bpy` there, Blender's scripts folder comes first and shadowed the
+# compiled bpy in every worker ("No module named '_bpy'"): the demo's Cycles build failed once a test in the same
+# pytest worker had imported bpy. A fresh process, since importing bpy here would change this one's path for good.
+@pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="bpy not installed (pip install bpy==5.0.1)")
+def test_workers_spawned_after_bpy_was_imported_here_import_bpy():
+    code = (
+        "import bpy\n"
+        "from visynth.base.parallel import run_jobs\n"
+        "from visynth.sim.dataset.executors import LocalExecutor\n"
+        "from tests.test_parallel import _bpy_version\n"
+        "assert run_jobs(_bpy_version, [(), ()], 2, desc='t', progress=False) == [bpy.app.version_string] * 2\n"
+        "pool = LocalExecutor(1)._ensure_pool()\n"
+        "assert pool.submit(_bpy_version).result() == bpy.app.version_string\n"
+        "pool.shutdown()\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]

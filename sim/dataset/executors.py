@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from visynth.base.errors import InputError
-from visynth.base.parallel import die_with_parent
+from visynth.base.parallel import spawn_sys_path, start_spawned
 from visynth.sim.dataset.manifest import SequenceRecord, write_checksums
 from visynth.sim.generate import GenerateConfig, generate
 
@@ -79,8 +79,8 @@ class LocalExecutor:
                 self.capacity,
                 mp_context=multiprocessing.get_context("spawn"),
                 max_tasks_per_child=1,
-                initializer=die_with_parent,
-                initargs=(os.getpid(),),
+                initializer=start_spawned,
+                initargs=(os.getpid(), spawn_sys_path()),
             )
         return self._pool
 
