@@ -7,7 +7,7 @@ job gets the processes' share of threads (``processes // jobs``), in a worker or
 its thread count, so a job's result depends on ``processes`` and the number of jobs, never on anything else.
 
 Workers are spawned (no forked torch, GL or OpenMP state), start from this process's import path less Blender's
-entries (``spawn_sys_path``), and die with this process (even on SIGKILL), so no orphan keeps writing into a
+entries (``worker_import_path``), and die with this process (even on SIGKILL), so no orphan keeps writing into a
 folder that a re-run resumes. The first job to raise ends the run with its error
 (an ``InputError`` keeps its message); the jobs not yet started are cancelled.
 """
@@ -38,7 +38,7 @@ def die_with_parent(parent_pid: int) -> None:
         os._exit(1)
 
 
-def spawn_sys_path() -> list[str]:
+def worker_import_path() -> list[str]:
     """This process's ``sys.path`` for a spawned worker, without the folders Blender prepends on ``import bpy``.
 
     Spawn copies the parent's ``sys.path`` into the child. Once bpy is imported here, Blender's script folders come
@@ -53,15 +53,15 @@ def spawn_sys_path() -> list[str]:
     return [p for p in sys.path if not any(os.path.join(os.path.abspath(p or "."), "").startswith(r) for r in roots)]
 
 
-def start_spawned(parent_pid: int, sys_path: list[str]) -> None:
-    """A spawned worker's first step (its pool's initializer): the import path ``spawn_sys_path`` gave, and death
+def start_spawned(parent_pid: int, import_path: list[str]) -> None:
+    """A spawned worker's first step (its pool's initializer): the import path ``worker_import_path`` gave, and death
     with the parent."""
-    sys.path[:] = sys_path
+    sys.path[:] = import_path
     die_with_parent(parent_pid)
 
 
-def _worker_start(parent_pid: int, sys_path: list[str], threads: int, setup: Callable[[], None] | None) -> None:
-    start_spawned(parent_pid, sys_path)
+def _worker_start(parent_pid: int, import_path: list[str], threads: int, setup: Callable[[], None] | None) -> None:
+    start_spawned(parent_pid, import_path)
     # Before the first torch import in this fresh process: OpenMP reads these once.
     os.environ["OMP_NUM_THREADS"] = str(threads)
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
@@ -116,7 +116,7 @@ def run_jobs(
             workers,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_worker_start,
-            initargs=(os.getpid(), spawn_sys_path(), threads, setup),
+            initargs=(os.getpid(), worker_import_path(), threads, setup),
         ) as pool:
             futures = {pool.submit(function, *job): k for k, job in enumerate(jobs)}
             try:

@@ -67,7 +67,7 @@ def _bpy_version() -> str:
     return bpy.app.version_string
 
 
-# Spawn copies the parent's sys.path; after `import bpy` there, Blender's scripts folder comes first and shadowed the
+# Spawn copies the parent's import path; after `import bpy` there, Blender's scripts folder comes first and shadowed the
 # compiled bpy in every worker ("No module named '_bpy'"): the demo's Cycles build failed once a test in the same
 # pytest worker had imported bpy. A fresh process, since importing bpy here would change this one's path for good.
 @pytest.mark.skipif(importlib.util.find_spec("bpy") is None, reason="bpy not installed (pip install bpy==5.0.1)")

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from visynth.base.errors import InputError
-from visynth.base.parallel import spawn_sys_path, start_spawned
+from visynth.base.parallel import start_spawned, worker_import_path
 from visynth.sim.dataset.manifest import SequenceRecord, write_checksums
 from visynth.sim.generate import GenerateConfig, generate
 
@@ -80,7 +80,7 @@ class LocalExecutor:
                 mp_context=multiprocessing.get_context("spawn"),
                 max_tasks_per_child=1,
                 initializer=start_spawned,
-                initargs=(os.getpid(), spawn_sys_path()),
+                initargs=(os.getpid(), worker_import_path()),
             )
         return self._pool
 
