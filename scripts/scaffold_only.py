@@ -6,9 +6,10 @@ added to its own input.
 
     python scripts/scaffold_only.py --dataset visynth:DIR --split test \\
         --sparse vins_150_gt --sparse xivo_150_vio --mono "simulated:0:scale_field=0.15,object_push=0.15" \\
-        --reach 0 --reach 0.5
+        --reach 0 --reach 0.5 --neighbours 1 --neighbours 7
 
-Prints a markdown table: frames scored, GA's iRMSE, GA x scaffolding's, the change, and the median hull coverage.
+Every --reach is run with every --neighbours (training.scaffold.ScaffoldOptions). Prints a markdown table: frames
+scored, GA's iRMSE, GA x scaffolding's, the change, and the median hull coverage (of the image).
 """
 
 from __future__ import annotations
@@ -23,25 +24,26 @@ from visynth.base.cli import run_command
 
 class ScaffoldOnly:
     """Stands where eval's SmlPredictor stands: the prediction is GA inverse depth x the scaffolding as an SML
-    with ``scaffold_reach`` = ``reach`` sees it (training.inputs.sml_scaffold)."""
+    with those scaffold options sees it (training.inputs.sml_scaffold)."""
 
     needs_previous = False  # eats no previous frame's scale map (training.previous_scale)
 
-    def __init__(self, reach: float) -> None:
-        self.reach = reach
+    def __init__(self, options) -> None:
+        self.options = options
 
     def predict(self, aligned, rgb, previous_scale=None):
         from visynth.training.inputs import sml_scaffold
 
-        scales = sml_scaffold(aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, self.reach)
+        scales = sml_scaffold(aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, self.options)
         return aligned.ga_inv * scales, scales
 
 
 def main(argv=None) -> int:
-    from visynth.base.checks import positive_number
+    from visynth.base.checks import positive_int, positive_number
     from visynth.eval.protocols import protocol_for
     from visynth.eval.run import evaluate_frames, method_summaries
     from visynth.training.mono.spec import MonoChoice
+    from visynth.training.scaffold import ScaffoldOptions
     from visynth.training.sources import DatasetArg, held_frames, resolve_sparse
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -51,25 +53,31 @@ def main(argv=None) -> int:
     parser.add_argument("--mono", default="simulated", help="a --mono spec (default: the stand-in)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--reach", type=float, action="append", help="scaffold reach(es) in image widths (default 0)")
+    parser.add_argument("--neighbours", type=int, action="append", help="knots' median neighbourhood(s) (default 1)")
     args = parser.parse_args(argv)
-    reaches = [positive_number(r, "--reach", allow_zero=True) for r in args.reach or [0.0]]
+    options = [
+        ScaffoldOptions(positive_number(r, "--reach", allow_zero=True), positive_int(n, "--neighbours"))
+        for r in args.reach or [0.0]
+        for n in args.neighbours or [1]
+    ]
 
     dataset = DatasetArg.parse(args.dataset)
     protocol = protocol_for(dataset.kind, None)
     estimator = MonoChoice.parse(args.mono, args.seed).build("cpu")
-    print("| sparse | reach | frames scored | GA iRMSE [1/km] | GA x scaffolding | change | hull coverage (median) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| sparse | reach | neighbours | frames scored | GA iRMSE [1/km] | GA x scaffolding | change | coverage |")
+    print("|---|---|---|---|---|---|---|---|")
     for text in args.sparse:
         sparse = resolve_sparse(dataset, text, args.split)
         stream = held_frames(dataset, sparse, args.split, None, args.seed)
-        for reach in reaches:
-            frames, _ = evaluate_frames(stream, estimator, protocol, ScaffoldOnly(reach), progress=False)
+        for option in options:
+            frames, _ = evaluate_frames(stream, estimator, protocol, ScaffoldOnly(option), progress=False)
             summaries = method_summaries(frames, True)
             ga, scaffolded = summaries["GA only"].means["irmse"], summaries["GA+SML"].means["irmse"]
             coverage = np.median([f.coverage for f in frames if not f.degenerate])
+            scored = f"{summaries['GA only'].n_scored} of {len(frames)}"
             print(
-                f"| {text} | {reach:g} | {summaries['GA only'].n_scored} of {len(frames)} | {ga:.2f} | "
-                f"{scaffolded:.2f} | {100 * (scaffolded / ga - 1):+.1f} % | {coverage:.2f} |"
+                f"| {text} | {option.reach:g} | {option.neighbours} | {scored} | "
+                f"{ga:.2f} | {scaffolded:.2f} | {100 * (scaffolded / ga - 1):+.1f} % | {coverage:.2f} |"
             )
     return 0
 

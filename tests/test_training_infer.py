@@ -402,10 +402,12 @@ def test_infer_runs_temporal_ga_online_as_eval_does(tmp_path):
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
-def test_the_predictor_builds_the_reaching_scaffold_a_checkpoint_asks_for(tmp_path):
-    """An untrained scale-base-scaffolding SML returns GA x the scaffolding its checkpoint's scaffold_reach
-    names (training.inputs.sml_scaffold): the paper's map with reach 0, the map reaching past the hull else."""
+def test_the_predictor_builds_the_scaffold_a_checkpoint_asks_for(tmp_path):
+    """An untrained scale-base-scaffolding SML returns GA x the scaffolding its checkpoint's scaffold_reach and
+    scaffold_neighbours name (training.inputs.sml_scaffold): the paper's map with (0, 1), the map reaching past the
+    hull with a reach, and with robust knots a map interpolated again inside the hull."""
     from visynth.training.inputs import SmlPredictor, align_and_scaffold, sml_scaffold
+    from visynth.training.scaffold import ScaffoldOptions
 
     rng = np.random.default_rng(4)
     height, width = 96, 128
@@ -418,17 +420,25 @@ def test_the_predictor_builds_the_reaching_scaffold_a_checkpoint_asks_for(tmp_pa
     outside = aligned.scaffold == 1
     assert outside.mean() > 0.7
     got = {}
-    for reach in (0.0, 0.5):
-        model = ScaleMapLearner(scale_base="scaffolding", scaffold_reach=reach, depth_range=(0.1, 80.0))
-        path = save_checkpoint(model, tmp_path / f"r{reach}.ckpt")
+    for options in (ScaffoldOptions(0.0, 1), ScaffoldOptions(0.5, 1), ScaffoldOptions(0.0, 7)):
+        model = ScaleMapLearner(
+            scale_base="scaffolding",
+            scaffold_reach=options.reach,
+            scaffold_neighbours=options.neighbours,
+            depth_range=(0.1, 80.0),
+        )
+        path = save_checkpoint(model, tmp_path / f"r{options.reach}n{options.neighbours}.ckpt")
         content = torch.load(path, weights_only=True)
         content["hyper_parameters"]["normalization"] = NORM
         torch.save(content, path)
         inverse, scales = SmlPredictor(path).predict(aligned, None)
-        want = sml_scaffold(aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, reach)
+        want = sml_scaffold(aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, options)
         np.testing.assert_allclose(scales, want, rtol=1e-5)
         np.testing.assert_allclose(inverse, np.clip(aligned.ga_inv * want, 1 / 80.0, 10.0), rtol=1e-5)
-        got[reach] = scales
-    assert np.array_equal(got[0.0], aligned.scaffold)
+        got[options.reach, options.neighbours] = scales
+    assert np.array_equal(got[0.0, 1], aligned.scaffold)
     # past the hull the map now holds its nearest anchors' scales (the hull's own boundary pixels stay as they were)
-    assert np.mean(got[0.5][outside] != 1) > 0.98 and np.array_equal(got[0.5][~outside], got[0.0][~outside])
+    assert np.mean(got[0.5, 1][outside] != 1) > 0.98 and np.array_equal(got[0.5, 1][~outside], got[0.0, 1][~outside])
+    # robust knots change the inside only (random anchors: most knots move to their neighbours' median)
+    assert np.array_equal(got[0.0, 7][outside], got[0.0, 1][outside])
+    assert np.mean(got[0.0, 7][~outside] != got[0.0, 1][~outside]) > 0.5

@@ -358,3 +358,35 @@ def test_reach_beyond_hull_relaxes_the_nearest_knot_to_one_and_keeps_the_inside(
         assert np.array_equal(
             sc.reach_beyond_hull(result.scale_map, random_knots, 0.5)[filled], result.scale_map[filled]
         )
+
+
+def test_robust_knots_remove_a_wrong_anchor_and_keep_a_linear_trend():
+    """Each knot takes the median log value of its N nearest knots: one wrong anchor in a constant field vanishes
+    from the map; on a grid, an interior knot of a log-linear field keeps its own value (its 4 axis neighbours are
+    symmetric about it); N = 1 is the paper's knots."""
+    cols, rows = np.meshgrid(np.arange(10, 60, 10), np.arange(10, 50, 10))
+    xy = np.column_stack([cols.ravel(), rows.ravel()]).astype(np.int64)
+    values = np.full(len(xy), 1.2)
+    values[7] = 2.0  # a VIO landmark 67 % off, inside the grid
+    knots = Knots(xy, values)
+    assert sc.robust_knots(knots, 1) is knots
+    robust = sc.robust_knots(knots, 5)
+    assert np.array_equal(robust.xy, xy) and np.allclose(robust.values, 1.2)
+    plain = sc.interpolate_knots(knots, (48, 64)).scale_map
+    smooth = sc.interpolate_knots(robust, (48, 64)).scale_map
+    assert plain.max() == pytest.approx(2.0) and np.allclose(smooth[10:41, 10:51], 1.2)
+
+    trend = Knots(xy, np.exp(0.01 * xy[:, 0] - 0.02 * xy[:, 1]))
+    interior = (xy[:, 0] > 10) & (xy[:, 0] < 50) & (xy[:, 1] > 10) & (xy[:, 1] < 40)
+    np.testing.assert_allclose(sc.robust_knots(trend, 5).values[interior], trend.values[interior], rtol=1e-12)
+    two = Knots(xy[:2], np.array([1.0, 4.0]))  # fewer knots than neighbours: the median of them all
+    np.testing.assert_allclose(sc.robust_knots(two, 7).values, [2.0, 2.0])
+
+
+def test_scaffold_options_are_validated():
+    assert sc.ScaffoldOptions().paper and not sc.ScaffoldOptions(0.0, 7).paper
+    for bad in (0, -3, True, 2.5, "7"):
+        with pytest.raises(InputError, match="scaffold_neighbours: expected an integer >= 1"):
+            sc.ScaffoldOptions(0.0, bad)
+    with pytest.raises(InputError, match="scaffold_reach: expected a number >= 0"):
+        sc.ScaffoldOptions(-1.0, 1)

@@ -301,7 +301,7 @@ def test_onecycle_schedule_warms_up_to_the_learning_rate_then_anneals():
         OptimConfig(warmup=1.5)
 
 
-def test_scale_base_and_scaffold_reach_are_validated_and_recorded(tmp_path):
+def test_scale_base_and_scaffold_options_are_validated_and_recorded(tmp_path):
     """model.scale_base names what the scales multiply (training.sml); a fine-tune keeps its checkpoint's base."""
     from visynth.training.trainer import ModelConfig, build_network
 
@@ -323,3 +323,10 @@ def test_scale_base_and_scaffold_reach_are_validated_and_recorded(tmp_path):
         ).scaffold_reach
         == 0.25
     )
+    # and so is scaffold_neighbours (training.scaffold.robust_knots)
+    for bad in (0, 2.5, True):
+        with pytest.raises(InputError, match="model.scaffold_neighbours: expected an integer >= 1"):
+            ModelConfig(scaffold_neighbours=bad)
+    assert build_network(ModelConfig(init_checkpoint=str(official), scaffold_neighbours=7)).scaffold_neighbours == 7
+    saved = save_checkpoint(build_network(ModelConfig(scaffold_neighbours=5)), tmp_path / "n.ckpt")
+    assert load_checkpoint(saved).scaffold_neighbours == 5 and load_checkpoint(official).scaffold_neighbours == 1

@@ -66,7 +66,7 @@ from visynth.training.inputs import (
     unit_range,
 )
 from visynth.training.mono.spec import MonoChoice
-from visynth.training.scaffold import ScaffoldStatus
+from visynth.training.scaffold import ScaffoldOptions, ScaffoldStatus
 from visynth.training.sml import InputSpec
 from visynth.training.sources import FrameSource, KeptFrames, SourceConfig, kept_frames, open_source
 
@@ -467,8 +467,8 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
     keeping its aspect, to the smallest size that covers ``size``.
     mix: (split, weight) pairs (``train``, ``train.1``, ...: the same frames with other sparse sources); each sample
     draws one by weight. robust: a training.data.RobustConfig; when active, each sample's sparse points are
-    perturbed and GA and scaffolding fitted again on them (the cache must hold ``mono_inv``). reach: the SML's
-    ``scaffold_reach`` (training.inputs.sml_scaffold), applied at the cache's size.
+    perturbed and GA and scaffolding fitted again on them (the cache must hold ``mono_inv``). scaffold: the SML's
+    training.scaffold.ScaffoldOptions (training.inputs.sml_scaffold), applied at the cache's size.
     """
 
     def __init__(
@@ -481,11 +481,11 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
         stats: NormStats | None = None,
         mix: tuple[tuple[str, float], ...] | None = None,
         robust=None,
-        reach: float = 0.0,
+        scaffold: ScaffoldOptions = ScaffoldOptions(),
     ) -> None:
         import h5py
 
-        self.reach = reach
+        self.scaffold = scaffold
         self.path = Path(path)
         report = read_cache_report(self.path)
         self.stats = stats or report.stats
@@ -555,7 +555,7 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
             ga, scaffold = group["ga_inv"][index], group["scaffold"][index]
             sparse_inv, sparse_valid = group["sparse_inv"][index], group["sparse_valid"][index]
         points = int(sparse_valid.sum())
-        scaffold = sml_scaffold(scaffold, ga, sparse_inv, sparse_valid, self.reach)
+        scaffold = sml_scaffold(scaffold, ga, sparse_inv, sparse_valid, self.scaffold)
         scaffold_unit = unit_range(scaffold)  # rescaled over the whole frame, as the reference
         target, target_valid = group["target_inv"][index], group["target_valid"][index]
         rgb = group["rgb"][index] if "rgb" in group else None
@@ -625,10 +625,14 @@ class CachedPairs(CachedFrames):
     and ``warp_t_z``. With the ``previous_scale`` input, also the ground-truth warp of b into a (where each pixel
     of b lands in a, training.previous_scale): ``back_u``, ``back_v``, ``back_valid``."""
 
-    def __init__(self, path, split, inputs, size, augment=False, stats=None, mix=None, robust=None, reach=0.0) -> None:
+    def __init__(
+        self, path, split, inputs, size, augment=False, stats=None, mix=None, robust=None, scaffold=ScaffoldOptions()
+    ) -> None:
         import h5py
 
-        super().__init__(path, split, inputs, size, augment=augment, stats=stats, mix=mix, robust=robust, reach=reach)
+        super().__init__(
+            path, split, inputs, size, augment=augment, stats=stats, mix=mix, robust=robust, scaffold=scaffold
+        )
         with h5py.File(self.path, "r") as f:
             group = f[split]
             if "pose" not in group:

@@ -40,7 +40,15 @@ from visynth.training.align import (
 )
 from visynth.training.data import RobustConfig, image_size
 from visynth.training.onnx import OnnxSml, check_runtime
-from visynth.training.scaffold import ScaffoldStatus, knots_from_maps, reach_beyond_hull, scaffold_result
+from visynth.training.scaffold import (
+    ScaffoldOptions,
+    ScaffoldStatus,
+    interpolate_knots,
+    knots_from_maps,
+    reach_beyond_hull,
+    robust_knots,
+    scaffold_result,
+)
 from visynth.training.sml import (
     STRIDE,
     InputSpec,
@@ -127,14 +135,26 @@ def inverse_of_valid(depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
 
 
 def sml_scaffold(
-    scaffold: np.ndarray, ga_inv: np.ndarray, sparse_inv: np.ndarray, sparse_valid: np.ndarray, reach: float
+    scaffold: np.ndarray,
+    ga_inv: np.ndarray,
+    sparse_inv: np.ndarray,
+    sparse_valid: np.ndarray,
+    options: ScaffoldOptions,
 ) -> np.ndarray:
-    """The scaffolding as the SML sees it: the paper's map, with each anchor's scale reaching ``reach`` image
-    widths beyond the hull (training.scaffold.reach_beyond_hull; 0: the map itself). The one place training
-    (training.cache) and prediction (SmlPredictor) build it."""
-    if reach == 0:
+    """The scaffolding as the SML sees it: the paper's map ``scaffold``, interpolated again from robust knots when
+    ``options.neighbours`` > 1 (training.scaffold.robust_knots), with each anchor's scale reaching
+    ``options.reach`` image widths beyond the hull (reach_beyond_hull). The one place training (training.cache)
+    and prediction (SmlPredictor) build it."""
+    if options.paper:
         return scaffold
-    return reach_beyond_hull(scaffold, knots_from_maps(ga_inv, sparse_inv, sparse_valid), reach)
+    knots = knots_from_maps(ga_inv, sparse_inv, sparse_valid)
+    if options.neighbours > 1:
+        knots = robust_knots(knots, options.neighbours)
+        result = interpolate_knots(knots, scaffold.shape)
+        if result.fallback:  # too few or collinear knots: the paper's map is all ones, and so is this one
+            return scaffold
+        scaffold = result.scale_map
+    return reach_beyond_hull(scaffold, knots, options.reach)
 
 
 def unit_range(scale_map: np.ndarray) -> np.ndarray:
@@ -458,7 +478,11 @@ class SmlPredictor:
         self.sizes_used[size] = self.sizes_used.get(size, 0) + 1
         ga = resize_linear(aligned.ga_inv, size)
         reached = sml_scaffold(
-            aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, self.model.scaffold_reach
+            aligned.scaffold,
+            aligned.ga_inv,
+            aligned.sparse_inv,
+            aligned.sparse_valid,
+            ScaffoldOptions(self.model.scaffold_reach, self.model.scaffold_neighbours),
         )
         scaffold_unit = resize_linear(unit_range(reached), size)  # rescaled over the whole frame first
         scaffold = resize_linear(reached, size)

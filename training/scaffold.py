@@ -32,6 +32,11 @@ Beyond the hull (``reach_beyond_hull``, visynth's option; the SML's ``scaffold_r
 outside the hull, so clustered points (XIVO's) leave most of the image without an anchor. With a reach r > 0
 each outside pixel takes its nearest knot's value relaxed towards 1 over r image widths:
 ``1 + (v_nearest - 1) exp(-d / (r W))``. Inside the hull the map is unchanged.
+
+Robust knots (``robust_knots``, visynth's option; the SML's ``scaffold_neighbours``): before interpolation each
+knot takes the median (in log scale) of the values of its N nearest knots, itself included. A VIO landmark a few
+per cent off, or a point on an edge whose GA depth is the background's, otherwise sets the scale of every
+triangle that touches it. N = 1 is the paper's. ``ScaffoldOptions`` carries both settings.
 """
 
 from __future__ import annotations
@@ -48,8 +53,9 @@ import numpy as np
 import torch
 from scipy.interpolate import griddata
 from scipy.ndimage import distance_transform_edt
-from scipy.spatial import Delaunay, QhullError
+from scipy.spatial import Delaunay, QhullError, cKDTree
 
+from visynth.base.checks import positive_int, positive_number
 from visynth.base.errors import InputError
 from visynth.training.delaunay import MAX_SIDE, _incircle, delaunay
 
@@ -360,6 +366,36 @@ def scaffold(
     """Public API: H x W float32 scale map (1.0 outside the knots' convex hull; all ones when degenerate).
     ``match_griddata_ties=True`` reproduces griddata's split of cocircular knots with Qhull (module notes)."""
     return scaffold_result(ga_inv, sparse_inv, valid, match_griddata_ties=match_griddata_ties).scale_map
+
+
+def robust_knots(knots: Knots, neighbours: int) -> Knots:
+    """Each knot's value replaced by the median of the log values of its ``neighbours`` nearest knots (itself
+    included; Euclidean pixel distance, ties by index), exponentiated (module notes). 1: the knots themselves."""
+    if neighbours == 1 or len(knots) < 2:
+        return knots
+    k = min(neighbours, len(knots))
+    _, nearest = cKDTree(knots.xy).query(knots.xy, k=k)
+    return Knots(xy=knots.xy, values=np.exp(np.median(np.log(knots.values)[nearest], axis=1)))
+
+
+@dataclass(frozen=True)
+class ScaffoldOptions:
+    """How the SML's scaffolding departs from the paper's (the defaults: not at all).
+
+    reach: image widths an anchor's scale reaches beyond the hull (``reach_beyond_hull``); 0: 1 outside it.
+    neighbours: each knot's value is the median over its N nearest knots (``robust_knots``); 1: its own.
+    """
+
+    reach: float = 0.0
+    neighbours: int = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "reach", positive_number(self.reach, "scaffold_reach", allow_zero=True))
+        positive_int(self.neighbours, "scaffold_neighbours")
+
+    @property
+    def paper(self) -> bool:
+        return self.reach == 0 and self.neighbours == 1
 
 
 def reach_beyond_hull(scale_map: np.ndarray, knots: Knots, reach: float) -> np.ndarray:

@@ -38,7 +38,7 @@ from torch import nn
 from torch.nn import functional as F
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
-from visynth.base.checks import positive_number
+from visynth.base.checks import positive_int, positive_number
 from visynth.base.errors import InputError
 from visynth.base.io import atomic_path
 
@@ -383,6 +383,8 @@ class ScaleMapLearner(nn.Module):
     scaffold_reach: how far (image widths) an anchor's scale reaches beyond the scaffolding's hull in this
     network's input (training.scaffold.reach_beyond_hull; 0, the paper's: 1 outside the hull). The network does
     not use it; the code that builds its inputs does (training.inputs.sml_scaffold), from this record.
+    scaffold_neighbours: each anchor's scale is the median over its N nearest anchors in this network's input
+    (training.scaffold.robust_knots; 1, the paper's: its own). Recorded like scaffold_reach.
     """
 
     def __init__(
@@ -395,12 +397,14 @@ class ScaleMapLearner(nn.Module):
         encoder_weights: str | Path | None = None,
         scale_base: str = "ga",
         scaffold_reach: float = 0.0,
+        scaffold_neighbours: int = 1,
     ) -> None:
         super().__init__()
         if scale_base not in SCALE_BASES:
             raise InputError(f"SML scale_base: unknown {scale_base!r}; expected one of {', '.join(SCALE_BASES)}")
         self.scale_base = scale_base
         self.scaffold_reach = positive_number(scaffold_reach, "SML scaffold_reach", allow_zero=True)
+        self.scaffold_neighbours = positive_int(scaffold_neighbours, "SML scaffold_neighbours")
         if not isinstance(in_channels, int) or in_channels < 1:
             raise InputError(f"SML in_channels must be a positive integer, got {in_channels!r}")
         if inputs is not None and not isinstance(inputs, InputSpec):
@@ -442,6 +446,7 @@ class ScaleMapLearner(nn.Module):
             "depth_range": list(self.depth_range) if self.depth_range else None,
             "scale_base": self.scale_base,
             "scaffold_reach": self.scaffold_reach,
+            "scaffold_neighbours": self.scaffold_neighbours,
         }
 
     def heads(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -612,6 +617,7 @@ def model_from_checkpoint(
         depth_range=depth_range,
         scale_base=saved.get("scale_base", "ga"),  # official checkpoints record none: VI-Depth's head
         scaffold_reach=saved.get("scaffold_reach", 0.0),  # and the paper's scaffolding
+        scaffold_neighbours=saved.get("scaffold_neighbours", 1),
     )
     _check_keys(path, set(state), set(model.state_dict()), "VI-Depth SML checkpoint", CHECKPOINT_PREFIX)
     load_state_strict(model, state, path, "VI-Depth SML network")

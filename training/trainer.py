@@ -46,6 +46,7 @@ from visynth.training.cache import (
 from visynth.training.data import DataConfig, load_sections
 from visynth.training.losses import GRADIENT_SCALES, GRADIENT_WEIGHT, LossTerms, sml_loss, temporal_consistency
 from visynth.training.previous_scale import sample as sample_previous
+from visynth.training.scaffold import ScaffoldOptions
 
 CHECKPOINT_DIR = "checkpoints"
 SCHEDULES = ("step", "onecycle")
@@ -65,11 +66,14 @@ class ModelConfig:
     scale_base: str = "ga"
     # how far (image widths) an anchor's scale reaches beyond the scaffolding's hull (training.scaffold); 0: paper
     scaffold_reach: float = 0.0
+    # each anchor's scale: the median over its N nearest anchors (training.scaffold.robust_knots); 1: the paper's
+    scaffold_neighbours: int = 1
 
     def __post_init__(self) -> None:
         object.__setattr__(
             self, "scaffold_reach", positive_number(self.scaffold_reach, "model.scaffold_reach", allow_zero=True)
         )
+        positive_int(self.scaffold_neighbours, "model.scaffold_neighbours")
         object.__setattr__(self, "inputs", tuple(self.inputs))
         if self.scale_base not in sml.SCALE_BASES:
             raise InputError(
@@ -82,6 +86,11 @@ class ModelConfig:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, str(Path(value).expanduser().resolve()))
+
+    @property
+    def scaffold(self) -> ScaffoldOptions:
+        """How the SML's scaffolding input is built (training.inputs.sml_scaffold)."""
+        return ScaffoldOptions(self.scaffold_reach, self.scaffold_neighbours)
 
     @property
     def spec(self) -> sml.InputSpec:
@@ -263,12 +272,19 @@ class SMLDataModule(L.LightningDataModule):
         mix = tuple((name, weight) for name, _, weight in data.train_sources())
         # pairs for the temporal loss and for the previous_scale input (frame a's scale map feeds b)
         kind = CachedPairs if self.config.optim.temporal_weight > 0 or spec.previous_scale else CachedFrames
-        reach = self.config.model.scaffold_reach
+        scaffold = self.config.model.scaffold
         self.train_set = kind(
-            self.path, "train", spec, data.train_size, augment=data.augment, mix=mix, robust=data.robust, reach=reach
+            self.path,
+            "train",
+            spec,
+            data.train_size,
+            augment=data.augment,
+            mix=mix,
+            robust=data.robust,
+            scaffold=scaffold,
         )
         if data.val is not None:
-            self.val_set = CachedFrames(self.path, "val", spec, data.train_size, augment=False, reach=reach)
+            self.val_set = CachedFrames(self.path, "val", spec, data.train_size, augment=False, scaffold=scaffold)
 
     def train_dataloader(self):
         return data_loader(self.train_set, self.config.data.batch_size, self.config.data.num_workers, shuffle=True)
@@ -322,7 +338,8 @@ def build_network(config: ModelConfig) -> sml.ScaleMapLearner:
                 f"{config.scale_base}"
             )
         network.inputs = config.spec
-        network.scaffold_reach = config.scaffold_reach  # an input setting, not a weight: a fine-tune may change it
+        # input settings, not weights: a fine-tune may change them
+        network.scaffold_reach, network.scaffold_neighbours = config.scaffold_reach, config.scaffold_neighbours
         return network.train()
     return sml.ScaleMapLearner.for_inputs(
         config.spec,
@@ -331,6 +348,7 @@ def build_network(config: ModelConfig) -> sml.ScaleMapLearner:
         encoder_weights=config.encoder_weights,
         scale_base=config.scale_base,
         scaffold_reach=config.scaffold_reach,
+        scaffold_neighbours=config.scaffold_neighbours,
     )
 
 
