@@ -5,13 +5,16 @@ skipped, and a run killed during training and started again ends with the same m
 from __future__ import annotations
 
 import base64
+import importlib.util
 import json
 import re
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from visynth.base.cli import run_command
 from visynth.base.errors import InputError
 from visynth.demo.pipeline import run_demo
 from visynth.demo.report import DECIMALS, number
@@ -105,6 +108,31 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
             cells = f"| {label} | {method} | {run['summaries'][method]['means']['irmse']:.2f} |"
             tae = overall[method]["tae"]
             assert cells + (f" {tae:.3f} |" if tae is not None else " — |") in text
+
+
+def test_scaffold_only_scores_the_frames_and_pixels_eval_scored(tiny_run, capsys):
+    """scripts/scaffold_only.py stands GA x the scaffolding where eval's SML stands: its GA column is the demo's
+    own evaluation's GA iRMSE on the same test set, for every scaffold option; a bad option is one message."""
+    out, _ = tiny_run
+    metrics = json.loads((out / "metrics.json").read_text())
+    entry = metrics["test_sets"]["training_condition"]
+    path = Path(__file__).resolve().parents[1] / "scripts" / "scaffold_only.py"
+    spec = importlib.util.spec_from_file_location("scaffold_only", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    args = ["--dataset", f"visynth:{out}/data/data", "--split", "test", "--sparse", entry["sparse"]]
+    args += ["--mono", metrics["mono"], "--seed", "0"]
+    options = ["--reach", "0", "--reach", "0.5", "--neighbours", "1", "--neighbours", "5"]
+    capsys.readouterr()
+    assert run_command(path.name, script.main, [*args, *options]) == 0
+    printed = capsys.readouterr().out
+    rows = [line.strip("|").split("|") for line in printed.splitlines() if line.startswith(f"| {entry['sparse']}")]
+    assert [(r[1].strip(), r[2].strip()) for r in rows] == [("0", "1"), ("0", "5"), ("0.5", "1"), ("0.5", "5")]
+    ga = entry["methods"]["GA only"]
+    assert {r[3].strip() for r in rows} == {f"{ga['n_scored']} of {entry['frames_total']}"}
+    assert {float(r[4]) for r in rows} == {round(ga["means"]["irmse"], 2)}
+    assert run_command(path.name, script.main, [*args, "--neighbours", "0"]) == 2
+    assert capsys.readouterr().err == "scaffold_only.py: error: --neighbours: expected an integer >= 1, got 0\n"
 
 
 def test_report_html_is_self_contained(tiny_run):
