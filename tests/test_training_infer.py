@@ -431,7 +431,11 @@ def test_the_predictor_builds_the_scaffold_a_checkpoint_asks_for(tmp_path):
         content = torch.load(path, weights_only=True)
         content["hyper_parameters"]["normalization"] = NORM
         torch.save(content, path)
-        inverse, scales = SmlPredictor(path).predict(aligned, None)
+        predictor = SmlPredictor(path)
+        inverse, scales = predictor.predict(aligned, None)
+        assert predictor.training_note().endswith(
+            "scales multiply the scaffolding" + ("" if options.paper else f"; scaffolding: {options.describe()}")
+        )
         want = sml_scaffold(aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, options)
         np.testing.assert_allclose(scales, want, rtol=1e-5)
         np.testing.assert_allclose(inverse, np.clip(aligned.ga_inv * want, 1 / 80.0, 10.0), rtol=1e-5)

@@ -385,6 +385,10 @@ def test_robust_knots_remove_a_wrong_anchor_and_keep_a_linear_trend():
 
 def test_scaffold_options_are_validated():
     assert sc.ScaffoldOptions().paper and not sc.ScaffoldOptions(0.0, 7).paper
+    assert sc.ScaffoldOptions().describe() == "the paper's"
+    assert sc.ScaffoldOptions(0.5, 5).describe() == (
+        "each knot the median of its 5 nearest, anchors reaching 0.5 image widths past the hull"
+    )
     for bad in (0, -3, True, 2.5, "7"):
         with pytest.raises(InputError, match="scaffold_neighbours: expected an integer >= 1"):
             sc.ScaffoldOptions(0.0, bad)

@@ -405,10 +405,13 @@ class SmlPredictor:
         return text
 
     def training_note(self) -> str:
-        """The training sparse sources (with their weights), robustness options and scale base the checkpoint
-        records."""
+        """The training sparse sources (with their weights), robustness options, scale base and scaffold options
+        the checkpoint records."""
         base = {"ga": "scales multiply GA (VI-Depth's head)", "scaffolding": "scales multiply the scaffolding"}
         base = base[self.model.scale_base]
+        scaffold = ScaffoldOptions(self.model.scaffold_reach, self.model.scaffold_neighbours)
+        if not scaffold.paper:
+            base += f"; scaffolding: {scaffold.describe()}"
         sources = self.trained_with.get("train_sparse")
         if not sources:
             return f"SML training sparse sources: not recorded in the checkpoint; {base}"

@@ -397,6 +397,12 @@ class ScaffoldOptions:
     def paper(self) -> bool:
         return self.reach == 0 and self.neighbours == 1
 
+    def describe(self) -> str:
+        """How the scaffolding departs from the paper's, in words (eval's and the studies' notes)."""
+        parts = [f"each knot the median of its {self.neighbours} nearest"] if self.neighbours > 1 else []
+        parts += [f"anchors reaching {self.reach:g} image widths past the hull"] if self.reach > 0 else []
+        return ", ".join(parts) or "the paper's"
+
 
 def reach_beyond_hull(scale_map: np.ndarray, knots: Knots, reach: float) -> np.ndarray:
     """``scale_map`` (1 outside the knots' hull) with each outside pixel given its nearest knot's value relaxed
