@@ -404,14 +404,18 @@ class SmlPredictor:
             text += f" (trained with {mono}{' — STAND-IN' if self.trained_with.get('mono_is_stand_in') else ''})"
         return text
 
+    @property
+    def scaffold_options(self) -> ScaffoldOptions:
+        """The scaffolding the checkpoint's network eats (its recorded scaffold_reach and scaffold_neighbours)."""
+        return ScaffoldOptions(self.model.scaffold_reach, self.model.scaffold_neighbours)
+
     def training_note(self) -> str:
         """The training sparse sources (with their weights), robustness options, scale base and scaffold options
         the checkpoint records."""
         base = {"ga": "scales multiply GA (VI-Depth's head)", "scaffolding": "scales multiply the scaffolding"}
         base = base[self.model.scale_base]
-        scaffold = ScaffoldOptions(self.model.scaffold_reach, self.model.scaffold_neighbours)
-        if not scaffold.paper:
-            base += f"; scaffolding: {scaffold.describe()}"
+        if not self.scaffold_options.paper:
+            base += f"; scaffolding: {self.scaffold_options.describe()}"
         sources = self.trained_with.get("train_sparse")
         if not sources:
             return f"SML training sparse sources: not recorded in the checkpoint; {base}"
@@ -485,7 +489,7 @@ class SmlPredictor:
             aligned.ga_inv,
             aligned.sparse_inv,
             aligned.sparse_valid,
-            ScaffoldOptions(self.model.scaffold_reach, self.model.scaffold_neighbours),
+            self.scaffold_options,
         )
         scaffold_unit = resize_linear(unit_range(reached), size)  # rescaled over the whole frame first
         scaffold = resize_linear(reached, size)
