@@ -246,6 +246,11 @@ def train_config(config: TransferConfig, name: str, seed: int, progress: bool):
     return TrainConfig.from_mapping(training, f"{config.source}: training ({name}, seed {seed})")
 
 
+def _precompute(config: TransferConfig, name: str) -> None:
+    """One training source's cache (a worker's job), shared by its seeds."""
+    run_training(train_config(config, name, config.seeds[0], False), precompute_only=True, progress=False)
+
+
 def _train(config: TransferConfig, name: str, seed: int, progress: bool) -> tuple[Path, str]:
     """One (source, seed) training (a worker's job): its newest checkpoint and a line for the notes."""
     train = train_config(config, name, seed, progress)
@@ -419,12 +424,13 @@ def run_transfer_study(config: TransferConfig, progress: bool = True):
     trained: list[str] = []
     network_sizes: dict = {}
     training_notes: dict[str, str] = {}
-    # Each source's seeds share one cache: made first, here, then every (source, seed) trains side by side.
-    for name in config.train_on:
-        run_training(train_config(config, name, config.seeds[0], progress), precompute_only=True, progress=progress)
-    jobs = [(config, name, seed, False) for name in config.train_on for seed in config.seeds]
+    # Each source's seeds share one cache: the caches are made first, side by side (a mix's, the largest, first),
+    # then every (source, seed) trains side by side.
     processes = config.processes or available_cpus()
     quiet = None if progress else quiet_lightning
+    by_size = sorted(config.train_on, key=lambda name: config.mix(name) is None)
+    run_jobs(_precompute, [(config, name) for name in by_size], processes, desc="cache", progress=progress)
+    jobs = [(config, name, seed, False) for name in config.train_on for seed in config.seeds]
     runs = run_jobs(_train, jobs, processes, desc="train", progress=progress, setup=quiet)
     for (_, name, seed, _), (checkpoint, line) in zip(jobs, runs):
         trained.append(line)

@@ -86,11 +86,13 @@ class VioParams:
     # the VIO itself takes its landmarks from the first (longest) tracks only, as XIVO's filter holds a few
     # (VOID's tracker config asks for 150-200 features); the rest are triangulated from its poses (above)
     max_landmarks: int = 200
-    # 3 views and 0.5 deg: the VINS tracker replaces ~20 of its 150 tracks a frame, so 5 views and 1 deg left a
-    # third of them without depth (4 s indoors, seeds 0-2: 101 -> 115 points a frame, p90 error 8.5 -> 9.8 %)
-    track_min_views: int = 3  # frames a track needs before it is triangulated
+    # 2 views and 0.3 deg: VINS-Mono triangulates a feature once it has two observations (used_num >= 2) and
+    # gates no angle. The VINS tracker replaces ~25 of its 150 tracks a frame, and a track seen once has no depth,
+    # so 3 views and 0.5 deg left 116 points a frame (4 s indoors, seeds 0-2; 2 views at 0.5 deg: 116, at 0.3 deg:
+    # 123), for a p90 error of 10.0 % (11.3 %): docs/results/2026-12-24-sparse-sources.md
+    track_min_views: int = 2  # frames a track needs before it is triangulated
     track_max_views: int = 10  # views used, spread over the whole track (first and newest included)
-    track_min_parallax_deg: float = 0.5  # between the first and newest ray
+    track_min_parallax_deg: float = 0.3  # between the first and newest ray
     track_max_reprojection_px: float = 3.0  # worst reprojection error of the fit
     # visual-inertial initialisation
     init_window_s: float = 1.5  # frames buffered for the SfM
