@@ -88,8 +88,8 @@ class VioParams:
     max_landmarks: int = 200
     # 2 views and 0.3 deg: VINS-Mono triangulates a feature once it has two observations (used_num >= 2) and
     # gates no angle. The VINS tracker replaces ~25 of its 150 tracks a frame, and a track seen once has no depth,
-    # so 3 views and 0.5 deg left 116 points a frame (4 s indoors, seeds 0-2; 2 views at 0.5 deg: 116, at 0.3 deg:
-    # 123), for a p90 error of 10.0 % (11.3 %): docs/results/2026-12-24-sparse-sources.md
+    # so 3 views and 0.5 deg left 115 points a frame (4 s indoors, seeds 0-2; 2 views at 0.5 deg: 116, at 0.3 deg:
+    # 123), for a p90 error of 9.8 % (11.3 %): docs/results/2026-12-24-sparse-sources.md
     track_min_views: int = 2  # frames a track needs before it is triangulated
     track_max_views: int = 10  # views used, spread over the whole track (first and newest included)
     track_min_parallax_deg: float = 0.3  # between the first and newest ray
