@@ -270,3 +270,27 @@ def test_rpe_1m_is_evo_rpe_all_pairs():
     m = metrics.RPE(metrics.PoseRelation.translation_part, 1.0, metrics.Unit.meters, all_pairs=True)
     m.process_data((PosePath3D(poses_se3=list(gt)), PosePath3D(poses_se3=list(est))))
     assert m.delta_ids == j.tolist()
+
+
+def test_the_vio_source_triangulates_a_track_seen_twice_as_vins_mono_does():
+    """VINS-Mono triangulates a feature once it has two observations: with the vio source's defaults a point
+    seen from two camera centres 0.57 deg apart gets its exact depth at the second view; one seen once is young,
+    one 0.19 deg apart waits for more parallax."""
+    from visynth.vio.params import VioParams
+    from visynth.vio.source import track_triangulator
+
+    K = np.array([[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]])
+    points = np.array([[0.0, 0.0, 2.0], [0.0, 0.1, 6.0], [0.2, -0.1, 3.0]])  # world = camera 0's frame
+    centres = np.array([[0.0, 0.0, 0.0], [0.02, 0.0, 0.0]])  # 0.02 m: 0.57 deg at 2 m, 0.19 deg at 6 m
+    tri = track_triangulator(K, VioParams())
+    for frame, centre in enumerate(centres):
+        seen = [0, 1] if frame == 0 else [0, 1, 2]  # point 2 appears in the second frame only
+        cam = points[seen] - centre
+        pixels = (cam @ K.T)[:, :2] / cam[:, 2:]
+        tri.observe(frame, np.array(seen), pixels, make_pose(np.eye(3), centre))
+        if frame == 0:
+            assert tri.point(0) == (None, "young")
+    X, why = tri.point(0)
+    assert why == "" and np.allclose(X, points[0], atol=1e-6)
+    assert tri.point(1) == (None, "parallax")
+    assert tri.point(2) == (None, "young")

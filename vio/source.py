@@ -32,6 +32,20 @@ from visynth.vio.params import VioParams
 from visynth.vio.report import build_report, plot_report
 
 
+def track_triangulator(K: np.ndarray, params: VioParams) -> Triangulator:
+    """The triangulator for the tracks the VIO holds no landmark for: each from the VIO's own poses at the
+    frames it was seen in (VOID's recipe), once it has ``track_min_views`` views (VINS-Mono's minimum, 2)."""
+    return Triangulator(
+        K,
+        min_age=params.track_min_views,
+        max_views=params.track_max_views,
+        min_parallax_deg=params.track_min_parallax_deg,
+        max_reprojection_px=params.track_max_reprojection_px,
+        spread=True,
+        refit_growth=1.0,  # a point is fitted again when its track has doubled (a failed fit: +25 %)
+    )
+
+
 class VioDepth:
     def __init__(self, context: DepthContext, params: VioParams) -> None:
         seq = context.sequence
@@ -62,19 +76,7 @@ class VioDepth:
         self.bias_rows: list[tuple[int, np.ndarray, np.ndarray]] = []  # (frame, accel bias, gyro bias) at keyframes
         self.init_frame: int | None = None
         self.landmarks: dict[int, np.ndarray] = {}  # the VIO's landmarks after the last frame, by track id
-        self.triangulator = (
-            Triangulator(
-                context.K,
-                min_age=params.track_min_views,
-                max_views=params.track_max_views,
-                min_parallax_deg=params.track_min_parallax_deg,
-                max_reprojection_px=params.track_max_reprojection_px,
-                spread=True,
-                refit_growth=1.0,  # a point is fitted again when its track has doubled (a failed fit: +25 %)
-            )
-            if params.triangulate_tracks
-            else None
-        )
+        self.triangulator = track_triangulator(context.K, params) if params.triangulate_tracks else None
         self.points_from = {"landmark": 0, "triangulated": 0}  # where the kept points' depths came from
 
     def _for_vio(self, tracked: TrackedFrame) -> TrackedFrame:
