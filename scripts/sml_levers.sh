@@ -31,7 +31,7 @@ c["data"]["mono"]["options"].update({k: float(v) for k, v in (kv.split("=") for 
 c["data"]["cache_dir"], c["seed"] = cache, 0
 yaml.safe_dump(c, open(d + "/train.yaml", "w"))
 PY
-  "$py" -m visynth train --config "$d/train.yaml" --threads 1 > "$d/train.log" 2>&1
+  "$py" -m visynth train --config "$d/train.yaml" --threads 1 --quiet > "$d/train.log" 2>&1
   local ckpt; ckpt=$(ls "$d"/train/checkpoints/*.ckpt | tail -1)
   for sp in ${tests//,/ }; do
     "$py" -m visynth eval --checkpoint "$ckpt" --dataset "visynth:$data" --split test --sparse "$sp" \

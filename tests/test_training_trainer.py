@@ -330,3 +330,29 @@ def test_scale_base_and_scaffold_options_are_validated_and_recorded(tmp_path):
     assert build_network(ModelConfig(init_checkpoint=str(official), scaffold_neighbours=7)).scaffold_neighbours == 7
     saved = save_checkpoint(build_network(ModelConfig(scaffold_neighbours=5)), tmp_path / "n.ckpt")
     assert load_checkpoint(saved).scaffold_neighbours == 5 and load_checkpoint(official).scaffold_neighbours == 1
+
+
+def test_quiet_training_prints_no_progress_bar_or_model_summary(sequence, tmp_path):
+    # The same run with the config's progress bar on, as a user runs it: it draws the bar, the model summary and
+    # Lightning's start-up lines; --quiet draws none of them and still prints what the run left behind.
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    outputs = {}
+    for flag in ([], ["--quiet"]):
+        work = tmp_path / ("quiet" if flag else "loud")
+        config = tiny_config(sequence, work, trainer={"max_steps": 2, "progress_bar": True})
+        config["checkpoint"] = {"every_n_epochs": None, "every_n_train_steps": 2}
+        path = write_config(tmp_path / f"{work.name}.yaml", config)
+        done = subprocess.run(
+            [sys.executable, "-m", "visynth", "train", "--config", str(path), *flag],
+            cwd=REPO,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert done.returncode == 0, done.stderr[-3000:]
+        outputs[bool(flag)] = (done.stdout, done.stdout + done.stderr)
+    for text in ("Epoch 0", "Trainable params", "GPU available"):
+        assert text in outputs[False][1] and text not in outputs[True][1], text
+    quiet_stdout = outputs[True][0]
+    assert "trained to epoch" in quiet_stdout and ", step 2" in quiet_stdout and "checkpoint:" in quiet_stdout

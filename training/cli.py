@@ -65,9 +65,26 @@ def _add_train(sub) -> None:
 
 
 def _add_config_and_resume_arguments(p: argparse.ArgumentParser, config_help: str) -> None:
-    """``--config`` and ``--resume``, for the commands that train (checked by ``_check_config_and_resume``)."""
+    """``--config``, ``--resume`` and ``--quiet``, for the commands that train (checked by
+    ``_check_config_and_resume``; ``--quiet`` applied by ``_quieted``)."""
     p.add_argument("--config", type=Path, required=True, help=config_help)
     p.add_argument("--resume", type=Path, metavar="CKPT", help="continue a run from one of its checkpoints")
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress bars, model summary or Lightning tips (warnings and the final summary stay)",
+    )
+
+
+def _quieted(config, quiet: bool):
+    """``config`` with its trainer's progress bar (and so the model summary) off under --quiet, and Lightning's
+    start-up lines silenced; unchanged otherwise."""
+    if not quiet:
+        return config
+    import dataclasses
+
+    quiet_lightning()
+    return dataclasses.replace(config, trainer=dataclasses.replace(config.trainer, progress_bar=False))
 
 
 def _check_files(*named_paths: tuple[str, Path | None]) -> None:
@@ -102,7 +119,8 @@ def _run_train(args: argparse.Namespace) -> int:
     _check_config_and_resume(args)
     from visynth.training.trainer import load_config, run_training
 
-    result = run_training(load_config(args.config), resume=args.resume, precompute_only=args.precompute_only)
+    config = _quieted(load_config(args.config), args.quiet)
+    result = run_training(config, resume=args.resume, precompute_only=args.precompute_only)
     if result is None:
         print("precompute done")
     else:
@@ -130,7 +148,8 @@ def _run_train_mono(args: argparse.Namespace) -> int:
     from visynth.training.mono.config import load_mono_config
     from visynth.training.mono.runner import run_mono_training
 
-    _print_trained(run_mono_training(load_mono_config(args.config), resume=args.resume), "--mono visynth:")
+    config = _quieted(load_mono_config(args.config), args.quiet)
+    _print_trained(run_mono_training(config, resume=args.resume), "--mono visynth:")
     return 0
 
 
