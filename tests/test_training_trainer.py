@@ -90,6 +90,22 @@ def write_config(path: Path, config: dict) -> Path:
     return path
 
 
+def visynth_train(path: Path, *flags: str, timeout: int) -> subprocess.CompletedProcess:
+    """``visynth train --config PATH [FLAGS]`` as a user runs it: its own process, one torch thread, no launcher's
+    rank variables inherited."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    for key in ("LOCAL_RANK", "RANK", "WORLD_SIZE", "MASTER_PORT"):
+        env.pop(key, None)
+    return subprocess.run(
+        [sys.executable, "-m", "visynth", "train", "--config", str(path), *flags],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
 def step_losses(log_dir: Path) -> list[float]:
     with open(log_dir / "metrics.csv") as f:
         return [float(r["train/loss_step"]) for r in csv.DictReader(f) if r.get("train/loss_step")]
@@ -161,18 +177,7 @@ def test_two_process_cpu_ddp_trains_and_saves_one_checkpoint(sequence, tmp_path)
         trainer={"strategy": "ddp", "ddp_backend": "gloo", "devices": 2, "max_steps": 2},
         checkpoint={"every_n_train_steps": 2},
     )
-    path = write_config(tmp_path / "ddp.yaml", config)
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    for key in ("LOCAL_RANK", "RANK", "WORLD_SIZE", "MASTER_PORT"):
-        env.pop(key, None)
-    done = subprocess.run(
-        [sys.executable, "-m", "visynth", "train", "--config", str(path)],
-        cwd=REPO,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=480,
-    )
+    done = visynth_train(write_config(tmp_path / "ddp.yaml", config), timeout=480)
     assert done.returncode == 0, done.stderr[-3000:]
     checkpoints = list((tmp_path / "run" / "checkpoints").glob("*.ckpt"))
     assert len(checkpoints) == 1, checkpoints
@@ -257,13 +262,7 @@ def test_bad_configs_and_checkpoints_are_clear_errors(sequence, tmp_path, capsys
 
 
 def test_the_command_exits_2_without_a_traceback(tmp_path):
-    done = subprocess.run(
-        [sys.executable, "-m", "visynth", "train", "--config", str(tmp_path / "absent.yaml")],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=240,
-    )
+    done = visynth_train(tmp_path / "absent.yaml", timeout=240)
     assert done.returncode == 2
     assert "absent.yaml: config file not found" in done.stderr and "Traceback" not in done.stderr
 
@@ -335,21 +334,12 @@ def test_scale_base_and_scaffold_options_are_validated_and_recorded(tmp_path):
 def test_quiet_training_prints_no_progress_bar_or_model_summary(sequence, tmp_path):
     # The same run with the config's progress bar on, as a user runs it: it draws the bar, the model summary and
     # Lightning's start-up lines; --quiet draws none of them and still prints what the run left behind.
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
     outputs = {}
     for flag in ([], ["--quiet"]):
         work = tmp_path / ("quiet" if flag else "loud")
         config = tiny_config(sequence, work, trainer={"max_steps": 2, "progress_bar": True})
         config["checkpoint"] = {"every_n_epochs": None, "every_n_train_steps": 2}
-        path = write_config(tmp_path / f"{work.name}.yaml", config)
-        done = subprocess.run(
-            [sys.executable, "-m", "visynth", "train", "--config", str(path), *flag],
-            cwd=REPO,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
+        done = visynth_train(write_config(tmp_path / f"{work.name}.yaml", config), *flag, timeout=300)
         assert done.returncode == 0, done.stderr[-3000:]
         outputs[bool(flag)] = (done.stdout, done.stdout + done.stderr)
     for text in ("Epoch 0", "Trainable params", "GPU available"):
