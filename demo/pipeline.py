@@ -262,7 +262,7 @@ def stage_train(demo: Demo, progress: bool) -> dict:
     # uninterrupted run, and the demo promises the same numbers either way. The cache (atomic) is kept.
     shutil.rmtree(demo.path("train"), ignore_errors=True)
     run_training(dataclasses.replace(config, data_seed=demo.config.seed), precompute_only=True, progress=progress)
-    processes = demo.processes()
+    processes = demo.train_processes()
     # Side by side, each bar would overwrite the others': the stage's own bar counts finished seeds instead.
     alone = progress and (processes == 1 or len(demo.train_seeds()) == 1)
     jobs = [(config, seed, demo.config.seed, demo.path("train", f"seed{seed}"), alone) for seed in demo.train_seeds()]

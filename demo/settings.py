@@ -192,6 +192,14 @@ class Demo:
         else every CPU this process may use (base.threads)."""
         return self.config.workers or available_cpus()
 
+    def train_processes(self) -> int:
+        """Trainings run at once: ``processes()``, except that without ``--workers`` seeds that outnumber the CPUs
+        all run at once, one thread each (the same threads, so the same numbers): 3 seeds on 2 cores then take 1.5
+        trainings' time instead of two rounds, the second with a core idle."""
+        if self.config.workers:
+            return self.config.workers
+        return max(self.processes(), len(self.train_seeds()))
+
     def mono(self) -> str:
         """The `--mono` spec every stage uses: a bare ``simulated`` gets the profile's stand-in error model."""
         errors = self.settings.get("stand_in_errors") or {}

@@ -224,6 +224,21 @@ def test_stand_in_error_model_reaches_every_stage(tmp_path):
     assert real.mono() == "simulated:5"  # an explicit spec is used as given
 
 
+def test_the_train_stage_runs_seeds_that_outnumber_the_cpus_all_at_once(tmp_path, monkeypatch):
+    import visynth.demo.settings
+    from visynth.demo.settings import Demo
+
+    full = load_profile("full")
+    assert full["train_seeds"] == 3
+    for cpus, workers, expected in ((2, None, 3), (1, None, 3), (16, None, 16), (2, 1, 1), (2, 2, 2)):
+        monkeypatch.setattr(visynth.demo.settings, "available_cpus", lambda cpus=cpus: cpus)
+        demo = Demo(DemoConfig(out=tmp_path / "d", profile="full", workers=workers), full)
+        assert demo.train_processes() == expected, (cpus, workers)
+        assert demo.processes() == (workers or cpus)  # the other stages keep one job per CPU
+    one_seed = Demo(DemoConfig(out=tmp_path / "q", profile="quick"), load_profile("quick"))
+    assert len(one_seed.train_seeds()) == 1 and one_seed.train_processes() == 2  # its one seed gets both threads
+
+
 def test_a_training_cut_short_is_never_recorded_complete(tmp_path, monkeypatch):
     """Lightning ends fit() quietly on SIGTERM; the train stage must fail rather than hand a half-trained SML on."""
     import visynth.demo.pipeline
