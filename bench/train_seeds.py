@@ -2,12 +2,13 @@
 before ``Demo.train_processes``) against all at once, one torch thread each either way. Prints the wall and CPU
 seconds of each, side by side, and whether each seed's final weights are the same to the bit in both.
 
-    .venv/bin/python bench/train_seeds.py DEMO_DIR [--steps 60] [--cpus N]
+    .venv/bin/python bench/train_seeds.py DEMO_DIR [--steps 60]
 
-DEMO_DIR is a finished full `visynth demo` run: its `configs/train.yaml` and its cache are read, never written (the
-trainings write under a temporary folder). ``--steps`` shortens each training (the demo's are 300); at a few steps the
-worker processes' start-up, which costs more with three starting at once, outweighs the training (2 steps: +41 %
-wall), so keep it at tens of steps or more. ``--cpus`` (default: the CPUs this process may use) sets the rounds' width.
+DEMO_DIR is a finished full `visynth demo` run: its `demo.json` (its seeds), `configs/train.yaml` and cache are read,
+never written (the trainings write under a temporary folder). The two layouts are ``Demo.processes()`` and
+``Demo.train_processes()`` on this machine's CPUs. ``--steps`` shortens each training (the demo's are 300); at a
+few steps the worker processes' start-up, which costs more with three starting at once, outweighs the training
+(2 steps: +41 % wall), so keep it at tens of steps or more.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import json
 import os
 import sys
 import tempfile
@@ -25,9 +27,9 @@ from visynth.base.cli import run_command
 
 
 def _weights_digest(checkpoint: Path) -> str:
-    import torch
+    from visynth.training.sml import read_checkpoint
 
-    state = torch.load(checkpoint, map_location="cpu", weights_only=False)["state_dict"]
+    state = read_checkpoint(checkpoint)["state_dict"]
     digest = hashlib.sha256()
     for key in sorted(state):
         digest.update(key.encode())
@@ -38,30 +40,32 @@ def _weights_digest(checkpoint: Path) -> str:
 def main(argv=None) -> int:
     from visynth.base.errors import InputError
     from visynth.base.parallel import run_jobs
-    from visynth.base.threads import available_cpus
     from visynth.demo.pipeline import _cpu_seconds, _train_job  # what the demo's stage times and runs
+    from visynth.demo.settings import Demo, DemoConfig
     from visynth.training.cli import quiet_lightning
     from visynth.training.trainer import load_config
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("demo", type=Path, metavar="DEMO_DIR")
     parser.add_argument("--steps", type=int, default=60)
-    parser.add_argument("--cpus", type=int, default=None)
     args = parser.parse_args(argv)
-    path = args.demo / "configs" / "train.yaml"
-    if not path.is_file():
-        raise InputError(f"{path}: not found; expected a finished `visynth demo` run's train config")
+    path, record = args.demo / "configs" / "train.yaml", args.demo / "demo.json"
+    for needed in (path, record):
+        if not needed.is_file():
+            raise InputError(f"{needed}: not found; expected a finished `visynth demo` run")
     if args.steps < 1:
         raise InputError(f"--steps: expected an integer >= 1, got {args.steps}")
+    stored = json.loads(record.read_text())
+    identity = stored["identity"]
+    demo = Demo(DemoConfig(out=args.demo, profile=identity["profile"], seed=identity["seed"]), stored["settings"])
     config = load_config(path)
     config = dataclasses.replace(config, trainer=dataclasses.replace(config.trainer, max_steps=args.steps))
-    seeds = [config.seed + k for k in range(3)]
-    cpus = args.cpus or available_cpus()
-    layouts = {f"rounds of {cpus}": cpus, "all at once": max(cpus, len(seeds))}
+    seeds, cpus = demo.train_seeds(), demo.processes()
+    layouts = {f"rounds of {cpus}": cpus, "all at once": demo.train_processes()}
     rows = []
     with tempfile.TemporaryDirectory(prefix="visynth-train-seeds-") as tmp:
         for name, processes in layouts.items():
-            jobs = [(config, seed, config.seed, Path(tmp, name, f"seed{seed}"), False) for seed in seeds]
+            jobs = [(config, seed, demo.config.seed, Path(tmp, name, f"seed{seed}"), False) for seed in seeds]
             wall, cpu = time.perf_counter(), _cpu_seconds()
             runs = run_jobs(_train_job, jobs, processes, desc=name, progress=False, setup=quiet_lightning)
             wall, cpu = time.perf_counter() - wall, _cpu_seconds() - cpu

@@ -7,9 +7,9 @@ import statistics
 import sys
 from pathlib import Path
 
-from sml_levers_table import row
+from sml_levers_table import DEMO_TEST_SETS, row
 
-SETS = {"vins_150_gt": "training_condition", "xivo_150_vio": "sparsity_shift", "vins_150_vio": "vio_shift"}
+SETS = ("vins_150_gt", "xivo_150_vio", "vins_150_vio")  # the order of the table
 
 
 def scored(folder: Path) -> list[dict[str, str]]:
@@ -33,7 +33,7 @@ def scaffold_only(path: Path) -> dict[str, str]:
 
 def main(demo: Path, out: Path) -> None:
     folders = {
-        "stand-in": lambda sp: [demo / "eval" / SETS[sp] / f"seed{s}" for s in range(3)],
+        "stand-in": lambda sp: [demo / "eval" / DEMO_TEST_SETS[sp] / f"seed{s}" for s in range(3)],
         "network": lambda sp: [out / f"sml_s{s}" / f"eval_{sp}" for s in range(3)],
     }
     print("| monocular input | test set | GA iRMSE [1/km] | GA x scaffolding | GA+SML (3 seeds) | coverage |")

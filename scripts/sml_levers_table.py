@@ -6,6 +6,9 @@ import statistics
 import sys
 from pathlib import Path
 
+# The demo's held-out sparse sets and the folders its eval stage writes them to (DEMO_DIR/eval/<folder>/seed<k>).
+DEMO_TEST_SETS = {"vins_150_gt": "training_condition", "vins_150_vio": "vio_shift", "xivo_150_vio": "sparsity_shift"}
+
 
 def row(label: str, test: str, folder: Path) -> str:
     with open(folder / "frames.csv", newline="") as f:
@@ -25,11 +28,7 @@ def row(label: str, test: str, folder: Path) -> str:
 def main(demo: Path, out: Path) -> None:
     print("| lever | test set | GA iRMSE [1/km] | GA+SML | change | frames better | coverage | Clark-Evans |")
     print("|---|---|---|---|---|---|---|---|")
-    for key, test in (
-        ("training_condition", "vins_150_gt"),
-        ("vio_shift", "vins_150_vio"),
-        ("sparsity_shift", "xivo_150_vio"),
-    ):
+    for test, key in DEMO_TEST_SETS.items():
         print(row("the demo's seed 0 (mix, 300 steps)", test, demo / "eval" / key / "seed0"))
     for lever in ("xivo_only", "steps_1200", "no_push", "alive170"):
         for folder in sorted(p for p in (out / lever).glob("eval_*") if p.is_dir()):
