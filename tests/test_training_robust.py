@@ -10,8 +10,8 @@ import pytest
 import torch
 import yaml
 
+from tests.helpers import generated
 from visynth.base.errors import InputError
-from visynth.sim.generate import GenerateConfig, generate
 from visynth.training.cache import CachedFrames, PrecomputeSpec, precompute
 from visynth.training.data import DataConfig, RobustConfig
 from visynth.training.inputs import SmlPredictor
@@ -22,13 +22,7 @@ SPEC = InputSpec(("ga_depth", "scaffolding"))
 
 @pytest.fixture(scope="module")
 def sequence(tmp_path_factory):
-    out = tmp_path_factory.mktemp("seq") / "seq"
-    generate(
-        GenerateConfig(preset="indoor", frames=4, width=64, height=48, quality="fast", sparse=("uniform:50:gt",)),
-        out,
-        progress=False,
-    )
-    return out
+    return generated(tmp_path_factory.mktemp("seq") / "seq", frames=4, width=64, height=48, sparse=("uniform:50:gt",))
 
 
 def data_mapping(sequence: Path, work: Path, **extra) -> dict:

@@ -14,8 +14,8 @@ import torch
 import yaml
 
 import visynth.cli
+from tests.helpers import generated
 from visynth.base.errors import InputError
-from visynth.sim.generate import GenerateConfig, generate
 from visynth.training.sml import ScaleMapLearner, load_checkpoint, read_checkpoint, save_checkpoint
 from visynth.training.trainer import (
     LossModule,
@@ -41,13 +41,7 @@ def one_thread():
 
 @pytest.fixture(scope="module")
 def sequence(tmp_path_factory):
-    out = tmp_path_factory.mktemp("seq") / "seq"
-    generate(
-        GenerateConfig(preset="indoor", frames=4, width=64, height=48, quality="fast", sparse=("uniform:50:gt",)),
-        out,
-        progress=False,
-    )
-    return out
+    return generated(tmp_path_factory.mktemp("seq") / "seq", frames=4, width=64, height=48, sparse=("uniform:50:gt",))
 
 
 def tiny_config(sequence: Path, work: Path, **sections) -> dict:
