@@ -1,7 +1,15 @@
 """Print the table of scripts/sml_levers.sh: per lever and test set, GA and GA+SML iRMSE, the change, the frames the
-SML improves and the test points' hull coverage and Clark-Evans (medians over frames), from each run's files."""
+SML improves and the test points' hull coverage and Clark-Evans (medians over frames), from each run's files.
+
+    python scripts/sml_levers_table.py DEMO_DIR LEVERS_DIR
+    python scripts/sml_levers_table.py --steps DEMO_DIR STEPS_DIR   # STEPS_DIR/s<steps>_seed<k>/{train,eval_<set>}
+
+``--steps``: the demo's SML trained longer (docs/results/2026-12-24-xivo-cap.md), beside the demo's own seeds at
+300 steps, then each run's training loss per epoch (its CSV log's ``train/loss_epoch``).
+"""
 
 import csv
+import re
 import statistics
 import sys
 from pathlib import Path
@@ -35,5 +43,27 @@ def main(demo: Path, out: Path) -> None:
             print(row(lever, folder.name.removeprefix("eval_"), folder))
 
 
+def steps_table(demo: Path, runs: Path) -> None:
+    found = sorted(
+        (int(m[1]), int(m[2]), p) for p in runs.iterdir() if (m := re.fullmatch(r"s(\d+)_seed(\d+)", p.name))
+    )
+    print("| run | test set | GA iRMSE [1/km] | GA+SML | change | frames better | coverage | Clark-Evans |")
+    print("|---|---|---|---|---|---|---|---|")
+    for test, key in DEMO_TEST_SETS.items():
+        for seed in sorted({s for _, s, _ in found}):
+            for steps, _, folder in sorted((r for r in found if r[1] == seed), reverse=True):
+                print(row(f"{steps} steps, seed {seed}", test, folder / f"eval_{test}"))
+            print(row(f"300 steps, seed {seed} (the demo)", test, demo / "eval" / key / f"seed{seed}"))
+    print("\ntraining loss per epoch (train/loss_epoch):")
+    logs = [(f"{steps} steps, seed {seed}", folder / "train") for steps, seed, folder in found]
+    for label, train in [*logs, *((f"300 steps, seed {s} (the demo)", demo / "train" / f"seed{s}") for s in (0, 1))]:
+        with open(next(train.glob("csv/**/metrics.csv")), newline="") as f:
+            losses = [float(r["train/loss_epoch"]) for r in csv.DictReader(f) if r["train/loss_epoch"]]
+        print(f"{label}: " + ", ".join(f"{v:.3f}" for v in losses))
+
+
 if __name__ == "__main__":
-    main(Path(sys.argv[1]), Path(sys.argv[2]))
+    if sys.argv[1] == "--steps":
+        steps_table(Path(sys.argv[2]), Path(sys.argv[3]))
+    else:
+        main(Path(sys.argv[1]), Path(sys.argv[2]))
