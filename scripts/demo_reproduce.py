@@ -5,8 +5,9 @@
 Per test set, from each run's metrics.json: frames scored, GA's iRMSE (GA has no training, so a machine that
 renders the same frames gives it to the digit), and GA+SML's change against GA as mean ± sd over the training
 seeds. A set is reproduced when the fresh mean lies within the documented sd of the documented mean; a set that
-is degenerate in either run is not judged. Exit status 0 when every judged set is reproduced, 1 when one is not,
-2 on bad input (a missing or unreadable metrics.json, two different profiles or test sets).
+is degenerate in either run is not judged, and a documented run of one seed (``--quick``) has no sd to judge by.
+Exit status 0 when every judged set is reproduced, 1 when one is not or there is no sd, 2 on bad input (a missing
+or unreadable metrics.json, two different profiles or test sets).
 
 That test is strict. With 3 seeds to a run, and the sd itself taken from those 3, two runs drawn from one
 distribution differ by more than the first run's sd about a third of the time (34 % in a normal simulation), and
@@ -53,19 +54,24 @@ def compare(documented: dict, fresh: dict) -> tuple[list[str], bool]:
         if old.get("degenerate") or new.get("degenerate"):
             lines.append(f"| {key} | {frames} | {ga_cell} | degenerate | degenerate | — | not judged | — | — |")
             continue
+        seeds = [[-100 * run["irmse_reduction"] for run in entry["seeds"]] for entry in (old, new)]
         mean = [-100 * entry["irmse_reduction"] for entry in (old, new)]
-        sd = [100 * (entry.get("irmse_reduction_sd") or 0.0) for entry in (old, new)]
-        within = abs(mean[1] - mean[0]) <= sd[0]
+        change = [
+            f"{m:+.1f} ± {statistics.stdev(v):.1f} %" if len(v) >= 2 else f"{m:+.1f} % (1 seed)"
+            for m, v in zip(mean, seeds)
+        ]
+        if len(seeds[0]) >= 2:
+            within = abs(mean[1] - mean[0]) <= statistics.stdev(seeds[0])
+            within_cell = "yes" if within else "no"
+        else:  # one documented seed: no sd to judge against
+            within, within_cell = False, "no sd"
         reproduced &= within
-        seeds = [[run["irmse_reduction"] for run in entry["seeds"]] for entry in (old, new)]
         welch = stats.ttest_ind(*seeds, equal_var=False).pvalue if min(map(len, seeds)) >= 2 else None
-        p_cell = "—" if welch is None else f"{welch:.2f}"
-        pooled = [-100 * value for value in seeds[0] + seeds[1]]
-        pooled_cell = f"{statistics.mean(pooled):+.1f} ± {statistics.stdev(pooled):.1f} % ({len(pooled)} seeds)"
+        pooled = seeds[0] + seeds[1]
         lines.append(
-            f"| {key} | {frames} | {ga_cell} | {mean[0]:+.1f} ± {sd[0]:.1f} % | {mean[1]:+.1f} ± {sd[1]:.1f} % "
-            f"| {mean[1] - mean[0]:+.2f} pt | {'yes' if within else 'no'} | {p_cell} "
-            f"| {pooled_cell} |"
+            f"| {key} | {frames} | {ga_cell} | {change[0]} | {change[1]} | {mean[1] - mean[0]:+.2f} pt "
+            f"| {within_cell} | {'—' if welch is None else f'{welch:.2f}'} "
+            f"| {statistics.mean(pooled):+.1f} ± {statistics.stdev(pooled):.1f} % ({len(pooled)} seeds) |"
         )
     return lines, reproduced
 
@@ -87,7 +93,9 @@ def main(argv: list[str] | None = None) -> int:
     lines, reproduced = compare(documented, fresh)
     print(f"{args.documented} (seeds {documented['seeds']}) against {args.fresh} (seeds {fresh['seeds']}):\n")
     print("\n".join(lines))
-    if reproduced:
+    if len(documented["seeds"]) < 2:
+        print(f"\nnot judged: {args.documented} has one training seed, so no sd to judge by")
+    elif reproduced:
         print("\nreproduced: every judged set's fresh mean change lies within the documented sd")
     else:
         print("\nNOT reproduced: a judged set's fresh mean change lies outside the documented sd")

@@ -309,8 +309,8 @@ def test_quiet_silences_lightnings_leafspec_warning_and_no_other():
 
 def test_demo_reproduce_judges_each_set_against_the_documented_sd(tiny_run, tmp_path, capsys):
     """scripts/demo_reproduce.py: a fresh mean inside the documented sd reproduces, one outside does not (status
-    1), Welch's p is over the two runs' seeds, a degenerate set is not judged, and a missing metrics.json is one
-    message with status 2."""
+    1), Welch's p is over the two runs' seeds, a degenerate set and a one-seed documented run are not judged, and a
+    missing metrics.json is one message with status 2."""
     out, _ = tiny_run
     path = Path(__file__).resolve().parents[1] / "scripts" / "demo_reproduce.py"
     spec = importlib.util.spec_from_file_location("demo_reproduce", path)
@@ -320,26 +320,33 @@ def test_demo_reproduce_judges_each_set_against_the_documented_sd(tiny_run, tmp_
     judged, skipped, *_ = metrics["test_sets"]
     metrics["test_sets"][skipped]["degenerate"] = "GA's iAbsRel 0.61 > 0.5"
 
-    def run_against(shift: float) -> tuple[int, dict[str, str]]:
+    def run_against(shift: float, documented_seeds: int = 3) -> tuple[int, dict[str, str], str]:
         """The documented seeds' changes are 19, 20 and 21 % (sd 1 point); the fresh ones are shifted."""
         for name, offset in (("documented", 0.0), ("fresh", shift)):
-            seeds = [0.19 + offset, 0.20 + offset, 0.21 + offset]
+            seeds = [0.19 + offset, 0.20 + offset, 0.21 + offset][: documented_seeds if name == "documented" else 3]
+            metrics["seeds"] = list(range(len(seeds)))
             entry = metrics["test_sets"][judged]
-            entry.update(degenerate=None, irmse_reduction=sum(seeds) / 3, irmse_reduction_sd=0.01)
+            entry.update(degenerate=None, irmse_reduction=sum(seeds) / len(seeds))
             entry["seeds"] = [{"irmse_reduction": value} for value in seeds]
             (tmp_path / name).mkdir(exist_ok=True)
             (tmp_path / name / "metrics.json").write_text(json.dumps(metrics))
         capsys.readouterr()
         status = run_command(path.name, script.main, [str(tmp_path / "documented"), str(tmp_path / "fresh")])
         lines = capsys.readouterr().out.splitlines()
-        return status, {line.split(" | ")[0][2:]: line for line in lines if line.startswith("| ")}
+        return status, {line.split(" | ")[0][2:]: line for line in lines if line.startswith("| ")}, lines[-1]
 
-    status, rows = run_against(0.004)
-    assert status == 0
+    status, rows, verdict = run_against(0.004)
+    assert (status, verdict.split(":")[0]) == (0, "reproduced")
     assert rows[judged].endswith("| -20.0 ± 1.0 % | -20.4 ± 1.0 % | -0.40 pt | yes | 0.65 | -20.2 ± 0.9 % (6 seeds) |")
     assert rows[skipped].endswith("| degenerate | degenerate | — | not judged | — | — |")
-    status, rows = run_against(-0.012)
-    assert status == 1
+    status, rows, verdict = run_against(-0.012)
+    assert (status, verdict.split(":")[0]) == (1, "NOT reproduced")
     assert rows[judged].endswith("| -20.0 ± 1.0 % | -18.8 ± 1.0 % | +1.20 pt | no | 0.22 | -19.4 ± 1.1 % (6 seeds) |")
+    status, rows, verdict = run_against(0.002, documented_seeds=1)  # --quick: one seed, so no sd to judge by
+    assert status == 1
+    assert rows[judged].endswith(
+        "| -19.0 % (1 seed) | -20.2 ± 1.0 % | -1.20 pt | no sd | — | -19.9 ± 1.0 % (4 seeds) |"
+    )
+    assert verdict == f"not judged: {tmp_path / 'documented'} has one training seed, so no sd to judge by"
     assert run_command(path.name, script.main, [str(tmp_path / "documented"), str(tmp_path / "absent")]) == 2
     assert capsys.readouterr().err.endswith("absent/metrics.json: the demo's metrics.json not found\n")
