@@ -29,6 +29,15 @@ def tiny_run(tmp_path_factory):
     return out, result
 
 
+def _script(name: str):
+    """scripts/<name>.py (not a package) as a module, and its path."""
+    path = Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    return path, script
+
+
 def _sections(text: str) -> dict[str, list[list[str]]]:
     """### heading -> the table rows under it (cells stripped)."""
     sections, current = {}, None
@@ -116,10 +125,7 @@ def test_scaffold_only_scores_the_frames_and_pixels_eval_scored(tiny_run, capsys
     out, _ = tiny_run
     metrics = json.loads((out / "metrics.json").read_text())
     entry = metrics["test_sets"]["training_condition"]
-    path = Path(__file__).resolve().parents[1] / "scripts" / "scaffold_only.py"
-    spec = importlib.util.spec_from_file_location("scaffold_only", path)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    path, script = _script("scaffold_only")
     args = ["--dataset", f"visynth:{out}/data/data", "--split", "test", "--sparse", entry["sparse"]]
     args += ["--mono", metrics["mono"], "--seed", "0"]
     options = ["--reach", "0", "--reach", "0.5", "--neighbours", "1", "--neighbours", "5"]
@@ -312,10 +318,7 @@ def test_demo_reproduce_judges_each_set_against_the_documented_sd(tiny_run, tmp_
     1), Welch's p is over the two runs' seeds, a degenerate set and a one-seed documented run are not judged, and a
     missing metrics.json is one message with status 2."""
     out, _ = tiny_run
-    path = Path(__file__).resolve().parents[1] / "scripts" / "demo_reproduce.py"
-    spec = importlib.util.spec_from_file_location("demo_reproduce", path)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    path, script = _script("demo_reproduce")
     metrics = json.loads((out / "metrics.json").read_text())
     judged, skipped, *_ = metrics["test_sets"]
     metrics["test_sets"][skipped]["degenerate"] = "GA's iAbsRel 0.61 > 0.5"
