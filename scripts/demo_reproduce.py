@@ -56,12 +56,12 @@ def compare(documented: dict, fresh: dict) -> tuple[list[str], bool]:
             continue
         seeds = [[-100 * run["irmse_reduction"] for run in entry["seeds"]] for entry in (old, new)]
         mean = [-100 * entry["irmse_reduction"] for entry in (old, new)]
-        change = [
-            f"{m:+.1f} ± {statistics.stdev(v):.1f} %" if len(v) >= 2 else f"{m:+.1f} % (1 seed)"
-            for m, v in zip(mean, seeds)
-        ]
-        if len(seeds[0]) >= 2:
-            within = abs(mean[1] - mean[0]) <= statistics.stdev(seeds[0])
+        # The demo's own sd over its seeds (metrics.json); none with one seed.
+        stored = [entry.get("irmse_reduction_sd") for entry in (old, new)]
+        sd = [None if value is None else 100 * value for value in stored]
+        change = [f"{m:+.1f} % (1 seed)" if d is None else f"{m:+.1f} ± {d:.1f} %" for m, d in zip(mean, sd)]
+        if sd[0] is not None:
+            within = abs(mean[1] - mean[0]) <= sd[0]
             within_cell = "yes" if within else "no"
         else:  # one documented seed: no sd to judge against
             within, within_cell = False, "no sd"

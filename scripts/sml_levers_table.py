@@ -47,16 +47,18 @@ def steps_table(demo: Path, runs: Path) -> None:
     found = sorted(
         (int(m[1]), int(m[2]), p) for p in runs.iterdir() if (m := re.fullmatch(r"s(\d+)_seed(\d+)", p.name))
     )
+    seeds = sorted({seed for _, seed, _ in found})
     print("| run | test set | GA iRMSE [1/km] | GA+SML | change | frames better | coverage | Clark-Evans |")
     print("|---|---|---|---|---|---|---|---|")
     for test, key in DEMO_TEST_SETS.items():
-        for seed in sorted({s for _, s, _ in found}):
+        for seed in seeds:
             for steps, _, folder in sorted((r for r in found if r[1] == seed), reverse=True):
                 print(row(f"{steps} steps, seed {seed}", test, folder / f"eval_{test}"))
             print(row(f"300 steps, seed {seed} (the demo)", test, demo / "eval" / key / f"seed{seed}"))
     print("\ntraining loss per epoch (train/loss_epoch):")
     logs = [(f"{steps} steps, seed {seed}", folder / "train") for steps, seed, folder in found]
-    for label, train in [*logs, *((f"300 steps, seed {s} (the demo)", demo / "train" / f"seed{s}") for s in (0, 1))]:
+    logs += [(f"300 steps, seed {seed} (the demo)", demo / "train" / f"seed{seed}") for seed in seeds]
+    for label, train in logs:
         with open(next(train.glob("csv/**/metrics.csv")), newline="") as f:
             losses = [float(r["train/loss_epoch"]) for r in csv.DictReader(f) if r["train/loss_epoch"]]
         print(f"{label}: " + ", ".join(f"{v:.3f}" for v in losses))

@@ -329,7 +329,8 @@ def test_demo_reproduce_judges_each_set_against_the_documented_sd(tiny_run, tmp_
             seeds = [0.19 + offset, 0.20 + offset, 0.21 + offset][: documented_seeds if name == "documented" else 3]
             metrics["seeds"] = list(range(len(seeds)))
             entry = metrics["test_sets"][judged]
-            entry.update(degenerate=None, irmse_reduction=sum(seeds) / len(seeds))
+            sd = 0.01 if len(seeds) > 1 else None  # the sd of 19, 20 and 21 %, as the demo writes it
+            entry.update(degenerate=None, irmse_reduction=sum(seeds) / len(seeds), irmse_reduction_sd=sd)
             entry["seeds"] = [{"irmse_reduction": value} for value in seeds]
             (tmp_path / name).mkdir(exist_ok=True)
             (tmp_path / name / "metrics.json").write_text(json.dumps(metrics))
