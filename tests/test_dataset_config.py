@@ -8,7 +8,7 @@ import yaml
 
 from visynth.base.errors import InputError
 from visynth.sim.dataset import cli as dataset_cli
-from visynth.sim.dataset.build import assign_splits, build, plan, scene_seed, split_counts
+from visynth.sim.dataset.build import assign_splits, build, plan, scene_seed, split_sequence
 from visynth.sim.dataset.config import DatasetConfig, load_config, preset_names, preset_path
 from visynth.sim.generate import GenerateConfig
 
@@ -72,12 +72,22 @@ def test_presets_shrink_for_tests():
         (1, (0.1, 0.9), [0, 1]),
     ],
 )
-def test_split_counts(n, fractions, expected):
+def test_split_sequence(n, fractions, expected):
     splits = tuple((f"s{i}", f) for i, f in enumerate(fractions))
-    assert split_counts(n, splits) == expected
+    dealt = split_sequence(n, splits)
+    assert [dealt.count(name) for name, _ in splits] == expected
 
 
-def test_splits_are_by_scene_and_seeded(tmp_path):
+@pytest.mark.parametrize("fractions", [(0.75, 0.25), (0.875, 0.125), (0.8, 0.1, 0.1), (0.5, 0.3, 0.15, 0.05)])
+def test_splits_of_a_grown_family_begin_with_the_smaller_ones(fractions):
+    splits = tuple((f"s{i}", f) for i, f in enumerate(fractions))
+    dealt = split_sequence(200, splits)
+    for n in range(1, 201):
+        assert split_sequence(n, splits) == dealt[:n]  # adding scenes moves none of the earlier ones
+        assert all(abs(dealt[:n].count(name) - n * f) < 1 for name, f in splits)  # every prefix within one
+
+
+def test_splits_are_by_scene_and_kept_when_a_family_grows(tmp_path):
     cfg = load_config(
         write(
             tmp_path,
@@ -111,8 +121,9 @@ def test_splits_are_by_scene_and_seeded(tmp_path):
         ("outdoor", "val"): 1,
         ("outdoor", "test"): 1,
     }
-    other = assign_splits(dataclasses.replace(cfg, seed=2))
-    assert other != m.splits and sorted(sum(other.values(), [])) == sorted(split_of)
+    grown = dataclasses.replace(cfg, families=(dataclasses.replace(cfg.families[0], scenes=40), cfg.families[1]))
+    grown_split_of = {sid: split for split, ids in assign_splits(grown).items() for sid in ids}
+    assert all(grown_split_of[sid] == split for sid, split in split_of.items())  # the smaller study's splits kept
     assert plan(cfg) == m  # a pure function of the config
 
 

@@ -8,19 +8,20 @@ with its error while the others go on.
 
 Seeds: scene k of family entry ``name`` gets ``stream(seed, "dataset", "scene", name, k)``; its sequences
 (one per trajectory type and renderer) are recorded with that seed, since ``GenerateConfig.seed`` also seeds
-the scene. Splits are drawn per family entry by a seeded shuffle of its scene ids, so a scene (with all its
-sequences) is in exactly one split and every family is spread over the splits in the configured fractions.
+the scene. Splits are dealt per family entry in scene order (``split_sequence``), so a scene (with all its
+sequences) is in exactly one split, every family is spread over the splits in the configured fractions, and a family
+grown at the same fractions keeps every earlier scene's split: a larger study holds out what the smaller one did.
 """
 
 from __future__ import annotations
 
 import fcntl
-import math
 import sys
 import time
 from collections import deque
 from contextlib import contextmanager
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 
 from tqdm import tqdm
@@ -48,26 +49,28 @@ def scene_seed(root_seed: int, fam: FamilySpec, k: int) -> int:
     return int(stream(root_seed, "dataset", "scene", fam.name, str(k)).integers(0, 2**31 - 1))
 
 
-def split_counts(n: int, splits: tuple[tuple[str, float], ...]) -> list[int]:
-    """n items in the given fractions, by largest remainder (ties to the earlier split); sums to n."""
-    quotas = [n * frac for _, frac in splits]
-    counts = [math.floor(q) for q in quotas]
-    by_remainder = sorted(range(len(splits)), key=lambda i: (-(quotas[i] - counts[i]), i))
-    for i in by_remainder[: n - sum(counts)]:
-        counts[i] += 1
-    return counts
+def split_sequence(n: int, splits: tuple[tuple[str, float], ...]) -> list[str]:
+    """The split of each of n scenes, in index order. Scene k joins the split furthest behind its share of k + 1
+    scenes (ties to the earlier split), so every prefix's counts are within one of its fractions (exact where they
+    are whole numbers) and a scene's split depends on its index alone: n + m scenes begin with n scenes' splits.
+    Scene contents are independent seeded draws, so which indices are held out carries no bias."""
+    shares = [Fraction(frac).limit_denominator(10**6) for _, frac in splits]  # exact ties: 0.1 * 5 is 1/2
+    counts = [0] * len(splits)
+    out = []
+    for k in range(n):
+        j = max(range(len(splits)), key=lambda i: (shares[i] * (k + 1) - counts[i], -i))
+        counts[j] += 1
+        out.append(splits[j][0])
+    return out
 
 
 def assign_splits(config: DatasetConfig) -> dict[str, list[str]]:
-    """split -> sorted scene ids; each family entry shuffled by its own seeded stream."""
+    """split -> sorted scene ids; each family entry dealt in scene order by ``split_sequence``."""
     out: dict[str, list[str]] = {name: [] for name in config.split_names}
     for fam in config.families:
         ids = scene_ids(fam)
-        order = stream(config.seed, "dataset", "splits", fam.name).permutation(len(ids))
-        start = 0
-        for (split, _), count in zip(config.splits, split_counts(len(ids), config.splits)):
-            out[split] += [ids[i] for i in order[start : start + count]]
-            start += count
+        for sid, split in zip(ids, split_sequence(len(ids), config.splits)):
+            out[split].append(sid)
     return {k: sorted(v) for k, v in out.items()}
 
 
