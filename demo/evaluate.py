@@ -24,15 +24,17 @@ def demo_eval(
     figures: int,
     temporal_ga: TemporalGA = TemporalGA(),
     save_predictions: bool = False,
+    temporal: bool = True,
     progress: bool = True,
     desc: str | None = None,
 ) -> dict:
-    """`visynth eval` of the demo's held-out split into ``folder`` (temporal metrics always on); returns the stage
-    record's entry: the results file and the command."""
+    """`visynth eval` of the demo's held-out split into ``folder`` (with the temporal metrics unless ``temporal`` is
+    off); returns the stage record's entry: the results file and the command."""
     argv = [
         *("--checkpoint", str(checkpoint), "--dataset", f"visynth:{dataset}", "--split", "test"),
         *("--sparse", sparse, "--mono", demo.mono(), "--seed", str(demo.config.seed), "--figures", str(figures)),
-        *("--device", "cpu", "--temporal"),
+        *("--device", "cpu"),
+        *(("--temporal",) if temporal else ()),
         *(("--temporal-ga", temporal_ga.text) if temporal_ga.mode != "none" else ()),
         *(("--save-predictions",) if save_predictions else ()),
         *("--out", str(folder)),

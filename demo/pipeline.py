@@ -41,7 +41,7 @@ from visynth.base.errors import InputError
 from visynth.base.io import atomic_path, atomic_write, claim_output
 from visynth.base.parallel import run_jobs
 from visynth.demo.evaluate import demo_eval
-from visynth.demo.report import imu_check_figure, save_png, write_report
+from visynth.demo.report import change_text, imu_check_figure, save_png, write_report
 from visynth.demo.settings import (
     DEMO_FILE,
     METRICS_FILE,
@@ -341,18 +341,45 @@ STAGE_FUNCTIONS: dict[str, Callable[[Demo, bool], dict]] = {
 # ------------------------------------------------------------------------------------------- metrics
 
 
+def scene_changes(frames_per_seed: list[list[dict]]) -> dict[str, dict]:
+    """Per held-out scene (a frame's name is split/scene/sequence/index): its scored frames, GA's iRMSE over them and
+    GA+SML's iRMSE change against GA, the mean and sd over the training seeds. The headline rests on a few held-out
+    scenes; this says how far they differ from each other."""
+    by_scene: dict[str, dict] = {}
+    for frames in frames_per_seed:
+        scored: dict[str, list[dict]] = {}
+        for f in frames:
+            if f.get("scored") and f.get("ga_irmse") is not None and f.get("sml_irmse") is not None:
+                scored.setdefault(f["name"].split("/")[1], []).append(f)
+        for scene, fs in scored.items():
+            ga = float(np.mean([f["ga_irmse"] for f in fs]))
+            entry = by_scene.setdefault(scene, {"frames": len(fs), "ga_irmse": ga, "reductions": []})
+            entry["reductions"].append(1.0 - float(np.mean([f["sml_irmse"] for f in fs])) / ga)
+    out = {}
+    for scene in sorted(by_scene):
+        e = by_scene[scene]
+        r = e.pop("reductions")
+        out[scene] = {**e, "irmse_reduction": float(np.mean(r)), "irmse_reduction_sd": _sd(r)}
+    return out
+
+
+def _sd(values: list[float]) -> float | None:
+    return float(np.std(values, ddof=1)) if len(values) > 1 else None
+
+
 def collect_metrics(demo: Demo) -> dict:
     """DIR/metrics.json: per test set and training seed, each method's means and image counts, straight from its
     results.json, and the iRMSE change of GA+SML against GA; over the seeds, the change's mean and sd; per set,
-    "N of M frames scored", GA's own iAbsRel, the sparse points per frame, and whether GA itself fails there
-    (eval.transfer's rule: such a set is degenerate, never better or worse)."""
+    "N of M frames scored", GA's own iAbsRel, the sparse points per frame, the change per held-out scene, and
+    whether GA itself fails there (eval.transfer's rule: such a set is degenerate, never better or worse)."""
     seeds = demo.train_seeds()
     sets = {}
     for test in demo.test_sets():
-        per_seed = []
+        per_seed, frames_per_seed = [], []
         for seed in seeds:
             path = demo.eval_dir(test.key, seed) / "results.json"
             results = read_json(path, "evaluation results")
+            frames_per_seed.append(results.get("frames", []))
             summaries = results.get("summaries", {})
             ga, sml = summaries.get("GA only", {}).get("means", {}), summaries.get("GA+SML", {}).get("means", {})
             run = {"seed": seed, "methods": summaries, "results": demo.rel(path)}
@@ -382,10 +409,11 @@ def collect_metrics(demo: Demo) -> dict:
             "ga_iabsrel": iabsrel,
             "points_per_frame": float(np.mean([f["points"] for f in frames])) if frames else None,
             "degenerate": "; ".join(why) or None,
+            "scenes": scene_changes(frames_per_seed),
         }
         if reductions:
             entry["irmse_reduction"] = float(np.mean(reductions))
-            entry["irmse_reduction_sd"] = float(np.std(reductions, ddof=1)) if len(reductions) > 1 else None
+            entry["irmse_reduction_sd"] = _sd(reductions)
         sets[test.key] = entry
     return {"test_sets": sets, "seeds": seeds, "identity": demo.identity(), "mono": demo.mono()}
 
@@ -406,10 +434,7 @@ class DemoResult:
         sets = self.metrics["test_sets"]
 
         def change(s):
-            if s.get("degenerate"):
-                return "degenerate (GA itself fails)"
-            sd = s.get("irmse_reduction_sd")
-            return f"{-100 * s['irmse_reduction']:+.1f}" + (f" ± {100 * sd:.1f}" if sd is not None else "") + " %"
+            return "degenerate (GA itself fails)" if s.get("degenerate") else change_text(s)
 
         changes = ", ".join(f"{key.replace('_', ' ')} {change(s)}" for key, s in sets.items() if "irmse_reduction" in s)
         n = len(self.metrics.get("seeds", []))

@@ -224,6 +224,20 @@ def reduction_text(entry: dict) -> str:
     )
 
 
+def change_text(entry: dict) -> str:
+    """'-12.3 ± 1.1 %': GA+SML's iRMSE change against GA, signed, mean and sd over the training seeds, from an entry
+    with ``irmse_reduction`` (and ``irmse_reduction_sd``): a test set of metrics.json, or one of its scenes."""
+    sd = entry.get("irmse_reduction_sd")
+    return f"{-100 * entry['irmse_reduction']:+.1f}" + (f" ± {100 * sd:.1f}" if sd is not None else "") + " %"
+
+
+def scenes_text(entry: dict) -> str:
+    """'indoor_0004 -12.3 ± 0.4 %, ...': the change per held-out scene (empty for a degenerate set)."""
+    if entry.get("degenerate"):
+        return ""
+    return ", ".join(f"{scene} {change_text(s)}" for scene, s in entry.get("scenes", {}).items())
+
+
 def verdict_text(entry: dict) -> str:
     """What a test set says: degenerate when GA itself fails (never better or worse), else the change."""
     frames = f"{entry['frames_scored']} of {entry['frames_total']} frames scored"
@@ -335,6 +349,16 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
             if "GA+SML" in run["methods"]
         ]
         lines += _table(header, rows + paper_rows(key)) + [""]
+        if scenes_text(entry):
+            lines += [
+                "Per held-out scene (frames scored, GA's iRMSE, the change): "
+                + "; ".join(
+                    f"{scene} ({s['frames']} frames, {number(s['ga_irmse'])}) {change_text(s)}"
+                    for scene, s in entry["scenes"].items()
+                )
+                + ".",
+                "",
+            ]
         results = demo.path(entry["results"])
         lines.append(
             f"Numbers from `{demo.rel(results.parent.parent)}/seed*/results.json`; per-frame values in "

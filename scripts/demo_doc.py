@@ -21,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 
+from visynth.demo.report import change_text, scenes_text
+
 REPO = Path(__file__).resolve().parents[1]
 DOC = REPO / "docs" / "demo.md"
 
@@ -44,8 +46,9 @@ def figures_block(out: Path, command: str, load: tuple[str, str] | None) -> tupl
         + ". GA+SML against GA on held-out scenes, "
         + (f"{len(seeds)} training seeds {seeds} (mean ± sd):" if len(seeds) != 1 else f"one training seed {seeds}:"),
         "",
-        "| test set | sparse set | frames scored | GA iRMSE [1/km] | GA+SML iRMSE (mean) | change | GA iAbsRel |",
-        "|---|---|---|---|---|---|---|",
+        "| test set | sparse set | frames scored | GA iRMSE [1/km] | GA+SML iRMSE (mean) | change | GA iAbsRel "
+        "| change per held-out scene |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for key, entry in metrics["test_sets"].items():
         ga = entry["methods"].get("GA only", {}).get("means", {}).get("irmse")
@@ -56,16 +59,13 @@ def figures_block(out: Path, command: str, load: tuple[str, str] | None) -> tupl
         ]
         if entry.get("degenerate"):
             change = f"degenerate: {entry['degenerate']}"
-        elif "irmse_reduction" in entry:
-            sd = entry.get("irmse_reduction_sd")
-            change = f"{-100 * entry['irmse_reduction']:+.1f}" + (f" ± {100 * sd:.1f}" if sd is not None else "") + " %"
         else:
-            change = "—"
+            change = change_text(entry) if "irmse_reduction" in entry else "—"
         iabsrel = entry.get("ga_iabsrel")
         lines.append(
             f"| {key.replace('_', ' ')} | `{entry['sparse']}` | {entry['frames_scored']} of {entry['frames_total']} "
             f"| {'—' if ga is None else f'{ga:.2f}'} | {f'{sum(smls) / len(smls):.2f}' if smls else '—'} "
-            f"| {change} | {'—' if iabsrel is None else f'{iabsrel:.3f}'} |"
+            f"| {change} | {'—' if iabsrel is None else f'{iabsrel:.3f}'} | {scenes_text(entry) or '—'} |"
         )
     lines += ["", f"Written by `python scripts/demo_doc.py --read {out}` from `{out}/metrics.json`."]
     return profile, "\n".join(lines)

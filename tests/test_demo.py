@@ -17,9 +17,10 @@ import pytest
 from visynth.base.cli import run_command
 from visynth.base.errors import InputError
 from visynth.demo.pipeline import run_demo
-from visynth.demo.report import DECIMALS, number
+from visynth.demo.report import DECIMALS, change_text, number, scenes_text
 from visynth.demo.settings import DemoConfig, load_profile
 from visynth.eval.metrics import METRIC_KEYS
+from visynth.sim.dataset.manifest import load_manifest
 
 
 @pytest.fixture(scope="module")
@@ -89,6 +90,18 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
         else:
             assert entry["irmse_reduction"] == pytest.approx(np.mean(reductions))
             assert entry["irmse_reduction_sd"] == pytest.approx(np.std(reductions, ddof=1))
+            held_out = {f["name"].split("/")[1] for f in per_seed[0]["frames"] if f["scored"]}
+            assert set(entry["scenes"]) == held_out
+            if len(held_out) == 1:  # the tiny profile holds out one scene: its change is the set's
+                (scene,) = entry["scenes"].values()
+                assert scene["frames"] == entry["frames_scored"]
+                assert scene["irmse_reduction"] == pytest.approx(entry["irmse_reduction"])
+                assert scene["irmse_reduction_sd"] == pytest.approx(entry["irmse_reduction_sd"])
+            for name, scene in entry["scenes"].items():
+                if not entry["degenerate"]:
+                    assert (
+                        f"{name} ({scene['frames']} frames, {number(scene['ga_irmse'])}) {change_text(scene)}" in text
+                    )
         if entry["degenerate"]:
             assert "better" not in _paragraph(text, entry["title"]) and "worse" not in _paragraph(text, entry["title"])
     head = metrics["test_sets"]["training_condition"]
@@ -354,3 +367,64 @@ def test_demo_reproduce_judges_each_set_against_the_documented_sd(tiny_run, tmp_
     assert verdict == f"not judged: {tmp_path / 'documented'} has one training seed, so no sd to judge by"
     assert run_command(path.name, script.main, [str(tmp_path / "documented"), str(tmp_path / "absent")]) == 2
     assert capsys.readouterr().err.endswith("absent/metrics.json: the demo's metrics.json not found\n")
+
+
+def test_demo_doc_writes_the_run_s_figures_into_its_block_only(tiny_run, tmp_path):
+    """scripts/demo_doc.py: one row per test set with metrics.json's frames, change and change per held-out scene,
+    written between its profile's markers; the text around the block and another profile's block stay."""
+    out, _ = tiny_run
+    _, script = _script("demo_doc")
+    metrics = json.loads((out / "metrics.json").read_text())
+    profile, body = script.figures_block(out, "visynth demo --out X", None)
+    assert profile == metrics["identity"]["profile"]
+    rows = {line.split(" | ")[0][2:]: line for line in body.splitlines() if line.startswith("| ") and "`" in line}
+    assert set(rows) == {key.replace("_", " ") for key in metrics["test_sets"]}
+    for key, entry in metrics["test_sets"].items():
+        row = rows[key.replace("_", " ")]
+        assert f"| {entry['frames_scored']} of {entry['frames_total']} |" in row
+        if not entry["degenerate"] and "irmse_reduction" in entry:
+            assert f"| {change_text(entry)} |" in row and row.endswith(f"| {scenes_text(entry)} |")
+    doc = tmp_path / "demo.md"
+    doc.write_text(
+        f"before\n<!-- demo-figures:{profile} -->\nold\n<!-- /demo-figures:{profile} -->\nafter\n"
+        "<!-- demo-figures:other -->\nkept\n<!-- /demo-figures:other -->\n"
+    )
+    script.write_block(profile, body, doc)
+    text = doc.read_text()
+    assert text.startswith(
+        f"before\n<!-- demo-figures:{profile} -->\n{body}\n<!-- /demo-figures:{profile} -->\nafter\n"
+    )
+    assert "old" not in text and "kept" in text
+
+
+def test_demo_held_out_scores_every_seed_on_new_scenes(tiny_run, tmp_path, capsys):
+    """scripts/demo_held_out.py: new scenes of a family entry of their own (so no demo trained on them), all held
+    out, scored with every seed's checkpoint; its own-scenes cell is the demo's headline for the set, and a demo of
+    another data config is one message with status 2."""
+    out, _ = tiny_run
+    path, script = _script("demo_held_out")
+    metrics = json.loads((out / "metrics.json").read_text())
+    held = tmp_path / "held"
+    capsys.readouterr()
+    assert run_command(path.name, script.main, [str(held), str(out), "--scenes", "1", "--workers", "1"]) == 0
+    rows = [
+        line.strip("| ").split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith(f"| {out}")
+    ]
+    assert load_manifest(held / "data").splits == {"test": ["indoor_held_out_0000"]}
+    assert {row[2] for row in rows} == {"training_condition", "sparsity_shift", "vio_shift"}  # the MuJoCo sets
+    for row in rows:
+        entry = metrics["test_sets"][row[2]]
+        assert row[1] == "1"  # the tiny profile's train scenes
+        if "irmse_reduction" in entry:
+            assert row[3] == f"{change_text(entry)} ({len(entry['scenes'])})"
+        for seed in metrics["seeds"]:
+            frames = json.loads((held / "eval" / "demo0" / row[2] / f"seed{seed}" / "results.json").read_text())
+            assert {f["name"].split("/")[1] for f in frames["frames"]} == {"indoor_held_out_0000"}
+    other = tmp_path / "other"
+    other.mkdir()
+    stored = json.loads((out / "demo.json").read_text())
+    stored["settings"]["data"]["fps"] = 15.0
+    (other / "demo.json").write_text(json.dumps(stored))
+    assert run_command(path.name, script.main, [str(tmp_path / "h2"), str(out), str(other)]) == 2
+    message = capsys.readouterr().err.strip()
+    assert len(message.splitlines()) == 1 and str(other) in message and not (tmp_path / "h2").exists()
