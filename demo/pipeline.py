@@ -281,8 +281,8 @@ def stage_train(demo: Demo, progress: bool) -> dict:
 
 def stage_eval(demo: Demo, progress: bool) -> dict:
     """`visynth eval` on every test set and training seed, side by side; results land in DIR/eval/<set>/seed<k>/.
-    The first seed's run of the training condition keeps its predictions and is run again with temporal GA
-    (demo.temporal)."""
+    The first seed's runs draw the error maps; the first seed's run of the VIO shift (TEMPORAL_TEST_SET) adds the
+    temporal metrics, keeps its predictions and is run again with temporal GA (demo.temporal)."""
     runs = read_json(_stage_file(demo, "train"), "train stage record")["runs"]
     recipes = demo.recipes()
     jobs, keys = [], []
@@ -297,8 +297,11 @@ def stage_eval(demo: Demo, progress: bool) -> dict:
                 "sparse": sparse,
                 "checkpoint": checkpoint,
                 "folder": demo.eval_dir(test.key, run["seed"]),
-                "figures": int(demo.settings["figures"]),
+                # The report reads only the first seed's error maps and the VIO shift's first seed's temporal
+                # metrics; the other runs only score.
+                "figures": int(demo.settings["figures"]) if k == 0 else 0,
                 "save_predictions": temporal_first,
+                "temporal": temporal_first,
                 "progress": False,
             }
             jobs.append((demo, options))

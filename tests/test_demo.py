@@ -122,6 +122,11 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
     # the temporal table: per-frame and temporal GA, each figure from its own results.json
     assert "## Temporal consistency" in text
     first_seed = metrics["seeds"][0]  # temporal GA runs with the first seed's checkpoint
+    for key in metrics["test_sets"]:  # the report reads the first seed's error maps and one temporal run only
+        for seed in metrics["seeds"]:
+            run = json.loads((out / "eval" / key / f"seed{seed}" / "results.json").read_text())
+            assert ("temporal" in run) == (key == "vio_shift" and seed == first_seed)
+            assert (out / "eval" / key / f"seed{seed}" / "figures" / "frames.png").is_file() == (seed == first_seed)
     for folder in (f"vio_shift/seed{first_seed}", "vio_shift_temporal_ga"):
         run = json.loads((out / "eval" / folder / "results.json").read_text())
         overall = run["temporal"]["overall"]
