@@ -9,7 +9,8 @@ demo's sparse sets on them and scores every demo's checkpoints there, as the dem
 (`visynth eval` through demo.evaluate, without the temporal metrics). Per demo and MuJoCo test set it prints the change
 of GA+SML against GA on the demo's own held-out scenes, on the new ones and on all of them: each seed's change over
 the frames, then the mean ± sd over the seeds, as the demo's headline. Beside them: the sd of the per-scene changes
-over all the scenes, and its standard error (sd / sqrt(scenes)). Demos given together must share the data config
+over all the scenes, and its standard error (sd / sqrt(scenes)); with several demos, each one's change minus the
+first's on the new scenes, paired by scene (mean ± standard error). Demos given together must share the data config
 apart from the scene count and the splits, and the sparse recipes and the monocular input, so that one new set
 scores them all. OUT resumes: a finished build, sparse set or evaluation is kept.
 """
@@ -150,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
                         read_json(demo.eval_dir(test.key, seed) / "results.json", "evaluation results")["frames"]
                     )
                     new.append(read_json(folder / "results.json", "evaluation results")["frames"])
-            scenes = {**scene_changes(own), **scene_changes(new)}
+            new_scenes = scene_changes(new)
+            scenes = {**scene_changes(own), **new_scenes}
             per_scene = [s["irmse_reduction"] for s in scenes.values()]
             cells = []
             for frames in (own, new, [a + b for a, b in zip(own, new)]):
@@ -158,12 +160,26 @@ def main(argv: list[str] | None = None) -> int:
                 count = len({f["name"].split("/")[1] for f in frames[0] if f.get("scored")})
                 cells.append(f"{change_text(_mean_sd(changes))} ({count})" if changes else "—")
             sd = float(np.std(per_scene, ddof=1)) if len(per_scene) > 1 else float("nan")
-            table[(k, test.key)] = {"scenes": scenes}
+            table[(k, test.key)] = {"scenes": scenes, "new": new_scenes}
             print(
                 f"| {demo.out} | {train} | {test.key} | "
                 + " | ".join(cells)
                 + f" | {100 * sd:.1f} pt | {100 * sd / np.sqrt(len(per_scene)):.1f} pt |"
             )
+    if len(demos) > 1:  # the same new scenes under every run: a paired comparison, far tighter than the columns
+        print(f"\nOn the {args.scenes} new scenes, paired by scene: each run's change minus {demos[0].out}'s")
+        print("\n| demo | test set | difference (mean ± s.e. over scenes) | scenes where it gains more |")
+        print("|---|---|---|---|")
+        for k, demo in enumerate(demos[1:], start=1):
+            for test in tests:
+                first, this = table[(0, test.key)]["new"], table[(k, test.key)]["new"]
+                common = sorted(set(first) & set(this))
+                d = [-100 * (this[s]["irmse_reduction"] - first[s]["irmse_reduction"]) for s in common]
+                se = float(np.std(d, ddof=1)) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
+                gains_more = sum(x < 0 for x in d)
+                print(f"| {demo.out} | {test.key} | {np.mean(d):+.1f} ± {se:.1f} pt | {gains_more} of {len(d)} |")
+    for entry in table.values():
+        entry.pop("new")
     atomic_write(out / "scenes.json", json.dumps({f"demo{k} {key}": v for (k, key), v in table.items()}, indent=1))
     print(f"\nPer-scene changes (mean over seeds) in {out / 'scenes.json'}; the new scenes' config: {config_path}")
     return 0
