@@ -14,13 +14,13 @@ data:
   attempts: 2
   keep_every: 4
   skip_frames: 15                     # the VIO's first 0.5 s (xivo reports a track at 5 frames) is tracked, not scored
-  splits: {train: 0.875, test: 0.125} # by scene: test scenes are never seen in training (21 train, 3 test)
+  splits: {train: 0.6, test: 0.4}     # by scene: test scenes are never seen in training (9 train, 6 test)
   generate: {}
   camera: {hfov_deg: [63.8, 63.8]}
   families:
-    # 24 scenes: under XIVO-like points the SML's gain grows with the training scenes, not the steps
-    # (docs/results/2026-12-24-xivo-cap.md: 9 -> 21 train scenes, same test scenes: -9.0 -> -10.8 %)
-    - {family: indoor, scenes: 24, trajectories: [handheld], renderers: [mujoco], imu: [d435i]}
+    # 6 held-out scenes, not 3: held-out scenes differ by 6-10 points (sd of their changes), seeds by under 1, and
+    # on 9 new scenes 21 training scenes gained no more than 9 (docs/demo.md, "On more held-out scenes")
+    - {family: indoor, scenes: 15, trajectories: [handheld], renderers: [mujoco], imu: [d435i]}
 blender:                              # renderer shift: new scenes (another root seed), Cycles at low samples
   seed_offset: 1000
   frames: 4
