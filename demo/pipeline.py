@@ -373,8 +373,9 @@ def _sd(values: list[float]) -> float | None:
 def collect_metrics(demo: Demo) -> dict:
     """DIR/metrics.json: per test set and training seed, each method's means and image counts, straight from its
     results.json, and the iRMSE change of GA+SML against GA; over the seeds, the change's mean and sd; per set,
-    "N of M frames scored", GA's own iAbsRel, the sparse points per frame, the change per held-out scene, and
-    whether GA itself fails there (eval.transfer's rule: such a set is degenerate, never better or worse)."""
+    "N of M frames scored", GA's own iAbsRel, the sparse points per frame, the change per held-out scene and the
+    standard error of their mean (sd over the scenes / sqrt(scenes)), and whether GA itself fails there
+    (eval.transfer's rule: such a set is degenerate, never better or worse)."""
     seeds = demo.train_seeds()
     sets = {}
     for test in demo.test_sets():
@@ -417,6 +418,10 @@ def collect_metrics(demo: Demo) -> dict:
         if reductions:
             entry["irmse_reduction"] = float(np.mean(reductions))
             entry["irmse_reduction_sd"] = _sd(reductions)
+            # The seeds' sd leaves out which scenes happen to be held out, which moves the figure more.
+            per_scene = [s["irmse_reduction"] for s in entry["scenes"].values()]
+            sd = _sd(per_scene)
+            entry["irmse_reduction_scene_se"] = None if sd is None else sd / float(np.sqrt(len(per_scene)))
         sets[test.key] = entry
     return {"test_sets": sets, "seeds": seeds, "identity": demo.identity(), "mono": demo.mono()}
 

@@ -231,6 +231,12 @@ def change_text(entry: dict) -> str:
     return f"{-100 * entry['irmse_reduction']:+.1f}" + (f" ± {100 * sd:.1f}" if sd is not None else "") + " %"
 
 
+def scene_se_text(entry: dict) -> str:
+    """'± 2.3 pt over 6 held-out scenes': the standard error that which scenes are held out puts on the change."""
+    se, n = entry.get("irmse_reduction_scene_se"), len(entry.get("scenes", {}))
+    return "" if se is None else f"± {100 * se:.1f} pt over {n} held-out scenes"
+
+
 def scenes_text(entry: dict) -> str:
     """'indoor_0004 -12.3 ± 0.4 %, ...': the change per held-out scene (empty for a degenerate set)."""
     if entry.get("degenerate"):
@@ -246,9 +252,11 @@ def verdict_text(entry: dict) -> str:
     if "irmse_reduction" not in entry:
         return f"not measured ({frames})"
     r = entry["irmse_reduction"]
+    scenes = f"; standard error {scene_se_text(entry)}" if scene_se_text(entry) else ""
     return (
         f"GA+SML {'lowers' if r > 0 else 'raises'} iRMSE against GA by {reduction_text(entry)} "
-        f"({'better' if r > 0 else 'worse'} than GA alone; {frames}, GA iAbsRel {number(entry['ga_iabsrel'], 3)})"
+        f"({'better' if r > 0 else 'worse'} than GA alone; {frames}, GA iAbsRel {number(entry['ga_iabsrel'], 3)}"
+        f"{scenes})"
     )
 
 

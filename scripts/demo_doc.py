@@ -46,9 +46,9 @@ def figures_block(out: Path, command: str, load: tuple[str, str] | None) -> tupl
         + ". GA+SML against GA on held-out scenes, "
         + (f"{len(seeds)} training seeds {seeds} (mean ± sd):" if len(seeds) != 1 else f"one training seed {seeds}:"),
         "",
-        "| test set | sparse set | frames scored | GA iRMSE [1/km] | GA+SML iRMSE (mean) | change | GA iAbsRel "
-        "| change per held-out scene |",
-        "|---|---|---|---|---|---|---|---|",
+        "| test set | sparse set | frames scored | GA iRMSE [1/km] | GA+SML iRMSE (mean) | change | s.e. over scenes "
+        "| GA iAbsRel | change per held-out scene |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for key, entry in metrics["test_sets"].items():
         ga = entry["methods"].get("GA only", {}).get("means", {}).get("irmse")
@@ -61,11 +61,12 @@ def figures_block(out: Path, command: str, load: tuple[str, str] | None) -> tupl
             change = f"degenerate: {entry['degenerate']}"
         else:
             change = change_text(entry) if "irmse_reduction" in entry else "—"
-        iabsrel = entry.get("ga_iabsrel")
+        iabsrel, scene_se = entry.get("ga_iabsrel"), entry.get("irmse_reduction_scene_se")
         lines.append(
             f"| {key.replace('_', ' ')} | `{entry['sparse']}` | {entry['frames_scored']} of {entry['frames_total']} "
             f"| {'—' if ga is None else f'{ga:.2f}'} | {f'{sum(smls) / len(smls):.2f}' if smls else '—'} "
-            f"| {change} | {'—' if iabsrel is None else f'{iabsrel:.3f}'} | {scenes_text(entry) or '—'} |"
+            f"| {change} | {'—' if scene_se is None or entry.get('degenerate') else f'± {100 * scene_se:.1f} pt'} "
+            f"| {'—' if iabsrel is None else f'{iabsrel:.3f}'} | {scenes_text(entry) or '—'} |"
         )
     lines += ["", f"Written by `python scripts/demo_doc.py --read {out}` from `{out}/metrics.json`."]
     return profile, "\n".join(lines)

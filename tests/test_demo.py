@@ -97,6 +97,11 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
                 assert scene["frames"] == entry["frames_scored"]
                 assert scene["irmse_reduction"] == pytest.approx(entry["irmse_reduction"])
                 assert scene["irmse_reduction_sd"] == pytest.approx(entry["irmse_reduction_sd"])
+                assert entry["irmse_reduction_scene_se"] is None  # no spread over one scene
+            else:
+                changes = [s["irmse_reduction"] for s in entry["scenes"].values()]
+                se = np.std(changes, ddof=1) / np.sqrt(len(changes))
+                assert entry["irmse_reduction_scene_se"] == pytest.approx(se)
             for name, scene in entry["scenes"].items():
                 if not entry["degenerate"]:
                     assert (
