@@ -346,8 +346,9 @@ STAGE_FUNCTIONS: dict[str, Callable[[Demo, bool], dict]] = {
 
 def scene_changes(frames_per_seed: list[list[dict]]) -> dict[str, dict]:
     """Per held-out scene (a frame's name is split/scene/sequence/index): its scored frames, GA's iRMSE over them and
-    GA+SML's iRMSE change against GA, the mean and sd over the training seeds. The headline rests on a few held-out
-    scenes; this says how far they differ from each other."""
+    GA+SML's iRMSE change against GA, the mean and sd over the training seeds, and the medians of its frames' hull
+    coverage and Clark-Evans index (the same points for every seed). The headline rests on a few held-out scenes;
+    this says how far they differ from each other, and beside what spread of points."""
     by_scene: dict[str, dict] = {}
     for frames in frames_per_seed:
         scored: dict[str, list[dict]] = {}
@@ -356,7 +357,8 @@ def scene_changes(frames_per_seed: list[list[dict]]) -> dict[str, dict]:
                 scored.setdefault(f["name"].split("/")[1], []).append(f)
         for scene, fs in scored.items():
             ga = float(np.mean([f["ga_irmse"] for f in fs]))
-            entry = by_scene.setdefault(scene, {"frames": len(fs), "ga_irmse": ga, "reductions": []})
+            spread = {key: _median([f.get(key) for f in fs]) for key in ("coverage", "clark_evans")}
+            entry = by_scene.setdefault(scene, {"frames": len(fs), "ga_irmse": ga, **spread, "reductions": []})
             entry["reductions"].append(1.0 - float(np.mean([f["sml_irmse"] for f in fs])) / ga)
     out = {}
     for scene in sorted(by_scene):
@@ -364,6 +366,11 @@ def scene_changes(frames_per_seed: list[list[dict]]) -> dict[str, dict]:
         r = e.pop("reductions")
         out[scene] = {**e, "irmse_reduction": float(np.mean(r)), "irmse_reduction_sd": _sd(r)}
     return out
+
+
+def _median(values: list) -> float | None:
+    finite = [float(v) for v in values if v is not None and np.isfinite(v)]
+    return float(np.median(finite)) if finite else None
 
 
 def _sd(values: list[float]) -> float | None:

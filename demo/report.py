@@ -359,9 +359,10 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
         lines += _table(header, rows + paper_rows(key)) + [""]
         if scenes_text(entry):
             lines += [
-                "Per held-out scene (frames scored, GA's iRMSE, the change): "
+                "Per held-out scene (frames scored, GA's iRMSE, the points' hull coverage, the change): "
                 + "; ".join(
-                    f"{scene} ({s['frames']} frames, {number(s['ga_irmse'])}) {change_text(s)}"
+                    f"{scene} ({s['frames']} frames, {number(s['ga_irmse'])}, {number(s.get('coverage'))}) "
+                    f"{change_text(s)}"
                     for scene, s in entry["scenes"].items()
                 )
                 + ".",

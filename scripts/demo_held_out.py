@@ -10,9 +10,10 @@ demo's sparse sets on them and scores every demo's checkpoints there, as the dem
 of GA+SML against GA on the demo's own held-out scenes, on the new ones and on all of them: each seed's change over
 the frames, then the mean ± sd over the seeds, as the demo's headline. Beside them: the sd of the per-scene changes
 over all the scenes, and its standard error (sd / sqrt(scenes)); with several demos, each one's change minus the
-first's on the new scenes, paired by scene (mean ± standard error). Demos given together must share the data config
-apart from the scene count and the splits, and the sparse recipes and the monocular input, so that one new set
-scores them all. OUT resumes: a finished build, sparse set or evaluation is kept.
+first's on the new scenes, paired by scene (mean ± standard error); and per run and set, Spearman's correlation of
+the per-scene change with the points' hull coverage, plotted in OUT/scenes.png. Demos given together must share
+the data config apart from the scene count and the splits, and the sparse recipes and the monocular input, so that
+one new set scores them all. OUT resumes: a finished build, sparse set or evaluation is kept.
 """
 
 from __future__ import annotations
@@ -23,8 +24,11 @@ import json
 import sys
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 import yaml
+from scipy.stats import spearmanr
 
 from visynth.base.cli import run_command
 from visynth.base.errors import InputError
@@ -32,7 +36,7 @@ from visynth.base.io import atomic_write, claim_output
 from visynth.base.parallel import run_jobs
 from visynth.base.threads import available_cpus
 from visynth.demo.pipeline import _eval_job, _sparsify_job, scene_changes
-from visynth.demo.report import change_text
+from visynth.demo.report import change_text, save_png
 from visynth.demo.settings import Demo, DemoConfig, read_json
 from visynth.sim.dataset.build import build
 from visynth.sim.dataset.config import load_config
@@ -61,6 +65,23 @@ def held_out_config(demo: Demo, scenes: int) -> dict:
     family["scenes"] = scenes
     config["families"], config["splits"] = [family], {"test": 1.0}
     return config
+
+
+def coverage_figure(demos, tests, table):
+    """One panel per test set: each held-out scene's change against its points' hull coverage, a colour per run."""
+    matplotlib.use("Agg")
+    fig, axes = plt.subplots(1, len(tests), figsize=(4.2 * len(tests), 3.4), squeeze=False)
+    for ax, test in zip(axes[0], tests):
+        for k, demo in enumerate(demos):
+            scenes = [s for s in table[(k, test.key)]["scenes"].values() if s.get("coverage") is not None]
+            changes = [-100 * s["irmse_reduction"] for s in scenes]
+            ax.scatter([s["coverage"] for s in scenes], changes, s=18, label=demo.out.name)
+        ax.axhline(0.0, color="grey", lw=0.5)
+        ax.set(title=test.key.replace("_", " "), xlabel="hull coverage (median over frames)", xlim=(0, 1))
+    axes[0][0].set_ylabel("GA+SML against GA, iRMSE change [%]")
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
 
 
 def _change(frames: list[dict]) -> float | None:
@@ -178,10 +199,25 @@ def main(argv: list[str] | None = None) -> int:
                 se = float(np.std(d, ddof=1)) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
                 gains_more = sum(x < 0 for x in d)
                 print(f"| {demo.out} | {test.key} | {np.mean(d):+.1f} ± {se:.1f} pt | {gains_more} of {len(d)} |")
+    print("\nPer-scene change against the points' hull coverage (Spearman's rank correlation over each run's scenes;")
+    print("negative: the wider the points spread over the image, the more the SML gains)\n")
+    print("| demo | test set | scenes | coverage (median over scenes) | Spearman rho | p |")
+    print("|---|---|---|---|---|---|")
+    for k, demo in enumerate(demos):
+        for test in tests:
+            scenes = [s for s in table[(k, test.key)]["scenes"].values() if s.get("coverage") is not None]
+            if len(scenes) < 3:  # no rank correlation to speak of
+                print(f"| {demo.out} | {test.key} | {len(scenes)} | — | — | — |")
+                continue
+            rho, p = spearmanr([s["coverage"] for s in scenes], [-s["irmse_reduction"] for s in scenes])
+            coverage = np.median([s["coverage"] for s in scenes])
+            print(f"| {demo.out} | {test.key} | {len(scenes)} | {coverage:.2f} | {rho:+.2f} | {p:.3f} |")
+    figure = save_png(coverage_figure(demos, tests, table), out / "scenes.png")
     for entry in table.values():
         entry.pop("new")
     atomic_write(out / "scenes.json", json.dumps({f"demo{k} {key}": v for (k, key), v in table.items()}, indent=1))
-    print(f"\nPer-scene changes (mean over seeds) in {out / 'scenes.json'}; the new scenes' config: {config_path}")
+    print(f"\nPer-scene changes (mean over seeds) in {out / 'scenes.json'}, plotted in {figure};")
+    print(f"the new scenes' config: {config_path}")
     return 0
 
 

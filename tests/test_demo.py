@@ -92,6 +92,9 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
             assert entry["irmse_reduction_sd"] == pytest.approx(np.std(reductions, ddof=1))
             held_out = {f["name"].split("/")[1] for f in per_seed[0]["frames"] if f["scored"]}
             assert set(entry["scenes"]) == held_out
+            for name, scene in entry["scenes"].items():  # the median over the scene's scored frames
+                coverage = [f["coverage"] for f in per_seed[0]["frames"] if f["scored"] and f"/{name}/" in f["name"]]
+                assert scene["coverage"] == pytest.approx(np.median(coverage))
             if len(held_out) == 1:  # the tiny profile holds out one scene: its change is the set's
                 (scene,) = entry["scenes"].values()
                 assert scene["frames"] == entry["frames_scored"]
@@ -104,9 +107,8 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
                 assert entry["irmse_reduction_scene_se"] == pytest.approx(se)
             for name, scene in entry["scenes"].items():
                 if not entry["degenerate"]:
-                    assert (
-                        f"{name} ({scene['frames']} frames, {number(scene['ga_irmse'])}) {change_text(scene)}" in text
-                    )
+                    cells = f"{scene['frames']} frames, {number(scene['ga_irmse'])}, {number(scene['coverage'])}"
+                    assert f"{name} ({cells}) {change_text(scene)}" in text
         if entry["degenerate"]:
             assert "better" not in _paragraph(text, entry["title"]) and "worse" not in _paragraph(text, entry["title"])
     head = metrics["test_sets"]["training_condition"]
@@ -420,6 +422,9 @@ def test_demo_held_out_scores_every_seed_on_new_scenes(tiny_run, tmp_path, capsy
     rows = [
         line.strip("| ").split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith(f"| {out}")
     ]
+    rows, coverage_rows = [r for r in rows if len(r) == 8], [r for r in rows if len(r) == 6]
+    assert [r[2] for r in coverage_rows] == ["2", "2", "2"]  # its one held-out scene and the new one, per set
+    assert (held / "scenes.png").is_file()
     assert load_manifest(held / "data").splits == {"test": ["indoor_held_out_0000"]}
     assert {row[2] for row in rows} == {"training_condition", "sparsity_shift", "vio_shift"}  # the MuJoCo sets
     for row in rows:
