@@ -7,7 +7,8 @@ It rewrites the block between ``<!-- demo-figures:PROFILE -->`` and ``<!-- /demo
 docs/demo.md (added at the end of the file the first time): the command, the machine's load average before and
 after (when it ran the demo), the stages' wall and CPU seconds from DIR/stages/times.json, and per test set the
 frames scored, GA's iRMSE and own iAbsRel, GA+SML's iRMSE (mean over the training seeds) and the change's mean and
-sd, all from DIR/metrics.json.
+sd, all from DIR/metrics.json. ``read_block`` reads a block back (scripts/demo_reproduce.py judges a fresh run against
+the documented figures with it).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import sys
 import time
 from pathlib import Path
 
+from visynth.base.errors import InputError
 from visynth.demo.report import change_text, scenes_text
 
 REPO = Path(__file__).resolve().parents[1]
@@ -83,6 +85,47 @@ def write_block(profile: str, body: str, doc: Path = DOC) -> None:
     tmp = doc.with_name(f".{doc.name}.tmp")
     tmp.write_text(text)
     os.replace(tmp, doc)
+
+
+# A table row as figures_block writes it: test set, sparse set, frames, GA iRMSE, GA+SML iRMSE, change, and the rest.
+_ROW = re.compile(
+    r"^\| (?P<title>[a-z ]+) \| `[^`]+` \| (?P<scored>\d+) of (?P<total>\d+) \| (?P<ga>[-\d.]+|—) \| [^|]+ "
+    r"\| (?P<change>[^|]+) \|"
+)
+_CHANGE = re.compile(r"^(?P<mean>[-+]\d+\.\d) (± (?P<sd>\d+\.\d) )?%$")
+
+
+def read_block(profile: str, doc: Path = DOC) -> dict:
+    """The documented headline from a profile's block, in metrics.json's shape (``profile``, ``seeds``, and per test
+    set the frames, GA's iRMSE and the change's mean and sd, to the digits the block gives; no per-seed changes)."""
+    start, end = f"<!-- demo-figures:{profile} -->", f"<!-- /demo-figures:{profile} -->"
+    text = doc.read_text()
+    if start not in text or end not in text:
+        raise InputError(f"{doc}: no {start} block (write one with scripts/demo_doc.py)")
+    block = text.split(start, 1)[1].split(end, 1)[0]
+    seeds = re.search(r"(\d+ training seeds|one training seed) (?P<seeds>\[[\d, ]*\])", block)
+    sets = {}
+    for line in block.splitlines():
+        row = _ROW.match(line)
+        if not row:
+            continue
+        entry = {
+            "frames_scored": int(row["scored"]),
+            "frames_total": int(row["total"]),
+            "methods": {"GA only": {"means": {"irmse": None if row["ga"] == "—" else float(row["ga"])}}},
+            "degenerate": None,
+            "seeds": [],
+        }
+        change = row["change"].strip()
+        if change.startswith("degenerate: "):
+            entry["degenerate"] = change.removeprefix("degenerate: ")
+        elif (figures := _CHANGE.match(change)) is not None:
+            entry["irmse_reduction"] = -float(figures["mean"]) / 100
+            entry["irmse_reduction_sd"] = None if figures["sd"] is None else float(figures["sd"]) / 100
+        sets[row["title"].replace(" ", "_")] = entry
+    if seeds is None or not sets:
+        raise InputError(f"{doc}: the {profile} block has no seed list or no test set rows")
+    return {"profile": profile, "seeds": json.loads(seeds["seeds"]), "sets": sets}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,11 +1,14 @@
 """Does a fresh demo run reproduce a documented one? Issue 28's check: the headline within the reported sd.
 
     python scripts/demo_reproduce.py /tmp/df8 /tmp/fresh      # DOCUMENTED FRESH: two finished `visynth demo` runs
+    python scripts/demo_reproduce.py docs/demo.md /tmp/fresh  # or the figures docs/demo.md documents for its profile
 
 Per test set, from each run's metrics.json: frames scored, GA's iRMSE (GA has no training, so a machine that
 renders the same frames gives it to the digit), and GA+SML's change against GA as mean ± sd over the training
 seeds. A set is reproduced when the fresh mean lies within the documented sd of the documented mean; a set that
 is degenerate in either run is not judged, and a documented run of one seed (``--quick``) has no sd to judge by.
+Documented figures read from docs/demo.md (the block scripts/demo_doc.py wrote for the fresh run's profile) carry
+its digits (GA's iRMSE to 0.01, the change and its sd to 0.1 point) and no per-seed changes, so no Welch test.
 Exit status 0 when every judged set is reproduced, 1 when one is not or there is no sd, 2 on bad input (a missing
 or unreadable metrics.json, two different profiles or test sets).
 
@@ -19,6 +22,7 @@ over both runs' seeds pooled (mean ± sd).
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import statistics
 import sys
 from pathlib import Path
@@ -38,6 +42,15 @@ def headline(run: Path) -> dict:
         raise InputError(f"{run / 'metrics.json'}: not a finished demo's metrics.json (no {error})") from None
 
 
+def documented_block(doc: Path, profile: str) -> dict:
+    """The headline docs/demo.md documents for the profile, read by scripts/demo_doc.py (which writes the block;
+    scripts/ is not a package)."""
+    spec = importlib.util.spec_from_file_location("demo_doc", Path(__file__).with_name("demo_doc.py"))
+    demo_doc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(demo_doc)
+    return demo_doc.read_block(profile, doc)
+
+
 def compare(documented: dict, fresh: dict) -> tuple[list[str], bool]:
     """The table's lines and whether every judged set is reproduced."""
     lines = [
@@ -50,7 +63,7 @@ def compare(documented: dict, fresh: dict) -> tuple[list[str], bool]:
         new = fresh["sets"][key]
         ga = [entry["methods"]["GA only"]["means"]["irmse"] for entry in (old, new)]
         frames = f"{old['frames_scored']} / {new['frames_scored']} of {old['frames_total']}"
-        ga_cell = f"{ga[0]:.2f} / {ga[1]:.2f}" + (" (same)" if ga[0] == ga[1] else "")
+        ga_cell = f"{ga[0]:.2f} / {ga[1]:.2f}" + (" (same)" if f"{ga[0]:.2f}" == f"{ga[1]:.2f}" else "")
         if old.get("degenerate") or new.get("degenerate"):
             lines.append(f"| {key} | {frames} | {ga_cell} | degenerate | degenerate | — | not judged | — | — |")
             continue
@@ -67,21 +80,31 @@ def compare(documented: dict, fresh: dict) -> tuple[list[str], bool]:
             within, within_cell = False, "no sd"
         reproduced &= within
         welch = stats.ttest_ind(*seeds, equal_var=False).pvalue if min(map(len, seeds)) >= 2 else None
-        pooled = seeds[0] + seeds[1]
+        pooled = seeds[0] + seeds[1] if seeds[0] else []  # docs/demo.md gives no per-seed changes
         lines.append(
             f"| {key} | {frames} | {ga_cell} | {change[0]} | {change[1]} | {mean[1] - mean[0]:+.2f} pt "
             f"| {within_cell} | {'—' if welch is None else f'{welch:.2f}'} "
-            f"| {statistics.mean(pooled):+.1f} ± {statistics.stdev(pooled):.1f} % ({len(pooled)} seeds) |"
+            + (
+                f"| {statistics.mean(pooled):+.1f} ± {statistics.stdev(pooled):.1f} % ({len(pooled)} seeds) |"
+                if pooled
+                else "| — |"
+            )
         )
     return lines, reproduced
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("documented", type=Path, help="the documented run's folder (its metrics.json)")
+    parser.add_argument(
+        "documented", type=Path, help="the documented run's folder (its metrics.json), or docs/demo.md (its figures)"
+    )
     parser.add_argument("fresh", type=Path, help="the fresh run's folder")
     args = parser.parse_args(argv)
-    documented, fresh = headline(args.documented), headline(args.fresh)
+    fresh = headline(args.fresh)
+    if args.documented.suffix == ".md":
+        documented = documented_block(args.documented, fresh["profile"])
+    else:
+        documented = headline(args.documented)
     if documented["profile"] != fresh["profile"]:
         raise InputError(
             f"{args.fresh}: the {fresh['profile']!r} profile; the documented run is {documented['profile']!r}"

@@ -381,6 +381,51 @@ def test_demo_reproduce_judges_each_set_against_the_documented_sd(tiny_run, tmp_
     assert capsys.readouterr().err.endswith("absent/metrics.json: the demo's metrics.json not found\n")
 
 
+def test_demo_reproduce_reads_the_documented_figures_from_the_doc(tiny_run, tmp_path, capsys):
+    """A documented block (scripts/demo_doc.py's) reads back as the figures it shows, and a fresh run is judged against
+    them as against the documented run's folder, to the block's digits; no per-seed changes, so no Welch test."""
+    out, _ = tiny_run
+    path, reproduce = _script("demo_reproduce")
+    _, doc_script = _script("demo_doc")
+    metrics = json.loads((out / "metrics.json").read_text())
+    judged, *skipped = metrics["test_sets"]
+    for key in skipped:
+        metrics["test_sets"][key]["degenerate"] = "GA's iAbsRel 0.61 > 0.5"
+    metrics["seeds"] = [0, 1, 2]
+    entry = metrics["test_sets"][judged]
+    run = entry["seeds"][0]
+    for name, seeds in (("documented", [0.19, 0.20, 0.21]), ("fresh", [0.184, 0.194, 0.204])):
+        entry.update(degenerate=None, irmse_reduction=sum(seeds) / 3, irmse_reduction_sd=0.01)
+        entry["seeds"] = [{**run, "irmse_reduction": value} for value in seeds]
+        (tmp_path / name / "stages").mkdir(parents=True)
+        (tmp_path / name / "metrics.json").write_text(json.dumps(metrics))
+        shutil.copy(out / "stages" / "times.json", tmp_path / name / "stages")
+    profile, body = doc_script.figures_block(tmp_path / "documented", "visynth demo --out X", None)
+    doc = tmp_path / "demo.md"
+    doc.write_text("intro\n")
+    doc_script.write_block(profile, body, doc)
+    read = doc_script.read_block(profile, doc)
+    assert (read["profile"], read["seeds"], set(read["sets"])) == (profile, [0, 1, 2], set(metrics["test_sets"]))
+    documented = json.loads((tmp_path / "documented" / "metrics.json").read_text())
+    for key, entry in documented["test_sets"].items():
+        back = read["sets"][key]
+        assert (back["frames_scored"], back["frames_total"]) == (entry["frames_scored"], entry["frames_total"])
+        ga = entry["methods"]["GA only"]["means"]["irmse"]
+        assert back["methods"]["GA only"]["means"]["irmse"] == pytest.approx(ga, abs=0.005)
+        assert back["degenerate"] == entry["degenerate"]
+        if not entry["degenerate"]:
+            assert back["irmse_reduction"] == pytest.approx(entry["irmse_reduction"], abs=0.0005)
+            assert back["irmse_reduction_sd"] == pytest.approx(entry["irmse_reduction_sd"], abs=0.0005)
+    capsys.readouterr()
+    assert run_command(path.name, reproduce.main, [str(doc), str(tmp_path / "fresh")]) == 0
+    rows = {line.split(" | ")[0][2:]: line for line in capsys.readouterr().out.splitlines() if line.startswith("| ")}
+    assert rows[judged].endswith("| -20.0 ± 1.0 % | -19.4 ± 1.0 % | +0.60 pt | yes | — | — |")
+    assert all(rows[key].endswith("| degenerate | degenerate | — | not judged | — | — |") for key in skipped)
+    doc.write_text("no block here\n")
+    assert run_command(path.name, reproduce.main, [str(doc), str(tmp_path / "fresh")]) == 2
+    assert f"{doc}: no <!-- demo-figures:{profile} --> block" in capsys.readouterr().err
+
+
 def test_demo_doc_writes_the_run_s_figures_into_its_block_only(tiny_run, tmp_path):
     """scripts/demo_doc.py: one row per test set with metrics.json's frames, change and change per held-out scene,
     written between its profile's markers; the text around the block and another profile's block stay."""
