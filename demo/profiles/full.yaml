@@ -33,7 +33,9 @@ blender:                              # renderer shift: new scenes (another root
   generate: {samples: 8}
   camera: {hfov_deg: [63.8, 63.8]}
   families:
-    - {family: indoor, scenes: 1, trajectories: [handheld], renderers: [blender], imu: [d435i]}
+    # 3 scenes, not 1: on another CPU one scene's 4 frames rendered otherwise and moved the change by 11 points
+    # (docs/demo.md, "On another machine")
+    - {family: indoor, scenes: 3, trajectories: [handheld], renderers: [blender], imu: [d435i]}
 sparse:                               # the trackers' own settings at 640 x 480
   vins: {pattern: vins, points: 150, source: gt}
   xivo: {pattern: xivo, points: 150, source: vio}    # XIVO-style corners, depth from the VIO (VOID's recipe)
