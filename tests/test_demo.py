@@ -488,3 +488,33 @@ def test_demo_held_out_scores_every_seed_on_new_scenes(tiny_run, tmp_path, capsy
     assert run_command(path.name, script.main, [str(tmp_path / "h2"), str(out), str(other)]) == 2
     message = capsys.readouterr().err.strip()
     assert len(message.splitlines()) == 1 and str(other) in message and not (tmp_path / "h2").exists()
+
+
+def test_stand_in_draws_scores_the_same_frames_under_another_draw(tiny_run, tmp_path, capsys):
+    """scripts/stand_in_draws.py: the demo's draw column is the demo's own per-scene change, another draw runs eval
+    with only the stand-in's seed changed, on the same frames, and gives other GA depth; the demo's own draw as a
+    --draws value is one message with status 2 and writes nothing."""
+    out, _ = tiny_run
+    path, script = _script("stand_in_draws")
+    metrics = json.loads((out / "metrics.json").read_text())
+    draws = tmp_path / "draws"
+    capsys.readouterr()
+    assert run_command(path.name, script.main, [str(draws), str(out), "--draws", "3", "--workers", "1"]) == 0
+    text = capsys.readouterr().out
+    for key in ("training_condition", "sparsity_shift", "vio_shift"):
+        entry = metrics["test_sets"][key]
+        table = text.split(f"\n{key} (")[1].split("\n\n")[1]
+        for name, scene in entry["scenes"].items():
+            assert f"| {name} | {change_text(scene)} | " in table  # the demo's own draw, read from its eval
+        for seed in metrics["seeds"]:
+            folder = draws / "eval" / "draw3" / key / f"seed{seed}"
+            command = json.loads((folder / "done.json").read_text())["command"]
+            assert "--mono simulated:3:" in command
+            mine = json.loads((folder / "results.json").read_text())["frames"]
+            theirs = json.loads((out / "eval" / key / f"seed{seed}" / "results.json").read_text())["frames"]
+            assert [f["name"] for f in mine] == [f["name"] for f in theirs]
+            scored = [(a, b) for a, b in zip(mine, theirs) if a["scored"] and b["scored"]]
+            assert scored and any(a["ga_irmse"] != pytest.approx(b["ga_irmse"]) for a, b in scored)
+    assert run_command(path.name, script.main, [str(tmp_path / "d2"), str(out), "--draws", "0"]) == 2
+    message = capsys.readouterr().err.strip()
+    assert len(message.splitlines()) == 1 and "--draws" in message and not (tmp_path / "d2").exists()
