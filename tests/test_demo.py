@@ -39,6 +39,14 @@ def _script(name: str):
     return path, script
 
 
+def _script_on(tiny_run, name: str, capsys):
+    """The tiny run's folder, scripts/<name>.py's path and module, and the run's metrics.json (output cleared)."""
+    out, _ = tiny_run
+    path, script = _script(name)
+    capsys.readouterr()
+    return out, path, script, json.loads((out / "metrics.json").read_text())
+
+
 def _sections(text: str) -> dict[str, list[list[str]]]:
     """### heading -> the table rows under it (cells stripped)."""
     sections, current = {}, None
@@ -458,11 +466,8 @@ def test_demo_held_out_scores_every_seed_on_new_scenes(tiny_run, tmp_path, capsy
     """scripts/demo_held_out.py: new scenes of a family entry of their own (so no demo trained on them), all held
     out, scored with every seed's checkpoint; its own-scenes cell is the demo's headline for the set, and a demo of
     another data config is one message with status 2."""
-    out, _ = tiny_run
-    path, script = _script("demo_held_out")
-    metrics = json.loads((out / "metrics.json").read_text())
+    out, path, script, metrics = _script_on(tiny_run, "demo_held_out", capsys)
     held = tmp_path / "held"
-    capsys.readouterr()
     assert run_command(path.name, script.main, [str(held), str(out), "--scenes", "1", "--workers", "1"]) == 0
     rows = [
         line.strip("| ").split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith(f"| {out}")
@@ -494,11 +499,8 @@ def test_stand_in_draws_scores_the_same_frames_under_another_draw(tiny_run, tmp_
     """scripts/stand_in_draws.py: the demo's draw column is the demo's own per-scene change, another draw runs eval
     with only the stand-in's seed changed, on the same frames, and gives other GA depth; the demo's own draw as a
     --draws value is one message with status 2 and writes nothing."""
-    out, _ = tiny_run
-    path, script = _script("stand_in_draws")
-    metrics = json.loads((out / "metrics.json").read_text())
+    out, path, script, metrics = _script_on(tiny_run, "stand_in_draws", capsys)
     draws = tmp_path / "draws"
-    capsys.readouterr()
     assert run_command(path.name, script.main, [str(draws), str(out), "--draws", "3", "--workers", "1"]) == 0
     text = capsys.readouterr().out
     for key in ("training_condition", "sparsity_shift", "vio_shift"):
