@@ -67,13 +67,18 @@ def held_out_config(demo: Demo, scenes: int) -> dict:
     return config
 
 
+def _covered(entry: dict) -> list[dict]:
+    """A run's held-out scenes (for one test set) whose points' hull coverage is known."""
+    return [s for s in entry["scenes"].values() if s.get("coverage") is not None]
+
+
 def coverage_figure(demos, tests, table):
     """One panel per test set: each held-out scene's change against its points' hull coverage, a colour per run."""
     matplotlib.use("Agg")
     fig, axes = plt.subplots(1, len(tests), figsize=(4.2 * len(tests), 3.4), squeeze=False)
     for ax, test in zip(axes[0], tests):
         for k, demo in enumerate(demos):
-            scenes = [s for s in table[(k, test.key)]["scenes"].values() if s.get("coverage") is not None]
+            scenes = _covered(table[(k, test.key)])
             changes = [-100 * s["irmse_reduction"] for s in scenes]
             ax.scatter([s["coverage"] for s in scenes], changes, s=18, label=demo.out.name)
         ax.axhline(0.0, color="grey", lw=0.5)
@@ -205,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|---|---|")
     for k, demo in enumerate(demos):
         for test in tests:
-            scenes = [s for s in table[(k, test.key)]["scenes"].values() if s.get("coverage") is not None]
+            scenes = _covered(table[(k, test.key)])
             if len(scenes) < 3:  # no rank correlation to speak of
                 print(f"| {demo.out} | {test.key} | {len(scenes)} | — | — | — |")
                 continue

@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = read_json(demo.path("stages", "train.json"), "train stage record")["runs"]
     tests = [t for t in demo.test_sets() if t.dataset == "data"]  # the MuJoCo sets: one stand-in per frame
     recipes = demo.recipes()
-    jobs, frames = [], {}  # (test, draw) -> each seed's frames
+    jobs, results = [], {}  # (test, draw) -> each seed's results.json
     for draw in args.draws:
         here = drawn(demo, draw, out)
         for test in tests:
@@ -81,14 +81,14 @@ def main(argv: list[str] | None = None) -> int:
                 options = {"dataset": demo.dataset_dir("data"), "sparse": recipes[test.sparse].name}
                 options |= {"checkpoint": demo.path(run["checkpoint"]), "folder": folder, "figures": 0}
                 jobs.append((here, options | {"temporal": False, "progress": False}))
-                frames.setdefault((test.key, draw), []).append(folder / "results.json")
+                results.setdefault((test.key, draw), []).append(folder / "results.json")
     run_jobs(_eval_job, jobs, args.workers or available_cpus(), desc="eval")
     draws = [demo.config.seed, *args.draws]
     for test in tests:
-        frames[(test.key, demo.config.seed)] = [demo.eval_dir(test.key, run["seed"]) / "results.json" for run in runs]
+        results[(test.key, demo.config.seed)] = [demo.eval_dir(test.key, run["seed"]) / "results.json" for run in runs]
     summary = []
     for test in tests:
-        per_seed = {d: [read_json(p, "evaluation results")["frames"] for p in frames[(test.key, d)]] for d in draws}
+        per_seed = {d: [read_json(p, "evaluation results")["frames"] for p in results[(test.key, d)]] for d in draws}
         scenes = {d: scene_changes(per_seed[d]) for d in draws}
         names = sorted(scenes[draws[0]])
         print(f"\n{test.key} ({recipes[test.sparse].name}): change per held-out scene, mean ± sd over training seeds\n")
