@@ -22,6 +22,7 @@ def demo_eval(
     checkpoint: Path,
     folder: Path,
     figures: int,
+    draw: int,
     temporal_ga: TemporalGA = TemporalGA(),
     save_predictions: bool = False,
     temporal: bool = True,
@@ -29,10 +30,11 @@ def demo_eval(
     desc: str | None = None,
 ) -> dict:
     """`visynth eval` of the demo's held-out split into ``folder`` (with the temporal metrics unless ``temporal`` is
-    off); returns the stage record's entry: the results file and the command."""
+    off), the stand-in drawn from ``draw`` (Demo.mono); returns the stage record's entry: the results file and the
+    command."""
     argv = [
         *("--checkpoint", str(checkpoint), "--dataset", f"visynth:{dataset}", "--split", "test"),
-        *("--sparse", sparse, "--mono", demo.mono(), "--seed", str(demo.config.seed), "--figures", str(figures)),
+        *("--sparse", sparse, "--mono", demo.mono(draw), "--seed", str(demo.config.seed), "--figures", str(figures)),
         *("--device", "cpu"),
         *(("--temporal",) if temporal else ()),
         *(("--temporal-ga", temporal_ga.text) if temporal_ga.mode != "none" else ()),

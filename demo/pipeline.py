@@ -281,7 +281,8 @@ def stage_train(demo: Demo, progress: bool) -> dict:
 
 def stage_eval(demo: Demo, progress: bool) -> dict:
     """`visynth eval` on every test set and training seed, side by side; results land in DIR/eval/<set>/seed<k>/.
-    The first seed's runs draw the error maps; the first seed's run of the VIO shift (TEMPORAL_TEST_SET) adds the
+    Seed k's checkpoint is scored under the stand-in drawn from k (Demo.mono). The first seed's runs draw the error
+    maps; the first seed's run of the VIO shift (TEMPORAL_TEST_SET) adds the
     temporal metrics, keeps its predictions and is run again with temporal GA (demo.temporal)."""
     runs = read_json(_stage_file(demo, "train"), "train stage record")["runs"]
     recipes = demo.recipes()
@@ -297,6 +298,7 @@ def stage_eval(demo: Demo, progress: bool) -> dict:
                 "sparse": sparse,
                 "checkpoint": checkpoint,
                 "folder": demo.eval_dir(test.key, run["seed"]),
+                "draw": run["seed"],
                 # The report reads only the first seed's error maps and the VIO shift's first seed's temporal
                 # metrics; the other runs only score.
                 "figures": int(demo.settings["figures"]) if k == 0 else 0,
@@ -345,10 +347,11 @@ STAGE_FUNCTIONS: dict[str, Callable[[Demo, bool], dict]] = {
 
 
 def scene_changes(frames_per_seed: list[list[dict]]) -> dict[str, dict]:
-    """Per held-out scene (a frame's name is split/scene/sequence/index): its scored frames, GA's iRMSE over them and
-    GA+SML's iRMSE change against GA, the mean and sd over the training seeds, and the medians of its frames' hull
-    coverage and Clark-Evans index (the same points for every seed). The headline rests on a few held-out scenes;
-    this says how far they differ from each other, and beside what spread of points."""
+    """Per held-out scene (a frame's name is split/scene/sequence/index): its scored frames, GA's iRMSE over them
+    (the mean over the seeds, each under its own stand-in draw) and GA+SML's iRMSE change against that seed's GA,
+    the mean and sd over the training seeds, and the medians of its frames' hull coverage and Clark-Evans index (the
+    same points for every seed). The headline rests on a few held-out scenes; this says how far they differ from
+    each other, and beside what spread of points."""
     by_scene: dict[str, dict] = {}
     for frames in frames_per_seed:
         scored: dict[str, list[dict]] = {}
@@ -358,13 +361,34 @@ def scene_changes(frames_per_seed: list[list[dict]]) -> dict[str, dict]:
         for scene, fs in scored.items():
             ga = float(np.mean([f["ga_irmse"] for f in fs]))
             spread = {key: _median([f.get(key) for f in fs]) for key in ("coverage", "clark_evans")}
-            entry = by_scene.setdefault(scene, {"frames": len(fs), "ga_irmse": ga, **spread, "reductions": []})
+            entry = by_scene.setdefault(scene, {"frames": len(fs), **spread, "ga": [], "reductions": []})
+            entry["ga"].append(ga)
             entry["reductions"].append(1.0 - float(np.mean([f["sml_irmse"] for f in fs])) / ga)
     out = {}
     for scene in sorted(by_scene):
         e = by_scene[scene]
-        r = e.pop("reductions")
-        out[scene] = {**e, "irmse_reduction": float(np.mean(r)), "irmse_reduction_sd": _sd(r)}
+        ga, r = e.pop("ga"), e.pop("reductions")
+        out[scene] = {
+            **e,
+            "ga_irmse": float(np.mean(ga)),
+            "irmse_reduction": float(np.mean(r)),
+            "irmse_reduction_sd": _sd(r),
+        }
+    return out
+
+
+def mean_summaries(per_seed: list[dict]) -> dict:
+    """Each method's summary (results.json's ``summaries``) over the training seeds: every mean averaged over the
+    seeds (None where a seed has none), the fewest frames scored, and the image counts (the same frames for every
+    seed). GA differs between seeds only by their stand-in draws."""
+    out = {}
+    for method, first in per_seed[0].items():
+        summaries = [seed[method] for seed in per_seed if method in seed]
+        means = {}
+        for key in first.get("means", {}):
+            values = [s.get("means", {}).get(key) for s in summaries]
+            means[key] = None if None in values else float(np.mean(values))
+        out[method] = {**first, "means": means, "n_scored": min(s.get("n_scored", 0) for s in summaries)}
     return out
 
 
@@ -379,10 +403,11 @@ def _sd(values: list[float]) -> float | None:
 
 def collect_metrics(demo: Demo) -> dict:
     """DIR/metrics.json: per test set and training seed, each method's means and image counts, straight from its
-    results.json, and the iRMSE change of GA+SML against GA; over the seeds, the change's mean and sd; per set,
-    "N of M frames scored", GA's own iAbsRel, the sparse points per frame, the change per held-out scene and the
-    standard error of their mean (sd over the scenes / sqrt(scenes)), and whether GA itself fails there
-    (eval.transfer's rule: such a set is degenerate, never better or worse)."""
+    results.json, and the iRMSE change of GA+SML against GA; over the seeds, each method's means (mean_summaries)
+    and the change's mean and sd; per set, "N of M frames scored" and GA's own iAbsRel (both over the seeds'
+    draws), the sparse points per frame, the change per held-out scene and the standard error of their mean (sd
+    over the scenes / sqrt(scenes)), and whether GA itself fails there (eval.transfer's rule: such a set is
+    degenerate, never better or worse)."""
     seeds = demo.train_seeds()
     sets = {}
     for test in demo.test_sets():
@@ -397,9 +422,9 @@ def collect_metrics(demo: Demo) -> dict:
             if ga.get("irmse") and sml.get("irmse") is not None:
                 run["irmse_reduction"] = 1.0 - sml["irmse"] / ga["irmse"]
             per_seed.append(run)
-        first = read_json(demo.path(per_seed[0]["results"]), "evaluation results")
-        frames = first.get("frames", [])
-        ga = per_seed[0]["methods"].get("GA only", {})
+        frames = frames_per_seed[0]  # the same frames and points for every seed
+        methods = mean_summaries([run["methods"] for run in per_seed])
+        ga = methods.get("GA only", {})
         scored, total = int(ga.get("n_scored", 0)), len(frames)
         iabsrel = ga.get("means", {}).get("iabsrel")
         why = []
@@ -412,7 +437,7 @@ def collect_metrics(demo: Demo) -> dict:
             "title": test.title,
             "condition": test.condition,
             "sparse": demo.recipes()[test.sparse].name,
-            "methods": per_seed[0]["methods"],  # the first seed's (GA is the same for every seed)
+            "methods": methods,  # over the seeds: GA under each seed's own stand-in draw
             "results": per_seed[0]["results"],
             "seeds": per_seed,
             "frames_scored": scored,
@@ -430,7 +455,14 @@ def collect_metrics(demo: Demo) -> dict:
             sd = _sd(per_scene)
             entry["irmse_reduction_scene_se"] = None if sd is None else sd / float(np.sqrt(len(per_scene)))
         sets[test.key] = entry
-    return {"test_sets": sets, "seeds": seeds, "identity": demo.identity(), "mono": demo.mono()}
+    # Training's monocular spec, and each seed's in eval (its own stand-in draw).
+    return {
+        "test_sets": sets,
+        "seeds": seeds,
+        "identity": demo.identity(),
+        "mono": demo.mono(),
+        "eval_mono": {str(seed): demo.mono(seed) for seed in seeds},
+    }
 
 
 # ------------------------------------------------------------------------------------------- the run

@@ -300,7 +300,13 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
             "## Result",
             "",
             f"The SML is trained on the mix of {trained_on} (one source drawn per sample) with {len(seeds)} "
-            f"training seed(s) {seeds}; each change below is the mean ± sd over the seeds.",
+            f"training seed(s) {seeds}; each change below is the mean ± sd over the seeds"
+            + (
+                ", each seed scored under its own draw of the stand-in's errors (seed k under draw k), so the sd "
+                "holds the draw's spread too; GA's figures are the mean over those draws."
+                if mono.get("stand_in") and len(set(metrics.get("eval_mono", {}).values())) > 1
+                else "."
+            ),
             "",
             f"On held-out scenes under the training condition, GA+SML **{verb} iRMSE against GA by "
             f"{reduction_text(head)}** (GA {number(ga['means']['irmse'])} 1/km) over "
@@ -350,12 +356,9 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
             + ".",
             "",
         ]
-        rows = [ours_row("GA only", entry["methods"]["GA only"])]
-        rows += [
-            ours_row(f"GA+SML seed {run['seed']}", run["methods"]["GA+SML"])
-            for run in entry["seeds"]
-            if "GA+SML" in run["methods"]
-        ]
+        rows = []
+        for run in entry["seeds"]:  # seed k's GA and GA+SML, under its own stand-in draw
+            rows += [ours_row(f"{method} seed {run['seed']}", summary) for method, summary in run["methods"].items()]
         lines += _table(header, rows + paper_rows(key)) + [""]
         if scenes_text(entry):
             lines += [

@@ -200,12 +200,16 @@ class Demo:
             return self.config.workers
         return max(self.processes(), len(self.train_seeds()))
 
-    def mono(self) -> str:
-        """The `--mono` spec every stage uses: a bare ``simulated`` gets the profile's stand-in error model."""
+    def mono(self, draw: int | None = None) -> str:
+        """The `--mono` spec of a stage: a bare ``simulated`` gets the profile's stand-in error model, drawn from
+        ``draw`` (default: the demo's seed). Training draws it from the demo's seed; eval scores training seed k's
+        checkpoint under draw k, so the seeds' spread holds the draw's, which moves a held-out scene's gain as much
+        as the scene does (docs/demo.md, *The stand-in's draw*). An explicit spec is used as given."""
         errors = self.settings.get("stand_in_errors") or {}
         if self.config.mono != "simulated" or not errors:
             return self.config.mono
-        return f"simulated:{self.config.seed}:" + ",".join(f"{k}={v}" for k, v in errors.items())
+        seed = self.config.seed if draw is None else draw
+        return f"simulated:{seed}:" + ",".join(f"{k}={v}" for k, v in errors.items())
 
     def identity(self) -> dict:
         return self.config.identity(self.settings)

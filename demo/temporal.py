@@ -54,6 +54,7 @@ def temporal_eval(demo, test, checkpoint: Path, sparse: str, dataset: Path, prog
         checkpoint=checkpoint,
         folder=temporal_folder(demo, test.key),
         figures=0,
+        draw=demo.train_seeds()[0],  # the per-frame run's (per_frame_folder)
         temporal_ga=TemporalGA.parse(temporal_ga_text(demo)),
         progress=progress,
         desc=f"eval {test.key} (temporal GA)",

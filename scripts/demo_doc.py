@@ -4,11 +4,11 @@
     python scripts/demo_doc.py --read /tmp/demo_quick           # write them from a finished run
 
 It rewrites the block between ``<!-- demo-figures:PROFILE -->`` and ``<!-- /demo-figures:PROFILE -->`` in
-docs/demo.md (added at the end of the file the first time): the command, the machine's load average before and
-after (when it ran the demo), the stages' wall and CPU seconds from DIR/stages/times.json, and per test set the
-frames scored, GA's iRMSE and own iAbsRel, GA+SML's iRMSE (mean over the training seeds) and the change's mean and
-sd, all from DIR/metrics.json. ``read_block`` reads a block back (scripts/demo_reproduce.py judges a fresh run against
-the documented figures with it).
+docs/demo.md (added at the end of the file the first time): the command, the machine's load average before and after
+(when it ran the demo), the stages' wall and CPU seconds from DIR/stages/times.json, and per test set the frames
+scored, GA's iRMSE and own iAbsRel, GA+SML's iRMSE (each the mean over the training seeds, each seed under its own
+stand-in draw) and the change's mean and sd, all from DIR/metrics.json. ``read_block`` reads a block back
+(scripts/demo_reproduce.py judges a fresh run against the documented figures with it).
 """
 
 from __future__ import annotations

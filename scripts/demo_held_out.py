@@ -2,18 +2,18 @@
 
     python scripts/demo_held_out.py OUT DEMO_DIR [DEMO_DIR ...] [--scenes 9]
 
-The full demo holds out 3 scenes, and they differ from each other by more than the training seeds do
-(metrics.json's ``scenes``). This builds ``--scenes`` new scenes with the first demo's data config, as a family entry
-of their own (``<name>_held_out``: other scene seeds, so no demo trained on them; every one is held out), stores the
-demo's sparse sets on them and scores every demo's checkpoints there, as the demo scores its own test split
-(`visynth eval` through demo.evaluate, without the temporal metrics). Per demo and MuJoCo test set it prints the change
-of GA+SML against GA on the demo's own held-out scenes, on the new ones and on all of them: each seed's change over
-the frames, then the mean ± sd over the seeds, as the demo's headline. Beside them: the sd of the per-scene changes
-over all the scenes, and its standard error (sd / sqrt(scenes)); with several demos, each one's change minus the
-first's on the new scenes, paired by scene (mean ± standard error); and per run and set, Spearman's correlation of
-the per-scene change with the points' hull coverage, plotted in OUT/scenes.png. Demos given together must share
-the data config apart from the scene count and the splits, and the sparse recipes and the monocular input, so that
-one new set scores them all. OUT resumes: a finished build, sparse set or evaluation is kept.
+The full demo holds out 3 scenes, and they differ from each other by more than the training seeds do (metrics.json's
+``scenes``). This builds ``--scenes`` new scenes with the first demo's data config, as a family entry of their own
+(``<name>_held_out``: other scene seeds, so no demo trained on them; every one is held out), stores the demo's
+sparse sets on them and scores every demo's checkpoints there, as the demo scores its own test split (`visynth eval`
+through demo.evaluate, seed k under stand-in draw k, without the temporal metrics). Per demo and MuJoCo test set it
+prints the change of GA+SML against GA on the demo's own held-out scenes, on the new ones and on all of them: each
+seed's change over the frames, then the mean ± sd over the seeds, as the demo's headline. Beside them: the sd of the
+per-scene changes over all the scenes, and its standard error (sd / sqrt(scenes)); with several demos, each one's
+change minus the first's on the new scenes, paired by scene (mean ± standard error); and per run and set, Spearman's
+correlation of the per-scene change with the points' hull coverage, plotted in OUT/scenes.png. Demos given together
+must share the data config apart from the scene count and the splits, and the sparse recipes and the monocular
+input, so that one new set scores them all. OUT resumes: a finished build, sparse set or evaluation is kept.
 """
 
 from __future__ import annotations
@@ -155,6 +155,7 @@ def main(argv: list[str] | None = None) -> int:
                     "checkpoint": demo.path(run["checkpoint"]),
                     "folder": folder,
                     "figures": 0,
+                    "draw": run["seed"],  # as the demo scores it (Demo.mono)
                     "temporal": False,
                     "progress": False,
                 }

@@ -3,14 +3,14 @@
     python scripts/demo_reproduce.py /tmp/df8 /tmp/fresh      # DOCUMENTED FRESH: two finished `visynth demo` runs
     python scripts/demo_reproduce.py docs/demo.md /tmp/fresh  # or the figures docs/demo.md documents for its profile
 
-Per test set, from each run's metrics.json: frames scored, GA's iRMSE (GA has no training, so a machine that
-renders the same frames gives it to the digit), and GA+SML's change against GA as mean ± sd over the training
-seeds. A set is reproduced when the fresh mean lies within the documented sd of the documented mean; a set that
-is degenerate in either run is not judged, and a documented run of one seed (``--quick``) has no sd to judge by.
-Documented figures read from docs/demo.md (the block scripts/demo_doc.py wrote for the fresh run's profile) carry
-its digits (GA's iRMSE to 0.01, the change and its sd to 0.1 point) and no per-seed changes, so no Welch test.
-Exit status 0 when every judged set is reproduced, 1 when one is not or there is no sd, 2 on bad input (a missing
-or unreadable metrics.json, two different profiles or test sets).
+Per test set, from each run's metrics.json: frames scored, GA's iRMSE (the mean over the seeds' stand-in draws; GA
+has no training, so a machine that renders the same frames gives it to the digit), and GA+SML's change against GA as
+mean ± sd over the training seeds. A set is reproduced when the fresh mean lies within the documented sd of the
+documented mean; a set that is degenerate in either run is not judged, and a documented run of one seed
+(``--quick``) has no sd to judge by. Documented figures read from docs/demo.md (the block scripts/demo_doc.py wrote
+for the fresh run's profile) carry its digits (GA's iRMSE to 0.01, the change and its sd to 0.1 point) and no
+per-seed changes, so no Welch test. Exit status 0 when every judged set is reproduced, 1 when one is not or there is
+no sd, 2 on bad input (a missing or unreadable metrics.json, two different profiles or test sets).
 
 That test is strict. With 3 seeds to a run, and the sd itself taken from those 3, two runs drawn from one
 distribution differ by more than the first run's sd about a third of the time (34 % in a normal simulation), and

@@ -1,16 +1,16 @@
-"""Is a held-out scene's gain the scene's own, or the stand-in's draw on it? Scores a demo's checkpoints again with
-the `simulated` stand-in drawn from other seeds, on the same frames and sparse sets.
+"""Is a held-out scene's gain the scene's own, or the stand-in's draw on it? Scores a demo's checkpoints under
+several draws of the `simulated` stand-in, on the same frames and sparse sets.
 
-    python scripts/stand_in_draws.py OUT DEMO_DIR [--draws 1 2] [--workers N]
+    python scripts/stand_in_draws.py OUT DEMO_DIR [--draws 0 1 2] [--workers N]
 
-The stand-in's errors (a smooth field and one push per object, training.mono.simulated) are seeded; the demo draws
-them with its own seed. Here every MuJoCo test set of DEMO_DIR is scored by each training seed's checkpoint under
-each of --draws, into OUT/eval/draw<D>/<test set>/seed<S> (the demo's own draw is read from DEMO_DIR). It prints,
-per test set, the change of GA+SML against GA (mean over the training seeds) per held-out scene and draw, then:
-the headline per draw (each seed's change over the frames, mean ± sd over seeds); the sd over scenes of the
-scenes' mean changes against the sd over draws within a scene (pooled); the scenes' share of the variance; and
-Spearman's rho between the demo's draw and each other draw over the scenes. OUT resumes: a finished evaluation is
-kept.
+The stand-in's errors (a smooth field and one push per object, training.mono.simulated) are seeded; the demo scores
+training seed k's checkpoint under draw k (Demo.mono). Here every MuJoCo test set of DEMO_DIR is scored by every
+training seed's checkpoint under each of --draws, into OUT/eval/draw<D>/<test set>/seed<S>; a seed's own draw is
+read from DEMO_DIR's evaluation instead. It prints, per test set, the change of GA+SML against GA (mean ± sd over
+the training seeds) per held-out scene and draw, then: the headline per draw (each seed's change over the frames,
+mean ± sd over seeds); the sd over scenes of the scenes' mean changes against the sd over draws within a scene
+(pooled); the scenes' share of the variance; and Spearman's rho between the first draw and each other over the
+scenes. OUT resumes: a finished evaluation is kept.
 """
 
 from __future__ import annotations
@@ -42,57 +42,50 @@ def _held_out_module():
     return module
 
 
-def drawn(demo: Demo, draw: int, out: Path) -> Demo:
-    """The demo with its stand-in drawn from ``draw`` (same error model), recording its paths inside ``out``."""
-    model = demo.mono().split(":", 2)[2:]  # simulated:SEED[:KEY=VALUE,...]
-    mono = ":".join(["simulated", str(draw), *model])
-    return Demo(dataclasses.replace(demo.config, out=out, mono=mono), demo.settings)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path, metavar="OUT", help="folder for the evaluations")
     parser.add_argument("demo", type=Path, metavar="DEMO_DIR", help="a finished `visynth demo --out` run")
-    parser.add_argument("--draws", type=int, nargs="+", default=[1, 2], help="stand-in seeds (default 1 2)")
+    parser.add_argument("--draws", type=int, nargs="+", default=[0, 1, 2], help="stand-in seeds (default 0 1 2)")
     parser.add_argument("--workers", type=int, default=None, help="jobs at once (default: every CPU)")
     args = parser.parse_args(argv)
     held_out = _held_out_module()
     demo = held_out.load_demo(args.demo.expanduser().absolute())
     if demo.config.mono != "simulated":
         raise InputError(f"{demo.out}: its monocular input is {demo.config.mono!r}, not the `simulated` stand-in")
-    if demo.config.seed in args.draws or min(args.draws) < 0 or len(set(args.draws)) < len(args.draws):
-        raise InputError(
-            f"--draws must be distinct non-negative seeds other than the demo's own ({demo.config.seed}), "
-            f"got {args.draws}"
-        )
+    draws = args.draws
+    if len(draws) < 2 or min(draws) < 0 or len(set(draws)) < len(draws):
+        raise InputError(f"--draws must be at least two distinct non-negative seeds, got {draws}")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
     out = args.out.expanduser().absolute()
     claim_output(out, "OUT", is_ours=lambda folder: (folder / "eval").is_dir())
+    here = Demo(dataclasses.replace(demo.config, out=out), demo.settings)  # demo_eval records paths inside OUT
     runs = read_json(demo.path("stages", "train.json"), "train stage record")["runs"]
     tests = [t for t in demo.test_sets() if t.dataset == "data"]  # the MuJoCo sets: one stand-in per frame
     recipes = demo.recipes()
     jobs, results = [], {}  # (test, draw) -> each seed's results.json
-    for draw in args.draws:
-        here = drawn(demo, draw, out)
+    for draw in draws:
         for test in tests:
             for run in runs:
+                if draw == run["seed"]:  # the demo scored this seed under this draw
+                    results.setdefault((test.key, draw), []).append(
+                        demo.eval_dir(test.key, run["seed"]) / "results.json"
+                    )
+                    continue
                 folder = out / "eval" / f"draw{draw}" / test.key / f"seed{run['seed']}"
-                options = {"dataset": demo.dataset_dir("data"), "sparse": recipes[test.sparse].name}
+                options = {"dataset": demo.dataset_dir("data"), "sparse": recipes[test.sparse].name, "draw": draw}
                 options |= {"checkpoint": demo.path(run["checkpoint"]), "folder": folder, "figures": 0}
                 jobs.append((here, options | {"temporal": False, "progress": False}))
                 results.setdefault((test.key, draw), []).append(folder / "results.json")
     run_jobs(_eval_job, jobs, args.workers or available_cpus(), desc="eval")
-    draws = [demo.config.seed, *args.draws]
-    for test in tests:
-        results[(test.key, demo.config.seed)] = [demo.eval_dir(test.key, run["seed"]) / "results.json" for run in runs]
     summary = []
     for test in tests:
         per_seed = {d: [read_json(p, "evaluation results")["frames"] for p in results[(test.key, d)]] for d in draws}
         scenes = {d: scene_changes(per_seed[d]) for d in draws}
         names = sorted(scenes[draws[0]])
         print(f"\n{test.key} ({recipes[test.sparse].name}): change per held-out scene, mean ± sd over training seeds\n")
-        print("| scene | " + " | ".join(f"draw {d}" + (" (the demo's)" if d == draws[0] else "") for d in draws) + " |")
+        print("| scene | " + " | ".join(f"draw {d}" for d in draws) + " |")
         print("|---|" + "---|" * len(draws))
         for name in names:
             print(f"| {name} | " + " | ".join(change_text(scenes[d][name]) for d in draws) + " |")
@@ -117,8 +110,11 @@ def main(argv: list[str] | None = None) -> int:
         )
     print("\nThe scene or the draw: sd over scenes of their mean change (over draws), sd over draws within a scene")
     print("(pooled), the scenes' share of the variance (between-scene variance less what the draws leave in a mean,")
-    print("over the total), and Spearman's rho between the demo's draw and each other draw over the scenes\n")
-    print("| test set | scenes | sd over scenes | sd over draws | scenes' share | Spearman rho, demo's draw vs each |")
+    print(f"over the total), and Spearman's rho between draw {draws[0]} and each other draw over the scenes\n")
+    print(
+        "| test set | scenes | sd over scenes | sd over draws | scenes' share "
+        f"| Spearman rho, draw {draws[0]} vs each |"
+    )
     print("|---|---|---|---|---|---|")
     print("\n".join(summary))
     return 0

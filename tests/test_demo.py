@@ -16,7 +16,7 @@ import pytest
 
 from visynth.base.cli import run_command
 from visynth.base.errors import InputError
-from visynth.demo.pipeline import run_demo
+from visynth.demo.pipeline import run_demo, scene_changes
 from visynth.demo.report import DECIMALS, change_text, number, scenes_text
 from visynth.demo.settings import DemoConfig, load_profile
 from visynth.eval.metrics import METRIC_KEYS
@@ -78,12 +78,25 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
         }
         assert [run["methods"] for run in entry["seeds"]] == [r["summaries"] for r in per_seed.values()]
         results = per_seed[0]["summaries"]
-        assert entry["methods"] == results  # metrics.json is a copy of the evaluations' own files
+        # Seed k is scored under the stand-in drawn from k: its own command says so, and GA's depth differs.
+        for seed in metrics["seeds"]:
+            command = json.loads((out / "eval" / key / f"seed{seed}" / "done.json").read_text())["command"]
+            assert f"--mono {metrics['eval_mono'][str(seed)]} " in command and f"simulated:{seed}:" in command
+        ga_seeds = [r["summaries"]["GA only"] for r in per_seed.values()]
+        if results["GA only"]["n_scored"]:
+            assert len({round(g["means"]["irmse"], 6) for g in ga_seeds}) == len(ga_seeds)
+        for metric, value in entry["methods"]["GA only"]["means"].items():  # the set's GA: the draws' mean
+            values = [g["means"][metric] for g in ga_seeds]
+            assert value == (None if None in values else pytest.approx(np.mean(values))), metric
         assert entry["frames_total"] == len(per_seed[0]["frames"])
-        assert entry["frames_scored"] == results["GA only"]["n_scored"]
+        assert entry["frames_scored"] == min(g["n_scored"] for g in ga_seeds)
+        assert entry["ga_iabsrel"] == entry["methods"]["GA only"]["means"]["iabsrel"]
         rows = [r for r in sections[entry["title"]] if r[0] == "ours"]
-        assert [r[1] for r in rows] == ["GA only"] + [f"GA+SML seed {seed}" for seed in metrics["seeds"]]
-        for row, summary in zip(rows, [results["GA only"]] + [r["summaries"]["GA+SML"] for r in per_seed.values()]):
+        expected = [
+            (f"{m} seed {seed}", r["summaries"][m]) for seed, r in per_seed.items() for m in ("GA only", "GA+SML")
+        ]
+        assert [r[1] for r in rows] == [label for label, _ in expected]
+        for row, (_, summary) in zip(rows, expected):
             assert row[2] == str(summary["n_scored"])
             assert row[3:] == [number(summary["means"].get(k), DECIMALS[k]) for k in METRIC_KEYS]
         assert any(r[0].startswith("PAPER") for r in sections[entry["title"]])  # the paper's rows, labelled
@@ -167,7 +180,7 @@ def test_scaffold_only_scores_the_frames_and_pixels_eval_scored(tiny_run, capsys
     printed = capsys.readouterr().out
     rows = [line.strip("|").split("|") for line in printed.splitlines() if line.startswith(f"| {entry['sparse']}")]
     assert [(r[1].strip(), r[2].strip()) for r in rows] == [("0", "1"), ("0", "5"), ("0.5", "1"), ("0.5", "5")]
-    ga = entry["methods"]["GA only"]
+    ga = entry["seeds"][0]["methods"]["GA only"]  # metrics["mono"] is the first seed's draw
     assert {r[3].strip() for r in rows} == {f"{ga['n_scored']} of {entry['frames_total']}"}
     assert {float(r[4]) for r in rows} == {round(ga["means"]["irmse"], 2)}
     assert run_command(path.name, script.main, [*args, "--neighbours", "0"]) == 2
@@ -255,12 +268,13 @@ def test_stand_in_error_model_reaches_every_stage(tmp_path):
     assert choice.options == {"seed": 3, **errors}
     assert choice.build().errors == SimulatedErrors(**errors)
     assert demo.mono() == demo.mono() and "scale_field" in demo.mono()
+    assert demo.mono(7) == demo.mono().replace("simulated:3:", "simulated:7:")  # another draw, the same errors
     with pytest.raises(InputError, match="KEY=NUMBER"):
         MonoChoice.parse("simulated:0:scale_field=big")
     with pytest.raises(InputError, match="bogus"):
         MonoChoice.parse("simulated:0:bogus=1")
     real = Demo(DemoConfig(out=tmp_path / "e", mono="simulated:5"), load_profile("full"))
-    assert real.mono() == "simulated:5"  # an explicit spec is used as given
+    assert real.mono() == real.mono(7) == "simulated:5"  # an explicit spec is used as given, for every draw
 
 
 def test_the_train_stage_runs_seeds_that_outnumber_the_cpus_all_at_once(tmp_path, monkeypatch):
@@ -495,28 +509,36 @@ def test_demo_held_out_scores_every_seed_on_new_scenes(tiny_run, tmp_path, capsy
     assert len(message.splitlines()) == 1 and str(other) in message and not (tmp_path / "h2").exists()
 
 
-def test_stand_in_draws_scores_the_same_frames_under_another_draw(tiny_run, tmp_path, capsys):
-    """scripts/stand_in_draws.py: the demo's draw column is the demo's own per-scene change, another draw runs eval
-    with only the stand-in's seed changed, on the same frames, and gives other GA depth; the demo's own draw as a
-    --draws value is one message with status 2 and writes nothing."""
+def test_stand_in_draws_scores_every_seed_under_every_draw(tiny_run, tmp_path, capsys):
+    """scripts/stand_in_draws.py: a seed under its own draw is the demo's own evaluation, read and not run again;
+    every other (seed, draw) runs eval with only the stand-in's seed changed, on the same frames, and gives other GA
+    depth; each draw's column is the per-scene change over those evaluations. Fewer than two draws is one message
+    with status 2 and writes nothing."""
     out, path, script, metrics = _script_on(tiny_run, "stand_in_draws", capsys)
     draws = tmp_path / "draws"
-    assert run_command(path.name, script.main, [str(draws), str(out), "--draws", "3", "--workers", "1"]) == 0
+    assert run_command(path.name, script.main, [str(draws), str(out), "--draws", "0", "3", "--workers", "1"]) == 0
     text = capsys.readouterr().out
     for key in ("training_condition", "sparsity_shift", "vio_shift"):
-        entry = metrics["test_sets"][key]
         table = text.split(f"\n{key} (")[1].split("\n\n")[1]
-        for name, scene in entry["scenes"].items():
-            assert f"| {name} | {change_text(scene)} | " in table  # the demo's own draw, read from its eval
-        for seed in metrics["seeds"]:
-            folder = draws / "eval" / "draw3" / key / f"seed{seed}"
-            command = json.loads((folder / "done.json").read_text())["command"]
-            assert "--mono simulated:3:" in command
-            mine = json.loads((folder / "results.json").read_text())["frames"]
-            theirs = json.loads((out / "eval" / key / f"seed{seed}" / "results.json").read_text())["frames"]
+        frames = {}
+        for draw in (0, 3):
+            for seed in metrics["seeds"]:
+                folder = draws / "eval" / f"draw{draw}" / key / f"seed{seed}"
+                if draw == seed:  # the demo's own evaluation
+                    assert not folder.exists()
+                    folder = out / "eval" / key / f"seed{seed}"
+                command = json.loads((folder / "done.json").read_text())["command"]
+                assert f"--mono simulated:{draw}:" in command
+                frames[draw, seed] = json.loads((folder / "results.json").read_text())["frames"]
+        theirs = frames[0, 0]
+        for (draw, seed), mine in frames.items():
             assert [f["name"] for f in mine] == [f["name"] for f in theirs]
-            scored = [(a, b) for a, b in zip(mine, theirs) if a["scored"] and b["scored"]]
-            assert scored and any(a["ga_irmse"] != pytest.approx(b["ga_irmse"]) for a, b in scored)
+            if draw != 0:
+                scored = [(a, b) for a, b in zip(mine, theirs) if a["scored"] and b["scored"]]
+                assert scored and any(a["ga_irmse"] != pytest.approx(b["ga_irmse"]) for a, b in scored)
+        columns = {d: scene_changes([frames[d, s] for s in metrics["seeds"]]) for d in (0, 3)}
+        for name in columns[0]:
+            assert f"| {name} | {change_text(columns[0][name])} | {change_text(columns[3][name])} |" in table
     assert run_command(path.name, script.main, [str(tmp_path / "d2"), str(out), "--draws", "0"]) == 2
     message = capsys.readouterr().err.strip()
     assert len(message.splitlines()) == 1 and "--draws" in message and not (tmp_path / "d2").exists()
