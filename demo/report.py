@@ -281,7 +281,9 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
     if mono.get("stand_in"):
         lines.append(
             f"**Monocular input: the `simulated` stand-in** ({mono.get('label')}) — a relative inverse depth "
-            f"made from ground truth with a seeded error model (`--mono {metrics['mono']}`; "
+            f"made from ground truth with a seeded error model (`--mono {metrics['mono']}`"
+            + (" in training" if len(set(metrics.get("eval_mono", {}).values())) > 1 else "")
+            + "; "
             "training.mono.simulated.SimulatedErrors); no monocular network ran. Give real weights with "
             "`--mono midas_small:WEIGHTS` (see *Scale it up*)."
         )
