@@ -119,8 +119,9 @@ def stage_data(demo: Demo, progress: bool) -> dict:
     return {"datasets": built, "blender": "blender" in names}
 
 
-def _sparsify_job(seq: Path, recipe) -> tuple[str, float]:
-    """One sparse set of one sequence (a worker's job); returns the set's name and its mean points per frame."""
+def sparsify_job(seq: Path, recipe) -> tuple[str, float]:
+    """One sparse set of one sequence (a worker's job, also the scripts' that re-score a demo on new scenes); returns
+    the set's name and its mean points per frame."""
     summary = sparsify_sequence(
         seq, recipe.name, recipe.pattern, recipe.points, recipe.source, pattern_params=recipe.params, progress=False
     )
@@ -139,7 +140,7 @@ def stage_sparse(demo: Demo, progress: bool) -> dict:
     if blender_available():
         jobs += [(seq, recipes["vins"]) for seq in sequences_of(demo, "blender")]
     points: dict[str, list[float]] = {}
-    for name, mean in run_jobs(_sparsify_job, jobs, demo.processes(), desc="sparse", progress=progress):
+    for name, mean in run_jobs(sparsify_job, jobs, demo.processes(), desc="sparse", progress=progress):
         points.setdefault(name, []).append(mean)
     return {"sets": len(jobs), "mean_points_per_frame": {k: sum(v) / len(v) for k, v in points.items()}}
 
@@ -315,7 +316,7 @@ def stage_eval(demo: Demo, progress: bool) -> dict:
     for (key, seed), record in zip(
         keys,
         run_jobs(
-            _eval_job,
+            eval_job,
             jobs,
             demo.processes(),
             desc="eval",
@@ -327,8 +328,9 @@ def stage_eval(demo: Demo, progress: bool) -> dict:
     return done
 
 
-def _eval_job(demo: Demo, options: dict) -> dict:
-    """One evaluation (a worker's job): a test set and seed, or the temporal-GA run (its options name the test)."""
+def eval_job(demo: Demo, options: dict) -> dict:
+    """One evaluation (a worker's job, also the scripts' that re-score a demo): a test set and seed, or the
+    temporal-GA run (its options name the test)."""
     if "test" in options:
         return temporal_eval(demo, progress=False, **options)
     return demo_eval(demo, **options)

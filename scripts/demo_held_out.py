@@ -35,7 +35,7 @@ from visynth.base.errors import InputError
 from visynth.base.io import atomic_write, claim_output
 from visynth.base.parallel import run_jobs
 from visynth.base.threads import available_cpus
-from visynth.demo.pipeline import _eval_job, _sparsify_job, scene_changes
+from visynth.demo.pipeline import eval_job, scene_changes, sparsify_job
 from visynth.demo.report import change_text, save_png
 from visynth.demo.settings import Demo, DemoConfig, read_json
 from visynth.sim.dataset.build import build
@@ -89,7 +89,7 @@ def coverage_figure(demos, tests, table):
     return fig
 
 
-def _change(frames: list[dict]) -> float | None:
+def seed_change(frames: list[dict]) -> float | None:
     """GA+SML's iRMSE change against GA over the frames both scored (per image, then over images)."""
     both = [f for f in frames if f.get("scored") and f.get("ga_irmse") is not None and f.get("sml_irmse") is not None]
     if not both:
@@ -97,7 +97,8 @@ def _change(frames: list[dict]) -> float | None:
     return 1.0 - float(np.mean([f["sml_irmse"] for f in both])) / float(np.mean([f["ga_irmse"] for f in both]))
 
 
-def _mean_sd(values: list[float]) -> dict:
+def mean_sd(values: list[float]) -> dict:
+    """The seeds' changes as a metrics.json entry (mean, and sd over two or more), for change_text."""
     sd = float(np.std(values, ddof=1)) if len(values) > 1 else None
     return {"irmse_reduction": float(np.mean(values)), "irmse_reduction_sd": sd}
 
@@ -137,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     tests = [t for t in demos[0].test_sets() if t.dataset == "data"]  # the MuJoCo sets (Cycles has its own scenes)
     recipes = demos[0].recipes()
     run_jobs(
-        _sparsify_job,
+        sparsify_job,
         [(s, recipes[key]) for key in {t.sparse for t in tests} for s in sequences],
         workers,
         desc="sparse",
@@ -161,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
                 }
                 jobs.append((here, options))
                 where.append((k, test, run["seed"], folder))
-    run_jobs(_eval_job, jobs, workers, desc="eval")
+    run_jobs(eval_job, jobs, workers, desc="eval")
 
     print(
         "| demo | train scenes | test set | its held-out scenes | new held-out scenes | all | sd over scenes | s.e. |"
@@ -183,9 +184,9 @@ def main(argv: list[str] | None = None) -> int:
             per_scene = [s["irmse_reduction"] for s in scenes.values()]
             cells = []
             for frames in (own, new, [a + b for a, b in zip(own, new)]):
-                changes = [c for c in map(_change, frames) if c is not None]
+                changes = [c for c in map(seed_change, frames) if c is not None]
                 count = len({f["name"].split("/")[1] for f in frames[0] if f.get("scored")})
-                cells.append(f"{change_text(_mean_sd(changes))} ({count})" if changes else "—")
+                cells.append(f"{change_text(mean_sd(changes))} ({count})" if changes else "—")
             sd = float(np.std(per_scene, ddof=1)) if len(per_scene) > 1 else float("nan")
             table[(k, test.key)] = {"scenes": scenes, "new": new_scenes}
             print(

@@ -29,7 +29,7 @@ from visynth.base.errors import InputError
 from visynth.base.io import claim_output
 from visynth.base.parallel import run_jobs
 from visynth.base.threads import available_cpus
-from visynth.demo.pipeline import _eval_job, scene_changes
+from visynth.demo.pipeline import eval_job, scene_changes
 from visynth.demo.report import change_text
 from visynth.demo.settings import Demo, read_json
 
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
                 options |= {"checkpoint": demo.path(run["checkpoint"]), "folder": folder, "figures": 0}
                 jobs.append((here, options | {"temporal": False, "progress": False}))
                 results.setdefault((test.key, draw), []).append(folder / "results.json")
-    run_jobs(_eval_job, jobs, args.workers or available_cpus(), desc="eval")
+    run_jobs(eval_job, jobs, args.workers or available_cpus(), desc="eval")
     summary = []
     for test in tests:
         per_seed = {d: [read_json(p, "evaluation results")["frames"] for p in results[(test.key, d)]] for d in draws}
@@ -91,8 +91,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {name} | " + " | ".join(change_text(scenes[d][name]) for d in draws) + " |")
         headline = []
         for d in draws:
-            changes = [c for c in map(held_out._change, per_seed[d]) if c is not None]
-            headline.append(change_text(held_out._mean_sd(changes)))
+            changes = [c for c in map(held_out.seed_change, per_seed[d]) if c is not None]
+            headline.append(change_text(held_out.mean_sd(changes)))
         print("| all (over frames) | " + " | ".join(headline) + " |")
         table = np.array([[-100 * scenes[d][n]["irmse_reduction"] for d in draws] for n in names])
         within = float(np.sqrt(np.mean(np.var(table, axis=1, ddof=1))))
