@@ -204,6 +204,28 @@ def test_a_ddp_fit_leaves_no_process_group_or_gloo_thread_behind(sequence, tmp_p
     assert left == [], left
 
 
+def test_a_weights_only_checkpoint_evaluates_and_refuses_to_resume(sequence, tmp_path):
+    """checkpoint.save_weights_only: no optimiser state, but the network and its record, so it loads for eval;
+    --resume refuses it in one message naming the setting that starts from its weights."""
+    config = tiny_config(
+        sequence,
+        tmp_path,
+        trainer={"max_steps": 2},
+        checkpoint={"every_n_train_steps": 2, "save_weights_only": True},
+    )
+    path = write_config(tmp_path / "weights.yaml", config)
+    (checkpoint,) = run_training(load_config(path)).checkpoints
+    saved = read_checkpoint(checkpoint)
+    assert "optimizer_states" not in saved and saved["global_step"] == 2
+    assert saved["hyper_parameters"]["normalization"] and saved["hyper_parameters"]["data"]["mono_is_stand_in"]
+    load_checkpoint(checkpoint)  # strict: every network key present
+    with pytest.raises(InputError, match="not a Lightning training checkpoint.*optimizer_states.*init_checkpoint"):
+        run_training(load_config(path), resume=checkpoint)
+    bad = tiny_config(sequence, tmp_path, checkpoint={"save_weights_only": "yes"})
+    with pytest.raises(InputError, match="checkpoint.save_weights_only: expected true or false, got 'yes'"):
+        load_config(write_config(tmp_path / "bad.yaml", bad))
+
+
 def test_paper_configs_hold_the_paper_settings():
     tartanair, void, tiny = (load_config(CONFIGS / f"{n}.yaml") for n in ("tartanair", "void", "tiny"))
     for config in (tartanair, void):

@@ -142,6 +142,10 @@ class CheckpointConfig:
     monitor: str | None = None  # e.g. val/loss (needs data.val)
     mode: str = "min"
     save_last: bool = False  # also keep last.ckpt
+    # The network, its record and the loop counters only, no optimiser state: 86 MB instead of 219 MB for the
+    # MiDaS-small SML. Such a checkpoint evaluates and starts a fine-tuning (model.init_checkpoint), but --resume
+    # refuses it.
+    save_weights_only: bool = False
 
     def __post_init__(self) -> None:
         if self.every_n_epochs is not None:
@@ -151,6 +155,9 @@ class CheckpointConfig:
         positive_int(self.save_top_k, "checkpoint.save_top_k", -1)
         if self.mode not in ("min", "max"):
             raise InputError(f"checkpoint.mode: expected min or max, got {self.mode!r}")
+        for name in ("save_last", "save_weights_only"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"checkpoint.{name}: expected true or false, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)

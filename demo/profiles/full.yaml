@@ -47,7 +47,7 @@ train:                                # a `visynth train` config without data.tr
   model: {inputs: [ga_depth, scaffolding], depth_range: [0.1, 80.0], encoder_weights: null, scale_base: scaffolding, scaffold_reach: 0.5, scaffold_neighbours: 5}
   optim: {lr: 1.0e-3, schedule: onecycle}
   trainer: {max_steps: 300, max_epochs: 1000, accelerator: cpu, devices: 1, strategy: auto, log_every_n_steps: 5, num_sanity_val_steps: 0}
-  checkpoint: {every_n_epochs: 1, save_top_k: 1}
+  checkpoint: {every_n_epochs: 1, save_top_k: 1, save_weights_only: true}   # a killed training starts afresh
 # The `simulated` stand-in's error model (training.mono.simulated.SimulatedErrors; used when --mono is plain `simulated`):
 # a smooth log-scale field and per-object pushes of 0.15 (log std), so that GA alone errs as much as the paper's
 # GA-only rows (iAbsRel 0.10 on VOID, 0.13 on TartanAir with DPT-Hybrid); the default 0.08 gives about 0.08.
