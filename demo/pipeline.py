@@ -283,8 +283,8 @@ def stage_train(demo: Demo, progress: bool) -> dict:
 def stage_eval(demo: Demo, progress: bool) -> dict:
     """`visynth eval` on every test set and training seed, side by side; results land in DIR/eval/<set>/seed<k>/.
     Seed k's checkpoint is scored under the stand-in drawn from k (Demo.mono). The first seed's runs draw the error
-    maps; the first seed's run of the VIO shift (TEMPORAL_TEST_SET) adds the
-    temporal metrics, keeps its predictions and is run again with temporal GA (demo.temporal)."""
+    maps; the first seed's run of the VIO shift (TEMPORAL_TEST_SET) adds the temporal metrics, keeps its predictions
+    and is run again with temporal GA (demo.temporal)."""
     runs = read_json(_stage_file(demo, "train"), "train stage record")["runs"]
     recipes = demo.recipes()
     jobs, keys = [], []
@@ -405,11 +405,11 @@ def _sd(values: list[float]) -> float | None:
 
 def collect_metrics(demo: Demo) -> dict:
     """DIR/metrics.json: per test set and training seed, each method's means and image counts, straight from its
-    results.json, and the iRMSE change of GA+SML against GA; over the seeds, each method's means (mean_summaries)
-    and the change's mean and sd; per set, "N of M frames scored" and GA's own iAbsRel (both over the seeds'
-    draws), the sparse points per frame, the change per held-out scene and the standard error of their mean (sd
-    over the scenes / sqrt(scenes)), and whether GA itself fails there (eval.transfer's rule: such a set is
-    degenerate, never better or worse)."""
+    results.json, the `--mono` its evaluation ran and the iRMSE change of GA+SML against GA; over the seeds, each
+    method's means (mean_summaries) and the change's mean and sd; per set, "N of M frames scored" and GA's own
+    iAbsRel (both over the seeds' draws), the sparse points per frame, the change per held-out scene and the
+    standard error of their mean (sd over the scenes / sqrt(scenes)), and whether GA itself fails there
+    (eval.transfer's rule: such a set is degenerate, never better or worse)."""
     seeds = demo.train_seeds()
     sets = {}
     for test in demo.test_sets():
@@ -420,7 +420,9 @@ def collect_metrics(demo: Demo) -> dict:
             frames_per_seed.append(results.get("frames", []))
             summaries = results.get("summaries", {})
             ga, sml = summaries.get("GA only", {}).get("means", {}), summaries.get("GA+SML", {}).get("means", {})
-            run = {"seed": seed, "methods": summaries, "results": demo.rel(path)}
+            # The spec the evaluation ran, from its own record: a run resumed under other code cannot misreport it.
+            mono = results.get("config", {}).get("mono", {}).get("choice")
+            run = {"seed": seed, "mono": mono, "methods": summaries, "results": demo.rel(path)}
             if ga.get("irmse") and sml.get("irmse") is not None:
                 run["irmse_reduction"] = 1.0 - sml["irmse"] / ga["irmse"]
             per_seed.append(run)
@@ -457,14 +459,7 @@ def collect_metrics(demo: Demo) -> dict:
             sd = _sd(per_scene)
             entry["irmse_reduction_scene_se"] = None if sd is None else sd / float(np.sqrt(len(per_scene)))
         sets[test.key] = entry
-    # Training's monocular spec, and each seed's in eval (its own stand-in draw).
-    return {
-        "test_sets": sets,
-        "seeds": seeds,
-        "identity": demo.identity(),
-        "mono": demo.mono(),
-        "eval_mono": {str(seed): demo.mono(seed) for seed in seeds},
-    }
+    return {"test_sets": sets, "seeds": seeds, "identity": demo.identity(), "mono": demo.mono()}  # training's mono
 
 
 # ------------------------------------------------------------------------------------------- the run

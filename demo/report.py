@@ -277,12 +277,14 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
 
     first = _eval_config(demo, next(iter(sets)))
     mono = first.get("mono", {})
+    # Each seed scored under its own stand-in draw (Demo.mono), as its evaluation recorded.
+    drawn_per_seed = mono.get("stand_in") and any(len({r.get("mono") for r in e["seeds"]}) > 1 for e in sets.values())
     lines = ["# visynth demo: synthetic data → SML → metric depth beyond global alignment", ""]
     if mono.get("stand_in"):
         lines.append(
             f"**Monocular input: the `simulated` stand-in** ({mono.get('label')}) — a relative inverse depth "
             f"made from ground truth with a seeded error model (`--mono {metrics['mono']}`"
-            + (" in training" if len(set(metrics.get("eval_mono", {}).values())) > 1 else "")
+            + (" in training" if drawn_per_seed else "")
             + "; "
             "training.mono.simulated.SimulatedErrors); no monocular network ran. Give real weights with "
             "`--mono midas_small:WEIGHTS` (see *Scale it up*)."
@@ -306,7 +308,7 @@ def build_markdown(demo, metrics: dict, times) -> tuple[str, list[Path]]:
             + (
                 ", each seed scored under its own draw of the stand-in's errors (seed k under draw k), so the sd "
                 "holds the draw's spread too; GA's figures are the mean over those draws."
-                if mono.get("stand_in") and len(set(metrics.get("eval_mono", {}).values())) > 1
+                if drawn_per_seed
                 else "."
             ),
             "",

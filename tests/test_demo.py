@@ -79,9 +79,9 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
         assert [run["methods"] for run in entry["seeds"]] == [r["summaries"] for r in per_seed.values()]
         results = per_seed[0]["summaries"]
         # Seed k is scored under the stand-in drawn from k: its own command says so, and GA's depth differs.
-        for seed in metrics["seeds"]:
+        for seed, run in zip(metrics["seeds"], entry["seeds"]):
             command = json.loads((out / "eval" / key / f"seed{seed}" / "done.json").read_text())["command"]
-            assert f"--mono {metrics['eval_mono'][str(seed)]} " in command and f"simulated:{seed}:" in command
+            assert f"--mono {run['mono']} " in command and run["mono"].startswith(f"simulated:{seed}:")
         ga_seeds = [r["summaries"]["GA only"] for r in per_seed.values()]
         if results["GA only"]["n_scored"]:
             assert len({round(g["means"]["irmse"], 6) for g in ga_seeds}) == len(ga_seeds)
@@ -137,6 +137,7 @@ def test_report_numbers_come_from_the_results_files(tiny_run):
     assert re.search(rf"iRMSE against GA by {re.escape(percent)}", text)
     assert f"{head['frames_scored']} of {head['frames_total']} frames scored" in text
     assert text.splitlines()[2].startswith("**Monocular input: the `simulated` stand-in**")
+    assert f"`--mono {metrics['mono']}` in training;" in text and "seed k under draw k" in text  # tiny: 2 seeds
     for heading in (
         "## Train and test geometry",
         "## IMU",
