@@ -62,6 +62,7 @@ from visynth.imu_synth.simulate import simulate_imu
 from visynth.sim.dataset.build import build
 from visynth.sim.dataset.config import load_config
 from visynth.sim.imu import check
+from visynth.sim.sparse.stats import finite_median
 from visynth.sim.sparse.store import sparsify_sequence
 from visynth.training.cli import quiet_lightning
 from visynth.training.mono.spec import MonoChoice
@@ -361,22 +362,30 @@ def scene_changes(frames_per_seed: list[list[dict]]) -> dict[str, dict]:
             if f.get("scored") and f.get("ga_irmse") is not None and f.get("sml_irmse") is not None:
                 scored.setdefault(f["name"].split("/")[1], []).append(f)
         for scene, fs in scored.items():
-            ga = float(np.mean([f["ga_irmse"] for f in fs]))
-            spread = {key: _median([f.get(key) for f in fs]) for key in ("coverage", "clark_evans")}
-            entry = by_scene.setdefault(scene, {"frames": len(fs), **spread, "ga": [], "reductions": []})
-            entry["ga"].append(ga)
-            entry["reductions"].append(1.0 - float(np.mean([f["sml_irmse"] for f in fs])) / ga)
+            if scene not in by_scene:  # the frames and points are the same for every seed
+                spread = {key: finite_median([f.get(key) for f in fs]) for key in ("coverage", "clark_evans")}
+                by_scene[scene] = {"frames": len(fs), **spread, "ga": [], "reductions": []}
+            by_scene[scene]["ga"].append(float(np.mean([f["ga_irmse"] for f in fs])))
+            by_scene[scene]["reductions"].append(frames_change(fs))
     out = {}
     for scene in sorted(by_scene):
         e = by_scene[scene]
         ga, r = e.pop("ga"), e.pop("reductions")
-        out[scene] = {
-            **e,
-            "ga_irmse": float(np.mean(ga)),
-            "irmse_reduction": float(np.mean(r)),
-            "irmse_reduction_sd": _sd(r),
-        }
+        out[scene] = {**e, "ga_irmse": float(np.mean(ga)), **change_entry(r)}
     return out
+
+
+def frames_change(frames: list[dict]) -> float | None:
+    """GA+SML's iRMSE change against GA over the frames both scored (per image, then over images)."""
+    both = [f for f in frames if f.get("scored") and f.get("ga_irmse") is not None and f.get("sml_irmse") is not None]
+    if not both:
+        return None
+    return 1.0 - float(np.mean([f["sml_irmse"] for f in both])) / float(np.mean([f["ga_irmse"] for f in both]))
+
+
+def change_entry(changes: list[float]) -> dict:
+    """Changes (one per seed) as metrics.json holds them, the shape change_text reads: mean, and sd over two or more."""
+    return {"irmse_reduction": float(np.mean(changes)), "irmse_reduction_sd": _sd(changes)}
 
 
 def mean_summaries(per_seed: list[dict]) -> dict:
@@ -392,11 +401,6 @@ def mean_summaries(per_seed: list[dict]) -> dict:
             means[key] = None if None in values else float(np.mean(values))
         out[method] = {**first, "means": means, "n_scored": min(s.get("n_scored", 0) for s in summaries)}
     return out
-
-
-def _median(values: list) -> float | None:
-    finite = [float(v) for v in values if v is not None and np.isfinite(v)]
-    return float(np.median(finite)) if finite else None
 
 
 def _sd(values: list[float]) -> float | None:
@@ -452,8 +456,7 @@ def collect_metrics(demo: Demo) -> dict:
             "scenes": scene_changes(frames_per_seed),
         }
         if reductions:
-            entry["irmse_reduction"] = float(np.mean(reductions))
-            entry["irmse_reduction_sd"] = _sd(reductions)
+            entry.update(change_entry(reductions))
             # The seeds' sd leaves out which scenes happen to be held out, which moves the figure more.
             per_scene = [s["irmse_reduction"] for s in entry["scenes"].values()]
             sd = _sd(per_scene)

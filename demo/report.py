@@ -252,7 +252,8 @@ def verdict_text(entry: dict) -> str:
     if "irmse_reduction" not in entry:
         return f"not measured ({frames})"
     r = entry["irmse_reduction"]
-    scenes = f"; standard error {scene_se_text(entry)}" if scene_se_text(entry) else ""
+    se = scene_se_text(entry)
+    scenes = f"; standard error {se}" if se else ""
     return (
         f"GA+SML {'lowers' if r > 0 else 'raises'} iRMSE against GA by {reduction_text(entry)} "
         f"({'better' if r > 0 else 'worse'} than GA alone; {frames}, GA iAbsRel {number(entry['ga_iabsrel'], 3)}"

@@ -35,7 +35,7 @@ from visynth.base.errors import InputError
 from visynth.base.io import atomic_write, claim_output
 from visynth.base.parallel import run_jobs
 from visynth.base.threads import available_cpus
-from visynth.demo.pipeline import eval_job, scene_changes, sparsify_job
+from visynth.demo.pipeline import change_entry, eval_job, frames_change, scene_changes, sparsify_job
 from visynth.demo.report import change_text, save_png
 from visynth.demo.settings import Demo, DemoConfig, read_json
 from visynth.sim.dataset.build import build
@@ -87,20 +87,6 @@ def coverage_figure(demos, tests, table):
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
     return fig
-
-
-def seed_change(frames: list[dict]) -> float | None:
-    """GA+SML's iRMSE change against GA over the frames both scored (per image, then over images)."""
-    both = [f for f in frames if f.get("scored") and f.get("ga_irmse") is not None and f.get("sml_irmse") is not None]
-    if not both:
-        return None
-    return 1.0 - float(np.mean([f["sml_irmse"] for f in both])) / float(np.mean([f["ga_irmse"] for f in both]))
-
-
-def mean_sd(values: list[float]) -> dict:
-    """The seeds' changes as a metrics.json entry (mean, and sd over two or more), for change_text."""
-    sd = float(np.std(values, ddof=1)) if len(values) > 1 else None
-    return {"irmse_reduction": float(np.mean(values)), "irmse_reduction_sd": sd}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -184,9 +170,9 @@ def main(argv: list[str] | None = None) -> int:
             per_scene = [s["irmse_reduction"] for s in scenes.values()]
             cells = []
             for frames in (own, new, [a + b for a, b in zip(own, new)]):
-                changes = [c for c in map(seed_change, frames) if c is not None]
+                changes = [c for c in map(frames_change, frames) if c is not None]
                 count = len({f["name"].split("/")[1] for f in frames[0] if f.get("scored")})
-                cells.append(f"{change_text(mean_sd(changes))} ({count})" if changes else "—")
+                cells.append(f"{change_text(change_entry(changes))} ({count})" if changes else "—")
             sd = float(np.std(per_scene, ddof=1)) if len(per_scene) > 1 else float("nan")
             table[(k, test.key)] = {"scenes": scenes, "new": new_scenes}
             print(

@@ -29,13 +29,13 @@ from visynth.base.errors import InputError
 from visynth.base.io import claim_output
 from visynth.base.parallel import run_jobs
 from visynth.base.threads import available_cpus
-from visynth.demo.pipeline import eval_job, scene_changes
+from visynth.demo.pipeline import change_entry, eval_job, frames_change, scene_changes
 from visynth.demo.report import change_text
 from visynth.demo.settings import Demo, read_json
 
 
 def _held_out_module():
-    """scripts/demo_held_out.py (scripts/ is not a package): its demo loader and per-seed change."""
+    """scripts/demo_held_out.py (scripts/ is not a package): its demo loader."""
     spec = importlib.util.spec_from_file_location("demo_held_out", Path(__file__).with_name("demo_held_out.py"))
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -91,8 +91,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {name} | " + " | ".join(change_text(scenes[d][name]) for d in draws) + " |")
         headline = []
         for d in draws:
-            changes = [c for c in map(held_out.seed_change, per_seed[d]) if c is not None]
-            headline.append(change_text(held_out.mean_sd(changes)))
+            changes = [c for c in map(frames_change, per_seed[d]) if c is not None]
+            headline.append(change_text(change_entry(changes)))
         print("| all (over frames) | " + " | ".join(headline) + " |")
         table = np.array([[-100 * scenes[d][n]["irmse_reduction"] for d in draws] for n in names])
         within = float(np.sqrt(np.mean(np.var(table, axis=1, ddof=1))))

@@ -106,7 +106,8 @@ def frame_stats(
     )
 
 
-def _median(values: list[float]) -> float | None:
+def finite_median(values: list) -> float | None:
+    """The median of the finite values (None and NaN left out), None when there are none."""
     finite = [v for v in values if v is not None and math.isfinite(v)]
     return float(np.median(finite)) if finite else None
 
@@ -148,8 +149,8 @@ def summarise(frames: list[FrameStats], estimate: np.ndarray, truth: np.ndarray)
             "min": int(counts.min()) if len(counts) else 0,
             "max": int(counts.max()) if len(counts) else 0,
         },
-        "coverage_median": _median([f.coverage for f in frames]),
-        "clark_evans_median": _median([f.clark_evans for f in frames]),
+        "coverage_median": finite_median([f.coverage for f in frames]),
+        "clark_evans_median": finite_median([f.clark_evans for f in frames]),
         "valid_range_m": list(VALID_RANGE_M),
         "frames_under_min_valid_points": {
             "min_valid_points": MIN_VALID_POINTS,
