@@ -12,7 +12,7 @@ import yaml
 
 from tests.helpers import generated
 from visynth.base.errors import InputError
-from visynth.training.cache import CachedFrames, PrecomputeSpec, precompute
+from visynth.training.cache import CachedFrames, CachedPairs, PrecomputeSpec, precompute
 from visynth.training.data import DataConfig, RobustConfig
 from visynth.training.inputs import SmlPredictor
 from visynth.training.sml import InputSpec, read_checkpoint
@@ -91,6 +91,20 @@ def test_bad_source_lists_are_one_message(sequence, tmp_path, sparse, message):
 def test_bad_robustness_options_are_one_message(sequence, tmp_path, robust, message):
     with pytest.raises(InputError, match=message):
         DataConfig.from_mapping(data_mapping(sequence, tmp_path, robust=robust), "cfg.yaml")
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        ({"mono_draws": 0}, "data.mono_draws: expected a positive integer"),
+        ({"mono_draws": True}, "data.mono_draws: expected a positive integer"),
+        ({"mono_draws": "3"}, "data.mono_draws: expected a positive integer"),
+        ({"mono_draws": 2, "mono": {"name": "precomputed", "options": {"folder": "."}}}, "need the stand-in"),
+    ],
+)
+def test_bad_mono_draws_are_one_message(sequence, tmp_path, extra, message):
+    with pytest.raises(InputError, match=message):
+        DataConfig.from_mapping(data_mapping(sequence, tmp_path, **extra), "cfg.yaml")
 
 
 # ------------------------------------------------------------------------------------------- the perturbation
@@ -172,6 +186,64 @@ def test_each_sample_draws_a_source_by_weight_and_robust_refits_ga(sequence, tmp
         assert not torch.equal(sample["ga_inv"], plain[k]["ga_inv"]) or full < 4
 
 
+def _stand_in_cache(sequence, work, **extra):
+    data = DataConfig.from_mapping(data_mapping(sequence, work, **extra), "cfg.yaml")
+    return data, precompute(PrecomputeSpec.from_config(data, (0.1, 80.0), seed=0), work / "cache", progress=False)
+
+
+def test_the_stand_in_drawn_n_times_is_n_seeds_and_each_sample_refits_on_one(sequence, tmp_path):
+    data, report = _stand_in_cache(sequence, tmp_path, mono_draws=3)
+    # Draw k is the stand-in seeded k (the config's seed 0 plus k): the one-draw cache of that seed holds it.
+    singles = [
+        _stand_in_cache(
+            sequence,
+            tmp_path / f"seed{k}",
+            mono={"name": "simulated", "options": {"seed": k}},
+            robust={"keep": [0.5, 0.5]},
+        )[1]
+        for k in range(3)
+    ]
+    assert report.path != singles[0].path  # the draws are in the cache's name
+    group = CachedFrames(report.path, "train", SPEC, (32, 64))._group()
+    for split in ("train", "train.1"):
+        draws = [group[split][name][:] for name in ("mono_inv", "mono_inv.1", "mono_inv.2")]
+        for k, single in enumerate(singles):
+            np.testing.assert_array_equal(
+                draws[k], CachedFrames(single.path, "train", SPEC, (32, 64))._group()[split]["mono_inv"][:]
+            )
+        assert not np.allclose(draws[0], draws[1]) and not np.allclose(draws[1], draws[2])
+    # Each sample reads one draw, uniformly, and fits GA on it: a frame's samples show exactly the 3 draws' GA.
+    frames = CachedFrames(report.path, "train", SPEC, (32, 64), mono_draws=3)
+    by_draw = []
+    for k in range(3):
+        frames._draw_mono = lambda k=k: k
+        by_draw.append(frames[0]["ga_inv"])
+    del frames._draw_mono
+    assert not torch.equal(by_draw[0], by_draw[1]) and not torch.equal(by_draw[1], by_draw[2])
+    torch.manual_seed(0)
+    samples = [frames[0]["ga_inv"] for _ in range(300)]
+    seen = [next(k for k, ga in enumerate(by_draw) if torch.equal(s, ga)) for s in samples]
+    assert np.bincount(seen, minlength=3) == pytest.approx([100, 100, 100], abs=25)
+    # Asking for more draws than the cache holds is one message.
+    with pytest.raises(InputError, match="data.mono_draws 4 needs the monocular maps"):
+        CachedFrames(report.path, "train", SPEC, (32, 64), mono_draws=4)
+
+
+def test_a_frame_pair_reads_one_draw_for_both_frames(sequence, tmp_path):
+    _, report = _stand_in_cache(sequence, tmp_path, mono_draws=3)
+    frames = CachedFrames(report.path, "train", SPEC, (32, 64), mono_draws=3)
+    pairs = CachedPairs(report.path, "train", SPEC, (32, 64), mono_draws=3)
+    ga = {}
+    for k in range(3):
+        frames._draw_mono = lambda k=k: k
+        ga[k] = [frames[i]["ga_inv"] for i in range(2)]
+    torch.manual_seed(0)
+    for _ in range(20):
+        pair = pairs[0]
+        draw_a = next(k for k in range(3) if torch.equal(pair["ga_inv"], ga[k][0]))
+        assert torch.equal(pair["next"]["ga_inv"], ga[draw_a][1])
+
+
 def test_the_checkpoint_records_the_sources_and_options_and_eval_says_them(sequence, tmp_path):
     # Imported here: the trainer brings Lightning (about 3 s of CPU), which only this (slow) test needs and every
     # xdist worker would otherwise pay at collection.
@@ -180,7 +252,7 @@ def test_the_checkpoint_records_the_sources_and_options_and_eval_says_them(seque
     robust = {"keep": [0.3, 1.0], "noise": 0.02, "outliers": 0.05}
     config = {
         "seed": 0,
-        "data": {**data_mapping(sequence, tmp_path, robust=robust), "augment": False},
+        "data": {**data_mapping(sequence, tmp_path, robust=robust, mono_draws=2), "augment": False},
         "model": {"depth_range": [0.1, 80.0]},
         "checkpoint": {"every_n_epochs": None, "every_n_train_steps": 4},
         "trainer": {
@@ -202,8 +274,10 @@ def test_the_checkpoint_records_the_sources_and_options_and_eval_says_them(seque
         {"source": "uniform:12:gt", "weight": 0.25},
     ]
     assert data["robust"] == {"keep": [0.3, 1.0], "noise": 0.02, "outliers": 0.05, "outlier_range": [0.5, 2.0]}
+    assert data["mono_draws"] == 2
     note = SmlPredictor(result.checkpoints[0]).training_note()
     assert note == (
         "SML trained on sparse uniform_50_gt (75%), uniform:12:gt (25%); robustness: keep 30%-100% of the "
-        "points, depth noise 2.0%, 5.0% outliers x0.5..x2; scales multiply GA (VI-Depth's head)"
+        "points, depth noise 2.0%, 5.0% outliers x0.5..x2; 2 draws of the stand-in; scales multiply GA "
+        "(VI-Depth's head)"
     )

@@ -169,11 +169,14 @@ class PrecomputeSpec:
     store_rgb: bool = False
     seed: int = 0
     store_mono: bool = False  # the monocular map too (data.robust refits GA on perturbed points per sample)
+    mono_draws: int = 1  # the stand-in's draws stored per frame (data.mono_draws; more than 1 implies store_mono)
 
     def __post_init__(self) -> None:
         names = [name for name, _ in self.splits]
         if not names or names[0] != "train" or len(set(names)) != len(names):
             raise InputError(f"precompute: the splits must start with 'train' and be distinct, got {names}")
+        if self.mono_draws > 1 and not self.store_mono:
+            raise InputError("precompute: mono_draws > 1 stores the monocular maps; set store_mono")
 
     @classmethod
     def from_config(cls, data: DataConfig, prediction_range: tuple[float, float], seed: int) -> "PrecomputeSpec":
@@ -185,11 +188,14 @@ class PrecomputeSpec:
             cache_size=data.cache_size,
             store_rgb=data.store_rgb,
             seed=seed,
-            store_mono=data.robust.active,
+            store_mono=data.robust.active or data.mono_draws > 1,
+            mono_draws=data.mono_draws,
         )
 
     def to_dict(self) -> dict:
         extra = {"store_mono": True} if self.store_mono else {}  # (absent when off: older caches keep their names)
+        if self.mono_draws > 1:
+            extra["mono_draws"] = self.mono_draws
         # A built dataset's keep_every / skip_frames decide which frames are cached but no file of the dataset,
         # so they are hashed here (absent at their defaults, as above).
         listed = {name: kept_frames(Path(source.root)) for name, source in self.splits if source.kind == "visynth"}
@@ -310,7 +316,12 @@ def _counts(enum_cls, codes: np.ndarray) -> dict:
     return {s.name: int(np.sum(codes == s)) for s in enum_cls if s != 0}
 
 
-def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool, store_mono: bool = False) -> None:
+def mono_map(draw: int) -> str:
+    """The cache dataset of the stand-in's draw ``draw`` (``mono_inv``, ``mono_inv.1``, ...)."""
+    return "mono_inv" if draw == 0 else f"mono_inv.{draw}"
+
+
+def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool, mono_draws: int = 0) -> None:
     maps = {
         "ga_inv": np.float32,
         "scaffold": np.float32,
@@ -319,8 +330,8 @@ def _create_split(group, n: int, size: tuple[int, int], store_rgb: bool, store_m
         "target_inv": np.float32,
         "target_valid": bool,
     }
-    if store_mono:
-        maps["mono_inv"] = np.float32
+    for draw in range(mono_draws):
+        maps[mono_map(draw)] = np.float32
     create_frame_datasets(group, n, size, maps, rgb=store_rgb)
     for name, dtype in (
         ("ga_status", np.int8),
@@ -339,7 +350,7 @@ def _write_split(
     f,
     split: str,
     frames: FrameSource,
-    estimator,
+    estimators: list,
     spec: PrecomputeSpec,
     progress: bool,
     moments: tuple[_RunningMoments, _RunningMoments] | None,
@@ -357,11 +368,11 @@ def _write_split(
         frame_size = (sample.height, sample.width)
         if not created:
             size = size or frame_size
-            _create_split(group, n, size, spec.store_rgb, spec.store_mono)
+            _create_split(group, n, size, spec.store_rgb, len(estimators) if spec.store_mono else 0)
             created = True
         elif spec.cache_size is None:
             check_frame_size(sample.name, frame_size, size, f"{split} frames")
-        mono_inv = source_frame.mono_inverse_depth(estimator)
+        mono_inv = source_frame.mono_inverse_depth(estimators[0])
         aligned = align_and_scaffold(
             mono_inv, sample.sparse_depth_m, sample.sparse_valid, spec.valid_range, spec.prediction_range
         )
@@ -376,7 +387,10 @@ def _write_split(
         if spec.store_rgb:
             group["rgb"][k] = resize_linear(sample.rgb, size)
         if spec.store_mono:
-            group["mono_inv"][k] = resize_linear(np.asarray(mono_inv, np.float32), size)
+            group[mono_map(0)][k] = resize_linear(np.asarray(mono_inv, np.float32), size)
+            for draw, estimator in enumerate(estimators[1:], start=1):
+                other = source_frame.mono_inverse_depth(estimator)
+                group[mono_map(draw)][k] = resize_linear(np.asarray(other, np.float32), size)
         group["ga_status"][k], group["scaffold_status"][k] = int(aligned.ga.status), int(aligned.scaffold_status)
         group["n_points"][k] = aligned.n_points
         group["ga_scale"][k], group["ga_shift"][k] = float(aligned.ga.scale), float(aligned.ga.shift)
@@ -440,7 +454,8 @@ def precompute(spec: PrecomputeSpec, cache_dir: str | os.PathLike, progress: boo
         return read_cache_report(path)
     # Every split's frames are opened first, so a missing file is reported before any estimator runs.
     sources = [(split, open_source(source, spec.seed)) for split, source in spec.splits]
-    estimator = spec.mono.build()
+    estimators = [spec.mono.draw(k).build() if k else spec.mono.build() for k in range(spec.mono_draws)]
+    estimator = estimators[0]
     train_moments = (_RunningMoments(), _RunningMoments())
     reports = {}
     with write_cache(path, CACHE_FORMAT, CACHE_VERSION) as f:
@@ -449,7 +464,7 @@ def precompute(spec: PrecomputeSpec, cache_dir: str | os.PathLike, progress: boo
         f.attrs["split_names"] = json.dumps([split for split, _ in sources])
         for split, frames in sources:
             moments = train_moments if is_train_split(split) else None
-            reports[split] = _write_split(f, split, frames, estimator, spec, progress, moments)
+            reports[split] = _write_split(f, split, frames, estimators, spec, progress, moments)
         ga, sc = train_moments
         # A constant channel (e.g. every frame degenerate) would divide by zero; std 1 leaves it centred.
         stats = NormStats(ga.mean, ga.std if ga.std > 0 else 1.0, sc.mean, sc.std if sc.std > 0 else 1.0)
@@ -467,8 +482,10 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
     keeping its aspect, to the smallest size that covers ``size``.
     mix: (split, weight) pairs (``train``, ``train.1``, ...: the same frames with other sparse sources); each sample
     draws one by weight. robust: a training.data.RobustConfig; when active, each sample's sparse points are
-    perturbed and GA and scaffolding fitted again on them (the cache must hold ``mono_inv``). scaffold: the SML's
-    training.scaffold.ScaffoldOptions (training.inputs.sml_scaffold), applied at the cache's size.
+    perturbed and GA and scaffolding fitted again on them (the cache must hold ``mono_inv``). mono_draws: read one
+    of the cache's draws of the stand-in per sample (data.mono_draws; all of them when the cache holds that many)
+    and fit GA and scaffolding on it again. scaffold: the SML's training.scaffold.ScaffoldOptions
+    (training.inputs.sml_scaffold), applied at the cache's size.
     """
 
     def __init__(
@@ -482,10 +499,12 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
         mix: tuple[tuple[str, float], ...] | None = None,
         robust=None,
         scaffold: ScaffoldOptions = ScaffoldOptions(),
+        mono_draws: int = 1,
     ) -> None:
         import h5py
 
         self.scaffold = scaffold
+        self.mono_draws = mono_draws
         self.path = Path(path)
         report = read_cache_report(self.path)
         self.stats = stats or report.stats
@@ -506,9 +525,11 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
             lengths = {name: int(f[name]["ga_inv"].shape[0]) for name, _ in self.mix}
             if len(set(lengths.values())) != 1:
                 raise InputError(f"{self.path}: the mixed training splits differ in length: {lengths}")
-            if self.robust is not None:
-                if not all("mono_inv" in f[name] for name, _ in self.mix):
-                    raise InputError(f"{self.path}: data.robust needs the monocular maps in the cache (mono_inv)")
+            if self.refits:
+                needed = [mono_map(draw) for draw in range(mono_draws)]
+                if not all(m in f[name] for name, _ in self.mix for m in needed):
+                    what = "data.robust" if mono_draws == 1 else f"data.mono_draws {mono_draws}"
+                    raise InputError(f"{self.path}: {what} needs the monocular maps in the cache ({needed})")
                 spec = json.loads(f.attrs["spec"])
                 self._ranges = (DepthRange(*spec["valid_range"]), DepthRange(*spec["prediction_range"]))
             has_rgb = "rgb" in f[split]
@@ -519,8 +540,17 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
     def __len__(self) -> int:
         return self._length
 
+    @property
+    def refits(self) -> bool:
+        """Each sample's GA and scaffolding are fitted again (perturbed points, or one of several draws)."""
+        return self.robust is not None or self.mono_draws > 1
+
     def _group(self):
         return self.handle(self.path)
+
+    def _draw_mono(self) -> int:
+        """Which of the stand-in's draws this sample reads (torch's RNG, as ``_draw_source``)."""
+        return int(torch.randint(0, self.mono_draws, ())) if self.mono_draws > 1 else 0
 
     def _draw_source(self) -> int:
         """Which of ``mix`` this sample reads: the only one, or one drawn by weight (torch's RNG, so Lightning's
@@ -530,13 +560,15 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
         k = int(np.searchsorted(self._cumulative, float(torch.rand(())), side="right"))
         return min(k, len(self.mix) - 1)
 
-    def _perturbed(self, group, index: int):
-        """GA, scale map and the sparse maps of one frame refitted on dropped / noised / outlier points."""
+    def _refitted(self, group, index: int, draw: int):
+        """GA, scale map and the sparse maps of one frame fitted again on the stand-in's draw ``draw``, on
+        dropped / noised / outlier points when data.robust is active."""
         sparse_inv, valid = group["sparse_inv"][index], group["sparse_valid"][index]
         depth = np.where(valid, 1.0 / np.where(valid, sparse_inv, 1.0), 0).astype(np.float32)
-        rng = np.random.default_rng(int(torch.randint(0, 2**62, ())))
-        depth, valid = self.robust.perturb(depth, valid, rng)
-        aligned = align_and_scaffold(group["mono_inv"][index], depth, valid, *self._ranges)
+        if self.robust is not None:
+            rng = np.random.default_rng(int(torch.randint(0, 2**62, ())))
+            depth, valid = self.robust.perturb(depth, valid, rng)
+        aligned = align_and_scaffold(group[mono_map(draw)][index], depth, valid, *self._ranges)
         return aligned.ga_inv, aligned.scaffold, aligned.sparse_inv, aligned.sparse_valid
 
     def _window(self, full: tuple[int, int]) -> tuple[int, int, bool]:
@@ -547,10 +579,10 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
             return top, left, bool(torch.rand(()) < 0.5)
         return (full[0] - height) // 2, (full[1] - width) // 2, False
 
-    def _read(self, group, index: int) -> dict:
+    def _read(self, group, index: int, draw: int = 0) -> dict:
         """One frame's maps resized to cover the training size, and K at that size."""
-        if self.robust is not None:
-            ga, scaffold, sparse_inv, sparse_valid = self._perturbed(group, index)
+        if self.refits:
+            ga, scaffold, sparse_inv, sparse_valid = self._refitted(group, index, draw)
         else:
             ga, scaffold = group["ga_inv"][index], group["scaffold"][index]
             sparse_inv, sparse_valid = group["sparse_inv"][index], group["sparse_valid"][index]
@@ -599,7 +631,7 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
     def __getitem__(self, index: int) -> dict:
         source = self._draw_source()
         group = self._group()[self.mix[source][0]]
-        frame = self._read(group, index)
+        frame = self._read(group, index, self._draw_mono())
         return self._cut(frame, self._window(frame["full"]), index, source)
 
 
@@ -625,14 +657,11 @@ class CachedPairs(CachedFrames):
     and ``warp_t_z``. With the ``previous_scale`` input, also the ground-truth warp of b into a (where each pixel
     of b lands in a, training.previous_scale): ``back_u``, ``back_v``, ``back_valid``."""
 
-    def __init__(
-        self, path, split, inputs, size, augment=False, stats=None, mix=None, robust=None, scaffold=ScaffoldOptions()
-    ) -> None:
+    def __init__(self, path, split, inputs, size, **options) -> None:
+        """As CachedFrames (its keyword options: augment, stats, mix, robust, scaffold, mono_draws)."""
         import h5py
 
-        super().__init__(
-            path, split, inputs, size, augment=augment, stats=stats, mix=mix, robust=robust, scaffold=scaffold
-        )
+        super().__init__(path, split, inputs, size, **options)
         with h5py.File(self.path, "r") as f:
             group = f[split]
             if "pose" not in group:
@@ -655,7 +684,8 @@ class CachedPairs(CachedFrames):
         k = self.pairs[index]
         source = self._draw_source()
         group = self._group()[self.mix[source][0]]
-        frame_a, frame_b = self._read(group, k), self._read(group, k + 1)
+        draw = self._draw_mono()  # one draw for both frames: the stand-in's errors are anchored to the world
+        frame_a, frame_b = self._read(group, k, draw), self._read(group, k + 1, draw)
         top, left, flip = window = self._window(frame_a["full"])
         h, w = self.size
 

@@ -202,6 +202,9 @@ class DataConfig:
     # data.train.sparse as a list (one source drawn per sample); empty: train.sparse alone.
     train_mix: tuple[SparseChoiceWeight, ...] = ()
     robust: RobustConfig = field(default_factory=RobustConfig)
+    # The stand-in's errors drawn this many times per training frame (seeds seed .. seed + N - 1); each sample
+    # reads one and fits GA and scaffolding on it again. 1: the one draw every epoch sees.
+    mono_draws: int = 1
 
     @classmethod
     def from_mapping(cls, mapping: Any, where: str) -> "DataConfig":
@@ -257,6 +260,13 @@ class DataConfig:
             raise InputError(f"data.num_workers: expected an integer >= 0, got {self.num_workers!r}")
         if not isinstance(self.robust, RobustConfig):
             raise InputError("data.robust: expected a mapping (keep, noise, outliers, outlier_range)")
+        if not isinstance(self.mono_draws, int) or isinstance(self.mono_draws, bool) or self.mono_draws < 1:
+            raise InputError(f"data.mono_draws: expected a positive integer, got {self.mono_draws!r}")
+        if self.mono_draws > 1 and self.mono.name != "simulated":
+            raise InputError(
+                f"data.mono_draws: {self.mono_draws} draws need the stand-in (data.mono: simulated), whose seed draws "
+                f"its errors; {self.mono.name!r} gives one map per frame"
+            )
         object.__setattr__(self, "train_mix", tuple(self.train_mix))
         if self.train_mix and self.train_mix[0].source != self.train.sparse:
             raise InputError(

@@ -427,6 +427,9 @@ class SmlPredictor:
             described = RobustConfig(**robust).describe()
         except (InputError, TypeError):
             described = f"unreadable record {robust!r}"
+        draws = self.trained_with.get("mono_draws", 1)
+        if draws != 1:
+            described += f"; {draws} draws of the stand-in"
         return f"{text}; robustness: {described}; {base}"
 
     def size_for(self, frame: tuple[int, int]) -> tuple[int, int]:

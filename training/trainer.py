@@ -289,6 +289,7 @@ class SMLDataModule(L.LightningDataModule):
             mix=mix,
             robust=data.robust,
             scaffold=scaffold,
+            mono_draws=data.mono_draws,
         )
         if data.val is not None:
             self.val_set = CachedFrames(self.path, "val", spec, data.train_size, augment=False, scaffold=scaffold)
@@ -490,6 +491,7 @@ class SMLModule(LossModule):
             # What the SML was trained on, for robustness to a change of source (`visynth eval` prints it).
             "train_sparse": datamodule.config.data.sparse_record(),
             "robust": datamodule.config.data.robust.to_dict(),
+            "mono_draws": datamodule.config.data.mono_draws,  # the stand-in's draws each sample chose from
         }
         # the temporal loss it trained with (0: per-frame training); also in hyper_parameters["optim"]
         hyper["temporal"] = {

@@ -159,6 +159,13 @@ class MonoChoice:
             options.setdefault("seed", seed)
         return MonoChoice(self.name, options)
 
+    def draw(self, k: int) -> "MonoChoice":
+        """The stand-in's k-th draw of its errors: its seed plus k (draw 0 is this choice itself). Only the stand-in
+        has draws; call on a resolved choice."""
+        if self.name != "simulated":
+            raise InputError(f"monocular estimator {self.name!r}: only the stand-in (simulated) has draws")
+        return MonoChoice(self.name, {**self.options, "seed": int(self.options["seed"]) + k})
+
     def build(self, device: str | None = None, runtime: str | None = None) -> MonoEstimator:
         """The estimator; ``runtime`` (training.onnx.RUNTIMES) is what runs a network visynth builds (midas_small,
         visynth): ONNX Runtime on the CPU for "onnx"; the others (the stand-in, precomputed maps, a Hugging Face
