@@ -40,7 +40,7 @@ def _weights_digest(checkpoint: Path) -> str:
 def main(argv=None) -> int:
     from visynth.base.errors import InputError
     from visynth.base.parallel import run_jobs
-    from visynth.demo.pipeline import _cpu_seconds, _train_job  # what the demo's stage times and runs
+    from visynth.demo.pipeline import _cpu_seconds, train_job  # what the demo's stage times and runs
     from visynth.demo.settings import Demo, DemoConfig
     from visynth.training.cli import quiet_lightning
     from visynth.training.trainer import load_config
@@ -67,7 +67,7 @@ def main(argv=None) -> int:
         for name, processes in layouts.items():
             jobs = [(config, seed, demo.config.seed, Path(tmp, name, f"seed{seed}"), False) for seed in seeds]
             wall, cpu = time.perf_counter(), _cpu_seconds()
-            runs = run_jobs(_train_job, jobs, processes, desc=name, progress=False, setup=quiet_lightning)
+            runs = run_jobs(train_job, jobs, processes, desc=name, progress=False, setup=quiet_lightning)
             wall, cpu = time.perf_counter() - wall, _cpu_seconds() - cpu
             rows.append((name, processes, wall, cpu, [_weights_digest(r["checkpoint"]) for r in runs]))
     print(f"{len(seeds)} seeds x {args.steps} steps of {path} on {cpus} CPUs, one torch thread per training")

@@ -229,8 +229,9 @@ def train_config_mapping(demo: Demo) -> dict:
     return mapping
 
 
-def _train_job(config, seed: int, data_seed: int, out: Path, progress: bool) -> dict:
-    """One training seed (a worker's job): `visynth train` with ``seed``; returns its checkpoint and progress."""
+def train_job(config, seed: int, data_seed: int, out: Path, progress: bool) -> dict:
+    """One training seed (a worker's job, also scripts/demo_retrain.py's): `visynth train` with ``seed``; returns its
+    checkpoint and progress."""
     trainer = dataclasses.replace(config.trainer, progress_bar=progress, out_dir=str(out))
     seeded = dataclasses.replace(config, trainer=trainer, seed=seed, data_seed=data_seed)
     result = run_training(seeded, progress=progress)
@@ -269,7 +270,7 @@ def stage_train(demo: Demo, progress: bool) -> dict:
     alone = progress and (processes == 1 or len(demo.train_seeds()) == 1)
     jobs = [(config, seed, demo.config.seed, demo.path("train", f"seed{seed}"), alone) for seed in demo.train_seeds()]
     quiet = None if progress else quiet_lightning
-    runs = run_jobs(_train_job, jobs, processes, desc="train seeds", progress=progress and not alone, setup=quiet)
+    runs = run_jobs(train_job, jobs, processes, desc="train seeds", progress=progress and not alone, setup=quiet)
     for run in runs:
         run["checkpoint"] = demo.rel(run["checkpoint"])
         run["log_dir"] = demo.rel(run["log_dir"]) if run["log_dir"] else None

@@ -21,6 +21,7 @@ from visynth.demo.report import DECIMALS, change_text, number, scenes_text
 from visynth.demo.settings import DemoConfig, load_profile
 from visynth.eval.metrics import METRIC_KEYS
 from visynth.sim.dataset.manifest import load_manifest
+from visynth.training.sml import read_checkpoint
 
 
 @pytest.fixture(scope="module")
@@ -543,3 +544,33 @@ def test_stand_in_draws_scores_every_seed_under_every_draw(tiny_run, tmp_path, c
     assert run_command(path.name, script.main, [str(tmp_path / "d2"), str(out), "--draws", "0"]) == 2
     message = capsys.readouterr().err.strip()
     assert len(message.splitlines()) == 1 and "--draws" in message and not (tmp_path / "d2").exists()
+
+
+def test_demo_retrain_with_no_change_reproduces_the_demo_and_says_a_change(tiny_run, tmp_path, capsys):
+    """scripts/demo_retrain.py: retrained with a setting the demo already has, every seed's checkpoint scores as the
+    demo's did on every pair (paired difference +0.0), so its training is the demo's; under --draws each pair is one
+    evaluation of both checkpoint sets with that stand-in seed; a changed setting reaches the checkpoint; a key the
+    train config lacks is one message with status 2 and writes nothing."""
+    out, path, script, metrics = _script_on(tiny_run, "demo_retrain", capsys)
+    same = tmp_path / "same"
+    assert run_command(path.name, script.main, [str(same), str(out), "--set", "trainer.max_steps=2"]) == 0
+    rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| ") and "_" in line]
+    assert {row[0].strip("| ") for row in rows} == set(metrics["test_sets"]) - {"vio_shift_temporal_ga"}
+    for row in rows:
+        assert row[2] == row[3] and row[4].startswith("+0.0 ± 0.0 pt")
+    drawn = tmp_path / "drawn"
+    argv = [str(drawn), str(out), "--set", "data.mono_draws=2", "--draws", "3", "--workers", "1"]
+    assert run_command(path.name, script.main, argv) == 0
+    capsys.readouterr()
+    for seed in metrics["seeds"]:
+        (checkpoint,) = (drawn / "train" / f"seed{seed}" / "checkpoints").glob("*.ckpt")
+        assert read_checkpoint(checkpoint)["hyper_parameters"]["data"]["mono_draws"] == 2
+        for which in ("demo", "new"):
+            done = json.loads(
+                (drawn / "eval" / which / "sparsity_shift" / f"seed{seed}_draw3" / "done.json").read_text()
+            )
+            assert "--mono simulated:3:" in done["command"]
+    bad = tmp_path / "bad"
+    assert run_command(path.name, script.main, [str(bad), str(out), "--set", "data.nothing.here=1"]) == 2
+    message = capsys.readouterr().err.strip()
+    assert len(message.splitlines()) == 1 and "data.nothing" in message and not bad.exists()

@@ -1,0 +1,147 @@
+"""Does a training setting move the demo's headline? Retrains a finished demo's SML with changed settings and scores
+it as the demo does, beside the demo's own checkpoints on the same frames.
+
+    python scripts/demo_retrain.py OUT DEMO_DIR --set KEY=VALUE [--set ...] [--draws D ...] [--workers N]
+
+KEY is a dotted key of the demo's train config (DEMO_DIR/configs/train.yaml) and VALUE is YAML:
+`--set data.mono_draws=4`, `--set trainer.max_steps=300`. Every training seed of the demo trains again with the
+changes, under OUT/train/seed<S> (its cache under OUT/train_cache), the way the demo's train stage does: one cache,
+the seeds side by side. Then every test set is scored by both the demo's checkpoints and the new ones, with the
+demo's own evaluation (eval_job): seed k under the stand-in's draw k, as the demo scores, or under each of
+--draws. A pair the demo scored itself is read from DEMO_DIR. It prints per test set each checkpoint set's change
+of GA+SML against GA (each (seed, draw) pair's change over its frames; mean ± sd over the pairs) and the paired
+difference, new minus demo (mean ± s.e. over the pairs). OUT resumes: a finished training or evaluation is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib.util
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from visynth.base.cli import run_command
+from visynth.base.errors import InputError
+from visynth.base.io import atomic_write, claim_output
+from visynth.base.parallel import run_jobs
+from visynth.base.threads import available_cpus
+from visynth.demo.pipeline import change_entry, eval_job, frames_change, train_job
+from visynth.demo.report import change_text
+from visynth.demo.settings import Demo, read_json
+from visynth.training.cli import quiet_lightning
+from visynth.training.trainer import load_config, run_training
+
+
+def _held_out_module():
+    """scripts/demo_held_out.py (scripts/ is not a package): its demo loader."""
+    spec = importlib.util.spec_from_file_location("demo_held_out", Path(__file__).with_name("demo_held_out.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def apply_settings(mapping: dict, settings: list[str]) -> dict:
+    """The train config ``mapping`` with each ``KEY=VALUE`` set (dotted KEY into nested mappings, VALUE as YAML);
+    a key must name an existing section path, so a misspelt one is an error, not a silent new setting."""
+    out = json.loads(json.dumps(mapping))
+    for item in settings:
+        key, sep, text = item.partition("=")
+        parts = key.split(".")
+        if not sep or not all(parts):
+            raise InputError(f"--set {item!r}: expected KEY=VALUE with a dotted KEY, e.g. data.mono_draws=4")
+        node = out
+        for k, part in enumerate(parts[:-1]):
+            if not isinstance(node.get(part), dict):
+                raise InputError(f"--set {item!r}: the train config has no section {'.'.join(parts[: k + 1])!r}")
+            node = node[part]
+        try:
+            node[parts[-1]] = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise InputError(f"--set {item!r}: VALUE is not YAML ({error})") from None
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out", type=Path, metavar="OUT", help="folder for the trainings and evaluations")
+    parser.add_argument("demo", type=Path, metavar="DEMO_DIR", help="a finished `visynth demo --out` run")
+    parser.add_argument("--set", dest="settings", action="append", required=True, metavar="KEY=VALUE")
+    parser.add_argument("--draws", type=int, nargs="+", default=None, help="stand-in draws for every seed")
+    parser.add_argument("--workers", type=int, default=None, help="jobs at once (default: every CPU)")
+    args = parser.parse_args(argv)
+    demo = _held_out_module().load_demo(args.demo.expanduser().absolute())
+    if args.draws is not None and (min(args.draws) < 0 or len(set(args.draws)) < len(args.draws)):
+        raise InputError(f"--draws must be distinct non-negative seeds, got {args.draws}")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    mapping = apply_settings(yaml.safe_load(demo.config_file("train").read_text()), args.settings)
+    out = args.out.expanduser().absolute()
+    claim_output(out, "OUT", is_ours=lambda folder: (folder / "configs" / "train.yaml").is_file())
+    here = Demo(dataclasses.replace(demo.config, out=out), demo.settings)  # paths inside OUT
+    mapping["data"]["cache_dir"] = str(here.path("train_cache"))
+    mapping["trainer"]["out_dir"] = str(here.path("train"))
+    path = here.config_file("train")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, yaml.safe_dump(mapping, sort_keys=False))
+    config = load_config(path)
+    run_training(dataclasses.replace(config, data_seed=demo.config.seed), precompute_only=True, progress=False)
+    runs = read_json(demo.path("stages", "train.json"), "train stage record")["runs"]
+    done = {}
+    for run in runs:  # a finished training keeps its checkpoint (a cut-short one trains again, as in the demo)
+        kept = sorted(here.path("train", f"seed{run['seed']}", "checkpoints").glob("*.ckpt"))
+        if kept and (here.path("train", f"seed{run['seed']}") / "done").is_file():
+            done[run["seed"]] = kept[-1]
+    jobs = [(config, r["seed"], demo.config.seed, here.path("train", f"seed{r['seed']}"), False) for r in runs]
+    jobs = [job for job in jobs if job[1] not in done]
+    for job in jobs:
+        shutil.rmtree(job[3], ignore_errors=True)
+    for result in run_jobs(
+        train_job, jobs, args.workers or demo.train_processes(), desc="train", setup=quiet_lightning
+    ):
+        (here.path("train", f"seed{result['seed']}") / "done").write_text("")
+        done[result["seed"]] = result["checkpoint"]
+
+    recipes = demo.recipes()
+    pairs = [(r["seed"], d) for r in runs for d in (args.draws if args.draws is not None else [r["seed"]])]
+    eval_jobs, results = [], {}  # (test, which) -> results.json per pair
+    for test in demo.test_sets():
+        for run in runs:
+            for seed, draw in [p for p in pairs if p[0] == run["seed"]]:
+                for which, checkpoint in (("demo", demo.path(run["checkpoint"])), ("new", done[seed])):
+                    own = demo.eval_dir(test.key, seed) / "results.json"
+                    if which == "demo" and draw == seed and own.is_file():  # the demo scored this pair itself
+                        results.setdefault((test.key, which), []).append(own)
+                        continue
+                    folder = out / "eval" / which / test.key / f"seed{seed}_draw{draw}"
+                    options = {"dataset": demo.dataset_dir(test.dataset), "sparse": recipes[test.sparse].name}
+                    options |= {"checkpoint": checkpoint, "folder": folder, "figures": 0, "draw": draw}
+                    if not (folder / "results.json").is_file():
+                        eval_jobs.append((here, options | {"temporal": False, "progress": False}))
+                    results.setdefault((test.key, which), []).append(folder / "results.json")
+    run_jobs(eval_job, eval_jobs, args.workers or available_cpus(), desc="eval")
+
+    print(f"\n{demo.out} retrained with {', '.join(args.settings)}; (seed, draw) pairs {pairs}\n")
+    print("| test set | sparse | demo | retrained | paired difference (new - demo) |")
+    print("|---|---|---|---|---|")
+    for test in demo.test_sets():
+        changes = {}
+        for which in ("demo", "new"):
+            frames = [read_json(p, "evaluation results")["frames"] for p in results[(test.key, which)]]
+            changes[which] = [frames_change(f) for f in frames]
+        diff = np.subtract(changes["new"], changes["demo"]) * -100  # frames_change is a reduction (positive: better)
+        se = diff.std(ddof=1) / np.sqrt(diff.size) if diff.size > 1 else float("nan")
+        print(
+            f"| {test.key} | {recipes[test.sparse].name} | {change_text(change_entry(changes['demo']))} | "
+            f"{change_text(change_entry(changes['new']))} | {diff.mean():+.1f} ± {se:.1f} pt |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_command("scripts/demo_retrain.py", main))
