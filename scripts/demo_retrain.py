@@ -5,12 +5,13 @@ it as the demo does, beside the demo's own checkpoints on the same frames.
 
 KEY is a dotted key of the demo's train config (DEMO_DIR/configs/train.yaml) and VALUE is YAML:
 `--set data.mono_draws=4`, `--set trainer.max_steps=300`. Every training seed of the demo trains again with the
-changes, under OUT/train/seed<S> (its cache under OUT/train_cache), the way the demo's train stage does: one cache,
-the seeds side by side. Then every test set is scored by both the demo's checkpoints and the new ones, with the
-demo's own evaluation (eval_job): seed k under the stand-in's draw k, as the demo scores, or under each of
---draws. A pair the demo scored itself is read from DEMO_DIR. It prints per test set each checkpoint set's change
-of GA+SML against GA (each (seed, draw) pair's change over its frames; mean ± sd over the pairs) and the paired
-difference, new minus demo (mean ± s.e. over the pairs). OUT resumes: a finished training or evaluation is kept.
+changes, under OUT/train/seed<S>, the way the demo's train stage does: one cache, the seeds side by side. The cache
+is OUT/train_cache's; where the changes leave it as it was, the run's own is linked there. Then every test set is
+scored by both the demo's checkpoints and the new ones, with the demo's own evaluation (eval_job): seed k under the
+stand-in's draw k, as the demo scores, or under each of --draws. A pair the demo scored itself is read from
+DEMO_DIR. It prints per test set each checkpoint set's change of GA+SML against GA (each (seed, draw) pair's change
+over its frames; mean ± sd over the pairs) and the paired difference, new minus demo (mean ± s.e. over the pairs).
+OUT resumes: a finished training or evaluation is kept.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import argparse
 import dataclasses
 import importlib.util
 import json
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -34,6 +36,7 @@ from visynth.base.threads import available_cpus
 from visynth.demo.pipeline import change_entry, eval_job, frames_change, train_job
 from visynth.demo.report import change_text
 from visynth.demo.settings import Demo, read_json
+from visynth.training.cache import cache_path
 from visynth.training.cli import quiet_lightning
 from visynth.training.trainer import load_config, run_training
 
@@ -90,6 +93,13 @@ def main(argv: list[str] | None = None) -> int:
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(path, yaml.safe_dump(mapping, sort_keys=False))
     config = load_config(path)
+    # Settings that leave the cache as it was (the steps, the optimiser) reuse the run's own, linked, not copied.
+    data_config = dataclasses.replace(config, data_seed=demo.config.seed)
+    name = cache_path(config.data.cache_dir, data_config.precompute_spec()).name
+    theirs, mine = demo.path("train_cache", name), here.path("train_cache", name)
+    if theirs.is_file() and not mine.exists():
+        mine.parent.mkdir(parents=True, exist_ok=True)
+        os.link(theirs, mine)
     run_training(dataclasses.replace(config, data_seed=demo.config.seed), precompute_only=True, progress=False)
     runs = read_json(demo.path("stages", "train.json"), "train stage record")["runs"]
     done = {}

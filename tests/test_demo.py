@@ -547,8 +547,9 @@ def test_stand_in_draws_scores_every_seed_under_every_draw(tiny_run, tmp_path, c
 
 
 def test_demo_retrain_with_no_change_reproduces_the_demo_and_says_a_change(tiny_run, tmp_path, capsys):
-    """scripts/demo_retrain.py: retrained with a setting the demo already has, every seed's checkpoint scores as the
-    demo's did on every pair (paired difference +0.0), so its training is the demo's; under --draws each pair is one
+    """scripts/demo_retrain.py: retrained with a setting the demo already has, on the demo's own cache, every seed's
+    checkpoint scores as the demo's did on every pair (paired difference +0.0), so its training is the demo's; under
+    --draws each pair is one
     evaluation of both checkpoint sets with that stand-in seed; a changed setting reaches the checkpoint; a key the
     train config lacks is one message with status 2 and writes nothing."""
     out, path, script, metrics = _script_on(tiny_run, "demo_retrain", capsys)
@@ -558,10 +559,13 @@ def test_demo_retrain_with_no_change_reproduces_the_demo_and_says_a_change(tiny_
     assert {row[0].strip("| ") for row in rows} == set(metrics["test_sets"]) - {"vio_shift_temporal_ga"}
     for row in rows:
         assert row[2] == row[3] and row[4].startswith("+0.0 ± 0.0 pt")
+    (theirs,) = (out / "train_cache").glob("*.h5")  # the steps leave the cache as it was: the run's own, linked
+    assert (same / "train_cache" / theirs.name).stat().st_ino == theirs.stat().st_ino
     drawn = tmp_path / "drawn"
     argv = [str(drawn), str(out), "--set", "data.mono_draws=2", "--draws", "3", "--workers", "1"]
     assert run_command(path.name, script.main, argv) == 0
     capsys.readouterr()
+    assert not (drawn / "train_cache" / theirs.name).exists()  # more draws: a cache of its own
     for seed in metrics["seeds"]:
         (checkpoint,) = (drawn / "train" / f"seed{seed}" / "checkpoints").glob("*.ckpt")
         assert read_checkpoint(checkpoint)["hyper_parameters"]["data"]["mono_draws"] == 2

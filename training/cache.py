@@ -30,7 +30,8 @@ one per sample by weight (``mix``). ``CachedPairs`` reads consecutive frames of 
 ``optim.temporal_weight``): both frames cut by one window, with their ground-truth warp (training.warp). With
 ``data.robust`` active the cache also holds the monocular map
 (``mono_inv``), so each training sample's points can be dropped, noised and given outliers and GA and scaffolding
-fitted again on them (at the cache's size).
+fitted again on them (at the cache's size). With ``data.mono_draws`` N > 1 it holds N draws of the stand-in
+(``mono_inv``, ``mono_inv.1``, ...: seeds s .. s + N - 1), and each sample fits GA and scaffolding on one of them.
 """
 
 from __future__ import annotations
