@@ -60,11 +60,29 @@ def start_spawned(parent_pid: int, import_path: list[str]) -> None:
     die_with_parent(parent_pid)
 
 
-def _worker_start(parent_pid: int, import_path: list[str], threads: int, setup: Callable[[], None] | None) -> None:
-    start_spawned(parent_pid, import_path)
-    # Before the first torch import in this fresh process: OpenMP reads these once.
+@contextlib.contextmanager
+def child_threads(threads: int) -> Iterator[None]:
+    """The OpenMP settings spawned workers inherit, set here for the block: a worker imports the parent's main
+    module before its initializer runs (spawn's bootstrap), so a script that imports torch would otherwise start
+    every worker's OpenMP at this machine's CPU count, actively waiting: 3 trainings on 2 cores then ran 8x slower.
+    OpenMP reads these once, so this process's own threads stay as they were."""
+    before = {key: os.environ.get(key) for key in ("OMP_NUM_THREADS", "OMP_WAIT_POLICY")}
     os.environ["OMP_NUM_THREADS"] = str(threads)
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    try:
+        yield
+    finally:
+        for key, value in before.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def _worker_start(parent_pid: int, import_path: list[str], threads: int, setup: Callable[[], None] | None) -> None:
+    start_spawned(parent_pid, import_path)
+    if "torch" in sys.modules:  # imported with the parent's main module: its count is set, the wait policy is not
+        sys.modules["torch"].set_num_threads(threads)
     if setup is not None:
         setup()
 
@@ -112,12 +130,15 @@ def run_jobs(
                 bar.update()
             return results
         results: list[Any] = [None] * len(jobs)
-        with cf.ProcessPoolExecutor(
-            workers,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=_worker_start,
-            initargs=(os.getpid(), worker_import_path(), threads, setup),
-        ) as pool:
+        with (
+            child_threads(threads),
+            cf.ProcessPoolExecutor(
+                workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_worker_start,
+                initargs=(os.getpid(), worker_import_path(), threads, setup),
+            ) as pool,
+        ):
             futures = {pool.submit(function, *job): k for k, job in enumerate(jobs)}
             try:
                 for future in cf.as_completed(futures):

@@ -85,3 +85,30 @@ def test_workers_spawned_after_bpy_was_imported_here_import_bpy():
     root = Path(__file__).resolve().parents[1]
     done = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+# Spawn's bootstrap imports the parent's main script in every worker before the pool's initializer runs. A script that
+# imports torch (scripts/demo_retrain.py) then started each worker's OpenMP at the machine's CPU count, actively
+# waiting: three one-thread trainings on 2 cores ran 8x slower. A fresh process, whose main script imports torch.
+def test_workers_of_a_script_that_imports_torch_get_one_thread_and_passive_waits(tmp_path):
+    script = tmp_path / "main.py"
+    script.write_text(
+        "import os\n"
+        "import torch\n"
+        "from visynth.base.parallel import run_jobs\n"
+        "def threads(_):\n"
+        "    import torch\n"
+        "    return torch.get_num_threads(), os.environ.get('OMP_WAIT_POLICY')\n"
+        "if __name__ == '__main__':\n"
+        "    os.environ.pop('OMP_NUM_THREADS', None)\n"
+        "    os.environ.pop('OMP_WAIT_POLICY', None)\n"
+        "    torch.set_num_threads(2)\n"
+        "    print(run_jobs(threads, [(0,), (1,)], 2, desc='t', progress=False))\n"
+        "    print(torch.get_num_threads(), 'OMP_NUM_THREADS' in os.environ)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if not k.startswith("OMP_")}
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300, env=env)
+    assert done.returncode == 0, done.stderr[-2000:]
+    workers, here = done.stdout.strip().splitlines()
+    assert workers == "[(1, 'PASSIVE'), (1, 'PASSIVE')]"
+    assert here == "2 False"  # this process's own threads and environment are as they were
