@@ -142,6 +142,15 @@ class Demo:
     config: DemoConfig
     settings: dict
 
+    @classmethod
+    def finished(cls, folder: Path) -> "Demo":
+        """A run as DIR/demo.json keeps it (the settings it started with): what the scripts that re-score a run
+        load."""
+        stored = read_json(Path(folder) / DEMO_FILE, "demo settings (is this a finished demo run?)")
+        i = stored["identity"]
+        config = DemoConfig(out=Path(folder), profile=i["profile"], seed=i["seed"], mono=i["mono"])
+        return cls(config, stored["settings"])
+
     @property
     def out(self) -> Path:
         return self.config.out

@@ -37,16 +37,10 @@ from visynth.base.parallel import run_jobs
 from visynth.base.threads import available_cpus
 from visynth.demo.pipeline import change_entry, eval_job, frames_change, scene_changes, sparsify_job
 from visynth.demo.report import change_text, save_png
-from visynth.demo.settings import Demo, DemoConfig, read_json
+from visynth.demo.settings import Demo, read_json
 from visynth.sim.dataset.build import build
 from visynth.sim.dataset.config import load_config
 from visynth.sim.dataset.manifest import load_manifest
-
-
-def load_demo(folder: Path) -> Demo:
-    stored = read_json(folder / "demo.json", "demo settings (is this a finished demo run?)")
-    i = stored["identity"]
-    return Demo(DemoConfig(out=folder, profile=i["profile"], seed=i["seed"], mono=i["mono"]), stored["settings"])
 
 
 def _comparable(demo: Demo) -> dict:
@@ -101,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
     workers = args.workers or available_cpus()
-    demos = [load_demo(d.expanduser().absolute()) for d in args.demos]
+    demos = [Demo.finished(d.expanduser().absolute()) for d in args.demos]
     for demo in demos[1:]:
         if _comparable(demo) != _comparable(demos[0]):
             raise InputError(

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.util
 import json
 import os
 import shutil
@@ -39,14 +38,6 @@ from visynth.demo.settings import Demo, read_json
 from visynth.training.cache import cache_path
 from visynth.training.cli import quiet_lightning
 from visynth.training.trainer import load_config, run_training
-
-
-def _held_out_module():
-    """scripts/demo_held_out.py (scripts/ is not a package): its demo loader."""
-    spec = importlib.util.spec_from_file_location("demo_held_out", Path(__file__).with_name("demo_held_out.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def apply_settings(mapping: dict, settings: list[str]) -> dict:
@@ -78,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--draws", type=int, nargs="+", default=None, help="stand-in draws for every seed")
     parser.add_argument("--workers", type=int, default=None, help="jobs at once (default: every CPU)")
     args = parser.parse_args(argv)
-    demo = _held_out_module().load_demo(args.demo.expanduser().absolute())
+    demo = Demo.finished(args.demo.expanduser().absolute())
     if args.draws is not None and (min(args.draws) < 0 or len(set(args.draws)) < len(args.draws)):
         raise InputError(f"--draws must be distinct non-negative seeds, got {args.draws}")
     if args.workers is not None and args.workers < 1:

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -34,14 +33,6 @@ from visynth.demo.report import change_text
 from visynth.demo.settings import Demo, read_json
 
 
-def _held_out_module():
-    """scripts/demo_held_out.py (scripts/ is not a package): its demo loader."""
-    spec = importlib.util.spec_from_file_location("demo_held_out", Path(__file__).with_name("demo_held_out.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path, metavar="OUT", help="folder for the evaluations")
@@ -49,8 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--draws", type=int, nargs="+", default=[0, 1, 2], help="stand-in seeds (default 0 1 2)")
     parser.add_argument("--workers", type=int, default=None, help="jobs at once (default: every CPU)")
     args = parser.parse_args(argv)
-    held_out = _held_out_module()
-    demo = held_out.load_demo(args.demo.expanduser().absolute())
+    demo = Demo.finished(args.demo.expanduser().absolute())
     if demo.config.mono != "simulated":
         raise InputError(f"{demo.out}: its monocular input is {demo.config.mono!r}, not the `simulated` stand-in")
     draws = args.draws
