@@ -388,10 +388,9 @@ def _write_split(
         if spec.store_rgb:
             group["rgb"][k] = resize_linear(sample.rgb, size)
         if spec.store_mono:
-            group[mono_map(0)][k] = resize_linear(np.asarray(mono_inv, np.float32), size)
-            for draw, estimator in enumerate(estimators[1:], start=1):
-                other = source_frame.mono_inverse_depth(estimator)
-                group[mono_map(draw)][k] = resize_linear(np.asarray(other, np.float32), size)
+            for draw, estimator in enumerate(estimators):
+                drawn = mono_inv if draw == 0 else source_frame.mono_inverse_depth(estimator)
+                group[mono_map(draw)][k] = resize_linear(np.asarray(drawn, np.float32), size)
         group["ga_status"][k], group["scaffold_status"][k] = int(aligned.ga.status), int(aligned.scaffold_status)
         group["n_points"][k] = aligned.n_points
         group["ga_scale"][k], group["ga_shift"][k] = float(aligned.ga.scale), float(aligned.ga.shift)
