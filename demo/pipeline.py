@@ -234,7 +234,7 @@ def train_job(config, seed: int, data_seed: int, out: Path, progress: bool) -> d
     checkpoint and progress."""
     trainer = dataclasses.replace(config.trainer, progress_bar=progress, out_dir=str(out))
     seeded = dataclasses.replace(config, trainer=trainer, seed=seed, data_seed=data_seed)
-    result = run_training(seeded, progress=progress)
+    result = run_training(seeded, progress=progress, report=False)  # stage_train printed the cache's report
     # Lightning ends fit() quietly on SIGTERM; a stage record must never call a cut-short training complete.
     t = config.trainer
     finished = (t.max_steps > 0 and result.global_step >= t.max_steps) or result.epoch >= t.max_epochs

@@ -254,7 +254,7 @@ def _precompute(config: TransferConfig, name: str) -> None:
 def _train(config: TransferConfig, name: str, seed: int, progress: bool) -> tuple[Path, str]:
     """One (source, seed) training (a worker's job): its newest checkpoint and a line for the notes."""
     train = train_config(config, name, seed, progress)
-    result = run_training(train, progress=progress)
+    result = run_training(train, progress=progress, report=False)  # _precompute printed the cache's report
     # The newest checkpoint the run kept (ModelCheckpoint without a monitor may report none of its files).
     kept = list(result.checkpoints) if result is not None else []
     kept = kept or list((Path(train.trainer.out_dir) / CHECKPOINT_DIR).glob("*.ckpt"))

@@ -122,6 +122,16 @@ def test_overfitting_four_samples_lowers_the_loss_tenfold(trained):
     assert losses[-1] <= losses[0] / 10, (losses[0], losses[-1])
 
 
+def test_a_reused_cache_reports_itself_unless_the_caller_did(trained, capsys):
+    _, path, _ = trained
+    capsys.readouterr()
+    run_training(load_config(path), precompute_only=True)
+    printed = capsys.readouterr().out
+    assert "(reused)" in printed and "normalisation (train split)" in printed
+    run_training(load_config(path), precompute_only=True, report=False)  # the demo's and the study's seeds
+    assert capsys.readouterr().out == ""
+
+
 def test_checkpoint_is_in_the_official_layout_with_statistics(trained):
     _, _, result = trained
     assert len(result.checkpoints) == 1

@@ -254,9 +254,10 @@ def load_config(path: str | os.PathLike) -> TrainConfig:
 class SMLDataModule(L.LightningDataModule):
     """Precompute in ``prepare_data`` (once per node, before any process reads), Datasets over the cache."""
 
-    def __init__(self, config: TrainConfig, progress: bool = True) -> None:
+    def __init__(self, config: TrainConfig, progress: bool = True, report: bool = True) -> None:
         super().__init__()
         self.config = config
+        self.print_report = report
         self.spec = config.precompute_spec()
         self.path = cache_path(config.data.cache_dir, self.spec)
         self.progress = progress
@@ -268,7 +269,7 @@ class SMLDataModule(L.LightningDataModule):
         if self._prepared:  # already done in this process (run_training prepares before fit)
             return
         report = precompute(self.spec, self.config.data.cache_dir, progress=self.progress)
-        for line in report.lines():
+        for line in report.lines() if self.print_report else ():
             print(line, flush=True)
         self._prepared = True
 
@@ -616,8 +617,10 @@ def run_training(
     resume: str | os.PathLike | None = None,
     precompute_only: bool = False,
     progress: bool | None = None,
+    report: bool = True,
 ) -> TrainResult | None:
-    """Precompute (or reuse) the cache, then fit. Returns None with ``precompute_only``."""
+    """Precompute (or reuse) the cache, then fit. Returns None with ``precompute_only``. ``report``: print the
+    cache's report; False where the caller made the cache and printed it (the demo's and the study's seeds)."""
     progress = config.trainer.progress_bar if progress is None else progress
     L.seed_everything(config.seed, workers=True, verbose=False)
     if resume is not None:
@@ -625,7 +628,7 @@ def run_training(
     # The output folders, checked before the precompute (which can take hours), not after it.
     claim_output(config.data.cache_dir, f"{config.source}: data.cache_dir")
     claim_output(config.trainer.out_dir, f"{config.source}: trainer.out_dir")
-    datamodule = SMLDataModule(config, progress=progress)
+    datamodule = SMLDataModule(config, progress=progress, report=report)
     if not spawned_by_launcher():
         # Here, before any process group exists, errors end cleanly and a long precompute cannot time out a
         # DDP barrier; Lightning's own prepare_data call then finds the finished cache.
