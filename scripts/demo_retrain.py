@@ -1,7 +1,8 @@
 """Does a training setting move the demo's headline? Retrains a finished demo's SML with changed settings and scores
 it as the demo does, beside the demo's own checkpoints on the same frames.
 
-    python scripts/demo_retrain.py OUT DEMO_DIR --set KEY=VALUE [--set ...] [--draws D ...] [--workers N]
+    python scripts/demo_retrain.py OUT DEMO_DIR --set KEY=VALUE [--set ...] [--draws D ...] [--seeds S ...]
+        [--workers N]
 
 KEY is a dotted key of the demo's train config (DEMO_DIR/configs/train.yaml) and VALUE is YAML:
 `--set data.mono_draws=4`, `--set trainer.max_steps=300`. Every training seed of the demo trains again with the
@@ -10,8 +11,10 @@ is OUT/train_cache's; where the changes leave it as it was, the run's own is lin
 scored by both the demo's checkpoints and the new ones, with the demo's own evaluation (eval_job): seed k under the
 stand-in's draw k, as the demo scores, or under each of --draws. A pair the demo scored itself is read from
 DEMO_DIR. It prints per test set each checkpoint set's change of GA+SML against GA (each (seed, draw) pair's change
-over its frames; mean ± sd over the pairs) and the paired difference, new minus demo (mean ± s.e. over the pairs).
-OUT resumes: a finished training or evaluation is kept.
+over its frames; mean ± sd over the pairs) and the paired difference, new minus demo (mean ± s.e. over the pairs
+both have). --seeds trains other seeds than the demo's, on the demo's data: a seed the demo did not train has no
+demo checkpoint, so it adds to the retrained column only. With a setting the demo already has, that measures the
+spread of the training seed alone. OUT resumes: a finished training or evaluation is kept.
 """
 
 from __future__ import annotations
@@ -67,11 +70,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("demo", type=Path, metavar="DEMO_DIR", help="a finished `visynth demo --out` run")
     parser.add_argument("--set", dest="settings", action="append", required=True, metavar="KEY=VALUE")
     parser.add_argument("--draws", type=int, nargs="+", default=None, help="stand-in draws for every seed")
+    parser.add_argument("--seeds", type=int, nargs="+", default=None, help="training seeds (default: the demo's)")
     parser.add_argument("--workers", type=int, default=None, help="jobs at once (default: every CPU)")
     args = parser.parse_args(argv)
     demo = Demo.finished(args.demo.expanduser().absolute())
-    if args.draws is not None and (min(args.draws) < 0 or len(set(args.draws)) < len(args.draws)):
-        raise InputError(f"--draws must be distinct non-negative seeds, got {args.draws}")
+    for flag, values in (("--draws", args.draws), ("--seeds", args.seeds)):
+        if values is not None and (min(values) < 0 or len(set(values)) < len(values)):
+            raise InputError(f"{flag} must be distinct non-negative seeds, got {values}")
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
     mapping = apply_settings(yaml.safe_load(demo.config_file("train").read_text()), args.settings)
@@ -93,12 +98,14 @@ def main(argv: list[str] | None = None) -> int:
         os.link(theirs, mine)
     run_training(dataclasses.replace(config, data_seed=demo.config.seed), precompute_only=True, progress=False)
     runs = read_json(demo.path("stages", "train.json"), "train stage record")["runs"]
+    theirs = {run["seed"]: demo.path(run["checkpoint"]) for run in runs}
+    seeds = args.seeds if args.seeds is not None else list(theirs)
     done = {}
-    for run in runs:  # a finished training keeps its checkpoint (a cut-short one trains again, as in the demo)
-        kept = sorted(here.path("train", f"seed{run['seed']}", "checkpoints").glob("*.ckpt"))
-        if kept and (here.path("train", f"seed{run['seed']}") / "done").is_file():
-            done[run["seed"]] = kept[-1]
-    jobs = [(config, r["seed"], demo.config.seed, here.path("train", f"seed{r['seed']}"), False) for r in runs]
+    for seed in seeds:  # a finished training keeps its checkpoint (a cut-short one trains again, as in the demo)
+        kept = sorted(here.path("train", f"seed{seed}", "checkpoints").glob("*.ckpt"))
+        if kept and (here.path("train", f"seed{seed}") / "done").is_file():
+            done[seed] = kept[-1]
+    jobs = [(config, seed, demo.config.seed, here.path("train", f"seed{seed}"), False) for seed in seeds]
     jobs = [job for job in jobs if job[1] not in done]
     for job in jobs:
         shutil.rmtree(job[3], ignore_errors=True)
@@ -109,37 +116,44 @@ def main(argv: list[str] | None = None) -> int:
         done[result["seed"]] = result["checkpoint"]
 
     recipes = demo.recipes()
-    pairs = [(r["seed"], d) for r in runs for d in (args.draws if args.draws is not None else [r["seed"]])]
-    eval_jobs, results = [], {}  # (test, which) -> results.json per pair
+    pairs = [(seed, d) for seed in seeds for d in (args.draws if args.draws is not None else [seed])]
+    eval_jobs, results = [], {}  # (test, which) -> {(seed, draw): results.json}
     for test in demo.test_sets():
-        for run in runs:
-            for seed, draw in [p for p in pairs if p[0] == run["seed"]]:
-                for which, checkpoint in (("demo", demo.path(run["checkpoint"])), ("new", done[seed])):
-                    own = demo.eval_dir(test.key, seed) / "results.json"
-                    if which == "demo" and draw == seed and own.is_file():  # the demo scored this pair itself
-                        results.setdefault((test.key, which), []).append(own)
-                        continue
-                    folder = out / "eval" / which / test.key / f"seed{seed}_draw{draw}"
-                    options = {"dataset": demo.dataset_dir(test.dataset), "sparse": recipes[test.sparse].name}
-                    options |= {"checkpoint": checkpoint, "folder": folder, "figures": 0, "draw": draw}
-                    if not (folder / "results.json").is_file():
-                        eval_jobs.append((here, options | {"temporal": False, "progress": False}))
-                    results.setdefault((test.key, which), []).append(folder / "results.json")
+        for seed, draw in pairs:
+            for which, checkpoint in (("demo", theirs.get(seed)), ("new", done[seed])):
+                if checkpoint is None:  # a seed the demo did not train
+                    continue
+                own = demo.eval_dir(test.key, seed) / "results.json"
+                if which == "demo" and draw == seed and own.is_file():  # the demo scored this pair itself
+                    results.setdefault((test.key, which), {})[seed, draw] = own
+                    continue
+                folder = out / "eval" / which / test.key / f"seed{seed}_draw{draw}"
+                options = {"dataset": demo.dataset_dir(test.dataset), "sparse": recipes[test.sparse].name}
+                options |= {"checkpoint": checkpoint, "folder": folder, "figures": 0, "draw": draw}
+                if not (folder / "results.json").is_file():
+                    eval_jobs.append((here, options | {"temporal": False, "progress": False}))
+                results.setdefault((test.key, which), {})[seed, draw] = folder / "results.json"
     run_jobs(eval_job, eval_jobs, args.workers or available_cpus(), desc="eval")
 
     print(f"\n{demo.out} retrained with {', '.join(args.settings)}; (seed, draw) pairs {pairs}\n")
     print("| test set | sparse | demo | retrained | paired difference (new - demo) |")
     print("|---|---|---|---|---|")
     for test in demo.test_sets():
-        changes = {}
+        changes = {}  # which -> {(seed, draw): change}
         for which in ("demo", "new"):
-            frames = [read_json(p, "evaluation results")["frames"] for p in results[(test.key, which)]]
-            changes[which] = [frames_change(f) for f in frames]
-        diff = np.subtract(changes["new"], changes["demo"]) * -100  # frames_change is a reduction (positive: better)
+            changes[which] = {
+                pair: frames_change(read_json(path, "evaluation results")["frames"])
+                for pair, path in results.get((test.key, which), {}).items()
+            }
+        both = [pair for pair in changes["new"] if pair in changes["demo"]]
+        # frames_change is a reduction (positive: better), the difference a change in points (negative: better)
+        diff = np.array([changes["new"][p] - changes["demo"][p] for p in both]) * -100
         se = diff.std(ddof=1) / np.sqrt(diff.size) if diff.size > 1 else float("nan")
+        demo_text = change_text(change_entry(list(changes["demo"].values()))) if changes["demo"] else "–"
+        paired = f"{diff.mean():+.1f} ± {se:.1f} pt" if both else "– (no pair in common)"
         print(
-            f"| {test.key} | {recipes[test.sparse].name} | {change_text(change_entry(changes['demo']))} | "
-            f"{change_text(change_entry(changes['new']))} | {diff.mean():+.1f} ± {se:.1f} pt |"
+            f"| {test.key} | {recipes[test.sparse].name} | {demo_text} | "
+            f"{change_text(change_entry(list(changes['new'].values())))} | {paired} |"
         )
     return 0
 

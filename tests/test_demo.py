@@ -549,8 +549,8 @@ def test_stand_in_draws_scores_every_seed_under_every_draw(tiny_run, tmp_path, c
 def test_demo_retrain_with_no_change_reproduces_the_demo_and_says_a_change(tiny_run, tmp_path, capsys):
     """scripts/demo_retrain.py: retrained with a setting the demo already has, on the demo's own cache, every seed's
     checkpoint scores as the demo's did on every pair (paired difference +0.0), so its training is the demo's; under
-    --draws each pair is one
-    evaluation of both checkpoint sets with that stand-in seed; a changed setting reaches the checkpoint; a key the
+    --draws each pair is one evaluation of both checkpoint sets with that stand-in seed; a changed setting reaches
+    the checkpoint; a seed of --seeds the demo did not train is trained and scored on the new side only; a key the
     train config lacks is one message with status 2 and writes nothing."""
     out, path, script, metrics = _script_on(tiny_run, "demo_retrain", capsys)
     same = tmp_path / "same"
@@ -574,6 +574,15 @@ def test_demo_retrain_with_no_change_reproduces_the_demo_and_says_a_change(tiny_
                 (drawn / "eval" / which / "sparsity_shift" / f"seed{seed}_draw3" / "done.json").read_text()
             )
             assert "--mono simulated:3:" in done["command"]
+    other = tmp_path / "other"  # a seed the demo did not train: the retrained column only, the pairs unchanged
+    new_seed = max(metrics["seeds"]) + 5
+    argv = [str(other), str(out), "--set", "trainer.max_steps=2", "--seeds", str(metrics["seeds"][0]), str(new_seed)]
+    assert run_command(path.name, script.main, argv) == 0
+    rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| ") and "_" in line]
+    assert rows and all(row[4].startswith("+0.0 ") for row in rows)  # one pair in common: seed 0 as the demo's
+    assert (other / "eval" / "new" / "sparsity_shift" / f"seed{new_seed}_draw{new_seed}" / "done.json").is_file()
+    assert not (other / "eval" / "demo" / "sparsity_shift" / f"seed{new_seed}_draw{new_seed}").exists()
+    (checkpoint,) = (other / "train" / f"seed{new_seed}" / "checkpoints").glob("*.ckpt")
     bad = tmp_path / "bad"
     assert run_command(path.name, script.main, [str(bad), str(out), "--set", "data.nothing.here=1"]) == 2
     message = capsys.readouterr().err.strip()
