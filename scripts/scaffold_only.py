@@ -22,26 +22,11 @@ import numpy as np
 from visynth.base.cli import run_command
 
 
-class ScaffoldOnly:
-    """Stands where eval's SmlPredictor stands: the prediction is GA inverse depth x the scaffolding as an SML
-    with those scaffold options sees it (training.inputs.sml_scaffold)."""
-
-    needs_previous = False  # eats no previous frame's scale map (training.previous_scale)
-
-    def __init__(self, options) -> None:
-        self.options = options
-
-    def predict(self, aligned, rgb, previous_scale=None):
-        from visynth.training.inputs import sml_scaffold
-
-        scales = sml_scaffold(aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, self.options)
-        return aligned.ga_inv * scales, scales
-
-
 def main(argv=None) -> int:
     from visynth.base.checks import positive_int, positive_number
     from visynth.eval.protocols import protocol_for
     from visynth.eval.run import evaluate_frames, method_summaries
+    from visynth.training.inputs import ScaffoldPredictor
     from visynth.training.mono.spec import MonoChoice
     from visynth.training.scaffold import ScaffoldOptions
     from visynth.training.sources import DatasetArg, held_frames, resolve_sparse
@@ -70,7 +55,7 @@ def main(argv=None) -> int:
         sparse = resolve_sparse(dataset, text, args.split)
         stream = held_frames(dataset, sparse, args.split, None, args.seed)
         for option in options:
-            frames, _ = evaluate_frames(stream, estimator, protocol, ScaffoldOnly(option), progress=False)
+            frames, _ = evaluate_frames(stream, estimator, protocol, ScaffoldPredictor(option), progress=False)
             summaries = method_summaries(frames, True)
             ga, scaffolded = summaries["GA only"].means["irmse"], summaries["GA+SML"].means["irmse"]
             coverage = np.median([f.coverage for f in frames if not f.degenerate])

@@ -189,6 +189,50 @@ def test_scaffold_only_scores_the_frames_and_pixels_eval_scored(tiny_run, capsys
     assert capsys.readouterr().err == "scaffold_only.py: error: --neighbours: expected an integer >= 1, got 0\n"
 
 
+def test_error_budget_corrects_each_surface_by_its_own_scale():
+    """scripts/error_budget.py's surface scales: the median of true over GA inverse depth on a surface's pixels,
+    so GA off by one factor per surface is made exact on the surfaces named, and left as it was on the others."""
+    _, script = _script("error_budget")
+    instances = np.repeat(np.array([[3, 3, 7, 7]]), 2, axis=0)
+    gt_inv = np.full(instances.shape, 0.5)
+    ga_inv = gt_inv * np.where(instances == 3, 1.25, 0.8)
+    valid = np.ones(instances.shape, bool)
+    np.testing.assert_allclose(ga_inv * script.surface_scales(ga_inv, gt_inv, instances, valid, [3, 7]), gt_inv)
+    one = ga_inv * script.surface_scales(ga_inv, gt_inv, instances, valid, [7])
+    np.testing.assert_allclose(one[instances == 7], 0.5)
+    np.testing.assert_allclose(one[instances == 3], ga_inv[instances == 3])
+
+
+def test_error_budget_scores_the_frames_eval_scored(tiny_run, capsys):
+    """scripts/error_budget.py runs eval's own frame path: its GA column is the demo's evaluation's GA iRMSE, its
+    GA x scaffolding column scaffold_only's; the shares are shares; another kind of dataset is one message."""
+    out, _ = tiny_run
+    metrics = json.loads((out / "metrics.json").read_text())
+    entry = metrics["test_sets"]["training_condition"]
+    args = ["--dataset", f"visynth:{out}/data/data", "--split", "test", "--sparse", entry["sparse"]]
+    args += ["--mono", metrics["mono"], "--seed", "0", "--reach", "0.5", "--neighbours", "5"]
+    rows = {}
+    for name in ("error_budget", "scaffold_only"):
+        path, script = _script(name)
+        capsys.readouterr()
+        assert run_command(path.name, script.main, args) == 0
+        (rows[name],) = [
+            [c.strip() for c in line.strip("|").split("|")]
+            for line in capsys.readouterr().out.splitlines()
+            if line.startswith(f"| {entry['sparse']}")
+        ]
+    budget = rows["error_budget"]
+    ga = entry["seeds"][0]["methods"]["GA only"]
+    assert budget[1] == f"{ga['n_scored']} of {entry['frames_total']}"
+    assert float(budget[3]) == round(ga["means"]["irmse"], 2)
+    assert budget[4].split()[0] == rows["scaffold_only"][5]  # the same GA x scaffolding
+    for share in (budget[2], budget[5]):
+        assert share.endswith(" %") and 0 <= float(share[:-2]) <= 100
+    path, script = _script("error_budget")
+    assert run_command(path.name, script.main, ["--dataset", "void:/nowhere", "--sparse", "x"]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
 def test_report_html_is_self_contained(tiny_run):
     out, _ = tiny_run
     html = (out / "report.html").read_text()

@@ -335,6 +335,21 @@ def _train_size(data: dict, where: str) -> tuple[int, int] | None:
     return None if value is None else image_size(value, f"{where}: hyper_parameters.data.train_size")
 
 
+class ScaffoldPredictor:
+    """Stands where ``SmlPredictor`` stands, with no network: GA inverse depth x the scaffolding an SML with
+    ``options`` (training.scaffold.ScaffoldOptions) eats, which is what a ``scale_base: scaffolding`` SML returns
+    before any training (scripts/scaffold_only.py, scripts/error_budget.py)."""
+
+    needs_previous = False  # eats no previous frame's scale map (training.previous_scale)
+
+    def __init__(self, options: ScaffoldOptions) -> None:
+        self.options = options
+
+    def predict(self, aligned: AlignedInputs, rgb, previous_scale=None) -> tuple[np.ndarray, np.ndarray]:
+        scales = sml_scaffold(aligned.scaffold, aligned.ga_inv, aligned.sparse_inv, aligned.sparse_valid, self.options)
+        return aligned.ga_inv * scales, scales
+
+
 class SmlPredictor:
     """A trained SML with its normalisation statistics and training scale: the one path from a frame's GA depth
     and scaffolding to the SML's metric inverse depth and scales (training.infer, eval.run and the studies).

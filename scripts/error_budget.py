@@ -1,0 +1,142 @@
+"""Where GA x scaffolding's error lies, per sparse set: on the surfaces that carry a sparse point or on those
+that carry none, and what knowing each surface's own scale would give.
+
+    python scripts/error_budget.py --dataset visynth:DIR --split test --sparse xivo_150_vio --sparse vins_150_vio \\
+        --mono "simulated:0:scale_field=0.15,object_push=0.15" --reach 0.5 --neighbours 5
+
+Each frame goes through `visynth eval`'s own path (eval.run.run_frame), with GA x the SML's scaffolding standing
+where the SML stands (training.inputs.ScaffoldPredictor, as in scripts/scaffold_only.py), on the pixels eval scores.
+A surface is one instance id of the frame (a wall, a floor, one object); it is *pointed* when a valid sparse point
+lies on it. Per set it prints: frames scored; the share of the scored pixels on unpointed surfaces; GA's and GA x
+scaffolding's iRMSE; the share of GA x scaffolding's squared inverse-depth error on unpointed surfaces; each pointed
+surface's GA depth multiplied by the median scale of its own points (sparse over GA inverse depth), which is what a
+scaffolding that knew the surfaces could do; and two oracles, each surface's GA depth multiplied by that surface's
+own true scale (the median of true over GA inverse depth on its pixels), on the pointed surfaces only and on every
+surface. The gap between the oracles is error that no point of the frame speaks for. The instance ids and the
+oracles read the ground truth: they are bounds, not methods. Needs a visynth dataset (instance ids).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from visynth.base.cli import run_command
+from visynth.base.errors import InputError
+
+
+def surface_scales(ga_inv, gt_inv, instances, valid, surfaces) -> np.ndarray:
+    """A scale map: on each surface of ``surfaces`` (instance ids), the median of true over GA inverse depth on its
+    ``valid`` pixels; 1 elsewhere."""
+    scales = np.ones(ga_inv.shape, np.float64)
+    for surface in surfaces:
+        on = valid & (instances == surface)
+        if on.any():
+            scales[instances == surface] = np.median(gt_inv[on] / ga_inv[on])
+    return scales
+
+
+def frame_budget(source_frame, estimator, protocol, predictor) -> dict | None:
+    """One frame's figures (None when GA is degenerate): iRMSE of GA, GA x scaffolding and both oracles, and the
+    scored pixels and squared inverse-depth error of GA x scaffolding on unpointed surfaces and in all."""
+    from visynth.eval.run import run_frame
+
+    sample, instances = source_frame.sample, source_frame.instances
+    if instances is None:
+        raise InputError(f"{sample.name}: no instance ids; the error budget needs a visynth dataset")
+    result = run_frame(sample, source_frame.mono_inverse_depth(estimator), protocol, predictor)
+    if result.degenerate:
+        return None
+    valid = result.eval_valid
+    gt_inv = np.zeros(valid.shape)
+    gt_inv[valid] = 1.0 / sample.depth_gt_m[valid]
+    ga_inv = 1.0 / protocol.clamp(result.ga_depth_m).astype(np.float64)
+    sml_inv = 1.0 / protocol.clamp(result.sml_depth_m).astype(np.float64)
+    pointed = np.unique(instances[np.asarray(sample.sparse_valid, bool)])
+    unpointed = valid & ~np.isin(instances, pointed)
+    error = 1000.0 * (sml_inv - gt_inv)  # 1/km
+    out = {
+        "ga": result.metrics["GA only"]["irmse"],
+        "scaffold": result.metrics["GA+SML"]["irmse"],
+        "pixels": int(valid.sum()),
+        "unpointed_pixels": int(unpointed.sum()),
+        "error": float(np.sum(error[valid] ** 2)),
+        "unpointed_error": float(np.sum(error[unpointed] ** 2)),
+    }
+    sparse_inv = np.zeros(valid.shape)
+    points = np.asarray(sample.sparse_valid, bool)
+    sparse_inv[points] = 1.0 / sample.sparse_depth_m[points]
+    maps = {
+        "pointed_points": surface_scales(ga_inv, sparse_inv, instances, points, pointed),
+        "pointed_oracle": surface_scales(ga_inv, gt_inv, instances, valid, pointed),
+        "every_oracle": surface_scales(ga_inv, gt_inv, instances, valid, np.unique(instances[valid])),
+    }
+    for key, scales in maps.items():
+        out[key] = protocol.evaluate((1.0 / (ga_inv * scales)).astype(np.float32), sample.depth_gt_m)["irmse"]
+    return out
+
+
+def main(argv=None) -> int:
+    from visynth.base.checks import positive_int, positive_number
+    from visynth.eval.protocols import protocol_for
+    from visynth.training.inputs import ScaffoldPredictor
+    from visynth.training.mono.spec import MonoChoice
+    from visynth.training.scaffold import ScaffoldOptions
+    from visynth.training.sources import DatasetArg, open_frames, resolve_sparse
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--dataset", required=True, help="visynth:DIR (the budget needs instance ids)")
+    parser.add_argument("--split", default=None, help="a split (default: the test split)")
+    parser.add_argument("--sparse", action="append", required=True, help="a stored sparse set or spec (repeatable)")
+    parser.add_argument("--mono", default="simulated", help="a --mono spec (default: the stand-in)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--reach", type=float, default=0.0, help="the scaffold's reach in image widths (default 0)")
+    parser.add_argument("--neighbours", type=int, default=1, help="the knots' median neighbourhood (default 1)")
+    args = parser.parse_args(argv)
+    options = ScaffoldOptions(
+        positive_number(args.reach, "--reach", allow_zero=True), positive_int(args.neighbours, "--neighbours")
+    )
+    dataset = DatasetArg.parse(args.dataset)
+    if dataset.kind != "visynth":
+        raise InputError(f"--dataset {args.dataset}: the error budget needs a visynth dataset (instance ids)")
+    protocol = protocol_for(dataset.kind, None)
+    estimator = MonoChoice.parse(args.mono, args.seed).build("cpu")
+    predictor = ScaffoldPredictor(options)
+    print(f"scaffolding: {options.describe()}; monocular input: {args.mono}")
+    print(
+        "| sparse | frames scored | pixels on unpointed surfaces | GA iRMSE [1/km] | GA x scaffolding | "
+        "its squared error on unpointed surfaces | pointed surfaces at their points' scale | "
+        "oracle: pointed surfaces | oracle: every surface |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for text in args.sparse:
+        stream = open_frames(dataset, resolve_sparse(dataset, text, args.split), args.split, None, args.seed)
+        frames = [frame_budget(f, estimator, protocol, predictor) for f in stream]
+        scored = [f for f in frames if f is not None]
+        if not scored:
+            print(f"| {text} | 0 of {len(frames)} | | | | | | | |")
+            continue
+
+        def mean(key: str) -> float:
+            return float(np.mean([f[key] for f in scored]))
+
+        ga = mean("ga")
+
+        def change(key: str) -> str:
+            return f"{mean(key):.2f} ({100 * (mean(key) / ga - 1):+.1f} %)"
+
+        pixels = sum(f["unpointed_pixels"] for f in scored) / sum(f["pixels"] for f in scored)
+        error = sum(f["unpointed_error"] for f in scored) / sum(f["error"] for f in scored)
+        print(
+            f"| {text} | {len(scored)} of {len(frames)} | {100 * pixels:.0f} % | {ga:.2f} | {change('scaffold')} | "
+            f"{100 * error:.0f} % | "
+            + " | ".join(change(k) for k in ("pointed_points", "pointed_oracle", "every_oracle"))
+            + " |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_command("scripts/error_budget.py", main))
