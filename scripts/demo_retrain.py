@@ -14,7 +14,8 @@ DEMO_DIR. It prints per test set each checkpoint set's change of GA+SML against 
 over its frames; mean ± sd over the pairs) and the paired difference, new minus demo (mean ± s.e. over the pairs
 both have). --seeds trains other seeds than the demo's, on the demo's data: a seed the demo did not train has no
 demo checkpoint, so it adds to the retrained column only. With a setting the demo already has, that measures the
-spread of the training seed alone. OUT resumes: a finished training or evaluation is kept.
+spread of the training seed alone. Under several --draws a second table gives each retrained seed's change under
+every draw and its mean over them. OUT resumes: a finished training or evaluation is kept.
 """
 
 from __future__ import annotations
@@ -136,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     run_jobs(eval_job, eval_jobs, args.workers or available_cpus(), desc="eval")
 
     print(f"\n{demo.out} retrained with {', '.join(args.settings)}; (seed, draw) pairs {pairs}\n")
+    per_pair = {}  # test set -> the retrained checkpoints' change per (seed, draw)
     print("| test set | sparse | demo | retrained | paired difference (new - demo) |")
     print("|---|---|---|---|---|")
     for test in demo.test_sets():
@@ -155,6 +157,15 @@ def main(argv: list[str] | None = None) -> int:
             f"| {test.key} | {recipes[test.sparse].name} | {demo_text} | "
             f"{change_text(change_entry(list(changes['new'].values())))} | {paired} |"
         )
+        per_pair[test.key] = changes["new"]
+    if args.draws is not None and len(args.draws) > 1:  # each retrained seed under every draw: the seed's spread
+        print("\nretrained, per seed and draw\n")
+        print(f"| test set | seed | {' | '.join(f'draw {d}' for d in args.draws)} | mean |")
+        print(f"|---|---|{'---|' * (len(args.draws) + 1)}")
+        for key, changes in per_pair.items():
+            for seed in seeds:
+                row = [-100 * changes[seed, d] for d in args.draws]
+                print(f"| {key} | {seed} | {' | '.join(f'{c:+.1f} %' for c in row)} | {np.mean(row):+.1f} % |")
     return 0
 
 

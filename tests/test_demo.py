@@ -619,14 +619,22 @@ def test_demo_retrain_with_no_change_reproduces_the_demo_and_says_a_change(tiny_
             )
             assert "--mono simulated:3:" in done["command"]
     other = tmp_path / "other"  # a seed the demo did not train: the retrained column only, the pairs unchanged
-    new_seed = max(metrics["seeds"]) + 5
-    argv = [str(other), str(out), "--set", "trainer.max_steps=2", "--seeds", str(metrics["seeds"][0]), str(new_seed)]
-    assert run_command(path.name, script.main, argv) == 0
-    rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| ") and "_" in line]
-    assert rows and all(row[4].startswith("+0.0 ") for row in rows)  # one pair in common: seed 0 as the demo's
-    assert (other / "eval" / "new" / "sparsity_shift" / f"seed{new_seed}_draw{new_seed}" / "done.json").is_file()
-    assert not (other / "eval" / "demo" / "sparsity_shift" / f"seed{new_seed}_draw{new_seed}").exists()
-    (checkpoint,) = (other / "train" / f"seed{new_seed}" / "checkpoints").glob("*.ckpt")
+    first, new_seed = metrics["seeds"][0], max(metrics["seeds"]) + 5
+    argv = [str(other), str(out), "--set", "trainer.max_steps=2", "--seeds", str(first), str(new_seed)]
+    assert run_command(path.name, script.main, [*argv, "--draws", "0", "1"]) == 0
+    printed = capsys.readouterr().out
+    main_table, per_seed = printed.split("retrained, per seed and draw")
+    rows = [line.split(" | ") for line in main_table.splitlines() if line.startswith("| ") and "_" in line]
+    assert rows and all(row[4].startswith("+0.0 ") for row in rows)  # the pairs in common: seed 0 as the demo's
+    for draw in (0, 1):
+        assert (other / "eval" / "new" / "sparsity_shift" / f"seed{new_seed}_draw{draw}" / "done.json").is_file()
+        assert not (other / "eval" / "demo" / "sparsity_shift" / f"seed{new_seed}_draw{draw}").exists()
+    assert len(list((other / "train" / f"seed{new_seed}" / "checkpoints").glob("*.ckpt"))) == 1
+    lines = [line for line in per_seed.splitlines() if line.startswith("| ") and not line.startswith("| test set")]
+    cells = [[c.strip(" %") for c in line.strip("|").split("|")] for line in lines]
+    assert {(c[0], int(c[1])) for c in cells} == {(row[0].strip("| "), s) for row in rows for s in (first, new_seed)}
+    for c in cells:  # the mean over the seed's draws
+        assert abs(float(c[4]) - (float(c[2]) + float(c[3])) / 2) <= 0.06
     bad = tmp_path / "bad"
     assert run_command(path.name, script.main, [str(bad), str(out), "--set", "data.nothing.here=1"]) == 2
     message = capsys.readouterr().err.strip()
