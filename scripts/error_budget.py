@@ -39,8 +39,9 @@ def surface_scales(ga_inv, gt_inv, instances, valid, surfaces) -> np.ndarray:
 
 
 def frame_budget(source_frame, estimator, protocol, predictor) -> dict | None:
-    """One frame's figures (None when GA is degenerate): iRMSE of GA, GA x scaffolding and both oracles, and the
-    scored pixels and squared inverse-depth error of GA x scaffolding on unpointed surfaces and in all."""
+    """One frame's figures (None when GA is degenerate): the iRMSE of GA, of GA x scaffolding, of the pointed
+    surfaces at their points' scale and of both oracles, and the scored pixels and squared inverse-depth error of GA
+    x scaffolding on unpointed surfaces and in all. A point outside eval's depth range still marks its surface."""
     from visynth.eval.run import run_frame
 
     sample, instances = source_frame.sample, source_frame.instances
@@ -54,7 +55,8 @@ def frame_budget(source_frame, estimator, protocol, predictor) -> dict | None:
     gt_inv[valid] = 1.0 / sample.depth_gt_m[valid]
     ga_inv = 1.0 / protocol.clamp(result.ga_depth_m).astype(np.float64)
     sml_inv = 1.0 / protocol.clamp(result.sml_depth_m).astype(np.float64)
-    pointed = np.unique(instances[np.asarray(sample.sparse_valid, bool)])
+    points = np.asarray(sample.sparse_valid, bool)
+    pointed = np.unique(instances[points])
     unpointed = valid & ~np.isin(instances, pointed)
     error = 1000.0 * (sml_inv - gt_inv)  # 1/km
     out = {
@@ -66,7 +68,6 @@ def frame_budget(source_frame, estimator, protocol, predictor) -> dict | None:
         "unpointed_error": float(np.sum(error[unpointed] ** 2)),
     }
     sparse_inv = np.zeros(valid.shape)
-    points = np.asarray(sample.sparse_valid, bool)
     sparse_inv[points] = 1.0 / sample.sparse_depth_m[points]
     maps = {
         "pointed_points": surface_scales(ga_inv, sparse_inv, instances, points, pointed),
