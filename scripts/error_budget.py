@@ -38,16 +38,21 @@ def surface_scales(ga_inv, gt_inv, instances, valid, surfaces) -> np.ndarray:
     return scales
 
 
-def frame_budget(source_frame, estimator, protocol, predictor) -> dict | None:
+def frame_budget(source_frame, estimator, protocol, predictor, mono_cache: dict) -> dict | None:
     """One frame's figures (None when GA is degenerate): the iRMSE of GA, of GA x scaffolding, of the pointed
     surfaces at their points' scale and of both oracles, and the scored pixels and squared inverse-depth error of GA
-    x scaffolding on unpointed surfaces and in all. A point outside eval's depth range still marks its surface."""
+    x scaffolding on unpointed surfaces and in all. A point outside eval's depth range still marks its surface.
+    ``mono_cache`` (frame name -> monocular map, as eval.run.evaluate_frames's) runs the estimator once per frame
+    over all the sparse sets."""
+    from visynth.eval.metrics import M_TO_KM
     from visynth.eval.run import run_frame
 
     sample, instances = source_frame.sample, source_frame.instances
     if instances is None:
         raise InputError(f"{sample.name}: no instance ids; the error budget needs a visynth dataset")
-    result = run_frame(sample, source_frame.mono_inverse_depth(estimator), protocol, predictor)
+    if sample.name not in mono_cache:
+        mono_cache[sample.name] = source_frame.mono_inverse_depth(estimator)
+    result = run_frame(sample, mono_cache[sample.name], protocol, predictor)
     if result.degenerate:
         return None
     valid = result.eval_valid
@@ -58,7 +63,7 @@ def frame_budget(source_frame, estimator, protocol, predictor) -> dict | None:
     points = np.asarray(sample.sparse_valid, bool)
     pointed = np.unique(instances[points])
     unpointed = valid & ~np.isin(instances, pointed)
-    error = 1000.0 * (sml_inv - gt_inv)  # 1/km
+    error = (sml_inv - gt_inv) / M_TO_KM  # 1/km
     out = {
         "ga": result.metrics["GA only"]["irmse"],
         "scaffold": result.metrics["GA+SML"]["irmse"],
@@ -105,6 +110,7 @@ def main(argv=None) -> int:
     protocol = protocol_for(dataset.kind, None)
     estimator = MonoChoice.parse(args.mono, args.seed).build("cpu")
     predictor = ScaffoldPredictor(options)
+    mono_cache: dict = {}  # the same frames under every sparse set
     print(f"scaffolding: {options.describe()}; monocular input: {args.mono}")
     print(
         "| sparse | frames scored | pixels on unpointed surfaces | GA iRMSE [1/km] | GA x scaffolding | "
@@ -114,7 +120,7 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|---|---|---|---|")
     for text in args.sparse:
         stream = open_frames(dataset, resolve_sparse(dataset, text, args.split), args.split, None, args.seed)
-        frames = [frame_budget(f, estimator, protocol, predictor) for f in stream]
+        frames = [frame_budget(f, estimator, protocol, predictor, mono_cache) for f in stream]
         scored = [f for f in frames if f is not None]
         if not scored:
             print(f"| {text} | 0 of {len(frames)} | | | | | | | |")
