@@ -14,6 +14,11 @@ scaffolding that knew the surfaces could do; and two oracles, each surface's GA 
 own true scale (the median of true over GA inverse depth on its pixels), on the pointed surfaces only and on every
 surface. The gap between the oracles is error that no point of the frame speaks for. The instance ids and the
 oracles read the ground truth: they are bounds, not methods. Needs a visynth dataset (instance ids).
+
+``--by-kind N`` adds, per set, the N kinds of surface (an asset's category and its material class, read from the
+sequence's scene.json: "curtain: fabric_colour", "floor: wood_floor", "wall: plaster") that hold the most of GA x
+scaffolding's squared error on unpointed surfaces. ``--figure PATH`` draws a few test frames under every set: the
+image, its unpointed surfaces tinted red, its points in green.
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ import numpy as np
 
 from visynth.base.cli import run_command
 from visynth.base.errors import InputError
+
+FIGURE_FRAMES = 4  # --figure's rows: frames evenly spaced over the split
 
 
 def surface_scales(ga_inv, gt_inv, instances, valid, surfaces) -> np.ndarray:
@@ -38,12 +45,33 @@ def surface_scales(ga_inv, gt_inv, instances, valid, surfaces) -> np.ndarray:
     return scales
 
 
-def frame_budget(source_frame, estimator, protocol, predictor, mono_cache: dict) -> dict | None:
+def surface_kinds(scene) -> tuple[list[str], np.ndarray]:
+    """The scene's kinds of surface and, per instance id, its kind's index (id 0, the background, is "background"):
+    an object's category and its material's class, as "sofa: fabric_colour" (scenes.assets.category)."""
+    from visynth.scenes.assets import category
+
+    labels = ["background"] + [f"{category(o.name)}: {category(o.material)}" for o in scene.objects]
+    names, codes = np.unique(labels, return_inverse=True)
+    return [str(n) for n in names], codes
+
+
+def kind_sums(codes: np.ndarray, valid: np.ndarray, unpointed: np.ndarray, squared: np.ndarray, n: int) -> np.ndarray:
+    """Per kind (``codes``: each pixel's kind index, of ``n``): scored pixels, those on unpointed surfaces, the
+    squared error on all of them and on the unpointed ones; an n x 4 array."""
+    k = codes[valid]
+    weights = (None, unpointed[valid], squared[valid], (squared * unpointed)[valid])
+    return np.stack([np.bincount(k, weights=w, minlength=n) for w in weights], axis=1)
+
+
+def frame_budget(
+    source_frame, estimator, protocol, predictor, mono_cache: dict, kinds=None, keep_masks: bool = False
+) -> dict | None:
     """One frame's figures (None when GA is degenerate): the iRMSE of GA, of GA x scaffolding, of the pointed
     surfaces at their points' scale and of both oracles, and the scored pixels and squared inverse-depth error of GA
     x scaffolding on unpointed surfaces and in all. A point outside eval's depth range still marks its surface.
     ``mono_cache`` (frame name -> monocular map, as eval.run.evaluate_frames's) runs the estimator once per frame
-    over all the sparse sets."""
+    over all the sparse sets. ``kinds`` (surface_kinds of the frame's scene) adds ``kinds``, those sums per kind
+    (name -> 4 numbers, kind_sums); ``keep_masks`` adds the ``unpointed`` pixels and the ``points``."""
     from visynth.eval.metrics import M_TO_KM
     from visynth.eval.run import run_frame
 
@@ -72,6 +100,12 @@ def frame_budget(source_frame, estimator, protocol, predictor, mono_cache: dict)
         "error": float(np.sum(error[valid] ** 2)),
         "unpointed_error": float(np.sum(error[unpointed] ** 2)),
     }
+    if kinds is not None:
+        names, codes = kinds
+        sums = kind_sums(codes[instances], valid, unpointed, np.where(valid, error, 0.0) ** 2, len(names))
+        out["kinds"] = {names[k]: sums[k] for k in np.flatnonzero(sums[:, 0])}
+    if keep_masks:
+        out["unpointed"], out["points"] = unpointed, points
     sparse_inv = np.zeros(valid.shape)
     sparse_inv[points] = 1.0 / sample.sparse_depth_m[points]
     maps = {
@@ -84,13 +118,66 @@ def frame_budget(source_frame, estimator, protocol, predictor, mono_cache: dict)
     return out
 
 
+def kind_table(text: str, scored: list[dict], top: int) -> list[str]:
+    """The ``top`` kinds of surface by their share of GA x scaffolding's squared error on unpointed surfaces."""
+    sums: dict[str, np.ndarray] = {}
+    for f in scored:
+        for kind, row in f["kinds"].items():
+            sums[kind] = sums.get(kind, 0.0) + row
+    pixels = sum(f["pixels"] for f in scored)
+    error = sum(f["error"] for f in scored)
+    lines = [
+        "",
+        f"{text}: the {min(top, len(sums))} kinds of surface (of {len(sums)}) holding the most of its squared error "
+        "on unpointed surfaces",
+        "| kind | share of the scored pixels | of them on unpointed surfaces | share of GA x scaffolding's squared "
+        "error | of it on unpointed surfaces |",
+        "|---|---|---|---|---|",
+    ]
+    for kind, (on, off, err, off_err) in sorted(sums.items(), key=lambda kv: -kv[1][3])[:top]:
+        lines.append(
+            f"| {kind} | {100 * on / pixels:.1f} % | {100 * off / on:.0f} % | {100 * err / error:.1f} % | "
+            f"{100 * off_err / error:.1f} % |"
+        )
+    return lines
+
+
+def budget_figure(panels: dict[str, list], names: list[str]):
+    """Rows: frames; columns: sparse sets. Each panel: the image, its unpointed surfaces tinted red, its points."""
+    from matplotlib.figure import Figure
+
+    sets = list(panels)
+    fig = Figure(figsize=(3.2 * len(sets), 2.6 * len(names)), layout="constrained")
+    axes = fig.subplots(len(names), len(sets), squeeze=False)
+    for col, text in enumerate(sets):
+        for row, (name, panel) in enumerate(zip(names, panels[text])):
+            ax = axes[row, col]
+            ax.set_axis_off()
+            rgb, unpointed, points = panel
+            if unpointed is None:  # GA degenerate on this frame
+                ax.imshow(rgb)
+                ax.set_title(f"{text}: GA degenerate\n{name}", fontsize=6)
+                continue
+            shown = rgb.astype(np.float32) / 255.0
+            shown[unpointed] = 0.5 * shown[unpointed] + 0.5 * np.array([1.0, 0.0, 0.0])
+            ax.imshow(shown)
+            y, x = np.nonzero(points)
+            ax.scatter(x, y, s=1.5, c="lime", linewidths=0)
+            ax.set_title(f"{text}: {len(x)} points, {100 * unpointed.mean():.0f} % unpointed\n{name}", fontsize=6)
+    fig.suptitle("red: surfaces without a sparse point; green: the points", fontsize=9)
+    return fig
+
+
 def main(argv=None) -> int:
     from visynth.base.checks import positive_int, positive_number
+    from visynth.base.io import claim_output
+    from visynth.eval.figures import save_figure
     from visynth.eval.protocols import protocol_for
+    from visynth.scenes.io import load_scene
     from visynth.training.inputs import ScaffoldPredictor
     from visynth.training.mono.spec import MonoChoice
     from visynth.training.scaffold import ScaffoldOptions
-    from visynth.training.sources import DatasetArg, open_frames, resolve_sparse
+    from visynth.training.sources import DatasetArg, dataset_root, open_frames, resolve_sparse
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", required=True, help="visynth:DIR (the budget needs instance ids)")
@@ -100,10 +187,25 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--reach", type=float, default=0.0, help="the scaffold's reach in image widths (default 0)")
     parser.add_argument("--neighbours", type=int, default=1, help="the knots' median neighbourhood (default 1)")
+    parser.add_argument(
+        "--by-kind",
+        type=int,
+        default=0,
+        metavar="N",
+        help="per set, the N kinds of surface holding the most error on unpointed surfaces (default 0: no such table)",
+    )
+    parser.add_argument(
+        "--figure",
+        default=None,
+        metavar="PATH",
+        help=f"a PNG of {FIGURE_FRAMES} frames under every set, unpointed surfaces tinted",
+    )
     args = parser.parse_args(argv)
     options = ScaffoldOptions(
         positive_number(args.reach, "--reach", allow_zero=True), positive_int(args.neighbours, "--neighbours")
     )
+    top = positive_int(args.by_kind, "--by-kind", minimum=0)
+    figure = None if args.figure is None else claim_output(args.figure, "--figure", "file", (".png",))
     dataset = DatasetArg.parse(args.dataset)
     if dataset.kind != "visynth":
         raise InputError(f"--dataset {args.dataset}: the error budget needs a visynth dataset (instance ids)")
@@ -111,6 +213,15 @@ def main(argv=None) -> int:
     estimator = MonoChoice.parse(args.mono, args.seed).build("cpu")
     predictor = ScaffoldPredictor(options)
     mono_cache: dict = {}  # the same frames under every sparse set
+    base = dataset_root(dataset.path) or dataset.path  # frame names are sequence keys below it
+    scenes: dict[str, tuple] = {}
+
+    def kinds_of(source_frame):
+        key = source_frame.sample.name.rpartition("/")[0]
+        if key not in scenes:
+            scenes[key] = surface_kinds(load_scene(base / key / "scene.json"))
+        return scenes[key]
+
     print(f"scaffolding: {options.describe()}; monocular input: {args.mono}")
     print(
         "| sparse | frames scored | pixels on unpointed surfaces | GA iRMSE [1/km] | GA x scaffolding | "
@@ -118,9 +229,20 @@ def main(argv=None) -> int:
         "oracle: pointed surfaces | oracle: every surface |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
+    tables, panels, names = [], {}, []
     for text in args.sparse:
         stream = open_frames(dataset, resolve_sparse(dataset, text, args.split), args.split, None, args.seed)
-        frames = [frame_budget(f, estimator, protocol, predictor, mono_cache) for f in stream]
+        shown = set(np.linspace(0, len(stream) - 1, FIGURE_FRAMES).round().astype(int)) if figure else set()
+        frames, panels[text], names = [], [], []
+        for i, f in enumerate(stream):
+            budget = frame_budget(
+                f, estimator, protocol, predictor, mono_cache, kinds_of(f) if top else None, keep_masks=i in shown
+            )
+            frames.append(budget)
+            if i in shown:
+                names.append(f.sample.name)
+                masks = (None, None) if budget is None else (budget["unpointed"], budget["points"])
+                panels[text].append((f.sample.rgb, *masks))
         scored = [f for f in frames if f is not None]
         if not scored:
             print(f"| {text} | 0 of {len(frames)} | | | | | | | |")
@@ -142,6 +264,13 @@ def main(argv=None) -> int:
             + " | ".join(change(k) for k in ("pointed_points", "pointed_oracle", "every_oracle"))
             + " |"
         )
+        if top:
+            tables += kind_table(text, scored, top)
+    for line in tables:
+        print(line)
+    if figure is not None:
+        save_figure(budget_figure(panels, names), figure)
+        print(f"\nfigure: {figure}")
     return 0
 
 

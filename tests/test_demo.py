@@ -203,9 +203,24 @@ def test_error_budget_corrects_each_surface_by_its_own_scale():
     np.testing.assert_allclose(one[instances == 3], ga_inv[instances == 3])
 
 
-def test_error_budget_scores_the_frames_eval_scored(tiny_run, capsys):
+def test_error_budget_sums_each_kind_of_surface():
+    """kind_sums: per kind, the scored pixels, those unpointed, and the squared error on each, as counted by hand."""
+    _, script = _script("error_budget")
+    codes = np.array([[0, 0, 1, 2], [1, 1, 2, 2]])
+    valid = np.array([[True, False, True, True], [True, True, True, False]])
+    unpointed = np.array([[True, True, False, True], [True, False, True, True]])
+    squared = np.arange(8.0).reshape(2, 4)
+    sums = script.kind_sums(codes, valid, unpointed, squared, 4)
+    np.testing.assert_array_equal(sums[0], [1, 1, 0, 0])
+    np.testing.assert_array_equal(sums[1], [3, 1, 2 + 4 + 5, 4])
+    np.testing.assert_array_equal(sums[2], [2, 2, 3 + 6, 3 + 6])
+    np.testing.assert_array_equal(sums[3], [0, 0, 0, 0])
+
+
+def test_error_budget_scores_the_frames_eval_scored(tiny_run, capsys, tmp_path):
     """scripts/error_budget.py runs eval's own frame path: its GA column is the demo's evaluation's GA iRMSE, its
-    GA x scaffolding column scaffold_only's; the shares are shares; another kind of dataset is one message."""
+    GA x scaffolding column scaffold_only's; the shares are shares, and per kind of surface they add up to the
+    set's; the figure is a PNG; another kind of dataset, or a figure not named .png, is one message."""
     out, _ = tiny_run
     metrics = json.loads((out / "metrics.json").read_text())
     entry = metrics["test_sets"]["training_condition"]
@@ -231,6 +246,25 @@ def test_error_budget_scores_the_frames_eval_scored(tiny_run, capsys):
     path, script = _script("error_budget")
     assert run_command(path.name, script.main, ["--dataset", "void:/nowhere", "--sparse", "x"]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    # --by-kind: with every kind listed, the kinds' shares add up to the set's own (each printed to 0.1 %)
+    figure = tmp_path / "budget.png"
+    assert run_command(path.name, script.main, [*args, "--by-kind", "1000", "--figure", str(figure)]) == 0
+    printed = capsys.readouterr().out
+    kinds = [
+        [float(c.strip()[:-2]) for c in line.strip("|").split("|")[1:]]
+        for line in printed.split("holding the most of its squared error")[1].splitlines()
+        if line.startswith("| ") and ": " in line
+    ]
+    assert kinds and all(0 <= share <= 100 for row in kinds for share in row)
+    assert all(row[3] <= row[2] + 0.05 for row in kinds)  # a kind's unpointed error is part of its error
+    rounding = 0.05 * len(kinds)
+    assert abs(sum(row[0] for row in kinds) - 100) <= rounding
+    assert abs(sum(row[2] for row in kinds) - 100) <= rounding
+    assert abs(sum(row[3] for row in kinds) - float(budget[5][:-2])) <= rounding + 0.5
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert run_command(path.name, script.main, [*args, "--figure", str(tmp_path / "budget.txt")]) == 2
+    assert capsys.readouterr().err.strip().endswith("expected a file name ending in .png")
+    assert not (tmp_path / "budget.txt").exists()
 
 
 def test_report_html_is_self_contained(tiny_run):

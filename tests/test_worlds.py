@@ -6,7 +6,7 @@ import pytest
 
 from visynth.base.errors import InputError
 from visynth.base.seeding import stream
-from visynth.scenes.assets import Palette, furniture, place, whole
+from visynth.scenes.assets import Palette, category, furniture, place, whole
 from visynth.scenes.description import TEXTURES, Texture
 from visynth.scenes.families import make_scene
 from visynth.scenes.geometry import object_corners, object_sdf, signed_distance
@@ -182,6 +182,19 @@ def test_textures_have_detail_at_the_scale_a_corner_detector_sees():
     # (dark ones fewer); a plain weave is below a pixel there and shows none.
     fabric = np.array([_fast_corners_per_10k(cls, k) for cls in ("fabric", "fabric_colour") for k in range(12)])
     assert np.mean(fabric > 20) >= 0.25 and np.mean(fabric < 1) >= 0.25
+
+
+def test_category_names_what_an_object_or_material_is():
+    """An object's category is its asset's kind without the world's number, every wall of the room's shell is
+    "wall", and a material's category is its library class (or "art", a picture's own)."""
+    assert category("chair_3.leg_0") == "chair" and category("wall_shelf_2.board") == "wall_shelf"
+    assert category("wall_south") == category("wall_shared_lintel") == category("wall_4") == "wall"
+    assert category("floor") == "floor" and category("wood_floor_0") == "wood_floor"
+    s = indoor(3)
+    assert {category(m.name) for m in s.materials} <= set(LIBRARY) | {"art"}  # (pictures: each its own collage)
+    walls = [o for o in s.objects if category(o.name) == "wall"]
+    assert {o.name for o in walls} >= {"wall_north", "wall_south", "wall_east", "wall_west"}
+    assert all("." not in o.name for o in walls)  # no asset's part is taken for the shell
 
 
 def test_a_brick_face_reflects_the_measured_brick_albedo():

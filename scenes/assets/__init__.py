@@ -20,6 +20,7 @@ signs, benches, cars, trees, bushes).
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +33,15 @@ from visynth.scenes.materials import draw_material
 def whole(object_name: str) -> str:
     """The asset an object belongs to: ``"chair_3.leg_0"`` -> ``"chair_3"``; a name without a dot is its own."""
     return object_name.split(".", 1)[0]
+
+
+def category(name: str) -> str:
+    """What kind of thing a scene object or a material is, from its name: the kind without the number the world
+    gave it (``"chair_3.leg_0"`` -> ``"chair"``, ``"wood_floor_0"`` -> ``"wood_floor"``); the room's walls
+    (``"wall_south"``, ``"wall_shared_a"``) are all ``"wall"``."""
+    base = whole(name)
+    kind = re.sub(r"_\d+$", "", base)
+    return "wall" if kind == base and kind.startswith("wall_") else kind
 
 
 @dataclass(frozen=True)
