@@ -162,8 +162,10 @@ def budget_figure(panels: dict[str, list], names: list[str]):
             shown[unpointed] = 0.5 * shown[unpointed] + 0.5 * np.array([1.0, 0.0, 0.0])
             ax.imshow(shown)
             y, x = np.nonzero(points)
-            ax.scatter(x, y, s=1.5, c="lime", linewidths=0)
-            ax.set_title(f"{text}: {len(x)} points, {100 * unpointed.mean():.0f} % unpointed\n{name}", fontsize=6)
+            ax.scatter(x, y, s=4, c="lime", linewidths=0)
+            ax.set_title(
+                f"{text}: {len(x)} points, {100 * unpointed.mean():.0f} % of the image unpointed\n{name}", fontsize=6
+            )
     fig.suptitle("red: surfaces without a sparse point; green: the points", fontsize=9)
     return fig
 
@@ -269,7 +271,7 @@ def main(argv=None) -> int:
     for line in tables:
         print(line)
     if figure is not None:
-        save_figure(budget_figure(panels, names), figure)
+        save_figure(budget_figure(panels, names), figure, dpi=100)
         print(f"\nfigure: {figure}")
     return 0
 
