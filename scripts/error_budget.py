@@ -17,7 +17,9 @@ oracles read the ground truth: they are bounds, not methods. Needs a visynth dat
 
 ``--by-kind N`` adds, per set, the N kinds of surface (an asset's category and its material class, read from the
 sequence's scene.json: "curtain: fabric_colour", "floor: wood_floor", "wall: plaster") that hold the most of GA x
-scaffolding's squared error on unpointed surfaces. ``--figure PATH`` draws a few test frames under every set: the
+scaffolding's squared error on unpointed surfaces, with the FAST corners the XIVO-like tracker's detector finds on
+each (its threshold, 20, no CLAHE): a kind without corners lacks texture, one with corners and no points lacks
+tracks that last. ``--figure PATH`` draws a few test frames under every set: the
 image, its unpointed surfaces tinted red, its points in green.
 """
 
@@ -55,12 +57,25 @@ def surface_kinds(scene) -> tuple[list[str], np.ndarray]:
     return [str(n) for n in names], codes
 
 
-def kind_sums(codes: np.ndarray, valid: np.ndarray, unpointed: np.ndarray, squared: np.ndarray, n: int) -> np.ndarray:
-    """Per kind (``codes``: each pixel's kind index, of ``n``): scored pixels, those on unpointed surfaces, the
-    squared error on all of them and on the unpointed ones; an n x 4 array."""
+def kind_sums(codes: np.ndarray, valid: np.ndarray, per_pixel: list[np.ndarray], n: int) -> np.ndarray:
+    """Per kind (``codes``: each pixel's kind index, of ``n``): the scored pixels, then the sum of each map of
+    ``per_pixel`` over them; an n x (1 + len(per_pixel)) array."""
     k = codes[valid]
-    weights = (None, unpointed[valid], squared[valid], (squared * unpointed)[valid])
+    weights = [None] + [np.asarray(m, np.float64)[valid] for m in per_pixel]
     return np.stack([np.bincount(k, weights=w, minlength=n) for w in weights], axis=1)
+
+
+def fast_corners(rgb: np.ndarray) -> np.ndarray:
+    """The pixels where FAST finds a corner at the XIVO-like tracker's own threshold (sim.sparse.trackers)."""
+    import cv2
+
+    from visynth.sim.sparse.trackers import XivoParams, to_gray
+
+    p = XivoParams()
+    corners = np.zeros(rgb.shape[:2], bool)
+    for k in cv2.FastFeatureDetector_create(p.fast_threshold, p.fast_nonmax).detect(to_gray(rgb)):
+        corners[int(k.pt[1]), int(k.pt[0])] = True
+    return corners
 
 
 def frame_budget(
@@ -70,8 +85,9 @@ def frame_budget(
     surfaces at their points' scale and of both oracles, and the scored pixels and squared inverse-depth error of GA
     x scaffolding on unpointed surfaces and in all. A point outside eval's depth range still marks its surface.
     ``mono_cache`` (frame name -> monocular map, as eval.run.evaluate_frames's) runs the estimator once per frame
-    over all the sparse sets. ``kinds`` (surface_kinds of the frame's scene) adds ``kinds``, those sums per kind
-    (name -> 4 numbers, kind_sums); ``keep_masks`` adds the ``unpointed`` pixels and the ``points``."""
+    over all the sparse sets. ``kinds`` (surface_kinds of the frame's scene) adds ``kinds``, per kind (name -> 5
+    numbers, kind_sums): the scored pixels, those unpointed, the squared error on both, and the FAST corners;
+    ``keep_masks`` adds the ``unpointed`` pixels and the ``points``."""
     from visynth.eval.metrics import M_TO_KM
     from visynth.eval.run import run_frame
 
@@ -102,7 +118,9 @@ def frame_budget(
     }
     if kinds is not None:
         names, codes = kinds
-        sums = kind_sums(codes[instances], valid, unpointed, np.where(valid, error, 0.0) ** 2, len(names))
+        squared = np.where(valid, error, 0.0) ** 2
+        maps = [unpointed, squared, squared * unpointed, fast_corners(sample.rgb)]
+        sums = kind_sums(codes[instances], valid, maps, len(names))
         out["kinds"] = {names[k]: sums[k] for k in np.flatnonzero(sums[:, 0])}
     if keep_masks:
         out["unpointed"], out["points"] = unpointed, points
@@ -131,13 +149,13 @@ def kind_table(text: str, scored: list[dict], top: int) -> list[str]:
         f"{text}: the {min(top, len(sums))} kinds of surface (of {len(sums)}) holding the most of its squared error "
         "on unpointed surfaces",
         "| kind | share of the scored pixels | of them on unpointed surfaces | share of GA x scaffolding's squared "
-        "error | of it on unpointed surfaces |",
-        "|---|---|---|---|---|",
+        "error | of it on unpointed surfaces | FAST corners per 10k px |",
+        "|---|---|---|---|---|---|",
     ]
-    for kind, (on, off, err, off_err) in sorted(sums.items(), key=lambda kv: -kv[1][3])[:top]:
+    for kind, (on, off, err, off_err, corners) in sorted(sums.items(), key=lambda kv: -kv[1][3])[:top]:
         lines.append(
             f"| {kind} | {100 * on / pixels:.1f} % | {100 * off / on:.0f} % | {100 * err / error:.1f} % | "
-            f"{100 * off_err / error:.1f} % |"
+            f"{100 * off_err / error:.1f} % | {1e4 * corners / on:.1f} |"
         )
     return lines
 

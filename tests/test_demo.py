@@ -204,17 +204,25 @@ def test_error_budget_corrects_each_surface_by_its_own_scale():
 
 
 def test_error_budget_sums_each_kind_of_surface():
-    """kind_sums: per kind, the scored pixels, those unpointed, and the squared error on each, as counted by hand."""
+    """kind_sums: per kind, the scored pixels and each map's sum over them, as counted by hand; fast_corners marks
+    the four corners of a bright square on black, and nothing on a blank image."""
     _, script = _script("error_budget")
     codes = np.array([[0, 0, 1, 2], [1, 1, 2, 2]])
     valid = np.array([[True, False, True, True], [True, True, True, False]])
     unpointed = np.array([[True, True, False, True], [True, False, True, True]])
     squared = np.arange(8.0).reshape(2, 4)
-    sums = script.kind_sums(codes, valid, unpointed, squared, 4)
-    np.testing.assert_array_equal(sums[0], [1, 1, 0, 0])
-    np.testing.assert_array_equal(sums[1], [3, 1, 2 + 4 + 5, 4])
-    np.testing.assert_array_equal(sums[2], [2, 2, 3 + 6, 3 + 6])
-    np.testing.assert_array_equal(sums[3], [0, 0, 0, 0])
+    sums = script.kind_sums(codes, valid, [unpointed, squared], 4)
+    np.testing.assert_array_equal(sums[0], [1, 1, 0])
+    np.testing.assert_array_equal(sums[1], [3, 1, 2 + 4 + 5])
+    np.testing.assert_array_equal(sums[2], [2, 2, 3 + 6])
+    np.testing.assert_array_equal(sums[3], [0, 0, 0])
+    image = np.zeros((40, 40, 3), np.uint8)
+    assert not script.fast_corners(image).any()
+    y, x = np.mgrid[0:20, 0:20]
+    image[10:30, 10:30] = (120 + 3 * y + 2 * x)[..., None]  # a ramp: equal responses would suppress each other
+    corners = np.argwhere(script.fast_corners(image))
+    assert len(corners) == 4
+    assert all(min(abs(y - a) + abs(x - b) for a in (10, 29) for b in (10, 29)) <= 2 for y, x in corners)
 
 
 def test_error_budget_scores_the_frames_eval_scored(tiny_run, capsys, tmp_path):
@@ -251,12 +259,12 @@ def test_error_budget_scores_the_frames_eval_scored(tiny_run, capsys, tmp_path):
     assert run_command(path.name, script.main, [*args, "--by-kind", "1000", "--figure", str(figure)]) == 0
     printed = capsys.readouterr().out
     kinds = [
-        [float(c.strip()[:-2]) for c in line.strip("|").split("|")[1:]]
+        [float(c.strip().removesuffix(" %")) for c in line.strip("|").split("|")[1:]]
         for line in printed.split("holding the most of its squared error")[1].splitlines()
         if line.startswith("| ") and ": " in line
     ]
-    assert kinds and all(0 <= share <= 100 for row in kinds for share in row)
-    assert all(row[3] <= row[2] + 0.05 for row in kinds)  # a kind's unpointed error is part of its error
+    assert kinds and all(0 <= share <= 100 for row in kinds for share in row[:4])  # (row[4]: corners)
+    assert all(row[3] <= row[2] + 0.05 and row[4] >= 0 for row in kinds)  # unpointed error is part of its error
     rounding = 0.05 * len(kinds)
     assert abs(sum(row[0] for row in kinds) - 100) <= rounding
     assert abs(sum(row[2] for row in kinds) - 100) <= rounding
