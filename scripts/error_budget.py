@@ -19,14 +19,16 @@ oracles read the ground truth: they are bounds, not methods. Needs a visynth dat
 sequence's scene.json: "curtain: fabric_colour", "floor: wood_floor", "wall: plaster") that hold the most of GA x
 scaffolding's squared error on unpointed surfaces, with the FAST corners the XIVO-like tracker's detector finds on
 each (its threshold, 20, no CLAHE): a kind without corners lacks texture, one with corners and no points lacks
-tracks that last. ``--figure PATH`` draws a few test frames under every set: the
-image, its unpointed surfaces tinted red, its points in green.
+tracks that last. It also gives the every-surface oracle by whole object (an asset's parts at one scale): how much
+of the monocular map's error is one factor per object rather than per part. ``--figure PATH`` draws a few test
+frames under every set: the image, its unpointed surfaces tinted red, its points in green.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -47,14 +49,24 @@ def surface_scales(ga_inv, gt_inv, instances, valid, surfaces) -> np.ndarray:
     return scales
 
 
-def surface_kinds(scene) -> tuple[list[str], np.ndarray]:
-    """The scene's kinds of surface and, per instance id, its kind's index (id 0, the background, is "background"):
-    an object's category and its material's class, as "sofa: fabric_colour" (scenes.assets.category)."""
-    from visynth.scenes.assets import category
+@dataclass(frozen=True)
+class SceneSurfaces:
+    """A scene's surfaces grouped two ways, each as an index per instance id (id 0, the background, is index 0):
+    ``kind_of`` into ``kinds`` (an object's category and its material's class, as "sofa: fabric_colour";
+    scenes.assets.category), and ``object_of``, the whole object a part belongs to (scenes.assets.whole)."""
 
-    labels = ["background"] + [f"{category(o.name)}: {category(o.material)}" for o in scene.objects]
-    names, codes = np.unique(labels, return_inverse=True)
-    return [str(n) for n in names], codes
+    kinds: list[str]
+    kind_of: np.ndarray
+    object_of: np.ndarray
+
+    @classmethod
+    def of(cls, scene) -> "SceneSurfaces":
+        from visynth.scenes.assets import category, whole
+
+        labels = ["background"] + [f"{category(o.name)}: {category(o.material)}" for o in scene.objects]
+        kinds, kind_of = np.unique(labels, return_inverse=True)
+        object_of = np.unique(["", *(whole(o.name) for o in scene.objects)], return_inverse=True)[1]
+        return cls([str(k) for k in kinds], kind_of, object_of)
 
 
 def kind_sums(codes: np.ndarray, valid: np.ndarray, per_pixel: list[np.ndarray], n: int) -> np.ndarray:
@@ -79,15 +91,16 @@ def fast_corners(rgb: np.ndarray) -> np.ndarray:
 
 
 def frame_budget(
-    source_frame, estimator, protocol, predictor, mono_cache: dict, kinds=None, keep_masks: bool = False
+    source_frame, estimator, protocol, predictor, mono_cache: dict, surfaces=None, keep_masks: bool = False
 ) -> dict | None:
     """One frame's figures (None when GA is degenerate): the iRMSE of GA, of GA x scaffolding, of the pointed
     surfaces at their points' scale and of both oracles, and the scored pixels and squared inverse-depth error of GA
     x scaffolding on unpointed surfaces and in all. A point outside eval's depth range still marks its surface.
     ``mono_cache`` (frame name -> monocular map, as eval.run.evaluate_frames's) runs the estimator once per frame
-    over all the sparse sets. ``kinds`` (surface_kinds of the frame's scene) adds ``kinds``, per kind (name -> 5
-    numbers, kind_sums): the scored pixels, those unpointed, the squared error on both, and the FAST corners;
-    ``keep_masks`` adds the ``unpointed`` pixels and the ``points``."""
+    over all the sparse sets. ``surfaces`` (the frame's scene's SceneSurfaces) adds ``kinds``, per kind (name -> 5
+    numbers, kind_sums): the scored pixels, those unpointed, the squared error on both, and the FAST corners; and
+    ``object_oracle``, the iRMSE with every whole object at its true scale (its parts together, where the other
+    oracle takes each part alone). ``keep_masks`` adds the ``unpointed`` pixels and the ``points``."""
     from visynth.eval.metrics import M_TO_KM
     from visynth.eval.run import run_frame
 
@@ -116,12 +129,16 @@ def frame_budget(
         "error": float(np.sum(error[valid] ** 2)),
         "unpointed_error": float(np.sum(error[unpointed] ** 2)),
     }
-    if kinds is not None:
-        names, codes = kinds
+    if surfaces is not None:
         squared = np.where(valid, error, 0.0) ** 2
         maps = [unpointed, squared, squared * unpointed, fast_corners(sample.rgb)]
-        sums = kind_sums(codes[instances], valid, maps, len(names))
-        out["kinds"] = {names[k]: sums[k] for k in np.flatnonzero(sums[:, 0])}
+        sums = kind_sums(surfaces.kind_of[instances], valid, maps, len(surfaces.kinds))
+        out["kinds"] = {surfaces.kinds[k]: sums[k] for k in np.flatnonzero(sums[:, 0])}
+        objects = surfaces.object_of[instances]
+        scales = surface_scales(ga_inv, gt_inv, objects, valid, np.unique(objects[valid]))
+        out["object_oracle"] = protocol.evaluate((1.0 / (ga_inv * scales)).astype(np.float32), sample.depth_gt_m)[
+            "irmse"
+        ]
     if keep_masks:
         out["unpointed"], out["points"] = unpointed, points
     sparse_inv = np.zeros(valid.shape)
@@ -137,7 +154,8 @@ def frame_budget(
 
 
 def kind_table(text: str, scored: list[dict], top: int) -> list[str]:
-    """The ``top`` kinds of surface by their share of GA x scaffolding's squared error on unpointed surfaces."""
+    """The ``top`` kinds of surface by their share of GA x scaffolding's squared error on unpointed surfaces, and the
+    oracle by whole object beside the one by surface."""
     sums: dict[str, np.ndarray] = {}
     for f in scored:
         for kind, row in f["kinds"].items():
@@ -157,6 +175,11 @@ def kind_table(text: str, scored: list[dict], top: int) -> list[str]:
             f"| {kind} | {100 * on / pixels:.1f} % | {100 * off / on:.0f} % | {100 * err / error:.1f} % | "
             f"{100 * off_err / error:.1f} % | {1e4 * corners / on:.1f} |"
         )
+    ga, every, whole = (float(np.mean([f[k] for f in scored])) for k in ("ga", "every_oracle", "object_oracle"))
+    lines.append(
+        f"oracle: every whole object at its true scale (its parts together) {whole:.2f} ({100 * (whole / ga - 1):+.1f}"
+        f" %), every surface {every:.2f} ({100 * (every / ga - 1):+.1f} %), GA {ga:.2f}"
+    )
     return lines
 
 
@@ -236,10 +259,10 @@ def main(argv=None) -> int:
     base = dataset_root(dataset.path) or dataset.path  # frame names are sequence keys below it
     scenes: dict[str, tuple] = {}
 
-    def kinds_of(source_frame):
+    def surfaces_of(source_frame):
         key = source_frame.sample.name.rpartition("/")[0]
         if key not in scenes:
-            scenes[key] = surface_kinds(load_scene(base / key / "scene.json"))
+            scenes[key] = SceneSurfaces.of(load_scene(base / key / "scene.json"))
         return scenes[key]
 
     print(f"scaffolding: {options.describe()}; monocular input: {args.mono}")
@@ -256,7 +279,7 @@ def main(argv=None) -> int:
         frames, panels[text], names = [], [], []
         for i, f in enumerate(stream):
             budget = frame_budget(
-                f, estimator, protocol, predictor, mono_cache, kinds_of(f) if top else None, keep_masks=i in shown
+                f, estimator, protocol, predictor, mono_cache, surfaces_of(f) if top else None, keep_masks=i in shown
             )
             frames.append(budget)
             if i in shown:

@@ -9,6 +9,7 @@ import importlib.util
 import json
 import re
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,7 @@ def _script(name: str):
     path = Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py"
     spec = importlib.util.spec_from_file_location(name, path)
     script = importlib.util.module_from_spec(spec)
+    sys.modules[name] = script  # as an import would: a dataclass looks its module up there
     spec.loader.exec_module(script)
     return path, script
 
@@ -225,6 +227,25 @@ def test_error_budget_sums_each_kind_of_surface():
     assert all(min(abs(y - a) + abs(x - b) for a in (10, 29) for b in (10, 29)) <= 2 for y, x in corners)
 
 
+def test_error_budget_groups_a_scenes_surfaces_by_kind_and_by_whole_object():
+    """SceneSurfaces: instance id k is object k-1; two ids share a kind when category and material class agree,
+    and an object index when they are parts of one asset; the background is index 0 of both."""
+    from visynth.scenes.assets import category, whole
+    from visynth.scenes.rooms import indoor
+
+    _, script = _script("error_budget")
+    scene = indoor(3)
+    surfaces = script.SceneSurfaces.of(scene)
+    assert len(surfaces.kind_of) == len(surfaces.object_of) == len(scene.objects) + 1
+    assert surfaces.kinds[surfaces.kind_of[0]] == "background" and surfaces.object_of[0] == 0
+    for k, o in enumerate(scene.objects, start=1):
+        assert surfaces.kinds[surfaces.kind_of[k]] == f"{category(o.name)}: {category(o.material)}"
+    owners = np.array([whole(o.name) for o in scene.objects])
+    same = owners[:, None] == owners[None, :]
+    np.testing.assert_array_equal(surfaces.object_of[1:, None] == surfaces.object_of[None, 1:], same)
+    assert 0 not in surfaces.object_of[1:] and same.sum() > len(owners)  # some assets have several parts
+
+
 def test_error_budget_scores_the_frames_eval_scored(tiny_run, capsys, tmp_path):
     """scripts/error_budget.py runs eval's own frame path: its GA column is the demo's evaluation's GA iRMSE, its
     GA x scaffolding column scaffold_only's; the shares are shares, and per kind of surface they add up to the
@@ -269,6 +290,8 @@ def test_error_budget_scores_the_frames_eval_scored(tiny_run, capsys, tmp_path):
     assert abs(sum(row[0] for row in kinds) - 100) <= rounding
     assert abs(sum(row[2] for row in kinds) - 100) <= rounding
     assert abs(sum(row[3] for row in kinds) - float(budget[5][:-2])) <= rounding + 0.5
+    oracle = [line for line in printed.splitlines() if line.startswith("oracle: every whole object")]
+    assert len(oracle) == 1 and f"GA {budget[3]}" in oracle[0]
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert run_command(path.name, script.main, [*args, "--figure", str(tmp_path / "budget.txt")]) == 2
     assert capsys.readouterr().err.strip().endswith("expected a file name ending in .png")
