@@ -16,19 +16,19 @@ surface. The gap between the oracles is error that no point of the frame speaks 
 oracles read the ground truth: they are bounds, not methods. Needs a visynth dataset (instance ids).
 
 ``--by-kind N`` adds, per set, the N kinds of surface (an asset's category and its material class, read from the
-sequence's scene.json: "curtain: fabric_colour", "floor: wood_floor", "wall: plaster") that hold the most of GA x
-scaffolding's squared error on unpointed surfaces, with the FAST corners the XIVO-like tracker's detector finds on
-each (its threshold, 20, no CLAHE): a kind without corners lacks texture, one with corners and no points lacks
-tracks that last. It also gives the every-surface oracle by whole object (an asset's parts at one scale): how much
-of the monocular map's error is one factor per object rather than per part. ``--figure PATH`` draws a few test
-frames under every set: the image, its unpointed surfaces tinted red, its points in green.
+sequence's scene.json by scenes.assets.InstanceGroups: "curtain: fabric_colour", "floor: wood_floor", "wall:
+plaster") that hold the most of GA x scaffolding's squared error on unpointed surfaces, with the FAST corners the
+XIVO-like tracker's detector finds on each (its threshold, 20, no CLAHE): a kind without corners lacks texture, one
+with corners and no points lacks tracks that last (scripts/track_life.py says how long they live). It also gives
+the every-surface oracle by whole object (an asset's parts at one scale): how much of the monocular map's error is
+one factor per object rather than per part. ``--figure PATH`` draws a few test frames under every set: the image,
+its unpointed surfaces tinted red, its points in green.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -47,26 +47,6 @@ def surface_scales(ga_inv, gt_inv, instances, valid, surfaces) -> np.ndarray:
         if on.any():
             scales[instances == surface] = np.median(gt_inv[on] / ga_inv[on])
     return scales
-
-
-@dataclass(frozen=True)
-class SceneSurfaces:
-    """A scene's surfaces grouped two ways, each as an index per instance id (id 0, the background, is index 0):
-    ``kind_of`` into ``kinds`` (an object's category and its material's class, as "sofa: fabric_colour";
-    scenes.assets.category), and ``object_of``, the whole object a part belongs to (scenes.assets.whole)."""
-
-    kinds: list[str]
-    kind_of: np.ndarray
-    object_of: np.ndarray
-
-    @classmethod
-    def of(cls, scene) -> "SceneSurfaces":
-        from visynth.scenes.assets import category, whole
-
-        labels = ["background"] + [f"{category(o.name)}: {category(o.material)}" for o in scene.objects]
-        kinds, kind_of = np.unique(labels, return_inverse=True)
-        object_of = np.unique(["", *(whole(o.name) for o in scene.objects)], return_inverse=True)[1]
-        return cls([str(k) for k in kinds], kind_of, object_of)
 
 
 def kind_sums(codes: np.ndarray, valid: np.ndarray, per_pixel: list[np.ndarray], n: int) -> np.ndarray:
@@ -97,10 +77,10 @@ def frame_budget(
     surfaces at their points' scale and of both oracles, and the scored pixels and squared inverse-depth error of GA
     x scaffolding on unpointed surfaces and in all. A point outside eval's depth range still marks its surface.
     ``mono_cache`` (frame name -> monocular map, as eval.run.evaluate_frames's) runs the estimator once per frame
-    over all the sparse sets. ``surfaces`` (the frame's scene's SceneSurfaces) adds ``kinds``, per kind (name -> 5
-    numbers, kind_sums): the scored pixels, those unpointed, the squared error on both, and the FAST corners; and
-    ``object_oracle``, the iRMSE with every whole object at its true scale (its parts together, where the other
-    oracle takes each part alone). ``keep_masks`` adds the ``unpointed`` pixels and the ``points``."""
+    over all the sparse sets. ``surfaces`` (the InstanceGroups of the frame's scene) adds ``kinds``, per kind
+    (name -> 5 numbers, kind_sums): the scored pixels, those unpointed, the squared error on both, and the FAST
+    corners; and ``object_oracle``, the iRMSE with every whole object at its true scale (its parts together, where
+    the other oracle takes each part alone). ``keep_masks`` adds the ``unpointed`` pixels and the ``points``."""
     from visynth.eval.metrics import M_TO_KM
     from visynth.eval.run import run_frame
 
@@ -216,6 +196,7 @@ def main(argv=None) -> int:
     from visynth.base.io import claim_output
     from visynth.eval.figures import save_figure
     from visynth.eval.protocols import protocol_for
+    from visynth.scenes.assets import InstanceGroups
     from visynth.scenes.io import load_scene
     from visynth.training.inputs import ScaffoldPredictor
     from visynth.training.mono.spec import MonoChoice
@@ -262,7 +243,7 @@ def main(argv=None) -> int:
     def surfaces_of(source_frame):
         key = source_frame.sample.name.rpartition("/")[0]
         if key not in scenes:
-            scenes[key] = SceneSurfaces.of(load_scene(base / key / "scene.json"))
+            scenes[key] = InstanceGroups.of(load_scene(base / key / "scene.json"))
         return scenes[key]
 
     print(f"scaffolding: {options.describe()}; monocular input: {args.mono}")

@@ -47,7 +47,7 @@ def test_bench_scripts_end_bad_input_in_one_message_and_status_2(tmp_path):
 def test_every_bench_script_runs_through_the_command_helper():
     """Bad input in any bench script ends as in the commands (base.cli.run_command: one message, status 2)."""
     scripts = sorted((REPO / "bench").glob("*.py")) + [
-        REPO / "scripts" / n for n in ("scaffold_only.py", "error_budget.py")
+        REPO / "scripts" / n for n in ("scaffold_only.py", "error_budget.py", "track_life.py")
     ]
     runnable = [p for p in scripts if 'if __name__ == "__main__":' in p.read_text()]
     assert len(runnable) >= 15

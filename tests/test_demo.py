@@ -227,25 +227,6 @@ def test_error_budget_sums_each_kind_of_surface():
     assert all(min(abs(y - a) + abs(x - b) for a in (10, 29) for b in (10, 29)) <= 2 for y, x in corners)
 
 
-def test_error_budget_groups_a_scenes_surfaces_by_kind_and_by_whole_object():
-    """SceneSurfaces: instance id k is object k-1; two ids share a kind when category and material class agree,
-    and an object index when they are parts of one asset; the background is index 0 of both."""
-    from visynth.scenes.assets import category, whole
-    from visynth.scenes.rooms import indoor
-
-    _, script = _script("error_budget")
-    scene = indoor(3)
-    surfaces = script.SceneSurfaces.of(scene)
-    assert len(surfaces.kind_of) == len(surfaces.object_of) == len(scene.objects) + 1
-    assert surfaces.kinds[surfaces.kind_of[0]] == "background" and surfaces.object_of[0] == 0
-    for k, o in enumerate(scene.objects, start=1):
-        assert surfaces.kinds[surfaces.kind_of[k]] == f"{category(o.name)}: {category(o.material)}"
-    owners = np.array([whole(o.name) for o in scene.objects])
-    same = owners[:, None] == owners[None, :]
-    np.testing.assert_array_equal(surfaces.object_of[1:, None] == surfaces.object_of[None, 1:], same)
-    assert 0 not in surfaces.object_of[1:] and same.sum() > len(owners)  # some assets have several parts
-
-
 def test_error_budget_scores_the_frames_eval_scored(tiny_run, capsys, tmp_path):
     """scripts/error_budget.py runs eval's own frame path: its GA column is the demo's evaluation's GA iRMSE, its
     GA x scaffolding column scaffold_only's; the shares are shares, and per kind of surface they add up to the
@@ -296,6 +277,35 @@ def test_error_budget_scores_the_frames_eval_scored(tiny_run, capsys, tmp_path):
     assert run_command(path.name, script.main, [*args, "--figure", str(tmp_path / "budget.txt")]) == 2
     assert capsys.readouterr().err.strip().endswith("expected a file name ending in .png")
     assert not (tmp_path / "budget.txt").exists()
+
+
+def test_track_life_counts_every_track_and_every_reported_point(tiny_run, capsys, tmp_path):
+    """scripts/track_life.py: over all kinds, the tracks born are the tracker's distinct live ids and the point-frames
+    reported its reported points, counted by running the tracker here; a share is a share; a bad pattern or params
+    file is one message with status 2."""
+    from visynth.sim.sequence.reader import load_sequence
+    from visynth.sim.sparse.trackers import make_tracker
+
+    out, path, script, _ = _script_on(tiny_run, "track_life", capsys)
+    (seq,) = sorted((out / "data" / "data" / "test").glob("*/*/meta.json"))[:1]
+    assert run_command(path.name, script.main, [str(seq.parent), "--top", "1000"]) == 0
+    rows = [line.strip("|").split("|") for line in capsys.readouterr().out.splitlines()[3:]]
+    assert rows and all(0 <= float(r[2].strip().removesuffix(" %")) <= 100 for r in rows)
+    sequence = load_sequence(seq.parent)
+    tracker = make_tracker("xivo", None, np.asarray(sequence.K))
+    ids, reported = set(), 0
+    for i in range(len(sequence)):
+        tracked = tracker.track(sequence[i].rgb)
+        ids |= set(tracked.live().ids.tolist())
+        reported += len(tracked)
+    assert sum(int(r[1]) for r in rows) == len(ids) > 0
+    assert sum(int(r[4]) for r in rows) == reported > 0
+    assert run_command(path.name, script.main, [str(seq.parent), "--pattern", "grid"]) == 2
+    assert "expected vins or xivo" in capsys.readouterr().err
+    bad = tmp_path / "params.yaml"
+    bad.write_text("pattern_params: {max_tracks: -1}\n")
+    assert run_command(path.name, script.main, [str(seq.parent), "--params", str(bad)]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
 def test_report_html_is_self_contained(tiny_run):

@@ -6,7 +6,7 @@ import pytest
 
 from visynth.base.errors import InputError
 from visynth.base.seeding import stream
-from visynth.scenes.assets import Palette, category, furniture, place, whole
+from visynth.scenes.assets import InstanceGroups, Palette, category, furniture, place, whole
 from visynth.scenes.description import TEXTURES, Texture
 from visynth.scenes.families import make_scene
 from visynth.scenes.geometry import object_corners, object_sdf, signed_distance
@@ -195,6 +195,21 @@ def test_category_names_what_an_object_or_material_is():
     walls = [o for o in s.objects if category(o.name) == "wall"]
     assert {o.name for o in walls} >= {"wall_north", "wall_south", "wall_east", "wall_west"}
     assert all("." not in o.name for o in walls)  # no asset's part is taken for the shell
+
+
+def test_instance_groups_by_kind_and_by_whole_object():
+    """InstanceGroups: instance id k is object k-1; two ids share a kind when category and material class agree,
+    and an object index when they are parts of one asset; the background is index 0 of both."""
+    scene = indoor(3)
+    surfaces = InstanceGroups.of(scene)
+    assert len(surfaces.kind_of) == len(surfaces.object_of) == len(scene.objects) + 1
+    assert surfaces.kinds[surfaces.kind_of[0]] == "background" and surfaces.object_of[0] == 0
+    for k, o in enumerate(scene.objects, start=1):
+        assert surfaces.kinds[surfaces.kind_of[k]] == f"{category(o.name)}: {category(o.material)}"
+    owners = np.array([whole(o.name) for o in scene.objects])
+    same = owners[:, None] == owners[None, :]
+    np.testing.assert_array_equal(surfaces.object_of[1:, None] == surfaces.object_of[None, 1:], same)
+    assert 0 not in surfaces.object_of[1:] and same.sum() > len(owners)  # some assets have several parts
 
 
 def test_a_brick_face_reflects_the_measured_brick_albedo():

@@ -45,6 +45,25 @@ def category(name: str) -> str:
 
 
 @dataclass(frozen=True)
+class InstanceGroups:
+    """A scene's instance ids grouped two ways, each as an index per id (id 0, the background, is index 0):
+    ``kind_of`` into ``kinds`` (an object's category and its material's class, as "sofa: fabric_colour";
+    ``category``), and ``object_of``, the whole object a part belongs to (``whole``). The error budget and the
+    tracks' lifetimes are reported by these kinds (scripts/error_budget.py, scripts/track_life.py)."""
+
+    kinds: list[str]
+    kind_of: np.ndarray
+    object_of: np.ndarray
+
+    @classmethod
+    def of(cls, scene) -> "InstanceGroups":
+        labels = ["background"] + [f"{category(o.name)}: {category(o.material)}" for o in scene.objects]
+        kinds, kind_of = np.unique(labels, return_inverse=True)
+        object_of = np.unique(["", *(whole(o.name) for o in scene.objects)], return_inverse=True)[1]
+        return cls([str(k) for k in kinds], kind_of, object_of)
+
+
+@dataclass(frozen=True)
 class Surface:
     """A horizontal surface small objects may stand on: its centre (asset frame) and half-extents."""
 
