@@ -100,25 +100,15 @@ def frame_budget(
     points = np.asarray(sample.sparse_valid, bool)
     pointed = np.unique(instances[points])
     unpointed = valid & ~np.isin(instances, pointed)
-    error = (sml_inv - gt_inv) / M_TO_KM  # 1/km
+    squared = ((sml_inv - gt_inv) / M_TO_KM) ** 2  # 1/km, squared
     out = {
         "ga": result.metrics["GA only"]["irmse"],
         "scaffold": result.metrics["GA+SML"]["irmse"],
         "pixels": int(valid.sum()),
         "unpointed_pixels": int(unpointed.sum()),
-        "error": float(np.sum(error[valid] ** 2)),
-        "unpointed_error": float(np.sum(error[unpointed] ** 2)),
+        "error": float(np.sum(squared[valid])),
+        "unpointed_error": float(np.sum(squared[unpointed])),
     }
-    if surfaces is not None:
-        squared = np.where(valid, error, 0.0) ** 2
-        maps = [unpointed, squared, squared * unpointed, fast_corners(sample.rgb)]
-        sums = kind_sums(surfaces.kind_of[instances], valid, maps, len(surfaces.kinds))
-        out["kinds"] = {surfaces.kinds[k]: sums[k] for k in np.flatnonzero(sums[:, 0])}
-        objects = surfaces.object_of[instances]
-        scales = surface_scales(ga_inv, gt_inv, objects, valid, np.unique(objects[valid]))
-        out["object_oracle"] = protocol.evaluate((1.0 / (ga_inv * scales)).astype(np.float32), sample.depth_gt_m)[
-            "irmse"
-        ]
     if keep_masks:
         out["unpointed"], out["points"] = unpointed, points
     sparse_inv = np.zeros(valid.shape)
@@ -128,6 +118,12 @@ def frame_budget(
         "pointed_oracle": surface_scales(ga_inv, gt_inv, instances, valid, pointed),
         "every_oracle": surface_scales(ga_inv, gt_inv, instances, valid, np.unique(instances[valid])),
     }
+    if surfaces is not None:
+        per_pixel = [unpointed, squared, squared * unpointed, fast_corners(sample.rgb)]
+        sums = kind_sums(surfaces.kind_of[instances], valid, per_pixel, len(surfaces.kinds))
+        out["kinds"] = {surfaces.kinds[k]: sums[k] for k in np.flatnonzero(sums[:, 0])}
+        objects = surfaces.object_of[instances]
+        maps["object_oracle"] = surface_scales(ga_inv, gt_inv, objects, valid, np.unique(objects[valid]))
     for key, scales in maps.items():
         out[key] = protocol.evaluate((1.0 / (ga_inv * scales)).astype(np.float32), sample.depth_gt_m)["irmse"]
     return out
