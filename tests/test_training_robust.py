@@ -186,6 +186,29 @@ def test_each_sample_draws_a_source_by_weight_and_robust_refits_ga(sequence, tmp
         assert not torch.equal(sample["ga_inv"], plain[k]["ga_inv"]) or full < 4
 
 
+def test_the_mix_runs_the_monocular_estimator_once_per_frame(sequence, tmp_path, monkeypatch):
+    from visynth.training import cache
+    from visynth.training.mono.simulated import SimulatedEstimator
+
+    calls = []
+    predict = SimulatedEstimator.predict
+    monkeypatch.setattr(SimulatedEstimator, "predict", lambda self, *a, **k: calls.append(1) or predict(self, *a, **k))
+    data = DataConfig.from_mapping(data_mapping(sequence, tmp_path), "cfg.yaml")
+    spec = PrecomputeSpec.from_config(data, (0.1, 80.0), seed=0)
+    shared = precompute(spec, tmp_path / "shared", progress=False)
+    assert len(calls) == 4  # 4 frames, 2 sources: the second source reads the first's maps
+    # Past the memory bound every split runs the estimator itself, and writes the same cache.
+    monkeypatch.setattr(cache, "MAX_HELD_BYTES", 0)
+    calls.clear()
+    alone = precompute(spec, tmp_path / "alone", progress=False)
+    assert len(calls) == 8
+    groups = [CachedFrames(r.path, "train", SPEC, (32, 64))._group() for r in (shared, alone)]
+    for split in ("train", "train.1"):
+        for name in ("ga_inv", "scaffold", "ga_scale", "ga_shift", "n_points"):
+            np.testing.assert_array_equal(groups[0][split][name][:], groups[1][split][name][:])
+    assert not np.array_equal(groups[0]["train"]["ga_inv"][:], groups[0]["train.1"]["ga_inv"][:])
+
+
 def _stand_in_cache(sequence, work, **extra):
     data = DataConfig.from_mapping(data_mapping(sequence, work, **extra), "cfg.yaml")
     return data, precompute(PrecomputeSpec.from_config(data, (0.1, 80.0), seed=0), work / "cache", progress=False)

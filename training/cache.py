@@ -42,7 +42,7 @@ import json
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -156,6 +156,27 @@ CACHE_FORMAT = "visynth-sml-cache"
 # 2: sparse points drawn by training.sources (the seeds eval uses); 3: the coherent stand-in; 4: poses (frame pairs);
 # 5: the coherent stand-in's calibrated defaults (drift, frame_noise)
 CACHE_VERSION = 5
+# The monocular maps held for a later split over the same frames (the mix's sources); past it they are recomputed.
+MAX_HELD_BYTES = 1 << 30
+
+
+@dataclass
+class _HeldMaps:
+    """Monocular maps (a frame's mono name -> one map per draw) kept for a later split over the same frames."""
+
+    maps: dict = field(default_factory=dict)
+    nbytes: int = 0
+
+    def take(self, name: str):
+        maps = self.maps.pop(name, None)
+        if maps is not None:
+            self.nbytes -= sum(m.nbytes for m in maps)
+        return maps
+
+    def keep(self, name: str, maps: list) -> None:
+        size = sum(np.asarray(m).nbytes for m in maps)
+        if self.nbytes + size <= MAX_HELD_BYTES:
+            self.maps[name], self.nbytes = maps, self.nbytes + size
 
 
 @dataclass(frozen=True)
@@ -355,7 +376,12 @@ def _write_split(
     spec: PrecomputeSpec,
     progress: bool,
     moments: tuple[_RunningMoments, _RunningMoments] | None,
+    held: _HeldMaps,
+    hold: bool,
 ) -> SplitReport:
+    """One split into ``f``. ``held`` carries the monocular maps from one split to a later one over the same frames
+    (the mix's sources: the same frames, other sparse points), so the estimator runs once per frame; ``hold`` says a
+    later split will read them."""
     from tqdm import tqdm
 
     group = f.create_group(split)
@@ -373,7 +399,12 @@ def _write_split(
             created = True
         elif spec.cache_size is None:
             check_frame_size(sample.name, frame_size, size, f"{split} frames")
-        mono_inv = source_frame.mono_inverse_depth(estimators[0])
+        maps = held.take(source_frame.mono_name)
+        if maps is None:
+            maps = [source_frame.mono_inverse_depth(e) for e in (estimators if spec.store_mono else estimators[:1])]
+        if hold:
+            held.keep(source_frame.mono_name, maps)
+        mono_inv = maps[0]
         aligned = align_and_scaffold(
             mono_inv, sample.sparse_depth_m, sample.sparse_valid, spec.valid_range, spec.prediction_range
         )
@@ -388,8 +419,7 @@ def _write_split(
         if spec.store_rgb:
             group["rgb"][k] = resize_linear(sample.rgb, size)
         if spec.store_mono:
-            for draw, estimator in enumerate(estimators):
-                drawn = mono_inv if draw == 0 else source_frame.mono_inverse_depth(estimator)
+            for draw, drawn in enumerate(maps):
                 group[mono_map(draw)][k] = resize_linear(np.asarray(drawn, np.float32), size)
         group["ga_status"][k], group["scaffold_status"][k] = int(aligned.ga.status), int(aligned.scaffold_status)
         group["n_points"][k] = aligned.n_points
@@ -462,9 +492,17 @@ def precompute(spec: PrecomputeSpec, cache_dir: str | os.PathLike, progress: boo
         f.attrs["spec"] = json.dumps(spec.to_dict(), sort_keys=True, default=str)
         f.attrs["mono_label"], f.attrs["stand_in"] = estimator.label, bool(estimator.is_stand_in)
         f.attrs["split_names"] = json.dumps([split for split, _ in sources])
-        for split, frames in sources:
+        # The mix's sources are the same frames with other points: a source's settings but its sparse name them.
+        frame_sets = [
+            (type(source), *(getattr(source, f.name) for f in dataclasses.fields(source) if f.name != "sparse"))
+            for _, source in spec.splits
+        ]
+        held: dict = {}
+        for i, (split, frames) in enumerate(sources):
             moments = train_moments if is_train_split(split) else None
-            reports[split] = _write_split(f, split, frames, estimators, spec, progress, moments)
+            maps = held.setdefault(frame_sets[i], _HeldMaps())
+            hold = frame_sets[i] in frame_sets[i + 1 :]
+            reports[split] = _write_split(f, split, frames, estimators, spec, progress, moments, maps, hold)
         ga, sc = train_moments
         # A constant channel (e.g. every frame degenerate) would divide by zero; std 1 leaves it centred.
         stats = NormStats(ga.mean, ga.std if ga.std > 0 else 1.0, sc.mean, sc.std if sc.std > 0 else 1.0)
