@@ -225,7 +225,8 @@ def train_config_mapping(demo: Demo) -> dict:
     data["mono"] = {"name": mono.name, "options": mono.options}
     data["cache_dir"] = str(demo.path("train_cache"))
     mapping.setdefault("trainer", {})["out_dir"] = str(demo.path("train"))
-    mapping["seed"] = demo.config.seed
+    # Every seed trains on the one cache drawn from the demo's seed: a hand-run `seed: K` is the demo's seed K.
+    mapping["seed"] = mapping["data_seed"] = demo.config.seed
     return mapping
 
 
@@ -264,11 +265,11 @@ def stage_train(demo: Demo, progress: bool) -> dict:
     # A training killed part-way starts again from scratch: resuming mid-run would draw other batches than an
     # uninterrupted run, and the demo promises the same numbers either way. The cache (atomic) is kept.
     shutil.rmtree(demo.path("train"), ignore_errors=True)
-    run_training(dataclasses.replace(config, data_seed=demo.config.seed), precompute_only=True, progress=progress)
+    run_training(config, precompute_only=True, progress=progress)
     processes = demo.train_processes()
     # Side by side, each bar would overwrite the others': the stage's own bar counts finished seeds instead.
     alone = progress and (processes == 1 or len(demo.train_seeds()) == 1)
-    jobs = [(config, seed, demo.config.seed, demo.path("train", f"seed{seed}"), alone) for seed in demo.train_seeds()]
+    jobs = [(config, seed, config.data_seed, demo.path("train", f"seed{seed}"), alone) for seed in demo.train_seeds()]
     quiet = None if progress else quiet_lightning
     runs = run_jobs(train_job, jobs, processes, desc="train seeds", progress=progress and not alone, setup=quiet)
     for run in runs:

@@ -330,6 +330,20 @@ def test_rerun_skips_finished_stages(tiny_run):
     assert again.metrics == first.metrics
 
 
+def test_the_train_config_run_by_hand_with_a_seed_reads_the_demos_cache(tiny_run):
+    import dataclasses
+
+    from visynth.training.cache import cache_path
+    from visynth.training.trainer import load_config
+
+    out, _ = tiny_run
+    config = load_config(out / "configs" / "train.yaml")
+    (cached,) = (out / "train_cache").glob("*.h5")
+    for seed in (0, 1, 7):  # what `seed: K` in the file gives, as the report's command says
+        seeded = dataclasses.replace(config, seed=seed)
+        assert cache_path(config.data.cache_dir, seeded.precompute_spec()) == cached
+
+
 def test_killed_during_training_resumes_to_the_same_metrics(tiny_run, tmp_path):
     out, first = tiny_run
     copy = tmp_path / "run"
