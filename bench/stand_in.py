@@ -13,6 +13,12 @@ Beside the figures of the acceptance it prints, per estimator, how much the GA s
 the rate) does not count; and the median over sequences of TAE and jitter, which one sequence's VIO warm-up
 does not dominate. A frame GA cannot fit (fewer than 3 points) is left out of every row alike.
 Prints a markdown table (and writes it as JSON with --json FILE).
+
+On a visynth dataset a second table says whether the errors follow whole objects or their parts. After the best
+affine map of the monocular inverse depth to the true one (least squares over the frame's pixels, no sparse
+points), r = log(z_mapped / z_true); it gives the share of r's variance that one factor per whole object
+explains, over the share that one factor per surface (instance id) explains: near 1 where an object errs as one,
+lower where each of its parts errs on its own. The median over the frames.
 """
 
 from __future__ import annotations
@@ -41,13 +47,41 @@ def _scale_motion(acc) -> tuple[float, float]:
     return (float(np.mean(ranges)), float(np.mean(rates))) if ranges else (float("nan"), float("nan"))
 
 
+def explained(r: np.ndarray, groups: np.ndarray) -> float:
+    """The share of r's variance that one mean per group (integer labels) explains."""
+    _, index = np.unique(groups, return_inverse=True)
+    means = np.bincount(index, weights=r) / np.bincount(index)
+    total = np.sum((r - r.mean()) ** 2)
+    return float(1.0 - np.sum((r - means[index]) ** 2) / total) if total > 0 else float("nan")
+
+
+def object_share(mono_inv: np.ndarray, depth: np.ndarray, instances: np.ndarray, object_of: np.ndarray) -> float:
+    """One frame's share of r's variance (the docstring's second table) that one factor per whole object explains,
+    over the share one factor per surface explains; ``object_of``: each instance id's object
+    (scenes.assets.InstanceGroups)."""
+    import cv2
+
+    if mono_inv.shape != depth.shape:
+        mono_inv = cv2.resize(mono_inv.astype(np.float32), depth.shape[::-1], interpolation=cv2.INTER_LINEAR)
+    valid = (depth > 0) & np.isfinite(mono_inv)
+    true_inv = 1.0 / depth[valid]
+    a, b = np.linalg.lstsq(np.stack([mono_inv[valid], np.ones(true_inv.size)], 1), true_inv, rcond=None)[0]
+    mapped = a * mono_inv[valid] + b
+    keep = mapped > 0  # a mapped inverse depth <= 0 has no depth
+    r = np.log(true_inv[keep] / mapped[keep])
+    ids = instances[valid][keep]
+    return explained(r, object_of[ids]) / explained(r, ids)
+
+
 def main(argv=None) -> int:
     from visynth.base.errors import InputError
     from visynth.eval.protocols import protocol_for
     from visynth.eval.run import evaluate_frames, method_summaries
     from visynth.eval.temporal import TemporalAccumulator
+    from visynth.scenes.assets import InstanceGroups
+    from visynth.scenes.io import load_scene
     from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg, held_frames, resolve_sparse
+    from visynth.training.sources import DatasetArg, dataset_root, held_frames, resolve_sparse
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", required=True)
@@ -71,6 +105,18 @@ def main(argv=None) -> int:
     sparse = resolve_sparse(dataset, args.sparse, args.split)
     start = time.perf_counter()
     source = held_frames(dataset, sparse, args.split, args.max_frames, args.seed)
+    base = (dataset_root(dataset.path) or dataset.path) if dataset.kind == "visynth" else None
+    scenes: dict = {}
+
+    def groups_of(frame):
+        """The frame's scene's instance groups (a visynth dataset's scene.json beside the sequence), else None."""
+        key = frame.sample.name.rpartition("/")[0]
+        if base is None or frame.instances is None or not (base / key / "scene.json").is_file():
+            return None
+        if key not in scenes:
+            scenes[key] = InstanceGroups.of(load_scene(base / key / "scene.json"))
+        return scenes[key]
+
     rows = []
     for label, choice in choices:
         estimator = choice.build("cpu")
@@ -79,6 +125,11 @@ def main(argv=None) -> int:
         summary = method_summaries(results, False)["GA only"]
         overall = acc.overall()
         log_range, log_rate = _scale_motion(acc)
+        shares = [
+            object_share(np.asarray(f.mono_inverse_depth(estimator)), f.sample.depth_gt_m, f.instances, g.object_of)
+            for f in source
+            if (g := groups_of(f)) is not None
+        ]
         rows.append(
             {
                 "label": label,
@@ -93,6 +144,7 @@ def main(argv=None) -> int:
                 "per_sequence_tae": [s.get("GA only", {}).get("tae", float("nan")) for s in acc.summaries()],
                 "ga_log_scale_range": log_range,
                 "ga_log_scale_mean_rate": log_rate,
+                "objects_over_surfaces": shares,
             }
         )
 
@@ -127,6 +179,13 @@ def main(argv=None) -> int:
             f"{per_seq} |"
         )
     print("sequences: " + ", ".join(rows[0]["sequences"]))
+    if rows[0]["objects_over_surfaces"]:
+        print()
+        print("| monocular | frames | whole objects' share of r's variance over surfaces' (median) |")
+        print("|---|---|---|")
+        for row in rows:
+            shares = row["objects_over_surfaces"]
+            print(f"| {row['label']} | {len(shares)} | {np.nanmedian(shares):.2f} |")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
     return 0

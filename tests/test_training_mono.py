@@ -331,3 +331,33 @@ def test_registry_and_rgb_checks():
         make_estimator("dpt")
     with pytest.raises(InputError, match="uint8 RGB"):
         make_estimator("simulated").predict(np.zeros((H, W), np.uint8), depth=np.ones((H, W)))
+
+
+def _bench_stand_in():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "bench" / "stand_in.py"
+    spec = importlib.util.spec_from_file_location("bench_stand_in", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_object_share_tells_errors_per_whole_object_from_errors_per_part():
+    bench = _bench_stand_in()
+    rows, cols = np.mgrid[0:48, 0:64]
+    depth = 1.0 + 4.0 * cols / 63 + 0.5 * rows / 47  # 1-5.5 m
+    instances = 1 + cols // 8  # 8 surfaces, two to an object
+    object_of = np.array([0, 1, 1, 2, 2, 3, 3, 4, 4])
+    truth = 1.0 / depth
+    rng = np.random.default_rng(0)
+    per_object = np.exp(0.2 * rng.standard_normal(5))[object_of[instances]]
+    per_part = np.exp(0.2 * rng.standard_normal(9))[instances]
+    # The affine map leaves a little of the error within each surface, so the share is near 1, not 1.
+    assert bench.object_share(truth * per_object, depth, instances, object_of) > 0.95
+    # Independent parts: an object's one factor explains about half of what its two parts' factors do.
+    assert bench.object_share(truth * per_part, depth, instances, object_of) < 0.8
+    # The map's size does not matter (a network's runs at its own): upsampled to the depth's.
+    small = cv2.resize((truth * per_object).astype(np.float32), (32, 24), interpolation=cv2.INTER_NEAREST)
+    assert bench.object_share(small, depth, instances, object_of) > 0.9
