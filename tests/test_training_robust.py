@@ -107,6 +107,70 @@ def test_bad_mono_draws_are_one_message(sequence, tmp_path, extra, message):
         DataConfig.from_mapping(data_mapping(sequence, tmp_path, **extra), "cfg.yaml")
 
 
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ([0.0, 2.0], r"data.scene_scale: expected \[low, high\] with 0 < low <= 1 <= high, got \[0.0, 2.0\]"),
+        ([1.2, 2.0], r"0 < low <= 1 <= high, got \[1.2, 2.0\]"),
+        ([0.5, 0.9], r"0 < low <= 1 <= high, got \[0.5, 0.9\]"),
+        ("x", r"data.scene_scale: expected two numbers \[a, b\], got 'x'"),
+    ],
+)
+def test_a_bad_scene_scale_is_one_message(sequence, tmp_path, value, message):
+    with pytest.raises(InputError, match=message):
+        DataConfig.from_mapping(data_mapping(sequence, tmp_path, scene_scale=value), "cfg.yaml")
+
+
+def test_a_scaled_scene_divides_every_inverse_depth_and_keeps_the_scaffolding(sequence, tmp_path):
+    data = DataConfig.from_mapping(data_mapping(sequence, tmp_path, scene_scale=[0.5, 2.0]), "cfg.yaml")
+    report = precompute(PrecomputeSpec.from_config(data, (0.1, 80.0), seed=0), tmp_path / "cache", progress=False)
+    plain = CachedFrames(report.path, "train", SPEC, (32, 64))
+    scaled = CachedFrames(report.path, "train", SPEC, (32, 64), scene_scale=data.scene_scale)
+    # Off, nothing is drawn: the runs without the option keep their random streams, and so their numbers.
+    state = torch.random.get_rng_state()
+    assert plain._draw_scale() == 1.0 and torch.equal(torch.random.get_rng_state(), state)
+    draws = np.array([scaled._draw_scale() for _ in range(4000)])
+    assert draws.min() >= 0.5 and draws.max() <= 2.0
+    # log-uniform on [ln 0.5, ln 2]: mean 0, sd ln(4) / sqrt(12) (4 s.e. of 4000 draws)
+    assert abs(np.log(draws).mean()) < 4 * 0.4 / np.sqrt(4000)
+    assert np.log(draws).std() == pytest.approx(np.log(4) / np.sqrt(12), rel=0.05)
+    scaled._draw_scale = lambda: 1.6
+
+    def sample(frames):  # the same draw of the mix's source for both
+        torch.manual_seed(3)
+        return frames[2]
+
+    a, b = sample(plain), sample(scaled)
+    torch.testing.assert_close(b["ga_inv"], a["ga_inv"] / 1.6)
+    torch.testing.assert_close(b["target_inv"], a["target_inv"] / 1.6)
+    torch.testing.assert_close(b["scaffold"], a["scaffold"])
+    assert torch.equal(b["target_valid"], a["target_valid"])
+    # The network's GA channel is the normalised GA inverse depth: it moves, the scaffolding's does not.
+    ga_mean, ga_std = plain.stats.ga_mean, plain.stats.ga_std
+    torch.testing.assert_close(b["x"][0], ((a["x"][0] * ga_std + ga_mean) / 1.6 - ga_mean) / ga_std)
+    torch.testing.assert_close(b["x"][1], a["x"][1])
+
+
+def test_a_scaled_frame_pair_scales_its_translation_with_its_depths(sequence, tmp_path):
+    data = DataConfig.from_mapping(data_mapping(sequence, tmp_path), "cfg.yaml")
+    report = precompute(PrecomputeSpec.from_config(data, (0.1, 80.0), seed=0), tmp_path / "cache", progress=False)
+    plain = CachedPairs(report.path, "train", SPEC, (32, 64))
+    scaled = CachedPairs(report.path, "train", SPEC, (32, 64), scene_scale=(0.5, 2.0))
+    scaled._draw_scale = lambda: 0.7
+    torch.manual_seed(0)
+    a = plain[0]
+    torch.manual_seed(0)
+    b = scaled[0]
+    assert float(b["warp_t_z"]) == pytest.approx(0.7 * float(a["warp_t_z"]))
+    torch.testing.assert_close(b["next"]["target_inv"], a["next"]["target_inv"] / 0.7)
+    for name in ("warp_u", "warp_v", "warp_ray_z", "warp_valid"):
+        assert torch.equal(b[name], a[name])
+    # z'(p) = d_a(p) ray_z(p) + t_z: the scaled scene carries every depth to 0.7 x the plain one's.
+    valid = a["warp_valid"] & a["target_valid"]
+    carried = lambda s: 1 / s["target_inv"][valid] * s["warp_ray_z"][valid] + s["warp_t_z"]  # noqa: E731
+    torch.testing.assert_close(carried(b), 0.7 * carried(a))
+
+
 # ------------------------------------------------------------------------------------------- the perturbation
 
 
@@ -275,7 +339,10 @@ def test_the_checkpoint_records_the_sources_and_options_and_eval_says_them(seque
     robust = {"keep": [0.3, 1.0], "noise": 0.02, "outliers": 0.05}
     config = {
         "seed": 0,
-        "data": {**data_mapping(sequence, tmp_path, robust=robust, mono_draws=2), "augment": False},
+        "data": {
+            **data_mapping(sequence, tmp_path, robust=robust, mono_draws=2, scene_scale=[0.5, 2.0]),
+            "augment": False,
+        },
         "model": {"depth_range": [0.1, 80.0]},
         "checkpoint": {"every_n_epochs": None, "every_n_train_steps": 4},
         "trainer": {
@@ -298,9 +365,10 @@ def test_the_checkpoint_records_the_sources_and_options_and_eval_says_them(seque
     ]
     assert data["robust"] == {"keep": [0.3, 1.0], "noise": 0.02, "outliers": 0.05, "outlier_range": [0.5, 2.0]}
     assert data["mono_draws"] == 2
+    assert data["scene_scale"] == [0.5, 2.0]
     note = SmlPredictor(result.checkpoints[0]).training_note()
     assert note == (
         "SML trained on sparse uniform_50_gt (75%), uniform:12:gt (25%); robustness: keep 30%-100% of the "
-        "points, depth noise 2.0%, 5.0% outliers x0.5..x2; 2 draws of the stand-in; scales multiply GA "
-        "(VI-Depth's head)"
+        "points, depth noise 2.0%, 5.0% outliers x0.5..x2; 2 draws of the stand-in; scenes scaled x0.5..x2; "
+        "scales multiply GA (VI-Depth's head)"
     )

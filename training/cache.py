@@ -523,7 +523,9 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
     perturbed and GA and scaffolding fitted again on them (the cache must hold ``mono_inv``). mono_draws: read one
     of the cache's draws of the stand-in per sample (data.mono_draws; all of them when the cache holds that many)
     and fit GA and scaffolding on it again. scaffold: the SML's training.scaffold.ScaffoldOptions
-    (training.inputs.sml_scaffold), applied at the cache's size.
+    (training.inputs.sml_scaffold), applied at the cache's size. scene_scale: [low, high] (data.scene_scale): each
+    sample's depths multiplied by a factor drawn log-uniformly in it (GA's and the target's inverse depths divided
+    by it; the scaffolding, a ratio, unchanged); [1, 1] draws nothing.
     """
 
     def __init__(
@@ -538,11 +540,13 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
         robust=None,
         scaffold: ScaffoldOptions = ScaffoldOptions(),
         mono_draws: int = 1,
+        scene_scale: tuple[float, float] = (1.0, 1.0),
     ) -> None:
         import h5py
 
         self.scaffold = scaffold
         self.mono_draws = mono_draws
+        self.scene_scale = tuple(scene_scale)
         self.path = Path(path)
         report = read_cache_report(self.path)
         self.stats = stats or report.stats
@@ -589,6 +593,13 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
     def _draw_mono(self) -> int:
         """Which of the stand-in's draws this sample reads (torch's RNG, as ``_draw_source``)."""
         return int(torch.randint(0, self.mono_draws, ())) if self.mono_draws > 1 else 0
+
+    def _draw_scale(self) -> float:
+        """The factor on this sample's depths (torch's RNG, as ``_draw_source``); 1 without drawing when off."""
+        low, high = self.scene_scale
+        if low == high == 1.0:
+            return 1.0
+        return float(np.exp(np.log(low) + (np.log(high) - np.log(low)) * float(torch.rand(()))))
 
     def _draw_source(self) -> int:
         """Which of ``mix`` this sample reads: the only one, or one drawn by weight (torch's RNG, so Lightning's
@@ -642,7 +653,7 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
         maps |= {"sparse_valid": sparse_valid, "rgb": rgb}
         return {"maps": maps, "full": full, "points": points, "K": scale_intrinsics(group["K"][index], cached, full)}
 
-    def _cut(self, frame: dict, window: tuple[int, int, bool], index: int, source: int) -> dict:
+    def _cut(self, frame: dict, window: tuple[int, int, bool], index: int, source: int, scale: float = 1.0) -> dict:
         top, left, flip = window
 
         def cut(a):
@@ -652,6 +663,8 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
             return np.ascontiguousarray(a[:, ::-1] if flip else a)
 
         m = {name: cut(a) for name, a in frame["maps"].items()}
+        if scale != 1.0:  # the scene ``scale`` times as large: every inverse depth divided by it
+            m["ga"], m["target"] = m["ga"] / scale, m["target"] / scale
         x = normalized_inputs(
             self.inputs, self.stats, m["ga"], m["scaffold_unit"], rgb=m["rgb"], sparse_valid=m["sparse_valid"]
         )
@@ -670,7 +683,8 @@ class CachedFrames(CacheReader, torch.utils.data.Dataset):
         source = self._draw_source()
         group = self._group()[self.mix[source][0]]
         frame = self._read(group, index, self._draw_mono())
-        return self._cut(frame, self._window(frame["full"]), index, source)
+        window = self._window(frame["full"])
+        return self._cut(frame, window, index, source, self._draw_scale())
 
 
 def sequence_pairs(names, poses) -> list[int]:
@@ -696,7 +710,7 @@ class CachedPairs(CachedFrames):
     of b lands in a, training.previous_scale): ``back_u``, ``back_v``, ``back_valid``."""
 
     def __init__(self, path, split, inputs, size, **options) -> None:
-        """As CachedFrames (its keyword options: augment, stats, mix, robust, scaffold, mono_draws)."""
+        """As CachedFrames (its keyword options: augment, stats, mix, robust, scaffold, mono_draws, scene_scale)."""
         import h5py
 
         super().__init__(path, split, inputs, size, **options)
@@ -738,12 +752,13 @@ class CachedPairs(CachedFrames):
         K[1, 2] -= top
         warp = dense_warp(depth(frame_a), depth(frame_b), group["pose"][k], group["pose"][k + 1], K)
         warp = warp.flipped() if flip else warp
-        out = self._cut(frame_a, window, k, source)
-        out["next"] = self._cut(frame_b, window, k + 1, source)
+        scale = self._draw_scale()  # one scene, one scale: its translation scales with its depths
+        out = self._cut(frame_a, window, k, source, scale)
+        out["next"] = self._cut(frame_b, window, k + 1, source, scale)
         for name in ("u", "v", "ray_z"):
             out[f"warp_{name}"] = torch.from_numpy(getattr(warp, name).astype(np.float32))[None]
         out["warp_valid"] = torch.from_numpy(warp.valid)[None]
-        out["warp_t_z"] = torch.tensor(warp.t_z, dtype=torch.float32)
+        out["warp_t_z"] = torch.tensor(warp.t_z * scale, dtype=torch.float32)
         if self.inputs.previous_scale:  # b's pixels in a: where a's scale map is read for b's previous_scale
             back = dense_warp(depth(frame_b), depth(frame_a), group["pose"][k + 1], group["pose"][k], K)
             back = back.flipped() if flip else back

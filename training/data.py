@@ -205,6 +205,10 @@ class DataConfig:
     # The stand-in's errors drawn this many times per training frame (seeds seed .. seed + N - 1); each sample
     # reads one and fits GA and scaffolding on it again. 1: the one draw every epoch sees.
     mono_draws: int = 1
+    # [low, high]: each training sample's scene scaled by a factor drawn log-uniformly in it (every depth, and the
+    # frame pair's translation); [1, 1]: off. The monocular map's errors and the scaffolding are ratios, so only
+    # the absolute depths the network sees change: it cannot lean on the training rooms' sizes.
+    scene_scale: tuple[float, float] = (1.0, 1.0)
 
     @classmethod
     def from_mapping(cls, mapping: Any, where: str) -> "DataConfig":
@@ -267,6 +271,12 @@ class DataConfig:
                 f"data.mono_draws: {self.mono_draws} draws need the stand-in (data.mono: simulated), whose seed draws "
                 f"its errors; {self.mono.name!r} gives one map per frame"
             )
+        low, high = _pair(self.scene_scale, "data.scene_scale")
+        if not (math.isfinite(low) and math.isfinite(high) and 0 < low <= 1 <= high):
+            raise InputError(
+                f"data.scene_scale: expected [low, high] with 0 < low <= 1 <= high, got {list(self.scene_scale)}"
+            )
+        object.__setattr__(self, "scene_scale", (low, high))
         object.__setattr__(self, "train_mix", tuple(self.train_mix))
         if self.train_mix and self.train_mix[0].source != self.train.sparse:
             raise InputError(

@@ -445,6 +445,9 @@ class SmlPredictor:
         draws = self.trained_with.get("mono_draws", 1)
         if draws != 1:
             described += f"; {draws} draws of the stand-in"
+        low, high = self.trained_with.get("scene_scale", (1.0, 1.0))
+        if (low, high) != (1.0, 1.0):
+            described += f"; scenes scaled x{low:g}..x{high:g}"
         return f"{text}; robustness: {described}; {base}"
 
     def size_for(self, frame: tuple[int, int]) -> tuple[int, int]:

@@ -291,6 +291,7 @@ class SMLDataModule(L.LightningDataModule):
             robust=data.robust,
             scaffold=scaffold,
             mono_draws=data.mono_draws,
+            scene_scale=data.scene_scale,
         )
         if data.val is not None:
             self.val_set = CachedFrames(self.path, "val", spec, data.train_size, augment=False, scaffold=scaffold)
@@ -493,6 +494,7 @@ class SMLModule(LossModule):
             "train_sparse": datamodule.config.data.sparse_record(),
             "robust": datamodule.config.data.robust.to_dict(),
             "mono_draws": datamodule.config.data.mono_draws,  # the stand-in's draws each sample chose from
+            "scene_scale": list(datamodule.config.data.scene_scale),  # the factors each sample's depths were drawn in
         }
         # the temporal loss it trained with (0: per-frame training); also in hyper_parameters["optim"]
         hyper["temporal"] = {
