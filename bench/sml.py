@@ -19,7 +19,8 @@ timing. The three networks are timed interleaved on the same input with the same
 machine biases none of them. (geffnet is the optional `bench` extra: pip install geffnet.)
 
 The training part renders two small visynth sequences (384x288, uniform 150-point sparse depth), runs the
-precompute (simulated stand-in mono depth, GA, scaffolding -> HDF5), and times samples/s of the DataLoader
+precompute (simulated stand-in mono depth, GA, scaffolding -> HDF5) and the precompute of a 3-source mix (the
+stand-in run once per frame, beside once per source as before), and times samples/s of the DataLoader
 (random crops + flips, 0 and 2 workers) against samples/s of a full training step (forward, loss, backward,
 AdamW) at batch 4 on 288x384 crops.
 
@@ -308,6 +309,35 @@ def profile_onnx(runs: int = 3, top: int = 5) -> None:
         print(f"  slowest: {e['dur'] / 1000:7.2f} ms {e['args']['op_name']:<8} {e['name'][:70]} {shape}")
 
 
+def bench_mix_precompute(root: Path, tmp: Path) -> None:
+    """The precompute of a 3-source mix (the demo's shape: the same frames, three sparse sets): the stand-in run once
+    per frame, its maps held for the next source (training.cache), beside once per source, as before (nothing held)."""
+    from visynth.training import cache
+
+    mapping = {
+        "train": {"kind": "visynth", "root": str(root), "sparse": ["uniform_150_gt", "uniform:50:gt", "uniform:12:gt"]},
+        "mono": {"name": "simulated"},
+        "train_size": [HEIGHT, WIDTH],
+    }
+    seconds = {}
+    for label, held in (("once per frame", cache.MAX_HELD_BYTES), ("once per source (before)", 0)):
+        data = DataConfig.from_mapping({**mapping, "cache_dir": str(tmp / f"mix_{held}")}, "bench")
+        kept = cache.MAX_HELD_BYTES
+        cache.MAX_HELD_BYTES = held
+        try:
+            start = time.perf_counter()
+            precompute(PrecomputeSpec.from_config(data, (0.1, 80.0), 0), data.cache_dir, progress=False)
+            seconds[label] = time.perf_counter() - start
+        finally:
+            cache.MAX_HELD_BYTES = kept
+    first, before = seconds.values()
+    print(
+        "precompute of a 3-source mix: "
+        + ", ".join(f"{label} {s:.2f} s" for label, s in seconds.items())
+        + f" ({before / first:.2f}x)"
+    )
+
+
 def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
     import tempfile
 
@@ -341,6 +371,7 @@ def bench_training(device: str, batch: int = 4, steps: int = 6) -> None:
         frames = len(CachedFrames(report.path, "train", InputSpec.parse("ga_depth,scaffolding"), (HEIGHT, WIDTH)))
         rate = frames / (time.perf_counter() - start)
         print(f"precompute (stand-in mono + GA + scaffolding -> HDF5): {rate:.1f} frames/s")
+        bench_mix_precompute(root, Path(tmp))
         inputs = InputSpec.parse("ga_depth,scaffolding")
         dataset = CachedFrames(report.path, "train", inputs, (HEIGHT, WIDTH), augment=True)
         for workers in (0, 2):
