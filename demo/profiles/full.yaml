@@ -14,13 +14,14 @@ data:
   attempts: 2
   keep_every: 4
   skip_frames: 15                     # the VIO's first 0.5 s (xivo reports a track at 5 frames) is tracked, not scored
-  splits: {train: 0.6, test: 0.4}     # by scene: test scenes are never seen in training (9 train, 6 test)
+  splits: {train: 0.5, test: 0.5}     # by scene: test scenes are never seen in training (9 train, 9 test)
   generate: {}
   camera: {hfov_deg: [63.8, 63.8]}
   families:
-    # 6 held-out scenes, not 3: held-out scenes differ by 6-10 points (sd of their changes), seeds by under 1, and
-    # on 9 new scenes 21 training scenes gained no more than 9 (docs/demo.md, "On more held-out scenes")
-    - {family: indoor, scenes: 15, trajectories: [handheld], renderers: [mujoco], imu: [d435i]}
+    # 9 held-out scenes, not 3: held-out scenes differ by 6-10 points (sd of their changes), seeds by under 1, and
+    # on 9 new scenes 21 training scenes gained no more than 9 (docs/demo.md, "On more held-out scenes"); the
+    # mix's one stand-in run per frame (training.cache) paid for the last 3
+    - {family: indoor, scenes: 18, trajectories: [handheld], renderers: [mujoco], imu: [d435i]}
 blender:                              # renderer shift: new scenes (another root seed), Cycles at low samples
   seed_offset: 1000
   frames: 4
@@ -43,7 +44,9 @@ sparse:                               # the trackers' own settings at 640 x 480
 train_on: [vins, xivo, vio]           # the training mix: one source drawn per sample (data.train.sparse)
 train_seeds: 3                        # the demo's seed and the next two; the headline is their mean +- sd
 train:                                # a `visynth train` config without data.train / data.mono (the demo adds them)
-  data: {train_size: [96, 128], cache_size: [96, 128], augment: true, batch_size: 4, num_workers: 0, valid_range: [0.2, 50.0], robust: {keep: [0.3, 1.0], noise: 0.01, outliers: 0.01}}
+  # scene_scale: each sample's room drawn 0.5-2x as large, so the SML learns no prior on 9 rooms' own depths (one
+  # seed of /tmp/df19 tripled GA's error on a held-out close-up without it; docs/results/2026-12-25-scene-scale.md)
+  data: {train_size: [96, 128], cache_size: [96, 128], augment: true, batch_size: 4, num_workers: 0, valid_range: [0.2, 50.0], robust: {keep: [0.3, 1.0], noise: 0.01, outliers: 0.01}, scene_scale: [0.5, 2.0]}
   model: {inputs: [ga_depth, scaffolding], depth_range: [0.1, 80.0], encoder_weights: null, scale_base: scaffolding, scaffold_reach: 0.5, scaffold_neighbours: 5}
   optim: {lr: 1.0e-3, schedule: onecycle}
   trainer: {max_steps: 300, max_epochs: 1000, accelerator: cpu, devices: 1, strategy: auto, log_every_n_steps: 5, num_sanity_val_steps: 0}
