@@ -173,8 +173,8 @@ class _HeldMaps:
             self.nbytes -= sum(m.nbytes for m in maps)
         return maps
 
-    def keep(self, name: str, maps: list) -> None:
-        size = sum(np.asarray(m).nbytes for m in maps)
+    def keep(self, name: str, maps: list[np.ndarray]) -> None:
+        size = sum(m.nbytes for m in maps)
         if self.nbytes + size <= MAX_HELD_BYTES:
             self.maps[name], self.nbytes = maps, self.nbytes + size
 
@@ -401,7 +401,8 @@ def _write_split(
             check_frame_size(sample.name, frame_size, size, f"{split} frames")
         maps = held.take(source_frame.mono_name)
         if maps is None:
-            maps = [source_frame.mono_inverse_depth(e) for e in (estimators if spec.store_mono else estimators[:1])]
+            needed = estimators if spec.store_mono else estimators[:1]
+            maps = [np.asarray(source_frame.mono_inverse_depth(e)) for e in needed]
         if hold:
             held.keep(source_frame.mono_name, maps)
         mono_inv = maps[0]
@@ -497,12 +498,12 @@ def precompute(spec: PrecomputeSpec, cache_dir: str | os.PathLike, progress: boo
             (type(source), *(getattr(source, f.name) for f in dataclasses.fields(source) if f.name != "sparse"))
             for _, source in spec.splits
         ]
-        held: dict = {}
+        held_per_set: dict = {}
         for i, (split, frames) in enumerate(sources):
             moments = train_moments if is_train_split(split) else None
-            maps = held.setdefault(frame_sets[i], _HeldMaps())
+            held = held_per_set.setdefault(frame_sets[i], _HeldMaps())
             hold = frame_sets[i] in frame_sets[i + 1 :]
-            reports[split] = _write_split(f, split, frames, estimators, spec, progress, moments, maps, hold)
+            reports[split] = _write_split(f, split, frames, estimators, spec, progress, moments, held, hold)
         ga, sc = train_moments
         # A constant channel (e.g. every frame degenerate) would divide by zero; std 1 leaves it centred.
         stats = NormStats(ga.mean, ga.std if ga.std > 0 else 1.0, sc.mean, sc.std if sc.std > 0 else 1.0)
