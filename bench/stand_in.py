@@ -78,10 +78,8 @@ def main(argv=None) -> int:
     from visynth.eval.protocols import protocol_for
     from visynth.eval.run import evaluate_frames, method_summaries
     from visynth.eval.temporal import TemporalAccumulator
-    from visynth.scenes.assets import InstanceGroups
-    from visynth.scenes.io import load_scene
     from visynth.training.mono.spec import MonoChoice
-    from visynth.training.sources import DatasetArg, dataset_root, held_frames, resolve_sparse
+    from visynth.training.sources import DatasetArg, SceneGroups, held_frames, resolve_sparse
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", required=True)
@@ -105,18 +103,7 @@ def main(argv=None) -> int:
     sparse = resolve_sparse(dataset, args.sparse, args.split)
     start = time.perf_counter()
     source = held_frames(dataset, sparse, args.split, args.max_frames, args.seed)
-    base = (dataset_root(dataset.path) or dataset.path) if dataset.kind == "visynth" else None
-    scenes: dict = {}
-
-    def groups_of(frame):
-        """The frame's scene's instance groups (a visynth dataset's scene.json beside the sequence), else None."""
-        key = frame.sample.name.rpartition("/")[0]
-        if base is None or frame.instances is None or not (base / key / "scene.json").is_file():
-            return None
-        if key not in scenes:
-            scenes[key] = InstanceGroups.of(load_scene(base / key / "scene.json"))
-        return scenes[key]
-
+    scenes = SceneGroups(dataset.path) if dataset.kind == "visynth" else None
     rows = []
     for label, choice in choices:
         estimator = choice.build("cpu")
@@ -126,9 +113,14 @@ def main(argv=None) -> int:
         overall = acc.overall()
         log_range, log_rate = _scale_motion(acc)
         shares = [
-            object_share(np.asarray(f.mono_inverse_depth(estimator)), f.sample.depth_gt_m, f.instances, g.object_of)
+            object_share(
+                np.asarray(f.mono_inverse_depth(estimator)),
+                f.sample.depth_gt_m,
+                f.instances,
+                scenes.of(f.sample.name).object_of,
+            )
             for f in source
-            if (g := groups_of(f)) is not None
+            if scenes is not None and f.instances is not None
         ]
         rows.append(
             {

@@ -192,12 +192,10 @@ def main(argv=None) -> int:
     from visynth.base.io import claim_output
     from visynth.eval.figures import save_figure
     from visynth.eval.protocols import protocol_for
-    from visynth.scenes.assets import InstanceGroups
-    from visynth.scenes.io import load_scene
     from visynth.training.inputs import ScaffoldPredictor
     from visynth.training.mono.spec import MonoChoice
     from visynth.training.scaffold import ScaffoldOptions
-    from visynth.training.sources import DatasetArg, dataset_root, open_frames, resolve_sparse
+    from visynth.training.sources import DatasetArg, SceneGroups, open_frames, resolve_sparse
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", required=True, help="visynth:DIR (the budget needs instance ids)")
@@ -233,14 +231,7 @@ def main(argv=None) -> int:
     estimator = MonoChoice.parse(args.mono, args.seed).build("cpu")
     predictor = ScaffoldPredictor(options)
     mono_cache: dict = {}  # the same frames under every sparse set
-    base = dataset_root(dataset.path) or dataset.path  # frame names are sequence keys below it
-    scenes: dict[str, tuple] = {}
-
-    def surfaces_of(source_frame):
-        key = source_frame.sample.name.rpartition("/")[0]
-        if key not in scenes:
-            scenes[key] = InstanceGroups.of(load_scene(base / key / "scene.json"))
-        return scenes[key]
+    scenes = SceneGroups(dataset.path)
 
     print(f"scaffolding: {options.describe()}; monocular input: {args.mono}")
     print(
@@ -255,9 +246,8 @@ def main(argv=None) -> int:
         shown = set(np.linspace(0, len(stream) - 1, FIGURE_FRAMES).round().astype(int)) if figure else set()
         frames, panels[text], names = [], [], []
         for i, f in enumerate(stream):
-            budget = frame_budget(
-                f, estimator, protocol, predictor, mono_cache, surfaces_of(f) if top else None, keep_masks=i in shown
-            )
+            surfaces = scenes.of(f.sample.name) if top else None
+            budget = frame_budget(f, estimator, protocol, predictor, mono_cache, surfaces, keep_masks=i in shown)
             frames.append(budget)
             if i in shown:
                 names.append(f.sample.name)

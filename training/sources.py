@@ -708,6 +708,24 @@ def dataset_source(
     )
 
 
+class SceneGroups:
+    """The scenes.assets.InstanceGroups (kinds and whole objects per instance id) of a visynth dataset's frames, from
+    each sequence's scene.json, read once per sequence (the error budget and bench/stand_in.py)."""
+
+    def __init__(self, dataset: str | Path) -> None:
+        self.base = dataset_root(Path(dataset)) or Path(dataset)  # frame names are sequence keys below it
+        self._groups: dict = {}
+
+    def of(self, frame_name: str):
+        from visynth.scenes.assets import InstanceGroups
+        from visynth.scenes.io import load_scene
+
+        key = frame_name.rpartition("/")[0]
+        if key not in self._groups:
+            self._groups[key] = InstanceGroups.of(load_scene(self.base / key / "scene.json"))
+        return self._groups[key]
+
+
 def held_frames(
     dataset: DatasetArg, sparse: SparseChoice, split: str | None, max_frames: int | None, seed: int
 ) -> FrameSource:
