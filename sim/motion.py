@@ -84,6 +84,14 @@ def _random_free_point(rng, scene: Scene, margin: float, z_range: tuple[float, f
     raise InputError(f"scene {scene.name!r}: found no free point with {1.5 * margin:.2f} m clearance to start from")
 
 
+def _steer(heading: float, turns: np.ndarray, score: np.ndarray, max_turn: float) -> float:
+    """The heading turned towards the best-scoring of ``turns`` (offsets from it, rad) at a bounded rate, so the
+    path never folds back on itself. The turn is the chosen offset itself, not the angle between the two headings:
+    straight behind (-pi) would come out as +pi or -pi by a sine's last bit, which CPUs' math kernels round
+    differently, so one seed walked another path on another CPU."""
+    return heading + float(np.clip(turns[int(np.argmax(score))], -max_turn, max_turn))
+
+
 def _walk(rng, scene: Scene, n: int, dt: float, speed: np.ndarray, z_range, margin: float, climb: float) -> np.ndarray:
     """Steered random walk of n knots; speed (n,) m/s; returns (n,3) positions."""
     p = _random_free_point(rng, scene, margin, z_range)
@@ -108,13 +116,11 @@ def _walk(rng, scene: Scene, n: int, dt: float, speed: np.ndarray, z_range, marg
 
         cand = ahead(np.array([heading]))
         if not (_inside(box, cand, margin)[0] and _clearance(scene, cand)[0] > 1.5 * margin):
-            options = heading + np.linspace(-np.pi, np.pi, 24, endpoint=False)
-            pts = ahead(options)
+            turns = np.linspace(-np.pi, np.pi, 24, endpoint=False)  # the headings to try, relative to this one
+            pts = ahead(heading + turns)
             score = np.minimum(_clearance(scene, pts), 10.0) - 100.0 * ~_inside(box, pts, margin)
-            score -= 0.05 * np.abs(np.angle(np.exp(1j * (options - heading))))  # prefer small turns
-            wanted = float(options[int(np.argmax(score))])
-            # Turn towards the clearest heading at a bounded rate, so the path never folds back on itself.
-            heading += float(np.clip(np.angle(np.exp(1j * (wanted - heading))), -max_turn, max_turn))
+            score -= 0.05 * np.abs(turns)  # prefer small turns
+            heading = _steer(heading, turns, score, max_turn)
         d = np.array([np.cos(heading), np.sin(heading), vz[k] / max(speed[k], 1e-6)])
         p = p + step * d / np.linalg.norm(d)
         p[2] = np.clip(p[2], z_range[0], z_range[1])

@@ -8,7 +8,7 @@ from visynth.scenes.families import make_scene
 from visynth.scenes.geometry import object_corners, signed_distance
 from visynth.sim.formats.tum import read_tum, write_tum
 from visynth.sim.generate import GenerateConfig, generate
-from visynth.sim.motion import MotionSettings, _line_of_sight, _look_at_targets, generate_trajectory
+from visynth.sim.motion import MotionSettings, _line_of_sight, _look_at_targets, _steer, generate_trajectory
 from visynth.sim.sequence.reader import load_sequence
 from visynth.sim.trajectory import SplineTrajectory, fit_spline
 
@@ -97,6 +97,19 @@ def test_generation_is_deterministic():
     c = generate_trajectory(scene, MotionSettings("handheld", 5.0), 3)
     assert np.array_equal(a.positions, b.positions)
     assert not np.array_equal(a.positions, c.positions)
+
+
+def test_the_walker_turns_one_way_from_a_heading_straight_behind():
+    """When the clearest heading is straight behind, every heading turns the same way by the bounded rate: the turn
+    is the chosen offset, not the angle recomputed from two headings, whose sign at -pi is a sine's last bit (it
+    turned 49 of these 1000 headings the other way, and one demo scene's walk differed between CPUs)."""
+    headings = np.random.default_rng(0).uniform(-np.pi, np.pi, 1000)
+    turns = np.linspace(-np.pi, np.pi, 24, endpoint=False)
+    behind = np.where(turns == -np.pi, 1.0, 0.0)
+    turned = np.array([_steer(h, turns, behind, 0.2) for h in headings]) - headings
+    np.testing.assert_allclose(turned, -0.2, atol=1e-12)
+    small = np.where(np.isclose(turns, np.pi / 12), 1.0, 0.0)  # a turn under the rate is taken whole
+    np.testing.assert_allclose(_steer(1.0, turns, small, 0.3) - 1.0, np.pi / 12, atol=1e-12)
 
 
 def test_tum_round_trip_and_import_into_generate(tmp_path):
