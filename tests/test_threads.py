@@ -2,6 +2,9 @@
 torch-running command takes --threads."""
 
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -80,3 +83,26 @@ def test_every_torch_running_command_takes_threads():
         parser, path = resolve(root, words)
         assert path == words and "--threads" in flags(parser), words
         assert parser.get_default("configure_torch_threads") is True
+
+
+def test_as_avx2_holds_each_run_time_dispatch_to_avx2():
+    """scripts/as_avx2.sh (docs/demo.md, "On another instruction set"): torch, numpy and OpenCV each take the setting
+    under a name they know (OpenCV warns of one it does not, and ignores it); with no command it exits 2."""
+    import torch
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "as_avx2.sh"
+    probe = (
+        "import cv2, torch; from numpy.core._multiarray_umath import __cpu_features__ as f; "
+        "print(torch.backends.cpu.get_cpu_capability(), f['AVX512F'], cv2.getCPUFeaturesLine())"
+    )
+    run = subprocess.run(
+        ["bash", str(script), sys.executable, "-c", probe], capture_output=True, text=True, timeout=120
+    )
+    assert run.returncode == 0, run.stderr
+    assert "unknown CPU feature" not in run.stderr
+    capability, numpy_avx512, opencv = run.stdout.split(maxsplit=2)
+    host = torch.backends.cpu.get_cpu_capability()
+    assert capability == ("AVX2" if host in ("AVX2", "AVX512") else host)
+    assert numpy_avx512 == "False"
+    assert "*AVX512-SKX " not in opencv + " "  # dispatched and not disabled would read "*AVX512-SKX"
+    assert subprocess.run(["bash", str(script)], capture_output=True).returncode == 2
