@@ -23,6 +23,7 @@ training:
     num_workers: 0
     valid_range: [0.2, 50.0]
     robust: {keep: [0.3, 1.0], noise: 0.01, outliers: 0.01}
+    scene_scale: [0.5, 2.0]           # each sample's room drawn 0.5-2x as large, as the demo's (data.scene_scale)
   model: {inputs: [ga_depth, scaffolding], depth_range: [0.1, 80.0], encoder_weights: null, scale_base: scaffolding, scaffold_reach: 0.5, scaffold_neighbours: 5}   # the demo's
   optim: {lr: 1.0e-3, schedule: onecycle}   # the demo's training: 300 one-cycle steps of 4 samples
   trainer: {max_steps: 300, max_epochs: 1000, accelerator: cpu, devices: 1, strategy: auto, log_every_n_steps: 5, num_sanity_val_steps: 0}
